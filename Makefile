@@ -1,0 +1,54 @@
+# One entry point for every job in the repo. `make help` lists the targets.
+# Every target that runs Python depends on the venv stamp, so a fresh clone
+# needs nothing but python3, pip, make and g++.
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+SIL    := firmware/build/sil/rssi_sil
+
+.DEFAULT_GOAL := help
+.PHONY: help setup demo test lint format firmware-test firmware-cross sil \
+        pytest test-data demo-data model bench bench-infer bench-train bench-sim \
+        bench-camera report clean
+
+help: ## list every target with one line each
+	@awk 'BEGIN {FS = ":.*## "} /^[a-zA-Z_-]+:.*## / {printf "  %-16s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
+
+$(STAMP): pyproject.toml constraints.txt
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev]'
+	@touch $@
+
+setup: $(STAMP) ## create .venv and install the host package with its dev tools
+
+demo: $(STAMP) sil ## live inference with the shipped model on the bundled demo recording
+	$(PY) -m host.infer --onnx models/lstm.onnx
+
+test: $(STAMP) firmware-test firmware-cross sil lint pytest ## every test: firmware unit tests, cross-compile, lint, pytest
+
+firmware-test: ## build and run the firmware's native unit tests with the host g++
+	$(MAKE) -C firmware test
+
+firmware-cross: ## compile the firmware's portable library for the ESP8266 (xtensa-lx106), print its size
+	$(MAKE) -C firmware cross
+
+sil: ## build the software-in-the-loop binary (the node and coordinator sources on a host HAL)
+	$(MAKE) -C firmware sil
+
+lint: $(STAMP) ## ruff over the Python sources (must be clean)
+	$(PY) -m ruff check host export tests
+
+format: $(STAMP) ## ruff's import sorting and autofixes
+	$(PY) -m ruff check --fix host export tests
+
+pytest: $(STAMP) sil ## the Python test suite (ends with pytest's summary line)
+	$(PY) -m pytest
+
+test-data: $(STAMP) sil ## regenerate tests/data and tests/vectors byte for byte from the SIL build
+	$(MAKE) -C firmware test-data PY=$(abspath $(PY))
+
+clean: ## remove build outputs (keeps .venv)
+	$(MAKE) -C firmware clean
+	rm -rf build .pytest_cache .ruff_cache
