@@ -138,7 +138,8 @@ class TickTable:
                                    f"expected {(n_ticks, n_nodes)}")
         for name in ("distance_m", "x_m", "y_m"):
             if getattr(self, name).shape != (n_ticks,):
-                raise SessionError(f"{name} has {len(getattr(self, name))} rows, expected {n_ticks}")
+                raise SessionError(f"{name} has {len(getattr(self, name))} rows, "
+                                   f"expected {n_ticks}")
 
     def __len__(self) -> int:
         return len(self.t_s)

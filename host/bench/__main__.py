@@ -1,0 +1,32 @@
+"""Run one benchmark by name, or list them: `python -m host.bench [NAME] [ARGS...]`."""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import sys
+
+import host.bench
+
+
+def available() -> list[str]:
+    return sorted(m.name for m in pkgutil.iter_modules(host.bench.__path__)
+                  if not m.name.startswith("_"))
+
+
+def main(argv: list[str]) -> int:
+    names = available()
+    if not argv or argv[0] in ("-h", "--help"):
+        print("usage: python -m host.bench NAME [ARGS...]   (NAME --help for its options)")
+        print("benchmarks: " + ", ".join(names))
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in names:
+        print(f"error: no benchmark {name!r} (have: {', '.join(names)})", file=sys.stderr)
+        return 2
+    module = importlib.import_module(f"host.bench.{name}")
+    return int(module.main(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

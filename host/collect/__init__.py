@@ -1,0 +1,1 @@
+"""Recording on the CCU: serial sources, raw logs, camera ground truth, importers."""

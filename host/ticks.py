@@ -1,0 +1,122 @@
+"""Turning irregular node readings and camera frames into regular ticks.
+
+Nodes report on their own schedules and the camera on its own; models want one
+row every 50 ms with every node's latest value. The live path (`host.infer`)
+feeds readings one at a time into a `TickAssembler`; the offline path
+(`host.collect rebuild`, the simulator) calls `derive_ticks` on a whole
+session. Both define "latest value" and "age" the same way: the newest reading
+received at or before the tick, and how long before the tick it was received.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.session import CameraSample, Point, TickTable
+
+DEFAULT_TICK_S = 0.05
+# Camera samples further apart than this are not bridged by interpolation:
+# the tick between them is a ground-truth gap, never a guess.
+DEFAULT_CAMERA_MAX_GAP_S = 0.25
+
+
+class TickAssembler:
+    """Latest reading and its age per node, updated one reading at a time."""
+
+    def __init__(self, node_ids: Sequence[int]) -> None:
+        self.node_ids = tuple(node_ids)
+        self._column = {node_id: j for j, node_id in enumerate(self.node_ids)}
+        self._rssi = np.full(len(self.node_ids), np.nan, dtype=np.float32)
+        self._received_s = np.full(len(self.node_ids), np.nan, dtype=np.float64)
+        self.unknown_node_readings = 0
+
+    def add(self, t_s: float, node_id: int, rssi_dbm: float) -> None:
+        j = self._column.get(node_id)
+        if j is None:
+            self.unknown_node_readings += 1
+            return
+        self._rssi[j] = rssi_dbm
+        self._received_s[j] = t_s
+
+    def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(rssi_dbm, age_s) of every node at time t_s; NaN for a node never heard."""
+        age = (t_s - self._received_s).astype(np.float32)
+        return self._rssi.copy(), age
+
+
+@dataclass(frozen=True)
+class TimedReading:
+    """One node reading on the CCU's clock."""
+
+    t_s: float
+    node_id: int
+    rssi_dbm: float
+
+
+def _latest_before(times: np.ndarray, values: np.ndarray, ticks: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """For each tick, the newest value with time <= tick, and its age (NaN if none)."""
+    idx = np.searchsorted(times, ticks, side="right") - 1
+    have = idx >= 0
+    rssi = np.full(len(ticks), np.nan, dtype=np.float32)
+    age = np.full(len(ticks), np.nan, dtype=np.float32)
+    rssi[have] = values[idx[have]]
+    age[have] = ticks[have] - times[idx[have]]
+    return rssi, age
+
+
+def interpolate_camera(camera: Sequence[CameraSample], ticks: np.ndarray,
+                       max_gap_s: float = DEFAULT_CAMERA_MAX_GAP_S
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Target x, y at each tick from trusted camera samples; NaN across gaps."""
+    good = [s for s in camera if s.quality > 0 and np.isfinite(s.x_m) and np.isfinite(s.y_m)]
+    x = np.full(len(ticks), np.nan)
+    y = np.full(len(ticks), np.nan)
+    if len(good) < 2:
+        return x, y
+    t = np.array([s.t_s for s in good])
+    cx = np.array([s.x_m for s in good])
+    cy = np.array([s.y_m for s in good])
+    right = np.searchsorted(t, ticks, side="left")
+    inside = (right > 0) & (right < len(t))
+    exact = (right < len(t)) & (t[np.minimum(right, len(t) - 1)] == ticks)
+    left = np.clip(right - 1, 0, len(t) - 1)
+    right = np.clip(right, 0, len(t) - 1)
+    bridged = inside & ((t[right] - t[left]) <= max_gap_s)
+    ok = bridged | exact
+    xi = np.interp(ticks, t, cx)
+    yi = np.interp(ticks, t, cy)
+    x[ok] = xi[ok]
+    y[ok] = yi[ok]
+    return x, y
+
+
+def derive_ticks(readings: Sequence[TimedReading], camera: Sequence[CameraSample],
+                 node_ids: Sequence[int], wap: Point, tick_s: float = DEFAULT_TICK_S,
+                 start_s: float | None = None, end_s: float | None = None) -> TickTable:
+    """The tick table of a whole session (readings need not be sorted)."""
+    node_ids = tuple(node_ids)
+    if start_s is None or end_s is None:
+        times = [r.t_s for r in readings] + [s.t_s for s in camera]
+        if not times:
+            raise ValueError("no readings and no camera samples: nothing to derive ticks from")
+        start_s = min(times) if start_s is None else start_s
+        end_s = max(times) if end_s is None else end_s
+    first = np.ceil(start_s / tick_s)
+    last = np.floor(end_s / tick_s)
+    ticks = np.arange(first, last + 1) * tick_s
+    rssi = np.full((len(ticks), len(node_ids)), np.nan, dtype=np.float32)
+    age = np.full((len(ticks), len(node_ids)), np.nan, dtype=np.float32)
+    for j, node_id in enumerate(node_ids):
+        own = sorted((r.t_s, r.rssi_dbm) for r in readings if r.node_id == node_id)
+        if not own:
+            continue
+        arr = np.array(own, dtype=np.float64)
+        rssi[:, j], age[:, j] = _latest_before(arr[:, 0], arr[:, 1], ticks)
+    x, y = interpolate_camera(camera, ticks)
+    distance = np.hypot(x - wap.x_m, y - wap.y_m)
+    return TickTable(t_s=ticks, node_ids=node_ids, rssi_dbm=rssi, age_s=age,
+                     distance_m=distance, x_m=x, y_m=y)
