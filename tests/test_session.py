@@ -1,0 +1,117 @@
+"""The session format: round trips, and clear errors on malformed directories."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from host.session import (
+    CameraSample,
+    NodeInfo,
+    Point,
+    SessionError,
+    SessionMeta,
+    TickTable,
+    find_sessions,
+    load_session,
+    read_camera,
+    read_meta,
+    read_ticks,
+    write_camera,
+    write_meta,
+    write_ticks,
+)
+
+
+def _meta() -> SessionMeta:
+    return SessionMeta(
+        name="s1", source="test", tick_s=0.05, wap=Point(0.0, 1.376),
+        nodes=[NodeInfo(0, "target"), NodeInfo(1, "reference", 2.28, -1.476)],
+        firmware={"protocol_version": 1}, extra={"seed": 3},
+    )
+
+
+def _table(n: int = 5) -> TickTable:
+    rssi = np.array([[-50.0, -60.0]] * n, dtype=np.float32)
+    rssi[0, 1] = np.nan
+    age = np.zeros((n, 2), dtype=np.float32)
+    age[0, 1] = np.nan
+    distance = np.linspace(1.0, 2.0, n)
+    distance[2] = np.nan
+    return TickTable(t_s=np.arange(n) * 0.05, node_ids=(0, 1), rssi_dbm=rssi, age_s=age,
+                     distance_m=distance, x_m=np.full(n, np.nan), y_m=np.zeros(n))
+
+
+def test_meta_round_trip(tmp_path):
+    write_meta(tmp_path, _meta())
+    back = read_meta(tmp_path)
+    assert back == _meta()
+    assert back.target_ids == (0,) and back.reference_ids == (1,)
+
+
+def test_ticks_round_trip_keeps_gaps(tmp_path):
+    table = _table()
+    write_ticks(tmp_path / "ticks.csv", table)
+    back = read_ticks(tmp_path / "ticks.csv")
+    assert back.node_ids == (0, 1)
+    np.testing.assert_allclose(back.t_s, table.t_s)
+    np.testing.assert_array_equal(np.isnan(back.rssi_dbm), np.isnan(table.rssi_dbm))
+    assert math.isnan(back.distance_m[2]) and back.distance_m[4] == pytest.approx(2.0)
+    assert back.column(1) == 1
+
+
+def test_ticks_output_is_byte_stable(tmp_path):
+    write_ticks(tmp_path / "a.csv", _table())
+    write_ticks(tmp_path / "b.csv", _table())
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def test_camera_round_trip(tmp_path):
+    samples = [CameraSample(0.0, 1.0, 2.0, 1.0), CameraSample(0.05, math.nan, math.nan, 0.0)]
+    write_camera(tmp_path / "camera.csv", samples)
+    back = read_camera(tmp_path / "camera.csv")
+    assert back[0] == samples[0] and back[1].quality == 0.0 and math.isnan(back[1].x_m)
+
+
+def test_table_shape_mismatch_is_refused():
+    with pytest.raises(SessionError, match="rssi_dbm has shape"):
+        TickTable(t_s=np.zeros(3), node_ids=(0,), rssi_dbm=np.zeros((2, 1)),
+                  age_s=np.zeros((3, 1)), distance_m=np.zeros(3), x_m=np.zeros(3),
+                  y_m=np.zeros(3))
+
+
+def test_load_session_errors_name_the_problem(tmp_path):
+    with pytest.raises(SessionError, match="not a session"):
+        load_session(tmp_path)
+    (tmp_path / "session.json").write_text("{not json")
+    with pytest.raises(SessionError, match="not valid JSON"):
+        load_session(tmp_path)
+    (tmp_path / "session.json").write_text(json.dumps({"name": "x"}))
+    with pytest.raises(SessionError, match="missing or mistypes"):
+        load_session(tmp_path)
+    write_meta(tmp_path, _meta())
+    with pytest.raises(SessionError, match="rebuild"):
+        load_session(tmp_path)
+    write_ticks(tmp_path / "ticks.csv", _table())
+    assert len(load_session(tmp_path).ticks) == 5
+
+
+def test_newer_schema_is_refused(tmp_path):
+    raw = json.loads(_meta().to_json())
+    raw["schema_version"] = 99
+    (tmp_path / "session.json").write_text(json.dumps(raw))
+    with pytest.raises(SessionError, match="newer"):
+        read_meta(tmp_path)
+
+
+def test_find_sessions(tmp_path):
+    for name in ("b", "a"):
+        write_meta(tmp_path / name, _meta())
+    assert [p.name for p in find_sessions(tmp_path)] == ["a", "b"]
+    assert find_sessions(tmp_path / "a") == [tmp_path / "a"]
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SessionError, match="no session directories"):
+        find_sessions(tmp_path / "empty")
