@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml constraints.txt
 
 setup: $(STAMP) ## create .venv and install the host package with its dev tools
 
-demo: $(STAMP) sil ## live inference with the shipped model on the bundled demo recording
+demo: $(STAMP) ## live inference with the shipped model on the bundled demo recording
 	$(PY) -m host.infer --onnx models/lstm.onnx
 
 test: $(STAMP) firmware-test firmware-cross sil lint pytest ## every test: firmware unit tests, cross-compile, lint, pytest
