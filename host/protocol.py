@@ -1,0 +1,462 @@
+"""The coordinator <-> CCU serial protocol, CCU side (spec: docs/protocol.md).
+
+A frame on the wire is the COBS encoding of
+``[u8 protocol_version][u8 msg_type][body][u16 CRC-16/CCITT-FALSE, little-endian]``
+followed by one 0x00 delimiter. The CRC covers version, type and body.
+
+`FrameDecoder` turns an arbitrary byte stream (chunked any way a USB driver
+likes, starting anywhere, with garbage or damaged bytes in it) into messages,
+and counts everything it had to throw away. It never yields a frame whose CRC
+does not match, and after any damage it is back in step at the next 0x00.
+The firmware's C++ codec (firmware/lib/rssilink) implements the same spec; the
+two share golden vectors in tests/vectors/.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+PROTOCOL_VERSION = 1
+DELIMITER = 0x00
+
+# Largest decoded frame (version + type + body + CRC). 254 keeps the COBS
+# encoding of any frame to one code byte of overhead per 254 bytes.
+MAX_DECODED = 254
+MAX_BODY = MAX_DECODED - 4
+# COBS adds one byte per 254 (here at most 1) plus the leading code byte.
+MAX_ENCODED = MAX_DECODED + 2
+
+# Message types (byte 1 of the decoded frame).
+MSG_READING = 0x01
+MSG_HELLO = 0x02
+MSG_STATUS = 0x03
+MSG_HELLO_REQUEST = 0x10  # CCU -> coordinator
+
+# READING flag bits, set by the node (see docs/protocol.md).
+FLAG_ASSOCIATED = 0x01  # station associated with the WAP when sampled
+FLAG_CHANGED = 0x02  # RSSI differs from the node's previous sample
+FLAG_RSSI_FAILED = 0x04  # WiFi.RSSI() reported failure (31) or no association
+FLAG_BOOT = 0x08  # first sample since the node booted: its sequence restarted
+FLAG_LATE = 0x10  # the sampler missed one or more 50 ms deadlines before this one
+
+ROLE_CODES = {0: "target", 1: "reference"}
+ROLE_BYTES = {name: code for code, name in ROLE_CODES.items()}
+
+HELLO_REASON_BOOT = 0
+HELLO_REASON_REQUEST = 1
+
+# Most nodes a coordinator serves: ESP-NOW's limit of encrypted peers in station mode.
+MAX_NODES = 10
+
+_READING = struct.Struct("<BBHIbBI")
+_HELLO = struct.Struct("<BBBBBB6sII")
+_STATUS_HEAD = struct.Struct("<IBIIIB")
+_STATUS_NODE = struct.Struct("<BIIIII")
+
+
+class ProtocolError(ValueError):
+    """A message that cannot be put on the wire (a field out of range)."""
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One RSSI sample of one node, as forwarded by the coordinator."""
+
+    TYPE: ClassVar[int] = MSG_READING
+
+    node_id: int
+    role: str  # "target" or "reference"
+    seq: int  # node's sample counter, u16, wraps 65535 -> 0, restarts at boot
+    node_ms: int  # node's millis() when it sampled, u32
+    rssi_dbm: int  # WiFi.RSSI() as read; meaningful only when `valid`
+    flags: int
+    coord_ms: int  # coordinator's millis() when the ESP-NOW frame arrived, u32
+
+    @property
+    def associated(self) -> bool:
+        return bool(self.flags & FLAG_ASSOCIATED)
+
+    @property
+    def changed(self) -> bool:
+        return bool(self.flags & FLAG_CHANGED)
+
+    @property
+    def rssi_failed(self) -> bool:
+        return bool(self.flags & FLAG_RSSI_FAILED)
+
+    @property
+    def boot(self) -> bool:
+        return bool(self.flags & FLAG_BOOT)
+
+    @property
+    def late(self) -> bool:
+        return bool(self.flags & FLAG_LATE)
+
+    @property
+    def valid(self) -> bool:
+        """True when rssi_dbm is a real measurement (associated, read succeeded)."""
+        return self.associated and not self.rssi_failed
+
+
+@dataclass(frozen=True)
+class Hello:
+    """The coordinator introduces itself: at boot and whenever the CCU asks."""
+
+    TYPE: ClassVar[int] = MSG_HELLO
+
+    fw_major: int
+    fw_minor: int
+    fw_patch: int
+    protocol_version: int
+    channel: int  # WiFi channel the coordinator (and so ESP-NOW) is on; 0 = WAP not found
+    mac: str  # coordinator's station MAC, "aa:bb:cc:dd:ee:ff"
+    coord_ms: int
+    baud: int
+    reason: int = HELLO_REASON_BOOT  # HELLO_REASON_BOOT or HELLO_REASON_REQUEST
+
+    @property
+    def fw_version(self) -> str:
+        return f"{self.fw_major}.{self.fw_minor}.{self.fw_patch}"
+
+
+@dataclass(frozen=True)
+class NodeCounters:
+    """The coordinator's counters for one configured node (inside STATUS)."""
+
+    node_id: int
+    received: int  # ESP-NOW frames accepted from this node
+    forwarded: int  # READING frames written to serial
+    dropped: int  # accepted but lost to a full ring buffer or serial buffer
+    duplicates: int  # repeated sequence numbers (not forwarded)
+    missed: int  # sequence numbers never received (radio loss seen by the coordinator)
+
+
+@dataclass(frozen=True)
+class Status:
+    """The coordinator's health, once a second."""
+
+    TYPE: ClassVar[int] = MSG_STATUS
+
+    coord_ms: int  # uptime
+    channel: int
+    ring_overflows: int  # ESP-NOW frames lost because the receive ring was full
+    serial_overflows: int  # frames not written because the serial TX buffer was full
+    rejected: int  # ESP-NOW frames from unknown MACs or with a bad payload
+    nodes: tuple[NodeCounters, ...] = ()
+
+
+@dataclass(frozen=True)
+class HelloRequest:
+    """CCU -> coordinator: please send HELLO now."""
+
+    TYPE: ClassVar[int] = MSG_HELLO_REQUEST
+
+
+Message = Reading | Hello | Status | HelloRequest
+
+TYPE_NAMES = {
+    MSG_READING: "reading",
+    MSG_HELLO: "hello",
+    MSG_STATUS: "status",
+    MSG_HELLO_REQUEST: "hello_request",
+}
+
+
+@dataclass
+class DecoderStats:
+    """What a FrameDecoder has seen so far. Every discarded byte is counted somewhere."""
+
+    frames_ok: int = 0
+    crc_failures: int = 0  # frames damaged in transit (CRC mismatch)
+    malformed: int = 0  # good CRC but impossible content, runts (<4 bytes), oversize
+    unknown_type: int = 0  # good CRC, known version, unknown message type
+    version_mismatch: int = 0  # good CRC, other protocol version
+    bytes_fed: int = 0
+    bytes_skipped: int = 0  # bytes of rejected frames plus unsynchronised leading bytes
+    per_type: dict[str, int] = field(default_factory=dict)
+    readings_per_node: dict[int, int] = field(default_factory=dict)
+    seq_gaps: dict[int, int] = field(default_factory=dict)  # missing sequence numbers per node
+    seq_duplicates: dict[int, int] = field(default_factory=dict)
+    seq_restarts: dict[int, int] = field(default_factory=dict)  # boots / backward jumps
+
+    @property
+    def frames_rejected(self) -> int:
+        return self.crc_failures + self.malformed + self.unknown_type + self.version_mismatch
+
+
+# --- CRC and COBS ---------------------------------------------------------------------
+
+
+def _make_crc_table() -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
+        table.append(crc & 0xFFFF)
+    return tuple(table)
+
+
+_CRC_TABLE = _make_crc_table()
+
+
+def crc16_ccitt_false(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, no final xor."""
+    crc = 0xFFFF
+    for byte in data:
+        crc = ((crc << 8) & 0xFFFF) ^ _CRC_TABLE[(crc >> 8) ^ byte]
+    return crc
+
+
+def cobs_encode(data: bytes) -> bytes:
+    """COBS-encode `data` (the result holds no 0x00; the delimiter is not added)."""
+    out = bytearray()
+    block = bytearray()
+    for byte in data:
+        if byte == 0:
+            out.append(len(block) + 1)
+            out += block
+            block.clear()
+        else:
+            block.append(byte)
+            if len(block) == 254:
+                out.append(255)
+                out += block
+                block.clear()
+    out.append(len(block) + 1)
+    out += block
+    return bytes(out)
+
+
+def cobs_decode(data: bytes) -> bytes:
+    """Decode one COBS block (no delimiter inside).
+
+    Deliberately tolerant: a code byte that points past the end just ends the
+    frame. Any damage then shows up as a CRC mismatch, so one damaged frame is
+    always exactly one CRC failure.
+    """
+    out = bytearray()
+    i, n = 0, len(data)
+    while i < n:
+        code = data[i]
+        out += data[i + 1 : i + code]
+        i += code
+        if code != 255 and i < n:
+            out.append(0)
+    return bytes(out)
+
+
+# --- encoding --------------------------------------------------------------------------
+
+
+def _mac_bytes(mac: str) -> bytes:
+    parts = mac.split(":")
+    if len(parts) != 6:
+        raise ProtocolError(f"MAC {mac!r} is not six colon-separated hex bytes")
+    try:
+        return bytes(int(p, 16) for p in parts)
+    except ValueError as exc:
+        raise ProtocolError(f"MAC {mac!r} is not six colon-separated hex bytes") from exc
+
+
+def encode_body(msg: Message) -> bytes:
+    """The body bytes of a message (without version, type and CRC)."""
+    try:
+        if isinstance(msg, Reading):
+            if msg.role not in ROLE_BYTES:
+                raise ProtocolError(f"role {msg.role!r} is not one of {sorted(ROLE_BYTES)}")
+            return _READING.pack(msg.node_id, ROLE_BYTES[msg.role], msg.seq, msg.node_ms,
+                                 msg.rssi_dbm, msg.flags, msg.coord_ms)
+        if isinstance(msg, Hello):
+            return _HELLO.pack(msg.fw_major, msg.fw_minor, msg.fw_patch, msg.protocol_version,
+                               msg.channel, msg.reason, _mac_bytes(msg.mac), msg.coord_ms,
+                               msg.baud)
+        if isinstance(msg, Status):
+            if len(msg.nodes) > MAX_NODES:
+                raise ProtocolError(f"STATUS holds at most {MAX_NODES} nodes")
+            head = _STATUS_HEAD.pack(msg.coord_ms, msg.channel, msg.ring_overflows,
+                                     msg.serial_overflows, msg.rejected, len(msg.nodes))
+            return head + b"".join(
+                _STATUS_NODE.pack(n.node_id, n.received, n.forwarded, n.dropped, n.duplicates,
+                                  n.missed) for n in msg.nodes)
+        if isinstance(msg, HelloRequest):
+            return b""
+    except struct.error as exc:
+        raise ProtocolError(f"{type(msg).__name__}: field out of range ({exc})") from exc
+    raise ProtocolError(f"not a protocol message: {msg!r}")
+
+
+def encode_payload(msg: Message, version: int = PROTOCOL_VERSION) -> bytes:
+    """The decoded frame: version, type, body and CRC (before COBS)."""
+    head = bytes((version, msg.TYPE)) + encode_body(msg)
+    return head + struct.pack("<H", crc16_ccitt_false(head))
+
+
+def encode_frame(msg: Message) -> bytes:
+    """The bytes the coordinator puts on the wire for `msg`, delimiter included."""
+    return cobs_encode(encode_payload(msg)) + b"\x00"
+
+
+# --- decoding --------------------------------------------------------------------------
+
+
+class _Malformed(Exception):
+    pass
+
+
+def _decode_reading(body: bytes) -> Reading:
+    if len(body) != _READING.size:
+        raise _Malformed
+    node_id, role, seq, node_ms, rssi, flags, coord_ms = _READING.unpack(body)
+    if role not in ROLE_CODES:
+        raise _Malformed
+    return Reading(node_id, ROLE_CODES[role], seq, node_ms, rssi, flags, coord_ms)
+
+
+def _decode_hello(body: bytes) -> Hello:
+    if len(body) != _HELLO.size:
+        raise _Malformed
+    major, minor, patch, proto, channel, reason, mac, coord_ms, baud = _HELLO.unpack(body)
+    return Hello(major, minor, patch, proto, channel, ":".join(f"{b:02x}" for b in mac),
+                 coord_ms, baud, reason)
+
+
+def _decode_status(body: bytes) -> Status:
+    if len(body) < _STATUS_HEAD.size:
+        raise _Malformed
+    coord_ms, channel, ring, serial, rejected, count = _STATUS_HEAD.unpack_from(body)
+    if count > MAX_NODES or len(body) != _STATUS_HEAD.size + count * _STATUS_NODE.size:
+        raise _Malformed
+    nodes = tuple(
+        NodeCounters(*_STATUS_NODE.unpack_from(body, _STATUS_HEAD.size + i * _STATUS_NODE.size))
+        for i in range(count))
+    return Status(coord_ms, channel, ring, serial, rejected, nodes)
+
+
+def _decode_hello_request(body: bytes) -> HelloRequest:
+    if body:
+        raise _Malformed
+    return HelloRequest()
+
+
+_BODY_DECODERS = {
+    MSG_READING: _decode_reading,
+    MSG_HELLO: _decode_hello,
+    MSG_STATUS: _decode_status,
+    MSG_HELLO_REQUEST: _decode_hello_request,
+}
+
+
+class FrameDecoder:
+    """Incremental decoder: feed it bytes as they arrive, get whole messages back.
+
+    `start_synced=True` (default) treats the first byte fed as the start of a
+    frame, right for a stream captured from the coordinator's boot. Pass False
+    when opening a port mid-stream: bytes before the first 0x00 are then
+    skipped (counted in bytes_skipped) instead of reported as a CRC failure.
+    """
+
+    def __init__(self, start_synced: bool = True) -> None:
+        self.stats = DecoderStats()
+        self._buf = bytearray()
+        self._synced = start_synced
+        self._overflowed = False  # current frame exceeded MAX_ENCODED: discard until 0x00
+        self._last_seq: dict[int, int] = {}
+
+    def feed(self, data: bytes) -> list[Message]:
+        self.stats.bytes_fed += len(data)
+        messages: list[Message] = []
+        start = 0
+        while True:
+            end = data.find(b"\x00", start)
+            if end < 0:
+                self._append(data[start:])
+                return messages
+            self._append(data[start:end])
+            msg = self._finish_frame()
+            if msg is not None:
+                messages.append(msg)
+            start = end + 1
+
+    def _append(self, chunk: bytes) -> None:
+        if not chunk:
+            return
+        if not self._synced or self._overflowed:
+            self.stats.bytes_skipped += len(chunk)
+            return
+        self._buf += chunk
+        if len(self._buf) > MAX_ENCODED:
+            self.stats.malformed += 1
+            self.stats.bytes_skipped += len(self._buf)
+            self._buf.clear()
+            self._overflowed = True
+
+    def _finish_frame(self) -> Message | None:
+        """Called at each delimiter: decode what was collected since the last one."""
+        frame = bytes(self._buf)
+        self._buf.clear()
+        if not self._synced or self._overflowed:
+            self._synced, self._overflowed = True, False
+            return None
+        if not frame:
+            return None  # back-to-back delimiters are legal padding
+        msg = self._decode(cobs_decode(frame))
+        if msg is None:
+            self.stats.bytes_skipped += len(frame)
+        return msg
+
+    def _decode(self, payload: bytes) -> Message | None:
+        st = self.stats
+        if len(payload) < 4:
+            st.malformed += 1
+            return None
+        if crc16_ccitt_false(payload[:-2]) != int.from_bytes(payload[-2:], "little"):
+            st.crc_failures += 1
+            return None
+        version, msg_type, body = payload[0], payload[1], payload[2:-2]
+        if version != PROTOCOL_VERSION:
+            st.version_mismatch += 1
+            return None
+        decode_body = _BODY_DECODERS.get(msg_type)
+        if decode_body is None:
+            st.unknown_type += 1
+            return None
+        try:
+            msg = decode_body(body)
+        except _Malformed:
+            st.malformed += 1
+            return None
+        st.frames_ok += 1
+        name = TYPE_NAMES[msg_type]
+        st.per_type[name] = st.per_type.get(name, 0) + 1
+        if isinstance(msg, Reading):
+            self._track_sequence(msg)
+        return msg
+
+    def _track_sequence(self, r: Reading) -> None:
+        st = self.stats
+        st.readings_per_node[r.node_id] = st.readings_per_node.get(r.node_id, 0) + 1
+        last = self._last_seq.get(r.node_id)
+        self._last_seq[r.node_id] = r.seq
+        st.seq_gaps.setdefault(r.node_id, 0)
+        if last is None:
+            return
+        if r.boot:
+            st.seq_restarts[r.node_id] = st.seq_restarts.get(r.node_id, 0) + 1
+            return
+        missing = (r.seq - last - 1) & 0xFFFF
+        if missing == 0xFFFF:  # same number again
+            st.seq_duplicates[r.node_id] = st.seq_duplicates.get(r.node_id, 0) + 1
+        elif missing >= 0x8000:  # went backwards: a reboot whose BOOT frame was lost
+            st.seq_restarts[r.node_id] = st.seq_restarts.get(r.node_id, 0) + 1
+        else:
+            st.seq_gaps[r.node_id] += missing
+
+
+def decode_all(data: bytes, start_synced: bool = True) -> tuple[list[Message], DecoderStats]:
+    """Decode a whole capture at once (tests, `host.collect dump`)."""
+    decoder = FrameDecoder(start_synced=start_synced)
+    messages = decoder.feed(data)
+    return messages, decoder.stats
