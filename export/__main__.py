@@ -1,0 +1,90 @@
+"""`python -m export --run RUN_DIR --out models/lstm.onnx`: a trained run to verified ONNX."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import onnx
+
+from export.checkpoint import ExportError, TrainedRun, load_run
+from export.graph import RawRssiNetwork, to_onnx_bytes
+from export.parity import MIN_WINDOWS, check_parity, real_windows
+from host.onnx_model import ModelError, load_model
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="python -m export",
+        description="Export a training run's network to ONNX with its normalisation, "
+                    "softmax and distance decision inside the graph and its metadata "
+                    "(window, nodes, bins, data fingerprint, honest metrics) attached. "
+                    "The export is checked against PyTorch on real windows before it is "
+                    "written; a failed check writes nothing and exits 1.")
+    p.add_argument("--run", type=Path, required=True, help="training run directory "
+                   "(holds checkpoint.pt, written by python -m host.train)")
+    p.add_argument("--out", type=Path, required=True, help="ONNX file to write")
+    p.add_argument("--data", type=Path, default=None,
+                   help="sessions for the parity check (default: the run's training data "
+                        "from its config.json)")
+    p.add_argument("--min-windows", type=int, default=MIN_WINDOWS,
+                   help="fewest real windows the parity check accepts (default %(default)s)")
+    return p.parse_args(argv)
+
+
+def _parity_data(run: TrainedRun, data: Path | None) -> Path:
+    if data is not None:
+        return data
+    recorded = run.config.get("data")
+    if not recorded:
+        raise ExportError(f"{run.path}: config.json names no training data; pass --data")
+    return Path(recorded)
+
+
+def export(run_dir: Path, out: Path, data: Path | None = None,
+           min_windows: int = MIN_WINDOWS) -> str:
+    """Export and verify; returns the parity summary. Raises ExportError on any failure."""
+    run = load_run(run_dir)
+    wrapped = RawRssiNetwork(run.network, run.meta.norm_mean, run.meta.norm_std,
+                             run.meta.bin_edges_m).eval()
+    data_dir = _parity_data(run, data)
+    windows = real_windows(data_dir, run.meta, min_windows=min_windows)
+    graph = onnx.load_from_string(to_onnx_bytes(wrapped, run.meta.window, run.meta.n_nodes))
+    report = check_parity(graph.SerializeToString(), wrapped, windows, str(data_dir))
+    if not report.passed:
+        raise ExportError(f"parity check failed: {report.summary()}")
+    run.meta.parity = report.as_dict()
+    graph.doc_string = (f"{run.meta.model_name} distance model: raw RSSI dBm (batch, "
+                        f"{run.meta.window}, {run.meta.n_nodes}) -> distance_m")
+    onnx.helper.set_model_props(graph, run.meta.to_props())
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # Written beside the target and renamed, so a failure never leaves half a model.
+    fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".onnx.tmp")
+    os.close(fd)
+    try:
+        onnx.save(graph, tmp)
+        load_model(tmp)  # the runtime's own checks, on exactly the bytes we ship
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return report.summary()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        summary = export(args.run, args.out, args.data, args.min_windows)
+    except (ExportError, ModelError, OSError, ValueError) as exc:
+        print(f"export: error: {exc}", file=sys.stderr)
+        return 1
+    print(f"parity ok: {summary}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""A training run's checkpoint, read into the network and the model's metadata."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+import onnxruntime
+import torch
+from torch import nn
+
+from export.graph import OPSET
+from host.onnx_model import ModelMetadata
+
+CHECKPOINT_FILE = "checkpoint.pt"
+CONFIG_FILE = "config.json"
+REQUIRED_KEYS = ("model_name", "model_kwargs", "state_dict", "norm_mean", "norm_std",
+                 "bin_edges", "window", "node_ids", "node_roles", "tick_s")
+
+
+class ExportError(RuntimeError):
+    """Export cannot go on; str() is a one-line reason."""
+
+
+@dataclass
+class TrainedRun:
+    """What export needs from a run directory."""
+
+    path: Path
+    network: nn.Module
+    meta: ModelMetadata
+    config: dict[str, Any]
+
+
+def _jsonable(value: Any) -> Any:
+    """Checkpoint values (tensors, numpy scalars) as plain JSON types."""
+    return json.loads(json.dumps(value, default=lambda v: np.asarray(v).tolist()))
+
+
+def _versions() -> dict[str, str]:
+    from host.protocol import PROTOCOL_VERSION
+
+    try:
+        package = importlib.metadata.version("wifi-distance")
+    except importlib.metadata.PackageNotFoundError:
+        package = "unknown"
+    return {"torch": torch.__version__, "onnx": onnx.__version__,
+            "onnxruntime": onnxruntime.__version__, "package": package,
+            "wire_protocol": str(PROTOCOL_VERSION), "opset": str(OPSET)}
+
+
+def load_run(run_dir: Path) -> TrainedRun:
+    from host.train import load_checkpoint
+
+    from host.models import build_model
+
+    if not (run_dir / CHECKPOINT_FILE).is_file():
+        raise ExportError(f"{run_dir}: no {CHECKPOINT_FILE} (not a training run directory)")
+    ckpt = load_checkpoint(run_dir)
+    missing = [k for k in REQUIRED_KEYS if k not in ckpt]
+    if missing:
+        raise ExportError(f"{run_dir / CHECKPOINT_FILE}: missing {', '.join(missing)}")
+    network = build_model(ckpt["model_name"], **ckpt["model_kwargs"])
+    network.load_state_dict(ckpt["state_dict"])
+    network.eval()
+    config_path = run_dir / CONFIG_FILE
+    config = json.loads(config_path.read_text()) if config_path.is_file() else {}
+    metrics = _jsonable(ckpt.get("metrics", {}))
+    meta = ModelMetadata(
+        window=int(ckpt["window"]),
+        node_ids=[int(i) for i in ckpt["node_ids"]],
+        node_roles=[str(r) for r in ckpt["node_roles"]],
+        tick_s=float(ckpt["tick_s"]),
+        bin_edges_m=[float(e) for e in np.asarray(ckpt["bin_edges"]).ravel()],
+        model_name=str(ckpt["model_name"]),
+        model_kwargs=_jsonable(ckpt["model_kwargs"]),
+        data_fingerprint=str(ckpt.get("data_fingerprint", "")),
+        protocol=str(ckpt.get("protocol", "")),
+        metrics=metrics,
+        norm_mean=[float(v) for v in np.asarray(ckpt["norm_mean"]).ravel()],
+        norm_std=[float(v) for v in np.asarray(ckpt["norm_std"]).ravel()],
+        versions=_versions(),
+    )
+    meta.validate()
+    return TrainedRun(path=run_dir, network=network, meta=meta, config=config)

@@ -1,0 +1,258 @@
+"""An exported distance model (ONNX) and the metadata it carries, loaded and checked.
+
+`python -m export` writes the file; `host.infer` and the benchmarks read it
+through `load_model`. The file is the whole contract between the two: the
+graph takes raw RSSI in dBm, shape (batch, window, nodes), normalises inside,
+and returns logits, class probabilities, the predicted bin and its distance;
+everything else a runtime needs (node order and roles, tick period, bin edges,
+where the model came from and how good it honestly is) is in the model's
+metadata_props, described by `ModelMetadata`.
+
+A file that is not such a model is refused with a `ModelError` whose message
+is one line, before any data is read.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import MISSING, asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+METADATA_FORMAT = 1
+INPUT_NAME = "rssi_dbm"
+OUTPUT_NAMES = ("logits", "probabilities", "distance_m", "bin")
+# How the graph turns class probabilities into metres (see export/graph.py).
+DISTANCE_RULE = "centre of the most probable bin"
+
+# A plausible window for the smoke run that proves the graph executes.
+_SMOKE_RSSI_DBM = -60.0
+
+
+class ModelError(ValueError):
+    """A model file that cannot be used; str() is a one-line reason."""
+
+
+def one_line(text: object, limit: int = 240) -> str:
+    """An exception's text squeezed onto one line (onnx/ORT errors span many)."""
+    flat = " ".join(str(text).split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+@dataclass
+class ModelMetadata:
+    """What the runtime needs to know about an exported model (its metadata_props)."""
+
+    window: int  # ticks per input window (W)
+    node_ids: list[int]  # input column order (N); column 0 is the target
+    node_roles: list[str]  # "target" / "reference", same order
+    tick_s: float  # period of the ticks the model was trained on
+    bin_edges_m: list[float]  # class boundaries in metres (classes + 1 values)
+    model_name: str
+    data_fingerprint: str  # of the training data (from the checkpoint)
+    protocol: str  # evaluation protocol of `metrics` (paper / blocked / loso)
+    metrics: dict[str, Any]  # honest held-out metrics, baseline included
+    norm_mean: list[float]  # per-node normalisation, also baked into the graph
+    norm_std: list[float]
+    model_kwargs: dict[str, Any] = field(default_factory=dict)
+    versions: dict[str, str] = field(default_factory=dict)  # torch, onnx, package, ...
+    parity: dict[str, Any] = field(default_factory=dict)  # export's ORT-vs-PyTorch check
+    distance_rule: str = DISTANCE_RULE
+    format: int = METADATA_FORMAT
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.node_ids)
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.bin_edges_m) - 1
+
+    @property
+    def target_column(self) -> int:
+        return self.node_roles.index("target")
+
+    @property
+    def reference_ids(self) -> list[int]:
+        return [i for i, r in zip(self.node_ids, self.node_roles, strict=True) if r == "reference"]
+
+    def bin_centres_m(self) -> np.ndarray:
+        edges = np.asarray(self.bin_edges_m, dtype=np.float64)
+        return (edges[:-1] + edges[1:]) / 2
+
+    def to_props(self) -> dict[str, str]:
+        """metadata_props are strings: scalars as text, everything else as JSON."""
+        return {key: value if isinstance(value, str) else json.dumps(value, sort_keys=True)
+                for key, value in asdict(self).items()}
+
+    @classmethod
+    def from_props(cls, props: dict[str, str]) -> ModelMetadata:
+        required = [name for name, f in cls.__dataclass_fields__.items()
+                    if f.default is MISSING and f.default_factory is MISSING]
+        missing = [name for name in required if name not in props]
+        if missing:
+            raise ModelError(f"model metadata is missing {', '.join(missing)} "
+                             "(not exported by `python -m export`?)")
+        values: dict[str, Any] = {}
+        for name, f in cls.__dataclass_fields__.items():
+            if name not in props:
+                continue
+            text = props[name]
+            try:
+                values[name] = text if f.type == "str" else json.loads(text)
+            except json.JSONDecodeError:
+                raise ModelError(f"model metadata {name!r} is not valid JSON: "
+                                 f"{one_line(text, 60)!r}") from None
+        meta = cls(**values)
+        meta.validate()
+        return meta
+
+    def validate(self) -> None:
+        if not isinstance(self.format, int) or self.format > METADATA_FORMAT:
+            raise ModelError(f"model metadata format {self.format!r} is newer than this "
+                             f"tool's {METADATA_FORMAT}")
+        if not isinstance(self.window, int) or self.window < 1:
+            raise ModelError(f"model metadata window={self.window!r} is not a positive integer")
+        if len(self.node_ids) != len(self.node_roles) or not self.node_ids:
+            raise ModelError(f"model metadata has {len(self.node_ids)} node ids but "
+                             f"{len(self.node_roles)} roles")
+        if self.node_roles.count("target") != 1 or any(
+                r not in ("target", "reference") for r in self.node_roles):
+            raise ModelError(f"model metadata node_roles {self.node_roles} must hold exactly "
+                             "one 'target' and otherwise 'reference'")
+        edges = np.asarray(self.bin_edges_m, dtype=np.float64)
+        if edges.ndim != 1 or len(edges) < 2 or not np.all(np.diff(edges) > 0):
+            raise ModelError("model metadata bin_edges_m must be increasing metres")
+        if not (isinstance(self.tick_s, (int, float)) and self.tick_s > 0):
+            raise ModelError(f"model metadata tick_s={self.tick_s!r} is not a positive number")
+        for name in ("norm_mean", "norm_std"):
+            if len(getattr(self, name)) != self.n_nodes:
+                raise ModelError(f"model metadata {name} has {len(getattr(self, name))} "
+                                 f"values for {self.n_nodes} nodes")
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """The model's answer for a batch of windows (one row per window)."""
+
+    probabilities: np.ndarray  # (B, classes) float32
+    distance_m: np.ndarray  # (B,) float32
+    bin: np.ndarray  # (B,) int64
+
+    @property
+    def confidence(self) -> np.ndarray:
+        """Probability of the chosen bin."""
+        return self.probabilities[np.arange(len(self.bin)), self.bin]
+
+
+def default_threads() -> int:
+    """ORT intra-op threads: every core, as a tick's batch is one big matmul chain."""
+    return max(1, os.cpu_count() or 1)
+
+
+class DistanceModel:
+    """An exported model ready to run: `predict(rssi_dbm (B, W, N)) -> Prediction`."""
+
+    def __init__(self, path: Path, meta: ModelMetadata, session: Any) -> None:
+        self.path = path
+        self.meta = meta
+        self._session = session
+        self.calls = 0  # onnxruntime runs so far (one per tick, whatever the targets)
+
+    def predict(self, rssi_dbm: np.ndarray) -> Prediction:
+        rssi = np.ascontiguousarray(rssi_dbm, dtype=np.float32)
+        expected = (self.meta.window, self.meta.n_nodes)
+        if rssi.ndim != 3 or rssi.shape[1:] != expected:
+            raise ValueError(f"windows have shape {rssi.shape}, model wants (B, *{expected})")
+        self.calls += 1
+        _, probabilities, distance, bins = self._session.run(
+            list(OUTPUT_NAMES), {INPUT_NAME: rssi})
+        return Prediction(probabilities=probabilities, distance_m=distance, bin=bins)
+
+
+def _read_onnx(path: Path) -> Any:
+    import onnx
+
+    if not path.is_file():
+        raise ModelError(f"{path}: no such model file")
+    try:
+        model = onnx.load(str(path))
+    except Exception as exc:  # onnx raises DecodeError, ValueError, ... for junk
+        raise ModelError(f"{path}: not an ONNX model ({one_line(exc, 120)})") from None
+    try:
+        onnx.checker.check_model(model)
+    except Exception as exc:
+        raise ModelError(f"{path}: invalid ONNX graph ({one_line(exc, 160)})") from None
+    return model
+
+
+def _dims(value_info: Any) -> list[int | str]:
+    shape = value_info.type.tensor_type.shape
+    return [d.dim_value if d.HasField("dim_value") else (d.dim_param or "?")
+            for d in shape.dim]
+
+
+def _check_signature(path: Path, model: Any, meta: ModelMetadata) -> None:
+    import onnx
+
+    inputs = {i.name: i for i in model.graph.input}
+    if INPUT_NAME not in inputs or len(inputs) != 1:
+        raise ModelError(f"{path}: model inputs are {sorted(inputs)}, expected only "
+                         f"{INPUT_NAME!r} (raw RSSI in dBm)")
+    rssi = inputs[INPUT_NAME]
+    if rssi.type.tensor_type.elem_type != onnx.TensorProto.FLOAT:
+        raise ModelError(f"{path}: input {INPUT_NAME!r} is not float32")
+    dims = _dims(rssi)
+    if len(dims) != 3 or dims[1:] != [meta.window, meta.n_nodes] or isinstance(dims[0], int):
+        raise ModelError(f"{path}: input shape {dims} does not match the metadata "
+                         f"(batch, window={meta.window}, nodes={meta.n_nodes}) with a "
+                         "dynamic batch")
+    outputs = [o.name for o in model.graph.output]
+    missing = [name for name in OUTPUT_NAMES if name not in outputs]
+    if missing:
+        raise ModelError(f"{path}: model lacks output(s) {', '.join(missing)}")
+    prob_dims = _dims(next(o for o in model.graph.output if o.name == "probabilities"))
+    if len(prob_dims) != 2 or prob_dims[1] != meta.n_classes:
+        raise ModelError(f"{path}: probabilities shape {prob_dims} does not match "
+                         f"{meta.n_classes} bins in the metadata")
+
+
+def _smoke_run(path: Path, model: DistanceModel) -> None:
+    """Run the graph once: a model that loads but cannot execute is refused here."""
+    window = np.full((2, model.meta.window, model.meta.n_nodes), _SMOKE_RSSI_DBM, np.float32)
+    try:
+        pred = model.predict(window)
+    except Exception as exc:
+        raise ModelError(f"{path}: model fails to run ({one_line(exc, 160)})") from None
+    total = pred.probabilities.sum(axis=1)
+    if pred.probabilities.shape != (2, model.meta.n_classes) or not np.allclose(total, 1,
+                                                                                 atol=1e-3):
+        raise ModelError(f"{path}: probabilities are not a distribution over "
+                         f"{model.meta.n_classes} bins")
+    model.calls = 0
+
+
+def load_model(path: Path | str, threads: int | None = None) -> DistanceModel:
+    """Load and check an exported model; `ModelError` (one line) if it is not usable."""
+    import onnxruntime as ort
+
+    path = Path(path)
+    model = _read_onnx(path)
+    props = {p.key: p.value for p in model.metadata_props}
+    meta = ModelMetadata.from_props(props)
+    _check_signature(path, model, meta)
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads or default_threads()
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3  # ORT's warnings are not the user's business
+    try:
+        session = ort.InferenceSession(model.SerializeToString(), options,
+                                       providers=["CPUExecutionProvider"])
+    except Exception as exc:
+        raise ModelError(f"{path}: onnxruntime cannot load it ({one_line(exc, 160)})") from None
+    loaded = DistanceModel(path, meta, session)
+    _smoke_run(path, loaded)
+    return loaded
