@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from export.graph import OPSET
-from host.onnx_model import ModelMetadata
+from host.onnx_model import ModelMetadata, one_line
 
 CHECKPOINT_FILE = "checkpoint.pt"
 CONFIG_FILE = "config.json"
@@ -57,17 +57,16 @@ def _versions() -> dict[str, str]:
 def load_run(run_dir: Path) -> TrainedRun:
     from host.train import load_checkpoint
 
-    from host.models import build_model
-
     if not (run_dir / CHECKPOINT_FILE).is_file():
         raise ExportError(f"{run_dir}: no {CHECKPOINT_FILE} (not a training run directory)")
-    ckpt = load_checkpoint(run_dir)
+    try:
+        network, ckpt = load_checkpoint(run_dir)
+    except (KeyError, RuntimeError, ValueError) as exc:
+        raise ExportError(f"{run_dir / CHECKPOINT_FILE}: cannot rebuild the network "
+                          f"({one_line(exc, 160)})") from None
     missing = [k for k in REQUIRED_KEYS if k not in ckpt]
     if missing:
         raise ExportError(f"{run_dir / CHECKPOINT_FILE}: missing {', '.join(missing)}")
-    network = build_model(ckpt["model_name"], **ckpt["model_kwargs"])
-    network.load_state_dict(ckpt["state_dict"])
-    network.eval()
     config_path = run_dir / CONFIG_FILE
     config = json.loads(config_path.read_text()) if config_path.is_file() else {}
     metrics = _jsonable(ckpt.get("metrics", {}))
