@@ -1,0 +1,230 @@
+"""From session directories to the windows, labels and normalisation the models train on.
+
+The steps follow the paper's preprocessing: the camera distance is median-filtered
+(kernel 11, the authors' value) to remove camera glitches, RSSI is z-normalised
+with statistics fitted on training windows only, the input is a window of W = 20
+ticks × N nodes, and the distance range of the training windows is cut into 30
+equal-width bins whose centres are the predicted distances.
+
+Missing RSSI (NaN: a node that has not reported yet) is forward-filled from the
+node's previous reading, which is what the coordinator's "latest value" semantics
+mean anyway; windows that still hold a NaN (before a node's first report) or whose
+label is NaN (camera gap) are dropped. Nothing is invented.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tempfile
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from host.session import ROLE_TARGET, Session, SessionError, find_sessions, load_session
+
+DEFAULT_WINDOW = 20
+DEFAULT_KERNEL = 11
+DEFAULT_BINS = 30
+# A node whose RSSI never changes in training has std 0; dividing by a floor
+# keeps its normalised input at 0 instead of inf.
+STD_FLOOR_DB = 1e-3
+
+
+@dataclass
+class SessionSeries:
+    """One session's model-ready time series: filled RSSI and filtered distance."""
+
+    name: str
+    t_s: np.ndarray  # (T,) seconds
+    rssi_dbm: np.ndarray  # (T, N) float32, forward-filled, NaN only before a first report
+    distance_m: np.ndarray  # (T,) median-filtered camera distance, NaN in camera gaps
+    node_ids: tuple[int, ...]  # column order: the truth target first, then references
+    node_roles: tuple[str, ...]
+    tick_s: float
+
+
+@dataclass
+class WindowSet:
+    """Windows of W ticks, one label each (the filtered distance at the window's last tick)."""
+
+    x_dbm: np.ndarray  # (M, W, N) float32, raw dBm
+    y_m: np.ndarray  # (M,) float64
+    end_tick: np.ndarray  # (M,) int64, index of the window's last tick in its session
+    t_s: np.ndarray  # (M,) session time of the last tick
+    session: np.ndarray  # (M,) int64, index into `names`
+    names: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.y_m)
+
+    @property
+    def window(self) -> int:
+        return int(self.x_dbm.shape[1])
+
+    def subset(self, index: np.ndarray) -> WindowSet:
+        return WindowSet(self.x_dbm[index], self.y_m[index], self.end_tick[index],
+                         self.t_s[index], self.session[index], self.names)
+
+
+def load_sessions(data: Path | str) -> list[Session]:
+    """Sessions from a session dir, a dir of sessions, or one of the authors' CSV files.
+
+    A CSV is imported on the fly into a temporary directory (kept until exit).
+    """
+    data = Path(data)
+    if not data.exists():
+        raise SessionError(f"{data}: no such file or directory")
+    if data.is_file():
+        if data.suffix.lower() != ".csv":
+            raise SessionError(f"{data}: expected a session directory or an authors' CSV file")
+        from host.collect.sankhe2019 import import_sankhe2019
+
+        out = Path(tempfile.mkdtemp(prefix="sankhe2019-")) / data.stem
+        return [load_session(import_sankhe2019(data, out))]
+    csvs = sorted(data.glob("*.csv")) if not any(data.rglob("session.json")) else []
+    if csvs:
+        return [s for c in csvs for s in load_sessions(c)]
+    return [load_session(p) for p in find_sessions(data)]
+
+
+def median_filter(x: np.ndarray, kernel: int = DEFAULT_KERNEL) -> np.ndarray:
+    """Centred running median (edges padded with the end values); NaNs stay NaN."""
+    if kernel < 1 or kernel % 2 == 0:
+        raise ValueError(f"median kernel must be odd and positive, got {kernel}")
+    if len(x) == 0:
+        return x.astype(np.float64)
+    half = kernel // 2
+    padded = np.pad(x.astype(np.float64), half, mode="edge")
+    views = np.lib.stride_tricks.sliding_window_view(padded, kernel)
+    with warnings.catch_warnings():
+        # An all-NaN kernel is a camera gap: it stays NaN, no warning needed.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        out = np.nanmedian(views, axis=1)
+    out[np.isnan(x)] = np.nan
+    return out
+
+
+def forward_fill(values: np.ndarray) -> np.ndarray:
+    """Replace each NaN by the last finite value above it in its column."""
+    out = values.copy()
+    for j in range(out.shape[1]):
+        col = out[:, j]
+        finite = ~np.isnan(col)
+        last = np.where(finite, np.arange(len(col)), 0)
+        np.maximum.accumulate(last, out=last)
+        filled = col[last]
+        filled[~finite & (np.cumsum(finite) == 0)] = np.nan
+        out[:, j] = filled
+    return out
+
+
+def input_columns(session: Session) -> tuple[tuple[int, ...], tuple[str, ...]]:
+    """Node ids in model-input order: the truth target first, then the reference nodes."""
+    meta = session.meta
+    targets = meta.target_ids
+    if not targets:
+        raise SessionError(f"{session.name}: no target node in session.json")
+    truth = int(meta.extra.get("truth_target", targets[0]))
+    ids = (truth, *meta.reference_ids)
+    roles = tuple(ROLE_TARGET if i == truth else "reference" for i in ids)
+    return ids, roles
+
+
+def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSeries:
+    ids, roles = input_columns(session)
+    ticks = session.ticks
+    cols = [ticks.column(i) for i in ids]
+    return SessionSeries(
+        name=session.name,
+        t_s=ticks.t_s,
+        rssi_dbm=forward_fill(ticks.rssi_dbm[:, cols]).astype(np.float32),
+        distance_m=median_filter(ticks.distance_m, kernel),
+        node_ids=ids,
+        node_roles=roles,
+        tick_s=float(session.meta.tick_s),
+    )
+
+
+def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> WindowSet:
+    """Every complete window of every session (see module doc for what is dropped)."""
+    if len({s.node_ids for s in series}) > 1:
+        raise SessionError("sessions disagree on their nodes: "
+                           + "; ".join(f"{s.name}: {list(s.node_ids)}" for s in series))
+    parts = []
+    for k, s in enumerate(series):
+        if len(s.t_s) < window:
+            continue
+        x = np.lib.stride_tricks.sliding_window_view(s.rssi_dbm, window, axis=0)
+        x = np.ascontiguousarray(x.transpose(0, 2, 1))  # (M, W, N)
+        end = np.arange(window - 1, len(s.t_s))
+        y = s.distance_m[end]
+        keep = np.isfinite(x).all(axis=(1, 2)) & np.isfinite(y)
+        parts.append((x[keep], y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k)))
+    if not parts or sum(len(p[1]) for p in parts) == 0:
+        raise SessionError(f"no complete windows of {window} ticks with a camera distance")
+    x, y, end, t, sess = (np.concatenate([p[i] for p in parts]) for i in range(5))
+    return WindowSet(x.astype(np.float32), y.astype(np.float64), end.astype(np.int64), t,
+                     sess.astype(np.int64), tuple(s.name for s in series))
+
+
+@dataclass
+class Normaliser:
+    """Per-node z-normalisation of RSSI (dBm), fitted on training windows only."""
+
+    mean: np.ndarray  # (N,)
+    std: np.ndarray  # (N,)
+
+    @classmethod
+    def fit(cls, x_dbm: np.ndarray) -> Normaliser:
+        flat = x_dbm.reshape(-1, x_dbm.shape[-1]).astype(np.float64)
+        return cls(flat.mean(axis=0), np.maximum(flat.std(axis=0), STD_FLOOR_DB))
+
+    def apply(self, x_dbm: np.ndarray) -> np.ndarray:
+        return ((x_dbm - self.mean) / self.std).astype(np.float32)
+
+
+@dataclass
+class DistanceBins:
+    """Equal-width distance bins over the training range; a bin predicts its centre."""
+
+    edges: np.ndarray  # (n_bins + 1,) metres
+
+    @classmethod
+    def fit(cls, y_m: np.ndarray, n_bins: int = DEFAULT_BINS) -> DistanceBins:
+        lo, hi = float(np.min(y_m)), float(np.max(y_m))
+        if hi <= lo:  # a robot that never moved: give the bins a nominal 1 cm width
+            hi = lo + 0.01 * n_bins
+        return cls(np.linspace(lo, hi, n_bins + 1))
+
+    @property
+    def n_bins(self) -> int:
+        return len(self.edges) - 1
+
+    @property
+    def width_m(self) -> float:
+        return float(self.edges[1] - self.edges[0])
+
+    @property
+    def centres(self) -> np.ndarray:
+        return (self.edges[:-1] + self.edges[1:]) / 2
+
+    def label(self, y_m: np.ndarray) -> np.ndarray:
+        """Bin index of each distance; distances outside the training range clip to the ends."""
+        idx = np.floor((np.asarray(y_m) - self.edges[0]) / self.width_m).astype(np.int64)
+        return np.clip(idx, 0, self.n_bins - 1)
+
+    def centre(self, label: np.ndarray) -> np.ndarray:
+        return self.centres[np.asarray(label)]
+
+
+def fingerprint(series: list[SessionSeries]) -> str:
+    """SHA-256 over everything the models see: node order, RSSI and filtered distance."""
+    h = hashlib.sha256()
+    for s in series:
+        h.update(s.name.encode())
+        h.update(np.asarray(s.node_ids, dtype=np.int64).tobytes())
+        h.update(np.ascontiguousarray(s.rssi_dbm, dtype=np.float32).tobytes())
+        h.update(np.ascontiguousarray(s.distance_m, dtype=np.float64).tobytes())
+    return h.hexdigest()

@@ -1,0 +1,115 @@
+"""Train/test protocols over a WindowSet: `paper`, `blocked` and `loso`.
+
+- paper: a random 80/20 split of the (overlapping) windows of each session. Windows
+  that share 19 of their 20 ticks land on both sides, so the test set is nearly a
+  copy of the training set: this is what produced the paper's numbers.
+- blocked: each session cut into five contiguous time blocks; each block is the test
+  set once, and training windows must lie at least W ticks away from it on both
+  sides (a purge gap), so no training window overlaps a test window.
+- loso: leave one session out; optionally the first `adapt_s` seconds of the held-out
+  session join the training set (adaptation to a changed room), with a purge gap of
+  W ticks before the test part begins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.dataset import WindowSet
+
+PROTOCOLS = ("paper", "blocked", "loso")
+
+
+@dataclass
+class Split:
+    """One train/test partition of a WindowSet (index arrays into it)."""
+
+    protocol: str
+    fold: int
+    train: np.ndarray
+    test: np.ndarray
+    description: str = ""
+
+
+def paper_split(windows: WindowSet, seed: int = 0, test_fraction: float = 0.2) -> list[Split]:
+    """The paper's protocol: within each session, windows shuffled and split 80/20."""
+    rng = np.random.default_rng(seed)
+    train, test = [], []
+    for s in np.unique(windows.session):
+        idx = rng.permutation(np.flatnonzero(windows.session == s))
+        n_test = max(1, int(round(test_fraction * len(idx))))
+        test.append(idx[:n_test])
+        train.append(idx[n_test:])
+    return [Split("paper", 0, np.sort(np.concatenate(train)), np.sort(np.concatenate(test)),
+                  f"random {1 - test_fraction:.0%}/{test_fraction:.0%} of windows per session")]
+
+
+def _purged_train(windows: WindowSet, members: np.ndarray, lo: int, hi: int,
+                  purge: int) -> np.ndarray:
+    """Windows of `members` whose ticks all lie more than `purge` ticks outside [lo, hi]."""
+    start = windows.end_tick[members] - windows.window + 1
+    end = windows.end_tick[members]
+    far = (end < lo - purge) | (start > hi + purge)
+    return members[far]
+
+
+def blocked_splits(windows: WindowSet, n_folds: int = 5, purge: int | None = None) -> list[Split]:
+    """Contiguous time folds per session with a purge gap (default W ticks) each side."""
+    purge = windows.window if purge is None else purge
+    folds: list[tuple[list[np.ndarray], list[np.ndarray]]] = [([], []) for _ in range(n_folds)]
+    for s in np.unique(windows.session):
+        members = np.flatnonzero(windows.session == s)
+        order = members[np.argsort(windows.end_tick[members], kind="stable")]
+        for k, block in enumerate(np.array_split(order, n_folds)):
+            if len(block) == 0:
+                continue
+            lo = int(windows.end_tick[block].min()) - windows.window + 1
+            hi = int(windows.end_tick[block].max())
+            folds[k][0].append(_purged_train(windows, members, lo, hi, purge))
+            folds[k][1].append(block)
+    splits = []
+    for k, (train, test) in enumerate(folds):
+        if not test:
+            continue
+        splits.append(Split("blocked", k, np.sort(np.concatenate(train)),
+                            np.sort(np.concatenate(test)),
+                            f"time block {k + 1}/{n_folds}, purge {purge} ticks"))
+    return splits
+
+
+def loso_splits(windows: WindowSet, adapt_s: float = 0.0,
+                purge: int | None = None) -> list[Split]:
+    """Leave one session out; the held-out session's first `adapt_s` seconds may adapt."""
+    purge = windows.window if purge is None else purge
+    sessions = np.unique(windows.session)
+    if len(sessions) < 2:
+        raise ValueError("loso needs at least two sessions")
+    splits = []
+    for k, s in enumerate(sessions):
+        held = np.flatnonzero(windows.session == s)
+        others = np.flatnonzero(windows.session != s)
+        t0 = windows.t_s[held].min()
+        adapt = held[windows.t_s[held] - t0 < adapt_s] if adapt_s > 0 else held[:0]
+        if len(adapt):
+            cut = int(windows.end_tick[adapt].max())
+            test = held[windows.end_tick[held] - windows.window + 1 > cut + purge]
+        else:
+            test = held
+        desc = f"held out {windows.names[s]}"
+        if adapt_s > 0:
+            desc += f", adapted on its first {adapt_s:g} s ({len(adapt)} windows)"
+        splits.append(Split("loso", k, np.sort(np.concatenate([others, adapt])), test, desc))
+    return splits
+
+
+def make_splits(windows: WindowSet, protocol: str, seed: int = 0, n_folds: int = 5,
+                adapt_s: float = 0.0) -> list[Split]:
+    if protocol == "paper":
+        return paper_split(windows, seed)
+    if protocol == "blocked":
+        return blocked_splits(windows, n_folds)
+    if protocol == "loso":
+        return loso_splits(windows, adapt_s)
+    raise ValueError(f"unknown protocol {protocol!r} (have: {', '.join(PROTOCOLS)})")

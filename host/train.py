@@ -1,0 +1,348 @@
+"""Train a distance model under a named protocol and write a run directory.
+
+    python -m host.train --data DIR --model lstm --protocol paper --out runs/lstm
+
+`--data` is a session directory, a directory of sessions, or one of the authors'
+CSV files (imported on the fly). The run directory holds:
+
+    checkpoint.pt   torch.save dict: model_name, model_kwargs, state_dict, norm_mean,
+                    norm_std (per input column, dBm), bin_edges (metres), window,
+                    node_ids (input column order, target first), node_roles, tick_s,
+                    data_fingerprint, protocol, metrics
+    config.json     the full training configuration
+    metrics.json    the protocol's metrics (overall, per session, per fold), curves
+    *.png           accuracy and E over iterations, error CDF, predicted vs true distance
+
+Under `blocked` and `loso` every fold trains its own model (normalisation and bins
+refitted on the fold's training part); metrics pool the folds' test predictions and
+the checkpoint holds the last fold's model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from host.dataset import (
+    DEFAULT_BINS,
+    DEFAULT_KERNEL,
+    DEFAULT_WINDOW,
+    DistanceBins,
+    Normaliser,
+    SessionSeries,
+    WindowSet,
+    fingerprint,
+    load_sessions,
+    make_windows,
+    prepare_session,
+)
+from host.metrics import WindowErrors, summarise_errors
+from host.models import MODELS, build_model
+from host.session import SessionError
+from host.splits import PROTOCOLS, Split, make_splits
+
+CHECKPOINT_FILE = "checkpoint.pt"
+PREDICT_BATCH = 4096
+
+
+@dataclass
+class TrainConfig:
+    """Everything that determines a training run (saved as config.json)."""
+
+    model: str = "lstm"
+    model_kwargs: dict[str, Any] = field(default_factory=dict)
+    protocol: str = "paper"
+    iterations: int = 3000
+    batch_size: int = 1024
+    lr: float = 1e-4
+    clip_norm: float = 10.0
+    weight_decay: float = 0.0
+    seed: int = 0
+    window: int = DEFAULT_WINDOW
+    kernel: int = DEFAULT_KERNEL
+    n_bins: int = DEFAULT_BINS
+    n_folds: int = 5
+    adapt_s: float = 0.0
+    eval_every: int = 100
+    threads: int = 2
+
+
+@dataclass
+class FoldResult:
+    split: Split
+    model: torch.nn.Module
+    normaliser: Normaliser
+    bins: DistanceBins
+    y_pred_m: np.ndarray  # predictions for split.test
+    curve: list[dict[str, float]]  # test accuracy and E at evaluation points
+
+
+@dataclass
+class ProtocolResult:
+    config: TrainConfig
+    windows: WindowSet
+    folds: list[FoldResult]
+
+    def pooled(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(test indices, predictions, fold of each) over all folds."""
+        idx = np.concatenate([f.split.test for f in self.folds])
+        pred = np.concatenate([f.y_pred_m for f in self.folds])
+        fold = np.concatenate([np.full(len(f.split.test), k) for k, f in enumerate(self.folds)])
+        return idx, pred, fold
+
+
+def set_determinism(seed: int, threads: int) -> None:
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+
+
+def predict_distance(model: torch.nn.Module, x_norm: np.ndarray,
+                     bins: DistanceBins) -> np.ndarray:
+    """The centre of each window's arg-max bin, in metres."""
+    model.eval()
+    labels = []
+    with torch.no_grad():
+        for i in range(0, len(x_norm), PREDICT_BATCH):
+            labels.append(model(torch.from_numpy(x_norm[i:i + PREDICT_BATCH])).argmax(1).numpy())
+    return bins.centre(np.concatenate(labels)) if labels else np.zeros(0)
+
+
+def _eval_point(model: torch.nn.Module, x_test: np.ndarray, y_test: np.ndarray,
+                bins: DistanceBins, iteration: int) -> dict[str, float]:
+    pred = predict_distance(model, x_test, bins)
+    true_bin, pred_bin = bins.label(y_test), bins.label(pred)
+    width_cm = bins.width_m * 100
+    return {"iteration": iteration,
+            "bin_accuracy": float(np.mean(true_bin == pred_bin)),
+            "e_cm": float(np.mean(np.abs(true_bin - pred_bin) * width_cm + width_cm / 2)),
+            "mae_cm": float(np.mean(np.abs(pred - y_test)) * 100)}
+
+
+def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarray,
+                  x_test: np.ndarray, y_test: np.ndarray, bins: DistanceBins,
+                  cfg: TrainConfig, bar: tqdm | None) -> list[dict[str, float]]:
+    """Adam on cross-entropy with global-norm clipping; shuffled epochs of batches."""
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    loss_fn = torch.nn.CrossEntropyLoss()
+    gen = torch.Generator().manual_seed(cfg.seed)
+    xt, yt = torch.from_numpy(x_train), torch.from_numpy(labels)
+    batch = min(cfg.batch_size, len(xt))
+    order, pos = torch.randperm(len(xt), generator=gen), 0
+    curve: list[dict[str, float]] = []
+    for it in range(1, cfg.iterations + 1):
+        if pos + batch > len(order):
+            order, pos = torch.randperm(len(xt), generator=gen), 0
+        idx = order[pos:pos + batch]
+        pos += batch
+        model.train()
+        opt.zero_grad()
+        loss = loss_fn(model(xt[idx]), yt[idx])
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip_norm)
+        opt.step()
+        if bar is not None:
+            bar.update(1)
+            if it % 50 == 0:
+                bar.set_postfix(loss=f"{loss.item():.3f}")
+        if len(x_test) and (it % cfg.eval_every == 0 or it == cfg.iterations):
+            curve.append(_eval_point(model, x_test, y_test, bins, it))
+    return curve
+
+
+def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
+               bar: tqdm | None = None) -> FoldResult:
+    """Fit normalisation, bins and the model on split.train; predict split.test."""
+    train, test = windows.subset(split.train), windows.subset(split.test)
+    if len(train) == 0:
+        raise SessionError(f"{split.protocol} fold {split.fold}: no training windows")
+    normaliser = Normaliser.fit(train.x_dbm)
+    bins = DistanceBins.fit(train.y_m, cfg.n_bins)
+    x_train, x_test = normaliser.apply(train.x_dbm), normaliser.apply(test.x_dbm)
+    torch.manual_seed(cfg.seed + split.fold)
+    model = build_model(cfg.model, window=windows.window, n_nodes=windows.x_dbm.shape[2],
+                        n_bins=cfg.n_bins, **cfg.model_kwargs)
+    if getattr(model, "closed_form", False):
+        model.fit_closed_form(torch.from_numpy(x_train), train.y_m, bins.centres)
+        curve = [_eval_point(model, x_test, test.y_m, bins, 0)] if len(test) else []
+        if bar is not None:
+            bar.update(cfg.iterations)
+    else:
+        curve = _fit_gradient(model, x_train, bins.label(train.y_m), x_test, test.y_m, bins,
+                              cfg, bar)
+    model.eval()
+    return FoldResult(split, model, normaliser, bins, predict_distance(model, x_test, bins),
+                      curve)
+
+
+def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True) -> ProtocolResult:
+    splits = make_splits(windows, cfg.protocol, cfg.seed, cfg.n_folds, cfg.adapt_s)
+    with tqdm(total=cfg.iterations * len(splits), desc=f"{cfg.model}/{cfg.protocol}",
+              unit="it", disable=not progress, file=sys.stderr) as bar:
+        folds = [train_fold(windows, s, cfg, bar) for s in splits]
+    return ProtocolResult(cfg, windows, folds)
+
+
+def fold_errors(result: ProtocolResult) -> tuple[WindowErrors, np.ndarray]:
+    """Per-window errors pooled over folds (each scored with its own fold's bins),
+    in (session, time) order, and the session index of each."""
+    ws = result.windows
+    parts, idx = [], []
+    for f in result.folds:
+        parts.append(WindowErrors.of(ws.y_m[f.split.test], f.y_pred_m, f.bins))
+        idx.append(f.split.test)
+    errors, idx = WindowErrors.concat(parts), np.concatenate(idx)
+    order = np.lexsort((ws.t_s[idx], ws.session[idx]))
+    return errors.take(order), ws.session[idx[order]]
+
+
+def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
+    """Metrics over all folds' test predictions, overall and per session, plus curves."""
+    errors, session = fold_errors(result)
+    names = result.windows.names
+    return {
+        "protocol": result.config.protocol,
+        "model": result.config.model,
+        "overall": summarise_errors(errors, seed=seed).to_dict(),
+        "sessions": {names[s]: summarise_errors(errors.take(session == s), seed=seed).to_dict()
+                     for s in np.unique(session)},
+        "folds": [{"fold": f.split.fold, "description": f.split.description,
+                   "n_train": len(f.split.train), "n_test": len(f.split.test),
+                   "curve": f.curve} for f in result.folds],
+    }
+
+
+def checkpoint_dict(result: ProtocolResult, series: list[SessionSeries],
+                    metrics: dict[str, Any]) -> dict[str, Any]:
+    fold = result.folds[-1]
+    cfg = result.config
+    return {
+        "model_name": cfg.model,
+        "model_kwargs": {"window": result.windows.window,
+                         "n_nodes": int(result.windows.x_dbm.shape[2]),
+                         "n_bins": cfg.n_bins, **cfg.model_kwargs},
+        "state_dict": fold.model.state_dict(),
+        "norm_mean": [float(v) for v in fold.normaliser.mean],
+        "norm_std": [float(v) for v in fold.normaliser.std],
+        "bin_edges": [float(v) for v in fold.bins.edges],
+        "window": result.windows.window,
+        "node_ids": list(series[0].node_ids),
+        "node_roles": list(series[0].node_roles),
+        "tick_s": float(np.median([s.tick_s for s in series])),
+        "data_fingerprint": fingerprint(series),
+        "protocol": cfg.protocol,
+        "fold": fold.split.description,
+        "metrics": metrics["overall"],
+        "missing_rssi": "forward-filled per node; windows with a NaN left are dropped",
+    }
+
+
+def load_checkpoint(run_dir: Path | str) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """The run's model (eval mode, weights loaded) and its checkpoint dict."""
+    path = Path(run_dir) / CHECKPOINT_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: no {CHECKPOINT_FILE}")
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    model = build_model(ckpt["model_name"], **ckpt["model_kwargs"])
+    model.load_state_dict(ckpt["state_dict"])
+    model.eval()
+    return model, ckpt
+
+
+def save_run(run_dir: Path, result: ProtocolResult, series: list[SessionSeries],
+             metrics: dict[str, Any], plots: bool = True) -> None:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.save(checkpoint_dict(result, series, metrics), run_dir / CHECKPOINT_FILE)
+    (run_dir / "config.json").write_text(json.dumps(asdict(result.config), indent=2) + "\n")
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    if plots:
+        from host.train_plots import write_plots
+
+        write_plots(run_dir, result, metrics)
+
+
+def load_windows(data: Path | str, window: int, kernel: int) -> tuple[list[SessionSeries],
+                                                                       WindowSet]:
+    series = [prepare_session(s, kernel) for s in load_sessions(data)]
+    return series, make_windows(series, window)
+
+
+def _parse_kwargs(items: list[str]) -> dict[str, Any]:
+    """--set key=value pairs; values parsed as JSON where possible (numbers, lists)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects key=value, got {item!r}")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    d = TrainConfig()
+    p = argparse.ArgumentParser(prog="python -m host.train", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", required=True,
+                   help="session dir, dir of sessions, or an authors' CSV file")
+    p.add_argument("--model", default=d.model, choices=sorted(MODELS))
+    p.add_argument("--protocol", default=d.protocol, choices=PROTOCOLS)
+    p.add_argument("--iterations", type=int, default=d.iterations)
+    p.add_argument("--batch-size", type=int, default=d.batch_size)
+    p.add_argument("--lr", type=float, default=d.lr)
+    p.add_argument("--clip-norm", type=float, default=d.clip_norm)
+    p.add_argument("--weight-decay", type=float, default=d.weight_decay)
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--window", type=int, default=d.window, help="ticks per window (W)")
+    p.add_argument("--kernel", type=int, default=d.kernel, help="median kernel on distance")
+    p.add_argument("--bins", type=int, default=d.n_bins)
+    p.add_argument("--folds", type=int, default=d.n_folds, help="blocked: number of folds")
+    p.add_argument("--adapt-s", type=float, default=d.adapt_s,
+                   help="loso: seconds of the held-out session used for adaptation")
+    p.add_argument("--eval-every", type=int, default=d.eval_every,
+                   help="iterations between test evaluations (for the curves)")
+    p.add_argument("--threads", type=int, default=d.threads)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="model keyword argument, e.g. --set cells=[32,64] (repeatable)")
+    p.add_argument("--out", type=Path, default=Path("runs/latest"), help="run directory")
+    p.add_argument("--no-plots", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = TrainConfig(model=args.model, model_kwargs=_parse_kwargs(args.set),
+                          protocol=args.protocol, iterations=args.iterations,
+                          batch_size=args.batch_size, lr=args.lr, clip_norm=args.clip_norm,
+                          weight_decay=args.weight_decay, seed=args.seed, window=args.window,
+                          kernel=args.kernel, n_bins=args.bins, n_folds=args.folds,
+                          adapt_s=args.adapt_s, eval_every=args.eval_every,
+                          threads=args.threads)
+        set_determinism(cfg.seed, cfg.threads)
+        series, windows = load_windows(args.data, cfg.window, cfg.kernel)
+        result = run_protocol(windows, cfg)
+    except (SessionError, ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    metrics = summarise(result, cfg.seed)
+    save_run(args.out, result, series, metrics, plots=not args.no_plots)
+    o = metrics["overall"]
+    print(f"{cfg.model} [{cfg.protocol}] bin accuracy {o['bin_accuracy']['value']:.1%}  "
+          f"E {o['e_cm']['value']:.2f} cm  MAE {o['mae_cm']['value']:.1f} cm  -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
