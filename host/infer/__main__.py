@@ -1,0 +1,238 @@
+"""`python -m host.infer --onnx models/lstm.onnx [SOURCE]`: live distance estimates.
+
+Sources: `--port PORT` (a device path, a glob, a pyserial URL, or `auto` to find
+the coordinator among USB serial adapters), `--replay RECORDING` (a session
+directory or a raw.bin file; real time, `--speed X` or `--fast`), `--sim` (a
+fresh simulated session pushed through the firmware's SIL build). With no
+source the bundled demo recording is replayed in real time.
+
+Exit status: 0 at the end of a recording or on Ctrl-C, 2 for a model file or a
+source that cannot be used (one line on stderr, before any data is read).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+from host.infer.estimator import DEFAULT_MAX_AGE_S, DEFAULT_STALE_AFTER_S, LiveEstimator
+from host.infer.output import (
+    NO_TRUTH,
+    CsvWriter,
+    EstimateWriter,
+    JsonLinesWriter,
+    TextWriter,
+    TruthColumns,
+)
+from host.infer.runner import TickLoop
+from host.infer.truth import CameraTruth, RunningError
+from host.onnx_model import DistanceModel, ModelError, load_model
+from host.serial_link import DEFAULT_BAUD, LinkError, ReplaySource, SerialSource, monotonic_clock
+from host.session import META_FILE, SessionError, SessionMeta, read_meta
+
+DEMO_RECORDING = Path(__file__).resolve().parent.parent / "data" / "demo"
+DEFAULT_MODEL = Path("models/lstm.onnx")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m host.infer", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--onnx", type=Path, default=DEFAULT_MODEL,
+                   help="exported model (python -m export), default %(default)s")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--port", help="serial device, glob or pyserial URL; 'auto' to detect")
+    src.add_argument("--replay", type=Path, metavar="RECORDING",
+                     help="session directory or raw.bin to play back")
+    src.add_argument("--sim", action="store_true",
+                     help="simulate a session (host.sim + firmware SIL) and play it back")
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument("--speed", type=float, default=1.0,
+                      help="replay speed, 1 = real time (default)")
+    pace.add_argument("--fast", action="store_true", help="replay as fast as possible")
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    p.add_argument("--stale-after", type=float, default=DEFAULT_STALE_AFTER_S, metavar="S",
+                   help="a node silent this long marks estimates degraded (default %(default)s)")
+    p.add_argument("--max-age", type=float, default=DEFAULT_MAX_AGE_S, metavar="S",
+                   help="a window holding older data gives no estimate (default %(default)s)")
+    p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
+    p.add_argument("--out", type=Path, metavar="FILE.csv", help="also write every row as CSV")
+    p.add_argument("--quiet", action="store_true", help="no per-tick lines, summary only")
+    p.add_argument("--threads", type=int, default=None,
+                   help="onnxruntime intra-op threads (default: all cores)")
+    sim = p.add_argument_group("--sim options")
+    sim.add_argument("--sim-day", type=int, default=4, help="furniture layout (day) to simulate")
+    sim.add_argument("--sim-minutes", type=float, default=1.0)
+    sim.add_argument("--sim-seed", type=int, default=7)
+    sim.add_argument("--sim-targets", type=int, default=1, help="target nodes (ids 0, 5, 6 ...)")
+    return p
+
+
+@dataclass
+class SourcePlan:
+    """What to read, how fast, and what the recording says about itself (if anything)."""
+
+    source: SerialSource | ReplaySource
+    paced: bool
+    speed: float
+    meta: SessionMeta | None
+    directory: Path | None
+
+
+def _recording_dir(path: Path) -> Path:
+    return path if path.is_dir() else path.parent
+
+
+def _plan(args: argparse.Namespace, scratch: Path) -> SourcePlan:
+    speed = math.inf if args.fast else args.speed
+    if speed <= 0:
+        raise LinkError(f"--speed must be positive, got {args.speed}")
+    if args.port is not None:
+        port = None if args.port == "auto" else args.port
+        source = SerialSource(port, baud=args.baud, clock=monotonic_clock())
+        return SourcePlan(source, paced=True, speed=1.0, meta=None, directory=None)
+    if args.sim:
+        from host.infer.simulated import simulate_recording
+
+        recording = simulate_recording(scratch / "sim", day=args.sim_day,
+                                       minutes=args.sim_minutes, seed=args.sim_seed,
+                                       targets=args.sim_targets)
+    else:
+        recording = args.replay if args.replay is not None else DEMO_RECORDING
+    if not recording.exists():
+        raise LinkError(f"{recording}: no such recording")
+    directory = _recording_dir(recording)
+    meta = read_meta(directory) if (directory / META_FILE).is_file() else None
+    source = ReplaySource(recording, speed=speed)
+    return SourcePlan(source, paced=not math.isinf(speed), speed=speed, meta=meta,
+                      directory=directory)
+
+
+def _writers(args: argparse.Namespace, model: DistanceModel, labels: tuple[str, ...],
+             csv_file: IO[str] | None) -> list[EstimateWriter]:
+    edges = model.meta.bin_edges_m
+    writers: list[EstimateWriter] = []
+    if not args.quiet:
+        writers.append(JsonLinesWriter(sys.stdout, edges) if args.json
+                       else TextWriter(sys.stdout, edges))
+    if csv_file is not None:
+        writers.append(CsvWriter(csv_file, edges, labels))
+    return writers
+
+
+def _note(text: str) -> None:
+    print(f"# {text}", file=sys.stderr, flush=True)
+
+
+def _check_layout(model: DistanceModel, meta: SessionMeta | None) -> list[int]:
+    """Target ids of the recording; warns when it lacks a reference node the model needs."""
+    if meta is None:
+        return [model.meta.node_ids[model.meta.target_column]]
+    missing = [r for r in model.meta.reference_ids if r not in meta.reference_ids]
+    if missing:
+        _note(f"warning: the recording has no reference node {missing} that the model "
+              "needs; its estimates will be absent")
+    return list(meta.target_ids)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        model = load_model(args.onnx, threads=args.threads)
+    except ModelError as exc:
+        print(f"host.infer: refused model: {exc}", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory(prefix="infer-") as scratch:
+        try:
+            plan = _plan(args, Path(scratch))
+            targets = _check_layout(model, plan.meta)
+            estimator = LiveEstimator(model, args.stale_after, args.max_age, targets)
+            plan.source.open()
+        except (LinkError, SessionError, ValueError, OSError) as exc:
+            print(f"host.infer: {exc}", file=sys.stderr)
+            return 2
+        truth = None
+        if plan.meta is not None and plan.directory is not None:
+            truth = CameraTruth.from_session(plan.directory, plan.meta, model.meta.tick_s)
+        _note(f"model {args.onnx} ({model.meta.model_name}, {model.meta.protocol} MAE "
+              f"{_metric_cm(model, 'mae_cm')}); source {plan.source.description}"
+              + ("; ground truth: camera.csv" if truth else ""))
+        csv_file = open(args.out, "w", newline="") if args.out else None
+        try:
+            return _loop(args, model, estimator, plan, truth, csv_file)
+        finally:
+            if csv_file is not None:
+                csv_file.close()
+            plan.source.close()
+
+
+def _metric_cm(model: DistanceModel, key: str) -> str:
+    value = model.meta.metrics.get(key)
+    if isinstance(value, dict):
+        value = value.get("value")
+    return f"{value:.1f} cm" if isinstance(value, (int, float)) else "n/a"
+
+
+def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
+          plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None) -> int:
+    writers = _writers(args, model, estimator.node_labels, csv_file)
+    error = RunningError()
+
+    def on_tick(result) -> None:  # noqa: ANN001 - TickResult
+        columns = NO_TRUTH
+        if truth is not None:
+            columns = TruthColumns(truth.target_id, truth.at(result.t_s), error)
+            rows = [i for i, t in enumerate(result.target_ids) if t == truth.target_id]
+            for i in rows:
+                error.update(float(result.distance_m[i]), columns.truth_m)
+        for w in writers:
+            w.write(result, columns)
+
+    loop = TickLoop(estimator, on_tick, on_event=_note)
+    stop = threading.Event()
+    interrupted = False
+    try:
+        if plan.paced:
+            # A port's items are stamped by its own clock; a replay's by the recording.
+            source = plan.source
+            start = source.clock() if isinstance(source, SerialSource) else None
+            loop.run_paced(plan.source.items, stop, start_t_s=start, speed=plan.speed)
+        else:
+            loop.run_fast(plan.source.items(stop))
+    except KeyboardInterrupt:
+        interrupted = True
+        stop.set()
+    except (LinkError, OSError) as exc:
+        print(f"host.infer: source failed: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        for w in writers:
+            w.close()
+    _summary(loop, model, error, truth is not None, interrupted)
+    return 0
+
+
+def _summary(loop: TickLoop, model: DistanceModel, error: RunningError, has_truth: bool,
+             interrupted: bool) -> None:
+    s = loop.stats
+    d = loop.decoder.stats
+    ending = "interrupted" if interrupted else "end of source"
+    _note(f"{ending}: {s.ticks} ticks, {s.estimates} estimates ({s.degraded} degraded), "
+          f"{s.no_estimate} without estimate; {s.readings} readings "
+          f"({s.invalid_readings} flagged invalid), {d.frames_ok} frames, "
+          f"{d.crc_failures} CRC failures; {model.calls} onnxruntime calls")
+    if has_truth:
+        mae = f"{error.mae_m * 100:.1f} cm over {error.count} estimates" if error.count else "n/a"
+        _note(f"running MAE against the camera: {mae}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(build_parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

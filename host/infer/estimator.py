@@ -1,0 +1,190 @@
+"""Per-tick distance estimates for every target node, in one onnxruntime call per tick.
+
+Readings arrive one at a time (`add`); every tick (`tick`) the latest value and
+age of every node is sampled into a short history of W ticks, each target's
+window (the target's column, then the model's reference nodes) is gathered
+from it with one numpy fancy-index, and all windows that can be trusted go to
+the model in a single batch. The reference nodes are shared by every target,
+so their readings are stored once, not once per target.
+
+Trust rules, checked per target and tick:
+- a window that is not full yet, or that holds a node never heard, gets no estimate;
+- a window holding any value older than `max_age_s` gets no estimate (not a guess);
+- an estimate while some node has been silent longer than `stale_after_s` is
+  marked degraded, naming the node.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from host.onnx_model import DistanceModel
+from host.ticks import TickAssembler
+
+STATUS_OK = 0
+STATUS_DEGRADED = 1
+STATUS_NONE = 2
+STATUS_NAMES = ("ok", "degraded", "none")
+
+DEFAULT_STALE_AFTER_S = 0.5
+DEFAULT_MAX_AGE_S = 2.0
+
+
+@dataclass
+class TickResult:
+    """Every target's estimate at one tick; arrays have one row per target."""
+
+    t_s: float
+    target_ids: np.ndarray  # (K,) int64
+    node_labels: tuple[str, ...]  # columns of ages_s: "target", then reference ids
+    status: np.ndarray  # (K,) int8, STATUS_*
+    distance_m: np.ndarray  # (K,) float32, NaN without an estimate
+    confidence: np.ndarray  # (K,) float32, probability of the chosen bin
+    bin: np.ndarray  # (K,) int64, -1 without an estimate
+    ages_s: np.ndarray  # (K, N) float32, age of each window column's latest reading
+    reasons: dict[int, str] = field(default_factory=dict)  # row -> why degraded / none
+
+    def __len__(self) -> int:
+        return len(self.target_ids)
+
+
+class LiveEstimator:
+    """Readings in, `TickResult`s out; targets are learned from the stream."""
+
+    def __init__(self, model: DistanceModel, stale_after_s: float = DEFAULT_STALE_AFTER_S,
+                 max_age_s: float = DEFAULT_MAX_AGE_S, target_ids: Sequence[int] = ()) -> None:
+        if not 0 < stale_after_s <= max_age_s:
+            raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
+                             f"({max_age_s})")
+        self.model = model
+        self.window = model.meta.window
+        self.stale_after_s = stale_after_s
+        self.max_age_s = max_age_s
+        self.reference_ids = tuple(model.meta.reference_ids)
+        self._target_col = model.meta.target_column
+        self.target_ids: list[int] = []
+        self.node_ids: tuple[int, ...] = self.reference_ids
+        self.assembler = TickAssembler(self.node_ids)
+        self._rssi_hist = np.full((self.window, len(self.node_ids)), np.nan, np.float32)
+        self._age_hist = np.full_like(self._rssi_hist, np.nan)
+        self._pos = 0  # next history row to write
+        self._filled = 0  # ticks recorded so far (saturates at W)
+        self._columns = np.zeros((0, model.meta.n_nodes), dtype=np.int64)
+        self.ignored_readings = 0  # readings from a reference node the model does not use
+        self.add_targets(target_ids)
+
+    # --- readings ---------------------------------------------------------------------
+
+    def add(self, t_s: float, node_id: int, rssi_dbm: float, is_target: bool = False) -> None:
+        """One valid reading received at t_s (host clock); new targets join on sight."""
+        if is_target and node_id not in self.target_ids:
+            self.add_targets([node_id])
+        if node_id not in self.assembler.node_ids:
+            self.ignored_readings += 1
+            return
+        self.assembler.add(t_s, node_id, rssi_dbm)
+
+    def add_targets(self, target_ids: Sequence[int]) -> None:
+        """Give new targets a column; their history starts empty (no estimate until full)."""
+        new = [int(t) for t in target_ids if t not in self.target_ids]
+        if not new:
+            return
+        self.target_ids += new
+        self._grow(tuple(new))
+
+    def _grow(self, new: tuple[int, ...]) -> None:
+        old = self.assembler
+        self.node_ids = self.node_ids + new
+        self.assembler = TickAssembler(self.node_ids)
+        # Carry each known node's latest reading over with its receive time intact.
+        if old.node_ids:
+            rssi, age = old.sample(0.0)
+            for j, node_id in enumerate(old.node_ids):
+                if np.isfinite(rssi[j]):
+                    self.assembler.add(float(-age[j]), node_id, float(rssi[j]))
+        pad = np.full((self.window, len(new)), np.nan, np.float32)
+        self._rssi_hist = np.concatenate([self._rssi_hist, pad], axis=1)
+        self._age_hist = np.concatenate([self._age_hist, pad.copy()], axis=1)
+        self._columns = self._window_columns()
+
+    def _window_columns(self) -> np.ndarray:
+        """(K, N): for each target, the history columns in the model's input order."""
+        index = {node_id: j for j, node_id in enumerate(self.node_ids)}
+        refs = [index[r] for r in self.reference_ids]
+        rows = []
+        for target in self.target_ids:
+            row = list(refs)
+            row.insert(self._target_col, index[target])
+            rows.append(row)
+        return np.array(rows, dtype=np.int64).reshape(len(rows), len(refs) + 1)
+
+    # --- ticks ------------------------------------------------------------------------
+
+    def tick(self, t_s: float) -> TickResult:
+        rssi, age = self.assembler.sample(t_s)
+        self._rssi_hist[self._pos] = rssi
+        self._age_hist[self._pos] = age
+        self._pos = (self._pos + 1) % self.window
+        self._filled = min(self._filled + 1, self.window)
+
+        order = (self._pos + np.arange(self.window)) % self.window  # oldest row first
+        x = self._rssi_hist[order][:, self._columns].transpose(1, 0, 2)  # (K, W, N)
+        ages = self._age_hist[order][:, self._columns].transpose(1, 0, 2)
+        now_age = ages[:, -1, :]  # (K, N): how old each column's latest reading is now
+
+        k = len(self.target_ids)
+        status = np.full(k, STATUS_OK, dtype=np.int8)
+        reasons: dict[int, str] = {}
+        unheard = np.isnan(x).any(axis=(1, 2))
+        with np.errstate(invalid="ignore"):
+            too_old = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0) > self.max_age_s)
+            stale = now_age > self.stale_after_s
+        status[stale.any(axis=1)] = STATUS_DEGRADED
+        status[unheard | too_old] = STATUS_NONE
+        for row in np.flatnonzero(status != STATUS_OK):
+            reasons[int(row)] = self._reason(row, x[row], ages[row], now_age[row],
+                                             bool(unheard[row]), bool(too_old[row]))
+
+        distance = np.full(k, np.nan, dtype=np.float32)
+        confidence = np.full(k, np.nan, dtype=np.float32)
+        chosen = np.full(k, -1, dtype=np.int64)
+        usable = np.flatnonzero(status != STATUS_NONE)
+        if len(usable):
+            pred = self.model.predict(x[usable])  # the tick's one onnxruntime call
+            distance[usable] = pred.distance_m
+            confidence[usable] = pred.confidence
+            chosen[usable] = pred.bin
+        return TickResult(t_s=t_s, target_ids=np.array(self.target_ids, dtype=np.int64),
+                          node_labels=self.node_labels, status=status, distance_m=distance,
+                          confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons)
+
+    @property
+    def node_labels(self) -> tuple[str, ...]:
+        labels = [str(r) for r in self.reference_ids]
+        labels.insert(self._target_col, "target")
+        return tuple(labels)
+
+    def _column_names(self, row: int) -> list[str]:
+        names = [f"node {r}" for r in self.reference_ids]
+        names.insert(self._target_col, f"node {self.target_ids[row]}")
+        return names
+
+    def _reason(self, row: int, x: np.ndarray, ages: np.ndarray, now_age: np.ndarray,
+                unheard: bool, too_old: bool) -> str:
+        names = self._column_names(row)
+        if unheard:
+            missing = [names[j] for j in np.flatnonzero(np.isnan(x).any(axis=0))]
+            if self._filled < self.window:
+                return f"filling the window ({self._filled}/{self.window} ticks)"
+            return "no reading yet in the window from " + ", ".join(missing)
+        if too_old:
+            oldest = np.nanmax(ages, axis=0)
+            old = [f"{names[j]} {oldest[j]:.1f} s" for j in np.flatnonzero(
+                oldest > self.max_age_s)]
+            return f"data older than --max-age {self.max_age_s:g} s: " + ", ".join(old)
+        silent = [f"{names[j]} silent {now_age[j]:.2f} s"
+                  for j in np.flatnonzero(now_age > self.stale_after_s)]
+        return "degraded: " + ", ".join(silent)

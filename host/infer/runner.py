@@ -1,0 +1,161 @@
+"""The tick loop: bytes from a source in, one batch of estimates out every tick.
+
+Ticks fall on multiples of the model's tick period on the source's clock (the
+session clock for a replay, the CCU's monotonic clock for a port). A reading
+is added before any tick at or after its receive time, and a tick is never
+computed before every reading up to it has been seen, so a replay gives the
+same estimates at any speed. Paced sources (a port, a real-time replay) are
+read on a thread, so ticks keep coming when the link falls silent: that
+silence is exactly what makes estimates degraded and then absent.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+from host.infer.estimator import STATUS_DEGRADED, STATUS_NONE, LiveEstimator, TickResult
+from host.protocol import Hello, Reading
+from host.serial_link import Item, LinkEvent, StreamDecoder
+
+_END = object()  # the reader thread's "source exhausted" marker
+
+
+@dataclass
+class RunStats:
+    ticks: int = 0
+    estimates: int = 0
+    degraded: int = 0
+    no_estimate: int = 0
+    readings: int = 0
+    invalid_readings: int = 0  # flagged unassociated / RSSI failure: not used
+    events: list[str] = field(default_factory=list)
+    hello: Hello | None = None
+    first_t_s: float = math.nan
+    last_t_s: float = math.nan
+
+
+class TickLoop:
+    """Feeds items to a LiveEstimator and hands each tick's result to `on_tick`."""
+
+    def __init__(self, estimator: LiveEstimator, on_tick: Callable[[TickResult], None],
+                 on_event: Callable[[str], None] = lambda _: None,
+                 on_arrival: Callable[[float], None] | None = None) -> None:
+        self.estimator = estimator
+        self.on_tick = on_tick
+        self.on_event = on_event
+        self.on_arrival = on_arrival  # monotonic time a chunk was taken in (benchmarks)
+        self.tick_s = estimator.model.meta.tick_s
+        self.decoder = StreamDecoder()
+        self.stats = RunStats()
+        self._next_tick: float | None = None
+
+    # --- one item ---------------------------------------------------------------------
+
+    def _tick_until(self, t_s: float) -> None:
+        """Emit every tick strictly before t_s (readings at t_s belong to the tick at t_s)."""
+        if self._next_tick is None:
+            self._next_tick = math.ceil(t_s / self.tick_s) * self.tick_s
+        while self._next_tick < t_s:
+            self.emit_tick()
+
+    def emit_tick(self) -> None:
+        assert self._next_tick is not None
+        result = self.estimator.tick(self._next_tick)
+        s = self.stats
+        s.ticks += 1
+        s.no_estimate += int((result.status == STATUS_NONE).sum())
+        s.degraded += int((result.status == STATUS_DEGRADED).sum())
+        s.estimates += int((result.status != STATUS_NONE).sum())
+        self.on_tick(result)
+        self._next_tick = round((self._next_tick + self.tick_s) / self.tick_s) * self.tick_s
+
+    def feed(self, item: Item) -> None:
+        self._tick_until(item.t_s)
+        if math.isnan(self.stats.first_t_s):
+            self.stats.first_t_s = item.t_s
+        self.stats.last_t_s = item.t_s
+        if isinstance(item, LinkEvent):
+            text = f"link: {item.name} " + " ".join(f"{k}={v}" for k, v in item.fields.items())
+            self.stats.events.append(text.strip())
+            self.on_event(text.strip())
+        elif self.on_arrival is not None:
+            self.on_arrival(time.monotonic())
+        for t_s, msg in self.decoder.feed(item):
+            self._handle(t_s, msg)
+
+    def _handle(self, t_s: float, msg: Any) -> None:
+        if isinstance(msg, Reading):
+            self.stats.readings += 1
+            if not msg.valid:
+                self.stats.invalid_readings += 1
+                return
+            self.estimator.add(t_s, msg.node_id, float(msg.rssi_dbm),
+                               is_target=msg.role == "target")
+        elif isinstance(msg, Hello) and self.stats.hello is None:
+            self.stats.hello = msg
+            self.on_event(f"coordinator {msg.mac}: firmware {msg.fw_version}, protocol "
+                          f"{msg.protocol_version}, WiFi channel {msg.channel}")
+
+    # --- whole sources ----------------------------------------------------------------
+
+    def run_fast(self, items: Iterator[Item]) -> None:
+        """As fast as the data comes: ticks are driven by the items' own times."""
+        for item in items:
+            self.feed(item)
+
+    def run_paced(self, items: Callable[[threading.Event], Iterator[Item]],
+                  stop: threading.Event, start_t_s: float | None = None,
+                  speed: float = 1.0) -> None:
+        """In (scaled) real time: a tick is due when its time has come on the wall clock,
+        data or no data. `start_t_s` is the source-clock time of now (None: the first
+        item's time, as for a replay)."""
+        inbox: queue.Queue[Any] = queue.Queue()
+        reader = threading.Thread(target=_pump, args=(items, stop, inbox), daemon=True)
+        reader.start()
+        origin = None if start_t_s is None else (start_t_s, time.monotonic())
+        try:
+            while not stop.is_set():
+                if origin is None:
+                    item = inbox.get()
+                    if item is _END:
+                        return
+                    if isinstance(item, Exception):
+                        raise item
+                    origin = (item.t_s, time.monotonic())
+                    self.feed(item)
+                    continue
+                if self._next_tick is None:
+                    self._next_tick = math.ceil(origin[0] / self.tick_s) * self.tick_s
+                due = origin[1] + (self._next_tick - origin[0]) / speed
+                try:
+                    item = inbox.get(timeout=max(0.0, due - time.monotonic()))
+                except queue.Empty:
+                    self.emit_tick()
+                    continue
+                if item is _END:
+                    return
+                if isinstance(item, Exception):
+                    raise item
+                self.feed(item)
+        finally:
+            stop.set()
+            reader.join(timeout=1.0)
+
+
+def _pump(items: Callable[[threading.Event], Iterator[Item]], stop: threading.Event,
+          inbox: queue.Queue[Any]) -> None:
+    try:
+        for item in items(stop):
+            inbox.put(item)
+            if stop.is_set():
+                break
+    except Exception as exc:  # handed to the tick loop, which raises it where it can be seen
+        inbox.put(exc)
+    finally:
+        inbox.put(_END)

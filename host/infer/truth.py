@@ -1,0 +1,65 @@
+"""Ground truth for a replayed session: the camera's distance at each tick, running MAE."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from host.session import CAMERA_FILE, SessionMeta, read_camera
+from host.ticks import interpolate_camera
+
+
+class CameraTruth:
+    """The camera track's target-to-WAP distance, looked up by tick time.
+
+    Interpolated once onto the tick grid with the same gap rule as the tick
+    tables (host.ticks), so a camera gap is NaN here too, never a guess.
+    """
+
+    def __init__(self, t_s: np.ndarray, distance_m: np.ndarray, tick_s: float,
+                 target_id: int) -> None:
+        self._t0 = float(t_s[0]) if len(t_s) else 0.0
+        self._distance = distance_m
+        self.tick_s = tick_s
+        self.target_id = target_id
+
+    @classmethod
+    def from_session(cls, directory: Path, meta: SessionMeta, tick_s: float
+                     ) -> CameraTruth | None:
+        path = directory / CAMERA_FILE
+        if not path.is_file() or not meta.target_ids:
+            return None
+        camera = read_camera(path)
+        if not camera:
+            return None
+        first = math.ceil(camera[0].t_s / tick_s)
+        last = math.floor(camera[-1].t_s / tick_s)
+        grid = np.arange(first, last + 1) * tick_s
+        x, y = interpolate_camera(camera, grid)
+        distance = np.hypot(x - meta.wap.x_m, y - meta.wap.y_m)
+        target = int(meta.extra.get("truth_target", meta.target_ids[0]))
+        return cls(grid, distance, tick_s, target)
+
+    def at(self, t_s: float) -> float:
+        k = int(round((t_s - self._t0) / self.tick_s))
+        return float(self._distance[k]) if 0 <= k < len(self._distance) else math.nan
+
+
+@dataclass
+class RunningError:
+    """Mean absolute error over the estimates that had a ground truth so far."""
+
+    total_abs_m: float = 0.0
+    count: int = 0
+
+    def update(self, estimate_m: float, truth_m: float) -> None:
+        if math.isfinite(estimate_m) and math.isfinite(truth_m):
+            self.total_abs_m += abs(estimate_m - truth_m)
+            self.count += 1
+
+    @property
+    def mae_m(self) -> float:
+        return self.total_abs_m / self.count if self.count else math.nan
