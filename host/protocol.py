@@ -46,6 +46,7 @@ ROLE_BYTES = {name: code for code, name in ROLE_CODES.items()}
 
 HELLO_REASON_BOOT = 0
 HELLO_REASON_REQUEST = 1
+HELLO_REASON_CHANNEL = 2  # the coordinator moved to the WAP's new channel
 
 # Most nodes a coordinator serves: ESP-NOW's limit of encrypted peers in station mode.
 MAX_NODES = 10
@@ -69,7 +70,7 @@ class Reading:
     node_id: int
     role: str  # "target" or "reference"
     seq: int  # node's sample counter, u16, wraps 65535 -> 0, restarts at boot
-    node_ms: int  # node's millis() when it sampled, u32
+    node_ms: int  # node's millis() when it read the RSSI, u32
     rssi_dbm: int  # WiFi.RSSI() as read; meaningful only when `valid`
     flags: int
     coord_ms: int  # coordinator's millis() when the ESP-NOW frame arrived, u32
@@ -110,11 +111,11 @@ class Hello:
     fw_minor: int
     fw_patch: int
     protocol_version: int
-    channel: int  # WiFi channel the coordinator (and so ESP-NOW) is on; 0 = WAP not found
+    channel: int  # WiFi channel the coordinator (and so ESP-NOW) listens on
     mac: str  # coordinator's station MAC, "aa:bb:cc:dd:ee:ff"
     coord_ms: int
     baud: int
-    reason: int = HELLO_REASON_BOOT  # HELLO_REASON_BOOT or HELLO_REASON_REQUEST
+    reason: int = HELLO_REASON_BOOT  # HELLO_REASON_BOOT / _REQUEST / _CHANNEL
 
     @property
     def fw_version(self) -> str:
@@ -128,7 +129,7 @@ class NodeCounters:
     node_id: int
     received: int  # ESP-NOW frames accepted from this node
     forwarded: int  # READING frames written to serial
-    dropped: int  # accepted but lost to a full ring buffer or serial buffer
+    dropped: int  # accepted but not forwarded: the serial transmit queue was full
     duplicates: int  # repeated sequence numbers (not forwarded)
     missed: int  # sequence numbers never received (radio loss seen by the coordinator)
 
@@ -169,7 +170,7 @@ class DecoderStats:
     """What a FrameDecoder has seen so far. Every discarded byte is counted somewhere."""
 
     frames_ok: int = 0
-    crc_failures: int = 0  # frames damaged in transit (CRC mismatch)
+    crc_failures: int = 0  # frames damaged in transit (CRC mismatch or broken COBS)
     malformed: int = 0  # good CRC but impossible content, runts (<4 bytes), oversize
     unknown_type: int = 0  # good CRC, known version, unknown message type
     version_mismatch: int = 0  # good CRC, other protocol version
@@ -230,17 +231,19 @@ def cobs_encode(data: bytes) -> bytes:
     return bytes(out)
 
 
-def cobs_decode(data: bytes) -> bytes:
-    """Decode one COBS block (no delimiter inside).
+def cobs_decode(data: bytes) -> bytes | None:
+    """Decode one COBS block (no delimiter inside); None if its structure is broken.
 
-    Deliberately tolerant: a code byte that points past the end just ends the
-    frame. Any damage then shows up as a CRC mismatch, so one damaged frame is
-    always exactly one CRC failure.
+    A code byte that points past the end of the block can only come from damage
+    (even when the bytes left would decode to the original frame), so it is
+    rejected like a CRC mismatch.
     """
     out = bytearray()
     i, n = 0, len(data)
     while i < n:
         code = data[i]
+        if code == 0 or i + code > n:
+            return None
         out += data[i + 1 : i + code]
         i += code
         if code != 255 and i < n:
@@ -402,7 +405,12 @@ class FrameDecoder:
             return None
         if not frame:
             return None  # back-to-back delimiters are legal padding
-        msg = self._decode(cobs_decode(frame))
+        payload = cobs_decode(frame)
+        if payload is None:  # broken COBS structure: damage, counted with CRC failures
+            self.stats.crc_failures += 1
+            self.stats.bytes_skipped += len(frame)
+            return None
+        msg = self._decode(payload)
         if msg is None:
             self.stats.bytes_skipped += len(frame)
         return msg

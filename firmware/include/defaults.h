@@ -1,0 +1,97 @@
+// Every tunable of the firmware, in one place. Override any of them with a
+// build flag (-DDEFAULT_SAMPLE_PERIOD_MS=100) in platformio.ini or
+// platformio_override.ini; the code never hard-codes these numbers.
+#pragma once
+
+// ---- node sampling ---------------------------------------------------------------
+// Period of the RSSI sampler; deadlines are drift-free (next = previous + period).
+#ifndef DEFAULT_SAMPLE_PERIOD_MS
+#define DEFAULT_SAMPLE_PERIOD_MS 50u
+#endif
+
+// ---- node WiFi association -------------------------------------------------------
+// How long one association attempt may take before it counts as failed.
+#ifndef DEFAULT_CONNECT_TIMEOUT_MS
+#define DEFAULT_CONNECT_TIMEOUT_MS 8000u
+#endif
+// Reconnect backoff: first wait, doubling up to the cap (plus up to 25 % jitter).
+#ifndef DEFAULT_RECONNECT_BASE_MS
+#define DEFAULT_RECONNECT_BASE_MS 500u
+#endif
+#ifndef DEFAULT_RECONNECT_MAX_MS
+#define DEFAULT_RECONNECT_MAX_MS 16000u
+#endif
+
+// ---- coordinator -----------------------------------------------------------------
+#ifndef DEFAULT_SERIAL_BAUD
+#define DEFAULT_SERIAL_BAUD 115200u
+#endif
+// STATUS frame period.
+#ifndef DEFAULT_STATUS_PERIOD_MS
+#define DEFAULT_STATUS_PERIOD_MS 1000u
+#endif
+// Slots of the ESP-NOW receive ring (the receive callback only copies into it).
+#ifndef DEFAULT_RX_RING_SLOTS
+#define DEFAULT_RX_RING_SLOTS 32u
+#endif
+// Bytes of the serial transmit queue in front of the UART FIFO (power of two).
+#ifndef DEFAULT_TX_QUEUE_BYTES
+#define DEFAULT_TX_QUEUE_BYTES 2048u
+#endif
+// Rescan for the WAP when no node has reported an associated reading for this long
+// (the WAP may have moved to another channel, taking the nodes with it).
+#ifndef DEFAULT_RESCAN_SILENCE_MS
+#define DEFAULT_RESCAN_SILENCE_MS 3000u
+#endif
+// Backoff between unsuccessful scans for the WAP.
+#ifndef DEFAULT_SCAN_RETRY_BASE_MS
+#define DEFAULT_SCAN_RETRY_BASE_MS 1000u
+#endif
+#ifndef DEFAULT_SCAN_RETRY_MAX_MS
+#define DEFAULT_SCAN_RETRY_MAX_MS 30000u
+#endif
+// Channel the coordinator listens on before its first scan succeeds.
+#ifndef DEFAULT_WIFI_CHANNEL
+#define DEFAULT_WIFI_CHANNEL 6u
+#endif
+// Node ids the coordinator accepts, as a bit mask (bit k = node id k).
+// 0x1F = target 0 and references 1-4; add bits 5+ for extra targets.
+#ifndef DEFAULT_NODE_ID_MASK
+#define DEFAULT_NODE_ID_MASK 0x1Fu
+#endif
+
+// ---- addressing ------------------------------------------------------------------
+// Every node sets its station MAC to this locally administered prefix + its id,
+// so the coordinator knows every peer's MAC without a table. The coordinator
+// uses the prefix + DEFAULT_COORDINATOR_MAC_SUFFIX.
+#ifndef DEFAULT_MAC_PREFIX
+#define DEFAULT_MAC_PREFIX {0x02, 0x52, 0x53, 0x53, 0x49}
+#endif
+#ifndef DEFAULT_COORDINATOR_MAC_SUFFIX
+#define DEFAULT_COORDINATOR_MAC_SUFFIX 0xFEu
+#endif
+
+// ---- soft-AP (wap env) -----------------------------------------------------------
+#ifndef DEFAULT_WAP_CHANNEL
+#define DEFAULT_WAP_CHANNEL 6u
+#endif
+// Beacon interval of the ESP8266 soft-AP in time units of 1.024 ms (100 = 102.4 ms).
+#ifndef DEFAULT_WAP_BEACON_TU
+#define DEFAULT_WAP_BEACON_TU 100u
+#endif
+#ifndef DEFAULT_WAP_MAX_STATIONS
+#define DEFAULT_WAP_MAX_STATIONS 8u
+#endif
+
+// ---- status LED ------------------------------------------------------------------
+// GPIO of the on-board LED (NodeMCU: GPIO2, active low).
+#ifndef DEFAULT_LED_PIN
+#define DEFAULT_LED_PIN 2
+#endif
+#ifndef DEFAULT_LED_ACTIVE_LOW
+#define DEFAULT_LED_ACTIVE_LOW 1
+#endif
+// Blink half-period while a node has no association.
+#ifndef DEFAULT_LED_BLINK_MS
+#define DEFAULT_LED_BLINK_MS 125u
+#endif

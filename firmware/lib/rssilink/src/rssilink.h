@@ -1,0 +1,12 @@
+// The portable link library: wire formats, framing, timing and the node and
+// coordinator logic over a HAL. No heap, no exceptions, no Arduino.
+#pragma once
+#include "cobs.h"
+#include "coordinator_app.h"
+#include "crc16.h"
+#include "frame.h"
+#include "hal.h"
+#include "messages.h"
+#include "node_app.h"
+#include "ring_buffer.h"
+#include "schedule.h"
