@@ -1,0 +1,359 @@
+"""Camera ground truth: where the robot's red patch is, in metres, frame by frame.
+
+A ceiling camera looks down on the arena. Each frame is searched for the red
+circular patch on top of the robot:
+
+1. Detect in a 4x downscaled copy (cheap): red in HSV is two hue ranges (it
+   wraps around 0/180), a morphological opening removes speckle, and each
+   blob must be about the patch's size *at its place in the image* (the scale
+   comes from the homography, so perspective does not break the limit) and
+   round (circularity) and solid (no ring).
+2. Refine the survivor in a full-resolution window: the centroid of the red
+   pixels from image moments, which is sub-pixel.
+3. Map the centroid through the pixel->metre homography fitted to the four
+   arena corners, and gate it: a position further from the last trusted one
+   than the robot can drive in the elapsed time (the authors' camera data
+   has such jumps) is rejected.
+
+A frame with no trusted detection is reported as a gap (quality 0), never as
+a guess.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from host.session import CameraSample, Point
+
+PATCH_RADIUS_M = 0.06  # the printed red disc on the robot
+
+
+class CameraError(OSError):
+    """A camera source that cannot be opened, or a calibration that is unusable."""
+
+
+# --- calibration ------------------------------------------------------------------------
+
+
+def _apply(hom: np.ndarray, points: np.ndarray) -> np.ndarray:
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    mapped = np.column_stack([pts, np.ones(len(pts))]) @ hom.T
+    return mapped[:, :2] / mapped[:, 2:3]
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Pixel -> metre homography of the patch plane, from four arena-corner points."""
+
+    pixel_points: tuple[tuple[float, float], ...]  # (u, v) of each corner in the image
+    world_points: tuple[tuple[float, float], ...]  # the same corners in metres
+    homography: tuple[tuple[float, ...], ...]  # 3x3, [x, y, 1] ~ H [u, v, 1]
+    image_size: tuple[int, int] | None = None  # (width, height) it was picked on
+
+    @classmethod
+    def from_points(cls, pixel_points: Sequence[Sequence[float]],
+                    world_points: Sequence[Sequence[float]],
+                    image_size: tuple[int, int] | None = None) -> Calibration:
+        px = np.asarray(pixel_points, dtype=np.float64).reshape(-1, 2)
+        world = np.asarray(world_points, dtype=np.float64).reshape(-1, 2)
+        if len(px) != 4 or len(world) != 4:
+            raise CameraError(f"calibration needs 4 pixel and 4 world points, got "
+                              f"{len(px)} and {len(world)}")
+        hom = cv2.getPerspectiveTransform(px.astype(np.float32), world.astype(np.float32))
+        if not np.all(np.isfinite(hom)) or abs(np.linalg.det(hom)) < 1e-12:
+            raise CameraError("calibration points are degenerate (three on a line?)")
+        # getPerspectiveTransform works in float32 inputs; refine in float64 via DLT.
+        hom = _dlt_homography(px, world)
+        return cls(tuple(map(tuple, px.tolist())), tuple(map(tuple, world.tolist())),
+                   tuple(map(tuple, hom.tolist())), image_size)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        return np.array(self.homography, dtype=np.float64)
+
+    def to_metres(self, u: float, v: float) -> tuple[float, float]:
+        x, y = _apply(self.matrix, np.array([[u, v]]))[0]
+        return float(x), float(y)
+
+    def to_pixels(self, x_m: float, y_m: float) -> tuple[float, float]:
+        u, v = _apply(np.linalg.inv(self.matrix), np.array([[x_m, y_m]]))[0]
+        return float(u), float(v)
+
+    def pixels_per_metre(self, u: float, v: float) -> float:
+        """Local image scale at (u, v): sqrt of the area ratio of the mapping."""
+        d = 0.5
+        pts = _apply(self.matrix, np.array([[u - d, v], [u + d, v], [u, v - d], [u, v + d]]))
+        jac = np.column_stack([pts[1] - pts[0], pts[3] - pts[2]])  # metres per pixel
+        return float(1.0 / math.sqrt(abs(np.linalg.det(jac))))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"pixel_points": [list(p) for p in self.pixel_points],
+                "world_points": [list(p) for p in self.world_points],
+                "homography_pixel_to_metre": [list(r) for r in self.homography],
+                "image_size": list(self.image_size) if self.image_size else None}
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any]) -> Calibration:
+        try:
+            size = raw.get("image_size")
+            return cls.from_points(raw["pixel_points"], raw["world_points"],
+                                   tuple(size) if size else None)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CameraError(f"not a camera calibration: {exc}") from exc
+
+
+def _dlt_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Exact homography through four point pairs, in float64 (normalised DLT)."""
+    def normaliser(p: np.ndarray) -> np.ndarray:
+        c = p.mean(axis=0)
+        s = math.sqrt(2) / max(np.mean(np.hypot(*(p - c).T)), 1e-12)
+        return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1]])
+
+    ts, td = normaliser(src), normaliser(dst)
+    a = []
+    for (x, y), (u, v) in zip(_apply(ts, src), _apply(td, dst), strict=True):
+        a.append([-x, -y, -1, 0, 0, 0, u * x, u * y, u])
+        a.append([0, 0, 0, -x, -y, -1, v * x, v * y, v])
+    _, _, vt = np.linalg.svd(np.array(a))
+    hom = np.linalg.inv(td) @ vt[-1].reshape(3, 3) @ ts
+    return hom / hom[2, 2]
+
+
+# --- detection --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    patch_radius_m: float = PATCH_RADIUS_M
+    max_speed_mps: float = 1.0  # faster apparent motion is a glitch, not the robot
+    gate_slack_m: float = 0.03  # allowance on top of max_speed * dt
+    downscale: int = 4  # detection runs on an image this many times smaller
+    # Red in OpenCV HSV (hue 0..179): both ends of the hue circle.
+    hue_low_max: int = 10
+    hue_high_min: int = 165
+    sat_min: int = 110
+    val_min: int = 45
+    area_ratio: tuple[float, float] = (0.45, 1.9)  # blob area / expected patch area
+    min_circularity: float = 0.70  # 4 pi area / perimeter^2 (1 for a circle)
+    min_solidity: float = 0.85  # red pixels / pixels inside the outline (a ring fails)
+
+
+@dataclass(frozen=True)
+class Detection:
+    u_px: float
+    v_px: float
+    x_m: float
+    y_m: float
+    quality: float  # (0, 1]: how round and solid the blob was
+    distance_m: float | None = None  # to the WAP, when the tracker knows it
+
+
+def _red_mask(hsv: np.ndarray, cfg: TrackerConfig) -> np.ndarray:
+    low = cv2.inRange(hsv, (0, cfg.sat_min, cfg.val_min), (cfg.hue_low_max, 255, 255))
+    high = cv2.inRange(hsv, (cfg.hue_high_min, cfg.sat_min, cfg.val_min), (179, 255, 255))
+    return cv2.bitwise_or(low, high)
+
+
+_OPEN_KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+
+
+class PatchDetector:
+    """Finds red-patch candidates in one frame; no memory between frames."""
+
+    def __init__(self, calibration: Calibration, config: TrackerConfig | None = None) -> None:
+        self.calibration = calibration
+        self.config = config or TrackerConfig()
+        self._scale_cache: dict[tuple[int, int], float] = {}
+
+    def _expected_radius_px(self, u: float, v: float) -> float:
+        key = (int(u) // 32, int(v) // 32)  # the scale varies slowly across the image
+        ppm = self._scale_cache.get(key)
+        if ppm is None:
+            ppm = self.calibration.pixels_per_metre(key[0] * 32 + 16, key[1] * 32 + 16)
+            self._scale_cache[key] = ppm
+        return self.config.patch_radius_m * ppm
+
+    def detect(self, frame: np.ndarray) -> list[Detection]:
+        cfg = self.config
+        k = cfg.downscale
+        h, w = frame.shape[:2]
+        small = cv2.resize(frame, (w // k, h // k), interpolation=cv2.INTER_AREA)
+        mask = _red_mask(cv2.cvtColor(small, cv2.COLOR_BGR2HSV), cfg)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _OPEN_KERNEL)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        found = []
+        for contour in contours:
+            x, y, bw, bh = cv2.boundingRect(contour)
+            centre = ((x + bw / 2) * k, (y + bh / 2) * k)
+            radius = self._expected_radius_px(*centre)
+            # Coarse size check in the small image before the full-resolution work.
+            small_area = float(bw * bh) * k * k
+            if not (0.3 * math.pi * radius**2 < small_area < 4.0 * math.pi * radius**2):
+                continue
+            det = self._refine(frame, centre, radius)
+            if det is not None:
+                found.append(det)
+        return found
+
+    def _refine(self, frame: np.ndarray, centre: tuple[float, float], radius: float
+                ) -> Detection | None:
+        """Measure one candidate at full resolution; None when it is not the patch."""
+        cfg = self.config
+        h, w = frame.shape[:2]
+        half = int(math.ceil(2.0 * radius)) + 2
+        u0, v0 = max(0, int(centre[0]) - half), max(0, int(centre[1]) - half)
+        u1, v1 = min(w, int(centre[0]) + half + 1), min(h, int(centre[1]) + half + 1)
+        roi = frame[v0:v1, u0:u1]
+        mask = _red_mask(cv2.cvtColor(roi, cv2.COLOR_BGR2HSV), cfg)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _OPEN_KERNEL)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        if not contours:
+            return None
+        contour = max(contours, key=cv2.contourArea)
+        # A blob that touches the window's edge is bigger than a patch (or cut off).
+        x, y, bw, bh = cv2.boundingRect(contour)
+        if x == 0 or y == 0 or x + bw >= roi.shape[1] or y + bh >= roi.shape[0]:
+            if not (u0 == 0 or v0 == 0 or u1 == w or v1 == h):
+                return None
+        outline_area = cv2.contourArea(contour)
+        perimeter = cv2.arcLength(contour, True)
+        if outline_area <= 0 or perimeter <= 0:
+            return None
+        expected = math.pi * radius**2
+        if not (cfg.area_ratio[0] <= outline_area / expected <= cfg.area_ratio[1]):
+            return None
+        # Pixel-traced outlines have a longer perimeter than the true circle; the
+        # 0.95 factor keeps a blurred disc near circularity 1.
+        circularity = min(1.0, 4 * math.pi * outline_area / (0.95 * perimeter) ** 2)
+        filled = np.zeros_like(mask)
+        cv2.drawContours(filled, [contour], -1, 255, thickness=cv2.FILLED)
+        inside = filled > 0
+        solidity = float(np.count_nonzero(mask[inside])) / max(1, int(np.count_nonzero(inside)))
+        if circularity < cfg.min_circularity or solidity < cfg.min_solidity:
+            return None
+        blob = np.where(inside, mask, 0)
+        m = cv2.moments(blob, binaryImage=True)
+        if m["m00"] <= 0:
+            return None
+        u = u0 + m["m10"] / m["m00"]
+        v = v0 + m["m01"] / m["m00"]
+        x_m, y_m = self.calibration.to_metres(u, v)
+        return Detection(u, v, x_m, y_m, quality=round(min(circularity, solidity), 3))
+
+
+# --- tracking over time -----------------------------------------------------------------
+
+
+@dataclass
+class TrackerStats:
+    frames: int = 0
+    detections: int = 0  # frames with a trusted position
+    no_candidate: int = 0
+    ambiguous: int = 0  # several patch-like blobs and none clearly the robot
+    gated: int = 0  # rejected as a jump faster than the robot can move
+
+    @property
+    def detection_rate(self) -> float:
+        return self.detections / self.frames if self.frames else 0.0
+
+
+@dataclass
+class PatchTracker:
+    """Frame-by-frame positions with the speed gate; every frame yields a sample."""
+
+    calibration: Calibration
+    config: TrackerConfig = field(default_factory=TrackerConfig)
+    wap: Point | None = None
+    stats: TrackerStats = field(default_factory=TrackerStats)
+
+    def __post_init__(self) -> None:
+        self.detector = PatchDetector(self.calibration, self.config)
+        self._last: tuple[float, float, float] | None = None  # t, x, y of last trusted
+
+    def track(self, t_s: float, frame: np.ndarray) -> tuple[CameraSample, Detection | None]:
+        self.stats.frames += 1
+        candidates = self.detector.detect(frame)
+        chosen = self._choose(t_s, candidates)
+        if chosen is None:
+            return CameraSample(t_s, math.nan, math.nan, 0.0), None
+        self.stats.detections += 1
+        self._last = (t_s, chosen.x_m, chosen.y_m)
+        if self.wap is not None:
+            chosen = Detection(chosen.u_px, chosen.v_px, chosen.x_m, chosen.y_m, chosen.quality,
+                               math.hypot(chosen.x_m - self.wap.x_m, chosen.y_m - self.wap.y_m))
+        return CameraSample(t_s, chosen.x_m, chosen.y_m, chosen.quality), chosen
+
+    def _choose(self, t_s: float, candidates: list[Detection]) -> Detection | None:
+        if not candidates:
+            self.stats.no_candidate += 1
+            return None
+        if self._last is None:
+            if len(candidates) > 1:
+                self.stats.ambiguous += 1  # no history to tell them apart: wait
+                return None
+            return candidates[0]
+        t0, x0, y0 = self._last
+        reach = self.config.max_speed_mps * max(0.0, t_s - t0) + self.config.gate_slack_m
+        near = [c for c in candidates if math.hypot(c.x_m - x0, c.y_m - y0) <= reach]
+        if not near:
+            self.stats.gated += 1
+            return None
+        return min(near, key=lambda c: math.hypot(c.x_m - x0, c.y_m - y0))
+
+
+# --- sources ----------------------------------------------------------------------------
+
+
+@dataclass
+class FrameSource:
+    """Frames from a camera (device index) or a video file, with their times.
+
+    A device's frame is stamped by `clock` when it was grabbed. A file's frame
+    is stamped by its position in the file, offset by the clock at open, and
+    (with `realtime`) delivered no earlier than that time, so a file stands in
+    for a live camera alongside a live serial stream."""
+
+    spec: str
+    clock: Any = None  # Callable[[], float]
+    realtime: bool = True
+
+    def __post_init__(self) -> None:
+        self.is_device = self.spec.isdigit()
+        target: int | str = int(self.spec) if self.is_device else self.spec
+        if not self.is_device and not Path(self.spec).is_file():
+            raise CameraError(f"camera {self.spec}: no such video file or device index")
+        self._cap = cv2.VideoCapture(target)
+        if not self._cap.isOpened():
+            raise CameraError(f"camera {self.spec}: cannot open it with OpenCV")
+        self.fps = float(self._cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        self._t_open = self.clock() if self.clock else 0.0
+
+    def frames(self) -> Iterator[tuple[float, np.ndarray]]:
+        import time
+
+        wall_open = time.monotonic()
+        index = 0
+        while True:
+            ok, frame = self._cap.read()
+            if not ok:
+                return
+            if self.is_device:
+                yield (self.clock() if self.clock else time.monotonic()), frame
+                continue
+            pos_s = index / (self.fps if self.fps > 0 else 20.0)
+            index += 1
+            if self.realtime:
+                delay = wall_open + pos_s - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            yield self._t_open + pos_s, frame
+
+    def close(self) -> None:
+        self._cap.release()

@@ -1,0 +1,171 @@
+"""`python -m host.collect [record] ...`: record sessions, inspect and rebuild them, calibrate
+the camera, import the authors' data. `python -m host.collect --port X --out DIR` records."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from host.camera import CameraError
+from host.collect.rawlog import RawLogError
+from host.serial_link import DEFAULT_BAUD, LinkError
+from host.session import SessionError
+
+COMMANDS = ("record", "dump", "rebuild", "calibrate", "import-sankhe2019")
+EXIT_BAD_INPUT = 2
+
+
+def _speed(text: str) -> float:
+    if text in ("max", "inf", "0"):
+        return math.inf
+    value = float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError("speed must be > 0, or 'max'")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m host.collect",
+        description="Record the coordinator's serial stream and the camera ground truth into "
+                    "session directories (docs/recording.md). With no command, `record`.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    rec = sub.add_parser("record", help="record a session (the default command)",
+                         description="Record raw serial bytes, the camera track and, at the "
+                                     "end, the 20 Hz tick table. Ctrl-C or SIGTERM ends it "
+                                     "cleanly.")
+    rec.add_argument("--out", type=Path, required=True, help="new session directory")
+    rec.add_argument("--port", help="serial device, glob (/dev/serial/by-id/*CP210x*), pyserial "
+                                    "URL (socket://host:port, rfc2217://, loop://) or a raw.bin "
+                                    "to replay; omitted: find the coordinator by USB VID:PID "
+                                    "and HELLO")
+    rec.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="default %(default)s")
+    rec.add_argument("--layout", type=Path, help="JSON with `wap` and `nodes` as in "
+                                                 "session.json (default: the paper's layout)")
+    rec.add_argument("--camera", help="camera device index (0) or a video file")
+    rec.add_argument("--calibration", type=Path, help="calibration JSON from `calibrate` "
+                                                      "(needed with --camera)")
+    rec.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    rec.add_argument("--speed", type=_speed, default=1.0,
+                     help="replay speed when --port is a recording: factor or 'max'")
+    rec.add_argument("--name", help="session name (default: the directory name)")
+    rec.add_argument("--quiet", action="store_true", help="no live status line")
+
+    dump = sub.add_parser("dump", help="print what a raw.bin (or session) holds")
+    dump.add_argument("file", type=Path, help="raw.bin or session directory")
+    dump.add_argument("--summary", action="store_true", help="counts instead of messages")
+    dump.add_argument("--json", action="store_true", help="JSON (lines) instead of text")
+
+    reb = sub.add_parser("rebuild", help="re-derive ticks.csv from raw.bin and camera.csv")
+    reb.add_argument("session", type=Path)
+
+    cal = sub.add_parser("calibrate", help="pixel->metre homography from the 4 arena corners",
+                         description="Mark the corners where reference nodes 1..4 stand, in "
+                                     "that order: click them in a frame from --camera, or "
+                                     "pass --points (headless).")
+    cal.add_argument("--camera", help="device index or video file (its first frame is used)")
+    cal.add_argument("--points", nargs=4, metavar="U,V", help="corner pixels of nodes 1..4")
+    cal.add_argument("--layout", type=Path, help="layout JSON (default: the paper's layout)")
+    cal.add_argument("--out", type=Path, default=Path("calibration.json"),
+                     help="calibration JSON to write (default %(default)s; a .png preview "
+                          "goes next to it)")
+
+    imp = sub.add_parser("import-sankhe2019", help="convert one of the authors' CSV files")
+    imp.add_argument("csv", type=Path)
+    imp.add_argument("--out", type=Path, required=True, help="session directory to write")
+    imp.add_argument("--name", help="session name (default: the file's stem)")
+    return parser
+
+
+def _run_record(args: argparse.Namespace) -> int:
+    from host.collect.record import RecordOptions, record
+
+    summary = record(RecordOptions(
+        out=args.out, port=args.port, baud=args.baud, layout=args.layout, camera=args.camera,
+        calibration=args.calibration, duration_s=args.duration, speed=args.speed,
+        name=args.name, quiet=args.quiet))
+    for line in summary.lines():
+        print(line, file=sys.stderr)
+    return 0
+
+
+def _run_dump(args: argparse.Namespace) -> int:
+    from host.collect.dump import print_messages, print_summary, summary
+
+    if args.summary:
+        info = summary(args.file)
+        if args.json:
+            print(json.dumps(info, indent=2))
+        else:
+            print_summary(info, sys.stdout)
+    else:
+        print_messages(args.file, sys.stdout, as_json=args.json)
+    return 0
+
+
+def _run_rebuild(args: argparse.Namespace) -> int:
+    from host.collect.rebuild import rebuild_session
+
+    rep = rebuild_session(args.session)
+    delay = f", median USB delay {rep.median_delay_ms} ms" if rep.median_delay_ms else ""
+    print(f"{args.session}: {rep.ticks} ticks from {rep.valid_readings} valid readings "
+          f"({rep.readings} total), {rep.camera_samples} camera fixes, "
+          f"{rep.clock_segments} clock segment(s){delay}")
+    if rep.ignored_trailing_bytes:
+        print(f"  raw.bin ends in an incomplete record: {rep.ignored_trailing_bytes} bytes "
+              "ignored")
+    return 0
+
+
+def _run_calibrate(args: argparse.Namespace) -> int:
+    from host.collect.calibrate import calibrate
+    from host.collect.record import load_layout
+
+    _, nodes = load_layout(args.layout)
+    cal = calibrate(args.camera, args.points, nodes, args.out)
+    print(f"wrote {args.out}: homography from pixels {list(cal.pixel_points)}")
+    return 0
+
+
+def _run_import(args: argparse.Namespace) -> int:
+    from host.collect.sankhe2019 import import_sankhe2019
+    from host.session import load_session
+
+    out = import_sankhe2019(args.csv, args.out, name=args.name)
+    session = load_session(out)
+    print(f"imported {args.csv} -> {out}: {len(session.ticks)} rows, "
+          f"tick {session.meta.tick_s} s")
+    return 0
+
+
+HANDLERS = {"record": _run_record, "dump": _run_dump, "rebuild": _run_rebuild,
+            "calibrate": _run_calibrate, "import-sankhe2019": _run_import}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help"):
+        argv.insert(0, "record")  # `python -m host.collect --port ...` records
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    from host.collect.record import RecordError
+
+    try:
+        return HANDLERS[args.command](args)
+    except (LinkError, CameraError, SessionError, RawLogError, RecordError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,115 @@
+"""`python -m host.collect calibrate`: the camera's pixel -> metre homography.
+
+The four reference nodes stand at the arena's corners, so their positions in
+the layout are the world points; a person marks the same four corners in a
+camera frame (click them in order, node 1 first) or, headless, passes their
+pixel coordinates with --points. The result is a JSON file that `record
+--calibration` stores in session.json, plus a preview image with the corners
+and the arena outline drawn, to check by eye.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from host.camera import Calibration, CameraError, FrameSource
+from host.session import ROLE_REFERENCE, NodeInfo
+
+
+def corner_world_points(nodes: list[NodeInfo]) -> list[tuple[float, float]]:
+    """The reference nodes' positions in node-id order: the calibration's world points."""
+    refs = sorted((n for n in nodes if n.role == ROLE_REFERENCE and n.x_m is not None),
+                  key=lambda n: n.node_id)
+    if len(refs) != 4:
+        raise CameraError(f"calibration needs exactly 4 placed reference nodes, layout has "
+                          f"{len(refs)}")
+    return [(float(n.x_m), float(n.y_m)) for n in refs]  # type: ignore[arg-type]
+
+
+def parse_points(texts: list[str]) -> list[tuple[float, float]]:
+    points = []
+    for text in texts:
+        try:
+            u, v = (float(p) for p in text.split(","))
+        except ValueError:
+            raise CameraError(f"pixel point {text!r} is not U,V") from None
+        points.append((u, v))
+    if len(points) != 4:
+        raise CameraError(f"--points takes 4 pixel points U,V (nodes 1..4), got {len(points)}")
+    return points
+
+
+def first_frame(camera: str) -> np.ndarray:
+    source = FrameSource(camera, realtime=False)
+    try:
+        for _, frame in source.frames():
+            return frame
+    finally:
+        source.close()
+    raise CameraError(f"camera {camera}: delivered no frame")
+
+
+def pick_points(frame: np.ndarray) -> list[tuple[float, float]]:
+    """Let a person click the four corners (needs an OpenCV build with a GUI)."""
+    clicks: list[tuple[float, float]] = []
+
+    def on_mouse(event: int, u: int, v: int, *_: object) -> None:
+        if event == cv2.EVENT_LBUTTONDOWN and len(clicks) < 4:
+            clicks.append((float(u), float(v)))
+
+    title = "click the corners of reference nodes 1, 2, 3, 4 (Esc cancels)"
+    try:
+        cv2.namedWindow(title)
+        cv2.setMouseCallback(title, on_mouse)
+        while len(clicks) < 4:
+            shown = frame.copy()
+            for k, (u, v) in enumerate(clicks):
+                cv2.drawMarker(shown, (int(u), int(v)), (0, 255, 0), cv2.MARKER_CROSS, 20, 2)
+                cv2.putText(shown, str(k + 1), (int(u) + 8, int(v) - 8),
+                            cv2.FONT_HERSHEY_SIMPLEX, 0.8, (0, 255, 0), 2)
+            cv2.imshow(title, shown)
+            if cv2.waitKey(30) == 27:
+                raise CameraError("calibration cancelled")
+        cv2.destroyWindow(title)
+    except cv2.error as exc:
+        raise CameraError("this OpenCV build has no GUI (opencv-python-headless): pass the "
+                          "corners with --points U,V U,V U,V U,V") from exc
+    return clicks
+
+
+def draw_preview(frame: np.ndarray, calibration: Calibration) -> np.ndarray:
+    """The frame with the picked corners and the arena outline re-projected."""
+    shown = frame.copy()
+    world = np.array(calibration.world_points)
+    outline = [calibration.to_pixels(*p) for p in world[[0, 1, 3, 2]]]
+    cv2.polylines(shown, [np.round(outline).astype(np.int32)], True, (0, 255, 0), 2)
+    for k, (u, v) in enumerate(calibration.pixel_points):
+        cv2.drawMarker(shown, (int(round(u)), int(round(v))), (255, 0, 255),
+                       cv2.MARKER_CROSS, 24, 2)
+        cv2.putText(shown, f"node {k + 1}", (int(u) + 10, int(v) - 10),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 0, 255), 2)
+    return shown
+
+
+def calibrate(camera: str | None, points: list[str] | None, nodes: list[NodeInfo],
+              out: Path) -> Calibration:
+    """Build the calibration, write it as JSON to `out` (and a preview next to it)."""
+    frame = first_frame(camera) if camera is not None else None
+    if points:
+        pixel = parse_points(points)
+    elif frame is not None:
+        pixel = pick_points(frame)
+    else:
+        raise CameraError("calibrate needs --camera SRC (to click corners) or --points")
+    size = (int(frame.shape[1]), int(frame.shape[0])) if frame is not None else None
+    calibration = Calibration.from_points(pixel, corner_world_points(nodes), size)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"camera": camera, "calibration": calibration.to_dict()},
+                              indent=2) + "\n")
+    if frame is not None:
+        cv2.imwrite(str(out.with_suffix(".png")), draw_preview(frame, calibration))
+    return calibration

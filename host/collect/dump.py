@@ -1,0 +1,104 @@
+"""`python -m host.collect dump FILE`: what a raw.bin holds, message by message or summed up."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, TextIO
+
+from host.collect.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
+from host.collect.rebuild import decode_raw
+from host.protocol import Hello, Reading, Status
+from host.serial_link import Chunk, LinkEvent, StreamDecoder
+from host.session import RAW_FILE
+
+
+def raw_path(path: Path | str) -> Path:
+    """A raw.bin itself, or the raw.bin of a session directory."""
+    path = Path(path)
+    return path / RAW_FILE if path.is_dir() else path
+
+
+def summary(path: Path | str) -> dict[str, Any]:
+    decoded = decode_raw(raw_path(path))
+    st = decoded.stats
+    duration = decoded.duration_s
+    per_node = {str(k): v for k, v in sorted(st.readings_per_node.items())}
+    rates = {k: round(v / duration, 2) if duration > 0 else None for k, v in per_node.items()}
+    return {
+        "file": str(raw_path(path)),
+        "duration_s": round(duration, 3),
+        "serial_bytes": decoded.serial_bytes,
+        "frames_ok": st.frames_ok,
+        "per_type": dict(sorted(st.per_type.items())),
+        "readings_per_node": per_node,
+        "readings_per_s": rates,
+        "valid_readings": sum(1 for _, r in decoded.readings if r.valid),
+        "seq_gaps": {str(k): v for k, v in sorted(st.seq_gaps.items())},
+        "seq_duplicates": {str(k): v for k, v in sorted(st.seq_duplicates.items())},
+        "seq_restarts": {str(k): v for k, v in sorted(st.seq_restarts.items())},
+        "crc_failures": st.crc_failures,
+        "malformed": st.malformed,
+        "unknown_type": st.unknown_type,
+        "version_mismatch": st.version_mismatch,
+        "bytes_skipped": st.bytes_skipped,
+        "events": [{"t_s": round(e.t_s, 3), "event": e.name, **e.fields}
+                   for e in decoded.events],
+        "hello": [asdict(h) for _, h in decoded.hellos[:1]],
+        "ignored_trailing_bytes": decoded.ignored_trailing_bytes,
+    }
+
+
+def print_summary(info: dict[str, Any], out: TextIO) -> None:
+    print(f"{info['file']}: {info['duration_s']} s, {info['serial_bytes']} serial bytes, "
+          f"{info['frames_ok']} good frames {info['per_type']}", file=out)
+    for node, count in info["readings_per_node"].items():
+        print(f"  node {node}: {count} readings ({info['readings_per_s'][node]}/s), "
+              f"{info['seq_gaps'].get(node, 0)} missing, "
+              f"{info['seq_duplicates'].get(node, 0)} duplicated, "
+              f"{info['seq_restarts'].get(node, 0)} restarts", file=out)
+    print(f"  damaged: {info['crc_failures']} CRC failures, {info['malformed']} malformed, "
+          f"{info['unknown_type']} unknown type, {info['version_mismatch']} other version, "
+          f"{info['bytes_skipped']} bytes skipped", file=out)
+    for ev in info["events"]:
+        print(f"  event at {ev['t_s']} s: {ev['event']}", file=out)
+    if info["ignored_trailing_bytes"]:
+        print(f"  {info['ignored_trailing_bytes']} trailing bytes of an incomplete record "
+              "ignored", file=out)
+
+
+def _describe(msg: object) -> str:
+    if isinstance(msg, Reading):
+        return (f"reading node={msg.node_id} {msg.role} seq={msg.seq} rssi={msg.rssi_dbm} "
+                f"flags=0x{msg.flags:02x} node_ms={msg.node_ms} coord_ms={msg.coord_ms}")
+    if isinstance(msg, Hello):
+        return (f"hello fw={msg.fw_version} protocol={msg.protocol_version} "
+                f"channel={msg.channel} mac={msg.mac} baud={msg.baud} reason={msg.reason}")
+    if isinstance(msg, Status):
+        return (f"status coord_ms={msg.coord_ms} ring_overflows={msg.ring_overflows} "
+                f"serial_overflows={msg.serial_overflows} rejected={msg.rejected} "
+                f"nodes={len(msg.nodes)}")
+    return type(msg).__name__
+
+
+def print_messages(path: Path | str, out: TextIO, as_json: bool) -> None:
+    """One line per decoded message and per event, in recorded order."""
+    decoder = StreamDecoder()
+    for rec in read_raw_log(raw_path(path)).records:
+        if rec.kind == KIND_EVENT:
+            ev = dict(rec.event)
+            item: Chunk | LinkEvent = LinkEvent(rec.t_s, str(ev.pop("event", "")), ev)
+            text = json.dumps({"t_s": rec.t_s, "event": item.name, **ev}) if as_json else \
+                f"{rec.t_s:10.4f}  event {item.name} {ev}"
+            print(text, file=out)
+        elif rec.kind == KIND_SERIAL:
+            item = Chunk(rec.t_s, rec.payload)
+        else:
+            continue
+        for t_s, msg in decoder.feed(item):
+            if as_json:
+                print(json.dumps({"t_s": t_s, "type": type(msg).__name__.lower(),
+                                  **asdict(msg)}, default=list), file=out)
+            else:
+                print(f"{t_s:10.4f}  {_describe(msg)}", file=out)

@@ -1,0 +1,150 @@
+"""Everything derived in a session, re-derived from what was recorded raw.
+
+raw.bin is decoded exactly as the live recorder decoded it (the same
+`StreamDecoder`, chunk by chunk, with the port events in place), the
+coordinator's millisecond stamps are mapped to session time by the robust
+clock fit, and the tick table is assembled from those aligned times and the
+camera track.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from host.clock import ClockFit, fit_clock
+from host.collect.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
+from host.protocol import DecoderStats, Hello, Reading, Status
+from host.serial_link import Chunk, LinkEvent, StreamDecoder
+from host.session import (
+    CAMERA_FILE,
+    RAW_FILE,
+    TICKS_FILE,
+    CameraSample,
+    SessionError,
+    SessionMeta,
+    TickTable,
+    read_camera,
+    read_meta,
+    write_meta,
+    write_ticks,
+)
+from host.ticks import TimedReading, derive_ticks
+
+
+@dataclass
+class DecodedRecording:
+    """What a raw.bin holds, decoded; times are host receive times."""
+
+    readings: list[tuple[float, Reading]] = field(default_factory=list)
+    hellos: list[tuple[float, Hello]] = field(default_factory=list)
+    statuses: list[tuple[float, Status]] = field(default_factory=list)
+    events: list[LinkEvent] = field(default_factory=list)
+    stats: DecoderStats = field(default_factory=DecoderStats)
+    ignored_trailing_bytes: int = 0
+    serial_bytes: int = 0
+    duration_s: float = 0.0
+
+
+def decode_raw(path: Path | str) -> DecodedRecording:
+    contents = read_raw_log(path)
+    decoder = StreamDecoder()
+    out = DecodedRecording(ignored_trailing_bytes=contents.ignored_trailing_bytes)
+    for rec in contents.records:
+        if rec.kind == KIND_SERIAL:
+            item: Chunk | LinkEvent = Chunk(rec.t_s, rec.payload)
+            out.serial_bytes += len(rec.payload)
+        elif rec.kind == KIND_EVENT:
+            ev = dict(rec.event)
+            item = LinkEvent(rec.t_s, str(ev.pop("event", "unknown")), ev)
+            out.events.append(item)
+        else:
+            continue  # a kind from a newer writer: skip, do not fail
+        for t_s, msg in decoder.feed(item):
+            if isinstance(msg, Reading):
+                out.readings.append((t_s, msg))
+            elif isinstance(msg, Hello):
+                out.hellos.append((t_s, msg))
+            elif isinstance(msg, Status):
+                out.statuses.append((t_s, msg))
+    out.stats = decoder.stats
+    if contents.records:
+        out.duration_s = contents.records[-1].t_s - contents.records[0].t_s
+    return out
+
+
+def align_readings(readings: list[tuple[float, Reading]]) -> tuple[list[TimedReading],
+                                                                   ClockFit | None]:
+    """Valid readings on session time via the clock fit (invalid RSSI is dropped:
+    a node that is not associated or whose read failed has no measurement)."""
+    if not readings:
+        return [], None
+    coord_ms = np.array([r.coord_ms for _, r in readings], dtype=np.float64)
+    host_t = np.array([t for t, _ in readings], dtype=np.float64)
+    fit = fit_clock(coord_ms, host_t)
+    aligned = fit.aligned(coord_ms)
+    timed = [TimedReading(float(t), r.node_id, float(r.rssi_dbm))
+             for t, (_, r) in zip(aligned, readings, strict=True) if r.valid]
+    return timed, fit
+
+
+def hello_fields(hello: Hello) -> dict[str, Any]:
+    return {"fw_version": hello.fw_version, "protocol_version": hello.protocol_version,
+            "channel": hello.channel, "mac": hello.mac, "baud": hello.baud}
+
+
+@dataclass
+class RebuildReport:
+    ticks: int
+    readings: int
+    valid_readings: int
+    camera_samples: int
+    clock_segments: int
+    median_delay_ms: float | None
+    ignored_trailing_bytes: int
+
+
+def derive_session_ticks(meta: SessionMeta, decoded: DecodedRecording,
+                         camera: list[CameraSample]) -> tuple[TickTable, ClockFit | None,
+                                                              list[TimedReading]]:
+    timed, fit = align_readings(decoded.readings)
+    if not timed and not camera:
+        raise SessionError("no valid readings and no camera samples: nothing to derive")
+    times = [r.t_s for r in timed] + [s.t_s for s in camera]
+    # Ticks start at the session's start at the earliest (aligned reading times can
+    # sit a millisecond before the first chunk's arrival).
+    table = derive_ticks(timed, camera, meta.node_ids, meta.wap, tick_s=meta.tick_s,
+                         start_s=max(0.0, min(times)), end_s=max(times))
+    return table, fit, timed
+
+
+def rebuild_session(directory: Path | str) -> RebuildReport:
+    """Re-derive ticks.csv (and HELLO fields in session.json) from raw.bin + camera.csv."""
+    directory = Path(directory)
+    meta = read_meta(directory)
+    raw_path = directory / RAW_FILE
+    if not raw_path.is_file():
+        raise SessionError(f"{directory}: no {RAW_FILE} to rebuild from")
+    decoded = decode_raw(raw_path)
+    camera_path = directory / CAMERA_FILE
+    camera = read_camera(camera_path) if camera_path.is_file() else []
+    table, fit, timed = derive_session_ticks(meta, decoded, camera)
+    write_ticks(directory / TICKS_FILE, table)
+    if decoded.hellos and not meta.firmware:
+        meta.firmware = hello_fields(decoded.hellos[0][1])
+        write_meta(directory, meta)
+    delays = [s.median_delay_s for s in fit.segments] if fit else []
+    return RebuildReport(
+        ticks=len(table), readings=len(decoded.readings), valid_readings=len(timed),
+        camera_samples=sum(1 for s in camera if s.quality > 0),
+        clock_segments=len(fit.segments) if fit else 0,
+        median_delay_ms=round(1000 * float(np.median(delays)), 2) if delays else None,
+        ignored_trailing_bytes=decoded.ignored_trailing_bytes)
+
+
+def report_json(report: RebuildReport) -> str:
+    return json.dumps(report.__dict__, sort_keys=True)

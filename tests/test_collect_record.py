@@ -1,0 +1,231 @@
+"""`python -m host.collect record` as a user runs it: a subprocess reading a real pty
+through pyserial, fed with a coordinator stream."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from test_collect_streams import Player, PtyDevice, coordinator_stream, recorded_stream
+
+from host.collect.rawlog import read_raw_log, serial_bytes
+from host.collect.rebuild import decode_raw
+from host.protocol import Reading, decode_all
+from host.session import load_session, read_meta
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def start_recorder(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "host.collect", *args], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_port_open(device: PtyDevice, proc: subprocess.Popen, timeout_s: float = 15.0
+                       ) -> None:
+    """The recorder asks for HELLO as soon as it has the port open (pyserial flushes
+    the input buffer on open, so bytes written before that would be lost, as with a
+    real adapter)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if device.drain_input():
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"recorder exited early: {proc.communicate()}")
+        time.sleep(0.02)
+    raise AssertionError("recorder never opened the port")
+
+
+@pytest.fixture
+def device(tmp_path):
+    dev = PtyDevice(tmp_path / "ttyUSB-coordinator")
+    yield dev
+    dev.close()
+
+
+def clean_stream(seconds: float):
+    return recorded_stream("coordinator_clean.raw") or coordinator_stream(seconds)
+
+
+def test_sixty_second_stream_is_recorded_with_every_frame(device, tmp_path):
+    stream = clean_stream(60.0)
+    out = tmp_path / "session"
+    proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet")
+    wait_for_port_open(device, proc)
+    player = Player(device, stream.chunks, speed=20.0)  # 60 s of stream in ~3 s
+    player.start()
+    player.join()
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "recorded" in err and "(SIGINT)" in err
+    recorded = serial_bytes(read_raw_log(out / "raw.bin"))
+    assert recorded == stream.data  # byte for byte: nothing dropped, nothing added
+    messages, stats = decode_all(recorded)
+    assert messages == stream.messages and stats.crc_failures == 0
+    meta = read_meta(out)
+    assert meta.firmware["mac"] == "5c:cf:7f:01:02:03"
+    assert meta.extra["stopped_by"] == "SIGINT"
+    session = load_session(out)  # ticks.csv written at the end
+    assert len(session.ticks) > 0.9 * 60 / 0.05 / 20  # ticks span the (compressed) stream
+
+
+def test_kill9_keeps_every_frame_received_up_to_a_second_before(device, tmp_path):
+    stream = clean_stream(10.0)
+    out = tmp_path / "session"
+    proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet")
+    wait_for_port_open(device, proc)
+    player = Player(device, stream.chunks, speed=1.0)
+    player.start()
+    time.sleep(3.0)
+    killed_at = time.monotonic()
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=10)
+    player.stop.set()
+    player.join()
+    sent_before = max(n for t, n in player.sent if t <= killed_at - 1.0)
+    contents = read_raw_log(out / "raw.bin")  # reopens: a torn tail is ignored, not fatal
+    recorded = serial_bytes(contents)
+    assert len(recorded) >= sent_before
+    assert stream.data.startswith(recorded)
+    messages, stats = decode_all(recorded[:sent_before])
+    assert messages == decode_all(stream.data[:sent_before])[0]
+    assert stats.crc_failures == 0
+    # The killed session rebuilds from what survived.
+    rebuilt = subprocess.run([sys.executable, "-m", "host.collect", "rebuild", str(out)],
+                             cwd=ROOT, capture_output=True, text=True)
+    assert rebuilt.returncode == 0, rebuilt.stderr
+    assert len(load_session(out).ticks) >= 30
+
+
+def test_unplug_and_replug_reopens_and_records_the_gap(device, tmp_path):
+    stream = coordinator_stream(4.0)
+    half = len(stream.chunks) // 2
+    out = tmp_path / "session"
+    proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet")
+    wait_for_port_open(device, proc)
+    first = Player(device, stream.chunks[:half], speed=4.0)
+    first.start()
+    first.join()
+    time.sleep(0.3)
+    device.unplug()
+    time.sleep(0.5)
+    device.plug()  # a new pty: the link now points at a different /dev/pts/N
+    replugged_at = time.monotonic()
+    wait_for_port_open(device, proc, timeout_s=2.0)  # reopened (and asked for HELLO again)
+    reopen_delay = time.monotonic() - replugged_at
+    second = Player(device, stream.chunks[half:], speed=4.0)
+    second.start()
+    second.join()
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert reopen_delay < 2.0
+    events = [e for _, e in read_raw_log(out / "raw.bin").events()]
+    names = [e["event"] for e in events]
+    assert names == ["recording_started", "port_lost", "port_reopened", "recording_stopped"]
+    assert 0.4 < events[2]["gap_s"] < 2.6
+    decoded = decode_raw(out / "raw.bin")
+    assert [r for _, r in decoded.readings] == stream.readings  # both halves, every reading
+    assert decoded.stats.crc_failures == 0
+
+
+def test_sigterm_ends_cleanly_with_summary_and_ticks(device, tmp_path):
+    stream = coordinator_stream(3.0)
+    out = tmp_path / "session"
+    proc = start_recorder("--port", str(device.link), "--out", str(out))
+    wait_for_port_open(device, proc)
+    Player(device, stream.chunks, speed=2.0).run()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "readings per node {0: 60, 1: 60, 2: 60, 3: 60, 4: 60}" in err
+    assert "ticks.csv:" in err
+    ticks = load_session(out).ticks
+    assert ticks.node_ids == (0, 1, 2, 3, 4)
+    assert (ticks.rssi_dbm[5:] < 0).all()  # every node heard after the first ticks
+
+
+def test_duration_stops_a_scripted_run(device, tmp_path):
+    out = tmp_path / "session"
+    proc = start_recorder("--port", str(device.link), "--out", str(out), "--duration", "1.5",
+                          "--quiet")
+    wait_for_port_open(device, proc)
+    Player(device, coordinator_stream(1.0).chunks, speed=1.0).run()
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert read_meta(out).extra["stopped_by"] == "duration reached"
+
+
+def test_no_such_port_is_one_line_error_and_nothing_created(tmp_path):
+    out = tmp_path / "session"
+    proc = start_recorder("--port", str(tmp_path / "ttyNOPE"), "--out", str(out))
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    assert err.count("\n") == 1 and err.startswith("error: cannot open serial port")
+    assert not out.exists()
+
+
+def test_port_that_is_not_a_coordinator_is_refused(device, tmp_path):
+    out = tmp_path / "session"
+    device.write(b"")
+    proc = start_recorder("--port", str(device.link), "--out", str(out))
+    wait_for_port_open(device, proc)
+    device.write(b"AT+GMR\r\nOK\r\n" * 20)  # a modem, say: bytes, never a valid frame
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    assert "not a coordinator" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_existing_session_is_never_overwritten(device, tmp_path):
+    out = tmp_path / "session"
+    out.mkdir()
+    (out / "raw.bin").write_bytes(b"RSSIRAW1precious")
+    proc = start_recorder("--port", str(device.link), "--out", str(out))
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2 and "already holds a session" in err
+    assert (out / "raw.bin").read_bytes() == b"RSSIRAW1precious"
+
+
+def test_recording_can_be_replayed_as_the_source(device, tmp_path):
+    stream = coordinator_stream(2.0)
+    first = tmp_path / "first"
+    proc = start_recorder("--port", str(device.link), "--out", str(first), "--quiet")
+    wait_for_port_open(device, proc)
+    Player(device, stream.chunks, speed=4.0).run()
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=30)
+    copy = tmp_path / "copy"
+    rec = subprocess.run([sys.executable, "-m", "host.collect", "--port", str(first / "raw.bin"),
+                          "--out", str(copy), "--speed", "max", "--quiet"],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert rec.returncode == 0, rec.stderr
+    assert serial_bytes(read_raw_log(copy / "raw.bin")) == stream.data
+    original, replayed = load_session(first).ticks, load_session(copy).ticks
+    assert json.dumps(original.rssi_dbm.tolist()) == json.dumps(replayed.rssi_dbm.tolist())
+    assert all(isinstance(r, Reading) for _, r in decode_raw(copy / "raw.bin").readings)
+
+
+def test_fault_stream_counts_damage_without_losing_good_frames(device, tmp_path):
+    stream = recorded_stream("coordinator_faults.raw")
+    if stream is None:
+        pytest.skip("tests/data/coordinator_faults.raw not produced by the SIL yet")
+    out = tmp_path / "session"
+    proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet")
+    wait_for_port_open(device, proc)
+    Player(device, stream.chunks, speed=20.0).run()
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=30)
+    assert serial_bytes(read_raw_log(out / "raw.bin")) == stream.data
+    assert os.path.getsize(out / "ticks.csv") > 0
