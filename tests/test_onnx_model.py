@@ -1,0 +1,101 @@
+"""A wrong model file is refused with one line, exit 2, before any data is read."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import onnx
+import pytest
+from onnx import TensorProto, helper
+from test_export import tiny_model
+
+from host.onnx_model import ModelError, load_model
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tiny_model(tmp_path_factory)
+
+
+def _edited(model_path: Path, out: Path, edit) -> Path:  # noqa: ANN001
+    model = onnx.load(str(model_path))
+    edit(model)
+    onnx.save(model, str(out))
+    return out
+
+
+def _set_prop(model: onnx.ModelProto, key: str, value: str) -> None:
+    for p in model.metadata_props:
+        if p.key == key:
+            p.value = value
+
+
+def _drop_props(model: onnx.ModelProto, *keys: str) -> None:
+    kept = [(p.key, p.value) for p in model.metadata_props if p.key not in keys]
+    del model.metadata_props[:]
+    for k, v in kept:
+        model.metadata_props.add(key=k, value=v)
+
+
+def _identity_graph(model_path: Path, out: Path) -> Path:
+    """A valid ONNX file with our metadata but a foreign signature."""
+    x = helper.make_tensor_value_info("x", TensorProto.FLOAT, ["batch", 20, 5])
+    y = helper.make_tensor_value_info("y", TensorProto.FLOAT, ["batch", 20, 5])
+    graph = helper.make_graph([helper.make_node("Identity", ["x"], ["y"])], "g", [x], [y])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    for p in onnx.load(str(model_path)).metadata_props:
+        model.metadata_props.add(key=p.key, value=p.value)
+    onnx.save(model, str(out))
+    return out
+
+
+def _written(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path
+
+
+BAD_MODELS = {
+    "garbage": (lambda m, d: _written(d / "g.onnx", b"\x00not a model" * 50),
+                "not an ONNX model"),
+    "truncated": (lambda m, d: _written(d / "t.onnx", m.read_bytes()[:3000]),
+                  "not an ONNX model"),
+    "missing": (lambda m, d: d / "nothing.onnx", "no such model file"),
+    "no metadata": (lambda m, d: _edited(m, d / "n.onnx", lambda x: _drop_props(
+        x, "window", "bin_edges_m")), "metadata is missing window, bin_edges_m"),
+    "window mismatch": (lambda m, d: _edited(m, d / "w.onnx", lambda x: _set_prop(
+        x, "window", "32")), "does not match the metadata"),
+    "node mismatch": (lambda m, d: _edited(m, d / "k.onnx", lambda x: (
+        _set_prop(x, "node_ids", "[0, 1, 2, 3]"),
+        _set_prop(x, "node_roles", '["target", "reference", "reference", "reference"]'),
+        _set_prop(x, "norm_mean", "[0, 0, 0, 0]"), _set_prop(x, "norm_std", "[1, 1, 1, 1]"))),
+        "does not match the metadata"),
+    "foreign signature": (lambda m, d: _identity_graph(m, d / "i.onnx"),
+                          "expected only 'rssi_dbm'"),
+    "bad json": (lambda m, d: _edited(m, d / "j.onnx", lambda x: _set_prop(
+        x, "bin_edges_m", "[1, 2")), "not valid JSON"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_MODELS))
+def test_bad_model_is_refused_in_one_line(case: str, model_path: Path, tmp_path: Path) -> None:
+    make, reason = BAD_MODELS[case]
+    bad = make(model_path, tmp_path)
+    with pytest.raises(ModelError, match=reason.replace("(", r"\(")) as info:
+        load_model(bad, threads=1)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("case", ["truncated", "window mismatch", "no metadata"])
+def test_infer_refuses_bad_model_before_reading_data(case: str, model_path: Path,
+                                                     tmp_path: Path) -> None:
+    bad = BAD_MODELS[case][0](model_path, tmp_path)
+    # The port does not exist: had infer touched the source first, it would say so instead.
+    proc = subprocess.run([sys.executable, "-m", "host.infer", "--onnx", str(bad), "--port",
+                           str(tmp_path / "no-such-port")], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("host.infer: refused model:"), proc.stderr
+    assert "no-such-port" not in proc.stderr and proc.stdout == ""
