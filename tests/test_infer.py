@@ -1,0 +1,232 @@
+"""host.infer end to end: replays, a real pty through pyserial, trust rules, several targets."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tty
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_export import stream_chunks, tiny_model, write_recording
+
+from host.infer.__main__ import main
+from host.infer.estimator import STATUS_NONE, STATUS_OK, LiveEstimator
+from host.infer.runner import TickLoop
+from host.onnx_model import load_model
+from host.serial_link import ReplaySource
+
+INFER = [sys.executable, "-m", "host.infer"]
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tiny_model(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_recording(tmp_path_factory.mktemp("rec") / "session", seconds=20.0)
+
+
+def _json_rows(text: str) -> list[dict]:
+    return [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+
+
+def test_replay_prints_estimates_and_running_mae_then_exits_0(model_path: Path,
+                                                              recording: Path) -> None:
+    proc = subprocess.run([*INFER, "--onnx", str(model_path), "--replay", str(recording),
+                           "--fast"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    estimates = [ln for ln in lines if " m  p=" in ln]
+    assert len(lines) == 400 - 1 and len(estimates) >= 370  # 20 s of ticks; 1 s to fill
+    assert "MAE" in estimates[-2] and "truth" in estimates[-2]
+    assert "filling the window" in lines[0]
+    assert "end of source" in proc.stderr and "running MAE against the camera" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_json_and_csv_outputs_agree(model_path: Path, recording: Path, tmp_path: Path,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "est.csv"
+    assert main(["--onnx", str(model_path), "--replay", str(recording), "--fast", "--json",
+                 "--out", str(out)]) == 0
+    rows = _json_rows(capsys.readouterr().out)
+    with open(out, newline="") as f:
+        table = list(csv.DictReader(f))
+    assert len(rows) == len(table) == 399
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert ok and set(ok[-1]) >= {"t_s", "target", "distance_m", "confidence", "bin",
+                                  "bin_low_m", "bin_high_m", "ages_s", "truth_m",
+                                  "running_mae_m"}
+    last, last_csv = ok[-1], [r for r in table if r["status"] == "ok"][-1]
+    assert last["bin_low_m"] <= last["distance_m"] <= last["bin_high_m"]
+    assert 0 < last["confidence"] <= 1 and set(last["ages_s"]) == {"0", "1", "2", "3", "4"}
+    assert float(last_csv["distance_m"]) == pytest.approx(last["distance_m"])
+    assert float(last_csv["running_mae_m"]) == pytest.approx(last["running_mae_m"])
+    assert list(table[0])[6:11] == ["age_target", "age_1", "age_2", "age_3", "age_4"]
+    none = [r for r in rows if r["status"] == "none"]
+    assert none[0]["distance_m"] is None and "filling" in none[0]["reason"]
+
+
+def test_silent_node_degrades_then_old_data_gives_no_estimate(
+        model_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = write_recording(tmp_path / "silent", seconds=16.0, silent={3: 8.0})
+    assert main(["--onnx", str(model_path), "--replay", str(rec), "--fast", "--json",
+                 "--stale-after", "0.5", "--max-age", "3"]) == 0
+    rows = {round(r["t_s"], 2): r for r in _json_rows(capsys.readouterr().out)}
+    assert rows[7.5]["status"] == "ok"
+    assert rows[8.25]["status"] == "ok"  # silent 0.3 s: still fresh enough
+    degraded = rows[9.0]
+    assert degraded["status"] == "degraded" and degraded["distance_m"] is not None
+    assert "node 3 silent" in degraded["reason"] and "node 1" not in degraded["reason"]
+    gone = rows[12.0]
+    assert gone["status"] == "none" and gone["distance_m"] is None
+    assert "older than --max-age 3 s: node 3" in gone["reason"]
+
+
+def test_several_targets_one_onnxruntime_call_per_tick(model_path: Path, tmp_path: Path
+                                                       ) -> None:
+    rec = write_recording(tmp_path / "multi", seconds=6.0, extra_targets=(5, 6))
+    model = load_model(model_path, threads=1)
+    runs: list[int] = []
+    real_session = model._session
+
+    class CountingSession:  # counts what reaches onnxruntime, batch size included
+        def run(self, names, feeds):  # noqa: ANN001
+            runs.append(len(feeds["rssi_dbm"]))
+            return real_session.run(names, feeds)
+
+    model._session = CountingSession()
+    results = []
+    estimator = LiveEstimator(model, target_ids=[0])
+    loop = TickLoop(estimator, results.append)
+    source = ReplaySource(rec, speed=None)
+    source.open()
+    loop.run_fast(source.items())
+    assert estimator.target_ids == [0, 5, 6]  # 5 and 6 joined when their readings came
+    full = [r for r in results if (r.status != STATUS_NONE).all() and len(r) == 3]
+    assert len(full) > 60
+    ticks_with_estimates = sum(1 for r in results if (r.status != STATUS_NONE).any())
+    assert len(runs) == ticks_with_estimates and model.calls == len(runs)
+    assert max(runs) == 3  # all three targets in one batch
+    last = full[-1]
+    assert len(set(np.round(last.distance_m, 3))) >= 2 or len(set(last.bin)) >= 1
+    assert (last.status == STATUS_OK).all()
+
+
+class _Lines:
+    """Lines of a subprocess's stream, collected on a thread."""
+
+    def __init__(self, stream) -> None:  # noqa: ANN001
+        self.q: queue.Queue[str] = queue.Queue()
+        self.all: list[str] = []
+        threading.Thread(target=self._pump, args=(stream,), daemon=True).start()
+
+    def _pump(self, stream) -> None:  # noqa: ANN001
+        for line in stream:
+            self.q.put(line)
+
+    def drain(self) -> list[str]:
+        """Everything so far, once the process has exited (its pipes are at EOF)."""
+        time.sleep(0.2)
+        while not self.q.empty():
+            self.all.append(self.q.get())
+        return self.all
+
+    def wait_for(self, predicate, timeout_s: float) -> list[str]:  # noqa: ANN001
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = self.q.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            self.all.append(line)
+            if predicate(self.all):
+                return self.all
+        raise AssertionError("timed out; got:\n" + "".join(self.all[-20:]))
+
+
+def _new_pty(link: Path) -> int:
+    """A pty pair whose slave `link` points at (atomically); returns the master fd."""
+    master, slave = os.openpty()
+    tty.setraw(slave)  # no echo, no line discipline: bytes pass as on a USB serial port
+    tmp = link.with_suffix(".new")
+    tmp.unlink(missing_ok=True)
+    tmp.symlink_to(os.ttyname(slave))
+    os.replace(tmp, link)
+    os.close(slave)
+    return master
+
+
+def _feed(master: int, chunks: list[tuple[float, bytes]], stop: threading.Event) -> None:
+    start = time.monotonic()
+    for t_s, data in chunks:
+        if stop.wait(max(0.0, start + t_s - time.monotonic())):
+            return
+        try:
+            os.write(master, data)
+        except OSError:
+            return
+
+
+def test_live_port_through_real_pty_survives_unplug(model_path: Path, tmp_path: Path) -> None:
+    link = tmp_path / "coordinator"
+    master = _new_pty(link)
+    proc = subprocess.Popen([*INFER, "--onnx", str(model_path), "--port", str(link), "--json",
+                             "--stale-after", "0.3", "--max-age", "1.0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, err = _Lines(proc.stdout), _Lines(proc.stderr)
+    stop = threading.Event()
+    try:
+        feeder = threading.Thread(target=_feed, args=(master, stream_chunks(30.0), stop))
+        feeder.start()
+        ok = lambda rows: sum('"status": "ok"' in r for r in rows) >= 10  # noqa: E731
+        out.wait_for(ok, timeout_s=20)
+        stop.set()
+        feeder.join()
+        os.close(master)  # the USB cable comes out
+        err.wait_for(lambda ls: any("port_lost" in x for x in ls), timeout_s=10)
+        out.wait_for(lambda rows: '"status": "none"' in rows[-1], timeout_s=10)
+        master = _new_pty(link)  # ... and goes back in (a new device node)
+        err.wait_for(lambda ls: any("port_reopened" in x for x in ls), timeout_s=10)
+        n_before = len(out.all)
+        stop = threading.Event()
+        feeder = threading.Thread(target=_feed, args=(master, stream_chunks(30.0), stop))
+        feeder.start()
+        out.wait_for(lambda rows: len(rows) > n_before and sum(
+            '"status": "ok"' in r for r in rows[n_before:]) >= 5, timeout_s=20)
+        proc.send_signal(signal.SIGINT)  # Ctrl-C
+        assert proc.wait(timeout=10) == 0
+    finally:
+        stop.set()
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
+    stderr = "".join(err.drain())
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    rows = [json.loads(x) for x in out.drain() if x.startswith("{")]
+    assert {r["target"] for r in rows} == {0}
+    assert any(r["status"] == "ok" and r["distance_m"] is not None for r in rows)
+
+
+def test_replay_in_real_time_stops_cleanly_on_ctrl_c(model_path: Path, recording: Path
+                                                     ) -> None:
+    proc = subprocess.Popen([*INFER, "--onnx", str(model_path), "--replay", str(recording)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out = _Lines(proc.stdout)
+    out.wait_for(lambda ls: len(ls) >= 25, timeout_s=20)  # real time: ~1.3 s of ticks
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=10) == 0
+    stderr = proc.stderr.read()
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    assert len(out.all) < 200  # it was really pacing, not racing through 20 s of data
