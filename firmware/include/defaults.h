@@ -39,7 +39,8 @@
 #define DEFAULT_TX_QUEUE_BYTES 2048u
 #endif
 // Rescan for the WAP when no node has reported an associated reading for this long
-// (the WAP may have moved to another channel, taking the nodes with it).
+// (at boot: DEFAULT_WIFI_CHANNEL may be wrong; later: the WAP may have moved to
+// another channel, taking the nodes with it).
 #ifndef DEFAULT_RESCAN_SILENCE_MS
 #define DEFAULT_RESCAN_SILENCE_MS 3000u
 #endif

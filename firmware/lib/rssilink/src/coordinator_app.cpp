@@ -22,8 +22,9 @@ void CoordinatorApp::setup() {
     const uint8_t sync = kDelimiter;  // a clean frame boundary for a listening CCU
     queue_frame(&sync, 1);
     send_hello(kHelloBoot, now);
-    hal_.scan_start();
-    scanning_ = true;
+    // Listen on the configured channel first and scan only if no associated
+    // node is heard there within rescan_silence_ms: a scan blinds the radio for
+    // about 1.5 s, and with the router on its fixed channel it is rarely needed.
     last_associated_ms_ = now;
     status_timer_.start(now + config_.status_period_ms);
 }
@@ -128,9 +129,10 @@ void CoordinatorApp::send_status(uint32_t now) {
     queue_frame(frame, encode_frame(status_, frame, sizeof frame));
 }
 
-// ESP-NOW only reaches nodes on the WAP's channel. Scan at boot; scan again
-// when no node has reported an association for a while (the WAP may have
-// moved and taken the nodes along); back off while the WAP cannot be found.
+// ESP-NOW only reaches nodes on the WAP's channel. Scan when no node has
+// reported an association for a while (at boot: the configured channel may be
+// wrong; later: the WAP may have moved and taken the nodes along); back off
+// while the WAP cannot be found.
 void CoordinatorApp::follow_channel(uint32_t now) {
     if (scanning_) {
         const int result = hal_.scan_poll();

@@ -1,0 +1,68 @@
+# Host-side builds of the firmware: native unit tests, the ESP8266 cross-compile
+# check, the software-in-the-loop binary and the recorded test data.
+# Called from the top-level Makefile as `make -C firmware <target>`.
+# (The chip images themselves are built by PlatformIO: see platformio.ini.)
+
+CXX       ?= g++
+XCXX      := xtensa-lx106-elf-g++
+XSIZE     := xtensa-lx106-elf-size
+BUILD     := build
+LIB_SRC   := lib/rssilink/src
+LIB_CPP   := $(wildcard $(LIB_SRC)/*.cpp)
+LIB_H     := $(wildcard $(LIB_SRC)/*.h) include/defaults.h
+WARN      := -Wall -Wextra -Werror
+HOSTFLAGS := -std=c++17 $(WARN) -O2 -Iinclude -I$(LIB_SRC)
+XFLAGS    := -std=c++17 -Os -mlongcalls -fno-exceptions -fno-rtti $(WARN) -Iinclude -I$(LIB_SRC)
+PY        ?= python3
+SIL       := $(BUILD)/sil/rssi_sil
+VECGEN    := $(BUILD)/sil/make_vectors
+TESTS     := $(BUILD)/test/test_link $(BUILD)/test/test_apps
+DATA      := ../tests/data
+VECTORS   := ../tests/vectors
+
+.PHONY: test cross sil test-data clean
+
+# ---- native unit tests (the same files `pio test -e native` runs with Unity)
+test: $(TESTS)
+	@set -e; for t in $(TESTS); do echo "== $$t"; ./$$t; done
+
+$(BUILD)/test/%: test/%/test_main.cpp test/minunity/unity.h $(LIB_CPP) $(LIB_H) $(wildcard test/support/*.h)
+	@mkdir -p $(@D)
+	$(CXX) $(HOSTFLAGS) -Itest/minunity -Itest/support $< $(LIB_CPP) -o $@
+
+# ---- the portable library compiled for the real chip; prints its code size
+cross:
+	@if ! command -v $(XCXX) >/dev/null 2>&1; then \
+	    echo "firmware cross-compile skipped: $(XCXX) not installed (apt install gcc-xtensa-lx106 picolibc-xtensa-lx106-elf)"; \
+	    exit 0; fi; \
+	set -e; mkdir -p $(BUILD)/xtensa; \
+	for f in $(LIB_CPP); do \
+	    $(XCXX) $(XFLAGS) -c $$f -o $(BUILD)/xtensa/$$(basename $$f .cpp).o; done; \
+	$(XSIZE) -t $(BUILD)/xtensa/*.o
+
+# ---- software in the loop: the same node/coordinator sources on a host HAL
+sil: $(SIL)
+
+SIL_CPP := $(wildcard sil/*.cpp)
+SIL_MAIN := $(filter-out sil/make_vectors.cpp,$(SIL_CPP))
+
+$(SIL): $(SIL_MAIN) $(wildcard sil/*.h) $(LIB_CPP) $(LIB_H)
+	@mkdir -p $(@D)
+	$(CXX) $(HOSTFLAGS) -Isil $(SIL_MAIN) $(LIB_CPP) -o $@ -lutil
+
+$(VECGEN): sil/make_vectors.cpp $(LIB_CPP) $(LIB_H)
+	@mkdir -p $(@D)
+	$(CXX) $(HOSTFLAGS) $< $(LIB_CPP) -o $@
+
+# ---- recorded streams and golden vectors, byte for byte from the sources
+test-data: $(SIL) $(VECGEN)
+	$(VECGEN) $(VECTORS)
+	$(PY) sil/make_trace.py --out $(BUILD)/sil/trace.csv
+	$(SIL) --trace $(BUILD)/sil/trace.csv --seed 1 --out $(DATA)/sil_clean.raw \
+	    --summary-json $(DATA)/sil_clean.summary.json
+	$(SIL) --trace $(BUILD)/sil/trace.csv --seed 2 --out $(DATA)/sil_faults.raw \
+	    --radio-loss 0.02 --radio-dup 0.01 --node-reboot 2@12.5 --wap-loss 20:26:11 \
+	    --serial-corrupt 0.01 --summary-json $(DATA)/sil_faults.summary.json
+
+clean:
+	rm -rf $(BUILD)
