@@ -141,7 +141,12 @@ class TrackerConfig:
     sat_min: int = 110
     val_min: int = 45
     area_ratio: tuple[float, float] = (0.45, 1.9)  # blob area / expected patch area
-    min_circularity: float = 0.70  # 4 pi area / perimeter^2 (1 for a circle)
+    # Circularity as area / area of the smallest enclosing circle (1 for a disc,
+    # 2/pi for a square) and the spread of the outline's radii (std / mean: 0 for
+    # a disc, ~0.1 for a square). On pixel outlines these two separate a blurred
+    # disc from a patch-sized square far better than 4 pi A / P^2 does.
+    min_circularity: float = 0.80
+    max_radial_spread: float = 0.065
     min_solidity: float = 0.85  # red pixels / pixels inside the outline (a ring fails)
 
 
@@ -223,20 +228,18 @@ class PatchDetector:
             if not (u0 == 0 or v0 == 0 or u1 == w or v1 == h):
                 return None
         outline_area = cv2.contourArea(contour)
-        perimeter = cv2.arcLength(contour, True)
-        if outline_area <= 0 or perimeter <= 0:
+        if outline_area <= 0:
             return None
         expected = math.pi * radius**2
         if not (cfg.area_ratio[0] <= outline_area / expected <= cfg.area_ratio[1]):
             return None
-        # Pixel-traced outlines have a longer perimeter than the true circle; the
-        # 0.95 factor keeps a blurred disc near circularity 1.
-        circularity = min(1.0, 4 * math.pi * outline_area / (0.95 * perimeter) ** 2)
+        roundness, spread = _roundness(contour, outline_area)
         filled = np.zeros_like(mask)
         cv2.drawContours(filled, [contour], -1, 255, thickness=cv2.FILLED)
         inside = filled > 0
         solidity = float(np.count_nonzero(mask[inside])) / max(1, int(np.count_nonzero(inside)))
-        if circularity < cfg.min_circularity or solidity < cfg.min_solidity:
+        if (roundness < cfg.min_circularity or spread > cfg.max_radial_spread
+                or solidity < cfg.min_solidity):
             return None
         blob = np.where(inside, mask, 0)
         m = cv2.moments(blob, binaryImage=True)
@@ -245,7 +248,17 @@ class PatchDetector:
         u = u0 + m["m10"] / m["m00"]
         v = v0 + m["m01"] / m["m00"]
         x_m, y_m = self.calibration.to_metres(u, v)
-        return Detection(u, v, x_m, y_m, quality=round(min(circularity, solidity), 3))
+        return Detection(u, v, x_m, y_m, quality=round(min(roundness, solidity), 3))
+
+
+def _roundness(contour: np.ndarray, area: float) -> tuple[float, float]:
+    """(enclosing-circle fill, radial spread) of an outline; see TrackerConfig."""
+    _, enclosing_r = cv2.minEnclosingCircle(contour)
+    fill = area / (math.pi * enclosing_r**2) if enclosing_r > 0 else 0.0
+    m = cv2.moments(contour)
+    pts = contour[:, 0, :].astype(np.float64)
+    radii = np.hypot(pts[:, 0] - m["m10"] / m["m00"], pts[:, 1] - m["m01"] / m["m00"])
+    return float(min(1.0, fill)), float(radii.std() / max(radii.mean(), 1e-9))
 
 
 # --- tracking over time -----------------------------------------------------------------

@@ -1,0 +1,171 @@
+"""The red-patch tracker on synthetic ceiling-camera frames with known positions.
+
+(The ≥500-frame acceptance run is `python -m host.bench camera`; this keeps to ~50.)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from host.camera import Calibration, CameraError, FrameSource, PatchDetector, PatchTracker
+from host.collect.sankhe2019 import REFERENCE_POSITIONS, WAP
+from host.sim.camera_render import (
+    Distractor,
+    Lighting,
+    RenderOptions,
+    default_distractors,
+    metre_to_pixel_homography,
+    pixel_to_metre_homography,
+    project,
+    render_frame,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+CORNERS_M = [REFERENCE_POSITIONS[i] for i in (1, 2, 3, 4)]
+
+
+def calibration() -> Calibration:
+    return Calibration.from_points([project(x, y) for x, y in CORNERS_M], CORNERS_M)
+
+
+def lawnmower(n: int, dt: float = 0.05) -> np.ndarray:
+    """Positions of a robot sweeping the arena at 0.5 m/s (n samples)."""
+    path, x, y, direction = [], -1.6, -1.25, 1.0
+    for _ in range(n):
+        path.append((x, y))
+        x += direction * 0.5 * dt
+        if not -1.65 < x < 2.05:
+            direction, y = -direction, y + 0.3
+    return np.array(path)
+
+
+def options(k: int) -> RenderOptions:
+    """Half the frames under the lab lights, half dimmer with a gradient (a lighting change)."""
+    lighting = Lighting() if k % 2 == 0 else Lighting(gain=0.65, gradient=0.35,
+                                                      gradient_angle_deg=30.0)
+    return RenderOptions(blur_sigma_px=1.2, noise_sigma=4.0, lighting=lighting,
+                         distractors=default_distractors())
+
+
+def test_calibration_from_four_corners_matches_the_camera():
+    cal = calibration()
+    assert np.allclose(cal.matrix, pixel_to_metre_homography(), atol=1e-9)
+    u, v = project(0.3, -0.4)
+    assert cal.to_metres(u, v) == pytest.approx((0.3, -0.4), abs=1e-9)
+    assert Calibration.from_dict(json.loads(json.dumps(cal.to_dict()))) == cal
+    with pytest.raises(CameraError, match="degenerate"):
+        Calibration.from_points([(0, 0), (1, 1), (2, 2), (3, 3)], CORNERS_M)
+
+
+def test_tracker_error_on_synthetic_frames_is_within_4_mm():
+    rng = np.random.default_rng(7)
+    tracker = PatchTracker(calibration(), wap=WAP)
+    errors = []
+    for k, (x, y) in enumerate(lawnmower(300)[::6]):  # 50 frames across the arena
+        frame = render_frame(x, y, rng, options=options(k), heading_deg=float(k * 37 % 360))
+        sample, det = tracker.track(k * 0.3, frame)
+        assert sample.quality > 0, f"no detection at ({x:.2f}, {y:.2f})"
+        errors.append(math.hypot(sample.x_m - x, sample.y_m - y))
+        assert det.distance_m == pytest.approx(math.hypot(x - WAP.x_m, y - WAP.y_m), abs=0.005)
+    rms_mm = 1000 * math.sqrt(np.mean(np.square(errors)))
+    assert rms_mm <= 4.0
+
+
+def test_distractors_alone_are_never_detected():
+    rng = np.random.default_rng(8)
+    detector = PatchDetector(calibration())
+    extra = (Distractor(0.5, 0.4, "box", 0.12, 10.0),  # patch-sized square
+             Distractor(-0.8, -0.5, "ring", 0.07),  # patch-sized ring
+             Distractor(1.4, 0.9, "disc", 0.02),  # a small red dot
+             Distractor(-1.2, 0.8, "disc", 0.16))  # a large red disc
+    for k in range(6):
+        opts = options(k)
+        opts = RenderOptions(opts.blur_sigma_px, opts.noise_sigma, True,
+                             tuple(opts.distractors) + extra, opts.lighting)
+        frame = render_frame(50.0, 50.0, rng, options=opts)  # robot outside the view
+        assert detector.detect(frame) == []
+
+
+def test_a_jump_faster_than_the_robot_is_a_gap_not_a_guess():
+    rng = np.random.default_rng(9)
+    tracker = PatchTracker(calibration())
+    opts = RenderOptions(distractors=())
+    first, _ = tracker.track(0.0, render_frame(0.0, 0.0, rng, options=opts))
+    assert first.quality > 0
+    # 0.05 s later the "robot" is 1 m away: the camera glitched (or saw something else).
+    jumped, _ = tracker.track(0.05, render_frame(1.0, 0.0, rng, options=opts))
+    assert jumped.quality == 0 and math.isnan(jumped.x_m) and math.isnan(jumped.y_m)
+    assert tracker.stats.gated == 1
+    # Back where it can be: trusted again.
+    back, _ = tracker.track(0.10, render_frame(0.02, 0.0, rng, options=opts))
+    assert back.quality > 0 and back.x_m == pytest.approx(0.02, abs=0.004)
+
+
+def test_empty_frames_and_two_lookalike_patches_at_start_are_gaps():
+    rng = np.random.default_rng(10)
+    tracker = PatchTracker(calibration())
+    empty, _ = tracker.track(0.0, render_frame(50.0, 50.0, rng))
+    assert empty.quality == 0 and math.isnan(empty.x_m)
+    twin = RenderOptions(distractors=(Distractor(1.0, 0.5, "disc", 0.06, bgr=(40, 30, 205)),))
+    ambiguous, _ = tracker.track(0.05, render_frame(-1.0, -0.5, rng, options=twin))
+    assert ambiguous.quality == 0 and tracker.stats.ambiguous == 1
+
+
+def write_video(path: Path, positions: np.ndarray, fps: float = 20.0) -> None:
+    rng = np.random.default_rng(11)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (1280, 720))
+    assert writer.isOpened()
+    for k, (x, y) in enumerate(positions):
+        writer.write(render_frame(x, y, rng, options=options(k)))
+    writer.release()
+
+
+def test_video_file_source_and_headless_calibrate(tmp_path):
+    video = tmp_path / "ceiling.avi"
+    positions = lawnmower(20)
+    write_video(video, positions)
+    frames = list(FrameSource(str(video), realtime=False).frames())
+    assert len(frames) == 20
+    assert [t for t, _ in frames][:3] == pytest.approx([0.0, 0.05, 0.1])
+    points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    out = tmp_path / "calibration.json"
+    run = subprocess.run([sys.executable, "-m", "host.collect", "calibrate", "--camera",
+                          str(video), "--points", *points, "--out", str(out)],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    cal = Calibration.from_dict(json.loads(out.read_text())["calibration"])
+    assert np.allclose(cal.matrix, pixel_to_metre_homography(), atol=1e-5)
+    assert cal.image_size == (1280, 720)
+    assert (tmp_path / "calibration.png").is_file()  # the preview to check by eye
+    # Through MJPEG compression the tracker still finds every frame.
+    tracker = PatchTracker(cal)
+    errs = [math.hypot(s.x_m - x, s.y_m - y)
+            for (t, f), (x, y) in zip(frames, positions, strict=True)
+            for s in [tracker.track(t, f)[0]]]
+    assert max(errs) < 0.01
+
+
+def test_bad_camera_inputs_are_clear_errors(tmp_path):
+    with pytest.raises(CameraError, match="no such video file"):
+        FrameSource(str(tmp_path / "missing.avi"))
+    junk = tmp_path / "junk.avi"
+    junk.write_bytes(b"not a video")
+    with pytest.raises(CameraError, match="cannot open"):
+        FrameSource(str(junk))
+    run = subprocess.run([sys.executable, "-m", "host.collect", "calibrate", "--points",
+                          "1,2", "3,4", "5,6", "x"], cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 2 and run.stderr.startswith("error: pixel point 'x'")
+
+
+def test_homography_is_a_real_perspective():
+    """Guard for the accuracy test: the renderer's mapping is not a mere affine scale."""
+    hom = metre_to_pixel_homography()
+    assert abs(hom[2, 0]) + abs(hom[2, 1]) > 1e-4
