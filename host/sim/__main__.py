@@ -1,0 +1,162 @@
+"""`python -m host.sim {session,frames,stats,crb}`: the simulator's command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from host.session import META_FILE, SessionError, find_sessions, load_session
+from host.sim.crb import reference_sigma, scenario_bounds, target_sigma
+from host.sim.frames import render_sequence
+from host.sim.generate import simulate
+from host.sim.scenario import ScenarioError, load_scenario
+from host.sim.session_files import write_sim_session
+from host.sim.stats import check_against, format_stats, session_stats
+
+DEFAULT_MINUTES = 30.0
+
+
+def _scenario(args: argparse.Namespace):
+    scenario = load_scenario(args.scenario)
+    return scenario.with_extra_targets(getattr(args, "targets", 0))
+
+
+def cmd_session(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if (out / META_FILE).exists() and not args.force:
+        raise SessionError(f"{out} already holds a session (use --force to overwrite it)")
+    scenario = _scenario(args)
+    result = simulate(scenario, args.day, args.minutes, args.seed,
+                      scenario_label=str(args.scenario or "default"), name=out.name)
+    write_sim_session(result, out)
+    print(f"wrote {out}: {len(result.ticks)} ticks, {len(result.camera.t_s)} camera frames, "
+          f"{sum(len(t.t_s) for t in result.traces.values())} trace rows "
+          f"(scenario {scenario.name}, day {args.day}, seed {args.seed})")
+    return 0
+
+
+def cmd_frames(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    csv_path = render_sequence(scenario, Path(args.out), args.count, args.seed,
+                               speed_mps=args.speed, distractors=not args.no_distractors,
+                               lighting_change=not args.no_lighting_change)
+    print(f"wrote {args.count} frames to {args.out}; truth in {csv_path}")
+    return 0
+
+
+def _session_paths(paths: list[str]) -> list[Path]:
+    found: list[Path] = []
+    for p in paths:
+        found += find_sessions(p)
+    return found
+
+
+def cmd_stats(args: argparse.Namespace) -> int:
+    sessions = [load_session(p) for p in _session_paths(args.sessions)]
+    stats = [session_stats(s, args.interval) for s in sessions]
+    real = ([session_stats(load_session(p)) for p in _session_paths(args.against)]
+            if args.against else [])
+    checks = {s.name: check_against(s, real) for s in sessions} if real else {}
+    if args.json:
+        doc = {"sessions": [s.to_dict() for s in stats]}
+        if checks:
+            doc["checks"] = {name: [{**c.__dict__, "ok": c.ok} for c in cs]
+                             for name, cs in checks.items()}
+        print(json.dumps(doc, indent=2, sort_keys=True))
+    else:
+        for s in stats:
+            print(format_stats(s))
+        for name, cs in checks.items():
+            bad = [c for c in cs if not c.ok]
+            print(f"{name}: {len(cs) - len(bad)}/{len(cs)} statistics inside the real bands")
+            for c in bad:
+                print(f"  outside: node {c.node_id} {c.stat} at {c.interval_s:.3f} s = "
+                      f"{c.value:.3f}, band [{c.low:.3f}, {c.high:.3f}]")
+    return 0 if all(c.ok for cs in checks.values() for c in cs) else 1
+
+
+def cmd_crb(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    r = scenario.radio
+    print(f"scenario {scenario.name}: path-loss exponent n = {r.path_loss_exponent}, "
+          f"{args.samples} independent reading(s) per estimate")
+    for label, budget in (("target", target_sigma(r)), ("reference", reference_sigma(r))):
+        parts = ", ".join(f"{k} {v ** 0.5:.2f}" for k, v in budget.__dict__.items())
+        print(f"  sigma({label}) = {budget.total_db:.2f} dB  ({parts})")
+    print(f"  {'node':>4} {'role':<9} {'d_m':>6} {'sigma_db':>8} {'crb_m':>7} {'crb_rel':>7}")
+    for b in scenario_bounds(scenario, args.distances, args.samples):
+        print(f"  {b.node_id:>4} {b.role:<9} {b.distance_m:>6.2f} {b.sigma_db:>8.2f} "
+              f"{b.crb_m:>7.3f} {b.crb_m / b.distance_m:>7.1%}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m host.sim", description=(
+        "Calibrated simulator of the RSSI testbed (docs/simulator.md)."))
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("session", help="write a simulated session directory",
+                       description="Simulate a session: session.json, ticks.csv (50 ms), "
+                                   "camera.csv, traces.csv (for the firmware SIL), truth.csv.")
+    s.add_argument("--out", required=True, help="session directory to create")
+    s.add_argument("--scenario", help="scenario JSON (default: the paper's layout)")
+    s.add_argument("--day", type=int, default=0, help="furniture layout / day index (0-3)")
+    s.add_argument("--minutes", type=float, default=DEFAULT_MINUTES,
+                   help=f"session length (default {DEFAULT_MINUTES:g})")
+    s.add_argument("--seed", type=int, default=0, help="session seed (default 0)")
+    s.add_argument("--targets", type=int, default=0,
+                   help="extra targets (ids 5, 6, ...) on robots of their own")
+    s.add_argument("--force", action="store_true", help="overwrite an existing session")
+    s.set_defaults(func=cmd_session)
+
+    f = sub.add_parser("frames", help="render ceiling-camera frames with true positions",
+                       description="Render 1280x720 frames of the robot's red patch (perspective, "
+                                   "blur, noise, lighting change, red distractors).")
+    f.add_argument("--out", required=True, help="a directory (PNGs) or a .mp4/.avi file")
+    f.add_argument("--count", type=int, default=100, help="number of frames (default 100)")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--speed", type=float, default=0.3, help="robot speed, m/s (default 0.3)")
+    f.add_argument("--scenario", help="scenario JSON (default: the paper's layout)")
+    f.add_argument("--no-distractors", action="store_true", help="no red distractor objects")
+    f.add_argument("--no-lighting-change", action="store_true",
+                   help="keep the lighting constant")
+    f.set_defaults(func=cmd_frames)
+
+    st = sub.add_parser("stats", help="calibration statistics of sessions",
+                        description="Per node: RSSI std, fraction of rows whose value changes, "
+                                    "correlation of distance with RSSI, lag-1 autocorrelation, "
+                                    "at each session's own row interval.")
+    st.add_argument("sessions", nargs="+", help="session directories (or folders of them)")
+    st.add_argument("--interval", type=float,
+                    help="resample to this row interval first (s), e.g. 0.12 or 1.0")
+    st.add_argument("--against", nargs="+", metavar="REAL",
+                    help="real sessions: check every statistic, at each real session's row "
+                         "interval, against their [min, max] widened by 20%% of the span; "
+                         "exit 1 if any is outside")
+    st.add_argument("--json", action="store_true", help="machine-readable output")
+    st.set_defaults(func=cmd_stats)
+
+    c = sub.add_parser("crb", help="Cramér-Rao bound on range per link",
+                       description="std(d) >= (ln10/10) (sigma/n) d for the scenario's links.")
+    c.add_argument("--scenario", help="scenario JSON (default: the paper's layout)")
+    c.add_argument("--distances", type=float, nargs="+", default=[0.5, 1.0, 2.0, 3.0],
+                   help="target distances to evaluate (m)")
+    c.add_argument("--samples", type=int, default=1,
+                   help="independent readings per estimate (default 1)")
+    c.set_defaults(func=cmd_crb)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ScenarioError, SessionError, OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,222 @@
+"""One simulated session: a world for a scenario and day, driven for a while.
+
+Randomness comes from three independent seeds, so that what should stay fixed
+does: the hardware seed (each chip's offset: the same boards every day), the
+day's seed (the furniture: shadowing field, multipath, the day's offset) and
+the session seed (the robot's schedule, temporal drift, beacon phases,
+measurement noise, failures, camera noise and glitches). The same three seeds
+always give the same arrays.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.session import ROLE_REFERENCE as SESSION_REFERENCE
+from host.session import ROLE_TARGET as SESSION_TARGET
+from host.session import CameraSample, NodeInfo, Point, SessionMeta, TickTable
+from host.sim.camera_render import pixel_to_metre_homography
+from host.sim.camera_track import CameraTrack, camera_track
+from host.sim.motion import Trajectory, make_trajectory
+from host.sim.radio import (
+    RSSI_FAILURE,
+    BeaconTrace,
+    FadingField,
+    beacon_times,
+    body_block_loss,
+    chip_readout,
+    draw_antenna,
+    draw_fading,
+    link_power_dbm,
+    smooth_process,
+    wavelength_m,
+)
+from host.sim.scenario import ROLE_REFERENCE, DaySpec, Scenario, ScenarioError
+from host.sim.shadowing import ShadowingField, gudmundson_field, obstacle_loss
+from host.ticks import interpolate_camera
+
+TICK_S = 0.05
+MAIN_TARGET_ID = 0
+
+
+def rng_for(*keys: int | str) -> np.random.Generator:
+    """An independent generator per purpose; strings hash stably (crc32), not with hash()."""
+    ints = [k if isinstance(k, int) else zlib.crc32(k.encode()) for k in keys]
+    return np.random.default_rng(np.random.SeedSequence(ints))
+
+
+@dataclass(frozen=True)
+class World:
+    """Everything fixed for one scenario on one day."""
+
+    scenario: Scenario
+    day_index: int
+    day: DaySpec
+    shadowing: ShadowingField
+    fading: dict[int, FadingField]  # per node id
+    offset_db: dict[int, float]  # chip offset + the day's offset, per node id
+
+
+def build_world(scenario: Scenario, day_index: int) -> World:
+    if not 0 <= day_index < len(scenario.days):
+        raise ScenarioError(f"day {day_index} does not exist "
+                            f"(scenario has days 0..{len(scenario.days) - 1})")
+    day = scenario.days[day_index]
+    r = scenario.radio
+    shadowing = gudmundson_field(scenario.room, r.shadowing_sigma_db,
+                                 r.shadowing_decorrelation_m, r.shadowing_grid_m,
+                                 rng_for(day.seed, "shadowing"))
+    day_offset = float(rng_for(day.seed, "day-offset").normal(0.0, r.day_offset_sigma_db))
+    fading, offset = {}, {}
+    for node in scenario.nodes:
+        fading[node.node_id] = draw_fading(r, rng_for(day.seed, "fading", node.node_id))
+        chip = rng_for(scenario.hardware_seed, "chip", node.node_id).normal(
+            0.0, r.chip_offset_sigma_db)
+        offset[node.node_id] = float(chip) + day_offset
+    return World(scenario, day_index, day, shadowing, fading, offset)
+
+
+@dataclass(frozen=True)
+class SimResult:
+    meta: SessionMeta
+    ticks: TickTable
+    camera: CameraTrack
+    traces: dict[int, BeaconTrace]  # per node id
+    truth_t: np.ndarray  # tick times
+    truth_xy: dict[int, np.ndarray]  # per target id: (T, 2) exact positions at truth_t
+
+
+def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[int, Trajectory],
+                seed: int) -> np.ndarray:
+    """Continuous received power (dBm) of one node's link at times t."""
+    s = world.scenario
+    r = s.radio
+    node = next(n for n in s.nodes if n.node_id == node_id)
+    drift = (smooth_process(t, r.drift_slow_sigma_db, r.drift_slow_tau_s,
+                            rng_for(seed, "drift-slow", node_id))
+             + smooth_process(t, r.drift_fast_sigma_db, r.drift_fast_tau_s,
+                              rng_for(seed, "drift-fast", node_id)))
+    if node.role == ROLE_REFERENCE:
+        xy = np.array([[node.x_m, node.y_m]])
+        static = link_power_dbm(xy, s.wap, r, world.offset_db[node_id], world.shadowing,
+                                world.fading[node_id])[0]
+        static -= obstacle_loss(xy, s.wap, world.day.obstacles)[0]
+        robots = np.stack([traj.position(t) for traj in trajectories.values()])
+        block = body_block_loss((node.x_m, node.y_m), s.wap, robots, s.robot_radius_m,
+                                r.body_block_db, wavelength_m(r.frequency_ghz))
+        return static - block + drift
+    trajectory = trajectories[node_id]
+    xy = trajectory.position(t)
+    power = link_power_dbm(xy, s.wap, r, world.offset_db[node_id], world.shadowing,
+                           world.fading[node_id])
+    bearing = np.arctan2(s.wap[1] - xy[:, 1], s.wap[0] - xy[:, 0])
+    antenna = draw_antenna(r.target_antenna_ripple_db,
+                           rng_for(s.hardware_seed, "antenna", node_id))
+    power += antenna.gain_db(np.radians(trajectory.heading_deg(t)) - bearing)
+    return power - obstacle_loss(xy, s.wap, world.day.obstacles) + drift
+
+
+def _sampled_readings(trace: BeaconTrace, duration_s: float, scenario: Scenario,
+                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The node's 20 Hz sampler: (arrival time at the CCU, value) of each valid reading.
+
+    Failed reads (31) are flagged by the firmware and carry no measurement,
+    so they never become a tick value: the previous value stays and ages.
+    """
+    r = scenario.radio
+    phase = rng.uniform(0.0, r.sample_period_s)
+    sample_t = phase + np.arange(int(np.floor((duration_s - phase) / r.sample_period_s)) + 1) \
+        * r.sample_period_s
+    idx = np.searchsorted(trace.t_s, sample_t, side="right") - 1
+    latency = np.maximum(r.latency_s + rng.normal(0.0, r.latency_jitter_s, len(sample_t)), 5e-4)
+    arrival = np.maximum.accumulate(sample_t + latency)
+    delivered = rng.random(len(sample_t)) >= r.reading_loss_prob
+    keep = (idx >= 0) & delivered
+    values = trace.rssi[np.maximum(idx, 0)]
+    keep &= values != RSSI_FAILURE
+    return arrival[keep], values[keep].astype(np.float32)
+
+
+def _latest_at(times: np.ndarray, values: np.ndarray, ticks: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Newest value at or before each tick and its age (NaN before the first)."""
+    idx = np.searchsorted(times, ticks, side="right") - 1
+    have = idx >= 0
+    rssi = np.full(len(ticks), np.nan, dtype=np.float32)
+    age = np.full(len(ticks), np.nan, dtype=np.float32)
+    rssi[have] = values[idx[have]]
+    age[have] = ticks[have] - times[idx[have]]
+    return rssi, age
+
+
+def _session_meta(world: World, seed: int, minutes: float, scenario_label: str,
+                  name: str) -> SessionMeta:
+    s = world.scenario
+    nodes = []
+    for n in s.nodes:
+        mac = f"5c:cf:7f:00:00:{n.node_id:02x}"
+        if n.role == ROLE_REFERENCE:
+            nodes.append(NodeInfo(n.node_id, SESSION_REFERENCE, n.x_m, n.y_m, mac))
+        else:
+            nodes.append(NodeInfo(n.node_id, SESSION_TARGET, None, None, mac))
+    homography = pixel_to_metre_homography()
+    return SessionMeta(
+        name=name, source="sim", tick_s=TICK_S, wap=Point(*s.wap), nodes=nodes, host="sim",
+        camera={"source": "sim", "fps": s.camera.fps,
+                "homography_pixel_to_metre": [[round(v, 12) for v in row]
+                                              for row in homography.tolist()]},
+        firmware={"source": "sim"},
+        extra={"scenario": s.name, "scenario_file": scenario_label, "day": world.day_index,
+               "seed": seed, "minutes": minutes, "truth_target": MAIN_TARGET_ID,
+               "rssi_failure_value": RSSI_FAILURE,
+               "failed_reads": "in traces.csv as 31; never a tick value (the previous "
+                               "value is held and its age grows)"},
+    )
+
+
+def simulate(scenario: Scenario, day_index: int = 0, minutes: float = 30.0, seed: int = 0,
+             scenario_label: str = "default", name: str = "sim") -> SimResult:
+    if minutes <= 0:
+        raise ScenarioError(f"minutes must be > 0, got {minutes}")
+    world = build_world(scenario, day_index)
+    duration = minutes * 60.0
+    trajectories = {n.node_id: make_trajectory(scenario.motion, duration,
+                                               rng_for(seed, "motion", n.node_id))
+                    for n in scenario.targets}
+    ticks_t = np.arange(int(round(duration / TICK_S))) * TICK_S
+    node_ids = tuple(n.node_id for n in scenario.nodes)
+    rssi = np.empty((len(ticks_t), len(node_ids)), dtype=np.float32)
+    age = np.empty_like(rssi)
+    traces = {}
+    reference_columns = {j for j, n in enumerate(scenario.nodes) if n.role == ROLE_REFERENCE}
+    for j, node_id in enumerate(node_ids):
+        bt = beacon_times(duration, scenario.radio, rng_for(seed, "beacons", node_id))
+        power = _link_power(world, node_id, bt, trajectories, seed)
+        r = scenario.radio
+        is_ref = j in reference_columns
+        sigma = r.reference_measurement_sigma_db if is_ref else r.target_measurement_sigma_db
+        outliers = 0.0 if is_ref else r.target_outlier_prob
+        traces[node_id] = chip_readout(bt, power, r, sigma, outliers,
+                                       rng_for(seed, "chip-readout", node_id))
+        arrival, values = _sampled_readings(traces[node_id], duration, scenario,
+                                            rng_for(seed, "sampler", node_id))
+        rssi[:, j], age[:, j] = _latest_at(arrival, values, ticks_t)
+    main = MAIN_TARGET_ID if MAIN_TARGET_ID in trajectories else min(trajectories)
+    track = camera_track(trajectories[main], duration, scenario.camera,
+                         world.day.distractor_xy_m, rng_for(seed, "camera"))
+    cx, cy = interpolate_camera(camera_samples(track), ticks_t)
+    table = TickTable(t_s=ticks_t, node_ids=node_ids, rssi_dbm=rssi, age_s=age,
+                      distance_m=np.hypot(cx - scenario.wap[0], cy - scenario.wap[1]),
+                      x_m=cx, y_m=cy)
+    meta = _session_meta(world, seed, minutes, scenario_label, name)
+    meta.extra["truth_target"] = main
+    truth = {tid: traj.position(ticks_t) for tid, traj in trajectories.items()}
+    return SimResult(meta, table, track, traces, ticks_t, truth)
+
+
+def camera_samples(track: CameraTrack) -> list[CameraSample]:
+    return [CameraSample(float(t), float(x), float(y), float(q))
+            for t, x, y, q in zip(track.t_s, track.x_m, track.y_m, track.quality, strict=True)]
