@@ -66,6 +66,7 @@ class LiveEstimator:
         self.reference_ids = tuple(model.meta.reference_ids)
         self._target_col = model.meta.target_column
         self.target_ids: list[int] = []
+        self._known_targets: set[int] = set()
         self.node_ids: tuple[int, ...] = self.reference_ids
         self.assembler = TickAssembler(self.node_ids)
         self._rssi_hist = np.full((self.window, len(self.node_ids)), np.nan, np.float32)
@@ -73,30 +74,34 @@ class LiveEstimator:
         self._pos = 0  # next history row to write
         self._filled = 0  # ticks recorded so far (saturates at W)
         self._columns = np.zeros((0, model.meta.n_nodes), dtype=np.int64)
-        self.ignored_readings = 0  # readings from a reference node the model does not use
+        self._ignored_before = 0  # unknown-node readings counted by replaced assemblers
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
 
     def add(self, t_s: float, node_id: int, rssi_dbm: float, is_target: bool = False) -> None:
         """One valid reading received at t_s (host clock); new targets join on sight."""
-        if is_target and node_id not in self.target_ids:
+        if is_target and node_id not in self._known_targets:
             self.add_targets([node_id])
-        if node_id not in self.assembler.node_ids:
-            self.ignored_readings += 1
-            return
-        self.assembler.add(t_s, node_id, rssi_dbm)
+        self.assembler.add(t_s, node_id, rssi_dbm)  # it counts ids it does not know
 
     def add_targets(self, target_ids: Sequence[int]) -> None:
         """Give new targets a column; their history starts empty (no estimate until full)."""
-        new = [int(t) for t in target_ids if t not in self.target_ids]
+        new = [int(t) for t in dict.fromkeys(target_ids) if t not in self._known_targets]
         if not new:
             return
         self.target_ids += new
+        self._known_targets.update(new)
         self._grow(tuple(new))
+
+    @property
+    def ignored_readings(self) -> int:
+        """Readings from nodes that are neither a target nor a reference the model uses."""
+        return self._ignored_before + self.assembler.unknown_node_readings
 
     def _grow(self, new: tuple[int, ...]) -> None:
         old = self.assembler
+        self._ignored_before += old.unknown_node_readings
         self.node_ids = self.node_ids + new
         self.assembler = TickAssembler(self.node_ids)
         # Carry each known node's latest reading over with its receive time intact.

@@ -1,0 +1,287 @@
+"""`python -m host.bench infer`: how fast the CCU turns RSSI into distance estimates.
+
+Four measurements, one table:
+- batch-1 latency (p50/p99) of the exported model in onnxruntime against the same
+  network in PyTorch eager (normalisation, softmax and arg-max included in both),
+  measured in the same run, at 1 thread and at all cores;
+- batched throughput (windows/s) of both at batch 1000;
+- end-to-end latency from a frame's arrival on a real pty (pyserial) to its
+  printed estimate, through the same TickLoop `host.infer` runs;
+- capacity: per-tick latency (decode the tick's frames, assemble every target's
+  window, one onnxruntime call, JSON lines out) for growing numbers of targets, and
+  the most targets whose p99 stays within one 50 ms tick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import os
+import platform
+import threading
+import time
+import tty
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from host.infer.estimator import LiveEstimator
+from host.infer.output import JsonLinesWriter
+from host.infer.runner import TickLoop
+from host.onnx_model import DistanceModel, default_threads, load_model
+from host.protocol import FLAG_ASSOCIATED, FrameDecoder, Reading, encode_frame
+from host.serial_link import SerialSource, monotonic_clock
+
+DEFAULT_TARGETS = (1, 10, 100, 250, 500, 750, 1000, 1250, 1500, 2000)
+TICK_BUDGET_S = 0.05
+
+
+def _percentiles_ms(samples: list[float]) -> tuple[float, float]:
+    a = np.asarray(samples) * 1e3
+    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+
+
+def _time_calls(fn: Callable[[], object], repeats: int, warmup: int = 20) -> list[float]:
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def _torch_network(model: DistanceModel, run: Path | None):  # noqa: ANN202 - torch module
+    """The PyTorch side: the training run's weights, or the same architecture freshly built
+    (timing does not depend on the weights' values)."""
+    import torch
+
+    from export.graph import RawRssiNetwork
+    from host.models import build_model
+
+    if run is not None:
+        from host.train import load_checkpoint
+
+        network, _ = load_checkpoint(run)
+    else:
+        network = build_model(model.meta.model_name, **model.meta.model_kwargs)
+    m = model.meta
+    wrapped = RawRssiNetwork(network, m.norm_mean, m.norm_std, m.bin_edges_m).eval()
+
+    def run_torch(x: np.ndarray) -> object:
+        with torch.inference_mode():
+            return wrapped(torch.from_numpy(x))
+
+    return run_torch
+
+
+def _windows(model: DistanceModel, batch: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-80, -35, (batch, model.meta.window, model.meta.n_nodes)).astype(
+        np.float32)
+
+
+def _latency_rows(onnx: Path, run: Path | None, threads: int, repeats: int
+                  ) -> list[tuple[str, str, str]]:
+    import torch
+
+    model = load_model(onnx, threads=threads)
+    torch.set_num_threads(threads)
+    run_torch = _torch_network(model, run)
+    x1 = _windows(model, 1)
+    ort50, ort99 = _percentiles_ms(_time_calls(lambda: model.predict(x1), repeats))
+    pt50, pt99 = _percentiles_ms(_time_calls(lambda: run_torch(x1), repeats))
+    xb = _windows(model, 1000)
+    n = max(5, repeats // 50)
+    ort_t = float(np.median(_time_calls(lambda: model.predict(xb), n, warmup=2)))
+    pt_t = float(np.median(_time_calls(lambda: run_torch(xb), n, warmup=2)))
+    return [(f"batch-1 latency, {threads} thread(s)",
+             f"p50 {ort50:.3f} ms, p99 {ort99:.3f} ms",
+             f"p50 {pt50:.3f} ms, p99 {pt99:.3f} ms (ORT/eager p50 = {ort50 / pt50:.2f})"),
+            (f"throughput at batch 1000, {threads} thread(s)",
+             f"{1000 / ort_t:,.0f} windows/s", f"{1000 / pt_t:,.0f} windows/s")]
+
+
+def bench_latency(onnx: Path, run: Path | None, repeats: int) -> list[tuple[str, str, str]]:
+    rows = []
+    for threads in sorted({1, default_threads()}):
+        rows += _latency_rows(onnx, run, threads, repeats)
+    return rows
+
+
+# Node ids are one byte on the wire, so a thousand targets means several coordinators
+# (each serves at most 10 ESP-NOW peers in reality); targets are numbered per coordinator.
+IDS_PER_LINK = 250
+FIRST_TARGET_ID = 5
+
+
+def _global_ids(k: int) -> np.ndarray:
+    """Target ids for k targets: link * 256 + the id on that link's wire."""
+    n = np.arange(k)
+    return (n // IDS_PER_LINK) * 256 + FIRST_TARGET_ID + n % IDS_PER_LINK
+
+
+def _tick_streams(k: int, refs: list[int], rssi: np.ndarray, seq: int) -> list[bytes]:
+    """One tick's bytes from each coordinator link; the reference nodes are on link 0."""
+    streams = []
+    for link in range((k + IDS_PER_LINK - 1) // IDS_PER_LINK):
+        local = range(link * IDS_PER_LINK, min(k, (link + 1) * IDS_PER_LINK))
+        frames = [encode_frame(Reading(FIRST_TARGET_ID + i % IDS_PER_LINK, "target",
+                                       seq & 0xFFFF, seq * 50, int(rssi[i]),
+                                       FLAG_ASSOCIATED, seq * 50)) for i in local]
+        if link == 0:
+            frames += [encode_frame(Reading(r, "reference", seq & 0xFFFF, seq * 50, -60,
+                                            FLAG_ASSOCIATED, seq * 50)) for r in refs]
+        streams.append(b"".join(frames))
+    return streams
+
+
+def _capacity_point(model: DistanceModel, k: int, ticks: int, rng: np.random.Generator
+                    ) -> tuple[int, float, float, float, float, float]:
+    refs = model.meta.reference_ids
+    tick_s = model.meta.tick_s
+    estimator = LiveEstimator(model, target_ids=_global_ids(k).tolist())
+    decoders = [FrameDecoder() for _ in range((k + IDS_PER_LINK - 1) // IDS_PER_LINK)]
+    sink = JsonLinesWriter(io.StringIO(), model.meta.bin_edges_m)
+    # Pre-encoded: producing the bytes is the coordinators' work, not the CCU's.
+    ticks_bytes = [_tick_streams(k, refs, rng.integers(-80, -35, k), s) for s in range(8)]
+    total, dec, inf, outp = [], [], [], []
+    for s in range(model.meta.window + ticks):
+        t = s * tick_s
+        t0 = time.perf_counter()
+        decoded = [(link * 256, decoders[link].feed(data))
+                   for link, data in enumerate(ticks_bytes[s % len(ticks_bytes)])]
+        t1 = time.perf_counter()
+        for base, msgs in decoded:
+            for m in msgs:
+                target = m.role == "target"
+                estimator.add(t - 0.003, base + m.node_id if target else m.node_id,
+                              float(m.rssi_dbm), target)
+        result = estimator.tick(t)
+        t2 = time.perf_counter()
+        sink.write(result)
+        sink.stream.seek(0)
+        sink.stream.truncate()
+        t3 = time.perf_counter()
+        if s >= model.meta.window:  # windows full: every target gets an estimate
+            total.append(t3 - t0)
+            dec.append(t1 - t0)
+            inf.append(t2 - t1)
+            outp.append(t3 - t2)
+    p50, p99 = _percentiles_ms(total)
+    return (k, p50, p99, float(np.median(dec)) * 1e3, float(np.median(inf)) * 1e3,
+            float(np.median(outp)) * 1e3)
+
+
+def bench_capacity(model: DistanceModel, targets: tuple[int, ...], ticks: int
+                   ) -> list[tuple[int, float, float, float, float, float]]:
+    """(targets, p50 ms, p99 ms, decode ms, assemble+infer ms, output ms) per target count."""
+    rng = np.random.default_rng(1)
+    return [_capacity_point(model, k, ticks, rng) for k in targets]
+
+
+def bench_end_to_end(model: DistanceModel, seconds: float) -> tuple[float, float, float, int]:
+    """Frame arrival on a real pty to its printed line: p50, p99, max ms, frames."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    source = SerialSource(os.ttyname(slave), clock=monotonic_clock(), reconnect=False)
+    source.open()
+    pending: list[float] = []
+    latencies: list[float] = []
+    sink = JsonLinesWriter(open(os.devnull, "w"), model.meta.bin_edges_m)
+
+    def on_tick(result) -> None:  # noqa: ANN001
+        sink.write(result)
+        now = time.monotonic()
+        latencies.extend(now - a for a in pending)
+        pending.clear()
+
+    loop = TickLoop(LiveEstimator(model), on_tick, on_arrival=pending.append)
+    stop = threading.Event()
+    refs = model.meta.reference_ids
+
+    def feed() -> None:
+        start = time.monotonic()
+        rng = np.random.default_rng(2)
+        for s in range(int(seconds / model.meta.tick_s)):
+            # Frames of one tick come spread out, as nodes' clocks are not aligned.
+            for n in [0, *refs]:
+                due = start + s * model.meta.tick_s + rng.uniform(0, model.meta.tick_s)
+                time.sleep(max(0.0, due - time.monotonic()))
+                os.write(master, encode_frame(Reading(n, "target" if n == 0 else "reference",
+                                                      s, s * 50, int(rng.integers(-80, -40)),
+                                                      FLAG_ASSOCIATED, s * 50)))
+        stop.set()
+
+    feeder = threading.Thread(target=feed, daemon=True)
+    feeder.start()
+    loop.run_paced(source.items, stop, start_t_s=source.clock())
+    feeder.join()
+    source.close()
+    os.close(master)
+    os.close(slave)
+    a = np.asarray(latencies) * 1e3
+    return float(np.percentile(a, 50)), float(np.percentile(a, 99)), float(a.max()), len(a)
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
+def main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="python -m host.bench infer", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--onnx", type=Path, default=Path("models/lstm.onnx"))
+    p.add_argument("--run", type=Path, default=None,
+                   help="training run for PyTorch's weights (default: same architecture, "
+                        "fresh weights)")
+    p.add_argument("--repeats", type=int, default=2000, help="batch-1 calls per runtime")
+    p.add_argument("--targets", type=int, nargs="+", default=list(DEFAULT_TARGETS))
+    p.add_argument("--ticks", type=int, default=200, help="ticks per capacity point")
+    p.add_argument("--e2e-seconds", type=float, default=10.0)
+    args = p.parse_args(argv)
+
+    import onnxruntime
+    import torch
+
+    print(f"machine: {machine()}")
+    print(f"onnxruntime {onnxruntime.__version__}, torch {torch.__version__}, "
+          f"model {args.onnx}")
+    rows = bench_latency(args.onnx, args.run, args.repeats)
+    model = load_model(args.onnx)  # infer's own settings: all cores
+    e2e = bench_end_to_end(model, args.e2e_seconds)
+    capacity = bench_capacity(model, tuple(args.targets), args.ticks)
+
+    print()
+    print(f"| {'measurement':<40} | {'onnxruntime':<28} | {'PyTorch eager':<48} |")
+    print(f"|{'-' * 42}|{'-' * 30}|{'-' * 50}|")
+    for name, ort_text, pt_text in rows:
+        print(f"| {name:<40} | {ort_text:<28} | {pt_text:<48} |")
+    print(f"| {'frame arrival -> printed estimate':<40} | "
+          f"{f'p50 {e2e[0]:.1f} ms, p99 {e2e[1]:.1f} ms':<28} | "
+          f"{f'max {e2e[2]:.1f} ms over {e2e[3]} frames (real pty)':<48} |")
+    print()
+    print(f"capacity: one tick = decode + assemble + one ORT call + JSON lines "
+          f"({args.ticks} ticks each, ORT {default_threads()} threads)")
+    print(f"| {'targets':>7} | {'p50 ms':>7} | {'p99 ms':>7} | {'decode':>7} | "
+          f"{'asm+ORT':>7} | {'output':>7} | {'20 Hz?':<6} |")
+    print(f"|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 8}|")
+    best = 0
+    for k, p50, p99, dec, inf, out in capacity:
+        ok = p99 <= TICK_BUDGET_S * 1e3
+        best = k if ok and k > best else best
+        print(f"| {k:>7} | {p50:>7.1f} | {p99:>7.1f} | {dec:>7.1f} | {inf:>7.1f} | "
+              f"{out:>7.1f} | {'yes' if ok else 'no':<6} |")
+    print(f"\ncapacity: {best} targets at 20 Hz with p99 tick latency <= "
+          f"{TICK_BUDGET_S * 1e3:.0f} ms")
+    return 0
