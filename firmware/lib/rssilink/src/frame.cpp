@@ -70,6 +70,7 @@ bool FrameDecoder::finish() {
         reject(&counters_.unknown_type);
         return false;
     }
+    accepted_len_ = encoded_len_;
     encoded_len_ = 0;
     ++counters_.frames_ok;
     return true;
@@ -83,9 +84,12 @@ void FrameDecoder::reject(uint32_t* counter) {
 }
 
 void FrameDecoder::note_malformed() {
-    // The frame was counted as good when its CRC matched; move it over.
+    // The frame was counted as good when its CRC matched; move it over (once).
+    if (accepted_len_ == 0) return;
     --counters_.frames_ok;
     ++counters_.malformed;
+    counters_.bytes_skipped += static_cast<uint32_t>(accepted_len_);
+    accepted_len_ = 0;
 }
 
 }  // namespace rssilink

@@ -72,6 +72,7 @@ private:
     uint8_t decoded_[kMaxEncodedFrame];  // garbage may decode longer than a real frame
     size_t encoded_len_ = 0;
     size_t decoded_len_ = 0;
+    size_t accepted_len_ = 0;  // encoded length of the frame feed() last accepted
     bool discarding_ = false;  // frame grew past kMaxEncodedFrame: skip to the next 0x00
     DecoderCounters counters_{};
 };
