@@ -8,6 +8,7 @@ the name and keyword arguments saved in a checkpoint.
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import numpy as np
@@ -108,37 +109,43 @@ class LSTM(nn.Module):
 
 
 class ContextRidge(nn.Module):
-    """Ridge regression on multi-scale running means of each node, as a bin classifier.
+    """Honest-best: ridge regression on multi-scale running means, as a bin classifier.
 
-    Features per node: the last value and the mean over the last k ticks for each k in
-    `contexts` (the longest must fit the window). The regression is fitted in closed
-    form (`fit_closed_form`), with the estimate shrunk towards the training mean by
-    the ridge penalty. Logits are minus the squared distance, in bin widths, from the
-    estimate to each bin centre, so the arg-max is the nearest bin and a softmax gives
-    a soft confidence; the output contract is the same as the paper's models.
+    Features per node: the mean over the last c ticks for each c in `contexts` (c = 1
+    is the latest value). Which nodes (the target only, or all) and which contexts
+    enter the regression, and the ridge penalty, are chosen by blocked cross-validation
+    inside the training windows alone (`fit_closed_form`); unchosen features get a
+    zero weight, so the module's shape never depends on the data. The regression is
+    fitted in closed form. Logits are minus the squared distance, in bin widths, from
+    the estimate to each bin centre: the arg-max is the nearest bin and a softmax a
+    soft confidence, the same output contract as the paper's models.
     """
 
     closed_form = True
 
-    def __init__(self, window: int = DEFAULT_WINDOW, n_nodes: int = DEFAULT_NODES,
-                 n_bins: int = DEFAULT_BINS, contexts: tuple[int, ...] = (5, 20),
-                 ridge: float = 10.0) -> None:
+    def __init__(self, window: int = 400, n_nodes: int = DEFAULT_NODES,
+                 n_bins: int = DEFAULT_BINS, contexts: tuple[int, ...] = (1, 20, 100, 200, 400),
+                 ridge_grid: tuple[float, ...] = (1.0, 100.0, 1000.0, 10000.0),
+                 inner_folds: int = 4) -> None:
         super().__init__()
         if max(contexts) > window:
             raise ValueError(f"context {max(contexts)} ticks is longer than the window {window}")
         self.contexts = tuple(int(c) for c in contexts)
-        self.ridge = float(ridge)
-        n_features = n_nodes * (1 + len(self.contexts))
+        self.n_nodes = n_nodes
+        self.ridge_grid = tuple(float(r) for r in ridge_grid)
+        self.inner_folds = int(inner_folds)
+        n_features = n_nodes * len(self.contexts)
         self.register_buffer("feature_mean", torch.zeros(n_features))
         self.register_buffer("feature_std", torch.ones(n_features))
         self.register_buffer("weight", torch.zeros(n_features))
         self.register_buffer("bias", torch.zeros(()))
         self.register_buffer("centres", torch.linspace(0.0, 1.0, n_bins))
         self.register_buffer("bin_width", torch.ones(()))
+        self.selected: dict[str, Any] = {}
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
-        parts = [x[:, -1, :]] + [x[:, -c:, :].mean(dim=1) for c in self.contexts]
-        return torch.cat(parts, dim=1)
+        """(batch, len(contexts) * n_nodes): context-major running means of every node."""
+        return torch.cat([x[:, -c:, :].mean(dim=1) for c in self.contexts], dim=1)
 
     def distance(self, x: torch.Tensor) -> torch.Tensor:
         f = (self.features(x) - self.feature_mean) / self.feature_std
@@ -148,22 +155,67 @@ class ContextRidge(nn.Module):
         d = self.distance(x)
         return -(((d.unsqueeze(1) - self.centres) / self.bin_width) ** 2)
 
-    def fit_closed_form(self, x: torch.Tensor, y_m: np.ndarray, centres: np.ndarray) -> None:
-        """Fit the ridge weights on normalised training windows `x` and labels `y_m`."""
+    def candidate_masks(self) -> list[tuple[str, tuple[int, ...], np.ndarray]]:
+        """(node set, contexts, feature mask) for every candidate feature set."""
+        out = []
+        for nodes in ("target", "all"):
+            cols = [0] if nodes == "target" else list(range(self.n_nodes))
+            for r in range(1, len(self.contexts) + 1):
+                for ctx in itertools.combinations(range(len(self.contexts)), r):
+                    mask = np.zeros(len(self.contexts) * self.n_nodes, bool)
+                    for k in ctx:
+                        mask[[k * self.n_nodes + j for j in cols]] = True
+                    out.append((nodes, tuple(self.contexts[k] for k in ctx), mask))
+        return out
+
+    def fit_closed_form(self, x: torch.Tensor, y_m: np.ndarray, centres: np.ndarray,
+                        end_tick: np.ndarray | None = None) -> None:
+        """Choose features and penalty by inner blocked CV on (x, y_m), then refit on all."""
         with torch.no_grad():
             f = self.features(x).double().numpy()
+        y = np.asarray(y_m, dtype=np.float64)
+        ticks = np.arange(len(y)) if end_tick is None else np.asarray(end_tick)
+        folds = _inner_blocked_folds(ticks, self.inner_folds, purge=x.shape[1])
+        best = (np.inf, None, None, None)
+        for nodes, ctx, mask in self.candidate_masks():
+            for lam in self.ridge_grid:
+                mae = np.mean([np.mean(np.abs(_ridge(f[tr][:, mask], y[tr], lam)(f[te][:, mask])
+                                              - y[te])) for tr, te in folds])
+                if mae < best[0]:
+                    best = (mae, (nodes, ctx, lam), mask, lam)
+        _, (nodes, ctx, lam), mask, lam = best
         mean, std = f.mean(axis=0), np.maximum(f.std(axis=0), 1e-6)
-        z = (f - mean) / std
-        y_mean = float(np.mean(y_m))
-        gram = z.T @ z + self.ridge * np.eye(z.shape[1])
-        w = np.linalg.solve(gram, z.T @ (np.asarray(y_m) - y_mean))
-        as_t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
-        self.feature_mean.copy_(as_t(mean))
-        self.feature_std.copy_(as_t(std))
-        self.weight.copy_(as_t(w))
-        self.bias.copy_(as_t(y_mean))
-        self.centres.copy_(as_t(centres))
-        self.bin_width.copy_(as_t(centres[1] - centres[0] if len(centres) > 1 else 1.0))
+        w = np.zeros(f.shape[1])
+        z = (f[:, mask] - mean[mask]) / std[mask]
+        w[mask] = np.linalg.solve(z.T @ z + lam * np.eye(z.shape[1]), z.T @ (y - y.mean()))
+        self.selected = {"nodes": nodes, "contexts": list(ctx), "ridge": lam,
+                         "inner_cv_mae_cm": float(best[0] * 100)}
+        for name, value in (("feature_mean", mean), ("feature_std", std), ("weight", w),
+                            ("bias", y.mean()), ("centres", centres),
+                            ("bin_width", centres[1] - centres[0] if len(centres) > 1 else 1.0)):
+            getattr(self, name).copy_(torch.as_tensor(np.asarray(value), dtype=torch.float32))
+
+
+def _ridge(f: np.ndarray, y: np.ndarray, lam: float):
+    """Closed-form ridge on standardised features; returns the predictor."""
+    mean, std = f.mean(axis=0), np.maximum(f.std(axis=0), 1e-6)
+    z = (f - mean) / std
+    w = np.linalg.solve(z.T @ z + lam * np.eye(z.shape[1]), z.T @ (y - y.mean()))
+    return lambda g: ((g - mean) / std) @ w + y.mean()
+
+
+def _inner_blocked_folds(ticks: np.ndarray, n_folds: int,
+                         purge: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Contiguous folds over the (time-ordered) training windows, purged like `blocked`."""
+    folds = []
+    for block in np.array_split(np.arange(len(ticks)), n_folds):
+        if len(block) == 0:
+            continue
+        lo, hi = ticks[block].min() - purge + 1, ticks[block].max()
+        train = np.flatnonzero((ticks < lo - purge) | (ticks - purge + 1 > hi + purge))
+        if len(train) > 1:
+            folds.append((train, block))
+    return folds
 
 
 MODELS: dict[str, type[nn.Module]] = {

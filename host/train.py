@@ -50,6 +50,8 @@ from host.session import SessionError
 from host.splits import PROTOCOLS, Split, make_splits
 
 CHECKPOINT_FILE = "checkpoint.pt"
+# Models whose input is not the paper's 20-tick window (see docs/evaluation.md).
+MODEL_WINDOWS = {"ctxridge": 400}
 PREDICT_BATCH = 4096
 
 
@@ -66,7 +68,7 @@ class TrainConfig:
     clip_norm: float = 10.0
     weight_decay: float = 0.0
     seed: int = 0
-    window: int = DEFAULT_WINDOW
+    window: int = DEFAULT_WINDOW  # ticks per window; build_parser picks the model's default
     kernel: int = DEFAULT_KERNEL
     n_bins: int = DEFAULT_BINS
     n_folds: int = 5
@@ -172,7 +174,9 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
     model = build_model(cfg.model, window=windows.window, n_nodes=windows.x_dbm.shape[2],
                         n_bins=cfg.n_bins, **cfg.model_kwargs)
     if getattr(model, "closed_form", False):
-        model.fit_closed_form(torch.from_numpy(x_train), train.y_m, bins.centres)
+        model.fit_closed_form(torch.from_numpy(x_train), train.y_m, bins.centres,
+                              # one time axis over sessions, so inner folds never straddle two
+                              end_tick=train.session * 10**9 + train.end_tick)
         curve = [_eval_point(model, x_test, test.y_m, bins, 0)] if len(test) else []
         if bar is not None:
             bar.update(cfg.iterations)
@@ -217,6 +221,7 @@ def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
                      for s in np.unique(session)},
         "folds": [{"fold": f.split.fold, "description": f.split.description,
                    "n_train": len(f.split.train), "n_test": len(f.split.test),
+                   "selected": getattr(f.model, "selected", None),
                    "curve": f.curve} for f in result.folds],
     }
 
@@ -304,7 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clip-norm", type=float, default=d.clip_norm)
     p.add_argument("--weight-decay", type=float, default=d.weight_decay)
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--window", type=int, default=d.window, help="ticks per window (W)")
+    p.add_argument("--window", type=int, default=None,
+                   help=f"ticks per window W (default {d.window}; ctxridge: "
+                        f"{MODEL_WINDOWS['ctxridge']})")
     p.add_argument("--kernel", type=int, default=d.kernel, help="median kernel on distance")
     p.add_argument("--bins", type=int, default=d.n_bins)
     p.add_argument("--folds", type=int, default=d.n_folds, help="blocked: number of folds")
@@ -326,7 +333,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = TrainConfig(model=args.model, model_kwargs=_parse_kwargs(args.set),
                           protocol=args.protocol, iterations=args.iterations,
                           batch_size=args.batch_size, lr=args.lr, clip_norm=args.clip_norm,
-                          weight_decay=args.weight_decay, seed=args.seed, window=args.window,
+                          weight_decay=args.weight_decay, seed=args.seed,
+                          window=args.window or MODEL_WINDOWS.get(args.model, DEFAULT_WINDOW),
                           kernel=args.kernel, n_bins=args.bins, n_folds=args.folds,
                           adapt_s=args.adapt_s, eval_every=args.eval_every,
                           threads=args.threads)

@@ -1,0 +1,250 @@
+"""Every model and baseline under every protocol, per session: the paper's Table II and more.
+
+    python -m host.evaluate --data ../shared/datasets/sankhe2019 --out report.md --json r.json
+
+For each session (paper, blocked) or the set of sessions (loso), each model is trained
+with host.train's code on each split and each baseline is fitted on the same splits.
+Every row names its protocol, and the constant training-mean baseline scored on the
+same test windows stands next to every figure. Results accumulate in --json: a row
+already there (same session, protocol, model, iterations, window, adaptation, seed and
+data fingerprint) is reused rather than retrained, so a long evaluation can be run in
+parts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from host.baselines import BASELINES, build_baseline
+from host.dataset import (
+    DEFAULT_KERNEL,
+    DEFAULT_WINDOW,
+    DistanceBins,
+    SessionSeries,
+    fingerprint,
+    load_sessions,
+    make_windows,
+    prepare_session,
+)
+from host.metrics import WindowErrors, summarise_errors
+from host.models import MODELS
+from host.session import SessionError
+from host.splits import PROTOCOLS, make_splits
+from host.train import MODEL_WINDOWS, TrainConfig, run_protocol, set_determinism, summarise
+
+# The paper's Table II (LSTM, its random-split protocol), for the comparison table.
+PAPER_TABLE_II = [("Day 1", 93.94, 8.67), ("Day 2", 92.51, 7.36), ("Day 3", 93.89, 8.12),
+                  ("Day 4", 92.99, 8.55)]
+
+
+def _key(row: dict[str, Any]) -> tuple:
+    return (row["session"], row["protocol"], row["model"], row["iterations"], row["window"],
+            row["adapt_s"], row["seed"], row["fingerprint"], row.get("lr"))
+
+
+def baseline_rows(series: list[SessionSeries], protocol: str, window: int, seed: int,
+                  adapt_s: float, names: list[str], label: str) -> list[dict[str, Any]]:
+    windows = make_windows(series, window)
+    splits = make_splits(windows, protocol, seed, adapt_s=adapt_s)
+    rows = []
+    for name in names:
+        parts, idx = [], []
+        for split in splits:
+            train, test = windows.subset(split.train), windows.subset(split.test)
+            model = build_baseline(name).fit(train.x_dbm, train.y_m)
+            bins = DistanceBins.fit(train.y_m)
+            parts.append(WindowErrors.of(test.y_m, model.predict(test.x_dbm), bins))
+            idx.append(split.test)
+        errors, idx = WindowErrors.concat(parts), np.concatenate(idx)
+        order = np.lexsort((windows.t_s[idx], windows.session[idx]))
+        rows.append({"session": label, "protocol": protocol, "model": name, "kind": "baseline",
+                     "iterations": 0, "window": window, "adapt_s": adapt_s, "seed": seed,
+                     "fingerprint": fingerprint(series),
+                     "metrics": summarise_errors(errors.take(order), seed=seed).to_dict()})
+    return rows
+
+
+def model_row(series: list[SessionSeries], cfg: TrainConfig, label: str,
+              progress: bool) -> dict[str, Any]:
+    result = run_protocol(make_windows(series, cfg.window), cfg, progress)
+    metrics = summarise(result, cfg.seed)
+    return {"session": label, "protocol": cfg.protocol, "model": cfg.model, "kind": "model",
+            "iterations": cfg.iterations, "window": cfg.window, "adapt_s": cfg.adapt_s,
+            "seed": cfg.seed, "fingerprint": fingerprint(series), "lr": cfg.lr,
+            "batch_size": cfg.batch_size, "metrics": metrics["overall"],
+            "sessions": metrics["sessions"], "folds": metrics["folds"]}
+
+
+def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list[str],
+             baselines: list[str], iterations: dict[str, int], base: TrainConfig,
+             adapt_s: float, existing: list[dict[str, Any]], save,
+             progress: bool = True) -> list[dict[str, Any]]:
+    """Rows for every (session group, protocol, model/baseline); `save(rows)` after each."""
+    rows = list(existing)
+    have = {_key(r) for r in rows}
+    for protocol in protocols:
+        if protocol == "loso":
+            groups = [("all sessions", all_series)] if len(all_series) > 1 else []
+        else:
+            groups = [(s.name, [s]) for s in all_series]
+        adapt = adapt_s if protocol == "loso" else 0.0
+        for label, series in groups:
+            fp = fingerprint(series)
+            windows_used = sorted({DEFAULT_WINDOW} | {MODEL_WINDOWS.get(m, DEFAULT_WINDOW)
+                                                      for m in models})
+            for w in windows_used:
+                wanted = baselines if w == DEFAULT_WINDOW else ["constant"]
+                missing = [n for n in wanted if _key(
+                    {"session": label, "protocol": protocol, "model": n, "iterations": 0,
+                     "window": w, "adapt_s": adapt, "seed": base.seed, "fingerprint": fp}
+                ) not in have]
+                if missing:
+                    new = baseline_rows(series, protocol, w, base.seed, adapt, missing, label)
+                    rows += new
+                    have |= {_key(r) for r in new}
+                    save(rows)
+            for model in models:
+                cfg = replace(base, model=model, protocol=protocol, adapt_s=adapt,
+                              iterations=iterations.get(model, base.iterations),
+                              window=MODEL_WINDOWS.get(model, DEFAULT_WINDOW))
+                probe = {"session": label, "protocol": protocol, "model": model,
+                         "iterations": cfg.iterations, "window": cfg.window, "adapt_s": adapt,
+                         "seed": cfg.seed, "fingerprint": fp, "lr": cfg.lr}
+                if _key(probe) in have:
+                    continue
+                rows.append(model_row(series, cfg, label, progress))
+                have.add(_key(rows[-1]))
+                save(rows)
+    return rows
+
+
+def _constant_for(rows: list[dict[str, Any]], row: dict[str, Any]) -> dict[str, Any] | None:
+    for r in rows:
+        if (r["model"] == "constant" and r["session"] == row["session"]
+                and r["protocol"] == row["protocol"] and r["window"] == row["window"]
+                and r["adapt_s"] == row["adapt_s"] and r["seed"] == row["seed"]):
+            return r["metrics"]
+    return None
+
+
+def _ci(m: dict[str, Any], digits: int = 1, scale: float = 1.0) -> str:
+    return (f"{m['value'] * scale:.{digits}f} "
+            f"[{m['lo'] * scale:.{digits}f}, {m['hi'] * scale:.{digits}f}]")
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """One table per protocol; the constant baseline's MAE on the same windows in each row."""
+    out = []
+    for protocol in PROTOCOLS:
+        sel = [r for r in rows if r["protocol"] == protocol]
+        if not sel:
+            continue
+        out.append(f"### Protocol `{protocol}`\n")
+        out.append("| session | protocol | model | W | iterations | bin accuracy % | E cm | "
+                   "MAE cm [95% CI] | median cm | p90 cm | constant MAE cm (same windows) |")
+        out.append("|---|---|---|---|---|---|---|---|---|---|---|")
+        for r in sorted(sel, key=lambda r: (r["session"], r["kind"] != "model", r["model"],
+                                            r["iterations"])):
+            m, c = r["metrics"], _constant_for(rows, r)
+            const = _ci(c["mae_cm"]) if c else "n/a"
+            its = r["iterations"] if r["kind"] == "model" else "-"
+            out.append(f"| {r['session']} | {protocol} | {r['model']} | {r['window']} | {its} | "
+                       f"{_ci(m['bin_accuracy'], 1, 100)} | {m['e_cm']['value']:.2f} | "
+                       f"{_ci(m['mae_cm'])} | {m['median_cm']['value']:.1f} | "
+                       f"{m['p90_cm']['value']:.1f} | {const} |")
+        out.append("")
+    return "\n".join(out)
+
+
+def paper_comparison(rows: list[dict[str, Any]], model: str = "lstm") -> str:
+    """The paper's Table II beside our LSTM under the same (paper) protocol."""
+    ours = sorted((r for r in rows if r["protocol"] == "paper" and r["model"] == model),
+                  key=lambda r: (r["session"], r["iterations"]))
+    lines = ["| paper dataset | paper acc % | paper E cm | our session | iterations | "
+             "our acc % (paper protocol) | our E cm | constant MAE cm |",
+             "|---|---|---|---|---|---|---|---|"]
+    for k, r in enumerate(ours):
+        day = PAPER_TABLE_II[k] if k < len(PAPER_TABLE_II) else ("", float("nan"), float("nan"))
+        c = _constant_for(rows, r)
+        lines.append(f"| {day[0]} | {day[1]:.2f} | {day[2]:.2f} | {r['session']} | "
+                     f"{r['iterations']} | {100 * r['metrics']['bin_accuracy']['value']:.1f} | "
+                     f"{r['metrics']['e_cm']['value']:.2f} | "
+                     f"{c['mae_cm']['value'] if c else float('nan'):.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def _parse_iterations(items: list[str]) -> dict[str, int]:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or name not in MODELS:
+            raise ValueError(f"--model-iterations expects MODEL=N with MODEL in "
+                             f"{', '.join(MODELS)}, got {item!r}")
+        out[name] = int(value)
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m host.evaluate", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", required=True,
+                   help="session dir, dir of sessions, or an authors' CSV file")
+    p.add_argument("--protocols", nargs="+", default=list(PROTOCOLS), choices=PROTOCOLS)
+    p.add_argument("--models", nargs="*", default=["lstm", "cnn", "fcn", "ctxridge"],
+                   choices=sorted(MODELS))
+    p.add_argument("--baselines", nargs="*", default=list(BASELINES), choices=list(BASELINES))
+    p.add_argument("--iterations", type=int, default=3000, help="training iterations per fold")
+    p.add_argument("--model-iterations", nargs="*", default=[], metavar="MODEL=N",
+                   help="per-model override, e.g. lstm=8000")
+    p.add_argument("--batch-size", type=int, default=1024)
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--adapt-s", type=float, default=0.0,
+                   help="loso: seconds of the held-out session used for adaptation")
+    p.add_argument("--eval-every", type=int, default=250)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--kernel", type=int, default=DEFAULT_KERNEL)
+    p.add_argument("--out", type=Path, help="write the markdown report here")
+    p.add_argument("--json", type=Path, help="accumulate result rows here (reused on rerun)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        iterations = _parse_iterations(args.model_iterations)
+        set_determinism(args.seed, args.threads)
+        series = [prepare_session(s, args.kernel) for s in load_sessions(args.data)]
+        existing = (json.loads(args.json.read_text())
+                    if args.json and args.json.is_file() else [])
+    except (SessionError, ValueError, json.JSONDecodeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    def save(rows: list[dict[str, Any]]) -> None:
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=1) + "\n")
+
+    base = TrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
+                       seed=args.seed, eval_every=args.eval_every, threads=args.threads,
+                       kernel=args.kernel)
+    rows = evaluate(series, args.protocols, args.models, args.baselines, iterations, base,
+                    args.adapt_s, existing, save, progress=not args.quiet)
+    report = ("## Paper's Table II beside our LSTM (protocol `paper`)\n\n" + paper_comparison(rows)
+              + "\n" + markdown(rows))
+    if args.out:
+        args.out.write_text(report)
+    print(report)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
