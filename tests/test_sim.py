@@ -1,0 +1,220 @@
+"""The simulator: determinism, physical sanity, the ESP8266's beacon hold, the CLI."""
+
+import csv
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from host.session import load_session, read_camera
+from host.sim.__main__ import main
+from host.sim.crb import range_crb_m, scenario_bounds
+from host.sim.generate import build_world, simulate
+from host.sim.radio import RSSI_FAILURE, body_block_loss
+from host.sim.scenario import ScenarioError, load_scenario, scenario_from_dict
+from host.sim.session_files import write_sim_session
+
+DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "host/sim/scenarios/default.json"
+SESSION_FILES = ("session.json", "ticks.csv", "camera.csv", "traces.csv", "truth.csv")
+
+
+def _with_radio(**changes):
+    s = load_scenario()
+    return dataclasses.replace(s, radio=dataclasses.replace(s.radio, **changes))
+
+
+def _traces(path: Path) -> dict[int, list[tuple[float, int]]]:
+    out: dict[int, list[tuple[float, int]]] = {}
+    with open(path) as f:
+        for row in csv.DictReader(f):
+            out.setdefault(int(row["node_id"]), []).append((float(row["t_s"]),
+                                                            int(row["rssi_dbm"])))
+    return out
+
+
+def test_same_seed_gives_byte_identical_files_and_another_seed_does_not(tmp_path):
+    for parent in ("a", "b"):
+        assert main(["session", "--out", str(tmp_path / parent / "s"), "--minutes", "3",
+                     "--seed", "7", "--day", "2"]) == 0
+    assert main(["session", "--out", str(tmp_path / "c" / "s"), "--minutes", "3",
+                 "--seed", "8", "--day", "2"]) == 0
+    for name in SESSION_FILES:
+        a = (tmp_path / "a" / "s" / name).read_bytes()
+        assert a == (tmp_path / "b" / "s" / name).read_bytes(), name
+    assert (tmp_path / "a/s/ticks.csv").read_bytes() != (tmp_path / "c/s/ticks.csv").read_bytes()
+
+
+def test_session_reads_back_through_the_session_format(tmp_path):
+    out = write_sim_session(simulate(load_scenario(), day_index=1, minutes=2, seed=3), tmp_path)
+    session = load_session(out)
+    meta = session.meta
+    assert meta.source == "sim" and meta.tick_s == 0.05
+    assert meta.extra["day"] == 1 and meta.extra["seed"] == 3
+    assert meta.node_ids == (0, 1, 2, 3, 4) and meta.target_ids == (0,)
+    ticks = session.ticks
+    assert len(ticks) == 2 * 60 * 20
+    assert np.allclose(np.diff(ticks.t_s), 0.05)
+    assert np.nanmax(ticks.rssi_dbm) < 0  # dBm, negative, never the failure value
+    camera = read_camera(out / "camera.csv")
+    assert abs(len(camera) - 2 * 60 * 20) <= 1
+    assert any(s.quality == 0 for s in camera) or len(camera) < 3000
+
+
+def test_rssi_falls_with_distance_on_average():
+    # Pooled over the four furniture layouts the shadowing averages out and the
+    # fitted slope comes back close to the model's -10 n dB per decade.
+    base = load_scenario()
+    scenario = dataclasses.replace(base, motion=dataclasses.replace(
+        base.motion, pattern="random", speed_mps=0.3, step_m=0.0))
+    logd, rssi = [], []
+    for day in range(4):
+        r = simulate(scenario, day_index=day, minutes=10, seed=day)
+        x = r.ticks.rssi_dbm[:, 0]
+        ok = np.isfinite(x)
+        d = np.hypot(r.truth_xy[0][:, 0] - base.wap[0], r.truth_xy[0][:, 1] - base.wap[1])
+        logd.append(np.log10(d[ok]))
+        rssi.append(x[ok])
+    logd, rssi = np.concatenate(logd), np.concatenate(rssi)
+    slope = np.polyfit(logd, rssi, 1)[0]
+    expected = -10.0 * base.radio.path_loss_exponent
+    assert expected - 10.0 < slope < expected + 10.0
+    near, far = rssi[logd < np.log10(1.5)].mean(), rssi[logd > np.log10(2.5)].mean()
+    assert near > far + 3.0
+
+
+def test_values_change_only_on_beacons():
+    # Noisy readings change on nearly every beacon, so the share of 50 ms ticks
+    # that change is bounded by 50 ms / 102.4 ms and equals the trace's changes.
+    scenario = _with_radio(target_measurement_sigma_db=3.0, reference_measurement_sigma_db=3.0)
+    r = simulate(scenario, minutes=5, seed=1)
+    for j, node_id in enumerate(r.ticks.node_ids):
+        x = r.ticks.rssi_dbm[:, j]
+        x = x[np.isfinite(x)]
+        tick_changes = np.mean(np.diff(x) != 0)
+        assert 0.35 < tick_changes <= 0.05 / 0.1024 + 0.01
+        trace = r.traces[node_id]
+        valid = trace.rssi[trace.rssi != RSSI_FAILURE]
+        trace_changes = np.count_nonzero(np.diff(valid)) / len(x)
+        assert abs(tick_changes - trace_changes) < 0.03
+        gaps = np.diff(trace.t_s)
+        assert abs(np.median(gaps) - 0.1024) < 1e-6  # one row per heard beacon
+
+
+def test_failed_reads_reach_the_trace_as_31_but_never_a_tick(tmp_path):
+    scenario = _with_radio(failure_prob=0.05)
+    out = write_sim_session(simulate(scenario, minutes=1, seed=2), tmp_path)
+    traces = _traces(out / "traces.csv")
+    assert all(any(v == RSSI_FAILURE for _, v in rows) for rows in traces.values())
+    ticks = load_session(out).ticks
+    assert not np.any(ticks.rssi_dbm == RSSI_FAILURE)
+    for j, node_id in enumerate(ticks.node_ids):
+        seen = {v for _, v in traces[node_id]}
+        values = ticks.rssi_dbm[:, j]
+        assert set(values[np.isfinite(values)].astype(int)) <= seen
+    age = ticks.age_s[np.isfinite(ticks.age_s)]
+    assert np.median(age) < 0.05 and age.max() > 0.06  # failures make values older
+
+
+def test_robot_body_blocks_a_reference_link():
+    robots = np.array([[[1.14, 1.376], [1.14, 1.10], [1.14, 0.0]]])  # on, near, far
+    loss = body_block_loss((2.28, 1.376), (0.0, 1.376), robots, 0.17, 4.0, 0.123)
+    assert loss[0] == pytest.approx(4.0)
+    assert 0.0 < loss[1] < 4.0
+    assert loss[2] == 0.0
+
+
+def test_days_have_different_shadowing_and_the_field_has_its_sigma():
+    scenario = load_scenario()
+    fields = [build_world(scenario, k).shadowing.grid_db for k in range(4)]
+    for f in fields:
+        assert f.std() == pytest.approx(scenario.radio.shadowing_sigma_db, rel=1e-6)
+    for a in range(4):
+        for b in range(a + 1, 4):
+            assert abs(np.corrcoef(fields[a].ravel(), fields[b].ravel())[0, 1]) < 0.2
+    # Gudmundson: neighbours a decorrelation distance apart correlate about e^-1.
+    g, step = fields[0], scenario.radio.shadowing_grid_m
+    lag = int(round(scenario.radio.shadowing_decorrelation_m / step))
+    rho = np.corrcoef(g[:, :-lag].ravel(), g[:, lag:].ravel())[0, 1]
+    assert 0.15 < rho < 0.6
+
+
+def test_extra_targets_get_ids_from_5_and_their_own_truth(tmp_path):
+    out = tmp_path / "multi"
+    assert main(["session", "--out", str(out), "--minutes", "1", "--targets", "2"]) == 0
+    meta = load_session(out).meta
+    assert meta.target_ids == (0, 5, 6)
+    assert (out / "truth_5.csv").is_file() and (out / "truth_6.csv").is_file()
+    assert set(_traces(out / "traces.csv")) == {0, 1, 2, 3, 4, 5, 6}
+
+
+def test_cramer_rao_bound():
+    assert range_crb_m(2.0, 4.0, 2.0) == pytest.approx(np.log(10) / 10 * 2.0 * 2.0)
+    assert range_crb_m(2.0, 4.0, 2.0, samples=4) == pytest.approx(range_crb_m(2.0, 4.0, 2.0) / 2)
+    bounds = scenario_bounds(load_scenario(), [1.0, 2.0])
+    assert bounds[1].crb_m == pytest.approx(2 * bounds[0].crb_m)
+    assert {b.node_id for b in bounds if b.role == "reference"} == {1, 2, 3, 4}
+
+
+def test_cli_help_runs_as_a_module():
+    for sub in ([], ["session"], ["frames"], ["stats"], ["crb"]):
+        done = subprocess.run([sys.executable, "-m", "host.sim", *sub, "--help"],
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0 and "usage:" in done.stdout
+
+
+@pytest.mark.parametrize("text, message", [
+    ("{", "not valid JSON"),
+    ('{"name": "x"}', "missing"),
+    (None, "unknown key(s) rician_kdb"),
+    ("[]", "expected an object"),
+])
+def test_bad_scenario_is_a_one_line_error(tmp_path, capsys, text, message):
+    if text is None:
+        raw = json.loads(DEFAULT_SCENARIO.read_text())
+        raw["radio"] = {"rician_kdb": 3}
+        text = json.dumps(raw)
+    bad = tmp_path / "bad.json"
+    bad.write_text(text)
+    assert main(["session", "--out", str(tmp_path / "s"), "--scenario", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and message in err
+    assert not (tmp_path / "s").exists()
+
+
+def test_impossible_worlds_are_rejected():
+    raw = json.loads(DEFAULT_SCENARIO.read_text())
+    raw["nodes"].append({"node_id": 1, "role": "reference", "x_m": 0.0, "y_m": 0.0})
+    with pytest.raises(ScenarioError, match="unique"):
+        scenario_from_dict(raw)
+    with pytest.raises(ScenarioError, match="day 9"):
+        simulate(load_scenario(), day_index=9, minutes=1)
+
+
+def test_existing_session_is_not_overwritten(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main(["session", "--out", str(out), "--minutes", "0.5"]) == 0
+    before = (out / "ticks.csv").read_bytes()
+    assert main(["session", "--out", str(out), "--minutes", "0.5", "--seed", "4"]) == 2
+    assert "already holds a session" in capsys.readouterr().err
+    assert (out / "ticks.csv").read_bytes() == before
+
+
+def test_stats_json_and_frames(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main(["session", "--out", str(out), "--minutes", "2"]) == 0
+    capsys.readouterr()
+    assert main(["stats", str(out), "--interval", "0.12", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    node0 = doc["sessions"][0]["nodes"][0]
+    assert doc["sessions"][0]["row_interval_s"] == pytest.approx(0.12, abs=1e-6)
+    assert node0["node_id"] == 0 and 0 < node0["change_fraction"] < 1
+    frames = tmp_path / "frames"
+    assert main(["frames", "--out", str(frames), "--count", "3"]) == 0
+    assert len(list(frames.glob("frame_*.png"))) == 3
+    rows = (frames / "frames.csv").read_text().splitlines()
+    assert rows[0] == "frame,t_s,x_m,y_m,u_px,v_px" and len(rows) == 4
+    assert "pixel_to_metre" in json.loads((frames / "homography.json").read_text())
