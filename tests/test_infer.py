@@ -230,3 +230,29 @@ def test_replay_in_real_time_stops_cleanly_on_ctrl_c(model_path: Path, recording
     stderr = proc.stderr.read()
     assert "interrupted" in stderr and "Traceback" not in stderr
     assert len(out.all) < 200  # it was really pacing, not racing through 20 s of data
+
+
+REPO = Path(__file__).resolve().parents[1]
+SIL = REPO / "firmware" / "build" / "sil" / "rssi_sil"
+
+
+@pytest.mark.skipif(not SIL.is_file(), reason="SIL binary not built (make sil)")
+def test_sim_source_runs_simulator_and_firmware_sil_with_two_targets(
+        model_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--onnx", str(model_path), "--sim", "--sim-minutes", "0.25",
+                 "--sim-targets", "2", "--fast", "--json"]) == 0
+    captured = capsys.readouterr()
+    rows = _json_rows(captured.out)
+    assert {r["target"] for r in rows} == {0, 5}
+    assert sum(r["status"] == "ok" for r in rows if r["target"] == 5) > 200
+    assert "0 CRC failures" in captured.err and "running MAE" in captured.err
+
+
+def test_bundled_demo_with_shipped_model_exits_0() -> None:
+    """What `make demo` runs, played as fast as possible."""
+    proc = subprocess.run([*INFER, "--onnx", str(REPO / "models" / "lstm.onnx"), "--fast"],
+                          capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    assert "host/data/demo" in proc.stderr and "running MAE against the camera" in proc.stderr
+    estimates = [ln for ln in proc.stdout.splitlines() if " m  p=" in ln]
+    assert len(estimates) > 1000 and "MAE" in estimates[-2]

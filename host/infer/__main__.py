@@ -31,6 +31,7 @@ from host.infer.output import (
     TruthColumns,
 )
 from host.infer.runner import TickLoop
+from host.infer.simulated import SimulationError, simulate_recording
 from host.infer.truth import CameraTruth, RunningError
 from host.onnx_model import DistanceModel, ModelError, load_model
 from host.serial_link import DEFAULT_BAUD, LinkError, ReplaySource, SerialSource, monotonic_clock
@@ -66,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=None,
                    help="onnxruntime intra-op threads (default: all cores)")
     sim = p.add_argument_group("--sim options")
-    sim.add_argument("--sim-day", type=int, default=4, help="furniture layout (day) to simulate")
+    sim.add_argument("--sim-day", type=int, default=3, help="furniture layout (day) to simulate")
     sim.add_argument("--sim-minutes", type=float, default=1.0)
     sim.add_argument("--sim-seed", type=int, default=7)
     sim.add_argument("--sim-targets", type=int, default=1, help="target nodes (ids 0, 5, 6 ...)")
@@ -97,8 +98,6 @@ def _plan(args: argparse.Namespace, scratch: Path) -> SourcePlan:
         source = SerialSource(port, baud=args.baud, clock=monotonic_clock())
         return SourcePlan(source, paced=True, speed=1.0, meta=None, directory=None)
     if args.sim:
-        from host.infer.simulated import simulate_recording
-
         recording = simulate_recording(scratch / "sim", day=args.sim_day,
                                        minutes=args.sim_minutes, seed=args.sim_seed,
                                        targets=args.sim_targets)
@@ -152,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
             targets = _check_layout(model, plan.meta)
             estimator = LiveEstimator(model, args.stale_after, args.max_age, targets)
             plan.source.open()
-        except (LinkError, SessionError, ValueError, OSError) as exc:
+        except (LinkError, SessionError, SimulationError, ValueError, OSError) as exc:
             print(f"host.infer: {exc}", file=sys.stderr)
             return 2
         truth = None
