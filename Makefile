@@ -49,6 +49,16 @@ pytest: $(STAMP) sil ## the Python test suite (ends with pytest's summary line)
 test-data: $(STAMP) sil ## regenerate tests/data and tests/vectors byte for byte from the SIL build
 	$(MAKE) -C firmware test-data PY=$(abspath $(PY))
 
+model: $(STAMP) sil ## retrain the shipped LSTM on simulated days 0-2, export + verify models/lstm.onnx
+	$(PY) -m export.shipped --out models/lstm.onnx --work build/model
+
+demo-data: $(STAMP) sil ## regenerate the bundled demo recording (simulated day 3 through the SIL)
+	$(PY) -m host.infer.simulated --out host/data/demo --day 3 --minutes 1.5 --seed 11
+
+bench: $(STAMP) sil ## run every benchmark (python -m host.bench NAME), each printing its table
+	@for name in $$($(PY) -c "from host.bench.__main__ import available; print(*available())"); do \
+		echo "== python -m host.bench $$name"; $(PY) -m host.bench $$name || exit 1; done
+
 clean: ## remove build outputs (keeps .venv)
 	$(MAKE) -C firmware clean
 	rm -rf build .pytest_cache .ruff_cache

@@ -1,0 +1,154 @@
+"""`python -m export.shipped`: rebuild the shipped model (models/lstm.onnx) from scratch.
+
+Everything comes from what the repository can produce itself (`make model`):
+1. three simulated days (host.sim days 0, 1, 2: three furniture layouts);
+2. the paper's LSTM trained on them under the `blocked` protocol (host.train), whose
+   pooled test folds give the honest in-room metrics; the constant-mean baseline is
+   scored on exactly the same folds;
+3. export with its parity check (python -m export);
+4. a held-out day (day 3, a layout the model never saw) recorded through the
+   firmware SIL and replayed through host.infer, scored against the camera next
+   to the constant baseline: what a user gets when the furniture moves.
+
+The figures land in build/model/card.json, which models/README.md quotes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+TRAIN_DAYS = (0, 1, 2)
+HELDOUT_DAY = 3
+# Modest on purpose: the whole target takes a few minutes on a 2-core machine.
+TRAIN_ARGS = ["--model", "lstm", "--protocol", "blocked", "--folds", "3",
+              "--iterations", "400", "--batch-size", "256", "--lr", "1e-3",
+              "--eval-every", "200", "--seed", "0", "--threads", "2"]
+FOLDS = 3
+
+
+def _simulate_days(data: Path, minutes: float) -> list[Path]:
+    from host.sim.__main__ import main as sim_main
+
+    out = []
+    for day in TRAIN_DAYS:
+        d = data / f"day{day}"
+        rc = sim_main(["session", "--out", str(d), "--day", str(day), "--minutes",
+                       str(minutes), "--seed", str(100 + day), "--force"])
+        if rc:
+            raise RuntimeError(f"host.sim failed for day {day}")
+        out.append(d)
+    return out
+
+
+def _constant_blocked(data: Path, seed: int) -> dict[str, Any]:
+    """The constant-mean baseline on the very folds the LSTM was scored on."""
+    from host.baselines import ConstantMean
+    from host.dataset import DistanceBins
+    from host.metrics import WindowErrors, summarise_errors
+    from host.splits import make_splits
+    from host.train import load_windows
+
+    _, windows = load_windows(data, 20, 11)
+    parts, idx = [], []
+    for split in make_splits(windows, "blocked", seed, n_folds=FOLDS):
+        train, test = windows.subset(split.train), windows.subset(split.test)
+        model = ConstantMean().fit(train.x_dbm, train.y_m)
+        parts.append(WindowErrors.of(test.y_m, model.predict(test.x_dbm),
+                                     DistanceBins.fit(train.y_m)))
+        idx.append(split.test)
+    errors, order_idx = WindowErrors.concat(parts), np.concatenate(idx)
+    order = np.lexsort((windows.t_s[order_idx], windows.session[order_idx]))
+    return summarise_errors(errors.take(order), seed=seed).to_dict()
+
+
+def _training_mean_m(data: Path) -> float:
+    from host.train import load_windows
+
+    _, windows = load_windows(data, 20, 11)
+    return float(np.mean(windows.y_m))
+
+
+def _held_out(onnx: Path, work: Path, minutes: float, mean_m: float) -> dict[str, Any]:
+    """Replay an unseen day through the SIL and host.infer; MAE next to the constant."""
+    from host.infer.__main__ import main as infer_main
+    from host.infer.simulated import simulate_recording
+
+    rec = simulate_recording(work / "heldout", day=HELDOUT_DAY, minutes=minutes, seed=300)
+    table = work / "heldout_estimates.csv"
+    if infer_main(["--onnx", str(onnx), "--replay", str(rec), "--fast", "--quiet",
+                   "--out", str(table)]):
+        raise RuntimeError("host.infer failed on the held-out day")
+    with open(table, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["distance_m"] and r["truth_m"]]
+    est = np.array([float(r["distance_m"]) for r in rows])
+    truth = np.array([float(r["truth_m"]) for r in rows])
+    return {"day": HELDOUT_DAY, "minutes": minutes, "n": len(rows),
+            "lstm_mae_cm": float(np.mean(np.abs(est - truth)) * 100),
+            "lstm_median_cm": float(np.median(np.abs(est - truth)) * 100),
+            "constant_mae_cm": float(np.mean(np.abs(mean_m - truth)) * 100),
+            "truth": "camera.csv distance (unfiltered), through SIL raw.bin and host.infer"}
+
+
+def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict[str, Any]:
+    from export.__main__ import export
+    from host.train import main as train_main
+
+    timings: dict[str, float] = {}
+    t0 = time.monotonic()
+    data = work / "data"
+    _simulate_days(data, minutes)
+    timings["simulate_s"] = time.monotonic() - t0
+    run = work / "run"
+    t1 = time.monotonic()
+    if train_main(["--data", str(data), *TRAIN_ARGS, "--out", str(run)]):
+        raise RuntimeError("host.train failed")
+    timings["train_s"] = time.monotonic() - t1
+    parity = export(run, out, data)
+    metrics = json.loads((run / "metrics.json").read_text())
+    card = {
+        "train_days": list(TRAIN_DAYS), "minutes_per_day": minutes,
+        "train_args": TRAIN_ARGS, "parity": parity,
+        "blocked": {"lstm": metrics["overall"], "constant": _constant_blocked(data, 0)},
+        "training_mean_m": _training_mean_m(data),
+    }
+    card["held_out"] = _held_out(out, work, heldout_minutes, card["training_mean_m"])
+    timings["total_s"] = time.monotonic() - t0
+    card["timings"] = timings
+    (work / "card.json").write_text(json.dumps(card, indent=2) + "\n")
+    return card
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m export.shipped", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path("models/lstm.onnx"))
+    p.add_argument("--work", type=Path, default=Path("build/model"),
+                   help="simulated days, the training run, the held-out replay, card.json")
+    p.add_argument("--minutes", type=float, default=10.0, help="simulated minutes per day")
+    p.add_argument("--heldout-minutes", type=float, default=5.0)
+    args = p.parse_args(argv)
+    try:
+        card = build(args.out, args.work, args.minutes, args.heldout_minutes)
+    except (RuntimeError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    b, h = card["blocked"], card["held_out"]
+    print(f"parity: {card['parity']}")
+    print(f"blocked (days {card['train_days']}): LSTM MAE {b['lstm']['mae_cm']['value']:.1f} cm"
+          f", constant {b['constant']['mae_cm']['value']:.1f} cm")
+    print(f"held-out day {h['day']} via SIL + host.infer: LSTM MAE {h['lstm_mae_cm']:.1f} cm, "
+          f"constant {h['constant_mae_cm']:.1f} cm ({h['n']} estimates)")
+    print(f"wrote {args.out} and {args.work / 'card.json'} in {card['timings']['total_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
