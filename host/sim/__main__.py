@@ -1,4 +1,4 @@
-"""`python -m host.sim {session,frames,stats,crb}`: the simulator's command line."""
+"""`python -m host.sim {session,frames,stats,crb,report}`: the simulator's command line."""
 
 from __future__ import annotations
 
@@ -92,6 +92,14 @@ def cmd_crb(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    # matplotlib is only needed here: import it only when asked.
+    from host.sim.calibration_report import build_report
+
+    print(build_report(Path(args.real), Path(args.img_dir), args.minutes))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m host.sim", description=(
         "Calibrated simulator of the RSSI testbed (docs/simulator.md)."))
@@ -146,6 +154,16 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--samples", type=int, default=1,
                    help="independent readings per estimate (default 1)")
     c.set_defaults(func=cmd_crb)
+
+    r = sub.add_parser("report", help="calibration table and plots for docs/simulator.md",
+                       description="Import the authors' sessions, simulate the default "
+                                   "session (and days 1-3), print the real-vs-sim table in "
+                                   "Markdown and write the sim_*.png plots.")
+    r.add_argument("--real", default="../shared/datasets/sankhe2019",
+                   help="folder with the authors' *_sorted.csv files")
+    r.add_argument("--img-dir", default="docs/img", help="where the PNGs go")
+    r.add_argument("--minutes", type=float, default=DEFAULT_MINUTES)
+    r.set_defaults(func=cmd_report)
     return p
 
 

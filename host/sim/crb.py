@@ -8,7 +8,7 @@ shrinking with √K for K independent readings. Readings of a parked robot are
 not independent (shadowing and fading do not change while it stands still),
 so K counts independent positions, not ticks. σ here is everything in the
 simulated link that is not path loss: shadowing, the antenna's heading
-dependence, fading, drift, measurement noise, outliers and integer rounding.
+dependence, fading, drift, measurement noise, disturbed episodes and integer rounding.
 """
 
 from __future__ import annotations
@@ -52,13 +52,13 @@ class SigmaBudget:
     fading: float
     drift: float
     measurement: float
-    outliers: float
+    disturbances: float
     quantisation: float
 
     @property
     def total_db(self) -> float:
         return math.sqrt(self.shadowing + self.antenna + self.fading + self.drift
-                         + self.measurement + self.outliers + self.quantisation)
+                         + self.measurement + self.disturbances + self.quantisation)
 
 
 def target_sigma(r: RadioParams) -> SigmaBudget:
@@ -68,7 +68,8 @@ def target_sigma(r: RadioParams) -> SigmaBudget:
         fading=rician_db_std(r.rician_k_db) ** 2,
         drift=r.drift_slow_sigma_db**2 + r.drift_fast_sigma_db**2,
         measurement=r.target_measurement_sigma_db**2,
-        outliers=r.target_outlier_prob * r.outlier_sigma_db**2,
+        disturbances=(min(1.0, r.target_disturbance_rate_hz * r.target_disturbance_mean_s)
+                      * r.disturbance_sigma_db**2),
         quantisation=_QUANTISATION_VAR,
     )
 
@@ -83,7 +84,7 @@ def reference_sigma(r: RadioParams) -> SigmaBudget:
         fading=rician_db_std(r.rician_k_db) ** 2,
         drift=r.drift_slow_sigma_db**2 + r.drift_fast_sigma_db**2,
         measurement=r.reference_measurement_sigma_db**2,
-        outliers=0.0,
+        disturbances=0.0,
         quantisation=_QUANTISATION_VAR,
     )
 

@@ -28,6 +28,7 @@ from host.sim.radio import (
     beacon_times,
     body_block_loss,
     chip_readout,
+    disturbed,
     draw_antenna,
     draw_fading,
     link_power_dbm,
@@ -198,9 +199,11 @@ def simulate(scenario: Scenario, day_index: int = 0, minutes: float = 30.0, seed
         r = scenario.radio
         is_ref = j in reference_columns
         sigma = r.reference_measurement_sigma_db if is_ref else r.target_measurement_sigma_db
-        outliers = 0.0 if is_ref else r.target_outlier_prob
-        traces[node_id] = chip_readout(bt, power, r, sigma, outliers,
-                                       rng_for(seed, "chip-readout", node_id))
+        rate = 0.0 if is_ref else r.target_disturbance_rate_hz
+        noisy = disturbed(bt, rate, r.target_disturbance_mean_s,
+                          rng_for(seed, "disturbance", node_id))
+        traces[node_id] = chip_readout(bt, power, sigma, noisy, r.disturbance_sigma_db,
+                                       r.failure_prob, rng_for(seed, "chip-readout", node_id))
         arrival, values = _sampled_readings(traces[node_id], duration, scenario,
                                             rng_for(seed, "sampler", node_id))
         rssi[:, j], age[:, j] = _latest_at(arrival, values, ticks_t)

@@ -149,15 +149,33 @@ def beacon_times(duration_s: float, params: RadioParams, rng: np.random.Generato
     return t[heard]
 
 
-def chip_readout(t_s: np.ndarray, power_dbm: np.ndarray, params: RadioParams,
-                 noise_sigma_db: float, outlier_prob: float, rng: np.random.Generator
-                 ) -> BeaconTrace:
-    """The integer value the chip holds after each heard beacon (31 where it failed)."""
-    measured = power_dbm + rng.normal(0.0, noise_sigma_db, len(power_dbm))
-    outlier = rng.random(len(measured)) < outlier_prob
-    measured[outlier] += rng.normal(0.0, params.outlier_sigma_db, int(outlier.sum()))
+def disturbed(t_s: np.ndarray, rate_hz: float, mean_s: float,
+              rng: np.random.Generator) -> np.ndarray:
+    """Which instants fall inside episodes that start at rate_hz and last ~Exp(mean_s)."""
+    t_s = np.asarray(t_s, dtype=np.float64)
+    if rate_hz <= 0 or len(t_s) == 0:
+        return np.zeros(len(t_s), dtype=bool)
+    span = float(t_s.max()) + mean_s
+    n = int(rate_hz * span * 2 + 10)
+    starts = np.cumsum(rng.exponential(1.0 / rate_hz, n)) - mean_s
+    ends = starts + rng.exponential(mean_s, n)
+    # Episodes may overlap: the latest end among those already started decides.
+    reach = np.maximum.accumulate(ends)
+    last = np.searchsorted(starts, t_s, side="right") - 1
+    return (last >= 0) & (t_s < reach[np.maximum(last, 0)])
+
+
+def chip_readout(t_s: np.ndarray, power_dbm: np.ndarray, noise_sigma_db: float,
+                 noisy: np.ndarray, noisy_sigma_db: float, failure_prob: float,
+                 rng: np.random.Generator) -> BeaconTrace:
+    """The integer value the chip holds after each heard beacon (31 where it failed).
+
+    noisy marks the beacons inside disturbed episodes, which get extra noise.
+    """
+    sigma = np.where(noisy, np.hypot(noise_sigma_db, noisy_sigma_db), noise_sigma_db)
+    measured = power_dbm + sigma * rng.standard_normal(len(power_dbm))
     rssi = np.clip(np.rint(measured), -120, -1).astype(np.int16)
-    failed = rng.random(len(rssi)) < params.failure_prob
+    failed = rng.random(len(rssi)) < failure_prob
     rssi[failed] = RSSI_FAILURE
     return BeaconTrace(np.asarray(t_s, dtype=np.float64), rssi)
 

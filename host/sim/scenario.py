@@ -92,13 +92,14 @@ class RadioParams:
     drift_fast_tau_s: float = 2.0
     # Per-beacon measurement noise. The target's readings chatter between
     # neighbouring integers even while the robot is parked; the references' do not.
-    target_measurement_sigma_db: float = 0.13
+    target_measurement_sigma_db: float = 0.11
     reference_measurement_sigma_db: float = 0.0
-    # Now and then the target hears one beacon at a much wrong level (a collision,
-    # its own robot's motor noise): a single held value off by N(0, sigma). The
-    # real reference nodes show no such excursions, so they get none.
-    target_outlier_prob: float = 0.008
-    outlier_sigma_db: float = 4.0
+    # Disturbed episodes on the target's link (people moving near the robot, its
+    # motors): for a while every beacon reads with extra noise of this sigma. The
+    # real reference nodes show no such episodes, so they get none.
+    target_disturbance_rate_hz: float = 0.01  # episodes starting per second
+    target_disturbance_mean_s: float = 4.0
+    disturbance_sigma_db: float = 2.0
     beacon_interval_s: float = 0.1024  # 100 TU, the 802.11 default
     beacon_miss_prob: float = 0.01
     failure_prob: float = 0.0005  # per beacon: WiFi.RSSI() returns 31
