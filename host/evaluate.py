@@ -167,14 +167,19 @@ def paper_comparison(rows: list[dict[str, Any]], model: str = "lstm") -> str:
     """The paper's Table II beside our LSTM under the same (paper) protocol."""
     ours = sorted((r for r in rows if r["protocol"] == "paper" and r["model"] == model),
                   key=lambda r: (r["session"], r["iterations"]))
-    lines = ["| paper dataset | paper acc % | paper E cm | our session | iterations | "
+    lines = ["| paper dataset | paper acc % | paper E cm | our session | iterations | lr | "
              "our acc % (paper protocol) | our E cm | constant MAE cm |",
-             "|---|---|---|---|---|---|---|---|"]
-    for k, r in enumerate(ours):
-        day = PAPER_TABLE_II[k] if k < len(PAPER_TABLE_II) else ("", float("nan"), float("nan"))
+             "|---|---|---|---|---|---|---|---|---|"]
+    for k in range(max(len(PAPER_TABLE_II), len(ours))):
+        day = (f"{PAPER_TABLE_II[k][0]} | {PAPER_TABLE_II[k][1]:.2f} | {PAPER_TABLE_II[k][2]:.2f}"
+               if k < len(PAPER_TABLE_II) else " | | ")
+        if k >= len(ours):
+            lines.append(f"| {day} | (no such session here) | | | | | |")
+            continue
+        r = ours[k]
         c = _constant_for(rows, r)
-        lines.append(f"| {day[0]} | {day[1]:.2f} | {day[2]:.2f} | {r['session']} | "
-                     f"{r['iterations']} | {100 * r['metrics']['bin_accuracy']['value']:.1f} | "
+        lines.append(f"| {day} | {r['session']} | {r['iterations']} | {r.get('lr', '')} | "
+                     f"{100 * r['metrics']['bin_accuracy']['value']:.1f} | "
                      f"{r['metrics']['e_cm']['value']:.2f} | "
                      f"{c['mae_cm']['value'] if c else float('nan'):.1f} |")
     return "\n".join(lines) + "\n"

@@ -1,0 +1,113 @@
+"""host.train end to end on a tiny session: run directory, checkpoint contract, determinism."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from test_dataset import write_synthetic_session
+
+from host.dataset import load_sessions, make_windows, prepare_session
+from host.train import CHECKPOINT_FILE, load_checkpoint, main
+
+CHECKPOINT_KEYS = {"model_name", "model_kwargs", "state_dict", "norm_mean", "norm_std",
+                   "bin_edges", "window", "node_ids", "node_roles", "tick_s",
+                   "data_fingerprint", "protocol", "metrics"}
+
+
+@pytest.fixture(scope="module")
+def session_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_synthetic_session(tmp_path_factory.mktemp("data") / "day1", n_ticks=500)
+
+
+def _train(session_dir: Path, out: Path, model: str, protocol: str = "paper",
+           extra: tuple[str, ...] = ()) -> None:
+    argv = ["--data", str(session_dir), "--model", model, "--protocol", protocol,
+            "--iterations", "4", "--batch-size", "64", "--eval-every", "2", "--threads", "1",
+            "--out", str(out), *extra]
+    assert main(argv) == 0
+
+
+@pytest.mark.parametrize("model", ["lstm", "cnn", "fcn"])
+def test_paper_models_train_and_write_the_run_directory(session_dir: Path, tmp_path: Path,
+                                                        model: str) -> None:
+    out = tmp_path / model
+    _train(session_dir, out, model, extra=("--no-plots",) if model != "lstm" else ())
+    ckpt = torch.load(out / CHECKPOINT_FILE, weights_only=False)
+    assert CHECKPOINT_KEYS <= set(ckpt)
+    assert ckpt["model_name"] == model and ckpt["protocol"] == "paper"
+    assert len(ckpt["bin_edges"]) == 31 and ckpt["window"] == 20
+    assert ckpt["node_ids"] == [0, 1, 2, 3, 4] and ckpt["node_roles"][0] == "target"
+    assert len(ckpt["norm_mean"]) == 5 and min(ckpt["norm_std"]) > 0
+    assert ckpt["norm_mean"][0] < 0  # dBm
+    config = json.loads((out / "config.json").read_text())
+    assert config["iterations"] == 4 and config["lr"] == 1e-4 and config["clip_norm"] == 10.0
+    metrics = json.loads((out / "metrics.json").read_text())
+    curve = metrics["folds"][0]["curve"]
+    assert [c["iteration"] for c in curve] == [2, 4]
+    assert 0.0 <= metrics["overall"]["bin_accuracy"]["value"] <= 1.0
+    if model == "lstm":
+        for png in ("curves.png", "error_cdf.png", "trace.png"):
+            assert (out / png).stat().st_size > 1000
+
+
+def test_load_checkpoint_reproduces_the_run(session_dir: Path, tmp_path: Path) -> None:
+    _train(session_dir, tmp_path / "a", "lstm", extra=("--no-plots",))
+    model, ckpt = load_checkpoint(tmp_path / "a")
+    assert not model.training
+    series = prepare_session(load_sessions(session_dir)[0])
+    ws = make_windows([series], ckpt["window"])
+    x = ((ws.x_dbm - np.array(ckpt["norm_mean"])) / np.array(ckpt["norm_std"]))
+    with torch.no_grad():
+        logits = model(torch.from_numpy(x.astype(np.float32)))
+    assert logits.shape == (len(ws), 30)
+    # same seed, same data: the same weights, byte for byte
+    _train(session_dir, tmp_path / "b", "lstm", extra=("--no-plots",))
+    _, again = load_checkpoint(tmp_path / "b")
+    for k, v in ckpt["state_dict"].items():
+        assert torch.equal(v, again["state_dict"][k]), k
+    assert again["data_fingerprint"] == ckpt["data_fingerprint"]
+
+
+def test_blocked_trains_a_model_per_fold(session_dir: Path, tmp_path: Path) -> None:
+    _train(session_dir, tmp_path / "blk", "fcn", "blocked", extra=("--no-plots",))
+    metrics = json.loads((tmp_path / "blk" / "metrics.json").read_text())
+    assert len(metrics["folds"]) == 5
+    assert sum(f["n_test"] for f in metrics["folds"]) == metrics["overall"]["n"]
+
+
+def test_context_ridge_is_fitted_in_closed_form(session_dir: Path, tmp_path: Path) -> None:
+    _train(session_dir, tmp_path / "ctx", "ctxridge", "blocked",
+           extra=("--no-plots", "--window", "40", "--set", "contexts=[1,10,40]"))
+    model, ckpt = load_checkpoint(tmp_path / "ctx")
+    assert ckpt["window"] == 40
+    metrics = json.loads((tmp_path / "ctx" / "metrics.json").read_text())
+    assert all(f["selected"]["contexts"] for f in metrics["folds"])
+    # the synthetic target RSSI follows the distance: well below the constant mean's
+    # error (a 0.9 m sine around 2 m: about 2/pi * 90 = 57 cm)
+    assert metrics["overall"]["mae_cm"]["value"] < 40
+
+
+def test_bad_data_is_a_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["--data", str(tmp_path / "nope"), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and "\n" not in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_simulated_session_is_valid_data(tmp_path: Path) -> None:
+    sim = tmp_path / "sim"
+    done = subprocess.run([sys.executable, "-m", "host.sim", "session", "--out", str(sim),
+                           "--minutes", "1", "--seed", "1"], capture_output=True, text=True)
+    if done.returncode != 0 and "No module named host.sim" in done.stderr:
+        pytest.skip("host.sim not available")
+    assert done.returncode == 0, done.stderr
+    _train(sim, tmp_path / "run", "fcn", extra=("--no-plots",))
+    _, ckpt = load_checkpoint(tmp_path / "run")
+    assert ckpt["tick_s"] == pytest.approx(0.05)
+    assert ckpt["node_ids"][0] == 0
