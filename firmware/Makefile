@@ -55,14 +55,19 @@ $(VECGEN): sil/make_vectors.cpp $(LIB_CPP) $(LIB_H)
 	$(CXX) $(HOSTFLAGS) $< $(LIB_CPP) -o $@
 
 # ---- recorded streams and golden vectors, byte for byte from the sources
+# The trace and every option are fixed here, so the same sources give the same bytes.
+STREAM_TRACE := $(BUILD)/sil/stream_trace.csv
+FAULTS := --radio-loss 0.02 --radio-dup 0.01 --node-reboot 2@12.5 --wap-loss 20:26:11 \
+          --serial-corrupt 0.01 --hello-request 5
+
 test-data: $(SIL) $(VECGEN)
 	$(VECGEN) $(VECTORS)
-	$(PY) sil/make_trace.py --out $(BUILD)/sil/trace.csv
-	$(SIL) --trace $(BUILD)/sil/trace.csv --seed 1 --out $(DATA)/sil_clean.raw \
-	    --summary-json $(DATA)/sil_clean.summary.json
-	$(SIL) --trace $(BUILD)/sil/trace.csv --seed 2 --out $(DATA)/sil_faults.raw \
-	    --radio-loss 0.02 --radio-dup 0.01 --node-reboot 2@12.5 --wap-loss 20:26:11 \
-	    --serial-corrupt 0.01 --summary-json $(DATA)/sil_faults.summary.json
+	$(PY) sil/make_trace.py --out $(STREAM_TRACE) --seconds 40 --seed 7
+	$(SIL) --trace $(STREAM_TRACE) --duration 40 --seed 1 --out $(DATA)/coordinator_clean.raw \
+	    --summary-json $(VECTORS)/coordinator_clean.summary.json 2>/dev/null
+	$(SIL) --trace $(STREAM_TRACE) --duration 40 --seed 2 $(FAULTS) --out $(DATA)/coordinator_faults.raw \
+	    --summary-json $(VECTORS)/coordinator_faults.summary.json 2>/dev/null
+	@ls -l $(DATA)/*.raw
 
 clean:
 	rm -rf $(BUILD)
