@@ -218,3 +218,27 @@ def test_stats_json_and_frames(tmp_path, capsys):
     rows = (frames / "frames.csv").read_text().splitlines()
     assert rows[0] == "frame,t_s,x_m,y_m,u_px,v_px" and len(rows) == 4
     assert "pixel_to_metre" in json.loads((frames / "homography.json").read_text())
+
+
+SIL = Path(__file__).resolve().parents[1] / "firmware/build/sil/rssi_sil"
+
+
+@pytest.mark.skipif(not SIL.is_file(), reason="firmware SIL not built (make sil)")
+def test_traces_drive_the_firmware_sil_and_its_readings_carry_trace_values(tmp_path):
+    from host.collect.rawlog import read_raw_log, serial_bytes
+    from host.protocol import Reading, decode_all
+
+    out = write_sim_session(simulate(load_scenario(), minutes=0.5, seed=5), tmp_path / "s")
+    raw = tmp_path / "raw.bin"
+    done = subprocess.run([str(SIL), "--trace", str(out / "traces.csv"), "--out", str(raw),
+                           "--seed", "1"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    messages, stats = decode_all(serial_bytes(read_raw_log(raw)))
+    assert stats.crc_failures == 0
+    readings = [m for m in messages if isinstance(m, Reading) and m.valid]
+    traces = _traces(out / "traces.csv")
+    assert {r.node_id for r in readings} == set(traces)
+    held = {node: {v for _, v in rows} for node, rows in traces.items()}
+    for r in readings:  # every value the firmware forwarded is one the chip held
+        assert r.rssi_dbm in held[r.node_id]
+    assert len(readings) > 0.9 * 5 * 30 * 20  # five nodes at 20 Hz for 30 s
