@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 from host.session import META_FILE, SessionError, find_sessions, load_session
@@ -62,7 +63,7 @@ def cmd_stats(args: argparse.Namespace) -> int:
     if args.json:
         doc = {"sessions": [s.to_dict() for s in stats]}
         if checks:
-            doc["checks"] = {name: [{**c.__dict__, "ok": c.ok} for c in cs]
+            doc["checks"] = {name: [{**asdict(c), "ok": c.ok} for c in cs]
                              for name, cs in checks.items()}
         print(json.dumps(doc, indent=2, sort_keys=True))
     else:
@@ -83,7 +84,7 @@ def cmd_crb(args: argparse.Namespace) -> int:
     print(f"scenario {scenario.name}: path-loss exponent n = {r.path_loss_exponent}, "
           f"{args.samples} independent reading(s) per estimate")
     for label, budget in (("target", target_sigma(r)), ("reference", reference_sigma(r))):
-        parts = ", ".join(f"{k} {v ** 0.5:.2f}" for k, v in budget.__dict__.items())
+        parts = ", ".join(f"{k} {v ** 0.5:.2f}" for k, v in asdict(budget).items())
         print(f"  sigma({label}) = {budget.total_db:.2f} dB  ({parts})")
     print(f"  {'node':>4} {'role':<9} {'d_m':>6} {'sigma_db':>8} {'crb_m':>7} {'crb_rel':>7}")
     for b in scenario_bounds(scenario, args.distances, args.samples):

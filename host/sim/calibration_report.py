@@ -16,6 +16,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
 from host.collect.sankhe2019 import import_sankhe2019  # noqa: E402
 from host.session import Session, load_session  # noqa: E402
@@ -74,14 +75,14 @@ def robustness_table(real: list[SessionStats], scenario: Scenario, minutes: floa
                      seeds: int = 5) -> str:
     """Markdown: for each role, statistic and interval, how many of days x seeds pass."""
     counts: dict[tuple[str, str, float], list[int]] = {}
-    for day in range(len(scenario.days)):
-        for seed in range(seeds):
-            result = simulate(scenario, day, minutes, seed)
-            session = Session(Path("."), result.meta, result.ticks)
-            for c in check_against(session, real):
-                hit = counts.setdefault((c.role, c.stat, c.interval_s), [0, 0])
-                hit[0] += int(c.ok)
-                hit[1] += 1
+    runs = [(day, seed) for day in range(len(scenario.days)) for seed in range(seeds)]
+    for day, seed in tqdm(runs, desc="days x seeds"):
+        result = simulate(scenario, day, minutes, seed)
+        session = Session(Path("."), result.meta, result.ticks)
+        for c in check_against(session, real):
+            hit = counts.setdefault((c.role, c.stat, c.interval_s), [0, 0])
+            hit[0] += int(c.ok)
+            hit[1] += 1
     intervals = sorted({k[2] for k in counts})
     head = "| role | statistic | " + " | ".join(f"inside @ {i:.2f} s" for i in intervals) + " |"
     lines = [head, "|" + "---|" * (2 + len(intervals))]

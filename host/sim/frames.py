@@ -17,6 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from host.sim.camera_render import (
+    FRAME_SIZE,
     Lighting,
     RenderOptions,
     default_distractors,
@@ -56,7 +57,7 @@ def render_sequence(scenario: Scenario, out: Path, count: int, seed: int,
     writer = None
     if video:
         fourcc = cv2.VideoWriter_fourcc(*("mp4v" if out.suffix.lower() == ".mp4" else "MJPG"))
-        writer = cv2.VideoWriter(str(out), fourcc, fps, (1280, 720))
+        writer = cv2.VideoWriter(str(out), fourcc, fps, FRAME_SIZE)
         if not writer.isOpened():
             raise OSError(f"{out}: OpenCV cannot write this video format")
     rng = rng_for(seed, "frames-noise")
@@ -78,6 +79,6 @@ def render_sequence(scenario: Scenario, out: Path, count: int, seed: int,
             writer.release()
     csv_path.write_text("\n".join(rows) + "\n")
     (folder / "homography.json").write_text(json.dumps(
-        {"pixel_to_metre": pixel_to_metre_homography().tolist(), "size": [1280, 720],
+        {"pixel_to_metre": pixel_to_metre_homography().tolist(), "size": list(FRAME_SIZE),
          "fps": fps}, indent=2) + "\n")
     return csv_path
