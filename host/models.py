@@ -126,7 +126,7 @@ class ContextRidge(nn.Module):
     def __init__(self, window: int = 400, n_nodes: int = DEFAULT_NODES,
                  n_bins: int = DEFAULT_BINS, contexts: tuple[int, ...] = (1, 20, 100, 200, 400),
                  ridge_grid: tuple[float, ...] = (1.0, 100.0, 1000.0, 10000.0),
-                 inner_folds: int = 4) -> None:
+                 inner_folds: int = 4, top_k: int = 1) -> None:
         super().__init__()
         if max(contexts) > window:
             raise ValueError(f"context {max(contexts)} ticks is longer than the window {window}")
@@ -134,6 +134,7 @@ class ContextRidge(nn.Module):
         self.n_nodes = n_nodes
         self.ridge_grid = tuple(float(r) for r in ridge_grid)
         self.inner_folds = int(inner_folds)
+        self.top_k = max(1, int(top_k))
         n_features = n_nodes * len(self.contexts)
         self.register_buffer("feature_mean", torch.zeros(n_features))
         self.register_buffer("feature_std", torch.ones(n_features))
@@ -176,20 +177,24 @@ class ContextRidge(nn.Module):
         y = np.asarray(y_m, dtype=np.float64)
         ticks = np.arange(len(y)) if end_tick is None else np.asarray(end_tick)
         folds = _inner_blocked_folds(ticks, self.inner_folds, purge=x.shape[1])
-        best = (np.inf, None, None, None)
+        scored = []
         for nodes, ctx, mask in self.candidate_masks():
             for lam in self.ridge_grid:
                 mae = np.mean([np.mean(np.abs(_ridge(f[tr][:, mask], y[tr], lam)(f[te][:, mask])
                                               - y[te])) for tr, te in folds])
-                if mae < best[0]:
-                    best = (mae, (nodes, ctx, lam), mask, lam)
-        _, (nodes, ctx, lam), mask, lam = best
+                scored.append((float(mae), nodes, ctx, lam, mask))
+        scored.sort(key=lambda c: c[0])
+        best = scored[:self.top_k]
+        # The average of linear models on the same standardised features is one linear
+        # model, so the top-k ensemble costs nothing at inference.
         mean, std = f.mean(axis=0), np.maximum(f.std(axis=0), 1e-6)
         w = np.zeros(f.shape[1])
-        z = (f[:, mask] - mean[mask]) / std[mask]
-        w[mask] = np.linalg.solve(z.T @ z + lam * np.eye(z.shape[1]), z.T @ (y - y.mean()))
-        self.selected = {"nodes": nodes, "contexts": list(ctx), "ridge": lam,
-                         "inner_cv_mae_cm": float(best[0] * 100)}
+        for _, _, _, lam, mask in best:
+            z = (f[:, mask] - mean[mask]) / std[mask]
+            w[mask] += np.linalg.solve(z.T @ z + lam * np.eye(z.shape[1]),
+                                       z.T @ (y - y.mean())) / len(best)
+        self.selected = {"nodes": best[0][1], "contexts": list(best[0][2]), "ridge": best[0][3],
+                         "inner_cv_mae_cm": best[0][0] * 100, "ensemble": len(best)}
         for name, value in (("feature_mean", mean), ("feature_std", std), ("weight", w),
                             ("bias", y.mean()), ("centres", centres),
                             ("bin_width", centres[1] - centres[0] if len(centres) > 1 else 1.0)):
