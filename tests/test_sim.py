@@ -242,3 +242,27 @@ def test_traces_drive_the_firmware_sil_and_its_readings_carry_trace_values(tmp_p
     for r in readings:  # every value the firmware forwarded is one the chip held
         assert r.rssi_dbm in held[r.node_id]
     assert len(readings) > 0.9 * 5 * 30 * 20  # five nodes at 20 Hz for 30 s
+
+
+def test_fading_decorrelates_within_a_wavelength():
+    # Rayleigh-like scatter (K = -20 dB): the complex gain along a line follows
+    # Clarke's J0(2 pi d / lambda): ~1 at 1 mm, ~0 at 0.38 lambda (J0's first zero).
+    from host.sim.radio import draw_fading, wavelength_m
+
+    params = dataclasses.replace(load_scenario().radio, rician_k_db=-20.0)
+    lam = wavelength_m(params.frequency_ghz)
+    rng = np.random.default_rng(0)
+    s = np.arange(0.0, 20 * lam, 0.001)
+    xy = np.column_stack([s, np.zeros_like(s)])
+
+    def corr(lag_m: float) -> float:
+        k = int(round(lag_m / 0.001))
+        values = []
+        for _ in range(40):
+            f = draw_fading(params, rng)
+            g = 10 ** (f.gain_db(xy, (0.0, 50.0)) / 20)  # amplitude; WAP far away
+            values.append(np.corrcoef(g[:-k], g[k:])[0, 1])
+        return float(np.mean(values))
+
+    assert corr(0.001) > 0.95
+    assert abs(corr(0.383 * lam)) < 0.25
