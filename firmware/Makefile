@@ -20,11 +20,24 @@ TESTS     := $(BUILD)/test/test_link $(BUILD)/test/test_apps
 DATA      := ../tests/data
 VECTORS   := ../tests/vectors
 
-.PHONY: test cross sil test-data clean
+.PHONY: test glue-check cross sil test-data clean
 
-# ---- native unit tests (the same files `pio test -e native` runs with Unity)
-test: $(TESTS)
+# ---- native unit tests (the same files `pio test -e native` runs with Unity),
+# then the Arduino glue of every role type-checked against the SDK's declarations
+test: $(TESTS) glue-check
 	@set -e; for t in $(TESTS); do echo "== $$t"; ./$$t; done
+
+GLUE_FLAGS := -std=c++17 $(WARN) -fsyntax-only -Itest/arduino_stubs -I$(BUILD)/glue -Iinclude \
+              -I$(LIB_SRC)
+
+glue-check: $(wildcard src/*/*.cpp src/*/*.h test/arduino_stubs/*.h) $(LIB_H)
+	@mkdir -p $(BUILD)/glue
+	@cp include/secrets.example.h $(BUILD)/glue/secrets.h
+	@set -e; for id in 0 1 5; do for ota in 0 1; do \
+	    $(CXX) $(GLUE_FLAGS) -DNODE_ID=$$id -DWITH_OTA=$$ota src/node/main.cpp; done; done
+	@$(CXX) $(GLUE_FLAGS) src/coordinator/main.cpp
+	@$(CXX) $(GLUE_FLAGS) src/wap/main.cpp
+	@echo "== glue of node (ids 0 1 5, with/without OTA), coordinator, wap: type-checks"
 
 $(BUILD)/test/%: test/%/test_main.cpp test/minunity/unity.h $(LIB_CPP) $(LIB_H) $(wildcard test/support/*.h)
 	@mkdir -p $(@D)

@@ -138,17 +138,16 @@ void CoordinatorApp::follow_channel(uint32_t now) {
         const int result = hal_.scan_poll();
         if (result < 0) return;
         scanning_ = false;
+        const bool moved = result > 0 && static_cast<uint8_t>(result) != channel_;
+        if (result > 0) channel_ = static_cast<uint8_t>(result);
+        hal_.set_channel(channel_);  // a scan leaves the radio on whatever channel it ended on
         if (result == 0) {
             next_scan_ms_ = now + scan_backoff_.next_delay();
             return;
         }
         scan_backoff_.reset();
         last_associated_ms_ = now;  // give the nodes time to report on this channel
-        if (static_cast<uint8_t>(result) != channel_) {
-            channel_ = static_cast<uint8_t>(result);
-            hal_.set_channel(channel_);
-            send_hello(kHelloChannelChange, now);
-        }
+        if (moved) send_hello(kHelloChannelChange, now);
         return;
     }
     if (reached(now, last_associated_ms_ + config_.rescan_silence_ms) &&

@@ -108,7 +108,7 @@ void encode_packet(const NodePacket& p, uint8_t* out);
 bool decode_packet(const uint8_t* in, size_t len, NodePacket* out);
 
 // Role a node id has by the project's convention: 1-4 reference, others target.
-inline uint8_t role_for_id(uint8_t node_id) {
+constexpr uint8_t role_for_id(uint8_t node_id) {
     return (node_id >= 1 && node_id <= 4) ? kRoleReference : kRoleTarget;
 }
 
