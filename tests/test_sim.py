@@ -266,3 +266,38 @@ def test_fading_decorrelates_within_a_wavelength():
 
     assert corr(0.001) > 0.95
     assert abs(corr(0.383 * lam)) < 0.25
+
+
+def test_lawnmower_stays_in_its_region_stops_and_goes_and_turns_at_the_edge():
+    from host.sim.generate import rng_for
+    from host.sim.motion import make_trajectory
+
+    p = load_scenario().motion
+    traj = make_trajectory(p, 600.0, rng_for(0, "motion", 0))
+    t = np.arange(0.0, 600.0, 0.05)
+    xy = traj.position(t)
+    r = p.region
+    assert (xy[:, 0] >= r.x_min - 1e-9).all() and (xy[:, 0] <= r.x_max + 1e-9).all()
+    assert (xy[:, 1] >= r.y_min - 1e-9).all() and (xy[:, 1] <= r.y_max + 1e-9).all()
+    speed = np.hypot(*np.diff(xy, axis=0).T) / 0.05
+    assert speed.max() <= p.speed_mps + 1e-6
+    assert np.mean(speed < 1e-6) > 0.8  # parked most of the time, as the authors' robot
+    # Passes run along y and reverse only at the region's edge.
+    vy = np.diff(xy[:, 1])
+    moving = np.abs(vy) > 1e-9
+    flips = np.flatnonzero(np.sign(vy[moving][1:]) != np.sign(vy[moving][:-1]))
+    ys = xy[1:, 1][moving][flips]
+    assert len(flips) >= 1
+    assert np.all(np.minimum(abs(ys - r.y_min), abs(ys - r.y_max)) < 0.05)
+
+
+def test_camera_track_has_mm_noise_glitch_jumps_and_gaps():
+    r = simulate(load_scenario(), minutes=10, seed=4)
+    cam = r.camera
+    truth = np.column_stack([np.interp(cam.t_s, r.truth_t, r.truth_xy[0][:, k]) for k in (0, 1)])
+    err = np.hypot(cam.x_m - truth[:, 0], cam.y_m - truth[:, 1])
+    good = (cam.quality > 0) & ~cam.glitch
+    assert 0.0003 < np.sqrt(np.mean(err[good] ** 2)) < 0.003  # millimetres
+    assert cam.glitch.any() and (err[cam.glitch] > 0.3).all()  # jumps onto the distractor
+    gaps = cam.quality == 0
+    assert gaps.any() and np.isnan(cam.x_m[gaps]).all()
