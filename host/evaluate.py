@@ -185,6 +185,28 @@ def paper_comparison(rows: list[dict[str, Any]], model: str = "lstm") -> str:
     return "\n".join(lines) + "\n"
 
 
+def curve_table(rows: list[dict[str, Any]], protocol: str = "paper", model: str = "lstm",
+                every: int = 250) -> str:
+    """Test bin accuracy and E against training iterations (the paper's Fig. 4–5 as a table)."""
+    runs = [r for r in rows if r["protocol"] == protocol and r["model"] == model
+            and r.get("folds") and r["folds"][0]["curve"]]
+    if not runs:
+        return f"(no {model} run under protocol `{protocol}`)\n"
+    head = " | ".join(f"{r['session']} acc % | {r['session']} E cm" for r in runs)
+    lines = [f"| iteration | {head} |", "|---|" + "---|---|" * len(runs)]
+    points = sorted({c["iteration"] for r in runs for c in r["folds"][0]["curve"]
+                     if c["iteration"] % every == 0 or c["iteration"] == 100})
+    for it in points:
+        cells = []
+        for r in runs:
+            c = next((c for c in r["folds"][0]["curve"] if c["iteration"] == it), None)
+            cells.append(f"{100 * c['bin_accuracy']:.1f} | {c['e_cm']:.2f}" if c else " | ")
+        lines.append(f"| {it} | " + " | ".join(cells) + " |")
+    labels = ", ".join(f"{r['session']}: lr {r.get('lr')}, batch {r.get('batch_size')}"
+                       for r in runs)
+    return "\n".join(lines) + f"\n\n({model}, protocol `{protocol}`; {labels})\n"
+
+
 def _parse_iterations(items: list[str]) -> dict[str, int]:
     out = {}
     for item in items:
@@ -219,6 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="write the markdown report here")
     p.add_argument("--json", type=Path, help="accumulate result rows here (reused on rerun)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--report-only", action="store_true",
+                   help="train nothing: render the report from the rows already in --json")
     return p
 
 
@@ -241,10 +265,12 @@ def main(argv: list[str] | None = None) -> int:
     base = TrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
                        seed=args.seed, eval_every=args.eval_every, threads=args.threads,
                        kernel=args.kernel)
-    rows = evaluate(series, args.protocols, args.models, args.baselines, iterations, base,
-                    args.adapt_s, existing, save, progress=not args.quiet)
+    rows = existing if args.report_only else evaluate(
+        series, args.protocols, args.models, args.baselines, iterations, base, args.adapt_s,
+        existing, save, progress=not args.quiet)
     report = ("## Paper's Table II beside our LSTM (protocol `paper`)\n\n" + paper_comparison(rows)
-              + "\n" + markdown(rows))
+              + "\n## Test accuracy and E against iterations (protocol `paper`)\n\n"
+              + curve_table(rows) + "\n" + markdown(rows))
     if args.out:
         args.out.write_text(report)
     print(report)
