@@ -27,10 +27,11 @@ import numpy as np
 
 TRAIN_DAYS = (0, 1, 2)
 HELDOUT_DAY = 3
-# Modest on purpose: the whole target takes a few minutes on a 2-core machine.
+# Modest on purpose: the whole target takes a few minutes on a 2-core machine. One
+# thread: the same weights on any machine (summation order does not depend on cores).
 TRAIN_ARGS = ["--model", "lstm", "--protocol", "blocked", "--folds", "3",
               "--iterations", "400", "--batch-size", "256", "--lr", "1e-3",
-              "--eval-every", "200", "--seed", "0", "--threads", "2"]
+              "--eval-every", "200", "--seed", "0", "--threads", "1"]
 FOLDS = 3
 
 

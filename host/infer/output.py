@@ -39,6 +39,55 @@ def _num(value: float, digits: int) -> float | None:
     return None if not math.isfinite(value) else round(float(value), digits)
 
 
+class TickRows:
+    """A TickResult's arrays as plain Python values, converted once per tick.
+
+    Per-element numpy access costs about a microsecond each; with a thousand
+    targets a tick that adds up to tens of milliseconds, so writers read these."""
+
+    def __init__(self, result: TickResult, edges: np.ndarray) -> None:
+        has = result.status != STATUS_NONE
+        chosen = np.where(has, result.bin, 0)
+        self.t_s = round(result.t_s, 3)
+        self.target = result.target_ids.tolist()
+        self.status = result.status.tolist()
+        self.distance = np.round(result.distance_m.astype(np.float64), 4).tolist()
+        self.confidence = np.round(result.confidence.astype(np.float64), 4).tolist()
+        self.bin = result.bin.tolist()
+        self.low = np.round(edges[chosen], 4).tolist()
+        self.high = np.round(edges[chosen + 1], 4).tolist()
+        self.ages = np.round(result.ages_s.astype(np.float64), 3).tolist()
+        self.labels = result.node_labels
+        self.reasons = result.reasons
+
+    def __len__(self) -> int:
+        return len(self.target)
+
+    def as_dict(self, row: int, truth: TruthColumns) -> dict[str, object]:
+        target = self.target[row]
+        has = self.status[row] != STATUS_NONE
+        mine = truth.applies(target)
+        return {
+            "t_s": self.t_s,
+            "target": target,
+            "status": STATUS_NAMES[self.status[row]],
+            "distance_m": self.distance[row] if has else None,
+            "confidence": self.confidence[row] if has else None,
+            "bin": self.bin[row] if has else None,
+            "bin_low_m": self.low[row] if has else None,
+            "bin_high_m": self.high[row] if has else None,
+            "ages_s": {(str(target) if label == "target" else label): _finite(a)
+                       for label, a in zip(self.labels, self.ages[row], strict=True)},
+            "reason": self.reasons.get(row),
+            "truth_m": _num(truth.truth_m, 4) if mine else None,
+            "running_mae_m": _num(truth.error.mae_m, 4) if mine else None,
+        }
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
 class EstimateWriter:
     """Base: turns a TickResult into rows; subclasses say how a row is written."""
 
@@ -47,11 +96,11 @@ class EstimateWriter:
         self.edges = np.asarray(bin_edges_m, dtype=np.float64)
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
-        for row in range(len(result)):
-            self.write_row(result, row, truth)
+        rows = TickRows(result, self.edges)
+        self.stream.write("".join(self.format_row(rows, row, truth) for row in range(len(rows))))
         self.stream.flush()
 
-    def write_row(self, result: TickResult, row: int, truth: TruthColumns) -> None:
+    def format_row(self, rows: TickRows, row: int, truth: TruthColumns) -> str:
         raise NotImplementedError
 
     def close(self) -> None:
@@ -61,62 +110,62 @@ class EstimateWriter:
 class TextWriter(EstimateWriter):
     """A line a person can read as it scrolls by."""
 
-    def write_row(self, result: TickResult, row: int, truth: TruthColumns) -> None:
-        target = int(result.target_ids[row])
+    def format_row(self, rows: TickRows, row: int, truth: TruthColumns) -> str:
+        target = rows.target[row]
         ages = " ".join(
             f"{label if label != 'target' else target}:{_age_text(a)}"
-            for label, a in zip(result.node_labels, result.ages_s[row], strict=True))
-        head = f"{result.t_s:8.2f} s  target {target}"
-        status = int(result.status[row])
-        if status == STATUS_NONE:
-            self.stream.write(f"{head}  no estimate: {result.reasons.get(row, '')}"
-                              f"  | age {ages} s\n")
-            return
-        b = int(result.bin[row])
-        text = (f"{head}  {result.distance_m[row]:5.2f} m  p={result.confidence[row]:.2f}  "
-                f"bin {b:2d} [{self.edges[b]:.2f}, {self.edges[b + 1]:.2f}) m  | age {ages} s")
+            for label, a in zip(rows.labels, rows.ages[row], strict=True))
+        head = f"{rows.t_s:8.2f} s  target {target}"
+        if rows.status[row] == STATUS_NONE:
+            return f"{head}  no estimate: {rows.reasons.get(row, '')}  | age {ages} s\n"
+        text = (f"{head}  {rows.distance[row]:5.2f} m  p={rows.confidence[row]:.2f}  "
+                f"bin {rows.bin[row]:2d} [{rows.low[row]:.2f}, {rows.high[row]:.2f}) m  "
+                f"| age {ages} s")
         if truth.applies(target) and math.isfinite(truth.truth_m):
             text += f"  | truth {truth.truth_m:.2f} m"
         if truth.applies(target) and truth.error.count:
             text += f"  MAE {truth.error.mae_m * 100:.1f} cm ({truth.error.count})"
-        if row in result.reasons:
-            text += f"  | DEGRADED: {result.reasons[row].removeprefix('degraded: ')}"
-        self.stream.write(text + "\n")
+        if row in rows.reasons:
+            text += f"  | DEGRADED: {rows.reasons[row].removeprefix('degraded: ')}"
+        return text + "\n"
 
 
 def _age_text(age: float) -> str:
     return "never" if not math.isfinite(age) else f"{age:.2f}"
 
 
-def _row_dict(result: TickResult, row: int, truth: TruthColumns, edges: np.ndarray
-              ) -> dict[str, object]:
-    target = int(result.target_ids[row])
-    status = int(result.status[row])
-    b = int(result.bin[row])
-    has = status != STATUS_NONE
-    mine = truth.applies(target)
-    return {
-        "t_s": round(result.t_s, 3),
-        "target": target,
-        "status": STATUS_NAMES[status],
-        "distance_m": _num(result.distance_m[row], 4) if has else None,
-        "confidence": _num(result.confidence[row], 4) if has else None,
-        "bin": b if has else None,
-        "bin_low_m": round(float(edges[b]), 4) if has else None,
-        "bin_high_m": round(float(edges[b + 1]), 4) if has else None,
-        "ages_s": {(str(target) if label == "target" else label): _num(a, 3)
-                   for label, a in zip(result.node_labels, result.ages_s[row], strict=True)},
-        "reason": result.reasons.get(row),
-        "truth_m": _num(truth.truth_m, 4) if mine else None,
-        "running_mae_m": _num(truth.error.mae_m, 4) if mine else None,
-    }
-
-
 class JsonLinesWriter(EstimateWriter):
-    """One JSON object per target per tick (keys: see `_row_dict`)."""
+    """One JSON object per target per tick (keys: see `TickRows.as_dict`).
 
-    def write_row(self, result: TickResult, row: int, truth: TruthColumns) -> None:
-        self.stream.write(json.dumps(_row_dict(result, row, truth, self.edges)) + "\n")
+    Formatted by hand rather than by json.dumps of a dict: at a thousand targets
+    per tick this is the difference between fitting in the 50 ms tick and not.
+    The fields and their order are exactly those of `TickRows.as_dict`."""
+
+    def format_row(self, rows: TickRows, row: int, truth: TruthColumns) -> str:
+        target = rows.target[row]
+        ages = ", ".join(f'"{target if label == "target" else label}": {_json_num(a)}'
+                         for label, a in zip(rows.labels, rows.ages[row], strict=True))
+        status = rows.status[row]
+        reason = rows.reasons.get(row)
+        if status == STATUS_NONE:
+            estimate = ('"distance_m": null, "confidence": null, "bin": null, '
+                        '"bin_low_m": null, "bin_high_m": null')
+        else:
+            estimate = (f'"distance_m": {_json_num(rows.distance[row])}, '
+                        f'"confidence": {_json_num(rows.confidence[row])}, '
+                        f'"bin": {rows.bin[row]}, "bin_low_m": {rows.low[row]!r}, '
+                        f'"bin_high_m": {rows.high[row]!r}')
+        mine = truth.applies(target)
+        truth_m = _json_num(_num(truth.truth_m, 4) if mine else None)
+        mae = _json_num(_num(truth.error.mae_m, 4) if mine else None)
+        return (f'{{"t_s": {rows.t_s!r}, "target": {target}, "status": '
+                f'"{STATUS_NAMES[status]}", {estimate}, "ages_s": {{{ages}}}, '
+                f'"reason": {json.dumps(reason)}, "truth_m": {truth_m}, '
+                f'"running_mae_m": {mae}}}\n')
+
+
+def _json_num(value: float | None) -> str:
+    return "null" if value is None or not math.isfinite(value) else repr(value)
 
 
 class CsvWriter(EstimateWriter):
@@ -131,13 +180,17 @@ class CsvWriter(EstimateWriter):
                             *(f"age_{label}" for label in node_labels), "truth_m",
                             "running_mae_m", "reason"])
 
-    def write_row(self, result: TickResult, row: int, truth: TruthColumns) -> None:
-        d = _row_dict(result, row, truth, self.edges)
-        ages = list(d["ages_s"].values())  # type: ignore[union-attr]
+    def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
+        rows = TickRows(result, self.edges)
+        for row in range(len(rows)):
+            d = rows.as_dict(row, truth)
+            ages = list(d["ages_s"].values())  # type: ignore[union-attr]
+            self._csv.writerow([d["t_s"], d["target"], d["status"], _cell(d["distance_m"]),
+                                _cell(d["confidence"]), _cell(d["bin"]),
+                                *(_cell(a) for a in ages), _cell(d["truth_m"]),
+                                _cell(d["running_mae_m"]), _cell(d["reason"])])
+        self.stream.flush()
 
-        def cell(v: object) -> object:
-            return "" if v is None else v
 
-        self._csv.writerow([d["t_s"], d["target"], d["status"], cell(d["distance_m"]),
-                            cell(d["confidence"]), cell(d["bin"]), *(cell(a) for a in ages),
-                            cell(d["truth_m"]), cell(d["running_mae_m"]), cell(d["reason"])])
+def _cell(value: object) -> object:
+    return "" if value is None else value
