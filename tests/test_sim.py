@@ -149,6 +149,9 @@ def test_extra_targets_get_ids_from_5_and_their_own_truth(tmp_path):
     assert meta.target_ids == (0, 5, 6)
     assert (out / "truth_5.csv").is_file() and (out / "truth_6.csv").is_file()
     assert set(_traces(out / "traces.csv")) == {0, 1, 2, 3, 4, 5, 6}
+    main_xy = (out / "truth.csv").read_text().splitlines()[1:]
+    other_xy = (out / "truth_5.csv").read_text().splitlines()[1:]
+    assert len(main_xy) == len(other_xy) and main_xy[0] != other_xy[0]  # robots apart
 
 
 def test_cramer_rao_bound():

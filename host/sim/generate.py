@@ -11,7 +11,7 @@ always give the same arrays.
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -35,7 +35,7 @@ from host.sim.radio import (
     smooth_process,
     wavelength_m,
 )
-from host.sim.scenario import ROLE_REFERENCE, DaySpec, Scenario, ScenarioError
+from host.sim.scenario import ROLE_REFERENCE, DaySpec, MotionParams, Scenario, ScenarioError
 from host.sim.shadowing import ShadowingField, gudmundson_field, obstacle_loss
 from host.ticks import interpolate_camera
 
@@ -178,15 +178,22 @@ def _session_meta(world: World, seed: int, minutes: float, scenario_label: str,
     )
 
 
+def _motion_for(motion: MotionParams, k: int) -> MotionParams:
+    """The k-th robot starts two lanes further on, so several robots do not drive in step."""
+    if k == 0 or motion.start_lane < 0:
+        return motion
+    return replace(motion, start_lane=motion.start_lane + 2 * k)
+
+
 def simulate(scenario: Scenario, day_index: int = 0, minutes: float = 30.0, seed: int = 0,
              scenario_label: str = "default", name: str = "sim") -> SimResult:
     if minutes <= 0:
         raise ScenarioError(f"minutes must be > 0, got {minutes}")
     world = build_world(scenario, day_index)
     duration = minutes * 60.0
-    trajectories = {n.node_id: make_trajectory(scenario.motion, duration,
+    trajectories = {n.node_id: make_trajectory(_motion_for(scenario.motion, k), duration,
                                                rng_for(seed, "motion", n.node_id))
-                    for n in scenario.targets}
+                    for k, n in enumerate(scenario.targets)}
     ticks_t = np.arange(int(round(duration / TICK_S))) * TICK_S
     node_ids = tuple(n.node_id for n in scenario.nodes)
     rssi = np.empty((len(ticks_t), len(node_ids)), dtype=np.float32)
