@@ -249,3 +249,19 @@ def test_frames_per_type_in_summary_match_decoder(sil, trace, tmp_path):
     assert summary["serial"]["frames_by_type"] == {
         "reading": kinds["reading"], "hello": kinds["hello"], "status": kinds["status"],
         "other": 0}
+
+
+def test_runs_on_the_simulators_traces(sil, tmp_path):
+    pytest.importorskip("host.sim")
+    session = tmp_path / "session"
+    subprocess.run([sys.executable, "-m", "host.sim", "session", "--out", str(session),
+                    "--minutes", "0.25", "--seed", "4"], check=True, capture_output=True,
+                   cwd=ROOT)
+    run_sil(sil, session / "traces.csv", tmp_path / "raw.bin", "--duration", "15")
+    messages, stats = decode_file(tmp_path / "raw.bin")
+    readings = [m for m in messages if isinstance(m, Reading)]
+    assert len(readings) == pytest.approx(15 * 100, rel=0.01)
+    assert stats.crc_failures == 0 and sum(stats.seq_gaps.values()) == 0
+    assert all(-100 < r.rssi_dbm < 0 for r in readings if r.valid)
+    # The simulator models failed reads (WiFi.RSSI() == 31): the node flags them.
+    assert all(r.rssi_dbm == 31 and r.associated for r in readings if not r.valid)
