@@ -17,6 +17,7 @@ unaffected by any number of late arrivals, and follows crystal drift through
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -43,6 +44,10 @@ class ClockSegment:
     points: int
     median_delay_s: float  # how late the median frame arrived above the line
     max_delay_s: float
+    # False when the points admit no plausible line (a rate off by more than
+    # MAX_RATE_ERROR: a replay played faster than real time, a stalled reader);
+    # then the segment's points keep their arrival times.
+    fitted: bool = True
 
     def host_time(self, coord_ms: np.ndarray | float) -> np.ndarray:
         return self.offset_s + self.rate * (np.asarray(coord_ms, dtype=np.float64) / 1000.0)
@@ -52,14 +57,17 @@ class ClockSegment:
 class ClockFit:
     segments: tuple[ClockSegment, ...]
     labels: np.ndarray  # segment index of every input point
+    coord_ms: np.ndarray  # the input points, kept so aligned() can map them
+    host_t: np.ndarray
 
-    def aligned(self, coord_ms: np.ndarray) -> np.ndarray:
-        """Host time of each input point (same order as given to fit_clock)."""
-        coord_ms = np.asarray(coord_ms, dtype=np.float64)
-        out = np.empty(len(coord_ms))
+    def aligned(self) -> np.ndarray:
+        """Session time of each input point (in the order given to fit_clock). A
+        segment without a usable line (see ClockSegment.fitted) keeps arrival times."""
+        out = self.host_t.copy()
         for k, seg in enumerate(self.segments):
-            sel = self.labels == k
-            out[sel] = seg.host_time(coord_ms[sel])
+            if seg.fitted:
+                sel = self.labels == k
+                out[sel] = seg.host_time(self.coord_ms[sel])
         return out
 
 
@@ -78,8 +86,8 @@ def _lower_hull(x: np.ndarray, y: np.ndarray) -> list[int]:
     return hull
 
 
-def _fit_segment(coord_s: np.ndarray, host_t: np.ndarray) -> tuple[float, float]:
-    """(offset, rate) of the tightest line below every point."""
+def _fit_segment(coord_s: np.ndarray, host_t: np.ndarray) -> tuple[float, float] | None:
+    """(offset, rate) of the tightest line below every point; None if implausible."""
     # Only the earliest arrival per coordinator millisecond can touch the envelope.
     order = np.lexsort((host_t, coord_s))
     cs, ht = coord_s[order], host_t[order]
@@ -96,7 +104,7 @@ def _fit_segment(coord_s: np.ndarray, host_t: np.ndarray) -> tuple[float, float]
     a, b = hull[j - 1], hull[j]
     slope = (y[b] - y[a]) / (x[b] - x[a])  # of host - coord: rate - 1
     if abs(slope) > MAX_RATE_ERROR:
-        return float(np.min(ht - cs)), 1.0
+        return None
     intercept = y[a] - slope * x[a]
     rate = 1.0 + slope
     offset = intercept - rate * cs[0] + cs[0]
@@ -137,9 +145,11 @@ def fit_clock(coord_ms: Sequence[int] | np.ndarray, host_t: Sequence[float] | np
     for k in range(int(labels.max()) + 1 if len(labels) else 0):
         sel = labels == k
         cs, ht = coord_ms[sel] / 1000.0, host_t[sel]
-        offset, rate = _fit_segment(cs, ht)
-        delay = ht - (offset + rate * cs)
+        line = _fit_segment(cs, ht)
+        offset, rate = line if line is not None else (math.nan, math.nan)
+        delay = ht - (offset + rate * cs) if line is not None else np.zeros(len(cs))
         segments.append(ClockSegment(int(coord_ms[sel].min()), int(coord_ms[sel].max()),
                                      offset, rate, int(sel.sum()),
-                                     float(np.median(delay)), float(delay.max())))
-    return ClockFit(tuple(segments), labels)
+                                     float(np.median(delay)), float(delay.max()),
+                                     fitted=line is not None))
+    return ClockFit(tuple(segments), labels, coord_ms, host_t)

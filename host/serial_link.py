@@ -159,12 +159,14 @@ class SerialSource:
         self.description = port or "auto-detect"
         self._ser: serial.SerialBase | None = None
         self._pending: list[Item] = []  # read while probing, handed out first
+        self.hello: Hello | None = None  # the first HELLO seen: which coordinator this is
 
     def open(self) -> None:
         if self.port is None:
             found = find_coordinator(self.baud, clock=self.clock)
             self._ser, self.device = found.connection, found.device
             self._pending.extend(found.items)
+            self.hello = self.hello or found.hello
             self.description = f"{found.device} ({found.adapter}, auto-detected)"
         else:
             self.device = _resolve(self.port)
@@ -187,9 +189,10 @@ class SerialSource:
         Returns the HELLO if one came; None if only other valid frames did.
         Raises LinkError when nothing valid arrived: not a coordinator. What was
         read is kept and handed out first by items(), so nothing is lost."""
-        self.request_hello()
-        items, hello, frames = _read_for_frames(self._read_once, timeout_s)
+        items, hello, frames = _read_for_frames(self._read_once, self.request_hello, timeout_s)
         self._pending.extend(items)
+        if hello is not None and self.hello is None:
+            self.hello = hello
         if frames == 0:
             raise LinkError(f"{self.description}: no coordinator frame within {timeout_s:g} s "
                             f"({sum(len(i.data) for i in items if isinstance(i, Chunk))} bytes "
@@ -208,9 +211,9 @@ class SerialSource:
 
     def items(self, stop: threading.Event | None = None) -> Iterator[Item]:
         stop = stop or threading.Event()
-        while self._pending:
-            yield self._pending.pop(0)
         while not stop.is_set():
+            while self._pending:  # what a probe read: before anything newer
+                yield self._pending.pop(0)
             try:
                 chunk = self._read_once()
             except (serial.SerialException, OSError) as exc:
@@ -221,10 +224,31 @@ class SerialSource:
                     return
                 yield LinkEvent(self.clock(), "port_reopened",
                                 {"port": self.device, "gap_s": round(self.clock() - lost_at, 3)})
-                self.request_hello()
+                yield from self._confirm_reopened()
                 continue
             if chunk is not None:
                 yield chunk
+        while self._pending:  # stopped while a probe held bytes: they were received
+            yield self._pending.pop(0)
+
+    def _confirm_reopened(self) -> Iterator[Item]:
+        """Ask the reopened port for HELLO. A device path can come back as another
+        device (a pty number reused, a different board plugged in): say so in the
+        stream rather than silently recording it as the same coordinator."""
+        try:
+            hello = self.probe()
+        except (serial.SerialException, OSError) as exc:
+            if not isinstance(exc, LinkError):
+                return  # lost again while probing: the next read reports it
+            yield LinkEvent(self.clock(), "port_not_coordinator",
+                            {"port": self.device, "error": str(exc)})
+            return
+        if hello is not None:
+            if self.hello is not None and hello.mac != self.hello.mac:
+                yield LinkEvent(self.clock(), "coordinator_changed",
+                                {"port": self.device, "mac": hello.mac,
+                                 "previous_mac": self.hello.mac})
+            self.hello = hello
 
     def _reopen(self, stop: threading.Event) -> bool:
         while not stop.wait(REOPEN_INTERVAL_S):
@@ -247,24 +271,37 @@ class SerialSource:
         self._close_port()
 
 
-def _read_for_frames(read_once: Callable[[], Chunk | None], timeout_s: float
-                     ) -> tuple[list[Chunk], Hello | None, int]:
-    """Read until a HELLO arrives (or, failing that, the timeout with other frames)."""
-    decoder = FrameDecoder(start_synced=False)
+# A coordinator that is booting (opening the port resets an ESP8266 through DTR)
+# misses a request sent at once; ask again this often while probing.
+REQUEST_REPEAT_S = 0.4
+# Once a valid frame proved a coordinator, wait this much longer for its HELLO.
+HELLO_GRACE_S = 1.0
+
+
+def _read_for_frames(read_once: Callable[[], Chunk | None], request: Callable[[], None],
+                     timeout_s: float) -> tuple[list[Chunk], Hello | None, int]:
+    """Ask for HELLO and read until it arrives (or the timeout, counting valid frames)."""
+    # Treat the first byte as a frame start: a port opened mid-frame costs this
+    # throwaway decoder one CRC failure, a port opened at a frame start keeps it.
+    decoder = FrameDecoder(start_synced=True)
     items: list[Chunk] = []
     hello: Hello | None = None
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and hello is None:
+    now = time.monotonic()
+    deadline, next_request = now + timeout_s, now
+    while now < deadline and hello is None:
+        if now >= next_request:
+            request()
+            next_request = now + REQUEST_REPEAT_S
         chunk = read_once()
+        now = time.monotonic()
         if chunk is None:
             continue
         items.append(chunk)
         for msg in decoder.feed(chunk.data):
             if isinstance(msg, Hello):
                 hello = msg
-        # Any valid frame proves a coordinator; give HELLO a short while to follow.
         if decoder.stats.frames_ok and hello is None:
-            deadline = min(deadline, time.monotonic() + 0.5)
+            deadline = min(deadline, now + HELLO_GRACE_S)
     return items, hello, decoder.stats.frames_ok
 
 
@@ -302,8 +339,6 @@ def find_coordinator(baud: int = DEFAULT_BAUD, clock: Clock | None = None,
         except LinkError as exc:
             tried.append(f"{device}: {exc}")
             continue
-        ser.write(encode_frame(HelloRequest()))
-
         def read_once(ser: serial.SerialBase = ser) -> Chunk | None:
             data = ser.read(1)
             if data and ser.in_waiting:
@@ -311,7 +346,8 @@ def find_coordinator(baud: int = DEFAULT_BAUD, clock: Clock | None = None,
             return Chunk(clock(), bytes(data)) if data else None
 
         try:
-            items, hello, frames = _read_for_frames(read_once, timeout_s)
+            items, hello, frames = _read_for_frames(
+                read_once, lambda ser=ser: ser.write(encode_frame(HelloRequest())), timeout_s)
         except (serial.SerialException, OSError) as exc:
             items, hello, frames = [], None, 0
             tried.append(f"{device}: {_short(exc)}")

@@ -26,7 +26,7 @@ def test_fit_recovers_drift_and_never_places_a_reading_after_it_arrived():
     fit = fit_clock(coord_ms, host)
     assert len(fit.segments) == 1
     assert fit.segments[0].rate == pytest.approx(1 + 40e-6, abs=2e-6)
-    aligned = fit.aligned(coord_ms)
+    aligned = fit.aligned()
     assert (aligned <= host + 1e-9).all()  # the envelope lies below every arrival
     # What is left is the minimum USB delay (1 ms), not the jitter (4 ms mean, bursts).
     err = aligned - true
@@ -36,7 +36,7 @@ def test_fit_recovers_drift_and_never_places_a_reading_after_it_arrived():
 
 def test_mean_or_least_squares_would_be_smeared_but_envelope_is_not():
     coord_ms, true, host = jittered(5_000, 300.0, seed=2)
-    aligned = fit_clock(coord_ms, host).aligned(coord_ms)
+    aligned = fit_clock(coord_ms, host).aligned()
     slope, icpt = np.polyfit(coord_ms / 1000.0, host, 1)
     least_squares = icpt + slope * coord_ms / 1000.0
     assert np.abs(aligned - true).max() < 0.3 * np.abs(least_squares - true).max()
@@ -71,3 +71,13 @@ def test_aligned_readings_keep_ticks_from_being_smeared():
     arrival = np.array([t for t, _ in readings])
     assert np.abs(aligned - true - 0.001).max() < 0.002
     assert np.std(arrival - true) > 10 * np.std(aligned - true)
+
+
+def test_a_stream_faster_than_real_time_keeps_arrival_times():
+    """A replay at 10x real time: 30 coordinator seconds in 3 host seconds. No
+    plausible clock line exists, so the points keep their arrival times."""
+    coord_ms = np.arange(0.0, 30_000.0, 10.0)
+    host = coord_ms / 10_000.0 + 0.002
+    fit = fit_clock(coord_ms, host)
+    assert not fit.segments[0].fitted
+    assert np.array_equal(fit.aligned(), host)

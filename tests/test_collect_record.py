@@ -16,7 +16,7 @@ from test_collect_streams import Player, PtyDevice, coordinator_stream, recorded
 
 from host.collect.rawlog import read_raw_log, serial_bytes
 from host.collect.rebuild import decode_raw
-from host.protocol import Reading, decode_all
+from host.protocol import Hello, Reading, decode_all
 from host.session import load_session, read_meta
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,31 +50,49 @@ def device(tmp_path):
 
 
 def clean_stream(seconds: float):
+    """The SIL's clean capture when the firmware has produced it, else a synthetic one."""
     return recorded_stream("coordinator_clean.raw") or coordinator_stream(seconds)
 
 
-def test_sixty_second_stream_is_recorded_with_every_frame(device, tmp_path):
-    stream = clean_stream(60.0)
-    out = tmp_path / "session"
+def record_stream(device: PtyDevice, out: Path, chunks, speed: float) -> str:
+    """Record `chunks` played into the pty; SIGINT once they are through; stderr."""
     proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet")
     wait_for_port_open(device, proc)
-    player = Player(device, stream.chunks, speed=20.0)  # 60 s of stream in ~3 s
-    player.start()
-    player.join()
+    Player(device, chunks, speed=speed).run()
     time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
+    return err
+
+
+def test_sixty_second_stream_is_recorded_with_every_frame(device, tmp_path):
+    stream = coordinator_stream(60.0)
+    out = tmp_path / "session"
+    err = record_stream(device, out, stream.chunks, speed=20.0)  # 60 s of stream in ~3 s
     assert "recorded" in err and "(SIGINT)" in err
     recorded = serial_bytes(read_raw_log(out / "raw.bin"))
     assert recorded == stream.data  # byte for byte: nothing dropped, nothing added
     messages, stats = decode_all(recorded)
     assert messages == stream.messages and stats.crc_failures == 0
+    assert len([m for m in messages if isinstance(m, Reading)]) == 60 * 20 * 5
     meta = read_meta(out)
     assert meta.firmware["mac"] == "5c:cf:7f:01:02:03"
     assert meta.extra["stopped_by"] == "SIGINT"
     session = load_session(out)  # ticks.csv written at the end
     assert len(session.ticks) > 0.9 * 60 / 0.05 / 20  # ticks span the (compressed) stream
+
+
+def test_sil_capture_is_recorded_with_every_frame(device, tmp_path):
+    stream = recorded_stream("coordinator_clean.raw")
+    if stream is None:
+        pytest.skip("tests/data/coordinator_clean.raw not produced by the SIL yet")
+    out = tmp_path / "session"
+    record_stream(device, out, stream.chunks, speed=20.0)
+    recorded = serial_bytes(read_raw_log(out / "raw.bin"))
+    assert recorded == stream.data
+    hello = next(m for m in stream.messages if isinstance(m, Hello))
+    assert read_meta(out).firmware["mac"] == hello.mac
 
 
 def test_kill9_keeps_every_frame_received_up_to_a_second_before(device, tmp_path):
@@ -221,11 +239,49 @@ def test_fault_stream_counts_damage_without_losing_good_frames(device, tmp_path)
     if stream is None:
         pytest.skip("tests/data/coordinator_faults.raw not produced by the SIL yet")
     out = tmp_path / "session"
-    proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet")
-    wait_for_port_open(device, proc)
-    Player(device, stream.chunks, speed=20.0).run()
-    time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=30)
+    record_stream(device, out, stream.chunks, speed=20.0)
     assert serial_bytes(read_raw_log(out / "raw.bin")) == stream.data
+    decoded = decode_raw(out / "raw.bin")
+    _, expected = decode_all(stream.data)
+    assert decoded.stats.frames_ok == expected.frames_ok
+    assert decoded.stats.crc_failures == expected.crc_failures > 0
     assert os.path.getsize(out / "ticks.csv") > 0
+
+
+SIL = ROOT / "firmware" / "build" / "sil" / "rssi_sil"
+
+
+def test_live_sil_coordinator_through_its_pty(tmp_path):
+    """The real firmware sources (SIL build) serve a pty; the recorder keeps every
+    frame from the moment it opened the port, and the SIL answers its HELLO request."""
+    if not SIL.is_file():
+        pytest.skip("SIL not built (make sil)")
+    trace = tmp_path / "trace.csv"
+    trace.write_text("t_s,node_id,rssi_dbm\n" + "".join(
+        f"{t * 0.25:.2f},{n},{-50 - n - (t % 7)}\n" for t in range(120) for n in range(5)))
+    sil_raw = tmp_path / "sil.raw"
+    # 20 simulated seconds at 5x: 4 s of wall time, then the pty stays open 4 s more,
+    # and the recorder is stopped in that window (once the SIL closes the pty, its
+    # number is free for any other process on the machine).
+    sil = subprocess.Popen([str(SIL), "--trace", str(trace), "--pty", "--speed", "5",
+                            "--duration", "20", "--linger", "4", "--out", str(sil_raw)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    started = time.monotonic()
+    pty_path = sil.stdout.readline().removeprefix("pty: ").strip()
+    out = tmp_path / "session"
+    proc = start_recorder("--port", pty_path, "--out", str(out), "--quiet")
+    time.sleep(max(0.0, started + 20 / 5 + 1.0 - time.monotonic()))
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    sil.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    everything = serial_bytes(read_raw_log(sil_raw))
+    recorded = serial_bytes(read_raw_log(out / "raw.bin"))
+    assert len(recorded) > 0.5 * len(everything)
+    assert everything.endswith(recorded)  # a suffix: all from the open on, nothing else
+    # The boot HELLO, or the answer to the recorder's request if it opened too late
+    # for that (a request sent while the coordinator boots goes unanswered; it is
+    # repeated).
+    hellos = [m for m in decode_all(recorded)[0] if isinstance(m, Hello)]
+    assert hellos
+    assert read_meta(out).firmware["fw_version"] == hellos[0].fw_version

@@ -115,6 +115,9 @@ class PtyDevice:
         os.replace(tmp, self.link)
 
     def unplug(self) -> None:
+        # udev removes the by-id link with the device; a dangling link would let
+        # the recorder open whatever process gets this pty number next.
+        self.link.unlink(missing_ok=True)
         os.close(self.master)
         os.close(self.slave)
         self.master = self.slave = -1

@@ -114,7 +114,9 @@ def test_auto_detect_skips_foreign_adapters_and_silent_ports(tmp_path, monkeypat
         found = find_coordinator(timeout_s=1.0)
         assert found.device == str(coordinator.link) and found.adapter == "CP210x"
         assert found.hello is not None
-        assert silent.drain_input() == encode_frame(HelloRequest())  # it was asked
+        asked = silent.drain_input()  # it was asked (again while it stayed silent)
+        request = encode_frame(HelloRequest())
+        assert asked and asked == request * (len(asked) // len(request))
         assert other.drain_input() == b""
         found.connection.close()
     finally:

@@ -86,7 +86,7 @@ def align_readings(readings: list[tuple[float, Reading]]) -> tuple[list[TimedRea
     coord_ms = np.array([r.coord_ms for _, r in readings], dtype=np.float64)
     host_t = np.array([t for t, _ in readings], dtype=np.float64)
     fit = fit_clock(coord_ms, host_t)
-    aligned = fit.aligned(coord_ms)
+    aligned = fit.aligned()
     timed = [TimedReading(float(t), r.node_id, float(r.rssi_dbm))
              for t, (_, r) in zip(aligned, readings, strict=True) if r.valid]
     return timed, fit
@@ -137,7 +137,7 @@ def rebuild_session(directory: Path | str) -> RebuildReport:
     if decoded.hellos and not meta.firmware:
         meta.firmware = hello_fields(decoded.hellos[0][1])
         write_meta(directory, meta)
-    delays = [s.median_delay_s for s in fit.segments] if fit else []
+    delays = [s.median_delay_s for s in fit.segments if s.fitted] if fit else []
     return RebuildReport(
         ticks=len(table), readings=len(decoded.readings), valid_readings=len(timed),
         camera_samples=sum(1 for s in camera if s.quality > 0),
