@@ -52,7 +52,7 @@ cross:
 	for f in $(LIB_CPP); do \
 	    $(XCXX) $(XFLAGS) -c $$f -o $(BUILD)/xtensa/$$(basename $$f .cpp).o; done; \
 	$(XSIZE) -t $(BUILD)/xtensa/*.o; \
-	$(XCXX) $(XFLAGS) -c test/xtensa_ram.cpp -o $(BUILD)/xtensa_ram.o; \
+	$(XCXX) $(XFLAGS) -c tools/xtensa_ram.cpp -o $(BUILD)/xtensa_ram.o; \
 	xtensa-lx106-elf-nm -S -t d --size-sort $(BUILD)/xtensa_ram.o | \
 	    awk '{ printf "RAM %-26s %6d bytes\n", $$4, $$2 + 0 }'
 
