@@ -1,0 +1,183 @@
+"""The other subcommands (dump, rebuild), recording with the camera, auto-detection."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import serial.tools.list_ports
+from serial.tools.list_ports_common import ListPortInfo
+from test_camera import CORNERS_M, lawnmower, write_video
+from test_collect_record import start_recorder, wait_for_port_open
+from test_collect_streams import Player, PtyDevice, coordinator_stream
+
+from host.collect.__main__ import main
+from host.collect.rawlog import RawLogWriter
+from host.collect.record import RecordOptions, record
+from host.collect.sankhe2019 import WAP
+from host.session import load_session, read_camera, read_meta
+from host.sim.camera_render import project
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "host.collect", *args], cwd=ROOT,
+                          capture_output=True, text=True)
+
+
+@pytest.fixture
+def recorded(tmp_path) -> Path:
+    """A session written from a synthetic stream through the raw log writer."""
+    stream = coordinator_stream(5.0, seed=3)
+    out = tmp_path / "session"
+    out.mkdir()
+    (out / "session.json").write_text(json.dumps({
+        "name": "s", "source": "collect", "tick_s": 0.05, "wap": {"x_m": 0.0, "y_m": 1.376},
+        "nodes": [{"node_id": 0, "role": "target"}] + [
+            {"node_id": i, "role": "reference", "x_m": x, "y_m": y}
+            for i, (x, y) in zip((1, 2, 3, 4), CORNERS_M, strict=True)]}))
+    with RawLogWriter(out / "raw.bin") as log:
+        for t, data in stream.chunks:
+            log.write_serial(t, data)
+    with open(out / "raw.bin", "ab") as f:
+        f.write(b"\x05\x00\x00")  # a torn last record, as kill -9 leaves it
+    return out
+
+
+def test_dump_lists_messages_and_sums_them_up(recorded):
+    text = cli("dump", str(recorded))
+    assert text.returncode == 0, text.stderr
+    lines = text.stdout.splitlines()
+    assert lines[0].split()[1:3] == ["hello", "fw=1.0.0"]
+    assert sum("reading node=" in line for line in lines) == 500
+    summary = cli("dump", str(recorded / "raw.bin"), "--summary", "--json")
+    info = json.loads(summary.stdout)
+    assert info["readings_per_node"] == {str(n): 100 for n in range(5)}
+    assert info["per_type"] == {"hello": 1, "reading": 500, "status": 5}
+    assert info["crc_failures"] == 0 and info["ignored_trailing_bytes"] == 3
+    as_json = [json.loads(line) for line in cli("dump", str(recorded), "--json").stdout.split(
+        "\n") if line]
+    assert as_json[1]["type"] == "reading" and as_json[1]["rssi_dbm"] < 0
+    human = cli("dump", str(recorded), "--summary").stdout
+    assert "node 0: 100 readings" in human and "3 trailing bytes" in human
+
+
+def test_rebuild_derives_ticks_and_is_repeatable(recorded):
+    first = cli("rebuild", str(recorded))
+    assert first.returncode == 0, first.stderr
+    assert "clock segment" in first.stdout and "3 bytes ignored" in first.stdout
+    table = (recorded / "ticks.csv").read_bytes()
+    assert cli("rebuild", str(recorded)).returncode == 0
+    assert (recorded / "ticks.csv").read_bytes() == table
+    ticks = load_session(recorded).ticks
+    assert len(ticks) >= 95
+    assert np.nanmax(ticks.age_s) < 0.06  # aligned on the coordinator's 50 ms cadence
+    assert read_meta(recorded).firmware["mac"] == "5c:cf:7f:01:02:03"  # from HELLO
+
+
+def test_rebuild_and_dump_of_missing_or_foreign_files_fail_cleanly(tmp_path):
+    assert cli("rebuild", str(tmp_path)).returncode == 2
+    junk = tmp_path / "junk.bin"
+    junk.write_bytes(b"PK\x03\x04 a zip file")
+    result = cli("dump", str(junk))
+    assert result.returncode == 2 and "not a raw log" in result.stderr
+    assert result.stderr.count("\n") == 1
+
+
+def test_help_lists_every_command_and_record_is_the_default():
+    text = cli("--help").stdout
+    for command in ("record", "dump", "rebuild", "calibrate", "import-sankhe2019"):
+        assert command in text
+    missing_out = cli("--port", "loop://")
+    assert missing_out.returncode == 2 and "--out" in missing_out.stderr
+
+
+def test_record_with_camera_video_gives_distance_on_ticks(tmp_path):
+    """Serial from a pty and ground truth from a video file, in one session."""
+    video = tmp_path / "ceiling.avi"
+    positions = lawnmower(40)  # 2 s at 20 fps
+    write_video(video, positions)
+    calibration = tmp_path / "calibration.json"
+    points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    assert cli("calibrate", "--points", *points, "--out", str(calibration)).returncode == 0
+    layout = tmp_path / "layout.json"
+    layout.write_text(json.dumps({"wap": {"x_m": WAP.x_m, "y_m": WAP.y_m}, "nodes": [
+        {"node_id": 0, "role": "target"}, *({"node_id": i, "role": "reference", "x_m": x,
+                                             "y_m": y}
+                                            for i, (x, y) in zip((1, 2, 3, 4), CORNERS_M,
+                                                                 strict=True))]}))
+    device = PtyDevice(tmp_path / "ttyUSB0")
+    out = tmp_path / "session"
+    try:
+        proc = start_recorder("--port", str(device.link), "--out", str(out), "--camera",
+                              str(video), "--calibration", str(calibration), "--layout",
+                              str(layout), "--quiet")
+        wait_for_port_open(device, proc)
+        Player(device, coordinator_stream(2.6).chunks, speed=1.0).run()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        device.close()
+    assert proc.returncode == 0, err
+    assert "camera: 40 frames, 100.0% with a detection" in err
+    camera = read_camera(out / "camera.csv")
+    assert len(camera) == 40 and all(s.quality > 0 for s in camera)
+    errors = [math.hypot(s.x_m - x, s.y_m - y) for s, (x, y) in zip(camera, positions,
+                                                                    strict=True)]
+    assert max(errors) < 0.01
+    meta = read_meta(out)
+    assert meta.camera["calibration"]["pixel_points"][0] == pytest.approx(
+        [float(v) for v in points[0].split(",")])
+    ticks = load_session(out).ticks
+    have = ~np.isnan(ticks.distance_m)
+    assert have.sum() >= 30  # ~2 s of camera at 20 Hz ticks
+    expected = np.hypot(ticks.x_m[have] - WAP.x_m, ticks.y_m[have] - WAP.y_m)
+    assert np.allclose(ticks.distance_m[have], expected, atol=2e-4)  # CSV keeps 0.1 mm
+
+
+def test_camera_without_calibration_or_unreadable_is_refused(tmp_path):
+    result = cli("--port", "loop://", "--out", str(tmp_path / "s"), "--camera", "7")
+    assert result.returncode == 2 and "--calibration" in result.stderr
+    assert not (tmp_path / "s").exists()
+
+
+def test_record_without_port_finds_the_coordinator_and_says_which(tmp_path, monkeypatch):
+    """In-process so USB enumeration can be faked; the port itself is a real pty."""
+    device = PtyDevice(tmp_path / "ttyUSB3")
+    info = ListPortInfo(str(device.link), skip_link_detection=True)
+    info.vid, info.pid = 0x1A86, 0x7523
+    monkeypatch.setattr(serial.tools.list_ports, "comports", lambda: [info])
+    stream = coordinator_stream(2.0)
+
+    def coordinator() -> None:
+        while not device.drain_input():
+            time.sleep(0.01)
+        Player(device, stream.chunks, speed=2.0).run()
+
+    threading.Thread(target=coordinator, daemon=True).start()
+    log = tmp_path / "log.txt"
+    handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    try:
+        with open(log, "w") as f:
+            summary = record(RecordOptions(out=tmp_path / "s", port=None, duration_s=2.0,
+                                           quiet=True), log=f)
+    finally:
+        signal.signal(signal.SIGINT, handlers[0])
+        signal.signal(signal.SIGTERM, handlers[1])
+        device.close()
+    assert f"recording from {device.link} (CH340, auto-detected)" in log.read_text()
+    assert summary.frames_ok > 0 and summary.stopped_by == "duration reached"
+
+
+def test_main_returns_2_on_bad_input_without_traceback(tmp_path, capsys):
+    assert main(["rebuild", str(tmp_path / "nothing")]) == 2
+    assert capsys.readouterr().err.startswith("error: ")
