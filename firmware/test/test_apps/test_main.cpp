@@ -1,4 +1,5 @@
 // Native unit tests of the node and coordinator logic over fake HALs.
+#include <string.h>
 #include <unity.h>
 
 #include "rssilink.h"

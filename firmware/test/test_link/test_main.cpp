@@ -1,4 +1,5 @@
 // Native unit tests of the wire formats: CRC, COBS, frames, resync, ring, timing.
+#include <string.h>
 #include <unity.h>
 
 #include "rssilink.h"
