@@ -66,6 +66,7 @@ def export(run_dir: Path, out: Path, data: Path | None = None,
     os.close(fd)
     try:
         onnx.save(graph, tmp)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a model is meant to be shared
         load_model(tmp)  # the runtime's own checks, on exactly the bytes we ship
         os.replace(tmp, out)
     finally:

@@ -149,17 +149,24 @@ class Prediction:
 
 
 def default_threads() -> int:
-    """ORT intra-op threads: every core, as a tick's batch is one big matmul chain."""
+    """ORT intra-op threads for big batches: every core (a tick's batch is one matmul chain)."""
     return max(1, os.cpu_count() or 1)
+
+
+# Below this batch size a second thread costs more in hand-over than it saves, so small
+# batches (a lab's one or few targets) run on a single-threaded session of the same model.
+SMALL_BATCH = 32
 
 
 class DistanceModel:
     """An exported model ready to run: `predict(rssi_dbm (B, W, N)) -> Prediction`."""
 
-    def __init__(self, path: Path, meta: ModelMetadata, session: Any) -> None:
+    def __init__(self, path: Path, meta: ModelMetadata, session: Any,
+                 small_session: Any | None = None) -> None:
         self.path = path
         self.meta = meta
         self._session = session
+        self._small_session = small_session or session
         self.calls = 0  # onnxruntime runs so far (one per tick, whatever the targets)
 
     def predict(self, rssi_dbm: np.ndarray) -> Prediction:
@@ -168,8 +175,8 @@ class DistanceModel:
         if rssi.ndim != 3 or rssi.shape[1:] != expected:
             raise ValueError(f"windows have shape {rssi.shape}, model wants (B, *{expected})")
         self.calls += 1
-        _, probabilities, distance, bins = self._session.run(
-            list(OUTPUT_NAMES), {INPUT_NAME: rssi})
+        session = self._small_session if len(rssi) <= SMALL_BATCH else self._session
+        _, probabilities, distance, bins = session.run(list(OUTPUT_NAMES), {INPUT_NAME: rssi})
         return Prediction(probabilities=probabilities, distance_m=distance, bin=bins)
 
 
@@ -235,6 +242,17 @@ def _smoke_run(path: Path, model: DistanceModel) -> None:
     model.calls = 0
 
 
+def _session(ort: Any, blob: bytes, threads: int) -> Any:
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    # Idle ORT threads would spin between ticks, taking the CPU the collector and the
+    # camera tracker need on the same 2-core CCU; blocking costs a few microseconds.
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    options.log_severity_level = 3  # ORT's warnings are not the user's business
+    return ort.InferenceSession(blob, options, providers=["CPUExecutionProvider"])
+
+
 def load_model(path: Path | str, threads: int | None = None) -> DistanceModel:
     """Load and check an exported model; `ModelError` (one line) if it is not usable."""
     import onnxruntime as ort
@@ -244,15 +262,13 @@ def load_model(path: Path | str, threads: int | None = None) -> DistanceModel:
     props = {p.key: p.value for p in model.metadata_props}
     meta = ModelMetadata.from_props(props)
     _check_signature(path, model, meta)
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads or default_threads()
-    options.inter_op_num_threads = 1
-    options.log_severity_level = 3  # ORT's warnings are not the user's business
+    threads = threads or default_threads()
+    blob = model.SerializeToString()
     try:
-        session = ort.InferenceSession(model.SerializeToString(), options,
-                                       providers=["CPUExecutionProvider"])
+        session = _session(ort, blob, threads)
+        small = _session(ort, blob, 1) if threads > 1 else None
     except Exception as exc:
         raise ModelError(f"{path}: onnxruntime cannot load it ({one_line(exc, 160)})") from None
-    loaded = DistanceModel(path, meta, session)
+    loaded = DistanceModel(path, meta, session, small)
     _smoke_run(path, loaded)
     return loaded

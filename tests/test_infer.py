@@ -94,19 +94,20 @@ def test_silent_node_degrades_then_old_data_gives_no_estimate(
     assert "older than --max-age 3 s: node 3" in gone["reason"]
 
 
-def test_several_targets_one_onnxruntime_call_per_tick(model_path: Path, tmp_path: Path
-                                                       ) -> None:
+def test_several_targets_one_onnxruntime_call_per_tick(
+        model_path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import onnxruntime as ort
+
     rec = write_recording(tmp_path / "multi", seconds=6.0, extra_targets=(5, 6))
-    model = load_model(model_path, threads=1)
+    model = load_model(model_path)
     runs: list[int] = []
-    real_session = model._session
+    real_run = ort.InferenceSession.run
 
-    class CountingSession:  # counts what reaches onnxruntime, batch size included
-        def run(self, names, feeds):  # noqa: ANN001
-            runs.append(len(feeds["rssi_dbm"]))
-            return real_session.run(names, feeds)
+    def counting_run(self, names, feeds, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003
+        runs.append(len(feeds["rssi_dbm"]))  # every call that reaches onnxruntime
+        return real_run(self, names, feeds, *args, **kwargs)
 
-    model._session = CountingSession()
+    monkeypatch.setattr(ort.InferenceSession, "run", counting_run)
     results = []
     estimator = LiveEstimator(model, target_ids=[0])
     loop = TickLoop(estimator, results.append)
