@@ -366,7 +366,7 @@ class FrameDecoder:
         self._buf = bytearray()
         self._synced = start_synced
         self._overflowed = False  # current frame exceeded MAX_ENCODED: discard until 0x00
-        self._last_seq: dict[int, int] = {}
+        self._last_sample: dict[int, tuple[int, int]] = {}  # node -> (seq, node_ms)
 
     def feed(self, data: bytes) -> list[Message]:
         self.stats.bytes_fed += len(data)
@@ -446,18 +446,16 @@ class FrameDecoder:
     def _track_sequence(self, r: Reading) -> None:
         st = self.stats
         st.readings_per_node[r.node_id] = st.readings_per_node.get(r.node_id, 0) + 1
-        last = self._last_seq.get(r.node_id)
-        self._last_seq[r.node_id] = r.seq
+        last = self._last_sample.get(r.node_id)
+        self._last_sample[r.node_id] = (r.seq, r.node_ms)
         st.seq_gaps.setdefault(r.node_id, 0)
         if last is None:
             return
-        if r.boot:
-            st.seq_restarts[r.node_id] = st.seq_restarts.get(r.node_id, 0) + 1
-            return
-        missing = (r.seq - last - 1) & 0xFFFF
-        if missing == 0xFFFF:  # same number again
+        if last == (r.seq, r.node_ms):  # the same sample again
             st.seq_duplicates[r.node_id] = st.seq_duplicates.get(r.node_id, 0) + 1
-        elif missing >= 0x8000:  # went backwards: a reboot whose BOOT frame was lost
+            return
+        missing = (r.seq - last[0] - 1) & 0xFFFF
+        if r.boot or missing >= 0x8000:  # a reboot (seq went back, or restarted at BOOT)
             st.seq_restarts[r.node_id] = st.seq_restarts.get(r.node_id, 0) + 1
         else:
             st.seq_gaps[r.node_id] += missing

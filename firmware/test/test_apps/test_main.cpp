@@ -91,10 +91,12 @@ void mac_for(uint8_t id, uint8_t mac[6]) {
     mac[5] = id;
 }
 
-void send_packet(CoordinatorApp& app, uint8_t id, uint16_t seq, uint8_t flags = kFlagAssociated) {
+void send_packet(CoordinatorApp& app, uint8_t id, uint16_t seq, uint8_t flags = kFlagAssociated,
+                 uint32_t node_ms = 0) {
     uint8_t mac[6], bytes[kNodePacketSize];
     mac_for(id, mac);
-    encode_packet(NodePacket{id, role_for_id(id), seq, seq * 50u, -55, flags}, bytes);
+    if (node_ms == 0) node_ms = seq * 50u;
+    encode_packet(NodePacket{id, role_for_id(id), seq, node_ms, -55, flags}, bytes);
     app.on_radio_receive(mac, bytes, sizeof bytes);
 }
 
@@ -212,15 +214,18 @@ void test_coordinator_sequence_accounting_with_wrap() {
     FakeCoordinatorHal hal;
     CoordinatorApp app(hal, CoordinatorConfig{});
     app.setup();
-    const uint16_t seqs[] = {65533, 65534, 65535, 0, 1, 1, 4, 0};
-    const uint8_t flags[] = {1, 1, 1, 1, 1, 1, 1, kFlagBoot | kFlagAssociated};
-    for (int i = 0; i < 8; ++i) send_packet(app, 1, seqs[i], flags[i]);
+    const uint16_t seqs[] = {65533, 65534, 65535, 0, 1, 1, 4, 0, 0, 1, 9, 2};
+    const uint8_t boot = kFlagBoot | kFlagAssociated;
+    const uint8_t flags[] = {1, 1, 1, 1, 1, 1, 1, boot, boot, 1, 1, 1};
+    // After the reboot the node's clock restarts too: node_ms 300, 350, ...
+    const uint32_t ms[] = {0, 0, 0, 0, 0, 0, 0, 300, 300, 350, 750, 400};
+    for (int i = 0; i < 12; ++i) send_packet(app, 1, seqs[i], flags[i], ms[i]);
     app.loop();
     const NodeCounters& n = app.status().nodes[1];
-    TEST_ASSERT_EQUAL(8, n.received);
-    TEST_ASSERT_EQUAL(1, n.duplicates);  // the second 1
-    TEST_ASSERT_EQUAL(2, n.missed);      // 2 and 3; the reboot to 0 is no gap
-    TEST_ASSERT_EQUAL(7, n.forwarded);
+    TEST_ASSERT_EQUAL(12, n.received);
+    TEST_ASSERT_EQUAL(2, n.duplicates);  // the second 1, the repeated BOOT frame
+    TEST_ASSERT_EQUAL(2 + 7, n.missed);  // 2, 3 and 2..8; the reboot to 0 and the step back to 2 are no gaps
+    TEST_ASSERT_EQUAL(10, n.forwarded);
 }
 
 void test_coordinator_ring_overflow_counted_not_blocking() {

@@ -70,16 +70,19 @@ void CoordinatorApp::handle(const RxSlot& slot, uint32_t now) {
     NodeCounters& counts = status_.nodes[index];
     Track& track = tracks_[index];
     ++counts.received;
+    // The same sample again (seq and node clock): a repeat after a lost ack.
+    if (track.have_seq && p.seq == track.last_seq && p.node_ms == track.last_node_ms) {
+        ++counts.duplicates;
+        return;
+    }
     if (track.have_seq && !(p.flags & kFlagBoot)) {
+        // Forward jumps are losses; a backward step is a reboot whose BOOT frame was lost.
         const uint16_t missing = static_cast<uint16_t>(p.seq - track.last_seq - 1);
-        if (missing == 0xFFFF) {  // the same seq again: a radio-level repeat
-            ++counts.duplicates;
-            return;
-        }
         if (missing < 0x8000) counts.missed += missing;
     }
     track.have_seq = true;
     track.last_seq = p.seq;
+    track.last_node_ms = p.node_ms;
     if (p.flags & kFlagAssociated) last_associated_ms_ = now;
 
     const Reading r{p.node_id, p.role, p.seq, p.node_ms, p.rssi_dbm, p.flags, slot.arrival_ms};

@@ -58,6 +58,7 @@ private:
     struct Track {
         bool have_seq;
         uint16_t last_seq;
+        uint32_t last_node_ms;
     };
 
     void handle(const RxSlot& slot, uint32_t now);
