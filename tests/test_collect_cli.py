@@ -181,3 +181,14 @@ def test_record_without_port_finds_the_coordinator_and_says_which(tmp_path, monk
 def test_main_returns_2_on_bad_input_without_traceback(tmp_path, capsys):
     assert main(["rebuild", str(tmp_path / "nothing")]) == 2
     assert capsys.readouterr().err.startswith("error: ")
+
+
+def test_rebuild_survives_a_camera_row_torn_by_a_kill(recorded):
+    (recorded / "camera.csv").write_text("t_s,x_m,y_m,quality\n1.0000,0.5,0.2,0.9\n"
+                                         "1.0500,0.5,0.2,0.9\n1.1000,0.51")
+    assert cli("rebuild", str(recorded)).returncode == 0
+    ticks = load_session(recorded).ticks
+    have = np.flatnonzero(~np.isnan(ticks.distance_m))
+    assert ticks.t_s[have] == pytest.approx([1.0, 1.05])  # the torn row is dropped
+    assert ticks.distance_m[have] == pytest.approx([math.hypot(0.5, 0.2 - 1.376)] * 2,
+                                                   abs=1e-4)

@@ -165,6 +165,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # before recording began (while probing the port)
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -9,7 +9,9 @@ camera track.
 
 from __future__ import annotations
 
+import csv
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,7 +30,6 @@ from host.session import (
     SessionError,
     SessionMeta,
     TickTable,
-    read_camera,
     read_meta,
     write_meta,
     write_ticks,
@@ -92,6 +93,21 @@ def align_readings(readings: list[tuple[float, Reading]]) -> tuple[list[TimedRea
     return timed, fit
 
 
+def read_camera_track(path: Path) -> list[CameraSample]:
+    """camera.csv as host.session.read_camera reads it, but tolerating a torn last
+    row (the recorder killed mid-write): that row is dropped, the rest kept."""
+    lines = path.read_text().splitlines(keepends=True)
+    if lines and not lines[-1].endswith("\n"):
+        lines = lines[:-1]
+    rows = [row for row in csv.reader(lines) if row]
+    if not rows or rows[0] != ["t_s", "x_m", "y_m", "quality"]:
+        raise SessionError(f"{path}: unexpected camera columns {rows[0] if rows else None}")
+    try:
+        return [CameraSample(*(float(v) if v else math.nan for v in row)) for row in rows[1:]]
+    except (TypeError, ValueError) as exc:
+        raise SessionError(f"{path}: malformed camera row ({exc})") from exc
+
+
 def hello_fields(hello: Hello) -> dict[str, Any]:
     return {"fw_version": hello.fw_version, "protocol_version": hello.protocol_version,
             "channel": hello.channel, "mac": hello.mac, "baud": hello.baud}
@@ -131,7 +147,7 @@ def rebuild_session(directory: Path | str) -> RebuildReport:
         raise SessionError(f"{directory}: no {RAW_FILE} to rebuild from")
     decoded = decode_raw(raw_path)
     camera_path = directory / CAMERA_FILE
-    camera = read_camera(camera_path) if camera_path.is_file() else []
+    camera = read_camera_track(camera_path) if camera_path.is_file() else []
     table, fit, timed = derive_session_ticks(meta, decoded, camera)
     write_ticks(directory / TICKS_FILE, table)
     if decoded.hellos and not meta.firmware:
