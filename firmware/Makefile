@@ -74,7 +74,7 @@ $(VECGEN): sil/make_vectors.cpp $(LIB_CPP) $(LIB_H)
 # The trace and every option are fixed here, so the same sources give the same bytes.
 STREAM_TRACE := $(BUILD)/sil/stream_trace.csv
 FAULTS := --radio-loss 0.02 --radio-dup 0.01 --node-reboot 2@12.5 --wap-loss 20:26:11 \
-          --serial-corrupt 0.01 --hello-request 5
+          --serial-corrupt 0.01 --hello-request 5 --coord-stall 33:33.5
 
 test-data: $(SIL) $(VECGEN)
 	$(VECGEN) $(VECTORS)

@@ -265,3 +265,31 @@ def test_runs_on_the_simulators_traces(sil, tmp_path):
     assert all(-100 < r.rssi_dbm < 0 for r in readings if r.valid)
     # The simulator models failed reads (WiFi.RSSI() == 31): the node flags them.
     assert all(r.rssi_dbm == 31 and r.associated for r in readings if not r.valid)
+
+
+def test_stalled_coordinator_counts_ring_overflows(sil, trace, tmp_path):
+    summary = run_sil(sil, trace, tmp_path / "raw.bin", "--duration", "10",
+                      "--coord-stall", "5:6")
+    messages, stats = decode_file(tmp_path / "raw.bin")
+    overflows = summary["coordinator"]["ring_overflows"]
+    # 1 s at 100 frames/s into a 32-slot ring: the rest overflow, counted, nothing blocks.
+    assert 60 <= overflows <= 72
+    assert [m for m in messages if isinstance(m, Status)][-1].ring_overflows == overflows
+    assert sum(stats.seq_gaps.values()) == overflows
+    assert stats.crc_failures == 0
+
+
+def test_too_slow_a_line_drops_whole_frames_and_counts_them(sil, trace, tmp_path):
+    summary = run_sil(sil, trace, tmp_path / "raw.bin", "--duration", "10", "--baud", "9600")
+    messages, stats = decode_file(tmp_path / "raw.bin")
+    per_node = summary["coordinator"]["per_node"]
+    dropped = sum(n["dropped"] for n in per_node.values())
+    assert dropped > 200 and summary["coordinator"]["serial_overflows"] >= dropped
+    # Frames are queued whole or not at all: the stream stays intact.
+    assert stats.crc_failures == stats.malformed == 0
+    decoded = Counter(m.node_id for m in messages if isinstance(m, Reading))
+    for node, counts in per_node.items():
+        assert counts["forwarded"] + counts["dropped"] == counts["received"]
+        # What is still queued behind the slow line at the end is not on the wire yet.
+        assert counts["forwarded"] - 120 <= decoded[int(node)] <= counts["forwarded"]
+        assert stats.seq_gaps[int(node)] <= counts["dropped"]

@@ -53,6 +53,7 @@ def test_fault_stream_holds_every_fault_class_counted():
     assert stats.crc_failures == summary["serial"]["frames_corrupted"] > 0
     assert summary["radio"]["lost_random"] > 0 and summary["radio"]["duplicated"] > 0
     assert summary["faults"]["node_reboots"] == 1 and summary["faults"]["wap_losses"] == 1
+    assert summary["coordinator"]["ring_overflows"] > 0
     assert stats.seq_restarts.get(2) == 1
     assert any(isinstance(m, Reading) and not m.associated for m in messages)
     assert {m.reason for m in messages if isinstance(m, Hello)} >= {1, 2}

@@ -37,6 +37,8 @@ const char kUsage[] =
     "  --wap-loss T0:T1[:CH] the WAP is off from T0 to T1 s, back on channel CH (repeatable)\n"
     "  --serial-corrupt P    damage one byte (never into 0x00) of a serial frame with probability P\n"
     "  --hello-request T     the CCU sends HELLO_REQUEST at T seconds (repeatable)\n"
+    "  --coord-stall T0:T1   the coordinator's loop() is held up from T0 to T1 s while ESP-NOW\n"
+    "                        callbacks still arrive: its receive ring overflows (repeatable)\n"
     "  --summary-json FILE   write the run's counters as JSON (also printed on stderr)\n";
 
 [[noreturn]] void fail(const std::string& message) {
@@ -74,6 +76,14 @@ FaultPlan::WapLoss parse_wap_loss(const char* text) {
     if ((n != 2 && n != 3) || b <= a || ch < 0 || ch > 14)
         fail(std::string("--wap-loss: expected T0:T1[:CH] with T0 < T1, got ") + text);
     return {a, b, n == 3 ? ch : 0};
+}
+
+FaultPlan::Stall parse_stall(const char* text) {
+    double a = 0, b = 0;
+    char extra = 0;
+    if (sscanf(text, "%lf:%lf%c", &a, &b, &extra) != 2 || b <= a)
+        fail(std::string("--coord-stall: expected T0:T1 with T0 < T1, got ") + text);
+    return {a, b};
 }
 
 }  // namespace
@@ -123,6 +133,8 @@ int main(int argc, char** argv) {
             config.faults.wap_losses.push_back(parse_wap_loss(value()));
         } else if (arg == "--hello-request") {
             config.faults.hello_requests.push_back(parse_number(value(), "--hello-request"));
+        } else if (arg == "--coord-stall") {
+            config.faults.coordinator_stalls.push_back(parse_stall(value()));
         } else if (arg == "--summary-json") {
             summary_path = value();
         } else {

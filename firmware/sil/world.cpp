@@ -104,9 +104,10 @@ bool SimNode::radio_send(const uint8_t* data, uint8_t len) {
 
 // ---- coordinator ------------------------------------------------------------------
 
-SimCoordinator::SimCoordinator(World& world, uint32_t node_mask, int64_t boot_us, int ppm)
+SimCoordinator::SimCoordinator(World& world, uint32_t node_mask, int64_t boot_us, int ppm,
+                               std::vector<FaultPlan::Stall> stalls)
     : world_(world), config_(make_config(node_mask, world.baud())), app_(*this, config_),
-      boot_us_(boot_us), ppm_(ppm) {}
+      boot_us_(boot_us), ppm_(ppm), stalls_(std::move(stalls)) {}
 
 rssilink::CoordinatorConfig SimCoordinator::make_config(uint32_t node_mask, uint32_t baud) {
     rssilink::CoordinatorConfig cfg;
@@ -117,7 +118,11 @@ rssilink::CoordinatorConfig SimCoordinator::make_config(uint32_t node_mask, uint
 
 void SimCoordinator::step(int64_t now_us) {
     now_us_ = now_us;
-    if (now_us >= boot_us_) {
+    bool stalled = false;
+    for (const FaultPlan::Stall& s : stalls_) {
+        stalled = stalled || (now_us >= to_us(s.from_s) && now_us < to_us(s.to_s));
+    }
+    if (now_us >= boot_us_ && !stalled) {
         if (!started_) {
             started_ = true;
             app_.setup();
@@ -185,7 +190,8 @@ World::World(const WorldConfig& config, const RssiTrace& trace, SerialLine& line
         mask |= 1u << id;
     }
     coordinator_.reset(new SimCoordinator(*this, mask, kCoordinatorBootUs,
-                                          static_cast<int>(devices.between(-20, 20))));
+                                          static_cast<int>(devices.between(-20, 20)),
+                                          config.faults.coordinator_stalls));
     reboot_done_.assign(config.faults.reboots.size(), false);
     wap_down_done_.assign(config.faults.wap_losses.size(), false);
     wap_up_done_.assign(config.faults.wap_losses.size(), false);
@@ -315,7 +321,8 @@ std::string World::summary_json() const {
       << ", \"radio_dup\": " << config_.faults.radio_dup
       << ", \"serial_corrupt\": " << config_.faults.serial_corrupt
       << ", \"node_reboots\": " << reboots_done_ << ", \"wap_losses\": " << wap_losses_done_
-      << ", \"hello_requests\": " << hello_requests_done_ << "},\n";
+      << ", \"hello_requests\": " << hello_requests_done_
+      << ", \"coordinator_stalls\": " << config_.faults.coordinator_stalls.size() << "},\n";
     o << "  \"radio\": {\"sent\": " << radio_.sent << ", \"delivered\": " << radio_.delivered
       << ", \"lost_random\": " << radio_.lost_random << ", \"lost_channel\": "
       << radio_.lost_channel << ", \"duplicated\": " << radio_.duplicated << "},\n";

@@ -30,6 +30,10 @@ struct FaultPlan {
     };
     std::vector<WapLoss> wap_losses;
     std::vector<double> hello_requests;  // host times the CCU sends HELLO_REQUEST
+    struct Stall {
+        double from_s, to_s;  // loop() held up (say, a delay()) while ESP-NOW callbacks still run
+    };
+    std::vector<Stall> coordinator_stalls;
 };
 
 struct WorldConfig {
@@ -87,7 +91,8 @@ private:
 // The coordinator: the real CoordinatorApp over a simulated HAL with a UART.
 class SimCoordinator : public rssilink::CoordinatorHal {
 public:
-    SimCoordinator(World& world, uint32_t node_mask, int64_t boot_us, int ppm);
+    SimCoordinator(World& world, uint32_t node_mask, int64_t boot_us, int ppm,
+                   std::vector<FaultPlan::Stall> stalls);
     void step(int64_t now_us);
     void receive(const uint8_t* mac, const uint8_t* data, uint8_t len);
     bool listening(int channel) const { return started_ && !scanning_ && channel == channel_; }
@@ -122,6 +127,7 @@ private:
     std::vector<uint8_t> fifo_;
     std::vector<uint8_t> rx_;
     int64_t line_bits_ = 0;  // bits the line could have sent, not yet used
+    std::vector<FaultPlan::Stall> stalls_;
 };
 
 class World {
