@@ -22,7 +22,8 @@ a guess.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -334,7 +335,7 @@ class FrameSource:
     for a live camera alongside a live serial stream."""
 
     spec: str
-    clock: Any = None  # Callable[[], float]
+    clock: Callable[[], float] | None = None  # session clock; None: time.monotonic
     realtime: bool = True
 
     def __post_init__(self) -> None:
@@ -349,8 +350,6 @@ class FrameSource:
         self._t_open = self.clock() if self.clock else 0.0
 
     def frames(self) -> Iterator[tuple[float, np.ndarray]]:
-        import time
-
         wall_open = time.monotonic()
         index = 0
         while True:
