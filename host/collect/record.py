@@ -221,55 +221,81 @@ def _install_stop_handlers(stop: threading.Event, reason: list[str]) -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def record(opts: RecordOptions, log=sys.stderr) -> RecordSummary:
-    """Record until the duration elapses, the source ends, or SIGINT/SIGTERM."""
-    out = Path(opts.out)
-    _prepare_out(out)
+@dataclass
+class _Inputs:
+    """Everything opened and checked before a byte is written to disk."""
+
+    source: SerialSource | ReplaySource
+    hello: Hello | None
+    camera: tuple[FrameSource, PatchTracker, Calibration] | None
+    wap: Point
+    nodes: list[NodeInfo]
+
+
+def _open_inputs(opts: RecordOptions, clock) -> _Inputs:
+    """Layout, camera and port, each refused with a one-line error if unusable."""
     wap, nodes = load_layout(opts.layout)
-    t0 = time.monotonic()
-    clock = monotonic_clock(t0)
-    started_utc = datetime.now(timezone.utc).isoformat(timespec="seconds")
     try:
-        camera_parts = _open_camera(opts, clock, wap)
+        camera = _open_camera(opts, clock, wap)
     except CameraError as exc:
         raise RecordError(str(exc)) from exc
     source = open_source(opts.port, baud=opts.baud, clock=clock, speed=opts.speed)
     source.open()
-    hello = source.probe()
-    print(f"recording from {source.description}"
+    try:
+        hello = source.probe()
+    except BaseException:
+        source.close()
+        if camera is not None:
+            camera[0].close()
+        raise
+    return _Inputs(source, hello, camera, wap, nodes)
+
+
+def _session_meta(opts: RecordOptions, inputs: _Inputs, started_utc: str) -> SessionMeta:
+    camera = inputs.camera
+    return SessionMeta(
+        name=opts.name or Path(opts.out).name, source="collect", tick_s=DEFAULT_TICK_S,
+        wap=inputs.wap, nodes=inputs.nodes, started_utc=started_utc, host=socket.gethostname(),
+        firmware=hello_fields(inputs.hello) if inputs.hello else {},
+        camera={"source": opts.camera, "calibration": camera[2].to_dict(),
+                "fps": camera[0].fps} if camera else {},
+        extra={"port": inputs.source.description, "baud": opts.baud})
+
+
+def record(opts: RecordOptions, log=sys.stderr) -> RecordSummary:
+    """Record until the duration elapses, the source ends, or SIGINT/SIGTERM."""
+    out = Path(opts.out)
+    _prepare_out(out)
+    clock = monotonic_clock(time.monotonic())
+    started_utc = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    inputs = _open_inputs(opts, clock)
+    hello = inputs.hello
+    print(f"recording from {inputs.source.description}"
           + (f": coordinator fw {hello.fw_version}, MAC {hello.mac}, channel {hello.channel}"
              if hello else " (no HELLO yet)"), file=log)
-    meta = SessionMeta(
-        name=opts.name or out.name, source="collect", tick_s=DEFAULT_TICK_S, wap=wap,
-        nodes=nodes, started_utc=started_utc, host=socket.gethostname(),
-        firmware=hello_fields(hello) if hello else {},
-        camera={"source": opts.camera, "calibration": camera_parts[2].to_dict(),
-                "fps": camera_parts[0].fps} if camera_parts else {},
-        extra={"port": source.description, "baud": opts.baud})
-    out.mkdir(parents=True, exist_ok=True)
+    meta = _session_meta(opts, inputs, started_utc)
     write_meta(out, meta)
     stop = threading.Event()
     stop_reason: list[str] = []
     _install_stop_handlers(stop, stop_reason)
     raw = RawLogWriter(out / RAW_FILE)
-    raw.write_event(clock(), "recording_started", port=source.description)
+    raw.write_event(clock(), "recording_started", port=inputs.source.description)
     camera = None
-    if camera_parts is not None:
-        camera = CameraRecorder(camera_parts[0], camera_parts[1], out / CAMERA_FILE, stop)
+    if inputs.camera is not None:
+        camera = CameraRecorder(inputs.camera[0], inputs.camera[1], out / CAMERA_FILE, stop)
         camera.start()
-    pump = Pump(source, raw, meta, out, stop, log)
+    pump = Pump(inputs.source, raw, meta, out, stop, log)
     pump.start()
     try:
         ended = _supervise(pump, stop, opts, clock, camera, out, log)
-        if ended:
-            stop_reason.append(ended)
+        stop_reason.extend([ended] if ended else [])
     finally:
         stop.set()
         pump.join(timeout=5.0)
         raw.write_event(clock(), "recording_stopped",
                         reason=stop_reason[0] if stop_reason else "error")
         raw.close()
-        source.close()
+        inputs.source.close()
         if camera is not None:
             camera.join(timeout=5.0)
     if pump.error is not None:
@@ -301,7 +327,9 @@ class Pump(threading.Thread):
         if isinstance(item, LinkEvent):
             self.raw.write_event(item.t_s, item.name, **item.fields)
             self.port_losses += item.name == "port_lost"
-            print(f"\n{item.name}: " + ", ".join(f"{k}={v}" for k, v in item.fields.items()),
+            # On a terminal, start below the status line that \r keeps rewriting.
+            lead = "\n" if self.log.isatty() else ""
+            print(lead + f"{item.name}: " + ", ".join(f"{k}={v}" for k, v in item.fields.items()),
                   file=self.log, flush=True)
         else:
             self.raw.write_serial(item.t_s, item.data)
