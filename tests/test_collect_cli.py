@@ -23,6 +23,7 @@ from host.collect.__main__ import main
 from host.collect.rawlog import RawLogWriter
 from host.collect.record import RecordOptions, record
 from host.collect.sankhe2019 import WAP
+from host.protocol import Reading, encode_frame
 from host.session import load_session, read_camera, read_meta
 from host.sim.camera_render import project
 
@@ -192,3 +193,21 @@ def test_rebuild_survives_a_camera_row_torn_by_a_kill(recorded):
     assert ticks.t_s[have] == pytest.approx([1.0, 1.05])  # the torn row is dropped
     assert ticks.distance_m[have] == pytest.approx([math.hypot(0.5, 0.2 - 1.376)] * 2,
                                                    abs=1e-4)
+
+
+def test_nodes_missing_from_the_layout_join_the_session(recorded):
+    stream = coordinator_stream(1.0, seed=4)
+    last_ms = stream.readings[-1].coord_ms
+    (recorded / "raw.bin").unlink()
+    with RawLogWriter(recorded / "raw.bin") as log:
+        for t, data in stream.chunks:
+            log.write_serial(t, data)
+        for k in range(1, 4):  # a second target (id 7) the layout does not list
+            reading = Reading(7, "target", k, 900 + 50 * k, -61, 0x01, last_ms - 200 + 50 * k)
+            log.write_serial(stream.chunks[-1][0] + 0.05 * k, encode_frame(reading))
+    assert cli("rebuild", str(recorded)).returncode == 0
+    meta = read_meta(recorded)
+    assert meta.node_ids == (0, 1, 2, 3, 4, 7) and meta.nodes[-1].role == "target"
+    assert meta.extra["nodes_added_from_stream"] == [7]
+    ticks = load_session(recorded).ticks
+    assert -61 in ticks.rssi_dbm[:, ticks.column(7)]

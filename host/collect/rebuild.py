@@ -27,6 +27,7 @@ from host.session import (
     RAW_FILE,
     TICKS_FILE,
     CameraSample,
+    NodeInfo,
     SessionError,
     SessionMeta,
     TickTable,
@@ -124,6 +125,21 @@ class RebuildReport:
     ignored_trailing_bytes: int
 
 
+def _add_unlisted_nodes(meta: SessionMeta, decoded: DecodedRecording) -> bool:
+    """Nodes that reported but are not in session.json join it (e.g. extra targets,
+    ids 5+, on a default layout), so their readings reach ticks.csv. True if any did."""
+    listed = set(meta.node_ids)
+    seen: dict[int, str] = {}
+    for _, r in decoded.readings:
+        if r.node_id not in listed:
+            seen.setdefault(r.node_id, r.role)
+    for node_id, role in sorted(seen.items()):
+        meta.nodes.append(NodeInfo(node_id=node_id, role=role))
+    if seen:
+        meta.extra["nodes_added_from_stream"] = sorted(seen)
+    return bool(seen)
+
+
 def derive_session_ticks(meta: SessionMeta, decoded: DecodedRecording,
                          camera: list[CameraSample]) -> tuple[TickTable, ClockFit | None,
                                                               list[TimedReading]]:
@@ -146,12 +162,15 @@ def rebuild_session(directory: Path | str) -> RebuildReport:
     if not raw_path.is_file():
         raise SessionError(f"{directory}: no {RAW_FILE} to rebuild from")
     decoded = decode_raw(raw_path)
+    meta_changed = _add_unlisted_nodes(meta, decoded)
     camera_path = directory / CAMERA_FILE
     camera = read_camera_track(camera_path) if camera_path.is_file() else []
     table, fit, timed = derive_session_ticks(meta, decoded, camera)
     write_ticks(directory / TICKS_FILE, table)
     if decoded.hellos and not meta.firmware:
         meta.firmware = hello_fields(decoded.hellos[0][1])
+        meta_changed = True
+    if meta_changed:
         write_meta(directory, meta)
     delays = [s.median_delay_s for s in fit.segments if s.fitted] if fit else []
     return RebuildReport(
