@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import struct
+import time
 
 import pytest
 
@@ -75,3 +77,19 @@ def test_not_a_raw_log_is_a_clear_error(tmp_path):
     assert path.read_bytes() == b"hello world"  # refusing to append changed nothing
     with pytest.raises(RawLogError, match="cannot open"):
         read_raw_log(tmp_path / "missing.bin")
+
+
+def test_fsync_happens_within_the_interval_even_when_idle(tmp_path, monkeypatch):
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real_fsync(fd)))
+    log = RawLogWriter(tmp_path / "raw.bin", fsync_interval_s=0.05)
+    log.write_serial(0.0, b"x")  # the first write may come right after open: no fsync yet
+    time.sleep(0.06)
+    log.sync_if_due()  # idle call, as the recorder's main loop makes every 0.1 s
+    assert len(synced) == 1
+    log.sync_if_due()  # nothing new: no fsync
+    time.sleep(0.06)
+    log.sync_if_due()
+    assert len(synced) == 1
+    log.close()

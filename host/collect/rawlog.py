@@ -77,6 +77,7 @@ class RawLogWriter:
             os.write(self._fd, MAGIC)
         self._fsync_interval_s = fsync_interval_s
         self._last_fsync = time.monotonic()
+        self._dirty = False  # written since the last fsync
         self.bytes_written = os.fstat(self._fd).st_size
         self.records_written = 0
 
@@ -95,12 +96,16 @@ class RawLogWriter:
             view = view[os.write(self._fd, view):]
         self.bytes_written += len(record)
         self.records_written += 1
+        self._dirty = True
         self.sync_if_due()
 
     def sync_if_due(self) -> None:
-        """fsync when the last one is older than the interval (call this when idle, too)."""
+        """fsync unsynced records once the last fsync is older than the interval. Call it
+        when idle too (the recorder does, every 0.1 s), so a record written just before
+        the port went quiet still reaches the disk within the interval."""
         now = time.monotonic()
-        if now - self._last_fsync >= self._fsync_interval_s:
+        if self._dirty and now - self._last_fsync >= self._fsync_interval_s and self._fd >= 0:
+            self._dirty = False
             os.fsync(self._fd)
             self._last_fsync = now
 

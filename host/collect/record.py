@@ -348,6 +348,7 @@ def _supervise(pump: Pump, stop: threading.Event, opts: RecordOptions, clock,
     interval = STATUS_INTERVAL_S if tty else STATUS_INTERVAL_NOT_TTY_S
     next_status = clock() + interval
     while not stop.wait(0.1):
+        pump.raw.sync_if_due()
         now = clock()
         if not pump.is_alive():
             return "source ended"
