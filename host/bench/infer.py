@@ -226,6 +226,11 @@ def bench_end_to_end(model: DistanceModel, seconds: float) -> tuple[float, float
     return float(np.percentile(a, 50)), float(np.percentile(a, 99)), float(a.max()), len(a)
 
 
+def _load_text() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"{one:.2f} (1 min), {five:.2f} (5 min), {fifteen:.2f} (15 min)"
+
+
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
     try:
@@ -255,6 +260,7 @@ def main(argv: list[str]) -> int:
     import torch
 
     print(f"machine: {machine()}")
+    print("load average before: " + _load_text())
     print(f"onnxruntime {onnxruntime.__version__}, torch {torch.__version__}, "
           f"model {args.onnx}")
     rows = bench_latency(args.onnx, args.run, args.repeats)
@@ -284,4 +290,6 @@ def main(argv: list[str]) -> int:
               f"{out:>7.1f} | {'yes' if ok else 'no':<6} |")
     print(f"\ncapacity: {best} targets at 20 Hz with p99 tick latency <= "
           f"{TICK_BUDGET_S * 1e3:.0f} ms")
+    # Other processes on a 2-core machine change every figure: say how busy it was.
+    print("load average after: " + _load_text())
     return 0
