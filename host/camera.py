@@ -34,6 +34,7 @@ import numpy as np
 from host.session import CameraSample, Point
 
 PATCH_RADIUS_M = 0.06  # the printed red disc on the robot
+ROI_SMOOTH_SIGMA_PX = 1.0
 
 
 class CameraError(OSError):
@@ -216,7 +217,9 @@ class PatchDetector:
         half = int(math.ceil(2.0 * radius)) + 2
         u0, v0 = max(0, int(centre[0]) - half), max(0, int(centre[1]) - half)
         u1, v1 = min(w, int(centre[0]) + half + 1), min(h, int(centre[1]) + half + 1)
-        roi = frame[v0:v1, u0:u1]
+        # A light blur before thresholding: sensor noise would fray the outline and
+        # spoil the roundness measures; it is symmetric, so the centroid stays put.
+        roi = cv2.GaussianBlur(frame[v0:v1, u0:u1], (0, 0), ROI_SMOOTH_SIGMA_PX)
         mask = _red_mask(cv2.cvtColor(roi, cv2.COLOR_BGR2HSV), cfg)
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _OPEN_KERNEL)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)

@@ -44,6 +44,30 @@ def _options(k: int, lookalikes: bool = False) -> RenderOptions:
                          lighting=lighting, distractors=distractors)
 
 
+# Beyond the lab's conditions: dim light with a strong gradient, heavy defocus, noise.
+HARSH = RenderOptions(blur_sigma_px=3.0, noise_sigma=8.0,
+                      lighting=Lighting(gain=0.5, gradient=0.4, gradient_angle_deg=60.0),
+                      distractors=default_distractors() + LOOKALIKES)
+
+
+def _errors(calibration: Calibration, frames: list[np.ndarray], truth: np.ndarray
+            ) -> tuple[list[float], int]:
+    """Position errors of the frames with a trusted detection, and the gap count."""
+    tracker = PatchTracker(calibration, wap=WAP)
+    errors, gaps = [], 0
+    for k, (frame, (x, y)) in enumerate(zip(frames, truth, strict=True)):
+        sample, _ = tracker.track(k * 0.3, frame)
+        if sample.quality > 0:
+            errors.append(math.hypot(sample.x_m - x, sample.y_m - y))
+        else:
+            gaps += 1
+    return errors, gaps
+
+
+def _rms_mm(errors: list[float]) -> float:
+    return 1000.0 * float(np.sqrt(np.mean(np.square(errors)))) if errors else math.inf
+
+
 def _trajectory(n: int, rng: np.random.Generator) -> np.ndarray:
     """A lawnmower sweep at up to 0.5 m/s, 20 fps, covering the arena."""
     pts, x, y, dx, dy = [], -1.7, -1.3, 1.0, 0.25
@@ -73,6 +97,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--frames", type=int, default=500, help="frames with the robot")
     parser.add_argument("--distractor-frames", type=int, default=100,
                         help="frames with only distractors in view")
+    parser.add_argument("--harsh-frames", type=int, default=100,
+                        help="frames under harsh conditions (dim, blurred, noisy)")
     parser.add_argument("--seed", type=int, default=2019)
     parser.add_argument("--repeat", type=int, default=3, help="timing passes over the frames")
     args = parser.parse_args(argv)
@@ -86,15 +112,13 @@ def main(argv: list[str]) -> int:
     empty = [render_frame(50.0, 50.0, rng, options=_options(k, lookalikes=True))
              for k in tqdm(range(args.distractor_frames), desc="distractors", unit="frame")]
 
+    harsh_truth = _trajectory(args.harsh_frames, rng)
+    harsh = [render_frame(x, y, rng, options=HARSH)
+             for x, y in tqdm(harsh_truth, desc="harsh", unit="frame")]
+
     core = _pin_one_core()
-    tracker = PatchTracker(calibration, wap=WAP)
-    errors, gaps = [], 0
-    for k, (frame, (x, y)) in enumerate(zip(frames, truth, strict=True)):
-        sample, _ = tracker.track(k * 0.3, frame)
-        if sample.quality > 0:
-            errors.append(math.hypot(sample.x_m - x, sample.y_m - y))
-        else:
-            gaps += 1
+    errors, gaps = _errors(calibration, frames, truth)
+    harsh_errors, harsh_gaps = _errors(calibration, harsh, harsh_truth)
     detector = PatchDetector(calibration)
     false_hits = sum(1 for f in empty if detector.detect(f))
 
@@ -106,21 +130,27 @@ def main(argv: list[str]) -> int:
     fps = args.repeat * len(frames) / (time.perf_counter() - start)
 
     err_mm = 1000.0 * np.array(errors) if errors else np.array([math.inf])
-    rms = float(np.sqrt(np.mean(err_mm**2)))
+    rms = _rms_mm(errors)
     rows = [
         ("frames/s at 1280x720, one core", f"{fps:.0f}", f">= {TARGET_FPS:.0f}",
          fps >= TARGET_FPS),
         (f"RMS position error, {len(frames)} frames", f"{rms:.2f} mm", f"<= {TARGET_RMS_MM} mm",
          rms <= TARGET_RMS_MM),
         ("p95 / max position error", f"{np.percentile(err_mm, 95):.2f} / {err_mm.max():.2f} mm",
-         "", True),
+         "", None),
         ("frames without a detection", f"{gaps}/{len(frames)}", "0", gaps == 0),
         ("distractor-only frames with a detection", f"{false_hits}/{len(empty)}", "0",
          false_hits == 0),
+        (f"harsh conditions: RMS error, {len(harsh)} frames",
+         f"{_rms_mm(harsh_errors):.2f} mm", "", None),
+        ("harsh conditions: frames without detection", f"{harsh_gaps}/{len(harsh)}", "", None),
     ]
     print(f"camera tracker benchmark (seed {args.seed}, {core}, OpenCV {cv2.__version__})")
-    print(f"| {'measure':<42} | {'value':>16} | {'target':>9} | ok |")
-    print(f"|{'-' * 44}|{'-' * 18}|{'-' * 11}|----|")
+    print(f"| {'measure':<42} | {'value':>16} | {'target':>9} |  ok |")
+    print(f"|{'-' * 44}|{'-' * 18}|{'-' * 11}|-----|")
     for name, value, target, ok in rows:
-        print(f"| {name:<42} | {value:>16} | {target:>9} | {'yes' if ok else 'NO':>2} |")
-    return 0 if all(ok for *_, ok in rows) else 1
+        verdict = "-" if ok is None else ("yes" if ok else "NO")
+        print(f"| {name:<42} | {value:>16} | {target:>9} | {verdict:>3} |")
+    print("harsh conditions: gain 0.5 with a 40 % gradient, blur sigma 3 px, noise sigma 8 "
+          "(informational)")
+    return 0 if all(ok is not False for *_, ok in rows) else 1
