@@ -257,3 +257,26 @@ def test_bundled_demo_with_shipped_model_exits_0() -> None:
     assert "host/data/demo" in proc.stderr and "running MAE against the camera" in proc.stderr
     estimates = [ln for ln in proc.stdout.splitlines() if " m  p=" in ln]
     assert len(estimates) > 1000 and "MAE" in estimates[-2]
+
+
+def test_hand_formatted_json_lines_equal_the_dict_form() -> None:
+    import io
+
+    from host.infer.estimator import TickResult
+    from host.infer.output import JsonLinesWriter, TickRows, TruthColumns
+    from host.infer.truth import RunningError
+
+    result = TickResult(
+        t_s=12.35, target_ids=np.array([0, 5, 6]), node_labels=("target", "1", "2", "3", "4"),
+        status=np.array([0, 1, 2], np.int8), distance_m=np.array([1.25, 2.5, np.nan], np.float32),
+        confidence=np.array([0.5, 0.25, np.nan], np.float32), bin=np.array([3, 14, -1]),
+        ages_s=np.array([[0.01, 0.02, np.nan, 0.7, 0.04]] * 3, np.float32),
+        reasons={1: 'degraded: node "3" silent 0.70 s', 2: "no reading yet"})
+    error = RunningError()
+    error.update(1.0, 1.1)
+    truth = TruthColumns(0, 1.3, error)
+    writer = JsonLinesWriter(io.StringIO(), list(np.linspace(0.3, 3.0, 31)))
+    writer.write(result, truth)
+    rows = TickRows(result, writer.edges)
+    lines = writer.stream.getvalue().splitlines()
+    assert [json.loads(line) for line in lines] == [rows.as_dict(i, truth) for i in range(3)]
