@@ -4,12 +4,13 @@ A ceiling camera looks down on the arena. Each frame is searched for the red
 circular patch on top of the robot:
 
 1. Detect in a 4x downscaled copy (cheap): red in HSV is two hue ranges (it
-   wraps around 0/180), a morphological opening removes speckle, and each
-   blob must be about the patch's size *at its place in the image* (the scale
-   comes from the homography, so perspective does not break the limit) and
-   round (circularity) and solid (no ring).
-2. Refine the survivor in a full-resolution window: the centroid of the red
-   pixels from image moments, which is sub-pixel.
+   wraps around 0/180), a morphological opening removes speckle, and blobs far
+   from the patch's size are dropped.
+2. Measure each survivor in a full-resolution window: it must be about the
+   patch's size *at its place in the image* (the scale comes from the
+   homography, so perspective does not break the limit), round (enclosing-
+   circle fill and radial spread) and solid (no ring); its centroid is the
+   moment centroid of the red pixels, which is sub-pixel.
 3. Map the centroid through the pixel->metre homography fitted to the four
    arena corners, and gate it: a position further from the last trusted one
    than the robot can drive in the elapsed time (the authors' camera data
