@@ -58,3 +58,13 @@ def test_a_file_of_another_shape_is_refused(tmp_path):
     assert "not a sankhe2019" in run.stderr and not (tmp_path / "s").exists()
     with pytest.raises(SessionError):
         read_sankhe2019_csv(bad)
+
+
+def test_the_whole_folder_imports_in_one_command(tmp_path):
+    needs_dataset()
+    run = subprocess.run([sys.executable, "-m", "host.collect", "import-sankhe2019",
+                          str(DATASET), "--out", str(tmp_path)], cwd=ROOT, capture_output=True,
+                         text=True)
+    assert run.returncode == 0, run.stderr
+    for name, rows in SESSIONS.items():
+        assert len(load_session(tmp_path / name.removesuffix(".csv")).ticks) == rows

@@ -74,8 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="calibration JSON to write (default %(default)s; a .png preview "
                           "goes next to it)")
 
-    imp = sub.add_parser("import-sankhe2019", help="convert one of the authors' CSV files")
-    imp.add_argument("csv", type=Path)
+    imp = sub.add_parser("import-sankhe2019", help="convert the authors' CSV files to sessions")
+    imp.add_argument("csv", type=Path, help="one of their *_sorted.csv files, or a folder of "
+                                            "them (one session per file under --out)")
     imp.add_argument("--out", type=Path, required=True, help="session directory to write")
     imp.add_argument("--name", help="session name (default: the file's stem)")
     return parser
@@ -133,12 +134,19 @@ def _run_calibrate(args: argparse.Namespace) -> int:
 
 def _run_import(args: argparse.Namespace) -> int:
     from host.collect.sankhe2019 import import_sankhe2019
-    from host.session import load_session
+    from host.session import SessionError, load_session
 
-    out = import_sankhe2019(args.csv, args.out, name=args.name)
-    session = load_session(out)
-    print(f"imported {args.csv} -> {out}: {len(session.ticks)} rows, "
-          f"tick {session.meta.tick_s} s")
+    if args.csv.is_dir():  # the whole folder: one session per CSV under --out
+        files = sorted(args.csv.glob("*.csv"))
+        if not files:
+            raise SessionError(f"{args.csv}: no CSV files to import")
+        targets = [(f, args.out / f.stem, None) for f in files]
+    else:
+        targets = [(args.csv, args.out, args.name)]
+    for csv_path, out, name in targets:
+        session = load_session(import_sankhe2019(csv_path, out, name=name))
+        print(f"imported {csv_path} -> {out}: {len(session.ticks)} rows, "
+              f"tick {session.meta.tick_s} s")
     return 0
 
 
