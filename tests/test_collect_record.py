@@ -260,17 +260,17 @@ def test_live_sil_coordinator_through_its_pty(tmp_path):
     trace.write_text("t_s,node_id,rssi_dbm\n" + "".join(
         f"{t * 0.25:.2f},{n},{-50 - n - (t % 7)}\n" for t in range(120) for n in range(5)))
     sil_raw = tmp_path / "sil.raw"
-    # 20 simulated seconds at 5x: 4 s of wall time, then the pty stays open 4 s more,
+    # 12 simulated seconds at 5x: 2.4 s of wall time, then the pty stays open 3 s more,
     # and the recorder is stopped in that window (once the SIL closes the pty, its
     # number is free for any other process on the machine).
     sil = subprocess.Popen([str(SIL), "--trace", str(trace), "--pty", "--speed", "5",
-                            "--duration", "20", "--linger", "4", "--out", str(sil_raw)],
+                            "--duration", "12", "--linger", "3", "--out", str(sil_raw)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     started = time.monotonic()
     pty_path = sil.stdout.readline().removeprefix("pty: ").strip()
     out = tmp_path / "session"
     proc = start_recorder("--port", pty_path, "--out", str(out), "--quiet")
-    time.sleep(max(0.0, started + 20 / 5 + 1.0 - time.monotonic()))
+    time.sleep(max(0.0, started + 12 / 5 + 1.0 - time.monotonic()))
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     sil.communicate(timeout=30)
