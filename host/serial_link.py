@@ -41,6 +41,12 @@ COORDINATOR_USB_IDS = {(0x10C4, 0xEA60): "CP210x", (0x1A86, 0x7523): "CH340"}
 READ_TIMEOUT_S = 0.05  # how long one read waits, so a stop request is seen quickly
 REOPEN_INTERVAL_S = 0.1  # an unplugged port is retried this often (reopen within 2 s)
 PROBE_TIMEOUT_S = 2.0  # a coordinator sends READINGs at ~100 Hz and answers HELLO at once
+# A coordinator that is booting (opening the port resets an ESP8266 through DTR)
+# misses a request sent at once; ask again this often while probing.
+REQUEST_REPEAT_S = 0.4
+# Once a valid frame proved a coordinator, wait this much longer for its HELLO.
+HELLO_GRACE_S = 1.0
+
 
 Clock = Callable[[], float]
 
@@ -270,12 +276,6 @@ class SerialSource:
     def close(self) -> None:
         self._close_port()
 
-
-# A coordinator that is booting (opening the port resets an ESP8266 through DTR)
-# misses a request sent at once; ask again this often while probing.
-REQUEST_REPEAT_S = 0.4
-# Once a valid frame proved a coordinator, wait this much longer for its HELLO.
-HELLO_GRACE_S = 1.0
 
 
 def _read_for_frames(read_once: Callable[[], Chunk | None], request: Callable[[], None],
