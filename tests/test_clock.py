@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_collect_streams import coordinator_stream
+from test_collect_streams import DATA_DIR, coordinator_stream
 
 from host.clock import fit_clock
-from host.collect.rebuild import align_readings
+from host.collect.rebuild import align_readings, decode_raw
 from host.protocol import FrameDecoder, Reading
 
 
@@ -81,3 +81,19 @@ def test_a_stream_faster_than_real_time_keeps_arrival_times():
     fit = fit_clock(coord_ms, host)
     assert not fit.segments[0].fitted
     assert np.array_equal(fit.aligned(), host)
+
+
+def test_sil_capture_with_a_stalled_link_aligns_to_the_coordinator_cadence():
+    """The SIL's fault stream holds a USB stall (frames up to ~0.5 s late)."""
+    path = DATA_DIR / "coordinator_faults.raw"
+    if not path.is_file():
+        pytest.skip("tests/data/coordinator_faults.raw not produced by the SIL yet")
+    readings = decode_raw(path).readings
+    timed, fit = align_readings(readings)
+    coord_s = np.array([r.coord_ms for _, r in readings]) / 1000.0
+    arrival = np.array([t for t, _ in readings])
+    aligned = fit.aligned()
+    assert all(s.fitted and abs(s.rate - 1) < 1e-4 for s in fit.segments)
+    assert np.ptp(arrival - coord_s) > 0.3  # the stall
+    assert np.ptp(aligned - coord_s) < 0.005  # gone after alignment
+    assert (aligned <= arrival + 1e-9).all()
