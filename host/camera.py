@@ -341,6 +341,7 @@ class FrameSource:
     spec: str
     clock: Callable[[], float] | None = None  # session clock; None: time.monotonic
     realtime: bool = True
+    size: tuple[int, int] | None = None  # ask a device for this (width, height)
 
     def __post_init__(self) -> None:
         self.is_device = self.spec.isdigit()
@@ -350,8 +351,21 @@ class FrameSource:
         self._cap = cv2.VideoCapture(target)
         if not self._cap.isOpened():
             raise CameraError(f"camera {self.spec}: cannot open it with OpenCV")
+        if self.size is not None and self.is_device:
+            self._cap.set(cv2.CAP_PROP_FRAME_WIDTH, self.size[0])
+            self._cap.set(cv2.CAP_PROP_FRAME_HEIGHT, self.size[1])
         self.fps = float(self._cap.get(cv2.CAP_PROP_FPS) or 0.0)
         self._t_open = self.clock() if self.clock else 0.0
+
+    def frame_size(self) -> tuple[int, int]:
+        """(width, height) the source delivers, read from a first frame (a file is
+        rewound afterwards, so frames() still starts at its beginning)."""
+        ok, frame = self._cap.read()
+        if not ok:
+            raise CameraError(f"camera {self.spec}: delivered no frame")
+        if not self.is_device:
+            self._cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+        return int(frame.shape[1]), int(frame.shape[0])
 
     def frames(self) -> Iterator[tuple[float, np.ndarray]]:
         wall_open = time.monotonic()

@@ -11,6 +11,7 @@ import threading
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import serial.tools.list_ports
@@ -211,3 +212,22 @@ def test_nodes_missing_from_the_layout_join_the_session(recorded):
     assert meta.extra["nodes_added_from_stream"] == [7]
     ticks = load_session(recorded).ticks
     assert -61 in ticks.rssi_dbm[:, ticks.column(7)]
+
+
+def test_camera_whose_frames_do_not_match_the_calibration_is_refused(tmp_path):
+    video = tmp_path / "small.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 20.0, (640, 360))
+    for _ in range(3):
+        writer.write(np.zeros((360, 640, 3), np.uint8))
+    writer.release()
+    calibration = tmp_path / "calibration.json"
+    points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    first = tmp_path / "first.avi"
+    write_video(first, lawnmower(1))
+    assert cli("calibrate", "--camera", str(first), "--points", *points, "--out",
+               str(calibration)).returncode == 0
+    result = cli("--port", "loop://", "--out", str(tmp_path / "s"), "--camera", str(video),
+                 "--calibration", str(calibration))
+    assert result.returncode == 2
+    assert "delivers 640x360 frames" in result.stderr and "1280x720" in result.stderr
+    assert not (tmp_path / "s").exists()

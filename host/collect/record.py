@@ -209,7 +209,13 @@ def _open_camera(opts: RecordOptions, clock, wap: Point
         raise RecordError("--camera needs --calibration FILE (make one with "
                           "`python -m host.collect calibrate`)")
     calibration = load_calibration(opts.calibration)
-    source = FrameSource(opts.camera, clock=clock)
+    source = FrameSource(opts.camera, clock=clock, size=calibration.image_size)
+    size = source.frame_size()
+    if calibration.image_size is not None and size != tuple(calibration.image_size):
+        source.close()
+        raise CameraError(f"camera {opts.camera} delivers {size[0]}x{size[1]} frames but "
+                          f"{opts.calibration} was made on {calibration.image_size[0]}x"
+                          f"{calibration.image_size[1]}: calibrate again")
     return source, PatchTracker(calibration, wap=wap), calibration
 
 
