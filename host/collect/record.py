@@ -26,7 +26,7 @@ from host.camera import Calibration, CameraError, FrameSource, PatchTracker
 from host.collect.rawlog import RawLogWriter
 from host.collect.rebuild import hello_fields, rebuild_session
 from host.collect.sankhe2019 import WAP, layout_nodes
-from host.protocol import Hello
+from host.protocol import Hello, Status
 from host.serial_link import (
     DEFAULT_BAUD,
     LinkEvent,
@@ -172,17 +172,22 @@ class LiveStatus:
     camera_frames: int = 0
     camera_detections: int = 0
 
-    def line(self, elapsed_s: float, decoder: StreamDecoder, camera: CameraRecorder | None,
+    def line(self, elapsed_s: float, pump: Pump, camera: CameraRecorder | None,
              bytes_on_disk: int) -> str:
         now = time.monotonic()
         dt = max(1e-6, now - self.last_t)
-        st = decoder.stats
+        st = pump.decoder.stats
         rates = " ".join(f"{n}:{(c - self.readings.get(n, 0)) / dt:.1f}"
                          for n, c in sorted(st.readings_per_node.items()))
         self.readings = dict(st.readings_per_node)
         drops = sum(st.seq_gaps.values())
         text = (f"{elapsed_s:7.1f} s | readings/s {rates or '-'} | lost {drops} "
                 f"crc {st.crc_failures}")
+        coordinator = pump.last_status
+        if coordinator is not None:  # what the coordinator itself had to drop
+            dropped = sum(n.dropped for n in coordinator.nodes)
+            text += (f" | coordinator dropped {dropped} overflows "
+                     f"{coordinator.ring_overflows + coordinator.serial_overflows}")
         if camera is not None:
             ts = camera.tracker.stats
             frames = ts.frames - self.camera_frames
@@ -320,6 +325,7 @@ class Pump(threading.Thread):
             source, raw, meta, out, stop, log)
         self.decoder = StreamDecoder()
         self.port_losses = 0
+        self.last_status: Status | None = None  # the coordinator's own counters
         self.error: BaseException | None = None
 
     def run(self) -> None:
@@ -340,6 +346,8 @@ class Pump(threading.Thread):
         else:
             self.raw.write_serial(item.t_s, item.data)
         for _, msg in self.decoder.feed(item):
+            if isinstance(msg, Status):
+                self.last_status = msg
             if isinstance(msg, Hello) and not self.meta.firmware:
                 self.meta.firmware = hello_fields(msg)
                 write_meta(self.out, self.meta)
@@ -362,7 +370,7 @@ def _supervise(pump: Pump, stop: threading.Event, opts: RecordOptions, clock,
             return "duration reached"
         if not opts.quiet and now >= next_status:
             try:
-                line = status.line(now, pump.decoder, camera,
+                line = status.line(now, pump, camera,
                                    pump.raw.bytes_written + _size(out / CAMERA_FILE))
             except RuntimeError:  # the pump changed a counter dict mid-copy: next time
                 continue
