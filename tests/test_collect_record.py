@@ -172,15 +172,22 @@ def test_sigterm_ends_cleanly_with_summary_and_ticks(device, tmp_path):
     assert (ticks.rssi_dbm[5:] < 0).all()  # every node heard after the first ticks
 
 
-def test_duration_stops_a_scripted_run(device, tmp_path):
+def test_duration_stops_a_scripted_run_and_status_lines_report_rates(device, tmp_path):
     out = tmp_path / "session"
-    proc = start_recorder("--port", str(device.link), "--out", str(out), "--duration", "1.5",
-                          "--quiet")
+    proc = start_recorder("--port", str(device.link), "--out", str(out), "--duration", "2.5",
+                          "--status-every", "0.5")
     wait_for_port_open(device, proc)
-    Player(device, coordinator_stream(1.0).chunks, speed=1.0).run()
+    Player(device, coordinator_stream(2.0).chunks, speed=1.0).run()
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     assert read_meta(out).extra["stopped_by"] == "duration reached"
+    status = [line for line in err.splitlines() if "readings/s" in line]
+    assert len(status) >= 3
+    busy = status[len(status) // 2]  # mid-stream: every node at its 20 Hz
+    rates = dict(pair.split(":") for pair in busy.split("readings/s ")[1].split(" |")[0].split())
+    assert sorted(rates) == ["0", "1", "2", "3", "4"]
+    assert all(8.0 < float(r) < 40.0 for r in rates.values()), busy  # ~20, loaded CI aside
+    assert "lost 0 crc 0" in busy and "coordinator dropped 0" in busy and " MB" in busy
 
 
 def test_no_such_port_is_one_line_error_and_nothing_created(tmp_path):

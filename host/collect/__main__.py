@@ -54,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="replay speed when --port is a recording: factor or 'max'")
     rec.add_argument("--name", help="session name (default: the directory name)")
     rec.add_argument("--quiet", action="store_true", help="no live status line")
+    rec.add_argument("--status-every", type=float, metavar="S",
+                     help="status line interval (default 1 s on a terminal, 10 s otherwise)")
 
     dump = sub.add_parser("dump", help="print what a raw.bin (or session) holds")
     dump.add_argument("file", type=Path, help="raw.bin or session directory")
@@ -88,7 +90,7 @@ def _run_record(args: argparse.Namespace) -> int:
     summary = record(RecordOptions(
         out=args.out, port=args.port, baud=args.baud, layout=args.layout, camera=args.camera,
         calibration=args.calibration, duration_s=args.duration, speed=args.speed,
-        name=args.name, quiet=args.quiet))
+        name=args.name, quiet=args.quiet, status_interval_s=args.status_every))
     for line in summary.lines():
         print(line, file=sys.stderr)
     return 0

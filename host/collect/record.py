@@ -68,6 +68,7 @@ class RecordOptions:
     speed: float | None = 1.0  # replay sources only
     name: str | None = None
     quiet: bool = False
+    status_interval_s: float | None = None  # None: 1 s on a terminal, 10 s into a log
 
 
 @dataclass
@@ -359,7 +360,8 @@ def _supervise(pump: Pump, stop: threading.Event, opts: RecordOptions, clock,
     returns why recording ended when it was not a signal."""
     status = LiveStatus()
     tty = log.isatty()
-    interval = STATUS_INTERVAL_S if tty else STATUS_INTERVAL_NOT_TTY_S
+    interval = opts.status_interval_s or (STATUS_INTERVAL_S if tty
+                                          else STATUS_INTERVAL_NOT_TTY_S)
     next_status = clock() + interval
     while not stop.wait(0.1):
         pump.raw.sync_if_due()
