@@ -31,7 +31,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m host.collect",
         description="Record the coordinator's serial stream and the camera ground truth into "
-                    "session directories (docs/recording.md). With no command, `record`.")
+                    "session directories (docs/recording.md). With no command, `record`.",
+        epilog="examples:\n"
+               "  python -m host.collect --port /dev/ttyUSB0 --out sessions/run1\n"
+               "  python -m host.collect --out sessions/run2 --camera 0 --calibration cal.json\n"
+               "  python -m host.collect calibrate --camera 0 --points 102,80 1180,84 98,650 "
+               "1176,640\n"
+               "  python -m host.collect dump sessions/run1 --summary\n"
+               "  python -m host.collect rebuild sessions/run1\n"
+               "  python -m host.collect import-sankhe2019 ../shared/datasets/sankhe2019 "
+               "--out sessions/authors",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     rec = sub.add_parser("record", help="record a session (the default command)",
