@@ -10,9 +10,11 @@ from pathlib import Path
 
 import onnx
 
+from export.baseline import constant_baseline
 from export.checkpoint import ExportError, TrainedRun, load_run
 from export.graph import RawRssiNetwork, to_onnx_bytes
-from export.parity import MIN_WINDOWS, check_parity, real_windows
+from export.parity import MIN_WINDOWS, check_parity, load_series, real_windows
+from host.dataset import SessionSeries, fingerprint
 from host.onnx_model import ModelError, load_model
 
 
@@ -44,6 +46,18 @@ def _parity_data(run: TrainedRun, data: Path | None) -> Path:
     return Path(recorded)
 
 
+def _attach_baseline(run: TrainedRun, series: list[SessionSeries]) -> None:
+    """Put the constant baseline beside the model's metrics, when `data_dir` is provably
+    the data the run was trained on (same fingerprint) and the run's config is known."""
+    same_data = fingerprint(series) == run.meta.data_fingerprint
+    if same_data and "protocol" in run.config:
+        run.meta.metrics = {**run.meta.metrics,
+                            "constant_baseline": constant_baseline(series, run.config)}
+    else:
+        why = "the parity data is not the training data" if not same_data else "no config.json"
+        print(f"export: note: no constant baseline stored ({why})", file=sys.stderr)
+
+
 def export(run_dir: Path, out: Path, data: Path | None = None,
            min_windows: int = MIN_WINDOWS) -> str:
     """Export and verify; returns the parity summary. Raises ExportError on any failure."""
@@ -51,7 +65,9 @@ def export(run_dir: Path, out: Path, data: Path | None = None,
     wrapped = RawRssiNetwork(run.network, run.meta.norm_mean, run.meta.norm_std,
                              run.meta.bin_edges_m).eval()
     data_dir = _parity_data(run, data)
-    windows = real_windows(data_dir, run.meta, min_windows=min_windows)
+    series = load_series(data_dir, run.meta)
+    windows = real_windows(series, run.meta, str(data_dir), min_windows=min_windows)
+    _attach_baseline(run, series)
     graph = onnx.load_from_string(to_onnx_bytes(wrapped, run.meta.window, run.meta.n_nodes))
     report = check_parity(graph.SerializeToString(), wrapped, windows, str(data_dir))
     if not report.passed:

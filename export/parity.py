@@ -11,6 +11,7 @@ import torch
 
 from export.checkpoint import ExportError
 from export.graph import RawRssiNetwork
+from host.dataset import SessionSeries
 from host.onnx_model import INPUT_NAME, ModelMetadata
 
 MAX_LOGIT_DIFF = 1e-4
@@ -41,20 +42,27 @@ class ParityReport:
                 f"{self.max_abs_distance_diff_m:.2e} m")
 
 
-def real_windows(data: Path, meta: ModelMetadata, min_windows: int = MIN_WINDOWS,
-                 max_windows: int = MAX_WINDOWS) -> np.ndarray:
-    """Raw-dBm windows (M, W, N) of the sessions in `data`, in the model's node order."""
-    from host.dataset import load_sessions, make_windows, prepare_session
+def load_series(data: Path, meta: ModelMetadata) -> list[SessionSeries]:
+    """The sessions in `data`, prepared as training prepares them, in the model's node order."""
+    from host.dataset import load_sessions, prepare_session
 
     series = [prepare_session(s) for s in load_sessions(data)]
     for s in series:
         if list(s.node_ids) != meta.node_ids:
             raise ExportError(f"{data}: session {s.name} has input nodes {list(s.node_ids)}, "
                               f"the model {meta.node_ids}")
+    return series
+
+
+def real_windows(series: list[SessionSeries], meta: ModelMetadata, data_label: str,
+                 min_windows: int = MIN_WINDOWS, max_windows: int = MAX_WINDOWS) -> np.ndarray:
+    """Raw-dBm windows (M, W, N) of the sessions, at most `max_windows` evenly spread."""
+    from host.dataset import make_windows
+
     x = make_windows(series, meta.window).x_dbm
     if len(x) < min_windows:
-        raise ExportError(f"{data}: only {len(x)} complete windows, the parity check needs "
-                          f"at least {min_windows}")
+        raise ExportError(f"{data_label}: only {len(x)} complete windows, the parity check "
+                          f"needs at least {min_windows}")
     if len(x) > max_windows:
         x = x[np.linspace(0, len(x) - 1, max_windows).astype(np.int64)]
     return np.ascontiguousarray(x, dtype=np.float32)

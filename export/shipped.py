@@ -3,9 +3,9 @@
 Everything comes from what the repository can produce itself (`make model`):
 1. three simulated days (host.sim days 0, 1, 2: three furniture layouts);
 2. the paper's LSTM trained on them under the `blocked` protocol (host.train), whose
-   pooled test folds give the honest in-room metrics; the constant-mean baseline is
-   scored on exactly the same folds;
-3. export with its parity check (python -m export);
+   pooled test folds give the honest in-room metrics;
+3. export with its parity check (python -m export), which also scores the constant-mean
+   baseline on exactly the same folds;
 4. a held-out day (day 3, a layout the model never saw) recorded through the
    firmware SIL and replayed through host.infer, scored against the camera next
    to the constant baseline: what a user gets when the furniture moves.
@@ -32,7 +32,6 @@ HELDOUT_DAY = 3
 TRAIN_ARGS = ["--model", "lstm", "--protocol", "blocked", "--folds", "3",
               "--iterations", "400", "--batch-size", "256", "--lr", "1e-3",
               "--eval-every", "200", "--seed", "0", "--threads", "1"]
-FOLDS = 3
 
 
 def _simulate_days(data: Path, minutes: float) -> list[Path]:
@@ -47,27 +46,6 @@ def _simulate_days(data: Path, minutes: float) -> list[Path]:
             raise RuntimeError(f"host.sim failed for day {day}")
         out.append(d)
     return out
-
-
-def _constant_blocked(data: Path, seed: int) -> dict[str, Any]:
-    """The constant-mean baseline on the very folds the LSTM was scored on."""
-    from host.baselines import ConstantMean
-    from host.dataset import DistanceBins
-    from host.metrics import WindowErrors, summarise_errors
-    from host.splits import make_splits
-    from host.train import load_windows
-
-    _, windows = load_windows(data, 20, 11)
-    parts, idx = [], []
-    for split in make_splits(windows, "blocked", seed, n_folds=FOLDS):
-        train, test = windows.subset(split.train), windows.subset(split.test)
-        model = ConstantMean().fit(train.x_dbm, train.y_m)
-        parts.append(WindowErrors.of(test.y_m, model.predict(test.x_dbm),
-                                     DistanceBins.fit(train.y_m)))
-        idx.append(split.test)
-    errors, order_idx = WindowErrors.concat(parts), np.concatenate(idx)
-    order = np.lexsort((windows.t_s[order_idx], windows.session[order_idx]))
-    return summarise_errors(errors.take(order), seed=seed).to_dict()
 
 
 def _training_mean_m(data: Path) -> float:
@@ -85,7 +63,7 @@ def _held_out(onnx: Path, work: Path, minutes: float, mean_m: float) -> dict[str
     rec = simulate_recording(work / "heldout", day=HELDOUT_DAY, minutes=minutes, seed=300)
     table = work / "heldout_estimates.csv"
     if infer_main(["--onnx", str(onnx), "--replay", str(rec), "--fast", "--quiet",
-                   "--out", str(table)]):
+                   "--out", str(table), "--force"]):
         raise RuntimeError("host.infer failed on the held-out day")
     with open(table, newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["distance_m"] and r["truth_m"]]
@@ -113,11 +91,14 @@ def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict
         raise RuntimeError("host.train failed")
     timings["train_s"] = time.monotonic() - t1
     parity = export(run, out, data)
-    metrics = json.loads((run / "metrics.json").read_text())
+    from host.onnx_model import load_model
+
+    metrics = load_model(out).meta.metrics  # the run's metrics + export's constant baseline
     card = {
         "train_days": list(TRAIN_DAYS), "minutes_per_day": minutes,
         "train_args": TRAIN_ARGS, "parity": parity,
-        "blocked": {"lstm": metrics["overall"], "constant": _constant_blocked(data, 0)},
+        "blocked": {"lstm": {k: v for k, v in metrics.items() if k != "constant_baseline"},
+                    "constant": metrics["constant_baseline"]},
         "training_mean_m": _training_mean_m(data),
     }
     card["held_out"] = _held_out(out, work, heldout_minutes, card["training_mean_m"])

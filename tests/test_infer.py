@@ -280,3 +280,21 @@ def test_hand_formatted_json_lines_equal_the_dict_form() -> None:
     rows = TickRows(result, writer.edges)
     lines = writer.stream.getvalue().splitlines()
     assert [json.loads(line) for line in lines] == [rows.as_dict(i, truth) for i in range(3)]
+
+
+def test_out_refuses_to_replace_a_file_and_bad_sources_get_one_line(
+        model_path: Path, recording: Path, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    existing = tmp_path / "estimates.csv"
+    existing.write_text("keep me\n")
+    assert main(["--onnx", str(model_path), "--replay", str(recording), "--fast",
+                 "--out", str(existing)]) == 2
+    assert existing.read_text() == "keep me\n"
+    assert main(["--onnx", str(model_path), "--replay", str(tmp_path / "nothing"),
+                 "--fast"]) == 2
+    assert main(["--onnx", str(model_path), "--replay", str(recording), "--fast",
+                 "--stale-after", "3", "--max-age", "1"]) == 2
+    errors = capsys.readouterr().err.strip().splitlines()
+    assert len(errors) == 3 and all(e.startswith("host.infer: ") for e in errors)
+    assert "exists" in errors[0] and "no such recording" in errors[1]
+    assert "--stale-after" in errors[2]

@@ -63,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a window holding older data gives no estimate (default %(default)s)")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="also write every row as CSV")
+    p.add_argument("--force", action="store_true", help="let --out replace an existing file")
     p.add_argument("--quiet", action="store_true", help="no per-tick lines, summary only")
     p.add_argument("--threads", type=int, default=None,
                    help="onnxruntime intra-op threads (default: all cores)")
@@ -146,21 +147,24 @@ def run(args: argparse.Namespace) -> int:
         print(f"host.infer: refused model: {exc}", file=sys.stderr)
         return 2
     with tempfile.TemporaryDirectory(prefix="infer-") as scratch:
+        csv_file = None
         try:
             plan = _plan(args, Path(scratch))
             targets = _check_layout(model, plan.meta)
             estimator = LiveEstimator(model, args.stale_after, args.max_age, targets)
+            if args.out is not None and args.out.exists() and not args.force:
+                raise ValueError(f"{args.out} exists (use --force to replace it)")
             plan.source.open()
+            truth = None
+            if plan.meta is not None and plan.directory is not None:
+                truth = CameraTruth.from_session(plan.directory, plan.meta, model.meta.tick_s)
+            csv_file = open(args.out, "w", newline="") if args.out else None
         except (LinkError, SessionError, SimulationError, ValueError, OSError) as exc:
             print(f"host.infer: {exc}", file=sys.stderr)
             return 2
-        truth = None
-        if plan.meta is not None and plan.directory is not None:
-            truth = CameraTruth.from_session(plan.directory, plan.meta, model.meta.tick_s)
-        _note(f"model {args.onnx} ({model.meta.model_name}, {model.meta.protocol} MAE "
-              f"{_metric_cm(model, 'mae_cm')}); source {plan.source.description}"
+        _note(f"model {args.onnx} ({model.meta.model_name}; {_honest_metrics(model)}); "
+              f"source {plan.source.description}"
               + ("; ground truth: camera.csv" if truth else ""))
-        csv_file = open(args.out, "w", newline="") if args.out else None
         try:
             return _loop(args, model, estimator, plan, truth, csv_file)
         finally:
@@ -169,11 +173,16 @@ def run(args: argparse.Namespace) -> int:
             plan.source.close()
 
 
-def _metric_cm(model: DistanceModel, key: str) -> str:
-    value = model.meta.metrics.get(key)
-    if isinstance(value, dict):
-        value = value.get("value")
-    return f"{value:.1f} cm" if isinstance(value, (int, float)) else "n/a"
+def _honest_metrics(model: DistanceModel) -> str:
+    """The model's held-out MAE with its protocol, next to the constant baseline's."""
+    def mae(metrics: object) -> str:
+        value = metrics.get("mae_cm", {}) if isinstance(metrics, dict) else None
+        value = value.get("value") if isinstance(value, dict) else value
+        return f"{value:.1f} cm" if isinstance(value, (int, float)) else "n/a"
+
+    m = model.meta.metrics
+    return (f"{model.meta.protocol} MAE {mae(m)}, constant baseline "
+            f"{mae(m.get('constant_baseline'))}")
 
 
 def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
@@ -230,7 +239,12 @@ def _summary(loop: TickLoop, model: DistanceModel, error: RunningError, has_trut
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run(build_parser().parse_args(argv))
+    args = build_parser().parse_args(argv)
+    try:
+        return run(args)
+    except KeyboardInterrupt:  # Ctrl-C while loading or simulating: nothing to summarise
+        _note("interrupted")
+        return 0
 
 
 if __name__ == "__main__":

@@ -1,0 +1,39 @@
+"""The constant-mean baseline, scored exactly as the run scored its model.
+
+Every accuracy figure stands next to a constant prediction (the training mean
+distance). The checkpoint's metrics have no baseline, so export recomputes it on
+the run's own data, protocol, seed and folds (config.json) and stores both.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from host.dataset import SessionSeries
+
+
+def constant_baseline(series: list[SessionSeries], config: dict[str, Any]) -> dict[str, Any]:
+    """Metrics (host.metrics Report as a dict) of the constant mean under the run's protocol."""
+    from host.baselines import ConstantMean
+    from host.dataset import DistanceBins, make_windows
+    from host.metrics import WindowErrors, summarise_errors
+    from host.splits import make_splits
+
+    windows = make_windows(series, int(config.get("window", 20)))
+    seed = int(config.get("seed", 0))
+    splits = make_splits(windows, str(config["protocol"]), seed,
+                         n_folds=int(config.get("n_folds", 5)),
+                         adapt_s=float(config.get("adapt_s", 0.0)))
+    parts, tested = [], []
+    for split in splits:
+        train, test = windows.subset(split.train), windows.subset(split.test)
+        constant = ConstantMean().fit(train.x_dbm, train.y_m)
+        parts.append(WindowErrors.of(test.y_m, constant.predict(test.x_dbm),
+                                     DistanceBins.fit(train.y_m)))
+        tested.append(split.test)
+    idx = np.concatenate(tested)
+    # Time order within each session, as the run's own metrics (the bootstrap needs it).
+    order = np.lexsort((windows.t_s[idx], windows.session[idx]))
+    return summarise_errors(WindowErrors.concat(parts).take(order), seed=seed).to_dict()
