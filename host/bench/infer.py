@@ -35,6 +35,7 @@ from host.serial_link import SerialSource, monotonic_clock
 
 DEFAULT_TARGETS = (1, 10, 100, 250, 500, 750, 1000, 1250, 1500, 2000)
 TICK_BUDGET_S = 0.05
+PARTS = ("latency", "e2e", "capacity")
 
 
 def _percentiles_ms(samples: list[float]) -> tuple[float, float]:
@@ -254,31 +255,44 @@ def main(argv: list[str]) -> int:
     p.add_argument("--targets", type=int, nargs="+", default=list(DEFAULT_TARGETS))
     p.add_argument("--ticks", type=int, default=200, help="ticks per capacity point")
     p.add_argument("--e2e-seconds", type=float, default=10.0)
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS),
+                   help="which measurements to run (default: all)")
     args = p.parse_args(argv)
 
     import onnxruntime
     import torch
 
     print(f"machine: {machine()}")
+    # Other processes on a 2-core machine change every figure: say how busy it was.
     print("load average before: " + _load_text())
     print(f"onnxruntime {onnxruntime.__version__}, torch {torch.__version__}, "
           f"model {args.onnx}")
-    rows = bench_latency(args.onnx, args.run, args.repeats)
+    rows = bench_latency(args.onnx, args.run, args.repeats) if "latency" in args.parts else []
     model = load_model(args.onnx)  # infer's own settings: all cores
-    e2e = bench_end_to_end(model, args.e2e_seconds)
-    capacity = bench_capacity(model, tuple(args.targets), args.ticks)
+    if "e2e" in args.parts:
+        p50, p99, worst, n = bench_end_to_end(model, args.e2e_seconds)
+        rows.append(("frame arrival -> printed estimate", f"p50 {p50:.1f} ms, p99 {p99:.1f} ms",
+                     f"max {worst:.1f} ms over {n} frames (real pty)"))
+    capacity = (bench_capacity(model, tuple(args.targets), args.ticks)
+                if "capacity" in args.parts else [])
 
     print()
-    print(f"| {'measurement':<40} | {'onnxruntime':<28} | {'PyTorch eager':<48} |")
-    print(f"|{'-' * 42}|{'-' * 30}|{'-' * 50}|")
-    for name, ort_text, pt_text in rows:
-        print(f"| {name:<40} | {ort_text:<28} | {pt_text:<48} |")
-    print(f"| {'frame arrival -> printed estimate':<40} | "
-          f"{f'p50 {e2e[0]:.1f} ms, p99 {e2e[1]:.1f} ms':<28} | "
-          f"{f'max {e2e[2]:.1f} ms over {e2e[3]} frames (real pty)':<48} |")
-    print()
+    if rows:
+        print(f"| {'measurement':<40} | {'onnxruntime':<28} | {'PyTorch eager':<48} |")
+        print(f"|{'-' * 42}|{'-' * 30}|{'-' * 50}|")
+        for name, ort_text, pt_text in rows:
+            print(f"| {name:<40} | {ort_text:<28} | {pt_text:<48} |")
+        print()
+    if capacity:
+        _print_capacity(capacity, args.ticks)
+    print("load average after: " + _load_text())
+    return 0
+
+
+def _print_capacity(capacity: list[tuple[int, float, float, float, float, float]],
+                    ticks: int) -> None:
     print(f"capacity: one tick = decode + assemble + one ORT call + JSON lines "
-          f"({args.ticks} ticks each, ORT {default_threads()} threads)")
+          f"({ticks} ticks each, ORT {default_threads()} threads)")
     print(f"| {'targets':>7} | {'p50 ms':>7} | {'p99 ms':>7} | {'decode':>7} | "
           f"{'asm+ORT':>7} | {'output':>7} | {'20 Hz?':<6} |")
     print(f"|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 8}|")
@@ -290,6 +304,3 @@ def main(argv: list[str]) -> int:
               f"{out:>7.1f} | {'yes' if ok else 'no':<6} |")
     print(f"\ncapacity: {best} targets at 20 Hz with p99 tick latency <= "
           f"{TICK_BUDGET_S * 1e3:.0f} ms")
-    # Other processes on a 2-core machine change every figure: say how busy it was.
-    print("load average after: " + _load_text())
-    return 0
