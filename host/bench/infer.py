@@ -255,6 +255,9 @@ def main(argv: list[str]) -> int:
     p.add_argument("--targets", type=int, nargs="+", default=list(DEFAULT_TARGETS))
     p.add_argument("--ticks", type=int, default=200, help="ticks per capacity point")
     p.add_argument("--e2e-seconds", type=float, default=10.0)
+    p.add_argument("--threads", type=int, default=None,
+                   help="onnxruntime intra-op threads for end-to-end and capacity "
+                        "(default: all cores, as host.infer)")
     p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS),
                    help="which measurements to run (default: all)")
     args = p.parse_args(argv)
@@ -268,7 +271,8 @@ def main(argv: list[str]) -> int:
     print(f"onnxruntime {onnxruntime.__version__}, torch {torch.__version__}, "
           f"model {args.onnx}")
     rows = bench_latency(args.onnx, args.run, args.repeats) if "latency" in args.parts else []
-    model = load_model(args.onnx)  # infer's own settings: all cores
+    threads = args.threads or default_threads()
+    model = load_model(args.onnx, threads=threads)  # host.infer's own settings by default
     if "e2e" in args.parts:
         p50, p99, worst, n = bench_end_to_end(model, args.e2e_seconds)
         rows.append(("frame arrival -> printed estimate", f"p50 {p50:.1f} ms, p99 {p99:.1f} ms",
@@ -284,15 +288,15 @@ def main(argv: list[str]) -> int:
             print(f"| {name:<40} | {ort_text:<28} | {pt_text:<48} |")
         print()
     if capacity:
-        _print_capacity(capacity, args.ticks)
+        _print_capacity(capacity, args.ticks, threads)
     print("load average after: " + _load_text())
     return 0
 
 
 def _print_capacity(capacity: list[tuple[int, float, float, float, float, float]],
-                    ticks: int) -> None:
+                    ticks: int, threads: int) -> None:
     print(f"capacity: one tick = decode + assemble + one ORT call + JSON lines "
-          f"({ticks} ticks each, ORT {default_threads()} threads)")
+          f"({ticks} ticks each, ORT {threads} thread(s))")
     print(f"| {'targets':>7} | {'p50 ms':>7} | {'p99 ms':>7} | {'decode':>7} | "
           f"{'asm+ORT':>7} | {'output':>7} | {'20 Hz?':<6} |")
     print(f"|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 9}|{'-' * 8}|")
