@@ -87,7 +87,9 @@ class LiveEstimator:
 
     def add_targets(self, target_ids: Sequence[int]) -> None:
         """Give new targets a column; their history starts empty (no estimate until full)."""
-        new = [int(t) for t in dict.fromkeys(target_ids) if t not in self._known_targets]
+        # A reference id claiming to be a target is a misconfigured node: it stays a reference.
+        new = [int(t) for t in dict.fromkeys(target_ids)
+               if t not in self._known_targets and t not in self.reference_ids]
         if not new:
             return
         self.target_ids += new
