@@ -184,7 +184,10 @@ def bench_capacity(model: DistanceModel, targets: tuple[int, ...], ticks: int
 
 
 def bench_end_to_end(model: DistanceModel, seconds: float) -> tuple[float, float, float, int]:
-    """Frame arrival on a real pty to its printed line: p50, p99, max ms, frames."""
+    """Frame arrival on a real pty to its printed line: p50, p99, max ms, chunks.
+
+    Arrival is the time the serial read returned the chunk (on the reader thread), so
+    the hand-over to the tick loop, the wait for the tick and the work are all in it."""
     master, slave = os.openpty()
     tty.setraw(slave)
     source = SerialSource(os.ttyname(slave), clock=monotonic_clock(), reconnect=False)
@@ -195,7 +198,7 @@ def bench_end_to_end(model: DistanceModel, seconds: float) -> tuple[float, float
 
     def on_tick(result) -> None:  # noqa: ANN001
         sink.write(result)
-        now = time.monotonic()
+        now = source.clock()  # the clock that stamped each chunk as pyserial returned it
         latencies.extend(now - a for a in pending)
         pending.clear()
 
@@ -276,7 +279,7 @@ def main(argv: list[str]) -> int:
     if "e2e" in args.parts:
         p50, p99, worst, n = bench_end_to_end(model, args.e2e_seconds)
         rows.append(("frame arrival -> printed estimate", f"p50 {p50:.1f} ms, p99 {p99:.1f} ms",
-                     f"max {worst:.1f} ms over {n} frames (real pty)"))
+                     f"max {worst:.1f} ms over {n} serial reads (real pty)"))
     capacity = (bench_capacity(model, tuple(args.targets), args.ticks)
                 if "capacity" in args.parts else [])
 

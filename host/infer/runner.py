@@ -49,7 +49,7 @@ class TickLoop:
         self.estimator = estimator
         self.on_tick = on_tick
         self.on_event = on_event
-        self.on_arrival = on_arrival  # monotonic time a chunk was taken in (benchmarks)
+        self.on_arrival = on_arrival  # a chunk's receive time, source clock (benchmarks)
         self.tick_s = estimator.model.meta.tick_s
         self.decoder = StreamDecoder()
         self.stats = RunStats()
@@ -85,7 +85,7 @@ class TickLoop:
             self.stats.events.append(text.strip())
             self.on_event(text.strip())
         elif self.on_arrival is not None:
-            self.on_arrival(time.monotonic())
+            self.on_arrival(item.t_s)
         for t_s, msg in self.decoder.feed(item):
             self._handle(t_s, msg)
 
