@@ -21,6 +21,7 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TextIO
 
 from host.camera import Calibration, CameraError, FrameSource, PatchTracker
 from host.collect.rawlog import RawLogWriter
@@ -29,6 +30,8 @@ from host.collect.sankhe2019 import WAP, layout_nodes
 from host.protocol import Hello, Status
 from host.serial_link import (
     DEFAULT_BAUD,
+    Clock,
+    Item,
     LinkEvent,
     ReplaySource,
     SerialSource,
@@ -207,7 +210,7 @@ def _prepare_out(out: Path) -> None:
         raise RecordError(f"{out} exists and is not a directory")
 
 
-def _open_camera(opts: RecordOptions, clock, wap: Point
+def _open_camera(opts: RecordOptions, clock: Clock, wap: Point
                  ) -> tuple[FrameSource, PatchTracker, Calibration] | None:
     if opts.camera is None:
         return None
@@ -244,7 +247,7 @@ class _Inputs:
     nodes: list[NodeInfo]
 
 
-def _open_inputs(opts: RecordOptions, clock) -> _Inputs:
+def _open_inputs(opts: RecordOptions, clock: Clock) -> _Inputs:
     """Layout, camera and port, each refused with a one-line error if unusable."""
     wap, nodes = load_layout(opts.layout)
     try:
@@ -274,7 +277,7 @@ def _session_meta(opts: RecordOptions, inputs: _Inputs, started_utc: str) -> Ses
         extra={"port": inputs.source.description, "baud": opts.baud})
 
 
-def record(opts: RecordOptions, log=sys.stderr) -> RecordSummary:
+def record(opts: RecordOptions, log: TextIO = sys.stderr) -> RecordSummary:
     """Record until the duration elapses, the source ends, or SIGINT/SIGTERM."""
     out = Path(opts.out)
     _prepare_out(out)
@@ -320,7 +323,7 @@ class Pump(threading.Thread):
     """Copies items from the source to raw.bin (and the live decoder) until stopped."""
 
     def __init__(self, source: SerialSource | ReplaySource, raw: RawLogWriter,
-                 meta: SessionMeta, out: Path, stop: threading.Event, log) -> None:
+                 meta: SessionMeta, out: Path, stop: threading.Event, log: TextIO) -> None:
         super().__init__(name="serial", daemon=True)
         self.source, self.raw, self.meta, self.out, self.stop, self.log = (
             source, raw, meta, out, stop, log)
@@ -336,7 +339,7 @@ class Pump(threading.Thread):
         except BaseException as exc:  # noqa: BLE001 - the main thread reports it
             self.error = exc
 
-    def _handle(self, item) -> None:
+    def _handle(self, item: Item) -> None:
         if isinstance(item, LinkEvent):
             self.raw.write_event(item.t_s, item.name, **item.fields)
             self.port_losses += item.name == "port_lost"
@@ -354,8 +357,8 @@ class Pump(threading.Thread):
                 write_meta(self.out, self.meta)
 
 
-def _supervise(pump: Pump, stop: threading.Event, opts: RecordOptions, clock,
-               camera: CameraRecorder | None, out: Path, log) -> str | None:
+def _supervise(pump: Pump, stop: threading.Event, opts: RecordOptions, clock: Clock,
+               camera: CameraRecorder | None, out: Path, log: TextIO) -> str | None:
     """Status line and duration on the main thread (where signals arrive);
     returns why recording ended when it was not a signal."""
     status = LiveStatus()
@@ -391,7 +394,7 @@ def _size(path: Path) -> int:
 
 def _finish(out: Path, meta: SessionMeta, decoder: StreamDecoder,
             camera: CameraRecorder | None, port_losses: int, elapsed_s: float,
-            stopped_by: str, log) -> RecordSummary:
+            stopped_by: str, log: TextIO) -> RecordSummary:
     if log.isatty():
         print(file=log)
     if camera is not None and camera.error:
