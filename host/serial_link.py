@@ -33,7 +33,14 @@ import serial
 import serial.tools.list_ports
 
 from host.collect.rawlog import KIND_EVENT, KIND_SERIAL, MAGIC, RawLogError, read_raw_log
-from host.protocol import FrameDecoder, Hello, HelloRequest, Message, encode_frame
+from host.protocol import (
+    DecoderStats,
+    FrameDecoder,
+    Hello,
+    HelloRequest,
+    Message,
+    encode_frame,
+)
 
 DEFAULT_BAUD = 115200  # the coordinator's default (docs/protocol.md)
 # USB-serial bridges used on ESP8266 boards: Silicon Labs CP210x and WCH CH340.
@@ -106,7 +113,7 @@ class StreamDecoder:
         self.events: list[LinkEvent] = []
 
     @property
-    def stats(self):  # -> host.protocol.DecoderStats
+    def stats(self) -> DecoderStats:
         return self.decoder.stats
 
     def feed(self, item: Item) -> list[tuple[float, Message]]:
