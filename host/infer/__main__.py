@@ -56,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     pace.add_argument("--speed", type=float, default=1.0,
                       help="replay speed, 1 = real time (default)")
     pace.add_argument("--fast", action="store_true", help="replay as fast as possible")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD,
+                   help="serial baud rate (default %(default)s)")
     p.add_argument("--stale-after", type=float, default=DEFAULT_STALE_AFTER_S, metavar="S",
                    help="a node silent this long marks estimates degraded (default %(default)s)")
     p.add_argument("--max-age", type=float, default=DEFAULT_MAX_AGE_S, metavar="S",
@@ -68,9 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=None,
                    help="onnxruntime intra-op threads (default: all cores)")
     sim = p.add_argument_group("--sim options")
-    sim.add_argument("--sim-day", type=int, default=3, help="furniture layout (day) to simulate")
-    sim.add_argument("--sim-minutes", type=float, default=1.0)
-    sim.add_argument("--sim-seed", type=int, default=7)
+    sim.add_argument("--sim-day", type=int, default=3,
+                     help="furniture layout (day) 0-3 (default %(default)s, not trained on)")
+    sim.add_argument("--sim-minutes", type=float, default=1.0, help="default %(default)s")
+    sim.add_argument("--sim-seed", type=int, default=7, help="default %(default)s")
     sim.add_argument("--sim-targets", type=int, default=1, help="target nodes (ids 0, 5, 6 ...)")
     return p
 
