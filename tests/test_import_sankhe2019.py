@@ -16,6 +16,8 @@ from host.session import SessionError, load_session
 ROOT = Path(__file__).resolve().parents[1]
 DATASET = ROOT.parent / "shared" / "datasets" / "sankhe2019"
 SESSIONS = {"31-05_2_sorted.csv": 3796, "31-05_3_sorted.csv": 9853, "pos1_sorted.csv": 14070}
+# The data set README's median row intervals (from the authors' own `dt` column).
+ROW_INTERVALS_S = {"31-05_2_sorted.csv": 0.12, "31-05_3_sorted.csv": 0.12, "pos1_sorted.csv": 1.05}
 
 
 def needs_dataset() -> None:
@@ -46,6 +48,7 @@ def test_every_row_keeps_its_rssi_and_distance(tmp_path, name, rows):
     expected_m = np.array([float(r["distance"]) for r in original]) / 100.0
     assert np.allclose(ticks.distance_m, expected_m, atol=5e-5)  # ticks.csv keeps 0.1 mm
     assert np.all(np.diff(ticks.t_s) >= 0)
+    assert session.meta.tick_s == pytest.approx(ROW_INTERVALS_S[name], abs=0.005)
 
 
 def test_a_file_of_another_shape_is_refused(tmp_path):

@@ -43,6 +43,12 @@ def layout_nodes() -> list[NodeInfo]:
     return nodes
 
 
+def _median_row_interval(dt_col: list[str]) -> float:
+    """Median of the authors' own `dt` column (seconds since the previous row)."""
+    steps = [float(v) for v in dt_col if v]
+    return round(float(np.median(steps)), 4) if steps else float("nan")
+
+
 def _fill_times(t_col: list[str]) -> np.ndarray:
     """Session times for every row: T where given, interpolated where empty."""
     t = np.array([float(v) if v else np.nan for v in t_col])
@@ -59,14 +65,17 @@ def _fill_times(t_col: list[str]) -> np.ndarray:
     return np.maximum.accumulate(filled) - filled[0]
 
 
-def read_sankhe2019_csv(csv_path: Path) -> TickTable:
+def _read_rows(csv_path: Path) -> list[list[str]]:
     with open(csv_path, newline="") as f:
         reader = csv.reader(f)
         header = next(reader, None)
         if header != EXPECTED_COLUMNS:
             raise SessionError(f"{csv_path}: not a sankhe2019 sorted_data file "
                                f"(columns {header}, expected {EXPECTED_COLUMNS})")
-        rows = [row for row in reader if row]
+        return [row for row in reader if row]
+
+
+def _table_from_rows(csv_path: Path, rows: list[list[str]]) -> TickTable:
     try:
         distance_m = np.array([float(r[1]) for r in rows]) / 100.0
         rssi = -np.array([[float(v) for v in r[4:9]] for r in rows], dtype=np.float32)
@@ -86,14 +95,21 @@ def read_sankhe2019_csv(csv_path: Path) -> TickTable:
     )
 
 
+def read_sankhe2019_csv(csv_path: Path) -> TickTable:
+    return _table_from_rows(csv_path, _read_rows(csv_path))
+
+
 def import_sankhe2019(csv_path: Path | str, out_dir: Path | str, name: str | None = None) -> Path:
     """Convert one of the authors' CSV files into a session directory."""
     csv_path, out_dir = Path(csv_path), Path(out_dir)
-    table = read_sankhe2019_csv(csv_path)
+    rows = _read_rows(csv_path)
+    table = _table_from_rows(csv_path, rows)
     meta = SessionMeta(
         name=name or csv_path.stem,
         source="import:sankhe2019",
-        tick_s=round(float(np.median(np.diff(table.t_s))), 4),
+        # From the rows' own intervals: interpolated row times would pull the
+        # median towards the mean interval.
+        tick_s=_median_row_interval([r[2] for r in rows]),
         wap=WAP,
         nodes=layout_nodes(),
         camera={"source": "authors' ceiling camera", "filtered": False},
