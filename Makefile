@@ -11,7 +11,7 @@ SIL    := firmware/build/sil/rssi_sil
 .DEFAULT_GOAL := help
 .PHONY: help setup demo test lint format firmware-test firmware-cross sil \
         pytest test-data demo-data model bench bench-infer bench-train bench-sim \
-        bench-camera report clean
+        bench-camera clean
 
 help: ## list every target with one line each
 	@awk 'BEGIN {FS = ":.*## "} /^[a-zA-Z_-]+:.*## / {printf "  %-16s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
@@ -58,6 +58,18 @@ demo-data: $(STAMP) sil ## regenerate the bundled demo recording (simulated day 
 bench: $(STAMP) sil ## run every benchmark (python -m host.bench NAME), each printing its table
 	@for name in $$($(PY) -c "from host.bench.__main__ import available; print(*available())"); do \
 		echo "== python -m host.bench $$name"; $(PY) -m host.bench $$name || exit 1; done
+
+bench-sim: $(STAMP) ## simulator speed: a 60-minute session at 20 Hz on one core
+	$(PY) -m host.bench sim
+
+bench-camera: $(STAMP) ## camera tracker: frames/s at 1280x720 on one core, RMS error, distractors
+	$(PY) -m host.bench camera
+
+bench-train: $(STAMP) ## the paper's full LSTM configuration (3000 x 1024) on this machine
+	$(PY) -m host.bench train
+
+bench-infer: $(STAMP) ## onnxruntime vs PyTorch latency, end-to-end latency, capacity in targets
+	$(PY) -m host.bench infer
 
 clean: ## remove build outputs (keeps .venv)
 	$(MAKE) -C firmware clean
