@@ -56,7 +56,7 @@ class TimedReading:
     rssi_dbm: float
 
 
-def _latest_before(times: np.ndarray, values: np.ndarray, ticks: np.ndarray
+def latest_before(times: np.ndarray, values: np.ndarray, ticks: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
     """For each tick, the newest value with time <= tick, and its age (NaN if none)."""
     idx = np.searchsorted(times, ticks, side="right") - 1
@@ -115,7 +115,7 @@ def derive_ticks(readings: Sequence[TimedReading], camera: Sequence[CameraSample
         if not own:
             continue
         arr = np.array(own, dtype=np.float64)
-        rssi[:, j], age[:, j] = _latest_before(arr[:, 0], arr[:, 1], ticks)
+        rssi[:, j], age[:, j] = latest_before(arr[:, 0], arr[:, 1], ticks)
     x, y = interpolate_camera(camera, ticks)
     distance = np.hypot(x - wap.x_m, y - wap.y_m)
     return TickTable(t_s=ticks, node_ids=node_ids, rssi_dbm=rssi, age_s=age,

@@ -37,7 +37,7 @@ from host.sim.radio import (
 )
 from host.sim.scenario import ROLE_REFERENCE, DaySpec, MotionParams, Scenario, ScenarioError
 from host.sim.shadowing import ShadowingField, gudmundson_field, obstacle_loss
-from host.ticks import interpolate_camera
+from host.ticks import interpolate_camera, latest_before
 
 TICK_S = 0.05
 MAIN_TARGET_ID = 0
@@ -141,18 +141,6 @@ def _sampled_readings(trace: BeaconTrace, duration_s: float, scenario: Scenario,
     return arrival[keep], values[keep].astype(np.float32)
 
 
-def _latest_at(times: np.ndarray, values: np.ndarray, ticks: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Newest value at or before each tick and its age (NaN before the first)."""
-    idx = np.searchsorted(times, ticks, side="right") - 1
-    have = idx >= 0
-    rssi = np.full(len(ticks), np.nan, dtype=np.float32)
-    age = np.full(len(ticks), np.nan, dtype=np.float32)
-    rssi[have] = values[idx[have]]
-    age[have] = ticks[have] - times[idx[have]]
-    return rssi, age
-
-
 def _session_meta(world: World, seed: int, minutes: float, scenario_label: str,
                   name: str) -> SessionMeta:
     s = world.scenario
@@ -213,7 +201,7 @@ def simulate(scenario: Scenario, day_index: int = 0, minutes: float = 30.0, seed
                                        r.failure_prob, rng_for(seed, "chip-readout", node_id))
         arrival, values = _sampled_readings(traces[node_id], duration, scenario,
                                             rng_for(seed, "sampler", node_id))
-        rssi[:, j], age[:, j] = _latest_at(arrival, values, ticks_t)
+        rssi[:, j], age[:, j] = latest_before(arrival, values, ticks_t)
     main = MAIN_TARGET_ID if MAIN_TARGET_ID in trajectories else min(trajectories)
     track = camera_track(trajectories[main], duration, scenario.camera,
                          world.day.distractor_xy_m, rng_for(seed, "camera"))
