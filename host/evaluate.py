@@ -155,6 +155,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             m, c = r["metrics"], _constant_for(rows, r)
             const = _ci(c["mae_cm"]) if c else "n/a"
             its = r["iterations"] if r["kind"] == "model" else "-"
+            if getattr(MODELS.get(r["model"]), "closed_form", False):
+                its = "closed form"
             out.append(f"| {r['session']} | {protocol} | {r['model']} | {r['window']} | {its} | "
                        f"{_ci(m['bin_accuracy'], 1, 100)} | {m['e_cm']['value']:.2f} | "
                        f"{_ci(m['mae_cm'])} | {m['median_cm']['value']:.1f} | "
