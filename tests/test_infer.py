@@ -298,3 +298,22 @@ def test_out_refuses_to_replace_a_file_and_bad_sources_get_one_line(
     assert len(errors) == 3 and all(e.startswith("host.infer: ") for e in errors)
     assert "exists" in errors[0] and "no such recording" in errors[1]
     assert "--stale-after" in errors[2]
+
+
+def test_firmware_fault_stream_degrades_then_withholds_then_recovers(
+        model_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The SIL's fault capture (tests/data/README.md): node 2 reboots at 12.5 s, the WAP is
+    off from 20 s to 26 s, 1 % of serial frames are damaged."""
+    faults = REPO / "tests" / "data" / "coordinator_faults.raw"
+    assert main(["--onnx", str(model_path), "--replay", str(faults), "--fast", "--json"]) == 0
+    captured = capsys.readouterr()
+    rows = {round(r["t_s"], 2): r for r in _json_rows(captured.out)}
+    assert rows[10.0]["status"] == "ok"
+    assert rows[13.0]["status"] == "degraded" and "node 2 silent" in rows[13.0]["reason"]
+    gap = rows[25.0]
+    assert gap["status"] == "none" and gap["distance_m"] is None
+    assert "older than --max-age" in gap["reason"]
+    assert rows[30.0]["status"] == "ok"
+    summary = json.loads((REPO / "tests" / "vectors" / "coordinator_faults.summary.json")
+                         .read_text())
+    assert f"{summary['serial']['frames_corrupted']} CRC failures" in captured.err
