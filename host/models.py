@@ -112,8 +112,9 @@ class ContextRidge(nn.Module):
     """Honest-best: ridge regression on multi-scale running means, as a bin classifier.
 
     Features per node: the mean over the last c ticks for each c in `contexts` (c = 1
-    is the latest value). Which nodes (the target only, or all) and which contexts
-    enter the regression, and the ridge penalty, are chosen by blocked cross-validation
+    is the latest value) and the standard deviation over the last c ticks for each c
+    in `spreads`. Which nodes (the target only, or all), which contexts, whether the
+    spreads enter the regression, and the ridge penalty, are chosen by blocked cross-validation
     inside the training windows alone (`fit_closed_form`); unchosen features get a
     zero weight, so the module's shape never depends on the data. The regression is
     fitted in closed form. Logits are minus the squared distance, in bin widths, from
@@ -126,16 +127,21 @@ class ContextRidge(nn.Module):
     def __init__(self, window: int = 400, n_nodes: int = DEFAULT_NODES,
                  n_bins: int = DEFAULT_BINS, contexts: tuple[int, ...] = (1, 20, 100, 200, 400),
                  ridge_grid: tuple[float, ...] = (1.0, 100.0, 1000.0, 10000.0),
-                 inner_folds: int = 4, top_k: int = 1) -> None:
+                 inner_folds: int = 4, top_k: int = 1,
+                 spreads: tuple[int, ...] = ()) -> None:
         super().__init__()
-        if max(contexts) > window:
-            raise ValueError(f"context {max(contexts)} ticks is longer than the window {window}")
+        # spreads (e.g. (20, 100)) were tried under blocked CV: 31.5 vs 31.6 cm mean MAE
+        # over the three real sessions, so they are off by default.
+        if max((*contexts, *spreads)) > window:
+            raise ValueError(f"context {max((*contexts, *spreads))} ticks is longer than the "
+                             f"window {window}")
         self.contexts = tuple(int(c) for c in contexts)
+        self.spreads = tuple(int(c) for c in spreads)
         self.n_nodes = n_nodes
         self.ridge_grid = tuple(float(r) for r in ridge_grid)
         self.inner_folds = int(inner_folds)
         self.top_k = max(1, int(top_k))
-        n_features = n_nodes * len(self.contexts)
+        n_features = n_nodes * (len(self.contexts) + len(self.spreads))
         self.register_buffer("feature_mean", torch.zeros(n_features))
         self.register_buffer("feature_std", torch.ones(n_features))
         self.register_buffer("weight", torch.zeros(n_features))
@@ -145,8 +151,11 @@ class ContextRidge(nn.Module):
         self.selected: dict[str, Any] = {}
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
-        """(batch, len(contexts) * n_nodes): context-major running means of every node."""
-        return torch.cat([x[:, -c:, :].mean(dim=1) for c in self.contexts], dim=1)
+        """(batch, (len(contexts) + len(spreads)) * n_nodes), context-major: running means
+        of every node, then running standard deviations."""
+        means = [x[:, -c:, :].mean(dim=1) for c in self.contexts]
+        stds = [x[:, -c:, :].std(dim=1, correction=0) for c in self.spreads]
+        return torch.cat(means + stds, dim=1)
 
     def distance(self, x: torch.Tensor) -> torch.Tensor:
         f = (self.features(x) - self.feature_mean) / self.feature_std
@@ -157,16 +166,23 @@ class ContextRidge(nn.Module):
         return -(((d.unsqueeze(1) - self.centres) / self.bin_width) ** 2)
 
     def candidate_masks(self) -> list[tuple[str, tuple[int, ...], np.ndarray]]:
-        """(node set, contexts, feature mask) for every candidate feature set."""
+        """(node set, contexts, feature mask) for every candidate feature set; a
+        context list ending in "spread" also uses the running standard deviations."""
+        n, k_means = self.n_nodes, len(self.contexts)
+        spread_options = [False, True] if self.spreads else [False]
         out = []
         for nodes in ("target", "all"):
-            cols = [0] if nodes == "target" else list(range(self.n_nodes))
-            for r in range(1, len(self.contexts) + 1):
-                for ctx in itertools.combinations(range(len(self.contexts)), r):
-                    mask = np.zeros(len(self.contexts) * self.n_nodes, bool)
-                    for k in ctx:
-                        mask[[k * self.n_nodes + j for j in cols]] = True
-                    out.append((nodes, tuple(self.contexts[k] for k in ctx), mask))
+            cols = [0] if nodes == "target" else list(range(n))
+            for r in range(1, k_means + 1):
+                for ctx in itertools.combinations(range(k_means), r):
+                    for spread in spread_options:
+                        mask = np.zeros((k_means + len(self.spreads)) * n, bool)
+                        groups = list(ctx) + (list(range(k_means, k_means + len(self.spreads)))
+                                              if spread else [])
+                        for g in groups:
+                            mask[[g * n + j for j in cols]] = True
+                        names = tuple(self.contexts[g] for g in ctx)
+                        out.append((nodes, names + (("spread",) if spread else ()), mask))
         return out
 
     def fit_closed_form(self, x: torch.Tensor, y_m: np.ndarray, centres: np.ndarray,

@@ -58,7 +58,7 @@ def test_context_ridge_recovers_a_linear_law_and_picks_by_inner_cv() -> None:
                   for i in range(n)]).astype(np.float32)
     y = 2.0 + 0.1 * x[:, -10:, 0].mean(axis=1)  # distance follows the 10-tick mean
     centres = np.linspace(y.min(), y.max(), 30)
-    model = ContextRidge(window=40, contexts=(1, 10, 40), ridge_grid=(0.01, 1000.0))
+    model = ContextRidge(window=40, contexts=(1, 10, 40), ridge_grid=(0.01, 1000.0), spreads=())
     model.fit_closed_form(torch.from_numpy(x), y, centres)
     assert model.selected["contexts"] == [10]
     assert model.selected["ridge"] == 0.01

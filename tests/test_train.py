@@ -83,7 +83,8 @@ def test_blocked_trains_a_model_per_fold(session_dir: Path, tmp_path: Path) -> N
 
 def test_context_ridge_is_fitted_in_closed_form(session_dir: Path, tmp_path: Path) -> None:
     _train(session_dir, tmp_path / "ctx", "ctxridge", "blocked",
-           extra=("--no-plots", "--window", "40", "--set", "contexts=[1,10,40]"))
+           extra=("--no-plots", "--window", "40", "--set", "contexts=[1,10,40]",
+                  "--set", "spreads=[10]"))
     model, ckpt = load_checkpoint(tmp_path / "ctx")
     assert ckpt["window"] == 40
     metrics = json.loads((tmp_path / "ctx" / "metrics.json").read_text())
