@@ -51,8 +51,9 @@ def _attach_baseline(run: TrainedRun, series: list[SessionSeries]) -> None:
     the data the run was trained on (same fingerprint) and the run's config is known."""
     same_data = fingerprint(series) == run.meta.data_fingerprint
     if same_data and "protocol" in run.config:
-        run.meta.metrics = {**run.meta.metrics,
-                            "constant_baseline": constant_baseline(series, run.config)}
+        score = constant_baseline(series, run.config)
+        run.meta.metrics = {**run.meta.metrics, "constant_baseline": score.metrics}
+        run.meta.constant_prediction_m = score.prediction_m
     else:
         why = "the parity data is not the training data" if not same_data else "no config.json"
         print(f"export: note: no constant baseline stored ({why})", file=sys.stderr)

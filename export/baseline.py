@@ -2,11 +2,15 @@
 
 Every accuracy figure stands next to a constant prediction (the training mean
 distance). The checkpoint's metrics have no baseline, so export recomputes it on
-the run's own data, protocol, seed and folds (config.json) and stores both.
+the run's own data, protocol, seed and folds (config.json) and stores both, plus
+the value the constant predicts for the shipped network: the mean of the last
+fold's training part, the data the checkpoint's network (the last fold's) was
+trained on. host.infer scores that value live, beside the network.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -14,8 +18,16 @@ import numpy as np
 from host.dataset import SessionSeries
 
 
-def constant_baseline(series: list[SessionSeries], config: dict[str, Any]) -> dict[str, Any]:
-    """Metrics (host.metrics Report as a dict) of the constant mean under the run's protocol."""
+@dataclass(frozen=True)
+class ConstantScore:
+    """The constant baseline's pooled metrics and the value it predicts for the shipped model."""
+
+    metrics: dict[str, Any]  # host.metrics Report as a dict, same folds as the run's
+    prediction_m: float  # training mean of the last fold (the checkpoint's training data)
+
+
+def constant_baseline(series: list[SessionSeries], config: dict[str, Any]) -> ConstantScore:
+    """The constant mean scored under the run's protocol, seed and folds."""
     from host.baselines import ConstantMean
     from host.dataset import DistanceBins, make_windows
     from host.metrics import WindowErrors, summarise_errors
@@ -27,6 +39,7 @@ def constant_baseline(series: list[SessionSeries], config: dict[str, Any]) -> di
                          n_folds=int(config.get("n_folds", 5)),
                          adapt_s=float(config.get("adapt_s", 0.0)))
     parts, tested = [], []
+    constant = ConstantMean()
     for split in splits:
         train, test = windows.subset(split.train), windows.subset(split.test)
         constant = ConstantMean().fit(train.x_dbm, train.y_m)
@@ -36,4 +49,5 @@ def constant_baseline(series: list[SessionSeries], config: dict[str, Any]) -> di
     idx = np.concatenate(tested)
     # Time order within each session, as the run's own metrics (the bootstrap needs it).
     order = np.lexsort((windows.t_s[idx], windows.session[idx]))
-    return summarise_errors(WindowErrors.concat(parts).take(order), seed=seed).to_dict()
+    report = summarise_errors(WindowErrors.concat(parts).take(order), seed=seed).to_dict()
+    return ConstantScore(metrics=report, prediction_m=constant.value_m)

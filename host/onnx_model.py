@@ -60,6 +60,9 @@ class ModelMetadata:
     model_kwargs: dict[str, Any] = field(default_factory=dict)
     versions: dict[str, str] = field(default_factory=dict)  # torch, onnx, package, ...
     parity: dict[str, Any] = field(default_factory=dict)  # export's ORT-vs-PyTorch check
+    # What the constant baseline predicts (training mean distance, metres): host.infer
+    # scores it live beside the model. None only in files exported before it was stored.
+    constant_prediction_m: float | None = None
     distance_rule: str = DISTANCE_RULE
     format: int = METADATA_FORMAT
 
@@ -128,6 +131,10 @@ class ModelMetadata:
             raise ModelError("model metadata bin_edges_m must be increasing metres")
         if not (isinstance(self.tick_s, (int, float)) and self.tick_s > 0):
             raise ModelError(f"model metadata tick_s={self.tick_s!r} is not a positive number")
+        c = self.constant_prediction_m
+        if c is not None and not (isinstance(c, (int, float)) and np.isfinite(c) and c > 0):
+            raise ModelError(f"model metadata constant_prediction_m={c!r} is not a positive "
+                             "distance in metres")
         for name in ("norm_mean", "norm_std"):
             if len(getattr(self, name)) != self.n_nodes:
                 raise ModelError(f"model metadata {name} has {len(getattr(self, name))} "

@@ -155,6 +155,22 @@ def test_export_writes_verified_model_with_metadata(model_path: Path) -> None:
     assert {"torch", "onnx", "onnxruntime", "package", "wire_protocol"} <= set(meta.versions)
     assert meta.parity["windows"] >= 1000
     assert meta.parity["max_abs_logit_diff"] <= 1e-4 and meta.parity["argmax_mismatches"] == 0
+    assert "constant_baseline" in meta.metrics
+
+
+def test_export_stores_the_constant_prediction_of_the_last_fold(model_path: Path) -> None:
+    """The value host.infer scores live: the training mean of the checkpoint's own fold."""
+    from export.parity import load_series
+    from host.dataset import make_windows
+    from host.splits import make_splits
+
+    meta = load_model(model_path).meta
+    base = model_path.parent
+    config = json.loads((base / "run" / "config.json").read_text())
+    windows = make_windows(load_series(base / "data", meta), meta.window)
+    last = make_splits(windows, config["protocol"], int(config.get("seed", 0)),
+                       n_folds=int(config.get("n_folds", 5)))[-1]
+    assert meta.constant_prediction_m == pytest.approx(float(np.mean(windows.y_m[last.train])))
 
 
 def test_graph_takes_raw_dbm_with_dynamic_batch_and_matches_pytorch(model_path: Path,

@@ -73,6 +73,8 @@ def test_json_and_csv_outputs_agree(model_path: Path, recording: Path, tmp_path:
     assert 0 < last["confidence"] <= 1 and set(last["ages_s"]) == {"0", "1", "2", "3", "4"}
     assert float(last_csv["distance_m"]) == pytest.approx(last["distance_m"])
     assert float(last_csv["running_mae_m"]) == pytest.approx(last["running_mae_m"])
+    assert float(last_csv["running_constant_mae_m"]) == pytest.approx(
+        last["running_constant_mae_m"])
     assert list(table[0])[6:11] == ["age_target", "age_1", "age_2", "age_3", "age_4"]
     none = [r for r in rows if r["status"] == "none"]
     assert none[0]["distance_m"] is None and "filling" in none[0]["reason"]
@@ -259,12 +261,58 @@ def test_bundled_demo_with_shipped_model_exits_0() -> None:
     assert len(estimates) > 1000 and "MAE" in estimates[-2]
 
 
+def test_running_mae_stands_beside_the_constant_over_the_same_ticks(
+        model_path: Path, recording: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    constant_m = load_model(model_path).meta.constant_prediction_m
+    assert constant_m is not None and 0.3 < constant_m < 4.0
+    assert main(["--onnx", str(model_path), "--replay", str(recording), "--fast",
+                 "--json"]) == 0
+    captured = capsys.readouterr()
+    rows = [r for r in _json_rows(captured.out) if r["target"] == 0]
+    scored = [r for r in rows if r["distance_m"] is not None and r["truth_m"] is not None]
+    assert len(scored) > 300
+    # By hand: the mean absolute error of the one value the constant always predicts,
+    # over exactly the ticks where the model had an estimate and the camera a truth.
+    truth = np.array([r["truth_m"] for r in scored])
+    est = np.array([r["distance_m"] for r in scored])
+    assert scored[-1]["running_constant_mae_m"] == pytest.approx(
+        np.mean(np.abs(constant_m - truth)), abs=2e-4)
+    assert scored[-1]["running_mae_m"] == pytest.approx(np.mean(np.abs(est - truth)), abs=2e-4)
+    assert scored[9]["running_constant_mae_m"] == pytest.approx(
+        np.mean(np.abs(constant_m - truth[:10])), abs=2e-4)
+    summary = next(ln for ln in captured.err.splitlines() if "running MAE" in ln)
+    assert f"constant baseline over the same ticks: " \
+           f"{np.mean(np.abs(constant_m - truth)) * 100:.1f} cm" in summary
+
+
+def test_text_line_shows_the_constant_beside_the_running_mae() -> None:
+    import io
+
+    from host.infer.estimator import TickResult
+    from host.infer.output import TextWriter, TruthColumns
+    from host.infer.truth import RunningComparison
+
+    error = RunningComparison(2.0)
+    error.update(2.5, 2.6)  # model 10 cm off, constant 60 cm
+    error.update(float("nan"), 2.0)  # no estimate: counts for neither
+    error.update(2.0, 2.2)  # model 20 cm off, constant 20 cm
+    assert (error.count, error.constant.count) == (2, 2)
+    result = TickResult(
+        t_s=1.0, target_ids=np.array([0]), node_labels=("target", "1"),
+        status=np.array([0], np.int8), distance_m=np.array([2.0], np.float32),
+        confidence=np.array([0.5], np.float32), bin=np.array([3]),
+        ages_s=np.array([[0.01, 0.02]], np.float32), reasons={})
+    writer = TextWriter(io.StringIO(), list(np.linspace(1.0, 4.0, 31)))
+    writer.write(result, TruthColumns(0, 2.2, error))
+    assert "| truth 2.20 m  MAE 15.0 cm, constant 40.0 cm (2)" in writer.stream.getvalue()
+
+
 def test_hand_formatted_json_lines_equal_the_dict_form() -> None:
     import io
 
     from host.infer.estimator import TickResult
     from host.infer.output import JsonLinesWriter, TickRows, TruthColumns
-    from host.infer.truth import RunningError
+    from host.infer.truth import RunningComparison
 
     result = TickResult(
         t_s=12.35, target_ids=np.array([0, 5, 6]), node_labels=("target", "1", "2", "3", "4"),
@@ -272,7 +320,7 @@ def test_hand_formatted_json_lines_equal_the_dict_form() -> None:
         confidence=np.array([0.5, 0.25, np.nan], np.float32), bin=np.array([3, 14, -1]),
         ages_s=np.array([[0.01, 0.02, np.nan, 0.7, 0.04]] * 3, np.float32),
         reasons={1: 'degraded: node "3" silent 0.70 s', 2: "no reading yet"})
-    error = RunningError()
+    error = RunningComparison(2.0)
     error.update(1.0, 1.1)
     truth = TruthColumns(0, 1.3, error)
     writer = JsonLinesWriter(io.StringIO(), list(np.linspace(0.3, 3.0, 31)))

@@ -32,7 +32,7 @@ from host.infer.output import (
 )
 from host.infer.runner import TickLoop
 from host.infer.simulated import SimulationError, simulate_recording
-from host.infer.truth import CameraTruth, RunningError
+from host.infer.truth import CameraTruth, RunningComparison
 from host.onnx_model import DistanceModel, ModelError, load_model
 from host.serial_link import DEFAULT_BAUD, LinkError, ReplaySource, SerialSource, monotonic_clock
 from host.session import META_FILE, SessionError, SessionMeta, read_meta
@@ -190,7 +190,7 @@ def _honest_metrics(model: DistanceModel) -> str:
 def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
           plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None) -> int:
     writers = _writers(args, model, estimator.node_labels, csv_file)
-    error = RunningError()
+    error = RunningComparison(model.meta.constant_prediction_m)
 
     def on_tick(result) -> None:  # noqa: ANN001 - TickResult
         columns = NO_TRUTH
@@ -226,7 +226,7 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     return 0
 
 
-def _summary(loop: TickLoop, model: DistanceModel, error: RunningError, has_truth: bool,
+def _summary(loop: TickLoop, model: DistanceModel, error: RunningComparison, has_truth: bool,
              interrupted: bool) -> None:
     s = loop.stats
     d = loop.decoder.stats
@@ -236,8 +236,14 @@ def _summary(loop: TickLoop, model: DistanceModel, error: RunningError, has_trut
           f"({s.invalid_readings} flagged invalid), {d.frames_ok} frames, "
           f"{d.crc_failures} CRC failures; {model.calls} onnxruntime calls")
     if has_truth:
-        mae = f"{error.mae_m * 100:.1f} cm over {error.count} estimates" if error.count else "n/a"
-        _note(f"running MAE against the camera: {mae}")
+        if not error.count:
+            _note("running MAE against the camera: n/a")
+            return
+        constant = (f"{error.constant.mae_m * 100:.1f} cm (it always says "
+                    f"{error.constant_m:.2f} m)" if error.constant.count and error.constant_m
+                    else "n/a (not in this model's metadata)")
+        _note(f"running MAE against the camera: {error.model.mae_m * 100:.1f} cm over "
+              f"{error.count} estimates; constant baseline over the same ticks: {constant}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,7 +4,8 @@ One row per target per tick. Each row carries what a user needs to trust it:
 the distance, the probability of the chosen bin, the bin and its range, the
 age of every node's latest reading, and the status (ok / degraded / none) with
 the reason when it is not ok. When the source has ground truth, the truth
-target's rows also carry the camera distance and the running MAE.
+target's rows also carry the camera distance, the running MAE and, beside it,
+the running MAE of the constant baseline over the same ticks.
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ from typing import IO
 import numpy as np
 
 from host.infer.estimator import STATUS_NAMES, STATUS_NONE, TickResult
-from host.infer.truth import RunningError
+from host.infer.truth import RunningComparison
 
 
 class TruthColumns:
-    """Ground truth for one tick: which target it belongs to, its value, the running MAE."""
+    """Ground truth for one tick: which target it belongs to, its value, the running MAEs."""
 
-    def __init__(self, target_id: int | None, truth_m: float, error: RunningError) -> None:
+    def __init__(self, target_id: int | None, truth_m: float,
+                 error: RunningComparison) -> None:
         self.target_id = target_id
         self.truth_m = truth_m
         self.error = error
@@ -32,7 +34,7 @@ class TruthColumns:
         return self.target_id == target_id
 
 
-NO_TRUTH = TruthColumns(None, math.nan, RunningError())
+NO_TRUTH = TruthColumns(None, math.nan, RunningComparison(None))
 
 
 def _num(value: float, digits: int) -> float | None:
@@ -80,7 +82,8 @@ class TickRows:
                        for label, a in zip(self.labels, self.ages[row], strict=True)},
             "reason": self.reasons.get(row),
             "truth_m": _num(truth.truth_m, 4) if mine else None,
-            "running_mae_m": _num(truth.error.mae_m, 4) if mine else None,
+            "running_mae_m": _num(truth.error.model.mae_m, 4) if mine else None,
+            "running_constant_mae_m": _num(truth.error.constant.mae_m, 4) if mine else None,
         }
 
 
@@ -124,10 +127,16 @@ class TextWriter(EstimateWriter):
         if truth.applies(target) and math.isfinite(truth.truth_m):
             text += f"  | truth {truth.truth_m:.2f} m"
         if truth.applies(target) and truth.error.count:
-            text += f"  MAE {truth.error.mae_m * 100:.1f} cm ({truth.error.count})"
+            text += f"  MAE {_mae_text(truth.error)}"
         if row in rows.reasons:
             text += f"  | DEGRADED: {rows.reasons[row].removeprefix('degraded: ')}"
         return text + "\n"
+
+
+def _mae_text(error: RunningComparison) -> str:
+    """'26.6 cm, constant 41.0 cm (1779)': the model's running MAE never stands alone."""
+    constant = (f"{error.constant.mae_m * 100:.1f} cm" if error.constant.count else "n/a")
+    return f"{error.model.mae_m * 100:.1f} cm, constant {constant} ({error.count})"
 
 
 def _age_text(age: float) -> str:
@@ -157,11 +166,12 @@ class JsonLinesWriter(EstimateWriter):
                         f'"bin_high_m": {rows.high[row]!r}')
         mine = truth.applies(target)
         truth_m = _json_num(_num(truth.truth_m, 4) if mine else None)
-        mae = _json_num(_num(truth.error.mae_m, 4) if mine else None)
+        mae = _json_num(_num(truth.error.model.mae_m, 4) if mine else None)
+        constant = _json_num(_num(truth.error.constant.mae_m, 4) if mine else None)
         return (f'{{"t_s": {rows.t_s!r}, "target": {target}, "status": '
                 f'"{STATUS_NAMES[status]}", {estimate}, "ages_s": {{{ages}}}, '
                 f'"reason": {json.dumps(reason)}, "truth_m": {truth_m}, '
-                f'"running_mae_m": {mae}}}\n')
+                f'"running_mae_m": {mae}, "running_constant_mae_m": {constant}}}\n')
 
 
 def _json_num(value: float | None) -> str:
@@ -178,7 +188,7 @@ class CsvWriter(EstimateWriter):
         self._csv = csv.writer(stream, lineterminator="\n")
         self._csv.writerow(["t_s", "target", "status", "distance_m", "confidence", "bin",
                             *(f"age_{label}" for label in node_labels), "truth_m",
-                            "running_mae_m", "reason"])
+                            "running_mae_m", "running_constant_mae_m", "reason"])
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
         rows = TickRows(result, self.edges)
@@ -188,7 +198,8 @@ class CsvWriter(EstimateWriter):
             self._csv.writerow([d["t_s"], d["target"], d["status"], _cell(d["distance_m"]),
                                 _cell(d["confidence"]), _cell(d["bin"]),
                                 *(_cell(a) for a in ages), _cell(d["truth_m"]),
-                                _cell(d["running_mae_m"]), _cell(d["reason"])])
+                                _cell(d["running_mae_m"]), _cell(d["running_constant_mae_m"]),
+                                _cell(d["reason"])])
         self.stream.flush()
 
 

@@ -1,9 +1,10 @@
-"""Ground truth for a replayed session: the camera's distance at each tick, running MAE."""
+"""Ground truth for a replayed session: the camera's distance at each tick, running MAE
+of the model and, over exactly the same ticks, of the constant baseline."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -63,3 +64,27 @@ class RunningError:
     @property
     def mae_m(self) -> float:
         return self.total_abs_m / self.count if self.count else math.nan
+
+
+@dataclass
+class RunningComparison:
+    """The model's running MAE beside the constant baseline's, over the same ticks.
+
+    A tick counts for both only when the model gave an estimate and the camera a
+    truth, so the two numbers are always comparable. `constant_m` is None for a
+    model exported without it (its constant error then stays empty)."""
+
+    constant_m: float | None
+    model: RunningError = field(default_factory=RunningError)
+    constant: RunningError = field(default_factory=RunningError)
+
+    def update(self, estimate_m: float, truth_m: float) -> None:
+        if not (math.isfinite(estimate_m) and math.isfinite(truth_m)):
+            return
+        self.model.update(estimate_m, truth_m)
+        if self.constant_m is not None:
+            self.constant.update(self.constant_m, truth_m)
+
+    @property
+    def count(self) -> int:
+        return self.model.count
