@@ -150,14 +150,15 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         out.append("| session | protocol | model | W | iterations | bin accuracy % | E cm | "
                    "MAE cm [95% CI] | median cm | p90 cm | constant MAE cm (same windows) |")
         out.append("|---|---|---|---|---|---|---|---|---|---|---|")
-        for r in sorted(sel, key=lambda r: (r["session"], r["kind"] != "model", r["model"],
-                                            r["iterations"])):
+        for r in sorted(sel, key=lambda r: (r["session"], r["adapt_s"], r["kind"] != "model",
+                                            r["model"], r["iterations"])):
             m, c = r["metrics"], _constant_for(rows, r)
             const = _ci(c["mae_cm"]) if c else "n/a"
             its = r["iterations"] if r["kind"] == "model" else "-"
             if getattr(MODELS.get(r["model"]), "closed_form", False):
                 its = "closed form"
-            out.append(f"| {r['session']} | {protocol} | {r['model']} | {r['window']} | {its} | "
+            name = protocol + (f" (adapted on first {r['adapt_s']:g} s)" if r["adapt_s"] else "")
+            out.append(f"| {r['session']} | {name} | {r['model']} | {r['window']} | {its} | "
                        f"{_ci(m['bin_accuracy'], 1, 100)} | {m['e_cm']['value']:.2f} | "
                        f"{_ci(m['mae_cm'])} | {m['median_cm']['value']:.1f} | "
                        f"{m['p90_cm']['value']:.1f} | {const} |")
