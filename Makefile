@@ -53,7 +53,7 @@ model: $(STAMP) sil ## retrain the shipped LSTM on simulated days 0-2, export + 
 	$(PY) -m export.shipped --out models/lstm.onnx --work build/model
 
 demo-data: $(STAMP) sil ## regenerate the bundled demo recording (simulated day 3 through the SIL)
-	$(PY) -m host.infer.simulated --out host/data/demo --day 3 --minutes 1.5 --seed 11
+	$(PY) -m host.infer.simulated --out host/data/demo --day 0 --minutes 1.5 --seed 11
 
 bench: $(STAMP) sil ## run every benchmark (python -m host.bench NAME), each printing its table
 	@for name in $$($(PY) -c "from host.bench.__main__ import available; print(*available())"); do \

@@ -4,7 +4,10 @@ Sources: `--port PORT` (a device path, a glob, a pyserial URL, or `auto` to find
 the coordinator among USB serial adapters), `--replay RECORDING` (a session
 directory or a raw.bin file; real time, `--speed X` or `--fast`), `--sim` (a
 fresh simulated session pushed through the firmware's SIL build). With no
-source the bundled demo recording is replayed in real time.
+source the bundled demo recording is replayed in real time: a new session in a
+furniture layout the shipped model was trained on (simulated day 0, seed 11),
+the way a lab uses it in its own room. `--sim` defaults to day 3, a layout the
+model never saw (its "new room" case; see models/README.md).
 
 Exit status: 0 at the end of a recording or on Ctrl-C, 2 for a model file or a
 source that cannot be used (one line on stderr, before any data is read).
@@ -70,7 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="onnxruntime intra-op threads (default: all cores)")
     sim = p.add_argument_group("--sim options")
     sim.add_argument("--sim-day", type=int, default=3,
-                     help="furniture layout (day) 0-3 (default %(default)s, not trained on)")
+                     help="furniture layout (day) 0-3 (default %(default)s: a layout the "
+                          "shipped model was NOT trained on, so expect it to do worse than "
+                          "the constant; days 0-2 are the trained layouts, as in the demo)")
     sim.add_argument("--sim-minutes", type=float, default=1.0, help="default %(default)s")
     sim.add_argument("--sim-seed", type=int, default=7, help="default %(default)s")
     sim.add_argument("--sim-targets", type=int, default=1, help="target nodes (ids 0, 5, 6 ...)")

@@ -7,7 +7,11 @@ as raw.bin. The result is a session directory like any recorded one, which is
 how the bundled demo recording is made (`make demo-data`) and what
 `python -m host.infer --sim` plays back.
 
-    python -m host.infer.simulated --out host/data/demo --day 3 --minutes 1.5 --seed 11
+The demo is the product's real use: a lab trains on recordings of its own room and
+then runs live in it. So it is a new session (seed 11; the shipped model's training
+days use seeds 100-102) in a furniture layout the model was trained on (day 0):
+
+    python -m host.infer.simulated --out host/data/demo --day 0 --minutes 1.5 --seed 11
 """
 
 from __future__ import annotations
@@ -53,9 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m host.infer.simulated", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, required=True, help="session directory to (re)write")
-    p.add_argument("--day", type=int, default=3, help="simulated furniture layout (0-3)")
-    p.add_argument("--minutes", type=float, default=1.5)
-    p.add_argument("--seed", type=int, default=11)
+    p.add_argument("--day", type=int, default=0,
+                   help="simulated furniture layout 0-3 (default %(default)s: the demo's, "
+                        "trained on; day 3 was not)")
+    p.add_argument("--minutes", type=float, default=1.5, help="default %(default)s")
+    p.add_argument("--seed", type=int, default=11,
+                   help="session seed: robot path, drift, noise (default %(default)s)")
     p.add_argument("--targets", type=int, default=1, help="target nodes in total")
     p.add_argument("--sil", type=Path, default=DEFAULT_SIL, help="rssi_sil binary")
     args = p.parse_args(argv)
