@@ -117,9 +117,11 @@ class ContextRidge(nn.Module):
     spreads enter the regression, and the ridge penalty, are chosen by blocked cross-validation
     inside the training windows alone (`fit_closed_form`); unchosen features get a
     zero weight, so the module's shape never depends on the data. The regression is
-    fitted in closed form. Logits are minus the squared distance, in bin widths, from
-    the estimate to each bin centre: the arg-max is the nearest bin and a softmax a
-    soft confidence, the same output contract as the paper's models.
+    fitted in closed form. Logits are the log-density of a Gaussian around the
+    estimate, −½((estimate − bin centre) / σ)², with σ the error spread seen in the
+    inner cross-validation: the arg-max is the nearest bin, a softmax an honest soft
+    confidence, and the output contract that of the paper's models. (σ, not the bin
+    width, also keeps the logits small enough for float32 parity after export.)
     """
 
     closed_form = True
@@ -147,7 +149,7 @@ class ContextRidge(nn.Module):
         self.register_buffer("weight", torch.zeros(n_features))
         self.register_buffer("bias", torch.zeros(()))
         self.register_buffer("centres", torch.linspace(0.0, 1.0, n_bins))
-        self.register_buffer("bin_width", torch.ones(()))
+        self.register_buffer("sigma_m", torch.ones(()))
         self.selected: dict[str, Any] = {}
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
@@ -163,7 +165,7 @@ class ContextRidge(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         d = self.distance(x)
-        return -(((d.unsqueeze(1) - self.centres) / self.bin_width) ** 2)
+        return -0.5 * ((d.unsqueeze(1) - self.centres) / self.sigma_m) ** 2
 
     def candidate_masks(self) -> list[tuple[str, tuple[int, ...], np.ndarray]]:
         """(node set, contexts, feature mask) for every candidate feature set; a
@@ -213,7 +215,8 @@ class ContextRidge(nn.Module):
                          "inner_cv_mae_cm": best[0][0] * 100, "ensemble": len(best)}
         for name, value in (("feature_mean", mean), ("feature_std", std), ("weight", w),
                             ("bias", y.mean()), ("centres", centres),
-                            ("bin_width", centres[1] - centres[0] if len(centres) > 1 else 1.0)):
+                            # a Gaussian's sd from its mean absolute error
+                            ("sigma_m", max(best[0][0] * np.sqrt(np.pi / 2), 1e-3))):
             getattr(self, name).copy_(torch.as_tensor(np.asarray(value), dtype=torch.float32))
 
 
