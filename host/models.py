@@ -8,6 +8,7 @@ the name and keyword arguments saved in a checkpoint.
 
 from __future__ import annotations
 
+import inspect
 import itertools
 from typing import Any
 
@@ -257,4 +258,11 @@ def build_model(name: str, **kwargs: Any) -> nn.Module:
     except KeyError:
         raise ValueError(f"unknown model {name!r} (have: {', '.join(MODELS)})") from None
     kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()}
-    return cls(**kwargs)
+    model = cls(**kwargs)
+    # Every constructor argument, defaults included, so a checkpoint rebuilds the same
+    # shape even if a default changes later.
+    bound = inspect.signature(cls).bind(**kwargs)
+    bound.apply_defaults()
+    model.build_kwargs = {k: list(v) if isinstance(v, tuple) else v
+                          for k, v in bound.arguments.items()}
+    return model

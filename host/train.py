@@ -232,9 +232,7 @@ def checkpoint_dict(result: ProtocolResult, series: list[SessionSeries],
     cfg = result.config
     return {
         "model_name": cfg.model,
-        "model_kwargs": {"window": result.windows.window,
-                         "n_nodes": int(result.windows.x_dbm.shape[2]),
-                         "n_bins": cfg.n_bins, **cfg.model_kwargs},
+        "model_kwargs": dict(fold.model.build_kwargs),
         "state_dict": fold.model.state_dict(),
         "norm_mean": [float(v) for v in fold.normaliser.mean],
         "norm_std": [float(v) for v in fold.normaliser.std],
