@@ -8,7 +8,10 @@ Everything comes from what the repository can produce itself (`make model`):
    baseline on exactly the same folds;
 4. a held-out day (day 3, a layout the model never saw) recorded through the
    firmware SIL and replayed through host.infer, scored against the camera next
-   to the constant baseline: what a user gets when the furniture moves.
+   to the constant baseline: what a user gets when the furniture moves;
+5. the bundled demo recording (host/data/demo, `make demo-data`: a new session,
+   seed 11, in trained layout day 0), scored the same way, with the spread of the
+   predicted bins (a model collapsed onto one or two bins shows here).
 
 The figures land in build/model/card.json, which models/README.md quotes.
 """
@@ -25,13 +28,18 @@ from typing import Any
 
 import numpy as np
 
-TRAIN_DAYS = (0, 1, 2)
-HELDOUT_DAY = 3
-# Modest on purpose: the whole target takes a few minutes on a 2-core machine. One
-# thread: the same weights on any machine (summation order does not depend on cores).
+TRAIN_DAYS = (0, 1, 2)  # session seeds 100 + day
+HELDOUT_DAY = 3  # a layout the model never sees; session seed HELDOUT_SEED
+HELDOUT_SEED = 300
+# The bundled demo (make demo-data): a new session, seed 11, in trained layout day 0.
+DEMO_RECORDING = Path(__file__).resolve().parents[1] / "host" / "data" / "demo"
+# Chosen by blocked CV on the training days only (20 min each; test-fold MAE every 100
+# iterations up to 1500 for lr 1e-3 and 3e-3, see models/README.md): lr 1e-3 beat 3e-3
+# at every budget, and 900 iterations was the best that keeps `make model` near 5 min
+# on a 2-core machine. One thread: the same weights on any machine.
 TRAIN_ARGS = ["--model", "lstm", "--protocol", "blocked", "--folds", "3",
-              "--iterations", "400", "--batch-size", "256", "--lr", "1e-3",
-              "--eval-every", "200", "--seed", "0", "--threads", "1"]
+              "--iterations", "900", "--batch-size", "256", "--lr", "1e-3",
+              "--eval-every", "300", "--seed", "0", "--threads", "1"]
 
 
 def _simulate_days(data: Path, minutes: float) -> list[Path]:
@@ -48,32 +56,48 @@ def _simulate_days(data: Path, minutes: float) -> list[Path]:
     return out
 
 
-def _training_mean_m(data: Path) -> float:
-    from host.train import load_windows
+def _bin_spread(bins: np.ndarray, n_classes: int) -> dict[str, Any]:
+    """How many bins the model uses: a collapsed model puts nearly everything in one or two."""
+    counts = np.bincount(bins, minlength=n_classes)
+    share = np.sort(counts)[::-1] / max(1, len(bins))
+    return {"distinct_bins": int((counts > 0).sum()), "top_bin_share": float(share[0]),
+            "top2_share": float(share[:2].sum()),
+            "bins_with_1pct": int((counts >= 0.01 * len(bins)).sum())}
 
-    _, windows = load_windows(data, 20, 11)
-    return float(np.mean(windows.y_m))
 
-
-def _held_out(onnx: Path, work: Path, minutes: float, mean_m: float) -> dict[str, Any]:
-    """Replay an unseen day through the SIL and host.infer; MAE next to the constant."""
+def score_replay(onnx: Path, recording: Path, table: Path) -> dict[str, Any]:
+    """Replay a recording through host.infer (--fast) and score it against its camera,
+    the LSTM beside the constant prediction stored in the model, over the same ticks."""
     from host.infer.__main__ import main as infer_main
-    from host.infer.simulated import simulate_recording
+    from host.onnx_model import load_model
 
-    rec = simulate_recording(work / "heldout", day=HELDOUT_DAY, minutes=minutes, seed=300)
-    table = work / "heldout_estimates.csv"
-    if infer_main(["--onnx", str(onnx), "--replay", str(rec), "--fast", "--quiet",
+    meta = load_model(onnx).meta
+    if meta.constant_prediction_m is None:
+        raise RuntimeError(f"{onnx}: no constant_prediction_m in its metadata")
+    if infer_main(["--onnx", str(onnx), "--replay", str(recording), "--fast", "--quiet",
                    "--out", str(table), "--force"]):
-        raise RuntimeError("host.infer failed on the held-out day")
+        raise RuntimeError(f"host.infer failed on {recording}")
     with open(table, newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["distance_m"] and r["truth_m"]]
     est = np.array([float(r["distance_m"]) for r in rows])
     truth = np.array([float(r["truth_m"]) for r in rows])
-    return {"day": HELDOUT_DAY, "minutes": minutes, "n": len(rows),
-            "lstm_mae_cm": float(np.mean(np.abs(est - truth)) * 100),
+    bins = np.array([int(r["bin"]) for r in rows])
+    return {"n": len(rows), "lstm_mae_cm": float(np.mean(np.abs(est - truth)) * 100),
             "lstm_median_cm": float(np.median(np.abs(est - truth)) * 100),
-            "constant_mae_cm": float(np.mean(np.abs(mean_m - truth)) * 100),
+            "constant_m": meta.constant_prediction_m,
+            "constant_mae_cm": float(np.mean(np.abs(meta.constant_prediction_m - truth)) * 100),
+            "bin_spread": _bin_spread(bins, meta.n_classes),
             "truth": "camera.csv distance (unfiltered), through SIL raw.bin and host.infer"}
+
+
+def _held_out(onnx: Path, work: Path, minutes: float) -> dict[str, Any]:
+    """An unseen layout (day 3) through the SIL and host.infer: the "new room" figure."""
+    from host.infer.simulated import simulate_recording
+
+    rec = simulate_recording(work / "heldout", day=HELDOUT_DAY, minutes=minutes,
+                             seed=HELDOUT_SEED)
+    score = score_replay(onnx, rec, work / "heldout_estimates.csv")
+    return {"day": HELDOUT_DAY, "minutes": minutes, "seed": HELDOUT_SEED, **score}
 
 
 def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict[str, Any]:
@@ -99,9 +123,10 @@ def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict
         "train_args": TRAIN_ARGS, "parity": parity,
         "blocked": {"lstm": {k: v for k, v in metrics.items() if k != "constant_baseline"},
                     "constant": metrics["constant_baseline"]},
-        "training_mean_m": _training_mean_m(data),
+        "constant_prediction_m": load_model(out).meta.constant_prediction_m,
     }
-    card["held_out"] = _held_out(out, work, heldout_minutes, card["training_mean_m"])
+    card["held_out"] = _held_out(out, work, heldout_minutes)
+    card["demo"] = score_replay(out, DEMO_RECORDING, work / "demo_estimates.csv")
     timings["total_s"] = time.monotonic() - t0
     card["timings"] = timings
     (work / "card.json").write_text(json.dumps(card, indent=2) + "\n")
@@ -114,8 +139,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("models/lstm.onnx"))
     p.add_argument("--work", type=Path, default=Path("build/model"),
                    help="simulated days, the training run, the held-out replay, card.json")
-    p.add_argument("--minutes", type=float, default=10.0, help="simulated minutes per day")
-    p.add_argument("--heldout-minutes", type=float, default=5.0)
+    p.add_argument("--minutes", type=float, default=20.0,
+                   help="simulated minutes per training day (default %(default)s)")
+    p.add_argument("--heldout-minutes", type=float, default=5.0,
+                   help="minutes of the unseen day 3 (default %(default)s)")
     args = p.parse_args(argv)
     try:
         card = build(args.out, args.work, args.minutes, args.heldout_minutes)
@@ -128,6 +155,10 @@ def main(argv: list[str] | None = None) -> int:
           f", constant {b['constant']['mae_cm']['value']:.1f} cm")
     print(f"held-out day {h['day']} via SIL + host.infer: LSTM MAE {h['lstm_mae_cm']:.1f} cm, "
           f"constant {h['constant_mae_cm']:.1f} cm ({h['n']} estimates)")
+    d = card["demo"]
+    print(f"bundled demo (day 0, new session seed 11) via SIL + host.infer: LSTM MAE "
+          f"{d['lstm_mae_cm']:.1f} cm, constant {d['constant_mae_cm']:.1f} cm "
+          f"({d['n']} estimates); bins used: {d['bin_spread']}")
     print(f"wrote {args.out} and {args.work / 'card.json'} in {card['timings']['total_s']:.0f} s")
     return 0
 

@@ -258,7 +258,10 @@ def test_bundled_demo_with_shipped_model_exits_0() -> None:
     assert proc.returncode == 0, proc.stderr
     assert "host/data/demo" in proc.stderr and "running MAE against the camera" in proc.stderr
     estimates = [ln for ln in proc.stdout.splitlines() if " m  p=" in ln]
-    assert len(estimates) > 1000 and "MAE" in estimates[-2]
+    assert len(estimates) > 1000 and "MAE" in estimates[-2] and ", constant " in estimates[-2]
+    assert "constant baseline over the same ticks" in proc.stderr
+    with open(REPO / "host" / "data" / "demo" / "session.json") as f:
+        assert json.load(f)["day"] == 0  # a layout the shipped model was trained on
 
 
 def test_running_mae_stands_beside_the_constant_over_the_same_ticks(
