@@ -261,7 +261,7 @@ def test_bundled_demo_with_shipped_model_exits_0() -> None:
     assert len(estimates) > 1000 and "MAE" in estimates[-2] and ", constant " in estimates[-2]
     assert "constant baseline over the same ticks" in proc.stderr
     with open(REPO / "host" / "data" / "demo" / "session.json") as f:
-        assert json.load(f)["day"] == 0  # a layout the shipped model was trained on
+        assert json.load(f)["extra"]["day"] == 0  # a layout the shipped model was trained on
 
 
 def test_running_mae_stands_beside_the_constant_over_the_same_ticks(
