@@ -52,7 +52,7 @@ test-data: $(STAMP) sil ## regenerate tests/data and tests/vectors byte for byte
 model: $(STAMP) sil ## retrain the shipped LSTM on simulated days 0-2, export + verify models/lstm.onnx
 	$(PY) -m export.shipped --out models/lstm.onnx --work build/model
 
-demo-data: $(STAMP) sil ## regenerate the bundled demo recording (simulated day 3 through the SIL)
+demo-data: $(STAMP) sil ## regenerate the bundled demo recording (a new session, seed 11, in trained layout day 0, through the SIL)
 	$(PY) -m host.infer.simulated --out host/data/demo --day 0 --minutes 1.5 --seed 11
 
 bench: $(STAMP) sil ## run every benchmark (python -m host.bench NAME), each printing its table
