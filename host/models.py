@@ -30,19 +30,23 @@ def xavier_init(module: nn.Module) -> None:
             nn.init.zeros_(param)
 
 
+def relu_mlp(width: int, hidden: tuple[int, ...], n_out: int) -> list[nn.Module]:
+    """Linear+ReLU per hidden size, then a linear output layer (logits)."""
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(width, h), nn.ReLU()]
+        width = h
+    layers.append(nn.Linear(width, n_out))
+    return layers
+
+
 class FCN(nn.Module):
     """Fully connected: the flattened window through hidden layers (64, 128) to the bins."""
 
     def __init__(self, window: int = DEFAULT_WINDOW, n_nodes: int = DEFAULT_NODES,
                  n_bins: int = DEFAULT_BINS, hidden: tuple[int, ...] = (64, 128)) -> None:
         super().__init__()
-        layers: list[nn.Module] = [nn.Flatten()]
-        width = window * n_nodes
-        for h in hidden:
-            layers += [nn.Linear(width, h), nn.ReLU()]
-            width = h
-        layers.append(nn.Linear(width, n_bins))
-        self.net = nn.Sequential(*layers)
+        self.net = nn.Sequential(nn.Flatten(), *relu_mlp(window * n_nodes, hidden, n_bins))
         xavier_init(self)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -95,12 +99,7 @@ class LSTM(nn.Module):
         for c in cells:
             self.rnns.append(nn.LSTM(width, c, batch_first=True))
             width = c
-        layers: list[nn.Module] = []
-        for h in hidden:
-            layers += [nn.Linear(width, h), nn.ReLU()]
-            width = h
-        layers.append(nn.Linear(width, n_bins))
-        self.head = nn.Sequential(*layers)
+        self.head = nn.Sequential(*relu_mlp(width, hidden, n_bins))
         xavier_init(self)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
