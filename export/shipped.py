@@ -1,7 +1,9 @@
 """`python -m export.shipped`: rebuild the shipped model (models/lstm.onnx) from scratch.
 
 Everything comes from what the repository can produce itself (`make model`):
-1. three simulated days (host.sim days 0, 1, 2: three furniture layouts);
+1. three simulated days (host.sim days 0, 1, 2: three furniture layouts), each recorded
+   as four shorter sessions with their own seeds, so the network sees each layout under
+   several session-level radio drifts instead of learning one session's RSSI levels;
 2. the paper's LSTM trained on them under the `blocked` protocol (host.train), whose
    pooled test folds give the honest in-room metrics;
 3. export with its parity check (python -m export), which also scores the constant-mean
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -28,7 +31,13 @@ from typing import Any
 
 import numpy as np
 
-TRAIN_DAYS = (0, 1, 2)  # session seeds 100 + day
+TRAIN_DAYS = (0, 1, 2)
+# Sessions per training day, seeds 100 + 10 * day + k (k < SESSIONS_PER_DAY): never the
+# demo's seed 11 nor the held-out day's HELDOUT_SEED. One 20-minute session per layout
+# made the network learn that session's absolute RSSI levels and collapse on a new
+# session; four 5-minute sessions (same total minutes) generalise to new sessions
+# (models/README.md, "leave-one-session-out per layout").
+SESSIONS_PER_DAY = 4
 HELDOUT_DAY = 3  # a layout the model never sees; session seed HELDOUT_SEED
 HELDOUT_SEED = 300
 # The bundled demo (make demo-data): a new session, seed 11, in trained layout day 0.
@@ -47,12 +56,14 @@ def _simulate_days(data: Path, minutes: float) -> list[Path]:
 
     out = []
     for day in TRAIN_DAYS:
-        d = data / f"day{day}"
-        rc = sim_main(["session", "--out", str(d), "--day", str(day), "--minutes",
-                       str(minutes), "--seed", str(100 + day), "--force"])
-        if rc:
-            raise RuntimeError(f"host.sim failed for day {day}")
-        out.append(d)
+        for k in range(SESSIONS_PER_DAY):
+            d = data / f"day{day}_s{k}"
+            rc = sim_main(["session", "--out", str(d), "--day", str(day), "--minutes",
+                           str(minutes / SESSIONS_PER_DAY), "--seed", str(100 + 10 * day + k),
+                           "--force"])
+            if rc:
+                raise RuntimeError(f"host.sim failed for day {day} session {k}")
+            out.append(d)
     return out
 
 
@@ -107,6 +118,8 @@ def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict
     timings: dict[str, float] = {}
     t0 = time.monotonic()
     data = work / "data"
+    if data.exists():  # sessions from an older layout of this directory would join training
+        shutil.rmtree(data)
     _simulate_days(data, minutes)
     timings["simulate_s"] = time.monotonic() - t0
     run = work / "run"
@@ -120,6 +133,7 @@ def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict
     metrics = load_model(out).meta.metrics  # the run's metrics + export's constant baseline
     card = {
         "train_days": list(TRAIN_DAYS), "minutes_per_day": minutes,
+        "sessions_per_day": SESSIONS_PER_DAY,
         "train_args": TRAIN_ARGS, "parity": parity,
         "blocked": {"lstm": {k: v for k, v in metrics.items() if k != "constant_baseline"},
                     "constant": metrics["constant_baseline"]},
