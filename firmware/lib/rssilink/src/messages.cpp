@@ -6,14 +6,40 @@
 
 namespace rssilink {
 
+namespace {
+
+constexpr size_t kSampleSize = 10;
+
+// The node's sample (id, role, seq, node ms, RSSI, flags) has the same 10-byte
+// layout in the ESP-NOW packet and in the serial READING body; both structs
+// carry these fields under the same names.
+template <typename Sample>
+void put_sample(uint8_t* b, const Sample& s) {
+    b[0] = s.node_id;
+    b[1] = s.role;
+    put_u16(b + 2, s.seq);
+    put_u32(b + 4, s.node_ms);
+    b[8] = static_cast<uint8_t>(s.rssi_dbm);
+    b[9] = s.flags;
+}
+
+template <typename Sample>
+bool get_sample(const uint8_t* b, Sample* s) {
+    if (b[1] > kRoleReference) return false;
+    s->node_id = b[0];
+    s->role = b[1];
+    s->seq = get_u16(b + 2);
+    s->node_ms = get_u32(b + 4);
+    s->rssi_dbm = static_cast<int8_t>(b[8]);
+    s->flags = b[9];
+    return true;
+}
+
+}  // namespace
+
 size_t encode_body(const Reading& m, uint8_t* b) {
-    b[0] = m.node_id;
-    b[1] = m.role;
-    put_u16(b + 2, m.seq);
-    put_u32(b + 4, m.node_ms);
-    b[8] = static_cast<uint8_t>(m.rssi_dbm);
-    b[9] = m.flags;
-    put_u32(b + 10, m.coord_ms);
+    put_sample(b, m);
+    put_u32(b + kSampleSize, m.coord_ms);
     return kReadingBodySize;
 }
 
@@ -52,14 +78,8 @@ size_t encode_body(const Status& m, uint8_t* b) {
 }
 
 bool decode_body(const uint8_t* b, size_t len, Reading* m) {
-    if (len != kReadingBodySize || b[1] > kRoleReference) return false;
-    m->node_id = b[0];
-    m->role = b[1];
-    m->seq = get_u16(b + 2);
-    m->node_ms = get_u32(b + 4);
-    m->rssi_dbm = static_cast<int8_t>(b[8]);
-    m->flags = b[9];
-    m->coord_ms = get_u32(b + 10);
+    if (len != kReadingBodySize || !get_sample(b, m)) return false;
+    m->coord_ms = get_u32(b + kSampleSize);
     return true;
 }
 
@@ -103,24 +123,12 @@ bool decode_body(const uint8_t* b, size_t len, Status* m) {
 void encode_packet(const NodePacket& p, uint8_t* out) {
     out[0] = kLinkVersion;
     out[1] = kPacketReading;
-    out[2] = p.node_id;
-    out[3] = p.role;
-    put_u16(out + 4, p.seq);
-    put_u32(out + 6, p.node_ms);
-    out[10] = static_cast<uint8_t>(p.rssi_dbm);
-    out[11] = p.flags;
+    put_sample(out + 2, p);
 }
 
 bool decode_packet(const uint8_t* in, size_t len, NodePacket* p) {
     if (len != kNodePacketSize || in[0] != kLinkVersion || in[1] != kPacketReading) return false;
-    if (in[3] > kRoleReference) return false;
-    p->node_id = in[2];
-    p->role = in[3];
-    p->seq = get_u16(in + 4);
-    p->node_ms = get_u32(in + 6);
-    p->rssi_dbm = static_cast<int8_t>(in[10]);
-    p->flags = in[11];
-    return true;
+    return get_sample(in + 2, p);
 }
 
 }  // namespace rssilink
