@@ -110,11 +110,14 @@ def derive_ticks(readings: Sequence[TimedReading], camera: Sequence[CameraSample
     ticks = np.arange(first, last + 1) * tick_s
     rssi = np.full((len(ticks), len(node_ids)), np.nan, dtype=np.float32)
     age = np.full((len(ticks), len(node_ids)), np.nan, dtype=np.float32)
+    by_node: dict[int, list[tuple[float, float]]] = {node_id: [] for node_id in node_ids}
+    for r in readings:  # one pass, not one per node: sessions hold ~10^5 readings
+        if r.node_id in by_node:
+            by_node[r.node_id].append((r.t_s, r.rssi_dbm))
     for j, node_id in enumerate(node_ids):
-        own = sorted((r.t_s, r.rssi_dbm) for r in readings if r.node_id == node_id)
-        if not own:
+        if not by_node[node_id]:
             continue
-        arr = np.array(own, dtype=np.float64)
+        arr = np.array(sorted(by_node[node_id]), dtype=np.float64)
         rssi[:, j], age[:, j] = latest_before(arr[:, 0], arr[:, 1], ticks)
     x, y = interpolate_camera(camera, ticks)
     distance = np.hypot(x - wap.x_m, y - wap.y_m)
