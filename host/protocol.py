@@ -14,6 +14,7 @@ two share golden vectors in tests/vectors/.
 
 from __future__ import annotations
 
+import binascii
 import struct
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -190,25 +191,13 @@ class DecoderStats:
 # --- CRC and COBS ---------------------------------------------------------------------
 
 
-def _make_crc_table() -> tuple[int, ...]:
-    table = []
-    for byte in range(256):
-        crc = byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
-        table.append(crc & 0xFFFF)
-    return tuple(table)
-
-
-_CRC_TABLE = _make_crc_table()
-
-
 def crc16_ccitt_false(data: bytes) -> int:
-    """CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, no final xor."""
-    crc = 0xFFFF
-    for byte in data:
-        crc = ((crc << 8) & 0xFFFF) ^ _CRC_TABLE[(crc >> 8) ^ byte]
-    return crc
+    """CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, no final xor.
+
+    binascii's CRC-CCITT is this very CRC when seeded with 0xFFFF, and runs in C:
+    at a thousand frames per 50 ms tick a Python loop over the bytes costs
+    milliseconds."""
+    return binascii.crc_hqx(data, 0xFFFF)
 
 
 def cobs_encode(data: bytes) -> bytes:
@@ -238,6 +227,23 @@ def cobs_decode(data: bytes) -> bytes | None:
     (even when the bytes left would decode to the original frame), so it is
     rejected like a CRC mismatch.
     """
+    n = len(data)
+    if n < 255 and 255 not in data:
+        # Short block, the usual case: every code byte but the first stands where
+        # a zero was, so zero them in place instead of copying block by block.
+        out = bytearray(data)
+        i = 0
+        while i < n:
+            code = out[i]
+            if code == 0 or i + code > n:
+                return None
+            out[i] = 0
+            i += code
+        return bytes(out[1:])
+    return _cobs_decode_blocks(data)
+
+
+def _cobs_decode_blocks(data: bytes) -> bytes | None:
     out = bytearray()
     i, n = 0, len(data)
     while i < n:
@@ -370,18 +376,25 @@ class FrameDecoder:
 
     def feed(self, data: bytes) -> list[Message]:
         self.stats.bytes_fed += len(data)
-        messages: list[Message] = []
-        start = 0
-        while True:
-            end = data.find(b"\x00", start)
-            if end < 0:
-                self._append(data[start:])
-                return messages
-            self._append(data[start:end])
-            msg = self._finish_frame()
+        pieces = data.split(b"\x00")
+        if len(pieces) == 1:  # no delimiter: the frame in progress goes on
+            self._append(data)
+            return []
+        # The first piece ends the frame in progress, the last starts the next one, and
+        # every piece between is a whole frame already (the bulk at high rates).
+        self._append(pieces[0])
+        first = self._finish_frame()
+        messages = [] if first is None else [first]
+        for frame in pieces[1:-1]:
+            if len(frame) > MAX_ENCODED:
+                self.stats.malformed += 1
+                self.stats.bytes_skipped += len(frame)
+                continue
+            msg = self._frame_message(frame)
             if msg is not None:
                 messages.append(msg)
-            start = end + 1
+        self._append(pieces[-1])
+        return messages
 
     def _append(self, chunk: bytes) -> None:
         if not chunk:
@@ -403,6 +416,10 @@ class FrameDecoder:
         if not self._synced or self._overflowed:
             self._synced, self._overflowed = True, False
             return None
+        return self._frame_message(frame)
+
+    def _frame_message(self, frame: bytes) -> Message | None:
+        """One whole frame between delimiters, COBS-encoded; None if it is rejected."""
         if not frame:
             return None  # back-to-back delimiters are legal padding
         payload = cobs_decode(frame)
@@ -439,26 +456,28 @@ class FrameDecoder:
         st.frames_ok += 1
         name = TYPE_NAMES[msg_type]
         st.per_type[name] = st.per_type.get(name, 0) + 1
-        if isinstance(msg, Reading):
-            self._track_sequence(msg)
+        if msg_type == MSG_READING:
+            self._track_sequence(msg)  # type: ignore[arg-type]
         return msg
 
     def _track_sequence(self, r: Reading) -> None:
         st = self.stats
-        st.readings_per_node[r.node_id] = st.readings_per_node.get(r.node_id, 0) + 1
-        last = self._last_sample.get(r.node_id)
-        self._last_sample[r.node_id] = (r.seq, r.node_ms)
-        st.seq_gaps.setdefault(r.node_id, 0)
-        if last is None:
+        node, sample = r.node_id, (r.seq, r.node_ms)
+        last = self._last_sample.get(node)
+        self._last_sample[node] = sample
+        if last is None:  # first reading of this node
+            st.readings_per_node[node] = 1
+            st.seq_gaps.setdefault(node, 0)
             return
-        if last == (r.seq, r.node_ms):  # the same sample again
-            st.seq_duplicates[r.node_id] = st.seq_duplicates.get(r.node_id, 0) + 1
+        st.readings_per_node[node] += 1
+        if last == sample:  # the same sample again
+            st.seq_duplicates[node] = st.seq_duplicates.get(node, 0) + 1
             return
-        missing = (r.seq - last[0] - 1) & 0xFFFF
-        if r.boot or missing >= 0x8000:  # a reboot (seq went back, or restarted at BOOT)
-            st.seq_restarts[r.node_id] = st.seq_restarts.get(r.node_id, 0) + 1
-        else:
-            st.seq_gaps[r.node_id] += missing
+        missing = (sample[0] - last[0] - 1) & 0xFFFF
+        if r.flags & FLAG_BOOT or missing >= 0x8000:  # a reboot (seq restarted or went back)
+            st.seq_restarts[node] = st.seq_restarts.get(node, 0) + 1
+        elif missing:
+            st.seq_gaps[node] += missing
 
 
 def decode_all(data: bytes, start_synced: bool = True) -> tuple[list[Message], DecoderStats]:
