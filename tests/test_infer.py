@@ -310,18 +310,26 @@ def test_text_line_shows_the_constant_beside_the_running_mae() -> None:
     assert "| truth 2.20 m  MAE 15.0 cm, constant 40.0 cm (2)" in writer.stream.getvalue()
 
 
-def test_hand_formatted_json_lines_equal_the_dict_form() -> None:
+@pytest.mark.parametrize("labels", [("target", "1", "2", "3", "4"),
+                                    ("1", "2", "target", "3", "4")])
+def test_hand_formatted_json_lines_equal_the_dict_form(labels: tuple[str, ...]) -> None:
     import io
 
     from host.infer.estimator import TickResult
     from host.infer.output import JsonLinesWriter, TickRows, TruthColumns
     from host.infer.truth import RunningComparison
 
+    # Rows 0-2 are special (truth target, degraded, none) and rows 3-4 plain: the plain
+    # ones take the per-tick template, which must give the same bytes as format_row.
     result = TickResult(
-        t_s=12.35, target_ids=np.array([0, 5, 6]), node_labels=("target", "1", "2", "3", "4"),
-        status=np.array([0, 1, 2], np.int8), distance_m=np.array([1.25, 2.5, np.nan], np.float32),
-        confidence=np.array([0.5, 0.25, np.nan], np.float32), bin=np.array([3, 14, -1]),
-        ages_s=np.array([[0.01, 0.02, np.nan, 0.7, 0.04]] * 3, np.float32),
+        t_s=12.35, target_ids=np.array([0, 5, 6, 7, 8]), node_labels=labels,
+        status=np.array([0, 1, 2, 0, 0], np.int8),
+        distance_m=np.array([1.25, 2.5, np.nan, 0.75, 3.0], np.float32),
+        confidence=np.array([0.5, 0.25, np.nan, 0.125, 0.9], np.float32),
+        bin=np.array([3, 14, -1, 1, 29]),
+        ages_s=np.array([[0.01, 0.02, np.nan, 0.7, 0.04]] * 3
+                        + [[0.01, 0.02, 0.03, 0.04, 0.05], [0.5, 0.25, 0.0, 0.1, 0.049]],
+                        np.float32),
         reasons={1: 'degraded: node "3" silent 0.70 s', 2: "no reading yet"})
     error = RunningComparison(2.0)
     error.update(1.0, 1.1)
@@ -329,8 +337,10 @@ def test_hand_formatted_json_lines_equal_the_dict_form() -> None:
     writer = JsonLinesWriter(io.StringIO(), list(np.linspace(0.3, 3.0, 31)))
     writer.write(result, truth)
     rows = TickRows(result, writer.edges)
-    lines = writer.stream.getvalue().splitlines()
-    assert [json.loads(line) for line in lines] == [rows.as_dict(i, truth) for i in range(3)]
+    text = writer.stream.getvalue()
+    assert [json.loads(line) for line in text.splitlines()] == [
+        rows.as_dict(i, truth) for i in range(5)]
+    assert text == "".join(writer.format_row(rows, i, truth) for i in range(5))
 
 
 def test_out_refuses_to_replace_a_file_and_bad_sources_get_one_line(

@@ -17,7 +17,7 @@ from typing import IO
 
 import numpy as np
 
-from host.infer.estimator import STATUS_NAMES, STATUS_NONE, TickResult
+from host.infer.estimator import STATUS_NAMES, STATUS_NONE, STATUS_OK, TickResult
 from host.infer.truth import RunningComparison
 
 
@@ -58,12 +58,17 @@ class TickRows:
         self.bin = result.bin.tolist()
         self.low = np.round(edges[chosen], 4).tolist()
         self.high = np.round(edges[chosen + 1], 4).tolist()
-        self.ages = np.round(result.ages_s.astype(np.float64), 3).tolist()
+        self._ages = np.round(result.ages_s.astype(np.float64), 3)
+        self.ages = self._ages.tolist()
         self.labels = result.node_labels
         self.reasons = result.reasons
 
     def __len__(self) -> int:
         return len(self.target)
+
+    def age_columns(self) -> list[list[float]]:
+        """The ages node by node (one list per column of node_labels)."""
+        return self._ages.T.tolist()
 
     def as_dict(self, row: int, truth: TruthColumns) -> dict[str, object]:
         target = self.target[row]
@@ -148,7 +153,49 @@ class JsonLinesWriter(EstimateWriter):
 
     Formatted by hand rather than by json.dumps of a dict: at a thousand targets
     per tick this is the difference between fitting in the 50 ms tick and not.
-    The fields and their order are exactly those of `TickRows.as_dict`."""
+    The fields and their order are exactly those of `TickRows.as_dict`. Plain rows
+    (ok, no ground truth, every number finite), nearly all of them in a big
+    deployment, are filled into one template per tick; the rest take `format_row`.
+    """
+
+    def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
+        rows = TickRows(result, self.edges)
+        lines = self._plain_lines(rows)
+        for row in self._special_rows(rows, result, truth):
+            lines[row] = self.format_row(rows, row, truth)
+        self.stream.write("".join(lines))
+        self.stream.flush()
+
+    @staticmethod
+    def _special_rows(rows: TickRows, result: TickResult, truth: TruthColumns) -> list[int]:
+        special = result.status != STATUS_OK
+        special |= ~np.isfinite(result.ages_s).all(axis=1)
+        special |= ~(np.isfinite(result.distance_m) & np.isfinite(result.confidence))
+        if truth.target_id is not None:
+            special |= result.target_ids == truth.target_id
+        return [*np.flatnonzero(special).tolist(), *rows.reasons]
+
+    @staticmethod
+    def _plain_lines(rows: TickRows) -> list[str]:
+        """Every row as if it were plain; `write` replaces the ones that are not."""
+        if not len(rows):
+            return []
+        # One %-template per tick: the tick's time and the node labels are fixed in it.
+        age_keys = ["%d" if label == "target" else label.replace("%", "%%")
+                    for label in rows.labels]
+        ages = ", ".join(f'"{key}": %r' for key in age_keys)
+        template = ('{"t_s": ' + repr(rows.t_s) + ', "target": %d, "status": "ok", '
+                    '"distance_m": %r, "confidence": %r, "bin": %d, "bin_low_m": %r, '
+                    '"bin_high_m": %r, "ages_s": {' + ages + '}, "reason": null, '
+                    '"truth_m": null, "running_mae_m": null, '
+                    '"running_constant_mae_m": null}\n')
+        columns: list[list] = [rows.target, rows.distance, rows.confidence, rows.bin,
+                               rows.low, rows.high]
+        for key, ages_of_node in zip(age_keys, rows.age_columns(), strict=True):
+            if key == "%d":  # the target's own id is its age key: filled in twice
+                columns.append(rows.target)
+            columns.append(ages_of_node)
+        return list(map(template.__mod__, zip(*columns, strict=True)))
 
     def format_row(self, rows: TickRows, row: int, truth: TruthColumns) -> str:
         target = rows.target[row]
