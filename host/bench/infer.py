@@ -28,7 +28,7 @@ import numpy as np
 
 from host.infer.estimator import LiveEstimator
 from host.infer.output import JsonLinesWriter
-from host.infer.runner import TickLoop
+from host.infer.runner import TickLoop, settle_heap
 from host.onnx_model import DistanceModel, default_threads, load_model
 from host.protocol import FLAG_ASSOCIATED, FrameDecoder, Reading, encode_frame
 from host.serial_link import SerialSource, monotonic_clock
@@ -149,14 +149,17 @@ def _capacity_point(model: DistanceModel, k: int, ticks: int, rng: np.random.Gen
     # Pre-encoded: producing the bytes is the coordinators' work, not the CCU's.
     ticks_bytes = [_tick_streams(k, refs, rng.integers(-80, -35, k), s) for s in range(8)]
     total, dec, inf, outp = [], [], [], []
+    settle_heap()  # as host.infer does before its loop
     for s in range(model.meta.window + ticks):
         t = s * tick_s
         t0 = time.perf_counter()
         decoded = [(link * 256, decoders[link].feed(data))
                    for link, data in enumerate(ticks_bytes[s % len(ticks_bytes)])]
         t1 = time.perf_counter()
-        for base, msgs in decoded:
+        for base, msgs in decoded:  # as TickLoop._handle, node ids made global per link
             for m in msgs:
+                if not m.valid:
+                    continue
                 target = m.role == "target"
                 estimator.add(t - 0.003, base + m.node_id if target else m.node_id,
                               float(m.rssi_dbm), target)
@@ -203,6 +206,7 @@ def bench_end_to_end(model: DistanceModel, seconds: float) -> tuple[float, float
         pending.clear()
 
     loop = TickLoop(LiveEstimator(model), on_tick, on_arrival=pending.append)
+    settle_heap()
     stop = threading.Event()
     refs = model.meta.reference_ids
 

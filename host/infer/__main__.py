@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
+import numpy as np
+
 from host.infer.estimator import DEFAULT_MAX_AGE_S, DEFAULT_STALE_AFTER_S, LiveEstimator
 from host.infer.output import (
     NO_TRUTH,
@@ -33,7 +35,7 @@ from host.infer.output import (
     TextWriter,
     TruthColumns,
 )
-from host.infer.runner import TickLoop
+from host.infer.runner import TickLoop, settle_heap
 from host.infer.simulated import SimulationError, simulate_recording
 from host.infer.truth import CameraTruth, RunningComparison
 from host.onnx_model import DistanceModel, ModelError, load_model
@@ -201,13 +203,13 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         columns = NO_TRUTH
         if truth is not None:
             columns = TruthColumns(truth.target_id, truth.at(result.t_s), error)
-            rows = [i for i, t in enumerate(result.target_ids) if t == truth.target_id]
-            for i in rows:
+            for i in np.flatnonzero(result.target_ids == truth.target_id).tolist():
                 error.update(float(result.distance_m[i]), columns.truth_m)
         for w in writers:
             w.write(result, columns)
 
     loop = TickLoop(estimator, on_tick, on_event=_note)
+    settle_heap()
     stop = threading.Event()
     interrupted = False
     try:

@@ -11,6 +11,7 @@ silence is exactly what makes estimates degraded and then absent.
 
 from __future__ import annotations
 
+import gc
 import math
 import queue
 import threading
@@ -24,6 +25,17 @@ from host.protocol import Hello, Reading
 from host.serial_link import Item, LinkEvent, StreamDecoder
 
 _END = object()  # the reader thread's "source exhausted" marker
+
+
+def settle_heap() -> None:
+    """Take everything loaded so far (torch, onnx, the model) out of the cyclic GC's scans.
+
+    The live loop makes thousands of short-lived objects a tick, so the collector runs
+    often; a full collection over the ~170 000 start-up objects stalls a tick by
+    10-15 ms at a thousand targets. Frozen objects are never scanned (nor freed, and
+    they are meant to live as long as the process)."""
+    gc.collect()
+    gc.freeze()
 
 
 @dataclass
