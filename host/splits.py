@@ -6,9 +6,10 @@
 - blocked: each session cut into five contiguous time blocks; each block is the test
   set once, and training windows must lie at least W ticks away from it on both
   sides (a purge gap), so no training window overlaps a test window.
-- loso: leave one session out; optionally the first `adapt_s` seconds of the held-out
-  session join the training set (adaptation to a changed room), with a purge gap of
-  W ticks before the test part begins.
+- loso: leave one session out (or, with groups, one group of sessions per fold);
+  optionally the first `adapt_s` seconds of each held-out session join the training
+  set (adaptation to a changed room), with a purge gap of W ticks before the test
+  part begins.
 """
 
 from __future__ import annotations
@@ -79,37 +80,59 @@ def blocked_splits(windows: WindowSet, n_folds: int = 5, purge: int | None = Non
     return splits
 
 
-def loso_splits(windows: WindowSet, adapt_s: float = 0.0,
-                purge: int | None = None) -> list[Split]:
-    """Leave one session out; the held-out session's first `adapt_s` seconds may adapt."""
+def loso_splits(windows: WindowSet, adapt_s: float = 0.0, purge: int | None = None,
+                groups: int = 0) -> list[Split]:
+    """Leave sessions out: one fold per session, or (groups = G) the sessions dealt into G
+    folds in name order, session i into fold i mod G, each fold held out once.
+
+    Dealt in turn, sessions named by layout then take (day0_s0, day0_s1, ..., day1_s0,
+    ...) give folds that each hold out one session of every layout: a new session in a
+    known room, with every room still in training. The first `adapt_s` seconds of each
+    held-out session may join the training set, with a purge gap of W ticks after them.
+    """
     purge = windows.window if purge is None else purge
     sessions = np.unique(windows.session)
     if len(sessions) < 2:
         raise ValueError("loso needs at least two sessions")
+    if groups < 0 or groups == 1:
+        raise ValueError(f"loso groups must be 0 (one session per fold) or >= 2, not {groups}")
+    order = sorted(sessions, key=lambda s: windows.names[s])
+    n_folds = len(order) if groups == 0 else min(groups, len(order))
     splits = []
-    for k, s in enumerate(sessions):
-        held = np.flatnonzero(windows.session == s)
-        others = np.flatnonzero(windows.session != s)
-        t0 = windows.t_s[held].min()
-        adapt = held[windows.t_s[held] - t0 < adapt_s] if adapt_s > 0 else held[:0]
-        if len(adapt):
-            cut = int(windows.end_tick[adapt].max())
-            test = held[windows.end_tick[held] - windows.window + 1 > cut + purge]
-        else:
-            test = held
-        desc = f"held out {windows.names[s]}"
+    for k in range(n_folds):
+        held_out = order[k::n_folds]
+        train, test = [np.flatnonzero(~np.isin(windows.session, held_out))], []
+        for s in held_out:
+            adapt, rest = _adaptation_part(windows, s, adapt_s, purge)
+            train.append(adapt)
+            test.append(rest)
+        desc = "held out " + ", ".join(windows.names[s] for s in held_out)
         if adapt_s > 0:
-            desc += f", adapted on its first {adapt_s:g} s ({len(adapt)} windows)"
-        splits.append(Split("loso", k, np.sort(np.concatenate([others, adapt])), test, desc))
+            desc += f", each adapted on its first {adapt_s:g} s"
+        splits.append(Split("loso", k, np.sort(np.concatenate(train)),
+                            np.sort(np.concatenate(test)), desc))
     return splits
 
 
+def _adaptation_part(windows: WindowSet, session: int, adapt_s: float,
+                     purge: int) -> tuple[np.ndarray, np.ndarray]:
+    """A held-out session's first adapt_s seconds (training) and the purged rest (test)."""
+    held = np.flatnonzero(windows.session == session)
+    if adapt_s <= 0:
+        return held[:0], held
+    adapt = held[windows.t_s[held] - windows.t_s[held].min() < adapt_s]
+    if not len(adapt):
+        return adapt, held
+    cut = int(windows.end_tick[adapt].max())
+    return adapt, held[windows.end_tick[held] - windows.window + 1 > cut + purge]
+
+
 def make_splits(windows: WindowSet, protocol: str, seed: int = 0, n_folds: int = 5,
-                adapt_s: float = 0.0) -> list[Split]:
+                adapt_s: float = 0.0, loso_groups: int = 0) -> list[Split]:
     if protocol == "paper":
         return paper_split(windows, seed)
     if protocol == "blocked":
         return blocked_splits(windows, n_folds)
     if protocol == "loso":
-        return loso_splits(windows, adapt_s)
+        return loso_splits(windows, adapt_s, groups=loso_groups)
     raise ValueError(f"unknown protocol {protocol!r} (have: {', '.join(PROTOCOLS)})")

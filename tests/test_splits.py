@@ -64,6 +64,24 @@ def test_loso_holds_out_whole_sessions_and_adapts_on_their_start() -> None:
         loso_splits(windows((100,)))
 
 
+def test_loso_groups_hold_out_one_session_of_every_layout_per_fold() -> None:
+    ws = windows((50,) * 6)
+    ws.names = ("day0_s0", "day0_s1", "day1_s0", "day1_s1", "day2_s0", "day2_s1")
+    splits = loso_splits(ws, groups=2)
+    held = [sorted(ws.names[s] for s in set(ws.session[f.test])) for f in splits]
+    assert held == [["day0_s0", "day1_s0", "day2_s0"], ["day0_s1", "day1_s1", "day2_s1"]]
+    for f in splits:
+        assert not set(ws.session[f.train]) & set(ws.session[f.test])
+        assert len(f.train) + len(f.test) == len(ws)
+    tested = np.concatenate([f.test for f in splits])
+    assert sorted(tested) == list(range(len(ws)))  # every window tested exactly once
+    adapted = loso_splits(ws, adapt_s=1.0, groups=2)[0]  # 10 ticks of each held-out session
+    for s in (0, 2, 4):
+        assert np.sum(ws.session[adapted.train] == s) == 10
+    with pytest.raises(ValueError, match="groups"):
+        loso_splits(ws, groups=1)
+
+
 def test_unknown_protocol_is_rejected() -> None:
     with pytest.raises(ValueError, match="unknown protocol"):
         make_splits(windows(), "random")
