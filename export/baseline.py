@@ -3,9 +3,10 @@
 Every accuracy figure stands next to a constant prediction (the training mean
 distance). The checkpoint's metrics have no baseline, so export recomputes it on
 the run's own data, protocol, seed and folds (config.json) and stores both, plus
-the value the constant predicts for the shipped network: the mean of the last
-fold's training part, the data the checkpoint's network (the last fold's) was
-trained on. host.infer scores that value live, beside the network.
+the value the constant predicts for the shipped network: the mean distance of the
+data the checkpoint's network was trained on (the last fold's training part, or
+every window for a run with --refit). host.infer scores that value live, beside
+the network.
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ def constant_baseline(series: list[SessionSeries], config: dict[str, Any]) -> Co
     seed = int(config.get("seed", 0))
     splits = make_splits(windows, str(config["protocol"]), seed,
                          n_folds=int(config.get("n_folds", 5)),
-                         adapt_s=float(config.get("adapt_s", 0.0)))
+                         adapt_s=float(config.get("adapt_s", 0.0)),
+                         loso_groups=int(config.get("loso_groups", 0)))
     parts, tested = [], []
     constant = ConstantMean()
     for split in splits:
@@ -50,4 +52,6 @@ def constant_baseline(series: list[SessionSeries], config: dict[str, Any]) -> Co
     # Time order within each session, as the run's own metrics (the bootstrap needs it).
     order = np.lexsort((windows.t_s[idx], windows.session[idx]))
     report = summarise_errors(WindowErrors.concat(parts).take(order), seed=seed).to_dict()
+    if config.get("refit"):
+        constant = ConstantMean().fit(windows.x_dbm, windows.y_m)
     return ConstantScore(metrics=report, prediction_m=constant.value_m)

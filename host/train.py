@@ -15,7 +15,9 @@ CSV files (imported on the fly). The run directory holds:
 
 Under `blocked` and `loso` every fold trains its own model (normalisation and bins
 refitted on the fold's training part); metrics pool the folds' test predictions and
-the checkpoint holds the last fold's model.
+the checkpoint holds the last fold's model, or with `--refit` one more model trained
+the same way on every window (the metrics then describe the recipe, measured on
+data each fold's model never saw).
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from host.session import SessionError
 from host.splits import PROTOCOLS, Split, make_splits
 
 CHECKPOINT_FILE = "checkpoint.pt"
+LR_SCHEDULES = ("constant", "cosine")
 # Models whose input is not the paper's 20-tick window (see docs/evaluation.md).
 MODEL_WINDOWS = {"ctxridge": 400}
 PREDICT_BATCH = 4096
@@ -65,6 +68,7 @@ class TrainConfig:
     iterations: int = 3000
     batch_size: int = 1024
     lr: float = 1e-4
+    lr_schedule: str = "constant"  # or "cosine": lr decays to 0 over the iterations
     clip_norm: float = 10.0
     weight_decay: float = 0.0
     seed: int = 0
@@ -73,6 +77,8 @@ class TrainConfig:
     n_bins: int = DEFAULT_BINS
     n_folds: int = 5
     adapt_s: float = 0.0
+    loso_groups: int = 0  # loso: 0 = one session per fold, G = sessions dealt into G folds
+    refit: bool = False  # after the folds, train the checkpoint's model on every window
     eval_every: int = 100
     threads: int = 2
 
@@ -92,6 +98,12 @@ class ProtocolResult:
     config: TrainConfig
     windows: WindowSet
     folds: list[FoldResult]
+    refitted: FoldResult | None = None  # trained on every window (cfg.refit); no test part
+
+    @property
+    def final(self) -> FoldResult:
+        """The model the checkpoint holds: the refit one, else the last fold's."""
+        return self.refitted if self.refitted is not None else self.folds[-1]
 
     def pooled(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(test indices, predictions, fold of each) over all folds."""
@@ -135,6 +147,10 @@ def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarra
                   cfg: TrainConfig, bar: tqdm | None) -> list[dict[str, float]]:
     """Adam on cross-entropy with global-norm clipping; shuffled epochs of batches."""
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    # Cosine decay: the last iterations take small steps, so the weights kept do not
+    # depend on where the last few noisy mini-batches happened to throw them.
+    schedule = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.iterations)
+                if cfg.lr_schedule == "cosine" else None)
     loss_fn = torch.nn.CrossEntropyLoss()
     gen = torch.Generator().manual_seed(cfg.seed)
     xt, yt = torch.from_numpy(x_train), torch.from_numpy(labels)
@@ -152,6 +168,8 @@ def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarra
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip_norm)
         opt.step()
+        if schedule is not None:
+            schedule.step()
         if bar is not None:
             bar.update(1)
             if it % 50 == 0:
@@ -189,11 +207,21 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
 
 
 def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True) -> ProtocolResult:
-    splits = make_splits(windows, cfg.protocol, cfg.seed, cfg.n_folds, cfg.adapt_s)
-    with tqdm(total=cfg.iterations * len(splits), desc=f"{cfg.model}/{cfg.protocol}",
+    splits = make_splits(windows, cfg.protocol, cfg.seed, cfg.n_folds, cfg.adapt_s,
+                         cfg.loso_groups)
+    fits = len(splits) + int(cfg.refit)
+    with tqdm(total=cfg.iterations * fits, desc=f"{cfg.model}/{cfg.protocol}",
               unit="it", disable=not progress, file=sys.stderr) as bar:
         folds = [train_fold(windows, s, cfg, bar) for s in splits]
-    return ProtocolResult(cfg, windows, folds)
+        refitted = None
+        if cfg.refit:
+            # The folds measured the recipe; the model shipped is the recipe on all data.
+            everything = Split("refit", len(splits), np.arange(len(windows)),
+                               np.zeros(0, dtype=np.int64),
+                               f"refit on all {len(windows)} windows; metrics from the "
+                               f"{len(splits)} {cfg.protocol} folds")
+            refitted = train_fold(windows, everything, cfg, bar)
+    return ProtocolResult(cfg, windows, folds, refitted)
 
 
 def fold_errors(result: ProtocolResult) -> tuple[WindowErrors, np.ndarray]:
@@ -228,7 +256,7 @@ def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
 
 def checkpoint_dict(result: ProtocolResult, series: list[SessionSeries],
                     metrics: dict[str, Any]) -> dict[str, Any]:
-    fold = result.folds[-1]
+    fold = result.final
     cfg = result.config
     return {
         "model_name": cfg.model,
@@ -304,6 +332,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=d.iterations)
     p.add_argument("--batch-size", type=int, default=d.batch_size)
     p.add_argument("--lr", type=float, default=d.lr)
+    p.add_argument("--lr-schedule", default=d.lr_schedule, choices=LR_SCHEDULES,
+                   help="constant (the paper's) or cosine decay to 0 over the iterations")
     p.add_argument("--clip-norm", type=float, default=d.clip_norm)
     p.add_argument("--weight-decay", type=float, default=d.weight_decay)
     p.add_argument("--seed", type=int, default=d.seed)
@@ -315,6 +345,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--folds", type=int, default=d.n_folds, help="blocked: number of folds")
     p.add_argument("--adapt-s", type=float, default=d.adapt_s,
                    help="loso: seconds of the held-out session used for adaptation")
+    p.add_argument("--loso-groups", type=int, default=d.loso_groups, metavar="G",
+                   help="loso: deal the sessions (name order) into G folds, session i into "
+                        "fold i mod G (default 0: one session per fold)")
+    p.add_argument("--refit", action="store_true",
+                   help="after the folds, train the checkpoint's model on every window")
     p.add_argument("--eval-every", type=int, default=d.eval_every,
                    help="iterations between test evaluations (for the curves)")
     p.add_argument("--threads", type=int, default=d.threads)
@@ -330,11 +365,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = TrainConfig(model=args.model, model_kwargs=_parse_kwargs(args.set),
                           protocol=args.protocol, iterations=args.iterations,
-                          batch_size=args.batch_size, lr=args.lr, clip_norm=args.clip_norm,
+                          batch_size=args.batch_size, lr=args.lr,
+                          lr_schedule=args.lr_schedule, clip_norm=args.clip_norm,
                           weight_decay=args.weight_decay, seed=args.seed,
                           window=args.window or MODEL_WINDOWS.get(args.model, DEFAULT_WINDOW),
                           kernel=args.kernel, n_bins=args.bins, n_folds=args.folds,
-                          adapt_s=args.adapt_s, eval_every=args.eval_every,
+                          adapt_s=args.adapt_s, loso_groups=args.loso_groups,
+                          refit=args.refit, eval_every=args.eval_every,
                           threads=args.threads)
         set_determinism(cfg.seed, cfg.threads)
         series, windows = load_windows(args.data, cfg.window, cfg.kernel)

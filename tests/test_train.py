@@ -81,6 +81,25 @@ def test_blocked_trains_a_model_per_fold(session_dir: Path, tmp_path: Path) -> N
     assert sum(f["n_test"] for f in metrics["folds"]) == metrics["overall"]["n"]
 
 
+def test_grouped_loso_with_refit_ships_a_model_trained_on_every_window(tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    for day in range(2):
+        for k in range(2):
+            write_synthetic_session(data / f"day{day}_s{k}", n_ticks=150, seed=10 * day + k)
+    out = tmp_path / "run"
+    _train(data, out, "fcn", "loso", extra=("--no-plots", "--loso-groups", "2", "--refit"))
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert [f["description"] for f in metrics["folds"]] == [
+        "held out day0_s0, day1_s0", "held out day0_s1, day1_s1"]
+    assert sum(f["n_test"] for f in metrics["folds"]) == metrics["overall"]["n"]
+    _, ckpt = load_checkpoint(out)
+    windows = make_windows([prepare_session(s) for s in load_sessions(data)], 20)
+    flat = windows.x_dbm.reshape(-1, 5).astype(np.float64)
+    np.testing.assert_allclose(ckpt["norm_mean"], flat.mean(axis=0))  # all windows, not a fold
+    assert ckpt["fold"].startswith(f"refit on all {len(windows)} windows")
+    assert json.loads((out / "config.json").read_text())["refit"] is True
+
+
 def test_context_ridge_is_fitted_in_closed_form(session_dir: Path, tmp_path: Path) -> None:
     _train(session_dir, tmp_path / "ctx", "ctxridge", "blocked",
            extra=("--no-plots", "--window", "40", "--set", "contexts=[1,10,40]",
