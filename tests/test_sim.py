@@ -193,8 +193,9 @@ def test_impossible_worlds_are_rejected():
     raw["nodes"].append({"node_id": 1, "role": "reference", "x_m": 0.0, "y_m": 0.0})
     with pytest.raises(ScenarioError, match="unique"):
         scenario_from_dict(raw)
-    with pytest.raises(ScenarioError, match="day 9"):
-        simulate(load_scenario(), day_index=9, minutes=1)
+    days = len(load_scenario().days)
+    with pytest.raises(ScenarioError, match=f"day {days}"):
+        simulate(load_scenario(), day_index=days, minutes=1)
 
 
 def test_existing_session_is_not_overwritten(tmp_path, capsys):

@@ -111,7 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "camera.csv, traces.csv (for the firmware SIL), truth.csv.")
     s.add_argument("--out", required=True, help="session directory to create")
     s.add_argument("--scenario", help="scenario JSON (default: the paper's layout)")
-    s.add_argument("--day", type=int, default=0, help="furniture layout / day index (0-3)")
+    s.add_argument("--day", type=int, default=0,
+                   help="furniture layout / day index (default scenario: 0-15; 0-3 are the "
+                        "testbed's, 4-15 extra layouts)")
     s.add_argument("--minutes", type=float, default=DEFAULT_MINUTES,
                    help=f"session length (default {DEFAULT_MINUTES:g})")
     s.add_argument("--seed", type=int, default=0, help="session seed (default 0)")

@@ -71,11 +71,21 @@ def stats_table(real: list[SessionStats], sim: Session) -> str:
     return "\n".join(lines)
 
 
+# Days 0-3 are the testbed's own layouts, the ones this report calibrates; the default
+# scenario's later days are extra furniture layouts for training the shipped model.
+CALIBRATED_DAYS = 4
+
+
+def calibrated_days(scenario: Scenario) -> range:
+    return range(min(CALIBRATED_DAYS, len(scenario.days)))
+
+
 def robustness_table(real: list[SessionStats], scenario: Scenario, minutes: float,
                      seeds: int = 5) -> str:
     """Markdown: for each role, statistic and interval, how many of days x seeds pass."""
     counts: dict[tuple[str, str, float], list[int]] = {}
-    runs = [(day, seed) for day in range(len(scenario.days)) for seed in range(seeds)]
+    days = calibrated_days(scenario)
+    runs = [(day, seed) for day in days for seed in range(seeds)]
     for day, seed in tqdm(runs, desc="days x seeds"):
         result = simulate(scenario, day, minutes, seed)
         session = Session(Path("."), result.meta, result.ticks)
@@ -91,9 +101,9 @@ def robustness_table(real: list[SessionStats], scenario: Scenario, minutes: floa
             cells = [f"{counts[(role, stat, i)][0]}/{counts[(role, stat, i)][1]}"
                      for i in intervals]
             lines.append(f"| {role} | {stat} | " + " | ".join(cells) + " |")
-    n = len(scenario.days) * seeds
+    n = len(days) * seeds
     lines.append("")
-    lines.append(f"({n} sessions: days 0-{len(scenario.days) - 1} x seeds 0-{seeds - 1}, "
+    lines.append(f"({n} sessions: days 0-{len(days) - 1} x seeds 0-{seeds - 1}, "
                  f"{minutes:g} min each; reference counts are per node, 4 per session.)")
     return "\n".join(lines)
 
@@ -188,7 +198,7 @@ def build_report(real_dir: Path, img_dir: Path, minutes: float) -> str:
         real = [load_session(import_sankhe2019(real_dir / f, root / f[:-4])) for f in REAL_FILES]
         sims = [load_session(write_sim_session(
                     simulate(scenario, day, minutes, seed=0, name=f"sim day {day}"),
-                    root / f"sim{day}")) for day in range(len(scenario.days))]
+                    root / f"sim{day}")) for day in calibrated_days(scenario)]
         real_stats = [session_stats(s) for s in real]
         table = stats_table(real_stats, sims[0])
         table += "\n\n" + robustness_table(real_stats, scenario, minutes)
