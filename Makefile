@@ -49,7 +49,7 @@ pytest: $(STAMP) sil ## the Python test suite (ends with pytest's summary line)
 test-data: $(STAMP) sil ## regenerate tests/data and tests/vectors byte for byte from the SIL build
 	$(MAKE) -C firmware test-data PY=$(abspath $(PY))
 
-model: $(STAMP) sil ## retrain the shipped LSTM on simulated days 0-2, export + verify models/lstm.onnx
+model: $(STAMP) sil ## retrain the shipped LSTM on 11 simulated layouts, export + verify models/lstm.onnx, score 5 unseen layouts
 	$(PY) -m export.shipped --out models/lstm.onnx --work build/model
 
 demo-data: $(STAMP) sil ## regenerate the bundled demo recording (a new session, seed 11, in trained layout day 0, through the SIL)

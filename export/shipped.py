@@ -1,15 +1,18 @@
 """`python -m export.shipped`: rebuild the shipped model (models/lstm.onnx) from scratch.
 
 Everything comes from what the repository can produce itself (`make model`):
-1. three simulated days (host.sim days 0, 1, 2: three furniture layouts), each recorded
-   as four shorter sessions with their own seeds, so the network sees each layout under
-   several session-level radio drifts instead of learning one session's RSSI levels;
-2. the paper's LSTM trained on them under the `blocked` protocol (host.train), whose
-   pooled test folds give the honest in-room metrics;
+1. eleven simulated furniture layouts (host.sim days 0-2, the testbed's, and 4-11, extra
+   layouts of the same room), each recorded as four 5-minute sessions with their own
+   seeds, so the network sees many layouts and, per layout, several session-level
+   radio drifts instead of learning one session's RSSI levels;
+2. a small LSTM (32, 64 cells; the paper's Table I has 64, 128) trained on them under
+   the `loso` protocol with four groups: each fold holds out one session of every
+   layout, so the pooled test folds are the honest "new session in a known room"
+   figure; then the same recipe refitted on every session is the model shipped;
 3. export with its parity check (python -m export), which also scores the constant-mean
    baseline on exactly the same folds;
-4. a held-out day (day 3, a layout the model never saw) recorded through the
-   firmware SIL and replayed through host.infer, scored against the camera next
+4. five held-out layouts the model never saw (days 3 and 12-15), each recorded through
+   the firmware SIL and replayed through host.infer, scored against the camera next
    to the constant baseline: what a user gets when the furniture moves;
 5. the bundled demo recording (host/data/demo, `make demo-data`: a new session,
    seed 11, in trained layout day 0), scored the same way, with the spread of the
@@ -31,24 +34,25 @@ from typing import Any
 
 import numpy as np
 
-TRAIN_DAYS = (0, 1, 2)
+TRAIN_DAYS = (0, 1, 2, 4, 5, 6, 7, 8, 9, 10, 11)
 # Sessions per training day, seeds 100 + 10 * day + k (k < SESSIONS_PER_DAY): never the
-# demo's seed 11 nor the held-out day's HELDOUT_SEED. One 20-minute session per layout
-# made the network learn that session's absolute RSSI levels and collapse on a new
-# session; four 5-minute sessions (same total minutes) generalise to new sessions
-# (models/README.md, "leave-one-session-out per layout").
+# demo's seed 11 nor a held-out seed 400 + day. One 20-minute session per layout made
+# the network learn that session's absolute RSSI levels and collapse on a new session;
+# four 5-minute sessions (same total minutes) generalise to new sessions.
 SESSIONS_PER_DAY = 4
-HELDOUT_DAY = 3  # a layout the model never sees; session seed HELDOUT_SEED
-HELDOUT_SEED = 300
+HELDOUT_DAYS = (3, 12, 13, 14, 15)  # layouts the model never sees; seed 400 + day
 # The bundled demo (make demo-data): a new session, seed 11, in trained layout day 0.
 DEMO_RECORDING = Path(__file__).resolve().parents[1] / "host" / "data" / "demo"
-# Chosen by blocked CV on the training days only (20 min each; test-fold MAE every 100
-# iterations up to 1500 for lr 1e-3 and 3e-3, see models/README.md): lr 1e-3 beat 3e-3
-# at every budget, and 900 iterations was the best that keeps `make model` near 5 min
-# on a 2-core machine. One thread: the same weights on any machine.
-TRAIN_ARGS = ["--model", "lstm", "--protocol", "blocked", "--folds", "3",
+# The recipe (models/README.md, "Choices"): 32/64 cells tied the paper's 64/128 on new
+# sessions and unseen layouts within the spread over seeds, at a quarter of the
+# arithmetic per window; cosine decay steadied the last iterate. Four loso groups give
+# folds that each hold out one session of every layout. One thread: the same weights on
+# any machine.
+TRAIN_ARGS = ["--model", "lstm", "--set", "cells=[32,64]", "--protocol", "loso",
+              "--loso-groups", str(SESSIONS_PER_DAY), "--refit",
               "--iterations", "900", "--batch-size", "256", "--lr", "1e-3",
-              "--eval-every", "300", "--seed", "0", "--threads", "1"]
+              "--lr-schedule", "cosine", "--eval-every", "300", "--seed", "0",
+              "--threads", "1"]
 
 
 def _simulate_days(data: Path, minutes: float) -> list[Path]:
@@ -102,13 +106,19 @@ def score_replay(onnx: Path, recording: Path, table: Path) -> dict[str, Any]:
 
 
 def _held_out(onnx: Path, work: Path, minutes: float) -> dict[str, Any]:
-    """An unseen layout (day 3) through the SIL and host.infer: the "new room" figure."""
+    """Unseen layouts through the SIL and host.infer: the "furniture moved" figures."""
     from host.infer.simulated import simulate_recording
 
-    rec = simulate_recording(work / "heldout", day=HELDOUT_DAY, minutes=minutes,
-                             seed=HELDOUT_SEED)
-    score = score_replay(onnx, rec, work / "heldout_estimates.csv")
-    return {"day": HELDOUT_DAY, "minutes": minutes, "seed": HELDOUT_SEED, **score}
+    days = {}
+    for day in HELDOUT_DAYS:
+        rec = simulate_recording(work / f"heldout_day{day}", day=day, minutes=minutes,
+                                 seed=400 + day)
+        days[str(day)] = score_replay(onnx, rec, work / f"heldout_day{day}_estimates.csv")
+    n = sum(d["n"] for d in days.values())
+    pooled = {key: sum(d[key] * d["n"] for d in days.values()) / n
+              for key in ("lstm_mae_cm", "constant_mae_cm")}
+    return {"days": list(HELDOUT_DAYS), "minutes": minutes, "seeds": "400 + day", "n": n,
+            **pooled, "per_day": days}
 
 
 def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict[str, Any]:
@@ -135,8 +145,8 @@ def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict
         "train_days": list(TRAIN_DAYS), "minutes_per_day": minutes,
         "sessions_per_day": SESSIONS_PER_DAY,
         "train_args": TRAIN_ARGS, "parity": parity,
-        "blocked": {"lstm": {k: v for k, v in metrics.items() if k != "constant_baseline"},
-                    "constant": metrics["constant_baseline"]},
+        "loso": {"lstm": {k: v for k, v in metrics.items() if k != "constant_baseline"},
+                 "constant": metrics["constant_baseline"]},
         "constant_prediction_m": load_model(out).meta.constant_prediction_m,
     }
     card["held_out"] = _held_out(out, work, heldout_minutes)
@@ -156,18 +166,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--minutes", type=float, default=20.0,
                    help="simulated minutes per training day (default %(default)s)")
     p.add_argument("--heldout-minutes", type=float, default=5.0,
-                   help="minutes of the unseen day 3 (default %(default)s)")
+                   help="minutes of each unseen layout (default %(default)s)")
     args = p.parse_args(argv)
     try:
         card = build(args.out, args.work, args.minutes, args.heldout_minutes)
     except (RuntimeError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    b, h = card["blocked"], card["held_out"]
+    b, h = card["loso"], card["held_out"]
     print(f"parity: {card['parity']}")
-    print(f"blocked (days {card['train_days']}): LSTM MAE {b['lstm']['mae_cm']['value']:.1f} cm"
-          f", constant {b['constant']['mae_cm']['value']:.1f} cm")
-    print(f"held-out day {h['day']} via SIL + host.infer: LSTM MAE {h['lstm_mae_cm']:.1f} cm, "
+    print(f"loso, {SESSIONS_PER_DAY} groups (days {card['train_days']}): LSTM MAE "
+          f"{b['lstm']['mae_cm']['value']:.1f} cm, "
+          f"constant {b['constant']['mae_cm']['value']:.1f} cm")
+    for day, d in h["per_day"].items():
+        print(f"held-out layout {day} via SIL + host.infer: LSTM MAE {d['lstm_mae_cm']:.1f} cm, "
+              f"constant {d['constant_mae_cm']:.1f} cm ({d['n']} estimates)")
+    print(f"held-out layouts {h['days']} pooled: LSTM MAE {h['lstm_mae_cm']:.1f} cm, "
           f"constant {h['constant_mae_cm']:.1f} cm ({h['n']} estimates)")
     d = card["demo"]
     print(f"bundled demo (day 0, new session seed 11) via SIL + host.infer: LSTM MAE "

@@ -75,9 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="onnxruntime intra-op threads (default: all cores)")
     sim = p.add_argument_group("--sim options")
     sim.add_argument("--sim-day", type=int, default=3,
-                     help="furniture layout (day) 0-3 (default %(default)s: a layout the "
-                          "shipped model was NOT trained on, so expect it to do worse than "
-                          "the constant; days 0-2 are the trained layouts, as in the demo)")
+                     help="furniture layout (day) 0-15 (default %(default)s: a layout the "
+                          "shipped model was NOT trained on, so expect it to do no better "
+                          "than the constant; days 0-2 and 4-11 are the trained layouts)")
     sim.add_argument("--sim-minutes", type=float, default=1.0, help="default %(default)s")
     sim.add_argument("--sim-seed", type=int, default=7, help="default %(default)s")
     sim.add_argument("--sim-targets", type=int, default=1, help="target nodes (ids 0, 5, 6 ...)")

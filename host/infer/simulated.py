@@ -9,7 +9,8 @@ how the bundled demo recording is made (`make demo-data`) and what
 
 The demo is the product's real use: a lab trains on recordings of its own room and
 then runs live in it. So it is a new session (seed 11; the shipped model's training
-days use seeds 100-102) in a furniture layout the model was trained on (day 0):
+sessions use seeds 100 + 10 * day + k) in a furniture layout the model was trained on
+(day 0):
 
     python -m host.infer.simulated --out host/data/demo --day 0 --minutes 1.5 --seed 11
 """
@@ -58,8 +59,8 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, required=True, help="session directory to (re)write")
     p.add_argument("--day", type=int, default=0,
-                   help="simulated furniture layout 0-3 (default %(default)s: the demo's, "
-                        "trained on; day 3 was not)")
+                   help="simulated furniture layout 0-15 (default %(default)s: the demo's, "
+                        "trained on; days 3 and 12-15 were not)")
     p.add_argument("--minutes", type=float, default=1.5, help="default %(default)s")
     p.add_argument("--seed", type=int, default=11,
                    help="session seed: robot path, drift, noise (default %(default)s)")
