@@ -87,7 +87,8 @@ def test_grouped_loso_with_refit_ships_a_model_trained_on_every_window(tmp_path:
         for k in range(2):
             write_synthetic_session(data / f"day{day}_s{k}", n_ticks=150, seed=10 * day + k)
     out = tmp_path / "run"
-    _train(data, out, "fcn", "loso", extra=("--no-plots", "--loso-groups", "2", "--refit"))
+    _train(data, out, "fcn", "loso", extra=("--no-plots", "--loso-groups", "2", "--refit",
+                                             "--lr-schedule", "cosine"))
     metrics = json.loads((out / "metrics.json").read_text())
     assert [f["description"] for f in metrics["folds"]] == [
         "held out day0_s0, day1_s0", "held out day0_s1, day1_s1"]
@@ -97,7 +98,16 @@ def test_grouped_loso_with_refit_ships_a_model_trained_on_every_window(tmp_path:
     flat = windows.x_dbm.reshape(-1, 5).astype(np.float64)
     np.testing.assert_allclose(ckpt["norm_mean"], flat.mean(axis=0))  # all windows, not a fold
     assert ckpt["fold"].startswith(f"refit on all {len(windows)} windows")
-    assert json.loads((out / "config.json").read_text())["refit"] is True
+    config = json.loads((out / "config.json").read_text())
+    assert config["refit"] is True and config["lr_schedule"] == "cosine"
+
+
+def test_the_shipped_recipe_is_a_valid_host_train_command_line() -> None:
+    from export.shipped import TRAIN_ARGS
+    from host.train import build_parser
+
+    args = build_parser().parse_args(["--data", "d", *TRAIN_ARGS])
+    assert (args.protocol, args.loso_groups, args.refit) == ("loso", 4, True)
 
 
 def test_context_ridge_is_fitted_in_closed_form(session_dir: Path, tmp_path: Path) -> None:
