@@ -22,10 +22,11 @@ from __future__ import annotations
 
 import glob
 import math
+import queue
 import threading
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -68,6 +69,7 @@ class Chunk:
 
     t_s: float
     data: bytes
+    link: int = 0  # which coordinator, when several are read at once (MergedSource)
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,7 @@ class LinkEvent:
     t_s: float
     name: str
     fields: dict[str, Any] = field(default_factory=dict)
+    link: int = 0
 
 
 Item = Chunk | LinkEvent
@@ -283,6 +286,71 @@ class SerialSource:
     def close(self) -> None:
         self._close_port()
 
+
+
+class MergedSource:
+    """Several coordinators read at once, one thread each, their items in one stream.
+
+    Every item is tagged with its link, the position of its port in the list: node ids
+    are only unique per coordinator, so the link is what tells two targets apart. All
+    sources share one clock, so their receive times compare."""
+
+    def __init__(self, sources: list[SerialSource]) -> None:
+        if len(sources) < 2:
+            raise ValueError("MergedSource needs at least two sources")
+        self.sources = sources
+        self.clock = sources[0].clock
+
+    @property
+    def description(self) -> str:
+        return " + ".join(f"[link {k}] {s.description}" for k, s in enumerate(self.sources))
+
+    def open(self) -> None:
+        opened: list[SerialSource] = []
+        try:
+            for source in self.sources:
+                source.open()
+                opened.append(source)
+        except BaseException:
+            for source in opened:  # all or nothing: no port left open behind an error
+                source.close()
+            raise
+
+    def items(self, stop: threading.Event | None = None) -> Iterator[Item]:
+        stop = stop or threading.Event()
+        inbox: queue.Queue[Any] = queue.Queue()
+        for link, source in enumerate(self.sources):
+            threading.Thread(target=self._pump, args=(link, source, stop, inbox),
+                             daemon=True).start()
+        running = len(self.sources)
+        while running:
+            item = inbox.get()
+            if item is None:  # one source has ended
+                running -= 1
+            elif isinstance(item, BaseException):
+                stop.set()
+                raise item
+            else:
+                yield item
+
+    @staticmethod
+    def _pump(link: int, source: SerialSource, stop: threading.Event,
+              inbox: queue.Queue[Any]) -> None:
+        try:
+            for item in source.items(stop):
+                inbox.put(replace(item, link=link))
+        except Exception as exc:  # raised where the merged stream is read
+            inbox.put(exc)
+        finally:
+            inbox.put(None)
+
+    def write(self, data: bytes) -> None:
+        for source in self.sources:
+            source.write(data)
+
+    def close(self) -> None:
+        for source in self.sources:
+            source.close()
 
 
 def _read_for_frames(read_once: Callable[[], Chunk | None], request: Callable[[], None],
