@@ -222,6 +222,68 @@ def test_live_port_through_real_pty_survives_unplug(model_path: Path, tmp_path: 
     assert any(r["status"] == "ok" and r["distance_m"] is not None for r in rows)
 
 
+def test_two_coordinators_on_two_real_ptys_give_two_target_streams(model_path: Path,
+                                                                    tmp_path: Path) -> None:
+    """Target 0 and the references on one coordinator, another target 0 on a second one:
+    the second is target 256 (link 1), its window uses the first link's references."""
+    links = [tmp_path / "coordinator_a", tmp_path / "coordinator_b"]
+    masters = [_new_pty(link) for link in links]
+    streams = [stream_chunks(30.0),
+               stream_chunks(30.0, seed=4, silent={1: 0, 2: 0, 3: 0, 4: 0})]
+    proc = subprocess.Popen([*INFER, "--onnx", str(model_path), "--port", str(links[0]),
+                             "--port", str(links[1]), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out = _Lines(proc.stdout)
+    stop = threading.Event()
+    feeders = [threading.Thread(target=_feed, args=(m, c, stop))
+               for m, c in zip(masters, streams, strict=True)]
+    try:
+        for f in feeders:
+            f.start()
+        both_ok = lambda rows: {json.loads(r)["target"] for r in rows  # noqa: E731
+                                if '"status": "ok"' in r} == {0, 256}
+        out.wait_for(both_ok, timeout_s=20)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        stop.set()
+        for f in feeders:
+            f.join()
+        if proc.poll() is None:
+            proc.kill()
+        for m in masters:
+            os.close(m)
+    stderr = proc.stderr.read()
+    assert "[link 0]" in stderr and "[link 1]" in stderr and "Traceback" not in stderr
+    rows = [json.loads(x) for x in out.drain() if x.startswith("{")]
+    ticks = {}
+    for r in rows:  # one row per target per tick, both targets in every tick
+        ticks.setdefault(r["t_s"], set()).add(r["target"])
+    assert {frozenset(v) for v in list(ticks.values())[5:-1]} == {frozenset({0, 256})}
+    late = [r for r in rows if r["target"] == 256 and r["status"] == "ok"]
+    assert set(late[-1]["ages_s"]) == {"256", "1", "2", "3", "4"}
+
+
+def test_capacity_benchmark_runs_host_infers_loop_over_several_links(model_path: Path) -> None:
+    """300 targets on two coordinator links: every one estimated in every timed tick
+    (the benchmark raises otherwise), one onnxruntime call per tick."""
+    from host.bench.infer import _capacity_point
+
+    model = load_model(model_path, threads=1)
+    k, p50, p99, decode, infer, output = _capacity_point(model, 300, 3,
+                                                         np.random.default_rng(0))
+    assert k == 300 and 0 < p50 <= p99 and min(decode, infer, output) > 0
+    # One call per tick from the first full window on: the W-th tick, then the 3 timed.
+    assert model.calls == 1 + 3
+
+
+def test_several_ports_refuse_auto_in_one_line(model_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--onnx", str(model_path), "--port", "auto", "--port", "/dev/null"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "name every port" in err and "\n" not in err
+
+
 def test_replay_in_real_time_stops_cleanly_on_ctrl_c(model_path: Path, recording: Path
                                                      ) -> None:
     proc = subprocess.Popen([*INFER, "--onnx", str(model_path), "--replay", str(recording)],

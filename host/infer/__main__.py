@@ -1,7 +1,9 @@
 """`python -m host.infer --onnx models/lstm.onnx [SOURCE]`: live distance estimates.
 
 Sources: `--port PORT` (a device path, a glob, a pyserial URL, or `auto` to find
-the coordinator among USB serial adapters), `--replay RECORDING` (a session
+the coordinator among USB serial adapters; repeat `--port` to read several
+coordinators at once, one estimate stream per target across all of them and still
+one onnxruntime call per tick), `--replay RECORDING` (a session
 directory or a raw.bin file; real time, `--speed X` or `--fast`), `--sim` (a
 fresh simulated session pushed through the firmware's SIL build). With no
 source the bundled demo recording is replayed in real time: a new session in a
@@ -39,7 +41,14 @@ from host.infer.runner import TickLoop, settle_heap
 from host.infer.simulated import SimulationError, simulate_recording
 from host.infer.truth import CameraTruth, RunningComparison
 from host.onnx_model import DistanceModel, ModelError, load_model
-from host.serial_link import DEFAULT_BAUD, LinkError, ReplaySource, SerialSource, monotonic_clock
+from host.serial_link import (
+    DEFAULT_BAUD,
+    LinkError,
+    MergedSource,
+    ReplaySource,
+    SerialSource,
+    monotonic_clock,
+)
 from host.session import META_FILE, SessionError, SessionMeta, read_meta
 
 DEMO_RECORDING = Path(__file__).resolve().parent.parent / "data" / "demo"
@@ -52,7 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--onnx", type=Path, default=DEFAULT_MODEL,
                    help="exported model (python -m export), default %(default)s")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--port", help="serial device, glob or pyserial URL; 'auto' to detect")
+    src.add_argument("--port", action="append", metavar="PORT",
+                     help="serial device, glob or pyserial URL; 'auto' to detect. Repeat "
+                          "for several coordinators: a target on the k-th extra port "
+                          "(k = 1, 2, ...) is numbered k*256 + its id")
     src.add_argument("--replay", type=Path, metavar="RECORDING",
                      help="session directory or raw.bin to play back")
     src.add_argument("--sim", action="store_true",
@@ -88,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
 class SourcePlan:
     """What to read, how fast, and what the recording says about itself (if anything)."""
 
-    source: SerialSource | ReplaySource
+    source: SerialSource | MergedSource | ReplaySource
     paced: bool
     speed: float
     meta: SessionMeta | None
@@ -104,9 +116,8 @@ def _plan(args: argparse.Namespace, scratch: Path) -> SourcePlan:
     if speed <= 0:
         raise LinkError(f"--speed must be positive, got {args.speed}")
     if args.port is not None:
-        port = None if args.port == "auto" else args.port
-        source = SerialSource(port, baud=args.baud, clock=monotonic_clock())
-        return SourcePlan(source, paced=True, speed=1.0, meta=None, directory=None)
+        return SourcePlan(_ports(args.port, args.baud), paced=True, speed=1.0, meta=None,
+                          directory=None)
     if args.sim:
         recording = simulate_recording(scratch / "sim", day=args.sim_day,
                                        minutes=args.sim_minutes, seed=args.sim_seed,
@@ -120,6 +131,17 @@ def _plan(args: argparse.Namespace, scratch: Path) -> SourcePlan:
     source = ReplaySource(recording, speed=speed)
     return SourcePlan(source, paced=not math.isinf(speed), speed=speed, meta=meta,
                       directory=directory)
+
+
+def _ports(ports: list[str], baud: int) -> SerialSource | MergedSource:
+    """One coordinator, or several read at once on one clock (links in --port order)."""
+    if len(ports) > 1 and "auto" in ports:
+        raise LinkError("--port auto finds one coordinator; name every port when giving "
+                        "several")
+    clock = monotonic_clock()
+    sources = [SerialSource(None if p == "auto" else p, baud=baud, clock=clock)
+               for p in ports]
+    return sources[0] if len(sources) == 1 else MergedSource(sources)
 
 
 def _writers(args: argparse.Namespace, model: DistanceModel, labels: tuple[str, ...],
@@ -216,7 +238,8 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         if plan.paced:
             # A port's items are stamped by its own clock; a replay's by the recording.
             source = plan.source
-            start = source.clock() if isinstance(source, SerialSource) else None
+            start = (source.clock() if isinstance(source, (SerialSource, MergedSource))
+                     else None)
             loop.run_paced(plan.source.items, stop, start_t_s=start, speed=plan.speed)
         else:
             loop.run_fast(plan.source.items(stop))
@@ -236,12 +259,12 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
 def _summary(loop: TickLoop, model: DistanceModel, error: RunningComparison, has_truth: bool,
              interrupted: bool) -> None:
     s = loop.stats
-    d = loop.decoder.stats
+    frames, crc_failures = loop.frame_counts()
     ending = "interrupted" if interrupted else "end of source"
     _note(f"{ending}: {s.ticks} ticks, {s.estimates} estimates ({s.degraded} degraded), "
           f"{s.no_estimate} without estimate; {s.readings} readings "
-          f"({s.invalid_readings} flagged invalid), {d.frames_ok} frames, "
-          f"{d.crc_failures} CRC failures; {model.calls} onnxruntime calls")
+          f"({s.invalid_readings} flagged invalid), {frames} frames, "
+          f"{crc_failures} CRC failures; {model.calls} onnxruntime calls")
     if has_truth:
         if not error.count:
             _note("running MAE against the camera: n/a")

@@ -7,6 +7,10 @@ computed before every reading up to it has been seen, so a replay gives the
 same estimates at any speed. Paced sources (a port, a real-time replay) are
 read on a thread, so ticks keep coming when the link falls silent: that
 silence is exactly what makes estimates degraded and then absent.
+
+Several coordinators (a MergedSource) each get their own frame decoder. Node ids are
+one byte and per coordinator, so a target on link k > 0 is known as
+k * LINK_ID_STRIDE + its id; reference ids are the model's and shared by all links.
 """
 
 from __future__ import annotations
@@ -25,6 +29,11 @@ from host.protocol import Hello, Reading
 from host.serial_link import Item, LinkEvent, StreamDecoder
 
 _END = object()  # the reader thread's "source exhausted" marker
+LINK_ID_STRIDE = 256  # target id on link k: k * 256 + its one-byte id on that link
+
+
+def global_target_id(link: int, node_id: int) -> int:
+    return link * LINK_ID_STRIDE + node_id
 
 
 def settle_heap() -> None:
@@ -63,9 +72,20 @@ class TickLoop:
         self.on_event = on_event
         self.on_arrival = on_arrival  # a chunk's receive time, source clock (benchmarks)
         self.tick_s = estimator.model.meta.tick_s
-        self.decoder = StreamDecoder()
+        self.decoders: dict[int, StreamDecoder] = {0: StreamDecoder()}  # one per link
         self.stats = RunStats()
         self._next_tick: float | None = None
+        self._hello_links: set[int] = set()
+
+    @property
+    def decoder(self) -> StreamDecoder:
+        """The first link's decoder (the only one with a single coordinator)."""
+        return self.decoders[0]
+
+    def frame_counts(self) -> tuple[int, int]:
+        """(frames decoded, CRC failures) over every link."""
+        stats = [d.stats for d in self.decoders.values()]
+        return sum(s.frames_ok for s in stats), sum(s.crc_failures for s in stats)
 
     # --- one item ---------------------------------------------------------------------
 
@@ -98,21 +118,28 @@ class TickLoop:
             self.on_event(text.strip())
         elif self.on_arrival is not None:
             self.on_arrival(item.t_s)
-        for t_s, msg in self.decoder.feed(item):
-            self._handle(t_s, msg)
+        decoder = self.decoders.get(item.link)
+        if decoder is None:
+            decoder = self.decoders[item.link] = StreamDecoder()
+        for t_s, msg in decoder.feed(item):
+            self._handle(t_s, msg, item.link)
 
-    def _handle(self, t_s: float, msg: Any) -> None:
+    def _handle(self, t_s: float, msg: Any, link: int = 0) -> None:
         if isinstance(msg, Reading):
             self.stats.readings += 1
             if not msg.valid:
                 self.stats.invalid_readings += 1
                 return
-            self.estimator.add(t_s, msg.node_id, float(msg.rssi_dbm),
-                               is_target=msg.role == "target")
-        elif isinstance(msg, Hello) and self.stats.hello is None:
-            self.stats.hello = msg
-            self.on_event(f"coordinator {msg.mac}: firmware {msg.fw_version}, protocol "
-                          f"{msg.protocol_version}, WiFi channel {msg.channel}")
+            target = msg.role == "target"
+            node_id = global_target_id(link, msg.node_id) if target else msg.node_id
+            self.estimator.add(t_s, node_id, float(msg.rssi_dbm), is_target=target)
+        elif isinstance(msg, Hello) and link not in self._hello_links:
+            self._hello_links.add(link)
+            if self.stats.hello is None:
+                self.stats.hello = msg
+            where = f" (link {link})" if link else ""
+            self.on_event(f"coordinator {msg.mac}{where}: firmware {msg.fw_version}, "
+                          f"protocol {msg.protocol_version}, WiFi channel {msg.channel}")
 
     # --- whole sources ----------------------------------------------------------------
 
