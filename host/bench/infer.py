@@ -7,9 +7,10 @@ Four measurements, one table:
 - batched throughput (windows/s) of both at batch 1000;
 - end-to-end latency from a frame's arrival on a real pty (pyserial) to its
   printed estimate, through the same TickLoop `host.infer` runs;
-- capacity: per-tick latency (decode the tick's frames, assemble every target's
-  window, one onnxruntime call, JSON lines out) for growing numbers of targets, and
-  the most targets whose p99 stays within one 50 ms tick.
+- capacity: per-tick latency through host.infer's own TickLoop (decode the tick's
+  frames from every coordinator link, hand each reading to the estimator, assemble
+  every target's window, one onnxruntime call, JSON lines out) for growing numbers
+  of targets, and the most targets whose p99 stays within one 50 ms tick.
 """
 
 from __future__ import annotations
@@ -26,12 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from host.infer.estimator import LiveEstimator
+from host.infer.estimator import STATUS_NONE, LiveEstimator
 from host.infer.output import JsonLinesWriter
-from host.infer.runner import TickLoop, settle_heap
+from host.infer.runner import LINK_ID_STRIDE, TickLoop, settle_heap
 from host.onnx_model import DistanceModel, default_threads, load_model
-from host.protocol import FLAG_ASSOCIATED, FrameDecoder, Reading, encode_frame
-from host.serial_link import SerialSource, monotonic_clock
+from host.protocol import FLAG_ASSOCIATED, Reading, encode_frame
+from host.serial_link import Chunk, SerialSource, monotonic_clock
 
 DEFAULT_TARGETS = (1, 10, 100, 250, 500, 750, 1000, 1250, 1500, 2000)
 TICK_BUDGET_S = 0.05
@@ -112,16 +113,18 @@ def bench_latency(onnx: Path, run: Path | None, repeats: int) -> list[tuple[str,
     return rows
 
 
-# Node ids are one byte on the wire, so a thousand targets means several coordinators
-# (each serves at most 10 ESP-NOW peers in reality); targets are numbered per coordinator.
+# Node ids are one byte on the wire and a coordinator serves at most 10 ESP-NOW peers,
+# so a thousand targets means many coordinator links; the benchmark puts up to
+# IDS_PER_LINK targets on each (the CCU's work per frame does not depend on how they
+# are spread). host.infer knows link k's targets as k * 256 + id (runner.LINK_ID_STRIDE).
 IDS_PER_LINK = 250
 FIRST_TARGET_ID = 5
 
 
 def _global_ids(k: int) -> np.ndarray:
-    """Target ids for k targets: link * 256 + the id on that link's wire."""
+    """Target ids for k targets, as host.infer numbers them: link * 256 + the id on the wire."""
     n = np.arange(k)
-    return (n // IDS_PER_LINK) * 256 + FIRST_TARGET_ID + n % IDS_PER_LINK
+    return (n // IDS_PER_LINK) * LINK_ID_STRIDE + FIRST_TARGET_ID + n % IDS_PER_LINK
 
 
 def _tick_streams(k: int, refs: list[int], rssi: np.ndarray, seq: int) -> list[bytes]:
@@ -141,39 +144,41 @@ def _tick_streams(k: int, refs: list[int], rssi: np.ndarray, seq: int) -> list[b
 
 def _capacity_point(model: DistanceModel, k: int, ticks: int, rng: np.random.Generator
                     ) -> tuple[int, float, float, float, float, float]:
-    refs = model.meta.reference_ids
+    """host.infer's own TickLoop, fed each tick's chunks (one per link), then made to tick."""
     tick_s = model.meta.tick_s
     estimator = LiveEstimator(model, target_ids=_global_ids(k).tolist())
-    decoders = [FrameDecoder() for _ in range((k + IDS_PER_LINK - 1) // IDS_PER_LINK)]
     sink = JsonLinesWriter(io.StringIO(), model.meta.bin_edges_m)
-    # Pre-encoded: producing the bytes is the coordinators' work, not the CCU's.
-    ticks_bytes = [_tick_streams(k, refs, rng.integers(-80, -35, k), s) for s in range(8)]
-    total, dec, inf, outp = [], [], [], []
-    settle_heap()  # as host.infer does before its loop
-    for s in range(model.meta.window + ticks):
-        t = s * tick_s
-        t0 = time.perf_counter()
-        decoded = [(link * 256, decoders[link].feed(data))
-                   for link, data in enumerate(ticks_bytes[s % len(ticks_bytes)])]
-        t1 = time.perf_counter()
-        for base, msgs in decoded:  # as TickLoop._handle, node ids made global per link
-            for m in msgs:
-                if not m.valid:
-                    continue
-                target = m.role == "target"
-                estimator.add(t - 0.003, base + m.node_id if target else m.node_id,
-                              float(m.rssi_dbm), target)
-        result = estimator.tick(t)
-        t2 = time.perf_counter()
+    marks: list[float] = []
+    estimated: list[int] = []
+
+    def on_tick(result) -> None:  # noqa: ANN001 - TickResult
+        marks.append(time.perf_counter())  # the estimates are ready; now the output
+        estimated.append(int((result.status != STATUS_NONE).sum()))
         sink.write(result)
         sink.stream.seek(0)
         sink.stream.truncate()
+
+    loop = TickLoop(estimator, on_tick)
+    # Pre-encoded: producing the bytes is the coordinators' work, not the CCU's.
+    ticks_bytes = [_tick_streams(k, model.meta.reference_ids, rng.integers(-80, -35, k), s)
+                   for s in range(8)]
+    total, dec, inf, outp = [], [], [], []
+    settle_heap()  # as host.infer does before its loop
+    for s in range(model.meta.window + ticks):
+        t0 = time.perf_counter()
+        for link, data in enumerate(ticks_bytes[s % len(ticks_bytes)]):
+            loop.feed(Chunk(s * tick_s - 0.003, data, link))
+        t1 = time.perf_counter()
+        loop.emit_tick()  # the tick at s * tick_s: assemble, one ORT call, JSON lines
         t3 = time.perf_counter()
         if s >= model.meta.window:  # windows full: every target gets an estimate
             total.append(t3 - t0)
             dec.append(t1 - t0)
-            inf.append(t2 - t1)
-            outp.append(t3 - t2)
+            inf.append(marks[-1] - t1)
+            outp.append(t3 - marks[-1])
+    if min(estimated[model.meta.window:]) != k:  # a smaller batch would time less work
+        raise RuntimeError(f"capacity at {k} targets: only {min(estimated[model.meta.window:])}"
+                           " got an estimate in some tick")
     p50, p99 = _percentiles_ms(total)
     return (k, p50, p99, float(np.median(dec)) * 1e3, float(np.median(inf)) * 1e3,
             float(np.median(outp)) * 1e3)
@@ -302,7 +307,8 @@ def main(argv: list[str]) -> int:
 
 def _print_capacity(capacity: list[tuple[int, float, float, float, float, float]],
                     ticks: int, threads: int) -> None:
-    print(f"capacity: one tick = decode + assemble + one ORT call + JSON lines "
+    print(f"capacity: one tick = decode + assemble + one ORT call + JSON lines, "
+          f"through host.infer's TickLoop "
           f"({ticks} ticks each, ORT {threads} thread(s))")
     print(f"| {'targets':>7} | {'p50 ms':>7} | {'p99 ms':>7} | {'decode':>7} | "
           f"{'asm+ORT':>7} | {'output':>7} | {'20 Hz?':<6} |")
