@@ -23,6 +23,7 @@ import threading
 import time
 import tty
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -191,23 +192,39 @@ def bench_capacity(model: DistanceModel, targets: tuple[int, ...], ticks: int
     return [_capacity_point(model, k, ticks, rng) for k in targets]
 
 
-def bench_end_to_end(model: DistanceModel, seconds: float) -> tuple[float, float, float, int]:
-    """Frame arrival on a real pty to its printed line: p50, p99, max ms, chunks.
+@dataclass(frozen=True)
+class EndToEnd:
+    """Latencies in ms: frame arrival to its printed line, and tick instant to printed line."""
+
+    arrival_p50: float
+    arrival_p99: float
+    arrival_max: float
+    reads: int
+    tick_p50: float
+    tick_p99: float
+
+
+def bench_end_to_end(model: DistanceModel, seconds: float) -> EndToEnd:
+    """A real pty read by pyserial and host.infer's TickLoop, as `host.infer --port`.
 
     Arrival is the time the serial read returned the chunk (on the reader thread), so
-    the hand-over to the tick loop, the wait for the tick and the work are all in it."""
+    the hand-over to the tick loop, the wait for the tick and the work are all in it;
+    frames arrive uniformly over the tick, so about half a tick of it is waiting. The
+    tick figure is the CCU's own delay: from the tick's instant to its lines written."""
     master, slave = os.openpty()
     tty.setraw(slave)
     source = SerialSource(os.ttyname(slave), clock=monotonic_clock(), reconnect=False)
     source.open()
     pending: list[float] = []
     latencies: list[float] = []
+    after_tick: list[float] = []
     sink = JsonLinesWriter(open(os.devnull, "w"), model.meta.bin_edges_m)
 
     def on_tick(result) -> None:  # noqa: ANN001
         sink.write(result)
         now = source.clock()  # the clock that stamped each chunk as pyserial returned it
         latencies.extend(now - a for a in pending)
+        after_tick.append(now - result.t_s)
         pending.clear()
 
     loop = TickLoop(LiveEstimator(model), on_tick, on_arrival=pending.append)
@@ -220,8 +237,8 @@ def bench_end_to_end(model: DistanceModel, seconds: float) -> tuple[float, float
         rng = np.random.default_rng(2)
         for s in range(int(seconds / model.meta.tick_s)):
             # Frames of one tick come spread out, as nodes' clocks are not aligned.
-            for n in [0, *refs]:
-                due = start + s * model.meta.tick_s + rng.uniform(0, model.meta.tick_s)
+            dues = np.sort(start + (s + rng.uniform(0, 1, 1 + len(refs))) * model.meta.tick_s)
+            for n, due in zip([0, *refs], dues, strict=True):
                 time.sleep(max(0.0, due - time.monotonic()))
                 os.write(master, encode_frame(Reading(n, "target" if n == 0 else "reference",
                                                       s, s * 50, int(rng.integers(-80, -40)),
@@ -235,8 +252,9 @@ def bench_end_to_end(model: DistanceModel, seconds: float) -> tuple[float, float
     source.close()
     os.close(master)
     os.close(slave)
-    a = np.asarray(latencies) * 1e3
-    return float(np.percentile(a, 50)), float(np.percentile(a, 99)), float(a.max()), len(a)
+    a, t = np.asarray(latencies) * 1e3, np.asarray(after_tick) * 1e3
+    return EndToEnd(float(np.percentile(a, 50)), float(np.percentile(a, 99)), float(a.max()),
+                    len(a), float(np.percentile(t, 50)), float(np.percentile(t, 99)))
 
 
 def _load_text() -> str:
@@ -286,9 +304,12 @@ def main(argv: list[str]) -> int:
     threads = args.threads or default_threads()
     model = load_model(args.onnx, threads=threads)  # host.infer's own settings by default
     if "e2e" in args.parts:
-        p50, p99, worst, n = bench_end_to_end(model, args.e2e_seconds)
-        rows.append(("frame arrival -> printed estimate", f"p50 {p50:.1f} ms, p99 {p99:.1f} ms",
-                     f"max {worst:.1f} ms over {n} serial reads (real pty)"))
+        e = bench_end_to_end(model, args.e2e_seconds)
+        rows.append(("frame arrival -> printed estimate",
+                     f"p50 {e.arrival_p50:.1f} ms, p99 {e.arrival_p99:.1f} ms",
+                     f"max {e.arrival_max:.1f} ms over {e.reads} serial reads (real pty)"))
+        rows.append(("tick instant -> its lines written", f"p50 {e.tick_p50:.1f} ms, "
+                     f"p99 {e.tick_p99:.1f} ms", "(the CCU's own delay; same run)"))
     capacity = (bench_capacity(model, tuple(args.targets), args.ticks)
                 if "capacity" in args.parts else [])
 
