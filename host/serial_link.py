@@ -287,7 +287,6 @@ class SerialSource:
         self._close_port()
 
 
-
 class MergedSource:
     """Several coordinators read at once, one thread each, their items in one stream.
 
