@@ -456,8 +456,8 @@ class FrameDecoder:
         st.frames_ok += 1
         name = TYPE_NAMES[msg_type]
         st.per_type[name] = st.per_type.get(name, 0) + 1
-        if msg_type == MSG_READING:
-            self._track_sequence(msg)  # type: ignore[arg-type]
+        if isinstance(msg, Reading):
+            self._track_sequence(msg)
         return msg
 
     def _track_sequence(self, r: Reading) -> None:
@@ -474,7 +474,7 @@ class FrameDecoder:
             st.seq_duplicates[node] = st.seq_duplicates.get(node, 0) + 1
             return
         missing = (sample[0] - last[0] - 1) & 0xFFFF
-        if r.flags & FLAG_BOOT or missing >= 0x8000:  # a reboot (seq restarted or went back)
+        if r.boot or missing >= 0x8000:  # a reboot (seq restarted at BOOT, or went back)
             st.seq_restarts[node] = st.seq_restarts.get(node, 0) + 1
         elif missing:
             st.seq_gaps[node] += missing

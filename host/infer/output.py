@@ -168,12 +168,13 @@ class JsonLinesWriter(EstimateWriter):
 
     @staticmethod
     def _special_rows(rows: TickRows, result: TickResult, truth: TruthColumns) -> list[int]:
+        """Rows the template cannot write: not ok, a reason, a NaN, or the truth target."""
         special = result.status != STATUS_OK
         special |= ~np.isfinite(result.ages_s).all(axis=1)
         special |= ~(np.isfinite(result.distance_m) & np.isfinite(result.confidence))
         if truth.target_id is not None:
             special |= result.target_ids == truth.target_id
-        return [*np.flatnonzero(special).tolist(), *rows.reasons]
+        return sorted({*np.flatnonzero(special).tolist(), *rows.reasons})
 
     @staticmethod
     def _plain_lines(rows: TickRows) -> list[str]:
