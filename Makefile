@@ -50,10 +50,10 @@ test-data: $(STAMP) sil ## regenerate tests/data and tests/vectors byte for byte
 	$(MAKE) -C firmware test-data PY=$(abspath $(PY))
 
 model: $(STAMP) sil ## retrain the shipped LSTM on 11 simulated layouts, export + verify models/lstm.onnx, score 5 unseen layouts
-	$(PY) -m export.shipped --out models/lstm.onnx --work build/model
+	$(PY) -m host.release.shipped --out models/lstm.onnx --work build/model
 
 demo-data: $(STAMP) sil ## regenerate the bundled demo recording (a new session, seed 11, in trained layout day 0, through the SIL)
-	$(PY) -m host.infer.simulated --out host/data/demo --day 0 --minutes 1.5 --seed 11
+	$(PY) -m host.sim.sil_recording --out host/data/demo --day 0 --minutes 1.5 --seed 11
 
 bench: $(STAMP) sil ## run every benchmark (python -m host.bench NAME), each printing its table
 	@for name in $$($(PY) -c "from host.bench.__main__ import available; print(*available())"); do \

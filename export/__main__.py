@@ -14,8 +14,8 @@ from export.baseline import constant_baseline
 from export.checkpoint import ExportError, TrainedRun, load_run
 from export.graph import RawRssiNetwork, to_onnx_bytes
 from export.parity import MIN_WINDOWS, check_parity, load_series, real_windows
-from host.dataset import SessionSeries, fingerprint
-from host.onnx_model import ModelError, load_model
+from host.learning.dataset import SessionSeries, fingerprint
+from host.runtime.onnx_model import ModelError, load_model
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:

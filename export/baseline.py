@@ -16,23 +16,23 @@ from typing import Any
 
 import numpy as np
 
-from host.dataset import SessionSeries
+from host.learning.dataset import SessionSeries
 
 
 @dataclass(frozen=True)
 class ConstantScore:
     """The constant baseline's pooled metrics and the value it predicts for the shipped model."""
 
-    metrics: dict[str, Any]  # host.metrics Report as a dict, same folds as the run's
+    metrics: dict[str, Any]  # host.learning.metrics Report as a dict, same folds as the run's
     prediction_m: float  # training mean of the last fold (the checkpoint's training data)
 
 
 def constant_baseline(series: list[SessionSeries], config: dict[str, Any]) -> ConstantScore:
     """The constant mean scored under the run's protocol, seed and folds."""
-    from host.baselines import ConstantMean
-    from host.dataset import DistanceBins, make_windows
-    from host.metrics import WindowErrors, summarise_errors
-    from host.splits import make_splits
+    from host.learning.baselines import ConstantMean
+    from host.learning.dataset import DistanceBins, make_windows
+    from host.learning.metrics import WindowErrors, summarise_errors
+    from host.learning.splits import make_splits
 
     windows = make_windows(series, int(config.get("window", 20)))
     seed = int(config.get("seed", 0))

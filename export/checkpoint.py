@@ -15,15 +15,15 @@ import torch
 from torch import nn
 
 from export.graph import OPSET
-from host.onnx_model import ModelMetadata, one_line
+from host.core.errors import WifiDistanceError
+from host.learning.checkpoint import CHECKPOINT_FILE, CONFIG_FILE
+from host.runtime.onnx_model import ModelMetadata, one_line
 
-CHECKPOINT_FILE = "checkpoint.pt"
-CONFIG_FILE = "config.json"
 REQUIRED_KEYS = ("model_name", "model_kwargs", "state_dict", "norm_mean", "norm_std",
                  "bin_edges", "window", "node_ids", "node_roles", "tick_s")
 
 
-class ExportError(RuntimeError):
+class ExportError(WifiDistanceError, RuntimeError):
     """Export cannot go on; str() is a one-line reason."""
 
 
@@ -43,7 +43,7 @@ def _jsonable(value: Any) -> Any:
 
 
 def _versions() -> dict[str, str]:
-    from host.protocol import PROTOCOL_VERSION
+    from host.link.protocol import PROTOCOL_VERSION
 
     try:
         package = importlib.metadata.version("wifi-distance")
@@ -55,7 +55,7 @@ def _versions() -> dict[str, str]:
 
 
 def load_run(run_dir: Path) -> TrainedRun:
-    from host.train import load_checkpoint
+    from host.learning.checkpoint import load_checkpoint
 
     if not (run_dir / CHECKPOINT_FILE).is_file():
         raise ExportError(f"{run_dir}: no {CHECKPOINT_FILE} (not a training run directory)")

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from host.onnx_model import INPUT_NAME, OUTPUT_NAMES
+from host.runtime.onnx_model import INPUT_NAME, OUTPUT_NAMES
 
 OPSET = 17
 

@@ -11,8 +11,8 @@ import torch
 
 from export.checkpoint import ExportError
 from export.graph import RawRssiNetwork
-from host.dataset import SessionSeries
-from host.onnx_model import INPUT_NAME, ModelMetadata
+from host.learning.dataset import SessionSeries
+from host.runtime.onnx_model import INPUT_NAME, ModelMetadata
 
 MAX_LOGIT_DIFF = 1e-4
 MIN_WINDOWS = 1000
@@ -44,7 +44,7 @@ class ParityReport:
 
 def load_series(data: Path, meta: ModelMetadata) -> list[SessionSeries]:
     """The sessions in `data`, prepared as training prepares them, in the model's node order."""
-    from host.dataset import load_sessions, prepare_session
+    from host.learning.dataset import load_sessions, prepare_session
 
     series = [prepare_session(s) for s in load_sessions(data)]
     for s in series:
@@ -57,7 +57,7 @@ def load_series(data: Path, meta: ModelMetadata) -> list[SessionSeries]:
 def real_windows(series: list[SessionSeries], meta: ModelMetadata, data_label: str,
                  min_windows: int = MIN_WINDOWS, max_windows: int = MAX_WINDOWS) -> np.ndarray:
     """Raw-dBm windows (M, W, N) of the sessions, at most `max_windows` evenly spread."""
-    from host.dataset import make_windows
+    from host.learning.dataset import make_windows
 
     x = make_windows(series, meta.window).x_dbm
     if len(x) < min_windows:

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from host.baselines import ConstantMean, KNNFingerprint, PathLoss, WindowRidge, build_baseline
+from host.learning.baselines import (
+    ConstantMean,
+    KNNFingerprint,
+    PathLoss,
+    WindowRidge,
+    build_baseline,
+)
 
 
 def law_windows(n: int = 300, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

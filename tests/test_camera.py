@@ -15,8 +15,8 @@ import cv2
 import numpy as np
 import pytest
 
-from host.camera import Calibration, CameraError, FrameSource, PatchDetector, PatchTracker
-from host.collect.sankhe2019 import REFERENCE_POSITIONS, WAP
+from host.core.sankhe2019 import REFERENCE_POSITIONS, WAP
+from host.link.camera import Calibration, CameraError, FrameSource, PatchDetector, PatchTracker
 from host.sim.camera_render import (
     Distractor,
     Lighting,

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from test_collect_streams import DATA_DIR, coordinator_stream
 
-from host.clock import fit_clock
 from host.collect.rebuild import align_readings, decode_raw
-from host.protocol import FrameDecoder, Reading
+from host.link.clock import fit_clock
+from host.link.protocol import FrameDecoder, Reading
 
 
 def jittered(n: int, seconds: float, seed: int, drift_ppm: float = 40.0):

@@ -21,11 +21,11 @@ from test_collect_record import start_recorder, wait_for_port_open
 from test_collect_streams import Player, PtyDevice, coordinator_stream
 
 from host.collect.__main__ import main
-from host.collect.rawlog import RawLogWriter
 from host.collect.record import RecordOptions, record
-from host.collect.sankhe2019 import WAP
-from host.protocol import Reading, encode_frame
-from host.session import load_session, read_camera, read_meta
+from host.core.sankhe2019 import WAP
+from host.core.session import load_session, read_camera, read_meta
+from host.link.protocol import Reading, encode_frame
+from host.link.rawlog import RawLogWriter
 from host.sim.camera_render import project
 
 ROOT = Path(__file__).resolve().parents[1]

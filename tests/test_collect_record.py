@@ -14,10 +14,10 @@ from pathlib import Path
 import pytest
 from test_collect_streams import Player, PtyDevice, coordinator_stream, recorded_stream
 
-from host.collect.rawlog import read_raw_log, serial_bytes
 from host.collect.rebuild import decode_raw
-from host.protocol import Hello, Reading, decode_all
-from host.session import load_session, read_meta
+from host.core.session import load_session, read_meta
+from host.link.protocol import Hello, Reading, decode_all
+from host.link.rawlog import read_raw_log, serial_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
 

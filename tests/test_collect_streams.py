@@ -20,8 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from host.collect.rawlog import KIND_SERIAL, read_raw_log
-from host.protocol import (
+from host.link.protocol import (
     FLAG_ASSOCIATED,
     FLAG_BOOT,
     FLAG_CHANGED,
@@ -32,6 +31,7 @@ from host.protocol import (
     decode_all,
     encode_frame,
 )
+from host.link.rawlog import KIND_SERIAL, read_raw_log
 
 DATA_DIR = Path(__file__).parent / "data"
 NODE_IDS = (0, 1, 2, 3, 4)

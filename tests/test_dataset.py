@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from host.collect.sankhe2019 import layout_nodes
-from host.dataset import (
+from host.core.sankhe2019 import layout_nodes
+from host.core.session import Point, SessionError, SessionMeta, TickTable, write_meta, write_ticks
+from host.learning.dataset import (
     DistanceBins,
     Normaliser,
     fingerprint,
@@ -22,7 +23,6 @@ from host.dataset import (
     median_filter,
     prepare_session,
 )
-from host.session import Point, SessionError, SessionMeta, TickTable, write_meta, write_ticks
 
 
 def write_synthetic_session(directory: Path, n_ticks: int = 600, seed: int = 0,

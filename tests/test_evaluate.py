@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from test_dataset import write_synthetic_session
 
-from host.evaluate import main
+from host.evaluate.__main__ import main
 
 
 @pytest.fixture(scope="module")

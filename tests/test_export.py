@@ -16,10 +16,7 @@ import torch
 
 from export.__main__ import export, main
 from export.checkpoint import ExportError
-from host.collect.rawlog import RawLogWriter
-from host.onnx_model import ModelMetadata, load_model
-from host.protocol import FLAG_ASSOCIATED, Reading, encode_frame
-from host.session import (
+from host.core.session import (
     CameraSample,
     NodeInfo,
     Point,
@@ -29,6 +26,9 @@ from host.session import (
     write_meta,
     write_ticks,
 )
+from host.link.protocol import FLAG_ASSOCIATED, Reading, encode_frame
+from host.link.rawlog import RawLogWriter
+from host.runtime.onnx_model import ModelMetadata, load_model
 
 TICK_S = 0.05
 WAP = Point(0.0, 1.376)
@@ -117,7 +117,7 @@ def write_recording(directory: Path, seconds: float = 20.0, **kwargs: object) ->
 
 def train_tiny_run(base: Path) -> tuple[Path, Path]:
     """(run directory, data directory) of an LSTM trained for a few iterations."""
-    from host.train import main as train_main
+    from host.train.__main__ import main as train_main
 
     data = write_synthetic_session(base / "data" / "synthetic")
     run = base / "run"
@@ -161,8 +161,8 @@ def test_export_writes_verified_model_with_metadata(model_path: Path) -> None:
 def test_export_stores_the_constant_prediction_of_the_last_fold(model_path: Path) -> None:
     """The value host.infer scores live: the training mean of the checkpoint's own fold."""
     from export.parity import load_series
-    from host.dataset import make_windows
-    from host.splits import make_splits
+    from host.learning.dataset import make_windows
+    from host.learning.splits import make_splits
 
     meta = load_model(model_path).meta
     base = model_path.parent
@@ -175,7 +175,7 @@ def test_export_stores_the_constant_prediction_of_the_last_fold(model_path: Path
 
 def test_graph_takes_raw_dbm_with_dynamic_batch_and_matches_pytorch(model_path: Path,
                                                                     tmp_path: Path) -> None:
-    from host.train import load_checkpoint
+    from host.learning.checkpoint import load_checkpoint
 
     run = model_path.parent / "run"
     network, ckpt = load_checkpoint(run)

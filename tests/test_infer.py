@@ -19,10 +19,10 @@ import pytest
 from test_export import stream_chunks, tiny_model, write_recording
 
 from host.infer.__main__ import main
-from host.infer.estimator import STATUS_NONE, STATUS_OK, LiveEstimator
-from host.infer.runner import TickLoop
-from host.onnx_model import load_model
-from host.serial_link import ReplaySource
+from host.link.replay import ReplaySource
+from host.runtime.estimator import STATUS_NONE, STATUS_OK, LiveEstimator
+from host.runtime.onnx_model import load_model
+from host.runtime.runner import TickLoop
 
 INFER = [sys.executable, "-m", "host.infer"]
 
@@ -353,9 +353,9 @@ def test_running_mae_stands_beside_the_constant_over_the_same_ticks(
 def test_text_line_shows_the_constant_beside_the_running_mae() -> None:
     import io
 
-    from host.infer.estimator import TickResult
-    from host.infer.output import TextWriter, TruthColumns
-    from host.infer.truth import RunningComparison
+    from host.runtime.estimator import TickResult
+    from host.runtime.output import TextWriter, TruthColumns
+    from host.runtime.truth import RunningComparison
 
     error = RunningComparison(2.0)
     error.update(2.5, 2.6)  # model 10 cm off, constant 60 cm
@@ -377,9 +377,9 @@ def test_text_line_shows_the_constant_beside_the_running_mae() -> None:
 def test_hand_formatted_json_lines_equal_the_dict_form(labels: tuple[str, ...]) -> None:
     import io
 
-    from host.infer.estimator import TickResult
-    from host.infer.output import JsonLinesWriter, TickRows, TruthColumns
-    from host.infer.truth import RunningComparison
+    from host.runtime.estimator import TickResult
+    from host.runtime.output import JsonLinesWriter, TickRows, TruthColumns
+    from host.runtime.truth import RunningComparison
 
     # Rows 0-2 are special (truth target, degraded, none) and rows 3-4 plain: the plain
     # ones take the per-tick template, which must give the same bytes as format_row.

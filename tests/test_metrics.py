@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from host.dataset import DistanceBins
-from host.metrics import bin_accuracy, block_bootstrap, paper_e, score
+from host.learning.dataset import DistanceBins
+from host.learning.metrics import bin_accuracy, block_bootstrap, paper_e, score
 
 
 def test_paper_metrics_by_hand() -> None:

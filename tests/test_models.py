@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from host.models import CNN, FCN, LSTM, ContextRidge, build_model
+from host.learning.models import CNN, FCN, LSTM, ContextRidge, build_model
 
 
 @pytest.mark.parametrize("name", ["fcn", "cnn", "lstm"])

@@ -11,7 +11,7 @@ import pytest
 from onnx import TensorProto, helper
 from test_export import tiny_model
 
-from host.onnx_model import ModelError, load_model
+from host.runtime.onnx_model import ModelError, load_model
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from host.protocol import (
+from host.link.protocol import (
     FLAG_ASSOCIATED,
     FLAG_BOOT,
     FLAG_CHANGED,

@@ -7,7 +7,7 @@ from __future__ import annotations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from host.protocol import (
+from host.link.protocol import (
     FrameDecoder,
     Hello,
     HelloRequest,

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from host.collect.rawlog import (
+from host.link.rawlog import (
     KIND_EVENT,
     KIND_SERIAL,
     MAGIC,

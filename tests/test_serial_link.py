@@ -12,18 +12,13 @@ import serial.tools.list_ports
 from serial.tools.list_ports_common import ListPortInfo
 from test_collect_streams import Player, PtyDevice, coordinator_stream
 
-from host.collect.rawlog import RawLogWriter
-from host.protocol import HelloRequest, Reading, decode_all, encode_frame
-from host.serial_link import (
-    Chunk,
-    LinkError,
-    LinkEvent,
-    ReplaySource,
-    SerialSource,
-    StreamDecoder,
-    find_coordinator,
-    open_source,
-)
+from host.link.detect import find_coordinator
+from host.link.protocol import HelloRequest, Reading, decode_all, encode_frame
+from host.link.rawlog import RawLogWriter
+from host.link.replay import ReplaySource
+from host.link.serial_port import SerialSource
+from host.link.source import Chunk, LinkError, LinkEvent, StreamDecoder
+from host.link.sources import open_source
 
 
 def collect(source, stop: threading.Event, until_bytes: int, timeout_s: float = 5.0):

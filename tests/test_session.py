@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from host.session import (
+from host.core.session import (
     CameraSample,
     NodeInfo,
     Point,

@@ -1,6 +1,6 @@
 """Acceptance of the firmware link, run on the host: the real node and
 coordinator sources in the software-in-the-loop build (firmware/sil), their
-serial bytes decoded by host.protocol."""
+serial bytes decoded by host.link.protocol."""
 
 from __future__ import annotations
 
@@ -14,8 +14,7 @@ from pathlib import Path
 import pytest
 import serial
 
-from host.collect.rawlog import KIND_SERIAL, read_raw_log, serial_bytes
-from host.protocol import (
+from host.link.protocol import (
     HELLO_REASON_BOOT,
     HELLO_REASON_CHANNEL,
     HELLO_REASON_REQUEST,
@@ -27,6 +26,7 @@ from host.protocol import (
     decode_all,
     encode_frame,
 )
+from host.link.rawlog import KIND_SERIAL, read_raw_log, serial_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware"

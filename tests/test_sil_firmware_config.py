@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from host.collect.rawlog import read_raw_log, serial_bytes
+from host.link.rawlog import read_raw_log, serial_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware"

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from host.collect.rawlog import read_raw_log, serial_bytes
-from host.protocol import Hello, Reading, decode_all
+from host.link.protocol import Hello, Reading, decode_all
+from host.link.rawlog import read_raw_log, serial_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from host.session import load_session, read_camera
+from host.core.session import load_session, read_camera
 from host.sim.__main__ import main
 from host.sim.crb import range_crb_m, scenario_bounds
 from host.sim.generate import build_world, simulate
@@ -229,8 +229,8 @@ SIL = Path(__file__).resolve().parents[1] / "firmware/build/sil/rssi_sil"
 
 @pytest.mark.skipif(not SIL.is_file(), reason="firmware SIL not built (make sil)")
 def test_traces_drive_the_firmware_sil_and_its_readings_carry_trace_values(tmp_path):
-    from host.collect.rawlog import read_raw_log, serial_bytes
-    from host.protocol import Reading, decode_all
+    from host.link.protocol import Reading, decode_all
+    from host.link.rawlog import read_raw_log, serial_bytes
 
     out = write_sim_session(simulate(load_scenario(), minutes=0.5, seed=5), tmp_path / "s")
     raw = tmp_path / "raw.bin"

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from host.collect.sankhe2019 import import_sankhe2019
-from host.session import load_session
+from host.core.sankhe2019 import import_sankhe2019
+from host.core.session import load_session
 from host.sim.__main__ import DEFAULT_MINUTES
 from host.sim.generate import simulate
 from host.sim.scenario import load_scenario

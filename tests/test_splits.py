@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from host.dataset import WindowSet
-from host.splits import blocked_splits, loso_splits, make_splits, paper_split
+from host.learning.dataset import WindowSet
+from host.learning.splits import blocked_splits, loso_splits, make_splits, paper_split
 
 
 def windows(n_per_session: tuple[int, ...] = (300,), window: int = 20) -> WindowSet:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from host.session import CameraSample, Point
-from host.ticks import TickAssembler, TimedReading, derive_ticks, interpolate_camera
+from host.core.session import CameraSample, Point
+from host.link.ticks import TickAssembler, TimedReading, derive_ticks, interpolate_camera
 
 
 def test_assembler_latest_value_and_age():

@@ -12,8 +12,9 @@ import pytest
 import torch
 from test_dataset import write_synthetic_session
 
-from host.dataset import load_sessions, make_windows, prepare_session
-from host.train import CHECKPOINT_FILE, load_checkpoint, main
+from host.learning.checkpoint import CHECKPOINT_FILE, load_checkpoint
+from host.learning.dataset import load_sessions, make_windows, prepare_session
+from host.train.__main__ import main
 
 CHECKPOINT_KEYS = {"model_name", "model_kwargs", "state_dict", "norm_mean", "norm_std",
                    "bin_edges", "window", "node_ids", "node_roles", "tick_s",
@@ -103,8 +104,8 @@ def test_grouped_loso_with_refit_ships_a_model_trained_on_every_window(tmp_path:
 
 
 def test_the_shipped_recipe_is_a_valid_host_train_command_line() -> None:
-    from export.shipped import TRAIN_ARGS
-    from host.train import build_parser
+    from host.train.__main__ import build_parser
+    from host.release.shipped import TRAIN_ARGS
 
     args = build_parser().parse_args(["--data", "d", *TRAIN_ARGS])
     assert (args.protocol, args.loso_groups, args.refit) == ("loso", 4, True)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from host.protocol import (
+from host.link.protocol import (
     PROTOCOL_VERSION,
     FrameDecoder,
     Hello,

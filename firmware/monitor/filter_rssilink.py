@@ -14,7 +14,7 @@ except ImportError:  # PlatformIO 5
     from platformio.commands.device import DeviceMonitorFilter as DeviceMonitorFilterBase
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
-from host.protocol import FrameDecoder, Hello, Reading, Status  # noqa: E402
+from host.link.protocol import FrameDecoder, Hello, Reading, Status  # noqa: E402
 
 
 def describe(msg) -> str:

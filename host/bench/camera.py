@@ -18,8 +18,8 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from host.camera import Calibration, PatchDetector, PatchTracker
-from host.collect.sankhe2019 import REFERENCE_POSITIONS, WAP
+from host.core.sankhe2019 import REFERENCE_POSITIONS, WAP
+from host.link.camera import Calibration, PatchDetector, PatchTracker
 from host.sim.camera_render import (
     Distractor,
     Lighting,

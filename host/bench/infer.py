@@ -28,12 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from host.infer.estimator import STATUS_NONE, LiveEstimator
-from host.infer.output import JsonLinesWriter
-from host.infer.runner import LINK_ID_STRIDE, TickLoop, settle_heap
-from host.onnx_model import DistanceModel, default_threads, load_model
-from host.protocol import FLAG_ASSOCIATED, Reading, encode_frame
-from host.serial_link import Chunk, SerialSource, monotonic_clock
+from host.link.protocol import FLAG_ASSOCIATED, Reading, encode_frame
+from host.link.serial_port import SerialSource
+from host.link.source import Chunk, monotonic_clock
+from host.runtime.estimator import STATUS_NONE, LiveEstimator
+from host.runtime.onnx_model import DistanceModel, default_threads, load_model
+from host.runtime.output import JsonLinesWriter
+from host.runtime.runner import LINK_ID_STRIDE, TickLoop, settle_heap
 
 DEFAULT_TARGETS = (1, 10, 100, 250, 500, 750, 1000, 1250, 1500, 2000)
 TICK_BUDGET_S = 0.05
@@ -62,10 +63,10 @@ def _torch_network(model: DistanceModel, run: Path | None):  # noqa: ANN202 - to
     import torch
 
     from export.graph import RawRssiNetwork
-    from host.models import build_model
+    from host.learning.models import build_model
 
     if run is not None:
-        from host.train import load_checkpoint
+        from host.learning.checkpoint import load_checkpoint
 
         network, _ = load_checkpoint(run)
     else:

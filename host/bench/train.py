@@ -18,9 +18,9 @@ import time
 
 import numpy as np
 
-from host.dataset import DEFAULT_WINDOW, WindowSet
-from host.splits import paper_split
-from host.train import TrainConfig, load_windows, set_determinism, train_fold
+from host.learning.dataset import DEFAULT_WINDOW, WindowSet
+from host.learning.splits import paper_split
+from host.learning.training import TrainConfig, load_windows, set_determinism, train_fold
 
 PAPER_ITERATIONS = 3000
 TARGET_S = 15 * 60  # the product's target for the LSTM on the 2-core CCU

@@ -9,10 +9,11 @@ import math
 import sys
 from pathlib import Path
 
-from host.camera import CameraError
-from host.collect.rawlog import RawLogError
-from host.serial_link import DEFAULT_BAUD, LinkError
-from host.session import SessionError
+from host.core.session import SessionError
+from host.link.camera import CameraError
+from host.link.detect import DEFAULT_BAUD
+from host.link.rawlog import RawLogError
+from host.link.source import LinkError
 
 COMMANDS = ("record", "dump", "rebuild", "calibrate", "import-sankhe2019")
 EXIT_BAD_INPUT = 2
@@ -145,8 +146,8 @@ def _run_calibrate(args: argparse.Namespace) -> int:
 
 
 def _run_import(args: argparse.Namespace) -> int:
-    from host.collect.sankhe2019 import import_sankhe2019
-    from host.session import SessionError, load_session
+    from host.core.sankhe2019 import import_sankhe2019
+    from host.core.session import SessionError, load_session
 
     if args.csv.is_dir():  # the whole folder: one session per CSV under --out
         files = sorted(args.csv.glob("*.csv"))

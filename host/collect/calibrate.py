@@ -16,8 +16,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from host.camera import Calibration, CameraError, FrameSource
-from host.session import ROLE_REFERENCE, NodeInfo
+from host.core.session import ROLE_REFERENCE, NodeInfo
+from host.link.camera import Calibration, CameraError, FrameSource
 
 
 def corner_world_points(nodes: list[NodeInfo]) -> list[tuple[float, float]]:

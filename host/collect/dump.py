@@ -7,11 +7,11 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any, TextIO
 
-from host.collect.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
 from host.collect.rebuild import decode_raw
-from host.protocol import Hello, Reading, Status
-from host.serial_link import Chunk, LinkEvent, StreamDecoder
-from host.session import RAW_FILE
+from host.core.session import RAW_FILE
+from host.link.protocol import Hello, Reading, Status
+from host.link.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
+from host.link.source import Chunk, LinkEvent, StreamDecoder
 
 
 def raw_path(path: Path | str) -> Path:

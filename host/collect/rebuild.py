@@ -18,11 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from host.clock import ClockFit, fit_clock
-from host.collect.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
-from host.protocol import DecoderStats, Hello, Reading, Status
-from host.serial_link import Chunk, LinkEvent, StreamDecoder
-from host.session import (
+from host.core.session import (
     CAMERA_FILE,
     RAW_FILE,
     TICKS_FILE,
@@ -35,7 +31,11 @@ from host.session import (
     write_meta,
     write_ticks,
 )
-from host.ticks import TimedReading, derive_ticks
+from host.link.clock import ClockFit, fit_clock
+from host.link.protocol import DecoderStats, Hello, Reading, Status
+from host.link.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
+from host.link.source import Chunk, LinkEvent, StreamDecoder
+from host.link.ticks import TimedReading, derive_ticks
 
 
 @dataclass
@@ -95,7 +95,7 @@ def align_readings(readings: list[tuple[float, Reading]]) -> tuple[list[TimedRea
 
 
 def read_camera_track(path: Path) -> list[CameraSample]:
-    """camera.csv as host.session.read_camera reads it, but tolerating a torn last
+    """camera.csv as host.core.session.read_camera reads it, but tolerating a torn last
     row (the recorder killed mid-write): that row is dropped, the rest kept."""
     lines = path.read_text().splitlines(keepends=True)
     if lines and not lines[-1].endswith("\n"):

@@ -23,23 +23,10 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TextIO
 
-from host.camera import Calibration, CameraError, FrameSource, PatchTracker
-from host.collect.rawlog import RawLogWriter
 from host.collect.rebuild import hello_fields, rebuild_session
-from host.collect.sankhe2019 import WAP, layout_nodes
-from host.protocol import Hello, Status
-from host.serial_link import (
-    DEFAULT_BAUD,
-    Clock,
-    Item,
-    LinkEvent,
-    ReplaySource,
-    SerialSource,
-    StreamDecoder,
-    monotonic_clock,
-    open_source,
-)
-from host.session import (
+from host.core.errors import WifiDistanceError
+from host.core.sankhe2019 import WAP, layout_nodes
+from host.core.session import (
     CAMERA_FILE,
     META_FILE,
     RAW_FILE,
@@ -49,13 +36,21 @@ from host.session import (
     SessionMeta,
     write_meta,
 )
-from host.ticks import DEFAULT_TICK_S
+from host.link.camera import Calibration, CameraError, FrameSource, PatchTracker
+from host.link.detect import DEFAULT_BAUD
+from host.link.protocol import Hello, Status
+from host.link.rawlog import RawLogWriter
+from host.link.replay import ReplaySource
+from host.link.serial_port import SerialSource
+from host.link.source import Clock, Item, LinkEvent, StreamDecoder, monotonic_clock
+from host.link.sources import open_source
+from host.link.ticks import DEFAULT_TICK_S
 
 STATUS_INTERVAL_S = 1.0
 STATUS_INTERVAL_NOT_TTY_S = 10.0  # a log file does not need a line every second
 
 
-class RecordError(ValueError):
+class RecordError(WifiDistanceError, ValueError):
     """Input the recorder refuses (one-line message, exit code 2)."""
 
 
@@ -126,7 +121,7 @@ def load_calibration(path: Path) -> Calibration:
 
 
 class CameraTrackWriter:
-    """camera.csv, one flushed row per frame (same format as host.session.write_camera)."""
+    """camera.csv, one flushed row per frame (same format as host.core.session.write_camera)."""
 
     def __init__(self, path: Path) -> None:
         self._f = open(path, "w", newline="")

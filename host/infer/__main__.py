@@ -28,8 +28,15 @@ from typing import IO
 
 import numpy as np
 
-from host.infer.estimator import DEFAULT_MAX_AGE_S, DEFAULT_STALE_AFTER_S, LiveEstimator
-from host.infer.output import (
+from host.core.session import META_FILE, SessionError, SessionMeta, read_meta
+from host.link.detect import DEFAULT_BAUD
+from host.link.merge import MergedSource
+from host.link.replay import ReplaySource
+from host.link.serial_port import SerialSource
+from host.link.source import LinkError, monotonic_clock
+from host.runtime.estimator import DEFAULT_MAX_AGE_S, DEFAULT_STALE_AFTER_S, LiveEstimator
+from host.runtime.onnx_model import DistanceModel, ModelError, load_model
+from host.runtime.output import (
     NO_TRUTH,
     CsvWriter,
     EstimateWriter,
@@ -37,19 +44,9 @@ from host.infer.output import (
     TextWriter,
     TruthColumns,
 )
-from host.infer.runner import TickLoop, settle_heap
-from host.infer.simulated import SimulationError, simulate_recording
-from host.infer.truth import CameraTruth, RunningComparison
-from host.onnx_model import DistanceModel, ModelError, load_model
-from host.serial_link import (
-    DEFAULT_BAUD,
-    LinkError,
-    MergedSource,
-    ReplaySource,
-    SerialSource,
-    monotonic_clock,
-)
-from host.session import META_FILE, SessionError, SessionMeta, read_meta
+from host.runtime.runner import TickLoop, settle_heap
+from host.runtime.truth import CameraTruth, RunningComparison
+from host.sim.sil_recording import SimulationError, simulate_recording
 
 DEMO_RECORDING = Path(__file__).resolve().parent.parent / "data" / "demo"
 DEFAULT_MODEL = Path("models/lstm.onnx")

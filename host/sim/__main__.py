@@ -8,7 +8,7 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
-from host.session import META_FILE, SessionError, find_sessions, load_session
+from host.core.session import META_FILE, SessionError, find_sessions, load_session
 from host.sim.crb import reference_sigma, scenario_bounds, target_sigma
 from host.sim.frames import render_sequence
 from host.sim.generate import simulate

@@ -18,8 +18,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from host.collect.sankhe2019 import import_sankhe2019  # noqa: E402
-from host.session import Session, load_session  # noqa: E402
+from host.core.sankhe2019 import import_sankhe2019  # noqa: E402
+from host.core.session import Session, load_session  # noqa: E402
 from host.sim.generate import build_world, simulate  # noqa: E402
 from host.sim.scenario import Scenario, load_scenario  # noqa: E402
 from host.sim.session_files import write_sim_session  # noqa: E402

@@ -1,6 +1,6 @@
 """Synthetic ceiling-camera frames of the arena with the robot's red patch.
 
-The tracker (`host.camera`) is tested on these frames: each is rendered from a
+The tracker (`host.link.camera`) is tested on these frames: each is rendered from a
 known patch position through a pinhole camera that hangs above the arena,
 slightly tilted and rotated, so the pixel-to-metre mapping is a genuine
 perspective homography. Everything a real camera adds that the tracker must

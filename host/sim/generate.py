@@ -15,9 +15,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from host.session import ROLE_REFERENCE as SESSION_REFERENCE
-from host.session import ROLE_TARGET as SESSION_TARGET
-from host.session import CameraSample, NodeInfo, Point, SessionMeta, TickTable
+from host.core.session import ROLE_REFERENCE as SESSION_REFERENCE
+from host.core.session import ROLE_TARGET as SESSION_TARGET
+from host.core.session import CameraSample, NodeInfo, Point, SessionMeta, TickTable
+from host.link.ticks import interpolate_camera, latest_before
 from host.sim.camera_render import pixel_to_metre_homography
 from host.sim.camera_track import CameraTrack, camera_track
 from host.sim.motion import Trajectory, make_trajectory
@@ -37,7 +38,6 @@ from host.sim.radio import (
 )
 from host.sim.scenario import ROLE_REFERENCE, DaySpec, MotionParams, Scenario, ScenarioError
 from host.sim.shadowing import ShadowingField, gudmundson_field, obstacle_loss
-from host.ticks import interpolate_camera, latest_before
 
 TICK_S = 0.05
 MAIN_TARGET_ID = 0

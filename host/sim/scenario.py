@@ -15,12 +15,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar, get_type_hints
 
+from host.core.errors import WifiDistanceError
+
 ROLE_TARGET = "target"
 ROLE_REFERENCE = "reference"
 FIRST_EXTRA_TARGET_ID = 5
 
 
-class ScenarioError(ValueError):
+class ScenarioError(WifiDistanceError, ValueError):
     """A scenario file that cannot be read or describes an impossible world."""
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from host.session import CAMERA_FILE, TICKS_FILE, write_camera, write_meta, write_ticks
+from host.core.session import CAMERA_FILE, TICKS_FILE, write_camera, write_meta, write_ticks
 from host.sim.generate import SimResult, camera_samples
 
 TRACES_FILE = "traces.csv"

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from host.session import Session, TickTable
+from host.core.session import Session, TickTable
 
 STAT_NAMES = ("std_db", "change_fraction", "corr_distance", "lag1_autocorr")
 BAND_WIDENING = 0.2  # each end of the real [min, max] widened by this fraction of the span

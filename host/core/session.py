@@ -4,7 +4,7 @@ Every tool reads sessions through this module, whether `host.collect` recorded
 them, `host.sim` generated them or an importer converted someone else's data,
 so they are all the same to training and inference. The layout is specified in
 docs/recording.md; the raw serial log (raw.bin) has its own module,
-`host.collect.rawlog`.
+`host.link.rawlog`.
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from host.core.errors import WifiDistanceError
 
 SCHEMA_VERSION = 1
 
@@ -33,7 +35,7 @@ ROLE_REFERENCE = "reference"
 _FLOAT_FORMAT = "{:.4f}"
 
 
-class SessionError(ValueError):
+class SessionError(WifiDistanceError, ValueError):
     """A session directory that is missing files or holds malformed data."""
 
 

@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from host.onnx_model import DistanceModel
-from host.ticks import TickAssembler
+from host.link.ticks import TickAssembler
+from host.runtime.onnx_model import DistanceModel
 
 STATUS_OK = 0
 STATUS_DEGRADED = 1

@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from host.dataset import DistanceBins
+from host.learning.dataset import DistanceBins
 
 DEFAULT_BLOCK = 100  # windows per bootstrap block: ~12 s at 0.12 s ticks, > the error's memory
 DEFAULT_BOOT = 500

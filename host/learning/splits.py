@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.dataset import WindowSet
+from host.learning.dataset import WindowSet
 
 PROTOCOLS = ("paper", "blocked", "loso")
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.session import CameraSample, Point, TickTable
+from host.core.session import CameraSample, Point, TickTable
 
 DEFAULT_TICK_S = 0.05
 # Camera samples further apart than this are not bridged by interpolation:

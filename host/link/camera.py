@@ -32,13 +32,14 @@ from typing import Any
 import cv2
 import numpy as np
 
-from host.session import CameraSample, Point
+from host.core.errors import WifiDistanceError
+from host.core.session import CameraSample, Point
 
 PATCH_RADIUS_M = 0.06  # the printed red disc on the robot
 ROI_SMOOTH_SIGMA_PX = 1.0
 
 
-class CameraError(OSError):
+class CameraError(WifiDistanceError, OSError):
     """A camera source that cannot be opened, or a calibration that is unusable."""
 
 

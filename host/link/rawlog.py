@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from host.core.errors import WifiDistanceError
+
 MAGIC = b"RSSIRAW1"
 KIND_SERIAL = 0
 KIND_EVENT = 1
@@ -31,7 +33,7 @@ MAX_PAYLOAD = 16 * 1024 * 1024
 DEFAULT_FSYNC_INTERVAL_S = 1.0
 
 
-class RawLogError(ValueError):
+class RawLogError(WifiDistanceError, ValueError):
     """A file that is not a raw log (wrong magic, unreadable)."""
 
 

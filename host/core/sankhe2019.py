@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from host.session import (
+from host.core.session import (
     ROLE_REFERENCE,
     ROLE_TARGET,
     TICKS_FILE,

@@ -12,7 +12,7 @@ then runs live in it. So it is a new session (seed 11; the shipped model's train
 sessions use seeds 100 + 10 * day + k) in a furniture layout the model was trained on
 (day 0):
 
-    python -m host.infer.simulated --out host/data/demo --day 0 --minutes 1.5 --seed 11
+    python -m host.sim.sil_recording --out host/data/demo --day 0 --minutes 1.5 --seed 11
 """
 
 from __future__ import annotations
@@ -22,11 +22,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+from host.core.errors import WifiDistanceError
+
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_SIL = REPO / "firmware" / "build" / "sil" / "rssi_sil"
 
 
-class SimulationError(RuntimeError):
+class SimulationError(WifiDistanceError, RuntimeError):
     """The simulator or the SIL binary failed or is missing (one-line message)."""
 
 
@@ -55,7 +57,7 @@ def simulate_recording(out: Path, day: int, minutes: float, seed: int, targets: 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m host.infer.simulated", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m host.sim.sil_recording", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, required=True, help="session directory to (re)write")
     p.add_argument("--day", type=int, default=0,

@@ -9,15 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
-from host.session import CAMERA_FILE, SessionMeta, read_camera
-from host.ticks import interpolate_camera
+from host.core.session import CAMERA_FILE, SessionMeta, read_camera
+from host.link.ticks import interpolate_camera
 
 
 class CameraTruth:
     """The camera track's target-to-WAP distance, looked up by tick time.
 
     Interpolated once onto the tick grid with the same gap rule as the tick
-    tables (host.ticks), so a camera gap is NaN here too, never a guess.
+    tables (host.link.ticks), so a camera gap is NaN here too, never a guess.
     """
 
     def __init__(self, t_s: np.ndarray, distance_m: np.ndarray, tick_s: float,

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from host.session import ROLE_TARGET, Session, SessionError, find_sessions, load_session
+from host.core.session import ROLE_TARGET, Session, SessionError, find_sessions, load_session
 
 DEFAULT_WINDOW = 20
 DEFAULT_KERNEL = 11
@@ -79,7 +79,7 @@ def load_sessions(data: Path | str) -> list[Session]:
     if data.is_file():
         if data.suffix.lower() != ".csv":
             raise SessionError(f"{data}: expected a session directory or an authors' CSV file")
-        from host.collect.sankhe2019 import import_sankhe2019
+        from host.core.sankhe2019 import import_sankhe2019
 
         out = Path(tempfile.mkdtemp(prefix="sankhe2019-")) / data.stem
         return [load_session(import_sankhe2019(data, out))]

@@ -17,8 +17,8 @@ from typing import IO
 
 import numpy as np
 
-from host.infer.estimator import STATUS_NAMES, STATUS_NONE, STATUS_OK, TickResult
-from host.infer.truth import RunningComparison
+from host.runtime.estimator import STATUS_NAMES, STATUS_NONE, STATUS_OK, TickResult
+from host.runtime.truth import RunningComparison
 
 
 class TruthColumns:

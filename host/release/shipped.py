@@ -1,4 +1,4 @@
-"""`python -m export.shipped`: rebuild the shipped model (models/lstm.onnx) from scratch.
+"""`python -m host.release.shipped`: rebuild the shipped model (models/lstm.onnx) from scratch.
 
 Everything comes from what the repository can produce itself (`make model`):
 1. eleven simulated furniture layouts (host.sim days 0-2, the testbed's, and 4-11, extra
@@ -84,7 +84,7 @@ def score_replay(onnx: Path, recording: Path, table: Path) -> dict[str, Any]:
     """Replay a recording through host.infer (--fast) and score it against its camera,
     the LSTM beside the constant prediction stored in the model, over the same ticks."""
     from host.infer.__main__ import main as infer_main
-    from host.onnx_model import load_model
+    from host.runtime.onnx_model import load_model
 
     meta = load_model(onnx).meta
     if meta.constant_prediction_m is None:
@@ -107,7 +107,7 @@ def score_replay(onnx: Path, recording: Path, table: Path) -> dict[str, Any]:
 
 def _held_out(onnx: Path, work: Path, minutes: float) -> dict[str, Any]:
     """Unseen layouts through the SIL and host.infer: the "furniture moved" figures."""
-    from host.infer.simulated import simulate_recording
+    from host.sim.sil_recording import simulate_recording
 
     days = {}
     for day in HELDOUT_DAYS:
@@ -123,7 +123,7 @@ def _held_out(onnx: Path, work: Path, minutes: float) -> dict[str, Any]:
 
 def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict[str, Any]:
     from export.__main__ import export
-    from host.train import main as train_main
+    from host.train.__main__ import main as train_main
 
     timings: dict[str, float] = {}
     t0 = time.monotonic()
@@ -135,10 +135,10 @@ def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict
     run = work / "run"
     t1 = time.monotonic()
     if train_main(["--data", str(data), *TRAIN_ARGS, "--out", str(run)]):
-        raise RuntimeError("host.train failed")
+        raise RuntimeError("host.learning.training failed")
     timings["train_s"] = time.monotonic() - t1
     parity = export(run, out, data)
-    from host.onnx_model import load_model
+    from host.runtime.onnx_model import load_model
 
     metrics = load_model(out).meta.metrics  # the run's metrics + export's constant baseline
     card = {
@@ -158,7 +158,7 @@ def build(out: Path, work: Path, minutes: float, heldout_minutes: float) -> dict
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m export.shipped", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m host.release.shipped", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("models/lstm.onnx"))
     p.add_argument("--work", type=Path, default=Path("build/model"),

@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 if TYPE_CHECKING:
-    from host.train import ProtocolResult
+    from host.learning.training import ProtocolResult
 
 
 def _label(result: ProtocolResult) -> str:

@@ -19,6 +19,8 @@ import struct
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from host.core.errors import WifiDistanceError
+
 PROTOCOL_VERSION = 1
 DELIMITER = 0x00
 
@@ -58,7 +60,7 @@ _STATUS_HEAD = struct.Struct("<IBIIIB")
 _STATUS_NODE = struct.Struct("<BIIIII")
 
 
-class ProtocolError(ValueError):
+class ProtocolError(WifiDistanceError, ValueError):
     """A message that cannot be put on the wire (a field out of range)."""
 
 

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from host.core.errors import WifiDistanceError, one_line
+
 METADATA_FORMAT = 1
 INPUT_NAME = "rssi_dbm"
 OUTPUT_NAMES = ("logits", "probabilities", "distance_m", "bin")
@@ -32,14 +34,8 @@ DISTANCE_RULE = "centre of the most probable bin"
 _SMOKE_RSSI_DBM = -60.0
 
 
-class ModelError(ValueError):
+class ModelError(WifiDistanceError, ValueError):
     """A model file that cannot be used; str() is a one-line reason."""
-
-
-def one_line(text: object, limit: int = 240) -> str:
-    """An exception's text squeezed onto one line (onnx/ORT errors span many)."""
-    flat = " ".join(str(text).split())
-    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
 
 
 @dataclass

@@ -24,9 +24,9 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-from host.infer.estimator import STATUS_DEGRADED, STATUS_NONE, LiveEstimator, TickResult
-from host.protocol import Hello, Reading
-from host.serial_link import Item, LinkEvent, StreamDecoder
+from host.link.protocol import Hello, Reading
+from host.link.source import Item, LinkEvent, StreamDecoder
+from host.runtime.estimator import STATUS_DEGRADED, STATUS_NONE, LiveEstimator, TickResult
 
 _END = object()  # the reader thread's "source exhausted" marker
 LINK_ID_STRIDE = 256  # target id on link k: k * 256 + its one-byte id on that link

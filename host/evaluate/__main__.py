@@ -1,0 +1,102 @@
+"""Every model and baseline under every protocol, per session: the paper's Table II and more.
+
+    python -m host.evaluate --data ../shared/datasets/sankhe2019 --out report.md --json r.json
+
+For each session (paper, blocked) or the set of sessions (loso), each model is trained
+with host.learning.training's code on each split and each baseline is fitted on the same splits.
+Every row names its protocol, and the constant training-mean baseline scored on the
+same test windows stands next to every figure. Results accumulate in --json: a row
+already there (same session, protocol, model, iterations, window, adaptation, seed and
+data fingerprint) is reused rather than retrained, so a long evaluation can be run in
+parts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from host.core.session import SessionError
+from host.learning.baselines import BASELINES
+from host.learning.dataset import DEFAULT_KERNEL, load_sessions, prepare_session
+from host.learning.evaluation import curve_table, evaluate, markdown, paper_comparison
+from host.learning.models import MODELS
+from host.learning.splits import PROTOCOLS
+from host.learning.training import TrainConfig, set_determinism
+
+
+def _parse_iterations(items: list[str]) -> dict[str, int]:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or name not in MODELS:
+            raise ValueError(f"--model-iterations expects MODEL=N with MODEL in "
+                             f"{', '.join(MODELS)}, got {item!r}")
+        out[name] = int(value)
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m host.evaluate", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", required=True,
+                   help="session dir, dir of sessions, or an authors' CSV file")
+    p.add_argument("--protocols", nargs="+", default=list(PROTOCOLS), choices=PROTOCOLS)
+    p.add_argument("--models", nargs="*", default=["lstm", "cnn", "fcn", "ctxridge"],
+                   choices=sorted(MODELS))
+    p.add_argument("--baselines", nargs="*", default=list(BASELINES), choices=list(BASELINES))
+    p.add_argument("--iterations", type=int, default=3000, help="training iterations per fold")
+    p.add_argument("--model-iterations", nargs="*", default=[], metavar="MODEL=N",
+                   help="per-model override, e.g. lstm=8000")
+    p.add_argument("--batch-size", type=int, default=1024)
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--adapt-s", type=float, default=0.0,
+                   help="loso: seconds of the held-out session used for adaptation")
+    p.add_argument("--eval-every", type=int, default=250)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--kernel", type=int, default=DEFAULT_KERNEL)
+    p.add_argument("--out", type=Path, help="write the markdown report here")
+    p.add_argument("--json", type=Path, help="accumulate result rows here (reused on rerun)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--report-only", action="store_true",
+                   help="train nothing: render the report from the rows already in --json")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        iterations = _parse_iterations(args.model_iterations)
+        set_determinism(args.seed, args.threads)
+        series = [prepare_session(s, args.kernel) for s in load_sessions(args.data)]
+        existing = (json.loads(args.json.read_text())
+                    if args.json and args.json.is_file() else [])
+    except (SessionError, ValueError, json.JSONDecodeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    def save(rows: list[dict[str, Any]]) -> None:
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=1) + "\n")
+
+    base = TrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
+                       seed=args.seed, eval_every=args.eval_every, threads=args.threads,
+                       kernel=args.kernel)
+    rows = existing if args.report_only else evaluate(
+        series, args.protocols, args.models, args.baselines, iterations, base, args.adapt_s,
+        existing, save, progress=not args.quiet)
+    report = ("## Paper's Table II beside our LSTM (protocol `paper`)\n\n" + paper_comparison(rows)
+              + "\n## Test accuracy and E against iterations (protocol `paper`)\n\n"
+              + curve_table(rows) + "\n" + markdown(rows))
+    if args.out:
+        args.out.write_text(report)
+    print(report)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,54 @@
+"""Opening a serial port and reading what it has, shared by a source and by detection."""
+
+from __future__ import annotations
+
+import glob
+
+import serial
+
+from host.link.source import Chunk, Clock, LinkError
+
+READ_TIMEOUT_S = 0.05  # how long one read waits, so a stop request is seen quickly
+
+
+def _is_url(port: str) -> bool:
+    return "://" in port
+
+
+def resolve_port(port: str) -> str:
+    """A glob (`/dev/ttyUSB*`) picks its first match; anything else is used as given."""
+    if _is_url(port) or not any(c in port for c in "*?["):
+        return port
+    matches = sorted(glob.glob(port))
+    if not matches:
+        raise LinkError(f"no serial port matches {port!r}")
+    return matches[0]
+
+
+def open_serial(port: str, baud: int) -> serial.SerialBase:
+    try:
+        if _is_url(port):
+            ser = serial.serial_for_url(port, baudrate=baud, timeout=READ_TIMEOUT_S)
+        else:
+            ser = serial.Serial(port, baudrate=baud, timeout=READ_TIMEOUT_S)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise LinkError(f"cannot open serial port {port}: {short_error(exc)}") from exc
+    return ser
+
+
+def short_error(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+
+
+def read_chunk(ser: serial.SerialBase, clock: Clock) -> Chunk | None:
+    """What the port has now (waiting up to READ_TIMEOUT_S for a first byte), stamped."""
+    data = ser.read(1)
+    if not data:
+        return None
+    waiting = ser.in_waiting
+    if waiting:
+        data += ser.read(waiting)
+    return Chunk(clock(), bytes(data))

@@ -1,0 +1,17 @@
+"""The source a user names on the command line: a recording, a port, or auto-detect."""
+
+from __future__ import annotations
+
+from host.link.detect import DEFAULT_BAUD
+from host.link.replay import ReplaySource, is_recording
+from host.link.serial_port import SerialSource
+from host.link.source import Clock
+
+
+def open_source(spec: str | None, baud: int = DEFAULT_BAUD, clock: Clock | None = None,
+                speed: float | None = 1.0, reconnect: bool = True) -> SerialSource | ReplaySource:
+    """The source a user named: a recording, a port/URL/glob, or None for auto-detect.
+    The caller still calls .open() (which raises LinkError with a one-line reason)."""
+    if spec is not None and is_recording(spec):
+        return ReplaySource(spec, speed=speed)
+    return SerialSource(spec, baud=baud, clock=clock, reconnect=reconnect)
