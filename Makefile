@@ -39,6 +39,7 @@ sil: ## build the software-in-the-loop binary (the node and coordinator sources 
 
 lint: $(STAMP) ## ruff over the Python sources (must be clean)
 	$(PY) -m ruff check host export tests
+	$(VENV)/bin/lint-imports
 
 format: $(STAMP) ## ruff's import sorting and autofixes
 	$(PY) -m ruff check --fix host export tests

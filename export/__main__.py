@@ -11,29 +11,33 @@ from pathlib import Path
 import onnx
 
 from export.baseline import constant_baseline
-from export.checkpoint import ExportError, TrainedRun, load_run
+from export.checkpoint import ExportError, ParityError, TrainedRun, load_run
 from export.graph import RawRssiNetwork, to_onnx_bytes
 from export.parity import MIN_WINDOWS, check_parity, load_series, real_windows
+from host.core.cli import make_parser, run_tool
 from host.learning.dataset import SessionSeries, fingerprint
-from host.runtime.onnx_model import ModelError, load_model
+from host.runtime.onnx_model import load_model
+
+TOOL = "export"
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(
-        prog="python -m export",
-        description="Export a training run's network to ONNX with its normalisation, "
+    p = make_parser(
+        TOOL,
+        "Export a training run's network to ONNX with its normalisation, "
                     "softmax and distance decision inside the graph and its metadata "
                     "(window, nodes, bins, data fingerprint, honest metrics) attached. "
                     "The export is checked against PyTorch on real windows before it is "
-                    "written; a failed check writes nothing and exits 1.")
+                    "written; a failed check writes nothing and exits 1. Bad input exits 2.")
     p.add_argument("--run", type=Path, required=True, help="training run directory "
                    "(holds checkpoint.pt, written by python -m host.train)")
     p.add_argument("--out", type=Path, required=True, help="ONNX file to write")
+    p.add_argument("--force", action="store_true", help="replace --out if it exists")
     p.add_argument("--data", type=Path, default=None,
                    help="sessions for the parity check (default: the run's training data "
                         "from its config.json)")
     p.add_argument("--min-windows", type=int, default=MIN_WINDOWS,
-                   help="fewest real windows the parity check accepts (default %(default)s)")
+                   help="fewest real windows the parity check accepts")
     return p.parse_args(argv)
 
 
@@ -72,7 +76,7 @@ def export(run_dir: Path, out: Path, data: Path | None = None,
     graph = onnx.load_from_string(to_onnx_bytes(wrapped, run.meta.window, run.meta.n_nodes))
     report = check_parity(graph.SerializeToString(), wrapped, windows, str(data_dir))
     if not report.passed:
-        raise ExportError(f"parity check failed: {report.summary()}")
+        raise ParityError(f"parity check failed: {report.summary()}")
     run.meta.parity = report.as_dict()
     graph.doc_string = (f"{run.meta.model_name} distance model: raw RSSI dBm (batch, "
                         f"{run.meta.window}, {run.meta.n_nodes}) -> distance_m")
@@ -94,11 +98,13 @@ def export(run_dir: Path, out: Path, data: Path | None = None,
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    try:
-        summary = export(args.run, args.out, args.data, args.min_windows)
-    except (ExportError, ModelError, OSError, ValueError) as exc:
-        print(f"export: error: {exc}", file=sys.stderr)
-        return 1
+    return run_tool(TOOL, lambda: _export(args))
+
+
+def _export(args: argparse.Namespace) -> int:
+    if args.out.exists() and not args.force:
+        raise ExportError(f"{args.out}: exists (use --force to replace it)")
+    summary = export(args.run, args.out, args.data, args.min_windows)
     print(f"parity ok: {summary}")
     print(f"wrote {args.out}")
     return 0

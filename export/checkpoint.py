@@ -27,6 +27,12 @@ class ExportError(WifiDistanceError, RuntimeError):
     """Export cannot go on; str() is a one-line reason."""
 
 
+class ParityError(ExportError):
+    """The exported graph disagrees with PyTorch: nothing is written (exit status 1)."""
+
+    exit_status = 1
+
+
 @dataclass
 class TrainedRun:
     """What export needs from a run directory."""

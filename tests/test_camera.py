@@ -162,7 +162,7 @@ def test_bad_camera_inputs_are_clear_errors(tmp_path):
         FrameSource(str(junk))
     run = subprocess.run([sys.executable, "-m", "host.collect", "calibrate", "--points",
                           "1,2", "3,4", "5,6", "x"], cwd=ROOT, capture_output=True, text=True)
-    assert run.returncode == 2 and run.stderr.startswith("error: pixel point 'x'")
+    assert run.returncode == 2 and run.stderr.startswith("host.collect: error: pixel point 'x'")
 
 
 def test_homography_is_a_real_perspective():

@@ -182,7 +182,7 @@ def test_record_without_port_finds_the_coordinator_and_says_which(tmp_path, monk
 
 def test_main_returns_2_on_bad_input_without_traceback(tmp_path, capsys):
     assert main(["rebuild", str(tmp_path / "nothing")]) == 2
-    assert capsys.readouterr().err.startswith("error: ")
+    assert capsys.readouterr().err.startswith("host.collect: error: ")
 
 
 def test_rebuild_survives_a_camera_row_torn_by_a_kill(recorded):

@@ -195,7 +195,7 @@ def test_no_such_port_is_one_line_error_and_nothing_created(tmp_path):
     proc = start_recorder("--port", str(tmp_path / "ttyNOPE"), "--out", str(out))
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 2
-    assert err.count("\n") == 1 and err.startswith("error: cannot open serial port")
+    assert err.count("\n") == 1 and err.startswith("host.collect: error: cannot open serial port")
     assert not out.exists()
 
 

@@ -49,4 +49,4 @@ def test_report_covers_every_protocol_model_and_baseline(data_dir: Path, tmp_pat
 def test_unknown_model_iterations_is_an_error(data_dir: Path,
                                               capsys: pytest.CaptureFixture) -> None:
     assert main(["--data", str(data_dir), "--model-iterations", "gpt=3"]) == 2
-    assert capsys.readouterr().err.startswith("error:")
+    assert capsys.readouterr().err.startswith("host.evaluate: error:")

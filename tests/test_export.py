@@ -218,13 +218,13 @@ def test_export_needs_enough_real_windows(model_path: Path, tmp_path: Path,
     rc = main(["--run", str(model_path.parent / "run"), "--out", str(tmp_path / "x.onnx"),
                "--data", str(short)])
     err = capsys.readouterr().err.strip()
-    assert rc == 1 and "at least 1000" in err and len(err.splitlines()) == 1
+    assert rc == 2 and "at least 1000" in err and len(err.splitlines()) == 1
 
 
 def test_export_refuses_a_directory_without_checkpoint(tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["--run", str(tmp_path), "--out", str(tmp_path / "x.onnx")])
-    assert rc == 1 and "no checkpoint.pt" in capsys.readouterr().err
+    assert rc == 2 and "no checkpoint.pt" in capsys.readouterr().err
 
 
 def test_loaded_model_reports_its_metadata(model_path: Path) -> None:

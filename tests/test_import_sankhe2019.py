@@ -57,7 +57,7 @@ def test_a_file_of_another_shape_is_refused(tmp_path):
     run = subprocess.run([sys.executable, "-m", "host.collect", "import-sankhe2019", str(bad),
                           "--out", str(tmp_path / "s")], cwd=ROOT, capture_output=True,
                          text=True)
-    assert run.returncode == 2 and run.stderr.startswith("error: ")
+    assert run.returncode == 2 and run.stderr.startswith("host.collect: error: ")
     assert "not a sankhe2019" in run.stderr and not (tmp_path / "s").exists()
     with pytest.raises(SessionError):
         read_sankhe2019_csv(bad)

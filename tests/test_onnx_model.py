@@ -97,5 +97,5 @@ def test_infer_refuses_bad_model_before_reading_data(case: str, model_path: Path
                           timeout=60)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("host.infer: refused model:"), proc.stderr
+    assert len(lines) == 1 and lines[0].startswith("host.infer: error: refused model:"), proc.stderr
     assert "no-such-port" not in proc.stderr and proc.stdout == ""

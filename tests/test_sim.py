@@ -184,7 +184,7 @@ def test_bad_scenario_is_a_one_line_error(tmp_path, capsys, text, message):
     bad.write_text(text)
     assert main(["session", "--out", str(tmp_path / "s"), "--scenario", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and "\n" not in err and message in err
+    assert err.startswith("host.sim: error: ") and "\n" not in err and message in err
     assert not (tmp_path / "s").exists()
 
 

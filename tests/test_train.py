@@ -104,8 +104,8 @@ def test_grouped_loso_with_refit_ships_a_model_trained_on_every_window(tmp_path:
 
 
 def test_the_shipped_recipe_is_a_valid_host_train_command_line() -> None:
-    from host.train.__main__ import build_parser
     from host.release.shipped import TRAIN_ARGS
+    from host.train.__main__ import build_parser
 
     args = build_parser().parse_args(["--data", "d", *TRAIN_ARGS])
     assert (args.protocol, args.loso_groups, args.refit) == ("loso", 4, True)
@@ -127,7 +127,7 @@ def test_context_ridge_is_fitted_in_closed_form(session_dir: Path, tmp_path: Pat
 def test_bad_data_is_a_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     assert main(["--data", str(tmp_path / "nope"), "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error:") and "\n" not in err
+    assert err.startswith("host.train: error:") and "\n" not in err
     assert not (tmp_path / "r").exists()
 
 

@@ -7,6 +7,7 @@ import pkgutil
 import sys
 
 import host.bench
+from host.core.cli import EXIT_BAD_INPUT, PACKAGE, package_version, report_error
 
 
 def available() -> list[str]:
@@ -16,14 +17,17 @@ def available() -> list[str]:
 
 def main(argv: list[str]) -> int:
     names = available()
+    if argv and argv[0] == "--version":
+        print(f"host.bench ({PACKAGE}) {package_version()}")
+        return 0
     if not argv or argv[0] in ("-h", "--help"):
         print("usage: python -m host.bench NAME [ARGS...]   (NAME --help for its options)")
         print("benchmarks: " + ", ".join(names))
         return 0
     name, rest = argv[0], argv[1:]
     if name not in names:
-        print(f"error: no benchmark {name!r} (have: {', '.join(names)})", file=sys.stderr)
-        return 2
+        report_error("host.bench", f"no benchmark {name!r} (have: {', '.join(names)})")
+        return EXIT_BAD_INPUT
     module = importlib.import_module(f"host.bench.{name}")
     return int(module.main(rest) or 0)
 

@@ -9,7 +9,6 @@ Targets: >= 200 frames/s, RMS error <= 4 mm, no detection on a distractor.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import time
@@ -18,6 +17,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from host.core.cli import make_parser
 from host.core.sankhe2019 import REFERENCE_POSITIONS, WAP
 from host.link.camera import Calibration, PatchDetector, PatchTracker
 from host.sim.camera_render import (
@@ -92,8 +92,7 @@ def _pin_one_core() -> str:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="python -m host.bench camera", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser("host.bench camera", __doc__)
     parser.add_argument("--frames", type=int, default=500, help="frames with the robot")
     parser.add_argument("--distractor-frames", type=int, default=100,
                         help="frames with only distractors in view")

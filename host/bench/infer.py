@@ -15,7 +15,6 @@ Four measurements, one table:
 
 from __future__ import annotations
 
-import argparse
 import io
 import os
 import platform
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from host.core.cli import make_parser
 from host.link.protocol import FLAG_ASSOCIATED, Reading, encode_frame
 from host.link.serial_port import SerialSource
 from host.link.source import Chunk, monotonic_clock
@@ -276,8 +276,7 @@ def machine() -> str:
 
 
 def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="python -m host.bench infer", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = make_parser("host.bench infer", __doc__)
     p.add_argument("--onnx", type=Path, default=Path("models/lstm.onnx"))
     p.add_argument("--run", type=Path, default=None,
                    help="training run for PyTorch's weights (default: same architecture, "

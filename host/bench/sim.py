@@ -6,12 +6,13 @@ counting everything `python -m host.sim session` does (simulate + write files).
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import tempfile
 import time
 from pathlib import Path
+
+from host.core.cli import make_parser
 
 TARGET_S = 10.0
 
@@ -26,7 +27,7 @@ def _pin_to_one_core() -> str:
 
 
 def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="python -m host.bench sim", description=__doc__)
+    p = make_parser("host.bench sim", __doc__)
     p.add_argument("--minutes", type=float, nargs="+", default=[10.0, 60.0])
     p.add_argument("--repeats", type=int, default=3, help="runs per size; the median is shown")
     args = p.parse_args(argv)

@@ -13,11 +13,11 @@ paper's 3000 iterations is scaled up linearly and labelled "extrapolated".
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 
+from host.core.cli import make_parser
 from host.learning.dataset import DEFAULT_WINDOW, WindowSet
 from host.learning.splits import paper_split
 from host.learning.training import TrainConfig, load_windows, set_determinism, train_fold
@@ -36,8 +36,7 @@ def synthetic_windows(n: int = 12000, window: int = DEFAULT_WINDOW, nodes: int =
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m host.bench train", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = make_parser("host.bench train", __doc__)
     p.add_argument("--models", nargs="+", default=["lstm"], help="models to time")
     p.add_argument("--iterations", type=int, default=PAPER_ITERATIONS)
     p.add_argument("--batch-size", type=int, default=1024)

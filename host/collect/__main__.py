@@ -9,11 +9,9 @@ import math
 import sys
 from pathlib import Path
 
+from host.core.cli import add_commands, make_parser, run_tool
 from host.core.session import SessionError
-from host.link.camera import CameraError
 from host.link.detect import DEFAULT_BAUD
-from host.link.rawlog import RawLogError
-from host.link.source import LinkError
 
 COMMANDS = ("record", "dump", "rebuild", "calibrate", "import-sankhe2019")
 EXIT_BAD_INPUT = 2
@@ -28,10 +26,13 @@ def _speed(text: str) -> float:
     return value
 
 
+TOOL = "host.collect"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m host.collect",
-        description="Record the coordinator's serial stream and the camera ground truth into "
+    parser = make_parser(
+        TOOL,
+        "Record the coordinator's serial stream and the camera ground truth into "
                     "session directories (docs/recording.md). With no command, `record`.",
         epilog="examples:\n"
                "  python -m host.collect --port /dev/ttyUSB0 --out sessions/run1\n"
@@ -41,9 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
                "  python -m host.collect dump sessions/run1 --summary\n"
                "  python -m host.collect rebuild sessions/run1\n"
                "  python -m host.collect import-sankhe2019 ../shared/datasets/sankhe2019 "
-               "--out sessions/authors",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+               "--out sessions/authors")
+    sub = add_commands(parser, dest="command", metavar="COMMAND")
 
     rec = sub.add_parser("record", help="record a session (the default command)",
                          description="Record raw serial bytes, the camera track and, at the "
@@ -147,7 +147,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
 
 def _run_import(args: argparse.Namespace) -> int:
     from host.core.sankhe2019 import import_sankhe2019
-    from host.core.session import SessionError, load_session
+    from host.core.session import load_session
 
     if args.csv.is_dir():  # the whole folder: one session per CSV under --out
         files = sorted(args.csv.glob("*.csv"))
@@ -176,19 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    from host.collect.record import RecordError
-
-    try:
-        return HANDLERS[args.command](args)
-    except (LinkError, CameraError, SessionError, RawLogError, RecordError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except OSError as exc:
-        print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:  # before recording began (while probing the port)
-        print("interrupted", file=sys.stderr)
-        return 130
+    return run_tool(TOOL, lambda: HANDLERS[args.command](args))
 
 
 if __name__ == "__main__":

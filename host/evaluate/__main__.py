@@ -19,7 +19,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from host.core.session import SessionError
+from host.core.cli import make_parser, run_tool
+from host.core.errors import InputError
 from host.learning.baselines import BASELINES
 from host.learning.dataset import DEFAULT_KERNEL, load_sessions, prepare_session
 from host.learning.evaluation import curve_table, evaluate, markdown, paper_comparison
@@ -27,21 +28,25 @@ from host.learning.models import MODELS
 from host.learning.splits import PROTOCOLS
 from host.learning.training import TrainConfig, set_determinism
 
+TOOL = "host.evaluate"
+
 
 def _parse_iterations(items: list[str]) -> dict[str, int]:
     out = {}
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or name not in MODELS:
-            raise ValueError(f"--model-iterations expects MODEL=N with MODEL in "
+            raise InputError(f"--model-iterations expects MODEL=N with MODEL in "
                              f"{', '.join(MODELS)}, got {item!r}")
-        out[name] = int(value)
+        try:
+            out[name] = int(value)
+        except ValueError:
+            raise InputError(f"--model-iterations: {value!r} is not a whole number") from None
     return out
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m host.evaluate", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = make_parser(TOOL, __doc__)
     p.add_argument("--data", required=True,
                    help="session dir, dir of sessions, or an authors' CSV file")
     p.add_argument("--protocols", nargs="+", default=list(PROTOCOLS), choices=PROTOCOLS)
@@ -69,15 +74,27 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    return run_tool(TOOL, lambda: _evaluate(args))
+
+
+def _read_rows(path: Path | None) -> list[dict[str, Any]]:
+    """The rows an earlier run left in --json (none if the file does not exist)."""
+    if path is None or not path.is_file():
+        return []
     try:
-        iterations = _parse_iterations(args.model_iterations)
-        set_determinism(args.seed, args.threads)
-        series = [prepare_session(s, args.kernel) for s in load_sessions(args.data)]
-        existing = (json.loads(args.json.read_text())
-                    if args.json and args.json.is_file() else [])
-    except (SessionError, ValueError, json.JSONDecodeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        rows = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"not a JSON list of result rows ({exc})", path) from None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise InputError("not a JSON list of result rows", path)
+    return rows
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    iterations = _parse_iterations(args.model_iterations)
+    set_determinism(args.seed, args.threads)
+    series = [prepare_session(s, args.kernel) for s in load_sessions(args.data)]
+    existing = _read_rows(args.json)
 
     def save(rows: list[dict[str, Any]]) -> None:
         if args.json:

@@ -28,12 +28,13 @@ from typing import IO
 
 import numpy as np
 
+from host.core.cli import make_parser, report_error
 from host.core.session import META_FILE, SessionError, SessionMeta, read_meta
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
 from host.link.replay import ReplaySource
 from host.link.serial_port import SerialSource
-from host.link.source import LinkError, monotonic_clock
+from host.link.source import LinkError, Source, monotonic_clock
 from host.runtime.estimator import DEFAULT_MAX_AGE_S, DEFAULT_STALE_AFTER_S, LiveEstimator
 from host.runtime.onnx_model import DistanceModel, ModelError, load_model
 from host.runtime.output import (
@@ -51,10 +52,11 @@ from host.sim.sil_recording import SimulationError, simulate_recording
 DEMO_RECORDING = Path(__file__).resolve().parent.parent / "data" / "demo"
 DEFAULT_MODEL = Path("models/lstm.onnx")
 
+TOOL = "host.infer"
+
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m host.infer", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = make_parser(TOOL, __doc__)
     p.add_argument("--onnx", type=Path, default=DEFAULT_MODEL,
                    help="exported model (python -m export), default %(default)s")
     src = p.add_mutually_exclusive_group()
@@ -97,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
 class SourcePlan:
     """What to read, how fast, and what the recording says about itself (if anything)."""
 
-    source: SerialSource | MergedSource | ReplaySource
+    source: Source
     paced: bool
     speed: float
     meta: SessionMeta | None
@@ -172,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         model = load_model(args.onnx, threads=args.threads)
     except ModelError as exc:
-        print(f"host.infer: refused model: {exc}", file=sys.stderr)
+        report_error(TOOL, f"refused model: {exc}")
         return 2
     with tempfile.TemporaryDirectory(prefix="infer-") as scratch:
         csv_file = None
@@ -188,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
                 truth = CameraTruth.from_session(plan.directory, plan.meta, model.meta.tick_s)
             csv_file = open(args.out, "w", newline="") if args.out else None
         except (LinkError, SessionError, SimulationError, ValueError, OSError) as exc:
-            print(f"host.infer: {exc}", file=sys.stderr)
+            report_error(TOOL, exc)
             return 2
         _note(f"model {args.onnx} ({model.meta.model_name}; {_honest_metrics(model)}); "
               f"source {plan.source.description}"
@@ -233,18 +235,16 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     interrupted = False
     try:
         if plan.paced:
-            # A port's items are stamped by its own clock; a replay's by the recording.
-            source = plan.source
-            start = (source.clock() if isinstance(source, (SerialSource, MergedSource))
-                     else None)
-            loop.run_paced(plan.source.items, stop, start_t_s=start, speed=plan.speed)
+            # Ticks are due on the source's clock: a port's own, a replay's recorded time.
+            loop.run_paced(plan.source.items, stop, start_t_s=plan.source.clock(),
+                           speed=plan.speed)
         else:
             loop.run_fast(plan.source.items(stop))
     except KeyboardInterrupt:
         interrupted = True
         stop.set()
     except (LinkError, OSError) as exc:
-        print(f"host.infer: source failed: {exc}", file=sys.stderr)
+        report_error(TOOL, f"source failed: {exc}")
         return 2
     finally:
         for w in writers:

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from host.core.errors import InputError
+
 KNN_CHUNK = 2048  # test windows per distance-matrix chunk (bounds memory)
 
 
@@ -138,4 +140,4 @@ def build_baseline(name: str) -> Baseline:
     try:
         return BASELINES[name]()
     except KeyError:
-        raise ValueError(f"unknown baseline {name!r} (have: {', '.join(BASELINES)})") from None
+        raise InputError(f"unknown baseline {name!r} (have: {', '.join(BASELINES)})") from None

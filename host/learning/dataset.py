@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from host.core.errors import InputError
 from host.core.session import ROLE_TARGET, Session, SessionError, find_sessions, load_session
 
 DEFAULT_WINDOW = 20
@@ -92,7 +93,7 @@ def load_sessions(data: Path | str) -> list[Session]:
 def median_filter(x: np.ndarray, kernel: int = DEFAULT_KERNEL) -> np.ndarray:
     """Centred running median (edges padded with the end values); NaNs stay NaN."""
     if kernel < 1 or kernel % 2 == 0:
-        raise ValueError(f"median kernel must be odd and positive, got {kernel}")
+        raise InputError(f"median kernel must be odd and positive, got {kernel}")
     if len(x) == 0:
         return x.astype(np.float64)
     half = kernel // 2

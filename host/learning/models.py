@@ -16,6 +16,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from host.core.errors import InputError
+
 DEFAULT_WINDOW = 20
 DEFAULT_NODES = 5
 DEFAULT_BINS = 30
@@ -135,7 +137,7 @@ class ContextRidge(nn.Module):
         # spreads (e.g. (20, 100)) were tried under blocked CV: 31.5 vs 31.6 cm mean MAE
         # over the three real sessions, so they are off by default.
         if max((*contexts, *spreads)) > window:
-            raise ValueError(f"context {max((*contexts, *spreads))} ticks is longer than the "
+            raise InputError(f"context {max((*contexts, *spreads))} ticks is longer than the "
                              f"window {window}")
         self.contexts = tuple(int(c) for c in contexts)
         self.spreads = tuple(int(c) for c in spreads)
@@ -255,7 +257,7 @@ def build_model(name: str, **kwargs: Any) -> nn.Module:
     try:
         cls = MODELS[name]
     except KeyError:
-        raise ValueError(f"unknown model {name!r} (have: {', '.join(MODELS)})") from None
+        raise InputError(f"unknown model {name!r} (have: {', '.join(MODELS)})") from None
     kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()}
     model = cls(**kwargs)
     # Every constructor argument, defaults included, so a checkpoint rebuilds the same

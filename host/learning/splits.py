@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from host.core.errors import InputError
 from host.learning.dataset import WindowSet
 
 PROTOCOLS = ("paper", "blocked", "loso")
@@ -93,9 +94,9 @@ def loso_splits(windows: WindowSet, adapt_s: float = 0.0, purge: int | None = No
     purge = windows.window if purge is None else purge
     sessions = np.unique(windows.session)
     if len(sessions) < 2:
-        raise ValueError("loso needs at least two sessions")
+        raise InputError("loso needs at least two sessions")
     if groups < 0 or groups == 1:
-        raise ValueError(f"loso groups must be 0 (one session per fold) or >= 2, not {groups}")
+        raise InputError(f"loso groups must be 0 (one session per fold) or >= 2, not {groups}")
     order = sorted(sessions, key=lambda s: windows.names[s])
     n_folds = len(order) if groups == 0 else min(groups, len(order))
     splits = []
@@ -135,4 +136,4 @@ def make_splits(windows: WindowSet, protocol: str, seed: int = 0, n_folds: int =
         return blocked_splits(windows, n_folds)
     if protocol == "loso":
         return loso_splits(windows, adapt_s, groups=loso_groups)
-    raise ValueError(f"unknown protocol {protocol!r} (have: {', '.join(PROTOCOLS)})")
+    raise InputError(f"unknown protocol {protocol!r} (have: {', '.join(PROTOCOLS)})")

@@ -43,7 +43,7 @@ class TrainConfig:
 
     model: str = "lstm"
     model_kwargs: dict[str, Any] = field(default_factory=dict)
-    protocol: str = "paper"
+    protocol: str = "blocked"  # "paper" is the leaky random split (docs/evaluation.md)
     iterations: int = 3000
     batch_size: int = 1024
     lr: float = 1e-4
@@ -203,13 +203,18 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True) ->
     return ProtocolResult(cfg, windows, folds, refitted)
 
 
-def fold_errors(result: ProtocolResult) -> tuple[WindowErrors, np.ndarray]:
+def fold_errors(result: ProtocolResult, constant: bool = False) -> tuple[WindowErrors,
+                                                                          np.ndarray]:
     """Per-window errors pooled over folds (each scored with its own fold's bins),
-    in (session, time) order, and the session index of each."""
+    in (session, time) order, and the session index of each. With `constant`, the
+    errors of the constant prediction (each fold's training mean) on the same windows."""
     ws = result.windows
     parts, idx = [], []
     for f in result.folds:
-        parts.append(WindowErrors.of(ws.y_m[f.split.test], f.y_pred_m, f.bins))
+        y_test = ws.y_m[f.split.test]
+        pred = (np.full(len(y_test), float(np.mean(ws.y_m[f.split.train])))
+                if constant else f.y_pred_m)
+        parts.append(WindowErrors.of(y_test, pred, f.bins))
         idx.append(f.split.test)
     errors, idx = WindowErrors.concat(parts), np.concatenate(idx)
     order = np.lexsort((ws.t_s[idx], ws.session[idx]))
@@ -217,15 +222,21 @@ def fold_errors(result: ProtocolResult) -> tuple[WindowErrors, np.ndarray]:
 
 
 def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
-    """Metrics over all folds' test predictions, overall and per session, plus curves."""
+    """Metrics over all folds' test predictions, overall and per session, plus curves,
+    each beside the constant prediction's on the same windows."""
     errors, session = fold_errors(result)
+    constant, _ = fold_errors(result, constant=True)
     names = result.windows.names
     return {
         "protocol": result.config.protocol,
         "model": result.config.model,
         "overall": summarise_errors(errors, seed=seed).to_dict(),
+        "constant": summarise_errors(constant, seed=seed).to_dict(),
         "sessions": {names[s]: summarise_errors(errors.take(session == s), seed=seed).to_dict()
                      for s in np.unique(session)},
+        "sessions_constant": {
+            names[s]: summarise_errors(constant.take(session == s), seed=seed).to_dict()
+            for s in np.unique(session)},
         "folds": [{"fold": f.split.fold, "description": f.split.description,
                    "n_train": len(f.split.train), "n_test": len(f.split.test),
                    "selected": getattr(f.model, "selected", None),

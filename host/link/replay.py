@@ -44,6 +44,7 @@ class ReplaySource:
         except RawLogError as exc:
             raise LinkError(str(exc)) from exc
         self._records = contents.records
+        self._now_s = self._records[0].t_s if self._records else 0.0
         self.ignored_trailing_bytes = contents.ignored_trailing_bytes
 
     def items(self, stop: threading.Event | None = None) -> Iterator[Item]:

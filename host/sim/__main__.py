@@ -8,11 +8,12 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+from host.core.cli import add_commands, make_parser, run_tool
 from host.core.session import META_FILE, SessionError, find_sessions, load_session
 from host.sim.crb import reference_sigma, scenario_bounds, target_sigma
 from host.sim.frames import render_sequence
 from host.sim.generate import simulate
-from host.sim.scenario import ScenarioError, load_scenario
+from host.sim.scenario import load_scenario
 from host.sim.session_files import write_sim_session
 from host.sim.stats import check_against, format_stats, session_stats
 
@@ -101,10 +102,12 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+TOOL = "host.sim"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m host.sim", description=(
-        "Calibrated simulator of the RSSI testbed (docs/simulator.md)."))
-    sub = p.add_subparsers(dest="command", required=True)
+    p = make_parser(TOOL, "Calibrated simulator of the RSSI testbed (docs/simulator.md).")
+    sub = add_commands(p, dest="command", required=True)
 
     s = sub.add_parser("session", help="write a simulated session directory",
                        description="Simulate a session: session.json, ticks.csv (50 ms), "
@@ -172,11 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args))
-    except (ScenarioError, SessionError, OSError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return run_tool(TOOL, lambda: int(args.func(args)))
 
 
 if __name__ == "__main__":

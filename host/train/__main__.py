@@ -28,7 +28,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from host.core.session import SessionError
+from host.core.cli import make_parser, run_tool
+from host.core.errors import InputError
 from host.learning.checkpoint import save_run
 from host.learning.dataset import DEFAULT_WINDOW
 from host.learning.models import MODELS
@@ -43,6 +44,8 @@ from host.learning.training import (
     summarise,
 )
 
+TOOL = "host.train"
+
 
 def _parse_kwargs(items: list[str]) -> dict[str, Any]:
     """--set key=value pairs; values parsed as JSON where possible (numbers, lists)."""
@@ -50,7 +53,7 @@ def _parse_kwargs(items: list[str]) -> dict[str, Any]:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep:
-            raise ValueError(f"--set expects key=value, got {item!r}")
+            raise InputError(f"--set expects key=value, got {item!r}")
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -60,8 +63,7 @@ def _parse_kwargs(items: list[str]) -> dict[str, Any]:
 
 def build_parser() -> argparse.ArgumentParser:
     d = TrainConfig()
-    p = argparse.ArgumentParser(prog="python -m host.train", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = make_parser(TOOL, __doc__)
     p.add_argument("--data", required=True,
                    help="session dir, dir of sessions, or an authors' CSV file")
     p.add_argument("--model", default=d.model, choices=sorted(MODELS))
@@ -99,29 +101,38 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        cfg = TrainConfig(model=args.model, model_kwargs=_parse_kwargs(args.set),
-                          protocol=args.protocol, iterations=args.iterations,
-                          batch_size=args.batch_size, lr=args.lr,
-                          lr_schedule=args.lr_schedule, clip_norm=args.clip_norm,
-                          weight_decay=args.weight_decay, seed=args.seed,
-                          window=args.window or MODEL_WINDOWS.get(args.model, DEFAULT_WINDOW),
-                          kernel=args.kernel, n_bins=args.bins, n_folds=args.folds,
-                          adapt_s=args.adapt_s, loso_groups=args.loso_groups,
-                          refit=args.refit, eval_every=args.eval_every,
-                          threads=args.threads)
-        set_determinism(cfg.seed, cfg.threads)
-        series, windows = load_windows(args.data, cfg.window, cfg.kernel)
-        result = run_protocol(windows, cfg)
-    except (SessionError, ValueError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return run_tool(TOOL, lambda: _train(args))
+
+
+def _train(args: argparse.Namespace) -> int:
+    cfg = TrainConfig(model=args.model, model_kwargs=_parse_kwargs(args.set),
+                      protocol=args.protocol, iterations=args.iterations,
+                      batch_size=args.batch_size, lr=args.lr,
+                      lr_schedule=args.lr_schedule, clip_norm=args.clip_norm,
+                      weight_decay=args.weight_decay, seed=args.seed,
+                      window=args.window or MODEL_WINDOWS.get(args.model, DEFAULT_WINDOW),
+                      kernel=args.kernel, n_bins=args.bins, n_folds=args.folds,
+                      adapt_s=args.adapt_s, loso_groups=args.loso_groups,
+                      refit=args.refit, eval_every=args.eval_every,
+                      threads=args.threads)
+    set_determinism(cfg.seed, cfg.threads)
+    series, windows = load_windows(args.data, cfg.window, cfg.kernel)
+    result = run_protocol(windows, cfg)
     metrics = summarise(result, cfg.seed)
     save_run(args.out, result, series, metrics, plots=not args.no_plots)
-    o = metrics["overall"]
-    print(f"{cfg.model} [{cfg.protocol}] bin accuracy {o['bin_accuracy']['value']:.1%}  "
-          f"E {o['e_cm']['value']:.2f} cm  MAE {o['mae_cm']['value']:.1f} cm  -> {args.out}")
+    print(summary_line(cfg.model, cfg.protocol, metrics["overall"], metrics["constant"])
+          + f"  -> {args.out}")
     return 0
+
+
+def summary_line(model: str, protocol: str, scores: dict[str, Any],
+                 constant: dict[str, Any]) -> str:
+    """One line: every figure of the model beside the constant's on the same windows."""
+    def pair(key: str, fmt: str) -> str:
+        return (f"{format(scores[key]['value'], fmt)} (constant "
+                f"{format(constant[key]['value'], fmt)})")
+    return (f"{model} [{protocol}] bin accuracy {pair('bin_accuracy', '.1%')}  "
+            f"E {pair('e_cm', '.2f')} cm  MAE {pair('mae_cm', '.1f')} cm")
 
 
 if __name__ == "__main__":

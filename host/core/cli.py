@@ -1,0 +1,89 @@
+"""One convention for every command-line tool of the package.
+
+Each tool builds its parser with `make_parser` (its defaults shown in --help, a
+`--version`, argparse's own errors in the same form as ours) and runs its body
+through `run_tool`, which turns any `WifiDistanceError` into one line on stderr,
+`PROG: error: FILE[:LINE]: what is wrong`, and the error's exit status (2 for bad
+input). Ctrl-C exits 130 with one line. Nothing else is caught: anything else is a
+bug and shows its traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import importlib.metadata
+import sys
+from collections.abc import Callable
+from typing import NoReturn
+
+from host.core.errors import WifiDistanceError
+
+PACKAGE = "wifi-distance"
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+def package_version() -> str:
+    """The installed package's version (the source tree's when run uninstalled)."""
+    try:
+        return importlib.metadata.version(PACKAGE)
+    except importlib.metadata.PackageNotFoundError:
+        return "0+unknown"
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter,
+                    argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and every option's default after its help."""
+
+
+class ToolParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors read `NAME: error: ...` like the tool's own."""
+
+    def __init__(self, *args: object, tool: str, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self.tool = tool
+
+    def error(self, message: str) -> NoReturn:
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"{self.tool}: error: {message}\n")
+
+
+def make_parser(tool: str, description: str | None, **kwargs: object) -> ToolParser:
+    """The parser of tool `tool` (e.g. "host.train"), run as `python -m TOOL`."""
+    kwargs.setdefault("formatter_class", HelpFormatter)
+    parser = ToolParser(prog=f"python -m {tool}", description=description, tool=tool,
+                        **kwargs)
+    parser.add_argument("--version", action="version",
+                        version=f"{tool} ({PACKAGE}) {package_version()}")
+    return parser
+
+
+def report_error(tool: str, message: object) -> None:
+    """Print one error line in the convention."""
+    print(f"{tool}: error: {message}", file=sys.stderr)
+
+
+def run_tool(tool: str, body: Callable[[], int]) -> int:
+    """Run a tool's body; a WifiDistanceError (or an OSError on a named file) becomes one
+    line and its exit status."""
+    try:
+        return body()
+    except WifiDistanceError as exc:
+        report_error(tool, exc)
+        return exc.exit_status
+    except OSError as exc:  # a file or device the user named that cannot be used
+        where = f"{exc.filename}: " if exc.filename else ""
+        report_error(tool, f"{where}{exc.strerror or exc}")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"{tool}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def add_commands(parser: ToolParser, **kwargs: object) -> argparse._SubParsersAction:
+    """Sub-commands whose parsers follow the same convention as `parser`."""
+    return parser.add_subparsers(
+        parser_class=functools.partial(ToolParser, tool=parser.tool,
+                                       formatter_class=HelpFormatter),
+        **kwargs)  # type: ignore[arg-type]
