@@ -16,7 +16,7 @@ XFLAGS    := -std=c++17 -Os -mlongcalls -fno-exceptions -fno-rtti $(WARN) -Iincl
 PY        ?= python3
 SIL       := $(BUILD)/sil/rssi_sil
 VECGEN    := $(BUILD)/sil/make_vectors
-TESTS     := $(BUILD)/test/test_link $(BUILD)/test/test_apps
+TESTS     := $(BUILD)/test/minunity_selftest $(BUILD)/test/test_link $(BUILD)/test/test_apps
 DATA      := ../tests/data
 VECTORS   := ../tests/vectors
 
@@ -38,6 +38,10 @@ glue-check: $(wildcard src/*/*.cpp src/*/*.h test/arduino_stubs/*.h) $(LIB_H)
 	@$(CXX) $(GLUE_FLAGS) src/coordinator/main.cpp
 	@$(CXX) $(GLUE_FLAGS) src/wap/main.cpp
 	@echo "== glue of node (ids 0 1 5, with/without OTA), coordinator, wap: type-checks"
+
+$(BUILD)/test/minunity_selftest: test/minunity/selftest.cpp test/minunity/unity.h
+	@mkdir -p $(@D)
+	$(CXX) $(HOSTFLAGS) -Itest/minunity $< -o $@
 
 $(BUILD)/test/%: test/%/test_main.cpp test/minunity/unity.h $(LIB_CPP) $(LIB_H) $(wildcard test/support/*.h)
 	@mkdir -p $(@D)

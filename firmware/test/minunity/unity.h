@@ -63,5 +63,17 @@ void tearDown(void);
 #define TEST_ASSERT_EQUAL_UINT16(e, a) TEST_ASSERT_EQUAL(e, a)
 #define TEST_ASSERT_EQUAL_UINT32(e, a) TEST_ASSERT_EQUAL(e, a)
 #define TEST_ASSERT_EQUAL_HEX16(e, a) TEST_ASSERT_EQUAL(e, a)
-#define TEST_ASSERT_EQUAL_MEMORY(e, a, n) \
-    MINUNITY_CHECK(memcmp((e), (a), (n)) == 0, #a " differs from " #e)
+// As Unity 2.6's UnityAssertEqualMemory: a length of 0 is an error ("You Asked
+// Me To Compare Nothing, Which Was Pointless"), the same pointer passes, one
+// null pointer fails. A stand-in that passed n == 0 would hide tests that fail
+// under `pio test -e native`.
+#define TEST_ASSERT_EQUAL_MEMORY(e, a, n)                                               \
+    do {                                                                                \
+        const void* e_ = (e);                                                           \
+        const void* a_ = (a);                                                           \
+        const size_t n_ = (n);                                                          \
+        MINUNITY_CHECK(n_ != 0, "You Asked Me To Compare Nothing, Which Was Pointless"); \
+        if (e_ == a_) break;                                                            \
+        MINUNITY_CHECK(e_ != nullptr && a_ != nullptr, "one pointer is null");          \
+        MINUNITY_CHECK(memcmp(e_, a_, n_) == 0, #a " differs from " #e);                \
+    } while (0)

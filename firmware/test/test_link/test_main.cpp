@@ -89,7 +89,7 @@ void test_cobs_round_trip_all_lengths() {
         size_t got = 0;
         TEST_ASSERT_TRUE(cobs_decode(enc, n, dec, sizeof dec, &got));
         TEST_ASSERT_EQUAL(len, got);
-        TEST_ASSERT_EQUAL_MEMORY(in, dec, len);
+        if (len > 0) TEST_ASSERT_EQUAL_MEMORY(in, dec, len);  // Unity fails a 0-byte compare
     }
 }
 
