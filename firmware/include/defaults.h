@@ -22,6 +22,12 @@
 #define DEFAULT_RECONNECT_MAX_MS 16000u
 #endif
 
+// Least time between two answers to the coordinator's challenges (a replayed
+// challenge cannot make a node transmit at line rate).
+#ifndef DEFAULT_CONFIRM_MIN_INTERVAL_MS
+#define DEFAULT_CONFIRM_MIN_INTERVAL_MS 20u
+#endif
+
 // ---- coordinator -----------------------------------------------------------------
 #ifndef DEFAULT_SERIAL_BAUD
 #define DEFAULT_SERIAL_BAUD 115200u
@@ -55,8 +61,45 @@
 #ifndef DEFAULT_WIFI_CHANNEL
 #define DEFAULT_WIFI_CHANNEL 6u
 #endif
+// Least time between two HELLOs sent in answer to HELLO_REQUEST; requests in
+// between are coalesced into one late answer (a flood cannot crowd out readings).
+#ifndef DEFAULT_HELLO_MIN_INTERVAL_MS
+#define DEFAULT_HELLO_MIN_INTERVAL_MS 500u
+#endif
+// Authenticated readings of a session the coordinator has not confirmed yet (a
+// node that just booted, or a replay) wait here per node until the node answers
+// a challenge; at most this many, for at most DEFAULT_PENDING_MAX_AGE_MS.
+#ifndef DEFAULT_PENDING_READINGS
+#define DEFAULT_PENDING_READINGS 4u
+#endif
+#ifndef DEFAULT_PENDING_MAX_AGE_MS
+#define DEFAULT_PENDING_MAX_AGE_MS 1000u
+#endif
+// A challenge without an answer is repeated (with a fresh nonce) after this long.
+#ifndef DEFAULT_CHALLENGE_RETRY_MS
+#define DEFAULT_CHALLENGE_RETRY_MS 100u
+#endif
+// Freshness: a reading is refused as stale when it arrives later than this
+// after the node took it, judged on the node's own clock against an anchor that
+// the node's latest challenge answer gave (so recordings and relays of readings
+// the coordinator never heard are refused too, not only older counters).
+#ifndef DEFAULT_MAX_READING_DELAY_MS
+#define DEFAULT_MAX_READING_DELAY_MS 100u
+#endif
+// Each node is challenged again this often while its session is confirmed: a
+// fresh clock anchor (crystals drift apart by up to ~60 ppm: 0.6 ms per 10 s).
+#ifndef DEFAULT_REANCHOR_MS
+#define DEFAULT_REANCHOR_MS 10000u
+#endif
+// Channels kept from one scan (several BSSIDs may carry the SSID); the
+// coordinator tries them in turn, strongest first, before scanning again.
+#ifndef DEFAULT_SCAN_CANDIDATES
+#define DEFAULT_SCAN_CANDIDATES 4u
+#endif
 // Node ids the coordinator accepts, as a bit mask (bit k = node id k).
-// 0x1F = target 0 and references 1-4; add bits 5+ for extra targets.
+// 0x1F = target 0 and references 1-4; add bits 5+ for extra targets. At most 10
+// bits: the SDK's limit of encrypted ESP-NOW peers in station mode (checked at
+// compile time).
 #ifndef DEFAULT_NODE_ID_MASK
 #define DEFAULT_NODE_ID_MASK 0x1Fu
 #endif
@@ -80,6 +123,7 @@
 #ifndef DEFAULT_WAP_BEACON_TU
 #define DEFAULT_WAP_BEACON_TU 100u
 #endif
+// The ESP8266 soft-AP takes at most 8 stations: with the wap env at most 8 nodes.
 #ifndef DEFAULT_WAP_MAX_STATIONS
 #define DEFAULT_WAP_MAX_STATIONS 8u
 #endif
@@ -95,4 +139,8 @@
 // Blink half-period while a node has no association.
 #ifndef DEFAULT_LED_BLINK_MS
 #define DEFAULT_LED_BLINK_MS 125u
+#endif
+// A failed SDK call: two short flashes every period, on any board, until reset.
+#ifndef DEFAULT_LED_FAULT_PERIOD_MS
+#define DEFAULT_LED_FAULT_PERIOD_MS 1000u
 #endif

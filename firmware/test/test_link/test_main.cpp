@@ -66,6 +66,17 @@ int feed_all(FrameDecoder& d, const uint8_t* data, size_t len) {
 
 const uint8_t kAllTypes[] = {kMsgReading, kMsgHello, kMsgStatus, kMsgHelloRequest};
 
+bool hex_equals(const uint8_t* bytes, size_t len, const char* hex) {
+    if (strlen(hex) != 2 * len) return false;
+    static const char* digits = "0123456789abcdef";
+    for (size_t i = 0; i < len; ++i) {
+        if (hex[2 * i] != digits[bytes[i] >> 4] || hex[2 * i + 1] != digits[bytes[i] & 15]) {
+            return false;
+        }
+    }
+    return true;
+}
+
 }  // namespace
 
 void test_crc_check_value() {
@@ -160,18 +171,184 @@ void test_round_trip_every_message() {
     TEST_ASSERT_EQUAL(0, d.counters().bytes_skipped);
 }
 
+HmacSha256Key test_key(uint8_t id) {
+    const uint8_t master[kMasterKeySize] = {0x42};
+    uint8_t key[kNodeKeySize];
+    derive_node_key(master, id, key);
+    return HmacSha256Key(key, sizeof key);
+}
+
 void test_node_packet_round_trip_and_rejects() {
-    const NodePacket p{7, kRoleTarget, 513, 0x01020304u, -90, kFlagBoot | kFlagAssociated};
-    uint8_t b[kNodePacketSize];
-    encode_packet(p, b);
+    const NodePacket p{7, kRoleTarget, 513, 0x01020304u, -90, kFlagBoot | kFlagAssociated,
+                       0xA1B2C3D4u, 77};
+    const HmacSha256Key key = test_key(7);
+    uint8_t b[kReadingPacketSize];
+    TEST_ASSERT_EQUAL(kReadingPacketSize, encode_packet(p, key, b));
     NodePacket q{};
     TEST_ASSERT_TRUE(decode_packet(b, sizeof b, &q));
+    TEST_ASSERT_TRUE(verify(key, b, sizeof b));
     TEST_ASSERT_EQUAL(p.seq, q.seq);
     TEST_ASSERT_EQUAL(p.node_ms, q.node_ms);
     TEST_ASSERT_EQUAL(p.rssi_dbm, q.rssi_dbm);
+    TEST_ASSERT_EQUAL(p.session, q.session);
+    TEST_ASSERT_EQUAL(p.counter, q.counter);
+    TEST_ASSERT_FALSE(verify(test_key(6), b, sizeof b));  // another node's key
     TEST_ASSERT_FALSE(decode_packet(b, sizeof b - 1, &q));
     b[0] = kLinkVersion + 1;
     TEST_ASSERT_FALSE(decode_packet(b, sizeof b, &q));
+    b[0] = 1;  // a version-1 (unauthenticated) payload is not this link's
+    TEST_ASSERT_FALSE(decode_packet(b, sizeof b, &q));
+}
+
+// FIPS 180-2 appendix B examples.
+void test_sha256_fips_vectors() {
+    struct V {
+        const char* msg;
+        const char* hex;
+    } vs[] = {
+        {"abc", "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"},
+        {"", "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"},
+        {"abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq",
+         "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1"},
+    };
+    for (const V& v : vs) {
+        uint8_t out[kSha256Size];
+        sha256(reinterpret_cast<const uint8_t*>(v.msg), strlen(v.msg), out);
+        TEST_ASSERT_TRUE(hex_equals(out, kSha256Size, v.hex));
+    }
+    // One million 'a', fed in uneven pieces (buffering across block edges).
+    Sha256 h;
+    uint8_t a[997];
+    memset(a, 'a', sizeof a);
+    size_t left = 1000000;
+    while (left) {
+        const size_t n = left < sizeof a ? left : (next_random() % sizeof a) + 1;
+        h.update(a, n);
+        left -= n;
+    }
+    uint8_t out[kSha256Size];
+    h.finish(out);
+    TEST_ASSERT_TRUE(hex_equals(out, kSha256Size,
+                                "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0"));
+}
+
+// RFC 4231 test cases 1-7 (case 5 is truncated to 128 bits there).
+void test_hmac_sha256_rfc4231() {
+    uint8_t k1[20], k3[20], d3[50], k4[25], d4[50], k5[20], k6[131];
+    memset(k1, 0x0b, sizeof k1);
+    memset(k3, 0xaa, sizeof k3);
+    memset(d3, 0xdd, sizeof d3);
+    for (uint8_t i = 0; i < 25; ++i) k4[i] = static_cast<uint8_t>(i + 1);
+    memset(d4, 0xcd, sizeof d4);
+    memset(k5, 0x0c, sizeof k5);
+    memset(k6, 0xaa, sizeof k6);
+    const char* m6 = "Test Using Larger Than Block-Size Key - Hash Key First";
+    const char* m7 =
+        "This is a test using a larger than block-size key and a larger than block-size data. "
+        "The key needs to be hashed before being used by the HMAC algorithm.";
+    struct V {
+        const uint8_t* key;
+        size_t key_len;
+        const uint8_t* msg;
+        size_t msg_len;
+        const char* hex;  // may be a prefix (case 5)
+    } vs[] = {
+        {k1, sizeof k1, reinterpret_cast<const uint8_t*>("Hi There"), 8,
+         "b0344c61d8db38535ca8afceaf0bf12b881dc200c9833da726e9376c2e32cff7"},
+        {reinterpret_cast<const uint8_t*>("Jefe"), 4,
+         reinterpret_cast<const uint8_t*>("what do ya want for nothing?"), 28,
+         "5bdcc146bf60754e6a042426089575c75a003f089d2739839dec58b964ec3843"},
+        {k3, sizeof k3, d3, sizeof d3,
+         "773ea91e36800e46854db8ebd09181a72959098b3ef8c122d9635514ced565fe"},
+        {k4, sizeof k4, d4, sizeof d4,
+         "82558a389a443c0ea4cc819899f2083a85f0faa3e578f8077a2e3ff46729665b"},
+        {k5, sizeof k5, reinterpret_cast<const uint8_t*>("Test With Truncation"), 20,
+         "a3b6167473100ee06e0c796c2955552b"},
+        {k6, sizeof k6, reinterpret_cast<const uint8_t*>(m6), strlen(m6),
+         "60e431591ee0b67f0d8a26aacbf5b77f8e0bc6213728c5140546040f0ee37f54"},
+        {k6, sizeof k6, reinterpret_cast<const uint8_t*>(m7), strlen(m7),
+         "9b09ffa71b942fcb27635fbcd5b0e944bfdc63644f0713938a7f51535c3a35e2"},
+    };
+    for (const V& v : vs) {
+        uint8_t out[kSha256Size];
+        hmac_sha256(v.key, v.key_len, v.msg, v.msg_len, out);
+        TEST_ASSERT_TRUE(hex_equals(out, strlen(v.hex) / 2, v.hex));
+        // The prepared key gives the same tag, and is reusable.
+        const HmacSha256Key prepared(v.key, v.key_len);
+        for (int again = 0; again < 2; ++again) {
+            prepared.mac(v.msg, v.msg_len, out);
+            TEST_ASSERT_TRUE(hex_equals(out, strlen(v.hex) / 2, v.hex));
+        }
+    }
+}
+
+void test_derived_keys_differ_per_node_and_purpose() {
+    uint8_t master[kMasterKeySize];
+    for (size_t i = 0; i < sizeof master; ++i) master[i] = static_cast<uint8_t>(i);
+    uint8_t a[kNodeKeySize], b[kNodeKeySize], lmk_a[kEspNowKeySize], lmk_b[kEspNowKeySize],
+        pmk[kEspNowKeySize];
+    derive_node_key(master, 1, a);
+    derive_node_key(master, 2, b);
+    TEST_ASSERT_TRUE(memcmp(a, b, sizeof a) != 0);
+    derive_espnow_lmk(master, 1, lmk_a);
+    derive_espnow_lmk(master, 2, lmk_b);
+    derive_espnow_pmk(master, pmk);
+    TEST_ASSERT_TRUE(memcmp(lmk_a, lmk_b, sizeof lmk_a) != 0);
+    TEST_ASSERT_TRUE(memcmp(lmk_a, a, sizeof lmk_a) != 0);
+    TEST_ASSERT_TRUE(memcmp(pmk, lmk_a, sizeof pmk) != 0);
+    // The derivation is HMAC-SHA256(master, label || id): pinned here so the
+    // nodes and the coordinator of two firmware versions keep agreeing.
+    uint8_t msg[21], want[kSha256Size];
+    memcpy(msg, "rssilink/v2/node-key", 20);
+    msg[20] = 1;
+    hmac_sha256(master, sizeof master, msg, sizeof msg, want);
+    TEST_ASSERT_EQUAL_MEMORY(want, a, kNodeKeySize);
+}
+
+// Every byte of every authenticated packet, every wrong value: refused, by the
+// layout check or the tag.
+void test_every_packet_corruption_refused() {
+    const HmacSha256Key key = test_key(3);
+    uint8_t packets[3][kMaxPacketSize];
+    size_t lens[3];
+    lens[0] = encode_packet(NodePacket{3, kRoleReference, 9, 1000, -50, kFlagAssociated, 5, 6},
+                            key, packets[0]);
+    lens[1] = encode_packet(Challenge{3, {1, 2, 3, 4, 5, 6, 7, 8}}, key, packets[1]);
+    lens[2] = encode_packet(Confirm{3, 5, 7, 1234, {8, 7, 6, 5, 4, 3, 2, 1}}, key, packets[2]);
+    for (int k = 0; k < 3; ++k) {
+        TEST_ASSERT_TRUE(verify(key, packets[k], lens[k]));
+        for (size_t pos = 0; pos < lens[k]; ++pos) {
+            for (int delta = 1; delta < 256; ++delta) {
+                uint8_t bad[kMaxPacketSize];
+                memcpy(bad, packets[k], lens[k]);
+                bad[pos] = static_cast<uint8_t>(bad[pos] ^ delta);
+                NodePacket p;
+                Challenge c;
+                Confirm f;
+                const bool layout = k == 0   ? decode_packet(bad, lens[k], &p)
+                                    : k == 1 ? decode_packet(bad, lens[k], &c)
+                                             : decode_packet(bad, lens[k], &f);
+                TEST_ASSERT_FALSE(layout && verify(key, bad, lens[k]));
+            }
+        }
+    }
+    // A tag made for one kind never verifies as another kind of the same size.
+    uint8_t as_reading[kMaxPacketSize];
+    memcpy(as_reading, packets[2], lens[2]);
+    as_reading[1] = kPacketReading;
+    TEST_ASSERT_FALSE(verify(key, as_reading, lens[2]));
+}
+
+void test_health_round_trip() {
+    Health h{1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 0xFFFFFFFFu};
+    uint8_t frame[kMaxWireFrame];
+    const size_t n = encode_frame(h, frame, sizeof frame);
+    FrameDecoder d;
+    TEST_ASSERT_EQUAL(1, feed_all(d, frame, n));
+    TEST_ASSERT_EQUAL(kMsgHealth, d.type());
+    Health g{};
+    TEST_ASSERT_TRUE(d.take(&g));
+    TEST_ASSERT_EQUAL_MEMORY(&h, &g, sizeof h);
 }
 
 // Every position, every one of the 255 wrong values: never accepted, and the
@@ -335,6 +512,11 @@ int main() {
     RUN_TEST(test_cobs_decode_rejects_overrun);
     RUN_TEST(test_round_trip_every_message);
     RUN_TEST(test_node_packet_round_trip_and_rejects);
+    RUN_TEST(test_sha256_fips_vectors);
+    RUN_TEST(test_hmac_sha256_rfc4231);
+    RUN_TEST(test_derived_keys_differ_per_node_and_purpose);
+    RUN_TEST(test_every_packet_corruption_refused);
+    RUN_TEST(test_health_round_trip);
     RUN_TEST(test_every_single_byte_corruption_rejected);
     RUN_TEST(test_every_truncation_rejected);
     RUN_TEST(test_resync_after_arbitrary_garbage);

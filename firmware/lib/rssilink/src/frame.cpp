@@ -66,7 +66,8 @@ bool FrameDecoder::finish() {
         return false;
     }
     const uint8_t t = decoded_[1];
-    if (t != kMsgReading && t != kMsgHello && t != kMsgStatus && t != kMsgHelloRequest) {
+    if (t != kMsgReading && t != kMsgHello && t != kMsgStatus && t != kMsgHealth &&
+        t != kMsgHelloRequest) {
         reject(&counters_.unknown_type);
         return false;
     }

@@ -32,6 +32,9 @@ inline size_t encode_frame(const Hello& m, uint8_t* out, size_t cap) {
 inline size_t encode_frame(const Status& m, uint8_t* out, size_t cap) {
     return encode_message(m, kMsgStatus, out, cap);
 }
+inline size_t encode_frame(const Health& m, uint8_t* out, size_t cap) {
+    return encode_message(m, kMsgHealth, out, cap);
+}
 
 // What a decoder threw away; the same counters as host/protocol.py's DecoderStats.
 struct DecoderCounters {

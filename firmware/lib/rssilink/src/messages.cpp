@@ -2,6 +2,7 @@
 
 #include <string.h>
 
+#include "auth.h"
 #include "wire.h"
 
 namespace rssilink {
@@ -120,15 +121,83 @@ bool decode_body(const uint8_t* b, size_t len, Status* m) {
     return true;
 }
 
-void encode_packet(const NodePacket& p, uint8_t* out) {
+size_t encode_body(const Health& m, uint8_t* b) {
+    const uint32_t fields[11] = {m.coord_ms,         m.faults,         m.unknown_mac,
+                                 m.malformed,        m.bad_tag,        m.replayed,
+                                 m.stale,            m.unconfirmed_dropped, m.challenges_sent,
+                                 m.confirms_accepted, m.hello_requests_deferred};
+    for (size_t i = 0; i < 11; ++i) put_u32(b + 4 * i, fields[i]);
+    return kHealthBodySize;
+}
+
+bool decode_body(const uint8_t* b, size_t len, Health* m) {
+    if (len != kHealthBodySize) return false;
+    uint32_t* fields[11] = {&m->coord_ms,  &m->faults,   &m->unknown_mac,
+                            &m->malformed, &m->bad_tag,  &m->replayed,
+                            &m->stale,     &m->unconfirmed_dropped, &m->challenges_sent,
+                            &m->confirms_accepted, &m->hello_requests_deferred};
+    for (size_t i = 0; i < 11; ++i) *fields[i] = get_u32(b + 4 * i);
+    return true;
+}
+
+size_t encode_packet(const NodePacket& p, const HmacSha256Key& key, uint8_t* out) {
     out[0] = kLinkVersion;
     out[1] = kPacketReading;
     put_sample(out + 2, p);
+    put_u32(out + 12, p.session);
+    put_u32(out + 16, p.counter);
+    seal(key, out, kReadingPacketSize - kTagSize);
+    return kReadingPacketSize;
+}
+
+size_t encode_packet(const Challenge& c, const HmacSha256Key& key, uint8_t* out) {
+    out[0] = kLinkVersion;
+    out[1] = kPacketChallenge;
+    out[2] = c.node_id;
+    out[3] = 0;
+    memcpy(out + 4, c.nonce, kNonceSize);
+    seal(key, out, kChallengePacketSize - kTagSize);
+    return kChallengePacketSize;
+}
+
+size_t encode_packet(const Confirm& c, const HmacSha256Key& key, uint8_t* out) {
+    out[0] = kLinkVersion;
+    out[1] = kPacketConfirm;
+    out[2] = c.node_id;
+    out[3] = 0;
+    put_u32(out + 4, c.session);
+    put_u32(out + 8, c.counter);
+    put_u32(out + 12, c.node_ms);
+    memcpy(out + 16, c.nonce, kNonceSize);
+    seal(key, out, kConfirmPacketSize - kTagSize);
+    return kConfirmPacketSize;
 }
 
 bool decode_packet(const uint8_t* in, size_t len, NodePacket* p) {
-    if (len != kNodePacketSize || in[0] != kLinkVersion || in[1] != kPacketReading) return false;
-    return get_sample(in + 2, p);
+    if (len != kReadingPacketSize || packet_kind(in, len) != kPacketReading) return false;
+    if (!get_sample(in + 2, p)) return false;
+    p->session = get_u32(in + 12);
+    p->counter = get_u32(in + 16);
+    return true;
+}
+
+bool decode_packet(const uint8_t* in, size_t len, Challenge* c) {
+    if (len != kChallengePacketSize || packet_kind(in, len) != kPacketChallenge || in[3] != 0)
+        return false;
+    c->node_id = in[2];
+    memcpy(c->nonce, in + 4, kNonceSize);
+    return true;
+}
+
+bool decode_packet(const uint8_t* in, size_t len, Confirm* c) {
+    if (len != kConfirmPacketSize || packet_kind(in, len) != kPacketConfirm || in[3] != 0)
+        return false;
+    c->node_id = in[2];
+    c->session = get_u32(in + 4);
+    c->counter = get_u32(in + 8);
+    c->node_ms = get_u32(in + 12);
+    memcpy(c->nonce, in + 16, kNonceSize);
+    return true;
 }
 
 }  // namespace rssilink

@@ -6,12 +6,13 @@
 namespace rssilink {
 
 constexpr uint8_t kProtocolVersion = 1;  // serial frames, coordinator <-> CCU
-constexpr uint8_t kLinkVersion = 1;      // ESP-NOW payload, node -> coordinator
+constexpr uint8_t kLinkVersion = 2;      // ESP-NOW payloads (2: authenticated, replay-proof)
 
 enum MsgType : uint8_t {
     kMsgReading = 0x01,
     kMsgHello = 0x02,
     kMsgStatus = 0x03,
+    kMsgHealth = 0x04,  // sent after STATUS only when it has something to report
     kMsgHelloRequest = 0x10,
 };
 
@@ -72,10 +73,42 @@ struct Status {
     NodeCounters nodes[kMaxNodes];
 };
 
+// What the coordinator refused and which of its setup calls failed (HEALTH,
+// docs/protocol.md). STATUS.rejected = unknown_mac + malformed + bad_tag + replayed + stale.
+struct Health {
+    uint32_t coord_ms;
+    uint32_t faults;               // FaultBit mask: SDK calls that failed at setup or since
+    uint32_t unknown_mac;          // sender MAC outside the allow-list (never took a ring slot)
+    uint32_t malformed;            // wrong length, version, kind, or id/role not the MAC's
+    uint32_t bad_tag;              // authentication tag did not verify: forged or damaged
+    uint32_t replayed;             // authentic but old: counter not above the last, stale nonce,
+                                   // or a session the node did not confirm
+    uint32_t stale;                // authentic and new, but delayed beyond DEFAULT_MAX_READING_DELAY_MS
+    uint32_t unconfirmed_dropped;  // readings of an unconfirmed session dropped (full, expired)
+    uint32_t challenges_sent;
+    uint32_t confirms_accepted;
+    uint32_t hello_requests_deferred;  // HELLO_REQUESTs answered late or coalesced (rate limit)
+};
+
+// Setup or runtime calls into the SDK that failed (Health.faults; the status LED
+// double-flashes while any is set).
+enum FaultBit : uint32_t {
+    kFaultWifiMode = 1u << 0,       // WiFi.mode()
+    kFaultMacAddress = 1u << 1,     // wifi_set_macaddr(), or the MAC read back differs
+    kFaultEspNowInit = 1u << 2,     // esp_now_init()
+    kFaultEspNowRole = 1u << 3,     // esp_now_set_self_role()
+    kFaultEspNowKok = 1u << 4,      // esp_now_set_kok()
+    kFaultEspNowPeer = 1u << 5,     // esp_now_add_peer() for some node
+    kFaultEspNowCallback = 1u << 6, // esp_now_register_*_cb()
+    kFaultChannel = 1u << 7,        // wifi_set_channel()
+    kFaultScan = 1u << 8,           // an asynchronous scan did not start
+};
+
 constexpr size_t kReadingBodySize = 14;
 constexpr size_t kHelloBodySize = 20;
 constexpr size_t kStatusHeadSize = 18;
 constexpr size_t kStatusNodeSize = 21;
+constexpr size_t kHealthBodySize = 44;
 constexpr size_t kMaxBodySize = 250;
 static_assert(kStatusHeadSize + kMaxNodes * kStatusNodeSize <= kMaxBodySize,
               "STATUS must fit one frame");
@@ -84,16 +117,28 @@ static_assert(kStatusHeadSize + kMaxNodes * kStatusNodeSize <= kMaxBodySize,
 size_t encode_body(const Reading& m, uint8_t* body);
 size_t encode_body(const Hello& m, uint8_t* body);
 size_t encode_body(const Status& m, uint8_t* body);
+size_t encode_body(const Health& m, uint8_t* body);
 
 // Body decoders: false if the length or a field is impossible for the type.
 bool decode_body(const uint8_t* body, size_t len, Reading* out);
 bool decode_body(const uint8_t* body, size_t len, Hello* out);
 bool decode_body(const uint8_t* body, size_t len, Status* out);
+bool decode_body(const uint8_t* body, size_t len, Health* out);
 
-// ---- ESP-NOW payload, node -> coordinator ----------------------------------------
-constexpr size_t kNodePacketSize = 12;
-constexpr uint8_t kPacketReading = 1;
+// ---- ESP-NOW payloads (docs/protocol.md, section 2) ------------------------------
+// Every payload: link version | kind | fields | 8-byte tag (auth.h) over all before it.
+enum PacketKind : uint8_t {
+    kPacketReading = 1,    // node -> coordinator
+    kPacketChallenge = 2,  // coordinator -> node: "which session are you in?"
+    kPacketConfirm = 3,    // node -> coordinator: the answer, bound to the challenge's nonce
+};
+constexpr size_t kReadingPacketSize = 28;
+constexpr size_t kChallengePacketSize = 20;
+constexpr size_t kConfirmPacketSize = 32;
+constexpr size_t kMaxPacketSize = 32;
 
+// A node picks a random session id at every boot; counter counts its readings
+// within the session (0, 1, ...; 32 bits last 6.8 years at 20 Hz).
 struct NodePacket {
     uint8_t node_id;
     uint8_t role;
@@ -101,11 +146,39 @@ struct NodePacket {
     uint32_t node_ms;
     int8_t rssi_dbm;
     uint8_t flags;
+    uint32_t session;
+    uint32_t counter;
 };
 
-// Writes exactly kNodePacketSize bytes.
-void encode_packet(const NodePacket& p, uint8_t* out);
+struct Challenge {
+    uint8_t node_id;
+    uint8_t nonce[8];
+};
+
+// counter: the counter the node's next reading will carry; node_ms: the node's
+// millis() when it answered (a fresh anchor for the readings' clock).
+struct Confirm {
+    uint8_t node_id;
+    uint32_t session;
+    uint32_t counter;
+    uint32_t node_ms;
+    uint8_t nonce[8];
+};
+
+// Encoders write the whole packet, tag included, and return its size. Decoders
+// check the layout only (size, version, kind, role); the caller verifies the tag
+// with the sender's key (auth.h verify()).
+class HmacSha256Key;
+size_t encode_packet(const NodePacket& p, const HmacSha256Key& key, uint8_t* out);
+size_t encode_packet(const Challenge& c, const HmacSha256Key& key, uint8_t* out);
+size_t encode_packet(const Confirm& c, const HmacSha256Key& key, uint8_t* out);
 bool decode_packet(const uint8_t* in, size_t len, NodePacket* out);
+bool decode_packet(const uint8_t* in, size_t len, Challenge* out);
+bool decode_packet(const uint8_t* in, size_t len, Confirm* out);
+// The kind byte of a payload, 0 if it is not one of this link version's.
+inline uint8_t packet_kind(const uint8_t* in, size_t len) {
+    return (len >= 2 && in[0] == kLinkVersion) ? in[1] : 0;
+}
 
 // Role a node id has by the project's convention: 1-4 reference, others target.
 constexpr uint8_t role_for_id(uint8_t node_id) {
