@@ -27,8 +27,12 @@ VECTORS   := ../tests/vectors
 test: $(TESTS) glue-check
 	@set -e; for t in $(TESTS); do echo "== $$t"; ./$$t; done
 
+# The example secrets are refused unless a build says it is a bench test; this
+# check is one (nothing it compiles is ever flashed). The OTA hash is a stand-in
+# for what firmware/tools/ota_password.py derives from RSSI_OTA_PASSWORD.
 GLUE_FLAGS := -std=c++17 $(WARN) -fsyntax-only -Itest/arduino_stubs -I$(BUILD)/glue -Iinclude \
-              -I$(LIB_SRC)
+              -I$(LIB_SRC) -DRSSI_BENCH_SECRETS=1 \
+              -DOTA_PASSWORD_MD5='"00000000000000000000000000000000"' 
 
 glue-check: $(wildcard src/*/*.cpp src/*/*.h test/arduino_stubs/*.h) $(LIB_H)
 	@mkdir -p $(BUILD)/glue
@@ -36,8 +40,13 @@ glue-check: $(wildcard src/*/*.cpp src/*/*.h test/arduino_stubs/*.h) $(LIB_H)
 	@set -e; for id in 0 1 5; do for ota in 0 1; do \
 	    $(CXX) $(GLUE_FLAGS) -DNODE_ID=$$id -DWITH_OTA=$$ota src/node/main.cpp; done; done
 	@$(CXX) $(GLUE_FLAGS) src/coordinator/main.cpp
+	@$(CXX) $(GLUE_FLAGS) -DWAP_BSSID='{1,2,3,4,5,6}' src/coordinator/main.cpp
+	@$(CXX) $(GLUE_FLAGS) -DWAP_BSSID='{1,2,3,4,5,6}' -DNODE_ID=2 src/node/main.cpp
 	@$(CXX) $(GLUE_FLAGS) src/wap/main.cpp
-	@echo "== glue of node (ids 0 1 5, with/without OTA), coordinator, wap: type-checks"
+	@! $(CXX) $(filter-out -DRSSI_BENCH_SECRETS=1,$(GLUE_FLAGS)) src/wap/main.cpp 2>/dev/null || \
+	    { echo "glue-check: the example secrets were not refused without RSSI_BENCH_SECRETS"; exit 1; }
+	@echo "== glue of node (ids 0 1 5, with/without OTA, pinned BSSID), coordinator, wap: type-checks;"
+	@echo "   the example secrets are refused without RSSI_BENCH_SECRETS"
 
 $(BUILD)/test/minunity_selftest: test/minunity/selftest.cpp test/minunity/unity.h
 	@mkdir -p $(@D)
@@ -63,12 +72,13 @@ cross:
 # ---- software in the loop: the same node/coordinator sources on a host HAL
 sil: $(SIL)
 
-SIL_CPP := $(wildcard sil/*.cpp)
-SIL_MAIN := $(filter-out sil/make_vectors.cpp,$(SIL_CPP))
+# sil/world: the simulated world (WAP, radio medium, clocks, UART, faults, attacker);
+# sil/hal: the HAL adapters that run the real apps on the world's boards.
+SIL_MAIN := sil/main.cpp $(wildcard sil/world/*.cpp) $(wildcard sil/hal/*.cpp)
 
-$(SIL): $(SIL_MAIN) $(wildcard sil/*.h) $(LIB_CPP) $(LIB_H)
+$(SIL): $(SIL_MAIN) $(wildcard sil/world/*.h sil/hal/*.h) $(LIB_CPP) $(LIB_H)
 	@mkdir -p $(@D)
-	$(CXX) $(HOSTFLAGS) -Isil $(SIL_MAIN) $(LIB_CPP) -o $@ -lutil
+	$(CXX) $(HOSTFLAGS) -Isil/world -Isil/hal $(SIL_MAIN) $(LIB_CPP) -o $@ -lutil
 
 $(VECGEN): sil/make_vectors.cpp $(LIB_CPP) $(LIB_H)
 	@mkdir -p $(@D)

@@ -84,13 +84,17 @@ def test_missing_secrets_stop_the_build_with_instructions(tmp_path):
     assert missing.returncode != 0
     assert "copy firmware/include/secrets.example.h to firmware/include/secrets.h" in \
         missing.stderr
-    # With secrets.h (here a copy of the example) next to the guard, it compiles.
+    # With secrets.h (here a copy of the example) next to the guard, the example
+    # values are refused, unless the build says it is a bench test.
     include = tmp_path / "include"
     include.mkdir()
     shutil.copy(guard, include)
     shutil.copy(guard.parent / "secrets.example.h", include / "secrets.h")
-    ok = subprocess.run(["g++", "-fsyntax-only", f"-I{include}", str(src)],
-                        capture_output=True, text=True)
+    example = subprocess.run(["g++", "-fsyntax-only", f"-I{include}", str(src)],
+                             capture_output=True, text=True)
+    assert example.returncode != 0 and "still the example" in example.stderr
+    ok = subprocess.run(["g++", "-fsyntax-only", f"-I{include}", "-DRSSI_BENCH_SECRETS=1",
+                         str(src)], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
 
 

@@ -1,6 +1,7 @@
 // Node firmware (target and reference roles): the ESP8266 side of NodeHal.
 // All logic lives in rssilink::NodeApp (firmware/lib); this file only wires it
-// to the SDK. Role and id come from build flags (-DNODE_ID=..., platformio.ini).
+// to the SDK and checks every SDK call. Role and id come from build flags
+// (-DNODE_ID=..., platformio.ini).
 #include <Arduino.h>
 #include <ESP8266WiFi.h>
 extern "C" {
@@ -9,9 +10,13 @@ extern "C" {
 }
 #if WITH_OTA
 #include <ArduinoOTA.h>
+#ifndef OTA_PASSWORD_MD5
+#error "an OTA build needs OTA_PASSWORD_MD5: export RSSI_OTA_PASSWORD=... before `pio run -e target_node_ota` (firmware/tools/ota_password.py hashes it; the same variable authenticates the upload)"
+#endif
 #endif
 
 #include "../common/esp_led.h"
+#include "../common/esp_station.h"
 #include "defaults.h"
 #include "require_secrets.h"
 #include "rssilink.h"
@@ -19,7 +24,8 @@ extern "C" {
 #ifndef NODE_ID
 #error "build with -DNODE_ID=<id> (0 = target, 1-4 = references, 5+ = extra targets)"
 #endif
-static_assert(NODE_ID >= 0 && NODE_ID <= 31, "NODE_ID must be 0..31 (the coordinator's id mask)");
+static_assert(NODE_ID >= 0 && NODE_ID <= 31,
+              "NODE_ID must be 0..31 (the coordinator's id mask)");
 #ifdef NODE_ROLE
 static_assert(NODE_ROLE == rssilink::role_for_id(NODE_ID),
               "NODE_ROLE disagrees with the id convention (1-4 reference, others target)");
@@ -27,58 +33,107 @@ static_assert(NODE_ROLE == rssilink::role_for_id(NODE_ID),
 
 namespace {
 
-uint8_t coordinator_mac[6];
-uint8_t pmk[16] = ESPNOW_PMK;
-uint8_t lmk[16] = ESPNOW_LMK;
+const uint8_t kMasterKey[rssilink::kMasterKeySize] = RSSILINK_MASTER_KEY;
+#ifdef WAP_BSSID
+const uint8_t kWapBssid[6] = WAP_BSSID;
+#endif
+uint8_t coordinator_addr[6];
+
+// Association, not WL_CONNECTED: WiFi.status() reports WL_CONNECTED only once
+// DHCP has given the station an address (STATION_GOT_IP), but RSSI is valid
+// from association on, and a WAP without DHCP never gives one. The SDK's
+// connect/disconnect events say exactly "associated". They arrive in the SDK's
+// task context; the handler only stores a flag.
+volatile bool associated = false;
+WiFiEventHandler on_connected, on_disconnected;  // the core drops a handler whose handle dies
 
 class EspNodeHal : public rssilink::NodeHal {
 public:
     uint32_t millis() override { return ::millis(); }
     // Returns at once; the SDK associates in the background.
-    void wifi_begin() override { WiFi.begin(WAP_SSID, WAP_PASSWORD); }
-    bool wifi_associated() override { return WiFi.status() == WL_CONNECTED; }
-    int8_t wifi_rssi() override { return static_cast<int8_t>(WiFi.RSSI()); }
-    bool radio_send(const uint8_t* data, uint8_t len) override {
-        return esp_now_send(coordinator_mac, const_cast<uint8_t*>(data), len) == 0;
+    void wifi_begin() override {
+#ifdef WAP_BSSID
+        WiFi.begin(WAP_SSID, WAP_PASSWORD, 0, kWapBssid);  // pin the BSSID the coordinator follows
+#else
+        WiFi.begin(WAP_SSID, WAP_PASSWORD);
+#endif
     }
+    bool wifi_associated() override { return associated; }
+    int8_t wifi_rssi() override { return WiFi.RSSI(); }
+    bool radio_send(const uint8_t* data, uint8_t len) override {
+        return esp_now_send(coordinator_addr, const_cast<uint8_t*>(data), len) == 0;
+    }
+    uint32_t random32() override { return ESP.random(); }  // the hardware RNG
     void led(bool on) override { led_write(on); }
 };
 
+rssilink::NodeConfig make_config() {
+    rssilink::NodeConfig config{NODE_ID, rssilink::role_for_id(NODE_ID)};
+    rssilink::derive_node_key(kMasterKey, NODE_ID, config.node_key);
+    return config;
+}
+
 EspNodeHal hal;
-rssilink::NodeApp app(hal, rssilink::NodeConfig{NODE_ID, rssilink::role_for_id(NODE_ID)});
+rssilink::NodeApp app(hal, make_config());
 
-// SDK context: record the outcome and return.
+// SDK context: record the outcome / copy into the mailbox, and return.
 void on_sent(uint8_t* /*mac*/, uint8_t status) { app.on_send_done(status == 0); }
+void on_received(uint8_t* mac, uint8_t* data, uint8_t len) { app.on_radio_receive(mac, data, len); }
 
-void start_espnow() {
-    if (esp_now_init() != 0) ESP.restart();  // nothing works without it; the watchdog would follow
-    esp_now_set_self_role(ESP_NOW_ROLE_CONTROLLER);
-    esp_now_set_kok(pmk, sizeof pmk);
+uint32_t start_espnow() {
+    if (esp_now_init() != 0) return rssilink::kFaultEspNowInit;  // nothing below can work
+    uint32_t faults = 0;
+    // COMBO: the node sends readings and receives the coordinator's challenges.
+    if (esp_now_set_self_role(ESP_NOW_ROLE_COMBO) != 0) faults |= rssilink::kFaultEspNowRole;
+    // CCMP keeps the readings private on the air; it does not authenticate the
+    // sender on this chip (auth.h), the packets' own tags do.
+    uint8_t pmk[rssilink::kEspNowKeySize], lmk[rssilink::kEspNowKeySize];
+    rssilink::derive_espnow_pmk(kMasterKey, pmk);
+    rssilink::derive_espnow_lmk(kMasterKey, NODE_ID, lmk);
+    if (esp_now_set_kok(pmk, sizeof pmk) != 0) faults |= rssilink::kFaultEspNowKok;
     // Channel 0: the channel the station is on, i.e. the WAP's.
-    esp_now_add_peer(coordinator_mac, ESP_NOW_ROLE_SLAVE, 0, lmk, sizeof lmk);
-    esp_now_register_send_cb(on_sent);
+    if (esp_now_add_peer(coordinator_addr, ESP_NOW_ROLE_COMBO, 0, lmk, sizeof lmk) != 0) {
+        faults |= rssilink::kFaultEspNowPeer;
+    }
+    if (esp_now_register_send_cb(on_sent) != 0 || esp_now_register_recv_cb(on_received) != 0) {
+        faults |= rssilink::kFaultEspNowCallback;
+    }
+    return faults;
 }
 
 }  // namespace
 
 void setup() {
     led_init();
-    WiFi.persistent(false);          // no flash writes on every association
-    WiFi.mode(WIFI_STA);
-    WiFi.setAutoReconnect(false);    // NodeApp retries, with backoff
-    WiFi.setSleepMode(WIFI_NONE_SLEEP);  // hear every beacon: RSSI stays fresh
-    uint8_t mac[6];
-    rssilink_mac(NODE_ID, mac);
-    wifi_set_macaddr(STATION_IF, mac);
-    rssilink_mac(DEFAULT_COORDINATOR_MAC_SUFFIX, coordinator_mac);
-    start_espnow();
+    uint32_t faults = 0;
+    WiFi.persistent(false);  // no flash writes on every association
+    if (!WiFi.mode(WIFI_STA) || !WiFi.setAutoReconnect(false) ||  // NodeApp retries, with backoff
+        !WiFi.setSleepMode(WIFI_NONE_SLEEP)) {                    // every beacon: fresh RSSI
+        faults |= rssilink::kFaultWifiMode;
+    }
+    uint8_t mac[6], actual[6];
+    rssilink::node_mac(NODE_ID, mac);
+    if (!set_station_mac(mac, actual)) faults |= rssilink::kFaultMacAddress;
+    rssilink::coordinator_mac(coordinator_addr);
+    on_connected = WiFi.onStationModeConnected(
+        [](const WiFiEventStationModeConnected&) { associated = true; });
+    on_disconnected = WiFi.onStationModeDisconnected(
+        [](const WiFiEventStationModeDisconnected&) { associated = false; });
+    faults |= start_espnow();
 #if WITH_OTA
     char hostname[16];
     snprintf(hostname, sizeof hostname, "rssi-node-%d", NODE_ID);
     ArduinoOTA.setHostname(hostname);
-    ArduinoOTA.setPassword(OTA_PASSWORD);
+    ArduinoOTA.setPasswordHash(OTA_PASSWORD_MD5);  // MD5 of RSSI_OTA_PASSWORD, never the password
     ArduinoOTA.begin();
 #endif
+    app.set_fault(faults);  // the LED double-flashes
+    if (faults) {
+        // The node's own USB port is free: say which call failed for a bench monitor.
+        Serial.begin(DEFAULT_SERIAL_BAUD);
+        Serial.printf("\nrssi node %d: setup faults 0x%03x (docs/hardware.md, Status LEDs)\n",
+                      NODE_ID, static_cast<unsigned>(faults));
+    }
     app.setup();
 }
 

@@ -1,7 +1,11 @@
-// Declarations only: the ESP8266 SDK calls the glue uses.
+// Declarations only: tools/sdk/include/user_interface.h of core 3.1.2 (NONOS
+// SDK), the functions the glue calls, as that header declares them.
 #pragma once
-#include <stdint.h>
+#include "Arduino.h"
+
 #define STATION_IF 0x00
 #define SOFTAP_IF 0x01
-bool wifi_set_macaddr(uint8_t if_index, uint8_t* macaddr);
-bool wifi_set_channel(uint8_t channel);
+
+bool wifi_get_macaddr(uint8 if_index, uint8* macaddr);
+bool wifi_set_macaddr(uint8 if_index, uint8* macaddr);
+bool wifi_set_channel(uint8 channel);
