@@ -267,6 +267,30 @@ def test_runs_on_the_simulators_traces(sil, tmp_path):
     assert all(r.rssi_dbm == 31 and r.associated for r in readings if not r.valid)
 
 
+@pytest.mark.parametrize("attack", ["spoof", "replay"])
+def test_attacker_gets_no_reading_through_and_takes_none_away(sil, trace, tmp_path, attack):
+    # A reboot in the run: replays of the old boot's packets must be refused too.
+    args = ("--duration", "30", "--node-reboot", "2@10")
+    clean = run_sil(sil, trace, tmp_path / "clean.bin", *args)
+    attacked = run_sil(sil, trace, tmp_path / "attacked.bin", *args, "--attack", attack)
+    assert attacked["attack"]["spoofed" if attack == "spoof" else "replayed"] > 5000
+    assert attacked["attack"]["accepted_forgeries"] == 0
+    health = attacked["coordinator"]["health"]
+    refused = health["unknown_mac"] + health["malformed"] + health["bad_tag"] + \
+        health["replayed"] + health["stale"]
+    assert refused == attacked["coordinator"]["rejected"] > 5000
+    clean_messages, _ = decode_file(tmp_path / "clean.bin")
+    messages, stats = decode_file(tmp_path / "attacked.bin")
+    # Exactly the clean run's readings, arrival stamps included.
+    assert Counter(m for m in messages if isinstance(m, Reading)) == \
+        Counter(m for m in clean_messages if isinstance(m, Reading))
+    assert [m for m in messages if isinstance(m, Status)][-1].rejected > 5000
+    # HEALTH (type 0x04) follows each STATUS once something was refused; a
+    # decoder that predates it counts it as an unknown type and goes on.
+    assert stats.unknown_type == attacked["serial"]["frames_by_type"]["other"] >= 25
+    assert stats.crc_failures == stats.malformed == 0
+
+
 def test_stalled_coordinator_counts_ring_overflows(sil, trace, tmp_path):
     summary = run_sil(sil, trace, tmp_path / "raw.bin", "--duration", "10",
                       "--coord-stall", "5:6")

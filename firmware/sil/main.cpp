@@ -6,6 +6,7 @@
 
 #include <string>
 
+#include "boards.h"
 #include "serial_line.h"
 #include "trace.h"
 #include "world.h"
@@ -39,6 +40,13 @@ const char kUsage[] =
     "  --hello-request T     the CCU sends HELLO_REQUEST at T seconds (repeatable)\n"
     "  --coord-stall T0:T1   the coordinator's loop() is held up from T0 to T1 s while ESP-NOW\n"
     "                        callbacks still arrive: its receive ring overflows (repeatable)\n"
+    "an attacker with a radio on the coordinator's channel (counted under \"attack\"; a READING\n"
+    "on the serial line that no node sent is an accepted forgery):\n"
+    "  --attack spoof        packets from the nodes' MACs with real sessions and counters but\n"
+    "                        no key; forged answers; version-1 payloads; unknown MACs\n"
+    "  --attack replay       every packet on the air recorded and played back, soon after and\n"
+    "                        from long ago (across reboots); challenges back to the nodes\n"
+    "  --attack-rate HZ      attacker frames per second, per mode (default 200)\n"
     "  --summary-json FILE   write the run's counters as JSON (also printed on stderr)\n";
 
 [[noreturn]] void fail(const std::string& message) {
@@ -135,6 +143,19 @@ int main(int argc, char** argv) {
             config.faults.hello_requests.push_back(parse_number(value(), "--hello-request"));
         } else if (arg == "--coord-stall") {
             config.faults.coordinator_stalls.push_back(parse_stall(value()));
+        } else if (arg == "--attack") {
+            const std::string mode = value();
+            if (mode == "spoof") {
+                config.attack.spoof = true;
+            } else if (mode == "replay") {
+                config.attack.replay = true;
+            } else {
+                fail("--attack: expected spoof or replay, got " + mode);
+            }
+        } else if (arg == "--attack-rate") {
+            config.attack.rate_hz = parse_number(value(), "--attack-rate");
+            if (config.attack.rate_hz <= 0 || config.attack.rate_hz > 1000)
+                fail("--attack-rate must be in (0, 1000]");
         } else if (arg == "--summary-json") {
             summary_path = value();
         } else {
@@ -169,7 +190,18 @@ int main(int argc, char** argv) {
     }
 
     World world(config, trace, line);
-    const std::string summary = world.run();
+    // The firmware on the boards: the real apps over the SIL's HAL adapters.
+    std::vector<std::unique_ptr<SilNode>> nodes;
+    for (auto& board : world.nodes()) {
+        nodes.emplace_back(new SilNode(*board, config.master_key));
+        board->attach(nodes.back().get());
+    }
+    SilCoordinator coordinator(world.coordinator(), world.node_mask(), config.baud,
+                               config.master_key);
+    world.coordinator().attach(&coordinator);
+    world.run();
+    const std::string summary = world.summary_json(
+        firmware_summary_json(nodes, coordinator, world.coordinator().scans()));
     file.close();
     if (use_pty) {
         pty.wait_until(config.duration_s + linger * speed);

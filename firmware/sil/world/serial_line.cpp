@@ -132,6 +132,7 @@ void SerialLine::uart_out(uint8_t byte, int64_t t_us) {
 // baud), so the damage can be decided per frame and counted exactly.
 void SerialLine::end_frame(int64_t t_us) {
     if (frame_.size() > 1) {
+        if (observer_) observer_->on_frame(frame_);
         const int slot = type_slot(frame_);
         ++counters_.frames;
         ++counters_.frames_by_type[slot];

@@ -40,6 +40,15 @@ private:
     std::string slave_path_;
 };
 
+// Sees every frame the coordinator's UART sends, before the line can damage it.
+class FrameObserver {
+public:
+    virtual void on_frame(const std::vector<uint8_t>& clean_frame) = 0;
+
+protected:
+    ~FrameObserver() = default;
+};
+
 struct LineCounters {
     uint64_t bytes = 0, frames = 0, frames_corrupted = 0, chunks = 0;
     uint64_t frames_by_type[4] = {0, 0, 0, 0};     // reading, hello, status, other
@@ -53,6 +62,7 @@ public:
 
     void add_file(RawFileSink* sink) { file_ = sink; }
     void add_pty(PtySink* pty) { pty_ = pty; }
+    void set_observer(FrameObserver* observer) { observer_ = observer; }
 
     // One byte leaves the UART at true time t_us (microseconds since port open).
     void uart_out(uint8_t byte, int64_t t_us);
@@ -77,5 +87,6 @@ private:
     double last_host_t_ = 0.0;
     RawFileSink* file_ = nullptr;
     PtySink* pty_ = nullptr;
+    FrameObserver* observer_ = nullptr;
     LineCounters counters_;
 };
