@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed-stamp
 SIL    := firmware/build/sil/rssi_sil
 
 .DEFAULT_GOAL := help
-.PHONY: help setup demo test lint format firmware-test firmware-cross sil \
+.PHONY: help setup demo test lint format firmware-test firmware-cross firmware-fuzz sil \
         pytest test-data demo-data model bench bench-infer bench-train bench-sim \
         bench-camera clean
 
@@ -33,6 +33,9 @@ firmware-test: ## build and run the firmware's native unit tests with the host g
 
 firmware-cross: ## compile the firmware's portable library for the ESP8266 (xtensa-lx106), print its size
 	$(MAKE) -C firmware cross
+
+firmware-fuzz: ## 10^6 mutated frames per link through the C++ decoders (ASan+UBSan), undetected corruption per mutation kind
+	$(MAKE) -C firmware fuzz
 
 sil: ## build the software-in-the-loop binary (the node and coordinator sources on a host HAL)
 	$(MAKE) -C firmware sil

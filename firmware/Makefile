@@ -20,7 +20,7 @@ TESTS     := $(BUILD)/test/minunity_selftest $(BUILD)/test/test_link $(BUILD)/te
 DATA      := ../tests/data
 VECTORS   := ../tests/vectors
 
-.PHONY: test glue-check cross sil test-data clean
+.PHONY: test glue-check cross sil test-data fuzz clean
 
 # ---- native unit tests (the same files `pio test -e native` runs with Unity),
 # then the Arduino glue of every role type-checked against the SDK's declarations
@@ -98,6 +98,18 @@ test-data: $(SIL) $(VECGEN)
 	$(SIL) --trace $(STREAM_TRACE) --duration 40 --seed 2 $(FAULTS) --out $(DATA)/coordinator_faults.raw \
 	    --summary-json $(VECTORS)/coordinator_faults.summary.json 2>/dev/null
 	@ls -l $(DATA)/*.raw
+
+# ---- 10^6 mutations per link through the C++ decoders (not part of `test`: a
+# benchmark-style run of about a minute, with AddressSanitizer and UBSan)
+FUZZ := $(BUILD)/bench/fuzz_decoder
+FUZZ_N ?= 1000000
+$(FUZZ): bench/fuzz_decoder.cpp $(LIB_CPP) $(LIB_H)
+	@mkdir -p $(@D)
+	$(CXX) -std=c++17 $(WARN) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all \
+	    -Iinclude -I$(LIB_SRC) $< $(LIB_CPP) -o $@
+
+fuzz: $(FUZZ)
+	./$(FUZZ) $(FUZZ_N)
 
 clean:
 	rm -rf $(BUILD)
