@@ -14,7 +14,10 @@ except ImportError:  # PlatformIO 5
     from platformio.commands.device import DeviceMonitorFilter as DeviceMonitorFilterBase
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
-from host.protocol import FrameDecoder, Hello, Reading, Status  # noqa: E402
+try:  # the host package's layered layout
+    from host.link.protocol import FrameDecoder, Hello, Reading, Status  # noqa: E402
+except ImportError:  # before host/ moved into layers
+    from host.protocol import FrameDecoder, Hello, Reading, Status  # noqa: E402
 
 
 def describe(msg) -> str:
@@ -44,10 +47,18 @@ class RssiLink(DeviceMonitorFilterBase):
         super().__init__(*args, **kwargs)
         self._decoder = FrameDecoder(start_synced=False)
         self._crc_failures = 0
+        self._unknown = 0
 
     def rx(self, text):
         lines = [describe(m) for m in self._decoder.feed(text.encode("latin-1"))]
         if self._decoder.stats.crc_failures != self._crc_failures:
             self._crc_failures = self._decoder.stats.crc_failures
             lines.append(f"(damaged frames so far: {self._crc_failures})")
+        if self._decoder.stats.unknown_type != self._unknown:
+            # Firmware 2 sends HEALTH (0x04) after STATUS once it refused a packet
+            # or an SDK call failed (docs/protocol.md); a host decoder that
+            # predates it counts the frame here.
+            self._unknown = self._decoder.stats.unknown_type
+            lines.append(f"(HEALTH or other frames this host decoder does not know: "
+                         f"{self._unknown})")
         return "".join(line + "\n" for line in lines)

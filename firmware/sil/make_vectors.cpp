@@ -1,6 +1,9 @@
 // Golden vectors: frames written by the C++ encoder, with the fields they hold,
 // for both decoders to agree on (tests/test_vectors.py, docs/protocol.md).
-// Writes DIR/frames.json, DIR/stream.bin and DIR/stream.json.
+// Writes DIR/frames.json, DIR/stream.bin and DIR/stream.json (protocol 1, as
+// every host decoder knows it), DIR/health.json (the HEALTH frame, 0x04, that
+// firmware 2 adds) and DIR/radio_packets.json (ESP-NOW payloads of link
+// version 2 under a fixed test master key, for any other implementation).
 #include <stdio.h>
 #include <string.h>
 
@@ -227,6 +230,73 @@ bool write_stream(const std::string& dir, const std::vector<Vector>& vectors) {
     return write_text(dir + "/stream.json", std::string(json) + accepted + "]\n}\n");
 }
 
+std::string health_json(const char* name, const Health& h) {
+    uint8_t frame[kMaxWireFrame];
+    char f[400];
+    snprintf(f, sizeof f,
+             "{\"coord_ms\": %u, \"faults\": %u, \"unknown_mac\": %u, \"malformed\": %u, "
+             "\"bad_tag\": %u, \"replayed\": %u, \"stale\": %u, \"unconfirmed_dropped\": %u, "
+             "\"challenges_sent\": %u, \"confirms_accepted\": %u, "
+             "\"hello_requests_deferred\": %u}",
+             h.coord_ms, h.faults, h.unknown_mac, h.malformed, h.bad_tag, h.replayed, h.stale,
+             h.unconfirmed_dropped, h.challenges_sent, h.confirms_accepted,
+             h.hello_requests_deferred);
+    return std::string("    {\"name\": \"") + name + "\", \"type\": \"health\", \"fields\": " + f +
+           ", \"wire_hex\": \"" + hex(wire_of(frame, encode_frame(h, frame, sizeof frame))) + "\"}";
+}
+
+bool write_health(const std::string& dir) {
+    std::string json = "{\n  \"protocol_version\": " + std::to_string(kProtocolVersion) +
+                       ",\n  \"type_code\": " + std::to_string(kMsgHealth) + ",\n  \"vectors\": [\n";
+    json += health_json("health_zero", Health{}) + ",\n";
+    json += health_json("health_attack", Health{61000, 0, 120, 35, 4100, 3900, 2, 1, 31, 30, 0}) + ",\n";
+    json += health_json("health_faults", Health{1000, kFaultMacAddress | kFaultEspNowPeer, 0, 0, 0,
+                                                0, 0, 0, 0, 0, 12}) + ",\n";
+    json += health_json("health_max", Health{0xFFFFFFFFu, 0xFFFFFFFFu, 0xFFFFFFFFu, 0xFFFFFFFFu,
+                                             0xFFFFFFFFu, 0xFFFFFFFFu, 0xFFFFFFFFu, 0xFFFFFFFFu,
+                                             0xFFFFFFFFu, 0xFFFFFFFFu, 0xFFFFFFFFu}) + "\n";
+    json += "  ]\n}\n";
+    return write_text(dir + "/health.json", json);
+}
+
+bool write_radio_packets(const std::string& dir) {
+    uint8_t master[kMasterKeySize];
+    for (size_t i = 0; i < sizeof master; ++i) master[i] = static_cast<uint8_t>(i);
+    std::string json = "{\n  \"link_version\": " + std::to_string(kLinkVersion) +
+                       ",\n  \"master_key_hex\": \"" +
+                       hex(std::vector<uint8_t>(master, master + sizeof master)) +
+                       "\",\n  \"node_keys_hex\": {";
+    for (uint8_t id = 0; id < 5; ++id) {
+        uint8_t k[kNodeKeySize];
+        derive_node_key(master, id, k);
+        json += std::string(id ? ", " : "") + "\"" + std::to_string(id) + "\": \"" +
+                hex(std::vector<uint8_t>(k, k + sizeof k)) + "\"";
+    }
+    json += "},\n  \"packets\": [\n";
+    uint8_t k[kNodeKeySize], p[kMaxPacketSize];
+    derive_node_key(master, 3, k);
+    const HmacSha256Key key(k, sizeof k);
+    char line[300];
+    const NodePacket r{3, kRoleReference, 412, 24650, -52, kFlagAssociated, 0x1A2B3C4Du, 411};
+    snprintf(line, sizeof line,
+             "    {\"kind\": \"reading\", \"node_id\": 3, \"seq\": 412, \"node_ms\": 24650, "
+             "\"rssi_dbm\": -52, \"flags\": 1, \"session\": %u, \"counter\": 411, ",
+             r.session);
+    json += std::string(line) + "\"hex\": \"" + hex(wire_of(p, encode_packet(r, key, p))) + "\"},\n";
+    const Challenge c{3, {0x10, 0x32, 0x54, 0x76, 0x98, 0xBA, 0xDC, 0xFE}};
+    json += "    {\"kind\": \"challenge\", \"node_id\": 3, \"nonce_hex\": \"1032547698badcfe\", "
+            "\"hex\": \"" + hex(wire_of(p, encode_packet(c, key, p))) + "\"},\n";
+    Confirm a{3, 0x1A2B3C4Du, 412, 24700, {}};
+    memcpy(a.nonce, c.nonce, kNonceSize);
+    snprintf(line, sizeof line,
+             "    {\"kind\": \"confirm\", \"node_id\": 3, \"session\": %u, \"counter\": 412, "
+             "\"node_ms\": 24700, \"nonce_hex\": \"1032547698badcfe\", ",
+             a.session);
+    json += std::string(line) + "\"hex\": \"" + hex(wire_of(p, encode_packet(a, key, p))) + "\"}\n";
+    json += "  ]\n}\n";
+    return write_text(dir + "/radio_packets.json", json);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -253,7 +323,8 @@ int main(int argc, char** argv) {
                 (i + 1 < vectors.size() ? ",\n" : "\n");
     }
     json += "  ]\n}\n";
-    if (!write_text(dir + "/frames.json", json) || !write_stream(dir, vectors)) {
+    if (!write_text(dir + "/frames.json", json) || !write_stream(dir, vectors) ||
+        !write_health(dir) || !write_radio_packets(dir)) {
         fprintf(stderr, "make_vectors: cannot write to %s\n", dir.c_str());
         return 1;
     }
