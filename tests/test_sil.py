@@ -275,6 +275,8 @@ def test_attacker_gets_no_reading_through_and_takes_none_away(sil, trace, tmp_pa
     attacked = run_sil(sil, trace, tmp_path / "attacked.bin", *args, "--attack", attack)
     assert attacked["attack"]["spoofed" if attack == "spoof" else "replayed"] > 5000
     assert attacked["attack"]["accepted_forgeries"] == 0
+    assert attacked["coordinator"]["readings_forwarded"] == \
+        clean["coordinator"]["readings_forwarded"]
     health = attacked["coordinator"]["health"]
     refused = health["unknown_mac"] + health["malformed"] + health["bad_tag"] + \
         health["replayed"] + health["stale"]

@@ -27,4 +27,4 @@ if len(password) < 8:
     env.Exit(1)  # noqa: F821
 
 digest = hashlib.md5(password.encode("utf-8")).hexdigest()
-env.Append(CPPDEFINES=[("OTA_PASSWORD_MD5", '\\"%s\\"' % digest)])  # noqa: F821
+env.Append(CPPDEFINES=[("OTA_PASSWORD_MD5", f'\\"{digest}\\"')])  # noqa: F821
