@@ -46,6 +46,10 @@ uint8_t coordinator_addr[6];
 // task context; the handler only stores a flag.
 volatile bool associated = false;
 WiFiEventHandler on_connected, on_disconnected;  // the core drops a handler whose handle dies
+// WiFi.begin() returns WL_CONNECT_FAILED when the SDK refuses the station
+// configuration itself (an SSID or passphrase of an impossible length): no
+// retry can help, so it is a fault, shown from the next loop() on.
+bool begin_refused = false;
 
 class EspNodeHal : public rssilink::NodeHal {
 public:
@@ -53,10 +57,12 @@ public:
     // Returns at once; the SDK associates in the background.
     void wifi_begin() override {
 #ifdef WAP_BSSID
-        WiFi.begin(WAP_SSID, WAP_PASSWORD, 0, kWapBssid);  // pin the BSSID the coordinator follows
+        // Pinned to the BSSID the coordinator follows.
+        const wl_status_t started = WiFi.begin(WAP_SSID, WAP_PASSWORD, 0, kWapBssid);
 #else
-        WiFi.begin(WAP_SSID, WAP_PASSWORD);
+        const wl_status_t started = WiFi.begin(WAP_SSID, WAP_PASSWORD);
 #endif
+        if (started == WL_CONNECT_FAILED) begin_refused = true;
     }
     bool wifi_associated() override { return associated; }
     int8_t wifi_rssi() override { return WiFi.RSSI(); }
@@ -138,6 +144,7 @@ void setup() {
 }
 
 void loop() {
+    if (begin_refused) app.set_fault(rssilink::kFaultWifiMode);
     app.loop();
 #if WITH_OTA
     ArduinoOTA.handle();
