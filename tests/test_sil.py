@@ -238,7 +238,7 @@ def test_bad_trace_row_named(sil, tmp_path):
 def test_help_documents_every_fault(sil):
     text = subprocess.run([str(sil), "--help"], capture_output=True, text=True).stdout
     for option in ("--radio-loss", "--node-reboot", "--wap-loss", "--serial-corrupt", "--seed",
-                   "--pty", "--out", "--trace"):
+                   "--pty", "--out", "--trace", "--attack", "--hello-flood"):
         assert option in text
 
 
@@ -291,6 +291,21 @@ def test_attacker_gets_no_reading_through_and_takes_none_away(sil, trace, tmp_pa
     # decoder that predates it counts it as an unknown type and goes on.
     assert stats.unknown_type == attacked["serial"]["frames_by_type"]["other"] >= 25
     assert stats.crc_failures == stats.malformed == 0
+
+
+def test_hello_request_flood_costs_no_readings(sil, trace, tmp_path):
+    run_sil(sil, trace, tmp_path / "clean.bin", "--duration", "20")
+    summary = run_sil(sil, trace, tmp_path / "raw.bin", "--duration", "20",
+                      "--hello-flood", "8:18")
+    clean, _ = decode_file(tmp_path / "clean.bin")
+    messages, _ = decode_file(tmp_path / "raw.bin")
+    assert summary["faults"]["hello_requests"] > 15_000  # the line's rate, 10 s
+    # Every reading still comes through: the same ones as without the flood.
+    assert [m for m in messages if isinstance(m, Reading)] == \
+        [m for m in clean if isinstance(m, Reading)]
+    hellos = [m for m in messages if isinstance(m, Hello) and m.reason == HELLO_REASON_REQUEST]
+    assert 19 <= len(hellos) <= 22  # one per 500 ms
+    assert summary["coordinator"]["serial_overflows"] == 0
 
 
 def test_stalled_coordinator_counts_ring_overflows(sil, trace, tmp_path):

@@ -38,6 +38,8 @@ const char kUsage[] =
     "  --wap-loss T0:T1[:CH] the WAP is off from T0 to T1 s, back on channel CH (repeatable)\n"
     "  --serial-corrupt P    damage one byte (never into 0x00) of a serial frame with probability P\n"
     "  --hello-request T     the CCU sends HELLO_REQUEST at T seconds (repeatable)\n"
+    "  --hello-flood T0:T1   the CCU sends HELLO_REQUESTs back to back at the line's rate\n"
+    "                        from T0 to T1 s (repeatable)\n"
     "  --coord-stall T0:T1   the coordinator's loop() is held up from T0 to T1 s while ESP-NOW\n"
     "                        callbacks still arrive: its receive ring overflows (repeatable)\n"
     "an attacker with a radio on the coordinator's channel (counted under \"attack\"; a READING\n"
@@ -141,6 +143,9 @@ int main(int argc, char** argv) {
             config.faults.wap_losses.push_back(parse_wap_loss(value()));
         } else if (arg == "--hello-request") {
             config.faults.hello_requests.push_back(parse_number(value(), "--hello-request"));
+        } else if (arg == "--hello-flood") {
+            const FaultPlan::Stall span = parse_stall(value());
+            config.faults.hello_floods.push_back({span.from_s, span.to_s});
         } else if (arg == "--coord-stall") {
             config.faults.coordinator_stalls.push_back(parse_stall(value()));
         } else if (arg == "--attack") {

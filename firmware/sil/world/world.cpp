@@ -458,6 +458,20 @@ void World::apply_faults(int64_t now_us) {
         coordinator_->inject_serial(frame, n);
         ++hello_requests_done_;
     }
+    // A CCU (or a stuck program) writing HELLO_REQUEST as fast as the line
+    // carries it: baud / 10 bytes a second, 6 bytes a request.
+    for (const FaultPlan::Flood& flood : plan.hello_floods) {
+        if (now_us < to_us(flood.from_s) || now_us >= to_us(flood.to_s)) continue;
+        uint8_t body = 0, frame[rssilink::kMaxWireFrame];
+        const size_t n = rssilink::encode_frame(rssilink::kMsgHelloRequest, &body, 0, frame,
+                                                sizeof frame);
+        flood_bytes_ += config_.baud / 10.0 / 1000.0;
+        while (flood_bytes_ >= static_cast<double>(n)) {
+            coordinator_->inject_serial(frame, n);
+            flood_bytes_ -= static_cast<double>(n);
+            ++flood_requests_;
+        }
+    }
 }
 
 void World::run() {
@@ -491,7 +505,7 @@ std::string World::summary_json(const std::string& firmware_json) const {
       << ", \"radio_dup\": " << config_.faults.radio_dup
       << ", \"serial_corrupt\": " << config_.faults.serial_corrupt
       << ", \"node_reboots\": " << reboots_done_ << ", \"wap_losses\": " << wap_losses_done_
-      << ", \"hello_requests\": " << hello_requests_done_
+      << ", \"hello_requests\": " << hello_requests_done_ + flood_requests_
       << ", \"coordinator_stalls\": " << config_.faults.coordinator_stalls.size() << "},\n";
     o << "  \"radio\": {\"sent\": " << radio_.sent << ", \"delivered\": " << radio_.delivered
       << ", \"lost_random\": " << radio_.lost_random << ", \"lost_channel\": "

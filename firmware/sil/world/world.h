@@ -34,6 +34,10 @@ struct FaultPlan {
     };
     std::vector<WapLoss> wap_losses;
     std::vector<double> hello_requests;  // host times the CCU sends HELLO_REQUEST
+    struct Flood {
+        double from_s, to_s;  // HELLO_REQUESTs back to back at the line's rate
+    };
+    std::vector<Flood> hello_floods;
     struct Stall {
         double from_s, to_s;  // loop() held up (say, a delay()) while ESP-NOW callbacks still run
     };
@@ -240,6 +244,8 @@ private:
     std::vector<InFlight> in_flight_;
     RadioCounters radio_;
     uint32_t reboots_done_ = 0, wap_losses_done_ = 0, hello_requests_done_ = 0;
+    uint64_t flood_requests_ = 0;
+    double flood_bytes_ = 0.0;  // line capacity not used yet (bytes)
     std::vector<bool> reboot_done_, wap_down_done_, wap_up_done_, request_done_;
     // The attacker's recordings, and the readings the nodes really sent.
     std::vector<InFlight> recorded_uplink_, recorded_downlink_;
