@@ -16,19 +16,23 @@ XFLAGS    := -std=c++17 -Os -mlongcalls -fno-exceptions -fno-rtti $(WARN) -Iincl
 PY        ?= python3
 SIL       := $(BUILD)/sil/rssi_sil
 VECGEN    := $(BUILD)/sil/make_vectors
-TESTS     := $(BUILD)/test/test_link $(BUILD)/test/test_apps
+TESTS     := $(BUILD)/test/minunity_selftest $(BUILD)/test/test_link $(BUILD)/test/test_apps
 DATA      := ../tests/data
 VECTORS   := ../tests/vectors
 
-.PHONY: test glue-check cross sil test-data clean
+.PHONY: test glue-check cross sil test-data fuzz clean
 
 # ---- native unit tests (the same files `pio test -e native` runs with Unity),
 # then the Arduino glue of every role type-checked against the SDK's declarations
 test: $(TESTS) glue-check
 	@set -e; for t in $(TESTS); do echo "== $$t"; ./$$t; done
 
+# The example secrets are refused unless a build says it is a bench test; this
+# check is one (nothing it compiles is ever flashed). The OTA hash is a stand-in
+# for what firmware/tools/ota_password.py derives from RSSI_OTA_PASSWORD.
 GLUE_FLAGS := -std=c++17 $(WARN) -fsyntax-only -Itest/arduino_stubs -I$(BUILD)/glue -Iinclude \
-              -I$(LIB_SRC)
+              -I$(LIB_SRC) -DRSSI_BENCH_SECRETS=1 \
+              -DOTA_PASSWORD_MD5='"00000000000000000000000000000000"' 
 
 glue-check: $(wildcard src/*/*.cpp src/*/*.h test/arduino_stubs/*.h) $(LIB_H)
 	@mkdir -p $(BUILD)/glue
@@ -36,8 +40,17 @@ glue-check: $(wildcard src/*/*.cpp src/*/*.h test/arduino_stubs/*.h) $(LIB_H)
 	@set -e; for id in 0 1 5; do for ota in 0 1; do \
 	    $(CXX) $(GLUE_FLAGS) -DNODE_ID=$$id -DWITH_OTA=$$ota src/node/main.cpp; done; done
 	@$(CXX) $(GLUE_FLAGS) src/coordinator/main.cpp
+	@$(CXX) $(GLUE_FLAGS) -DWAP_BSSID='{1,2,3,4,5,6}' src/coordinator/main.cpp
+	@$(CXX) $(GLUE_FLAGS) -DWAP_BSSID='{1,2,3,4,5,6}' -DNODE_ID=2 src/node/main.cpp
 	@$(CXX) $(GLUE_FLAGS) src/wap/main.cpp
-	@echo "== glue of node (ids 0 1 5, with/without OTA), coordinator, wap: type-checks"
+	@! $(CXX) $(filter-out -DRSSI_BENCH_SECRETS=1,$(GLUE_FLAGS)) src/wap/main.cpp 2>/dev/null || \
+	    { echo "glue-check: the example secrets were not refused without RSSI_BENCH_SECRETS"; exit 1; }
+	@echo "== glue of node (ids 0 1 5, with/without OTA, pinned BSSID), coordinator, wap: type-checks;"
+	@echo "   the example secrets are refused without RSSI_BENCH_SECRETS"
+
+$(BUILD)/test/minunity_selftest: test/minunity/selftest.cpp test/minunity/unity.h
+	@mkdir -p $(@D)
+	$(CXX) $(HOSTFLAGS) -Itest/minunity $< -o $@
 
 $(BUILD)/test/%: test/%/test_main.cpp test/minunity/unity.h $(LIB_CPP) $(LIB_H) $(wildcard test/support/*.h)
 	@mkdir -p $(@D)
@@ -59,12 +72,13 @@ cross:
 # ---- software in the loop: the same node/coordinator sources on a host HAL
 sil: $(SIL)
 
-SIL_CPP := $(wildcard sil/*.cpp)
-SIL_MAIN := $(filter-out sil/make_vectors.cpp,$(SIL_CPP))
+# sil/world: the simulated world (WAP, radio medium, clocks, UART, faults, attacker);
+# sil/hal: the HAL adapters that run the real apps on the world's boards.
+SIL_MAIN := sil/main.cpp $(wildcard sil/world/*.cpp) $(wildcard sil/hal/*.cpp)
 
-$(SIL): $(SIL_MAIN) $(wildcard sil/*.h) $(LIB_CPP) $(LIB_H)
+$(SIL): $(SIL_MAIN) $(wildcard sil/world/*.h sil/hal/*.h) $(LIB_CPP) $(LIB_H)
 	@mkdir -p $(@D)
-	$(CXX) $(HOSTFLAGS) -Isil $(SIL_MAIN) $(LIB_CPP) -o $@ -lutil
+	$(CXX) $(HOSTFLAGS) -Isil/world -Isil/hal $(SIL_MAIN) $(LIB_CPP) -o $@ -lutil
 
 $(VECGEN): sil/make_vectors.cpp $(LIB_CPP) $(LIB_H)
 	@mkdir -p $(@D)
@@ -84,6 +98,18 @@ test-data: $(SIL) $(VECGEN)
 	$(SIL) --trace $(STREAM_TRACE) --duration 40 --seed 2 $(FAULTS) --out $(DATA)/coordinator_faults.raw \
 	    --summary-json $(VECTORS)/coordinator_faults.summary.json 2>/dev/null
 	@ls -l $(DATA)/*.raw
+
+# ---- 10^6 mutations per link through the C++ decoders (not part of `test`: a
+# benchmark-style run of about a minute, with AddressSanitizer and UBSan)
+FUZZ := $(BUILD)/bench/fuzz_decoder
+FUZZ_N ?= 1000000
+$(FUZZ): bench/fuzz_decoder.cpp $(LIB_CPP) $(LIB_H)
+	@mkdir -p $(@D)
+	$(CXX) -std=c++17 $(WARN) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all \
+	    -Iinclude -I$(LIB_SRC) $< $(LIB_CPP) -o $@
+
+fuzz: $(FUZZ)
+	./$(FUZZ) $(FUZZ_N)
 
 clean:
 	rm -rf $(BUILD)

@@ -238,7 +238,7 @@ def test_bad_trace_row_named(sil, tmp_path):
 def test_help_documents_every_fault(sil):
     text = subprocess.run([str(sil), "--help"], capture_output=True, text=True).stdout
     for option in ("--radio-loss", "--node-reboot", "--wap-loss", "--serial-corrupt", "--seed",
-                   "--pty", "--out", "--trace"):
+                   "--pty", "--out", "--trace", "--attack", "--hello-flood"):
         assert option in text
 
 
@@ -265,6 +265,47 @@ def test_runs_on_the_simulators_traces(sil, tmp_path):
     assert all(-100 < r.rssi_dbm < 0 for r in readings if r.valid)
     # The simulator models failed reads (WiFi.RSSI() == 31): the node flags them.
     assert all(r.rssi_dbm == 31 and r.associated for r in readings if not r.valid)
+
+
+@pytest.mark.parametrize("attack", ["spoof", "replay"])
+def test_attacker_gets_no_reading_through_and_takes_none_away(sil, trace, tmp_path, attack):
+    # A reboot in the run: replays of the old boot's packets must be refused too.
+    args = ("--duration", "30", "--node-reboot", "2@10")
+    clean = run_sil(sil, trace, tmp_path / "clean.bin", *args)
+    attacked = run_sil(sil, trace, tmp_path / "attacked.bin", *args, "--attack", attack)
+    assert attacked["attack"]["spoofed" if attack == "spoof" else "replayed"] > 5000
+    assert attacked["attack"]["accepted_forgeries"] == 0
+    assert attacked["coordinator"]["readings_forwarded"] == \
+        clean["coordinator"]["readings_forwarded"]
+    health = attacked["coordinator"]["health"]
+    refused = health["unknown_mac"] + health["malformed"] + health["bad_tag"] + \
+        health["replayed"] + health["stale"]
+    assert refused == attacked["coordinator"]["rejected"] > 5000
+    clean_messages, _ = decode_file(tmp_path / "clean.bin")
+    messages, stats = decode_file(tmp_path / "attacked.bin")
+    # Exactly the clean run's readings, arrival stamps included.
+    assert Counter(m for m in messages if isinstance(m, Reading)) == \
+        Counter(m for m in clean_messages if isinstance(m, Reading))
+    assert [m for m in messages if isinstance(m, Status)][-1].rejected > 5000
+    # HEALTH (type 0x04) follows each STATUS once something was refused; a
+    # decoder that predates it counts it as an unknown type and goes on.
+    assert stats.unknown_type == attacked["serial"]["frames_by_type"]["other"] >= 25
+    assert stats.crc_failures == stats.malformed == 0
+
+
+def test_hello_request_flood_costs_no_readings(sil, trace, tmp_path):
+    run_sil(sil, trace, tmp_path / "clean.bin", "--duration", "20")
+    summary = run_sil(sil, trace, tmp_path / "raw.bin", "--duration", "20",
+                      "--hello-flood", "8:18")
+    clean, _ = decode_file(tmp_path / "clean.bin")
+    messages, _ = decode_file(tmp_path / "raw.bin")
+    assert summary["faults"]["hello_requests"] > 15_000  # the line's rate, 10 s
+    # Every reading still comes through: the same ones as without the flood.
+    assert [m for m in messages if isinstance(m, Reading)] == \
+        [m for m in clean if isinstance(m, Reading)]
+    hellos = [m for m in messages if isinstance(m, Hello) and m.reason == HELLO_REASON_REQUEST]
+    assert 19 <= len(hellos) <= 22  # one per 500 ms
+    assert summary["coordinator"]["serial_overflows"] == 0
 
 
 def test_stalled_coordinator_counts_ring_overflows(sil, trace, tmp_path):
