@@ -14,6 +14,7 @@ import pytest
 from host.link.protocol import (
     PROTOCOL_VERSION,
     FrameDecoder,
+    Health,
     Hello,
     HelloRequest,
     NodeCounters,
@@ -24,7 +25,9 @@ from host.link.protocol import (
 
 VECTORS = Path(__file__).parent / "vectors"
 FRAMES = json.loads((VECTORS / "frames.json").read_text())["vectors"]
-TYPE_CODES = {Reading: 1, Hello: 2, Status: 3, HelloRequest: 16}
+# HEALTH has vectors of its own: the coordinator sends it only once something was refused.
+HEALTH = json.loads((VECTORS / "health.json").read_text())["vectors"]
+TYPE_CODES = {Reading: 1, Hello: 2, Status: 3, Health: 4, HelloRequest: 16}
 
 
 def message_from(kind: str, fields: dict):
@@ -35,6 +38,8 @@ def message_from(kind: str, fields: dict):
     if kind == "status":
         nodes = tuple(NodeCounters(**n) for n in fields["nodes"])
         return Status(**{**fields, "nodes": nodes})
+    if kind == "health":
+        return Health(**fields)
     return HelloRequest()
 
 
@@ -44,7 +49,7 @@ def test_vectors_speak_this_protocol_version() -> None:
     assert {v["type"] for v in FRAMES} == {"reading", "hello", "status", "hello_request"}
 
 
-@pytest.mark.parametrize("vector", FRAMES, ids=lambda v: v["name"])
+@pytest.mark.parametrize("vector", FRAMES + HEALTH, ids=lambda v: v["name"])
 def test_python_decodes_cpp_frame_to_same_fields(vector) -> None:
     decoder = FrameDecoder()
     [msg] = decoder.feed(bytes.fromhex(vector["wire_hex"]))
@@ -53,7 +58,7 @@ def test_python_decodes_cpp_frame_to_same_fields(vector) -> None:
     assert json.loads(json.dumps(asdict(msg))) == json.loads(json.dumps(vector["fields"]))
 
 
-@pytest.mark.parametrize("vector", FRAMES, ids=lambda v: v["name"])
+@pytest.mark.parametrize("vector", FRAMES + HEALTH, ids=lambda v: v["name"])
 def test_python_encoder_matches_cpp_bytes(vector) -> None:
     assert encode_frame(message_from(vector["type"], vector["fields"])).hex() == \
         vector["wire_hex"]

@@ -9,7 +9,7 @@ from typing import Any, TextIO
 
 from host.collect.rebuild import decode_raw
 from host.core.session import RAW_FILE
-from host.link.protocol import Hello, Reading, Status
+from host.link.protocol import Health, Hello, Reading, Status
 from host.link.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
 from host.link.source import Chunk, LinkEvent, StreamDecoder
 
@@ -79,6 +79,11 @@ def _describe(msg: object) -> str:
         return (f"status coord_ms={msg.coord_ms} ring_overflows={msg.ring_overflows} "
                 f"serial_overflows={msg.serial_overflows} rejected={msg.rejected} "
                 f"nodes={len(msg.nodes)}")
+    if isinstance(msg, Health):
+        return (f"health coord_ms={msg.coord_ms} faults=0x{msg.faults:08x} "
+                f"unknown_mac={msg.unknown_mac} malformed={msg.malformed} bad_tag={msg.bad_tag} "
+                f"replayed={msg.replayed} stale={msg.stale} "
+                f"unconfirmed_dropped={msg.unconfirmed_dropped}")
     return type(msg).__name__
 
 

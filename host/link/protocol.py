@@ -35,6 +35,7 @@ MAX_ENCODED = MAX_DECODED + 2
 MSG_READING = 0x01
 MSG_HELLO = 0x02
 MSG_STATUS = 0x03
+MSG_HEALTH = 0x04  # only once something was refused or an SDK call failed
 MSG_HELLO_REQUEST = 0x10  # CCU -> coordinator
 
 # READING flag bits, set by the node (see docs/protocol.md).
@@ -57,6 +58,7 @@ MAX_NODES = 10
 _READING = struct.Struct("<BBHIbBI")
 _HELLO = struct.Struct("<BBBBBB6sII")
 _STATUS_HEAD = struct.Struct("<IBIIIB")
+_HEALTH = struct.Struct("<11I")
 _STATUS_NODE = struct.Struct("<BIIIII")
 
 
@@ -147,8 +149,29 @@ class Status:
     channel: int
     ring_overflows: int  # ESP-NOW frames lost because the receive ring was full
     serial_overflows: int  # frames not written because the serial TX buffer was full
-    rejected: int  # ESP-NOW frames from unknown MACs or with a bad payload
+    rejected: int  # every refused ESP-NOW frame: HEALTH's unknown_mac + malformed + bad_tag
+                   # + replayed + stale
     nodes: tuple[NodeCounters, ...] = ()
+
+
+@dataclass(frozen=True)
+class Health:
+    """Why frames were refused and which SDK calls failed (docs/protocol.md). The
+    coordinator sends it after STATUS once any of these is non-zero."""
+
+    TYPE: ClassVar[int] = MSG_HEALTH
+
+    coord_ms: int
+    faults: int  # bit set of failed SDK calls (docs/protocol.md)
+    unknown_mac: int  # from a MAC that is not a configured node
+    malformed: int  # wrong size or layout
+    bad_tag: int  # authentication tag does not verify: a forgery or a damaged packet
+    replayed: int  # an old session or a counter not above the last accepted one
+    stale: int  # taken too long before it arrived
+    unconfirmed_dropped: int  # held for a session that was never confirmed in time
+    challenges_sent: int
+    confirms_accepted: int
+    hello_requests_deferred: int  # HELLO_REQUESTs coalesced by the rate limit
 
 
 @dataclass(frozen=True)
@@ -158,12 +181,13 @@ class HelloRequest:
     TYPE: ClassVar[int] = MSG_HELLO_REQUEST
 
 
-Message = Reading | Hello | Status | HelloRequest
+Message = Reading | Hello | Status | Health | HelloRequest
 
 TYPE_NAMES = {
     MSG_READING: "reading",
     MSG_HELLO: "hello",
     MSG_STATUS: "status",
+    MSG_HEALTH: "health",
     MSG_HELLO_REQUEST: "hello_request",
 }
 
@@ -292,6 +316,11 @@ def encode_body(msg: Message) -> bytes:
             return head + b"".join(
                 _STATUS_NODE.pack(n.node_id, n.received, n.forwarded, n.dropped, n.duplicates,
                                   n.missed) for n in msg.nodes)
+        if isinstance(msg, Health):
+            return _HEALTH.pack(msg.coord_ms, msg.faults, msg.unknown_mac, msg.malformed,
+                                msg.bad_tag, msg.replayed, msg.stale, msg.unconfirmed_dropped,
+                                msg.challenges_sent, msg.confirms_accepted,
+                                msg.hello_requests_deferred)
         if isinstance(msg, HelloRequest):
             return b""
     except struct.error as exc:
@@ -346,6 +375,12 @@ def _decode_status(body: bytes) -> Status:
     return Status(coord_ms, channel, ring, serial, rejected, nodes)
 
 
+def _decode_health(body: bytes) -> Health:
+    if len(body) != _HEALTH.size:
+        raise _Malformed
+    return Health(*_HEALTH.unpack(body))
+
+
 def _decode_hello_request(body: bytes) -> HelloRequest:
     if body:
         raise _Malformed
@@ -356,6 +391,7 @@ _BODY_DECODERS = {
     MSG_READING: _decode_reading,
     MSG_HELLO: _decode_hello,
     MSG_STATUS: _decode_status,
+    MSG_HEALTH: _decode_health,
     MSG_HELLO_REQUEST: _decode_hello_request,
 }
 
