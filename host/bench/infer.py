@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from host.core.cli import make_parser
+from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.link.protocol import FLAG_ASSOCIATED, Reading, encode_frame
 from host.link.serial_port import SerialSource
 from host.link.source import Chunk, monotonic_clock
@@ -134,11 +135,11 @@ def _tick_streams(k: int, refs: list[int], rssi: np.ndarray, seq: int) -> list[b
     streams = []
     for link in range((k + IDS_PER_LINK - 1) // IDS_PER_LINK):
         local = range(link * IDS_PER_LINK, min(k, (link + 1) * IDS_PER_LINK))
-        frames = [encode_frame(Reading(FIRST_TARGET_ID + i % IDS_PER_LINK, "target",
+        frames = [encode_frame(Reading(FIRST_TARGET_ID + i % IDS_PER_LINK, ROLE_TARGET,
                                        seq & 0xFFFF, seq * 50, int(rssi[i]),
                                        FLAG_ASSOCIATED, seq * 50)) for i in local]
         if link == 0:
-            frames += [encode_frame(Reading(r, "reference", seq & 0xFFFF, seq * 50, -60,
+            frames += [encode_frame(Reading(r, ROLE_REFERENCE, seq & 0xFFFF, seq * 50, -60,
                                             FLAG_ASSOCIATED, seq * 50)) for r in refs]
         streams.append(b"".join(frames))
     return streams
@@ -241,7 +242,7 @@ def bench_end_to_end(model: DistanceModel, seconds: float) -> EndToEnd:
             dues = np.sort(start + (s + rng.uniform(0, 1, 1 + len(refs))) * model.meta.tick_s)
             for n, due in zip([0, *refs], dues, strict=True):
                 time.sleep(max(0.0, due - time.monotonic()))
-                os.write(master, encode_frame(Reading(n, "target" if n == 0 else "reference",
+                os.write(master, encode_frame(Reading(n, ROLE_TARGET if n == 0 else ROLE_REFERENCE,
                                                       s, s * 50, int(rng.integers(-80, -40)),
                                                       FLAG_ASSOCIATED, s * 50)))
         stop.set()

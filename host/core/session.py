@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from host.core.errors import WifiDistanceError
+from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 
 SCHEMA_VERSION = 1
 
@@ -27,8 +28,8 @@ TICKS_FILE = "ticks.csv"
 CAMERA_FILE = "camera.csv"
 RAW_FILE = "raw.bin"
 
-ROLE_TARGET = "target"
-ROLE_REFERENCE = "reference"
+# ROLE_TARGET / ROLE_REFERENCE (imported above) live in host.core.roles; importing them
+# from here keeps working.
 
 # Fixed formatting keeps CSV output byte-identical for identical data (the
 # simulator's same-seed guarantee depends on it).

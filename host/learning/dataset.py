@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from host.core.errors import InputError
-from host.core.session import ROLE_TARGET, Session, SessionError, find_sessions, load_session
+from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
+from host.core.session import Session, SessionError, find_sessions, load_session
 
 DEFAULT_WINDOW = 20
 DEFAULT_KERNEL = 11
@@ -129,7 +130,7 @@ def input_columns(session: Session) -> tuple[tuple[int, ...], tuple[str, ...]]:
         raise SessionError(f"{session.name}: no target node in session.json")
     truth = int(meta.extra.get("truth_target", targets[0]))
     ids = (truth, *meta.reference_ids)
-    roles = tuple(ROLE_TARGET if i == truth else "reference" for i in ids)
+    roles = tuple(ROLE_TARGET if i == truth else ROLE_REFERENCE for i in ids)
     return ids, roles
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 from host.core.errors import WifiDistanceError
+from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 
 PROTOCOL_VERSION = 1
 DELIMITER = 0x00
@@ -44,7 +45,7 @@ FLAG_RSSI_FAILED = 0x04  # WiFi.RSSI() reported failure (31) or no association
 FLAG_BOOT = 0x08  # first sample since the node booted: its sequence restarted
 FLAG_LATE = 0x10  # the sampler missed one or more 50 ms deadlines before this one
 
-ROLE_CODES = {0: "target", 1: "reference"}
+ROLE_CODES = {0: ROLE_TARGET, 1: ROLE_REFERENCE}
 ROLE_BYTES = {name: code for code, name in ROLE_CODES.items()}
 
 HELLO_REASON_BOOT = 0

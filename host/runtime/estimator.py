@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from host.core.roles import ROLE_TARGET
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel
 
@@ -171,7 +172,7 @@ class LiveEstimator:
     @property
     def node_labels(self) -> tuple[str, ...]:
         labels = [str(r) for r in self.reference_ids]
-        labels.insert(self._target_col, "target")
+        labels.insert(self._target_col, ROLE_TARGET)
         return tuple(labels)
 
     def _column_names(self, row: int) -> list[str]:

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from host.core.errors import WifiDistanceError, one_line
+from host.core.roles import ROLE_REFERENCE, ROLE_TARGET, ROLES
 
 METADATA_FORMAT = 1
 INPUT_NAME = "rssi_dbm"
@@ -72,11 +73,12 @@ class ModelMetadata:
 
     @property
     def target_column(self) -> int:
-        return self.node_roles.index("target")
+        return self.node_roles.index(ROLE_TARGET)
 
     @property
     def reference_ids(self) -> list[int]:
-        return [i for i, r in zip(self.node_ids, self.node_roles, strict=True) if r == "reference"]
+        return [i for i, r in zip(self.node_ids, self.node_roles, strict=True)
+                if r == ROLE_REFERENCE]
 
     def bin_centres_m(self) -> np.ndarray:
         edges = np.asarray(self.bin_edges_m, dtype=np.float64)
@@ -118,8 +120,8 @@ class ModelMetadata:
         if len(self.node_ids) != len(self.node_roles) or not self.node_ids:
             raise ModelError(f"model metadata has {len(self.node_ids)} node ids but "
                              f"{len(self.node_roles)} roles")
-        if self.node_roles.count("target") != 1 or any(
-                r not in ("target", "reference") for r in self.node_roles):
+        if self.node_roles.count(ROLE_TARGET) != 1 or any(
+                r not in ROLES for r in self.node_roles):
             raise ModelError(f"model metadata node_roles {self.node_roles} must hold exactly "
                              "one 'target' and otherwise 'reference'")
         edges = np.asarray(self.bin_edges_m, dtype=np.float64)

@@ -24,6 +24,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from host.core.roles import ROLE_TARGET
 from host.link.protocol import Hello, Reading
 from host.link.source import Item, LinkEvent, StreamDecoder
 from host.runtime.estimator import STATUS_DEGRADED, STATUS_NONE, LiveEstimator, TickResult
@@ -130,7 +131,7 @@ class TickLoop:
             if not msg.valid:
                 self.stats.invalid_readings += 1
                 return
-            target = msg.role == "target"
+            target = msg.role == ROLE_TARGET
             node_id = global_target_id(link, msg.node_id) if target else msg.node_id
             self.estimator.add(t_s, node_id, float(msg.rssi_dbm), is_target=target)
         elif isinstance(msg, Hello) and link not in self._hello_links:

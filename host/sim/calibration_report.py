@@ -18,6 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from host.core.roles import ROLES  # noqa: E402
 from host.core.sankhe2019 import import_sankhe2019  # noqa: E402
 from host.core.session import Session, load_session  # noqa: E402
 from host.sim.generate import build_world, simulate  # noqa: E402
@@ -62,7 +63,7 @@ def stats_table(real: list[SessionStats], sim: Session) -> str:
             lines.append(f"| sim (default) | {interval:.2f} | {n.node_id} | "
                          + " | ".join(cells) + " |")
     limits = bands(real)
-    for role in ("target", "reference"):
+    for role in ROLES:
         cells = [f"[{limits[(role, k)][0]:.3f}, {limits[(role, k)][1]:.3f}]" for k in STAT_NAMES]
         lines.append(f"| band ({role}) | | | " + " | ".join(cells) + " |")
     inside = sum(c.ok for c in checks)
@@ -96,7 +97,7 @@ def robustness_table(real: list[SessionStats], scenario: Scenario, minutes: floa
     intervals = sorted({k[2] for k in counts})
     head = "| role | statistic | " + " | ".join(f"inside @ {i:.2f} s" for i in intervals) + " |"
     lines = [head, "|" + "---|" * (2 + len(intervals))]
-    for role in ("target", "reference"):
+    for role in ROLES:
         for stat in STAT_NAMES:
             cells = [f"{counts[(role, stat, i)][0]}/{counts[(role, stat, i)][1]}"
                      for i in intervals]

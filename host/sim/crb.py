@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.sim.scenario import RadioParams, Scenario
 
 _FADING_SAMPLES = 200_000
@@ -106,11 +107,11 @@ def scenario_bounds(scenario: Scenario, target_distances_m: list[float],
     out = []
     t_sigma = target_sigma(r).total_db
     for d in target_distances_m:
-        out.append(LinkBound(scenario.targets[0].node_id, "target", d, t_sigma,
+        out.append(LinkBound(scenario.targets[0].node_id, ROLE_TARGET, d, t_sigma,
                              float(range_crb_m(d, t_sigma, n, samples))))
     r_sigma = reference_sigma(r).total_db
     for node in scenario.references:
         d = math.hypot(node.x_m - scenario.wap[0], node.y_m - scenario.wap[1])
-        out.append(LinkBound(node.node_id, "reference", d, r_sigma,
+        out.append(LinkBound(node.node_id, ROLE_REFERENCE, d, r_sigma,
                              float(range_crb_m(d, r_sigma, n, samples))))
     return out

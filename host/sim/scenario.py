@@ -16,9 +16,8 @@ from pathlib import Path
 from typing import Any, TypeVar, get_type_hints
 
 from host.core.errors import WifiDistanceError
+from host.core.roles import ROLE_REFERENCE, ROLE_TARGET, ROLES
 
-ROLE_TARGET = "target"
-ROLE_REFERENCE = "reference"
 FIRST_EXTRA_TARGET_ID = 5
 
 
@@ -232,7 +231,7 @@ def _check(s: Scenario) -> None:
     if len(set(ids)) != len(ids):
         raise ScenarioError(f"node ids must be unique, got {ids}")
     for n in s.nodes:
-        if n.role not in (ROLE_TARGET, ROLE_REFERENCE):
+        if n.role not in ROLES:
             raise ScenarioError(f"node {n.node_id}: role must be target or reference")
         if n.role == ROLE_REFERENCE and (n.x_m is None or n.y_m is None):
             raise ScenarioError(f"reference node {n.node_id} needs x_m and y_m")
