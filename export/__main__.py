@@ -10,11 +10,12 @@ from pathlib import Path
 
 import onnx
 
-from export.baseline import constant_baseline
+from export.baseline import constant_baseline, stored_constant
 from export.checkpoint import ExportError, ParityError, TrainedRun, load_run
 from export.graph import RawRssiNetwork, to_onnx_bytes
 from export.parity import MIN_WINDOWS, check_parity, load_series, real_windows
 from host.core.cli import make_parser, run_tool
+from host.learning.checkpoint import CONFIG_FILE
 from host.learning.dataset import SessionSeries, fingerprint
 from host.runtime.onnx_model import load_model
 
@@ -55,7 +56,8 @@ def _attach_baseline(run: TrainedRun, series: list[SessionSeries]) -> None:
     the data the run was trained on (same fingerprint) and the run's config is known."""
     same_data = fingerprint(series) == run.meta.data_fingerprint
     if same_data and "protocol" in run.config:
-        score = constant_baseline(series, run.config)
+        score = constant_baseline(series, run.config, stored_constant(run.path),
+                                  run.path / CONFIG_FILE)
         run.meta.metrics = {**run.meta.metrics, "constant_baseline": score.metrics}
         run.meta.constant_prediction_m = score.prediction_m
     else:

@@ -1,22 +1,29 @@
-"""The constant-mean baseline, scored exactly as the run scored its model.
+"""The constant-mean baseline beside the exported model, scored as the run scored its model.
 
 Every accuracy figure stands next to a constant prediction (the training mean
-distance). The checkpoint's metrics have no baseline, so export recomputes it on
-the run's own data, protocol, seed and folds (config.json) and stores both, plus
-the value the constant predicts for the shipped network: the mean distance of the
-data the checkpoint's network was trained on (the last fold's training part, or
-every window for a run with --refit). host.infer scores that value live, beside
-the network.
+distance). `host.train` stores the constant's metrics, pooled over the same folds by
+the same function as the model's (host.learning.scoring), in the run's metrics.json
+("constant"); export copies them into the model. Only for a run without them (one
+trained before they were stored) are they computed here, by that same function, on
+the run's data with its config.json. Either way export also works out the value the
+constant predicts for the shipped network: the mean distance of the data the
+checkpoint's network was trained on (the last fold's training part, or every window
+for a run with refit). host.infer scores that value live, beside the network.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from host.learning.dataset import SessionSeries
+from host.learning.baselines import ConstantMean
+from host.learning.checkpoint import METRICS_FILE
+from host.learning.dataset import SessionSeries, make_windows
+from host.learning.scoring import baseline_folds, summarise_folds
+from host.learning.splits import make_splits
+from host.learning.training import TrainConfig
 
 
 @dataclass(frozen=True)
@@ -24,34 +31,36 @@ class ConstantScore:
     """The constant baseline's pooled metrics and the value it predicts for the shipped model."""
 
     metrics: dict[str, Any]  # host.learning.metrics Report as a dict, same folds as the run's
-    prediction_m: float  # training mean of the last fold (the checkpoint's training data)
+    prediction_m: float  # training mean of the checkpoint's training data
+    stored: bool  # metrics taken from the run's metrics.json (else computed here)
 
 
-def constant_baseline(series: list[SessionSeries], config: dict[str, Any]) -> ConstantScore:
-    """The constant mean scored under the run's protocol, seed and folds."""
-    from host.learning.baselines import ConstantMean
-    from host.learning.dataset import DistanceBins, make_windows
-    from host.learning.metrics import WindowErrors, summarise_errors
-    from host.learning.splits import make_splits
+def stored_constant(run_dir: Path) -> dict[str, Any] | None:
+    """The constant's pooled metrics that training stored in the run, if it did."""
+    path = run_dir / METRICS_FILE
+    if not path.is_file():
+        return None
+    try:
+        metrics = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    constant = metrics.get("constant") if isinstance(metrics, dict) else None
+    return constant if isinstance(constant, dict) else None
 
-    windows = make_windows(series, int(config.get("window", 20)))
-    seed = int(config.get("seed", 0))
-    splits = make_splits(windows, str(config["protocol"]), seed,
-                         n_folds=int(config.get("n_folds", 5)),
-                         adapt_s=float(config.get("adapt_s", 0.0)),
-                         loso_groups=int(config.get("loso_groups", 0)))
-    parts, tested = [], []
-    constant = ConstantMean()
-    for split in splits:
-        train, test = windows.subset(split.train), windows.subset(split.test)
-        constant = ConstantMean().fit(train.x_dbm, train.y_m)
-        parts.append(WindowErrors.of(test.y_m, constant.predict(test.x_dbm),
-                                     DistanceBins.fit(train.y_m)))
-        tested.append(split.test)
-    idx = np.concatenate(tested)
-    # Time order within each session, as the run's own metrics (the bootstrap needs it).
-    order = np.lexsort((windows.t_s[idx], windows.session[idx]))
-    report = summarise_errors(WindowErrors.concat(parts).take(order), seed=seed).to_dict()
-    if config.get("refit"):
-        constant = ConstantMean().fit(windows.x_dbm, windows.y_m)
-    return ConstantScore(metrics=report, prediction_m=constant.value_m)
+
+def constant_baseline(series: list[SessionSeries], config: dict[str, Any],
+                      stored: dict[str, Any] | None = None,
+                      source: Path | str | None = None) -> ConstantScore:
+    """The constant mean under the run's protocol, seed and folds (`config`: its
+    config.json). `stored`: the run's own constant metrics, used as they are."""
+    cfg = TrainConfig.from_dict(config, source)
+    windows = make_windows(series, cfg.window)
+    splits = make_splits(windows, cfg.protocol, cfg.seed, cfg.n_folds, cfg.adapt_s,
+                         cfg.loso_groups)
+    metrics = stored
+    if metrics is None:
+        metrics = summarise_folds(windows, baseline_folds(windows, splits, "constant",
+                                                          cfg.n_bins), cfg.seed)
+    trained_on = windows.y_m if cfg.refit else windows.y_m[splits[-1].train]
+    prediction = ConstantMean().fit(windows.x_dbm[:0], trained_on).value_m
+    return ConstantScore(metrics=metrics, prediction_m=prediction, stored=stored is not None)

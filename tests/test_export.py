@@ -173,6 +173,32 @@ def test_export_stores_the_constant_prediction_of_the_last_fold(model_path: Path
     assert meta.constant_prediction_m == pytest.approx(float(np.mean(windows.y_m[last.train])))
 
 
+def test_export_copies_the_runs_constant_which_the_one_scoring_function_reproduces(
+        model_path: Path) -> None:
+    """The constant in the model is the run's own (metrics.json "constant"); recomputing it
+    from config.json (what export does for a run without one) gives the same numbers."""
+    from export.baseline import constant_baseline, stored_constant
+    from export.parity import load_series
+
+    meta = load_model(model_path).meta
+    run = model_path.parent / "run"
+    stored = stored_constant(run)
+    assert stored is not None and meta.metrics["constant_baseline"] == stored
+    config = json.loads((run / "config.json").read_text())
+    recomputed = constant_baseline(load_series(model_path.parent / "data", meta), config)
+    assert not recomputed.stored and recomputed.metrics == stored
+    assert recomputed.prediction_m == meta.constant_prediction_m
+
+
+def test_a_config_with_an_unknown_setting_is_an_error_naming_the_file(
+        model_path: Path, tmp_path: Path) -> None:
+    from export.baseline import constant_baseline
+    from host.core.errors import InputError
+
+    with pytest.raises(InputError, match=r"config\.json: unknown training setting\(s\) lrr"):
+        constant_baseline([], {"protocol": "paper", "lrr": 1.0}, None, tmp_path / "config.json")
+
+
 def test_graph_takes_raw_dbm_with_dynamic_batch_and_matches_pytorch(model_path: Path,
                                                                     tmp_path: Path) -> None:
     from host.learning.checkpoint import load_checkpoint

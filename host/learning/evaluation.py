@@ -5,21 +5,12 @@ The command line is `host.evaluate`'s; its --help says how rows are keyed and re
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
-import numpy as np
-
-from host.learning.baselines import build_baseline
-from host.learning.dataset import (
-    DEFAULT_WINDOW,
-    DistanceBins,
-    SessionSeries,
-    fingerprint,
-    make_windows,
-)
-from host.learning.metrics import WindowErrors, summarise_errors
+from host.learning.dataset import DEFAULT_WINDOW, SessionSeries, fingerprint, make_windows
 from host.learning.models import MODELS
+from host.learning.scoring import baseline_folds, summarise_folds
 from host.learning.splits import PROTOCOLS, make_splits
 from host.learning.training import (
     MODEL_WINDOWS,
@@ -33,40 +24,64 @@ PAPER_TABLE_II = [("Day 1", 93.94, 8.67), ("Day 2", 92.51, 7.36), ("Day 3", 93.8
                   ("Day 4", 92.99, 8.55)]
 
 
-def _key(row: dict[str, Any]) -> tuple:
-    return (row["session"], row["protocol"], row["model"], row["iterations"], row["window"],
-            row["adapt_s"], row["seed"], row["fingerprint"], row.get("lr"))
+@dataclass(frozen=True)
+class RowKey:
+    """What identifies a result row: a rerun skips a row whose key is already there.
+
+    `lr` is None for baselines (their rows carry no "lr"). The constant baseline's row
+    for a model row's windows is `key.constant()`."""
+
+    session: str
+    protocol: str
+    model: str
+    iterations: int
+    window: int
+    adapt_s: float
+    seed: int
+    fingerprint: str
+    lr: float | None = None
+
+    @classmethod
+    def of(cls, row: dict[str, Any]) -> RowKey:
+        return cls(row["session"], row["protocol"], row["model"], row["iterations"],
+                   row["window"], row["adapt_s"], row["seed"], row["fingerprint"],
+                   row.get("lr"))
+
+    def fields(self) -> dict[str, Any]:
+        """The key as a row's leading fields (no "lr" for a baseline)."""
+        out = asdict(self)
+        if self.lr is None:
+            del out["lr"]
+        return out
+
+    def constant(self) -> RowKey:
+        """The constant baseline's row on the same windows."""
+        return replace(self, model="constant", iterations=0, lr=None)
 
 
 def baseline_rows(series: list[SessionSeries], protocol: str, window: int, seed: int,
                   adapt_s: float, names: list[str], label: str) -> list[dict[str, Any]]:
     windows = make_windows(series, window)
     splits = make_splits(windows, protocol, seed, adapt_s=adapt_s)
+    fp = fingerprint(series)
     rows = []
     for name in names:
-        parts, idx = [], []
-        for split in splits:
-            train, test = windows.subset(split.train), windows.subset(split.test)
-            model = build_baseline(name).fit(train.x_dbm, train.y_m)
-            bins = DistanceBins.fit(train.y_m)
-            parts.append(WindowErrors.of(test.y_m, model.predict(test.x_dbm), bins))
-            idx.append(split.test)
-        errors, idx = WindowErrors.concat(parts), np.concatenate(idx)
-        order = np.lexsort((windows.t_s[idx], windows.session[idx]))
-        rows.append({"session": label, "protocol": protocol, "model": name, "kind": "baseline",
-                     "iterations": 0, "window": window, "adapt_s": adapt_s, "seed": seed,
-                     "fingerprint": fingerprint(series),
-                     "metrics": summarise_errors(errors.take(order), seed=seed).to_dict()})
+        key = RowKey(label, protocol, name, 0, window, adapt_s, seed, fp)
+        metrics = summarise_folds(windows, baseline_folds(windows, splits, name), seed)
+        rows.append({**key.fields(), "kind": "baseline", "metrics": metrics})
     return rows
+
+
+def model_key(cfg: TrainConfig, label: str, fp: str) -> RowKey:
+    return RowKey(label, cfg.protocol, cfg.model, cfg.iterations, cfg.window, cfg.adapt_s,
+                  cfg.seed, fp, cfg.lr)
 
 
 def model_row(series: list[SessionSeries], cfg: TrainConfig, label: str,
               progress: bool) -> dict[str, Any]:
     result = run_protocol(make_windows(series, cfg.window), cfg, progress)
     metrics = summarise(result, cfg.seed)
-    return {"session": label, "protocol": cfg.protocol, "model": cfg.model, "kind": "model",
-            "iterations": cfg.iterations, "window": cfg.window, "adapt_s": cfg.adapt_s,
-            "seed": cfg.seed, "fingerprint": fingerprint(series), "lr": cfg.lr,
+    return {**model_key(cfg, label, fingerprint(series)).fields(), "kind": "model",
             "batch_size": cfg.batch_size, "metrics": metrics["overall"],
             "sessions": metrics["sessions"], "folds": metrics["folds"]}
 
@@ -77,7 +92,7 @@ def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list
              progress: bool = True) -> list[dict[str, Any]]:
     """Rows for every (session group, protocol, model/baseline); `save(rows)` after each."""
     rows = list(existing)
-    have = {_key(r) for r in rows}
+    have = {RowKey.of(r) for r in rows}
     for protocol in protocols:
         if protocol == "loso":
             groups = [("all sessions", all_series)] if len(all_series) > 1 else []
@@ -90,37 +105,29 @@ def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list
                                                       for m in models})
             for w in windows_used:
                 wanted = baselines if w == DEFAULT_WINDOW else ["constant"]
-                missing = [n for n in wanted if _key(
-                    {"session": label, "protocol": protocol, "model": n, "iterations": 0,
-                     "window": w, "adapt_s": adapt, "seed": base.seed, "fingerprint": fp}
-                ) not in have]
+                missing = [n for n in wanted
+                           if RowKey(label, protocol, n, 0, w, adapt, base.seed, fp) not in have]
                 if missing:
                     new = baseline_rows(series, protocol, w, base.seed, adapt, missing, label)
                     rows += new
-                    have |= {_key(r) for r in new}
+                    have |= {RowKey.of(r) for r in new}
                     save(rows)
             for model in models:
                 cfg = replace(base, model=model, protocol=protocol, adapt_s=adapt,
                               iterations=iterations.get(model, base.iterations),
                               window=MODEL_WINDOWS.get(model, DEFAULT_WINDOW))
-                probe = {"session": label, "protocol": protocol, "model": model,
-                         "iterations": cfg.iterations, "window": cfg.window, "adapt_s": adapt,
-                         "seed": cfg.seed, "fingerprint": fp, "lr": cfg.lr}
-                if _key(probe) in have:
+                if model_key(cfg, label, fp) in have:
                     continue
                 rows.append(model_row(series, cfg, label, progress))
-                have.add(_key(rows[-1]))
+                have.add(RowKey.of(rows[-1]))
                 save(rows)
     return rows
 
 
 def _constant_for(rows: list[dict[str, Any]], row: dict[str, Any]) -> dict[str, Any] | None:
-    for r in rows:
-        if (r["model"] == "constant" and r["session"] == row["session"]
-                and r["protocol"] == row["protocol"] and r["window"] == row["window"]
-                and r["adapt_s"] == row["adapt_s"] and r["seed"] == row["seed"]):
-            return r["metrics"]
-    return None
+    """The constant baseline's metrics on the same windows as `row`, if there is a row."""
+    want = RowKey.of(row).constant()
+    return next((r["metrics"] for r in rows if RowKey.of(r) == want), None)
 
 
 def _ci(m: dict[str, Any], digits: int = 1, scale: float = 1.0) -> str:

@@ -6,7 +6,7 @@ The run directory is `host.learning.checkpoint`'s; the command line is `host.tra
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from host.core.errors import InputError
 from host.core.session import SessionError
 from host.learning.dataset import (
     DEFAULT_BINS,
@@ -28,8 +29,9 @@ from host.learning.dataset import (
     prepare_session,
 )
 from host.learning.metrics import WindowErrors, summarise_errors
-from host.learning.models import build_model
-from host.learning.splits import Split, make_splits
+from host.learning.models import MODELS, build_model
+from host.learning.scoring import FoldPrediction, baseline_folds, pooled_errors
+from host.learning.splits import PROTOCOLS, Split, make_splits
 
 LR_SCHEDULES = ("constant", "cosine")
 # Models whose input is not the paper's 20-tick window (see docs/evaluation.md).
@@ -60,6 +62,49 @@ class TrainConfig:
     refit: bool = False  # after the folds, train the checkpoint's model on every window
     eval_every: int = 100
     threads: int = 2
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], source: Path | str | None = None) -> TrainConfig:
+        """A configuration from JSON data (a run's config.json, a recipe's "train" part).
+
+        Unknown keys and values of the wrong type are errors naming `source`, so a typo
+        cannot fall back to a default silently. A missing "window" is the model's own
+        default window, as on host.train's command line."""
+        if not isinstance(values, dict):
+            raise InputError("a training configuration must be a JSON object", source)
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise InputError(f"unknown training setting(s) {', '.join(unknown)} "
+                             f"(have: {', '.join(known)})", source)
+        defaults = cls()
+        for key, value in values.items():
+            want = type(getattr(defaults, key))
+            ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
+                  if want is float else
+                  isinstance(value, want) and (want is bool or not isinstance(value, bool)))
+            if not ok:
+                raise InputError(f"training setting {key}={value!r} should be a "
+                                 f"{want.__name__}", source)
+        values = {"window": MODEL_WINDOWS.get(values.get("model", defaults.model),
+                                              DEFAULT_WINDOW), **values}
+        cfg = cls(**{k: float(v) if type(getattr(defaults, k)) is float else v
+                     for k, v in values.items()})
+        cfg.validate(source)
+        return cfg
+
+    def validate(self, source: Path | str | None = None) -> None:
+        """Names that must be known: model, protocol, learning-rate schedule."""
+        for key, value, have in (("model", self.model, sorted(MODELS)),
+                                 ("protocol", self.protocol, PROTOCOLS),
+                                 ("lr_schedule", self.lr_schedule, LR_SCHEDULES)):
+            if value not in have:
+                raise InputError(f"unknown {key} {value!r} (have: {', '.join(have)})", source)
+        for key in ("batch_size", "window", "n_bins", "n_folds", "eval_every", "threads"):
+            if getattr(self, key) < 1:
+                raise InputError(f"training setting {key} must be at least 1", source)
+        if self.iterations < 0 or self.lr <= 0:
+            raise InputError("training settings need iterations >= 0 and lr > 0", source)
 
 
 @dataclass
@@ -203,22 +248,21 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True) ->
     return ProtocolResult(cfg, windows, folds, refitted)
 
 
+def fold_predictions(result: ProtocolResult, constant: bool = False) -> list[FoldPrediction]:
+    """Each fold's test predictions with its bins: the trained models', or with `constant`
+    the constant prediction's (each fold's training mean) on the same windows and bins."""
+    if constant:
+        return baseline_folds(result.windows, [f.split for f in result.folds], "constant",
+                              bins=[f.bins for f in result.folds])
+    return [FoldPrediction(f.split, f.y_pred_m, f.bins) for f in result.folds]
+
+
 def fold_errors(result: ProtocolResult, constant: bool = False) -> tuple[WindowErrors,
                                                                           np.ndarray]:
-    """Per-window errors pooled over folds (each scored with its own fold's bins),
-    in (session, time) order, and the session index of each. With `constant`, the
-    errors of the constant prediction (each fold's training mean) on the same windows."""
-    ws = result.windows
-    parts, idx = [], []
-    for f in result.folds:
-        y_test = ws.y_m[f.split.test]
-        pred = (np.full(len(y_test), float(np.mean(ws.y_m[f.split.train])))
-                if constant else f.y_pred_m)
-        parts.append(WindowErrors.of(y_test, pred, f.bins))
-        idx.append(f.split.test)
-    errors, idx = WindowErrors.concat(parts), np.concatenate(idx)
-    order = np.lexsort((ws.t_s[idx], ws.session[idx]))
-    return errors.take(order), ws.session[idx[order]]
+    """Per-window errors pooled over folds (host.learning.scoring.pooled_errors), in
+    (session, time) order, and the session index of each; with `constant`, the constant
+    prediction's on the same windows."""
+    return pooled_errors(result.windows, fold_predictions(result, constant))
 
 
 def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
