@@ -297,6 +297,30 @@ def test_replay_in_real_time_stops_cleanly_on_ctrl_c(model_path: Path, recording
     assert len(out.all) < 200  # it was really pacing, not racing through 20 s of data
 
 
+def test_replay_recording_returns_what_host_infer_writes(model_path: Path, recording: Path,
+                                                        tmp_path: Path) -> None:
+    """The library call the release pipeline scores with gives the same estimates and the
+    same running MAEs (model and constant) as host.infer's CSV of the same replay."""
+    from host.runtime.run_source import replay_recording
+
+    out = tmp_path / "est.csv"
+    assert main(["--onnx", str(model_path), "--replay", str(recording), "--fast", "--quiet",
+                 "--out", str(out)]) == 0
+    with open(out, newline="") as f:
+        table = [r for r in csv.DictReader(f) if r["distance_m"] and r["truth_m"]]
+    run = replay_recording(load_model(model_path), recording)
+    assert run.scored is not None and len(run.scored) == len(table) == run.comparison.count
+    estimate, truth, bins = run.scored.arrays()
+    np.testing.assert_allclose(estimate, [float(r["distance_m"]) for r in table], atol=1e-4)
+    np.testing.assert_allclose(truth, [float(r["truth_m"]) for r in table], atol=1e-4)
+    assert bins.tolist() == [int(r["bin"]) for r in table]
+    assert run.comparison.model.mae_m == pytest.approx(float(table[-1]["running_mae_m"]),
+                                                       abs=1e-4)
+    assert run.comparison.constant.mae_m == pytest.approx(
+        float(table[-1]["running_constant_mae_m"]), abs=1e-4)
+    assert run.has_truth and not run.interrupted and run.crc_failures == 0
+
+
 REPO = Path(__file__).resolve().parents[1]
 SIL = REPO / "firmware" / "build" / "sil" / "rssi_sil"
 

@@ -21,12 +21,9 @@ import argparse
 import math
 import sys
 import tempfile
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
-
-import numpy as np
 
 from host.core.cli import make_parser, report_error
 from host.core.session import META_FILE, SessionError, SessionMeta, read_meta
@@ -35,18 +32,23 @@ from host.link.merge import MergedSource
 from host.link.replay import ReplaySource
 from host.link.serial_port import SerialSource
 from host.link.source import LinkError, Source, monotonic_clock
-from host.runtime.estimator import DEFAULT_MAX_AGE_S, DEFAULT_STALE_AFTER_S, LiveEstimator
+from host.runtime.estimator import (
+    DEFAULT_MAX_AGE_S,
+    DEFAULT_STALE_AFTER_S,
+    LiveEstimator,
+    TickResult,
+)
 from host.runtime.onnx_model import DistanceModel, ModelError, load_model
 from host.runtime.output import (
-    NO_TRUTH,
     CsvWriter,
     EstimateWriter,
     JsonLinesWriter,
     TextWriter,
     TruthColumns,
 )
-from host.runtime.runner import TickLoop, settle_heap
-from host.runtime.truth import CameraTruth, RunningComparison
+from host.runtime.run_source import SourceRun, run_source
+from host.runtime.runner import settle_heap
+from host.runtime.truth import CameraTruth
 from host.sim.sil_recording import SimulationError, simulate_recording
 
 DEMO_RECORDING = Path(__file__).resolve().parent.parent / "data" / "demo"
@@ -218,51 +220,35 @@ def _honest_metrics(model: DistanceModel) -> str:
 def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
           plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None) -> int:
     writers = _writers(args, model, estimator.node_labels, csv_file)
-    error = RunningComparison(model.meta.constant_prediction_m)
 
-    def on_tick(result) -> None:  # noqa: ANN001 - TickResult
-        columns = NO_TRUTH
-        if truth is not None:
-            columns = TruthColumns(truth.target_id, truth.at(result.t_s), error)
-            for i in np.flatnonzero(result.target_ids == truth.target_id).tolist():
-                error.update(float(result.distance_m[i]), columns.truth_m)
+    def on_tick(result: TickResult, columns: TruthColumns) -> None:
         for w in writers:
             w.write(result, columns)
 
-    loop = TickLoop(estimator, on_tick, on_event=_note)
     settle_heap()
-    stop = threading.Event()
-    interrupted = False
     try:
-        if plan.paced:
-            # Ticks are due on the source's clock: a port's own, a replay's recorded time.
-            loop.run_paced(plan.source.items, stop, start_t_s=plan.source.clock(),
-                           speed=plan.speed)
-        else:
-            loop.run_fast(plan.source.items(stop))
-    except KeyboardInterrupt:
-        interrupted = True
-        stop.set()
+        # Ticks are due on the source's clock: a port's own, a replay's recorded time.
+        run = run_source(model, plan.source, estimator, truth, on_tick, on_event=_note,
+                         paced=plan.paced, speed=plan.speed)
     except (LinkError, OSError) as exc:
         report_error(TOOL, f"source failed: {exc}")
         return 2
     finally:
         for w in writers:
             w.close()
-    _summary(loop, model, error, truth is not None, interrupted)
+    _summary(run)
     return 0
 
 
-def _summary(loop: TickLoop, model: DistanceModel, error: RunningComparison, has_truth: bool,
-             interrupted: bool) -> None:
-    s = loop.stats
-    frames, crc_failures = loop.frame_counts()
-    ending = "interrupted" if interrupted else "end of source"
+def _summary(run: SourceRun) -> None:
+    s = run.stats
+    ending = "interrupted" if run.interrupted else "end of source"
     _note(f"{ending}: {s.ticks} ticks, {s.estimates} estimates ({s.degraded} degraded), "
           f"{s.no_estimate} without estimate; {s.readings} readings "
-          f"({s.invalid_readings} flagged invalid), {frames} frames, "
-          f"{crc_failures} CRC failures; {model.calls} onnxruntime calls")
-    if has_truth:
+          f"({s.invalid_readings} flagged invalid), {run.frames} frames, "
+          f"{run.crc_failures} CRC failures; {run.model_calls} onnxruntime calls")
+    if run.has_truth:
+        error = run.comparison
         if not error.count:
             _note("running MAE against the camera: n/a")
             return
