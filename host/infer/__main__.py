@@ -49,9 +49,8 @@ from host.runtime.output import (
 from host.runtime.run_source import SourceRun, run_source
 from host.runtime.runner import settle_heap
 from host.runtime.truth import CameraTruth
-from host.sim.sil_recording import SimulationError, simulate_recording
+from host.sim.sil_recording import DEMO_RECORDING, SimulationError, simulate_recording
 
-DEMO_RECORDING = Path(__file__).resolve().parent.parent / "data" / "demo"
 DEFAULT_MODEL = Path("models/lstm.onnx")
 
 TOOL = "host.infer"

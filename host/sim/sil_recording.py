@@ -1,16 +1,16 @@
 """A replayable recording made without hardware: simulator session -> firmware SIL -> raw.bin.
 
-`host.sim session` writes the world's per-node RSSI traces and the camera track;
-the firmware's software-in-the-loop build (`make sil`) runs the real node and
-coordinator sources on those traces and writes the coordinator's serial bytes
-as raw.bin. The result is a session directory like any recorded one, which is
-how the bundled demo recording is made (`make demo-data`) and what
-`python -m host.infer --sim` plays back.
+The simulator (host.sim.generate, in this process) writes the world's per-node RSSI
+traces and the camera track as a session; the firmware's software-in-the-loop build
+(`make sil`, found by host.sim.sil_binary) runs the real node and coordinator
+sources on those traces and writes the coordinator's serial bytes as raw.bin. The
+result is a session directory like any recorded one, which is how the bundled demo
+recording is made (`make demo-data`) and what `python -m host.infer --sim` plays back.
 
 The demo is the product's real use: a lab trains on recordings of its own room and
 then runs live in it. So it is a new session (seed 11; the shipped model's training
-sessions use seeds 100 + 10 * day + k) in a furniture layout the model was trained on
-(day 0):
+sessions use other seeds, models/recipes/shipped.json) in a furniture layout the model
+was trained on (day 0):
 
     python -m host.sim.sil_recording --out host/data/demo --day 0 --minutes 1.5 --seed 11
 """
@@ -22,59 +22,80 @@ import subprocess
 import sys
 from pathlib import Path
 
-from host.core.errors import WifiDistanceError
+from host.core.cli import make_parser, run_tool
+from host.core.session import RAW_FILE
+from host.sim.generate import SimResult, simulate
+from host.sim.scenario import load_scenario
+from host.sim.session_files import TRACES_FILE, write_sim_session
+from host.sim.sil_binary import SimulationError, sil_binary
 
-REPO = Path(__file__).resolve().parents[2]
-DEFAULT_SIL = REPO / "firmware" / "build" / "sil" / "rssi_sil"
+__all__ = ["DEMO_RECORDING", "SimulationError", "simulate_recording", "simulate_session"]
+
+# The bundled demo recording (`make demo-data`), what host.infer plays with no source.
+DEMO_RECORDING = Path(__file__).resolve().parent.parent / "data" / "demo"
+DEMO_DAY, DEMO_MINUTES, DEMO_SEED = 0, 1.5, 11
+SIL_SUMMARY_FILE = "sil_summary.json"
 
 
-class SimulationError(WifiDistanceError, RuntimeError):
-    """The simulator or the SIL binary failed or is missing (one-line message)."""
+def simulate_session(out: Path, day: int, minutes: float, seed: int, extra_targets: int = 0,
+                     scenario: Path | None = None) -> SimResult:
+    """What `python -m host.sim session` writes (same bytes for the same arguments):
+    session.json, ticks.csv, camera.csv, traces.csv, truth*.csv; existing files in
+    `out` are overwritten."""
+    world = load_scenario(scenario).with_extra_targets(extra_targets)
+    result = simulate(world, day, minutes, seed, scenario_label=str(scenario or "default"),
+                      name=out.name)
+    write_sim_session(result, out)
+    return result
 
 
-def _run(cmd: list[str], what: str) -> None:
+def run_sil(traces: Path, raw: Path, seed: int, summary: Path | None = None,
+            sil: Path | None = None) -> None:
+    """The firmware SIL on a traces.csv, writing the coordinator's serial bytes to `raw`."""
+    cmd = [str(sil_binary(sil)), "--trace", str(traces), "--out", str(raw), "--seed", str(seed)]
+    if summary is not None:
+        cmd += ["--summary-json", str(summary)]
+    raw.unlink(missing_ok=True)
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
-        raise SimulationError(f"{what} failed (exit {proc.returncode}): {tail}")
+        raise SimulationError(f"rssi_sil failed (exit {proc.returncode}): {tail}")
 
 
 def simulate_recording(out: Path, day: int, minutes: float, seed: int, targets: int = 1,
-                       sil: Path = DEFAULT_SIL) -> Path:
-    """Write a session with raw.bin into `out` (replaced if it exists); returns `out`."""
-    if not sil.is_file():
-        raise SimulationError(f"{sil}: the SIL binary is not built (run `make sil`)")
+                       sil: Path | None = None) -> Path:
+    """Write a session with raw.bin into `out` (its files replaced); returns `out`."""
     if targets < 1:
         raise SimulationError(f"need at least one target, got {targets}")
-    _run([sys.executable, "-m", "host.sim", "session", "--out", str(out), "--day", str(day),
-          "--minutes", str(minutes), "--seed", str(seed), "--targets", str(targets - 1),
-          "--force"], "host.sim session")
-    raw = out / "raw.bin"
-    raw.unlink(missing_ok=True)
-    _run([str(sil), "--trace", str(out / "traces.csv"), "--out", str(raw), "--seed", str(seed),
-          "--summary-json", str(out / "sil_summary.json")], "rssi_sil")
+    binary = sil_binary(sil)  # before minutes of simulation, not after
+    simulate_session(out, day, minutes, seed, extra_targets=targets - 1)
+    run_sil(out / TRACES_FILE, out / RAW_FILE, seed, out / SIL_SUMMARY_FILE, binary)
     return out
 
 
+TOOL = "host.sim.sil_recording"
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m host.sim.sil_recording", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = make_parser(TOOL, __doc__)
     p.add_argument("--out", type=Path, required=True, help="session directory to (re)write")
-    p.add_argument("--day", type=int, default=0,
-                   help="simulated furniture layout 0-15 (default %(default)s: the demo's, "
-                        "trained on; days 3 and 12-15 were not)")
-    p.add_argument("--minutes", type=float, default=1.5, help="default %(default)s")
-    p.add_argument("--seed", type=int, default=11,
-                   help="session seed: robot path, drift, noise (default %(default)s)")
+    p.add_argument("--day", type=int, default=DEMO_DAY,
+                   help="simulated furniture layout 0-15 (the demo's is trained on; days 3 "
+                        "and 12-15 are not)")
+    p.add_argument("--minutes", type=float, default=DEMO_MINUTES)
+    p.add_argument("--seed", type=int, default=DEMO_SEED,
+                   help="session seed: robot path, drift, noise")
     p.add_argument("--targets", type=int, default=1, help="target nodes in total")
-    p.add_argument("--sil", type=Path, default=DEFAULT_SIL, help="rssi_sil binary")
+    p.add_argument("--sil", type=Path, default=None,
+                   help="rssi_sil binary (default: $WIFI_DISTANCE_SIL, else the repository's "
+                        "firmware/build/sil/rssi_sil)")
     args = p.parse_args(argv)
-    try:
-        out = simulate_recording(args.out, args.day, args.minutes, args.seed, args.targets,
-                                 args.sil)
-    except SimulationError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return run_tool(TOOL, lambda: _record(args))
+
+
+def _record(args: argparse.Namespace) -> int:
+    out = simulate_recording(args.out, args.day, args.minutes, args.seed, args.targets,
+                             args.sil)
     size = sum(f.stat().st_size for f in out.iterdir())
     print(f"wrote {out}: day {args.day}, {args.minutes:g} min, seed {args.seed}, "
           f"{args.targets} target(s), {size / 1e6:.2f} MB")
