@@ -50,8 +50,8 @@ pytest: $(STAMP) sil ## the Python test suite (ends with pytest's summary line)
 test-data: $(STAMP) sil ## regenerate tests/data and tests/vectors byte for byte from the SIL build
 	$(MAKE) -C firmware test-data PY=$(abspath $(PY))
 
-model: $(STAMP) sil ## retrain the shipped LSTM on 11 simulated layouts, export + verify models/lstm.onnx, score 5 unseen layouts
-	$(PY) -m host.release.shipped --out models/lstm.onnx --work build/model
+model: $(STAMP) sil ## retrain the shipped LSTM from models/recipes/shipped.json, export + verify models/lstm.onnx, score unseen layouts
+	$(PY) -m host.release --recipe models/recipes/shipped.json --out models/lstm.onnx --work build/model --force
 
 demo-data: $(STAMP) sil ## regenerate the bundled demo recording (a new session, seed 11, in trained layout day 0, through the SIL)
 	$(PY) -m host.sim.sil_recording --out host/data/demo --day 0 --minutes 1.5 --seed 11

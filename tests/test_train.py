@@ -16,6 +16,8 @@ from host.learning.checkpoint import CHECKPOINT_FILE, load_checkpoint
 from host.learning.dataset import load_sessions, make_windows, prepare_session
 from host.train.__main__ import main
 
+REPO = Path(__file__).resolve().parents[1]
+
 CHECKPOINT_KEYS = {"model_name", "model_kwargs", "state_dict", "norm_mean", "norm_std",
                    "bin_edges", "window", "node_ids", "node_roles", "tick_s",
                    "data_fingerprint", "protocol", "metrics"}
@@ -103,12 +105,38 @@ def test_grouped_loso_with_refit_ships_a_model_trained_on_every_window(tmp_path:
     assert config["refit"] is True and config["lr_schedule"] == "cosine"
 
 
-def test_the_shipped_recipe_is_a_valid_host_train_command_line() -> None:
-    from host.release.shipped import TRAIN_ARGS
-    from host.train.__main__ import build_parser
+def test_the_shipped_recipe_file_loads_into_a_valid_train_config() -> None:
+    from host.release.recipe import load_recipe
 
-    args = build_parser().parse_args(["--data", "d", *TRAIN_ARGS])
-    assert (args.protocol, args.loso_groups, args.refit) == ("loso", 4, True)
+    recipe = load_recipe(REPO / "models" / "recipes" / "shipped.json")
+    cfg = recipe.train
+    assert (cfg.model, cfg.protocol, cfg.loso_groups, cfg.refit) == ("lstm", "loso", 4, True)
+    assert cfg.model_kwargs == {"cells": [32, 64]} and cfg.window == 20 and cfg.threads == 1
+    sessions = recipe.train_sessions.sessions()
+    assert len(sessions) == 44 and sessions[0].name == "day0_s0" and sessions[0].seed == 100
+    assert {s.minutes for s in sessions} == {5.0}
+    assert [s.seed for s in recipe.held_out.sessions()] == [403, 412, 413, 414, 415]
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda r: r["train"].update(lr_schedul="cosine"), r"unknown training setting\(s\) lr_schedul"),
+    (lambda r: r["train"].update(iterations="900"), r"iterations='900' is not of type int"),
+    (lambda r: r["train"].update(protocol="random"), r"unknown protocol 'random'"),
+    (lambda r: r["held_out"].pop("minutes"), r'"held_out": missing minutes'),
+    (lambda r: r["train_sessions"].update(days=[]), r"train_sessions.days"),
+    (lambda r: r.update(extra=1), r"unknown key\(s\) extra"),
+])
+def test_a_bad_recipe_is_an_error_naming_the_file(tmp_path: Path, change, message: str) -> None:
+    from host.core.errors import InputError
+    from host.release.recipe import load_recipe
+
+    recipe = json.loads((REPO / "models" / "recipes" / "shipped.json").read_text())
+    change(recipe)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(recipe))
+    with pytest.raises(InputError, match=message) as caught:
+        load_recipe(path)
+    assert str(caught.value).startswith(f"{path}: ")
 
 
 def test_context_ridge_is_fitted_in_closed_form(session_dir: Path, tmp_path: Path) -> None:

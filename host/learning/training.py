@@ -84,7 +84,7 @@ class TrainConfig:
                   if want is float else
                   isinstance(value, want) and (want is bool or not isinstance(value, bool)))
             if not ok:
-                raise InputError(f"training setting {key}={value!r} should be a "
+                raise InputError(f"training setting {key}={value!r} is not of type "
                                  f"{want.__name__}", source)
         values = {"window": MODEL_WINDOWS.get(values.get("model", defaults.model),
                                               DEFAULT_WINDOW), **values}
