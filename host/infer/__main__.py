@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import IO
 
 from host.core.cli import make_parser, report_error
-from host.core.session import META_FILE, SessionError, SessionMeta, read_meta
+from host.core.session import SessionError, SessionMeta
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
 from host.link.replay import ReplaySource
@@ -46,7 +46,7 @@ from host.runtime.output import (
     TextWriter,
     TruthColumns,
 )
-from host.runtime.run_source import SourceRun, run_source
+from host.runtime.run_source import SourceRun, recording_meta, run_source
 from host.runtime.runner import settle_heap
 from host.runtime.truth import CameraTruth
 from host.sim.sil_recording import DEMO_RECORDING, SimulationError, simulate_recording
@@ -107,10 +107,6 @@ class SourcePlan:
     directory: Path | None
 
 
-def _recording_dir(path: Path) -> Path:
-    return path if path.is_dir() else path.parent
-
-
 def _plan(args: argparse.Namespace, scratch: Path) -> SourcePlan:
     speed = math.inf if args.fast else args.speed
     if speed <= 0:
@@ -126,8 +122,7 @@ def _plan(args: argparse.Namespace, scratch: Path) -> SourcePlan:
         recording = args.replay if args.replay is not None else DEMO_RECORDING
     if not recording.exists():
         raise LinkError(f"{recording}: no such recording")
-    directory = _recording_dir(recording)
-    meta = read_meta(directory) if (directory / META_FILE).is_file() else None
+    directory, meta = recording_meta(recording)
     source = ReplaySource(recording, speed=speed)
     return SourcePlan(source, paced=not math.isinf(speed), speed=speed, meta=meta,
                       directory=directory)

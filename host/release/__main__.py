@@ -29,9 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated sessions, the training run, the held-out recordings, "
                         "card.json")
     p.add_argument("--minutes", type=float, default=None,
-                   help="simulated minutes per training day (default: the recipe's)")
+                   help="simulated minutes per training day; None: the recipe's")
     p.add_argument("--heldout-minutes", type=float, default=None,
-                   help="minutes of each unseen layout (default: the recipe's)")
+                   help="minutes of each unseen layout; None: the recipe's")
     return p
 
 
