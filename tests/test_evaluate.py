@@ -50,3 +50,20 @@ def test_unknown_model_iterations_is_an_error(data_dir: Path,
                                               capsys: pytest.CaptureFixture) -> None:
     assert main(["--data", str(data_dir), "--model-iterations", "gpt=3"]) == 2
     assert capsys.readouterr().err.startswith("host.evaluate: error:")
+
+
+def test_the_constant_row_and_a_models_own_constant_are_one_score_over_the_same_folds(
+        data_dir: Path) -> None:
+    """host.train's "constant" beside a model and host.evaluate's constant row come from
+    the one fold-scoring function on the same folds, so they are the same numbers."""
+    from host.learning.dataset import load_sessions, make_windows, prepare_session
+    from host.learning.evaluation import RowKey, baseline_rows, model_key
+    from host.learning.training import TrainConfig, run_protocol, summarise
+
+    series = [prepare_session(s) for s in load_sessions(data_dir / "day0")]
+    cfg = TrainConfig(model="fcn", protocol="blocked", iterations=2, batch_size=32, threads=1)
+    metrics = summarise(run_protocol(make_windows(series, cfg.window), cfg, progress=False))
+    row = baseline_rows(series, "blocked", cfg.window, cfg.seed, 0.0, ["constant"], "day0")[0]
+    assert row["metrics"] == metrics["constant"]
+    key = model_key(cfg, "day0", row["fingerprint"])
+    assert key.constant() == RowKey.of(row) and "lr" not in row and key.lr == cfg.lr
