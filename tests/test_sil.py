@@ -19,6 +19,7 @@ from host.link.protocol import (
     HELLO_REASON_CHANNEL,
     HELLO_REASON_REQUEST,
     FrameDecoder,
+    Health,
     Hello,
     HelloRequest,
     Reading,
@@ -287,9 +288,14 @@ def test_attacker_gets_no_reading_through_and_takes_none_away(sil, trace, tmp_pa
     assert Counter(m for m in messages if isinstance(m, Reading)) == \
         Counter(m for m in clean_messages if isinstance(m, Reading))
     assert [m for m in messages if isinstance(m, Status)][-1].rejected > 5000
-    # HEALTH (type 0x04) follows each STATUS once something was refused; a
-    # decoder that predates it counts it as an unknown type and goes on.
-    assert stats.unknown_type == attacked["serial"]["frames_by_type"]["other"] >= 25
+    # HEALTH (type 0x04) follows each STATUS once something was refused, and the
+    # host decodes it: its last counts are the coordinator's own.
+    reports = [m for m in messages if isinstance(m, Health)]
+    assert len(reports) == attacked["serial"]["frames_by_type"]["other"] >= 25
+    assert stats.unknown_type == 0
+    last = reports[-1]
+    assert last.unknown_mac + last.malformed + last.bad_tag + last.replayed + last.stale \
+        == [m for m in messages if isinstance(m, Status)][-1].rejected
     assert stats.crc_failures == stats.malformed == 0
 
 
