@@ -19,6 +19,7 @@ TOOLS = {
     "export": "export.__main__",
     "infer": "host.infer.__main__",
     "bench": "host.bench.__main__",
+    "dashboard": "host.dashboard.__main__",
 }
 
 

@@ -35,7 +35,9 @@ from host.link.merge import MergedSource
 from host.link.replay import ReplaySource
 from host.link.serial_port import SerialSource
 from host.link.source import LinkError, Source, monotonic_clock
+from host.runtime import live
 from host.runtime.estimator import DEFAULT_MAX_AGE_S, DEFAULT_STALE_AFTER_S, LiveEstimator
+from host.runtime.mqtt import MqttError
 from host.runtime.onnx_model import DistanceModel, ModelError, load_model
 from host.runtime.output import (
     NO_TRUTH,
@@ -47,6 +49,7 @@ from host.runtime.output import (
 )
 from host.runtime.runner import TickLoop, settle_heap
 from host.runtime.truth import CameraTruth, RunningComparison
+from host.runtime.web import WebError
 from host.sim.sil_recording import SimulationError, simulate_recording
 
 DEMO_RECORDING = Path(__file__).resolve().parent.parent / "data" / "demo"
@@ -84,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no per-tick lines, summary only")
     p.add_argument("--threads", type=int, default=None,
                    help="onnxruntime intra-op threads (default: all cores)")
+    live.add_arguments(p)  # --mqtt, --site, --mqtt-rate, --mqtt-raw, TLS, --web
     sim = p.add_argument_group("--sim options")
     sim.add_argument("--sim-day", type=int, default=3,
                      help="furniture layout (day) 0-15 (default %(default)s: a layout the "
@@ -218,6 +222,12 @@ def _honest_metrics(model: DistanceModel) -> str:
 def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
           plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None) -> int:
     writers = _writers(args, model, estimator.node_labels, csv_file)
+    try:
+        sinks = live.open_outputs(args, model, plan.meta, truth, _note)
+    except (MqttError, WebError) as exc:
+        report_error(TOOL, exc)
+        return 2
+    writers += sinks
     error = RunningComparison(model.meta.constant_prediction_m)
 
     def on_tick(result) -> None:  # noqa: ANN001 - TickResult
@@ -250,6 +260,8 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         for w in writers:
             w.close()
     _summary(loop, model, error, truth is not None, interrupted)
+    for sink in sinks:
+        _note(sink.summary())
     return 0
 
 
@@ -262,6 +274,9 @@ def _summary(loop: TickLoop, model: DistanceModel, error: RunningComparison, has
           f"{s.no_estimate} without estimate; {s.readings} readings "
           f"({s.invalid_readings} flagged invalid), {frames} frames, "
           f"{crc_failures} CRC failures; {model.calls} onnxruntime calls")
+    _note(f"tick time p50 {s.tick_percentile_ms(50):.2f} ms, p99 "
+          f"{s.tick_percentile_ms(99):.2f} ms (model + outputs); {s.late_ticks} late ticks "
+          f"(done more than one {model.meta.tick_s * 1e3:.0f} ms tick after due)")
     if has_truth:
         if not error.count:
             _note("running MAE against the camera: n/a")

@@ -46,6 +46,10 @@ class TickResult:
     bin: np.ndarray  # (K,) int64, -1 without an estimate
     ages_s: np.ndarray  # (K, N) float32, age of each window column's latest reading
     reasons: dict[int, str] = field(default_factory=dict)  # row -> why degraded / none
+    # (K, classes) bin probabilities (NaN rows without an estimate) and (K, N) the latest
+    # RSSI of each window column: for outputs that show an interval or the raw readings.
+    probabilities: np.ndarray | None = None
+    rssi_dbm: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.target_ids)
@@ -158,15 +162,18 @@ class LiveEstimator:
         distance = np.full(k, np.nan, dtype=np.float32)
         confidence = np.full(k, np.nan, dtype=np.float32)
         chosen = np.full(k, -1, dtype=np.int64)
+        probabilities = np.full((k, self.model.meta.n_classes), np.nan, dtype=np.float32)
         usable = np.flatnonzero(status != STATUS_NONE)
         if len(usable):
             pred = self.model.predict(x[usable])  # the tick's one onnxruntime call
             distance[usable] = pred.distance_m
             confidence[usable] = pred.confidence
             chosen[usable] = pred.bin
+            probabilities[usable] = pred.probabilities
         return TickResult(t_s=t_s, target_ids=np.array(self.target_ids, dtype=np.int64),
                           node_labels=self.node_labels, status=status, distance_m=distance,
-                          confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons)
+                          confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons,
+                          probabilities=probabilities, rssi_dbm=x[:, -1, :])
 
     @property
     def node_labels(self) -> tuple[str, ...]:

@@ -24,6 +24,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from host.link.protocol import Hello, Reading
 from host.link.source import Item, LinkEvent, StreamDecoder
 from host.runtime.estimator import STATUS_DEGRADED, STATUS_NONE, LiveEstimator, TickResult
@@ -59,6 +61,11 @@ class RunStats:
     hello: Hello | None = None
     first_t_s: float = math.nan
     last_t_s: float = math.nan
+    tick_ms: list[float] = field(default_factory=list)  # each tick's work: model + outputs
+    late_ticks: int = 0  # paced: finished more than one tick period after it was due
+
+    def tick_percentile_ms(self, q: float) -> float:
+        return float(np.percentile(self.tick_ms, q)) if self.tick_ms else math.nan
 
 
 class TickLoop:
@@ -76,6 +83,7 @@ class TickLoop:
         self.stats = RunStats()
         self._next_tick: float | None = None
         self._hello_links: set[int] = set()
+        self._pace: tuple[float, float, float] | None = None  # source t, wall t, speed
 
     @property
     def decoder(self) -> StreamDecoder:
@@ -98,6 +106,7 @@ class TickLoop:
 
     def emit_tick(self) -> None:
         assert self._next_tick is not None
+        started = time.perf_counter()
         result = self.estimator.tick(self._next_tick)
         s = self.stats
         s.ticks += 1
@@ -105,6 +114,11 @@ class TickLoop:
         s.degraded += int((result.status == STATUS_DEGRADED).sum())
         s.estimates += int((result.status != STATUS_NONE).sum())
         self.on_tick(result)
+        s.tick_ms.append((time.perf_counter() - started) * 1e3)
+        if self._pace is not None:
+            t0, wall0, speed = self._pace
+            if time.monotonic() > wall0 + (self._next_tick - t0 + self.tick_s) / speed:
+                s.late_ticks += 1
         self._next_tick = round((self._next_tick + self.tick_s) / self.tick_s) * self.tick_s
 
     def feed(self, item: Item) -> None:
@@ -158,6 +172,7 @@ class TickLoop:
         reader = threading.Thread(target=_pump, args=(items, stop, inbox), daemon=True)
         reader.start()
         origin = None if start_t_s is None else (start_t_s, time.monotonic())
+        self._pace = None if origin is None else (*origin, speed)
         try:
             while not stop.is_set():
                 if origin is None:
@@ -167,6 +182,7 @@ class TickLoop:
                     if isinstance(item, Exception):
                         raise item
                     origin = (item.t_s, time.monotonic())
+                    self._pace = (*origin, speed)
                     self.feed(item)
                     continue
                 if self._next_tick is None:

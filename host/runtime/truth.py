@@ -21,9 +21,12 @@ class CameraTruth:
     """
 
     def __init__(self, t_s: np.ndarray, distance_m: np.ndarray, tick_s: float,
-                 target_id: int) -> None:
+                 target_id: int, x_m: np.ndarray | None = None,
+                 y_m: np.ndarray | None = None) -> None:
         self._t0 = float(t_s[0]) if len(t_s) else 0.0
         self._distance = distance_m
+        self._x = x_m
+        self._y = y_m
         self.tick_s = tick_s
         self.target_id = target_id
 
@@ -42,11 +45,23 @@ class CameraTruth:
         x, y = interpolate_camera(camera, grid)
         distance = np.hypot(x - meta.wap.x_m, y - meta.wap.y_m)
         target = int(meta.extra.get("truth_target", meta.target_ids[0]))
-        return cls(grid, distance, tick_s, target)
+        return cls(grid, distance, tick_s, target, x, y)
+
+    def _index(self, t_s: float) -> int | None:
+        k = int(round((t_s - self._t0) / self.tick_s))
+        return k if 0 <= k < len(self._distance) else None
 
     def at(self, t_s: float) -> float:
-        k = int(round((t_s - self._t0) / self.tick_s))
-        return float(self._distance[k]) if 0 <= k < len(self._distance) else math.nan
+        k = self._index(t_s)
+        return math.nan if k is None else float(self._distance[k])
+
+    def position_at(self, t_s: float) -> tuple[float, float] | None:
+        """The camera's (x, y) in the arena frame at t_s; None in a gap or without one."""
+        k = self._index(t_s)
+        if k is None or self._x is None or self._y is None:
+            return None
+        x, y = float(self._x[k]), float(self._y[k])
+        return (x, y) if math.isfinite(x) and math.isfinite(y) else None
 
 
 @dataclass

@@ -1,0 +1,1 @@
+"""python -m host.dashboard: every site and target on one MQTT broker in one web page."""

@@ -1,0 +1,144 @@
+"""`python -m host.dashboard --mqtt URL [--web [HOST:]PORT]`: every room on one page.
+
+Subscribes to wifi-distance/# on the broker that the rooms' `host.infer --mqtt`
+processes publish to (each with its own `--site`), and serves the same live page
+as `host.infer --web`, with one section per site and every target in it. The
+page shows a site offline when its host.infer says so or its last will fires.
+
+Exit status: 0 on Ctrl-C or SIGTERM, 2 for a broker URL or web address that
+cannot be used (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from typing import Any
+
+import paho.mqtt.client as mqtt
+
+from host.core.cli import make_parser, report_error
+from host.runtime.mqtt import BASE_TOPIC, MqttError, add_broker_arguments, broker_from_args
+from host.runtime.mqtt import make_client as make_mqtt_client
+from host.runtime.web import LiveView, WebError, parse_listen
+
+TOOL = "host.dashboard"
+DEFAULT_WEB = "8080"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = make_parser(TOOL, __doc__)
+    add_broker_arguments(p, required=True)
+    p.add_argument("--web", metavar="[HOST:]PORT", default=DEFAULT_WEB,
+                   help="where to serve the page (loopback unless HOST is given, e.g. "
+                        "0.0.0.0:8080; default %(default)s)")
+    p.add_argument("--topic", default=f"{BASE_TOPIC}/#",
+                   help="subscription (default %(default)s)")
+    return p
+
+
+def _note(text: str) -> None:
+    print(f"# {text}", file=sys.stderr, flush=True)
+
+
+class Relay:
+    """MQTT messages in, LiveView updates out (on paho's thread)."""
+
+    def __init__(self, view: LiveView, topic: str) -> None:
+        self.view = view
+        self.topic = topic
+        self.messages = 0
+        self.malformed = 0
+        self.sites: set[str] = set()
+        self._warned: set[str] = set()
+        self._connected_once = False
+
+    def on_connect(self, client: mqtt.Client, userdata: Any, flags: Any, reason_code: Any,
+                   properties: Any) -> None:
+        if getattr(reason_code, "is_failure", False):
+            _note(f"MQTT: the broker refused the connection: {reason_code}")
+            return
+        client.subscribe(self.topic, qos=1)
+        _note("MQTT: " + ("reconnected" if self._connected_once else "connected")
+              + f", subscribed to {self.topic}")
+        self._connected_once = True
+
+    def on_disconnect(self, client: mqtt.Client, userdata: Any, flags: Any,
+                      reason_code: Any, properties: Any) -> None:
+        _note(f"MQTT: lost the broker ({reason_code}); reconnecting")
+
+    def on_message(self, client: mqtt.Client, userdata: Any, msg: mqtt.MQTTMessage) -> None:
+        self.messages += 1
+        parts = msg.topic.split("/")
+        if len(parts) < 3 or parts[0] != BASE_TOPIC:
+            return
+        site = parts[1]
+        try:
+            if parts[2:] == ["availability"]:
+                self.view.update_availability(site, msg.payload.decode())
+            elif parts[2:] == ["layout"]:
+                self.view.update_layout(site, _object(msg.payload))
+            elif len(parts) == 4 and parts[3] == "state":
+                state = _object(msg.payload)
+                if "target" not in state:
+                    raise ValueError("no 'target' field")
+                self.view.update_state(site, state)
+            else:
+                return
+            self.sites.add(site)
+        except (ValueError, UnicodeDecodeError) as exc:
+            self.malformed += 1
+            if msg.topic not in self._warned:
+                self._warned.add(msg.topic)
+                _note(f"ignored a malformed message on {msg.topic}: {exc}")
+
+
+def _object(payload: bytes) -> dict[str, Any]:
+    value = json.loads(payload.decode())
+    if not isinstance(value, dict):
+        raise ValueError("not a JSON object")
+    return value
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        settings = broker_from_args(args)
+        host, port = parse_listen(args.web)
+        client = make_mqtt_client(settings, client_id="")
+        view = LiveView(host, port, title="wifi-distance dashboard")
+        view.start()
+    except (MqttError, WebError) as exc:
+        report_error(TOOL, exc)
+        return 2
+    relay = Relay(view, args.topic)
+    client.on_connect = relay.on_connect
+    client.on_disconnect = relay.on_disconnect
+    client.on_message = relay.on_message
+    _note(f"web view: {view.url}")
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        client.connect_async(settings.host, settings.port, keepalive=10)
+        client.loop_start()
+        while not stop.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        client.disconnect()
+        client.loop_stop()
+        view.close()
+    _note(f"stopped: {relay.messages} messages from {len(relay.sites)} sites "
+          f"({relay.malformed} malformed, ignored)")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(build_parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,386 @@
+"""Estimates to an MQTT broker, with Home Assistant discovery (paho-mqtt 2.x).
+
+Topics (BASE = "wifi-distance"; docs/integration.md has the payloads):
+  BASE/<site>/availability          "online" / "offline", retained; the last will
+  BASE/<site>/layout                the arena (WAP, reference nodes, model), retained
+  BASE/<site>/<target>/state        JSON state (host.runtime.state), at --mqtt-rate Hz
+  BASE/<site>/<target>/raw          opt-in (--mqtt-raw): every tick, latest RSSI per node
+  homeassistant/sensor/<node>/distance/config, .../status/config   retained discovery
+
+The tick thread never waits on the network: `MqttSink.write` only decides whether a
+state is due and puts one small job on a bounded queue (a full queue drops the job and
+counts its messages). A worker thread turns jobs into JSON and hands them to paho,
+whose own thread does the socket I/O and reconnects with back-off when the broker
+goes away. While it is away, messages are dropped and counted, not buffered: a
+stale distance is worth nothing. On every (re)connect the retained messages are
+sent again, so a broker restarted without persistence gets them back.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import queue
+import re
+import ssl
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from urllib.parse import unquote, urlsplit
+
+import numpy as np
+import paho.mqtt.client as mqtt
+from paho.mqtt.enums import CallbackAPIVersion
+
+from host.core.cli import package_version
+from host.core.errors import WifiDistanceError
+from host.runtime.estimator import TickResult
+from host.runtime.output import NO_TRUTH, TruthColumns
+from host.runtime.state import STATE_STATUS, TruthSnapshot, target_states
+
+BASE_TOPIC = "wifi-distance"
+DISCOVERY_PREFIX = "homeassistant"
+DEFAULT_RATE_HZ = 2.0
+DEFAULT_QUEUE = 256  # jobs (one per due tick), about two minutes of state at 2 Hz
+ONLINE, OFFLINE = "online", "offline"
+_SITE_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+class MqttError(WifiDistanceError, ValueError):
+    """A broker URL, site name or TLS file that cannot be used (one line)."""
+
+
+@dataclass(frozen=True)
+class BrokerSettings:
+    host: str
+    port: int
+    username: str | None = None
+    password: str | None = None
+    tls: bool = False
+    ca_file: Path | None = None
+    cert_file: Path | None = None
+    key_file: Path | None = None
+    insecure: bool = False
+
+    @property
+    def where(self) -> str:
+        return f"{'mqtts' if self.tls else 'mqtt'}://{self.host}:{self.port}"
+
+
+def parse_broker_url(url: str, ca_file: Path | None = None, cert_file: Path | None = None,
+                     key_file: Path | None = None, insecure: bool = False) -> BrokerSettings:
+    """mqtt://[user:pass@]HOST[:PORT] (1883) or mqtts://... (TLS, 8883)."""
+    parts = urlsplit(url)
+    if parts.scheme not in ("mqtt", "mqtts") or not parts.hostname:
+        raise MqttError(f"--mqtt {url!r}: expected mqtt://[user:pass@]HOST[:PORT] "
+                        "or mqtts://...")
+    if parts.path not in ("", "/") or parts.query:
+        raise MqttError(f"--mqtt {url!r}: a broker URL has no path or query")
+    try:
+        port = parts.port
+    except ValueError:
+        raise MqttError(f"--mqtt {url!r}: the port is not a number in 1-65535") from None
+    tls = parts.scheme == "mqtts" or any(f is not None for f in (ca_file, cert_file))
+    for name, path in (("--mqtt-ca", ca_file), ("--mqtt-cert", cert_file),
+                       ("--mqtt-key", key_file)):
+        if path is not None and not path.is_file():
+            raise MqttError(f"{path}: no such file ({name})")
+    password = unquote(parts.password) if parts.password is not None else None
+    return BrokerSettings(parts.hostname, port or (8883 if tls else 1883),
+                          unquote(parts.username) if parts.username else None, password,
+                          tls, ca_file, cert_file, key_file, insecure)
+
+
+def check_site(site: str) -> str:
+    if not _SITE_RE.match(site):
+        raise MqttError(f"--site {site!r}: use 1-64 letters, digits, '_', '-' or '.' (it is "
+                        "part of MQTT topics and Home Assistant ids)")
+    return site
+
+
+def add_broker_arguments(p: argparse.ArgumentParser, required: bool = False) -> None:
+    """--mqtt URL and its TLS options (host.infer and host.dashboard)."""
+    g = p.add_argument_group("MQTT")
+    g.add_argument("--mqtt", metavar="URL", required=required,
+                   help="broker, mqtt://[user:pass@]HOST[:PORT] (mqtts:// for TLS)")
+    g.add_argument("--mqtt-ca", type=Path, metavar="FILE",
+                   help="CA certificate(s) to verify the broker (implies TLS)")
+    g.add_argument("--mqtt-cert", type=Path, metavar="FILE",
+                   help="client certificate for TLS client authentication")
+    g.add_argument("--mqtt-key", type=Path, metavar="FILE", help="the client certificate's key")
+    g.add_argument("--mqtt-insecure", action="store_true",
+                   help="TLS without checking the broker's host name (test setups only)")
+
+
+def broker_from_args(args: argparse.Namespace) -> BrokerSettings:
+    return parse_broker_url(args.mqtt, args.mqtt_ca, args.mqtt_cert, args.mqtt_key,
+                            args.mqtt_insecure)
+
+
+def make_client(settings: BrokerSettings, client_id: str) -> mqtt.Client:
+    """A paho client (callback API 2, MQTT 3.1.1) with credentials and TLS set."""
+    client = mqtt.Client(CallbackAPIVersion.VERSION2, client_id=client_id,
+                         protocol=mqtt.MQTTv311)
+    if settings.username is not None:
+        client.username_pw_set(settings.username, settings.password)
+    if settings.tls:
+        try:
+            client.tls_set(ca_certs=str(settings.ca_file) if settings.ca_file else None,
+                           certfile=str(settings.cert_file) if settings.cert_file else None,
+                           keyfile=str(settings.key_file) if settings.key_file else None,
+                           cert_reqs=ssl.CERT_REQUIRED)
+        except (ssl.SSLError, ValueError) as exc:
+            raise MqttError(f"TLS setup: {exc}") from None
+        client.tls_insecure_set(settings.insecure)
+    client.reconnect_delay_set(min_delay=1, max_delay=5)
+    return client
+
+
+Message = tuple[str, str, int, bool]  # topic, payload, qos, retain
+Job = Callable[[], Iterable[Message]]
+
+
+@dataclass
+class PublishStats:
+    published: int = 0
+    dropped_queue_full: int = 0
+    dropped_offline: int = 0
+    connects: int = 0
+    disconnects: int = 0
+
+
+class Publisher:
+    """A paho client on its own thread plus a worker draining a bounded job queue.
+
+    `submit` never blocks. `retained` returns the messages to (re)send on every
+    connect (availability, layout, discovery)."""
+
+    def __init__(self, settings: BrokerSettings, client_id: str, will_topic: str,
+                 retained: Callable[[], list[Message]], note: Callable[[str], None],
+                 queue_size: int = DEFAULT_QUEUE) -> None:
+        self.settings = settings
+        self.stats = PublishStats()
+        self.note = note
+        self._retained = retained
+        self._will_topic = will_topic
+        self._jobs: queue.Queue[tuple[Job, int] | None] = queue.Queue(maxsize=queue_size)
+        self._connected = threading.Event()
+        self._lost_at: float | None = None
+        self._dropped_at_loss = 0
+        self.client = make_client(settings, client_id)
+        self.client.will_set(will_topic, OFFLINE, qos=1, retain=True)
+        self.client.on_connect = self._on_connect
+        self.client.on_disconnect = self._on_disconnect
+        self.client.on_connect_fail = self._on_connect_fail
+        self._said_unreachable = False
+        self._worker = threading.Thread(target=self._work, name="mqtt-publish", daemon=True)
+
+    def start(self) -> None:
+        try:
+            self.client.connect_async(self.settings.host, self.settings.port, keepalive=10)
+        except (OSError, ValueError) as exc:
+            raise MqttError(f"--mqtt {self.settings.where}: {exc}") from None
+        self.client.loop_start()
+        self._worker.start()
+
+    def wait_connected(self, timeout: float) -> bool:
+        return self._connected.wait(timeout)
+
+    # --- paho's thread ------------------------------------------------------------------
+
+    def _on_connect(self, client: mqtt.Client, userdata: object, flags: object,
+                    reason_code: object, properties: object) -> None:
+        if getattr(reason_code, "is_failure", False):
+            self.note(f"MQTT: {self.settings.where} refused the connection: {reason_code}")
+            return
+        self.stats.connects += 1
+        for topic, payload, qos, retain in self._retained():
+            client.publish(topic, payload, qos=qos, retain=retain)
+        if self._lost_at is None:
+            self.note(f"MQTT: connected to {self.settings.where}")
+        else:
+            away = time.monotonic() - self._lost_at
+            dropped = self.stats.dropped_offline - self._dropped_at_loss
+            self.note(f"MQTT: reconnected to {self.settings.where} after {away:.1f} s; "
+                      f"{dropped} messages dropped while it was away")
+        self._connected.set()
+
+    def _on_connect_fail(self, client: mqtt.Client, userdata: object) -> None:
+        if not self._said_unreachable and self._lost_at is None:
+            self._said_unreachable = True
+            self.note(f"MQTT: cannot reach {self.settings.where} yet; retrying (estimates "
+                      "are dropped, not held, until it answers)")
+
+    def _on_disconnect(self, client: mqtt.Client, userdata: object, flags: object,
+                       reason_code: object, properties: object) -> None:
+        if not self._connected.is_set():
+            return  # a failed reconnect attempt: said once already
+        self._connected.clear()
+        self.stats.disconnects += 1
+        self._lost_at = time.monotonic()
+        self._dropped_at_loss = self.stats.dropped_offline
+        if not self._closing:
+            self.note(f"MQTT: lost {self.settings.where} ({reason_code}); dropping messages "
+                      "and reconnecting")
+
+    _closing = False
+
+    # --- the tick thread ----------------------------------------------------------------
+
+    def submit(self, job: Job, messages: int) -> bool:
+        """Queue a job that will yield `messages` messages; False (counted) if full."""
+        try:
+            self._jobs.put_nowait((job, messages))
+            return True
+        except queue.Full:
+            self.stats.dropped_queue_full += messages
+            return False
+
+    # --- the worker ---------------------------------------------------------------------
+
+    def _work(self) -> None:
+        while (entry := self._jobs.get()) is not None:
+            job, count = entry
+            if not self._connected.is_set():
+                self.stats.dropped_offline += count
+                continue
+            for topic, payload, qos, retain in job():
+                if not self._connected.is_set():
+                    self.stats.dropped_offline += 1
+                    continue
+                info = self.client.publish(topic, payload, qos=qos, retain=retain)
+                if info.rc == mqtt.MQTT_ERR_SUCCESS:
+                    self.stats.published += 1
+                else:
+                    self.stats.dropped_offline += 1
+
+    def close(self, timeout: float = 2.0) -> None:
+        """Drain the queue, say "offline" (a clean exit sends no last will), disconnect."""
+        self._closing = True
+        if self._worker.is_alive():
+            try:
+                self._jobs.put(None, timeout=timeout)
+            except queue.Full:
+                pass
+            self._worker.join(timeout)
+        if self._connected.is_set():
+            info = self.client.publish(self._will_topic, OFFLINE, qos=1, retain=True)
+            try:
+                info.wait_for_publish(timeout)
+            except (RuntimeError, ValueError):
+                pass
+        self.client.disconnect()
+        self.client.loop_stop()
+
+
+def discovery_messages(site: str, target: int, model_name: str,
+                       prefix: str = DISCOVERY_PREFIX, base: str = BASE_TOPIC
+                       ) -> list[Message]:
+    """Home Assistant discovery: one device per target, a distance and a status sensor."""
+    node = re.sub(r"[^A-Za-z0-9_-]", "_", f"wifi_distance_{site}_{target}")
+    state = f"{base}/{site}/{target}/state"
+    device = {"identifiers": [node], "name": f"WiFi distance {site} target {target}",
+              "manufacturer": "wifi-distance", "model": model_name,
+              "sw_version": package_version()}
+    common = {"state_topic": state, "json_attributes_topic": state,
+              "availability_topic": f"{base}/{site}/availability",
+              "payload_available": ONLINE, "payload_not_available": OFFLINE,
+              "expire_after": 30, "device": device,
+              "origin": {"name": "wifi-distance", "sw_version": package_version()}}
+    distance = {**common, "name": "Distance", "unique_id": f"{node}_distance",
+                "object_id": f"{node}_distance", "device_class": "distance",
+                "state_class": "measurement", "unit_of_measurement": "m",
+                "suggested_display_precision": 2,
+                # None (no estimate) renders "None", which HA shows as unknown
+                "value_template": "{{ value_json.distance_m }}"}
+    status = {**common, "name": "Status", "unique_id": f"{node}_status",
+              "object_id": f"{node}_status", "device_class": "enum",
+              "options": list(STATE_STATUS), "icon": "mdi:map-marker-distance",
+              "value_template": "{{ value_json.status }}"}
+    return [(f"{prefix}/sensor/{node}/{name}/config", json.dumps(config), 1, True)
+            for name, config in (("distance", distance), ("status", status))]
+
+
+class MqttSink:
+    """An output of host.infer (write/close like the EstimateWriters): states to MQTT."""
+
+    def __init__(self, settings: BrokerSettings, site: str, edges: list[float],
+                 model_name: str, layout: dict[str, object], note: Callable[[str], None],
+                 rate_hz: float = DEFAULT_RATE_HZ, raw: bool = False,
+                 truth_position: Callable[[float], tuple[float, float] | None] | None = None,
+                 queue_size: int = DEFAULT_QUEUE) -> None:
+        if not rate_hz > 0:
+            raise MqttError(f"--mqtt-rate must be positive, got {rate_hz}")
+        self.site = check_site(site)
+        self.edges = np.asarray(edges, dtype=np.float64)
+        self.model_name = model_name
+        self.period_s = 1.0 / rate_hz
+        self.raw = raw
+        self.truth_position = truth_position
+        self._layout = json.dumps(layout)
+        self._targets: list[int] = []
+        self._lock = threading.Lock()
+        self._next_due = 0.0
+        self.availability = f"{BASE_TOPIC}/{site}/availability"
+        self.publisher = Publisher(settings, f"wifi-distance-{site}-{os.getpid()}",
+                                   self.availability, self._retained, note, queue_size)
+        self.publisher.start()
+
+    def _retained(self) -> list[Message]:
+        with self._lock:
+            targets = list(self._targets)
+        messages: list[Message] = [(self.availability, ONLINE, 1, True),
+                                   (f"{BASE_TOPIC}/{self.site}/layout", self._layout, 1, True)]
+        for target in targets:
+            messages += discovery_messages(self.site, target, self.model_name)
+        return messages
+
+    def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
+        new = [t for t in result.target_ids.tolist() if t not in self._targets]
+        if new:
+            with self._lock:
+                self._targets += new
+            self.publisher.submit(lambda: [m for t in new for m in discovery_messages(
+                self.site, t, self.model_name)], 2 * len(new))
+        if self.raw:
+            self.publisher.submit(lambda: self._raw_messages(result), len(result))
+        now = time.monotonic()
+        if now < self._next_due:
+            return
+        self._next_due = (self._next_due + self.period_s if now - self._next_due < self.period_s
+                          else now + self.period_s)
+        position = (self.truth_position(result.t_s) if self.truth_position is not None
+                    and truth.target_id is not None else None)
+        snapshot = TruthSnapshot.of(truth, position)
+        self.publisher.submit(lambda: self._state_messages(result, snapshot), len(result))
+
+    def _state_messages(self, result: TickResult, truth: TruthSnapshot) -> Iterator[Message]:
+        for state in target_states(result, self.edges, self.site, truth):
+            yield (f"{BASE_TOPIC}/{self.site}/{state['target']}/state", json.dumps(state),
+                   0, False)
+
+    def _raw_messages(self, result: TickResult) -> Iterator[Message]:
+        labels = list(result.node_labels)
+        for row, target in enumerate(result.target_ids.tolist()):
+            keys = [str(target) if label == "target" else label for label in labels]
+            rssi = result.rssi_dbm[row].tolist() if result.rssi_dbm is not None else []
+            payload = {"t_s": round(result.t_s, 3),
+                       "rssi_dbm": {k: (round(v, 1) if v == v else None)
+                                    for k, v in zip(keys, rssi, strict=False)},
+                       "age_s": {k: (round(v, 3) if v == v and v != float("inf") else None)
+                                 for k, v in zip(keys, result.ages_s[row].tolist(),
+                                                 strict=True)}}
+            yield (f"{BASE_TOPIC}/{self.site}/{target}/raw", json.dumps(payload), 0, False)
+
+    def summary(self) -> str:
+        s = self.publisher.stats
+        return (f"MQTT {self.publisher.settings.where} site {self.site}: {s.published} "
+                f"messages published, {s.dropped_queue_full} dropped (queue full), "
+                f"{s.dropped_offline} dropped while the broker was away, "
+                f"{s.disconnects} disconnects")
+
+    def close(self) -> None:
+        self.publisher.close()

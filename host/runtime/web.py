@@ -1,0 +1,263 @@
+"""The live web view: an aiohttp server on its own thread, pushing state over a websocket.
+
+GET /            the page (host/runtime/web_static/index.html, plain HTML + JS)
+GET /static/...  its script and style
+GET /state.json  everything the page knows now (sites, layouts, latest states)
+GET /ws          a websocket: first {"type": "snapshot", "sites": ...}, then one
+                 message per change: {"type": "state" | "layout" | "availability", ...}
+
+`LiveView` is fed from any thread (host.infer's tick thread, host.dashboard's MQTT
+thread) with `update_state`, `update_layout` and `update_availability`; each only
+schedules the change on the server's event loop and returns. A slow browser gets
+its messages dropped (a bounded queue per client), never the caller delayed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from aiohttp import WSMsgType, web
+
+from host.core.errors import WifiDistanceError
+from host.runtime.estimator import TickResult
+from host.runtime.output import NO_TRUTH, TruthColumns
+from host.runtime.state import TruthSnapshot, target_states
+
+STATIC_DIR = Path(__file__).resolve().parent / "web_static"
+DEFAULT_WEB_RATE_HZ = 5.0
+_CLIENT_QUEUE = 200
+HISTORY_S = 60.0  # the RSSI chart's span
+
+
+class WebError(WifiDistanceError, ValueError):
+    """A --web address that cannot be used (one line)."""
+
+
+def parse_listen(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
+    """'8080' -> loopback:8080; 'HOST:PORT' binds HOST (0.0.0.0 for every interface)."""
+    host, _, port = text.rpartition(":")
+    host = host.strip("[]") or default_host
+    try:
+        number = int(port)
+    except ValueError:
+        raise WebError(f"--web {text!r}: expected [HOST:]PORT") from None
+    if not 0 <= number <= 65535:
+        raise WebError(f"--web {text!r}: port {number} is not in 0-65535")
+    return host, number
+
+
+class LiveView:
+    """What the page shows, held on the server's loop, plus the server itself."""
+
+    def __init__(self, host: str, port: int, title: str = "wifi-distance") -> None:
+        self.host = host
+        self.port = port
+        self.title = title
+        self.sites: dict[str, dict[str, Any]] = {}
+        self._clients: set[asyncio.Queue[str | None]] = set()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._runner: web.AppRunner | None = None
+        self._thread: threading.Thread | None = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self.dropped = 0
+        self._history: dict[str, deque[tuple[float, dict[str, Any]]]] = {}
+
+    @property
+    def url(self) -> str:
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
+        return f"http://{host}:{self.port}/"
+
+    # --- lifecycle ----------------------------------------------------------------------
+
+    def start(self, timeout: float = 10.0) -> None:
+        """Bind and serve; raises WebError (port taken, bad address) before returning."""
+        self._thread = threading.Thread(target=self._serve, name="web-view", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(timeout):
+            raise WebError(f"--web {self.host}:{self.port}: server did not start")
+        if self._error is not None:
+            raise WebError(f"--web {self.host}:{self.port}: {self._error}")
+
+    def _serve(self) -> None:
+        loop = asyncio.new_event_loop()
+        self._loop = loop
+        try:
+            loop.run_until_complete(self._start_site())
+        except OSError as exc:
+            self._error = exc.strerror or exc
+            self._ready.set()
+            loop.close()
+            return
+        self._ready.set()
+        loop.run_forever()
+        loop.run_until_complete(self._shutdown())
+        loop.close()
+
+    async def _start_site(self) -> None:
+        app = web.Application()
+        app.router.add_get("/", self._index)
+        app.router.add_get("/state.json", self._state_json)
+        app.router.add_get("/ws", self._websocket)
+        app.router.add_static("/static/", STATIC_DIR)
+        self._runner = web.AppRunner(app, access_log=None)
+        await self._runner.setup()
+        site = web.TCPSite(self._runner, self.host, self.port)
+        await site.start()
+        server = site._server  # the bound socket tells the port chosen for port 0
+        if server is not None and server.sockets:
+            self.port = server.sockets[0].getsockname()[1]
+
+    async def _shutdown(self) -> None:
+        for q in list(self._clients):
+            q.put_nowait(None)
+        if self._runner is not None:
+            await self._runner.cleanup()
+
+    def close(self) -> None:
+        if self._loop is not None and self._thread is not None and self._thread.is_alive():
+            self._loop.call_soon_threadsafe(self._loop.stop)
+            self._thread.join(timeout=5.0)
+
+    # --- feeding (any thread) -----------------------------------------------------------
+
+    def _call(self, fn: Callable[..., None], *args: Any) -> None:
+        if self._loop is not None and self._ready.is_set() and self._error is None:
+            self._loop.call_soon_threadsafe(fn, *args)
+
+    def update_layout(self, site: str, layout: dict[str, Any]) -> None:
+        self._call(self._apply, "layout", site, layout)
+
+    def update_availability(self, site: str, value: str) -> None:
+        self._call(self._apply, "availability", site, value)
+
+    def update_state(self, site: str, state: dict[str, Any]) -> None:
+        self._call(self._apply, "state", site, state)
+
+    def update_states(self, site: str, make: Callable[[], list[dict[str, Any]]]) -> None:
+        """States built on the server's thread (keeps JSON work off the caller's)."""
+        self._call(self._apply_many, site, make)
+
+    # --- the server's loop --------------------------------------------------------------
+
+    def _site(self, site: str) -> dict[str, Any]:
+        if site not in self.sites:
+            self.sites[site] = {"layout": None, "availability": None, "targets": {}}
+            self._history[site] = deque()
+        return self.sites[site]
+
+    def _apply_many(self, site: str, make: Callable[[], list[dict[str, Any]]]) -> None:
+        for state in make():
+            self._apply("state", site, state)
+
+    def _apply(self, kind: str, site: str, value: Any) -> None:
+        entry = self._site(site)
+        message: dict[str, Any] = {"type": kind, "site": site}
+        if kind == "state":
+            entry["targets"][str(value["target"])] = value
+            self._remember(site, entry)
+            message["target"] = value["target"]
+            message["state"] = value
+        elif kind == "layout":
+            entry["layout"] = value
+            message["layout"] = value
+        else:
+            entry["availability"] = value
+            message["value"] = value
+        text = json.dumps(message)
+        for q in self._clients:
+            try:
+                q.put_nowait(text)
+            except asyncio.QueueFull:
+                self.dropped += 1
+
+    def _remember(self, site: str, entry: dict[str, Any]) -> None:
+        """Every node's latest RSSI over the last minute, for a page opened later."""
+        now = time.monotonic()
+        rssi: dict[str, Any] = {}
+        for state in entry["targets"].values():
+            if isinstance(state.get("rssi_dbm"), dict):
+                rssi.update(state["rssi_dbm"])
+        history = self._history[site]
+        history.append((now, rssi))
+        while history and history[0][0] < now - HISTORY_S:
+            history.popleft()
+
+    def _snapshot(self) -> dict[str, Any]:
+        now = time.monotonic()
+        sites = {name: {**entry, "history": [{"age_ms": round((now - t) * 1e3), "rssi": r}
+                                             for t, r in self._history[name]]}
+                 for name, entry in self.sites.items()}
+        return {"type": "snapshot", "title": self.title, "sites": sites}
+
+    async def _index(self, request: web.Request) -> web.FileResponse:
+        return web.FileResponse(STATIC_DIR / "index.html")
+
+    async def _state_json(self, request: web.Request) -> web.Response:
+        return web.json_response(self._snapshot())
+
+    async def _websocket(self, request: web.Request) -> web.WebSocketResponse:
+        ws = web.WebSocketResponse(heartbeat=20.0)
+        await ws.prepare(request)
+        q: asyncio.Queue[str | None] = asyncio.Queue(maxsize=_CLIENT_QUEUE)
+        self._clients.add(q)
+        sender = asyncio.ensure_future(self._send(ws, q))
+        try:
+            await ws.send_str(json.dumps(self._snapshot()))
+            async for msg in ws:  # the page sends nothing; this notices it going away
+                if msg.type in (WSMsgType.ERROR, WSMsgType.CLOSE):
+                    break
+        finally:
+            self._clients.discard(q)
+            sender.cancel()
+        return ws
+
+    @staticmethod
+    async def _send(ws: web.WebSocketResponse, q: asyncio.Queue[str | None]) -> None:
+        while (text := await q.get()) is not None:
+            if ws.closed:
+                return
+            try:
+                await ws.send_str(text)
+            except (ConnectionError, RuntimeError):
+                return
+
+
+class WebSink:
+    """An output of host.infer: each target's state to the live view, a few times a second."""
+
+    def __init__(self, view: LiveView, site: str, edges: list[float],
+                 layout: dict[str, Any],
+                 truth_position: Callable[[float], tuple[float, float] | None] | None = None,
+                 rate_hz: float = DEFAULT_WEB_RATE_HZ) -> None:
+        self.view = view
+        self.site = site
+        self.edges = np.asarray(edges, dtype=np.float64)
+        self.truth_position = truth_position
+        self.period_s = 1.0 / rate_hz
+        self._next_due = 0.0
+        view.update_layout(site, layout)
+        view.update_availability(site, "online")
+
+    def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
+        now = time.monotonic()
+        if now < self._next_due:
+            return
+        self._next_due = (self._next_due + self.period_s if now - self._next_due < self.period_s
+                          else now + self.period_s)
+        position = (self.truth_position(result.t_s) if self.truth_position is not None
+                    and truth.target_id is not None else None)
+        snapshot = TruthSnapshot.of(truth, position)
+        self.view.update_states(self.site, lambda: target_states(result, self.edges,
+                                                                 self.site, snapshot))
+
+    def close(self) -> None:
+        self.view.update_availability(self.site, "offline")

@@ -1,0 +1,280 @@
+// The live view: one section per site, redrawn from the websocket's messages.
+// Plain JS, no build step. Messages: see host/runtime/web.py.
+"use strict";
+
+const HISTORY_MS = 60000;
+const COLOURS = ["#1565c0", "#c2185b", "#2e7d32", "#6a1b9a", "#ef6c00", "#00838f"];
+const NODE_COLOURS = ["#37474f", "#1565c0", "#c2185b", "#2e7d32", "#6a1b9a", "#ef6c00",
+                      "#00838f", "#8d6e63"];
+const sites = {};  // name -> {layout, availability, targets: {id: state}, seen: {id: ms}, history: []}
+let drawPending = false;
+
+function siteEntry(name) {
+  if (!sites[name]) sites[name] = {layout: null, availability: null, targets: {}, seen: {},
+                                   history: []};
+  return sites[name];
+}
+
+function applyState(name, state) {
+  const s = siteEntry(name);
+  const now = Date.now();
+  s.targets[String(state.target)] = state;
+  s.seen[String(state.target)] = now;
+  const rssi = {};
+  for (const st of Object.values(s.targets)) Object.assign(rssi, st.rssi_dbm || {});
+  s.history.push({t: now, rssi: rssi});
+  while (s.history.length && s.history[0].t < now - HISTORY_MS) s.history.shift();
+}
+
+function onMessage(msg) {
+  if (msg.type === "snapshot") {
+    if (msg.title) document.getElementById("title").textContent = msg.title;
+    for (const [name, site] of Object.entries(msg.sites || {})) {
+      const s = siteEntry(name);
+      s.layout = site.layout; s.availability = site.availability;
+      const now = Date.now();
+      s.history = (site.history || []).map((h) => ({t: now - h.age_ms, rssi: h.rssi}));
+      for (const st of Object.values(site.targets || {})) applyState(name, st);
+    }
+  } else if (msg.type === "state") {
+    applyState(msg.site, msg.state);
+  } else if (msg.type === "layout") {
+    siteEntry(msg.site).layout = msg.layout;
+  } else if (msg.type === "availability") {
+    siteEntry(msg.site).availability = msg.value;
+  }
+  if (!drawPending) { drawPending = true; requestAnimationFrame(drawAll); }
+}
+
+function connect() {
+  const pill = document.getElementById("connection");
+  const ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws");
+  ws.onopen = () => { pill.textContent = "live"; pill.className = "pill"; };
+  ws.onmessage = (ev) => onMessage(JSON.parse(ev.data));
+  ws.onclose = () => { pill.textContent = "disconnected, retrying"; pill.className = "pill bad";
+                       setTimeout(connect, 2000); };
+}
+
+function fmt(v, digits, unit) { return v === null || v === undefined ? "\u2014" : v.toFixed(digits) + (unit || ""); }
+function cm(v) { return v === null || v === undefined ? "\u2014" : (v * 100).toFixed(1) + " cm"; }
+function el(tag, attrs, text) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) e.setAttribute(k, v);
+  if (text !== undefined) e.textContent = text;
+  return e;
+}
+
+function section(name) {
+  const id = "site-" + name;
+  let sec = document.getElementById(id);
+  if (sec) return sec;
+  const empty = document.getElementById("empty");
+  if (empty) empty.remove();
+  sec = el("section", {id: id, class: "site", "data-site": name});
+  const h = el("h2");
+  h.append(el("span", {class: "name"}, "site " + name), el("span", {class: "pill avail"}, ""),
+           el("small", {class: "about"}, ""));
+  const mae = el("div", {class: "mae-big"});
+  const panels = el("div", {class: "panels"});
+  panels.append(el("canvas", {class: "arena", width: 480, height: 400}),
+                el("canvas", {class: "rssi", width: 480, height: 400}));
+  const table = el("table", {class: "targets"});
+  const head = el("tr");
+  for (const c of ["target", "status", "distance", "interval", "p(bin)", "camera",
+                   "running MAE", "constant MAE", "node ages (s)"]) head.append(el("th", {}, c));
+  table.append(head);
+  sec.append(h, mae, panels, table);
+  document.getElementById("sites").append(sec);
+  return sec;
+}
+
+function drawAll() {
+  drawPending = false;
+  for (const name of Object.keys(sites).sort()) drawSite(name, sites[name]);
+}
+
+function targetColour(i) { return COLOURS[i % COLOURS.length]; }
+
+function drawSite(name, s) {
+  const sec = section(name);
+  const avail = sec.querySelector(".avail");
+  avail.textContent = s.availability || "unknown";
+  avail.className = "pill avail" + (s.availability === "online" ? "" : " bad");
+  const L = s.layout || {};
+  sec.querySelector(".about").textContent = [L.session ? "recording " + L.session : null,
+    L.model ? "model " + L.model : null].filter(Boolean).join(" \u00b7 ");
+  const ids = Object.keys(s.targets).sort((a, b) => Number(a) - Number(b));
+  const withTruth = ids.map((id) => s.targets[id]).find((st) => st.mae_count);
+  sec.querySelector(".mae-big").innerHTML = withTruth
+    ? `Target ${withTruth.target} against the camera: running MAE <b>${cm(withTruth.running_mae_m)}</b>` +
+      ` \u00b7 constant baseline <b>${cm(withTruth.running_constant_mae_m)}</b>` +
+      ` <span class="hint2">(same ${withTruth.mae_count} estimates)</span>`
+    : "No ground truth in this source: no running error to show.";
+  drawTable(sec.querySelector("table"), name, s, ids);
+  drawArena(sec.querySelector("canvas.arena"), s, ids);
+  drawRssi(sec.querySelector("canvas.rssi"), s);
+}
+
+function drawTable(table, name, s, ids) {
+  const now = Date.now();
+  ids.forEach((id, i) => {
+    const st = s.targets[id];
+    let row = table.querySelector(`tr[data-target="${id}"]`);
+    if (!row) {
+      row = el("tr", {"data-site": name, "data-target": id});
+      for (const c of ["target", "status", "distance", "interval", "probability", "camera",
+                       "mae", "constant", "ages"]) row.append(el("td", {class: c}));
+      table.append(row);
+    }
+    row.setAttribute("data-t", String(st.t_s));
+    const cells = row.children;
+    cells[0].textContent = "\u25cf " + id; cells[0].style.color = targetColour(i);
+    const silent = (now - s.seen[id]) / 1000;
+    cells[1].textContent = st.status + (st.reason ? ": " + st.reason : "") +
+      (silent > 3 ? ` (no update for ${silent.toFixed(0)} s)` : "");
+    cells[1].className = "status status-" + st.status;
+    cells[2].textContent = fmt(st.distance_m, 2, " m");
+    cells[3].textContent = st.interval_low_m === null ? "\u2014"
+      : `${st.interval_low_m.toFixed(2)}\u2013${st.interval_high_m.toFixed(2)} m` +
+        (st.interval_level ? ` (${Math.round(st.interval_level * 100)}%)` : "");
+    cells[4].textContent = fmt(st.probability, 2);
+    cells[5].textContent = st.truth ? fmt(st.truth.distance_m, 2, " m") : "\u2014";
+    cells[6].textContent = cm(st.running_mae_m);
+    cells[7].textContent = cm(st.running_constant_mae_m);
+    cells[8].textContent = Object.entries(st.node_ages_s || {})
+      .map(([k, v]) => `${k}:${v === null ? "never" : v.toFixed(2)}`).join(" ");
+  });
+}
+
+function nodeAge(s, nodeId) {
+  let best = null;
+  for (const st of Object.values(s.targets)) {
+    const a = (st.node_ages_s || {})[String(nodeId)];
+    if (a !== undefined && a !== null && (best === null || a < best)) best = a;
+  }
+  return best;
+}
+
+function drawArena(cv, s, ids) {
+  const ctx = cv.getContext("2d");
+  const W = cv.width, H = cv.height, pad = 28;
+  ctx.clearRect(0, 0, W, H);
+  const L = s.layout || {};
+  const wap = L.wap || {x_m: 0, y_m: 0};
+  const nodes = L.nodes || [];
+  const pts = [wap, ...nodes];
+  for (const id of ids) {
+    const t = s.targets[id].truth;
+    if (t && t.x_m !== null) pts.push(t);
+  }
+  let minx, maxx, miny, maxy;
+  if (nodes.length) {
+    minx = Math.min(...pts.map((p) => p.x_m)) - 0.6; maxx = Math.max(...pts.map((p) => p.x_m)) + 0.6;
+    miny = Math.min(...pts.map((p) => p.y_m)) - 0.6; maxy = Math.max(...pts.map((p) => p.y_m)) + 0.6;
+    // room for the rings, up to 1.5 m past the nodes
+    const far = Math.max(0, ...ids.map((id) => s.targets[id].interval_high_m || s.targets[id].distance_m || 0));
+    minx = Math.max(Math.min(minx, wap.x_m - far), minx - 1.5); maxx = Math.min(Math.max(maxx, wap.x_m + far), maxx + 1.5);
+    miny = Math.max(Math.min(miny, wap.y_m - far), miny - 1.5); maxy = Math.min(Math.max(maxy, wap.y_m + far), maxy + 1.5);
+  } else {
+    const r = Math.min(L.max_distance_m || 5, 6);
+    minx = wap.x_m - r; maxx = wap.x_m + r; miny = wap.y_m - r; maxy = wap.y_m + r;
+  }
+  const scale = Math.min((W - 2 * pad) / (maxx - minx), (H - 2 * pad) / (maxy - miny));
+  const ox = (W - scale * (maxx - minx)) / 2, oy = (H - scale * (maxy - miny)) / 2;
+  const X = (x) => ox + (x - minx) * scale;
+  const Y = (y) => H - oy - (y - miny) * scale;
+  // 1 m grid
+  ctx.strokeStyle = "#e3e6ee"; ctx.lineWidth = 1; ctx.fillStyle = "#99a"; ctx.font = "10px sans-serif";
+  for (let x = Math.ceil(minx); x <= maxx; x++) {
+    ctx.beginPath(); ctx.moveTo(X(x), Y(miny)); ctx.lineTo(X(x), Y(maxy)); ctx.stroke();
+    ctx.fillText(x + " m", X(x) + 2, H - 4);
+  }
+  for (let y = Math.ceil(miny); y <= maxy; y++) {
+    ctx.beginPath(); ctx.moveTo(X(minx), Y(y)); ctx.lineTo(X(maxx), Y(y)); ctx.stroke();
+    ctx.fillText(y + " m", 2, Y(y) - 2);
+  }
+  ctx.save();
+  ctx.beginPath(); ctx.rect(0, 0, W, H); ctx.clip();
+  ids.forEach((id, i) => {
+    const st = s.targets[id];
+    if (st.distance_m === null) return;
+    const c = targetColour(i);
+    if (st.interval_low_m !== null && st.interval_high_m !== null) {
+      ctx.beginPath();
+      ctx.arc(X(wap.x_m), Y(wap.y_m), st.interval_high_m * scale, 0, 2 * Math.PI);
+      ctx.arc(X(wap.x_m), Y(wap.y_m), Math.max(st.interval_low_m, 0) * scale, 0, 2 * Math.PI, true);
+      ctx.globalAlpha = st.status === "ok" ? 0.16 : 0.08; ctx.fillStyle = c; ctx.fill("evenodd");
+      ctx.globalAlpha = 1;
+    }
+    ctx.beginPath(); ctx.arc(X(wap.x_m), Y(wap.y_m), st.distance_m * scale, 0, 2 * Math.PI);
+    ctx.strokeStyle = c; ctx.lineWidth = 2.5; ctx.setLineDash(st.status === "ok" ? [] : [6, 4]);
+    ctx.stroke(); ctx.setLineDash([]);
+    ctx.fillStyle = c; ctx.font = "bold 12px sans-serif";
+    // the label where the ring is on the canvas: below-right of the WAP, else above-right
+    const r = st.distance_m * scale * 0.71;
+    const ly = Y(wap.y_m) + r + 14 < H - 4 ? Y(wap.y_m) + r + 14 : Y(wap.y_m) - r - 4;
+    ctx.fillText(`target ${id}: ${st.distance_m.toFixed(2)} m`, Math.min(X(wap.x_m) + r + 4, W - 110), ly);
+    const t = st.truth;
+    if (t && t.x_m !== null) {
+      ctx.strokeStyle = c; ctx.lineWidth = 2.5;
+      const px = X(t.x_m), py = Y(t.y_m);
+      ctx.beginPath(); ctx.moveTo(px - 7, py - 7); ctx.lineTo(px + 7, py + 7);
+      ctx.moveTo(px - 7, py + 7); ctx.lineTo(px + 7, py - 7); ctx.stroke();
+      ctx.font = "11px sans-serif"; ctx.fillText(`camera ${t.distance_m.toFixed(2)} m`, px + 9, py + 12);
+    }
+  });
+  ctx.restore();
+  // reference nodes and their freshness
+  const stale = L.stale_after_s || 0.5, maxAge = L.max_age_s || 2.0;
+  for (const n of nodes) {
+    const a = nodeAge(s, n.id);
+    ctx.fillStyle = a === null ? "#9e9e9e" : a <= stale ? "#2e7d32" : a <= maxAge ? "#ef8f00" : "#c62828";
+    ctx.fillRect(X(n.x_m) - 7, Y(n.y_m) - 7, 14, 14);
+    ctx.fillStyle = "#1d2330"; ctx.font = "11px sans-serif";
+    ctx.fillText(`node ${n.id} ${a === null ? "never" : a.toFixed(2) + " s"}`, X(n.x_m) - 30, Y(n.y_m) + 20);
+  }
+  ctx.fillStyle = "#1d2330";
+  ctx.beginPath(); ctx.moveTo(X(wap.x_m), Y(wap.y_m) - 9); ctx.lineTo(X(wap.x_m) - 8, Y(wap.y_m) + 6);
+  ctx.lineTo(X(wap.x_m) + 8, Y(wap.y_m) + 6); ctx.closePath(); ctx.fill();
+  ctx.font = "bold 11px sans-serif"; ctx.fillText("WAP", X(wap.x_m) + 10, Y(wap.y_m) + 4);
+  if (!L.wap) { ctx.fillStyle = "#667"; ctx.fillText("node positions unknown (live port): rings only", 8, 14); }
+}
+
+function drawRssi(cv, s) {
+  const ctx = cv.getContext("2d");
+  const W = cv.width, H = cv.height, left = 44, bottom = 24, top = 22;
+  ctx.clearRect(0, 0, W, H);
+  ctx.fillStyle = "#1d2330"; ctx.font = "bold 12px sans-serif";
+  ctx.fillText("RSSI per node, last minute (dBm)", left, 14);
+  const hist = s.history;
+  if (!hist.length) return;
+  const keys = [...new Set(hist.flatMap((h) => Object.keys(h.rssi)))].sort((a, b) => Number(a) - Number(b));
+  const values = hist.flatMap((h) => Object.values(h.rssi)).filter((v) => v !== null);
+  if (!values.length) return;
+  const lo = Math.floor((Math.min(...values) - 3) / 10) * 10, hi = Math.ceil((Math.max(...values) + 3) / 10) * 10;
+  const now = Date.now();
+  const X = (t) => left + (W - left - 8) * (1 - (now - t) / HISTORY_MS);
+  const Y = (v) => top + (H - top - bottom) * (hi - v) / (hi - lo);
+  ctx.strokeStyle = "#e3e6ee"; ctx.fillStyle = "#99a"; ctx.font = "10px sans-serif"; ctx.lineWidth = 1;
+  for (let v = lo; v <= hi; v += 10) {
+    ctx.beginPath(); ctx.moveTo(left, Y(v)); ctx.lineTo(W - 8, Y(v)); ctx.stroke(); ctx.fillText(String(v), 8, Y(v) + 3);
+  }
+  for (let sec = 0; sec <= 60; sec += 15) ctx.fillText(`-${sec} s`, X(now - sec * 1000) - 12, H - 6);
+  keys.forEach((k, i) => {
+    ctx.strokeStyle = NODE_COLOURS[i % NODE_COLOURS.length]; ctx.lineWidth = 1.5; ctx.beginPath();
+    let pen = false;
+    for (const h of hist) {
+      const v = h.rssi[k];
+      if (v === null || v === undefined) { pen = false; continue; }
+      if (pen) ctx.lineTo(X(h.t), Y(v)); else ctx.moveTo(X(h.t), Y(v));
+      pen = true;
+    }
+    ctx.stroke();
+    ctx.fillStyle = ctx.strokeStyle; ctx.font = "11px sans-serif";
+    ctx.fillRect(left + 4 + 62 * i, H - bottom + 2 - 30, 10, 3);
+    ctx.fillText("node " + k, left + 17 + 62 * i, H - bottom + 6 - 30);
+  });
+}
+
+setInterval(() => { if (!drawPending) { drawPending = true; requestAnimationFrame(drawAll); } }, 1000);
+connect();

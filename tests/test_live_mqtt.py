@@ -1,0 +1,156 @@
+"""host.infer --mqtt against a real Mosquitto, seen by a real mosquitto_sub.
+
+The acceptance runs of issue 15: discovery config retained, state at the configured
+rate, the last will when the publisher is killed, and a broker outage survived with
+the tick on time. The 10 s outage of the issue is `python -m host.bench mqtt`; the
+test's outage is 3 s, long enough for paho to fail reconnect attempts and back off.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from live_helpers import MOSQUITTO, MOSQUITTO_SUB, Broker, Subscriber, Tool, wait_for
+
+from host.runtime.mqtt import MqttError, check_site, discovery_messages, parse_broker_url
+from host.runtime.state import central_interval
+
+needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None or MOSQUITTO_SUB is None,
+                                     reason="mosquitto / mosquitto_sub not installed")
+INFER = [sys.executable, "-m", "host.infer"]
+
+
+@pytest.fixture
+def broker(tmp_path: Path):
+    b = Broker(tmp_path)
+    b.start()
+    yield b
+    b.stop()
+
+
+def _states(sub: Subscriber, topic: str) -> list[tuple[float, dict]]:
+    return [(t, json.loads(p)) for t, _, _, p in sub.on(topic)]
+
+
+@needs_mosquitto
+def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
+    sub = Subscriber(broker.port, "wifi-distance/#")
+    infer = Tool("host.infer", "--quiet", "--mqtt", broker.url, "--site", "lab",
+                 "--mqtt-rate", "4")
+    try:
+        state_topic = "wifi-distance/lab/0/state"
+        wait_for(lambda: len([s for _, s in _states(sub, state_topic) if s["status"] == "ok"])
+                 >= 12, 90, "12 ok states")
+        # A client that connects now gets the retained discovery config and availability.
+        late = subprocess.run([MOSQUITTO_SUB, "-p", str(broker.port), "-F", "%r %t %p",
+                               "-t", "homeassistant/#", "-t", "wifi-distance/lab/availability",
+                               "-W", "3", "-C", "3"], capture_output=True, text=True, timeout=10)
+        retained = {line.split(" ", 2)[1]: (line[0] == "1", line.split(" ", 2)[2])
+                    for line in late.stdout.splitlines()}
+        distance_topic = "homeassistant/sensor/wifi_distance_lab_0/distance/config"
+        assert retained[distance_topic][0] and retained["wifi-distance/lab/availability"] == (
+            True, "online")
+        config = json.loads(retained[distance_topic][1])
+        assert config["state_topic"] == state_topic
+        assert config["availability_topic"] == "wifi-distance/lab/availability"
+        assert config["device_class"] == "distance" and config["unit_of_measurement"] == "m"
+        assert config["device"]["identifiers"] == ["wifi_distance_lab_0"]
+        status = json.loads(retained["homeassistant/sensor/wifi_distance_lab_0/status/config"][1])
+        assert status["options"] == ["ok", "degraded", "no-estimate"]
+        # About 4 states a second (the replay's ticks come at 20 Hz).
+        times = [t for t, s in _states(sub, state_topic) if s["status"] == "ok"]
+        rate = (len(times) - 1) / (times[-1] - times[0])
+        assert 3.0 <= rate <= 5.0, rate
+        last = _states(sub, state_topic)[-1][1]
+        assert last["interval_low_m"] <= last["distance_m"] <= last["interval_high_m"]
+        assert last["interval_level"] == 0.8 and 0 < last["probability"] <= 1
+        assert set(last["node_ages_s"]) == {"0", "1", "2", "3", "4"}
+        assert last["truth"]["distance_m"] > 0 and last["mae_count"] > 0
+        assert last["running_constant_mae_m"] > 0
+        # Killed: no goodbye from the process, the broker's last will says offline.
+        infer.kill()
+        wait_for(lambda: sub.on("wifi-distance/lab/availability")[-1][3] == "offline", 10,
+                 "availability offline")
+    finally:
+        infer.kill()
+        sub.close()
+
+
+@needs_mosquitto
+def test_broker_outage_is_survived_and_the_tick_stays_on_time(broker: Broker) -> None:
+    sub = Subscriber(broker.port, "wifi-distance/+/+/state")
+    infer = Tool("host.infer", "--quiet", "--mqtt", broker.url, "--site", "lab",
+                 "--mqtt-rate", "5")
+    try:
+        wait_for(lambda: len(sub.messages) >= 5, 90, "states before the outage")
+        sub.close()
+        broker.stop()
+        time.sleep(3.0)
+        broker.start()
+        sub = Subscriber(broker.port, "wifi-distance/+/+/state")
+        wait_for(lambda: len(sub.messages) >= 3, 20, "states after the broker came back")
+        assert infer.interrupt() == 0
+    finally:
+        infer.kill()
+        sub.close()
+    err = infer.stderr
+    assert "MQTT: lost mqtt://127.0.0.1" in err and "MQTT: reconnected" in err, err
+    m = re.search(r"tick time p50 ([\d.]+) ms, p99 ([\d.]+) ms .*; (\d+) late ticks", err)
+    assert m, err
+    assert float(m.group(2)) < 50.0  # the 20 Hz tick's period
+    dropped = re.search(r"(\d+) dropped while the broker was away", err)
+    assert dropped and int(dropped.group(1)) >= 10  # 3 s at 5 Hz went nowhere, counted
+
+
+def test_bad_broker_url_or_site_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    for args, needle in (
+            (["--mqtt", "http://localhost"], "expected mqtt://"),
+            (["--mqtt", "mqtt://localhost:99999"], "port"),
+            (["--mqtt", "mqtt://localhost", "--site", "a/b"], "--site 'a/b'"),
+            (["--mqtt", "mqtt://localhost", "--mqtt-ca", str(tmp_path / "no.pem")],
+             "no.pem: no such file"),
+            (["--web", "localhost:http"], "expected [HOST:]PORT")):
+        proc = subprocess.run([*INFER, "--fast", "--quiet", *args], capture_output=True,
+                              text=True, timeout=120)
+        assert proc.returncode == 2, (args, proc.stderr)
+        lines = proc.stderr.strip().splitlines()
+        assert lines[-1].startswith("host.infer: error: ") and needle in lines[-1], lines
+        assert "Traceback" not in proc.stderr
+
+
+def test_parse_broker_url() -> None:
+    s = parse_broker_url("mqtt://ann:p%40ss@broker.lab:1884")
+    assert (s.host, s.port, s.username, s.password, s.tls) == ("broker.lab", 1884, "ann",
+                                                                "p@ss", False)
+    t = parse_broker_url("mqtts://broker.lab")
+    assert t.tls and t.port == 8883
+    with pytest.raises(MqttError):
+        parse_broker_url("mqtt:///nohost")
+    assert check_site("room-2.north") == "room-2.north"
+
+
+def test_discovery_ids_are_safe_for_home_assistant() -> None:
+    msgs = discovery_messages("room.2", 257, "lstm")
+    assert [m[0] for m in msgs] == ["homeassistant/sensor/wifi_distance_room_2_257/distance/"
+                                    "config",
+                                    "homeassistant/sensor/wifi_distance_room_2_257/status/config"]
+    assert all(retain and qos == 1 for _, _, qos, retain in msgs)
+    assert json.loads(msgs[0][1])["state_topic"] == "wifi-distance/room.2/257/state"
+
+
+def test_central_interval_holds_the_central_mass() -> None:
+    edges = np.arange(6, dtype=np.float64)  # bins [0,1) ... [4,5)
+    p = np.array([[0.0, 0.0, 1.0, 0.0, 0.0],  # all in [2, 3): 10% and 90% points inside it
+                  [0.2, 0.2, 0.2, 0.2, 0.2],  # uniform over [0, 5): 0.5 and 4.5
+                  [np.nan] * 5])
+    low, high = central_interval(p, edges)
+    assert low[:2].tolist() == pytest.approx([2.1, 0.5])
+    assert high[:2].tolist() == pytest.approx([2.9, 4.5])
+    assert np.isnan(low[2]) and np.isnan(high[2])

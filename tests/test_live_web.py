@@ -1,0 +1,111 @@
+"""The live web view in a real headless Chromium: host.infer --web, and host.dashboard
+showing two host.infer processes (two sites) through one real Mosquitto."""
+
+from __future__ import annotations
+
+import json
+import re
+import socket
+import subprocess
+import sys
+import urllib.request
+from pathlib import Path
+
+import pytest
+from live_helpers import (
+    CHROMIUM,
+    MOSQUITTO,
+    PAGE_TARGETS_JS,
+    Broker,
+    Browser,
+    Tool,
+    wait_for,
+)
+
+needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed")
+needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None, reason="mosquitto not installed")
+DISTANCE = re.compile(r"^\d+\.\d\d m$")
+
+
+@pytest.fixture
+def browser():
+    b = Browser()
+    yield b
+    b.close()
+
+
+def _shown(b: Browser) -> dict:
+    return b.eval(PAGE_TARGETS_JS) or {}
+
+
+@needs_chromium
+def test_infer_web_view_shows_the_distance_and_updates(browser: Browser) -> None:
+    infer = Tool("host.infer", "--quiet", "--web", "0", "--site", "lab", "--speed", "2")
+    try:
+        url = infer.web_url()
+        assert url.startswith("http://127.0.0.1:")  # loopback unless told otherwise
+        browser.open(url)
+        first = wait_for(lambda: (r := _shown(browser).get("lab", {}).get("0"))
+                         and DISTANCE.match(r[0]) and r, 60, "a distance on the page")
+        later = wait_for(lambda: (r := _shown(browser)["lab"]["0"]) and r[1] > first[1] + 1
+                         and r, 30, "the page to update")
+        assert DISTANCE.match(later[0])
+        # What the page shows is what the server holds (the page is not making it up).
+        with urllib.request.urlopen(url + "state.json", timeout=10) as r:
+            state = json.load(r)["sites"]["lab"]["targets"]["0"]
+        assert abs(state["t_s"] - later[1]) < 5 and state["distance_m"] > 0
+        mae = browser.eval("document.querySelector('.mae-big').textContent")
+        assert "running MAE" in mae and "constant baseline" in mae
+        assert browser.eval("document.querySelectorAll('canvas.arena, canvas.rssi').length") == 2
+    finally:
+        infer.interrupt()
+    assert "web view http://127.0.0.1:" in infer.stderr
+
+
+@needs_chromium
+@needs_mosquitto
+def test_dashboard_lists_both_sites_with_live_distances(tmp_path: Path, browser: Browser
+                                                        ) -> None:
+    broker = Broker(tmp_path)
+    broker.start()
+    rooms = [Tool("host.infer", "--quiet", "--mqtt", broker.url, "--site", site,
+                  "--mqtt-rate", "2") for site in ("north", "south")]
+    dashboard = Tool("host.dashboard", "--mqtt", broker.url, "--web", "0")
+    try:
+        browser.open(dashboard.web_url())
+
+        def both() -> dict | None:
+            shown = _shown(browser)
+            ok = all(DISTANCE.match(shown.get(site, {}).get("0", ["", 0])[0])
+                     for site in ("north", "south"))
+            return shown if ok else None
+        first = wait_for(both, 90, "both sites' targets with distances")
+        wait_for(lambda: all(_shown(browser)[s]["0"][1] > first[s]["0"][1]
+                             for s in ("north", "south")), 30, "both sites to update")
+        online = browser.eval("[...document.querySelectorAll('.avail')].map(e => "
+                              "e.textContent)")
+        assert online == ["online", "online"]
+        rooms[0].kill()  # north's last will: the page says so
+        wait_for(lambda: browser.eval(
+            "document.querySelector('#site-north .avail').textContent") == "offline", 15,
+            "north offline on the page")
+    finally:
+        for tool in rooms:
+            tool.kill()
+        dashboard.interrupt()
+        broker.stop()
+    assert "messages from 2 sites" in dashboard.stderr
+
+
+def test_web_port_in_use_is_one_line_and_exit_2() -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        proc = subprocess.run([sys.executable, "-m", "host.infer", "--fast", "--quiet",
+                               "--web", str(port)], capture_output=True, text=True,
+                              timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"host.infer: error: --web 127.0.0.1:{port}: "), last
+    assert "Traceback" not in proc.stderr
