@@ -11,7 +11,7 @@ SIL    := firmware/build/sil/rssi_sil
 .DEFAULT_GOAL := help
 .PHONY: help setup demo test lint format firmware-test firmware-cross sil \
         pytest test-data demo-data model bench bench-infer bench-train bench-sim \
-        bench-camera clean
+        bench-camera bench-mqtt clean
 
 help: ## list every target with one line each
 	@awk 'BEGIN {FS = ":.*## "} /^[a-zA-Z_-]+:.*## / {printf "  %-16s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
@@ -68,6 +68,9 @@ bench-camera: $(STAMP) ## camera tracker: frames/s at 1280x720 on one core, RMS 
 
 bench-train: $(STAMP) ## the paper's full LSTM configuration (3000 x 1024) on this machine
 	$(PY) -m host.bench train
+
+bench-mqtt: $(STAMP) ## host.infer --mqtt on the demo with the broker stopped 10 s mid-run: tick p50/p99, late ticks, resume
+	$(PY) -m host.bench mqtt
 
 bench-infer: $(STAMP) ## onnxruntime vs PyTorch latency, end-to-end latency, capacity in targets
 	$(PY) -m host.bench infer

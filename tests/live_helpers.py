@@ -52,12 +52,13 @@ def wait_for(check: Callable[[], Any], timeout: float, what: str, every: float =
 class Broker:
     """/usr/sbin/mosquitto on a free loopback port with its own config; stop/start at will."""
 
-    def __init__(self, directory: Path) -> None:
+    def __init__(self, directory: Path, extra: str = "") -> None:
         assert MOSQUITTO is not None
         self.port = free_port()
+        directory.mkdir(parents=True, exist_ok=True)
         self.config = directory / "mosquitto.conf"
         self.config.write_text(f"listener {self.port} 127.0.0.1\nallow_anonymous true\n"
-                               "persistence false\n")
+                               f"persistence false\n{extra}")
         self.proc: subprocess.Popen[bytes] | None = None
 
     @property

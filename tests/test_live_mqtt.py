@@ -154,3 +154,37 @@ def test_central_interval_holds_the_central_mass() -> None:
     assert low[:2].tolist() == pytest.approx([2.1, 0.5])
     assert high[:2].tolist() == pytest.approx([2.9, 4.5])
     assert np.isnan(low[2]) and np.isnan(high[2])
+
+
+# docs/integration.md's bridge, less TLS and credentials (the same lines otherwise).
+BRIDGE = """connection room-north-to-central
+address 127.0.0.1:{port}
+bridge_protocol_version mqttv311
+remote_clientid bridge-room-north
+cleansession false
+restart_timeout 2 30
+topic wifi-distance/# out 1
+topic homeassistant/# out 1
+"""
+
+
+@needs_mosquitto
+def test_room_broker_bridged_into_a_central_one(tmp_path: Path) -> None:
+    central = Broker(tmp_path / "central")
+    central.start()
+    room = Broker(tmp_path / "room", extra=BRIDGE.format(port=central.port))
+    room.start()
+    sub = Subscriber(central.port, "wifi-distance/#", "homeassistant/#")
+    infer = Tool("host.infer", "--quiet", "--mqtt", room.url, "--site", "north")
+    try:
+        wait_for(lambda: len(sub.on("wifi-distance/north/0/state")) >= 3, 90,
+                 "the room's states at the central broker")
+        assert sub.on("homeassistant/sensor/wifi_distance_north_0/distance/config")
+        infer.kill()
+        wait_for(lambda: sub.on("wifi-distance/north/availability")[-1][3] == "offline", 15,
+                 "the room's last will at the central broker")
+    finally:
+        infer.kill()
+        sub.close()
+        room.stop()
+        central.stop()

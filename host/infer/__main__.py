@@ -11,8 +11,12 @@ furniture layout the shipped model was trained on (simulated day 0, seed 11),
 the way a lab uses it in its own room. `--sim` defaults to day 3, a layout the
 model never saw (its "new room" case; see models/README.md).
 
-Exit status: 0 at the end of a recording or on Ctrl-C, 2 for a model file or a
-source that cannot be used (one line on stderr, before any data is read).
+Live outputs besides the terminal (docs/integration.md): `--mqtt URL [--site NAME]
+[--mqtt-rate HZ]` publishes each target's state with Home Assistant discovery, `--web
+[HOST:]PORT` serves a live page (loopback unless HOST is given).
+
+Exit status: 0 at the end of a recording or on Ctrl-C, 2 for a model file, a
+source, a broker URL or a web address that cannot be used (one line on stderr, before any data is read).
 """
 
 from __future__ import annotations
