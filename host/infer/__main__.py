@@ -16,7 +16,8 @@ Live outputs besides the terminal (docs/integration.md): `--mqtt URL [--site NAM
 [HOST:]PORT` serves a live page (loopback unless HOST is given).
 
 Exit status: 0 at the end of a recording or on Ctrl-C, 2 for a model file, a
-source, a broker URL or a web address that cannot be used (one line on stderr, before any data is read).
+source, a broker URL or a web address that cannot be used (one line on stderr,
+before any data is read).
 """
 
 from __future__ import annotations
