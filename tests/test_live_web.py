@@ -4,10 +4,12 @@ showing two host.infer processes (two sites) through one real Mosquitto."""
 from __future__ import annotations
 
 import json
+import os
 import re
 import socket
 import subprocess
 import sys
+import threading
 import urllib.request
 from pathlib import Path
 
@@ -21,6 +23,8 @@ from live_helpers import (
     Tool,
     wait_for,
 )
+from test_export import stream_chunks, tiny_model
+from test_infer import _feed, _new_pty
 
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed")
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None, reason="mosquitto not installed")
@@ -109,3 +113,32 @@ def test_web_port_in_use_is_one_line_and_exit_2() -> None:
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith(f"host.infer: error: --web 127.0.0.1:{port}: "), last
     assert "Traceback" not in proc.stderr
+
+
+@needs_chromium
+def test_web_view_of_a_live_port_through_a_real_pty(tmp_path: Path, browser: Browser,
+                                                    tmp_path_factory: pytest.TempPathFactory
+                                                    ) -> None:
+    """A port has no session file: no node positions, but the distance is on the page."""
+    model = tiny_model(tmp_path_factory)
+    link = tmp_path / "coordinator"
+    master = _new_pty(link)
+    stop = threading.Event()
+    feeder = threading.Thread(target=_feed, args=(master, stream_chunks(40.0), stop))
+    feeder.start()
+    infer = Tool("host.infer", "--onnx", str(model), "--port", str(link), "--quiet",
+                 "--web", "0", "--site", "bench")
+    try:
+        url = infer.web_url()
+        browser.open(url)
+        wait_for(lambda: DISTANCE.match(_shown(browser).get("bench", {}).get("0", [""])[0]),
+                 60, "a distance from the port on the page")
+        with urllib.request.urlopen(url + "state.json", timeout=10) as r:
+            site = json.load(r)["sites"]["bench"]
+        assert site["layout"]["wap"] is None and site["layout"]["nodes"] == []
+        assert site["targets"]["0"]["truth"] is None  # no camera on a live port
+    finally:
+        infer.interrupt()
+        stop.set()
+        feeder.join()
+        os.close(master)
