@@ -68,6 +68,9 @@ def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
         times = [t for t, s in _states(sub, state_topic) if s["status"] == "ok"]
         rate = (len(times) - 1) / (times[-1] - times[0])
         assert 3.0 <= rate <= 5.0, rate
+        first = _states(sub, state_topic)[0][1]
+        assert first["status"] == "no-estimate" and "filling the window" in first["reason"]
+        assert first["distance_m"] is None and first["interval_low_m"] is None
         last = _states(sub, state_topic)[-1][1]
         assert last["interval_low_m"] <= last["distance_m"] <= last["interval_high_m"]
         assert last["interval_level"] == 0.8 and 0 < last["probability"] <= 1
@@ -97,6 +100,11 @@ def test_broker_outage_is_survived_and_the_tick_stays_on_time(broker: Broker) ->
         sub = Subscriber(broker.port, "wifi-distance/+/+/state")
         wait_for(lambda: len(sub.messages) >= 3, 20, "states after the broker came back")
         assert infer.interrupt() == 0
+        # A clean exit sends no last will: host.infer says offline itself, retained.
+        avail = subprocess.run([MOSQUITTO_SUB, "-p", str(broker.port), "-t",
+                                "wifi-distance/lab/availability", "-C", "1", "-W", "3"],
+                               capture_output=True, text=True, timeout=10)
+        assert avail.stdout.strip() == "offline"
     finally:
         infer.kill()
         sub.close()
