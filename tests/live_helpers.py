@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import getpass
 import json
 import os
 import re
@@ -57,8 +58,10 @@ class Broker:
         self.port = free_port()
         directory.mkdir(parents=True, exist_ok=True)
         self.config = directory / "mosquitto.conf"
+        # `user`: as root, mosquitto would switch to the `mosquitto` user, who cannot read
+        # the test's files (a no-op for anyone else)
         self.config.write_text(f"listener {self.port} 127.0.0.1\nallow_anonymous true\n"
-                               f"persistence false\n{extra}")
+                               f"persistence false\nuser {getpass.getuser()}\n{extra}")
         self.proc: subprocess.Popen[bytes] | None = None
 
     @property

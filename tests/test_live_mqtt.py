@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -25,6 +26,8 @@ from host.runtime.state import central_interval
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None or MOSQUITTO_SUB is None,
                                      reason="mosquitto / mosquitto_sub not installed")
 INFER = [sys.executable, "-m", "host.infer"]
+OPENSSL = shutil.which("openssl")
+MOSQUITTO_PASSWD = shutil.which("mosquitto_passwd")
 
 
 @pytest.fixture
@@ -196,3 +199,56 @@ def test_room_broker_bridged_into_a_central_one(tmp_path: Path) -> None:
         sub.close()
         room.stop()
         central.stop()
+
+
+def _tls_files(directory: Path) -> dict[str, Path]:
+    """A throw-away CA and a server certificate for 127.0.0.1 (openssl CLI)."""
+    f = {name: directory / name for name in ("ca.key", "ca.crt", "server.key", "server.csr",
+                                             "server.crt", "san.ext")}
+    ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
+    f["san.ext"].write_text("subjectAltName=IP:127.0.0.1\n")
+    for cmd in (["req", "-x509", *ec, "-keyout", f["ca.key"], "-out", f["ca.crt"],
+                 "-subj", "/CN=wifi-distance test CA", "-days", "2"],
+                ["req", *ec, "-keyout", f["server.key"], "-out", f["server.csr"],
+                 "-subj", "/CN=127.0.0.1"],
+                ["x509", "-req", "-in", f["server.csr"], "-CA", f["ca.crt"], "-CAkey",
+                 f["ca.key"], "-CAcreateserial", "-out", f["server.crt"], "-days", "2",
+                 "-extfile", f["san.ext"]]):
+        subprocess.run([OPENSSL, *map(str, cmd)], check=True, capture_output=True, timeout=30)
+    return f
+
+
+@needs_mosquitto
+@pytest.mark.skipif(OPENSSL is None or MOSQUITTO_PASSWD is None,
+                    reason="openssl / mosquitto_passwd not installed")
+def test_tls_with_credentials(tmp_path: Path) -> None:
+    f = _tls_files(tmp_path)
+    passwd = tmp_path / "passwd"
+    subprocess.run([MOSQUITTO_PASSWD, "-b", "-c", str(passwd), "room", "s3cret"], check=True,
+                   capture_output=True, timeout=10)
+    broker = Broker(tmp_path / "broker", extra=(
+        f"cafile {f['ca.crt']}\ncertfile {f['server.crt']}\nkeyfile {f['server.key']}\n"
+        f"password_file {passwd}\n"))
+    broker.config.write_text(broker.config.read_text().replace("allow_anonymous true",
+                                                               "allow_anonymous false"))
+    broker.start()
+    sub = subprocess.Popen([MOSQUITTO_SUB, "-h", "127.0.0.1", "-p", str(broker.port),
+                            "--cafile", str(f["ca.crt"]), "-u", "room", "-P", "s3cret",
+                            "-t", "wifi-distance/tls/0/state", "-C", "2", "-W", "90"],
+                           stdout=subprocess.PIPE, text=True)
+    url = f"mqtts://room:s3cret@127.0.0.1:{broker.port}"
+    infer = Tool("host.infer", "--quiet", "--mqtt", url, "--mqtt-ca", str(f["ca.crt"]),
+                 "--site", "tls")
+    wrong = Tool("host.infer", "--quiet", "--mqtt", url.replace("s3cret", "wrong"),
+                 "--mqtt-ca", str(f["ca.crt"]), "--site", "tls-wrong")
+    try:
+        out, _ = sub.communicate(timeout=100)
+        assert [json.loads(line)["site"] for line in out.splitlines()] == ["tls", "tls"]
+        wait_for(lambda: "refused the connection" in wrong.stderr, 30, "a refused login")
+    finally:
+        infer.kill()
+        wrong.kill()
+        if sub.poll() is None:
+            sub.kill()
+        broker.stop()
+    assert "MQTT: connected to mqtts://127.0.0.1:" in infer.stderr

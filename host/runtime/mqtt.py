@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import queue
 import re
@@ -176,6 +177,7 @@ class Publisher:
         self.client.on_disconnect = self._on_disconnect
         self.client.on_connect_fail = self._on_connect_fail
         self._said_unreachable = False
+        self._said_refused = False
         self._worker = threading.Thread(target=self._work, name="mqtt-publish", daemon=True)
 
     def start(self) -> None:
@@ -194,8 +196,12 @@ class Publisher:
     def _on_connect(self, client: mqtt.Client, userdata: object, flags: object,
                     reason_code: object, properties: object) -> None:
         if getattr(reason_code, "is_failure", False):
-            self.note(f"MQTT: {self.settings.where} refused the connection: {reason_code}")
+            if not self._said_refused:  # paho keeps trying; say it once
+                self._said_refused = True
+                self.note(f"MQTT: {self.settings.where} refused the connection: "
+                          f"{reason_code}; retrying")
             return
+        self._said_refused = False
         self.stats.connects += 1
         for topic, payload, qos, retain in self._retained():
             client.publish(topic, payload, qos=qos, retain=retain)
@@ -277,9 +283,12 @@ class Publisher:
 
 
 def discovery_messages(site: str, target: int, model_name: str,
-                       prefix: str = DISCOVERY_PREFIX, base: str = BASE_TOPIC
-                       ) -> list[Message]:
-    """Home Assistant discovery: one device per target, a distance and a status sensor."""
+                       prefix: str = DISCOVERY_PREFIX, base: str = BASE_TOPIC,
+                       rate_hz: float = DEFAULT_RATE_HZ) -> list[Message]:
+    """Home Assistant discovery: one device per target, a distance and a status sensor.
+
+    The sensors expire (become unavailable) after 30 s without a state, or three state
+    periods at a rate below 0.1 Hz."""
     node = re.sub(r"[^A-Za-z0-9_-]", "_", f"wifi_distance_{site}_{target}")
     state = f"{base}/{site}/{target}/state"
     device = {"identifiers": [node], "name": f"WiFi distance {site} target {target}",
@@ -288,7 +297,7 @@ def discovery_messages(site: str, target: int, model_name: str,
     common = {"state_topic": state, "json_attributes_topic": state,
               "availability_topic": f"{base}/{site}/availability",
               "payload_available": ONLINE, "payload_not_available": OFFLINE,
-              "expire_after": 30, "device": device,
+              "expire_after": max(30, math.ceil(3.0 / rate_hz)), "device": device,
               "origin": {"name": "wifi-distance", "sw_version": package_version()}}
     distance = {**common, "name": "Distance", "unique_id": f"{node}_distance",
                 "object_id": f"{node}_distance", "device_class": "distance",
@@ -335,7 +344,8 @@ class MqttSink:
         messages: list[Message] = [(self.availability, ONLINE, 1, True),
                                    (f"{BASE_TOPIC}/{self.site}/layout", self._layout, 1, True)]
         for target in targets:
-            messages += discovery_messages(self.site, target, self.model_name)
+            messages += discovery_messages(self.site, target, self.model_name,
+                                           rate_hz=1.0 / self.period_s)
         return messages
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
@@ -344,7 +354,7 @@ class MqttSink:
             with self._lock:
                 self._targets += new
             self.publisher.submit(lambda: [m for t in new for m in discovery_messages(
-                self.site, t, self.model_name)], 2 * len(new))
+                self.site, t, self.model_name, rate_hz=1.0 / self.period_s)], 2 * len(new))
         if self.raw:
             self.publisher.submit(lambda: self._raw_messages(result), len(result))
         now = time.monotonic()
