@@ -90,7 +90,9 @@ function section(name) {
 
 function drawAll() {
   drawPending = false;
-  for (const name of Object.keys(sites).sort()) drawSite(name, sites[name]);
+  for (const name of Object.keys(sites).sort()) {
+    try { drawSite(name, sites[name]); } catch (err) { console.error("site", name, err); }
+  }
 }
 
 function targetColour(i) { return COLOURS[i % COLOURS.length]; }
@@ -105,11 +107,16 @@ function drawSite(name, s) {
     L.model ? "model " + L.model : null].filter(Boolean).join(" \u00b7 ");
   const ids = Object.keys(s.targets).sort((a, b) => Number(a) - Number(b));
   const withTruth = ids.map((id) => s.targets[id]).find((st) => st.mae_count);
-  sec.querySelector(".mae-big").innerHTML = withTruth
-    ? `Target ${withTruth.target} against the camera: running MAE <b>${cm(withTruth.running_mae_m)}</b>` +
-      ` \u00b7 constant baseline <b>${cm(withTruth.running_constant_mae_m)}</b>` +
-      ` <span class="hint2">(same ${withTruth.mae_count} estimates)</span>`
-    : "No ground truth in this source: no running error to show.";
+  const mae = sec.querySelector(".mae-big");
+  mae.replaceChildren();
+  if (withTruth) {
+    mae.append(`Target ${withTruth.target} against the camera: running MAE `,
+               el("b", {}, cm(withTruth.running_mae_m)), " \u00b7 constant baseline ",
+               el("b", {}, cm(withTruth.running_constant_mae_m)),
+               ` (same ${withTruth.mae_count} estimates)`);
+  } else {
+    mae.textContent = "No ground truth in this source: no running error to show.";
+  }
   drawTable(sec.querySelector("table"), name, s, ids);
   drawArena(sec.querySelector("canvas.arena"), s, ids);
   drawRssi(sec.querySelector("canvas.rssi"), s);
@@ -119,9 +126,10 @@ function drawTable(table, name, s, ids) {
   const now = Date.now();
   ids.forEach((id, i) => {
     const st = s.targets[id];
-    let row = table.querySelector(`tr[data-target="${id}"]`);
+    s.rows = s.rows || {};
+    let row = s.rows[id];
     if (!row) {
-      row = el("tr", {"data-site": name, "data-target": id});
+      row = s.rows[id] = el("tr", {"data-site": name, "data-target": id});
       for (const c of ["target", "status", "distance", "interval", "probability", "camera",
                        "mae", "constant", "ages"]) row.append(el("td", {class: c}));
       table.append(row);
