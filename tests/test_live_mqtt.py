@@ -65,6 +65,7 @@ def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
         assert config["availability_topic"] == "wifi-distance/lab/availability"
         assert config["device_class"] == "distance" and config["unit_of_measurement"] == "m"
         assert config["device"]["identifiers"] == ["wifi_distance_lab_0"]
+        assert config["default_entity_id"] == "sensor.wifi_distance_lab_0_distance"
         status = json.loads(retained["homeassistant/sensor/wifi_distance_lab_0/status/config"][1])
         assert status["options"] == ["ok", "degraded", "no-estimate"]
         # About 4 states a second (the replay's ticks come at 20 Hz).

@@ -300,13 +300,14 @@ def discovery_messages(site: str, target: int, model_name: str,
               "expire_after": max(30, math.ceil(3.0 / rate_hz)), "device": device,
               "origin": {"name": "wifi-distance", "sw_version": package_version()}}
     distance = {**common, "name": "Distance", "unique_id": f"{node}_distance",
-                "object_id": f"{node}_distance", "device_class": "distance",
+                # the entity id HA gives it (`object_id` is deprecated since HA 2025.10)
+                "default_entity_id": f"sensor.{node}_distance", "device_class": "distance",
                 "state_class": "measurement", "unit_of_measurement": "m",
                 "suggested_display_precision": 2,
                 # None (no estimate) renders "None", which HA shows as unknown
                 "value_template": "{{ value_json.distance_m }}"}
     status = {**common, "name": "Status", "unique_id": f"{node}_status",
-              "object_id": f"{node}_status", "device_class": "enum",
+              "default_entity_id": f"sensor.{node}_status", "device_class": "enum",
               "options": list(STATE_STATUS), "icon": "mdi:map-marker-distance",
               "value_template": "{{ value_json.status }}"}
     return [(f"{prefix}/sensor/{node}/{name}/config", json.dumps(config), 1, True)
