@@ -46,7 +46,7 @@ def _states(sub: Subscriber, topic: str) -> list[tuple[float, dict]]:
 def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
     sub = Subscriber(broker.port, "wifi-distance/#")
     infer = Tool("host.infer", "--quiet", "--mqtt", broker.url, "--site", "lab",
-                 "--mqtt-rate", "4")
+                 "--mqtt-rate", "4", "--mqtt-raw")
     try:
         state_topic = "wifi-distance/lab/0/state"
         wait_for(lambda: len([s for _, s in _states(sub, state_topic) if s["status"] == "ok"])
@@ -72,6 +72,11 @@ def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
         times = [t for t, s in _states(sub, state_topic) if s["status"] == "ok"]
         rate = (len(times) - 1) / (times[-1] - times[0])
         assert 3.0 <= rate <= 5.0, rate
+        raw = _states(sub, "wifi-distance/lab/0/raw")  # opt-in: every 50 ms tick
+        raw_rate = (len(raw) - 1) / (raw[-1][0] - raw[0][0])
+        assert 15.0 <= raw_rate <= 22.0, raw_rate
+        assert set(raw[-1][1]["rssi_dbm"]) == {"0", "1", "2", "3", "4"}
+        assert all(-100 < v < 0 for v in raw[-1][1]["rssi_dbm"].values())
         first = _states(sub, state_topic)[0][1]
         assert first["status"] == "no-estimate" and "filling the window" in first["reason"]
         assert first["distance_m"] is None and first["interval_low_m"] is None
