@@ -55,6 +55,7 @@ class Relay:
         self.sites: set[str] = set()
         self._warned: set[str] = set()
         self._connected_once = False
+        self._said_unreachable = False
 
     def on_connect(self, client: mqtt.Client, userdata: Any, flags: Any, reason_code: Any,
                    properties: Any) -> None:
@@ -65,6 +66,11 @@ class Relay:
         _note("MQTT: " + ("reconnected" if self._connected_once else "connected")
               + f", subscribed to {self.topic}")
         self._connected_once = True
+
+    def on_connect_fail(self, client: mqtt.Client, userdata: Any) -> None:
+        if not self._said_unreachable:
+            self._said_unreachable = True
+            _note("MQTT: cannot reach the broker yet; retrying")
 
     def on_disconnect(self, client: mqtt.Client, userdata: Any, flags: Any,
                       reason_code: Any, properties: Any) -> None:
@@ -116,6 +122,7 @@ def run(args: argparse.Namespace) -> int:
     relay = Relay(view, args.topic)
     client.on_connect = relay.on_connect
     client.on_disconnect = relay.on_disconnect
+    client.on_connect_fail = relay.on_connect_fail
     client.on_message = relay.on_message
     _note(f"web view: {view.url}")
     stop = threading.Event()

@@ -178,6 +178,7 @@ class Publisher:
         self.client.on_connect_fail = self._on_connect_fail
         self._said_unreachable = False
         self._said_refused = False
+        self._closing = False
         self._worker = threading.Thread(target=self._work, name="mqtt-publish", daemon=True)
 
     def start(self) -> None:
@@ -187,9 +188,6 @@ class Publisher:
             raise MqttError(f"--mqtt {self.settings.where}: {exc}") from None
         self.client.loop_start()
         self._worker.start()
-
-    def wait_connected(self, timeout: float) -> bool:
-        return self._connected.wait(timeout)
 
     # --- paho's thread ------------------------------------------------------------------
 
@@ -231,8 +229,6 @@ class Publisher:
         if not self._closing:
             self.note(f"MQTT: lost {self.settings.where} ({reason_code}); dropping messages "
                       "and reconnecting")
-
-    _closing = False
 
     # --- the tick thread ----------------------------------------------------------------
 
