@@ -12,7 +12,6 @@ import json
 import re
 import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -20,12 +19,12 @@ import numpy as np
 import pytest
 from live_helpers import MOSQUITTO, MOSQUITTO_SUB, Broker, Subscriber, Tool, wait_for
 
+from host.infer.__main__ import main as infer_main
 from host.runtime.mqtt import MqttError, check_site, discovery_messages, parse_broker_url
 from host.runtime.state import central_interval
 
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None or MOSQUITTO_SUB is None,
                                      reason="mosquitto / mosquitto_sub not installed")
-INFER = [sys.executable, "-m", "host.infer"]
 OPENSSL = shutil.which("openssl")
 MOSQUITTO_PASSWD = shutil.which("mosquitto_passwd")
 
@@ -126,7 +125,9 @@ def test_broker_outage_is_survived_and_the_tick_stays_on_time(broker: Broker) ->
     assert dropped and int(dropped.group(1)) >= 10  # 3 s at 5 Hz went nowhere, counted
 
 
-def test_bad_broker_url_or_site_is_one_line_and_exit_2(tmp_path: Path) -> None:
+def test_bad_broker_url_or_site_is_one_line_and_exit_2(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
     for args, needle in (
             (["--mqtt", "http://localhost"], "expected mqtt://"),
             (["--mqtt", "mqtt://localhost:99999"], "port"),
@@ -134,12 +135,9 @@ def test_bad_broker_url_or_site_is_one_line_and_exit_2(tmp_path: Path) -> None:
             (["--mqtt", "mqtt://localhost", "--mqtt-ca", str(tmp_path / "no.pem")],
              "no.pem: no such file"),
             (["--web", "localhost:http"], "expected [HOST:]PORT")):
-        proc = subprocess.run([*INFER, "--fast", "--quiet", *args], capture_output=True,
-                              text=True, timeout=120)
-        assert proc.returncode == 2, (args, proc.stderr)
-        lines = proc.stderr.strip().splitlines()
+        assert infer_main(["--fast", "--quiet", *args]) == 2, args  # no exception either
+        lines = capsys.readouterr().err.strip().splitlines()
         assert lines[-1].startswith("host.infer: error: ") and needle in lines[-1], lines
-        assert "Traceback" not in proc.stderr
 
 
 def test_parse_broker_url() -> None:

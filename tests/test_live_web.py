@@ -137,6 +137,8 @@ def test_web_view_of_a_live_port_through_a_real_pty(tmp_path: Path, browser: Bro
             site = json.load(r)["sites"]["bench"]
         assert site["layout"]["wap"] is None and site["layout"]["nodes"] == []
         assert site["targets"]["0"]["truth"] is None  # no camera on a live port
+        assert "No ground truth" in browser.eval("document.querySelector('.mae-big')"
+                                                 ".textContent")
     finally:
         infer.interrupt()
         stop.set()
