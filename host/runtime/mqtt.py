@@ -223,12 +223,13 @@ class Publisher:
         if not self._connected.is_set():
             return  # a failed reconnect attempt: said once already
         self._connected.clear()
+        if self._closing:
+            return  # our own disconnect at the end
         self.stats.disconnects += 1
         self._lost_at = time.monotonic()
         self._dropped_at_loss = self.stats.dropped_offline
-        if not self._closing:
-            self.note(f"MQTT: lost {self.settings.where} ({reason_code}); dropping messages "
-                      "and reconnecting")
+        self.note(f"MQTT: lost {self.settings.where} ({reason_code}); dropping messages "
+                  "and reconnecting")
 
     # --- the tick thread ----------------------------------------------------------------
 
