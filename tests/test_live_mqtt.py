@@ -20,7 +20,13 @@ import pytest
 from live_helpers import MOSQUITTO, MOSQUITTO_SUB, Broker, Subscriber, Tool, wait_for
 
 from host.infer.__main__ import main as infer_main
-from host.runtime.mqtt import MqttError, check_site, discovery_messages, parse_broker_url
+from host.runtime.mqtt import (
+    MqttError,
+    Publisher,
+    check_site,
+    discovery_messages,
+    parse_broker_url,
+)
 from host.runtime.state import central_interval
 
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None or MOSQUITTO_SUB is None,
@@ -118,6 +124,7 @@ def test_broker_outage_is_survived_and_the_tick_stays_on_time(broker: Broker) ->
         sub.close()
     err = infer.stderr
     assert "MQTT: lost mqtt://127.0.0.1" in err and "MQTT: reconnected" in err, err
+    assert "1 disconnects" in err
     m = re.search(r"tick time p50 ([\d.]+) ms, p99 ([\d.]+) ms .*; (\d+) late ticks", err)
     assert m, err
     assert float(m.group(2)) < 50.0  # the 20 Hz tick's period
@@ -256,3 +263,13 @@ def test_tls_with_credentials(tmp_path: Path) -> None:
             sub.kill()
         broker.stop()
     assert "MQTT: connected to mqtts://127.0.0.1:" in infer.stderr
+
+
+def test_a_full_queue_drops_and_counts_without_blocking() -> None:
+    """The tick thread's side alone. The worker is not started, so nothing ever empties
+    the queue: a submit that waited for room would hang here for good."""
+    pub = Publisher(parse_broker_url("mqtt://127.0.0.1:1"), "t", "wifi-distance/t/availability",
+                    lambda: [], lambda _: None, queue_size=2)
+    assert pub.submit(lambda: [], 3) and pub.submit(lambda: [], 3)
+    assert not pub.submit(lambda: [], 5)
+    assert pub.stats.dropped_queue_full == 5
