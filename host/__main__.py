@@ -20,6 +20,7 @@ TOOLS = {
     "infer": "host.infer.__main__",
     "bench": "host.bench.__main__",
     "release": "host.release.__main__",
+    "dashboard": "host.dashboard.__main__",
 }
 
 

@@ -11,8 +11,13 @@ furniture layout the shipped model was trained on (simulated day 0, seed 11),
 the way a lab uses it in its own room. `--sim` defaults to day 3, a layout the
 model never saw (its "new room" case; see models/README.md).
 
-Exit status: 0 at the end of a recording or on Ctrl-C, 2 for a model file or a
-source that cannot be used (one line on stderr, before any data is read).
+Live outputs besides the terminal (docs/integration.md): `--mqtt URL [--site NAME]
+[--mqtt-rate HZ]` publishes each target's state with Home Assistant discovery, `--web
+[HOST:]PORT` serves a live page (loopback unless HOST is given).
+
+Exit status: 0 at the end of a recording or on Ctrl-C, 2 for a model file, a
+source, a broker URL or a web address that cannot be used (one line on stderr,
+before any data is read).
 """
 
 from __future__ import annotations
@@ -32,12 +37,14 @@ from host.link.merge import MergedSource
 from host.link.replay import ReplaySource
 from host.link.serial_port import SerialSource
 from host.link.source import LinkError, Source, monotonic_clock
+from host.runtime import live
 from host.runtime.estimator import (
     DEFAULT_MAX_AGE_S,
     DEFAULT_STALE_AFTER_S,
     LiveEstimator,
     TickResult,
 )
+from host.runtime.mqtt import MqttError
 from host.runtime.onnx_model import DistanceModel, ModelError, load_model
 from host.runtime.output import (
     CsvWriter,
@@ -49,6 +56,7 @@ from host.runtime.output import (
 from host.runtime.run_source import SourceRun, recording_meta, run_source
 from host.runtime.runner import settle_heap
 from host.runtime.truth import CameraTruth
+from host.runtime.web import WebError
 from host.sim.sil_recording import DEMO_RECORDING, SimulationError, simulate_recording
 
 DEFAULT_MODEL = Path("models/lstm.onnx")
@@ -85,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no per-tick lines, summary only")
     p.add_argument("--threads", type=int, default=None,
                    help="onnxruntime intra-op threads (default: all cores)")
+    live.add_arguments(p)  # --mqtt, --site, --mqtt-rate, --mqtt-raw, TLS, --web
     sim = p.add_argument_group("--sim options")
     sim.add_argument("--sim-day", type=int, default=3,
                      help="furniture layout (day) 0-15 (default %(default)s: a layout the "
@@ -214,6 +223,12 @@ def _honest_metrics(model: DistanceModel) -> str:
 def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
           plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None) -> int:
     writers = _writers(args, model, estimator.node_labels, csv_file)
+    try:
+        sinks = live.open_outputs(args, model, plan.meta, truth, _note)
+    except (MqttError, WebError) as exc:
+        report_error(TOOL, exc)
+        return 2
+    writers += sinks
 
     def on_tick(result: TickResult, columns: TruthColumns) -> None:
         for w in writers:
@@ -230,17 +245,22 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     finally:
         for w in writers:
             w.close()
-    _summary(run)
+    _summary(run, model.meta.tick_s)
+    for sink in sinks:
+        _note(sink.summary())
     return 0
 
 
-def _summary(run: SourceRun) -> None:
+def _summary(run: SourceRun, tick_s: float) -> None:
     s = run.stats
     ending = "interrupted" if run.interrupted else "end of source"
     _note(f"{ending}: {s.ticks} ticks, {s.estimates} estimates ({s.degraded} degraded), "
           f"{s.no_estimate} without estimate; {s.readings} readings "
           f"({s.invalid_readings} flagged invalid), {run.frames} frames, "
           f"{run.crc_failures} CRC failures; {run.model_calls} onnxruntime calls")
+    _note(f"tick time p50 {s.tick_percentile_ms(50):.2f} ms, p99 "
+          f"{s.tick_percentile_ms(99):.2f} ms (model + outputs); {s.late_ticks} late ticks "
+          f"(done more than one {tick_s * 1e3:.0f} ms tick after due)")
     if run.has_truth:
         error = run.comparison
         if not error.count:
