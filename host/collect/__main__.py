@@ -137,7 +137,7 @@ def _run_rebuild(args: argparse.Namespace) -> int:
 
 def _run_calibrate(args: argparse.Namespace) -> int:
     from host.collect.calibrate import calibrate
-    from host.collect.record import load_layout
+    from host.collect.inputs import load_layout
 
     _, nodes = load_layout(args.layout)
     cal = calibrate(args.camera, args.points, nodes, args.out)

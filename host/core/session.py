@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -213,19 +214,50 @@ def read_ticks(path: Path) -> TickTable:
     )
 
 
+CAMERA_COLUMNS = ("t_s", "x_m", "y_m", "quality")
+
+
+def _camera_row(s: CameraSample) -> list[str]:
+    return [_fmt(s.t_s), _fmt(s.x_m), _fmt(s.y_m), _fmt(s.quality)]
+
+
 def write_camera(path: Path, samples: list[CameraSample]) -> None:
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f, lineterminator="\n")
-        writer.writerow(["t_s", "x_m", "y_m", "quality"])
+    with CameraAppender(path) as appender:
         for s in samples:
-            writer.writerow([_fmt(s.t_s), _fmt(s.x_m), _fmt(s.y_m), _fmt(s.quality)])
+            appender.append(s, flush=False)
+
+
+class CameraAppender:
+    """camera.csv written row by row (the recorder's camera thread): the same format as
+    `write_camera`, each row flushed to the OS as it is appended, so a killed recorder
+    leaves at most a torn last row (which `host.collect rebuild` drops)."""
+
+    def __init__(self, path: Path) -> None:
+        self._f = open(path, "w", newline="")
+        self._csv = csv.writer(self._f, lineterminator="\n")
+        self._csv.writerow(CAMERA_COLUMNS)
+        self._f.flush()
+
+    def append(self, sample: CameraSample, flush: bool = True) -> None:
+        self._csv.writerow(_camera_row(sample))
+        if flush:
+            self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+    def __enter__(self) -> CameraAppender:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def read_camera(path: Path) -> list[CameraSample]:
     with open(path, newline="") as f:
         reader = csv.reader(f)
         header = next(reader, None)
-        if header != ["t_s", "x_m", "y_m", "quality"]:
+        if header != list(CAMERA_COLUMNS):
             raise SessionError(f"{path}: unexpected camera columns {header}")
         return [CameraSample(*(_parse(v) for v in row)) for row in reader if row]
 
@@ -244,8 +276,17 @@ class Session:
 
 
 def write_meta(directory: Path, meta: SessionMeta) -> None:
+    """session.json by write-and-rename: a reader (or a crash) sees the old file or the
+    new one, never half of one."""
+    directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    (directory / META_FILE).write_text(meta.to_json())
+    target = directory / META_FILE
+    temporary = directory / f".{META_FILE}.tmp"
+    with open(temporary, "w") as f:
+        f.write(meta.to_json())
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(temporary, target)
 
 
 def read_meta(directory: Path) -> SessionMeta:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 
 import serial
@@ -24,13 +24,14 @@ REQUEST_REPEAT_S = 0.4
 HELLO_GRACE_S = 1.0
 
 
-def read_for_frames(read_once: Callable[[], Chunk | None], request: Callable[[], None],
-                     timeout_s: float) -> tuple[list[Chunk], Hello | None, int]:
-    """Ask for HELLO and read until it arrives (or the timeout, counting valid frames)."""
+def probe_stream(read_once: Callable[[], Chunk | None], request: Callable[[], None],
+                 timeout_s: float) -> Generator[Chunk, None, tuple[Hello | None, int]]:
+    """Ask for HELLO and read until it arrives (or the timeout, counting valid frames),
+    yielding every chunk the moment it is read: a caller that records them holds
+    nothing back while the probe runs. Returns (the HELLO or None, valid frames)."""
     # Treat the first byte as a frame start: a port opened mid-frame costs this
     # throwaway decoder one CRC failure, a port opened at a frame start keeps it.
     decoder = FrameDecoder(start_synced=True)
-    items: list[Chunk] = []
     hello: Hello | None = None
     now = time.monotonic()
     deadline, next_request = now + timeout_s, now
@@ -42,13 +43,26 @@ def read_for_frames(read_once: Callable[[], Chunk | None], request: Callable[[],
         now = time.monotonic()
         if chunk is None:
             continue
-        items.append(chunk)
+        yield chunk
         for msg in decoder.feed(chunk.data):
             if isinstance(msg, Hello):
                 hello = msg
         if decoder.stats.frames_ok and hello is None:
             deadline = min(deadline, now + HELLO_GRACE_S)
-    return items, hello, decoder.stats.frames_ok
+    return hello, decoder.stats.frames_ok
+
+
+def read_for_frames(read_once: Callable[[], Chunk | None], request: Callable[[], None],
+                    timeout_s: float) -> tuple[list[Chunk], Hello | None, int]:
+    """`probe_stream` collected: (the chunks read, the HELLO or None, valid frames)."""
+    items: list[Chunk] = []
+    probe = probe_stream(read_once, request, timeout_s)
+    while True:
+        try:
+            items.append(next(probe))
+        except StopIteration as done:
+            hello, frames = done.value
+            return items, hello, frames
 
 
 @dataclass

@@ -8,7 +8,13 @@ from collections.abc import Iterator
 
 import serial
 
-from host.link.detect import DEFAULT_BAUD, PROBE_TIMEOUT_S, find_coordinator, read_for_frames
+from host.link.detect import (
+    DEFAULT_BAUD,
+    PROBE_TIMEOUT_S,
+    find_coordinator,
+    probe_stream,
+    read_for_frames,
+)
 from host.link.port_io import open_serial, read_chunk, resolve_port, short_error
 from host.link.protocol import Hello, HelloRequest, encode_frame
 from host.link.source import Chunk, Clock, Item, LinkError, LinkEvent, monotonic_clock
@@ -100,14 +106,18 @@ class SerialSource:
     def _confirm_reopened(self) -> Iterator[Item]:
         """Ask the reopened port for HELLO. A device path can come back as another
         device (a pty number reused, a different board plugged in): say so in the
-        stream rather than silently recording it as the same coordinator."""
+        stream rather than silently recording it as the same coordinator. What the
+        probe reads is handed out as it is read, not held until the probe ends (a
+        recorder killed during the probe keeps it)."""
         try:
-            hello = self.probe()
-        except (serial.SerialException, OSError) as exc:
-            if not isinstance(exc, LinkError):
-                return  # lost again while probing: the next read reports it
+            hello, frames = yield from probe_stream(self._read_once, self.request_hello,
+                                                    PROBE_TIMEOUT_S)
+        except (serial.SerialException, OSError):
+            return  # lost again while probing: the next read reports it
+        if frames == 0:
             yield LinkEvent(self.clock(), "port_not_coordinator",
-                            {"port": self.device, "error": str(exc)})
+                            {"port": self.device,
+                             "error": f"no coordinator frame within {PROBE_TIMEOUT_S:g} s"})
             return
         if hello is not None:
             if self.hello is not None and hello.mac != self.hello.mac:

@@ -1,0 +1,126 @@
+"""What a recording needs before its first byte is written: the layout, the camera and
+its calibration, the port (probed: is it a coordinator?), and the session.json they
+describe. Each is refused with a one-line error before the session directory exists."""
+
+from __future__ import annotations
+
+import json
+import socket
+from dataclasses import dataclass
+from pathlib import Path
+
+from host.collect.rebuild import hello_fields
+from host.core.errors import WifiDistanceError
+from host.core.sankhe2019 import WAP, layout_nodes
+from host.core.session import META_FILE, RAW_FILE, NodeInfo, Point, SessionMeta
+from host.link.camera import Calibration, CameraError, FrameSource, PatchTracker
+from host.link.protocol import Hello
+from host.link.replay import ReplaySource
+from host.link.serial_port import SerialSource
+from host.link.source import Clock
+from host.link.sources import open_source
+from host.link.ticks import DEFAULT_TICK_S
+
+
+class RecordError(WifiDistanceError, ValueError):
+    """Input the recorder refuses (one-line message, exit code 2)."""
+
+
+def load_layout(path: Path | None) -> tuple[Point, list[NodeInfo]]:
+    """WAP and nodes from a layout JSON (the `wap` and `nodes` fields of session.json),
+    or the paper's layout."""
+    if path is None:
+        return WAP, layout_nodes()
+    try:
+        raw = json.loads(Path(path).read_text())
+        return Point(**raw["wap"]), [NodeInfo(**n) for n in raw["nodes"]]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise RecordError(f"layout {path}: unusable ({exc})") from exc
+
+
+def load_calibration(path: Path) -> Calibration:
+    try:
+        raw = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise RecordError(f"calibration {path}: unreadable ({exc})") from exc
+    return Calibration.from_dict(raw.get("calibration", raw))
+
+
+def prepare_out(out: Path) -> None:
+    if (out / RAW_FILE).exists() or (out / META_FILE).exists():
+        raise RecordError(f"{out} already holds a session; record into a new directory")
+    if out.exists() and not out.is_dir():
+        raise RecordError(f"{out} exists and is not a directory")
+
+
+@dataclass(frozen=True)
+class CameraInput:
+    source: FrameSource
+    tracker: PatchTracker
+    calibration: Calibration
+    spec: str
+
+
+def open_camera(camera: str | None, calibration_path: Path | None, clock: Clock,
+                wap: Point) -> CameraInput | None:
+    if camera is None:
+        return None
+    if calibration_path is None:
+        raise RecordError("--camera needs --calibration FILE (make one with "
+                          "`python -m host.collect calibrate`)")
+    calibration = load_calibration(calibration_path)
+    try:
+        source = FrameSource(camera, clock=clock, size=calibration.image_size)
+        size = source.frame_size()
+    except CameraError as exc:
+        raise RecordError(str(exc)) from exc
+    if calibration.image_size is not None and size != tuple(calibration.image_size):
+        source.close()
+        raise RecordError(f"camera {camera} delivers {size[0]}x{size[1]} frames but "
+                          f"{calibration_path} was made on {calibration.image_size[0]}x"
+                          f"{calibration.image_size[1]}: calibrate again")
+    return CameraInput(source, PatchTracker(calibration, wap=wap), calibration, camera)
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """Everything opened and checked before a byte is written to disk."""
+
+    source: SerialSource | ReplaySource
+    hello: Hello | None
+    camera: CameraInput | None
+    wap: Point
+    nodes: tuple[NodeInfo, ...]
+
+
+def open_inputs(port: str | None, baud: int, speed: float | None, layout: Path | None,
+                camera: str | None, calibration: Path | None, clock: Clock) -> Inputs:
+    """Layout, camera and port, each refused with a one-line error if unusable."""
+    wap, nodes = load_layout(layout)
+    try:
+        cam = open_camera(camera, calibration, clock, wap)
+    except CameraError as exc:
+        raise RecordError(str(exc)) from exc
+    source = open_source(port, baud=baud, clock=clock, speed=speed)
+    try:
+        source.open()
+        hello = source.probe()
+    except BaseException:
+        source.close()
+        if cam is not None:
+            cam.source.close()
+        raise
+    return Inputs(source, hello, cam, wap, tuple(nodes))
+
+
+def session_meta(name: str, inputs: Inputs, started_utc: str, baud: int) -> SessionMeta:
+    """session.json as it stands when recording starts."""
+    cam = inputs.camera
+    return SessionMeta(
+        name=name, source="collect", tick_s=DEFAULT_TICK_S,
+        wap=inputs.wap, nodes=list(inputs.nodes), started_utc=started_utc,
+        host=socket.gethostname(),
+        firmware=hello_fields(inputs.hello) if inputs.hello else {},
+        camera={"source": cam.spec, "calibration": cam.calibration.to_dict(),
+                "fps": cam.source.fps} if cam else {},
+        extra={"port": inputs.source.description, "baud": baud})
