@@ -1,0 +1,126 @@
+"""Crash safety of `python -m host.collect record` (issue #14): a recorder killed with
+SIGKILL at a random moment, in steady streaming or right after the port came back
+from an unplug (while it asks the reopened port for HELLO), loses at most the last
+second of what the coordinator sent. A real pty stands in for the USB adapter, read
+through pyserial by the recorder in a subprocess.
+
+The moments are drawn at random on every run; the seed is in every failure message
+(set KILL9_SEED to replay one)."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import time
+
+import pytest
+from test_collect_record import start_recorder, wait_for_port_open
+from test_collect_streams import Player, PtyDevice, coordinator_stream
+
+from host.link.protocol import Reading, decode_all
+from host.link.rawlog import read_raw_log, serial_bytes
+
+SEED = int(os.environ.get("KILL9_SEED", random.SystemRandom().randrange(1 << 30)))
+LOSS_BOUND_S = 1.0
+
+
+@pytest.fixture
+def device(tmp_path):
+    dev = PtyDevice(tmp_path / "ttyUSB-coordinator")
+    yield dev
+    dev.close()
+
+
+def _sent_before(player: Player, t: float) -> int:
+    """Bytes the player had written into the pty by wall time t."""
+    return max((n for at, n in player.sent if at <= t), default=0)
+
+
+def _kill(proc) -> float:
+    killed_at = time.monotonic()
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=10)
+    return killed_at
+
+
+def _check(recorded: bytes, sent: bytes, must_have: int, what: str) -> None:
+    """`recorded` is a prefix of `sent` (byte for byte) holding at least its first
+    `must_have` bytes."""
+    assert sent.startswith(recorded), f"{what}: recorded bytes that were never sent"
+    lost = decode_all(sent[len(recorded):must_have])[0] if len(recorded) < must_have else []
+    assert len(recorded) >= must_have, (
+        f"{what}: {must_have - len(recorded)} bytes ({len(lost)} frames) sent more than "
+        f"{LOSS_BOUND_S} s before the kill are missing from raw.bin (KILL9_SEED={SEED})")
+
+
+@pytest.mark.parametrize("trial", range(2))
+def test_kill9_in_steady_streaming_loses_at_most_a_second(device, tmp_path, trial):
+    rng = random.Random(SEED * 10 + trial)
+    stream = coordinator_stream(8.0, seed=trial)
+    out = tmp_path / "session"
+    proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet")
+    wait_for_port_open(device, proc)
+    player = Player(device, stream.chunks, speed=1.0)
+    player.start()
+    delay = rng.uniform(1.2, 4.0)
+    time.sleep(delay)
+    killed_at = _kill(proc)
+    player.stop.set()
+    player.join()
+    recorded = serial_bytes(read_raw_log(out / "raw.bin"))
+    must_have = _sent_before(player, killed_at - LOSS_BOUND_S)
+    assert must_have > 0
+    _check(recorded, stream.data, must_have, f"killed {delay:.2f} s into the stream")
+    messages, stats = decode_all(recorded)
+    assert stats.crc_failures == 0 and any(isinstance(m, Reading) for m in messages)
+
+
+def boot_noise(seconds: float, start_t: float) -> list[tuple[float, bytes]]:
+    """What an ESP8266 prints while it boots after the port's DTR reset it (ROM text at
+    74880 baud, garbage at 115200): bytes, no frame; a final 0x00 ends the junk."""
+    junk = b"\xf2\x8c\x1c ets Jan  8 2013,rst cause:2, boot mode:(3,6)\r\n"
+    count = int(seconds / 0.02)
+    return [(start_t - seconds + 0.02 * k, junk + (b"\x00" if k == count - 1 else b""))
+            for k in range(count)]
+
+
+NOISE_S = 0.8
+
+
+@pytest.mark.parametrize("trial", range(3))
+def test_kill9_right_after_a_reconnect_loses_at_most_a_second(device, tmp_path, trial):
+    """The replugged coordinator boots (0.8 s of noise), then streams; it never answers
+    HELLO, so the recorder's probe of the reopened port runs until 1 s after the first
+    valid frame. Killed inside that probe, the recorder must already have written
+    everything it read more than a second before."""
+    rng = random.Random(SEED * 10 + 5 + trial)
+    stream = coordinator_stream(6.0, seed=10 + trial)
+    half = len(stream.chunks) // 3
+    first_part = stream.chunks[:half]
+    second_part = boot_noise(NOISE_S, stream.chunks[half][0]) + stream.chunks[half:]
+    out = tmp_path / "session"
+    proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet")
+    wait_for_port_open(device, proc)
+    first = Player(device, first_part, speed=2.0)
+    first.run()
+    time.sleep(0.3)  # the recorder has read it all before the unplug
+    device.unplug()
+    time.sleep(0.3)
+    device.plug()
+    wait_for_port_open(device, proc, timeout_s=3.0)  # reopened and asking for HELLO
+    second = Player(device, second_part, speed=1.0)
+    second.start()
+    delay = rng.uniform(1.1, NOISE_S + 0.9)  # inside the probe, past the 1 s bound
+    time.sleep(delay)
+    killed_at = _kill(proc)
+    second.stop.set()
+    second.join()
+    first_bytes = b"".join(c for _, c in first_part)
+    recorded = serial_bytes(read_raw_log(out / "raw.bin"))
+    assert recorded.startswith(first_bytes), f"bytes from before the unplug lost ({SEED})"
+    names = [e["event"] for _, e in read_raw_log(out / "raw.bin").events()]
+    assert names[:3] == ["recording_started", "port_lost", "port_reopened"], names
+    _check(recorded[len(first_bytes):], b"".join(c for _, c in second_part),
+           _sent_before(second, killed_at - LOSS_BOUND_S),
+           f"killed {delay:.2f} s after the reconnect")
