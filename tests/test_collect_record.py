@@ -239,6 +239,10 @@ def test_recording_can_be_replayed_as_the_source(device, tmp_path):
     original, replayed = load_session(first).ticks, load_session(copy).ticks
     assert json.dumps(original.rssi_dbm.tolist()) == json.dumps(replayed.rssi_dbm.tolist())
     assert all(isinstance(r, Reading) for _, r in decode_raw(copy / "raw.bin").readings)
+    # The copy keeps the recorded time span (not the fraction of a second the replay took).
+    span = decode_raw(first / "raw.bin").duration_s
+    assert abs(decode_raw(copy / "raw.bin").duration_s - span) < 0.05 and span > 0.5
+    assert abs(read_meta(copy).extra["duration_s"] - read_meta(first).extra["duration_s"]) < 0.5
 
 
 def test_fault_stream_counts_damage_without_losing_good_frames(device, tmp_path):
