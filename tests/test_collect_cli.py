@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -101,6 +102,22 @@ def test_help_lists_every_command_and_record_is_the_default():
         assert command in text
     missing_out = cli("--port", "loop://")
     assert missing_out.returncode == 2 and "--out" in missing_out.stderr
+
+
+def test_calibrate_as_the_readme_says_needs_no_camera_with_points(tmp_path):
+    """README step 2 (`calibrate --camera 0 --points ...`) on a machine without that
+    camera writes cal.json, which README step 3 reads (`--calibration cal.json`)."""
+    points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    run = subprocess.run([sys.executable, "-m", "host.collect", "calibrate", "--camera",
+                          str(tmp_path / "no-such-camera.avi"), "--points", *points],
+                         cwd=tmp_path, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.startswith("wrote cal.json")
+    assert "note: no preview" in run.stderr
+    saved = json.loads((tmp_path / "cal.json").read_text())["calibration"]
+    assert saved["pixel_points"][0] == pytest.approx([float(p) for p in points[0].split(",")])
+    assert not (tmp_path / "cal.png").exists()
 
 
 def test_record_with_camera_video_gives_distance_on_ticks(tmp_path):

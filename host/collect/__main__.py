@@ -80,12 +80,13 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Mark the corners where reference nodes 1..4 stand, in "
                                      "that order: click them in a frame from --camera, or "
                                      "pass --points (headless).")
-    cal.add_argument("--camera", help="device index or video file (its first frame is used)")
+    cal.add_argument("--camera", help="device index or video file (its first frame is used; "
+                                      "optional with --points: it gives the preview and "
+                                      "the image size)")
     cal.add_argument("--points", nargs=4, metavar="U,V", help="corner pixels of nodes 1..4")
     cal.add_argument("--layout", type=Path, help="layout JSON (default: the paper's layout)")
-    cal.add_argument("--out", type=Path, default=Path("calibration.json"),
-                     help="calibration JSON to write (default %(default)s; a .png preview "
-                          "goes next to it)")
+    cal.add_argument("--out", type=Path, default=Path("cal.json"),
+                     help="calibration JSON to write (a .png preview goes next to it)")
 
     imp = sub.add_parser("import-sankhe2019", help="convert the authors' CSV files to sessions")
     imp.add_argument("csv", type=Path, help="one of their *_sorted.csv files, or a folder of "
@@ -140,8 +141,12 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     from host.collect.inputs import load_layout
 
     _, nodes = load_layout(args.layout)
-    cal = calibrate(args.camera, args.points, nodes, args.out)
-    print(f"wrote {args.out}: homography from pixels {list(cal.pixel_points)}")
+    result = calibrate(args.camera, args.points, nodes, args.out)
+    preview = f"; preview {result.preview}" if result.preview else ""
+    print(f"wrote {args.out}: homography from pixels "
+          f"{list(result.calibration.pixel_points)}{preview}")
+    if result.note:
+        print(f"note: {result.note}", file=sys.stderr)
     return 0
 
 

@@ -11,6 +11,7 @@ and the arena outline drawn, to check by eye.
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -95,13 +96,31 @@ def draw_preview(frame: np.ndarray, calibration: Calibration) -> np.ndarray:
     return shown
 
 
+@dataclass(frozen=True)
+class CalibrationResult:
+    calibration: Calibration
+    preview: Path | None  # the PNG drawn from the camera's first frame, if there was one
+    note: str | None  # why there is no preview (the camera could not be read), if so
+
+
 def calibrate(camera: str | None, points: list[str] | None, nodes: list[NodeInfo],
-              out: Path) -> Calibration:
-    """Build the calibration, write it as JSON to `out` (and a preview next to it)."""
-    frame = first_frame(camera) if camera is not None else None
+              out: Path) -> CalibrationResult:
+    """Build the calibration, write it as JSON to `out` (and a preview next to it).
+
+    With --points the camera is optional: its first frame, if it can be read, gives the
+    image size (which `record` checks) and the preview; if it cannot, the calibration is
+    written without them."""
+    frame, note = None, None
     if points:
         pixel = parse_points(points)
-    elif frame is not None:
+        if camera is not None:
+            try:
+                frame = first_frame(camera)
+            except CameraError as exc:
+                note = (f"no preview and no image size check: {exc} (the calibration "
+                        "comes from --points alone)")
+    elif camera is not None:
+        frame = first_frame(camera)
         pixel = pick_points(frame)
     else:
         raise CameraError("calibrate needs --camera SRC (to click corners) or --points")
@@ -110,6 +129,8 @@ def calibrate(camera: str | None, points: list[str] | None, nodes: list[NodeInfo
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"camera": camera, "calibration": calibration.to_dict()},
                               indent=2) + "\n")
+    preview = None
     if frame is not None:
-        cv2.imwrite(str(out.with_suffix(".png")), draw_preview(frame, calibration))
-    return calibration
+        preview = out.with_suffix(".png")
+        cv2.imwrite(str(preview), draw_preview(frame, calibration))
+    return CalibrationResult(calibration, preview, note)
