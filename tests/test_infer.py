@@ -46,12 +46,13 @@ def test_replay_prints_estimates_and_running_mae_then_exits_0(model_path: Path,
     proc = subprocess.run([*INFER, "--onnx", str(model_path), "--replay", str(recording),
                            "--fast"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
-    lines = proc.stdout.splitlines()
+    lines = [ln for ln in proc.stdout.splitlines() if not ln.startswith("# ")]
     estimates = [ln for ln in lines if " m  p=" in ln]
     assert len(lines) == 400 - 1 and len(estimates) >= 370  # 20 s of ticks; 1 s to fill
     assert "MAE" in estimates[-2] and "truth" in estimates[-2]
     assert "filling the window" in lines[0]
-    assert "end of source" in proc.stderr and "running MAE against the camera" in proc.stderr
+    summary = proc.stdout.splitlines()[-2:]  # the summary ends stdout
+    assert "end of source" in summary[0] and "running MAE against the camera" in summary[1]
     assert "Traceback" not in proc.stderr
 
 
@@ -292,9 +293,10 @@ def test_replay_in_real_time_stops_cleanly_on_ctrl_c(model_path: Path, recording
     out.wait_for(lambda ls: len(ls) >= 25, timeout_s=20)  # real time: ~1.3 s of ticks
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=10) == 0
-    stderr = proc.stderr.read()
-    assert "interrupted" in stderr and "Traceback" not in stderr
-    assert len(out.all) < 200  # it was really pacing, not racing through 20 s of data
+    assert "Traceback" not in proc.stderr.read()
+    lines = out.drain()
+    assert any(ln.startswith("# interrupted") for ln in lines[-2:])  # the summary, on stdout
+    assert len(lines) < 200  # it was really pacing, not racing through 20 s of data
 
 
 REPO = Path(__file__).resolve().parents[1]
@@ -313,15 +315,50 @@ def test_sim_source_runs_simulator_and_firmware_sil_with_two_targets(
     assert "0 CRC failures" in captured.err and "running MAE" in captured.err
 
 
+@pytest.mark.skipif(not SIL.is_file(), reason="SIL binary not built (make sil)")
+def test_sim_session_with_sil_is_a_session_that_trains_and_replays(tmp_path: Path) -> None:
+    """The README's no-hardware path: one command gives a session with raw.bin (through
+    the firmware SIL) and camera.csv; it has training windows and replays with truth."""
+    from host.core.session import load_session
+    from host.learning.dataset import make_windows, prepare_session
+
+    out = tmp_path / "sim-day1"
+    made = subprocess.run([sys.executable, "-m", "host.sim", "session", "--out", str(out),
+                           "--day", "1", "--minutes", "0.5", "--sil"], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0, made.stderr
+    assert {"raw.bin", "camera.csv", "ticks.csv", "session.json"} <= {
+        p.name for p in out.iterdir()}
+    windows = make_windows([prepare_session(load_session(out))])
+    assert len(windows) > 400  # 30 s of ticks with a camera distance
+    replay = subprocess.run([*INFER, "--onnx", str(REPO / "models" / "lstm.onnx"),
+                             "--replay", str(out), "--speed", "max", "--quiet"], cwd=REPO,
+                            capture_output=True, text=True, timeout=120)
+    assert replay.returncode == 0, replay.stderr
+    assert "running MAE against the camera" in replay.stdout and "0 CRC failures" in replay.stdout
+
+
+def test_replaying_a_session_without_raw_bin_says_what_it_is(model_path: Path,
+                                                             tmp_path: Path) -> None:
+    out = tmp_path / "ticks-only"
+    made = subprocess.run([sys.executable, "-m", "host.sim", "session", "--out", str(out),
+                           "--minutes", "0.1"], cwd=REPO, capture_output=True, text=True)
+    assert made.returncode == 0, made.stderr
+    proc = subprocess.run([*INFER, "--onnx", str(model_path), "--replay", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "a session without raw.bin" in proc.stderr and "--sil" in proc.stderr
+
+
 def test_bundled_demo_with_shipped_model_exits_0() -> None:
     """What `make demo` runs, played as fast as possible."""
     proc = subprocess.run([*INFER, "--onnx", str(REPO / "models" / "lstm.onnx"), "--fast"],
                           capture_output=True, text=True, timeout=120, cwd=REPO)
     assert proc.returncode == 0, proc.stderr
-    assert "host/data/demo" in proc.stderr and "running MAE against the camera" in proc.stderr
+    assert "host/data/demo" in proc.stderr and "running MAE against the camera" in proc.stdout
     estimates = [ln for ln in proc.stdout.splitlines() if " m  p=" in ln]
     assert len(estimates) > 1000 and "MAE" in estimates[-2] and ", constant " in estimates[-2]
-    assert "constant baseline over the same ticks" in proc.stderr
+    assert "constant baseline over the same ticks" in proc.stdout.splitlines()[-1]
     with open(REPO / "host" / "data" / "demo" / "session.json") as f:
         assert json.load(f)["extra"]["day"] == 0  # a layout the shipped model was trained on
 
@@ -440,3 +477,41 @@ def test_firmware_fault_stream_degrades_then_withholds_then_recovers(
     summary = json.loads((REPO / "tests" / "vectors" / "coordinator_faults.summary.json")
                          .read_text())
     assert f"{summary['serial']['frames_corrupted']} CRC failures" in captured.err
+
+
+def _on_a_terminal(args: list[str]) -> tuple[str, str, int]:
+    """host.infer with its stdout on a real pty (a terminal); (stdout, stderr, status)."""
+    master, slave = os.openpty()
+    proc = subprocess.Popen([*INFER, *args], stdout=slave, stderr=subprocess.PIPE, text=True)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 65536)
+        except OSError:  # EIO: the process has exited and closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    err = proc.stderr.read()
+    return b"".join(chunks).decode().replace("\r\n", "\n"), err, proc.wait(timeout=30)
+
+
+def test_on_a_terminal_one_status_line_per_target_under_a_legend(model_path: Path,
+                                                                  recording: Path) -> None:
+    out, err, status = _on_a_terminal(["--onnx", str(model_path), "--replay",
+                                       str(recording), "--speed", "max"])
+    assert status == 0, err
+    assert out.startswith("# one line per target, updated in place")
+    assert "seconds since each node's last reading" in out and "constant baseline" in out
+    assert "\x1b[1F" in out  # the target's line is redrawn in place ...
+    lines = out.splitlines()
+    assert sum("target 0" in ln for ln in lines) < 100  # ... not 399 lines scrolling by
+    last = [ln for ln in lines if "target 0" in ln][-1]
+    assert last.split("\x1b[J")[-1].lstrip().startswith("19.95 s  target 0")  # last tick
+    assert lines[-2].startswith("# end of source") and "running MAE" in lines[-1]
+    full, _, status = _on_a_terminal(["--onnx", str(model_path), "--replay", str(recording),
+                                      "--fast", "--lines"])  # --fast: the old name, kept
+    assert status == 0
+    assert "\x1b[" not in full and sum("target 0" in ln for ln in full.splitlines()) == 399

@@ -5,25 +5,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
-from host.core.cli import add_commands, make_parser, run_tool
+from host.core.cli import add_commands, make_parser, parse_speed, run_tool
 from host.core.session import SessionError
 from host.link.detect import DEFAULT_BAUD
 
 COMMANDS = ("record", "dump", "rebuild", "calibrate", "import-sankhe2019")
 EXIT_BAD_INPUT = 2
-
-
-def _speed(text: str) -> float:
-    if text in ("max", "inf", "0"):
-        return math.inf
-    value = float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError("speed must be > 0, or 'max'")
-    return value
 
 
 TOOL = "host.collect"
@@ -61,8 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--calibration", type=Path, help="calibration JSON from `calibrate` "
                                                       "(needed with --camera)")
     rec.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    rec.add_argument("--speed", type=_speed, default=1.0,
-                     help="replay speed when --port is a recording: factor or 'max'")
+    rec.add_argument("--speed", type=parse_speed, default=1.0,
+                     help="replay speed when --port is a recording: a factor of real time, "
+                          "or 'max' (as fast as possible)")
     rec.add_argument("--name", help="session name (default: the directory name)")
     rec.add_argument("--quiet", action="store_true", help="no live status line")
     rec.add_argument("--status-every", type=float, metavar="S",

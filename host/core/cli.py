@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import functools
 import importlib.metadata
+import math
 import sys
 from collections.abc import Callable
 from typing import NoReturn
@@ -87,3 +88,17 @@ def add_commands(parser: ToolParser, **kwargs: object) -> argparse._SubParsersAc
         parser_class=functools.partial(ToolParser, tool=parser.tool,
                                        formatter_class=HelpFormatter),
         **kwargs)  # type: ignore[arg-type]
+
+
+def parse_speed(text: str) -> float:
+    """A replay speed as every tool takes it (`--speed`): a factor of real time, or
+    `max` (also `inf`, `0`) for as fast as possible (math.inf)."""
+    if text.strip().lower() in ("max", "inf", "0"):
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a speed: {text!r} (a factor, or 'max')") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError("speed must be > 0, or 'max'")
+    return value

@@ -4,12 +4,16 @@ Sources: `--port PORT` (a device path, a glob, a pyserial URL, or `auto` to find
 the coordinator among USB serial adapters; repeat `--port` to read several
 coordinators at once, one estimate stream per target across all of them and still
 one onnxruntime call per tick), `--replay RECORDING` (a session
-directory or a raw.bin file; real time, `--speed X` or `--fast`), `--sim` (a
+directory or a raw.bin file; real time, `--speed X` or `--speed max`), `--sim` (a
 fresh simulated session pushed through the firmware's SIL build). With no
 source the bundled demo recording is replayed in real time: a new session in a
 furniture layout the shipped model was trained on (simulated day 0, seed 11),
 the way a lab uses it in its own room. `--sim` defaults to day 3, a layout the
 model never saw (its "new room" case; see models/README.md).
+
+On a terminal the estimates are one status line per target, redrawn in place under
+a legend; piped, or with `--lines`, every tick prints its full line per target. The
+summary at the end goes to stdout (to stderr with `--json`, whose stdout is JSON only).
 
 Exit status: 0 at the end of a recording or on Ctrl-C, 2 for a model file or a
 source that cannot be used (one line on stderr, before any data is read).
@@ -28,13 +32,14 @@ from typing import IO
 
 import numpy as np
 
-from host.core.cli import make_parser, report_error
+from host.core.cli import make_parser, parse_speed, report_error
 from host.core.session import META_FILE, SessionError, SessionMeta, read_meta
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
 from host.link.replay import ReplaySource
 from host.link.serial_port import SerialSource
 from host.link.source import LinkError, Source, monotonic_clock
+from host.runtime.console import ConsoleWriter
 from host.runtime.estimator import DEFAULT_MAX_AGE_S, DEFAULT_STALE_AFTER_S, LiveEstimator
 from host.runtime.onnx_model import DistanceModel, ModelError, load_model
 from host.runtime.output import (
@@ -58,7 +63,7 @@ TOOL = "host.infer"
 def build_parser() -> argparse.ArgumentParser:
     p = make_parser(TOOL, __doc__)
     p.add_argument("--onnx", type=Path, default=DEFAULT_MODEL,
-                   help="exported model (python -m export), default %(default)s")
+                   help="exported model (python -m export)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--port", action="append", metavar="PORT",
                      help="serial device, glob or pyserial URL; 'auto' to detect. Repeat "
@@ -69,16 +74,20 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--sim", action="store_true",
                      help="simulate a session (host.sim + firmware SIL) and play it back")
     pace = p.add_mutually_exclusive_group()
-    pace.add_argument("--speed", type=float, default=1.0,
-                      help="replay speed, 1 = real time (default)")
-    pace.add_argument("--fast", action="store_true", help="replay as fast as possible")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD,
-                   help="serial baud rate (default %(default)s)")
+    pace.add_argument("--speed", type=parse_speed, default=1.0,
+                      help="replay speed: a factor of real time, or 'max' (as fast as "
+                           "possible)")
+    pace.add_argument("--fast", action="store_true",
+                      help="deprecated: the same as --speed max")
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="serial baud rate")
     p.add_argument("--stale-after", type=float, default=DEFAULT_STALE_AFTER_S, metavar="S",
-                   help="a node silent this long marks estimates degraded (default %(default)s)")
+                   help="a node silent this long marks estimates degraded")
     p.add_argument("--max-age", type=float, default=DEFAULT_MAX_AGE_S, metavar="S",
-                   help="a window holding older data gives no estimate (default %(default)s)")
+                   help="a window holding older data gives no estimate")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
+    p.add_argument("--lines", action="store_true",
+                   help="on a terminal too, a full line per target per tick (instead of "
+                        "one status line per target redrawn in place)")
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="also write every row as CSV")
     p.add_argument("--force", action="store_true", help="let --out replace an existing file")
     p.add_argument("--quiet", action="store_true", help="no per-tick lines, summary only")
@@ -86,11 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="onnxruntime intra-op threads (default: all cores)")
     sim = p.add_argument_group("--sim options")
     sim.add_argument("--sim-day", type=int, default=3,
-                     help="furniture layout (day) 0-15 (default %(default)s: a layout the "
+                     help="furniture layout (day) 0-15 (the default is a layout the "
                           "shipped model was NOT trained on, so expect it to do no better "
                           "than the constant; days 0-2 and 4-11 are the trained layouts)")
-    sim.add_argument("--sim-minutes", type=float, default=1.0, help="default %(default)s")
-    sim.add_argument("--sim-seed", type=int, default=7, help="default %(default)s")
+    sim.add_argument("--sim-minutes", type=float, default=1.0, help="session length")
+    sim.add_argument("--sim-seed", type=int, default=7, help="session seed")
     sim.add_argument("--sim-targets", type=int, default=1, help="target nodes (ids 0, 5, 6 ...)")
     return p
 
@@ -112,8 +121,6 @@ def _recording_dir(path: Path) -> Path:
 
 def _plan(args: argparse.Namespace, scratch: Path) -> SourcePlan:
     speed = math.inf if args.fast else args.speed
-    if speed <= 0:
-        raise LinkError(f"--speed must be positive, got {args.speed}")
     if args.port is not None:
         return SourcePlan(_ports(args.port, args.baud), paced=True, speed=1.0, meta=None,
                           directory=None)
@@ -143,11 +150,18 @@ def _ports(ports: list[str], baud: int) -> SerialSource | MergedSource:
     return sources[0] if len(sources) == 1 else MergedSource(sources)
 
 
+def _console(args: argparse.Namespace) -> bool:
+    """Status lines redrawn in place: text output to a terminal, unless --lines."""
+    return not (args.quiet or args.json or args.lines) and sys.stdout.isatty()
+
+
 def _writers(args: argparse.Namespace, model: DistanceModel, labels: tuple[str, ...],
              csv_file: IO[str] | None) -> list[EstimateWriter]:
     edges = model.meta.bin_edges_m
     writers: list[EstimateWriter] = []
-    if not args.quiet:
+    if _console(args):
+        writers.append(ConsoleWriter(sys.stdout, edges, labels))
+    elif not args.quiet:
         writers.append(JsonLinesWriter(sys.stdout, edges) if args.json
                        else TextWriter(sys.stdout, edges))
     if csv_file is not None:
@@ -229,7 +243,17 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         for w in writers:
             w.write(result, columns)
 
-    loop = TickLoop(estimator, on_tick, on_event=_note)
+    console = next((w for w in writers if isinstance(w, ConsoleWriter)), None)
+
+    def on_event(text: str) -> None:
+        if console is None:
+            _note(text)
+            return
+        console.pause()  # the note goes where the status block was; the block below it
+        _note(text)
+        console.resume()
+
+    loop = TickLoop(estimator, on_tick, on_event=on_event)
     settle_heap()
     stop = threading.Event()
     interrupted = False
@@ -249,12 +273,17 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     finally:
         for w in writers:
             w.close()
-    _summary(loop, model, error, truth is not None, interrupted)
+    _summary(loop, model, error, truth is not None, interrupted,
+             sys.stderr if args.json else sys.stdout)
     return 0
 
 
 def _summary(loop: TickLoop, model: DistanceModel, error: RunningComparison, has_truth: bool,
-             interrupted: bool) -> None:
+             interrupted: bool, out: IO[str]) -> None:
+    """The run summed up, on stdout (stderr when stdout carries JSON lines)."""
+    def _note(text: str) -> None:
+        print(f"# {text}", file=out, flush=True)
+
     s = loop.stats
     frames, crc_failures = loop.frame_counts()
     ending = "interrupted" if interrupted else "end of source"

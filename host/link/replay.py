@@ -39,6 +39,12 @@ class ReplaySource:
         return "as fast as possible" if math.isinf(self.speed) else f"{self.speed:g}x real time"
 
     def open(self) -> None:
+        if not self.path.exists() and (self.path.parent / "session.json").is_file():
+            folder = self.path.parent
+            raise LinkError(
+                f"{folder}: a session without raw.bin (a tick table only, as `host.sim "
+                "session` writes it), so there is no serial stream to replay; "
+                "`python -m host.sim session --sil --out DIR` writes a session with one")
         try:
             contents = read_raw_log(self.path)
         except RawLogError as exc:

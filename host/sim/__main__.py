@@ -15,6 +15,7 @@ from host.sim.frames import render_sequence
 from host.sim.generate import simulate
 from host.sim.scenario import load_scenario
 from host.sim.session_files import write_sim_session
+from host.sim.sil_recording import simulate_recording
 from host.sim.stats import check_against, format_stats, session_stats
 
 DEFAULT_MINUTES = 30.0
@@ -29,6 +30,8 @@ def cmd_session(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if (out / META_FILE).exists() and not args.force:
         raise SessionError(f"{out} already holds a session (use --force to overwrite it)")
+    if args.sil:
+        return _session_through_sil(args, out)
     scenario = _scenario(args)
     result = simulate(scenario, args.day, args.minutes, args.seed,
                       scenario_label=str(args.scenario or "default"), name=out.name)
@@ -36,6 +39,22 @@ def cmd_session(args: argparse.Namespace) -> int:
     print(f"wrote {out}: {len(result.ticks)} ticks, {len(result.camera.t_s)} camera frames, "
           f"{sum(len(t.t_s) for t in result.traces.values())} trace rows "
           f"(scenario {scenario.name}, day {args.day}, seed {args.seed})")
+    return 0
+
+
+def _session_through_sil(args: argparse.Namespace, out: Path) -> int:
+    """The simulated session plus raw.bin: the coordinator's serial stream from the
+    firmware's SIL build run on the session's traces (host.sim.sil_recording)."""
+    if args.scenario is not None:
+        raise SessionError("--sil runs the default scenario only (drop --scenario, or run "
+                           "firmware/build/sil/rssi_sil on the session's traces.csv)")
+    simulate_recording(out, day=args.day, minutes=args.minutes, seed=args.seed,
+                       targets=args.targets + 1)
+    meta = load_session(out).meta
+    print(f"wrote {out}: a simulated session with raw.bin from the firmware SIL "
+          f"(day {args.day}, seed {args.seed}, {args.minutes:g} min, "
+          f"{len(meta.target_ids)} target(s)); train on it with `python -m host.train "
+          f"--data {out}`, replay it with `python -m host.infer --replay {out}`")
     return 0
 
 
@@ -122,6 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="session seed (default 0)")
     s.add_argument("--targets", type=int, default=0,
                    help="extra targets (ids 5, 6, ...) on robots of their own")
+    s.add_argument("--sil", action="store_true",
+                   help="also write raw.bin: the coordinator's serial stream from the "
+                        "firmware's SIL build (`make sil`) run on the traces, so the "
+                        "session replays like a recording (host.infer --replay)")
     s.add_argument("--force", action="store_true", help="overwrite an existing session")
     s.set_defaults(func=cmd_session)
 
