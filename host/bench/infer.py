@@ -289,7 +289,7 @@ def main(argv: list[str]) -> int:
                    help="onnxruntime intra-op threads for end-to-end and capacity "
                         "(default: all cores, as host.infer)")
     p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS),
-                   help="which measurements to run (default: all)")
+                   help="which measurements to run")
     args = p.parse_args(argv)
 
     import onnxruntime

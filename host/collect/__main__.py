@@ -44,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "URL (socket://host:port, rfc2217://, loop://) or a raw.bin "
                                     "to replay; omitted: find the coordinator by USB VID:PID "
                                     "and HELLO")
-    rec.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="default %(default)s")
+    rec.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="serial baud rate")
     rec.add_argument("--layout", type=Path, help="JSON with `wap` and `nodes` as in "
                                                  "session.json (default: the paper's layout)")
     rec.add_argument("--camera", help="camera device index (0) or a video file")
@@ -57,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--name", help="session name (default: the directory name)")
     rec.add_argument("--quiet", action="store_true", help="no live status line")
     rec.add_argument("--status-every", type=float, metavar="S",
-                     help="status line interval (default 1 s on a terminal, 10 s otherwise)")
+                     help="status line interval (default: 1 s on a terminal, 10 s otherwise)")
 
     dump = sub.add_parser("dump", help="print what a raw.bin (or session) holds")
     dump.add_argument("file", type=Path, help="raw.bin or session directory")
@@ -165,7 +165,7 @@ HANDLERS = {"record": _run_record, "dump": _run_dump, "rebuild": _run_rebuild,
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help"):
+    if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, "record")  # `python -m host.collect --port ...` records
     parser = build_parser()
     args = parser.parse_args(argv)

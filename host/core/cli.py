@@ -11,7 +11,6 @@ bug and shows its traceback.
 from __future__ import annotations
 
 import argparse
-import functools
 import importlib.metadata
 import math
 import sys
@@ -35,7 +34,15 @@ def package_version() -> str:
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter,
                     argparse.ArgumentDefaultsHelpFormatter):
-    """The module docstring as written, and every option's default after its help."""
+    """The module docstring as written, and every option's default after its help.
+
+    An option without a value by default (None, or a flag's False) shows none: its help
+    says in words what happens without it ("default: the paper's layout")."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
 
 
 class ToolParser(argparse.ArgumentParser):
@@ -55,9 +62,13 @@ def make_parser(tool: str, description: str | None, **kwargs: object) -> ToolPar
     kwargs.setdefault("formatter_class", HelpFormatter)
     parser = ToolParser(prog=f"python -m {tool}", description=description, tool=tool,
                         **kwargs)
-    parser.add_argument("--version", action="version",
-                        version=f"{tool} ({PACKAGE}) {package_version()}")
+    _add_version(parser)
     return parser
+
+
+def _add_version(parser: ToolParser) -> None:
+    parser.add_argument("--version", action="version",
+                        version=f"{parser.tool} ({PACKAGE}) {package_version()}")
 
 
 def report_error(tool: str, message: object) -> None:
@@ -84,10 +95,13 @@ def run_tool(tool: str, body: Callable[[], int]) -> int:
 
 def add_commands(parser: ToolParser, **kwargs: object) -> argparse._SubParsersAction:
     """Sub-commands whose parsers follow the same convention as `parser`."""
-    return parser.add_subparsers(
-        parser_class=functools.partial(ToolParser, tool=parser.tool,
-                                       formatter_class=HelpFormatter),
-        **kwargs)  # type: ignore[arg-type]
+    def command_parser(**command_kwargs: object) -> ToolParser:
+        command = ToolParser(tool=parser.tool, formatter_class=HelpFormatter,
+                             **command_kwargs)
+        _add_version(command)  # `TOOL COMMAND --version` answers too
+        return command
+
+    return parser.add_subparsers(parser_class=command_parser, **kwargs)  # type: ignore[arg-type]
 
 
 def parse_speed(text: str) -> float:

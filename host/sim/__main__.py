@@ -134,11 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="session directory to create")
     s.add_argument("--scenario", help="scenario JSON (default: the paper's layout)")
     s.add_argument("--day", type=int, default=0,
-                   help="furniture layout / day index (default scenario: 0-15; 0-3 are the "
+                   help="furniture layout / day index (0-15 in the default scenario: 0-3 are the "
                         "testbed's, 4-15 extra layouts)")
     s.add_argument("--minutes", type=float, default=DEFAULT_MINUTES,
-                   help=f"session length (default {DEFAULT_MINUTES:g})")
-    s.add_argument("--seed", type=int, default=0, help="session seed (default 0)")
+                   help="session length")
+    s.add_argument("--seed", type=int, default=0, help="session seed")
     s.add_argument("--targets", type=int, default=0,
                    help="extra targets (ids 5, 6, ...) on robots of their own")
     s.add_argument("--sil", action="store_true",
@@ -152,9 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Render 1280x720 frames of the robot's red patch (perspective, "
                                    "blur, noise, lighting change, red distractors).")
     f.add_argument("--out", required=True, help="a directory (PNGs) or a .mp4/.avi file")
-    f.add_argument("--count", type=int, default=100, help="number of frames (default 100)")
+    f.add_argument("--count", type=int, default=100, help="number of frames")
     f.add_argument("--seed", type=int, default=0)
-    f.add_argument("--speed", type=float, default=0.3, help="robot speed, m/s (default 0.3)")
+    f.add_argument("--speed", type=float, default=0.3, help="robot speed, m/s")
     f.add_argument("--scenario", help="scenario JSON (default: the paper's layout)")
     f.add_argument("--no-distractors", action="store_true", help="no red distractor objects")
     f.add_argument("--no-lighting-change", action="store_true",
@@ -181,7 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--distances", type=float, nargs="+", default=[0.5, 1.0, 2.0, 3.0],
                    help="target distances to evaluate (m)")
     c.add_argument("--samples", type=int, default=1,
-                   help="independent readings per estimate (default 1)")
+                   help="independent readings per estimate")
     c.set_defaults(func=cmd_crb)
 
     r = sub.add_parser("report", help="calibration table and plots for docs/simulator.md",

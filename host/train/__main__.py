@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="loso: seconds of the held-out session used for adaptation")
     p.add_argument("--loso-groups", type=int, default=d.loso_groups, metavar="G",
                    help="loso: deal the sessions (name order) into G folds, session i into "
-                        "fold i mod G (default 0: one session per fold)")
+                        "fold i mod G (0: one session per fold)")
     p.add_argument("--refit", action="store_true",
                    help="after the folds, train the checkpoint's model on every window")
     p.add_argument("--eval-every", type=int, default=d.eval_every,
