@@ -124,3 +124,31 @@ def test_kill9_right_after_a_reconnect_loses_at_most_a_second(device, tmp_path, 
     _check(recorded[len(first_bytes):], b"".join(c for _, c in second_part),
            _sent_before(second, killed_at - LOSS_BOUND_S),
            f"killed {delay:.2f} s after the reconnect")
+
+
+def test_raw_bin_that_cannot_be_written_stops_the_recording_and_says_so(device, tmp_path):
+    """A full disk (here: a file size limit) ends the recording at once, with one line,
+    instead of reading on into a queue that nothing writes."""
+    import resource
+    import subprocess
+    import sys
+
+    from test_collect_record import ROOT
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+    out = tmp_path / "session"
+    proc = subprocess.Popen([sys.executable, "-m", "host.collect", "--port", str(device.link),
+                             "--out", str(out), "--quiet"], cwd=ROOT, preexec_fn=limit,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for_port_open(device, proc)
+    player = Player(device, coordinator_stream(30.0).chunks, speed=10.0)
+    player.start()
+    _, err = proc.communicate(timeout=30)
+    player.stop.set()
+    player.join()
+    assert proc.returncode == 1, err
+    assert "raw.bin writer stopped: [Errno 27] File too large" in err
+    assert "(raw.bin write failed)" in err and "Traceback" not in err
+    assert 15_000 < (out / "raw.bin").stat().st_size <= 20_000

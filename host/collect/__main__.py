@@ -96,7 +96,7 @@ def _run_record(args: argparse.Namespace) -> int:
         name=args.name, quiet=args.quiet, status_interval_s=args.status_every))
     for line in summary.lines():
         print(line, file=sys.stderr)
-    return 0
+    return 1 if summary.stopped_by == "raw.bin write failed" else 0
 
 
 def _run_dump(args: argparse.Namespace) -> int:

@@ -108,6 +108,7 @@ def record(opts: RecordOptions, log: TextIO = sys.stderr) -> RecordSummary:
     source, hello = inputs.source, inputs.hello
     # Session time is the source's clock: the wall clock for a port, the recorded times
     # for a replay (so a recording made from a replay keeps the span it was recorded in).
+    # A replay's clock is one float the reader thread sets: safe to read from any thread.
     clock = source.clock
     print(f"recording from {source.description}"
           + (f": coordinator fw {hello.fw_version}, MAC {hello.mac}, channel {hello.channel}"
@@ -151,7 +152,7 @@ def record(opts: RecordOptions, log: TextIO = sys.stderr) -> RecordSummary:
 
 def _finish(supervisor: Supervisor, elapsed_s: float, stopped_by: str) -> RecordSummary:
     supervisor.close_line()
-    for who in ("reader", "camera"):
+    for who in ("reader", "serial", "camera"):
         if supervisor.finished.get(who):
             supervisor.print(str(supervisor.finished[who]))
     out, meta = supervisor.out, supervisor.meta

@@ -68,7 +68,7 @@ class RawRecorder(threading.Thread):
     def run(self) -> None:
         self._t_s = self.clock()
         self.raw.write_event(self._t_s, "recording_started", port=self.port)
-        reason = "error"
+        reason, error = "error", None
         try:
             while True:
                 try:
@@ -80,12 +80,17 @@ class RawRecorder(threading.Thread):
                     reason = item.reason
                     break
                 self._write(item)
+        except Exception as exc:  # noqa: BLE001 - a full disk, say: the supervisor stops
+            error = f"raw.bin writer stopped: {exc}"
         finally:
-            self._t_s = max(self._t_s, self.clock())
-            self.raw.write_event(self._t_s, "recording_stopped", reason=reason)
-            self.raw.close()
+            try:
+                self._t_s = max(self._t_s, self.clock())
+                self.raw.write_event(self._t_s, "recording_stopped", reason=reason)
+                self.raw.close()
+            except OSError as exc:
+                error = error or f"raw.bin writer stopped: {exc}"
             self.updates.put(self.snapshot())
-            self.updates.put(Finished("serial"))
+            self.updates.put(Finished("serial", error))
 
     def _write(self, item: Item) -> None:
         if isinstance(item, LinkEvent):

@@ -117,14 +117,17 @@ class Supervisor:
             self.drain(POLL_S)
 
     def run(self, stop: threading.Event) -> str | None:
-        """Until `stop` is set (a signal: returns None), the reader ends ("source ended")
-        or the duration is reached ("duration reached")."""
+        """Until `stop` is set (a signal: returns None), the reader ends ("source ended"),
+        raw.bin cannot be written ("raw.bin write failed") or the duration is reached
+        ("duration reached")."""
         interval = self.status_interval_s or (STATUS_INTERVAL_S if self.tty
                                               else STATUS_INTERVAL_NOT_TTY_S)
         next_status = self.clock() + interval
         while not stop.is_set():
             self.drain(POLL_S)
             now = self.clock()
+            if "serial" in self.finished:  # raw.bin cannot be written: nothing to record to
+                return "raw.bin write failed"
             if "reader" in self.finished:
                 return "source ended"
             if self.duration_s is not None and now >= self.duration_s:
