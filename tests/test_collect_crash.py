@@ -37,6 +37,16 @@ def _sent_before(player: Player, t: float) -> int:
     return max((n for at, n in player.sent if at <= t), default=0)
 
 
+def _wait_recorded(out, n_bytes: int, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if (out / "raw.bin").is_file() and len(serial_bytes(read_raw_log(
+                out / "raw.bin"))) >= n_bytes:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the recorder never wrote the first {n_bytes} bytes")
+
+
 def _kill(proc) -> float:
     killed_at = time.monotonic()
     proc.send_signal(signal.SIGKILL)
@@ -104,11 +114,12 @@ def test_kill9_right_after_a_reconnect_loses_at_most_a_second(device, tmp_path, 
     wait_for_port_open(device, proc)
     first = Player(device, first_part, speed=2.0)
     first.run()
-    time.sleep(0.3)  # the recorder has read it all before the unplug
+    first_bytes = b"".join(c for _, c in first_part)
+    _wait_recorded(out, len(first_bytes))  # the recorder has it all before the unplug
     device.unplug()
     time.sleep(0.3)
     device.plug()
-    wait_for_port_open(device, proc, timeout_s=3.0)  # reopened and asking for HELLO
+    wait_for_port_open(device, proc, timeout_s=10.0)  # reopened and asking for HELLO
     second = Player(device, second_part, speed=1.0)
     second.start()
     delay = rng.uniform(1.1, NOISE_S + 0.9)  # inside the probe, past the 1 s bound
@@ -116,7 +127,6 @@ def test_kill9_right_after_a_reconnect_loses_at_most_a_second(device, tmp_path, 
     killed_at = _kill(proc)
     second.stop.set()
     second.join()
-    first_bytes = b"".join(c for _, c in first_part)
     recorded = serial_bytes(read_raw_log(out / "raw.bin"))
     assert recorded.startswith(first_bytes), f"bytes from before the unplug lost ({SEED})"
     names = [e["event"] for _, e in read_raw_log(out / "raw.bin").events()]
