@@ -99,7 +99,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--harsh-frames", type=int, default=100,
                         help="frames under harsh conditions (dim, blurred, noisy)")
     parser.add_argument("--seed", type=int, default=2019)
-    parser.add_argument("--repeat", type=int, default=3, help="timing passes over the frames")
+    parser.add_argument("--repeats", "--repeat", type=int, default=3,
+                        help="timing passes over the frames (--repeat: the old name)")
     args = parser.parse_args(argv)
 
     rng = np.random.default_rng(args.seed)
@@ -123,10 +124,10 @@ def main(argv: list[str]) -> int:
 
     timer = PatchTracker(calibration, wap=WAP)
     start = time.perf_counter()
-    for r in range(args.repeat):
+    for r in range(args.repeats):
         for k, frame in enumerate(frames):
             timer.track((r * len(frames) + k) * 0.3, frame)
-    fps = args.repeat * len(frames) / (time.perf_counter() - start)
+    fps = args.repeats * len(frames) / (time.perf_counter() - start)
 
     err_mm = 1000.0 * np.array(errors) if errors else np.array([math.inf])
     rms = _rms_mm(errors)
