@@ -11,11 +11,12 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from test_collect_streams import Player, PtyDevice, coordinator_stream, recorded_stream
 
-from host.collect.rebuild import decode_raw
-from host.core.session import load_session, read_meta
+from host.collect.rebuild import decode_raw, rebuild_session
+from host.core.session import CameraSample, load_session, read_meta, write_camera
 from host.link.protocol import Hello, Reading, decode_all
 from host.link.rawlog import read_raw_log, serial_bytes
 
@@ -230,6 +231,9 @@ def test_recording_can_be_replayed_as_the_source(device, tmp_path):
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=30)
+    track = [CameraSample(0.1 * k, 1.0 + 0.01 * k, 1.5, 1.0) for k in range(30)]
+    write_camera(first / "camera.csv", track)  # as if a camera had recorded too
+    rebuild_session(first)
     copy = tmp_path / "copy"
     rec = subprocess.run([sys.executable, "-m", "host.collect", "--port", str(first / "raw.bin"),
                           "--out", str(copy), "--speed", "max", "--quiet"],
@@ -243,6 +247,10 @@ def test_recording_can_be_replayed_as_the_source(device, tmp_path):
     span = decode_raw(first / "raw.bin").duration_s
     assert abs(decode_raw(copy / "raw.bin").duration_s - span) < 0.05 and span > 0.5
     assert abs(read_meta(copy).extra["duration_s"] - read_meta(first).extra["duration_s"]) < 0.5
+    # ... and the camera track, whose times still match: the copy has ground truth.
+    assert (copy / "camera.csv").read_bytes() == (first / "camera.csv").read_bytes()
+    assert read_meta(copy).camera["copied_from"] == str(first / "camera.csv")
+    assert np.isfinite(load_session(copy).ticks.distance_m).sum() > 10
 
 
 def test_fault_stream_counts_damage_without_losing_good_frames(device, tmp_path):

@@ -20,6 +20,7 @@ frozen snapshots passed over queues:
 from __future__ import annotations
 
 import queue
+import shutil
 import signal
 import sys
 import threading
@@ -30,14 +31,15 @@ from pathlib import Path
 from typing import TextIO
 
 from host.collect.camera_pump import CameraPump
-from host.collect.inputs import open_inputs, prepare_out, session_meta
+from host.collect.inputs import Inputs, open_inputs, prepare_out, session_meta
 from host.collect.rebuild import rebuild_session
 from host.collect.serial_pump import PortReader, RawRecorder, StopRecording
 from host.collect.snapshots import CameraSnapshot, LinkSnapshot, Update
 from host.collect.status import Supervisor
-from host.core.session import CAMERA_FILE, RAW_FILE, SessionError
+from host.core.session import CAMERA_FILE, RAW_FILE, SessionError, SessionMeta, read_meta
 from host.link.detect import DEFAULT_BAUD
 from host.link.rawlog import RawLogWriter
+from host.link.replay import ReplaySource
 from host.link.source import monotonic_clock
 
 JOIN_TIMEOUT_S = 5.0
@@ -114,6 +116,7 @@ def record(opts: RecordOptions, log: TextIO = sys.stderr) -> RecordSummary:
           + (f": coordinator fw {hello.fw_version}, MAC {hello.mac}, channel {hello.channel}"
              if hello else " (no HELLO yet)"), file=log)
     meta = session_meta(opts.name or out.name, inputs, started_utc, opts.baud)
+    _copy_replayed_camera(inputs, meta, out)
     updates: queue.Queue[Update] = queue.Queue()
     supervisor = Supervisor(out, meta, updates, clock, log, duration_s=opts.duration_s,
                             quiet=opts.quiet, status_interval_s=opts.status_interval_s,
@@ -148,6 +151,24 @@ def record(opts: RecordOptions, log: TextIO = sys.stderr) -> RecordSummary:
             camera.join(timeout=JOIN_TIMEOUT_S)
         supervisor.drain(0.0)
     return _finish(supervisor, clock(), stop_reason[0])
+
+
+def _copy_replayed_camera(inputs: Inputs, meta: SessionMeta, out: Path) -> None:
+    """A replay of a session that has a camera track keeps it: a replay keeps the
+    recorded times, so the original's camera.csv is the copy's ground truth as it is."""
+    source = inputs.source
+    if inputs.camera is not None or not isinstance(source, ReplaySource):
+        return
+    original = source.path.parent
+    if not (original / CAMERA_FILE).is_file():
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(original / CAMERA_FILE, out / CAMERA_FILE)
+    try:
+        meta.camera = dict(read_meta(original).camera)
+    except SessionError:
+        meta.camera = {}
+    meta.camera["copied_from"] = str(original / CAMERA_FILE)
 
 
 def _finish(supervisor: Supervisor, elapsed_s: float, stopped_by: str) -> RecordSummary:
