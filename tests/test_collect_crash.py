@@ -162,3 +162,38 @@ def test_raw_bin_that_cannot_be_written_stops_the_recording_and_says_so(device, 
     assert "raw.bin writer stopped: [Errno 27] File too large" in err
     assert "(raw.bin write failed)" in err and "Traceback" not in err
     assert 15_000 < (out / "raw.bin").stat().st_size <= 20_000
+
+
+def test_session_json_is_never_seen_half_written(tmp_path):
+    """session.json is rewritten while recording (HELLO, the end); a reader at any moment,
+    or a crash at any moment, sees a whole file: the old one or the new one."""
+    import json
+    import threading
+
+    from host.core.session import META_FILE, read_meta, write_meta
+    from host.sim.generate import simulate
+    from host.sim.scenario import load_scenario
+
+    meta = simulate(load_scenario(None), 0, 0.05, 0).meta
+    write_meta(tmp_path, meta)
+    stop, seen, bad = threading.Event(), [0], []
+
+    def reader() -> None:
+        while not stop.is_set():
+            try:
+                json.loads((tmp_path / META_FILE).read_text())
+                seen[0] += 1
+            except json.JSONDecodeError as exc:  # a truncated or empty file
+                bad.append(str(exc))
+
+    thread = threading.Thread(target=reader)
+    thread.start()
+    for k in range(300):
+        meta.extra["duration_s"] = float(k)
+        meta.extra["padding"] = "x" * (k * 37 % 5000)  # the size changes every time
+        write_meta(tmp_path, meta)
+    stop.set()
+    thread.join()
+    assert not bad and seen[0] > 0
+    assert read_meta(tmp_path).extra["duration_s"] == 299.0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [META_FILE]  # no temporary left

@@ -280,13 +280,16 @@ def write_meta(directory: Path, meta: SessionMeta) -> None:
     new one, never half of one."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    target = directory / META_FILE
+    text = meta.to_json()
     temporary = directory / f".{META_FILE}.tmp"
-    with open(temporary, "w") as f:
-        f.write(meta.to_json())
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(temporary, target)
+    try:
+        with open(temporary, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(temporary, directory / META_FILE)
+    finally:
+        temporary.unlink(missing_ok=True)  # only still there if the rename did not happen
 
 
 def read_meta(directory: Path) -> SessionMeta:
