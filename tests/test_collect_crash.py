@@ -197,3 +197,76 @@ def test_session_json_is_never_seen_half_written(tmp_path):
     assert not bad and seen[0] > 0
     assert read_meta(tmp_path).extra["duration_s"] == 299.0
     assert sorted(p.name for p in tmp_path.iterdir()) == [META_FILE]  # no temporary left
+
+
+def test_auto_detected_coordinator_hands_over_its_reads_promptly_after_a_reconnect(
+        tmp_path, monkeypatch):
+    """Without --port the reopened port is found again by detection, which stops at the
+    first valid frame (the HELLO check then streams): every byte the source read after
+    the reconnect is handed out within a second of being sent, the boot noise before
+    that first frame included."""
+    import threading
+
+    import serial.tools.list_ports
+    from serial.tools.list_ports_common import ListPortInfo
+
+    from host.link.serial_port import SerialSource
+
+    device = PtyDevice(tmp_path / "ttyUSB3")
+    info = ListPortInfo(str(device.link), skip_link_detection=True)
+    info.vid, info.pid = 0x1A86, 0x7523  # a CH340, as on many ESP8266 boards
+    monkeypatch.setattr(serial.tools.list_ports, "comports", lambda: [info])
+    stream = coordinator_stream(5.0, seed=4)
+    third = len(stream.chunks) // 3
+    first_part = stream.chunks[:third]
+    second_part = boot_noise(0.5, stream.chunks[third][0]) + stream.chunks[third:]
+    players: list[Player] = []
+
+    def coordinator(chunks) -> None:  # starts once the port is open and asked for HELLO
+        deadline = time.monotonic() + 10
+        while not device.drain_input() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        players.append(Player(device, chunks, speed=1.0))
+        players[-1].run()
+
+    feeder = threading.Thread(target=coordinator, args=(first_part,), daemon=True)
+    feeder.start()
+    source = SerialSource(None)
+    source.open()
+    received: list[tuple[float, int, bool]] = []  # (when handed out, bytes so far, reopened)
+    stop = threading.Event()
+
+    def consume() -> None:
+        total, reopened = 0, False
+        for item in source.items(stop):
+            if hasattr(item, "data"):
+                total += len(item.data)
+                received.append((time.monotonic(), total, reopened))
+            elif item.name == "port_reopened":
+                reopened, total = True, 0
+
+    consumer = threading.Thread(target=consume, daemon=True)
+    consumer.start()
+    try:
+        feeder.join()
+        time.sleep(0.5)
+        device.unplug()
+        time.sleep(0.3)
+        device.plug()
+        feeder = threading.Thread(target=coordinator, args=(second_part,), daemon=True)
+        feeder.start()
+        feeder.join()
+        time.sleep(0.5)
+    finally:
+        stop.set()
+        consumer.join(timeout=5)
+        source.close()
+        device.close()
+    after = [(t, n) for t, n, reopened in received if reopened]
+    sent = b"".join(c for _, c in second_part)
+    assert after and after[-1][1] == len(sent)  # everything, noise included
+    lags = []
+    for sent_at, n_sent in players[-1].sent:
+        handed_at = next(t for t, n in after if n >= n_sent)
+        lags.append(handed_at - sent_at)
+    assert max(lags) < LOSS_BOUND_S, f"held {max(lags):.2f} s before it was handed out"

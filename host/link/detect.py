@@ -25,8 +25,10 @@ HELLO_GRACE_S = 1.0
 
 
 def probe_stream(read_once: Callable[[], Chunk | None], request: Callable[[], None],
-                 timeout_s: float) -> Generator[Chunk, None, tuple[Hello | None, int]]:
-    """Ask for HELLO and read until it arrives (or the timeout, counting valid frames),
+                 timeout_s: float, hello_grace_s: float = HELLO_GRACE_S
+                 ) -> Generator[Chunk, None, tuple[Hello | None, int]]:
+    """Ask for HELLO and read until it arrives (or the timeout, counting valid frames;
+    once a valid frame has come, wait at most `hello_grace_s` more for the HELLO),
     yielding every chunk the moment it is read: a caller that records them holds
     nothing back while the probe runs. Returns (the HELLO or None, valid frames)."""
     # Treat the first byte as a frame start: a port opened mid-frame costs this
@@ -48,15 +50,16 @@ def probe_stream(read_once: Callable[[], Chunk | None], request: Callable[[], No
             if isinstance(msg, Hello):
                 hello = msg
         if decoder.stats.frames_ok and hello is None:
-            deadline = min(deadline, now + HELLO_GRACE_S)
+            deadline = min(deadline, now + hello_grace_s)
     return hello, decoder.stats.frames_ok
 
 
 def read_for_frames(read_once: Callable[[], Chunk | None], request: Callable[[], None],
-                    timeout_s: float) -> tuple[list[Chunk], Hello | None, int]:
+                    timeout_s: float, hello_grace_s: float = HELLO_GRACE_S
+                    ) -> tuple[list[Chunk], Hello | None, int]:
     """`probe_stream` collected: (the chunks read, the HELLO or None, valid frames)."""
     items: list[Chunk] = []
-    probe = probe_stream(read_once, request, timeout_s)
+    probe = probe_stream(read_once, request, timeout_s, hello_grace_s)
     while True:
         try:
             items.append(next(probe))
@@ -85,8 +88,10 @@ def candidate_ports() -> list[tuple[str, str]]:
 
 
 def find_coordinator(baud: int = DEFAULT_BAUD, clock: Clock | None = None,
-                     timeout_s: float = PROBE_TIMEOUT_S) -> DetectedPort:
-    """The first CP210x/CH340 adapter that answers like a coordinator."""
+                     timeout_s: float = PROBE_TIMEOUT_S,
+                     hello_grace_s: float = HELLO_GRACE_S) -> DetectedPort:
+    """The first CP210x/CH340 adapter that answers like a coordinator. `hello_grace_s`
+    0 returns at the first valid frame (the caller asks for HELLO itself)."""
     clock = clock or monotonic_clock()
     candidates = candidate_ports()
     if not candidates:
@@ -104,7 +109,8 @@ def find_coordinator(baud: int = DEFAULT_BAUD, clock: Clock | None = None,
 
         try:
             items, hello, frames = read_for_frames(
-                read_once, lambda ser=ser: ser.write(encode_frame(HelloRequest())), timeout_s)
+                read_once, lambda ser=ser: ser.write(encode_frame(HelloRequest())), timeout_s,
+                hello_grace_s)
         except (serial.SerialException, OSError) as exc:
             items, hello, frames = [], None, 0
             tried.append(f"{device}: {short_error(exc)}")

@@ -10,6 +10,7 @@ import serial
 
 from host.link.detect import (
     DEFAULT_BAUD,
+    HELLO_GRACE_S,
     PROBE_TIMEOUT_S,
     find_coordinator,
     probe_stream,
@@ -37,10 +38,14 @@ class SerialSource:
         self._ser: serial.SerialBase | None = None
         self._pending: list[Item] = []  # read while probing, handed out first
         self.hello: Hello | None = None  # the first HELLO seen: which coordinator this is
+        self._reopening = False
 
     def open(self) -> None:
         if self.port is None:
-            found = find_coordinator(self.baud, clock=self.clock)
+            # Reopening, detection stops at the first valid frame: what it read is handed
+            # out then, and the HELLO check streams (_confirm_reopened) instead of holding.
+            found = find_coordinator(self.baud, clock=self.clock,
+                                     hello_grace_s=0.0 if self._reopening else HELLO_GRACE_S)
             self._ser, self.device = found.connection, found.device
             self._pending.extend(found.items)
             self.hello = self.hello or found.hello
@@ -96,6 +101,8 @@ class SerialSource:
                     return
                 yield LinkEvent(self.clock(), "port_reopened",
                                 {"port": self.device, "gap_s": round(self.clock() - lost_at, 3)})
+                while self._pending:  # what detection read, before the HELLO check's reads
+                    yield self._pending.pop(0)
                 yield from self._confirm_reopened()
                 continue
             if chunk is not None:
@@ -127,6 +134,7 @@ class SerialSource:
             self.hello = hello
 
     def _reopen(self, stop: threading.Event) -> bool:
+        self._reopening = True
         while not stop.wait(REOPEN_INTERVAL_S):
             try:
                 self.open()
