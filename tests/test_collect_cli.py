@@ -248,3 +248,14 @@ def test_camera_whose_frames_do_not_match_the_calibration_is_refused(tmp_path):
     assert result.returncode == 2
     assert "delivers 640x360 frames" in result.stderr and "1280x720" in result.stderr
     assert not (tmp_path / "s").exists()
+
+
+def test_session_without_camera_is_refused_for_training_with_the_way_out(recorded):
+    """A recording made without --camera (e.g. of a bare SIL raw.bin) has no ground truth:
+    training says so and names the two ways to get it."""
+    from host.core.session import SessionError
+    from host.learning.dataset import make_windows, prepare_session
+
+    assert cli("rebuild", str(recorded)).returncode == 0
+    with pytest.raises(SessionError, match="s: no camera distance at all.*--camera.*--sil"):
+        make_windows([prepare_session(load_session(recorded))])

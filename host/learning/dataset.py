@@ -164,7 +164,12 @@ def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> W
         keep = np.isfinite(x).all(axis=(1, 2)) & np.isfinite(y)
         parts.append((x[keep], y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k)))
     if not parts or sum(len(p[1]) for p in parts) == 0:
-        raise SessionError(f"no complete windows of {window} ticks with a camera distance")
+        without_truth = [s.name for s in series if not np.isfinite(s.distance_m).any()]
+        hint = (f" ({', '.join(without_truth)}: no camera distance at all; a session needs "
+                "camera.csv: record with --camera, or simulate with `python -m host.sim "
+                "session --sil`)" if without_truth else "")
+        raise SessionError(f"no complete windows of {window} ticks with a camera distance"
+                           + hint)
     x, y, end, t, sess = (np.concatenate([p[i] for p in parts]) for i in range(5))
     return WindowSet(x.astype(np.float32), y.astype(np.float64), end.astype(np.int64), t,
                      sess.astype(np.int64), tuple(s.name for s in series))
