@@ -50,7 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--camera", help="camera device index (0) or a video file")
     rec.add_argument("--calibration", type=Path, help="calibration JSON from `calibrate` "
                                                       "(needed with --camera)")
-    rec.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    rec.add_argument("--duration", type=float, metavar="S",
+                     help="stop after S seconds of session time (a replay's: recorded time)")
     rec.add_argument("--speed", type=parse_speed, default=1.0,
                      help="replay speed when --port is a recording: a factor of real time, "
                           "or 'max' (as fast as possible)")
