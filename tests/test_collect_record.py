@@ -304,3 +304,25 @@ def test_live_sil_coordinator_through_its_pty(tmp_path):
     hellos = [m for m in decode_all(recorded)[0] if isinstance(m, Hello)]
     assert hellos
     assert read_meta(out).firmware["fw_version"] == hellos[0].fw_version
+
+
+def test_duration_of_a_fast_replay_is_recorded_time(device, tmp_path):
+    """--duration counts session time, which for a replay is the recorded time: a
+    replay at max speed stops 1 s into the recording, not after 1 s of wall time."""
+    stream = coordinator_stream(3.0)
+    first = tmp_path / "first"
+    proc = start_recorder("--port", str(device.link), "--out", str(first), "--quiet")
+    wait_for_port_open(device, proc)
+    Player(device, stream.chunks, speed=1.0).run()
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=30)
+    copy = tmp_path / "copy"
+    rec = subprocess.run([sys.executable, "-m", "host.collect", "--port", str(first),
+                          "--out", str(copy), "--speed", "max", "--duration", "1.0"],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert rec.returncode == 0, rec.stderr
+    assert "(duration reached)" in rec.stderr
+    decoded = decode_raw(copy / "raw.bin")
+    assert 0.9 < max(t for t, _ in decoded.readings) < 1.1
+    assert read_meta(copy).extra["stopped_by"] == "duration reached"

@@ -134,7 +134,7 @@ def record(opts: RecordOptions, log: TextIO = sys.stderr) -> RecordSummary:
         camera = CameraPump(inputs.camera.source, inputs.camera.tracker, out / CAMERA_FILE,
                             updates, stop)
         camera.start()
-    reader = PortReader(source, items, updates, stop)
+    reader = PortReader(source, items, updates, stop, until_s=opts.duration_s)
     reader.start()
     try:
         ended = supervisor.run(stop)

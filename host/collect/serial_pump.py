@@ -36,18 +36,22 @@ class PortReader(threading.Thread):
     """Items from the source onto `items`, until the source ends or `stop` is set."""
 
     def __init__(self, source: Source, items: queue.Queue, updates: queue.Queue[Update],
-                 stop: threading.Event) -> None:
+                 stop: threading.Event, until_s: float | None = None) -> None:
         super().__init__(name="port-reader", daemon=True)
         self.source, self.items, self.updates, self.stop = source, items, updates, stop
+        self.until_s = until_s  # session time to stop at (--duration), exactly
 
     def run(self) -> None:
-        error = None
+        error, reason = None, "source ended"
         try:
             for item in self.source.items(self.stop):
-                self.items.put(item)
+                self.items.put(item)  # received, so recorded, even the one past the end
+                if self.until_s is not None and item.t_s >= self.until_s:
+                    reason = "duration reached"  # a fast replay gets there between polls
+                    break
         except Exception as exc:  # noqa: BLE001 - reported by the supervisor
             error = f"serial reader stopped: {exc}"
-        self.updates.put(Finished("reader", error))
+        self.updates.put(Finished("reader", error, reason))
 
 
 class RawRecorder(threading.Thread):

@@ -63,10 +63,12 @@ class LinkNotice:
 
 @dataclass(frozen=True)
 class Finished:
-    """A thread is done: `who` is "reader", "serial" or "camera"; `error` says why early."""
+    """A thread is done: `who` is "reader", "serial" or "camera"; `error` says why early;
+    `reason` is why the recording should end ("source ended", "duration reached")."""
 
     who: str
     error: str | None = None
+    reason: str | None = None
 
 
 Update = LinkSnapshot | CameraSnapshot | FirmwareSeen | LinkNotice | Finished

@@ -69,7 +69,8 @@ class Supervisor:
     has_camera: bool = False
     link: LinkSnapshot = field(default_factory=LinkSnapshot)
     camera: CameraSnapshot | None = None
-    finished: dict[str, str | None] = field(default_factory=dict)
+    finished: dict[str, str | None] = field(default_factory=dict)  # who -> error
+    reasons: dict[str, str | None] = field(default_factory=dict)  # who -> why it ended
 
     def __post_init__(self) -> None:
         self.tty = self.log.isatty()
@@ -101,6 +102,7 @@ class Supervisor:
             self.print(update.text)
         elif isinstance(update, Finished):
             self.finished[update.who] = update.error
+            self.reasons[update.who] = update.reason
 
     def drain(self, timeout_s: float) -> None:
         """Handle what has arrived, waiting up to `timeout_s` for the first update."""
@@ -129,7 +131,7 @@ class Supervisor:
             if "serial" in self.finished:  # raw.bin cannot be written: nothing to record to
                 return "raw.bin write failed"
             if "reader" in self.finished:
-                return "source ended"
+                return self.reasons.get("reader") or "source ended"
             if self.duration_s is not None and now >= self.duration_s:
                 return "duration reached"
             if not self.quiet and now >= next_status:
