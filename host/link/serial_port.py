@@ -109,6 +109,18 @@ class SerialSource:
                 yield chunk
         while self._pending:  # stopped while a probe held bytes: they were received
             yield self._pending.pop(0)
+        yield from self._drain()
+
+    def _drain(self) -> Iterator[Item]:
+        """On stop, what the port already holds (received before the stop: recorded too)."""
+        try:
+            while self._ser is not None and self._ser.in_waiting:
+                chunk = self._read_once()
+                if chunk is None:
+                    return
+                yield chunk
+        except (serial.SerialException, OSError):
+            return
 
     def _confirm_reopened(self) -> Iterator[Item]:
         """Ask the reopened port for HELLO. A device path can come back as another
