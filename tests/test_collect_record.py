@@ -11,11 +11,12 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from test_collect_streams import Player, PtyDevice, coordinator_stream, recorded_stream
 
-from host.collect.rebuild import decode_raw
-from host.core.session import load_session, read_meta
+from host.collect.rebuild import decode_raw, rebuild_session
+from host.core.session import CameraSample, load_session, read_meta, write_camera
 from host.link.protocol import Hello, Reading, decode_all
 from host.link.rawlog import read_raw_log, serial_bytes
 
@@ -230,6 +231,9 @@ def test_recording_can_be_replayed_as_the_source(device, tmp_path):
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=30)
+    track = [CameraSample(0.1 * k, 1.0 + 0.01 * k, 1.5, 1.0) for k in range(30)]
+    write_camera(first / "camera.csv", track)  # as if a camera had recorded too
+    rebuild_session(first)
     copy = tmp_path / "copy"
     rec = subprocess.run([sys.executable, "-m", "host.collect", "--port", str(first / "raw.bin"),
                           "--out", str(copy), "--speed", "max", "--quiet"],
@@ -239,6 +243,14 @@ def test_recording_can_be_replayed_as_the_source(device, tmp_path):
     original, replayed = load_session(first).ticks, load_session(copy).ticks
     assert json.dumps(original.rssi_dbm.tolist()) == json.dumps(replayed.rssi_dbm.tolist())
     assert all(isinstance(r, Reading) for _, r in decode_raw(copy / "raw.bin").readings)
+    # The copy keeps the recorded time span (not the fraction of a second the replay took).
+    span = decode_raw(first / "raw.bin").duration_s
+    assert abs(decode_raw(copy / "raw.bin").duration_s - span) < 0.05 and span > 0.5
+    assert abs(read_meta(copy).extra["duration_s"] - read_meta(first).extra["duration_s"]) < 0.5
+    # ... and the camera track, whose times still match: the copy has ground truth.
+    assert (copy / "camera.csv").read_bytes() == (first / "camera.csv").read_bytes()
+    assert read_meta(copy).camera["copied_from"] == str(first / "camera.csv")
+    assert np.isfinite(load_session(copy).ticks.distance_m).sum() > 10
 
 
 def test_fault_stream_counts_damage_without_losing_good_frames(device, tmp_path):
@@ -292,3 +304,25 @@ def test_live_sil_coordinator_through_its_pty(tmp_path):
     hellos = [m for m in decode_all(recorded)[0] if isinstance(m, Hello)]
     assert hellos
     assert read_meta(out).firmware["fw_version"] == hellos[0].fw_version
+
+
+def test_duration_of_a_fast_replay_is_recorded_time(device, tmp_path):
+    """--duration counts session time, which for a replay is the recorded time: a
+    replay at max speed stops 1 s into the recording, not after 1 s of wall time."""
+    stream = coordinator_stream(3.0)
+    first = tmp_path / "first"
+    proc = start_recorder("--port", str(device.link), "--out", str(first), "--quiet")
+    wait_for_port_open(device, proc)
+    Player(device, stream.chunks, speed=1.0).run()
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=30)
+    copy = tmp_path / "copy"
+    rec = subprocess.run([sys.executable, "-m", "host.collect", "--port", str(first),
+                          "--out", str(copy), "--speed", "max", "--duration", "1.0"],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert rec.returncode == 0, rec.stderr
+    assert "(duration reached)" in rec.stderr
+    decoded = decode_raw(copy / "raw.bin")
+    assert 0.9 < max(t for t, _ in decoded.readings) < 1.1
+    assert read_meta(copy).extra["stopped_by"] == "duration reached"

@@ -5,25 +5,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
-from host.core.cli import add_commands, make_parser, run_tool
+from host.core.cli import add_commands, make_parser, parse_speed, run_tool
 from host.core.session import SessionError
 from host.link.detect import DEFAULT_BAUD
 
 COMMANDS = ("record", "dump", "rebuild", "calibrate", "import-sankhe2019")
 EXIT_BAD_INPUT = 2
-
-
-def _speed(text: str) -> float:
-    if text in ("max", "inf", "0"):
-        return math.inf
-    value = float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError("speed must be > 0, or 'max'")
-    return value
 
 
 TOOL = "host.collect"
@@ -54,19 +44,21 @@ def build_parser() -> argparse.ArgumentParser:
                                     "URL (socket://host:port, rfc2217://, loop://) or a raw.bin "
                                     "to replay; omitted: find the coordinator by USB VID:PID "
                                     "and HELLO")
-    rec.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="default %(default)s")
+    rec.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="serial baud rate")
     rec.add_argument("--layout", type=Path, help="JSON with `wap` and `nodes` as in "
                                                  "session.json (default: the paper's layout)")
     rec.add_argument("--camera", help="camera device index (0) or a video file")
     rec.add_argument("--calibration", type=Path, help="calibration JSON from `calibrate` "
                                                       "(needed with --camera)")
-    rec.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    rec.add_argument("--speed", type=_speed, default=1.0,
-                     help="replay speed when --port is a recording: factor or 'max'")
+    rec.add_argument("--duration", type=float, metavar="S",
+                     help="stop after S seconds of session time (a replay's: recorded time)")
+    rec.add_argument("--speed", type=parse_speed, default=1.0,
+                     help="replay speed when --port is a recording: a factor of real time, "
+                          "or 'max' (as fast as possible)")
     rec.add_argument("--name", help="session name (default: the directory name)")
     rec.add_argument("--quiet", action="store_true", help="no live status line")
     rec.add_argument("--status-every", type=float, metavar="S",
-                     help="status line interval (default 1 s on a terminal, 10 s otherwise)")
+                     help="status line interval (default: 1 s on a terminal, 10 s otherwise)")
 
     dump = sub.add_parser("dump", help="print what a raw.bin (or session) holds")
     dump.add_argument("file", type=Path, help="raw.bin or session directory")
@@ -80,12 +72,13 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Mark the corners where reference nodes 1..4 stand, in "
                                      "that order: click them in a frame from --camera, or "
                                      "pass --points (headless).")
-    cal.add_argument("--camera", help="device index or video file (its first frame is used)")
+    cal.add_argument("--camera", help="device index or video file (its first frame is used; "
+                                      "optional with --points: it gives the preview and "
+                                      "the image size)")
     cal.add_argument("--points", nargs=4, metavar="U,V", help="corner pixels of nodes 1..4")
     cal.add_argument("--layout", type=Path, help="layout JSON (default: the paper's layout)")
-    cal.add_argument("--out", type=Path, default=Path("calibration.json"),
-                     help="calibration JSON to write (default %(default)s; a .png preview "
-                          "goes next to it)")
+    cal.add_argument("--out", type=Path, default=Path("cal.json"),
+                     help="calibration JSON to write (a .png preview goes next to it)")
 
     imp = sub.add_parser("import-sankhe2019", help="convert the authors' CSV files to sessions")
     imp.add_argument("csv", type=Path, help="one of their *_sorted.csv files, or a folder of "
@@ -104,7 +97,7 @@ def _run_record(args: argparse.Namespace) -> int:
         name=args.name, quiet=args.quiet, status_interval_s=args.status_every))
     for line in summary.lines():
         print(line, file=sys.stderr)
-    return 0
+    return 1 if summary.stopped_by == "raw.bin write failed" else 0
 
 
 def _run_dump(args: argparse.Namespace) -> int:
@@ -137,11 +130,15 @@ def _run_rebuild(args: argparse.Namespace) -> int:
 
 def _run_calibrate(args: argparse.Namespace) -> int:
     from host.collect.calibrate import calibrate
-    from host.collect.record import load_layout
+    from host.collect.inputs import load_layout
 
     _, nodes = load_layout(args.layout)
-    cal = calibrate(args.camera, args.points, nodes, args.out)
-    print(f"wrote {args.out}: homography from pixels {list(cal.pixel_points)}")
+    result = calibrate(args.camera, args.points, nodes, args.out)
+    preview = f"; preview {result.preview}" if result.preview else ""
+    print(f"wrote {args.out}: homography from pixels "
+          f"{list(result.calibration.pixel_points)}{preview}")
+    if result.note:
+        print(f"note: {result.note}", file=sys.stderr)
     return 0
 
 
@@ -169,7 +166,7 @@ HANDLERS = {"record": _run_record, "dump": _run_dump, "rebuild": _run_rebuild,
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help"):
+    if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, "record")  # `python -m host.collect --port ...` records
     parser = build_parser()
     args = parser.parse_args(argv)

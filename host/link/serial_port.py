@@ -8,7 +8,14 @@ from collections.abc import Iterator
 
 import serial
 
-from host.link.detect import DEFAULT_BAUD, PROBE_TIMEOUT_S, find_coordinator, read_for_frames
+from host.link.detect import (
+    DEFAULT_BAUD,
+    HELLO_GRACE_S,
+    PROBE_TIMEOUT_S,
+    find_coordinator,
+    probe_stream,
+    read_for_frames,
+)
 from host.link.port_io import open_serial, read_chunk, resolve_port, short_error
 from host.link.protocol import Hello, HelloRequest, encode_frame
 from host.link.source import Chunk, Clock, Item, LinkError, LinkEvent, monotonic_clock
@@ -31,10 +38,14 @@ class SerialSource:
         self._ser: serial.SerialBase | None = None
         self._pending: list[Item] = []  # read while probing, handed out first
         self.hello: Hello | None = None  # the first HELLO seen: which coordinator this is
+        self._reopening = False
 
     def open(self) -> None:
         if self.port is None:
-            found = find_coordinator(self.baud, clock=self.clock)
+            # Reopening, detection stops at the first valid frame: what it read is handed
+            # out then, and the HELLO check streams (_confirm_reopened) instead of holding.
+            found = find_coordinator(self.baud, clock=self.clock,
+                                     hello_grace_s=0.0 if self._reopening else HELLO_GRACE_S)
             self._ser, self.device = found.connection, found.device
             self._pending.extend(found.items)
             self.hello = self.hello or found.hello
@@ -90,24 +101,42 @@ class SerialSource:
                     return
                 yield LinkEvent(self.clock(), "port_reopened",
                                 {"port": self.device, "gap_s": round(self.clock() - lost_at, 3)})
+                while self._pending:  # what detection read, before the HELLO check's reads
+                    yield self._pending.pop(0)
                 yield from self._confirm_reopened()
                 continue
             if chunk is not None:
                 yield chunk
         while self._pending:  # stopped while a probe held bytes: they were received
             yield self._pending.pop(0)
+        yield from self._drain()
+
+    def _drain(self) -> Iterator[Item]:
+        """On stop, what the port already holds (received before the stop: recorded too)."""
+        try:
+            while self._ser is not None and self._ser.in_waiting:
+                chunk = self._read_once()
+                if chunk is None:
+                    return
+                yield chunk
+        except (serial.SerialException, OSError):
+            return
 
     def _confirm_reopened(self) -> Iterator[Item]:
         """Ask the reopened port for HELLO. A device path can come back as another
         device (a pty number reused, a different board plugged in): say so in the
-        stream rather than silently recording it as the same coordinator."""
+        stream rather than silently recording it as the same coordinator. What the
+        probe reads is handed out as it is read, not held until the probe ends (a
+        recorder killed during the probe keeps it)."""
         try:
-            hello = self.probe()
-        except (serial.SerialException, OSError) as exc:
-            if not isinstance(exc, LinkError):
-                return  # lost again while probing: the next read reports it
+            hello, frames = yield from probe_stream(self._read_once, self.request_hello,
+                                                    PROBE_TIMEOUT_S)
+        except (serial.SerialException, OSError):
+            return  # lost again while probing: the next read reports it
+        if frames == 0:
             yield LinkEvent(self.clock(), "port_not_coordinator",
-                            {"port": self.device, "error": str(exc)})
+                            {"port": self.device,
+                             "error": f"no coordinator frame within {PROBE_TIMEOUT_S:g} s"})
             return
         if hello is not None:
             if self.hello is not None and hello.mac != self.hello.mac:
@@ -117,6 +146,7 @@ class SerialSource:
             self.hello = hello
 
     def _reopen(self, stop: threading.Event) -> bool:
+        self._reopening = True
         while not stop.wait(REOPEN_INTERVAL_S):
             try:
                 self.open()

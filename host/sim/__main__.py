@@ -15,6 +15,7 @@ from host.sim.frames import render_sequence
 from host.sim.generate import simulate
 from host.sim.scenario import load_scenario
 from host.sim.session_files import write_sim_session
+from host.sim.sil_recording import simulate_recording
 from host.sim.stats import check_against, format_stats, session_stats
 
 DEFAULT_MINUTES = 30.0
@@ -29,6 +30,8 @@ def cmd_session(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if (out / META_FILE).exists() and not args.force:
         raise SessionError(f"{out} already holds a session (use --force to overwrite it)")
+    if args.sil:
+        return _session_through_sil(args, out)
     scenario = _scenario(args)
     result = simulate(scenario, args.day, args.minutes, args.seed,
                       scenario_label=str(args.scenario or "default"), name=out.name)
@@ -36,6 +39,22 @@ def cmd_session(args: argparse.Namespace) -> int:
     print(f"wrote {out}: {len(result.ticks)} ticks, {len(result.camera.t_s)} camera frames, "
           f"{sum(len(t.t_s) for t in result.traces.values())} trace rows "
           f"(scenario {scenario.name}, day {args.day}, seed {args.seed})")
+    return 0
+
+
+def _session_through_sil(args: argparse.Namespace, out: Path) -> int:
+    """The simulated session plus raw.bin: the coordinator's serial stream from the
+    firmware's SIL build run on the session's traces (host.sim.sil_recording)."""
+    if args.scenario is not None:
+        raise SessionError("--sil runs the default scenario only (drop --scenario, or run "
+                           "firmware/build/sil/rssi_sil on the session's traces.csv)")
+    simulate_recording(out, day=args.day, minutes=args.minutes, seed=args.seed,
+                       targets=args.targets + 1)
+    meta = load_session(out).meta
+    print(f"wrote {out}: a simulated session with raw.bin from the firmware SIL "
+          f"(day {args.day}, seed {args.seed}, {args.minutes:g} min, "
+          f"{len(meta.target_ids)} target(s)); train on it with `python -m host.train "
+          f"--data {out}`, replay it with `python -m host.infer --replay {out}`")
     return 0
 
 
@@ -115,13 +134,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="session directory to create")
     s.add_argument("--scenario", help="scenario JSON (default: the paper's layout)")
     s.add_argument("--day", type=int, default=0,
-                   help="furniture layout / day index (default scenario: 0-15; 0-3 are the "
+                   help="furniture layout / day index (0-15 in the default scenario: 0-3 are the "
                         "testbed's, 4-15 extra layouts)")
     s.add_argument("--minutes", type=float, default=DEFAULT_MINUTES,
-                   help=f"session length (default {DEFAULT_MINUTES:g})")
-    s.add_argument("--seed", type=int, default=0, help="session seed (default 0)")
+                   help="session length")
+    s.add_argument("--seed", type=int, default=0, help="session seed")
     s.add_argument("--targets", type=int, default=0,
                    help="extra targets (ids 5, 6, ...) on robots of their own")
+    s.add_argument("--sil", action="store_true",
+                   help="also write raw.bin: the coordinator's serial stream from the "
+                        "firmware's SIL build (`make sil`) run on the traces, so the "
+                        "session replays like a recording (host.infer --replay)")
     s.add_argument("--force", action="store_true", help="overwrite an existing session")
     s.set_defaults(func=cmd_session)
 
@@ -129,9 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Render 1280x720 frames of the robot's red patch (perspective, "
                                    "blur, noise, lighting change, red distractors).")
     f.add_argument("--out", required=True, help="a directory (PNGs) or a .mp4/.avi file")
-    f.add_argument("--count", type=int, default=100, help="number of frames (default 100)")
+    f.add_argument("--count", type=int, default=100, help="number of frames")
     f.add_argument("--seed", type=int, default=0)
-    f.add_argument("--speed", type=float, default=0.3, help="robot speed, m/s (default 0.3)")
+    f.add_argument("--speed", type=float, default=0.3, help="robot speed, m/s")
     f.add_argument("--scenario", help="scenario JSON (default: the paper's layout)")
     f.add_argument("--no-distractors", action="store_true", help="no red distractor objects")
     f.add_argument("--no-lighting-change", action="store_true",
@@ -158,7 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--distances", type=float, nargs="+", default=[0.5, 1.0, 2.0, 3.0],
                    help="target distances to evaluate (m)")
     c.add_argument("--samples", type=int, default=1,
-                   help="independent readings per estimate (default 1)")
+                   help="independent readings per estimate")
     c.set_defaults(func=cmd_crb)
 
     r = sub.add_parser("report", help="calibration table and plots for docs/simulator.md",
