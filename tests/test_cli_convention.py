@@ -28,7 +28,17 @@ TOOLS = [  # (module with main(argv), argv before the option, the name --version
     ("host.bench.__main__", ["infer"], "host.bench infer"),
     ("host.bench.__main__", ["sim"], "host.bench sim"),
     ("host.bench.__main__", ["train"], "host.bench train"),
+    ("host.bench.__main__", ["mqtt"], "host.bench mqtt"),
+    ("host.release.__main__", [], "host.release"),
+    ("host.sim.sil_recording", [], "host.sim.sil_recording"),
+    ("host.dashboard.__main__", [], "host.dashboard"),
 ]
+
+
+def test_every_tool_of_the_wifi_distance_command_is_covered() -> None:
+    from host.__main__ import TOOLS as COMMAND_TOOLS
+
+    assert set(COMMAND_TOOLS.values()) <= {module for module, _, _ in TOOLS}
 
 
 def _run(module: str, argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:

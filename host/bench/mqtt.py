@@ -3,7 +3,7 @@
 Runs `host.infer` on the bundled demo recording in real time twice, as separate
 processes: once with no live output (the baseline) and once with `--mqtt` to a
 Mosquitto started here on a free loopback port, which is stopped for `--outage`
-seconds (default 10, the issue's acceptance run) mid-run and started again. A
+seconds (10 by default, the issue's acceptance run) mid-run and started again. A
 paho subscriber counts the state messages before, during and after. The table
 gives each run's tick time (p50, p99) and late ticks from host.infer's own
 summary, and the MQTT run's gap and messages dropped while the broker was away.

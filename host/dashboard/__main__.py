@@ -34,9 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_broker_arguments(p, required=True)
     p.add_argument("--web", metavar="[HOST:]PORT", default=DEFAULT_WEB,
                    help="where to serve the page (loopback unless HOST is given, e.g. "
-                        "0.0.0.0:8080; default %(default)s)")
+                        "0.0.0.0:8080)")
     p.add_argument("--topic", default=f"{BASE_TOPIC}/#",
-                   help="subscription (default %(default)s)")
+                   help="subscription")
     return p
 
 

@@ -3,7 +3,7 @@
 Simulates the recipe's training sessions, trains and refits the model, exports it
 with its parity check, and scores it on layouts it never saw (through the firmware
 SIL) and on the bundled demo, each beside the constant baseline over the same ticks.
-The recipe is a data file (default models/recipes/shipped.json); the figures land in
+The recipe is a data file (by default models/recipes/shipped.json); the figures land in
 WORK/card.json, which models/README.md quotes.
 """
 

@@ -30,9 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_broker_arguments(p)
     g = p.add_argument_group("live outputs (MQTT, web view)")
     g.add_argument("--site", default=DEFAULT_SITE,
-                   help="this room's name in MQTT topics and the web view (default %(default)s)")
+                   help="this room's name in MQTT topics and the web view")
     g.add_argument("--mqtt-rate", type=float, default=DEFAULT_RATE_HZ, metavar="HZ",
-                   help="state messages per target per second (default %(default)s)")
+                   help="state messages per target per second")
     g.add_argument("--mqtt-raw", action="store_true",
                    help="also publish every tick's per-node RSSI on .../<target>/raw")
     g.add_argument("--web", metavar="[HOST:]PORT",
