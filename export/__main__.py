@@ -30,7 +30,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     "The export is checked against PyTorch on real windows before it is "
                     "written; a failed check writes nothing and exits 1. Bad input exits 2.")
     p.add_argument("--run", type=Path, required=True, help="training run directory "
-                   "(holds checkpoint.pt, written by python -m host.train)")
+                   "(holds checkpoint.json + weights.safetensors, written by python -m host.train)")
     p.add_argument("--out", type=Path, required=True, help="ONNX file to write")
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
     p.add_argument("--data", type=Path, default=None,

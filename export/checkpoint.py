@@ -16,11 +16,8 @@ from torch import nn
 
 from export.graph import OPSET
 from host.core.errors import WifiDistanceError
-from host.learning.checkpoint import CHECKPOINT_FILE, CONFIG_FILE
+from host.learning.checkpoint import CONFIG_FILE
 from host.runtime.onnx_model import ModelMetadata, one_line
-
-REQUIRED_KEYS = ("model_name", "model_kwargs", "state_dict", "norm_mean", "norm_std",
-                 "bin_edges", "window", "node_ids", "node_roles", "tick_s")
 
 
 class ExportError(WifiDistanceError, RuntimeError):
@@ -63,25 +60,30 @@ def _versions() -> dict[str, str]:
 def load_run(run_dir: Path) -> TrainedRun:
     from host.learning.checkpoint import load_checkpoint
 
-    if not (run_dir / CHECKPOINT_FILE).is_file():
-        raise ExportError(f"{run_dir}: no {CHECKPOINT_FILE} (not a training run directory)")
-    try:
-        network, ckpt = load_checkpoint(run_dir)
-    except (KeyError, RuntimeError, ValueError) as exc:
-        raise ExportError(f"{run_dir / CHECKPOINT_FILE}: cannot rebuild the network "
-                          f"({one_line(exc, 160)})") from None
-    missing = [k for k in REQUIRED_KEYS if k not in ckpt]
-    if missing:
-        raise ExportError(f"{run_dir / CHECKPOINT_FILE}: missing {', '.join(missing)}")
+    # A CheckpointError (bad input, exit 2) names the file; nothing is unpickled.
+    network, ckpt = load_checkpoint(run_dir)
     config_path = run_dir / CONFIG_FILE
-    config = json.loads(config_path.read_text()) if config_path.is_file() else {}
+    config: dict[str, Any] = {}
+    if config_path.is_file():
+        try:
+            config = json.loads(config_path.read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ExportError(f"{config_path}: not valid JSON ({one_line(exc, 100)})") from None
+        if not isinstance(config, dict):
+            raise ExportError(f"{config_path}: not a JSON object")
+    try:
+        node_ids = [int(i) for i in ckpt["node_ids"]]
+        bin_edges = [float(e) for e in np.asarray(ckpt["bin_edges"], dtype=float).ravel()]
+    except (TypeError, ValueError) as exc:
+        raise ExportError(f"{run_dir}: node_ids or bin_edges are not numbers "
+                          f"({one_line(exc, 100)})") from None
     metrics = _jsonable(ckpt.get("metrics", {}))
     meta = ModelMetadata(
         window=int(ckpt["window"]),
-        node_ids=[int(i) for i in ckpt["node_ids"]],
+        node_ids=node_ids,
         node_roles=[str(r) for r in ckpt["node_roles"]],
         tick_s=float(ckpt["tick_s"]),
-        bin_edges_m=[float(e) for e in np.asarray(ckpt["bin_edges"]).ravel()],
+        bin_edges_m=bin_edges,
         model_name=str(ckpt["model_name"]),
         model_kwargs=_jsonable(ckpt["model_kwargs"]),
         data_fingerprint=str(ckpt.get("data_fingerprint", "")),

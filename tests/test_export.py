@@ -224,7 +224,7 @@ def test_export_needs_enough_real_windows(model_path: Path, tmp_path: Path,
 def test_export_refuses_a_directory_without_checkpoint(tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["--run", str(tmp_path), "--out", str(tmp_path / "x.onnx")])
-    assert rc == 2 and "no checkpoint.pt" in capsys.readouterr().err
+    assert rc == 2 and "no checkpoint.json" in capsys.readouterr().err
 
 
 def test_loaded_model_reports_its_metadata(model_path: Path) -> None:

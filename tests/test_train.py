@@ -12,7 +12,7 @@ import pytest
 import torch
 from test_dataset import write_synthetic_session
 
-from host.learning.checkpoint import CHECKPOINT_FILE, load_checkpoint
+from host.learning.checkpoint import CHECKPOINT_FILE, WEIGHTS_FILE, load_checkpoint
 from host.learning.dataset import load_sessions, make_windows, prepare_session
 from host.train.__main__ import main
 
@@ -39,7 +39,9 @@ def test_paper_models_train_and_write_the_run_directory(session_dir: Path, tmp_p
                                                         model: str) -> None:
     out = tmp_path / model
     _train(session_dir, out, model, extra=("--no-plots",) if model != "lstm" else ())
-    ckpt = torch.load(out / CHECKPOINT_FILE, weights_only=False)
+    _, ckpt = load_checkpoint(out)
+    assert (out / CHECKPOINT_FILE).is_file() and (out / WEIGHTS_FILE).is_file()
+    assert not (out / "checkpoint.pt").exists()
     assert CHECKPOINT_KEYS <= set(ckpt)
     assert ckpt["model_name"] == model and ckpt["protocol"] == "paper"
     assert len(ckpt["bin_edges"]) == 31 and ckpt["window"] == 20

@@ -1,8 +1,21 @@
-"""The run directory: checkpoint, configuration and metrics of one training run."""
+"""The run directory: checkpoint, configuration and metrics of one training run.
+
+A checkpoint is two files that cannot carry code: `weights.safetensors` (the
+network's tensors, safetensors format) and `checkpoint.json` (everything else:
+model name and keyword arguments, normalisation, bins, node layout, tick
+period, provenance, metrics; plain JSON). Nothing is unpickled. Run directories
+written before this format hold a `checkpoint.pt`; it is read with
+`torch.load(weights_only=True)`, which refuses any object that is not plain
+tensors, numbers, strings, lists and dicts (without running it).
+"""
 
 from __future__ import annotations
 
 import json
+import math
+import os
+import pickle
+import warnings
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -10,13 +23,32 @@ from typing import Any
 import numpy as np
 import torch
 
+from host.core.errors import InputError, one_line
 from host.learning.dataset import SessionSeries, fingerprint
 from host.learning.models import build_model
 from host.learning.training import ProtocolResult
 
-CHECKPOINT_FILE = "checkpoint.pt"
+CHECKPOINT_FILE = "checkpoint.json"
+WEIGHTS_FILE = "weights.safetensors"
+LEGACY_CHECKPOINT_FILE = "checkpoint.pt"  # torch.save dicts of earlier versions
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.json"
+CHECKPOINT_FORMAT = 1
+
+# Keys every checkpoint holds, with the JSON type each must have.
+_REQUIRED: dict[str, type | tuple[type, ...]] = {
+    "model_name": str, "model_kwargs": dict, "norm_mean": list, "norm_std": list,
+    "bin_edges": list, "window": int, "node_ids": list, "node_roles": list,
+    "tick_s": (int, float)}
+
+
+class CheckpointError(InputError):
+    """A run directory whose checkpoint cannot be used (or must not be loaded)."""
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays as JSON types."""
+    return json.loads(json.dumps(value, default=lambda v: np.asarray(v).tolist()))
 
 
 def checkpoint_dict(result: ProtocolResult, series: list[SessionSeries],
@@ -24,6 +56,7 @@ def checkpoint_dict(result: ProtocolResult, series: list[SessionSeries],
     fold = result.final
     cfg = result.config
     return {
+        "format": CHECKPOINT_FORMAT,
         "model_name": cfg.model,
         "model_kwargs": dict(fold.model.build_kwargs),
         "state_dict": fold.model.state_dict(),
@@ -42,14 +75,119 @@ def checkpoint_dict(result: ProtocolResult, series: list[SessionSeries],
     }
 
 
+def write_checkpoint(run_dir: Path, ckpt: dict[str, Any]) -> None:
+    """`weights.safetensors` + `checkpoint.json`, each written and renamed into place."""
+    from safetensors.torch import save_file
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().cpu().contiguous().clone() for k, v in ckpt["state_dict"].items()}
+    meta = _plain({k: v for k, v in ckpt.items() if k != "state_dict"})
+    weights_tmp = run_dir / (WEIGHTS_FILE + ".tmp")
+    save_file(tensors, str(weights_tmp), metadata={"format": str(CHECKPOINT_FORMAT)})
+    os.replace(weights_tmp, run_dir / WEIGHTS_FILE)
+    meta_tmp = run_dir / (CHECKPOINT_FILE + ".tmp")
+    meta_tmp.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    os.replace(meta_tmp, run_dir / CHECKPOINT_FILE)
+
+
+def has_checkpoint(run_dir: Path | str) -> bool:
+    run_dir = Path(run_dir)
+    return (run_dir / CHECKPOINT_FILE).is_file() or (run_dir / LEGACY_CHECKPOINT_FILE).is_file()
+
+
+def _read_current(run_dir: Path) -> dict[str, Any]:
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    path = run_dir / CHECKPOINT_FILE
+    try:
+        meta = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise CheckpointError(f"not UTF-8 text ({exc.reason})", path) from None
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"not valid JSON ({exc.msg})", path, exc.lineno) from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"holds a JSON {type(meta).__name__}, not an object", path)
+    fmt = meta.get("format", CHECKPOINT_FORMAT)
+    if not isinstance(fmt, int) or fmt > CHECKPOINT_FORMAT:
+        raise CheckpointError(f"checkpoint format {fmt!r} is not one this tool reads "
+                              f"(<= {CHECKPOINT_FORMAT})", path)
+    weights = run_dir / WEIGHTS_FILE
+    if not weights.is_file():
+        raise CheckpointError(f"no {WEIGHTS_FILE} beside {CHECKPOINT_FILE}", run_dir)
+    try:
+        meta["state_dict"] = load_file(str(weights), device="cpu")
+    except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(f"not a safetensors file ({one_line(exc, 120)})",
+                              weights) from None
+    return meta
+
+
+def _read_legacy(run_dir: Path) -> dict[str, Any]:
+    path = run_dir / LEGACY_CHECKPOINT_FILE
+    try:
+        # weights_only: the unpickler accepts tensors and plain containers only, and
+        # refuses anything else before constructing it (no __reduce__ is ever called).
+        with warnings.catch_warnings():  # its note on pickle protocols is not the user's
+            warnings.simplefilter("ignore", UserWarning)
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise CheckpointError("refused: holds objects other than tensors and plain "
+                              f"values, which could run code ({one_line(exc, 100)})",
+                              path) from None
+    except (EOFError, RuntimeError, ValueError, OSError, TypeError,
+            AttributeError, KeyError, IndexError) as exc:
+        raise CheckpointError(f"not a checkpoint ({one_line(exc, 120)})", path) from None
+    if not isinstance(ckpt, dict):
+        raise CheckpointError(f"holds a {type(ckpt).__name__}, not a checkpoint dict", path)
+    return ckpt
+
+
+def read_checkpoint(run_dir: Path | str) -> dict[str, Any]:
+    """The checkpoint dict of a run directory (state_dict as tensors), checked."""
+    run_dir = Path(run_dir)
+    if (run_dir / CHECKPOINT_FILE).is_file():
+        ckpt, path = _read_current(run_dir), run_dir / CHECKPOINT_FILE
+    elif (run_dir / LEGACY_CHECKPOINT_FILE).is_file():
+        ckpt, path = _read_legacy(run_dir), run_dir / LEGACY_CHECKPOINT_FILE
+    else:
+        raise CheckpointError(f"no {CHECKPOINT_FILE} (not a training run directory)",
+                              run_dir)
+    missing = [k for k in (*_REQUIRED, "state_dict") if k not in ckpt]
+    if missing:
+        raise CheckpointError(f"missing {', '.join(missing)}", path)
+    for key, kind in _REQUIRED.items():
+        if not isinstance(ckpt[key], kind) or isinstance(ckpt[key], bool):
+            raise CheckpointError(f"{key} is a {type(ckpt[key]).__name__}, expected "
+                                  f"{getattr(kind, '__name__', 'a number')}", path)
+    state = ckpt["state_dict"]
+    if not isinstance(state, dict) or not all(
+            isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
+        raise CheckpointError("state_dict is not a mapping of names to tensors", path)
+    n = len(ckpt["node_ids"])
+    if ckpt["window"] < 1 or n < 1 or len(ckpt["node_roles"]) != n:
+        raise CheckpointError(f"window {ckpt['window']} and {n} node ids / "
+                              f"{len(ckpt['node_roles'])} roles do not make a layout", path)
+    for key in ("norm_mean", "norm_std"):
+        values = ckpt[key]
+        if len(values) != n or not all(isinstance(v, (int, float)) and math.isfinite(v)
+                                       for v in values):
+            raise CheckpointError(f"{key} must be {n} finite numbers", path)
+    if not (math.isfinite(ckpt["tick_s"]) and ckpt["tick_s"] > 0):
+        raise CheckpointError(f"tick_s={ckpt['tick_s']!r} is not a positive number", path)
+    return ckpt
+
+
 def load_checkpoint(run_dir: Path | str) -> tuple[torch.nn.Module, dict[str, Any]]:
     """The run's model (eval mode, weights loaded) and its checkpoint dict."""
-    path = Path(run_dir) / CHECKPOINT_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir}: no {CHECKPOINT_FILE}")
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    model = build_model(ckpt["model_name"], **ckpt["model_kwargs"])
-    model.load_state_dict(ckpt["state_dict"])
+    run_dir = Path(run_dir)
+    ckpt = read_checkpoint(run_dir)
+    try:
+        model = build_model(ckpt["model_name"], **ckpt["model_kwargs"])
+        model.load_state_dict(ckpt["state_dict"])
+    except (InputError, RuntimeError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"cannot rebuild the network ({one_line(exc, 160)})",
+                              run_dir) from None
     model.eval()
     return model, ckpt
 
@@ -57,7 +195,7 @@ def load_checkpoint(run_dir: Path | str) -> tuple[torch.nn.Module, dict[str, Any
 def save_run(run_dir: Path, result: ProtocolResult, series: list[SessionSeries],
              metrics: dict[str, Any], plots: bool = True) -> None:
     run_dir.mkdir(parents=True, exist_ok=True)
-    torch.save(checkpoint_dict(result, series, metrics), run_dir / CHECKPOINT_FILE)
+    write_checkpoint(run_dir, checkpoint_dict(result, series, metrics))
     (run_dir / CONFIG_FILE).write_text(json.dumps(asdict(result.config), indent=2) + "\n")
     (run_dir / METRICS_FILE).write_text(json.dumps(metrics, indent=2) + "\n")
     if plots:

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from host.core.errors import InputError
+from host.core.errors import InputError, one_line
 
 DEFAULT_WINDOW = 20
 DEFAULT_NODES = 5
@@ -259,10 +259,19 @@ def build_model(name: str, **kwargs: Any) -> nn.Module:
     except KeyError:
         raise InputError(f"unknown model {name!r} (have: {', '.join(MODELS)})") from None
     kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()}
-    model = cls(**kwargs)
+    signature = inspect.signature(cls)
+    unknown = sorted(set(kwargs) - set(signature.parameters))
+    if unknown:
+        raise InputError(f"model {name!r} takes no argument {', '.join(unknown)} (it takes: "
+                         f"{', '.join(signature.parameters)})")
+    try:
+        model = cls(**kwargs)
+    except (TypeError, ValueError, RuntimeError) as exc:
+        raise InputError(f"model {name!r} cannot be built with {kwargs}: "
+                         f"{one_line(exc, 160)}") from None
     # Every constructor argument, defaults included, so a checkpoint rebuilds the same
     # shape even if a default changes later.
-    bound = inspect.signature(cls).bind(**kwargs)
+    bound = signature.bind(**kwargs)
     bound.apply_defaults()
     model.build_kwargs = {k: list(v) if isinstance(v, tuple) else v
                           for k, v in bound.arguments.items()}

@@ -5,10 +5,10 @@
 `--data` is a session directory, a directory of sessions, or one of the authors'
 CSV files (imported on the fly). The run directory holds:
 
-    checkpoint.pt   torch.save dict: model_name, model_kwargs, state_dict, norm_mean,
-                    norm_std (per input column, dBm), bin_edges (metres), window,
-                    node_ids (input column order, target first), node_roles, tick_s,
-                    data_fingerprint, protocol, metrics
+    weights.safetensors  the network's tensors (safetensors: no code, nothing unpickled)
+    checkpoint.json  model_name, model_kwargs, norm_mean, norm_std (per input column,
+                    dBm), bin_edges (metres), window, node_ids (input column order,
+                    target first), node_roles, tick_s, data_fingerprint, protocol, metrics
     config.json     the full training configuration
     metrics.json    the protocol's metrics (overall, per session, per fold), curves
     *.png           accuracy and E over iterations, error CDF, predicted vs true distance
