@@ -25,7 +25,7 @@ from host.collect.record import RecordOptions, record
 from host.core.sankhe2019 import WAP
 from host.core.session import load_session, read_camera, read_meta
 from host.link.protocol import Reading, encode_frame
-from host.link.rawlog import RawLogWriter
+from host.link.rawlog import KIND_SERIAL, RawLogWriter, encode_record, read_raw_log
 from host.sim.camera_render import project
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,7 +51,7 @@ def recorded(tmp_path) -> Path:
         for t, data in stream.chunks:
             log.write_serial(t, data)
     with open(out / "raw.bin", "ab") as f:
-        f.write(b"\x05\x00\x00")  # a torn last record, as kill -9 leaves it
+        f.write(encode_record(9.0, KIND_SERIAL, b"abcdef")[:10])  # torn, as a crash leaves it
     return out
 
 
@@ -65,18 +65,18 @@ def test_dump_lists_messages_and_sums_them_up(recorded):
     info = json.loads(summary.stdout)
     assert info["readings_per_node"] == {str(n): 100 for n in range(5)}
     assert info["per_type"] == {"hello": 1, "reading": 500, "status": 5}
-    assert info["crc_failures"] == 0 and info["ignored_trailing_bytes"] == 3
+    assert info["crc_failures"] == 0 and info["ignored_trailing_bytes"] == 10
     as_json = [json.loads(line) for line in cli("dump", str(recorded), "--json").stdout.split(
         "\n") if line]
     assert as_json[1]["type"] == "reading" and as_json[1]["rssi_dbm"] < 0
     human = cli("dump", str(recorded), "--summary").stdout
-    assert "node 0: 100 readings" in human and "3 trailing bytes" in human
+    assert "node 0: 100 readings" in human and "torn tail: the last 10 bytes" in human
 
 
 def test_rebuild_derives_ticks_and_is_repeatable(recorded):
     first = cli("rebuild", str(recorded))
     assert first.returncode == 0, first.stderr
-    assert "clock segment" in first.stdout and "3 bytes ignored" in first.stdout
+    assert "clock segment" in first.stdout and "torn tail: the last 10 bytes" in first.stdout
     table = (recorded / "ticks.csv").read_bytes()
     assert cli("rebuild", str(recorded)).returncode == 0
     assert (recorded / "ticks.csv").read_bytes() == table
@@ -231,3 +231,32 @@ def test_camera_whose_frames_do_not_match_the_calibration_is_refused(tmp_path):
     assert result.returncode == 2
     assert "delivers 640x360 frames" in result.stderr and "1280x720" in result.stderr
     assert not (tmp_path / "s").exists()
+
+
+def _damage_middle_record(raw: Path) -> int:
+    """Flip a bit in the length of the middle record; its byte offset."""
+    records = read_raw_log(raw).records
+    victim = records[len(records) // 2].offset
+    data = bytearray(raw.read_bytes())
+    data[victim + 5] ^= 0x10
+    raw.write_bytes(bytes(data))
+    return victim
+
+
+def test_a_damaged_record_costs_only_itself_and_every_tool_says_where(recorded):
+    before = json.loads(cli("dump", str(recorded), "--summary", "--json").stdout)
+    victim = _damage_middle_record(recorded / "raw.bin")
+    summary = cli("dump", str(recorded), "--summary", "--json")
+    assert summary.returncode == 0, summary.stderr
+    info = json.loads(summary.stdout)
+    assert [d["offset"] for d in info["damaged_records"]] == [victim]
+    assert info["ignored_trailing_bytes"] == 10  # the torn tail is still told apart
+    # one chunk lost: at most the frames it touched, not the rest of the file
+    assert info["frames_ok"] >= before["frames_ok"] - 3
+    human = cli("dump", str(recorded), "--summary").stdout
+    assert f"byte {victim}:" in human and "damaged" in human
+    messages = cli("dump", str(recorded))
+    assert f"byte {victim}:" in messages.stderr
+    rebuilt = cli("rebuild", str(recorded))
+    assert rebuilt.returncode == 0 and f"byte {victim}:" in rebuilt.stdout
+    assert len(load_session(recorded).ticks) >= 95

@@ -129,9 +129,8 @@ def _run_rebuild(args: argparse.Namespace) -> int:
     print(f"{args.session}: {rep.ticks} ticks from {rep.valid_readings} valid readings "
           f"({rep.readings} total), {rep.camera_samples} camera fixes, "
           f"{rep.clock_segments} clock segment(s){delay}")
-    if rep.ignored_trailing_bytes:
-        print(f"  raw.bin ends in an incomplete record: {rep.ignored_trailing_bytes} bytes "
-              "ignored")
+    for line in rep.damage:  # damaged records skipped (with offsets), times, torn tail
+        print(f"  raw.bin: {line}")
     return 0
 
 

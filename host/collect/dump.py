@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any, TextIO
@@ -47,6 +48,10 @@ def summary(path: Path | str) -> dict[str, Any]:
                    for e in decoded.events],
         "hello": [asdict(h) for _, h in decoded.hellos[:1]],
         "ignored_trailing_bytes": decoded.ignored_trailing_bytes,
+        "damaged_records": [{"offset": s.offset, "length": s.length, "reason": s.reason}
+                            for s in decoded.skips],
+        "time_repairs": decoded.time_repairs,
+        "raw_damage": decoded.damage,
     }
 
 
@@ -63,9 +68,8 @@ def print_summary(info: dict[str, Any], out: TextIO) -> None:
           f"{info['bytes_skipped']} bytes skipped", file=out)
     for ev in info["events"]:
         print(f"  event at {ev['t_s']} s: {ev['event']}", file=out)
-    if info["ignored_trailing_bytes"]:
-        print(f"  {info['ignored_trailing_bytes']} trailing bytes of an incomplete record "
-              "ignored", file=out)
+    for line in info["raw_damage"]:  # skipped records with offsets, repaired times, torn tail
+        print(f"  raw.bin: {line}", file=out)
 
 
 def _describe(msg: object) -> str:
@@ -83,9 +87,11 @@ def _describe(msg: object) -> str:
 
 
 def print_messages(path: Path | str, out: TextIO, as_json: bool) -> None:
-    """One line per decoded message and per event, in recorded order."""
+    """One line per decoded message and per event, in recorded order; what the reader
+    skipped as damaged (with byte offsets) goes to stderr at the end."""
     decoder = StreamDecoder()
-    for rec in read_raw_log(raw_path(path)).records:
+    contents = read_raw_log(raw_path(path))
+    for rec in contents.records:
         if rec.kind == KIND_EVENT:
             ev = dict(rec.event)
             item: Chunk | LinkEvent = LinkEvent(rec.t_s, str(ev.pop("event", "")), ev)
@@ -102,3 +108,5 @@ def print_messages(path: Path | str, out: TextIO, as_json: bool) -> None:
                                   **asdict(msg)}, default=list), file=out)
             else:
                 print(f"{t_s:10.4f}  {_describe(msg)}", file=out)
+    for line in contents.damage_lines():
+        print(f"{raw_path(path)}: {line}", file=sys.stderr)

@@ -33,7 +33,7 @@ from host.core.session import (
 )
 from host.link.clock import ClockFit, fit_clock
 from host.link.protocol import DecoderStats, Hello, Reading, Status
-from host.link.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
+from host.link.rawlog import KIND_EVENT, KIND_SERIAL, Skip, read_raw_log
 from host.link.source import Chunk, LinkEvent, StreamDecoder
 from host.link.ticks import TimedReading, derive_ticks
 
@@ -50,12 +50,17 @@ class DecodedRecording:
     ignored_trailing_bytes: int = 0
     serial_bytes: int = 0
     duration_s: float = 0.0
+    skips: list[Skip] = field(default_factory=list)  # damaged stretches of raw.bin
+    time_repairs: list[str] = field(default_factory=list)
+    damage: list[str] = field(default_factory=list)  # the reader's lines about both
 
 
 def decode_raw(path: Path | str) -> DecodedRecording:
     contents = read_raw_log(path)
     decoder = StreamDecoder()
-    out = DecodedRecording(ignored_trailing_bytes=contents.ignored_trailing_bytes)
+    out = DecodedRecording(ignored_trailing_bytes=contents.ignored_trailing_bytes,
+                           skips=contents.skips, time_repairs=contents.time_repairs,
+                           damage=contents.damage_lines())
     for rec in contents.records:
         if rec.kind == KIND_SERIAL:
             item: Chunk | LinkEvent = Chunk(rec.t_s, rec.payload)
@@ -64,8 +69,8 @@ def decode_raw(path: Path | str) -> DecodedRecording:
             ev = dict(rec.event)
             item = LinkEvent(rec.t_s, str(ev.pop("event", "unknown")), ev)
             out.events.append(item)
-        else:
-            continue  # a kind from a newer writer: skip, do not fail
+        else:  # the reader lists unknown kinds as skips; none reach here
+            continue
         for t_s, msg in decoder.feed(item):
             if isinstance(msg, Reading):
                 out.readings.append((t_s, msg))
@@ -123,6 +128,9 @@ class RebuildReport:
     clock_segments: int
     median_delay_ms: float | None
     ignored_trailing_bytes: int
+    damaged_records: int = 0  # stretches of raw.bin skipped as damaged
+    skipped_bytes: int = 0
+    damage: list[str] = field(default_factory=list)  # where, one line per kind of damage
 
 
 def _add_unlisted_nodes(meta: SessionMeta, decoded: DecodedRecording) -> bool:
@@ -178,7 +186,9 @@ def rebuild_session(directory: Path | str) -> RebuildReport:
         camera_samples=sum(1 for s in camera if s.quality > 0),
         clock_segments=len(fit.segments) if fit else 0,
         median_delay_ms=round(1000 * float(np.median(delays)), 2) if delays else None,
-        ignored_trailing_bytes=decoded.ignored_trailing_bytes)
+        ignored_trailing_bytes=decoded.ignored_trailing_bytes,
+        damaged_records=len(decoded.skips),
+        skipped_bytes=sum(s.length for s in decoded.skips), damage=decoded.damage)
 
 
 def report_json(report: RebuildReport) -> str:

@@ -192,6 +192,8 @@ def run(args: argparse.Namespace) -> int:
         except (LinkError, SessionError, SimulationError, ValueError, OSError) as exc:
             report_error(TOOL, exc)
             return 2
+        for line in getattr(plan.source, "damage", []):  # a replay's damaged records
+            _note(f"warning: {line}")
         _note(f"model {args.onnx} ({model.meta.model_name}; {_honest_metrics(model)}); "
               f"source {plan.source.description}"
               + ("; ground truth: camera.csv" if truth else ""))

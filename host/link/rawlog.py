@@ -1,35 +1,59 @@
 """The raw serial log of a session (raw.bin): an append-only file of timestamped records.
 
-Format (docs/recording.md): the 8-byte magic ``RSSIRAW1``, then records
-``<u32 payload length><f64 host receive time, s><u8 kind><payload>``, little-endian.
+Format 2 (docs/recording.md), little-endian: the 8-byte magic ``RSSIRAW2``, then
+records ``<4-byte mark 1E 52 52 1F><u32 payload length><f64 host receive time, s>
+<u8 kind><u32 CRC-32 of the 17 bytes before it><payload><u32 CRC-32 of the payload>``.
 Kind 0 holds serial bytes exactly as read from the port, kind 1 a UTF-8 JSON
 event (port lost, port reopened, recording started/stopped).
 
 The writer issues one write() per record, so a crash of the recorder (even
 kill -9) leaves every record it had handed to the OS intact; it fsyncs at least
-once a second so that a power cut costs at most the last second. The reader
-stops at the first incomplete record and says how many bytes it ignored.
+once a second so that a power cut costs at most the last second.
+
+The reader checks every record. A damaged one (bad mark, header or payload CRC,
+an event that is not a JSON object, an unknown kind) is skipped to the next
+record whose mark and CRCs check out, and every skip is kept with its byte
+offset (`RawLogContents.skips`). A record cut short by the end of the file (what
+kill -9 or a power cut leaves) is the torn tail, counted apart
+(`ignored_trailing_bytes`). A record time that is not finite, implausibly large
+or earlier than the record before it is replaced by the previous record's time
+and listed in `time_repairs`, so replay and rebuild never see time run backwards
+or jump to 1e300. Format 1 files (``RSSIRAW1``: no mark, no CRCs) are still read;
+they cannot be resynchronised, so the reader stops at the first implausible
+header and reports the rest as one damaged stretch.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import struct
 import time
-from collections.abc import Iterator
-from dataclasses import dataclass
+import zlib
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 from host.core.errors import WifiDistanceError
 
-MAGIC = b"RSSIRAW1"
+MAGIC = b"RSSIRAW2"
+MAGIC_V1 = b"RSSIRAW1"
+FORMAT_VERSION = 2
+RECORD_MARK = b"\x1eRR\x1f"
 KIND_SERIAL = 0
 KIND_EVENT = 1
-_HEADER = struct.Struct("<IdB")
+KINDS = (KIND_SERIAL, KIND_EVENT)
+_HEADER = struct.Struct("<IdB")  # length, time, kind (format 1's whole header)
+_V2_HEAD = len(RECORD_MARK) + _HEADER.size  # 17 bytes covered by the header CRC
+_V2_HEADER_SIZE = _V2_HEAD + 4
+_CRC = struct.Struct("<I")
+RECORD_OVERHEAD = _V2_HEADER_SIZE + _CRC.size  # 25 bytes around each payload
 # A record longer than this is not something we wrote: treat it as damage.
 MAX_PAYLOAD = 16 * 1024 * 1024
+# Record times are seconds since the session started; anything outside this is damage.
+MIN_TIME_S = -1.0
+MAX_TIME_S = 1e7  # 115 days
 DEFAULT_FSYNC_INTERVAL_S = 1.0
 
 
@@ -42,13 +66,29 @@ class RawRecord:
     t_s: float  # host receive time, seconds since the session started
     kind: int  # KIND_SERIAL or KIND_EVENT
     payload: bytes
+    offset: int = -1  # byte offset of the record in its file
 
     @property
     def event(self) -> dict[str, Any]:
-        """The JSON object of an event record."""
+        """The JSON object of an event record (the reader has checked that it is one)."""
         if self.kind != KIND_EVENT:
             raise RawLogError("not an event record")
-        return json.loads(self.payload.decode("utf-8"))
+        value = _event_object(self.payload)
+        if value is None:
+            raise RawLogError(f"event record at byte {self.offset} is not a JSON object")
+        return value
+
+
+@dataclass(frozen=True)
+class Skip:
+    """A stretch of the file that held no usable record."""
+
+    offset: int  # where it starts
+    length: int  # bytes skipped
+    reason: str
+
+    def __str__(self) -> str:
+        return f"byte {self.offset}: {self.length} bytes skipped ({self.reason})"
 
 
 @dataclass
@@ -56,13 +96,50 @@ class RawLogContents:
     records: list[RawRecord]
     ignored_trailing_bytes: int  # an incomplete last record (what kill -9 leaves)
     file_bytes: int
+    skips: list[Skip] = field(default_factory=list)  # damage, with byte offsets
+    time_repairs: list[str] = field(default_factory=list)  # "byte N: why", one per record
+    version: int = FORMAT_VERSION
 
     @property
     def serial_bytes(self) -> int:
         return sum(len(r.payload) for r in self.records if r.kind == KIND_SERIAL)
 
+    @property
+    def skipped_bytes(self) -> int:
+        return sum(s.length for s in self.skips)
+
     def events(self) -> list[tuple[float, dict[str, Any]]]:
         return [(r.t_s, r.event) for r in self.records if r.kind == KIND_EVENT]
+
+    def damage_lines(self, limit: int = 5) -> list[str]:
+        """What the reader had to skip or repair, a line each (the first `limit` of each)."""
+        lines = []
+        if self.skips:
+            lines.append(f"{len(self.skips)} damaged stretch(es), {self.skipped_bytes} bytes "
+                         "skipped: " + "; ".join(str(s) for s in self.skips[:limit])
+                         + ("; ..." if len(self.skips) > limit else ""))
+        if self.time_repairs:
+            lines.append(f"{len(self.time_repairs)} record time(s) replaced by the previous "
+                         "record's: " + "; ".join(self.time_repairs[:limit])
+                         + ("; ..." if len(self.time_repairs) > limit else ""))
+        if self.ignored_trailing_bytes:
+            lines.append(f"torn tail: the last {self.ignored_trailing_bytes} bytes are an "
+                         "incomplete record (the recorder stopped mid-write), ignored")
+        return lines
+
+
+def _event_object(payload: bytes) -> dict[str, Any] | None:
+    try:
+        value = json.loads(payload.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        return None
+    return value if isinstance(value, dict) else None
+
+
+def encode_record(t_s: float, kind: int, payload: bytes) -> bytes:
+    """One format-2 record."""
+    head = RECORD_MARK + _HEADER.pack(len(payload), t_s, kind)
+    return (head + _CRC.pack(zlib.crc32(head)) + payload + _CRC.pack(zlib.crc32(payload)))
 
 
 class RawLogWriter:
@@ -72,8 +149,8 @@ class RawLogWriter:
                  ) -> None:
         self.path = Path(path)
         fresh = not self.path.exists() or self.path.stat().st_size == 0
-        if not fresh:
-            _check_magic(self.path)
+        # An existing file is continued in its own format (format 1 files stay format 1).
+        self.version = FORMAT_VERSION if fresh else _check_magic(self.path)
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         if fresh:
             os.write(self._fd, MAGIC)
@@ -91,7 +168,8 @@ class RawLogWriter:
         self._write(t_s, KIND_EVENT, body)
 
     def _write(self, t_s: float, kind: int, payload: bytes) -> None:
-        record = _HEADER.pack(len(payload), t_s, kind) + payload
+        record = (encode_record(t_s, kind, payload) if self.version == FORMAT_VERSION
+                  else _HEADER.pack(len(payload), t_s, kind) + payload)
         # os.write on a regular file writes everything or raises; loop anyway for safety.
         view = memoryview(record)
         while view:
@@ -124,54 +202,143 @@ class RawLogWriter:
         self.close()
 
 
-def _check_magic(path: Path) -> None:
+def _check_magic(path: Path) -> int:
+    """The format version of an existing raw log (RawLogError if it is none)."""
     with open(path, "rb") as f:
         head = f.read(len(MAGIC))
-    if head != MAGIC:
-        raise RawLogError(f"{path}: not a raw log (starts {head!r}, expected {MAGIC!r})")
+    if head == MAGIC:
+        return FORMAT_VERSION
+    if head == MAGIC_V1:
+        return 1
+    raise RawLogError(f"{path}: not a raw log (starts {head!r}, expected {MAGIC!r})")
 
 
-def iter_records(f: BinaryIO) -> Iterator[RawRecord | int]:
-    """Records from an open file positioned after the magic; finally the count of
-    ignored trailing bytes (an int) if the file ends inside a record."""
-    while True:
-        head = f.read(_HEADER.size)
-        if not head:
-            return
-        if len(head) < _HEADER.size:
-            yield len(head)
-            return
-        length, t_s, kind = _HEADER.unpack(head)
+class _Reader:
+    """One pass over a raw log's bytes, collecting records, skips and repairs."""
+
+    def __init__(self, data: bytes, version: int) -> None:
+        self.data = data
+        self.version = version
+        self.records: list[RawRecord] = []
+        self.skips: list[Skip] = []
+        self.time_repairs: list[str] = []
+        self.torn = 0
+        self._last_t: float | None = None
+
+    # --- format 2 -----------------------------------------------------------------
+
+    def _at(self, pos: int) -> tuple[str, int, str]:
+        """("ok" | "short" | "bad", end of the record, why bad) for a record at pos."""
+        data, n = self.data, len(self.data)
+        have = data[pos:pos + _V2_HEADER_SIZE]
+        if not RECORD_MARK.startswith(have[:4]):  # a whole mark, or its start at the very end
+            return "bad", pos, "no record mark"
+        if len(have) < _V2_HEADER_SIZE:
+            return "short", n, ""
+        (crc,) = _CRC.unpack_from(have, _V2_HEAD)
+        if zlib.crc32(have[:_V2_HEAD]) != crc:
+            return "bad", pos, "header CRC mismatch"
+        length, _, _ = _HEADER.unpack_from(have, 4)
         if length > MAX_PAYLOAD:
-            yield len(head) + len(f.read())
+            return "bad", pos, f"length {length} too large"
+        end = pos + _V2_HEADER_SIZE + length + _CRC.size
+        if end > n:
+            return "short", n, ""
+        (pcrc,) = _CRC.unpack_from(data, end - _CRC.size)
+        if zlib.crc32(data[pos + _V2_HEADER_SIZE:end - _CRC.size]) != pcrc:
+            return "bad", pos, "payload CRC mismatch"
+        return "ok", end, ""
+
+    def _resync(self, pos: int) -> tuple[int, str]:
+        """The next offset after pos where a whole record (or a torn tail) starts."""
+        probe = pos + 1
+        while True:
+            probe = self.data.find(RECORD_MARK, probe)
+            if probe < 0:
+                return len(self.data), "ok"
+            state, _, _ = self._at(probe)
+            if state != "bad":
+                return probe, state
+            probe += 1
+
+    def read_v2(self, pos: int) -> None:
+        n = len(self.data)
+        while pos < n:
+            state, end, why = self._at(pos)
+            if state == "short":
+                self.torn = n - pos
+                return
+            if state == "bad":
+                nxt, _ = self._resync(pos)
+                self.skips.append(Skip(pos, nxt - pos, why))
+                pos = nxt
+                continue
+            length, t_s, kind = _HEADER.unpack_from(self.data, pos + 4)
+            self._keep(pos, end, t_s, kind, self.data[pos + _V2_HEADER_SIZE:end - _CRC.size])
+            pos = end
+
+    # --- format 1 -----------------------------------------------------------------
+
+    def read_v1(self, pos: int) -> None:
+        n = len(self.data)
+        while pos < n:
+            if n - pos < _HEADER.size:
+                self.torn = n - pos
+                return
+            length, t_s, kind = _HEADER.unpack_from(self.data, pos)
+            end = pos + _HEADER.size + length
+            if length > MAX_PAYLOAD or kind not in KINDS:
+                self.skips.append(Skip(pos, n - pos, "implausible format-1 header (kind "
+                                       f"{kind}, length {length}); format 1 has no record "
+                                       "marks to resynchronise on"))
+                return
+            if end > n:
+                self.torn = n - pos
+                return
+            self._keep(pos, end, t_s, kind, self.data[pos + _HEADER.size:end])
+            pos = end
+
+    # --- both ---------------------------------------------------------------------
+
+    def _keep(self, pos: int, end: int, t_s: float, kind: int, payload: bytes) -> None:
+        if kind not in KINDS:
+            self.skips.append(Skip(pos, end - pos, f"unknown record kind {kind}"))
             return
-        payload = f.read(length)
-        if len(payload) < length:
-            yield len(head) + len(payload)
+        if kind == KIND_EVENT and _event_object(payload) is None:
+            self.skips.append(Skip(pos, end - pos, "event record is not a JSON object"))
             return
-        yield RawRecord(t_s, kind, payload)
+        previous = self._last_t if self._last_t is not None else 0.0
+        if not (math.isfinite(t_s) and MIN_TIME_S <= t_s <= MAX_TIME_S):
+            self.time_repairs.append(f"byte {pos}: time {t_s!r} out of range")
+            t_s = previous
+        elif self._last_t is not None and t_s < self._last_t:
+            self.time_repairs.append(f"byte {pos}: time {t_s:.6f} s before the previous "
+                                     f"record's {self._last_t:.6f} s")
+            t_s = self._last_t
+        self._last_t = t_s
+        self.records.append(RawRecord(t_s, kind, bytes(payload), pos))
 
 
 def read_raw_log(path: Path | str) -> RawLogContents:
-    """Every complete record of a raw log; an incomplete tail is counted, not raised."""
+    """Every intact record of a raw log; damage is skipped and listed, a torn tail counted,
+    never raised. RawLogError only for a file that is not a raw log at all."""
     path = Path(path)
     try:
-        f = open(path, "rb")
+        data = path.read_bytes()
     except OSError as exc:
         raise RawLogError(f"{path}: cannot open ({exc.strerror})") from exc
-    with f:
-        head = f.read(len(MAGIC))
-        if head != MAGIC:
-            raise RawLogError(f"{path}: not a raw log (starts {head!r}, expected {MAGIC!r})")
-        records: list[RawRecord] = []
-        ignored = 0
-        for item in iter_records(f):
-            if isinstance(item, int):
-                ignored = item
-            else:
-                records.append(item)
-        size = f.tell()
-    return RawLogContents(records=records, ignored_trailing_bytes=ignored, file_bytes=size)
+    head = data[:len(MAGIC)]
+    if head not in (MAGIC, MAGIC_V1):
+        raise RawLogError(f"{path}: not a raw log (starts {head!r}, expected {MAGIC!r})")
+    version = FORMAT_VERSION if head == MAGIC else 1
+    reader = _Reader(data, version)
+    if version == FORMAT_VERSION:
+        reader.read_v2(len(MAGIC))
+    else:
+        reader.read_v1(len(MAGIC))
+    return RawLogContents(records=reader.records, ignored_trailing_bytes=reader.torn,
+                          file_bytes=len(data), skips=reader.skips,
+                          time_repairs=reader.time_repairs, version=version)
 
 
 def serial_bytes(contents: RawLogContents) -> bytes:

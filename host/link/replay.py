@@ -28,6 +28,7 @@ class ReplaySource:
         self.speed = math.inf if not speed else float(speed)
         self.description = f"replay of {self.path} ({self._speed_text()})"
         self.ignored_trailing_bytes = 0
+        self.damage: list[str] = []  # what the reader skipped or repaired, with offsets
         self._records: list = []
         self._now_s = 0.0  # recorded time of the record last handed out
 
@@ -46,6 +47,7 @@ class ReplaySource:
         self._records = contents.records
         self._now_s = self._records[0].t_s if self._records else 0.0
         self.ignored_trailing_bytes = contents.ignored_trailing_bytes
+        self.damage = [f"{self.path}: {line}" for line in contents.damage_lines()]
 
     def items(self, stop: threading.Event | None = None) -> Iterator[Item]:
         stop = stop or threading.Event()
