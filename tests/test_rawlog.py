@@ -11,6 +11,8 @@ import time
 import zlib
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from host.link.rawlog import (
     KIND_EVENT,
@@ -207,3 +209,31 @@ def test_format_1_damage_is_reported_not_silent(tmp_path):
     assert [r.payload for r in contents.records] == [b"abc"]
     assert contents.ignored_trailing_bytes == 0
     assert contents.skips and contents.skips[0].offset == 8 + 16
+
+
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.data())
+def test_no_mutation_makes_the_reader_raise_or_invent_a_record(tmp_path, data):
+    clean = tmp_path / "clean.bin"
+    clean.unlink(missing_ok=True)  # hypothesis runs every example in the same tmp_path
+    original = _log(clean, n=30)
+    written = {(r.t_s, r.kind, r.payload) for r in read_raw_log_bytes(original).records}
+    pos = data.draw(st.integers(len(MAGIC), len(original) - 1))
+    junk = data.draw(st.binary(min_size=0, max_size=64))
+    drop = data.draw(st.integers(0, 64))
+    damaged = original[:pos] + junk + original[pos + drop:]
+    contents = read_raw_log_bytes(damaged)
+    assert all((r.t_s, r.kind, r.payload) in written for r in contents.records)
+    # everything wholly before the damage survives
+    before = [r for r in read_raw_log_bytes(original).records
+              if r.offset + RECORD_OVERHEAD + len(r.payload) <= pos]
+    assert contents.records[:len(before)] == before
+
+
+def test_fuzz_benchmark_runs_and_finds_no_undetected_corruption(capsys):
+    from host.bench.rawlog import main as bench
+
+    assert bench(["--trials", "3", "--records", "300"]) == 0
+    out = capsys.readouterr().out
+    assert "undetected" in out and "format 2 undetected corruptions: 0" in out
