@@ -90,7 +90,7 @@ def test_load_session_errors_name_the_problem(tmp_path):
     with pytest.raises(SessionError, match="not valid JSON"):
         load_session(tmp_path)
     (tmp_path / "session.json").write_text(json.dumps({"name": "x"}))
-    with pytest.raises(SessionError, match="missing or mistypes"):
+    with pytest.raises(SessionError, match="missing field"):
         load_session(tmp_path)
     write_meta(tmp_path, _meta())
     with pytest.raises(SessionError, match="rebuild"):

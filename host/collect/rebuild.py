@@ -9,9 +9,7 @@ camera track.
 
 from __future__ import annotations
 
-import csv
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +25,7 @@ from host.core.session import (
     SessionError,
     SessionMeta,
     TickTable,
+    read_camera,
     read_meta,
     write_meta,
     write_ticks,
@@ -100,18 +99,10 @@ def align_readings(readings: list[tuple[float, Reading]]) -> tuple[list[TimedRea
 
 
 def read_camera_track(path: Path) -> list[CameraSample]:
-    """camera.csv as host.core.session.read_camera reads it, but tolerating a torn last
-    row (the recorder killed mid-write): that row is dropped, the rest kept."""
-    lines = path.read_text().splitlines(keepends=True)
-    if lines and not lines[-1].endswith("\n"):
-        lines = lines[:-1]
-    rows = [row for row in csv.reader(lines) if row]
-    if not rows or rows[0] != ["t_s", "x_m", "y_m", "quality"]:
-        raise SessionError(f"{path}: unexpected camera columns {rows[0] if rows else None}")
-    try:
-        return [CameraSample(*(float(v) if v else math.nan for v in row)) for row in rows[1:]]
-    except (TypeError, ValueError) as exc:
-        raise SessionError(f"{path}: malformed camera row ({exc})") from exc
+    """camera.csv as host.core.session.read_camera reads it (checked, errors naming the
+    line), but tolerating a torn last row (the recorder killed mid-write): that row is
+    dropped, the rest kept."""
+    return read_camera(path, torn_tail_ok=True)
 
 
 def hello_fields(hello: Hello) -> dict[str, Any]:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from host.core.errors import WifiDistanceError
+from host.core.errors import InputError
 
 SCHEMA_VERSION = 1
 
@@ -30,13 +30,21 @@ RAW_FILE = "raw.bin"
 ROLE_TARGET = "target"
 ROLE_REFERENCE = "reference"
 
+ROLES = (ROLE_TARGET, ROLE_REFERENCE)
+
+# RSSI a file may hold, dBm: the wire's int8 range below 0. 0 and above (+31 is the
+# ESP8266's failure value) and anything not finite are not readings.
+FILE_RSSI_MIN_DBM = -128.0
+FILE_RSSI_MAX_DBM = -1.0
+
 # Fixed formatting keeps CSV output byte-identical for identical data (the
 # simulator's same-seed guarantee depends on it).
 _FLOAT_FORMAT = "{:.4f}"
 
 
-class SessionError(WifiDistanceError, ValueError):
-    """A session directory that is missing files or holds malformed data."""
+class SessionError(InputError):
+    """A session directory that is missing files or holds malformed data
+    (`SessionError(message, path, line)` renders `FILE:LINE: message`)."""
 
 
 @dataclass(frozen=True)
@@ -88,28 +96,83 @@ class SessionMeta:
         return json.dumps(asdict(self), indent=2, sort_keys=True) + "\n"
 
     @classmethod
-    def from_dict(cls, raw: dict[str, Any]) -> SessionMeta:
-        try:
-            version = int(raw.get("schema_version", SCHEMA_VERSION))
-            if version > SCHEMA_VERSION:
-                raise SessionError(
-                    f"session schema {version} is newer than this tool's {SCHEMA_VERSION}"
-                )
-            return cls(
-                name=str(raw["name"]),
-                source=str(raw["source"]),
-                tick_s=float(raw["tick_s"]),
-                wap=Point(**raw["wap"]),
-                nodes=[NodeInfo(**n) for n in raw["nodes"]],
-                started_utc=str(raw.get("started_utc", "")),
-                host=str(raw.get("host", "")),
-                camera=dict(raw.get("camera", {})),
-                firmware=dict(raw.get("firmware", {})),
-                extra=dict(raw.get("extra", {})),
-                schema_version=version,
-            )
-        except (KeyError, TypeError) as exc:
-            raise SessionError(f"session.json is missing or mistypes a field: {exc}") from exc
+    def from_dict(cls, raw: Any, path: Path | str | None = None) -> SessionMeta:
+        """Checked for type, range and finiteness; SessionError naming `path` otherwise."""
+        def fail(message: str) -> SessionError:
+            return SessionError(message, path)
+
+        if not isinstance(raw, dict):
+            raise fail(f"holds a JSON {type(raw).__name__}, expected an object")
+        missing = [k for k in ("name", "source", "tick_s", "wap", "nodes") if k not in raw]
+        if missing:
+            raise fail(f"missing field(s) {', '.join(missing)}")
+        version = raw.get("schema_version", SCHEMA_VERSION)
+        if not _is_int(version) or version < 1:
+            raise fail(f"schema_version {version!r} is not a positive integer")
+        if version > SCHEMA_VERSION:
+            raise fail(f"session schema {version} is newer than this tool's {SCHEMA_VERSION}")
+        tick_s = raw["tick_s"]
+        if not _is_number(tick_s) or not (math.isfinite(tick_s) and tick_s > 0):
+            raise fail(f"tick_s {tick_s!r} is not a positive number of seconds")
+        for key in ("name", "source", "started_utc", "host"):
+            if key in raw and not isinstance(raw[key], str):
+                raise fail(f"{key} {raw[key]!r} is not a string")
+        for key in ("camera", "firmware", "extra"):
+            if key in raw and not isinstance(raw[key], dict):
+                raise fail(f"{key} is a {type(raw[key]).__name__}, expected an object")
+        return cls(
+            name=raw["name"], source=raw["source"], tick_s=float(tick_s),
+            wap=_point(raw["wap"], "wap", fail), nodes=_nodes(raw["nodes"], fail),
+            started_utc=raw.get("started_utc", ""), host=raw.get("host", ""),
+            camera=dict(raw.get("camera", {})), firmware=dict(raw.get("firmware", {})),
+            extra=dict(raw.get("extra", {})), schema_version=version)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _point(raw: Any, what: str, fail: Any) -> Point:
+    if not isinstance(raw, dict) or set(raw) != {"x_m", "y_m"} or not all(
+            _is_number(v) and math.isfinite(v) for v in raw.values()):
+        raise fail(f"{what} {raw!r} is not {{\"x_m\": number, \"y_m\": number}}")
+    return Point(float(raw["x_m"]), float(raw["y_m"]))
+
+
+def _nodes(raw: Any, fail: Any) -> list[NodeInfo]:
+    if not isinstance(raw, list) or not raw:
+        raise fail("nodes is not a non-empty list")
+    nodes, seen = [], set()
+    allowed = {"node_id", "role", "x_m", "y_m", "mac"}
+    for k, n in enumerate(raw):
+        if not isinstance(n, dict):
+            raise fail(f"nodes[{k}] is not an object")
+        extra = sorted(set(n) - allowed)
+        if extra:
+            raise fail(f"nodes[{k}] has unknown field(s) {', '.join(extra)}")
+        node_id, role = n.get("node_id"), n.get("role")
+        if not _is_int(node_id) or node_id < 0:
+            raise fail(f"nodes[{k}].node_id {node_id!r} is not a non-negative integer")
+        if node_id in seen:
+            raise fail(f"node id {node_id} is listed twice")
+        seen.add(node_id)
+        if role not in ROLES:
+            raise fail(f"node {node_id}: unknown role {role!r} (expected one of "
+                       f"{', '.join(ROLES)})")
+        for key in ("x_m", "y_m"):
+            value = n.get(key)
+            if value is not None and not (_is_number(value) and math.isfinite(value)):
+                raise fail(f"node {node_id}: {key} {value!r} is not a finite number")
+        mac = n.get("mac")
+        if mac is not None and not isinstance(mac, str):
+            raise fail(f"node {node_id}: mac {mac!r} is not a string")
+        nodes.append(NodeInfo(node_id=node_id, role=role, x_m=n.get("x_m"), y_m=n.get("y_m"),
+                              mac=mac))
+    return nodes
 
 
 @dataclass
@@ -187,25 +250,103 @@ def write_ticks(path: Path, table: TickTable) -> None:
             writer.writerow(row)
 
 
+def _csv_rows(path: Path, torn_tail_ok: bool = False
+              ) -> tuple[list[str], list[tuple[int, list[str]]]]:
+    """(header, [(line number, row)]) of a CSV file; SessionError naming the line for
+    text that is not UTF-8 or a field over the csv module's limit (128 KiB). With
+    `torn_tail_ok`, a last line without its newline (a writer killed mid-row) is dropped."""
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            lines: Any = f
+            if torn_tail_ok:
+                lines = f.read().splitlines(keepends=True)
+                if lines and not lines[-1].endswith("\n"):
+                    lines = lines[:-1]
+            reader = csv.reader(lines)
+            header = next(reader, None)
+            if header is None:
+                raise SessionError("empty file (no header)", path)
+            rows = [(reader.line_num, row) for row in reader if row]
+    except UnicodeDecodeError as exc:
+        raise SessionError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", path) from None
+    except csv.Error as exc:
+        raise SessionError(f"unreadable CSV ({exc})", path, reader.line_num) from None
+    return header, rows
+
+
+def _parse_row(path: Path, line: int, row: list[str], width: int) -> list[float]:
+    if len(row) != width:
+        raise SessionError(f"{len(row)} fields, expected {width}", path, line)
+    try:
+        values = [_parse(v) for v in row]
+    except ValueError:
+        bad = next(v for v in row if not _is_float(v))
+        raise SessionError(f"{bad[:40]!r} is not a number", path, line) from None
+    if any(math.isinf(v) for v in values):
+        raise SessionError("an infinite value", path, line)
+    return values
+
+
+def _is_float(text: str) -> bool:
+    try:
+        _parse(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_times(path: Path, t_s: np.ndarray, lines: list[int]) -> None:
+    """Row times finite and never decreasing (the authors' data repeats a time once)."""
+    bad = np.flatnonzero(~np.isfinite(t_s))
+    if len(bad):
+        raise SessionError("t_s is empty or not finite", path, lines[bad[0]])
+    back = np.flatnonzero(np.diff(t_s) < 0)
+    if len(back):
+        k = back[0] + 1
+        raise SessionError(f"t_s {t_s[k]:g} is before the previous row's "
+                           f"{t_s[k - 1]:g}", path, lines[k])
+
+
 def read_ticks(path: Path) -> TickTable:
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        try:
-            header = next(reader)
-        except StopIteration:
-            raise SessionError(f"{path}: empty tick table") from None
-        rows = [[_parse(v) for v in row] for row in reader if row]
-    node_ids = tuple(int(h[5:]) for h in header if h.startswith("rssi_"))
-    expected = ["t_s", *(f"rssi_{i}" for i in node_ids), *(f"age_{i}" for i in node_ids),
-                "distance_m", "x_m", "y_m"]
-    if header != expected:
-        raise SessionError(f"{path}: unexpected columns {header}")
-    data = np.array(rows, dtype=np.float64).reshape(len(rows), len(header))
-    n = len(node_ids)
+    """ticks.csv, checked: the documented columns, numbers, finite ordered t_s, RSSI
+    (dBm) empty or within FILE_RSSI_MIN_DBM..FILE_RSSI_MAX_DBM, ages not negative."""
+    path = Path(path)
+    header, rows = _csv_rows(path)
+    node_ids = []
+    for h in header:
+        if h.startswith("rssi_"):
+            try:
+                node_ids.append(int(h[5:]))
+            except ValueError:
+                raise SessionError(f"column {h[:40]!r} does not name a node id", path,
+                                   1) from None
+    node_ids_t = tuple(node_ids)
+    expected = ["t_s", *(f"rssi_{i}" for i in node_ids_t),
+                *(f"age_{i}" for i in node_ids_t), "distance_m", "x_m", "y_m"]
+    if header != expected or len(set(node_ids_t)) != len(node_ids_t):
+        raise SessionError(f"unexpected columns {header[:12]}", path, 1)
+    lines = [line for line, _ in rows]
+    data = np.array([_parse_row(path, line, row, len(header)) for line, row in rows],
+                    dtype=np.float64).reshape(len(rows), len(header))
+    n = len(node_ids_t)
+    _check_times(path, data[:, 0], lines)
+    rssi = data[:, 1 : 1 + n]
+    with np.errstate(invalid="ignore"):
+        out = ~np.isnan(rssi) & ((rssi < FILE_RSSI_MIN_DBM) | (rssi > FILE_RSSI_MAX_DBM))
+        neg_age = data[:, 1 + n : 1 + 2 * n] < 0
+    if out.any():
+        k, j = np.argwhere(out)[0]
+        value = rssi[k, j]
+        what = ("the ESP8266's failure value, not a reading" if value == 31 else
+                f"outside {FILE_RSSI_MIN_DBM:g}..{FILE_RSSI_MAX_DBM:g} dBm")
+        raise SessionError(f"rssi_{node_ids_t[j]} = {value:g} is {what}", path, lines[k])
+    if neg_age.any():
+        k, j = np.argwhere(neg_age)[0]
+        raise SessionError(f"age_{node_ids_t[j]} is negative", path, lines[k])
     return TickTable(
         t_s=data[:, 0].copy(),
-        node_ids=node_ids,
-        rssi_dbm=data[:, 1 : 1 + n].astype(np.float32),
+        node_ids=node_ids_t,
+        rssi_dbm=rssi.astype(np.float32),
         age_s=data[:, 1 + n : 1 + 2 * n].astype(np.float32),
         distance_m=data[:, 1 + 2 * n].copy(),
         x_m=data[:, 2 + 2 * n].copy(),
@@ -221,13 +362,20 @@ def write_camera(path: Path, samples: list[CameraSample]) -> None:
             writer.writerow([_fmt(s.t_s), _fmt(s.x_m), _fmt(s.y_m), _fmt(s.quality)])
 
 
-def read_camera(path: Path) -> list[CameraSample]:
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader, None)
-        if header != ["t_s", "x_m", "y_m", "quality"]:
-            raise SessionError(f"{path}: unexpected camera columns {header}")
-        return [CameraSample(*(_parse(v) for v in row)) for row in reader if row]
+def read_camera(path: Path, torn_tail_ok: bool = False) -> list[CameraSample]:
+    """camera.csv, checked: the four columns, numbers, finite ordered t_s, quality
+    in 0..1 (`torn_tail_ok`: a last row without its newline is dropped, not refused)."""
+    path = Path(path)
+    header, rows = _csv_rows(path, torn_tail_ok)
+    if header != ["t_s", "x_m", "y_m", "quality"]:
+        raise SessionError(f"unexpected camera columns {header[:8]}", path, 1)
+    values = [_parse_row(path, line, row, 4) for line, row in rows]
+    lines = [line for line, _ in rows]
+    _check_times(path, np.array([v[0] for v in values], dtype=np.float64), lines)
+    for line, v in zip(lines, values, strict=True):
+        if not (0.0 <= v[3] <= 1.0):
+            raise SessionError(f"quality {v[3]:g} is not within 0..1", path, line)
+    return [CameraSample(*v) for v in values]
 
 
 @dataclass
@@ -253,9 +401,14 @@ def read_meta(directory: Path) -> SessionMeta:
     if not path.is_file():
         raise SessionError(f"{directory}: not a session (no {META_FILE})")
     try:
-        return SessionMeta.from_dict(json.loads(path.read_text()))
+        raw = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise SessionError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", path) from None
     except json.JSONDecodeError as exc:
-        raise SessionError(f"{path}: not valid JSON ({exc})") from exc
+        raise SessionError(f"not valid JSON ({exc.msg})", path, exc.lineno) from None
+    except RecursionError:
+        raise SessionError("JSON nested too deeply", path) from None
+    return SessionMeta.from_dict(raw, path)
 
 
 def load_session(directory: Path | str) -> Session:
