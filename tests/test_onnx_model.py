@@ -75,6 +75,22 @@ BAD_MODELS = {
                           "expected only 'rssi_dbm'"),
     "bad json": (lambda m, d: _edited(m, d / "j.onnx", lambda x: _set_prop(
         x, "bin_edges_m", "[1, 2")), "not valid JSON"),
+    "node_ids an int": (lambda m, d: _edited(m, d / "ni.onnx", lambda x: _set_prop(
+        x, "node_ids", "5")), "node_ids 5 is not a list"),
+    "node_ids strings": (lambda m, d: _edited(m, d / "ns.onnx", lambda x: _set_prop(
+        x, "node_ids", '["a", "b", "c", "d", "e"]')), "is not a list of node ids"),
+    "metrics a list": (lambda m, d: _edited(m, d / "ml.onnx", lambda x: _set_prop(
+        x, "metrics", "[1, 2]")), "metrics is a list, expected an object"),
+    "roles an int": (lambda m, d: _edited(m, d / "ri.onnx", lambda x: _set_prop(
+        x, "node_roles", "3")), "node_roles is not a list"),
+    "norm_std zero": (lambda m, d: _edited(m, d / "nz.onnx", lambda x: _set_prop(
+        x, "norm_std", "[0, 1, 1, 1, 1]")), "norm_std holds a value <= 0"),
+    "edges strings": (lambda m, d: _edited(m, d / "es.onnx", lambda x: _set_prop(
+        x, "bin_edges_m", '["a", "b"]')), "bin_edges_m is not a list of finite numbers"),
+    "tick_s a string": (lambda m, d: _edited(m, d / "ts.onnx", lambda x: _set_prop(
+        x, "tick_s", '"fast"')), "tick_s='fast' is not a positive number"),
+    "window a float": (lambda m, d: _edited(m, d / "wf.onnx", lambda x: _set_prop(
+        x, "window", "20.5")), "window=20.5 is not a positive integer"),
 }
 
 
@@ -84,7 +100,7 @@ def test_bad_model_is_refused_in_one_line(case: str, model_path: Path, tmp_path:
     bad = make(model_path, tmp_path)
     with pytest.raises(ModelError, match=reason.replace("(", r"\(")) as info:
         load_model(bad, threads=1)
-    assert "\n" not in str(info.value)
+    assert "\n" not in str(info.value) and str(bad) in str(info.value)
 
 
 @pytest.mark.parametrize("case", ["truncated", "window mismatch", "no metadata"])

@@ -109,7 +109,39 @@ class ModelMetadata:
         meta.validate()
         return meta
 
+    def _check_types(self) -> None:
+        """Every field of the JSON type it must have (metadata comes from a file)."""
+        def is_num(v: Any) -> bool:
+            return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+        for name in ("model_name", "data_fingerprint", "protocol", "distance_rule"):
+            if not isinstance(getattr(self, name), str):
+                raise ModelError(f"model metadata {name} is not a string")
+        for name in ("metrics", "model_kwargs", "versions", "parity"):
+            if not isinstance(getattr(self, name), dict):
+                raise ModelError(f"model metadata {name} is a "
+                                 f"{type(getattr(self, name)).__name__}, expected an object")
+        if not isinstance(self.node_ids, list) or not all(
+                isinstance(i, int) and not isinstance(i, bool) and i >= 0
+                for i in self.node_ids):
+            raise ModelError(f"model metadata node_ids {one_line(self.node_ids, 60)} is not "
+                             "a list of node ids")
+        if not isinstance(self.node_roles, list) or not all(
+                isinstance(r, str) for r in self.node_roles):
+            raise ModelError("model metadata node_roles is not a list of strings")
+        for name in ("bin_edges_m", "norm_mean", "norm_std"):
+            value = getattr(self, name)
+            if not isinstance(value, list) or not all(is_num(v) for v in value):
+                raise ModelError(f"model metadata {name} is not a list of finite numbers")
+        if any(v <= 0 for v in self.norm_std):
+            raise ModelError("model metadata norm_std holds a value <= 0")
+        if isinstance(self.window, bool) or isinstance(self.tick_s, bool):
+            raise ModelError("model metadata window / tick_s must be numbers")
+        if not (is_num(self.tick_s) or not isinstance(self.tick_s, (int, float))):
+            raise ModelError(f"model metadata tick_s={self.tick_s!r} is not finite")
+
     def validate(self) -> None:
+        self._check_types()
         if not isinstance(self.format, int) or self.format > METADATA_FORMAT:
             raise ModelError(f"model metadata format {self.format!r} is newer than this "
                              f"tool's {METADATA_FORMAT}")
@@ -263,7 +295,12 @@ def load_model(path: Path | str, threads: int | None = None) -> DistanceModel:
     path = Path(path)
     model = _read_onnx(path)
     props = {p.key: p.value for p in model.metadata_props}
-    meta = ModelMetadata.from_props(props)
+    try:
+        meta = ModelMetadata.from_props(props)
+    except ModelError as exc:
+        raise ModelError(f"{path}: {exc}") from None
+    except (TypeError, ValueError) as exc:  # a field of the wrong shape for its use
+        raise ModelError(f"{path}: model metadata unusable ({one_line(exc, 120)})") from None
     _check_signature(path, model, meta)
     threads = threads or default_threads()
     blob = model.SerializeToString()
