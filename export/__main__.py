@@ -14,7 +14,7 @@ from export.baseline import constant_baseline
 from export.checkpoint import ExportError, ParityError, TrainedRun, load_run
 from export.graph import RawRssiNetwork, to_onnx_bytes
 from export.parity import MIN_WINDOWS, check_parity, load_series, real_windows
-from host.core.cli import make_parser, run_tool
+from host.core.cli import make_parser, positive_int, run_tool
 from host.learning.dataset import SessionSeries, fingerprint
 from host.runtime.onnx_model import load_model
 
@@ -36,7 +36,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--data", type=Path, default=None,
                    help="sessions for the parity check (default: the run's training data "
                         "from its config.json)")
-    p.add_argument("--min-windows", type=int, default=MIN_WINDOWS,
+    p.add_argument("--min-windows", type=positive_int, default=MIN_WINDOWS,
                    help="fewest real windows the parity check accepts")
     return p.parse_args(argv)
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import functools
 import importlib.metadata
+import math
 import sys
 from collections.abc import Callable
 from typing import NoReturn
@@ -57,6 +58,34 @@ def make_parser(tool: str, description: str | None, **kwargs: object) -> ToolPar
     parser.add_argument("--version", action="version",
                         version=f"{tool} ({PACKAGE}) {package_version()}")
     return parser
+
+
+def _number(text: str, kind: type, low: float, low_ok: bool, what: str) -> int | float:
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+    if not math.isfinite(value) or value < low or (value == low and not low_ok):
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (`--iterations 0` is refused, not run)."""
+    return int(_number(text, int, 1, True, "a positive integer"))
+
+
+def non_negative_int(text: str) -> int:
+    return int(_number(text, int, 0, True, "an integer >= 0"))
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    return float(_number(text, float, 0.0, False, "a positive number"))
+
+
+def non_negative_float(text: str) -> float:
+    return float(_number(text, float, 0.0, True, "a finite number >= 0"))
 
 
 def report_error(tool: str, message: object) -> None:

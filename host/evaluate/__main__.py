@@ -19,7 +19,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from host.core.cli import make_parser, run_tool
+from host.core.cli import (
+    make_parser,
+    non_negative_float,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    run_tool,
+)
 from host.core.errors import InputError
 from host.learning.baselines import BASELINES
 from host.learning.dataset import DEFAULT_KERNEL, load_sessions, prepare_session
@@ -39,9 +46,10 @@ def _parse_iterations(items: list[str]) -> dict[str, int]:
             raise InputError(f"--model-iterations expects MODEL=N with MODEL in "
                              f"{', '.join(MODELS)}, got {item!r}")
         try:
-            out[name] = int(value)
-        except ValueError:
-            raise InputError(f"--model-iterations: {value!r} is not a whole number") from None
+            out[name] = positive_int(value)
+        except argparse.ArgumentTypeError:
+            raise InputError(f"--model-iterations: {value!r} is not a positive whole "
+                             "number") from None
     return out
 
 
@@ -53,17 +61,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--models", nargs="*", default=["lstm", "cnn", "fcn", "ctxridge"],
                    choices=sorted(MODELS))
     p.add_argument("--baselines", nargs="*", default=list(BASELINES), choices=list(BASELINES))
-    p.add_argument("--iterations", type=int, default=3000, help="training iterations per fold")
+    p.add_argument("--iterations", type=positive_int, default=3000,
+                   help="training iterations per fold")
     p.add_argument("--model-iterations", nargs="*", default=[], metavar="MODEL=N",
                    help="per-model override, e.g. lstm=8000")
-    p.add_argument("--batch-size", type=int, default=1024)
-    p.add_argument("--lr", type=float, default=1e-4)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--adapt-s", type=float, default=0.0,
+    p.add_argument("--batch-size", type=positive_int, default=1024)
+    p.add_argument("--lr", type=positive_float, default=1e-4)
+    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--adapt-s", type=non_negative_float, default=0.0,
                    help="loso: seconds of the held-out session used for adaptation")
-    p.add_argument("--eval-every", type=int, default=250)
-    p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--kernel", type=int, default=DEFAULT_KERNEL)
+    p.add_argument("--eval-every", type=positive_int, default=250)
+    p.add_argument("--threads", type=positive_int, default=2)
+    p.add_argument("--kernel", type=positive_int, default=DEFAULT_KERNEL)
     p.add_argument("--out", type=Path, help="write the markdown report here")
     p.add_argument("--json", type=Path, help="accumulate result rows here (reused on rerun)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -28,7 +28,7 @@ from typing import IO
 
 import numpy as np
 
-from host.core.cli import make_parser, report_error
+from host.core.cli import make_parser, positive_float, positive_int, report_error
 from host.core.session import META_FILE, SessionError, SessionMeta, read_meta
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
@@ -69,29 +69,30 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--sim", action="store_true",
                      help="simulate a session (host.sim + firmware SIL) and play it back")
     pace = p.add_mutually_exclusive_group()
-    pace.add_argument("--speed", type=float, default=1.0,
+    pace.add_argument("--speed", type=positive_float, default=1.0,
                       help="replay speed, 1 = real time (default)")
     pace.add_argument("--fast", action="store_true", help="replay as fast as possible")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD,
+    p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD,
                    help="serial baud rate (default %(default)s)")
-    p.add_argument("--stale-after", type=float, default=DEFAULT_STALE_AFTER_S, metavar="S",
+    p.add_argument("--stale-after", type=positive_float, default=DEFAULT_STALE_AFTER_S, metavar="S",
                    help="a node silent this long marks estimates degraded (default %(default)s)")
-    p.add_argument("--max-age", type=float, default=DEFAULT_MAX_AGE_S, metavar="S",
+    p.add_argument("--max-age", type=positive_float, default=DEFAULT_MAX_AGE_S, metavar="S",
                    help="a window holding older data gives no estimate (default %(default)s)")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="also write every row as CSV")
     p.add_argument("--force", action="store_true", help="let --out replace an existing file")
     p.add_argument("--quiet", action="store_true", help="no per-tick lines, summary only")
-    p.add_argument("--threads", type=int, default=None,
+    p.add_argument("--threads", type=positive_int, default=None,
                    help="onnxruntime intra-op threads (default: all cores)")
     sim = p.add_argument_group("--sim options")
     sim.add_argument("--sim-day", type=int, default=3,
                      help="furniture layout (day) 0-15 (default %(default)s: a layout the "
                           "shipped model was NOT trained on, so expect it to do no better "
                           "than the constant; days 0-2 and 4-11 are the trained layouts)")
-    sim.add_argument("--sim-minutes", type=float, default=1.0, help="default %(default)s")
+    sim.add_argument("--sim-minutes", type=positive_float, default=1.0, help="default %(default)s")
     sim.add_argument("--sim-seed", type=int, default=7, help="default %(default)s")
-    sim.add_argument("--sim-targets", type=int, default=1, help="target nodes (ids 0, 5, 6 ...)")
+    sim.add_argument("--sim-targets", type=positive_int, default=1,
+                     help="target nodes (ids 0, 5, 6 ...)")
     return p
 
 

@@ -5,7 +5,10 @@ The run directory is `host.learning.checkpoint`'s; the command line is `host.tra
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -121,10 +124,54 @@ def _eval_point(model: torch.nn.Module, x_test: np.ndarray, y_test: np.ndarray,
             "mae_cm": float(np.mean(np.abs(pred - y_test)) * 100)}
 
 
+class TrainingInterrupted(Exception):  # noqa: N818 - it is how Ctrl-C arrives here
+    """Ctrl-C during training. `folds` are the folds finished; `state` the fold in
+    progress after its last whole iteration, enough to continue it exactly
+    (`run_protocol(..., resume=...)` with `resume_state()`)."""
+
+    def __init__(self, folds: list[FoldResult], state: dict[str, Any] | None) -> None:
+        super().__init__("training interrupted")
+        self.folds = folds
+        self.state = state
+
+    def resume_state(self) -> dict[str, Any]:
+        """Plain tensors and values only (torch.load(weights_only=True) reads it back)."""
+        return {"finished": [{"fold": f.split.fold, "model": f.model.state_dict(),
+                              "curve": f.curve} for f in self.folds],
+                "current": self.state}
+
+
+class _DeferredInterrupt:
+    """While active, a first Ctrl-C only sets `requested` (training stops after the
+    iteration in hand, so the state saved is whole); a second one interrupts at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Any = None
+
+    def __enter__(self) -> _DeferredInterrupt:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
 def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarray,
                   x_test: np.ndarray, y_test: np.ndarray, bins: DistanceBins,
-                  cfg: TrainConfig, bar: tqdm | None) -> list[dict[str, float]]:
-    """Adam on cross-entropy with global-norm clipping; shuffled epochs of batches."""
+                  cfg: TrainConfig, bar: tqdm | None,
+                  resume: dict[str, Any] | None = None,
+                  interrupt: _DeferredInterrupt | None = None) -> list[dict[str, float]]:
+    """Adam on cross-entropy with global-norm clipping; shuffled epochs of batches.
+    On Ctrl-C (through `interrupt`), raises TrainingInterrupted with the state after
+    the last whole iteration; `resume` continues from such a state, bit for bit."""
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     # Cosine decay: the last iterations take small steps, so the weights kept do not
     # depend on where the last few noisy mini-batches happened to throw them.
@@ -136,7 +183,20 @@ def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarra
     batch = min(cfg.batch_size, len(xt))
     order, pos = torch.randperm(len(xt), generator=gen), 0
     curve: list[dict[str, float]] = []
-    for it in range(1, cfg.iterations + 1):
+    first = 1
+    if resume is not None:
+        model.load_state_dict(resume["model"])
+        opt.load_state_dict(resume["optimizer"])
+        if schedule is not None:
+            schedule.load_state_dict(resume["schedule"])
+        gen.set_state(resume["generator"])
+        torch.set_rng_state(resume["torch_rng"])
+        order, pos = resume["order"], int(resume["pos"])
+        curve = list(resume["curve"])
+        first = int(resume["iteration"]) + 1
+        if bar is not None:
+            bar.update(first - 1)
+    for it in range(first, cfg.iterations + 1):
         if pos + batch > len(order):
             order, pos = torch.randperm(len(xt), generator=gen), 0
         idx = order[pos:pos + batch]
@@ -155,12 +215,21 @@ def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarra
                 bar.set_postfix(loss=f"{loss.item():.3f}")
         if len(x_test) and (it % cfg.eval_every == 0 or it == cfg.iterations):
             curve.append(_eval_point(model, x_test, y_test, bins, it))
+        if interrupt is not None and interrupt.requested and it < cfg.iterations:
+            raise TrainingInterrupted([], {
+                "iteration": it, "model": model.state_dict(), "optimizer": opt.state_dict(),
+                "schedule": schedule.state_dict() if schedule is not None else {},
+                "generator": gen.get_state(), "torch_rng": torch.get_rng_state(),
+                "order": order, "pos": pos, "curve": curve})
     return curve
 
 
 def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
-               bar: tqdm | None = None) -> FoldResult:
-    """Fit normalisation, bins and the model on split.train; predict split.test."""
+               bar: tqdm | None = None, resume: dict[str, Any] | None = None,
+               interrupt: _DeferredInterrupt | None = None,
+               trained: dict[str, Any] | None = None) -> FoldResult:
+    """Fit normalisation, bins and the model on split.train; predict split.test.
+    `trained` (a finished fold's saved weights and curve) skips the fitting."""
     train, test = windows.subset(split.train), windows.subset(split.test)
     if len(train) == 0:
         raise SessionError(f"{split.protocol} fold {split.fold}: no training windows")
@@ -170,7 +239,12 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
     torch.manual_seed(cfg.seed + split.fold)
     model = build_model(cfg.model, window=windows.window, n_nodes=windows.x_dbm.shape[2],
                         n_bins=cfg.n_bins, **cfg.model_kwargs)
-    if getattr(model, "closed_form", False):
+    if trained is not None:
+        model.load_state_dict(trained["model"])
+        curve = list(trained["curve"])
+        if bar is not None:
+            bar.update(cfg.iterations)
+    elif getattr(model, "closed_form", False):
         model.fit_closed_form(torch.from_numpy(x_train), train.y_m, bins.centres,
                               # one time axis over sessions, so inner folds never straddle two
                               end_tick=train.session * 10**9 + train.end_tick)
@@ -179,27 +253,43 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
             bar.update(cfg.iterations)
     else:
         curve = _fit_gradient(model, x_train, bins.label(train.y_m), x_test, test.y_m, bins,
-                              cfg, bar)
+                              cfg, bar, resume, interrupt)
     model.eval()
     return FoldResult(split, model, normaliser, bins, predict_distance(model, x_test, bins),
                       curve)
 
 
-def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True) -> ProtocolResult:
+def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
+                 resume: dict[str, Any] | None = None,
+                 catch_interrupt: bool = False) -> ProtocolResult:
+    """Every fold of the protocol (and the refit). With `catch_interrupt`, Ctrl-C ends
+    the fold in hand after its current iteration and raises TrainingInterrupted;
+    `resume` (its `resume_state()`) continues such a run where it stopped."""
     splits = make_splits(windows, cfg.protocol, cfg.seed, cfg.n_folds, cfg.adapt_s,
                          cfg.loso_groups)
-    fits = len(splits) + int(cfg.refit)
-    with tqdm(total=cfg.iterations * fits, desc=f"{cfg.model}/{cfg.protocol}",
-              unit="it", disable=not progress, file=sys.stderr) as bar:
-        folds = [train_fold(windows, s, cfg, bar) for s in splits]
-        refitted = None
-        if cfg.refit:
-            # The folds measured the recipe; the model shipped is the recipe on all data.
-            everything = Split("refit", len(splits), np.arange(len(windows)),
-                               np.zeros(0, dtype=np.int64),
-                               f"refit on all {len(windows)} windows; metrics from the "
-                               f"{len(splits)} {cfg.protocol} folds")
-            refitted = train_fold(windows, everything, cfg, bar)
+    everything = Split("refit", len(splits), np.arange(len(windows)),
+                       np.zeros(0, dtype=np.int64),
+                       f"refit on all {len(windows)} windows; metrics from the "
+                       f"{len(splits)} {cfg.protocol} folds")
+    # The folds measured the recipe; the model shipped is the recipe on all data.
+    todo = splits + ([everything] if cfg.refit else [])
+    finished = {f["fold"]: f for f in (resume or {}).get("finished", [])}
+    current = (resume or {}).get("current")
+    done: list[FoldResult] = []
+    with tqdm(total=cfg.iterations * len(todo), desc=f"{cfg.model}/{cfg.protocol}",
+              unit="it", disable=not progress, file=sys.stderr) as bar, \
+            (_DeferredInterrupt() if catch_interrupt else contextlib.nullcontext()) as stop:
+        for split in todo:
+            state = current if split.fold == len(done) and split.fold not in finished else None
+            try:
+                done.append(train_fold(windows, split, cfg, bar, resume=state,
+                                       interrupt=stop, trained=finished.get(split.fold)))
+            except TrainingInterrupted as exc:
+                raise TrainingInterrupted(done, exc.state) from None
+            if stop is not None and stop.requested and split is not todo[-1]:
+                raise TrainingInterrupted(done, None)  # between folds: nothing in progress
+    folds = done[:len(splits)]
+    refitted = done[len(splits)] if cfg.refit else None
     return ProtocolResult(cfg, windows, folds, refitted)
 
 

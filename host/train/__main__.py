@@ -18,26 +18,47 @@ refitted on the fold's training part); metrics pool the folds' test predictions 
 the checkpoint holds the last fold's model, or with `--refit` one more model trained
 the same way on every window (the metrics then describe the recipe, measured on
 data each fold's model never saw).
+
+It prints which sessions it loaded and which it skipped (and why: too short, no
+camera distance, no complete window), and refuses sessions with different tick
+intervals unless `--mix-tick-intervals`. Ctrl-C stops after the iteration in hand
+and saves the folds done and the fold in progress to `OUT/resume.pt` (exit 130);
+the same command with `--resume` continues it and ends with the weights an
+uninterrupted run would have had. A second Ctrl-C stops at once, saving nothing.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from host.core.cli import make_parser, run_tool
-from host.core.errors import InputError
-from host.learning.checkpoint import save_run
-from host.learning.dataset import DEFAULT_WINDOW
-from host.learning.models import MODELS
+import numpy as np
+import torch
+
+from host.core.cli import (
+    EXIT_INTERRUPTED,
+    make_parser,
+    non_negative_float,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    run_tool,
+)
+from host.core.errors import InputError, one_line
+from host.learning.checkpoint import CONFIG_FILE, save_run
+from host.learning.dataset import DEFAULT_WINDOW, SessionSeries, WindowSet
+from host.learning.models import MODELS, build_model
 from host.learning.splits import PROTOCOLS
 from host.learning.training import (
     LR_SCHEDULES,
     MODEL_WINDOWS,
     TrainConfig,
+    TrainingInterrupted,
     load_windows,
     run_protocol,
     set_determinism,
@@ -45,6 +66,7 @@ from host.learning.training import (
 )
 
 TOOL = "host.train"
+RESUME_FILE = "resume.pt"  # the state Ctrl-C saves (read back with weights_only=True)
 
 
 def _parse_kwargs(items: list[str]) -> dict[str, Any]:
@@ -68,40 +90,78 @@ def build_parser() -> argparse.ArgumentParser:
                    help="session dir, dir of sessions, or an authors' CSV file")
     p.add_argument("--model", default=d.model, choices=sorted(MODELS))
     p.add_argument("--protocol", default=d.protocol, choices=PROTOCOLS)
-    p.add_argument("--iterations", type=int, default=d.iterations)
-    p.add_argument("--batch-size", type=int, default=d.batch_size)
-    p.add_argument("--lr", type=float, default=d.lr)
+    p.add_argument("--iterations", type=positive_int, default=d.iterations)
+    p.add_argument("--batch-size", type=positive_int, default=d.batch_size)
+    p.add_argument("--lr", type=positive_float, default=d.lr)
     p.add_argument("--lr-schedule", default=d.lr_schedule, choices=LR_SCHEDULES,
                    help="constant (the paper's) or cosine decay to 0 over the iterations")
-    p.add_argument("--clip-norm", type=float, default=d.clip_norm)
-    p.add_argument("--weight-decay", type=float, default=d.weight_decay)
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--window", type=int, default=None,
+    p.add_argument("--clip-norm", type=positive_float, default=d.clip_norm)
+    p.add_argument("--weight-decay", type=non_negative_float, default=d.weight_decay)
+    p.add_argument("--seed", type=non_negative_int, default=d.seed)
+    p.add_argument("--window", type=positive_int, default=None,
                    help=f"ticks per window W (default {d.window}; ctxridge: "
                         f"{MODEL_WINDOWS['ctxridge']})")
-    p.add_argument("--kernel", type=int, default=d.kernel, help="median kernel on distance")
-    p.add_argument("--bins", type=int, default=d.n_bins)
-    p.add_argument("--folds", type=int, default=d.n_folds, help="blocked: number of folds")
-    p.add_argument("--adapt-s", type=float, default=d.adapt_s,
+    p.add_argument("--kernel", type=positive_int, default=d.kernel,
+                   help="median kernel on distance")
+    p.add_argument("--bins", type=positive_int, default=d.n_bins)
+    p.add_argument("--folds", type=positive_int, default=d.n_folds, help="blocked: number of folds")
+    p.add_argument("--adapt-s", type=non_negative_float, default=d.adapt_s,
                    help="loso: seconds of the held-out session used for adaptation")
-    p.add_argument("--loso-groups", type=int, default=d.loso_groups, metavar="G",
+    p.add_argument("--loso-groups", type=non_negative_int, default=d.loso_groups, metavar="G",
                    help="loso: deal the sessions (name order) into G folds, session i into "
                         "fold i mod G (default 0: one session per fold)")
     p.add_argument("--refit", action="store_true",
                    help="after the folds, train the checkpoint's model on every window")
-    p.add_argument("--eval-every", type=int, default=d.eval_every,
+    p.add_argument("--eval-every", type=positive_int, default=d.eval_every,
                    help="iterations between test evaluations (for the curves)")
-    p.add_argument("--threads", type=int, default=d.threads)
+    p.add_argument("--threads", type=positive_int, default=d.threads)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="model keyword argument, e.g. --set cells=[32,64] (repeatable)")
     p.add_argument("--out", type=Path, default=Path("runs/latest"), help="run directory")
     p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--mix-tick-intervals", action="store_true",
+                   help="train on sessions whose tick intervals differ (refused otherwise: a "
+                        "window of W ticks then spans different lengths of time)")
+    p.add_argument("--resume", action="store_true",
+                   help=f"continue the run in --out that Ctrl-C stopped (its {RESUME_FILE})")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     return run_tool(TOOL, lambda: _train(args))
+
+
+def _reserved_kwargs(kwargs: dict[str, Any]) -> None:
+    for key, option in (("window", "--window"), ("n_nodes", "the data"), ("n_bins", "--bins")):
+        if key in kwargs:
+            raise InputError(f"--set {key}=... is not a model option here: it comes from "
+                             f"{option}")
+
+
+def report_sessions(series: list[SessionSeries], windows: WindowSet, window: int,
+                    mix_ok: bool) -> None:
+    """Say which sessions were loaded and which gave no window (and why); refuse to mix
+    tick intervals unless asked."""
+    counts = np.bincount(windows.session, minlength=len(series))
+    for k, s in enumerate(series):
+        if counts[k]:
+            print(f"{TOOL}: loaded {s.name}: {len(s.t_s)} ticks of {s.tick_s:g} s, "
+                  f"{counts[k]} windows", file=sys.stderr)
+            continue
+        if len(s.t_s) < window:
+            why = f"{len(s.t_s)} ticks, fewer than one window of {window}"
+        elif not np.isfinite(s.distance_m).any():
+            why = "no camera distance on any tick"
+        else:
+            why = "no window with every node heard and a camera distance"
+        print(f"{TOOL}: skipped {s.name}: {why}", file=sys.stderr)
+    intervals = sorted({round(s.tick_s, 6) for k, s in enumerate(series) if counts[k]})
+    if len(intervals) > 1 and not mix_ok:
+        raise InputError("the sessions have different tick intervals ("
+                         + ", ".join(f"{t:g} s" for t in intervals)
+                         + "): pass --mix-tick-intervals to train on them together, or give "
+                         "--data one kind")
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -115,14 +175,55 @@ def _train(args: argparse.Namespace) -> int:
                       adapt_s=args.adapt_s, loso_groups=args.loso_groups,
                       refit=args.refit, eval_every=args.eval_every,
                       threads=args.threads)
+    _reserved_kwargs(cfg.model_kwargs)
+    build_model(cfg.model, **cfg.model_kwargs)  # an unknown or bad --set fails here, not later
+    resume = _read_resume(args.out, cfg) if args.resume else None
+    if not args.resume and (args.out / RESUME_FILE).is_file():
+        raise InputError("holds an interrupted run: pass --resume to continue it, or "
+                         "another --out", args.out)
     set_determinism(cfg.seed, cfg.threads)
     series, windows = load_windows(args.data, cfg.window, cfg.kernel)
-    result = run_protocol(windows, cfg)
+    report_sessions(series, windows, cfg.window, args.mix_tick_intervals)
+    try:
+        result = run_protocol(windows, cfg, resume=resume, catch_interrupt=True)
+    except TrainingInterrupted as exc:
+        return _save_interrupted(args.out, cfg, exc)
     metrics = summarise(result, cfg.seed)
     save_run(args.out, result, series, metrics, plots=not args.no_plots)
+    (args.out / RESUME_FILE).unlink(missing_ok=True)
     print(summary_line(cfg.model, cfg.protocol, metrics["overall"], metrics["constant"])
           + f"  -> {args.out}")
     return 0
+
+
+def _save_interrupted(out: Path, cfg: TrainConfig, exc: TrainingInterrupted) -> int:
+    """Ctrl-C: the folds so far and the fold in hand, saved to continue with --resume."""
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / (RESUME_FILE + ".tmp")
+    torch.save({"config": asdict(cfg), **exc.resume_state()}, tmp)
+    os.replace(tmp, out / RESUME_FILE)
+    (out / CONFIG_FILE).write_text(json.dumps(asdict(cfg), indent=2) + "\n")
+    where = (f"fold {len(exc.folds)} at iteration {exc.state['iteration']}"
+             if exc.state else f"after {len(exc.folds)} fold(s)")
+    print(f"{TOOL}: interrupted {where}; saved to {out / RESUME_FILE}: run the same "
+          "command with --resume to continue", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def _read_resume(out: Path, cfg: TrainConfig) -> dict[str, Any]:
+    path = out / RESUME_FILE
+    if not path.is_file():
+        raise InputError(f"no interrupted run to resume (no {RESUME_FILE})", out)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)  # plain types only
+    except Exception as exc:  # noqa: BLE001 - unpickling junk raises many kinds
+        raise InputError(f"not a resumable state ({one_line(exc, 120)})", path) from None
+    if not isinstance(state, dict) or state.get("config") != asdict(cfg):
+        saved = state.get("config", {}) if isinstance(state, dict) else {}
+        changed = sorted(k for k, v in asdict(cfg).items() if saved.get(k) != v)
+        raise InputError("was saved with other settings (" + ", ".join(changed)
+                         + "): resume with the command that started it", path)
+    return state
 
 
 def summary_line(model: str, protocol: str, scores: dict[str, Any],

@@ -1,0 +1,146 @@
+"""host.train refuses bad values up front, says which sessions it used, refuses to mix
+tick intervals unless asked, and a Ctrl-C saves a run that --resume finishes exactly."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from test_dataset import write_synthetic_session
+
+from host.learning.training import TrainConfig, TrainingInterrupted, load_windows, run_protocol
+from host.train.__main__ import RESUME_FILE, main
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("sessions")
+    write_synthetic_session(root / "a", n_ticks=300, seed=1)
+    write_synthetic_session(root / "b", n_ticks=300, seed=2)
+    return root
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--iterations", "0"], "--iterations: '0' is not a positive integer"),
+    (["--batch-size", "0"], "--batch-size: '0' is not a positive integer"),
+    (["--lr", "nan"], "--lr: 'nan' is not a positive number"),
+    (["--set", "foo=1"], "takes no argument foo"),
+    (["--set", "window=5"], "comes from --window"),
+    (["--model", "lstm", "--set", "cells=\"abc\""], "cannot be built"),
+])
+def test_bad_values_are_refused_before_any_work(data: Path, tmp_path: Path, argv: list[str],
+                                                says: str, capsys) -> None:
+    out = tmp_path / "run"
+    try:
+        rc = main(["--data", str(data), "--out", str(out), *argv])
+    except SystemExit as exc:  # argparse's own refusal of a value
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert says in err[-1] and err[-1].startswith("host.train: error: ")
+    assert not out.exists()
+
+
+def test_sessions_loaded_and_skipped_are_named(data: Path, tmp_path: Path, capsys) -> None:
+    root = tmp_path / "d"
+    write_synthetic_session(root / "good", n_ticks=300)
+    short = write_synthetic_session(root / "short", n_ticks=10)
+    nocam = write_synthetic_session(root / "nocam", n_ticks=300)
+    lines = (nocam / "ticks.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    col = header.index("distance_m")
+    rows = [line.split(",") for line in lines[1:]]
+    for r in rows:
+        r[col] = ""
+    (nocam / "ticks.csv").write_text("\n".join([lines[0]] + [",".join(r) for r in rows])
+                                     + "\n")
+    assert main(["--data", str(root), "--model", "fcn", "--protocol", "paper",
+                 "--iterations", "1", "--no-plots", "--out", str(tmp_path / "run")]) == 0
+    err = capsys.readouterr().err
+    assert "loaded good: 300 ticks of 0.12 s" in err
+    assert "skipped short: 10 ticks, fewer than one window of 20" in err
+    assert "skipped nocam: no camera distance on any tick" in err
+    assert short.name in err
+
+
+def test_mixed_tick_intervals_are_refused_unless_asked(tmp_path: Path, capsys) -> None:
+    root = tmp_path / "mixed"
+    write_synthetic_session(root / "fast", n_ticks=300, tick_s=0.05)
+    write_synthetic_session(root / "slow", n_ticks=300, tick_s=0.12)
+    base = ["--data", str(root), "--model", "fcn", "--protocol", "paper", "--iterations", "1",
+            "--no-plots"]
+    assert main([*base, "--out", str(tmp_path / "r1")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "different tick intervals (0.05 s, 0.12 s)" in err and "--mix-tick-intervals" in err
+    assert main([*base, "--out", str(tmp_path / "r2"), "--mix-tick-intervals"]) == 0
+
+
+def _cfg(**kw) -> TrainConfig:  # noqa: ANN003
+    return TrainConfig(model="fcn", protocol="blocked", iterations=400, batch_size=32,
+                       eval_every=50, threads=1, n_folds=2, **kw)
+
+
+def test_an_interrupted_and_resumed_run_equals_an_uninterrupted_one(data: Path) -> None:
+    _, windows = load_windows(data, 20, 11)
+    torch.manual_seed(0)
+    straight = run_protocol(windows, _cfg(), progress=False)
+    torch.manual_seed(0)
+    # Ctrl-C arrives (as SIGINT, to this process's main thread) during the second fold
+    import host.learning.training as training
+
+    real = training._eval_point
+    calls = {"n": 0}
+
+    def eval_point(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        calls["n"] += 1
+        if calls["n"] == 11:  # fold 1, iteration 150 (8 evaluation points per fold)
+            os.kill(os.getpid(), signal.SIGINT)
+        return real(*args, **kwargs)
+
+    training._eval_point = eval_point
+    try:
+        with pytest.raises(TrainingInterrupted) as info:
+            run_protocol(windows, _cfg(), progress=False, catch_interrupt=True)
+    finally:
+        training._eval_point = real
+    stopped = info.value
+    assert len(stopped.folds) == 1 and stopped.state["iteration"] == 150
+    resumed = run_protocol(windows, _cfg(), progress=False, resume=stopped.resume_state())
+    for a, b in zip(straight.folds, resumed.folds, strict=True):
+        for k, v in a.model.state_dict().items():
+            assert torch.equal(v, b.model.state_dict()[k]), k
+        np.testing.assert_array_equal(a.y_pred_m, b.y_pred_m)
+        assert a.curve == b.curve
+
+
+def test_ctrl_c_in_the_tool_saves_a_resumable_run(data: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "host.train", "--data", str(data), "--model", "fcn",
+            "--protocol", "blocked", "--folds", "2", "--iterations", "200000",
+            "--batch-size", "32", "--threads", "1", "--no-plots", "--out", str(out)]
+    proc = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    seen = ""
+    while time.monotonic() < deadline and "loaded b" not in seen:
+        seen += proc.stderr.readline()
+    time.sleep(2.0)  # into the first fold's iterations
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert (out / RESUME_FILE).is_file() and "--resume" in err and "Traceback" not in err
+    # without --resume the directory is not trained over; --resume with other settings
+    # is refused with what changed
+    assert main([*argv[3:-2], "--out", str(out)]) == 2
+    assert main([*argv[3:-2], "--out", str(out), "--resume", "--seed", "3"]) == 2
+    # finish it (fewer iterations would be another config: resume exactly)
+    assert (out / "config.json").is_file()
+    assert not (out / "checkpoint.json").exists()
+    state = torch.load(out / RESUME_FILE, weights_only=True)
+    assert state["current"]["iteration"] >= 1
