@@ -11,8 +11,18 @@ furniture layout the shipped model was trained on (simulated day 0, seed 11),
 the way a lab uses it in its own room. `--sim` defaults to day 3, a layout the
 model never saw (its "new room" case; see models/README.md).
 
+Garbage is refused: a reading outside the chip's range (-100..-1 dBm; +31 is the
+ESP8266's failure value) is never used whatever its flags, readings from nodes the
+model has no place for (and, for a recording, targets its session.json does not
+list) are ignored and counted in the summary, and a recording that cannot supply
+every reference node the model needs is refused before the loop starts; a port,
+once no valid reading from one of them has come within `--node-wait` seconds.
+`p=` on each line is the model's softmax score of the printed bin: not calibrated,
+so not the chance that the distance lies in that bin.
+
 Exit status: 0 at the end of a recording or on Ctrl-C, 2 for a model file or a
-source that cannot be used (one line on stderr, before any data is read).
+source that cannot be used (one line on stderr, before any data is read, or after
+--node-wait for a port).
 """
 
 from __future__ import annotations
@@ -53,6 +63,7 @@ DEMO_RECORDING = Path(__file__).resolve().parent.parent / "data" / "demo"
 DEFAULT_MODEL = Path("models/lstm.onnx")
 
 TOOL = "host.infer"
+DEFAULT_NODE_WAIT_S = 10.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -78,6 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a node silent this long marks estimates degraded (default %(default)s)")
     p.add_argument("--max-age", type=positive_float, default=DEFAULT_MAX_AGE_S, metavar="S",
                    help="a window holding older data gives no estimate (default %(default)s)")
+    p.add_argument("--node-wait", type=positive_float, default=DEFAULT_NODE_WAIT_S,
+                   metavar="S", help="a port that has not given a valid reading from every "
+                   "reference node the model needs this long after the first tick is "
+                   "refused (exit 2)")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="also write every row as CSV")
     p.add_argument("--force", action="store_true", help="let --out replace an existing file")
@@ -160,15 +175,34 @@ def _note(text: str) -> None:
     print(f"# {text}", file=sys.stderr, flush=True)
 
 
-def _check_layout(model: DistanceModel, meta: SessionMeta | None) -> list[int]:
-    """Target ids of the recording; warns when it lacks a reference node the model needs."""
+def _check_layout(model: DistanceModel, meta: SessionMeta | None,
+                  where: Path | None) -> list[int]:
+    """Target ids of the recording; refuses one whose session.json lacks a reference node
+    the model needs (every estimate would be absent)."""
     if meta is None:
         return [model.meta.node_ids[model.meta.target_column]]
     missing = [r for r in model.meta.reference_ids if r not in meta.reference_ids]
     if missing:
-        _note(f"warning: the recording has no reference node {missing} that the model "
-              "needs; its estimates will be absent")
+        raise LinkError(f"{where / META_FILE if where else 'the recording'}: no reference "
+                        f"node {', '.join(map(str, missing))} that the model needs "
+                        f"(its layout: {model.meta.node_ids}): it could give no estimate")
+    if not meta.target_ids:
+        raise LinkError(f"{where / META_FILE if where else 'the recording'}: no target node")
     return list(meta.target_ids)
+
+
+def _check_stream(model: DistanceModel, source: ReplaySource, targets: list[int]) -> None:
+    """A recording must supply every reference the model needs and one of its targets
+    with at least one valid reading, or no estimate could ever be made."""
+    seen = source.reporting_nodes()
+    missing = [r for r in model.meta.reference_ids if r not in seen["reference"]]
+    if missing:
+        raise LinkError(f"{source.path}: reference node {', '.join(map(str, missing))} "
+                        "never sends a valid reading, and the model needs it: no estimate "
+                        "could be made")
+    if not seen["target"] & set(targets):
+        raise LinkError(f"{source.path}: no valid reading from target node(s) "
+                        f"{', '.join(map(str, targets))}: no estimate could be made")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -181,11 +215,15 @@ def run(args: argparse.Namespace) -> int:
         csv_file = None
         try:
             plan = _plan(args, Path(scratch))
-            targets = _check_layout(model, plan.meta)
-            estimator = LiveEstimator(model, args.stale_after, args.max_age, targets)
+            targets = _check_layout(model, plan.meta, plan.directory)
+            estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
+                                      only_targets=targets if plan.meta else None)
             if args.out is not None and args.out.exists() and not args.force:
                 raise ValueError(f"{args.out} exists (use --force to replace it)")
             plan.source.open()
+            if isinstance(plan.source, ReplaySource):
+                _check_stream(model, plan.source, targets if plan.meta else
+                              sorted(plan.source.reporting_nodes()["target"]))
             truth = None
             if plan.meta is not None and plan.directory is not None:
                 truth = CameraTruth.from_session(plan.directory, plan.meta, model.meta.tick_s)
@@ -198,6 +236,8 @@ def run(args: argparse.Namespace) -> int:
         _note(f"model {args.onnx} ({model.meta.model_name}; {_honest_metrics(model)}); "
               f"source {plan.source.description}"
               + ("; ground truth: camera.csv" if truth else ""))
+        _note("p = the model's softmax score of the printed bin, not calibrated: not the "
+              "chance that the distance lies in that bin")
         try:
             return _loop(args, model, estimator, plan, truth, csv_file)
         finally:
@@ -232,7 +272,27 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         for w in writers:
             w.write(result, columns)
 
-    loop = TickLoop(estimator, on_tick, on_event=_note)
+    wait_until = [math.nan]  # a port's deadline for every reference node, source clock
+
+    def check_nodes(t_s: float) -> None:
+        if args.port is None or wait_until[0] == math.inf:
+            return
+        if math.isnan(wait_until[0]):
+            wait_until[0] = t_s + args.node_wait
+        elif t_s >= wait_until[0]:
+            unheard = estimator.unheard_references()
+            if unheard:
+                raise LinkError(f"no valid reading from reference node(s) "
+                                f"{', '.join(map(str, unheard))} within --node-wait "
+                                f"{args.node_wait:g} s of the first tick; the model needs "
+                                "them")
+            wait_until[0] = math.inf
+
+    def on_tick_checked(result) -> None:  # noqa: ANN001 - TickResult
+        check_nodes(result.t_s)
+        on_tick(result)
+
+    loop = TickLoop(estimator, on_tick_checked, on_event=_note)
     settle_heap()
     stop = threading.Event()
     interrupted = False
@@ -263,7 +323,10 @@ def _summary(loop: TickLoop, model: DistanceModel, error: RunningComparison, has
     ending = "interrupted" if interrupted else "end of source"
     _note(f"{ending}: {s.ticks} ticks, {s.estimates} estimates ({s.degraded} degraded), "
           f"{s.no_estimate} without estimate; {s.readings} readings "
-          f"({s.invalid_readings} flagged invalid), {frames} frames, "
+          f"({s.invalid_readings} invalid: flagged or outside the chip's range, "
+          f"{s.implausible_readings} of them flagged valid; "
+          f"{loop.estimator.ignored_readings} from nodes not in the layout, ignored), "
+          f"{frames} frames, "
           f"{crc_failures} CRC failures; {model.calls} onnxruntime calls")
     if has_truth:
         if not error.count:

@@ -43,6 +43,12 @@ FLAG_CHANGED = 0x02  # RSSI differs from the node's previous sample
 FLAG_RSSI_FAILED = 0x04  # WiFi.RSSI() reported failure (31) or no association
 FLAG_BOOT = 0x08  # first sample since the node booted: its sequence restarted
 FLAG_LATE = 0x10  # the sampler missed one or more 50 ms deadlines before this one
+# What an ESP8266 can report as a measurement, dBm. A reading outside is not one,
+# whatever its flags (issue 14): +31 is WiFi.RSSI()'s failure value, 0 an unset one,
+# and below -100 dBm the chip receives nothing it could measure.
+RSSI_MIN_DBM = -100
+RSSI_MAX_DBM = -1
+RSSI_FAILURE_VALUE = 31
 
 ROLE_CODES = {0: "target", 1: "reference"}
 ROLE_BYTES = {name: code for code, name in ROLE_CODES.items()}
@@ -99,9 +105,16 @@ class Reading:
         return bool(self.flags & FLAG_LATE)
 
     @property
+    def plausible(self) -> bool:
+        """rssi_dbm within what the chip can measure (RSSI_MIN_DBM..RSSI_MAX_DBM): never
+        0 or above (+31 is the ESP8266's failure value), never below the sensitivity."""
+        return RSSI_MIN_DBM <= self.rssi_dbm <= RSSI_MAX_DBM
+
+    @property
     def valid(self) -> bool:
-        """True when rssi_dbm is a real measurement (associated, read succeeded)."""
-        return self.associated and not self.rssi_failed
+        """True when rssi_dbm is a real measurement: associated, read succeeded, and a
+        plausible value whatever the flags say."""
+        return self.associated and not self.rssi_failed and self.plausible
 
 
 @dataclass(frozen=True)

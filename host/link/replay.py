@@ -82,6 +82,20 @@ class ReplaySource:
                         return msg
         return None
 
+    def reporting_nodes(self) -> dict[str, set[int]]:
+        """{"target": ids, "reference": ids} of the nodes that send at least one valid
+        reading in the recording (decoded as a replay decodes it, link 0 ids)."""
+        from host.link.protocol import Reading
+
+        decoder = FrameDecoder()
+        seen: dict[str, set[int]] = {"target": set(), "reference": set()}
+        for rec in self._records:
+            if rec.kind == KIND_SERIAL:
+                for msg in decoder.feed(rec.payload):
+                    if isinstance(msg, Reading) and msg.valid:
+                        seen.setdefault(msg.role, set()).add(msg.node_id)
+        return seen
+
     def close(self) -> None:
         self._records = []
 

@@ -12,15 +12,23 @@ Trust rules, checked per target and tick:
 - a window holding any value older than `max_age_s` gets no estimate (not a guess);
 - an estimate while some node has been silent longer than `stale_after_s` is
   marked degraded, naming the node.
+
+Garbage never enters a window: a reading outside the chip's range
+(RSSI_MIN_DBM..RSSI_MAX_DBM, so never 0 or the failure value +31) is rejected
+whatever its flags, and readings from nodes the model has no column for (a
+reference id not in its layout, a target not among `only_targets` when the
+recording names its targets) are ignored; both are counted.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel
 
@@ -55,7 +63,8 @@ class LiveEstimator:
     """Readings in, `TickResult`s out; targets are learned from the stream."""
 
     def __init__(self, model: DistanceModel, stale_after_s: float = DEFAULT_STALE_AFTER_S,
-                 max_age_s: float = DEFAULT_MAX_AGE_S, target_ids: Sequence[int] = ()) -> None:
+                 max_age_s: float = DEFAULT_MAX_AGE_S, target_ids: Sequence[int] = (),
+                 only_targets: Sequence[int] | None = None) -> None:
         if not 0 < stale_after_s <= max_age_s:
             raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
                              f"({max_age_s})")
@@ -75,13 +84,25 @@ class LiveEstimator:
         self._filled = 0  # ticks recorded so far (saturates at W)
         self._columns = np.zeros((0, model.meta.n_nodes), dtype=np.int64)
         self._ignored_before = 0  # unknown-node readings counted by replaced assemblers
+        # None: any node with the target role becomes a target on sight (a live port);
+        # else only these (a recording whose session.json names its targets).
+        self.only_targets = None if only_targets is None else {int(t) for t in only_targets}
+        self.rejected_readings = 0  # outside the chip's range: never used
+        self.ignored_targets = 0  # readings of targets not in only_targets
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
 
     def add(self, t_s: float, node_id: int, rssi_dbm: float, is_target: bool = False) -> None:
-        """One valid reading received at t_s (host clock); new targets join on sight."""
+        """One valid reading received at t_s (host clock); new targets join on sight
+        (only those in `only_targets`, when given). Implausible RSSI is rejected."""
+        if not (math.isfinite(rssi_dbm) and RSSI_MIN_DBM <= rssi_dbm <= RSSI_MAX_DBM):
+            self.rejected_readings += 1
+            return
         if is_target and node_id not in self._known_targets:
+            if self.only_targets is not None and node_id not in self.only_targets:
+                self.ignored_targets += 1
+                return
             self.add_targets([node_id])
         self.assembler.add(t_s, node_id, rssi_dbm)  # it counts ids it does not know
 
@@ -99,7 +120,14 @@ class LiveEstimator:
     @property
     def ignored_readings(self) -> int:
         """Readings from nodes that are neither a target nor a reference the model uses."""
-        return self._ignored_before + self.assembler.unknown_node_readings
+        return self._ignored_before + self.assembler.unknown_node_readings + \
+            self.ignored_targets
+
+    def unheard_references(self) -> list[int]:
+        """The model's reference nodes with no reading yet."""
+        rssi, _ = self.assembler.sample(0.0)
+        return [r for j, r in enumerate(self.node_ids)
+                if r in self.reference_ids and not np.isfinite(rssi[j])]
 
     def _grow(self, new: tuple[int, ...]) -> None:
         old = self.assembler

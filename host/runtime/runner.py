@@ -54,7 +54,9 @@ class RunStats:
     degraded: int = 0
     no_estimate: int = 0
     readings: int = 0
-    invalid_readings: int = 0  # flagged unassociated / RSSI failure: not used
+    invalid_readings: int = 0  # flagged unassociated / RSSI failure, or implausible: not used
+    implausible_readings: int = 0  # of those, flagged valid but outside the chip's range
+    unknown_node_readings: int = 0  # valid readings from nodes the model has no place for
     events: list[str] = field(default_factory=list)
     hello: Hello | None = None
     first_t_s: float = math.nan
@@ -129,10 +131,13 @@ class TickLoop:
             self.stats.readings += 1
             if not msg.valid:
                 self.stats.invalid_readings += 1
+                if msg.associated and not msg.rssi_failed:
+                    self.stats.implausible_readings += 1
                 return
             target = msg.role == "target"
             node_id = global_target_id(link, msg.node_id) if target else msg.node_id
             self.estimator.add(t_s, node_id, float(msg.rssi_dbm), is_target=target)
+            self.stats.unknown_node_readings = self.estimator.ignored_readings
         elif isinstance(msg, Hello) and link not in self._hello_links:
             self._hello_links.add(link)
             if self.stats.hello is None:

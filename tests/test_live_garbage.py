@@ -1,0 +1,127 @@
+"""The live path refuses garbage: implausible RSSI is never used whatever its flags,
+nodes outside the layout are ignored and counted, and a source that cannot supply one
+of the model's nodes is refused (a recording at once, a port after --node-wait)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import threading
+from pathlib import Path
+
+import pytest
+from test_export import TICK_S, reading_frames, stream_chunks, tiny_model, write_recording
+from test_infer import INFER, _feed, _new_pty
+
+from host.infer.__main__ import main
+from host.link.protocol import FLAG_ASSOCIATED, Reading
+from host.link.rawlog import RawLogWriter
+from host.link.source import Chunk
+from host.runtime.estimator import STATUS_NONE, LiveEstimator
+from host.runtime.onnx_model import load_model
+from host.runtime.runner import TickLoop
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tiny_model(tmp_path_factory)
+
+
+@pytest.mark.parametrize("rssi, valid", [(-60, True), (-1, True), (-100, True), (0, False),
+                                         (31, False), (-101, False), (-128, False),
+                                         (127, False)])
+def test_a_reading_flagged_valid_is_valid_only_in_the_chips_range(rssi: int,
+                                                                  valid: bool) -> None:
+    r = Reading(node_id=1, role="reference", seq=0, node_ms=0, rssi_dbm=rssi,
+                flags=FLAG_ASSOCIATED, coord_ms=0)
+    assert r.valid is valid
+
+
+def _run(model_path: Path, values: dict[int, float], seconds: float = 3.0) -> TickLoop:
+    model = load_model(model_path, threads=1)
+    results = []
+    loop = TickLoop(LiveEstimator(model, target_ids=[0]), results.append)
+    for k in range(int(seconds / TICK_S)):
+        t = k * TICK_S
+        loop.feed(Chunk(t + 0.003, reading_frames(t, values, k)))
+    loop.results = results  # type: ignore[attr-defined]
+    return loop
+
+
+@pytest.mark.parametrize("values", [
+    {0: -128, 1: -60, 2: -61, 3: -62, 4: -63},  # the target below any real signal
+    {0: -50, 1: 0, 2: -61, 3: -62, 4: -63},  # a reference at 0 dBm
+    {0: -50, 1: -60, 2: 31, 3: -62, 4: -63},  # a reference at the failure value
+])
+def test_implausible_rssi_never_gives_an_estimate(model_path: Path,
+                                                  values: dict[int, float]) -> None:
+    loop = _run(model_path, values)
+    assert loop.stats.ticks > 40
+    assert all((r.status == STATUS_NONE).all() for r in loop.results)  # type: ignore[attr-defined]
+    assert loop.stats.implausible_readings == int(3.0 / TICK_S)  # one a tick, all refused
+    assert loop.stats.estimates == 0
+
+
+def test_the_estimator_itself_rejects_out_of_range_values(model_path: Path) -> None:
+    est = LiveEstimator(load_model(model_path, threads=1), target_ids=[0])
+    for v in (31.0, 0.0, -128.0, float("nan"), 1e30):
+        est.add(0.0, 1, v)
+    assert est.rejected_readings == 5
+    assert est.unheard_references() == [1, 2, 3, 4]
+
+
+def test_a_target_not_in_the_recordings_layout_is_ignored_and_counted(
+        model_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = write_recording(tmp_path / "s", seconds=6.0)
+    with RawLogWriter(rec / "raw.bin") as log:  # a stray target 9 keeps talking
+        for t_s, data in stream_chunks(6.0, extra_targets=(9,)):
+            log.write_serial(t_s + 6.0, data)
+    assert main(["--onnx", str(model_path), "--replay", str(rec), "--fast", "--json"]) == 0
+    out, err = capsys.readouterr()
+    rows = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+    assert rows and {r["target"] for r in rows} == {0}
+    ignored = int(err.split(" from nodes not in the layout")[0].rsplit("; ", 1)[-1])
+    assert ignored == 120  # one reading of node 9 a tick for 6 s
+
+
+def test_a_recording_without_a_reference_the_model_needs_is_refused(
+        model_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = tmp_path / "s"
+    write_recording(rec, seconds=4.0, silent={3: 0.0})  # node 3 never says anything
+    assert main(["--onnx", str(model_path), "--replay", str(rec), "--fast"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "reference node 3 never sends a valid reading" in err[0]
+    # and a session.json that has no place for node 4
+    other = tmp_path / "t"
+    shutil.copytree(write_recording(tmp_path / "u", seconds=4.0), other)
+    meta = json.loads((other / "session.json").read_text())
+    meta["nodes"] = [n for n in meta["nodes"] if n["node_id"] != 4]
+    (other / "session.json").write_text(json.dumps(meta))
+    assert main(["--onnx", str(model_path), "--replay", str(other), "--fast"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "session.json: no reference node 4" in err[0]
+
+
+def test_a_port_without_one_of_the_models_nodes_is_refused_after_the_wait(
+        model_path: Path, tmp_path: Path) -> None:
+    link = tmp_path / "coordinator"
+    master = _new_pty(link)
+    stop = threading.Event()
+    feeder = threading.Thread(target=_feed, args=(master, stream_chunks(20.0,
+                                                                        silent={2: 0.0}),
+                                                  stop))
+    feeder.start()
+    try:
+        proc = subprocess.run([*INFER, "--onnx", str(model_path), "--port", str(link),
+                               "--quiet", "--node-wait", "1.5"], capture_output=True,
+                              text=True, timeout=60)
+    finally:
+        stop.set()
+        feeder.join()
+        os.close(master)
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("host.infer: error: ") and "reference node(s) 2" in last
+    assert "--node-wait 1.5 s" in last and "Traceback" not in proc.stderr
