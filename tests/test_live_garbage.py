@@ -125,3 +125,44 @@ def test_a_port_without_one_of_the_models_nodes_is_refused_after_the_wait(
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("host.infer: error: ") and "reference node(s) 2" in last
     assert "--node-wait 1.5 s" in last and "Traceback" not in proc.stderr
+
+
+def _with_bad_times(rec: Path) -> None:
+    from host.link.rawlog import read_raw_log
+
+    records = read_raw_log(rec / "raw.bin").records
+    (rec / "raw.bin").unlink()
+    bad = {100: 1e300, 200: float("nan"), 300: float("inf"), 350: -40.0}
+    with RawLogWriter(rec / "raw.bin") as log:
+        for k, r in enumerate(records):
+            log.write_serial(bad.get(k, r.t_s), r.payload)
+
+
+def test_record_times_of_1e300_or_nan_neither_hang_nor_crash_replay_or_rebuild(
+        model_path: Path, tmp_path: Path) -> None:
+    rec = write_recording(tmp_path / "s", seconds=20.0)
+    _with_bad_times(rec)
+    proc = subprocess.run([*INFER, "--onnx", str(model_path), "--replay", str(rec), "--fast",
+                           "--quiet"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert "4 record time(s) replaced" in proc.stderr and "byte " in proc.stderr
+    assert "Traceback" not in proc.stderr
+    rebuilt = subprocess.run([*INFER[:2], "host.collect", "rebuild", str(rec)],
+                             capture_output=True, text=True, timeout=60)
+    assert rebuilt.returncode == 0, rebuilt.stderr
+    assert "4 record time(s) replaced" in rebuilt.stdout
+
+
+def test_replay_says_where_raw_bin_was_damaged(model_path: Path, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    from host.link.rawlog import read_raw_log
+
+    rec = write_recording(tmp_path / "s", seconds=8.0)
+    raw = rec / "raw.bin"
+    victim = read_raw_log(raw).records[60].offset
+    data = bytearray(raw.read_bytes())
+    data[victim + 30] ^= 0xFF  # inside the payload: its CRC no longer matches
+    raw.write_bytes(bytes(data))
+    assert main(["--onnx", str(model_path), "--replay", str(rec), "--fast", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert f"byte {victim}:" in err and "payload CRC mismatch" in err
