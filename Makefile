@@ -72,6 +72,9 @@ bench-train: $(STAMP) ## the paper's full LSTM configuration (3000 x 1024) on th
 bench-infer: $(STAMP) ## onnxruntime vs PyTorch latency, end-to-end latency, capacity in targets
 	$(PY) -m host.bench infer
 
+bench-rawlog: $(STAMP) ## raw.bin reader on mutated files: records recovered, skips, undetected corruptions
+	$(PY) -m host.bench rawlog
+
 clean: ## remove build outputs (keeps .venv)
 	$(MAKE) -C firmware clean
 	rm -rf build .pytest_cache .ruff_cache
