@@ -80,6 +80,11 @@ def test_mixed_tick_intervals_are_refused_unless_asked(tmp_path: Path, capsys) -
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert "different tick intervals (0.05 s, 0.12 s)" in err and "--mix-tick-intervals" in err
     assert main([*base, "--out", str(tmp_path / "r2"), "--mix-tick-intervals"]) == 0
+    # the authors' 0.12 s recordings measure 0.120 and 0.122 s: one kind
+    near = tmp_path / "near"
+    write_synthetic_session(near / "a", n_ticks=300, tick_s=0.12)
+    write_synthetic_session(near / "b", n_ticks=300, tick_s=0.122)
+    assert main([*base[:1], str(near), *base[2:], "--out", str(tmp_path / "r3")]) == 0
 
 
 def _cfg(**kw) -> TrainConfig:  # noqa: ANN003

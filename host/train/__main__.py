@@ -66,6 +66,7 @@ from host.learning.training import (
 )
 
 TOOL = "host.train"
+TICK_TOLERANCE = 0.05  # relative: tick intervals closer than this are the same kind
 RESUME_FILE = "resume.pt"  # the state Ctrl-C saves (read back with weights_only=True)
 
 
@@ -157,7 +158,9 @@ def report_sessions(series: list[SessionSeries], windows: WindowSet, window: int
             why = "no window with every node heard and a camera distance"
         print(f"{TOOL}: skipped {s.name}: {why}", file=sys.stderr)
     intervals = sorted({round(s.tick_s, 6) for k, s in enumerate(series) if counts[k]})
-    if len(intervals) > 1 and not mix_ok:
+    # Intervals within TICK_TOLERANCE of each other are one kind (the authors' 0.12 s
+    # recordings measure 0.120 and 0.122 s); further apart, a window means another span.
+    if intervals and intervals[-1] > intervals[0] * (1 + TICK_TOLERANCE) and not mix_ok:
         raise InputError("the sessions have different tick intervals ("
                          + ", ".join(f"{t:g} s" for t in intervals)
                          + "): pass --mix-tick-intervals to train on them together, or give "
