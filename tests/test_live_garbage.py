@@ -69,7 +69,10 @@ def test_the_estimator_itself_rejects_out_of_range_values(model_path: Path) -> N
     for v in (31.0, 0.0, -128.0, float("nan"), 1e30):
         est.add(0.0, 1, v)
     assert est.rejected_readings == 5
-    assert est.unheard_references() == [1, 2, 3, 4]
+    assert est.unheard_references() == [1, 2, 3, 4] and not est.target_heard()
+    est.add(0.1, 0, -50.0, is_target=True)
+    est.add(0.1, 2, -60.0)
+    assert est.unheard_references() == [1, 3, 4] and est.target_heard()
 
 
 def test_a_target_not_in_the_recordings_layout_is_ignored_and_counted(

@@ -128,24 +128,25 @@ def test_an_interrupted_and_resumed_run_equals_an_uninterrupted_one(data: Path) 
 def test_ctrl_c_in_the_tool_saves_a_resumable_run(data: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
     argv = [sys.executable, "-m", "host.train", "--data", str(data), "--model", "fcn",
-            "--protocol", "blocked", "--folds", "2", "--iterations", "200000",
+            "--protocol", "blocked", "--folds", "2", "--iterations", "3000",
             "--batch-size", "32", "--threads", "1", "--no-plots", "--out", str(out)]
     proc = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     seen = ""
     while time.monotonic() < deadline and "loaded b" not in seen:
         seen += proc.stderr.readline()
-    time.sleep(2.0)  # into the first fold's iterations
+    time.sleep(0.5)  # into the first fold's iterations
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert (out / RESUME_FILE).is_file() and "--resume" in err and "Traceback" not in err
-    # without --resume the directory is not trained over; --resume with other settings
-    # is refused with what changed
-    assert main([*argv[3:-2], "--out", str(out)]) == 2
-    assert main([*argv[3:-2], "--out", str(out), "--resume", "--seed", "3"]) == 2
-    # finish it (fewer iterations would be another config: resume exactly)
-    assert (out / "config.json").is_file()
-    assert not (out / "checkpoint.json").exists()
     state = torch.load(out / RESUME_FILE, weights_only=True)
-    assert state["current"]["iteration"] >= 1
+    assert state["current"]["iteration"] >= 1 and not (out / "checkpoint.json").exists()
+    same = argv[3:-2] + ["--out", str(out)]
+    # without --resume the directory is not trained over; --resume with other settings
+    # is refused
+    assert main(same) == 2
+    assert main([*same, "--resume", "--seed", "3"]) == 2
+    # the same command with --resume finishes the run and clears the saved state
+    assert main([*same, "--resume"]) == 0
+    assert (out / "checkpoint.json").is_file() and not (out / RESUME_FILE).exists()

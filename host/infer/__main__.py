@@ -281,6 +281,9 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
             wait_until[0] = t_s + args.node_wait
         elif t_s >= wait_until[0]:
             unheard = estimator.unheard_references()
+            if not estimator.target_heard():
+                raise LinkError(f"no valid reading from any target node within --node-wait "
+                                f"{args.node_wait:g} s of the first tick")
             if unheard:
                 raise LinkError(f"no valid reading from reference node(s) "
                                 f"{', '.join(map(str, unheard))} within --node-wait "

@@ -123,6 +123,12 @@ class LiveEstimator:
         return self._ignored_before + self.assembler.unknown_node_readings + \
             self.ignored_targets
 
+    def target_heard(self) -> bool:
+        """Whether any target has given a reading yet."""
+        rssi, _ = self.assembler.sample(0.0)
+        return any(np.isfinite(rssi[j]) for j, n in enumerate(self.node_ids)
+                   if n in self._known_targets)
+
     def unheard_references(self) -> list[int]:
         """The model's reference nodes with no reading yet."""
         rssi, _ = self.assembler.sample(0.0)
