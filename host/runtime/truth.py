@@ -33,7 +33,7 @@ class CameraTruth:
         path = directory / CAMERA_FILE
         if not path.is_file() or not meta.target_ids:
             return None
-        camera = read_camera(path)
+        camera = read_camera(path, torn_tail_ok=True)  # a recorder killed mid-row
         if not camera:
             return None
         first = math.ceil(camera[0].t_s / tick_s)
