@@ -98,7 +98,7 @@ def test_a_legacy_plain_checkpoint_still_loads(run_dir: Path, tmp_path: Path) ->
         assert torch.equal(v, again["state_dict"][k])
 
 
-@pytest.mark.parametrize("case", ["empty-pt", "random-pt", "list-pt", "empty-json",
+@pytest.mark.parametrize("case", ["empty-pt", "random-pt", "list-pt", "junk-pt", "empty-json",
                                   "json-list", "bad-json", "non-utf8", "no-weights",
                                   "junk-weights", "wrong-type", "unknown-kwarg",
                                   "wrong-shape", "nan-norm"])
@@ -109,7 +109,7 @@ def test_bad_checkpoints_are_one_line_errors(run_dir: Path, tmp_path: Path, case
     meta = json.loads((run_dir / CHECKPOINT_FILE).read_text())
     weights = (run_dir / WEIGHTS_FILE).read_bytes()
     if case.endswith("-pt"):
-        body = {"empty-pt": b"", "random-pt": bytes(range(256)) * 4,
+        body = {"empty-pt": b"", "random-pt": bytes(range(256)) * 4, "junk-pt": b"junk",
                 "list-pt": pickle.dumps([1, 2, 3])}[case]
         (d / LEGACY_CHECKPOINT_FILE).write_bytes(body)
     else:

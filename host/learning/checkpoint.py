@@ -135,8 +135,7 @@ def _read_legacy(run_dir: Path) -> dict[str, Any]:
         raise CheckpointError("refused: holds objects other than tensors and plain "
                               f"values, which could run code ({one_line(exc, 100)})",
                               path) from None
-    except (EOFError, RuntimeError, ValueError, OSError, TypeError,
-            AttributeError, KeyError, IndexError) as exc:
+    except Exception as exc:  # noqa: BLE001 - junk makes the unpickler raise anything
         raise CheckpointError(f"not a checkpoint ({one_line(exc, 120)})", path) from None
     if not isinstance(ckpt, dict):
         raise CheckpointError(f"holds a {type(ckpt).__name__}, not a checkpoint dict", path)

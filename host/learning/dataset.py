@@ -164,7 +164,9 @@ def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> W
         keep = np.isfinite(x).all(axis=(1, 2)) & np.isfinite(y)
         parts.append((x[keep], y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k)))
     if not parts or sum(len(p[1]) for p in parts) == 0:
-        raise SessionError(f"no complete windows of {window} ticks with a camera distance")
+        raise SessionError(f"no complete windows of {window} ticks with a camera distance "
+                           "in " + ", ".join(f"{s.name} ({len(s.t_s)} ticks)"
+                                             for s in series))
     x, y, end, t, sess = (np.concatenate([p[i] for p in parts]) for i in range(5))
     return WindowSet(x.astype(np.float32), y.astype(np.float64), end.astype(np.int64), t,
                      sess.astype(np.int64), tuple(s.name for s in series))
