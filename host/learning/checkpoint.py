@@ -15,6 +15,7 @@ import json
 import math
 import os
 import pickle
+import re
 import warnings
 from dataclasses import asdict
 from pathlib import Path
@@ -132,8 +133,10 @@ def _read_legacy(run_dir: Path) -> dict[str, Any]:
             warnings.simplefilter("ignore", UserWarning)
             ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
+        found = re.search(r"Unsupported global: GLOBAL (\S+)", str(exc))
+        what = f" ({found.group(1)})" if found else ""
         raise CheckpointError("refused: holds objects other than tensors and plain "
-                              f"values, which could run code ({one_line(exc, 100)})",
+                              f"values{what}, which could run code; nothing was run",
                               path) from None
     except Exception as exc:  # noqa: BLE001 - junk makes the unpickler raise anything
         raise CheckpointError(f"not a checkpoint ({one_line(exc, 120)})", path) from None
