@@ -150,3 +150,13 @@ def test_ctrl_c_in_the_tool_saves_a_resumable_run(data: Path, tmp_path: Path) ->
     # the same command with --resume finishes the run and clears the saved state
     assert main([*same, "--resume"]) == 0
     assert (out / "checkpoint.json").is_file() and not (out / RESUME_FILE).exists()
+
+
+def test_when_no_session_gives_a_window_each_says_why(tmp_path: Path, capsys) -> None:
+    d = write_synthetic_session(tmp_path / "empty", n_ticks=300)
+    header = (d / "ticks.csv").read_text().splitlines()[0]
+    (d / "ticks.csv").write_text(header + "\n")  # header only
+    assert main(["--data", str(d), "--iterations", "1", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "skipped empty: 0 ticks, fewer than one window of 20" in err[-2]
+    assert err[-1].startswith("host.train: error: no complete windows")

@@ -50,8 +50,16 @@ from host.core.cli import (
     run_tool,
 )
 from host.core.errors import InputError, one_line
+from host.core.session import SessionError
 from host.learning.checkpoint import CONFIG_FILE, save_run
-from host.learning.dataset import DEFAULT_WINDOW, SessionSeries, WindowSet
+from host.learning.dataset import (
+    DEFAULT_WINDOW,
+    SessionSeries,
+    WindowSet,
+    load_sessions,
+    make_windows,
+    prepare_session,
+)
 from host.learning.models import MODELS, build_model
 from host.learning.splits import PROTOCOLS
 from host.learning.training import (
@@ -59,7 +67,6 @@ from host.learning.training import (
     MODEL_WINDOWS,
     TrainConfig,
     TrainingInterrupted,
-    load_windows,
     run_protocol,
     set_determinism,
     summarise,
@@ -140,11 +147,12 @@ def _reserved_kwargs(kwargs: dict[str, Any]) -> None:
                              f"{option}")
 
 
-def report_sessions(series: list[SessionSeries], windows: WindowSet, window: int,
+def report_sessions(series: list[SessionSeries], windows: WindowSet | None, window: int,
                     mix_ok: bool) -> None:
     """Say which sessions were loaded and which gave no window (and why); refuse to mix
-    tick intervals unless asked."""
-    counts = np.bincount(windows.session, minlength=len(series))
+    tick intervals unless asked. `windows` None: none gave any."""
+    counts = (np.bincount(windows.session, minlength=len(series)) if windows is not None
+              else np.zeros(len(series), dtype=np.int64))
     for k, s in enumerate(series):
         if counts[k]:
             print(f"{TOOL}: loaded {s.name}: {len(s.t_s)} ticks of {s.tick_s:g} s, "
@@ -185,7 +193,12 @@ def _train(args: argparse.Namespace) -> int:
         raise InputError("holds an interrupted run: pass --resume to continue it, or "
                          "another --out", args.out)
     set_determinism(cfg.seed, cfg.threads)
-    series, windows = load_windows(args.data, cfg.window, cfg.kernel)
+    series = [prepare_session(s, cfg.kernel) for s in load_sessions(args.data)]
+    try:
+        windows = make_windows(series, cfg.window)
+    except SessionError:
+        report_sessions(series, None, cfg.window, True)  # why each one gave nothing
+        raise
     report_sessions(series, windows, cfg.window, args.mix_tick_intervals)
     try:
         result = run_protocol(windows, cfg, resume=resume, catch_interrupt=True)
