@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from host.core.errors import InputError
 from host.learning.dataset import SessionSeries
 
 
@@ -34,12 +35,15 @@ def constant_baseline(series: list[SessionSeries], config: dict[str, Any]) -> Co
     from host.learning.metrics import WindowErrors, summarise_errors
     from host.learning.splits import make_splits
 
-    windows = make_windows(series, int(config.get("window", 20)))
-    seed = int(config.get("seed", 0))
-    splits = make_splits(windows, str(config["protocol"]), seed,
-                         n_folds=int(config.get("n_folds", 5)),
-                         adapt_s=float(config.get("adapt_s", 0.0)),
-                         loso_groups=int(config.get("loso_groups", 0)))
+    try:
+        window, seed = int(config.get("window", 20)), int(config.get("seed", 0))
+        n_folds, loso_groups = int(config.get("n_folds", 5)), int(config.get("loso_groups", 0))
+        adapt_s = float(config.get("adapt_s", 0.0))
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"config.json holds a value of the wrong type ({exc})") from None
+    windows = make_windows(series, window)
+    splits = make_splits(windows, str(config["protocol"]), seed, n_folds=n_folds,
+                         adapt_s=adapt_s, loso_groups=loso_groups)
     parts, tested = [], []
     constant = ConstantMean()
     for split in splits:
