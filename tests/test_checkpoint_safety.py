@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from test_dataset import write_synthetic_session
 
 import export.__main__ as export_cli
@@ -138,3 +140,31 @@ def test_bad_checkpoints_are_one_line_errors(run_dir: Path, tmp_path: Path, case
     rc = export_cli.main(["--run", str(d), "--out", str(tmp_path / "m.onnx")])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and str(d) in err, err
+
+
+_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-10**4, 10**4) | st.floats() | st.text(max_size=6),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner,
+                                                                max_size=3),
+    max_leaves=8)
+
+
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(key=st.sampled_from(["model_name", "model_kwargs", "norm_mean", "norm_std",
+                            "bin_edges", "window", "node_ids", "node_roles", "tick_s",
+                            "format"]), value=_values)
+def test_any_field_of_checkpoint_json_is_read_or_refused_in_one_line(run_dir: Path,
+                                                                      tmp_path: Path,
+                                                                      key: str,
+                                                                      value: object) -> None:
+    d = tmp_path / "fuzz"
+    d.mkdir(exist_ok=True)
+    meta = json.loads((run_dir / CHECKPOINT_FILE).read_text())
+    meta[key] = value
+    (d / CHECKPOINT_FILE).write_text(json.dumps(meta))
+    (d / WEIGHTS_FILE).write_bytes((run_dir / WEIGHTS_FILE).read_bytes())
+    try:
+        load_checkpoint(d)
+    except CheckpointError as exc:
+        assert "\n" not in str(exc) and str(d) in str(exc)
