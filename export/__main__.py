@@ -14,7 +14,7 @@ from export.baseline import constant_baseline, stored_constant
 from export.checkpoint import ExportError, ParityError, TrainedRun, load_run
 from export.graph import RawRssiNetwork, to_onnx_bytes
 from export.parity import MIN_WINDOWS, check_parity, load_series, real_windows
-from host.core.cli import make_parser, run_tool
+from host.core.cli import make_parser, positive_int, run_tool
 from host.learning.checkpoint import CONFIG_FILE
 from host.learning.dataset import SessionSeries, fingerprint
 from host.runtime.onnx_model import load_model
@@ -31,13 +31,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     "The export is checked against PyTorch on real windows before it is "
                     "written; a failed check writes nothing and exits 1. Bad input exits 2.")
     p.add_argument("--run", type=Path, required=True, help="training run directory "
-                   "(holds checkpoint.pt, written by python -m host.train)")
+                   "(holds checkpoint.json + weights.safetensors, written by python -m host.train)")
     p.add_argument("--out", type=Path, required=True, help="ONNX file to write")
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
     p.add_argument("--data", type=Path, default=None,
                    help="sessions for the parity check (default: the run's training data "
                         "from its config.json)")
-    p.add_argument("--min-windows", type=int, default=MIN_WINDOWS,
+    p.add_argument("--min-windows", type=positive_int, default=MIN_WINDOWS,
                    help="fewest real windows the parity check accepts")
     return p.parse_args(argv)
 

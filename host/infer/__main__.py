@@ -19,9 +19,18 @@ On a terminal the estimates are one status line per target, redrawn in place und
 a legend; piped, or with `--lines`, every tick prints its full line per target. The
 summary at the end goes to stdout (to stderr with `--json`, whose stdout is JSON only).
 
+Garbage is refused: a reading outside the chip's range (-100..-1 dBm; +31 is the
+ESP8266's failure value) is never used whatever its flags, readings from nodes the
+model has no place for (and, for a recording, targets its session.json does not
+list) are ignored and counted in the summary, and a recording that cannot supply
+every reference node the model needs is refused before the loop starts; a port,
+once no valid reading from one of them has come within `--node-wait` seconds.
+`p=` on each line is the model's softmax score of the printed bin: not calibrated,
+so not the chance that the distance lies in that bin.
+
 Exit status: 0 at the end of a recording or on Ctrl-C, 2 for a model file, a
 source, a broker URL or a web address that cannot be used (one line on stderr,
-before any data is read).
+before any data is read, or after --node-wait for a port).
 """
 
 from __future__ import annotations
@@ -34,8 +43,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
-from host.core.cli import make_parser, parse_speed, report_error
-from host.core.session import SessionError, SessionMeta
+from host.core.cli import make_parser, parse_speed, positive_float, positive_int, report_error
+from host.core.session import META_FILE, SessionError, SessionMeta
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
 from host.link.replay import ReplaySource
@@ -67,6 +76,7 @@ from host.sim.sil_recording import DEMO_RECORDING, SimulationError, simulate_rec
 DEFAULT_MODEL = Path("models/lstm.onnx")
 
 TOOL = "host.infer"
+DEFAULT_NODE_WAIT_S = 10.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -88,11 +98,15 @@ def build_parser() -> argparse.ArgumentParser:
                            "possible)")
     pace.add_argument("--fast", action="store_true",
                       help="deprecated: the same as --speed max")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="serial baud rate")
-    p.add_argument("--stale-after", type=float, default=DEFAULT_STALE_AFTER_S, metavar="S",
-                   help="a node silent this long marks estimates degraded")
-    p.add_argument("--max-age", type=float, default=DEFAULT_MAX_AGE_S, metavar="S",
+    p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD, help="serial baud rate")
+    p.add_argument("--stale-after", type=positive_float, default=DEFAULT_STALE_AFTER_S,
+                   metavar="S", help="a node silent this long marks estimates degraded")
+    p.add_argument("--max-age", type=positive_float, default=DEFAULT_MAX_AGE_S, metavar="S",
                    help="a window holding older data gives no estimate")
+    p.add_argument("--node-wait", type=positive_float, default=DEFAULT_NODE_WAIT_S,
+                   metavar="S", help="a port that has not given a valid reading from every "
+                   "reference node the model needs this long after the first tick is "
+                   "refused (exit 2)")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
     p.add_argument("--lines", action="store_true",
                    help="on a terminal too, a full line per target per tick (instead of "
@@ -100,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="also write every row as CSV")
     p.add_argument("--force", action="store_true", help="let --out replace an existing file")
     p.add_argument("--quiet", action="store_true", help="no per-tick lines, summary only")
-    p.add_argument("--threads", type=int, default=None,
+    p.add_argument("--threads", type=positive_int, default=None,
                    help="onnxruntime intra-op threads (default: all cores)")
     live.add_arguments(p)  # --mqtt, --site, --mqtt-rate, --mqtt-raw, TLS, --web
     sim = p.add_argument_group("--sim options")
@@ -108,9 +122,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="furniture layout (day) 0-15 (the default is a layout the "
                           "shipped model was NOT trained on, so expect it to do no better "
                           "than the constant; days 0-2 and 4-11 are the trained layouts)")
-    sim.add_argument("--sim-minutes", type=float, default=1.0, help="session length")
+    sim.add_argument("--sim-minutes", type=positive_float, default=1.0, help="session length")
     sim.add_argument("--sim-seed", type=int, default=7, help="session seed")
-    sim.add_argument("--sim-targets", type=int, default=1, help="target nodes (ids 0, 5, 6 ...)")
+    sim.add_argument("--sim-targets", type=positive_int, default=1,
+                     help="target nodes (ids 0, 5, 6 ...)")
     return p
 
 
@@ -178,15 +193,34 @@ def _note(text: str) -> None:
     print(f"# {text}", file=sys.stderr, flush=True)
 
 
-def _check_layout(model: DistanceModel, meta: SessionMeta | None) -> list[int]:
-    """Target ids of the recording; warns when it lacks a reference node the model needs."""
+def _check_layout(model: DistanceModel, meta: SessionMeta | None,
+                  where: Path | None) -> list[int]:
+    """Target ids of the recording; refuses one whose session.json lacks a reference node
+    the model needs (every estimate would be absent)."""
     if meta is None:
         return [model.meta.node_ids[model.meta.target_column]]
     missing = [r for r in model.meta.reference_ids if r not in meta.reference_ids]
     if missing:
-        _note(f"warning: the recording has no reference node {missing} that the model "
-              "needs; its estimates will be absent")
+        raise LinkError(f"{where / META_FILE if where else 'the recording'}: no reference "
+                        f"node {', '.join(map(str, missing))} that the model needs "
+                        f"(its layout: {model.meta.node_ids}): it could give no estimate")
+    if not meta.target_ids:
+        raise LinkError(f"{where / META_FILE if where else 'the recording'}: no target node")
     return list(meta.target_ids)
+
+
+def _check_stream(model: DistanceModel, source: ReplaySource, targets: list[int]) -> None:
+    """A recording must supply every reference the model needs and one of its targets
+    with at least one valid reading, or no estimate could ever be made."""
+    seen = source.reporting_nodes()
+    missing = [r for r in model.meta.reference_ids if r not in seen["reference"]]
+    if missing:
+        raise LinkError(f"{source.path}: reference node {', '.join(map(str, missing))} "
+                        "never sends a valid reading, and the model needs it: no estimate "
+                        "could be made")
+    if not seen["target"] & set(targets):
+        raise LinkError(f"{source.path}: no valid reading from target node(s) "
+                        f"{', '.join(map(str, targets))}: no estimate could be made")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -199,11 +233,15 @@ def run(args: argparse.Namespace) -> int:
         csv_file = None
         try:
             plan = _plan(args, Path(scratch))
-            targets = _check_layout(model, plan.meta)
-            estimator = LiveEstimator(model, args.stale_after, args.max_age, targets)
+            targets = _check_layout(model, plan.meta, plan.directory)
+            estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
+                                      only_targets=targets if plan.meta else None)
             if args.out is not None and args.out.exists() and not args.force:
                 raise ValueError(f"{args.out} exists (use --force to replace it)")
             plan.source.open()
+            if isinstance(plan.source, ReplaySource):
+                _check_stream(model, plan.source, targets if plan.meta else
+                              sorted(plan.source.reporting_nodes()["target"]))
             truth = None
             if plan.meta is not None and plan.directory is not None:
                 truth = CameraTruth.from_session(plan.directory, plan.meta, model.meta.tick_s)
@@ -211,9 +249,13 @@ def run(args: argparse.Namespace) -> int:
         except (LinkError, SessionError, SimulationError, ValueError, OSError) as exc:
             report_error(TOOL, exc)
             return 2
+        for line in getattr(plan.source, "damage", []):  # a replay's damaged records
+            _note(f"warning: {line}")
         _note(f"model {args.onnx} ({model.meta.model_name}; {_honest_metrics(model)}); "
               f"source {plan.source.description}"
               + ("; ground truth: camera.csv" if truth else ""))
+        _note("p = the model's softmax score of the printed bin, not calibrated: not the "
+              "chance that the distance lies in that bin")
         try:
             return _loop(args, model, estimator, plan, truth, csv_file)
         finally:
@@ -245,6 +287,7 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     writers += sinks
 
     def on_tick(result: TickResult, columns: TruthColumns) -> None:
+        check_nodes(result.t_s)
         for w in writers:
             w.write(result, columns)
 
@@ -258,6 +301,25 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         _note(text)
         console.resume()
 
+    wait_until = [math.nan]  # a port's deadline for every reference node, source clock
+
+    def check_nodes(t_s: float) -> None:
+        if args.port is None or wait_until[0] == math.inf:
+            return
+        if math.isnan(wait_until[0]):
+            wait_until[0] = t_s + args.node_wait
+        elif t_s >= wait_until[0]:
+            unheard = estimator.unheard_references()
+            if not estimator.target_heard():
+                raise LinkError(f"no valid reading from any target node within --node-wait "
+                                f"{args.node_wait:g} s of the first tick")
+            if unheard:
+                raise LinkError(f"no valid reading from reference node(s) "
+                                f"{', '.join(map(str, unheard))} within --node-wait "
+                                f"{args.node_wait:g} s of the first tick; the model needs "
+                                "them")
+            wait_until[0] = math.inf
+
     settle_heap()
     try:
         # Ticks are due on the source's clock: a port's own, a replay's recorded time.
@@ -270,13 +332,13 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         for w in writers:
             w.close()
     out = sys.stderr if args.json else sys.stdout
-    _summary(run, model.meta.tick_s, out)
+    _summary(run, model.meta.tick_s, estimator.ignored_readings, out)
     for sink in sinks:
         print(f"# {sink.summary()}", file=out, flush=True)
     return 0
 
 
-def _summary(run: SourceRun, tick_s: float, out: IO[str]) -> None:
+def _summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str]) -> None:
     """The run summed up, on stdout (stderr when stdout carries JSON lines)."""
     def _note(text: str) -> None:
         print(f"# {text}", file=out, flush=True)
@@ -285,7 +347,9 @@ def _summary(run: SourceRun, tick_s: float, out: IO[str]) -> None:
     ending = "interrupted" if run.interrupted else "end of source"
     _note(f"{ending}: {s.ticks} ticks, {s.estimates} estimates ({s.degraded} degraded), "
           f"{s.no_estimate} without estimate; {s.readings} readings "
-          f"({s.invalid_readings} flagged invalid), {run.frames} frames, "
+          f"({s.invalid_readings} invalid: flagged or outside the chip's range, "
+          f"{s.implausible_readings} of them flagged valid; "
+          f"{ignored} from nodes not in the layout, ignored), {run.frames} frames, "
           f"{run.crc_failures} CRC failures; {run.model_calls} onnxruntime calls")
     _note(f"tick time p50 {s.tick_percentile_ms(50):.2f} ms, p99 "
           f"{s.tick_percentile_ms(99):.2f} ms (model + outputs); {s.late_ticks} late ticks "

@@ -169,8 +169,9 @@ def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> W
         hint = (f" ({', '.join(without_truth)}: no camera distance at all; a session needs "
                 "camera.csv: record with --camera, or simulate with `python -m host.sim "
                 "session --sil`)" if without_truth else "")
-        raise SessionError(f"no complete windows of {window} ticks with a camera distance"
-                           + hint)
+        counts = ", ".join(f"{s.name} ({len(s.t_s)} ticks)" for s in series)
+        raise SessionError(f"no complete windows of {window} ticks with a camera distance "
+                           f"in {counts}" + hint)
     x, y, end, t, sess = (np.concatenate([p[i] for p in parts]) for i in range(5))
     return WindowSet(x.astype(np.float32), y.astype(np.float64), end.astype(np.int64), t,
                      sess.astype(np.int64), tuple(s.name for s in series))

@@ -28,6 +28,7 @@ class ReplaySource:
         self.speed = math.inf if not speed else float(speed)
         self.description = f"replay of {self.path} ({self._speed_text()})"
         self.ignored_trailing_bytes = 0
+        self.damage: list[str] = []  # what the reader skipped or repaired, with offsets
         self._records: list = []
         self._now_s = 0.0  # recorded time of the record last handed out
 
@@ -52,6 +53,7 @@ class ReplaySource:
         self._records = contents.records
         self._now_s = self._records[0].t_s if self._records else 0.0
         self.ignored_trailing_bytes = contents.ignored_trailing_bytes
+        self.damage = [f"{self.path}: {line}" for line in contents.damage_lines()]
 
     def items(self, stop: threading.Event | None = None) -> Iterator[Item]:
         stop = stop or threading.Event()
@@ -85,6 +87,20 @@ class ReplaySource:
                     if isinstance(msg, Hello):
                         return msg
         return None
+
+    def reporting_nodes(self) -> dict[str, set[int]]:
+        """{"target": ids, "reference": ids} of the nodes that send at least one valid
+        reading in the recording (decoded as a replay decodes it, link 0 ids)."""
+        from host.link.protocol import Reading
+
+        decoder = FrameDecoder()
+        seen: dict[str, set[int]] = {"target": set(), "reference": set()}
+        for rec in self._records:
+            if rec.kind == KIND_SERIAL:
+                for msg in decoder.feed(rec.payload):
+                    if isinstance(msg, Reading) and msg.valid:
+                        seen.setdefault(msg.role, set()).add(msg.node_id)
+        return seen
 
     def close(self) -> None:
         self._records = []
