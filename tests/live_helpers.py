@@ -115,25 +115,33 @@ class Subscriber:
 
 
 class Tool:
-    """A host tool as a child process, its stderr collected line by line."""
+    """A host tool as a child process, its stderr and stdout collected line by line."""
 
     def __init__(self, module: str, *args: str) -> None:
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
         self.proc = subprocess.Popen([sys.executable, "-m", module, *args], cwd=ROOT, env=env,
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      text=True)
-        self.lines: list[str] = []
-        self._thread = threading.Thread(target=self._read, daemon=True)
-        self._thread.start()
+        self.lines: list[str] = []  # stderr: notes, errors
+        self.out_lines: list[str] = []  # stdout: estimates (unless --quiet) and the summary
+        self._threads = [threading.Thread(target=self._read, args=(stream, into), daemon=True)
+                         for stream, into in ((self.proc.stderr, self.lines),
+                                              (self.proc.stdout, self.out_lines))]
+        for thread in self._threads:
+            thread.start()
 
-    def _read(self) -> None:
-        assert self.proc.stderr is not None
-        for line in self.proc.stderr:
-            self.lines.append(line.rstrip("\n"))
+    @staticmethod
+    def _read(stream: object, into: list[str]) -> None:
+        for line in stream:  # type: ignore[attr-defined]
+            into.append(line.rstrip("\n"))
 
     @property
     def stderr(self) -> str:
         return "\n".join(self.lines)
+
+    @property
+    def stdout(self) -> str:
+        return "\n".join(self.out_lines)
 
     def web_url(self, timeout: float = 60) -> str:
         def find() -> str | None:
@@ -148,7 +156,8 @@ class Tool:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
         rc = self.proc.wait(timeout)
-        self._thread.join(5)
+        for thread in self._threads:
+            thread.join(5)
         return rc
 
     def kill(self) -> None:

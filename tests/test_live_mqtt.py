@@ -125,8 +125,9 @@ def test_broker_outage_is_survived_and_the_tick_stays_on_time(broker: Broker) ->
     err = infer.stderr
     assert "MQTT: lost mqtt://127.0.0.1" in err and "MQTT: reconnected" in err, err
     assert "1 disconnects" in err
-    m = re.search(r"tick time p50 ([\d.]+) ms, p99 ([\d.]+) ms .*; (\d+) late ticks", err)
-    assert m, err
+    summary = infer.stdout  # the run's summary ends stdout
+    m = re.search(r"tick time p50 ([\d.]+) ms, p99 ([\d.]+) ms .*; (\d+) late ticks", summary)
+    assert m, summary
     assert float(m.group(2)) < 50.0  # the 20 Hz tick's period
     dropped = re.search(r"(\d+) dropped while the broker was away", err)
     assert dropped and int(dropped.group(1)) >= 10  # 3 s at 5 Hz went nowhere, counted

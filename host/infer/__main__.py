@@ -69,7 +69,7 @@ from host.runtime.output import (
 )
 from host.runtime.run_source import SourceRun, recording_meta, run_source
 from host.runtime.runner import settle_heap
-from host.runtime.truth import CameraTruth
+from host.runtime.truth import CameraTruth, RunningComparison
 from host.runtime.web import WebError
 from host.sim.sil_recording import DEMO_RECORDING, SimulationError, simulate_recording
 
@@ -333,8 +333,8 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
             w.close()
     out = sys.stderr if args.json else sys.stdout
     _summary(run, model.meta.tick_s, estimator.ignored_readings, out)
-    for sink in sinks:
-        print(f"# {sink.summary()}", file=out, flush=True)
+    for sink in sinks:  # how the live outputs fared: notes, like their connection news
+        _note(sink.summary())
     return 0
 
 
@@ -351,19 +351,22 @@ def _summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str]) -> None:
           f"{s.implausible_readings} of them flagged valid; "
           f"{ignored} from nodes not in the layout, ignored), {run.frames} frames, "
           f"{run.crc_failures} CRC failures; {run.model_calls} onnxruntime calls")
+    if run.has_truth:
+        _note(_truth_line(run.comparison))
     _note(f"tick time p50 {s.tick_percentile_ms(50):.2f} ms, p99 "
           f"{s.tick_percentile_ms(99):.2f} ms (model + outputs); {s.late_ticks} late ticks "
           f"(done more than one {tick_s * 1e3:.0f} ms tick after due)")
-    if run.has_truth:
-        error = run.comparison
-        if not error.count:
-            _note("running MAE against the camera: n/a")
-            return
-        constant = (f"{error.constant.mae_m * 100:.1f} cm (it always says "
-                    f"{error.constant_m:.2f} m)" if error.constant.count and error.constant_m
-                    else "n/a (not in this model's metadata)")
-        _note(f"running MAE against the camera: {error.model.mae_m * 100:.1f} cm over "
-              f"{error.count} estimates; constant baseline over the same ticks: {constant}")
+
+
+def _truth_line(error: RunningComparison) -> str:
+    """The running MAE against the camera beside the constant's on the same ticks."""
+    if not error.count:
+        return "running MAE against the camera: n/a"
+    constant = (f"{error.constant.mae_m * 100:.1f} cm (it always says "
+                f"{error.constant_m:.2f} m)" if error.constant.count and error.constant_m
+                else "n/a (not in this model's metadata)")
+    return (f"running MAE against the camera: {error.model.mae_m * 100:.1f} cm over "
+            f"{error.count} estimates; constant baseline over the same ticks: {constant}")
 
 
 def main(argv: list[str] | None = None) -> int:
