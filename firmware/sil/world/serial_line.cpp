@@ -9,7 +9,18 @@
 
 #include "rssilink.h"
 
-// ---- raw.bin (docs/recording.md) ---------------------------------------------------
+// ---- raw.bin, format 2 (docs/recording.md) ---------------------------------------
+
+// CRC-32 as zlib computes it (reflected, polynomial 0xEDB88320), the check the host's
+// reader applies to every record's header and payload.
+static uint32_t crc32_zlib(const uint8_t* data, size_t len, uint32_t crc = 0) {
+    crc = ~crc;
+    for (size_t i = 0; i < len; ++i) {
+        crc ^= data[i];
+        for (int bit = 0; bit < 8; ++bit) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+    }
+    return ~crc;
+}
 
 bool RawFileSink::open(const std::string& path, std::string* error) {
     file_ = fopen(path.c_str(), "wb");
@@ -17,18 +28,25 @@ bool RawFileSink::open(const std::string& path, std::string* error) {
         *error = "cannot write " + path;
         return false;
     }
-    fwrite("RSSIRAW1", 1, 8, file_);
+    fwrite("RSSIRAW2", 1, 8, file_);
     return true;
 }
 
 void RawFileSink::write(double host_t_s, const uint8_t* data, size_t len) {
-    uint8_t head[13];
+    // mark, length, time, kind, then the CRC-32 of those 17 bytes; the payload and its CRC
+    static const uint8_t kMark[4] = {0x1E, 0x52, 0x52, 0x1F};
+    uint8_t head[21];
     const uint32_t n = static_cast<uint32_t>(len);
-    memcpy(head, &n, 4);  // the host is little-endian (x86-64, aarch64)
-    memcpy(head + 4, &host_t_s, 8);
-    head[12] = 0;  // kind 0: serial bytes
+    memcpy(head, kMark, 4);
+    memcpy(head + 4, &n, 4);  // the host is little-endian (x86-64, aarch64)
+    memcpy(head + 8, &host_t_s, 8);
+    head[16] = 0;  // kind 0: serial bytes
+    const uint32_t head_crc = crc32_zlib(head, 17);
+    memcpy(head + 17, &head_crc, 4);
+    const uint32_t payload_crc = crc32_zlib(data, len);
     fwrite(head, 1, sizeof head, file_);
     fwrite(data, 1, len, file_);
+    fwrite(&payload_crc, 1, 4, file_);
 }
 
 void RawFileSink::close() {
