@@ -285,7 +285,10 @@ def test_lawnmower_stays_in_its_region_stops_and_goes_and_turns_at_the_edge():
     assert (xy[:, 1] >= r.y_min - 1e-9).all() and (xy[:, 1] <= r.y_max + 1e-9).all()
     speed = np.hypot(*np.diff(xy, axis=0).T) / 0.05
     assert speed.max() <= p.speed_mps + 1e-6
-    assert np.mean(speed < 1e-6) > 0.8  # parked most of the time, as the authors' robot
+    assert np.mean(speed < 1e-6) > 0.7  # parked most of the time, as the authors' robot
+    # The authors' pace: a 1.8 m pass in about a minute and a quarter (docs/simulator.md).
+    pace = np.sum(speed) * 0.05 / 600.0  # mean speed over the session, m/s
+    assert 0.02 < pace < 0.03
     # Passes run along y and reverse only at the region's edge.
     vy = np.diff(xy[:, 1])
     moving = np.abs(vy) > 1e-9

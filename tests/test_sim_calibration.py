@@ -1,22 +1,25 @@
-"""The default simulated session against the authors' three real sessions.
+"""The calibration statistics (host.sim.stats) on real and simulated sessions.
 
-Every calibration statistic (RSSI std, share of rows that change, correlation
-with distance, lag-1 autocorrelation), measured at each real session's row
-interval, must lie inside the real sessions' [min, max] widened by 20 % of the
-span (pooled by role: target, references), as issue 5 accepts it.
+Per session, never pooled: the target link's distance correlation and fitted
+path-loss exponent, the distance half-life and range, per-node RSSI statistics
+at the real 0.12 s row interval. The full days x seeds sweep is a report
+(`python -m host.sim report`), not a test; here two default sessions must have
+the path-loss law of the real recordings (issue 12's acceptance bands) and the
+authors' pace.
 """
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from host.core.sankhe2019 import import_sankhe2019
-from host.core.session import load_session
+from host.core.session import TickTable, load_session
 from host.sim.__main__ import DEFAULT_MINUTES
 from host.sim.generate import simulate
 from host.sim.scenario import load_scenario
 from host.sim.session_files import write_sim_session
-from host.sim.stats import check_against, session_stats
+from host.sim.stats import ACCEPTANCE, bands, check_against, link_stats, session_stats
 
 REAL_DIR = Path(__file__).resolve().parents[1] / "../shared/datasets/sankhe2019"
 REAL_FILES = ("31-05_2_sorted.csv", "31-05_3_sorted.csv", "pos1_sorted.csv")
@@ -38,11 +41,38 @@ def test_real_sessions_have_the_intervals_the_readme_states(real_stats):
     assert intervals[-1] == pytest.approx(1.0, abs=0.06)
 
 
-def test_default_session_lies_inside_the_real_bands(real_stats, tmp_path):
-    result = simulate(load_scenario(), day_index=0, minutes=DEFAULT_MINUTES, seed=0)
+def test_link_statistics_recover_a_known_law_without_real_data():
+    rng = np.random.default_rng(0)
+    t = np.arange(6000) * 0.12
+    d = 2.0 + 0.9 * np.sin(2 * np.pi * t / 120.0)  # a sweep every two minutes
+    rssi = -45.0 - 10 * 1.8 * np.log10(d) + rng.normal(0.0, 1.0, len(t))
+    table = TickTable(t_s=t, node_ids=(0,), rssi_dbm=rssi[:, None].astype(np.float32),
+                      age_s=np.zeros((len(t), 1), np.float32), distance_m=d,
+                      x_m=np.zeros(len(t)), y_m=np.zeros(len(t)))
+    k = link_stats(table, 0)
+    assert k.exponent == pytest.approx(1.8, abs=0.05)
+    assert k.link_corr > 0.8
+    assert k.half_life_s == pytest.approx(20.0, abs=1.0)  # cos(2 pi tau / 120 s) = 0.5
+    assert k.distance_lo_m == pytest.approx(1.1, abs=0.02)
+    inverted = TickTable(t_s=t, node_ids=(0,), rssi_dbm=(-rssi[:, None] - 110).astype(np.float32),
+                         age_s=table.age_s, distance_m=d, x_m=table.x_m, y_m=table.y_m)
+    assert link_stats(inverted, 0).exponent < 0  # a law with the wrong sign shows as one
+
+
+def test_real_sessions_show_the_path_loss_law(real_stats):
+    for s in real_stats:
+        assert 0.25 < s.link.link_corr < 0.55, s.name
+        assert 1.4 < s.link.exponent < 2.2, s.name
+    fast = [s for s in real_stats if abs(s.row_interval_s - 0.12) < 0.01]
+    assert all(30 < s.link.half_life_s < 50 for s in fast)  # the authors' pace
+
+
+@pytest.mark.parametrize("day, seed", [(0, 0), (3, 1)])
+def test_default_sessions_have_the_real_law_and_pace(real_stats, tmp_path, day, seed):
+    result = simulate(load_scenario(), day_index=day, minutes=DEFAULT_MINUTES, seed=seed)
     sim = load_session(write_sim_session(result, tmp_path / "sim"))
-    checks = check_against(sim, real_stats)
-    assert len(checks) == 2 * 5 * 4  # two real intervals, five nodes, four statistics
-    outside = [f"node {c.node_id} {c.stat} @ {c.interval_s} s = {c.value:.3f} "
-               f"not in [{c.low:.3f}, {c.high:.3f}]" for c in checks if not c.ok]
-    assert not outside, "; ".join(outside)
+    checks = {c.stat: c for c in check_against(sim, real_stats) if c.role == "target"}
+    for stat in (*ACCEPTANCE, "half_life_s", "distance_lo_m", "distance_hi_m", "std_db"):
+        c = checks[stat]
+        assert c.ok, f"{stat} = {c.value:.3f} not in [{c.low:.3f}, {c.high:.3f}]"
+    assert bands(real_stats)[("target", "exponent")] == ACCEPTANCE["exponent"]

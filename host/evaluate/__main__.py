@@ -9,6 +9,14 @@ same test windows stands next to every figure. Results accumulate in --json: a r
 already there (same session, protocol, model, iterations, window, adaptation, seed and
 data fingerprint) is reused rather than retrained, so a long evaluation can be run in
 parts.
+
+    python -m host.evaluate --onnx models/lstm.onnx --data ../shared/datasets/sankhe2019
+
+trains nothing: it replays each recording through an exported model at the model's tick
+(rows held, as the coordinator holds a node's latest value) and prints per session the
+model's MAE beside its own constant prediction's, the correlation of estimate and truth
+and the bin accuracy, with block-bootstrap intervals (protocol `sim-to-real`,
+host/evaluate/sim_to_real.py). Its rows join --json like the others.
 """
 
 from __future__ import annotations
@@ -47,6 +55,9 @@ def _parse_iterations(items: list[str]) -> dict[str, int]:
 
 def build_parser() -> argparse.ArgumentParser:
     p = make_parser(TOOL, __doc__)
+    p.add_argument("--onnx", type=Path, metavar="MODEL",
+                   help="score this exported model on --data instead of training anything "
+                        "(protocol sim-to-real)")
     p.add_argument("--data", required=True,
                    help="session dir, dir of sessions, or an authors' CSV file")
     p.add_argument("--protocols", nargs="+", default=list(PROTOCOLS), choices=PROTOCOLS)
@@ -90,7 +101,26 @@ def _read_rows(path: Path | None) -> list[dict[str, Any]]:
     return rows
 
 
+def _evaluate_onnx(args: argparse.Namespace) -> int:
+    from host.evaluate.sim_to_real import evaluate_onnx, markdown, merge_rows
+
+    if not args.onnx.is_file():
+        raise InputError("no such model file", args.onnx)
+    rows = evaluate_onnx(args.onnx, Path(args.data), args.kernel, seed=args.seed)
+    if args.json:
+        args.json.write_text(json.dumps(merge_rows(_read_rows(args.json), rows), indent=1)
+                             + "\n")
+    report = (f"## {args.onnx} on {args.data} (protocol `sim-to-real`: replayed at the "
+              f"model's tick, rows held; 95 % block-bootstrap intervals)\n\n" + markdown(rows))
+    if args.out:
+        args.out.write_text(report + "\n")
+    print(report)
+    return 0
+
+
 def _evaluate(args: argparse.Namespace) -> int:
+    if args.onnx is not None:
+        return _evaluate_onnx(args)
     iterations = _parse_iterations(args.model_iterations)
     set_determinism(args.seed, args.threads)
     series = [prepare_session(s, args.kernel) for s in load_sessions(args.data)]

@@ -98,7 +98,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     # matplotlib is only needed here: import it only when asked.
     from host.sim.calibration_report import build_report
 
-    print(build_report(Path(args.real), Path(args.img_dir), args.minutes))
+    print(build_report(Path(args.real), Path(args.img_dir), args.minutes, args.seeds,
+                       progress=not args.quiet))
     return 0
 
 
@@ -139,16 +140,21 @@ def build_parser() -> argparse.ArgumentParser:
     f.set_defaults(func=cmd_frames)
 
     st = sub.add_parser("stats", help="calibration statistics of sessions",
-                        description="Per node: RSSI std, fraction of rows whose value changes, "
-                                    "correlation of distance with RSSI, lag-1 autocorrelation, "
-                                    "at each session's own row interval.")
+                        description="Per session, per node: RSSI std, fraction of rows whose "
+                                    "value changes, correlation of distance with RSSI, lag-1 "
+                                    "autocorrelation; for the target link: correlation of "
+                                    "distance with -dBm, the path-loss exponent fitted against "
+                                    "10 log10 d, the distance half-life and range. At each "
+                                    "session's own row interval unless --interval.")
     st.add_argument("sessions", nargs="+", help="session directories (or folders of them)")
     st.add_argument("--interval", type=float,
                     help="resample to this row interval first (s), e.g. 0.12 or 1.0")
     st.add_argument("--against", nargs="+", metavar="REAL",
-                    help="real sessions: check every statistic, at each real session's row "
-                         "interval, against their [min, max] widened by 20%% of the span; "
-                         "exit 1 if any is outside")
+                    help="real sessions: resample each session to 0.12 s and check every "
+                         "statistic against the real sessions' [min, max], each end moved out "
+                         "by a quarter of its value (issue 12's bands for the target link's "
+                         "correlation and exponent; the 0.12 s sessions only for the "
+                         "interval-dependent ones); exit 1 if any is outside")
     st.add_argument("--json", action="store_true", help="machine-readable output")
     st.set_defaults(func=cmd_stats)
 
@@ -162,13 +168,17 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_crb)
 
     r = sub.add_parser("report", help="calibration table and plots for docs/simulator.md",
-                       description="Import the authors' sessions, simulate the default "
-                                   "session (and days 1-3), print the real-vs-sim table in "
-                                   "Markdown and write the sim_*.png plots.")
+                       description="Import the authors' sessions, simulate every default "
+                                   "session (days x --seeds at --minutes), print each one's "
+                                   "statistics against the real sessions' range in Markdown, "
+                                   "saying which fall outside, and write the sim_*.png plots.")
     r.add_argument("--real", default="../shared/datasets/sankhe2019",
                    help="folder with the authors' *_sorted.csv files")
     r.add_argument("--img-dir", default="docs/img", help="where the PNGs go")
-    r.add_argument("--minutes", type=float, default=DEFAULT_MINUTES)
+    r.add_argument("--minutes", type=float, default=DEFAULT_MINUTES,
+                   help="length of each simulated session")
+    r.add_argument("--seeds", type=int, default=5, help="session seeds 0..N-1 per day")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_report)
     return p
 

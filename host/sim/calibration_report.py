@@ -2,8 +2,10 @@
 statistics and the plots (RSSI against distance, the four days' shadowing, traces).
 
 `python -m host.sim report --real ../shared/datasets/sankhe2019 --img-dir docs/img`
-imports the authors' sessions into a temporary folder, simulates the default
-session, prints the Markdown table and writes the PNGs.
+imports the authors' sessions into a temporary folder, computes every calibration
+statistic per session (host.sim.stats), simulates every default session (days 0-15 x
+5 seeds at the default length) and prints, in Markdown, each one's figures against the
+real sessions' range, saying which fall outside; then writes the PNGs.
 """
 
 from __future__ import annotations
@@ -24,10 +26,14 @@ from host.sim.generate import build_world, simulate  # noqa: E402
 from host.sim.scenario import Scenario, load_scenario  # noqa: E402
 from host.sim.session_files import write_sim_session  # noqa: E402
 from host.sim.stats import (  # noqa: E402
+    ACCEPTANCE,
+    CALIBRATION_INTERVAL_S,
+    INTERVAL_DEPENDENT,
+    LINK_STAT_NAMES,
     STAT_NAMES,
     SessionStats,
     bands,
-    check_against,
+    check_stats,
     resample,
     session_stats,
 )
@@ -36,76 +42,98 @@ REAL_FILES = ("31-05_2_sorted.csv", "31-05_3_sorted.csv", "pos1_sorted.csv")
 _BIN_EDGES = np.arange(0.6, 3.7, 0.2)
 
 
-def _row(label: str, interval: float, node: int, values: list[float]) -> str:
-    cells = " | ".join(f"{v:.3f}" if abs(v) < 10 else f"{v:.2f}" for v in values)
-    return f"| {label} | {interval:.2f} | {node} | {cells} |"
+def _fmt(v: float) -> str:
+    return f"{v:.3f}" if abs(v) < 10 else f"{v:.1f}"
 
 
-def stats_table(real: list[SessionStats], sim: Session) -> str:
-    """Markdown: each real session, the simulated one at each real interval, the bands."""
+def real_table(real: list[SessionStats]) -> str:
+    """Markdown: every statistic of each real session at its own row interval."""
     head = "| session | row s | node | " + " | ".join(STAT_NAMES) + " |"
     lines = [head, "|" + "---|" * (3 + len(STAT_NAMES))]
     for s in real:
         for n in s.nodes:
-            lines.append(_row(s.name, s.row_interval_s, n.node_id,
-                              [getattr(n, k) for k in STAT_NAMES]))
-    checks = check_against(sim, real)
-    for interval in sorted({c.interval_s for c in checks}):
-        stats = session_stats(sim, interval)
-        for n in stats.nodes:
-            mine = {c.stat: c for c in checks
-                    if c.interval_s == interval and c.node_id == n.node_id}
-            cells = []
-            for k in STAT_NAMES:
-                mark = "" if mine[k].ok else " ✗"
-                cells.append(f"**{getattr(n, k):.3f}**{mark}")
-            lines.append(f"| sim (default) | {interval:.2f} | {n.node_id} | "
-                         + " | ".join(cells) + " |")
-    limits = bands(real)
-    for role in ("target", "reference"):
-        cells = [f"[{limits[(role, k)][0]:.3f}, {limits[(role, k)][1]:.3f}]" for k in STAT_NAMES]
-        lines.append(f"| band ({role}) | | | " + " | ".join(cells) + " |")
-    inside = sum(c.ok for c in checks)
-    lines.append("")
-    lines.append(f"{inside} of {len(checks)} simulated statistics lie inside the bands.")
+            lines.append(f"| {s.name} | {s.row_interval_s:.2f} | {n.node_id} | "
+                         + " | ".join(_fmt(getattr(n, k)) for k in STAT_NAMES) + " |")
+    lines += ["", "| session | row s | " + " | ".join(LINK_STAT_NAMES) + " |",
+              "|" + "---|" * (2 + len(LINK_STAT_NAMES))]
+    for s in real:
+        if s.link is not None:
+            lines.append(f"| {s.name} | {s.row_interval_s:.2f} | "
+                         + " | ".join(_fmt(getattr(s.link, k)) for k in LINK_STAT_NAMES) + " |")
     return "\n".join(lines)
 
 
-# Days 0-3 are the testbed's own layouts, the ones this report calibrates; the default
-# scenario's later days are extra furniture layouts for training the shipped model.
+def bands_table(limits: dict[tuple[str, str], tuple[float, float]]) -> str:
+    lines = ["| role | statistic | band | from |", "|---|---|---|---|"]
+    for (role, stat), (lo, hi) in sorted(limits.items()):
+        source = ("issue 12's acceptance" if role == "target" and stat in ACCEPTANCE
+                  else "the 0.12 s real sessions" if stat in INTERVAL_DEPENDENT
+                  else "all three real sessions")
+        lines.append(f"| {role} | {stat} | [{_fmt(lo)}, {_fmt(hi)}] | {source} |")
+    return "\n".join(lines)
+
+
+def sweep_rows(scenario: Scenario, days: range, seeds: range, minutes: float,
+               progress: bool = True) -> list[tuple[int, int, SessionStats]]:
+    """Every (day, seed) session's statistics at the real 0.12 s row interval."""
+    runs = [(day, seed) for day in days for seed in seeds]
+    out = []
+    for day, seed in tqdm(runs, desc="days x seeds", disable=not progress):
+        result = simulate(scenario, day, minutes, seed, name=f"day {day} seed {seed}")
+        session = Session(Path("."), result.meta, result.ticks)
+        out.append((day, seed, session_stats(session, CALIBRATION_INTERVAL_S)))
+    return out
+
+
+def sweep_table(rows: list[tuple[int, int, SessionStats]],
+                limits: dict[tuple[str, str], tuple[float, float]], minutes: float) -> str:
+    """Markdown: one row per simulated session, its target-link figures and what is outside."""
+    lines = ["| day | seed | corr(d, -dBm) | exponent | half-life s | range m | target std | "
+             "target changes | target lag1 | outside the real range |",
+             "|" + "---|" * 10]
+    per_stat: dict[tuple[str, str], list[int]] = {}
+    failing = []
+    for day, seed, stats in rows:
+        checks = check_stats(stats, limits)
+        for c in checks:
+            hit = per_stat.setdefault((c.role, c.stat), [0, 0])
+            hit[0] += int(c.ok)
+            hit[1] += 1
+        bad = [c for c in checks if not c.ok]
+        if any(c.stat in ACCEPTANCE for c in bad):
+            failing.append(f"day {day} seed {seed}")
+        k = stats.link
+        target = next(n for n in stats.nodes if n.node_id == k.node_id)
+        outside = ", ".join(f"{'node ' + str(c.node_id) + ' ' if c.role != 'target' else ''}"
+                            f"{c.stat} {_fmt(c.value)}" for c in bad) or "none"
+        lines.append(f"| {day} | {seed} | {k.link_corr:.3f} | {k.exponent:.2f} | "
+                     f"{k.half_life_s:.1f} | {k.distance_lo_m:.2f}-{k.distance_hi_m:.2f} | "
+                     f"{target.std_db:.2f} | {target.change_fraction:.3f} | "
+                     f"{target.lag1_autocorr:.3f} | {outside} |")
+    lines += ["", "| role | statistic | sessions inside |", "|---|---|---|"]
+    for (role, stat), (ok, n) in sorted(per_stat.items()):
+        lines.append(f"| {role} | {stat} | {ok}/{n} |")
+    lines.append("")
+    n = len(rows)
+    lines.append(f"({n} sessions of {minutes:g} min, resampled to {CALIBRATION_INTERVAL_S} s; "
+                 "reference counts are per node, 4 per session.)")
+    if failing:
+        lines.append(f"OUTSIDE the acceptance (target link correlation or exponent): "
+                     f"{', '.join(failing)}.")
+    else:
+        lines.append(f"Every one of the {n} sessions has the target link's correlation and "
+                     f"exponent inside issue 12's acceptance bands.")
+    return "\n".join(lines)
+
+
+# Days 0-3 are the testbed's own layouts; the default scenario's later days are extra
+# furniture layouts for training the shipped model. The sweep covers all of them.
 CALIBRATED_DAYS = 4
+SWEEP_SEEDS = 5
 
 
 def calibrated_days(scenario: Scenario) -> range:
     return range(min(CALIBRATED_DAYS, len(scenario.days)))
-
-
-def robustness_table(real: list[SessionStats], scenario: Scenario, minutes: float,
-                     seeds: int = 5) -> str:
-    """Markdown: for each role, statistic and interval, how many of days x seeds pass."""
-    counts: dict[tuple[str, str, float], list[int]] = {}
-    days = calibrated_days(scenario)
-    runs = [(day, seed) for day in days for seed in range(seeds)]
-    for day, seed in tqdm(runs, desc="days x seeds"):
-        result = simulate(scenario, day, minutes, seed)
-        session = Session(Path("."), result.meta, result.ticks)
-        for c in check_against(session, real):
-            hit = counts.setdefault((c.role, c.stat, c.interval_s), [0, 0])
-            hit[0] += int(c.ok)
-            hit[1] += 1
-    intervals = sorted({k[2] for k in counts})
-    head = "| role | statistic | " + " | ".join(f"inside @ {i:.2f} s" for i in intervals) + " |"
-    lines = [head, "|" + "---|" * (2 + len(intervals))]
-    for role in ("target", "reference"):
-        for stat in STAT_NAMES:
-            cells = [f"{counts[(role, stat, i)][0]}/{counts[(role, stat, i)][1]}"
-                     for i in intervals]
-            lines.append(f"| {role} | {stat} | " + " | ".join(cells) + " |")
-    n = len(days) * seeds
-    lines.append("")
-    lines.append(f"({n} sessions: days 0-{len(days) - 1} x seeds 0-{seeds - 1}, "
-                 f"{minutes:g} min each; reference counts are per node, 4 per session.)")
-    return "\n".join(lines)
 
 
 def _binned(d: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -190,7 +218,8 @@ def plot_traces(real: Session, sim: Session, path: Path, seconds: float = 300.0)
     plt.close(fig)
 
 
-def build_report(real_dir: Path, img_dir: Path, minutes: float) -> str:
+def build_report(real_dir: Path, img_dir: Path, minutes: float, seeds: int = SWEEP_SEEDS,
+                 progress: bool = True) -> str:
     img_dir.mkdir(parents=True, exist_ok=True)
     scenario = load_scenario()
     with tempfile.TemporaryDirectory() as tmp:
@@ -200,9 +229,13 @@ def build_report(real_dir: Path, img_dir: Path, minutes: float) -> str:
                     simulate(scenario, day, minutes, seed=0, name=f"sim day {day}"),
                     root / f"sim{day}")) for day in calibrated_days(scenario)]
         real_stats = [session_stats(s) for s in real]
-        table = stats_table(real_stats, sims[0])
-        table += "\n\n" + robustness_table(real_stats, scenario, minutes)
+        limits = bands(real_stats)
+        rows = sweep_rows(scenario, range(len(scenario.days)), range(seeds), minutes, progress)
+        report = ("### Real sessions\n\n" + real_table(real_stats)
+                  + "\n\n### Bands\n\n" + bands_table(limits)
+                  + f"\n\n### Every default session: days 0-{len(scenario.days) - 1} x seeds "
+                  f"0-{seeds - 1}\n\n" + sweep_table(rows, limits, minutes))
         plot_rssi_vs_distance(real, sims, img_dir / "sim_rssi_vs_distance.png")
         plot_shadowing_days(scenario, img_dir / "sim_shadowing_days.png")
         plot_traces(real[1], sims[0], img_dir / "sim_traces.png")
-    return table
+    return report

@@ -66,7 +66,7 @@ def target_sigma(r: RadioParams) -> SigmaBudget:
         shadowing=r.shadowing_sigma_db**2,
         antenna=r.target_antenna_ripple_db**2,
         fading=rician_db_std(r.rician_k_db) ** 2,
-        drift=r.drift_slow_sigma_db**2 + r.drift_fast_sigma_db**2,
+        drift=r.drift_slow_sigma_db**2 + r.drift_fast_sigma_db**2 + r.target_drift_sigma_db**2,
         measurement=r.target_measurement_sigma_db**2,
         disturbances=(min(1.0, r.target_disturbance_rate_hz * r.target_disturbance_mean_s)
                       * r.disturbance_sigma_db**2),

@@ -96,7 +96,9 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
     s = world.scenario
     r = s.radio
     node = next(n for n in s.nodes if n.node_id == node_id)
-    drift = (smooth_process(t, r.drift_slow_sigma_db, r.drift_slow_tau_s,
+    # The same draw for every node of the session: the WAP's level that session.
+    drift = float(rng_for(seed, "session-offset").normal(0.0, r.session_offset_sigma_db))
+    drift += (smooth_process(t, r.drift_slow_sigma_db, r.drift_slow_tau_s,
                             rng_for(seed, "drift-slow", node_id))
              + smooth_process(t, r.drift_fast_sigma_db, r.drift_fast_tau_s,
                               rng_for(seed, "drift-fast", node_id)))
@@ -109,6 +111,8 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
         block = body_block_loss((node.x_m, node.y_m), s.wap, robots, s.robot_radius_m,
                                 r.body_block_db, wavelength_m(r.frequency_ghz))
         return static - block + drift
+    drift += smooth_process(t, r.target_drift_sigma_db, r.target_drift_tau_s,
+                            rng_for(seed, "drift-target", node_id))
     trajectory = trajectories[node_id]
     xy = trajectory.position(t)
     power = link_power_dbm(xy, s.wap, r, world.offset_db[node_id], world.shadowing,

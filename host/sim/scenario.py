@@ -76,11 +76,11 @@ class DaySpec:
 class RadioParams:
     frequency_ghz: float = 2.437  # channel 6
     rssi_at_1m_dbm: float = -50.0  # includes TX power and antenna gains
-    path_loss_exponent: float = 2.2
-    shadowing_sigma_db: float = 4.0
+    path_loss_exponent: float = 2.05
+    shadowing_sigma_db: float = 0.8
     shadowing_decorrelation_m: float = 0.4
     shadowing_grid_m: float = 0.2
-    rician_k_db: float = 22.0
+    rician_k_db: float = 10.0
     fading_paths: int = 24
     body_block_db: float = 4.0
     # The target's PCB antenna is not isotropic: its gain towards the WAP changes
@@ -88,18 +88,26 @@ class RadioParams:
     target_antenna_ripple_db: float = 3.0
     chip_offset_sigma_db: float = 2.0
     day_offset_sigma_db: float = 3.0
-    drift_slow_sigma_db: float = 1.3
+    # Every node's level moves together from one session to the next (the WAP's transmit
+    # power and antenna): the authors' pos1 session reads 12 dB below 31-05_2/3 on all five.
+    session_offset_sigma_db: float = 5.0
+    drift_slow_sigma_db: float = 0.6
     drift_slow_tau_s: float = 60.0
     drift_fast_sigma_db: float = 0.35
     drift_fast_tau_s: float = 2.0
-    # Per-beacon measurement noise. The target's readings chatter between
-    # neighbouring integers even while the robot is parked; the references' do not.
-    target_measurement_sigma_db: float = 0.11
-    reference_measurement_sigma_db: float = 0.0
+    # The target's link alone varies over seconds more than the fixed links (people and
+    # the robot's own body around it): the real residual about the path-loss fit loses
+    # half its correlation within about 5 s (docs/simulator.md, "The target link").
+    target_drift_sigma_db: float = 2.0
+    target_drift_tau_s: float = 3.0
+    # Per-beacon measurement noise: readings chatter between neighbouring integers
+    # now and then (the references' 1-3 % of changing rows at 0.12 s).
+    target_measurement_sigma_db: float = 0.03
+    reference_measurement_sigma_db: float = 0.025
     # Disturbed episodes on the target's link (people moving near the robot, its
     # motors): for a while every beacon reads with extra noise of this sigma. The
     # real reference nodes show no such episodes, so they get none.
-    target_disturbance_rate_hz: float = 0.01  # episodes starting per second
+    target_disturbance_rate_hz: float = 0.005  # episodes starting per second
     target_disturbance_mean_s: float = 4.0
     disturbance_sigma_db: float = 2.0
     beacon_interval_s: float = 0.1024  # 100 TU, the 802.11 default
@@ -119,8 +127,8 @@ class MotionParams:
     lane_spacing_m: float = 0.9
     start_lane: int = 0  # lane the sweep starts on; -1 = drawn from the session seed
     speed_mps: float = 0.1  # while moving
-    step_m: float = 0.03  # stop-and-go: distance per move (0 = drive continuously)
-    dwell_s: float = 4.5  # stop-and-go: pause between moves
+    step_m: float = 0.06  # stop-and-go: distance per move (0 = drive continuously)
+    dwell_s: float = 1.8  # stop-and-go: pause between moves
     dwell_jitter_s: float = 0.5
     random_waypoints: int = 40  # "random": waypoints per loop of the smooth path
 

@@ -1,12 +1,21 @@
-"""Calibration statistics of a session's RSSI, and the check against real sessions.
+"""Calibration statistics of a session, computed identically for real and simulated ones.
 
 Per node: the RSSI's standard deviation, the fraction of consecutive rows on
 which the value changes, the correlation of the target's camera distance with
-the node's RSSI, and the lag-1 autocorrelation. All depend on the row
-interval (a value held over 102.4 ms beacons repeats on most 50 ms ticks but
-rarely on 1 s rows), so a simulated session is compared with a real one only
-after resampling it to the real session's interval: the tick value at those
-times, as a slower logger would have seen it.
+the node's RSSI, and the lag-1 autocorrelation. For the target's own link
+(what a distance model learns from): the correlation of distance with the path
+loss (-dBm), the path-loss exponent fitted to -dBm against 10 log10 d, the
+distance's autocorrelation half-life (how fast the robot sweeps its range) and
+the distance range covered. Distance is the camera's, median-filtered over 11
+rows as the authors and our training do, so that a camera glitch does not
+count as a position.
+
+The change fraction and lag-1 autocorrelation depend on the row interval (a
+value held over 102.4 ms beacons repeats on most 50 ms ticks but rarely on 1 s
+rows), so a simulated session is resampled to the real 0.12 s interval (the
+tick value in force at those times, as the authors' logger saw it) and those
+two, with the half-life, are compared with the two 0.12 s real sessions only.
+Every statistic is per session: nothing is pooled over sessions.
 """
 
 from __future__ import annotations
@@ -18,7 +27,15 @@ import numpy as np
 from host.core.session import Session, TickTable
 
 STAT_NAMES = ("std_db", "change_fraction", "corr_distance", "lag1_autocorr")
-BAND_WIDENING = 0.2  # each end of the real [min, max] widened by this fraction of the span
+LINK_STAT_NAMES = ("link_corr", "exponent", "half_life_s", "distance_lo_m", "distance_hi_m")
+# Compared with real sessions at the same row interval only.
+INTERVAL_DEPENDENT = frozenset({"change_fraction", "lag1_autocorr", "half_life_s"})
+DISTANCE_KERNEL = 11  # rows; the authors' median filter on the camera distance
+CALIBRATION_INTERVAL_S = 0.12  # the row interval of the real sessions 31-05_2 and 31-05_3
+# Issue 12's acceptance for the target link: the real sessions' range with each end moved
+# out by a quarter of its value, as the issue measured it.
+ACCEPTANCE = {"link_corr": (0.25, 0.70), "exponent": (1.45, 2.50)}
+WIDENING = 0.25  # every other band: each end of the real [min, max] moved out by this share
 
 
 @dataclass(frozen=True)
@@ -33,10 +50,23 @@ class NodeStats:
 
 
 @dataclass(frozen=True)
+class LinkStats:
+    """The target link: is the path-loss law visible, and does the robot cover the arena?"""
+
+    node_id: int
+    link_corr: float  # correlation of distance with -dBm (positive: weaker when farther)
+    exponent: float  # slope of -dBm against 10 log10 d
+    half_life_s: float  # lag at which the distance autocorrelation first drops below 0.5
+    distance_lo_m: float  # 1st percentile of the distance
+    distance_hi_m: float  # 99th percentile
+
+
+@dataclass(frozen=True)
 class SessionStats:
     name: str
     row_interval_s: float
     nodes: tuple[NodeStats, ...]
+    link: LinkStats | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -61,31 +91,79 @@ def _corr(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(a, b)[0, 1])
 
 
-def node_stats(table: TickTable, node_id: int, role: str) -> NodeStats:
+def filtered_distance(distance_m: np.ndarray, kernel: int = DISTANCE_KERNEL) -> np.ndarray:
+    """Running median over `kernel` rows (edges padded), gaps (NaN) filled from neighbours."""
+    d = np.asarray(distance_m, dtype=np.float64)
+    known = np.flatnonzero(np.isfinite(d))
+    if len(known) == 0:
+        return d
+    d = np.interp(np.arange(len(d)), known, d[known])
+    half = kernel // 2
+    padded = np.pad(d, half, mode="edge")
+    return np.median(np.lib.stride_tricks.sliding_window_view(padded, kernel), axis=1)
+
+
+def node_stats(table: TickTable, node_id: int, role: str,
+               distance: np.ndarray | None = None) -> NodeStats:
     x = table.rssi_dbm[:, table.column(node_id)].astype(np.float64)
+    d = filtered_distance(table.distance_m) if distance is None else distance
     valid = np.isfinite(x)
     v = x[valid]
-    both = valid & np.isfinite(table.distance_m)
+    both = valid & np.isfinite(d)
     return NodeStats(
         node_id=node_id,
         role=role,
         rows=int(valid.sum()),
         std_db=float(np.std(v)) if len(v) else float("nan"),
         change_fraction=float(np.mean(np.diff(v) != 0)) if len(v) > 1 else float("nan"),
-        corr_distance=_corr(table.distance_m[both], x[both]),
+        corr_distance=_corr(d[both], x[both]),
         lag1_autocorr=_corr(v[:-1], v[1:]),
     )
 
 
-def table_stats(name: str, table: TickTable, roles: dict[int, str]) -> SessionStats:
+def half_life_s(distance: np.ndarray, interval_s: float) -> float:
+    """Lag (s) at which the autocorrelation of the distance first drops below 0.5."""
+    d = distance[np.isfinite(distance)]
+    if len(d) < 3 or np.std(d) == 0:
+        return float("nan")
+    centred = d - d.mean()
+    spectrum = np.fft.rfft(centred, 2 * len(centred))
+    ac = np.fft.irfft(np.abs(spectrum) ** 2)[: len(centred)]
+    below = np.flatnonzero(ac / ac[0] < 0.5)
+    return float(below[0] * interval_s) if len(below) else float("nan")
+
+
+def link_stats(table: TickTable, node_id: int, distance: np.ndarray | None = None) -> LinkStats:
+    d = filtered_distance(table.distance_m) if distance is None else distance
+    loss = -table.rssi_dbm[:, table.column(node_id)].astype(np.float64)
+    ok = np.isfinite(loss) & np.isfinite(d) & (d > 0.05)
+    if ok.sum() < 3:
+        nan = float("nan")
+        return LinkStats(node_id, nan, nan, nan, nan, nan)
+    level = 10.0 * np.log10(d[ok])
+    exponent = float(np.polyfit(level, loss[ok], 1)[0]) if np.std(level) > 0 else float("nan")
+    lo, hi = np.percentile(d[np.isfinite(d)], [1, 99])
+    return LinkStats(node_id, _corr(d[ok], loss[ok]), exponent,
+                     half_life_s(d, row_interval_s(table)), float(lo), float(hi))
+
+
+def table_stats(name: str, table: TickTable, roles: dict[int, str],
+                target: int | None = None) -> SessionStats:
+    d = filtered_distance(table.distance_m)
+    if target is None:
+        target = next((n for n in table.node_ids if roles.get(n) == "target"), None)
+    link = link_stats(table, target, d) if target is not None else None
     return SessionStats(name, row_interval_s(table),
-                        tuple(node_stats(table, n, roles[n]) for n in table.node_ids))
+                        tuple(node_stats(table, n, roles[n], d) for n in table.node_ids), link)
 
 
 def session_stats(session: Session, interval_s: float | None = None) -> SessionStats:
     table = session.ticks if interval_s is None else resample(session.ticks, interval_s)
     roles = {n.node_id: n.role for n in session.meta.nodes}
-    return table_stats(session.name, table, roles)
+    target = session.meta.extra.get("truth_target") if session.meta.extra else None
+    if target not in table.node_ids:
+        target = None
+    return table_stats(session.name, table, roles, target)
 
 
 @dataclass(frozen=True)
@@ -103,42 +181,69 @@ class BandCheck:
         return bool(self.low <= self.value <= self.high)
 
 
-def bands(real: list[SessionStats]) -> dict[tuple[str, str], tuple[float, float]]:
-    """Per (role, statistic): the [min, max] over the real sessions' nodes, each end widened.
+def _widen(values: list[float], stat: str) -> tuple[float, float]:
+    lo, hi = min(values), max(values)
+    if stat == "lag1_autocorr":  # the rule applies to the decorrelation per row, 1 - rho
+        a, b = 1.0 - hi, 1.0 - lo
+        return 1.0 - b * (1.0 + WIDENING), 1.0 - a * (1.0 - WIDENING)
+    return lo - abs(lo) * WIDENING, hi + abs(hi) * WIDENING
 
-    Pooled by role, as the data set's README states its figures ("each
-    reference node's [RSSI changes] on 1-17 % of rows"): a reference node's
-    statistics depend on where it stands that day, not on its id.
+
+def _same_interval(a: float, b: float) -> bool:
+    return abs(a - b) <= 0.1 * max(a, b)
+
+
+def bands(real: list[SessionStats], interval_s: float = CALIBRATION_INTERVAL_S
+          ) -> dict[tuple[str, str], tuple[float, float]]:
+    """Per (role, statistic): the real sessions' [min, max], each end moved out by a quarter
+    of its value (ACCEPTANCE for the target link's correlation and exponent).
+
+    Statistics that depend on the row interval use only the real sessions at
+    `interval_s`; the others use every real session. Per node statistics take
+    the range over the nodes of that role (a reference node's figures depend on
+    where it stands that day, not on its id), each node's figure one session's.
     """
     pooled: dict[tuple[str, str], list[float]] = {}
     for session in real:
+        here = _same_interval(session.row_interval_s, interval_s)
         for n in session.nodes:
             for stat in STAT_NAMES:
                 value = getattr(n, stat)
-                if np.isfinite(value):
+                if np.isfinite(value) and (here or stat not in INTERVAL_DEPENDENT):
                     pooled.setdefault((n.role, stat), []).append(value)
-    out = {}
-    for key, values in pooled.items():
-        lo, hi = min(values), max(values)
-        pad = BAND_WIDENING * (hi - lo)
-        out[key] = (lo - pad, hi + pad)
+        if session.link is not None:
+            for stat in LINK_STAT_NAMES:
+                value = getattr(session.link, stat)
+                if np.isfinite(value) and (here or stat not in INTERVAL_DEPENDENT):
+                    pooled.setdefault(("target", stat), []).append(value)
+    out = {key: _widen(values, key[1]) for key, values in pooled.items()}
+    for stat, band in ACCEPTANCE.items():
+        out[("target", stat)] = band
     return out
 
 
-def check_against(sim: Session, real_stats: list[SessionStats]) -> list[BandCheck]:
-    """Every statistic of `sim`, at each real session's row interval, against the bands."""
-    limits = bands(real_stats)
-    intervals = sorted({round(s.row_interval_s, 3) for s in real_stats})
+def check_stats(stats: SessionStats, limits: dict[tuple[str, str], tuple[float, float]]
+                ) -> list[BandCheck]:
     checks = []
-    for interval in intervals:
-        stats = session_stats(sim, interval)
-        for n in stats.nodes:
-            for stat in STAT_NAMES:
-                if (n.role, stat) in limits:
-                    lo, hi = limits[(n.role, stat)]
-                    checks.append(BandCheck(n.node_id, n.role, stat, interval,
-                                            getattr(n, stat), lo, hi))
+    for n in stats.nodes:
+        for stat in STAT_NAMES:
+            if (n.role, stat) in limits:
+                lo, hi = limits[(n.role, stat)]
+                checks.append(BandCheck(n.node_id, n.role, stat, stats.row_interval_s,
+                                        getattr(n, stat), lo, hi))
+    if stats.link is not None:
+        for stat in LINK_STAT_NAMES:
+            if ("target", stat) in limits:
+                lo, hi = limits[("target", stat)]
+                checks.append(BandCheck(stats.link.node_id, "target", stat,
+                                        stats.row_interval_s, getattr(stats.link, stat), lo, hi))
     return checks
+
+
+def check_against(sim: Session, real_stats: list[SessionStats],
+                  interval_s: float = CALIBRATION_INTERVAL_S) -> list[BandCheck]:
+    """Every statistic of `sim`, resampled to the real 0.12 s interval, against the bands."""
+    return check_stats(session_stats(sim, interval_s), bands(real_stats, interval_s))
 
 
 def format_stats(stats: SessionStats) -> str:
@@ -147,4 +252,9 @@ def format_stats(stats: SessionStats) -> str:
     for n in stats.nodes:
         lines.append(f"  {n.node_id:>4} {n.rows:>7} {n.std_db:>7.2f} {n.change_fraction:>8.3f} "
                      f"{n.corr_distance:>7.3f} {n.lag1_autocorr:>7.3f}")
+    if stats.link is not None:
+        k = stats.link
+        lines.append(f"  target link {k.node_id}: corr(d, -dBm) {k.link_corr:+.3f}, exponent "
+                     f"{k.exponent:+.2f}, distance half-life {k.half_life_s:.1f} s, "
+                     f"range {k.distance_lo_m:.2f}-{k.distance_hi_m:.2f} m")
     return "\n".join(lines)

@@ -1,0 +1,125 @@
+"""An exported model on recordings it was not trained on: `host.evaluate --onnx MODEL`.
+
+Each recording (a session directory, or the authors' CSV files) is replayed at the
+model's tick with the coordinator's latest-value semantics (host.runtime.held_replay:
+a row is held until the next one), the network estimates every complete window, and
+each recorded row is scored once, by the estimate of the last tick it was in force
+(what a user saw just before the next reading). Truth is the recording's camera
+distance median-filtered over 11 rows, as the authors and our training filter it.
+Beside every figure: the model's own constant prediction (`constant_prediction_m`,
+its training mean) scored on the same rows. Intervals are 95 % moving-block
+bootstrap intervals over blocks of 30 s of rows (host.learning.metrics).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from host.core.errors import InputError
+from host.learning.dataset import DEFAULT_KERNEL, DistanceBins, load_sessions, median_filter
+from host.learning.metrics import WindowErrors, block_bootstrap, summarise_errors
+from host.runtime.held_replay import replay_held
+from host.runtime.onnx_model import load_model
+
+PROTOCOL = "sim-to-real"
+BLOCK_S = 30.0
+N_BOOT = 500
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    if len(a) < 3 or np.std(a) == 0 or np.std(b) == 0:
+        return float("nan")
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def _interval(value: float, lo: float, hi: float) -> dict[str, float]:
+    return {"value": value, "lo": lo, "hi": hi}
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
+                  n_boot: int = N_BOOT, seed: int = 0) -> list[dict[str, Any]]:
+    """One result row per recording in `data`."""
+    model = load_model(onnx, threads=1)
+    meta = model.meta
+    if meta.constant_prediction_m is None:
+        raise InputError("the model's metadata has no constant_prediction_m (export it "
+                         "again with `python -m export`)", onnx)
+    bins = DistanceBins(np.asarray(meta.bin_edges_m, dtype=np.float64))
+    digest = _sha256(onnx)
+    rows = []
+    for session in load_sessions(data):
+        table = session.ticks
+        est = replay_held(model, table.t_s, table.rssi_dbm, table.node_ids)
+        # One score per recorded row: the last tick at which it was in force.
+        last = np.flatnonzero(np.append(np.diff(est.row) != 0, True))
+        row, estimate = est.row[last], est.distance_m[last]
+        truth = median_filter(table.distance_m, kernel)[row]
+        ok = np.isfinite(truth)
+        row, estimate, truth = row[ok], estimate[ok], truth[ok]
+        if len(row) < 3:
+            raise InputError(f"{session.name}: fewer than 3 rows with a complete window of "
+                             f"{meta.window} ticks and a camera distance", session.path)
+        interval = float(np.median(np.diff(table.t_s)))
+        block = max(1, int(round(BLOCK_S / interval)))
+        mine = summarise_errors(WindowErrors.of(truth, estimate, bins), block, n_boot, seed)
+        const = summarise_errors(WindowErrors.of(truth, np.full(len(truth),
+                                                                meta.constant_prediction_m),
+                                                 bins), block, n_boot, seed)
+        pairs = np.column_stack([estimate, truth])
+        corr_lo, corr_hi = block_bootstrap(pairs, lambda p: _corr(p[:, 0], p[:, 1]),
+                                           block, n_boot, seed)
+        rows.append({
+            "protocol": PROTOCOL, "session": session.name, "onnx": str(onnx),
+            "onnx_sha256": digest, "model": meta.model_name, "n_rows": int(len(truth)),
+            "row_interval_s": interval, "tick_s": meta.tick_s, "kernel": kernel,
+            "block_rows": block, "constant_m": meta.constant_prediction_m,
+            "mae_cm": _interval(mine.mae_cm.value, mine.mae_cm.lo, mine.mae_cm.hi),
+            "constant_mae_cm": _interval(const.mae_cm.value, const.mae_cm.lo, const.mae_cm.hi),
+            "median_cm": mine.median_cm.value, "constant_median_cm": const.median_cm.value,
+            "corr": _interval(_corr(estimate, truth), corr_lo, corr_hi),
+            "bin_accuracy": _interval(mine.bin_accuracy.value, mine.bin_accuracy.lo,
+                                      mine.bin_accuracy.hi),
+            "constant_bin_accuracy": const.bin_accuracy.value,
+            "estimate_mean_m": float(np.mean(estimate)), "truth_mean_m": float(np.mean(truth)),
+            "distinct_bins": int(len(np.unique(est.bin))),
+        })
+    return rows
+
+
+def _fmt(i: dict[str, float], digits: int = 1, scale: float = 1.0) -> str:
+    return (f"{i['value'] * scale:.{digits}f} "
+            f"[{i['lo'] * scale:.{digits}f}, {i['hi'] * scale:.{digits}f}]")
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    lines = ["| protocol | session | rows | model MAE cm | constant MAE cm | corr(estimate, "
+             "truth) | bin acc. % | constant bin acc. % | bins used |",
+             "|" + "---|" * 9]
+    for r in rows:
+        lines.append(f"| {r['protocol']} | {r['session']} | {r['n_rows']} | {_fmt(r['mae_cm'])} "
+                     f"| {_fmt(r['constant_mae_cm'])} ({r['constant_m']:.2f} m) "
+                     f"| {_fmt(r['corr'], 2)} | {_fmt(r['bin_accuracy'], 1, 100)} "
+                     f"| {100 * r['constant_bin_accuracy']:.1f} | {r['distinct_bins']} |")
+    worse = [r["session"] for r in rows if r["mae_cm"]["value"] > r["constant_mae_cm"]["value"]]
+    negative = [r["session"] for r in rows if not r["corr"]["value"] > 0]
+    lines.append("")
+    lines.append(f"MAE above the constant's on {len(worse)} of {len(rows)} sessions"
+                 + (f" ({', '.join(worse)})" if worse else "") + "; correlation not positive on "
+                 f"{len(negative)}" + (f" ({', '.join(negative)})" if negative else "") + ".")
+    return "\n".join(lines)
+
+
+def merge_rows(existing: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Earlier rows kept, except those this run replaces (same protocol, session, model file)."""
+    keys = {(r["protocol"], r["session"], r["onnx_sha256"]) for r in new}
+    kept = [r for r in existing
+            if (r.get("protocol"), r.get("session"), r.get("onnx_sha256")) not in keys]
+    return kept + new
