@@ -74,8 +74,9 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
                                                                 meta.constant_prediction_m),
                                                  bins), block, n_boot, seed)
         pairs = np.column_stack([estimate, truth])
-        corr_lo, corr_hi = block_bootstrap(pairs, lambda p: _corr(p[:, 0], p[:, 1]),
-                                           block, n_boot, seed)
+        # A resample whose estimates are all equal has no correlation to speak of: 0.
+        corr_lo, corr_hi = block_bootstrap(
+            pairs, lambda p: np.nan_to_num(_corr(p[:, 0], p[:, 1])), block, n_boot, seed)
         rows.append({
             "protocol": PROTOCOL, "session": session.name, "onnx": str(onnx),
             "onnx_sha256": digest, "model": meta.model_name, "n_rows": int(len(truth)),

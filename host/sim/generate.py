@@ -74,8 +74,9 @@ def build_world(scenario: Scenario, day_index: int) -> World:
     fading, offset = {}, {}
     for node in scenario.nodes:
         fading[node.node_id] = draw_fading(r, rng_for(day.seed, "fading", node.node_id))
-        chip = rng_for(scenario.hardware_seed, "chip", node.node_id).normal(
-            0.0, r.chip_offset_sigma_db)
+        chip = (node.offset_db if node.offset_db is not None else
+                rng_for(scenario.hardware_seed, "chip", node.node_id).normal(
+                    0.0, r.chip_offset_sigma_db))
         offset[node.node_id] = float(chip) + day_offset
     return World(scenario, day_index, day, shadowing, fading, offset)
 
@@ -98,6 +99,8 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
     node = next(n for n in s.nodes if n.node_id == node_id)
     # The same draw for every node of the session: the WAP's level that session.
     drift = float(rng_for(seed, "session-offset").normal(0.0, r.session_offset_sigma_db))
+    drift += float(rng_for(seed, "node-session-offset", node_id).normal(
+        0.0, r.node_session_offset_sigma_db))
     drift += (smooth_process(t, r.drift_slow_sigma_db, r.drift_slow_tau_s,
                             rng_for(seed, "drift-slow", node_id))
              + smooth_process(t, r.drift_fast_sigma_db, r.drift_fast_tau_s,

@@ -52,6 +52,9 @@ class NodeSpec:
     role: str
     x_m: float | None = None
     y_m: float | None = None
+    # The board's level against the path-loss law (chip, antenna, how it is mounted), dB;
+    # None: drawn from the hardware seed with chip_offset_sigma_db.
+    offset_db: float | None = None
 
 
 @dataclass(frozen=True)
@@ -80,17 +83,20 @@ class RadioParams:
     shadowing_sigma_db: float = 0.8
     shadowing_decorrelation_m: float = 0.4
     shadowing_grid_m: float = 0.2
-    rician_k_db: float = 10.0
+    rician_k_db: float = 12.0
     fading_paths: int = 24
     body_block_db: float = 4.0
     # The target's PCB antenna is not isotropic: its gain towards the WAP changes
     # with the robot's heading (std over all headings, dB).
-    target_antenna_ripple_db: float = 3.0
+    target_antenna_ripple_db: float = 4.5
     chip_offset_sigma_db: float = 2.0
     day_offset_sigma_db: float = 3.0
     # Every node's level moves together from one session to the next (the WAP's transmit
     # power and antenna): the authors' pos1 session reads 12 dB below 31-05_2/3 on all five.
-    session_offset_sigma_db: float = 5.0
+    session_offset_sigma_db: float = 6.0
+    # ... and each node's own level moves a little too (boards re-mounted, antennas turned):
+    # the real target reads +2.1, +5.0 and +2.9 dB above the references' mean.
+    node_session_offset_sigma_db: float = 1.5
     drift_slow_sigma_db: float = 0.6
     drift_slow_tau_s: float = 60.0
     drift_fast_sigma_db: float = 0.35
@@ -103,7 +109,7 @@ class RadioParams:
     # Per-beacon measurement noise: readings chatter between neighbouring integers
     # now and then (the references' 1-3 % of changing rows at 0.12 s).
     target_measurement_sigma_db: float = 0.03
-    reference_measurement_sigma_db: float = 0.025
+    reference_measurement_sigma_db: float = 0.018
     # Disturbed episodes on the target's link (people moving near the robot, its
     # motors): for a while every beacon reads with extra noise of this sigma. The
     # real reference nodes show no such episodes, so they get none.
