@@ -2,9 +2,10 @@
 
 Everything comes from what the repository can produce itself (`make model`):
 1. eleven simulated furniture layouts (host.sim days 0-2, the testbed's, and 4-11, extra
-   layouts of the same room), each recorded as four 5-minute sessions with their own
-   seeds, so the network sees many layouts and, per layout, several session-level
-   radio drifts instead of learning one session's RSSI levels;
+   layouts of the same room), each recorded as four 30-minute sessions (the simulator's
+   default length, long enough for the robot to cover the arena several times) with
+   their own seeds, so the network sees many layouts and, per layout, several
+   session-level radio levels and drifts instead of learning one session's RSSI levels;
 2. a small LSTM (32, 64 cells; the paper's Table I has 64, 128) trained on them under
    the `loso` protocol with four groups: each fold holds out one session of every
    layout, so the pooled test folds are the honest "new session in a known room"
@@ -38,11 +39,13 @@ TRAIN_DAYS = (0, 1, 2, 4, 5, 6, 7, 8, 9, 10, 11)
 # Sessions per training day, seeds 100 + 10 * day + k (k < SESSIONS_PER_DAY): never the
 # demo's seed 11 nor a held-out seed 400 + day. One 20-minute session per layout made
 # the network learn that session's absolute RSSI levels and collapse on a new session;
-# four 5-minute sessions (same total minutes) generalise to new sessions.
+# several sessions per layout generalise to new sessions. Each is 30 minutes (issue 12):
+# shorter sessions cover only part of the arena and, at 5 minutes, sampled an inverted
+# RSSI-distance law along the robot's path.
 SESSIONS_PER_DAY = 4
 HELDOUT_DAYS = (3, 12, 13, 14, 15)  # layouts the model never sees; seed 400 + day
 # The bundled demo (make demo-data): a new session, seed 11, in trained layout day 0.
-DEMO_RECORDING = Path(__file__).resolve().parents[1] / "host" / "data" / "demo"
+DEMO_RECORDING = Path(__file__).resolve().parents[2] / "host" / "data" / "demo"
 # The recipe (models/README.md, "Choices"): 32/64 cells tied the paper's 64/128 on new
 # sessions and unseen layouts within the spread over seeds, at a quarter of the
 # arithmetic per window; cosine decay steadied the last iterate. Four loso groups give
@@ -50,8 +53,8 @@ DEMO_RECORDING = Path(__file__).resolve().parents[1] / "host" / "data" / "demo"
 # any machine.
 TRAIN_ARGS = ["--model", "lstm", "--set", "cells=[32,64]", "--protocol", "loso",
               "--loso-groups", str(SESSIONS_PER_DAY), "--refit",
-              "--iterations", "900", "--batch-size", "256", "--lr", "1e-3",
-              "--lr-schedule", "cosine", "--eval-every", "300", "--seed", "0",
+              "--iterations", "3000", "--batch-size", "256", "--lr", "1e-3",
+              "--lr-schedule", "cosine", "--eval-every", "3000", "--seed", "0",
               "--threads", "1"]
 
 
@@ -163,9 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("models/lstm.onnx"))
     p.add_argument("--work", type=Path, default=Path("build/model"),
                    help="simulated days, the training run, the held-out replay, card.json")
-    p.add_argument("--minutes", type=float, default=20.0,
+    p.add_argument("--minutes", type=float, default=120.0,
                    help="simulated minutes per training day (default %(default)s)")
-    p.add_argument("--heldout-minutes", type=float, default=5.0,
+    p.add_argument("--heldout-minutes", type=float, default=30.0,
                    help="minutes of each unseen layout (default %(default)s)")
     args = p.parse_args(argv)
     try:
