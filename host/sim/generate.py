@@ -74,8 +74,9 @@ def build_world(scenario: Scenario, day_index: int) -> World:
     fading, offset = {}, {}
     for node in scenario.nodes:
         fading[node.node_id] = draw_fading(r, rng_for(day.seed, "fading", node.node_id))
-        chip = rng_for(scenario.hardware_seed, "chip", node.node_id).normal(
-            0.0, r.chip_offset_sigma_db)
+        chip = (node.offset_db if node.offset_db is not None else
+                rng_for(scenario.hardware_seed, "chip", node.node_id).normal(
+                    0.0, r.chip_offset_sigma_db))
         offset[node.node_id] = float(chip) + day_offset
     return World(scenario, day_index, day, shadowing, fading, offset)
 
@@ -96,7 +97,11 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
     s = world.scenario
     r = s.radio
     node = next(n for n in s.nodes if n.node_id == node_id)
-    drift = (smooth_process(t, r.drift_slow_sigma_db, r.drift_slow_tau_s,
+    # The same draw for every node of the session: the WAP's level that session.
+    drift = float(rng_for(seed, "session-offset").normal(0.0, r.session_offset_sigma_db))
+    drift += float(rng_for(seed, "node-session-offset", node_id).normal(
+        0.0, r.node_session_offset_sigma_db))
+    drift += (smooth_process(t, r.drift_slow_sigma_db, r.drift_slow_tau_s,
                             rng_for(seed, "drift-slow", node_id))
              + smooth_process(t, r.drift_fast_sigma_db, r.drift_fast_tau_s,
                               rng_for(seed, "drift-fast", node_id)))
@@ -109,6 +114,8 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
         block = body_block_loss((node.x_m, node.y_m), s.wap, robots, s.robot_radius_m,
                                 r.body_block_db, wavelength_m(r.frequency_ghz))
         return static - block + drift
+    drift += smooth_process(t, r.target_drift_sigma_db, r.target_drift_tau_s,
+                            rng_for(seed, "drift-target", node_id))
     trajectory = trajectories[node_id]
     xy = trajectory.position(t)
     power = link_power_dbm(xy, s.wap, r, world.offset_db[node_id], world.shadowing,
