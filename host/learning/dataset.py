@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from host.core.errors import InputError
+from host.core.references import reference_level
 from host.core.session import ROLE_TARGET, Session, SessionError, find_sessions, load_session
 
 DEFAULT_WINDOW = 20
@@ -146,6 +147,17 @@ def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSe
         node_roles=roles,
         tick_s=float(session.meta.tick_s),
     )
+
+
+def relative_to_references(series: SessionSeries, settle_s: float) -> SessionSeries:
+    """The session with every column's RSSI minus the references' common-mode level over
+    its first settle_s seconds (host.core.references): the room's offset removed."""
+    refs = [j for j, r in enumerate(series.node_roles) if r != ROLE_TARGET]
+    level = reference_level(series.t_s, series.rssi_dbm, refs, settle_s)
+    if not np.isfinite(level):
+        raise SessionError(f"{series.name}: no reference reading to take the room's level from")
+    return SessionSeries(series.name, series.t_s, (series.rssi_dbm - level).astype(np.float32),
+                         series.distance_m, series.node_ids, series.node_roles, series.tick_s)
 
 
 def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> WindowSet:

@@ -14,7 +14,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +33,9 @@ class Split:
     train: np.ndarray
     test: np.ndarray
     description: str = ""
+    # loso: the held-out sessions' first adapt_s seconds (also in `train`), so a recipe
+    # can adapt on them some other way than retraining (an offset, training.py)
+    adapt: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 
 def paper_split(windows: WindowSet, seed: int = 0, test_fraction: float = 0.2) -> list[Split]:
@@ -102,16 +105,18 @@ def loso_splits(windows: WindowSet, adapt_s: float = 0.0, purge: int | None = No
     splits = []
     for k in range(n_folds):
         held_out = order[k::n_folds]
-        train, test = [np.flatnonzero(~np.isin(windows.session, held_out))], []
+        train, test, adapted = [np.flatnonzero(~np.isin(windows.session, held_out))], [], []
         for s in held_out:
             adapt, rest = _adaptation_part(windows, s, adapt_s, purge)
             train.append(adapt)
             test.append(rest)
+            adapted.append(adapt)
         desc = "held out " + ", ".join(windows.names[s] for s in held_out)
         if adapt_s > 0:
             desc += f", each adapted on its first {adapt_s:g} s"
         splits.append(Split("loso", k, np.sort(np.concatenate(train)),
-                            np.sort(np.concatenate(test)), desc))
+                            np.sort(np.concatenate(test)), desc,
+                            np.sort(np.concatenate(adapted)).astype(np.int64)))
     return splits
 
 

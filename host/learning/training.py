@@ -15,6 +15,17 @@ import torch
 from tqdm import tqdm
 
 from host.core.session import SessionError
+from host.core.tracker import TrackSettings, max_speed_from_track, posterior_summary, widen
+from host.learning.calibration import (
+    SPREAD_GRID,
+    FoldEvidence,
+    cross_fit,
+    output_nll,
+    softmax,
+    temper,
+    tracked,
+    window_nll,
+)
 from host.learning.dataset import (
     DEFAULT_BINS,
     DEFAULT_KERNEL,
@@ -26,12 +37,19 @@ from host.learning.dataset import (
     load_sessions,
     make_windows,
     prepare_session,
+    relative_to_references,
 )
 from host.learning.metrics import WindowErrors, summarise_errors
 from host.learning.models import build_model
 from host.learning.splits import Split, make_splits
 
 LR_SCHEDULES = ("constant", "cosine")
+ADAPT_METHODS = ("retrain", "offset")
+DEFAULT_RECIPE = "default"
+# The default recipe's ctxridge contexts in seconds: the latest reading, then running
+# means over 2.4, 12, 24 and 48 s (at 0.12 s ticks: 1, 20, 100, 200, 400 ticks).
+DEFAULT_CONTEXTS_S = (0.12, 2.4, 12.0, 24.0, 48.0)
+DEFAULT_SETTLE_S = 60.0
 # Models whose input is not the paper's 20-tick window (see docs/evaluation.md).
 MODEL_WINDOWS = {"ctxridge": 400}
 PREDICT_BATCH = 4096
@@ -60,6 +78,26 @@ class TrainConfig:
     refit: bool = False  # after the folds, train the checkpoint's model on every window
     eval_every: int = 100
     threads: int = 2
+    recipe: str = ""  # "default" for the recipe `default_config` builds (rows are named so)
+    track: bool = False  # score the forward filter's estimate (host.core.tracker)
+    interval: float = 0.8  # the stated central interval
+    max_speed_mps: float = 0.0  # tracker's motion prior; 0 = from the training data
+    reference_settle_s: float = 0.0  # > 0: RSSI relative to the references' level (dataset)
+    adapt_method: str = "retrain"  # loso adaptation: join training, or an output offset
+
+    @property
+    def name(self) -> str:
+        return self.recipe or self.model
+
+
+def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
+    """The recipe a lab gets by default: ctxridge on running means in seconds, every
+    link relative to the references' level, the forward filter on top."""
+    contexts = sorted({max(1, int(round(c / tick_s))) for c in DEFAULT_CONTEXTS_S})
+    base = dict(model="ctxridge", model_kwargs={"contexts": contexts}, window=max(contexts),
+                recipe=DEFAULT_RECIPE, track=True, reference_settle_s=DEFAULT_SETTLE_S,
+                iterations=0)
+    return TrainConfig(**{**base, **overrides})
 
 
 @dataclass
@@ -68,8 +106,16 @@ class FoldResult:
     model: torch.nn.Module
     normaliser: Normaliser
     bins: DistanceBins
-    y_pred_m: np.ndarray  # predictions for split.test
+    y_pred_m: np.ndarray  # predictions for split.test (the tracked ones when cfg.track)
     curve: list[dict[str, float]]  # test accuracy and E at evaluation points
+    probabilities: np.ndarray | None = None  # (M, B) softmax on split.test
+    lo_m: np.ndarray | None = None  # the stated interval on split.test (calibrate())
+    hi_m: np.ndarray | None = None
+    confidence: np.ndarray | None = None  # stated probability of the chosen bin
+    temperature: float = 1.0  # the window distribution's (and the tracker's evidence's)
+    output_spread_m: float = 0.0  # the tracked posterior's Gaussian blur
+    raw_pred_m: np.ndarray | None = None  # the model's own arg-max prediction
+    offset_m: float = 0.0  # loso offset adaptation added to the model's distance
 
 
 @dataclass
@@ -78,6 +124,7 @@ class ProtocolResult:
     windows: WindowSet
     folds: list[FoldResult]
     refitted: FoldResult | None = None  # trained on every window (cfg.refit); no test part
+    calibration: dict[str, Any] = field(default_factory=dict)  # for the shipped model
 
     @property
     def final(self) -> FoldResult:
@@ -97,6 +144,16 @@ def set_determinism(seed: int, threads: int) -> None:
     np.random.seed(seed)
     torch.set_num_threads(threads)
     torch.use_deterministic_algorithms(True, warn_only=True)
+
+
+def predict_probabilities(model: torch.nn.Module, x_norm: np.ndarray) -> np.ndarray:
+    """(M, B) softmax of the model's logits."""
+    model.eval()
+    out = []
+    with torch.no_grad():
+        for i in range(0, len(x_norm), PREDICT_BATCH):
+            out.append(softmax(model(torch.from_numpy(x_norm[i:i + PREDICT_BATCH])).numpy()))
+    return np.concatenate(out) if out else np.zeros((0, 0))
 
 
 def predict_distance(model: torch.nn.Module, x_norm: np.ndarray,
@@ -160,8 +217,13 @@ def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarra
 
 def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
                bar: tqdm | None = None) -> FoldResult:
-    """Fit normalisation, bins and the model on split.train; predict split.test."""
-    train, test = windows.subset(split.train), windows.subset(split.test)
+    """Fit normalisation, bins and the model on split.train; predict split.test.
+
+    With cfg.adapt_method "offset", the held-out session's adaptation windows do not
+    join training: the model's mean error on them is added to its test predictions."""
+    offset_adapt = cfg.adapt_method == "offset" and len(split.adapt) > 0
+    train_idx = np.setdiff1d(split.train, split.adapt) if offset_adapt else split.train
+    train, test = windows.subset(train_idx), windows.subset(split.test)
     if len(train) == 0:
         raise SessionError(f"{split.protocol} fold {split.fold}: no training windows")
     normaliser = Normaliser.fit(train.x_dbm)
@@ -181,8 +243,85 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
         curve = _fit_gradient(model, x_train, bins.label(train.y_m), x_test, test.y_m, bins,
                               cfg, bar)
     model.eval()
-    return FoldResult(split, model, normaliser, bins, predict_distance(model, x_test, bins),
-                      curve)
+    probs = predict_probabilities(model, x_test) if len(test) else None
+    pred = predict_distance(model, x_test, bins)
+    offset = 0.0
+    if offset_adapt:
+        adapt = windows.subset(split.adapt)
+        offset = float(np.mean(adapt.y_m - predict_distance(model, normaliser.apply(adapt.x_dbm),
+                                                            bins)))
+        pred = pred + offset
+        if probs is not None:
+            probs = shift_bins(probs, offset / bins.width_m)
+    return FoldResult(split, model, normaliser, bins, pred, curve, probabilities=probs,
+                      raw_pred_m=pred, offset_m=offset)
+
+
+def shift_bins(probabilities: np.ndarray, shift_bins_: float) -> np.ndarray:
+    """Distributions over bins moved by a whole number of bins (mass piles up at the ends)."""
+    k = int(round(shift_bins_))
+    if k == 0:
+        return probabilities
+    n = probabilities.shape[1]
+    out = np.zeros_like(probabilities)
+    np.add.at(out.T, np.clip(np.arange(n) + k, 0, n - 1), probabilities.T)  # bin i -> i + k
+    return out
+
+
+def training_speed(windows: WindowSet, index: np.ndarray) -> float:
+    """The tracker's speed limit from training windows: the fastest session's 99th
+    percentile of |Δd|/Δt over about a second (host.core.tracker)."""
+    speeds = []
+    for s in np.unique(windows.session[index]):
+        part = index[windows.session[index] == s]
+        part = part[np.argsort(windows.t_s[part], kind="stable")]
+        speeds.append(max_speed_from_track(windows.t_s[part], windows.y_m[part]))
+    return max(speeds) if speeds else TrackSettings().max_speed_mps
+
+
+def calibrate(result: ProtocolResult) -> None:
+    """Fit temperatures on held-out folds (cross-fitted per fold) and fill each fold's
+    stated interval and probability; with cfg.track the estimate becomes the tracked one
+    (host.learning.calibration)."""
+    cfg, ws = result.config, result.windows
+    usable = [f for f in result.folds if f.probabilities is not None and len(f.split.test)]
+    if not usable:
+        return
+    evidence = [FoldEvidence(f.probabilities, ws.y_m[f.split.test], ws.t_s[f.split.test],
+                             ws.session[f.split.test], f.bins.edges) for f in usable]
+    window_t, shipped_window_t = cross_fit([window_nll(e) for e in evidence])
+    out_t, shipped_out_t = [0.0] * len(usable), 0.0
+    if cfg.track:
+        settings = [TrackSettings(max_speed_mps=cfg.max_speed_mps
+                                  or training_speed(ws, f.split.train),
+                                  temperature=t, interval=cfg.interval)
+                    for f, t in zip(usable, window_t, strict=True)]
+        posts = [tracked(e, st) for e, st in zip(evidence, settings, strict=True)]
+        out_t, shipped_out_t = cross_fit([output_nll(p, e)
+                                          for p, e in zip(posts, evidence, strict=True)],
+                                         SPREAD_GRID)
+    for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):
+        f.temperature = window_t[k]
+        if cfg.track:
+            s = posterior_summary(widen(posts[k], out_t[k]), e.edges_m, cfg.interval)
+            out_t[k] *= f.bins.width_m  # bins -> metres
+            f.y_pred_m, f.confidence = s.distance_m, s.probability
+        else:
+            p = temper(e.probabilities, window_t[k])
+            s = posterior_summary(p, e.edges_m, cfg.interval)
+            f.confidence = p[np.arange(len(p)), f.bins.label(f.y_pred_m)]
+        f.output_spread_m = out_t[k]
+        f.lo_m, f.hi_m = s.lo_m, s.hi_m
+    result.calibration = {
+        "interval": cfg.interval,
+        "temperature": shipped_window_t,
+        "output_spread_m": shipped_out_t * result.final.bins.width_m,
+        "max_speed_mps": cfg.max_speed_mps or training_speed(ws, result.final.split.train),
+        "tracked": cfg.track,
+        "fitted_on": f"held-out windows of {len(usable)} {cfg.protocol} fold(s), "
+                     f"{sum(len(e.y_m) for e in evidence)} windows",
+        "reference_settle_s": cfg.reference_settle_s,
+    }
 
 
 def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True) -> ProtocolResult:
@@ -200,7 +339,9 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True) ->
                                f"refit on all {len(windows)} windows; metrics from the "
                                f"{len(splits)} {cfg.protocol} folds")
             refitted = train_fold(windows, everything, cfg, bar)
-    return ProtocolResult(cfg, windows, folds, refitted)
+    result = ProtocolResult(cfg, windows, folds, refitted)
+    calibrate(result)
+    return result
 
 
 def fold_errors(result: ProtocolResult, constant: bool = False) -> tuple[WindowErrors,
@@ -212,9 +353,12 @@ def fold_errors(result: ProtocolResult, constant: bool = False) -> tuple[WindowE
     parts, idx = [], []
     for f in result.folds:
         y_test = ws.y_m[f.split.test]
-        pred = (np.full(len(y_test), float(np.mean(ws.y_m[f.split.train])))
-                if constant else f.y_pred_m)
-        parts.append(WindowErrors.of(y_test, pred, f.bins))
+        if constant:
+            pred = np.full(len(y_test), float(np.mean(ws.y_m[f.split.train])))
+            parts.append(WindowErrors.of(y_test, pred, f.bins))
+        else:
+            parts.append(WindowErrors.of(y_test, f.y_pred_m, f.bins, f.lo_m, f.hi_m,
+                                         f.confidence, result.config.interval))
         idx.append(f.split.test)
     errors, idx = WindowErrors.concat(parts), np.concatenate(idx)
     order = np.lexsort((ws.t_s[idx], ws.session[idx]))
@@ -229,7 +373,8 @@ def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
     names = result.windows.names
     return {
         "protocol": result.config.protocol,
-        "model": result.config.model,
+        "model": result.config.name,
+        "calibration": result.calibration,
         "overall": summarise_errors(errors, seed=seed).to_dict(),
         "constant": summarise_errors(constant, seed=seed).to_dict(),
         "sessions": {names[s]: summarise_errors(errors.take(session == s), seed=seed).to_dict()
@@ -240,11 +385,41 @@ def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
         "folds": [{"fold": f.split.fold, "description": f.split.description,
                    "n_train": len(f.split.train), "n_test": len(f.split.test),
                    "selected": getattr(f.model, "selected", None),
+                   "temperature": f.temperature, "output_spread_m": f.output_spread_m,
+                   "offset_m": f.offset_m,
+                   **train_sessions(result.windows, f.split),
                    "curve": f.curve} for f in result.folds],
     }
 
 
-def load_windows(data: Path | str, window: int, kernel: int) -> tuple[list[SessionSeries],
-                                                                       WindowSet]:
+def session_ticks(windows: WindowSet) -> dict[int, float]:
+    """Median window-to-window time of each session (its row interval)."""
+    out = {}
+    for s in np.unique(windows.session):
+        t = np.sort(windows.t_s[windows.session == s])
+        out[int(s)] = float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
+    return out
+
+
+def train_sessions(windows: WindowSet, split: Split) -> dict[str, Any]:
+    """Which sessions a fold trained on (adaptation windows aside), how many, and
+    whether their row intervals differ from the test sessions' (a mixed-tick fold)."""
+    ticks = session_ticks(windows)
+    trained = sorted(set(np.unique(windows.session[np.setdiff1d(split.train, split.adapt)])))
+    tested = sorted(set(np.unique(windows.session[split.test])))
+    intervals = {round(ticks[s], 2) for s in trained + tested}  # to the nearest 10 ms
+    return {"train_sessions": [windows.names[s] for s in trained],
+            "n_train_sessions": len(trained), "mixed_ticks": len(intervals) > 1}
+
+
+def load_windows(data: Path | str, window: int, kernel: int,
+                 reference_settle_s: float = 0.0) -> tuple[list[SessionSeries], WindowSet]:
     series = [prepare_session(s, kernel) for s in load_sessions(data)]
-    return series, make_windows(series, window)
+    return series, make_windows(model_series(series, reference_settle_s), window)
+
+
+def model_series(series: list[SessionSeries], reference_settle_s: float) -> list[SessionSeries]:
+    """The series as the model sees them: relative to the references' level when asked."""
+    if reference_settle_s <= 0:
+        return series
+    return [relative_to_references(s, reference_settle_s) for s in series]

@@ -1,0 +1,238 @@
+"""A forward (Bayes) filter over the distance bins, on top of any exported model.
+
+Each tick the model gives every target a probability per distance bin (its evidence).
+The robot moves at most `max_speed_mps`, so between two estimates Δt apart the
+distance changes by at most v·Δt: the motion prior spreads the previous posterior
+over that reach (a box of half-width v·Δt, smeared by the bin width, the target being
+anywhere inside its bin), mixed with a small floor so a wrong lock can always be left.
+The posterior is that prior times the evidence raised to 1/T (`temperature`, the
+temperature that makes one window's own probabilities calibrated). Windows of
+consecutive ticks share most of their ticks and their errors drift slowly, so their
+evidence is far from independent and the filtered posterior comes out too sure of
+itself; what is stated is therefore the posterior blurred by a Gaussian of
+`output_spread_m` (the slow bias the filter cannot see), fitted on held-out folds so
+that the stated probabilities mean what they say (host.learning.calibration). The
+filter's own state is never widened.
+
+The estimate is the posterior median (the value that minimises the expected absolute
+error), its central `interval` (default 80 %) from the posterior's CDF, and the
+probability the posterior gives the bin holding the estimate.
+
+Pure numpy, vectorised over targets: one `step` updates K targets at once. It lives
+in host.core so that the same class runs offline in host.learning (evaluation,
+calibration) and live in host.runtime.estimator, which may not import each other.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+DEFAULT_INTERVAL = 0.8
+DEFAULT_MAX_SPEED_MPS = 0.5  # when a model carries no speed from its training data
+DEFAULT_FLOOR = 1e-3  # per-step probability of a jump anywhere (recovery from a wrong lock)
+SPEED_QUANTILE = 99.0
+SPEED_HORIZON_S = 1.0  # speeds measured over about a second: camera jitter averages out
+
+
+def max_speed_from_track(t_s: np.ndarray, distance_m: np.ndarray,
+                         horizon_s: float = SPEED_HORIZON_S,
+                         quantile: float = SPEED_QUANTILE) -> float:
+    """The 99th percentile of |Δd|/Δt over about a second of a (filtered) camera track."""
+    t, d = np.asarray(t_s, float), np.asarray(distance_m, float)
+    ok = np.isfinite(t) & np.isfinite(d)
+    t, d = t[ok], d[ok]
+    if len(t) < 3:
+        return DEFAULT_MAX_SPEED_MPS
+    tick = float(np.median(np.diff(t)))
+    lag = max(1, int(round(horizon_s / max(tick, 1e-6))))
+    if len(t) <= lag:
+        lag = 1
+    dt = t[lag:] - t[:-lag]
+    good = dt > 0
+    if not good.any():
+        return DEFAULT_MAX_SPEED_MPS
+    speed = np.abs(d[lag:] - d[:-lag])[good] / dt[good]
+    return float(max(np.percentile(speed, quantile), 1e-3))
+
+
+def motion_kernel(reach_bins: float, n_bins: int, floor: float = DEFAULT_FLOOR) -> np.ndarray:
+    """(n_bins, n_bins) column-stochastic transition: P[j, i] = P(bin j now | bin i before).
+
+    The displacement is uniform in ±reach (bins); the target is uniform within its bin
+    before and after, so a shift of k bins has weight E[tri(k − u)], u ~ U(−reach, reach),
+    with tri the triangle of two unit boxes. Truncated at the ends and renormalised.
+    """
+    reach = max(float(reach_bins), 0.0)
+    k = np.arange(-(n_bins - 1), n_bins)
+    u = np.linspace(-reach, reach, 201) if reach > 0 else np.zeros(1)
+    weights = np.clip(1.0 - np.abs(k[:, None] - u[None, :]), 0.0, None).mean(axis=1)
+    shift = np.arange(n_bins)[:, None] - np.arange(n_bins)[None, :]  # j - i
+    p = weights[shift + n_bins - 1]
+    p /= p.sum(axis=0, keepdims=True)
+    return (1.0 - floor) * p + floor / n_bins
+
+
+@dataclass
+class TrackSettings:
+    """What the tracker needs besides the bins; stored in a model's metadata."""
+
+    max_speed_mps: float = DEFAULT_MAX_SPEED_MPS
+    temperature: float = 1.0  # evidence exponent 1/T (fitted on held-out folds)
+    output_spread_m: float = 0.0  # the stated posterior is the state blurred by N(0, s²)
+    interval: float = DEFAULT_INTERVAL
+    floor: float = DEFAULT_FLOOR
+
+
+@dataclass
+class TrackEstimate:
+    """Per-target outputs of one step; NaN / -1 where a target had no evidence yet."""
+
+    distance_m: np.ndarray  # (K,) posterior median
+    lo_m: np.ndarray  # (K,) lower end of the central interval
+    hi_m: np.ndarray  # (K,) upper end
+    probability: np.ndarray  # (K,) posterior mass of the bin holding the estimate
+    bin: np.ndarray  # (K,) int64
+
+
+def posterior_summary(post: np.ndarray, edges_m: np.ndarray,
+                      interval: float) -> TrackEstimate:
+    """Median, central interval and the chosen bin's mass of (K, B) distributions,
+    reading positions within a bin linearly (the CDF is piecewise linear)."""
+    post = np.asarray(post, dtype=np.float64)
+    edges = np.asarray(edges_m, dtype=np.float64)
+    cdf = np.cumsum(post, axis=1)
+    cdf /= np.maximum(cdf[:, -1:], 1e-300)
+    full = np.concatenate([np.zeros((len(post), 1)), cdf], axis=1)  # at each edge
+
+    def quantile(q: float) -> np.ndarray:
+        j = np.clip((full < q).sum(axis=1), 1, len(edges) - 1)  # first edge with cdf >= q
+        rows = np.arange(len(post))
+        c0, c1 = full[rows, j - 1], full[rows, j]
+        frac = np.where(c1 > c0, (q - c0) / np.maximum(c1 - c0, 1e-300), 0.5)
+        return edges[j - 1] + np.clip(frac, 0.0, 1.0) * (edges[j] - edges[j - 1])
+
+    tail = (1.0 - interval) / 2
+    median = quantile(0.5)
+    chosen = np.clip(np.searchsorted(edges, median, side="right") - 1, 0, len(edges) - 2)
+    mass = post[np.arange(len(post)), chosen] / np.maximum(post.sum(axis=1), 1e-300)
+    return TrackEstimate(median, quantile(tail), quantile(1.0 - tail), mass, chosen)
+
+
+class BinTracker:
+    """Streaming forward filter for K targets over the same bins."""
+
+    def __init__(self, edges_m: np.ndarray | list[float], settings: TrackSettings | None = None,
+                 prior: np.ndarray | None = None) -> None:
+        self.edges = np.asarray(edges_m, dtype=np.float64)
+        self.settings = settings or TrackSettings()
+        self.n_bins = len(self.edges) - 1
+        width = float(np.mean(np.diff(self.edges)))
+        self._speed_bins = self.settings.max_speed_mps / width  # bins per second
+        self._kernels: dict[int, np.ndarray] = {}
+        base = np.ones(self.n_bins) if prior is None else np.asarray(prior, float)
+        self.prior = base / base.sum()
+        self.post = np.zeros((0, self.n_bins))
+        self.last_t = np.zeros(0)
+        self.started = np.zeros(0, dtype=bool)
+
+    def _kernel(self, dt_s: float) -> np.ndarray:
+        # Δt rounded to the millisecond: ticks repeat the same few values, so a cache works.
+        key = int(round(max(dt_s, 0.0) * 1000))
+        k = self._kernels.get(key)
+        if k is None:
+            k = motion_kernel(self._speed_bins * key / 1000, self.n_bins, self.settings.floor)
+            if len(self._kernels) < 256:
+                self._kernels[key] = k
+        return k
+
+    def resize(self, k: int) -> None:
+        """Grow to k targets (new ones start from the prior)."""
+        n = len(self.post)
+        if k > n:
+            self.post = np.concatenate([self.post, np.tile(self.prior, (k - n, 1))])
+            self.last_t = np.concatenate([self.last_t, np.full(k - n, np.nan)])
+            self.started = np.concatenate([self.started, np.zeros(k - n, dtype=bool)])
+
+    def reset(self, rows: np.ndarray | None = None) -> None:
+        rows = np.arange(len(self.post)) if rows is None else np.asarray(rows)
+        self.post[rows] = self.prior
+        self.started[rows] = False
+        self.last_t[rows] = np.nan
+
+    def update(self, t_s: float, rows: np.ndarray, evidence: np.ndarray,
+               temperature: np.ndarray | float | None = None) -> np.ndarray:
+        """Update targets `rows` with their (len(rows), B) bin probabilities at time t_s;
+        returns their posteriors. `temperature` (per row) overrides the settings'."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if len(rows) and rows.max() >= len(self.post):
+            self.resize(int(rows.max()) + 1)
+        temp = self.settings.temperature if temperature is None else temperature
+        ev = np.maximum(np.asarray(evidence, dtype=np.float64), 1e-12)
+        ev = ev ** (1.0 / np.reshape(temp, (-1, 1)))
+        prev = self.post[rows]
+        dt = t_s - self.last_t[rows]
+        new = np.where(self.started[rows][:, None], 0.0, self.prior)  # first step: the prior
+        moving = np.flatnonzero(self.started[rows])
+        if len(moving):
+            for value in np.unique(np.round(dt[moving], 3)):
+                pick = moving[np.round(dt[moving], 3) == value]
+                new[pick] = prev[pick] @ self._kernel(float(value)).T
+        post = new * ev
+        post /= post.sum(axis=1, keepdims=True)
+        self.post[rows] = post
+        self.last_t[rows] = t_s
+        self.started[rows] = True
+        return post
+
+    def step(self, t_s: float, rows: np.ndarray, evidence: np.ndarray) -> TrackEstimate:
+        """`update`, then each row's median, interval and chosen-bin probability."""
+        return self.summary(self.update(t_s, rows, evidence))
+
+    def summary(self, post: np.ndarray) -> TrackEstimate:
+        """What is stated for posteriors `post`: widened, then median and interval."""
+        return posterior_summary(widen(post, self.settings.output_spread_m / self.width_m),
+                                 self.edges, self.settings.interval)
+
+    @property
+    def width_m(self) -> float:
+        return float(np.mean(np.diff(self.edges)))
+
+
+def blur_matrix(n_bins: int, spread_bins: float) -> np.ndarray:
+    """(B, B) column-stochastic Gaussian blur of spread_bins, truncated at the ends."""
+    d = np.arange(n_bins)[:, None] - np.arange(n_bins)[None, :]
+    m = np.exp(-0.5 * (d / spread_bins) ** 2)
+    return m / m.sum(axis=0, keepdims=True)
+
+
+def widen(post: np.ndarray, spread_bins: float) -> np.ndarray:
+    """Distributions over bins blurred by a Gaussian of spread_bins (0: unchanged)."""
+    if spread_bins <= 0:
+        return post
+    return post @ blur_matrix(post.shape[-1], spread_bins).T
+
+
+def track_sequence(probabilities: np.ndarray, t_s: np.ndarray, edges_m: np.ndarray,
+                   settings: TrackSettings, segment: np.ndarray | None = None,
+                   prior: np.ndarray | None = None,
+                   temperatures: np.ndarray | None = None) -> np.ndarray:
+    """Offline: filter one target's (M, B) window probabilities in time order, restarting
+    at each new `segment` value (a test block, a session). Returns the filtered (M, B)
+    posteriors; with `temperatures` (G,), G filters at once, shape (G, M, B)."""
+    probs = np.asarray(probabilities, dtype=np.float64)
+    m = len(probs)
+    seg = np.zeros(m, dtype=np.int64) if segment is None else np.asarray(segment)
+    temps = np.atleast_1d(settings.temperature if temperatures is None else temperatures)
+    g = len(temps)
+    tracker = BinTracker(edges_m, settings, prior)
+    tracker.resize(g)
+    post = np.zeros((g, m, probs.shape[1]))
+    rows = np.arange(g)
+    for i in range(m):
+        if i and seg[i] != seg[i - 1]:
+            tracker.reset()
+        evidence = np.broadcast_to(probs[i], (g, probs.shape[1]))
+        post[:, i] = tracker.update(float(t_s[i]), rows, evidence, temps)
+    return post if temperatures is not None else post[0]
