@@ -90,6 +90,8 @@ def load_run(run_dir: Path) -> TrainedRun:
         norm_mean=[float(v) for v in np.asarray(ckpt["norm_mean"]).ravel()],
         norm_std=[float(v) for v in np.asarray(ckpt["norm_std"]).ravel()],
         versions=_versions(),
+        tracking=_jsonable(ckpt.get("calibration", {})),
+        reference_settle_s=float(ckpt.get("reference_settle_s", 0.0)),
     )
     meta.validate()
     return TrainedRun(path=run_dir, network=network, meta=meta, config=config)

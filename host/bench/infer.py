@@ -7,6 +7,9 @@ Four measurements, one table:
 - batched throughput (windows/s) of both at batch 1000;
 - end-to-end latency from a frame's arrival on a real pty (pyserial) to its
   printed estimate, through the same TickLoop `host.infer` runs;
+- tracker: the forward filter's cost (host.core.tracker: motion prior, evidence,
+  median, interval) per tick and per target-tick, for growing numbers of targets, on
+  the model's own bins and tracking settings (the capacity figures include it too);
 - capacity: per-tick latency through host.infer's own TickLoop (decode the tick's
   frames from every coordinator link, hand each reading to the estimator, assemble
   every target's window, one onnxruntime call, JSON lines out) for growing numbers
@@ -38,7 +41,8 @@ from host.runtime.runner import LINK_ID_STRIDE, TickLoop, settle_heap
 
 DEFAULT_TARGETS = (1, 10, 100, 250, 500, 750, 1000, 1250, 1500, 2000)
 TICK_BUDGET_S = 0.05
-PARTS = ("latency", "e2e", "capacity")
+PARTS = ("latency", "e2e", "capacity", "tracker")
+TRACKER_TARGETS = (1, 10, 100, 1000)
 
 
 def _percentiles_ms(samples: list[float]) -> tuple[float, float]:
@@ -275,6 +279,29 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 
+def bench_tracker(model: DistanceModel, targets: tuple[int, ...] = TRACKER_TARGETS,
+                  ticks: int = 400) -> list[tuple[int, float, float]]:
+    """(targets, p50 µs per tick, p50 µs per target-tick) of BinTracker.step."""
+    from host.core.tracker import BinTracker
+    from host.runtime.estimator import track_settings
+
+    settings, _ = track_settings(model.meta)
+    rng = np.random.default_rng(0)
+    out = []
+    for k in targets:
+        tracker = BinTracker(model.meta.bin_edges_m, settings)
+        rows = np.arange(k)
+        evidence = rng.dirichlet(np.ones(model.meta.n_classes), size=(16, k))
+        times = []
+        for i in range(ticks):
+            t0 = time.perf_counter()
+            tracker.step(i * model.meta.tick_s, rows, evidence[i % 16])
+            times.append(time.perf_counter() - t0)
+        p50 = float(np.percentile(np.asarray(times[20:]) * 1e6, 50))
+        out.append((k, p50, p50 / k))
+    return out
+
+
 def main(argv: list[str]) -> int:
     p = make_parser("host.bench infer", __doc__)
     p.add_argument("--onnx", type=Path, default=Path("models/lstm.onnx"))
@@ -322,6 +349,13 @@ def main(argv: list[str]) -> int:
         print()
     if capacity:
         _print_capacity(capacity, args.ticks, threads)
+    if "tracker" in args.parts:
+        print("forward filter (host.core.tracker), one step for every target at once:")
+        print(f"| {'targets':>7} | {'p50 us/tick':>11} | {'p50 us/target-tick':>18} |")
+        print(f"|{'-' * 9}|{'-' * 13}|{'-' * 20}|")
+        for k, per_tick, per_target in bench_tracker(model):
+            print(f"| {k:>7} | {per_tick:>11.1f} | {per_target:>18.2f} |")
+        print()
     print("load average after: " + _load_text())
     return 0
 

@@ -25,6 +25,7 @@ calibration) and live in host.runtime.estimator, which may not import each other
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -178,7 +179,9 @@ class BinTracker:
         if len(moving):
             for value in np.unique(np.round(dt[moving], 3)):
                 pick = moving[np.round(dt[moving], 3) == value]
-                new[pick] = prev[pick] @ self._kernel(float(value)).T
+                # einsum, not @: a BLAS call hands a (K, 30) x (30, 30) product to its
+                # thread pool, which on a busy 2-core CCU costs milliseconds to wake
+                new[pick] = np.einsum("ki,ji->kj", prev[pick], self._kernel(float(value)))
         post = new * ev
         post /= post.sum(axis=1, keepdims=True)
         self.post[rows] = post
@@ -191,27 +194,52 @@ class BinTracker:
         return self.summary(self.update(t_s, rows, evidence))
 
     def summary(self, post: np.ndarray) -> TrackEstimate:
-        """What is stated for posteriors `post`: widened, then median and interval."""
-        return posterior_summary(widen(post, self.settings.output_spread_m / self.width_m),
-                                 self.edges, self.settings.interval)
+        """What is stated for posteriors `post` (stated_summary)."""
+        return stated_summary(post, self.edges, self.settings)
 
     @property
     def width_m(self) -> float:
         return float(np.mean(np.diff(self.edges)))
 
 
+def stated_summary(post: np.ndarray, edges_m: np.ndarray,
+                   settings: TrackSettings) -> TrackEstimate:
+    """The estimate is the filter's own posterior median; the interval and the chosen
+    bin's probability come from the widened posterior (the interval stretched to hold
+    the estimate, should the blur move it)."""
+    edges = np.asarray(edges_m, dtype=np.float64)
+    own = posterior_summary(post, edges, settings.interval)
+    spread = settings.output_spread_m / float(np.mean(np.diff(edges)))
+    if spread <= 0:
+        return own
+    wide_post = widen(post, spread)
+    wide = posterior_summary(wide_post, edges, settings.interval)
+    mass = wide_post[np.arange(len(post)), own.bin] / wide_post.sum(axis=1)
+    return TrackEstimate(own.distance_m, np.minimum(wide.lo_m, own.distance_m),
+                         np.maximum(wide.hi_m, own.distance_m), mass, own.bin)
+
+
+@functools.lru_cache(maxsize=32)
 def blur_matrix(n_bins: int, spread_bins: float) -> np.ndarray:
-    """(B, B) column-stochastic Gaussian blur of spread_bins, truncated at the ends."""
-    d = np.arange(n_bins)[:, None] - np.arange(n_bins)[None, :]
-    m = np.exp(-0.5 * (d / spread_bins) ** 2)
-    return m / m.sum(axis=0, keepdims=True)
+    """(B, B) column-stochastic Gaussian blur of spread_bins; what would fall beyond an
+    end bin stays in it (the bins span the training range: nothing is known beyond)."""
+    reach = int(np.ceil(4 * spread_bins)) + n_bins
+    k = np.arange(-reach, reach + 1)
+    w = np.exp(-0.5 * (k / spread_bins) ** 2)
+    w /= w.sum()
+    m = np.zeros((n_bins, n_bins))
+    for i in range(n_bins):
+        np.add.at(m[:, i], np.clip(i + k, 0, n_bins - 1), w)
+    m.setflags(write=False)  # cached: shared by every caller
+    return m
 
 
 def widen(post: np.ndarray, spread_bins: float) -> np.ndarray:
     """Distributions over bins blurred by a Gaussian of spread_bins (0: unchanged)."""
     if spread_bins <= 0:
         return post
-    return post @ blur_matrix(post.shape[-1], spread_bins).T
+    return np.einsum("...i,ji->...j", post,
+                     blur_matrix(int(post.shape[-1]), round(float(spread_bins), 4)))
 
 
 def track_sequence(probabilities: np.ndarray, t_s: np.ndarray, edges_m: np.ndarray,

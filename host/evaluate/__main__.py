@@ -23,7 +23,13 @@ from host.core.cli import make_parser, run_tool
 from host.core.errors import InputError
 from host.learning.baselines import BASELINES
 from host.learning.dataset import DEFAULT_KERNEL, load_sessions, prepare_session
-from host.learning.evaluation import curve_table, evaluate, markdown, paper_comparison
+from host.learning.evaluation import (
+    RECIPES,
+    curve_table,
+    evaluate,
+    markdown,
+    paper_comparison,
+)
 from host.learning.models import MODELS
 from host.learning.splits import PROTOCOLS
 from host.learning.training import TrainConfig, set_determinism
@@ -50,8 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True,
                    help="session dir, dir of sessions, or an authors' CSV file")
     p.add_argument("--protocols", nargs="+", default=list(PROTOCOLS), choices=PROTOCOLS)
-    p.add_argument("--models", nargs="*", default=["lstm", "cnn", "fcn", "ctxridge"],
-                   choices=sorted(MODELS))
+    p.add_argument("--models", nargs="*", default=["default", "lstm", "cnn", "fcn", "ctxridge"],
+                   choices=[*RECIPES, *sorted(MODELS)],
+                   help="models and recipes: 'default' is exactly what host.train trains "
+                        "with no --model (tracker, calibration and reference level "
+                        "included); 'default-noref' the same without the reference level")
     p.add_argument("--baselines", nargs="*", default=list(BASELINES), choices=list(BASELINES))
     p.add_argument("--iterations", type=int, default=3000, help="training iterations per fold")
     p.add_argument("--model-iterations", nargs="*", default=[], metavar="MODEL=N",
@@ -59,8 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=int, default=1024)
     p.add_argument("--lr", type=float, default=1e-4)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--adapt-s", type=float, default=0.0,
-                   help="loso: seconds of the held-out session used for adaptation")
+    p.add_argument("--adapt-s", type=float, nargs="+", default=[0.0],
+                   help="loso: seconds of the held-out session used for adaptation (several "
+                        "values: one loso run each, e.g. 0 30 60)")
     p.add_argument("--eval-every", type=int, default=250)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--kernel", type=int, default=DEFAULT_KERNEL)

@@ -22,7 +22,7 @@ import math
 import sys
 import tempfile
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
@@ -46,7 +46,7 @@ from host.runtime.output import (
     TruthColumns,
 )
 from host.runtime.runner import TickLoop, settle_heap
-from host.runtime.truth import CameraTruth, RunningComparison
+from host.runtime.truth import CameraTruth, RunningComparison, RunningError
 from host.sim.sil_recording import SimulationError, simulate_recording
 
 DEMO_RECORDING = Path(__file__).resolve().parent.parent / "data" / "demo"
@@ -78,6 +78,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a node silent this long marks estimates degraded (default %(default)s)")
     p.add_argument("--max-age", type=float, default=DEFAULT_MAX_AGE_S, metavar="S",
                    help="a window holding older data gives no estimate (default %(default)s)")
+    p.add_argument("--no-track", action="store_true",
+                   help="print the model's arg-max per window instead of the forward "
+                        "filter's estimate (host.core.tracker)")
+    p.add_argument("--interval", type=float, default=None, metavar="P",
+                   help="stated central interval of the filtered estimate (default: the "
+                        "model's, else 0.8)")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="also write every row as CSV")
     p.add_argument("--force", action="store_true", help="let --out replace an existing file")
@@ -181,7 +187,10 @@ def run(args: argparse.Namespace) -> int:
         try:
             plan = _plan(args, Path(scratch))
             targets = _check_layout(model, plan.meta)
-            estimator = LiveEstimator(model, args.stale_after, args.max_age, targets)
+            if args.interval is not None and not 0 < args.interval < 1:
+                raise ValueError(f"--interval must lie between 0 and 1, got {args.interval}")
+            estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
+                                      track=not args.no_track, interval=args.interval)
             if args.out is not None and args.out.exists() and not args.force:
                 raise ValueError(f"{args.out} exists (use --force to replace it)")
             plan.source.open()
@@ -195,6 +204,7 @@ def run(args: argparse.Namespace) -> int:
         _note(f"model {args.onnx} ({model.meta.model_name}; {_honest_metrics(model)}); "
               f"source {plan.source.description}"
               + ("; ground truth: camera.csv" if truth else ""))
+        _note(f"estimates: {estimator.describe_tracking()}")
         try:
             return _loop(args, model, estimator, plan, truth, csv_file)
         finally:
@@ -219,6 +229,7 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
           plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None) -> int:
     writers = _writers(args, model, estimator.node_labels, csv_file)
     error = RunningComparison(model.meta.constant_prediction_m)
+    spread = TrackedSpread()
 
     def on_tick(result) -> None:  # noqa: ANN001 - TickResult
         columns = NO_TRUTH
@@ -226,6 +237,8 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
             columns = TruthColumns(truth.target_id, truth.at(result.t_s), error)
             for i in np.flatnonzero(result.target_ids == truth.target_id).tolist():
                 error.update(float(result.distance_m[i]), columns.truth_m)
+                if result.raw_distance_m is not None:
+                    spread.update(result, i, columns.truth_m)
         for w in writers:
             w.write(result, columns)
 
@@ -250,7 +263,46 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         for w in writers:
             w.close()
     _summary(loop, model, error, truth is not None, interrupted)
+    if truth is not None and spread.raw.count:
+        _note(spread.summary(estimator.tracker is not None))
     return 0
+
+
+@dataclass
+class TrackedSpread:
+    """Against the camera: the unfiltered arg-max's running MAE beside the printed
+    estimate's, the printed estimates' 5th-95th percentile spread beside the truth's,
+    and how often the stated interval held the truth."""
+
+    raw: RunningError = field(default_factory=RunningError)
+    estimates: list[float] = field(default_factory=list)
+    truths: list[float] = field(default_factory=list)
+    covered: int = 0
+    stated: int = 0
+
+    def update(self, result, row: int, truth_m: float) -> None:  # noqa: ANN001 - TickResult
+        estimate = float(result.distance_m[row])
+        if not (math.isfinite(estimate) and math.isfinite(truth_m)):
+            return
+        self.raw.update(float(result.raw_distance_m[row]), truth_m)
+        self.estimates.append(estimate)
+        self.truths.append(truth_m)
+        lo, hi = result.interval_lo_m, result.interval_hi_m
+        if lo is not None and hi is not None and math.isfinite(float(lo[row])):
+            self.stated += 1
+            self.covered += int(float(lo[row]) <= truth_m <= float(hi[row]))
+
+    def summary(self, tracked: bool) -> str:
+        def width(values: list[float]) -> float:
+            return float(np.percentile(values, 95) - np.percentile(values, 5))
+
+        printed = "filtered" if tracked else "unfiltered"
+        text = (f"unfiltered arg-max running MAE {self.raw.mae_m * 100:.1f} cm over the same "
+                f"ticks; 5th-95th percentile spread of the {printed} estimates "
+                f"{width(self.estimates):.2f} m, of the truth {width(self.truths):.2f} m")
+        if self.stated:
+            text += f"; stated interval held the truth {self.covered / self.stated:.1%}"
+        return text
 
 
 def _summary(loop: TickLoop, model: DistanceModel, error: RunningComparison, has_truth: bool,

@@ -39,6 +39,11 @@ def checkpoint_dict(result: ProtocolResult, series: list[SessionSeries],
         "fold": fold.split.description,
         "metrics": metrics["overall"],
         "missing_rssi": "forward-filled per node; windows with a NaN left are dropped",
+        # the tracker's settings and the temperatures fitted on held-out folds
+        # (host.learning.calibration); inputs relative to the references' level if > 0
+        "calibration": dict(result.calibration),
+        "reference_settle_s": float(cfg.reference_settle_s),
+        "recipe": cfg.name,
     }
 
 

@@ -22,11 +22,32 @@ from host.learning.metrics import WindowErrors, summarise_errors
 from host.learning.models import MODELS
 from host.learning.splits import PROTOCOLS, make_splits
 from host.learning.training import (
+    DEFAULT_RECIPE,
     MODEL_WINDOWS,
     TrainConfig,
+    default_config,
+    model_series,
     run_protocol,
     summarise,
 )
+
+# Recipes host.evaluate knows besides the bare models: the default one, and the same
+# without its reference-level preprocessing (the "with and without" of the references).
+RECIPES = (DEFAULT_RECIPE, "default-noref")
+
+
+def recipe_config(name: str, series: list[SessionSeries], base: TrainConfig,
+                  protocol: str, adapt_s: float, iterations: dict[str, int]) -> TrainConfig:
+    """The configuration `name` (a model or a recipe) trains with on `series`."""
+    if name in RECIPES:
+        tick = float(np.median([s.tick_s for s in series]))
+        over = {"reference_settle_s": 0.0, "recipe": name} if name == "default-noref" else {}
+        return default_config(tick, protocol=protocol, adapt_s=adapt_s, seed=base.seed,
+                              threads=base.threads, kernel=base.kernel,
+                              adapt_method="offset", **over)
+    return replace(base, model=name, protocol=protocol, adapt_s=adapt_s,
+                   iterations=iterations.get(name, base.iterations),
+                   window=MODEL_WINDOWS.get(name, DEFAULT_WINDOW))
 
 # The paper's Table II (LSTM, its random-split protocol), for the comparison table.
 PAPER_TABLE_II = [("Day 1", 93.94, 8.67), ("Day 2", 92.51, 7.36), ("Day 3", 93.89, 8.12),
@@ -62,13 +83,27 @@ def baseline_rows(series: list[SessionSeries], protocol: str, window: int, seed:
 
 def model_row(series: list[SessionSeries], cfg: TrainConfig, label: str,
               progress: bool) -> dict[str, Any]:
-    result = run_protocol(make_windows(series, cfg.window), cfg, progress)
+    windows = make_windows(model_series(series, cfg.reference_settle_s), cfg.window)
+    result = run_protocol(windows, cfg, progress)
     metrics = summarise(result, cfg.seed)
-    return {"session": label, "protocol": cfg.protocol, "model": cfg.model, "kind": "model",
-            "iterations": cfg.iterations, "window": cfg.window, "adapt_s": cfg.adapt_s,
-            "seed": cfg.seed, "fingerprint": fingerprint(series), "lr": cfg.lr,
-            "batch_size": cfg.batch_size, "metrics": metrics["overall"],
-            "sessions": metrics["sessions"], "folds": metrics["folds"]}
+    row = {"session": label, "protocol": cfg.protocol, "model": cfg.name, "kind": "model",
+           "iterations": cfg.iterations, "window": cfg.window, "adapt_s": cfg.adapt_s,
+           "seed": cfg.seed, "fingerprint": fingerprint(series), "lr": cfg.lr,
+           "batch_size": cfg.batch_size, "metrics": metrics["overall"],
+           "sessions": metrics["sessions"], "sessions_constant": metrics["sessions_constant"],
+           "folds": metrics["folds"], "calibration": metrics["calibration"]}
+    if cfg.recipe:
+        row["recipe"] = {"model": cfg.model, "model_kwargs": cfg.model_kwargs,
+                         "track": cfg.track, "reference_settle_s": cfg.reference_settle_s,
+                         "adapt_method": cfg.adapt_method, "interval": cfg.interval}
+    if cfg.track:  # the same folds' arg-max, unfiltered: the tracker's own effect
+        raw = [WindowErrors.of(windows.y_m[f.split.test], f.raw_pred_m, f.bins)
+               for f in result.folds]
+        idx = np.concatenate([f.split.test for f in result.folds])
+        order = np.lexsort((windows.t_s[idx], windows.session[idx]))
+        row["metrics_untracked"] = summarise_errors(WindowErrors.concat(raw).take(order),
+                                                    seed=cfg.seed).to_dict()
+    return row
 
 
 def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list[str],
@@ -78,16 +113,18 @@ def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list
     """Rows for every (session group, protocol, model/baseline); `save(rows)` after each."""
     rows = list(existing)
     have = {_key(r) for r in rows}
-    for protocol in protocols:
+    adapts = [float(a) for a in np.atleast_1d(adapt_s)]
+    for protocol, adapt in [(p, a) for p in protocols
+                            for a in (adapts if p == "loso" else [0.0])]:
         if protocol == "loso":
             groups = [("all sessions", all_series)] if len(all_series) > 1 else []
         else:
             groups = [(s.name, [s]) for s in all_series]
-        adapt = adapt_s if protocol == "loso" else 0.0
         for label, series in groups:
             fp = fingerprint(series)
-            windows_used = sorted({DEFAULT_WINDOW} | {MODEL_WINDOWS.get(m, DEFAULT_WINDOW)
-                                                      for m in models})
+            configs = {m: recipe_config(m, series, base, protocol, adapt, iterations)
+                       for m in models}
+            windows_used = sorted({DEFAULT_WINDOW} | {c.window for c in configs.values()})
             for w in windows_used:
                 wanted = baselines if w == DEFAULT_WINDOW else ["constant"]
                 missing = [n for n in wanted if _key(
@@ -100,9 +137,7 @@ def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list
                     have |= {_key(r) for r in new}
                     save(rows)
             for model in models:
-                cfg = replace(base, model=model, protocol=protocol, adapt_s=adapt,
-                              iterations=iterations.get(model, base.iterations),
-                              window=MODEL_WINDOWS.get(model, DEFAULT_WINDOW))
+                cfg = configs[model]
                 probe = {"session": label, "protocol": protocol, "model": model,
                          "iterations": cfg.iterations, "window": cfg.window, "adapt_s": adapt,
                          "seed": cfg.seed, "fingerprint": fp, "lr": cfg.lr}
@@ -128,6 +163,14 @@ def _ci(m: dict[str, Any], digits: int = 1, scale: float = 1.0) -> str:
             f"[{m['lo'] * scale:.{digits}f}, {m['hi'] * scale:.{digits}f}]")
 
 
+def _stated(m: dict[str, Any]) -> tuple[str, str]:
+    """Coverage of the stated interval and ECE, as cells ("-" for baselines)."""
+    cov, ece = m.get("interval_coverage"), m.get("ece")
+    interval = m.get("interval")
+    cov_text = (f"{_ci(cov, 1, 100)} of {interval:.0%}" if cov and interval else "-")
+    return cov_text, (_ci(ece, 3) if ece else "-")
+
+
 def markdown(rows: list[dict[str, Any]]) -> str:
     """One table per protocol; the constant baseline's MAE on the same windows in each row."""
     out = []
@@ -137,21 +180,46 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             continue
         out.append(f"### Protocol `{protocol}`\n")
         out.append("| session | protocol | model | W | iterations | bin accuracy % | E cm | "
-                   "MAE cm [95% CI] | median cm | p90 cm | constant MAE cm (same windows) |")
-        out.append("|---|---|---|---|---|---|---|---|---|---|---|")
+                   "MAE cm [95% CI] | median cm | p90 cm | constant MAE cm (same windows) | "
+                   "MAE / constant | interval coverage % | ECE |")
+        out.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
         for r in sorted(sel, key=lambda r: (r["session"], r["adapt_s"], r["kind"] != "model",
                                             r["model"], r["iterations"])):
             m, c = r["metrics"], _constant_for(rows, r)
             const = _ci(c["mae_cm"]) if c else "n/a"
+            ratio = f"{m['mae_cm']['value'] / c['mae_cm']['value']:.2f}" if c else "n/a"
             its = r["iterations"] if r["kind"] == "model" else "-"
-            if getattr(MODELS.get(r["model"]), "closed_form", False):
+            if getattr(MODELS.get(r["model"]), "closed_form", False) or "recipe" in r:
                 its = "closed form"
             name = protocol + (f" (adapted on first {r['adapt_s']:g} s)" if r["adapt_s"] else "")
+            cov, ece = _stated(m)
             out.append(f"| {r['session']} | {name} | {r['model']} | {r['window']} | {its} | "
                        f"{_ci(m['bin_accuracy'], 1, 100)} | {m['e_cm']['value']:.2f} | "
                        f"{_ci(m['mae_cm'])} | {m['median_cm']['value']:.1f} | "
-                       f"{m['p90_cm']['value']:.1f} | {const} |")
+                       f"{m['p90_cm']['value']:.1f} | {const} | {ratio} | {cov} | {ece} |")
         out.append("")
+        per_session = [r for r in sel if r["kind"] == "model" and protocol == "loso"
+                       and r.get("sessions_constant")]
+        if per_session:
+            out.append(f"#### `{protocol}` per held-out session (each fold's training "
+                       "sessions named; a fold mixing row intervals is marked)\n")
+            out.append("| held out | model | adapted s | trained on | MAE cm [95% CI] | "
+                       "constant MAE cm | MAE / constant | interval coverage % | ECE |")
+            out.append("|---|---|---|---|---|---|---|---|---|")
+            for r in sorted(per_session, key=lambda r: (r["model"], r["adapt_s"])):
+                for name, m in sorted(r["sessions"].items()):
+                    c = r["sessions_constant"][name]
+                    fold = next((f for f in r["folds"] if name in f["description"]), {})
+                    trained = ", ".join(fold.get("train_sessions", [])) or "?"
+                    if fold.get("mixed_ticks"):
+                        trained += " (MIXED row intervals)"
+                    cov, ece = _stated(m)
+                    out.append(f"| {name} | {r['model']} | {r['adapt_s']:g} | {trained} "
+                               f"({fold.get('n_train_sessions', '?')}) | {_ci(m['mae_cm'])} | "
+                               f"{_ci(c['mae_cm'])} | "
+                               f"{m['mae_cm']['value'] / c['mae_cm']['value']:.2f} | "
+                               f"{cov} | {ece} |")
+            out.append("")
     return "\n".join(out)
 
 

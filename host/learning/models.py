@@ -132,7 +132,7 @@ class ContextRidge(nn.Module):
                  n_bins: int = DEFAULT_BINS, contexts: tuple[int, ...] = (1, 20, 100, 200, 400),
                  ridge_grid: tuple[float, ...] = (1.0, 100.0, 1000.0, 10000.0),
                  inner_folds: int = 4, top_k: int = 1,
-                 spreads: tuple[int, ...] = ()) -> None:
+                 spreads: tuple[int, ...] = (), log_distance: bool = False) -> None:
         super().__init__()
         # spreads (e.g. (20, 100)) were tried under blocked CV: 31.5 vs 31.6 cm mean MAE
         # over the three real sessions, so they are off by default.
@@ -145,6 +145,9 @@ class ContextRidge(nn.Module):
         self.ridge_grid = tuple(float(r) for r in ridge_grid)
         self.inner_folds = int(inner_folds)
         self.top_k = max(1, int(top_k))
+        # log_distance: regress log(d), the log-distance path-loss law's linear quantity
+        # (RSSI = A − 10·γ·log10 d), and return exp of it
+        self.log_distance = bool(log_distance)
         n_features = n_nodes * (len(self.contexts) + len(self.spreads))
         self.register_buffer("feature_mean", torch.zeros(n_features))
         self.register_buffer("feature_std", torch.ones(n_features))
@@ -163,7 +166,8 @@ class ContextRidge(nn.Module):
 
     def distance(self, x: torch.Tensor) -> torch.Tensor:
         f = (self.features(x) - self.feature_mean) / self.feature_std
-        return f @ self.weight + self.bias
+        out = f @ self.weight + self.bias
+        return torch.exp(out) if self.log_distance else out
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         d = self.distance(x)
@@ -194,14 +198,16 @@ class ContextRidge(nn.Module):
         """Choose features and penalty by inner blocked CV on (x, y_m), then refit on all."""
         with torch.no_grad():
             f = self.features(x).double().numpy()
-        y = np.asarray(y_m, dtype=np.float64)
+        y_m = np.asarray(y_m, dtype=np.float64)
+        y = np.log(np.maximum(y_m, 1e-3)) if self.log_distance else y_m
+        back = np.exp if self.log_distance else (lambda v: v)
         ticks = np.arange(len(y)) if end_tick is None else np.asarray(end_tick)
         folds = _inner_blocked_folds(ticks, self.inner_folds, purge=x.shape[1])
         scored = []
         for nodes, ctx, mask in self.candidate_masks():
             for lam in self.ridge_grid:
-                mae = np.mean([np.mean(np.abs(_ridge(f[tr][:, mask], y[tr], lam)(f[te][:, mask])
-                                              - y[te])) for tr, te in folds])
+                mae = np.mean([np.mean(np.abs(back(_ridge(f[tr][:, mask], y[tr], lam)(
+                    f[te][:, mask])) - y_m[te])) for tr, te in folds])
                 scored.append((float(mae), nodes, ctx, lam, mask))
         scored.sort(key=lambda c: c[0])
         best = scored[:self.top_k]
@@ -244,11 +250,154 @@ def _inner_blocked_folds(ticks: np.ndarray, n_folds: int,
     return folds
 
 
+class KernelFingerprint(nn.Module):
+    """RSSI fingerprinting by kernel regression on multi-scale running means.
+
+    Features: each node's mean over the last c ticks for each c in `contexts` (seconds
+    scale is set by whoever picks the contexts, see training.default_config). A window's
+    bin probabilities are the Gaussian-kernel-weighted share of stored training windows
+    in each bin (Nadaraya-Watson), mixed with a uniform floor `alpha` so no bin is ever
+    ruled out: p = (1 − α)·Σ_i w_i·onehot(bin_i) / Σ_i w_i + α / B, with
+    w_i = exp(−|f − f_i|² / 2h²) on standardised features and h² the squared distance
+    to the k-th nearest stored window (an adaptive bandwidth: wide where the training
+    windows are sparse, narrow where they are dense; the k-th distance is the same
+    whichever way ties among neighbours fall, so the exported graph matches).
+    Nonlinear where ridge is linear: the same distance can look different from
+    different places in the room, and the references' readings depend on where the
+    robot's body shadows them.
+
+    Which nodes (target only, or all) and k are chosen by inner blocked
+    cross-validation on the training windows (MAE of each window's median), like
+    ContextRidge. At most `max_stored` training windows are stored, evenly spread in
+    time (consecutive windows are near copies). The stored set's size is a constructor
+    argument (`n_stored`, written into build_kwargs after fitting) so a checkpoint
+    rebuilds the same shapes.
+    """
+
+    closed_form = True
+
+    def __init__(self, window: int = 400, n_nodes: int = DEFAULT_NODES,
+                 n_bins: int = DEFAULT_BINS, contexts: tuple[int, ...] = (100, 200, 400),
+                 neighbours: tuple[int, ...] = (25, 50, 100, 200, 400),
+                 alpha: float = 0.01, max_stored: int = 4000, inner_folds: int = 4,
+                 n_stored: int = 1, k: int = 1) -> None:
+        super().__init__()
+        if max(contexts) > window:
+            raise InputError(f"context {max(contexts)} ticks is longer than the window {window}")
+        self.contexts = tuple(int(c) for c in contexts)
+        self.n_nodes, self.n_bins = n_nodes, n_bins
+        self.neighbours = tuple(int(k) for k in neighbours)
+        self.alpha = float(alpha)
+        self.max_stored = int(max_stored)
+        self.inner_folds = int(inner_folds)
+        n_features = n_nodes * len(self.contexts)
+        self.register_buffer("feature_mean", torch.zeros(n_features))
+        self.register_buffer("feature_scale", torch.ones(n_features))  # 0 = unused feature
+        self.register_buffer("stored", torch.zeros(int(n_stored), n_features))
+        self.register_buffer("stored_onehot", torch.zeros(int(n_stored), n_bins))
+        self.k = int(k)  # chosen by fit_closed_form, then kept in build_kwargs
+        self.selected: dict[str, Any] = {}
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.cat([x[:, -c:, :].mean(dim=1) for c in self.contexts], dim=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        f = (self.features(x) - self.feature_mean) * self.feature_scale
+        d2 = ((f * f).sum(1, keepdim=True) + (self.stored * self.stored).sum(1)
+              - 2.0 * f @ self.stored.T).clamp_min(0.0)
+        k = min(self.k, self.stored.shape[0])
+        h2 = torch.topk(d2, k, dim=1, largest=False).values[:, -1:].clamp_min(1e-6)
+        score = -d2 / (2.0 * h2)
+        w = torch.exp(score - score.max(dim=1, keepdim=True).values)
+        share = (w @ self.stored_onehot) / w.sum(dim=1, keepdim=True)
+        return torch.log((1.0 - self.alpha) * share + self.alpha / self.n_bins)
+
+    def _masks(self) -> list[tuple[str, np.ndarray]]:
+        n, k = self.n_nodes, len(self.contexts)
+        target = np.zeros(n * k, bool)
+        target[np.arange(k) * n] = True
+        return [("target", target), ("all", np.ones(n * k, bool))]
+
+    @staticmethod
+    def _shares(f_query: np.ndarray, f_stored: np.ndarray, onehot: np.ndarray,
+                ks: tuple[int, ...]) -> list[np.ndarray]:
+        """For each k: (M, B) kernel shares of the stored windows' bins."""
+        out: list[list[np.ndarray]] = [[] for _ in ks]
+        for i in range(0, len(f_query), 1024):
+            q = f_query[i:i + 1024]
+            d2 = np.maximum((q * q).sum(1)[:, None] + (f_stored * f_stored).sum(1)[None]
+                            - 2.0 * q @ f_stored.T, 0.0)
+            part = np.sort(d2, axis=1)
+            for j, k in enumerate(ks):
+                h2 = np.maximum(part[:, min(k, d2.shape[1]) - 1:min(k, d2.shape[1])], 1e-6)
+                s = -d2 / (2 * h2)
+                w = np.exp(s - s.max(axis=1, keepdims=True))
+                out[j].append((w @ onehot) / w.sum(axis=1, keepdims=True))
+        return [np.concatenate(o) if o else np.zeros((0, onehot.shape[1])) for o in out]
+
+    def fit_closed_form(self, x: torch.Tensor, y_m: np.ndarray, centres: np.ndarray,
+                        end_tick: np.ndarray | None = None) -> None:
+        with torch.no_grad():
+            f = self.features(x).double().numpy()
+        y = np.asarray(y_m, dtype=np.float64)
+        centres = np.asarray(centres, dtype=np.float64)
+        width = centres[1] - centres[0] if len(centres) > 1 else 1.0
+        labels = np.clip(np.round((y - centres[0]) / width).astype(np.int64), 0,
+                         len(centres) - 1)
+        onehot = np.eye(len(centres))[labels]
+        mean, std = f.mean(axis=0), np.maximum(f.std(axis=0), 1e-6)
+        z = (f - mean) / std
+        ticks = np.arange(len(y)) if end_tick is None else np.asarray(end_tick)
+        folds = _inner_blocked_folds(ticks, self.inner_folds, purge=x.shape[1])
+        scored = []
+        for nodes, mask in self._masks():
+            zm = z * mask
+            maes = np.zeros(len(self.neighbours))
+            for tr, te in folds:
+                keep = _spread(tr, self.max_stored)
+                shares = self._shares(zm[te], zm[keep], onehot[keep], self.neighbours)
+                maes += [np.mean(np.abs(_median_of(sh, centres, width) - y[te])) / len(folds)
+                         for sh in shares]
+            scored += [(float(m), nodes, k, mask) for m, k in zip(maes, self.neighbours,
+                                                                   strict=True)]
+        scored.sort(key=lambda c: c[0])
+        mae, nodes, k, mask = scored[0]
+        keep = _spread(np.arange(len(y)), self.max_stored)
+        scale = mask / std
+        self.k = int(k)
+        self.selected = {"nodes": nodes, "k": int(k), "inner_cv_mae_cm": mae * 100,
+                         "stored": len(keep)}
+        self.stored = torch.as_tensor((f[keep] - mean) * scale, dtype=torch.float32)
+        self.stored_onehot = torch.as_tensor(onehot[keep], dtype=torch.float32)
+        for name, value in (("feature_mean", mean), ("feature_scale", scale)):
+            getattr(self, name).copy_(torch.as_tensor(np.asarray(value), dtype=torch.float32))
+        if hasattr(self, "build_kwargs"):
+            self.build_kwargs.update(n_stored=len(keep), k=int(k))
+
+
+def _spread(index: np.ndarray, at_most: int) -> np.ndarray:
+    """At most `at_most` of `index`, evenly spread."""
+    if len(index) <= at_most:
+        return index
+    return index[np.linspace(0, len(index) - 1, at_most).astype(np.int64)]
+
+
+def _median_of(share: np.ndarray, centres: np.ndarray, width: float) -> np.ndarray:
+    """Median of per-bin distributions, linear within the bin."""
+    cdf = np.cumsum(share, axis=1)
+    j = np.clip((cdf < 0.5).sum(axis=1), 0, share.shape[1] - 1)
+    rows = np.arange(len(share))
+    before = np.where(j > 0, cdf[rows, np.maximum(j - 1, 0)], 0.0)
+    frac = (0.5 - before) / np.maximum(share[rows, j], 1e-12)
+    return centres[j] - width / 2 + np.clip(frac, 0, 1) * width
+
+
 MODELS: dict[str, type[nn.Module]] = {
     "fcn": FCN,
     "cnn": CNN,
     "lstm": LSTM,
     "ctxridge": ContextRidge,
+    "kernelfp": KernelFingerprint,
 }
 
 

@@ -15,7 +15,12 @@ import torch
 from tqdm import tqdm
 
 from host.core.session import SessionError
-from host.core.tracker import TrackSettings, max_speed_from_track, posterior_summary, widen
+from host.core.tracker import (
+    TrackSettings,
+    max_speed_from_track,
+    posterior_summary,
+    stated_summary,
+)
 from host.learning.calibration import (
     SPREAD_GRID,
     FoldEvidence,
@@ -303,8 +308,9 @@ def calibrate(result: ProtocolResult) -> None:
     for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):
         f.temperature = window_t[k]
         if cfg.track:
-            s = posterior_summary(widen(posts[k], out_t[k]), e.edges_m, cfg.interval)
             out_t[k] *= f.bins.width_m  # bins -> metres
+            s = stated_summary(posts[k], e.edges_m,
+                               TrackSettings(output_spread_m=out_t[k], interval=cfg.interval))
             f.y_pred_m, f.confidence = s.distance_m, s.probability
         else:
             p = temper(e.probabilities, window_t[k])

@@ -12,6 +12,17 @@ Trust rules, checked per target and tick:
 - a window holding any value older than `max_age_s` gets no estimate (not a guess);
 - an estimate while some node has been silent longer than `stale_after_s` is
   marked degraded, naming the node.
+
+The estimate a target gets is the forward filter's (host.core.tracker): the model's
+bin probabilities are its evidence, the model's metadata gives the motion prior's
+speed and the calibration fitted on held-out folds; `distance_m` is the posterior
+median, `interval_lo_m`/`interval_hi_m` its stated central interval and `confidence`
+the posterior probability of the bin holding it. The model's own arg-max stays in
+`raw_distance_m`. A model whose metadata carries no calibration (exported before it
+was stored) is tracked uncalibrated (T = 1, speed 0.5 m/s): `calibrated` says so.
+A model trained relative to the references' level gets its input the same way: the
+mean of the reference readings since the first tick, frozen after the model's
+`reference_settle_s`, is subtracted from every column.
 """
 
 from __future__ import annotations
@@ -21,8 +32,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackSettings
 from host.link.ticks import TickAssembler
-from host.runtime.onnx_model import DistanceModel
+from host.runtime.onnx_model import DistanceModel, ModelMetadata
 
 STATUS_OK = 0
 STATUS_DEGRADED = 1
@@ -46,6 +58,9 @@ class TickResult:
     bin: np.ndarray  # (K,) int64, -1 without an estimate
     ages_s: np.ndarray  # (K, N) float32, age of each window column's latest reading
     reasons: dict[int, str] = field(default_factory=dict)  # row -> why degraded / none
+    raw_distance_m: np.ndarray | None = None  # (K,) the model's own arg-max distance
+    interval_lo_m: np.ndarray | None = None  # (K,) the stated central interval (tracked)
+    interval_hi_m: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.target_ids)
@@ -55,7 +70,8 @@ class LiveEstimator:
     """Readings in, `TickResult`s out; targets are learned from the stream."""
 
     def __init__(self, model: DistanceModel, stale_after_s: float = DEFAULT_STALE_AFTER_S,
-                 max_age_s: float = DEFAULT_MAX_AGE_S, target_ids: Sequence[int] = ()) -> None:
+                 max_age_s: float = DEFAULT_MAX_AGE_S, target_ids: Sequence[int] = (),
+                 track: bool = True, interval: float | None = None) -> None:
         if not 0 < stale_after_s <= max_age_s:
             raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
                              f"({max_age_s})")
@@ -75,6 +91,10 @@ class LiveEstimator:
         self._filled = 0  # ticks recorded so far (saturates at W)
         self._columns = np.zeros((0, model.meta.n_nodes), dtype=np.int64)
         self._ignored_before = 0  # unknown-node readings counted by replaced assemblers
+        self.settings, self.calibrated = track_settings(model.meta, interval)
+        self.tracker = BinTracker(model.meta.bin_edges_m, self.settings) if track else None
+        self._settle_s = float(model.meta.reference_settle_s)
+        self._level_sum, self._level_n, self._first_t = 0.0, 0, None
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
@@ -130,8 +150,21 @@ class LiveEstimator:
 
     # --- ticks ------------------------------------------------------------------------
 
+    def _reference_level(self, t_s: float, rssi: np.ndarray) -> float:
+        """The references' running mean level (0 for a model on raw dBm)."""
+        if self._settle_s <= 0:
+            return 0.0
+        if self._first_t is None:
+            self._first_t = t_s
+        refs = rssi[:len(self.reference_ids)]  # node_ids start with the references
+        if t_s - self._first_t <= self._settle_s and np.isfinite(refs).all():
+            self._level_sum += float(refs.mean())
+            self._level_n += 1
+        return self._level_sum / self._level_n if self._level_n else float("nan")
+
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
+        level = self._reference_level(t_s, rssi)
         self._rssi_hist[self._pos] = rssi
         self._age_hist[self._pos] = age
         self._pos = (self._pos + 1) % self.window
@@ -158,15 +191,39 @@ class LiveEstimator:
         distance = np.full(k, np.nan, dtype=np.float32)
         confidence = np.full(k, np.nan, dtype=np.float32)
         chosen = np.full(k, -1, dtype=np.int64)
+        raw = np.full(k, np.nan, dtype=np.float32)
+        lo, hi = raw.copy(), raw.copy()
         usable = np.flatnonzero(status != STATUS_NONE)
         if len(usable):
-            pred = self.model.predict(x[usable])  # the tick's one onnxruntime call
-            distance[usable] = pred.distance_m
-            confidence[usable] = pred.confidence
-            chosen[usable] = pred.bin
+            # the tick's one onnxruntime call
+            pred = self.model.predict(x[usable] - np.float32(level) if level else x[usable])
+            raw[usable] = pred.distance_m
+            if self.tracker is None:
+                distance[usable] = pred.distance_m
+                confidence[usable] = pred.confidence
+                chosen[usable] = pred.bin
+            else:
+                est = self.tracker.step(t_s, usable, pred.probabilities)
+                distance[usable] = est.distance_m
+                confidence[usable] = est.probability
+                chosen[usable] = est.bin
+                lo[usable], hi[usable] = est.lo_m, est.hi_m
         return TickResult(t_s=t_s, target_ids=np.array(self.target_ids, dtype=np.int64),
                           node_labels=self.node_labels, status=status, distance_m=distance,
-                          confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons)
+                          confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons,
+                          raw_distance_m=raw, interval_lo_m=lo, interval_hi_m=hi)
+
+    def describe_tracking(self) -> str:
+        """One line: how estimates are filtered and whether the calibration is fitted."""
+        if self.tracker is None:
+            return "unfiltered: the model's arg-max per window"
+        st = self.settings
+        how = (f"forward filter (max speed {st.max_speed_mps:.2f} m/s, "
+               f"{st.interval:.0%} interval)")
+        if self.calibrated:
+            return how + (f", calibrated on held-out folds: T = {st.temperature:g}, "
+                          f"spread {st.output_spread_m * 100:.1f} cm")
+        return how + ", UNCALIBRATED: the model carries no calibration (T = 1)"
 
     @property
     def node_labels(self) -> tuple[str, ...]:
@@ -195,3 +252,15 @@ class LiveEstimator:
         silent = [f"{names[j]} silent {now_age[j]:.2f} s"
                   for j in np.flatnonzero(now_age > self.stale_after_s)]
         return "degraded: " + ", ".join(silent)
+
+
+def track_settings(meta: ModelMetadata,
+                   interval: float | None = None) -> tuple[TrackSettings, bool]:
+    """The tracker's settings from a model's metadata, and whether they are calibrated."""
+    t = meta.tracking or {}
+    settings = TrackSettings(
+        max_speed_mps=float(t.get("max_speed_mps") or TrackSettings().max_speed_mps),
+        temperature=float(t.get("temperature") or 1.0),
+        output_spread_m=float(t.get("output_spread_m") or 0.0),
+        interval=float(interval or t.get("interval") or DEFAULT_INTERVAL))
+    return settings, "temperature" in t

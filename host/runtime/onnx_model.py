@@ -61,6 +61,13 @@ class ModelMetadata:
     constant_prediction_m: float | None = None
     distance_rule: str = DISTANCE_RULE
     format: int = METADATA_FORMAT
+    # The forward filter's settings and the calibration fitted on held-out folds
+    # (max_speed_mps, temperature, output_spread_m, interval, fitted_on); empty in files
+    # exported before it was stored: those run uncalibrated (T = 1), and say so.
+    tracking: dict[str, Any] = field(default_factory=dict)
+    # > 0: the graph's input is RSSI minus the references' mean level over the first
+    # this many seconds of the session (host.core.references); 0: raw dBm.
+    reference_settle_s: float = 0.0
 
     @property
     def n_nodes(self) -> int:
@@ -131,6 +138,16 @@ class ModelMetadata:
         if c is not None and not (isinstance(c, (int, float)) and np.isfinite(c) and c > 0):
             raise ModelError(f"model metadata constant_prediction_m={c!r} is not a positive "
                              "distance in metres")
+        if not isinstance(self.tracking, dict):
+            raise ModelError("model metadata tracking is not a JSON object")
+        for key in ("max_speed_mps", "temperature"):
+            v = self.tracking.get(key)
+            if v is not None and not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise ModelError(f"model metadata tracking.{key}={v!r} is not a positive number")
+        r = self.reference_settle_s
+        if not (isinstance(r, (int, float)) and np.isfinite(r) and r >= 0):
+            raise ModelError(f"model metadata reference_settle_s={r!r} is not a number of "
+                             "seconds >= 0")
         for name in ("norm_mean", "norm_std"):
             if len(getattr(self, name)) != self.n_nodes:
                 raise ModelError(f"model metadata {name} has {len(getattr(self, name))} "

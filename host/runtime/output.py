@@ -1,7 +1,9 @@
 """How estimates leave host.infer: live text lines, JSON lines, or a CSV file.
 
 One row per target per tick. Each row carries what a user needs to trust it:
-the distance, the probability of the chosen bin, the bin and its range, the
+the distance (the forward filter's estimate), its stated central interval
+(interval_low_m / interval_high_m), the model's own unfiltered arg-max
+(raw_distance_m), the probability of the chosen bin, the bin and its range, the
 age of every node's latest reading, and the status (ok / degraded / none) with
 the reason when it is not ok. When the source has ground truth, the truth
 target's rows also carry the camera distance, the running MAE and, beside it,
@@ -37,6 +39,10 @@ class TruthColumns:
 NO_TRUTH = TruthColumns(None, math.nan, RunningComparison(None))
 
 
+def _rounded(values: np.ndarray | None, nan: np.ndarray) -> list[float]:
+    return np.round((nan if values is None else values).astype(np.float64), 4).tolist()
+
+
 def _num(value: float, digits: int) -> float | None:
     return None if not math.isfinite(value) else round(float(value), digits)
 
@@ -56,6 +62,10 @@ class TickRows:
         self.distance = np.round(result.distance_m.astype(np.float64), 4).tolist()
         self.confidence = np.round(result.confidence.astype(np.float64), 4).tolist()
         self.bin = result.bin.tolist()
+        nan = np.full(len(result.target_ids), np.nan)
+        self.raw = _rounded(result.raw_distance_m, nan)
+        self.interval_low = _rounded(result.interval_lo_m, nan)
+        self.interval_high = _rounded(result.interval_hi_m, nan)
         self.low = np.round(edges[chosen], 4).tolist()
         self.high = np.round(edges[chosen + 1], 4).tolist()
         self._ages = np.round(result.ages_s.astype(np.float64), 3)
@@ -83,6 +93,9 @@ class TickRows:
             "bin": self.bin[row] if has else None,
             "bin_low_m": self.low[row] if has else None,
             "bin_high_m": self.high[row] if has else None,
+            "interval_low_m": _finite(self.interval_low[row]) if has else None,
+            "interval_high_m": _finite(self.interval_high[row]) if has else None,
+            "raw_distance_m": _finite(self.raw[row]) if has else None,
             "ages_s": {(str(target) if label == "target" else label): _finite(a)
                        for label, a in zip(self.labels, self.ages[row], strict=True)},
             "reason": self.reasons.get(row),
@@ -126,9 +139,12 @@ class TextWriter(EstimateWriter):
         head = f"{rows.t_s:8.2f} s  target {target}"
         if rows.status[row] == STATUS_NONE:
             return f"{head}  no estimate: {rows.reasons.get(row, '')}  | age {ages} s\n"
-        text = (f"{head}  {rows.distance[row]:5.2f} m  p={rows.confidence[row]:.2f}  "
-                f"bin {rows.bin[row]:2d} [{rows.low[row]:.2f}, {rows.high[row]:.2f}) m  "
-                f"| age {ages} s")
+        text = f"{head}  {rows.distance[row]:5.2f} m  "
+        if math.isfinite(rows.interval_low[row]):
+            text += f"[{rows.interval_low[row]:.2f}, {rows.interval_high[row]:.2f}] m  "
+        text += (f"p={rows.confidence[row]:.2f}  "
+                 f"bin {rows.bin[row]:2d} [{rows.low[row]:.2f}, {rows.high[row]:.2f}) m  "
+                 f"| age {ages} s")
         if truth.applies(target) and math.isfinite(truth.truth_m):
             text += f"  | truth {truth.truth_m:.2f} m"
         if truth.applies(target) and truth.error.count:
@@ -172,6 +188,8 @@ class JsonLinesWriter(EstimateWriter):
         special = result.status != STATUS_OK
         special |= ~np.isfinite(result.ages_s).all(axis=1)
         special |= ~(np.isfinite(result.distance_m) & np.isfinite(result.confidence))
+        for extra in (result.raw_distance_m, result.interval_lo_m, result.interval_hi_m):
+            special |= np.ones(len(special), bool) if extra is None else ~np.isfinite(extra)
         if truth.target_id is not None:
             special |= result.target_ids == truth.target_id
         return sorted({*np.flatnonzero(special).tolist(), *rows.reasons})
@@ -187,11 +205,13 @@ class JsonLinesWriter(EstimateWriter):
         ages = ", ".join(f'"{key}": %r' for key in age_keys)
         template = ('{"t_s": ' + repr(rows.t_s) + ', "target": %d, "status": "ok", '
                     '"distance_m": %r, "confidence": %r, "bin": %d, "bin_low_m": %r, '
-                    '"bin_high_m": %r, "ages_s": {' + ages + '}, "reason": null, '
+                    '"bin_high_m": %r, "interval_low_m": %r, "interval_high_m": %r, '
+                    '"raw_distance_m": %r, "ages_s": {' + ages + '}, "reason": null, '
                     '"truth_m": null, "running_mae_m": null, '
                     '"running_constant_mae_m": null}\n')
         columns: list[list] = [rows.target, rows.distance, rows.confidence, rows.bin,
-                               rows.low, rows.high]
+                               rows.low, rows.high, rows.interval_low, rows.interval_high,
+                               rows.raw]
         for key, ages_of_node in zip(age_keys, rows.age_columns(), strict=True):
             if key == "%d":  # the target's own id is its age key: filled in twice
                 columns.append(rows.target)
@@ -206,12 +226,16 @@ class JsonLinesWriter(EstimateWriter):
         reason = rows.reasons.get(row)
         if status == STATUS_NONE:
             estimate = ('"distance_m": null, "confidence": null, "bin": null, '
-                        '"bin_low_m": null, "bin_high_m": null')
+                        '"bin_low_m": null, "bin_high_m": null, "interval_low_m": null, '
+                        '"interval_high_m": null, "raw_distance_m": null')
         else:
             estimate = (f'"distance_m": {_json_num(rows.distance[row])}, '
                         f'"confidence": {_json_num(rows.confidence[row])}, '
                         f'"bin": {rows.bin[row]}, "bin_low_m": {rows.low[row]!r}, '
-                        f'"bin_high_m": {rows.high[row]!r}')
+                        f'"bin_high_m": {rows.high[row]!r}, '
+                        f'"interval_low_m": {_json_num(rows.interval_low[row])}, '
+                        f'"interval_high_m": {_json_num(rows.interval_high[row])}, '
+                        f'"raw_distance_m": {_json_num(rows.raw[row])}')
         mine = truth.applies(target)
         truth_m = _json_num(_num(truth.truth_m, 4) if mine else None)
         mae = _json_num(_num(truth.error.model.mae_m, 4) if mine else None)
@@ -236,7 +260,8 @@ class CsvWriter(EstimateWriter):
         self._csv = csv.writer(stream, lineterminator="\n")
         self._csv.writerow(["t_s", "target", "status", "distance_m", "confidence", "bin",
                             *(f"age_{label}" for label in node_labels), "truth_m",
-                            "running_mae_m", "running_constant_mae_m", "reason"])
+                            "running_mae_m", "running_constant_mae_m", "reason",
+                            "interval_low_m", "interval_high_m", "raw_distance_m"])
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
         rows = TickRows(result, self.edges)
@@ -247,7 +272,8 @@ class CsvWriter(EstimateWriter):
                                 _cell(d["confidence"]), _cell(d["bin"]),
                                 *(_cell(a) for a in ages), _cell(d["truth_m"]),
                                 _cell(d["running_mae_m"]), _cell(d["running_constant_mae_m"]),
-                                _cell(d["reason"])])
+                                _cell(d["reason"]), _cell(d["interval_low_m"]),
+                                _cell(d["interval_high_m"]), _cell(d["raw_distance_m"])])
         self.stream.flush()
 
 

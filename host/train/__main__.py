@@ -1,6 +1,14 @@
 """Train a distance model under a named protocol and write a run directory.
 
     python -m host.train --data DIR --model lstm --protocol paper --out runs/lstm
+    python -m host.train --data DIR --out runs/default     # the default recipe
+
+With no --model, the default recipe is trained (training.default_config; see
+docs/evaluation.md): ContextRidge on running means over 0.12 to 48 s, every link
+relative to the references' level over the first 60 s, the forward filter on top,
+its temperatures fitted on the protocol's held-out folds and stored with the model,
+and the shipped model refitted on every window (--refit is implied). The paper's
+models stay available by name.
 
 `--data` is a session directory, a directory of sessions, or one of the authors'
 CSV files (imported on the fly). The run directory holds:
@@ -28,6 +36,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from host.core.cli import make_parser, run_tool
 from host.core.errors import InputError
 from host.learning.checkpoint import save_run
@@ -35,9 +45,11 @@ from host.learning.dataset import DEFAULT_WINDOW
 from host.learning.models import MODELS
 from host.learning.splits import PROTOCOLS
 from host.learning.training import (
+    DEFAULT_RECIPE,
     LR_SCHEDULES,
     MODEL_WINDOWS,
     TrainConfig,
+    default_config,
     load_windows,
     run_protocol,
     set_determinism,
@@ -66,7 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = make_parser(TOOL, __doc__)
     p.add_argument("--data", required=True,
                    help="session dir, dir of sessions, or an authors' CSV file")
-    p.add_argument("--model", default=d.model, choices=sorted(MODELS))
+    p.add_argument("--model", default=DEFAULT_RECIPE, choices=[DEFAULT_RECIPE, *sorted(MODELS)],
+                   help="a model, or the default recipe (see above)")
     p.add_argument("--protocol", default=d.protocol, choices=PROTOCOLS)
     p.add_argument("--iterations", type=int, default=d.iterations)
     p.add_argument("--batch-size", type=int, default=d.batch_size)
@@ -105,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
+    if args.model == DEFAULT_RECIPE:
+        return _train_default(args)
     cfg = TrainConfig(model=args.model, model_kwargs=_parse_kwargs(args.set),
                       protocol=args.protocol, iterations=args.iterations,
                       batch_size=args.batch_size, lr=args.lr,
@@ -115,12 +130,31 @@ def _train(args: argparse.Namespace) -> int:
                       adapt_s=args.adapt_s, loso_groups=args.loso_groups,
                       refit=args.refit, eval_every=args.eval_every,
                       threads=args.threads)
+    return _run(args, cfg)
+
+
+def _train_default(args: argparse.Namespace) -> int:
+    """The default recipe: its contexts follow the data's tick, so read the data first."""
+    from host.learning.dataset import load_sessions, prepare_session
+
+    series = [prepare_session(s, args.kernel) for s in load_sessions(args.data)]
+    tick = float(np.median([s.tick_s for s in series]))
+    cfg = default_config(tick, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
+                         n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
+                         loso_groups=args.loso_groups, refit=True, threads=args.threads)
+    if args.window:
+        raise InputError("--window does not apply to the default recipe (its window is "
+                         "48 s of the data's ticks)")
+    return _run(args, cfg)
+
+
+def _run(args: argparse.Namespace, cfg: TrainConfig) -> int:
     set_determinism(cfg.seed, cfg.threads)
-    series, windows = load_windows(args.data, cfg.window, cfg.kernel)
+    series, windows = load_windows(args.data, cfg.window, cfg.kernel, cfg.reference_settle_s)
     result = run_protocol(windows, cfg)
     metrics = summarise(result, cfg.seed)
     save_run(args.out, result, series, metrics, plots=not args.no_plots)
-    print(summary_line(cfg.model, cfg.protocol, metrics["overall"], metrics["constant"])
+    print(summary_line(cfg.name, cfg.protocol, metrics["overall"], metrics["constant"])
           + f"  -> {args.out}")
     return 0
 
@@ -131,8 +165,13 @@ def summary_line(model: str, protocol: str, scores: dict[str, Any],
     def pair(key: str, fmt: str) -> str:
         return (f"{format(scores[key]['value'], fmt)} (constant "
                 f"{format(constant[key]['value'], fmt)})")
-    return (f"{model} [{protocol}] bin accuracy {pair('bin_accuracy', '.1%')}  "
+    line = (f"{model} [{protocol}] bin accuracy {pair('bin_accuracy', '.1%')}  "
             f"E {pair('e_cm', '.2f')} cm  MAE {pair('mae_cm', '.1f')} cm")
+    cov = scores.get("interval_coverage")
+    if cov:
+        line += (f"  {scores['interval']:.0%} interval covers {cov['value']:.1%}  "
+                 f"ECE {scores['ece']['value']:.3f}")
+    return line
 
 
 if __name__ == "__main__":
