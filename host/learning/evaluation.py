@@ -44,7 +44,7 @@ def recipe_config(name: str, series: list[SessionSeries], base: TrainConfig,
         over = {"reference_settle_s": 0.0, "recipe": name} if name == "default-noref" else {}
         return default_config(tick, protocol=protocol, adapt_s=adapt_s, seed=base.seed,
                               threads=base.threads, kernel=base.kernel,
-                              adapt_method="offset", **over)
+                              **over)
     return replace(base, model=name, protocol=protocol, adapt_s=adapt_s,
                    iterations=iterations.get(name, base.iterations),
                    window=MODEL_WINDOWS.get(name, DEFAULT_WINDOW))

@@ -375,6 +375,41 @@ class KernelFingerprint(nn.Module):
             self.build_kwargs.update(n_stored=len(keep), k=int(k))
 
 
+class Blend(nn.Module):
+    """An even mixture of two model families' bin probabilities: ContextRidge (linear in
+    the running means, extrapolates) and KernelFingerprint (nonlinear, bounded by what
+    it has seen). Neither is tuned to the other: p = ½·softmax(ridge) + ½·softmax(kfp).
+    `ridge` and `fingerprint` are the two models' keyword arguments."""
+
+    closed_form = True
+
+    def __init__(self, window: int = 400, n_nodes: int = DEFAULT_NODES,
+                 n_bins: int = DEFAULT_BINS, ridge: dict[str, Any] | None = None,
+                 fingerprint: dict[str, Any] | None = None) -> None:
+        super().__init__()
+        def kw(d: dict[str, Any] | None) -> dict[str, Any]:
+            return {k: tuple(v) if isinstance(v, list) else v for k, v in (d or {}).items()}
+        self.ridge = ContextRidge(window, n_nodes, n_bins, **kw(ridge))
+        self.fingerprint = KernelFingerprint(window, n_nodes, n_bins, **kw(fingerprint))
+        self.selected: dict[str, Any] = {}
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        p = 0.5 * torch.softmax(self.ridge(x), dim=1) + 0.5 * torch.softmax(
+            self.fingerprint(x), dim=1)
+        return torch.log(p)
+
+    def fit_closed_form(self, x: torch.Tensor, y_m: np.ndarray, centres: np.ndarray,
+                        end_tick: np.ndarray | None = None) -> None:
+        self.ridge.fit_closed_form(x, y_m, centres, end_tick)
+        self.fingerprint.build_kwargs = {}
+        self.fingerprint.fit_closed_form(x, y_m, centres, end_tick)
+        self.selected = {"ridge": self.ridge.selected, "fingerprint": self.fingerprint.selected}
+        if hasattr(self, "build_kwargs"):
+            fp = dict(self.build_kwargs.get("fingerprint") or {})
+            fp.update(self.fingerprint.build_kwargs)
+            self.build_kwargs["fingerprint"] = fp
+
+
 def _spread(index: np.ndarray, at_most: int) -> np.ndarray:
     """At most `at_most` of `index`, evenly spread."""
     if len(index) <= at_most:
@@ -398,6 +433,7 @@ MODELS: dict[str, type[nn.Module]] = {
     "lstm": LSTM,
     "ctxridge": ContextRidge,
     "kernelfp": KernelFingerprint,
+    "blend": Blend,
 }
 
 

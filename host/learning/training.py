@@ -54,6 +54,9 @@ DEFAULT_RECIPE = "default"
 # The default recipe's ctxridge contexts in seconds: the latest reading, then running
 # means over 2.4, 12, 24 and 48 s (at 0.12 s ticks: 1, 20, 100, 200, 400 ticks).
 DEFAULT_CONTEXTS_S = (0.12, 2.4, 12.0, 24.0, 48.0)
+# ... and the fingerprint's: the longer running means only (single readings are noise
+# to a nearest-neighbour distance)
+FINGERPRINT_CONTEXTS_S = (12.0, 24.0, 48.0)
 DEFAULT_SETTLE_S = 60.0
 # Models whose input is not the paper's 20-tick window (see docs/evaluation.md).
 MODEL_WINDOWS = {"ctxridge": 400}
@@ -96,10 +99,16 @@ class TrainConfig:
 
 
 def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
-    """The recipe a lab gets by default: ctxridge on running means in seconds, every
-    link relative to the references' level, the forward filter on top."""
-    contexts = sorted({max(1, int(round(c / tick_s))) for c in DEFAULT_CONTEXTS_S})
-    base = dict(model="ctxridge", model_kwargs={"contexts": contexts}, window=max(contexts),
+    """The recipe a lab gets by default: an even blend of ContextRidge and kernel
+    fingerprinting on running means in seconds (models.Blend), every link relative to
+    the references' level, the forward filter on top."""
+    def ticks(seconds: tuple[float, ...]) -> list[int]:
+        return sorted({max(1, int(round(c / tick_s))) for c in seconds})
+    contexts = ticks(DEFAULT_CONTEXTS_S)
+    base = dict(model="blend", model_kwargs={"ridge": {"contexts": contexts},
+                                             "fingerprint": {"contexts": ticks(
+                                                 FINGERPRINT_CONTEXTS_S)}},
+                window=max(contexts), adapt_method="offset",
                 recipe=DEFAULT_RECIPE, track=True, reference_settle_s=DEFAULT_SETTLE_S,
                 iterations=0)
     return TrainConfig(**{**base, **overrides})
