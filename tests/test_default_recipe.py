@@ -1,0 +1,99 @@
+"""The default recipe end to end: host.train with no --model, export with the tracker's
+calibration in the metadata, the live estimator's filtered estimate with its interval,
+and host.evaluate's `default` rows with coverage and ECE beside the constant."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_dataset import write_synthetic_session
+
+from export.__main__ import export
+from host.evaluate.__main__ import main as evaluate_main
+from host.runtime.estimator import STATUS_NONE, LiveEstimator
+from host.runtime.onnx_model import load_model
+from host.train.__main__ import main as train_main
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("default-data")
+    write_synthetic_session(root / "day0", n_ticks=5000, seed=0)
+    return root
+
+
+@pytest.fixture(scope="module")
+def default_model(data_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    base = tmp_path_factory.mktemp("default-run")
+    run = base / "run"
+    assert train_main(["--data", str(data_dir), "--no-plots", "--threads", "1",
+                       "--out", str(run)]) == 0
+    out = base / "default.onnx"
+    export(run, out, data_dir)
+    return out
+
+
+def test_default_recipe_ships_its_calibration_and_reference_level(default_model: Path) -> None:
+    model = load_model(default_model, threads=1)
+    meta = model.meta
+    assert meta.model_name == "blend" and meta.protocol == "blocked"
+    assert meta.window == 400  # 48 s of 0.12 s ticks
+    t = meta.tracking
+    assert t["tracked"] and t["interval"] == 0.8 and t["temperature"] >= 1
+    assert t["max_speed_mps"] > 0 and t["output_spread_m"] >= 0
+    assert meta.reference_settle_s == 60.0
+    cov = meta.metrics["interval_coverage"]
+    assert 0 <= cov["lo"] <= cov["value"] <= cov["hi"] <= 1
+    assert "constant_baseline" in meta.metrics
+
+
+def test_live_estimate_is_filtered_and_stated_with_its_interval(default_model: Path) -> None:
+    model = load_model(default_model, threads=1)
+    est = LiveEstimator(model, target_ids=[0])
+    assert est.calibrated and "calibrated on held-out folds" in est.describe_tracking()
+    rng = np.random.default_rng(0)
+    tick = model.meta.tick_s
+    results = []
+    for k in range(600):  # 72 s: past the 60 s the level is taken over
+        t = k * tick
+        est.add(t, 0, float(-46 + rng.normal(0, 1)), is_target=True)
+        for ref in (1, 2, 3, 4):
+            est.add(t, ref, float(-60 + rng.normal(0, 1)))
+        results.append(est.tick(t + tick / 2))
+    assert results[0].status[0] == STATUS_NONE  # filling the window
+    last = results[-1]
+    d, lo, hi = last.distance_m[0], last.interval_lo_m[0], last.interval_hi_m[0]
+    assert lo <= d <= hi and hi > lo
+    assert np.isfinite(last.raw_distance_m[0]) and 0 < last.confidence[0] <= 1
+    # The references' level was taken over the first 60 s, then frozen.
+    assert abs(est._level_n - 60 / tick) <= 1
+
+
+def test_uncalibrated_models_are_tracked_and_say_so(default_model: Path) -> None:
+    model = load_model(default_model, threads=1)
+    model.meta.tracking = {}
+    est = LiveEstimator(model, target_ids=[0])
+    assert not est.calibrated and "UNCALIBRATED" in est.describe_tracking()
+    assert est.settings.temperature == 1.0
+    raw = LiveEstimator(model, target_ids=[0], track=False)
+    assert raw.tracker is None
+
+
+def test_evaluate_default_rows_carry_coverage_and_ece(data_dir: Path, tmp_path: Path) -> None:
+    js, out = tmp_path / "rows.json", tmp_path / "report.md"
+    assert evaluate_main(["--data", str(data_dir), "--protocols", "blocked", "--models",
+                          "default", "--baselines", "constant", "--threads", "1", "--quiet",
+                          "--json", str(js), "--out", str(out)]) == 0
+    rows = json.loads(js.read_text())
+    row = next(r for r in rows if r["model"] == "default")
+    m = row["metrics"]
+    assert m["interval"] == 0.8
+    for key in ("interval_coverage", "ece"):
+        assert m[key]["lo"] <= m[key]["value"] <= m[key]["hi"]
+    assert row["recipe"]["track"] and "metrics_untracked" in row
+    assert any(r["model"] == "constant" and r["window"] == row["window"] for r in rows)
+    line = next(x for x in out.read_text().splitlines() if "| default |" in x)
+    assert "of 80%" in line

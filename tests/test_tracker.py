@@ -1,0 +1,159 @@
+"""The forward filter over bins, its calibration, and the metrics that check it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from host.core.tracker import (
+    BinTracker,
+    TrackSettings,
+    blur_matrix,
+    max_speed_from_track,
+    motion_kernel,
+    posterior_summary,
+    stated_summary,
+    track_sequence,
+)
+from host.learning.calibration import (
+    FoldEvidence,
+    cross_fit,
+    temper,
+    window_nll,
+)
+from host.learning.dataset import DistanceBins
+from host.learning.metrics import WindowErrors, expected_calibration_error, summarise_errors
+
+EDGES = np.linspace(1.0, 3.0, 31)
+CENTRES = (EDGES[:-1] + EDGES[1:]) / 2
+WIDTH = EDGES[1] - EDGES[0]
+
+
+def _walk(n: int, tick: float, speed: float, seed: int = 0) -> np.ndarray:
+    """A robot sweeping back and forth across the range at `speed`."""
+    t = np.arange(n) * tick
+    phase = (t * speed) % 3.6
+    return 1.1 + np.where(phase < 1.8, phase, 3.6 - phase)
+
+
+def _noisy_evidence(truth: np.ndarray, sd_m: float, seed: int = 0) -> np.ndarray:
+    """Each window's probabilities: a Gaussian of sd_m around a noisy reading of the truth."""
+    rng = np.random.default_rng(seed)
+    reading = truth + rng.normal(0, sd_m, len(truth))
+    logp = -0.5 * ((CENTRES[None, :] - reading[:, None]) / sd_m) ** 2
+    p = np.exp(logp - logp.max(axis=1, keepdims=True))
+    return p / p.sum(axis=1, keepdims=True)
+
+
+def test_motion_kernel_is_stochastic_and_reaches_as_far_as_the_speed_allows() -> None:
+    k = motion_kernel(reach_bins=2.0, n_bins=30, floor=0.0)
+    assert np.allclose(k.sum(axis=0), 1.0)
+    assert k[15, 15] == k.max(axis=0)[15]  # staying put is the likeliest
+    assert k[17, 15] > 0 and k[18, 15] == 0  # 2 bins of reach (a bin's position inside)
+    wide = motion_kernel(reach_bins=6.0, n_bins=30, floor=0.0)
+    assert wide[21, 15] > 0 and wide[15, 15] < k[15, 15]
+    floored = motion_kernel(reach_bins=0.0, n_bins=30)
+    assert floored.min() > 0  # a wrong lock can always be left
+
+
+def test_filter_beats_the_window_estimate_on_a_moving_target() -> None:
+    tick, speed = 0.12, 0.3
+    truth = _walk(3000, tick, speed)
+    probs = _noisy_evidence(truth, sd_m=0.35)
+    t = np.arange(len(truth)) * tick
+    raw = posterior_summary(probs, EDGES, 0.8).distance_m
+    raw_mae = np.mean(np.abs(raw - truth))
+    maes = {}
+    for v in (speed * 1.2, speed * 3):
+        post = track_sequence(probs, t, EDGES, TrackSettings(max_speed_mps=v))
+        tracked = posterior_summary(post, EDGES, 0.8).distance_m
+        maes[v] = np.mean(np.abs(tracked - truth))
+    # A random-walk prior lags a target that keeps its heading: at the true top speed
+    # it gains little, with headroom it averages the noise away (docs/evaluation.md).
+    assert maes[speed * 1.2] < raw_mae
+    assert maes[speed * 3] < 0.75 * raw_mae
+    # It follows the sweeps rather than sitting in the middle.
+    assert np.percentile(tracked, 95) - np.percentile(tracked, 5) > 0.8 * (
+        np.percentile(truth, 95) - np.percentile(truth, 5))
+
+
+def test_targets_are_filtered_independently_and_alike() -> None:
+    truth = _walk(400, 0.12, 0.3)
+    a, b = _noisy_evidence(truth, 0.3, seed=1), _noisy_evidence(truth[::-1], 0.3, seed=2)
+    settings = TrackSettings(max_speed_mps=0.4)
+    both = BinTracker(EDGES, settings)
+    single_a, single_b = BinTracker(EDGES, settings), BinTracker(EDGES, settings)
+    for i in range(len(truth)):
+        est = both.step(i * 0.12, np.array([0, 1]), np.stack([a[i], b[i]]))
+        ea = single_a.step(i * 0.12, np.array([0]), a[i:i + 1])
+        eb = single_b.step(i * 0.12, np.array([0]), b[i:i + 1])
+        assert est.distance_m[0] == pytest.approx(ea.distance_m[0])
+        assert est.distance_m[1] == pytest.approx(eb.distance_m[0])
+    # A target that joins late starts from the prior, the others are untouched.
+    before = both.post[:2].copy()
+    both.step(len(truth) * 0.12, np.array([2]), a[:1])
+    assert np.array_equal(both.post[:2], before) and len(both.post) == 3
+
+
+def test_summary_interval_holds_the_median_and_the_stated_mass() -> None:
+    post = np.zeros((1, 30))
+    post[0, 10:20] = 0.1  # uniform over bins 10..19
+    s = posterior_summary(post, EDGES, 0.8)
+    assert s.distance_m[0] == pytest.approx(EDGES[15])
+    assert s.lo_m[0] == pytest.approx(EDGES[11]) and s.hi_m[0] == pytest.approx(EDGES[19])
+    assert s.probability[0] == pytest.approx(0.1)
+    wide = stated_summary(post, EDGES, TrackSettings(output_spread_m=3 * WIDTH))
+    assert wide.distance_m[0] == pytest.approx(s.distance_m[0])  # estimate unchanged
+    assert wide.lo_m[0] < s.lo_m[0] and wide.hi_m[0] > s.hi_m[0]
+    blur = blur_matrix(30, 2.0)
+    assert np.allclose(blur.sum(axis=0), 1.0) and blur[0, 0] > blur[1, 0]  # end keeps mass
+
+
+def test_speed_from_the_track_is_the_robots_not_the_cameras_jitter() -> None:
+    t = np.arange(5000) * 0.12
+    d = _walk(5000, 0.12, 0.25) + np.random.default_rng(0).normal(0, 0.01, 5000)
+    assert max_speed_from_track(t, d) == pytest.approx(0.25, rel=0.25)
+
+
+def test_temperature_fitted_on_held_out_folds_makes_an_overconfident_model_honest() -> None:
+    truth = _walk(6000, 0.12, 0.3)
+    t = np.arange(len(truth)) * 0.12
+    # Says sd 0.1 m while its readings are off by 0.3 m: overconfident.
+    rng = np.random.default_rng(3)
+    reading = truth + rng.normal(0, 0.3, len(truth))
+    logp = -0.5 * ((CENTRES[None, :] - reading[:, None]) / 0.1) ** 2
+    p = np.exp(logp - logp.max(axis=1, keepdims=True))
+    p /= p.sum(axis=1, keepdims=True)
+    folds = [FoldEvidence(p[i::3], truth[i::3], t[i::3], np.zeros(2000), EDGES)
+             for i in range(3)]
+    per_fold, shipped = cross_fit([window_nll(f) for f in folds])
+    assert shipped > 3 and all(x > 3 for x in per_fold)
+    bins = DistanceBins(EDGES)
+
+    def coverage(probs: np.ndarray) -> float:
+        s = posterior_summary(probs, EDGES, 0.8)
+        return float(np.mean((truth >= s.lo_m) & (truth <= s.hi_m)))
+
+    assert coverage(p) < 0.5
+    assert coverage(temper(p, shipped)) == pytest.approx(0.8, abs=0.07)
+    # ECE says the same: large before, small after.
+    chosen = bins.label(posterior_summary(p, EDGES, 0.8).distance_m)
+    hit = chosen == bins.label(truth)
+    before = expected_calibration_error(p[np.arange(len(p)), chosen], hit)
+    q = temper(p, shipped)
+    after = expected_calibration_error(q[np.arange(len(q)), chosen], hit)
+    assert before > 0.2 and after < 0.08
+
+
+def test_metrics_carry_coverage_and_ece_with_intervals_only_when_stated() -> None:
+    bins = DistanceBins(EDGES)
+    y = np.linspace(1.2, 2.8, 500)
+    plain = summarise_errors(WindowErrors.of(y, y + 0.05, bins), n_boot=50)
+    assert plain.interval_coverage is None and plain.ece is None
+    stated = WindowErrors.of(y, y + 0.05, bins, lo_m=y - 0.1, hi_m=y + 0.01,
+                             confidence=np.full(500, 0.3), interval=0.8)
+    r = summarise_errors(stated, n_boot=50)
+    assert r.interval_coverage.value == 1.0 and r.interval == 0.8
+    assert r.ece.lo <= r.ece.value <= r.ece.hi
+    mixed = WindowErrors.concat([stated, WindowErrors.of(y, y, bins)])
+    assert summarise_errors(mixed, n_boot=20).interval_coverage is None  # not all stated
