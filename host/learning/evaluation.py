@@ -36,6 +36,17 @@ from host.learning.training import (
 RECIPES = (DEFAULT_RECIPE, "default-noref")
 
 
+def same_interval_groups(series: list[SessionSeries]) -> list[tuple[str, list[SessionSeries]]]:
+    """loso groups of the sessions that share a row interval, when that is not all of them:
+    a fold that trains on 1.05 s rows and tests on 0.12 s rows is not a lab's case (its
+    sessions share one tick), so those folds are also reported apart."""
+    by_tick: dict[float, list[SessionSeries]] = {}
+    for s in series:
+        by_tick.setdefault(round(s.tick_s, 2), []).append(s)
+    return [(f"sessions with {tick:g} s rows", group) for tick, group in sorted(by_tick.items())
+            if 1 < len(group) < len(series)]
+
+
 def recipe_config(name: str, series: list[SessionSeries], base: TrainConfig,
                   protocol: str, adapt_s: float, iterations: dict[str, int]) -> TrainConfig:
     """The configuration `name` (a model or a recipe) trains with on `series`."""
@@ -118,6 +129,7 @@ def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list
                             for a in (adapts if p == "loso" else [0.0])]:
         if protocol == "loso":
             groups = [("all sessions", all_series)] if len(all_series) > 1 else []
+            groups += same_interval_groups(all_series)
         else:
             groups = [(s.name, [s]) for s in all_series]
         for label, series in groups:
@@ -203,10 +215,12 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         if per_session:
             out.append(f"#### `{protocol}` per held-out session (each fold's training "
                        "sessions named; a fold mixing row intervals is marked)\n")
-            out.append("| held out | model | adapted s | trained on | MAE cm [95% CI] | "
-                       "constant MAE cm | MAE / constant | interval coverage % | ECE |")
-            out.append("|---|---|---|---|---|---|---|---|---|")
-            for r in sorted(per_session, key=lambda r: (r["model"], r["adapt_s"])):
+            out.append("| sessions | held out | model | adapted s | trained on | "
+                       "MAE cm [95% CI] | constant MAE cm | MAE / constant | "
+                       "interval coverage % | ECE |")
+            out.append("|---|---|---|---|---|---|---|---|---|---|")
+            for r in sorted(per_session, key=lambda r: (r["session"], r["model"],
+                                                        r["adapt_s"])):
                 for name, m in sorted(r["sessions"].items()):
                     c = r["sessions_constant"][name]
                     fold = next((f for f in r["folds"] if name in f["description"]), {})
@@ -214,7 +228,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                     if fold.get("mixed_ticks"):
                         trained += " (MIXED row intervals)"
                     cov, ece = _stated(m)
-                    out.append(f"| {name} | {r['model']} | {r['adapt_s']:g} | {trained} "
+                    out.append(f"| {r['session']} | {name} | {r['model']} | "
+                               f"{r['adapt_s']:g} | {trained} "
                                f"({fold.get('n_train_sessions', '?')}) | {_ci(m['mae_cm'])} | "
                                f"{_ci(c['mae_cm'])} | "
                                f"{m['mae_cm']['value'] / c['mae_cm']['value']:.2f} | "
