@@ -49,7 +49,9 @@ from host.learning.models import build_model
 from host.learning.splits import Split, make_splits
 
 LR_SCHEDULES = ("constant", "cosine")
-ADAPT_METHODS = ("retrain", "offset")
+ADAPT_METHODS = ("retrain", "offset", "target-offset")
+# target-offset: the dB added to the target's column, searched over this grid
+TARGET_OFFSET_GRID_DB = np.arange(-12.0, 12.5, 0.5)
 DEFAULT_RECIPE = "default"
 # The default recipe's ctxridge contexts in seconds: the latest reading, then running
 # means over 2.4, 12, 24 and 48 s (at 0.12 s ticks: 1, 20, 100, 200, 400 ticks).
@@ -91,7 +93,10 @@ class TrainConfig:
     interval: float = 0.8  # the stated central interval
     max_speed_mps: float = 0.0  # tracker's motion prior; 0 = from the training data
     reference_settle_s: float = 0.0  # > 0: RSSI relative to the references' level (dataset)
-    adapt_method: str = "retrain"  # loso adaptation: join training, or an output offset
+    # loso adaptation: the adaptation windows join training ("retrain"), or the model,
+    # trained without them, gets an output offset in metres ("offset") or an input
+    # offset in dB on the target's column ("target-offset"), fitted on them
+    adapt_method: str = "retrain"
 
     @property
     def name(self) -> str:
@@ -101,14 +106,15 @@ class TrainConfig:
 def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
     """The recipe a lab gets by default: an even blend of ContextRidge and kernel
     fingerprinting on running means in seconds (models.Blend), every link relative to
-    the references' level, the forward filter on top."""
+    the references' level, the forward filter on top; under loso with adapt_s, the
+    target's column shifted by the dB offset that best fits the adaptation windows."""
     def ticks(seconds: tuple[float, ...]) -> list[int]:
         return sorted({max(1, int(round(c / tick_s))) for c in seconds})
     contexts = ticks(DEFAULT_CONTEXTS_S)
     base = dict(model="blend", model_kwargs={"ridge": {"contexts": contexts},
                                              "fingerprint": {"contexts": ticks(
                                                  FINGERPRINT_CONTEXTS_S)}},
-                window=max(contexts), adapt_method="offset",
+                window=max(contexts), adapt_method="target-offset",
                 recipe=DEFAULT_RECIPE, track=True, reference_settle_s=DEFAULT_SETTLE_S,
                 iterations=0)
     return TrainConfig(**{**base, **overrides})
@@ -129,7 +135,7 @@ class FoldResult:
     temperature: float = 1.0  # the window distribution's (and the tracker's evidence's)
     output_spread_m: float = 0.0  # the tracked posterior's Gaussian blur
     raw_pred_m: np.ndarray | None = None  # the model's own arg-max prediction
-    offset_m: float = 0.0  # loso offset adaptation added to the model's distance
+    offset_m: float = 0.0  # loso adaptation: metres added to the distance, or dB to the target
 
 
 @dataclass
@@ -235,7 +241,7 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
 
     With cfg.adapt_method "offset", the held-out session's adaptation windows do not
     join training: the model's mean error on them is added to its test predictions."""
-    offset_adapt = cfg.adapt_method == "offset" and len(split.adapt) > 0
+    offset_adapt = cfg.adapt_method in ("offset", "target-offset") and len(split.adapt) > 0
     train_idx = np.setdiff1d(split.train, split.adapt) if offset_adapt else split.train
     train, test = windows.subset(train_idx), windows.subset(split.test)
     if len(train) == 0:
@@ -257,9 +263,24 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
         curve = _fit_gradient(model, x_train, bins.label(train.y_m), x_test, test.y_m, bins,
                               cfg, bar)
     model.eval()
+    offset = 0.0
+    if offset_adapt and cfg.adapt_method == "target-offset":
+        # The new session's target reads δ dB off (antenna, orientation, a re-seated
+        # node): δ is the grid value whose predictions fit the adaptation windows best.
+        adapt = windows.subset(split.adapt)
+        maes = []
+        for delta in TARGET_OFFSET_GRID_DB:
+            shifted = adapt.x_dbm.copy()
+            shifted[:, :, 0] += delta
+            maes.append(np.mean(np.abs(predict_distance(model, normaliser.apply(shifted), bins)
+                                       - adapt.y_m)))
+        offset = float(TARGET_OFFSET_GRID_DB[int(np.argmin(maes))])
+        shifted = test.x_dbm.copy()
+        shifted[:, :, 0] += offset
+        x_test = normaliser.apply(shifted)
+        offset_adapt = False  # the offset is in the input, not the output
     probs = predict_probabilities(model, x_test) if len(test) else None
     pred = predict_distance(model, x_test, bins)
-    offset = 0.0
     if offset_adapt:
         adapt = windows.subset(split.adapt)
         offset = float(np.mean(adapt.y_m - predict_distance(model, normaliser.apply(adapt.x_dbm),
