@@ -97,3 +97,29 @@ def test_evaluate_default_rows_carry_coverage_and_ece(data_dir: Path, tmp_path: 
     assert any(r["model"] == "constant" and r["window"] == row["window"] for r in rows)
     line = next(x for x in out.read_text().splitlines() if "| default |" in x)
     assert "of 80%" in line
+
+
+def test_target_offset_adaptation_finds_the_new_sessions_db_offset(tmp_path: Path) -> None:
+    from dataclasses import replace as dc_replace
+
+    from host.learning.dataset import load_sessions, make_windows, prepare_session
+    from host.learning.training import TrainConfig, run_protocol
+
+    for k in range(2):
+        write_synthetic_session(tmp_path / f"day{k}", n_ticks=3000, seed=k)
+    a, b = (prepare_session(s) for s in load_sessions(tmp_path))
+    shifted = b.rssi_dbm.copy()
+    shifted[:, 0] += 6.0  # the new day's target reads 6 dB hot
+    windows = make_windows([a, dc_replace(b, rssi_dbm=shifted)], 20)
+    cfg = TrainConfig(model="ctxridge", model_kwargs={"contexts": [1, 20]}, window=20,
+                      protocol="loso", adapt_s=60.0, adapt_method="target-offset",
+                      iterations=0, threads=1)
+    result = run_protocol(windows, cfg, progress=False)
+    held_out_b = next(f for f in result.folds if "day1" in f.split.description)
+    assert held_out_b.offset_m == pytest.approx(-6.0, abs=1.0)  # dB, on the target column
+    test = held_out_b.split.test
+    adapted = np.mean(np.abs(held_out_b.raw_pred_m - windows.y_m[test]))
+    plain = run_protocol(windows, dc_replace(cfg, adapt_s=0.0), progress=False)
+    unadapted_fold = next(f for f in plain.folds if "day1" in f.split.description)
+    unadapted = np.mean(np.abs(unadapted_fold.raw_pred_m[-len(test):] - windows.y_m[test]))
+    assert adapted < 0.5 * unadapted
