@@ -21,8 +21,8 @@ the posterior probability of the bin holding it. The model's own arg-max stays i
 `raw_distance_m`. A model whose metadata carries no calibration (exported before it
 was stored) is tracked uncalibrated (T = 1, speed 0.5 m/s): `calibrated` says so.
 A model trained relative to the references' level gets its input the same way: the
-mean of the reference readings since the first tick, frozen after the model's
-`reference_settle_s`, is subtracted from every column.
+mean of the reference readings from the first tick at which every reference has been
+heard, frozen after the model's `reference_settle_s`, is subtracted from every column.
 """
 
 from __future__ import annotations
@@ -154,10 +154,12 @@ class LiveEstimator:
         """The references' running mean level (0 for a model on raw dBm)."""
         if self._settle_s <= 0:
             return 0.0
-        if self._first_t is None:
-            self._first_t = t_s
         refs = rssi[:len(self.reference_ids)]  # node_ids start with the references
-        if t_s - self._first_t <= self._settle_s and np.isfinite(refs).all():
+        if not np.isfinite(refs).all():
+            return self._level_sum / self._level_n if self._level_n else float("nan")
+        if self._first_t is None:  # the settling period starts when every reference is heard
+            self._first_t = t_s
+        if t_s - self._first_t <= self._settle_s:
             self._level_sum += float(refs.mean())
             self._level_n += 1
         return self._level_sum / self._level_n if self._level_n else float("nan")
