@@ -61,7 +61,7 @@ DEFAULT_CONTEXTS_S = (0.12, 2.4, 12.0, 24.0, 48.0)
 FINGERPRINT_CONTEXTS_S = (12.0, 24.0, 48.0)
 DEFAULT_SETTLE_S = 60.0
 # Models whose input is not the paper's 20-tick window (see docs/evaluation.md).
-MODEL_WINDOWS = {"ctxridge": 400}
+MODEL_WINDOWS = {"ctxridge": 400, "kernelfp": 400, "blend": 400}
 PREDICT_BATCH = 4096
 
 
