@@ -222,9 +222,13 @@ class LiveEstimator:
         st = self.settings
         how = (f"forward filter (max speed {st.max_speed_mps:.2f} m/s, "
                f"{st.interval:.0%} interval)")
-        if self.calibrated:
+        if self.calibrated and self.model.meta.tracking.get("tracked"):
             return how + (f", calibrated on held-out folds: T = {st.temperature:g}, "
                           f"spread {st.output_spread_m * 100:.1f} cm")
+        if self.calibrated:
+            return how + (f", window probabilities calibrated on held-out folds (T = "
+                          f"{st.temperature:g}); the filtered interval was not (trained "
+                          "without --track)")
         return how + ", UNCALIBRATED: the model carries no calibration (T = 1)"
 
     @property

@@ -100,6 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loso-groups", type=int, default=d.loso_groups, metavar="G",
                    help="loso: deal the sessions (name order) into G folds, session i into "
                         "fold i mod G (default 0: one session per fold)")
+    p.add_argument("--track", action="store_true",
+                   help="score the forward filter's estimate and fit its interval's "
+                        "calibration too (stored with the model; the default recipe "
+                        "always does)")
     p.add_argument("--refit", action="store_true",
                    help="after the folds, train the checkpoint's model on every window")
     p.add_argument("--eval-every", type=int, default=d.eval_every,
@@ -128,7 +132,7 @@ def _train(args: argparse.Namespace) -> int:
                       window=args.window or MODEL_WINDOWS.get(args.model, DEFAULT_WINDOW),
                       kernel=args.kernel, n_bins=args.bins, n_folds=args.folds,
                       adapt_s=args.adapt_s, loso_groups=args.loso_groups,
-                      refit=args.refit, eval_every=args.eval_every,
+                      refit=args.refit, eval_every=args.eval_every, track=args.track,
                       threads=args.threads)
     return _run(args, cfg)
 
