@@ -38,7 +38,13 @@ from host.core.cli import (
 from host.core.errors import InputError
 from host.learning.baselines import BASELINES
 from host.learning.dataset import DEFAULT_KERNEL, load_sessions, prepare_session
-from host.learning.evaluation import curve_table, evaluate, markdown, paper_comparison
+from host.learning.evaluation import (
+    RECIPES,
+    curve_table,
+    evaluate,
+    markdown,
+    paper_comparison,
+)
 from host.learning.models import MODELS
 from host.learning.splits import PROTOCOLS
 from host.learning.training import TrainConfig, set_determinism
@@ -69,8 +75,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True,
                    help="session dir, dir of sessions, or an authors' CSV file")
     p.add_argument("--protocols", nargs="+", default=list(PROTOCOLS), choices=PROTOCOLS)
-    p.add_argument("--models", nargs="*", default=["lstm", "cnn", "fcn", "ctxridge"],
-                   choices=sorted(MODELS))
+    p.add_argument("--models", nargs="*", default=["default", "lstm", "cnn", "fcn", "ctxridge"],
+                   choices=[*RECIPES, *sorted(MODELS)],
+                   help="models and recipes: 'default' is exactly what host.train trains "
+                        "with no --model (tracker, calibration and reference level "
+                        "included); 'default-noref' the same without the reference level")
     p.add_argument("--baselines", nargs="*", default=list(BASELINES), choices=list(BASELINES))
     p.add_argument("--iterations", type=positive_int, default=3000,
                    help="training iterations per fold")
@@ -79,8 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=positive_int, default=1024)
     p.add_argument("--lr", type=positive_float, default=1e-4)
     p.add_argument("--seed", type=non_negative_int, default=0)
-    p.add_argument("--adapt-s", type=non_negative_float, default=0.0,
-                   help="loso: seconds of the held-out session used for adaptation")
+    p.add_argument("--adapt-s", type=non_negative_float, nargs="+", default=[0.0],
+                   help="loso: seconds of the held-out session used for adaptation (several "
+                        "values: one loso run each, e.g. 0 30 60)")
     p.add_argument("--eval-every", type=positive_int, default=250)
     p.add_argument("--threads", type=positive_int, default=2)
     p.add_argument("--kernel", type=positive_int, default=DEFAULT_KERNEL)

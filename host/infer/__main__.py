@@ -39,11 +39,14 @@ import argparse
 import math
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+import numpy as np
+
 from host.core.cli import make_parser, parse_speed, positive_float, positive_int, report_error
+from host.core.errors import InputError
 from host.core.session import META_FILE, SessionError, SessionMeta
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
@@ -69,7 +72,7 @@ from host.runtime.output import (
 )
 from host.runtime.run_source import SourceRun, recording_meta, run_source
 from host.runtime.runner import settle_heap
-from host.runtime.truth import CameraTruth, RunningComparison
+from host.runtime.truth import CameraTruth, RunningComparison, RunningError
 from host.runtime.web import WebError
 from host.sim.sil_recording import DEMO_RECORDING, SimulationError, simulate_recording
 
@@ -107,6 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="S", help="a port that has not given a valid reading from every "
                    "reference node the model needs this long after the first tick is "
                    "refused (exit 2)")
+    p.add_argument("--no-track", action="store_true",
+                   help="print the model's arg-max per window instead of the forward "
+                        "filter's estimate (host.core.tracker)")
+    p.add_argument("--interval", type=float, default=None, metavar="P",
+                   help="stated central interval of the filtered estimate (default: the "
+                        "model's, else 0.8)")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
     p.add_argument("--lines", action="store_true",
                    help="on a terminal too, a full line per target per tick (instead of "
@@ -234,8 +243,11 @@ def run(args: argparse.Namespace) -> int:
         try:
             plan = _plan(args, Path(scratch))
             targets = _check_layout(model, plan.meta, plan.directory)
+            if args.interval is not None and not 0 < args.interval < 1:
+                raise InputError(f"--interval must lie between 0 and 1, got {args.interval}")
             estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
-                                      only_targets=targets if plan.meta else None)
+                                      only_targets=targets if plan.meta else None,
+                                      track=not args.no_track, interval=args.interval)
             if args.out is not None and args.out.exists() and not args.force:
                 raise ValueError(f"{args.out} exists (use --force to replace it)")
             plan.source.open()
@@ -254,8 +266,7 @@ def run(args: argparse.Namespace) -> int:
         _note(f"model {args.onnx} ({model.meta.model_name}; {_honest_metrics(model)}); "
               f"source {plan.source.description}"
               + ("; ground truth: camera.csv" if truth else ""))
-        _note("p = the model's softmax score of the printed bin, not calibrated: not the "
-              "chance that the distance lies in that bin")
+        _note(f"estimates: {estimator.describe_tracking()}")
         try:
             return _loop(args, model, estimator, plan, truth, csv_file)
         finally:
@@ -286,8 +297,13 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         return 2
     writers += sinks
 
+    spread = TrackedSpread()
+
     def on_tick(result: TickResult, columns: TruthColumns) -> None:
         check_nodes(result.t_s)
+        if truth is not None and result.raw_distance_m is not None:
+            for i in np.flatnonzero(result.target_ids == truth.target_id).tolist():
+                spread.update(result, i, columns.truth_m)
         for w in writers:
             w.write(result, columns)
 
@@ -333,9 +349,48 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
             w.close()
     out = sys.stderr if args.json else sys.stdout
     _summary(run, model.meta.tick_s, estimator.ignored_readings, out)
+    if truth is not None and spread.raw.count:
+        print(f"# {spread.summary(estimator.tracker is not None)}", file=out, flush=True)
     for sink in sinks:  # how the live outputs fared: notes, like their connection news
         _note(sink.summary())
     return 0
+
+
+@dataclass
+class TrackedSpread:
+    """Against the camera: the unfiltered arg-max's running MAE beside the printed
+    estimate's, the printed estimates' 5th-95th percentile spread beside the truth's,
+    and how often the stated interval held the truth."""
+
+    raw: RunningError = field(default_factory=RunningError)
+    estimates: list[float] = field(default_factory=list)
+    truths: list[float] = field(default_factory=list)
+    covered: int = 0
+    stated: int = 0
+
+    def update(self, result, row: int, truth_m: float) -> None:  # noqa: ANN001 - TickResult
+        estimate = float(result.distance_m[row])
+        if not (math.isfinite(estimate) and math.isfinite(truth_m)):
+            return
+        self.raw.update(float(result.raw_distance_m[row]), truth_m)
+        self.estimates.append(estimate)
+        self.truths.append(truth_m)
+        lo, hi = result.interval_lo_m, result.interval_hi_m
+        if lo is not None and hi is not None and math.isfinite(float(lo[row])):
+            self.stated += 1
+            self.covered += int(float(lo[row]) <= truth_m <= float(hi[row]))
+
+    def summary(self, tracked: bool) -> str:
+        def width(values: list[float]) -> float:
+            return float(np.percentile(values, 95) - np.percentile(values, 5))
+
+        printed = "filtered" if tracked else "unfiltered"
+        text = (f"unfiltered arg-max running MAE {self.raw.mae_m * 100:.1f} cm over the same "
+                f"ticks; 5th-95th percentile spread of the {printed} estimates "
+                f"{width(self.estimates):.2f} m, of the truth {width(self.truths):.2f} m")
+        if self.stated:
+            text += f"; stated interval held the truth {self.covered / self.stated:.1%}"
+        return text
 
 
 def _summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str]) -> None:

@@ -8,16 +8,50 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
+import numpy as np
+
 from host.learning.dataset import DEFAULT_WINDOW, SessionSeries, fingerprint, make_windows
 from host.learning.models import MODELS
-from host.learning.scoring import baseline_folds, summarise_folds
+from host.learning.scoring import FoldPrediction, baseline_folds, summarise_folds
 from host.learning.splits import PROTOCOLS, make_splits
 from host.learning.training import (
+    DEFAULT_RECIPE,
     MODEL_WINDOWS,
     TrainConfig,
+    default_config,
+    model_series,
     run_protocol,
     summarise,
 )
+
+# Recipes host.evaluate knows besides the bare models: the default one, and the same
+# without its reference-level preprocessing (the "with and without" of the references).
+RECIPES = (DEFAULT_RECIPE, "default-noref")
+
+
+def same_interval_groups(series: list[SessionSeries]) -> list[tuple[str, list[SessionSeries]]]:
+    """loso groups of the sessions that share a row interval, when that is not all of them:
+    a fold that trains on 1.05 s rows and tests on 0.12 s rows is not a lab's case (its
+    sessions share one tick), so those folds are also reported apart."""
+    by_tick: dict[float, list[SessionSeries]] = {}
+    for s in series:
+        by_tick.setdefault(round(s.tick_s, 2), []).append(s)
+    return [(f"sessions with {tick:g} s rows", group) for tick, group in sorted(by_tick.items())
+            if 1 < len(group) < len(series)]
+
+
+def recipe_config(name: str, series: list[SessionSeries], base: TrainConfig,
+                  protocol: str, adapt_s: float, iterations: dict[str, int]) -> TrainConfig:
+    """The configuration `name` (a model or a recipe) trains with on `series`."""
+    if name in RECIPES:
+        tick = float(np.median([s.tick_s for s in series]))
+        over = {"reference_settle_s": 0.0, "recipe": name} if name == "default-noref" else {}
+        return default_config(tick, protocol=protocol, adapt_s=adapt_s, seed=base.seed,
+                              threads=base.threads, kernel=base.kernel,
+                              **over)
+    return replace(base, model=name, protocol=protocol, adapt_s=adapt_s,
+                   iterations=iterations.get(name, base.iterations),
+                   window=MODEL_WINDOWS.get(name, DEFAULT_WINDOW))
 
 # The paper's Table II (LSTM, its random-split protocol), for the comparison table.
 PAPER_TABLE_II = [("Day 1", 93.94, 8.67), ("Day 2", 92.51, 7.36), ("Day 3", 93.89, 8.12),
@@ -73,17 +107,27 @@ def baseline_rows(series: list[SessionSeries], protocol: str, window: int, seed:
 
 
 def model_key(cfg: TrainConfig, label: str, fp: str) -> RowKey:
-    return RowKey(label, cfg.protocol, cfg.model, cfg.iterations, cfg.window, cfg.adapt_s,
+    return RowKey(label, cfg.protocol, cfg.name, cfg.iterations, cfg.window, cfg.adapt_s,
                   cfg.seed, fp, cfg.lr)
 
 
 def model_row(series: list[SessionSeries], cfg: TrainConfig, label: str,
               progress: bool) -> dict[str, Any]:
-    result = run_protocol(make_windows(series, cfg.window), cfg, progress)
+    windows = make_windows(model_series(series, cfg.reference_settle_s), cfg.window)
+    result = run_protocol(windows, cfg, progress)
     metrics = summarise(result, cfg.seed)
-    return {**model_key(cfg, label, fingerprint(series)).fields(), "kind": "model",
-            "batch_size": cfg.batch_size, "metrics": metrics["overall"],
-            "sessions": metrics["sessions"], "folds": metrics["folds"]}
+    row = {**model_key(cfg, label, fingerprint(series)).fields(), "kind": "model",
+           "batch_size": cfg.batch_size, "metrics": metrics["overall"],
+           "sessions": metrics["sessions"], "sessions_constant": metrics["sessions_constant"],
+           "folds": metrics["folds"], "calibration": metrics["calibration"]}
+    if cfg.recipe:
+        row["recipe"] = {"model": cfg.model, "model_kwargs": cfg.model_kwargs,
+                         "track": cfg.track, "reference_settle_s": cfg.reference_settle_s,
+                         "adapt_method": cfg.adapt_method, "interval": cfg.interval}
+    if cfg.track:  # the same folds' arg-max, unfiltered: the tracker's own effect
+        raw = [FoldPrediction(f.split, f.raw_pred_m, f.bins) for f in result.folds]
+        row["metrics_untracked"] = summarise_folds(windows, raw, cfg.seed)
+    return row
 
 
 def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list[str],
@@ -93,16 +137,19 @@ def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list
     """Rows for every (session group, protocol, model/baseline); `save(rows)` after each."""
     rows = list(existing)
     have = {RowKey.of(r) for r in rows}
-    for protocol in protocols:
+    adapts = [float(a) for a in np.atleast_1d(adapt_s)]
+    for protocol, adapt in [(p, a) for p in protocols
+                            for a in (adapts if p == "loso" else [0.0])]:
         if protocol == "loso":
             groups = [("all sessions", all_series)] if len(all_series) > 1 else []
+            groups += same_interval_groups(all_series)
         else:
             groups = [(s.name, [s]) for s in all_series]
-        adapt = adapt_s if protocol == "loso" else 0.0
         for label, series in groups:
             fp = fingerprint(series)
-            windows_used = sorted({DEFAULT_WINDOW} | {MODEL_WINDOWS.get(m, DEFAULT_WINDOW)
-                                                      for m in models})
+            configs = {m: recipe_config(m, series, base, protocol, adapt, iterations)
+                       for m in models}
+            windows_used = sorted({DEFAULT_WINDOW} | {c.window for c in configs.values()})
             for w in windows_used:
                 wanted = baselines if w == DEFAULT_WINDOW else ["constant"]
                 missing = [n for n in wanted
@@ -113,9 +160,7 @@ def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list
                     have |= {RowKey.of(r) for r in new}
                     save(rows)
             for model in models:
-                cfg = replace(base, model=model, protocol=protocol, adapt_s=adapt,
-                              iterations=iterations.get(model, base.iterations),
-                              window=MODEL_WINDOWS.get(model, DEFAULT_WINDOW))
+                cfg = replace(configs[model], adapt_s=adapt)
                 if model_key(cfg, label, fp) in have:
                     continue
                 rows.append(model_row(series, cfg, label, progress))
@@ -135,6 +180,14 @@ def _ci(m: dict[str, Any], digits: int = 1, scale: float = 1.0) -> str:
             f"[{m['lo'] * scale:.{digits}f}, {m['hi'] * scale:.{digits}f}]")
 
 
+def _stated(m: dict[str, Any]) -> tuple[str, str]:
+    """Coverage of the stated interval and ECE, as cells ("-" for baselines)."""
+    cov, ece = m.get("interval_coverage"), m.get("ece")
+    interval = m.get("interval")
+    cov_text = (f"{_ci(cov, 1, 100)} of {interval:.0%}" if cov and interval else "-")
+    return cov_text, (_ci(ece, 3) if ece else "-")
+
+
 def markdown(rows: list[dict[str, Any]]) -> str:
     """One table per protocol; the constant baseline's MAE on the same windows in each row."""
     out = []
@@ -144,21 +197,49 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             continue
         out.append(f"### Protocol `{protocol}`\n")
         out.append("| session | protocol | model | W | iterations | bin accuracy % | E cm | "
-                   "MAE cm [95% CI] | median cm | p90 cm | constant MAE cm (same windows) |")
-        out.append("|---|---|---|---|---|---|---|---|---|---|---|")
+                   "MAE cm [95% CI] | median cm | p90 cm | constant MAE cm (same windows) | "
+                   "MAE / constant | interval coverage % | ECE |")
+        out.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
         for r in sorted(sel, key=lambda r: (r["session"], r["adapt_s"], r["kind"] != "model",
                                             r["model"], r["iterations"])):
             m, c = r["metrics"], _constant_for(rows, r)
             const = _ci(c["mae_cm"]) if c else "n/a"
+            ratio = f"{m['mae_cm']['value'] / c['mae_cm']['value']:.2f}" if c else "n/a"
             its = r["iterations"] if r["kind"] == "model" else "-"
-            if getattr(MODELS.get(r["model"]), "closed_form", False):
+            if getattr(MODELS.get(r["model"]), "closed_form", False) or "recipe" in r:
                 its = "closed form"
             name = protocol + (f" (adapted on first {r['adapt_s']:g} s)" if r["adapt_s"] else "")
+            cov, ece = _stated(m)
             out.append(f"| {r['session']} | {name} | {r['model']} | {r['window']} | {its} | "
                        f"{_ci(m['bin_accuracy'], 1, 100)} | {m['e_cm']['value']:.2f} | "
                        f"{_ci(m['mae_cm'])} | {m['median_cm']['value']:.1f} | "
-                       f"{m['p90_cm']['value']:.1f} | {const} |")
+                       f"{m['p90_cm']['value']:.1f} | {const} | {ratio} | {cov} | {ece} |")
         out.append("")
+        per_session = [r for r in sel if r["kind"] == "model" and protocol == "loso"
+                       and r.get("sessions_constant")]
+        if per_session:
+            out.append(f"#### `{protocol}` per held-out session (each fold's training "
+                       "sessions named; a fold mixing row intervals is marked)\n")
+            out.append("| sessions | held out | model | adapted s | trained on | "
+                       "MAE cm [95% CI] | constant MAE cm | MAE / constant | "
+                       "interval coverage % | ECE |")
+            out.append("|---|---|---|---|---|---|---|---|---|---|")
+            for r in sorted(per_session, key=lambda r: (r["session"], r["model"],
+                                                        r["adapt_s"])):
+                for name, m in sorted(r["sessions"].items()):
+                    c = r["sessions_constant"][name]
+                    fold = next((f for f in r["folds"] if name in f["description"]), {})
+                    trained = ", ".join(fold.get("train_sessions", [])) or "?"
+                    if fold.get("mixed_ticks"):
+                        trained += " (MIXED row intervals)"
+                    cov, ece = _stated(m)
+                    out.append(f"| {r['session']} | {name} | {r['model']} | "
+                               f"{r['adapt_s']:g} | {trained} "
+                               f"({fold.get('n_train_sessions', '?')}) | {_ci(m['mae_cm'])} | "
+                               f"{_ci(c['mae_cm'])} | "
+                               f"{m['mae_cm']['value'] / c['mae_cm']['value']:.2f} | "
+                               f"{cov} | {ece} |")
+            out.append("")
     return "\n".join(out)
 
 

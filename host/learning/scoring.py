@@ -30,13 +30,18 @@ class FoldPrediction:
     split: Split
     y_pred_m: np.ndarray  # one per index of split.test
     bins: DistanceBins  # fitted on split.train
+    lo_m: np.ndarray | None = None  # the stated interval per window, where there is one
+    hi_m: np.ndarray | None = None
+    confidence: np.ndarray | None = None  # the stated probability of the chosen bin
+    interval: float | None = None  # the interval's stated coverage (0.8)
 
 
 def pooled_errors(windows: WindowSet, folds: Sequence[FoldPrediction]
                   ) -> tuple[WindowErrors, np.ndarray]:
     """Per-window errors pooled over folds (each scored with its own fold's bins), in
     (session, time) order, and the session index of each window."""
-    parts = [WindowErrors.of(windows.y_m[f.split.test], f.y_pred_m, f.bins) for f in folds]
+    parts = [WindowErrors.of(windows.y_m[f.split.test], f.y_pred_m, f.bins, f.lo_m, f.hi_m,
+                             f.confidence, f.interval) for f in folds]
     idx = np.concatenate([f.split.test for f in folds])
     order = np.lexsort((windows.t_s[idx], windows.session[idx]))
     return WindowErrors.concat(parts).take(order), windows.session[idx[order]]

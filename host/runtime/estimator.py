@@ -18,6 +18,16 @@ Garbage never enters a window: a reading outside the chip's range
 whatever its flags, and readings from nodes the model has no column for (a
 reference id not in its layout, a target not among `only_targets` when the
 recording names its targets) are ignored; both are counted.
+The estimate a target gets is the forward filter's (host.core.tracker): the model's
+bin probabilities are its evidence, the model's metadata gives the motion prior's
+speed and the calibration fitted on held-out folds; `distance_m` is the posterior
+median, `interval_lo_m`/`interval_hi_m` its stated central interval and `confidence`
+the posterior probability of the bin holding it. The model's own arg-max stays in
+`raw_distance_m`. A model whose metadata carries no calibration (exported before it
+was stored) is tracked uncalibrated (T = 1, speed 0.5 m/s): `calibrated` says so.
+A model trained relative to the references' level gets its input the same way: the
+mean of the reference readings from the first tick at which every reference has been
+heard, frozen after the model's `reference_settle_s`, is subtracted from every column.
 """
 
 from __future__ import annotations
@@ -29,9 +39,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from host.core.roles import ROLE_TARGET
+from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackSettings
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
-from host.runtime.onnx_model import DistanceModel
+from host.runtime.onnx_model import DistanceModel, ModelMetadata
 
 STATUS_OK = 0
 STATUS_DEGRADED = 1
@@ -59,6 +70,9 @@ class TickResult:
     # RSSI of each window column: for outputs that show an interval or the raw readings.
     probabilities: np.ndarray | None = None
     rssi_dbm: np.ndarray | None = None
+    raw_distance_m: np.ndarray | None = None  # (K,) the model's own arg-max distance
+    interval_lo_m: np.ndarray | None = None  # (K,) the stated central interval (tracked)
+    interval_hi_m: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.target_ids)
@@ -69,7 +83,8 @@ class LiveEstimator:
 
     def __init__(self, model: DistanceModel, stale_after_s: float = DEFAULT_STALE_AFTER_S,
                  max_age_s: float = DEFAULT_MAX_AGE_S, target_ids: Sequence[int] = (),
-                 only_targets: Sequence[int] | None = None) -> None:
+                 only_targets: Sequence[int] | None = None, track: bool = True,
+                 interval: float | None = None) -> None:
         if not 0 < stale_after_s <= max_age_s:
             raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
                              f"({max_age_s})")
@@ -94,6 +109,10 @@ class LiveEstimator:
         self.only_targets = None if only_targets is None else {int(t) for t in only_targets}
         self.rejected_readings = 0  # outside the chip's range: never used
         self.ignored_targets = 0  # readings of targets not in only_targets
+        self.settings, self.calibrated = track_settings(model.meta, interval)
+        self.tracker = BinTracker(model.meta.bin_edges_m, self.settings) if track else None
+        self._settle_s = float(model.meta.reference_settle_s)
+        self._level_sum, self._level_n, self._first_t = 0.0, 0, None
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
@@ -169,8 +188,23 @@ class LiveEstimator:
 
     # --- ticks ------------------------------------------------------------------------
 
+    def _reference_level(self, t_s: float, rssi: np.ndarray) -> float:
+        """The references' running mean level (0 for a model on raw dBm)."""
+        if self._settle_s <= 0:
+            return 0.0
+        refs = rssi[:len(self.reference_ids)]  # node_ids start with the references
+        if not np.isfinite(refs).all():
+            return self._level_sum / self._level_n if self._level_n else float("nan")
+        if self._first_t is None:  # the settling period starts when every reference is heard
+            self._first_t = t_s
+        if t_s - self._first_t <= self._settle_s:
+            self._level_sum += float(refs.mean())
+            self._level_n += 1
+        return self._level_sum / self._level_n if self._level_n else float("nan")
+
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
+        level = self._reference_level(t_s, rssi)
         self._rssi_hist[self._pos] = rssi
         self._age_hist[self._pos] = age
         self._pos = (self._pos + 1) % self.window
@@ -197,18 +231,46 @@ class LiveEstimator:
         distance = np.full(k, np.nan, dtype=np.float32)
         confidence = np.full(k, np.nan, dtype=np.float32)
         chosen = np.full(k, -1, dtype=np.int64)
+        raw = np.full(k, np.nan, dtype=np.float32)
+        lo, hi = raw.copy(), raw.copy()
         probabilities = np.full((k, self.model.meta.n_classes), np.nan, dtype=np.float32)
         usable = np.flatnonzero(status != STATUS_NONE)
         if len(usable):
-            pred = self.model.predict(x[usable])  # the tick's one onnxruntime call
-            distance[usable] = pred.distance_m
-            confidence[usable] = pred.confidence
-            chosen[usable] = pred.bin
+            # the tick's one onnxruntime call
+            pred = self.model.predict(x[usable] - np.float32(level) if level else x[usable])
+            raw[usable] = pred.distance_m
             probabilities[usable] = pred.probabilities
+            if self.tracker is None:
+                distance[usable] = pred.distance_m
+                confidence[usable] = pred.confidence
+                chosen[usable] = pred.bin
+            else:
+                est = self.tracker.step(t_s, usable, pred.probabilities)
+                distance[usable] = est.distance_m
+                confidence[usable] = est.probability
+                chosen[usable] = est.bin
+                lo[usable], hi[usable] = est.lo_m, est.hi_m
         return TickResult(t_s=t_s, target_ids=np.array(self.target_ids, dtype=np.int64),
                           node_labels=self.node_labels, status=status, distance_m=distance,
                           confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons,
+                          raw_distance_m=raw, interval_lo_m=lo, interval_hi_m=hi,
                           probabilities=probabilities, rssi_dbm=x[:, -1, :])
+
+    def describe_tracking(self) -> str:
+        """One line: how estimates are filtered and whether the calibration is fitted."""
+        if self.tracker is None:
+            return "unfiltered: the model's arg-max per window"
+        st = self.settings
+        how = (f"forward filter (max speed {st.max_speed_mps:.2f} m/s, "
+               f"{st.interval:.0%} interval)")
+        if self.calibrated and self.model.meta.tracking.get("tracked"):
+            return how + (f", calibrated on held-out folds: T = {st.temperature:g}, "
+                          f"spread {st.output_spread_m * 100:.1f} cm")
+        if self.calibrated:
+            return how + (f", window probabilities calibrated on held-out folds (T = "
+                          f"{st.temperature:g}); the filtered interval was not (trained "
+                          "without --track)")
+        return how + ", UNCALIBRATED: the model carries no calibration (T = 1)"
 
     @property
     def node_labels(self) -> tuple[str, ...]:
@@ -237,3 +299,15 @@ class LiveEstimator:
         silent = [f"{names[j]} silent {now_age[j]:.2f} s"
                   for j in np.flatnonzero(now_age > self.stale_after_s)]
         return "degraded: " + ", ".join(silent)
+
+
+def track_settings(meta: ModelMetadata,
+                   interval: float | None = None) -> tuple[TrackSettings, bool]:
+    """The tracker's settings from a model's metadata, and whether they are calibrated."""
+    t = meta.tracking or {}
+    settings = TrackSettings(
+        max_speed_mps=float(t.get("max_speed_mps") or TrackSettings().max_speed_mps),
+        temperature=float(t.get("temperature") or 1.0),
+        output_spread_m=float(t.get("output_spread_m") or 0.0),
+        interval=float(interval or t.get("interval") or DEFAULT_INTERVAL))
+    return settings, "temperature" in t

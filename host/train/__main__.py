@@ -1,6 +1,14 @@
 """Train a distance model under a named protocol and write a run directory.
 
     python -m host.train --data DIR --model lstm --protocol paper --out runs/lstm
+    python -m host.train --data DIR --out runs/default     # the default recipe
+
+With no --model, the default recipe is trained (training.default_config; see
+docs/evaluation.md): ContextRidge on running means over 0.12 to 48 s, every link
+relative to the references' level over the first 60 s, the forward filter on top,
+its temperatures fitted on the protocol's held-out folds and stored with the model,
+and the shipped model refitted on every window (--refit is implied). The paper's
+models stay available by name.
 
 `--data` is a session directory, a directory of sessions, or one of the authors'
 CSV files (imported on the fly). The run directory holds:
@@ -63,10 +71,13 @@ from host.learning.dataset import (
 from host.learning.models import MODELS, build_model
 from host.learning.splits import PROTOCOLS
 from host.learning.training import (
+    DEFAULT_RECIPE,
     LR_SCHEDULES,
     MODEL_WINDOWS,
     TrainConfig,
     TrainingInterrupted,
+    default_config,
+    model_series,
     run_protocol,
     set_determinism,
     summarise,
@@ -96,7 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = make_parser(TOOL, __doc__)
     p.add_argument("--data", required=True,
                    help="session dir, dir of sessions, or an authors' CSV file")
-    p.add_argument("--model", default=d.model, choices=sorted(MODELS))
+    p.add_argument("--model", default=DEFAULT_RECIPE, choices=[DEFAULT_RECIPE, *sorted(MODELS)],
+                   help="a model, or the default recipe (see above)")
     p.add_argument("--protocol", default=d.protocol, choices=PROTOCOLS)
     p.add_argument("--iterations", type=positive_int, default=d.iterations)
     p.add_argument("--batch-size", type=positive_int, default=d.batch_size)
@@ -118,6 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loso-groups", type=non_negative_int, default=d.loso_groups, metavar="G",
                    help="loso: deal the sessions (name order) into G folds, session i into "
                         "fold i mod G (0: one session per fold)")
+    p.add_argument("--track", action="store_true",
+                   help="score the forward filter's estimate and fit its interval's "
+                        "calibration too (stored with the model; the default recipe "
+                        "always does)")
     p.add_argument("--refit", action="store_true",
                    help="after the folds, train the checkpoint's model on every window")
     p.add_argument("--eval-every", type=positive_int, default=d.eval_every,
@@ -176,6 +192,8 @@ def report_sessions(series: list[SessionSeries], windows: WindowSet | None, wind
 
 
 def _train(args: argparse.Namespace) -> int:
+    if args.model == DEFAULT_RECIPE:
+        return _train_default(args)
     cfg = TrainConfig(model=args.model, model_kwargs=_parse_kwargs(args.set),
                       protocol=args.protocol, iterations=args.iterations,
                       batch_size=args.batch_size, lr=args.lr,
@@ -184,10 +202,27 @@ def _train(args: argparse.Namespace) -> int:
                       window=args.window or MODEL_WINDOWS.get(args.model, DEFAULT_WINDOW),
                       kernel=args.kernel, n_bins=args.bins, n_folds=args.folds,
                       adapt_s=args.adapt_s, loso_groups=args.loso_groups,
-                      refit=args.refit, eval_every=args.eval_every,
+                      refit=args.refit, eval_every=args.eval_every, track=args.track,
                       threads=args.threads)
     _reserved_kwargs(cfg.model_kwargs)
     build_model(cfg.model, **cfg.model_kwargs)  # an unknown or bad --set fails here, not later
+    return _run(args, cfg)
+
+
+def _train_default(args: argparse.Namespace) -> int:
+    """The default recipe: its contexts follow the data's tick, so read the data first."""
+    series = [prepare_session(s, args.kernel) for s in load_sessions(args.data)]
+    tick = float(np.median([s.tick_s for s in series]))
+    cfg = default_config(tick, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
+                         n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
+                         loso_groups=args.loso_groups, refit=True, threads=args.threads)
+    if args.window:
+        raise InputError("--window does not apply to the default recipe (its window is "
+                         "48 s of the data's ticks)")
+    return _run(args, cfg)
+
+
+def _run(args: argparse.Namespace, cfg: TrainConfig) -> int:
     resume = _read_resume(args.out, cfg) if args.resume else None
     if not args.resume and (args.out / RESUME_FILE).is_file():
         raise InputError("holds an interrupted run: pass --resume to continue it, or "
@@ -195,7 +230,7 @@ def _train(args: argparse.Namespace) -> int:
     set_determinism(cfg.seed, cfg.threads)
     series = [prepare_session(s, cfg.kernel) for s in load_sessions(args.data)]
     try:
-        windows = make_windows(series, cfg.window)
+        windows = make_windows(model_series(series, cfg.reference_settle_s), cfg.window)
     except SessionError:
         report_sessions(series, None, cfg.window, True)  # why each one gave nothing
         raise
@@ -207,7 +242,7 @@ def _train(args: argparse.Namespace) -> int:
     metrics = summarise(result, cfg.seed)
     save_run(args.out, result, series, metrics, plots=not args.no_plots)
     (args.out / RESUME_FILE).unlink(missing_ok=True)
-    print(summary_line(cfg.model, cfg.protocol, metrics["overall"], metrics["constant"])
+    print(summary_line(cfg.name, cfg.protocol, metrics["overall"], metrics["constant"])
           + f"  -> {args.out}")
     return 0
 
@@ -248,8 +283,13 @@ def summary_line(model: str, protocol: str, scores: dict[str, Any],
     def pair(key: str, fmt: str) -> str:
         return (f"{format(scores[key]['value'], fmt)} (constant "
                 f"{format(constant[key]['value'], fmt)})")
-    return (f"{model} [{protocol}] bin accuracy {pair('bin_accuracy', '.1%')}  "
+    line = (f"{model} [{protocol}] bin accuracy {pair('bin_accuracy', '.1%')}  "
             f"E {pair('e_cm', '.2f')} cm  MAE {pair('mae_cm', '.1f')} cm")
+    cov = scores.get("interval_coverage")
+    if cov:
+        line += (f"  {scores['interval']:.0%} interval covers {cov['value']:.1%}  "
+                 f"ECE {scores['ece']['value']:.3f}")
+    return line
 
 
 if __name__ == "__main__":
