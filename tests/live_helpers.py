@@ -171,7 +171,9 @@ class Browser:
 
     def __init__(self, width: int = 1050, height: int = 1000) -> None:
         assert CHROMIUM is not None
-        self._profile = tempfile.TemporaryDirectory(prefix="chromium-")
+        # Chromium's helper processes can still write the profile as it exits.
+        self._profile = tempfile.TemporaryDirectory(prefix="chromium-",
+                                                    ignore_cleanup_errors=True)
         self.proc = subprocess.Popen(
             [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
              "--disable-dev-shm-usage", "--remote-debugging-port=0",

@@ -41,6 +41,16 @@ def _json_rows(text: str) -> list[dict]:
     return [json.loads(line) for line in text.splitlines() if line.startswith("{")]
 
 
+
+def trailing_summary(lines: list[str]) -> list[str]:
+    """The summary block that ends host.infer's stdout: its last run of "# " lines."""
+    out: list[str] = []
+    for line in reversed(lines):
+        if not line.startswith("# "):
+            break
+        out.insert(0, line)
+    return out
+
 def test_replay_prints_estimates_and_running_mae_then_exits_0(model_path: Path,
                                                               recording: Path) -> None:
     proc = subprocess.run([*INFER, "--onnx", str(model_path), "--replay", str(recording),
@@ -51,8 +61,9 @@ def test_replay_prints_estimates_and_running_mae_then_exits_0(model_path: Path,
     assert len(lines) == 400 - 1 and len(estimates) >= 370  # 20 s of ticks; 1 s to fill
     assert "MAE" in estimates[-2] and "truth" in estimates[-2]
     assert "filling the window" in lines[0]
-    summary = proc.stdout.splitlines()[-3:]  # the summary ends stdout, tick timing last
+    summary = trailing_summary(proc.stdout.splitlines())  # the summary ends stdout
     assert "end of source" in summary[0] and "running MAE against the camera" in summary[1]
+    assert summary[-1].startswith("# tick time p50")
     assert "Traceback" not in proc.stderr
 
 
@@ -295,8 +306,9 @@ def test_replay_in_real_time_stops_cleanly_on_ctrl_c(model_path: Path, recording
     assert proc.wait(timeout=10) == 0
     assert "Traceback" not in proc.stderr.read()
     lines = out.drain()
-    assert any(ln.startswith("# interrupted") for ln in lines[-3:])  # the summary, on stdout
-    assert lines[-1].startswith("# tick time p50")  # it ends with the tick timing
+    summary = trailing_summary(lines)  # the summary, on stdout
+    assert summary[0].startswith("# interrupted")
+    assert summary[-1].startswith("# tick time p50")  # it ends with the tick timing
     assert len(lines) < 200  # it was really pacing, not racing through 20 s of data
 
 
@@ -383,7 +395,8 @@ def test_bundled_demo_with_shipped_model_exits_0() -> None:
     assert "host/data/demo" in proc.stderr and "running MAE against the camera" in proc.stdout
     estimates = [ln for ln in proc.stdout.splitlines() if " m  p=" in ln]
     assert len(estimates) > 1000 and "MAE" in estimates[-2] and ", constant " in estimates[-2]
-    assert "constant baseline over the same ticks" in proc.stdout.splitlines()[-2]
+    assert "constant baseline over the same ticks" in \
+        trailing_summary(proc.stdout.splitlines())[1]
     with open(REPO / "host" / "data" / "demo" / "session.json") as f:
         assert json.load(f)["extra"]["day"] == 0  # a layout the shipped model was trained on
 
@@ -535,8 +548,9 @@ def test_on_a_terminal_one_status_line_per_target_under_a_legend(model_path: Pat
     assert sum("target 0" in ln for ln in lines) < 100  # ... not 399 lines scrolling by
     last = [ln for ln in lines if "target 0" in ln][-1]
     assert last.split("\x1b[J")[-1].lstrip().startswith("19.95 s  target 0")  # last tick
-    assert lines[-3].startswith("# end of source") and "running MAE" in lines[-2]
-    assert lines[-1].startswith("# tick time p50")
+    summary = trailing_summary(lines)
+    assert summary[0].startswith("# end of source") and "running MAE" in summary[1]
+    assert summary[-1].startswith("# tick time p50")
     full, _, status = _on_a_terminal(["--onnx", str(model_path), "--replay", str(recording),
                                       "--fast", "--lines"])  # --fast: the old name, kept
     assert status == 0

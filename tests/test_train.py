@@ -116,7 +116,7 @@ def test_the_shipped_recipe_file_loads_into_a_valid_train_config() -> None:
     assert cfg.model_kwargs == {"cells": [32, 64]} and cfg.window == 20 and cfg.threads == 1
     sessions = recipe.train_sessions.sessions()
     assert len(sessions) == 44 and sessions[0].name == "day0_s0" and sessions[0].seed == 100
-    assert {s.minutes for s in sessions} == {5.0}
+    assert {s.minutes for s in sessions} == {30.0}
     assert [s.seed for s in recipe.held_out.sessions()] == [403, 412, 413, 414, 415]
 
 

@@ -31,8 +31,9 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (["--iterations", "0"], "--iterations: '0' is not a positive integer"),
     (["--batch-size", "0"], "--batch-size: '0' is not a positive integer"),
     (["--lr", "nan"], "--lr: 'nan' is not a positive number"),
-    (["--set", "foo=1"], "takes no argument foo"),
-    (["--set", "window=5"], "comes from --window"),
+    (["--model", "lstm", "--set", "foo=1"], "takes no argument foo"),
+    (["--model", "lstm", "--set", "window=5"], "comes from --window"),
+    (["--set", "cells=[8]"], "give --model MODEL with it"),
     (["--model", "lstm", "--set", "cells=\"abc\""], "cannot be built"),
 ])
 def test_bad_values_are_refused_before_any_work(data: Path, tmp_path: Path, argv: list[str],
@@ -156,7 +157,8 @@ def test_when_no_session_gives_a_window_each_says_why(tmp_path: Path, capsys) ->
     d = write_synthetic_session(tmp_path / "empty", n_ticks=300)
     header = (d / "ticks.csv").read_text().splitlines()[0]
     (d / "ticks.csv").write_text(header + "\n")  # header only
-    assert main(["--data", str(d), "--iterations", "1", "--out", str(tmp_path / "r")]) == 2
+    assert main(["--data", str(d), "--model", "lstm", "--iterations", "1",
+                 "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "skipped empty: 0 ticks, fewer than one window of 20" in err[-2]
     assert err[-1].startswith("host.train: error: no complete windows")

@@ -348,9 +348,9 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         for w in writers:
             w.close()
     out = sys.stderr if args.json else sys.stdout
-    _summary(run, model.meta.tick_s, estimator.ignored_readings, out)
-    if truth is not None and spread.raw.count:
-        print(f"# {spread.summary(estimator.tracker is not None)}", file=out, flush=True)
+    tracked = (spread.summary(estimator.tracker is not None)
+               if truth is not None and spread.raw.count else None)
+    _summary(run, model.meta.tick_s, estimator.ignored_readings, out, tracked)
     for sink in sinks:  # how the live outputs fared: notes, like their connection news
         _note(sink.summary())
     return 0
@@ -393,7 +393,8 @@ class TrackedSpread:
         return text
 
 
-def _summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str]) -> None:
+def _summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str],
+             tracked: str | None = None) -> None:
     """The run summed up, on stdout (stderr when stdout carries JSON lines)."""
     def _note(text: str) -> None:
         print(f"# {text}", file=out, flush=True)
@@ -408,6 +409,8 @@ def _summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str]) -> None:
           f"{run.crc_failures} CRC failures; {run.model_calls} onnxruntime calls")
     if run.has_truth:
         _note(_truth_line(run.comparison))
+    if tracked is not None:  # the filter against the camera: unfiltered MAE, spreads
+        _note(tracked)
     _note(f"tick time p50 {s.tick_percentile_ms(50):.2f} ms, p99 "
           f"{s.tick_percentile_ms(99):.2f} ms (model + outputs); {s.late_ticks} late ticks "
           f"(done more than one {tick_s * 1e3:.0f} ms tick after due)")

@@ -9,8 +9,8 @@ Fields (docs/integration.md is the reference for users):
   (camera distance and position, or None), running_mae_m,
   running_constant_mae_m and mae_count (None without ground truth).
 
-The interval: if the tick result carries its own (`interval_low_m` /
-`interval_high_m` arrays, e.g. from a tracker with calibrated intervals), those are
+The interval: if the tick result carries its own (`interval_lo_m` /
+`interval_hi_m`, the forward filter's stated interval around its estimate), those are
 used as they are ("method": "tracker"); otherwise the central 80% of the model's bin
 probabilities, linear within a bin ("bin-probabilities"); for a result without
 probabilities, the chosen bin's edges ("bin").
@@ -137,9 +137,8 @@ def _truth(truth: TruthSnapshot) -> dict[str, object] | None:
 
 
 def _intervals(result: TickResult, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
-    own_low = getattr(result, "interval_low_m", None)
-    own_high = getattr(result, "interval_high_m", None)
-    if own_low is not None and own_high is not None:
+    own_low, own_high = result.interval_lo_m, result.interval_hi_m
+    if own_low is not None and own_high is not None and np.isfinite(own_low).any():
         return np.asarray(own_low), np.asarray(own_high), "tracker"
     if result.probabilities is not None:
         low, high = central_interval(result.probabilities, edges)

@@ -211,6 +211,9 @@ def _train(args: argparse.Namespace) -> int:
 
 def _train_default(args: argparse.Namespace) -> int:
     """The default recipe: its contexts follow the data's tick, so read the data first."""
+    if args.set:
+        raise InputError("--set sets a model's arguments: give --model MODEL with it (the "
+                         "default recipe has its own)")
     series = [prepare_session(s, args.kernel) for s in load_sessions(args.data)]
     tick = float(np.median([s.tick_s for s in series]))
     cfg = default_config(tick, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
