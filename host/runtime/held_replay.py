@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from host.core.references import reference_level
 from host.runtime.onnx_model import DistanceModel, ModelError
 
 BATCH = 4096
@@ -57,6 +58,14 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
         values[:, j] = np.where(last >= 0, col[np.maximum(last, 0)], np.nan)
     ticks, rows = tick_rows(t_s, meta.tick_s)
     held = values[rows]
+    if meta.reference_settle_s > 0:
+        # A model trained relative to the references' level reads every link minus
+        # the references' mean over the first settle seconds, as the live estimator does.
+        refs = [meta.node_ids.index(r) for r in meta.reference_ids]
+        complete = np.flatnonzero(np.isfinite(held[:, refs]).all(axis=1))
+        start = complete[0] if len(complete) else 0
+        level = reference_level(ticks[start:], held[start:], refs, meta.reference_settle_s)
+        held = held - np.float32(level)
     w = meta.window
     if len(held) < w:
         empty = np.zeros(0)
