@@ -167,49 +167,6 @@ def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
                 iterations=0)
     return TrainConfig(**{**base, **overrides})
 
-    @classmethod
-    def from_dict(cls, values: dict[str, Any], source: Path | str | None = None) -> TrainConfig:
-        """A configuration from JSON data (a run's config.json, a recipe's "train" part).
-
-        Unknown keys and values of the wrong type are errors naming `source`, so a typo
-        cannot fall back to a default silently. A missing "window" is the model's own
-        default window, as on host.train's command line."""
-        if not isinstance(values, dict):
-            raise InputError("a training configuration must be a JSON object", source)
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(values) - set(known))
-        if unknown:
-            raise InputError(f"unknown training setting(s) {', '.join(unknown)} "
-                             f"(have: {', '.join(known)})", source)
-        defaults = cls()
-        for key, value in values.items():
-            want = type(getattr(defaults, key))
-            ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
-                  if want is float else
-                  isinstance(value, want) and (want is bool or not isinstance(value, bool)))
-            if not ok:
-                raise InputError(f"training setting {key}={value!r} is not of type "
-                                 f"{want.__name__}", source)
-        values = {"window": MODEL_WINDOWS.get(values.get("model", defaults.model),
-                                              DEFAULT_WINDOW), **values}
-        cfg = cls(**{k: float(v) if type(getattr(defaults, k)) is float else v
-                     for k, v in values.items()})
-        cfg.validate(source)
-        return cfg
-
-    def validate(self, source: Path | str | None = None) -> None:
-        """Names that must be known: model, protocol, learning-rate schedule."""
-        for key, value, have in (("model", self.model, sorted(MODELS)),
-                                 ("protocol", self.protocol, PROTOCOLS),
-                                 ("lr_schedule", self.lr_schedule, LR_SCHEDULES)):
-            if value not in have:
-                raise InputError(f"unknown {key} {value!r} (have: {', '.join(have)})", source)
-        for key in ("batch_size", "window", "n_bins", "n_folds", "eval_every", "threads"):
-            if getattr(self, key) < 1:
-                raise InputError(f"training setting {key} must be at least 1", source)
-        if self.iterations < 0 or self.lr <= 0:
-            raise InputError("training settings need iterations >= 0 and lr > 0", source)
-
 
 @dataclass
 class FoldResult:
