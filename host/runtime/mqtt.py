@@ -40,7 +40,7 @@ from host.core.cli import package_version
 from host.core.errors import WifiDistanceError
 from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TruthColumns
-from host.runtime.state import STATE_STATUS, TruthSnapshot, target_states
+from host.runtime.state import STATE_STATUS, RateGate, TruthSnapshot, target_states, truth_snapshot
 
 BASE_TOPIC = "wifi-distance"
 DISCOVERY_PREFIX = "homeassistant"
@@ -324,13 +324,13 @@ class MqttSink:
         self.site = check_site(site)
         self.edges = np.asarray(edges, dtype=np.float64)
         self.model_name = model_name
-        self.period_s = 1.0 / rate_hz
+        self._gate = RateGate(rate_hz)
+        self.rate_hz = rate_hz
         self.raw = raw
         self.truth_position = truth_position
         self._layout = json.dumps(layout)
         self._targets: list[int] = []
         self._lock = threading.Lock()
-        self._next_due = 0.0
         self.availability = f"{BASE_TOPIC}/{site}/availability"
         self.publisher = Publisher(settings, f"wifi-distance-{site}-{os.getpid()}",
                                    self.availability, self._retained, note, queue_size)
@@ -343,7 +343,7 @@ class MqttSink:
                                    (f"{BASE_TOPIC}/{self.site}/layout", self._layout, 1, True)]
         for target in targets:
             messages += discovery_messages(self.site, target, self.model_name,
-                                           rate_hz=1.0 / self.period_s)
+                                           rate_hz=self.rate_hz)
         return messages
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
@@ -352,17 +352,12 @@ class MqttSink:
             with self._lock:
                 self._targets += new
             self.publisher.submit(lambda: [m for t in new for m in discovery_messages(
-                self.site, t, self.model_name, rate_hz=1.0 / self.period_s)], 2 * len(new))
+                self.site, t, self.model_name, rate_hz=self.rate_hz)], 2 * len(new))
         if self.raw:
             self.publisher.submit(lambda: self._raw_messages(result), len(result))
-        now = time.monotonic()
-        if now < self._next_due:
+        if not self._gate.due():
             return
-        self._next_due = (self._next_due + self.period_s if now - self._next_due < self.period_s
-                          else now + self.period_s)
-        position = (self.truth_position(result.t_s) if self.truth_position is not None
-                    and truth.target_id is not None else None)
-        snapshot = TruthSnapshot.of(truth, position)
+        snapshot = truth_snapshot(truth, result.t_s, self.truth_position)
         self.publisher.submit(lambda: self._state_messages(result, snapshot), len(result))
 
     def _state_messages(self, result: TickResult, truth: TruthSnapshot) -> Iterator[Message]:

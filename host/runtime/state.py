@@ -19,6 +19,8 @@ probabilities, the chosen bin's edges ("bin").
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timezone
 
@@ -54,6 +56,33 @@ class TruthSnapshot:
 
 
 NO_TRUTH_SNAPSHOT = TruthSnapshot(None)
+
+
+def truth_snapshot(truth: TruthColumns, t_s: float,
+                   position_at: Callable[[float], tuple[float, float] | None] | None
+                   ) -> TruthSnapshot:
+    """The tick's ground truth, with the camera position when a track gives one."""
+    position = (position_at(t_s) if position_at is not None and truth.target_id is not None
+                else None)
+    return TruthSnapshot.of(truth, position)
+
+
+class RateGate:
+    """Lets at most `rate_hz` calls a second through, on the monotonic clock: each
+    period starts where the last one was due, so the rate does not drift, unless the
+    caller fell a whole period behind."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.period_s = 1.0 / rate_hz
+        self._next_due = 0.0
+
+    def due(self) -> bool:
+        now = time.monotonic()
+        if now < self._next_due:
+            return False
+        self._next_due = (self._next_due + self.period_s if now - self._next_due < self.period_s
+                          else now + self.period_s)
+        return True
 
 
 def central_interval(probabilities: np.ndarray, edges: np.ndarray,

@@ -29,7 +29,7 @@ from aiohttp import WSMsgType, web
 from host.core.errors import WifiDistanceError
 from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TruthColumns
-from host.runtime.state import TruthSnapshot, target_states
+from host.runtime.state import RateGate, target_states, truth_snapshot
 
 STATIC_DIR = Path(__file__).resolve().parent / "web_static"
 DEFAULT_WEB_RATE_HZ = 5.0
@@ -242,20 +242,14 @@ class WebSink:
         self.site = site
         self.edges = np.asarray(edges, dtype=np.float64)
         self.truth_position = truth_position
-        self.period_s = 1.0 / rate_hz
-        self._next_due = 0.0
+        self._gate = RateGate(rate_hz)
         view.update_layout(site, layout)
         view.update_availability(site, "online")
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
-        now = time.monotonic()
-        if now < self._next_due:
+        if not self._gate.due():
             return
-        self._next_due = (self._next_due + self.period_s if now - self._next_due < self.period_s
-                          else now + self.period_s)
-        position = (self.truth_position(result.t_s) if self.truth_position is not None
-                    and truth.target_id is not None else None)
-        snapshot = TruthSnapshot.of(truth, position)
+        snapshot = truth_snapshot(truth, result.t_s, self.truth_position)
         self.view.update_states(self.site, lambda: target_states(result, self.edges,
                                                                  self.site, snapshot))
 
