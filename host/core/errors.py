@@ -8,6 +8,7 @@ Anything else escaping a tool is a bug in the tool.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 
@@ -40,3 +41,17 @@ def one_line(text: object, limit: int = 240) -> str:
     """An exception's text squeezed onto one line (onnx/ORT errors span many)."""
     flat = " ".join(str(text).split())
     return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+def read_json_file(path: Path | str, error: type[InputError] = InputError) -> object:
+    """A JSON file's contents; a file that is not UTF-8 or not JSON raises `error`
+    naming the file (and the line, for bad JSON). A missing file is the OSError it is."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise error(f"not UTF-8 text ({exc.reason} at byte {exc.start})", path) from None
+    except json.JSONDecodeError as exc:
+        raise error(f"not valid JSON ({exc.msg})", path, exc.lineno) from None
+    except RecursionError:
+        raise error("JSON nested too deeply", path) from None

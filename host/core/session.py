@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from host.core.errors import InputError
+from host.core.errors import InputError, read_json_file
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 
 SCHEMA_VERSION = 1
@@ -445,15 +445,7 @@ def read_meta(directory: Path) -> SessionMeta:
     path = Path(directory) / META_FILE
     if not path.is_file():
         raise SessionError(f"{directory}: not a session (no {META_FILE})")
-    try:
-        raw = json.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise SessionError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", path) from None
-    except json.JSONDecodeError as exc:
-        raise SessionError(f"not valid JSON ({exc.msg})", path, exc.lineno) from None
-    except RecursionError:
-        raise SessionError("JSON nested too deeply", path) from None
-    return SessionMeta.from_dict(raw, path)
+    return SessionMeta.from_dict(read_json_file(path, SessionError), path)
 
 
 def load_session(directory: Path | str) -> Session:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from host.core.errors import InputError, one_line
+from host.core.errors import InputError, one_line, read_json_file
 from host.learning.dataset import SessionSeries, fingerprint
 from host.learning.models import build_model
 from host.learning.training import ProtocolResult
@@ -106,12 +106,7 @@ def _read_current(run_dir: Path) -> dict[str, Any]:
     from safetensors.torch import load_file
 
     path = run_dir / CHECKPOINT_FILE
-    try:
-        meta = json.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise CheckpointError(f"not UTF-8 text ({exc.reason})", path) from None
-    except json.JSONDecodeError as exc:
-        raise CheckpointError(f"not valid JSON ({exc.msg})", path, exc.lineno) from None
+    meta = read_json_file(path, CheckpointError)
     if not isinstance(meta, dict):
         raise CheckpointError(f"holds a JSON {type(meta).__name__}, not an object", path)
     fmt = meta.get("format", CHECKPOINT_FORMAT)

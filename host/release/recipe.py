@@ -10,12 +10,11 @@ back to a default.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from host.core.errors import InputError
+from host.core.errors import InputError, read_json_file
 from host.learning.training import TrainConfig
 
 DEFAULT_RECIPE = Path("models/recipes/shipped.json")
@@ -114,14 +113,9 @@ def _section(data: dict[str, Any], key: str, cls: type, path: Path) -> Any:
 
 def load_recipe(path: Path | str = DEFAULT_RECIPE) -> Recipe:
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError("no such recipe file", path) from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"not valid JSON ({exc.msg})", path, exc.lineno) from None
-    except UnicodeDecodeError:
-        raise InputError("not UTF-8 text", path) from None
+    if not path.is_file():
+        raise InputError("no such recipe file", path)
+    data = read_json_file(path)
     if not isinstance(data, dict):
         raise InputError("a recipe must be a JSON object", path)
     unknown = sorted(set(data) - {"description", "train_sessions", "train", "held_out"})
