@@ -44,8 +44,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data", help="train on these real windows (session dir or authors' CSV)")
     args = p.parse_args(argv)
 
-    windows = (load_windows(args.data, DEFAULT_WINDOW, 11)[1] if args.data
-               else synthetic_windows())
+    windows = (load_windows(args.data, TrainConfig(window=DEFAULT_WINDOW, kernel=11))[1]
+               if args.data else synthetic_windows())
     split = paper_split(windows, seed=0)[0]
     rows = []
     for name in args.models:

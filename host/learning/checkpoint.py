@@ -77,6 +77,8 @@ def checkpoint_dict(result: ProtocolResult, series: list[SessionSeries],
         # (host.learning.calibration); inputs relative to the references' level if > 0
         "calibration": dict(result.calibration),
         "reference_settle_s": float(cfg.reference_settle_s),
+        "running_centre": bool(cfg.running_centre),
+        "zero_references": bool(cfg.zero_references),
         "recipe": cfg.name,
     }
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import hashlib
 import tempfile
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +46,9 @@ class SessionSeries:
     node_ids: tuple[int, ...]  # column order: the truth target first, then references
     node_roles: tuple[str, ...]
     tick_s: float
+    # (T,) True at a tick that brought a new recorded row (a series held at a slower row
+    # interval, held_at_row_interval); None: every tick is new.
+    fresh: np.ndarray | None = None
 
 
 @dataclass
@@ -157,8 +160,58 @@ def relative_to_references(series: SessionSeries, settle_s: float) -> SessionSer
     level = reference_level(series.t_s, series.rssi_dbm, refs, settle_s)
     if not np.isfinite(level):
         raise SessionError(f"{series.name}: no reference reading to take the room's level from")
-    return SessionSeries(series.name, series.t_s, (series.rssi_dbm - level).astype(np.float32),
-                         series.distance_m, series.node_ids, series.node_roles, series.tick_s)
+    return replace(series, rssi_dbm=(series.rssi_dbm - level).astype(np.float32))
+
+
+def running_mean(values: np.ndarray) -> np.ndarray:
+    """Each column's mean over its rows so far, from its first finite value on (causal:
+    row i sees rows up to i only); NaN before a column's first value."""
+    x = np.asarray(values, dtype=np.float64)
+    finite = np.isfinite(x)
+    total = np.cumsum(np.where(finite, x, 0.0), axis=0)
+    count = np.cumsum(finite, axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def centred_on_running_mean(series: SessionSeries) -> SessionSeries:
+    """The session with every column's RSSI minus its own running mean since the session
+    started (running_mean): whatever sets a link's level for a whole session (the room,
+    a board's gain, the access point's power, the robot's mean distance) is removed and
+    only how each link moves about its own level is left. The first value of a column
+    reads 0; the level settles as the session goes on. The live estimator and the held
+    replay keep the same running sums (host.runtime)."""
+    centred = series.rssi_dbm - running_mean(series.rssi_dbm)
+    return replace(series, rssi_dbm=centred.astype(np.float32))
+
+
+def without_reference_moves(series: SessionSeries) -> SessionSeries:
+    """The session with every reference column set to 0: after centring, the network then
+    reads how the target link moves and nothing of how the references move. On the real
+    recordings the references move with the robot in a way that depends on the room (each
+    reference's correlation with the robot's distance runs from -0.56 to +0.50, its sign
+    changing between sessions), so a network trained in simulated rooms that share one
+    geometry learns a pattern that does not carry over (models/README.md)."""
+    refs = [j for j, r in enumerate(series.node_roles) if r != ROLE_TARGET]
+    x = series.rssi_dbm.copy()
+    x[:, refs] = np.where(np.isfinite(x[:, refs]), 0.0, np.nan)
+    return replace(series, rssi_dbm=x)
+
+
+def held_at_row_interval(series: SessionSeries, interval_s: float) -> SessionSeries:
+    """The session as a coordinator or a log writing a row every interval_s seconds would
+    have given it, replayed at the tick (host.runtime.held_replay): every tick reads the
+    latest row, a row holds each node's latest value at its time. Only ticks that bring a
+    new row are `fresh` (the others repeat a window the model has already seen; live, the
+    filter takes no evidence from them). The labels stay each tick's own distance."""
+    t = series.t_s
+    if len(t) == 0 or interval_s <= series.tick_s:
+        return series
+    row_t = t[0] + np.arange(int(np.floor((t[-1] - t[0]) / interval_s)) + 1) * interval_s
+    source = np.searchsorted(t, row_t + 1e-9, side="right") - 1  # tick in force at each row
+    row = np.searchsorted(row_t, t + 1e-9, side="right") - 1  # row in force at each tick
+    return replace(series, rssi_dbm=series.rssi_dbm[source[row]],
+                   fresh=np.append(True, np.diff(row) != 0))
 
 
 def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> WindowSet:
@@ -175,6 +228,8 @@ def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> W
         end = np.arange(window - 1, len(s.t_s))
         y = s.distance_m[end]
         keep = np.isfinite(x).all(axis=(1, 2)) & np.isfinite(y)
+        if s.fresh is not None:  # a held series: only the windows a new row completes
+            keep &= s.fresh[end]
         parts.append((x[keep], y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k)))
     if not parts or sum(len(p[1]) for p in parts) == 0:
         without_truth = [s.name for s in series if not np.isfinite(s.distance_m).any()]

@@ -9,7 +9,7 @@ import contextlib
 import signal
 import sys
 import threading
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -26,9 +26,11 @@ from host.core.tracker import (
     stated_summary,
 )
 from host.learning.calibration import (
+    EVIDENCE_GRID,
     SPREAD_GRID,
     FoldEvidence,
     cross_fit,
+    evidence_nll,
     output_nll,
     softmax,
     temper,
@@ -43,10 +45,13 @@ from host.learning.dataset import (
     Normaliser,
     SessionSeries,
     WindowSet,
+    centred_on_running_mean,
+    held_at_row_interval,
     load_sessions,
     make_windows,
     prepare_session,
     relative_to_references,
+    without_reference_moves,
 )
 from host.learning.metrics import WindowErrors, summarise_errors
 from host.learning.models import MODELS, build_model
@@ -98,6 +103,11 @@ class TrainConfig:
     interval: float = 0.8  # the stated central interval
     max_speed_mps: float = 0.0  # tracker's motion prior; 0 = from the training data
     reference_settle_s: float = 0.0  # > 0: RSSI relative to the references' level (dataset)
+    running_centre: bool = False  # every link relative to its own running mean (dataset)
+    # Training session k is held at row interval hold_row_intervals_s[k % n] (0: as
+    # recorded), so the network also learns what a window of held rows tells (dataset).
+    hold_row_intervals_s: list[float] = field(default_factory=list)
+    zero_references: bool = False  # reference columns enter the network as 0 (dataset)
     # loso adaptation: the adaptation windows join training ("retrain"), or the model,
     # trained without them, gets an output offset in metres ("offset") or an input
     # offset in dB on the target's column ("target-offset"), fitted on them
@@ -145,6 +155,10 @@ class TrainConfig:
                 raise InputError(f"training setting {key} must be at least 1", source)
         if self.iterations < 0 or self.lr <= 0:
             raise InputError("training settings need iterations >= 0 and lr > 0", source)
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+                   and v >= 0 for v in self.hold_row_intervals_s):
+            raise InputError("training setting hold_row_intervals_s must be a list of "
+                             "seconds >= 0", source)
 
     @property
     def name(self) -> str:
@@ -450,6 +464,13 @@ def calibrate(result: ProtocolResult) -> None:
                                   or training_speed(ws, f.split.train),
                                   temperature=t, interval=cfg.interval)
                     for f, t in zip(usable, window_t, strict=True)]
+        # The filter's evidence temperature, fitted on its own held-out output: it moves
+        # the estimate, where the output spread below only widens what is stated.
+        factor, shipped_factor = cross_fit([evidence_nll(e, st) for e, st in
+                                            zip(evidence, settings, strict=True)],
+                                           EVIDENCE_GRID)
+        settings = [replace(st, temperature=st.temperature * k)
+                    for st, k in zip(settings, factor, strict=True)]
         posts = [tracked(e, st) for e, st in zip(evidence, settings, strict=True)]
         out_t, shipped_out_t = cross_fit([output_nll(p, e)
                                           for p, e in zip(posts, evidence, strict=True)],
@@ -469,13 +490,16 @@ def calibrate(result: ProtocolResult) -> None:
         f.lo_m, f.hi_m = s.lo_m, s.hi_m
     result.calibration = {
         "interval": cfg.interval,
-        "temperature": shipped_window_t,
+        "temperature": shipped_window_t * (shipped_factor if cfg.track else 1.0),
+        "window_temperature": shipped_window_t,
         "output_spread_m": shipped_out_t * result.final.bins.width_m,
         "max_speed_mps": cfg.max_speed_mps or training_speed(ws, result.final.split.train),
         "tracked": cfg.track,
         "fitted_on": f"held-out windows of {len(usable)} {cfg.protocol} fold(s), "
                      f"{sum(len(e.y_m) for e in evidence)} windows",
         "reference_settle_s": cfg.reference_settle_s,
+        "running_centre": cfg.running_centre,
+        "zero_references": cfg.zero_references,
     }
 
 
@@ -580,14 +604,23 @@ def train_sessions(windows: WindowSet, split: Split) -> dict[str, Any]:
             "n_train_sessions": len(trained), "mixed_ticks": len(intervals) > 1}
 
 
-def load_windows(data: Path | str, window: int, kernel: int,
-                 reference_settle_s: float = 0.0) -> tuple[list[SessionSeries], WindowSet]:
-    series = [prepare_session(s, kernel) for s in load_sessions(data)]
-    return series, make_windows(model_series(series, reference_settle_s), window)
+def load_windows(data: Path | str, cfg: TrainConfig) -> tuple[list[SessionSeries], WindowSet]:
+    series = [prepare_session(s, cfg.kernel) for s in load_sessions(data)]
+    return series, make_windows(model_series(series, cfg), cfg.window)
 
 
-def model_series(series: list[SessionSeries], reference_settle_s: float) -> list[SessionSeries]:
-    """The series as the model sees them: relative to the references' level when asked."""
-    if reference_settle_s <= 0:
-        return series
-    return [relative_to_references(s, reference_settle_s) for s in series]
+def model_series(series: list[SessionSeries], cfg: TrainConfig) -> list[SessionSeries]:
+    """The series as the model sees them: held at their row intervals (session k at the
+    k-th interval, cyclically), then relative to each link's own running mean or to the
+    references' level, then without the references' moves, each when cfg asks."""
+    intervals = cfg.hold_row_intervals_s
+    if intervals:
+        series = [held_at_row_interval(s, float(intervals[k % len(intervals)]))
+                  for k, s in enumerate(series)]
+    if cfg.running_centre:
+        series = [centred_on_running_mean(s) for s in series]
+    elif cfg.reference_settle_s > 0:
+        series = [relative_to_references(s, cfg.reference_settle_s) for s in series]
+    if cfg.zero_references:
+        series = [without_reference_moves(s) for s in series]
+    return series

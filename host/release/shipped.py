@@ -65,7 +65,7 @@ def train_run(data: Path, recipe: Recipe, run: Path, progress: bool = True) -> d
     """Train the recipe's configuration on `data` into run directory `run`; its metrics."""
     cfg = recipe.train
     set_determinism(cfg.seed, cfg.threads)
-    series, windows = load_windows(data, cfg.window, cfg.kernel, cfg.reference_settle_s)
+    series, windows = load_windows(data, cfg)
     result = run_protocol(windows, cfg, progress)
     metrics = summarise(result, cfg.seed)
     save_run(run, result, series, metrics)

@@ -69,6 +69,13 @@ class ModelMetadata:
     # > 0: the graph's input is RSSI minus the references' mean level over the first
     # this many seconds of the session (host.core.references); 0: raw dBm.
     reference_settle_s: float = 0.0
+    # True: the graph's input is each column minus its own running mean since the
+    # session started (host.learning.dataset.centred_on_running_mean); the runtime keeps
+    # the running sums. reference_settle_s is then 0.
+    running_centre: bool = False
+    # True: the reference columns enter the graph as 0 (host.learning.dataset.
+    # without_reference_moves): the network reads the target link only.
+    zero_references: bool = False
 
     @property
     def n_nodes(self) -> int:
@@ -182,6 +189,10 @@ class ModelMetadata:
         if not (isinstance(r, (int, float)) and np.isfinite(r) and r >= 0):
             raise ModelError(f"model metadata reference_settle_s={r!r} is not a number of "
                              "seconds >= 0")
+        for name in ("running_centre", "zero_references"):
+            if not isinstance(getattr(self, name), bool):
+                raise ModelError(f"model metadata {name}={getattr(self, name)!r} is not "
+                                 "true or false")
         for name in ("norm_mean", "norm_std"):
             if len(getattr(self, name)) != self.n_nodes:
                 raise ModelError(f"model metadata {name} has {len(getattr(self, name))} "

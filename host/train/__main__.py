@@ -134,6 +134,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="score the forward filter's estimate and fit its interval's "
                         "calibration too (stored with the model; the default recipe "
                         "always does)")
+    p.add_argument("--running-centre", action="store_true",
+                   help="read every link relative to its own running mean since the session "
+                        "started (what sets a link's level for a whole session is removed; "
+                        "the shipped LSTM does)")
+    p.add_argument("--hold-rows", type=non_negative_float, nargs="+", default=[],
+                   metavar="S", help="hold training session k at row interval S[k mod n] "
+                   "seconds (0: as recorded), as a slower coordinator or log would give it")
+    p.add_argument("--zero-references", action="store_true",
+                   help="the reference columns enter the network as 0 (it reads the target "
+                        "link only; the references still gate which estimates are trusted)")
     p.add_argument("--refit", action="store_true",
                    help="after the folds, train the checkpoint's model on every window")
     p.add_argument("--eval-every", type=positive_int, default=d.eval_every,
@@ -203,7 +213,9 @@ def _train(args: argparse.Namespace) -> int:
                       kernel=args.kernel, n_bins=args.bins, n_folds=args.folds,
                       adapt_s=args.adapt_s, loso_groups=args.loso_groups,
                       refit=args.refit, eval_every=args.eval_every, track=args.track,
-                      threads=args.threads)
+                      threads=args.threads, running_centre=args.running_centre,
+                      hold_row_intervals_s=list(args.hold_rows),
+                      zero_references=args.zero_references)
     _reserved_kwargs(cfg.model_kwargs)
     build_model(cfg.model, **cfg.model_kwargs)  # an unknown or bad --set fails here, not later
     return _run(args, cfg)
@@ -233,7 +245,8 @@ def _run(args: argparse.Namespace, cfg: TrainConfig) -> int:
     set_determinism(cfg.seed, cfg.threads)
     series = [prepare_session(s, cfg.kernel) for s in load_sessions(args.data)]
     try:
-        windows = make_windows(model_series(series, cfg.reference_settle_s), cfg.window)
+        windows = make_windows(
+            model_series(series, cfg), cfg.window)
     except SessionError:
         report_sessions(series, None, cfg.window, True)  # why each one gave nothing
         raise
