@@ -11,7 +11,9 @@ import pytest
 
 from host.evaluate.__main__ import main
 from host.learning.dataset import DistanceBins, make_windows, prepare_session
-from host.runtime.held_replay import tick_rows
+from host.core.tracker import stated_summary, track_sequence
+from host.runtime.estimator import LiveEstimator, track_settings
+from host.runtime.held_replay import replay_held, running_centred, tick_rows
 from host.runtime.onnx_model import load_model
 from host.sim.generate import simulate
 from host.sim.scenario import load_scenario
@@ -62,16 +64,27 @@ def test_tick_rate_session_scores_like_the_training_windows(sim_result, tmp_path
 
     model = load_model(MODEL)
     windows = make_windows([prepare_session(load_session(session_dir))], model.meta.window)
-    estimate = model.predict(windows.x_dbm).distance_m.astype(float)
+    pred = model.predict(windows.x_dbm)
+    raw = pred.distance_m.astype(float)
     truth = windows.y_m
     assert row["n_rows"] == len(truth)
+    assert row["raw_mae_cm"]["value"] == pytest.approx(np.mean(np.abs(raw - truth)) * 100,
+                                                       abs=1e-3)
+    # The scored estimate is the filter's, run over the same windows' probabilities with
+    # the settings host.infer takes from the model (every tick brings a new row here).
+    settings, _ = track_settings(model.meta)
+    edges = np.asarray(model.meta.bin_edges_m)
+    post = track_sequence(pred.probabilities, windows.t_s, edges, settings)
+    estimate = stated_summary(post, edges, settings).distance_m
+    # within 0.05 cm: the replay's ticks lie on an exact grid while the session's stamps
+    # jitter by a millisecond or so, which moves the motion prior's Δt a little
     assert row["mae_cm"]["value"] == pytest.approx(np.mean(np.abs(estimate - truth)) * 100,
-                                                   abs=1e-3)
+                                                   abs=0.05)
     c = model.meta.constant_prediction_m
     assert row["constant_m"] == c
     assert row["constant_mae_cm"]["value"] == pytest.approx(np.mean(np.abs(c - truth)) * 100,
                                                             abs=1e-3)
-    assert row["corr"]["value"] == pytest.approx(np.corrcoef(estimate, truth)[0, 1], abs=1e-6)
+    assert row["corr"]["value"] == pytest.approx(np.corrcoef(estimate, truth)[0, 1], abs=1e-3)
     bins = DistanceBins(np.asarray(model.meta.bin_edges_m))
     hit = np.mean(bins.label(estimate) == bins.label(truth))
     assert row["bin_accuracy"]["value"] == pytest.approx(hit)
@@ -116,3 +129,45 @@ def test_bad_inputs_are_one_line_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "x_sorted.csv" in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_held_replay_filters_as_the_live_estimator_does():
+    """Rows slower than the tick are held; the filter takes evidence only when a new row
+    arrives, in the live estimator and in the replay alike: same estimates, tick by tick."""
+    model = load_model(MODEL)
+    tick = model.meta.tick_s
+    rng = np.random.default_rng(3)
+    t_rows = np.arange(0, 40.0, 0.12)
+    rssi = np.column_stack([-55 + 3 * np.sin(t_rows / 5) + rng.normal(0, 2, len(t_rows)),
+                            *(-60 + rng.normal(0, 1, len(t_rows)) for _ in range(4))])
+    held = replay_held(model, t_rows, rssi, (0, 1, 2, 3, 4))
+    live = LiveEstimator(model, target_ids=[0], max_age_s=5.0, stale_after_s=5.0)
+    ticks, rows = tick_rows(t_rows, tick)
+    out = {}
+    for t, r in zip(ticks, rows, strict=True):
+        if r == 0 or rows[max(0, np.searchsorted(ticks, t) - 1)] != r:
+            for node in range(5):  # a new row: every node's reading arrives
+                live.add(float(t_rows[r]), node, float(rssi[r, node]), is_target=node == 0)
+        res = live.tick(float(t))
+        if np.isfinite(res.distance_m[0]):
+            out[round(float(t), 6)] = float(res.distance_m[0])
+    mine = np.array([out[round(float(t), 6)] for t in held.t_s])
+    assert len(mine) > 500
+    assert np.allclose(mine, held.distance_m, atol=1e-5)
+    # held ticks repeat the estimate of the last new row
+    same_row = np.flatnonzero(np.diff(held.row) == 0) + 1
+    assert np.array_equal(held.distance_m[same_row], held.distance_m[same_row - 1])
+
+
+def test_running_centre_is_causal_and_matches_training():
+    from host.learning.dataset import running_mean
+
+    rng = np.random.default_rng(5)
+    x = rng.normal(-60, 4, (200, 3)).astype(np.float32)
+    x[:7, 1] = np.nan  # a node first heard at row 7
+    centred = running_centred(x)
+    assert np.isnan(centred[:7, 1]).all() and centred[7, 1] == 0 and centred[0, 0] == 0
+    assert np.allclose(centred, x - running_mean(x), atol=1e-4, equal_nan=True)
+    later = x.copy()
+    later[100:] += 30  # the future never moves the past
+    assert np.allclose(running_centred(later)[:100], centred[:100], equal_nan=True)

@@ -60,16 +60,22 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
         est = replay_held(model, table.t_s, table.rssi_dbm, table.node_ids)
         # One score per recorded row: the last tick at which it was in force.
         last = np.flatnonzero(np.append(np.diff(est.row) != 0, True))
-        row, estimate = est.row[last], est.distance_m[last]
+        row, estimate, raw = est.row[last], est.distance_m[last], est.raw_distance_m[last]
+        lo, hi = est.lo_m[last], est.hi_m[last]
         truth = median_filter(table.distance_m, kernel)[row]
         ok = np.isfinite(truth)
-        row, estimate, truth = row[ok], estimate[ok], truth[ok]
+        row, estimate, truth, raw, lo, hi = (a[ok] for a in (row, estimate, truth, raw, lo, hi))
         if len(row) < 3:
             raise InputError(f"{session.name}: fewer than 3 rows with a complete window of "
                              f"{meta.window} ticks and a camera distance", session.path)
         interval = float(np.median(np.diff(table.t_s)))
         block = max(1, int(round(BLOCK_S / interval)))
         mine = summarise_errors(WindowErrors.of(truth, estimate, bins), block, n_boot, seed)
+        unfiltered = summarise_errors(WindowErrors.of(truth, raw, bins), block, n_boot, seed)
+        covered = ((lo <= truth) & (truth <= hi)).astype(np.float64)
+        cov_lo, cov_hi = (block_bootstrap(covered[:, None], lambda c: float(c.mean()), block,
+                                          n_boot, seed) if np.isfinite(lo).all()
+                          else (float("nan"), float("nan")))
         const = summarise_errors(WindowErrors.of(truth, np.full(len(truth),
                                                                 meta.constant_prediction_m),
                                                  bins), block, n_boot, seed)
@@ -90,6 +96,12 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
                                       mine.bin_accuracy.hi),
             "constant_bin_accuracy": const.bin_accuracy.value,
             "estimate_mean_m": float(np.mean(estimate)), "truth_mean_m": float(np.mean(truth)),
+            "estimate": "filtered posterior median (host.infer's distance)",
+            "raw_mae_cm": _interval(unfiltered.mae_cm.value, unfiltered.mae_cm.lo,
+                                    unfiltered.mae_cm.hi),
+            "raw_corr": _corr(raw, truth),
+            "interval_coverage": _interval(float(covered.mean()) if np.isfinite(cov_lo)
+                                           else float("nan"), cov_lo, cov_hi),
             "distinct_bins": int(len(np.unique(est.bin))),
         })
     return rows
@@ -102,13 +114,18 @@ def _fmt(i: dict[str, float], digits: int = 1, scale: float = 1.0) -> str:
 
 def markdown(rows: list[dict[str, Any]]) -> str:
     lines = ["| protocol | session | rows | model MAE cm | constant MAE cm | corr(estimate, "
-             "truth) | bin acc. % | constant bin acc. % | bins used |",
-             "|" + "---|" * 9]
+             "truth) | 80 % interval coverage % | unfiltered arg-max MAE cm (corr) "
+             "| bin acc. % | constant bin acc. % |",
+             "|" + "---|" * 10]
     for r in rows:
+        cover = r.get("interval_coverage")
+        cover_text = _fmt(cover, 0, 100) if cover and np.isfinite(cover["value"]) else "-"
         lines.append(f"| {r['protocol']} | {r['session']} | {r['n_rows']} | {_fmt(r['mae_cm'])} "
                      f"| {_fmt(r['constant_mae_cm'])} ({r['constant_m']:.2f} m) "
-                     f"| {_fmt(r['corr'], 2)} | {_fmt(r['bin_accuracy'], 1, 100)} "
-                     f"| {100 * r['constant_bin_accuracy']:.1f} | {r['distinct_bins']} |")
+                     f"| {_fmt(r['corr'], 2)} | {cover_text} "
+                     f"| {r['raw_mae_cm']['value']:.1f} ({r['raw_corr']:+.2f}) "
+                     f"| {_fmt(r['bin_accuracy'], 1, 100)} "
+                     f"| {100 * r['constant_bin_accuracy']:.1f} |")
     worse = [r["session"] for r in rows if r["mae_cm"]["value"] > r["constant_mae_cm"]["value"]]
     negative = [r["session"] for r in rows if not r["corr"]["value"] > 0]
     lines.append("")

@@ -28,6 +28,12 @@ was stored) is tracked uncalibrated (T = 1, speed 0.5 m/s): `calibrated` says so
 A model trained relative to the references' level gets its input the same way: the
 mean of the reference readings from the first tick at which every reference has been
 heard, frozen after the model's `reference_settle_s`, is subtracted from every column.
+A model trained on running-centred input (`running_centre`) gets each column minus the
+mean of that node's tick samples since it was first heard, as in training.
+The filter takes a target's evidence only at ticks that bring a new reading of it: a
+tick that holds the same reading again (a coordinator or a recording slower than the
+tick) repeats evidence the filter already has, and counting it again would make the
+filter as sure after a second of one held reading as after a second of twenty.
 """
 
 from __future__ import annotations
@@ -39,7 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from host.core.roles import ROLE_TARGET
-from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackSettings
+from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackEstimate, TrackSettings
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel, ModelMetadata
@@ -113,6 +119,10 @@ class LiveEstimator:
         self.tracker = BinTracker(model.meta.bin_edges_m, self.settings) if track else None
         self._settle_s = float(model.meta.reference_settle_s)
         self._level_sum, self._level_n, self._first_t = 0.0, 0, None
+        self._centre = bool(model.meta.running_centre)
+        self._sum = np.zeros(len(self.node_ids))  # per node: running sums (running_centre)
+        self._count = np.zeros(len(self.node_ids))
+        self._heard_at = np.zeros(0)  # per target: receive time of the evidence last used
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
@@ -173,6 +183,9 @@ class LiveEstimator:
         pad = np.full((self.window, len(new)), np.nan, np.float32)
         self._rssi_hist = np.concatenate([self._rssi_hist, pad], axis=1)
         self._age_hist = np.concatenate([self._age_hist, pad.copy()], axis=1)
+        self._sum = np.concatenate([self._sum, np.zeros(len(new))])
+        self._count = np.concatenate([self._count, np.zeros(len(new))])
+        self._heard_at = np.concatenate([self._heard_at, np.full(len(new), np.nan)])
         self._columns = self._window_columns()
 
     def _window_columns(self) -> np.ndarray:
@@ -202,10 +215,25 @@ class LiveEstimator:
             self._level_n += 1
         return self._level_sum / self._level_n if self._level_n else float("nan")
 
+    def _centred(self, rssi: np.ndarray) -> np.ndarray:
+        """This tick's samples minus each node's running mean including them
+        (host.learning.dataset.centred_on_running_mean, tick by tick)."""
+        heard = np.isfinite(rssi)
+        self._sum[heard] += rssi[heard]
+        self._count[heard] += 1
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(self._count > 0, self._sum / np.maximum(self._count, 1), np.nan)
+        return (rssi - mean).astype(np.float32)
+
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
         level = self._reference_level(t_s, rssi)
-        self._rssi_hist[self._pos] = rssi
+        model_rssi = self._centred(rssi) if self._centre else rssi
+        if self.model.meta.zero_references:  # node_ids start with the references
+            is_ref = np.arange(len(model_rssi)) < len(self.reference_ids)
+            model_rssi = np.where(np.isfinite(model_rssi) & is_ref, np.float32(0),
+                                  model_rssi).astype(np.float32)
+        self._rssi_hist[self._pos] = model_rssi
         self._age_hist[self._pos] = age
         self._pos = (self._pos + 1) % self.window
         self._filled = min(self._filled + 1, self.window)
@@ -245,7 +273,7 @@ class LiveEstimator:
                 confidence[usable] = pred.confidence
                 chosen[usable] = pred.bin
             else:
-                est = self.tracker.step(t_s, usable, pred.probabilities)
+                est = self._track(t_s, usable, pred.probabilities, now_age)
                 distance[usable] = est.distance_m
                 confidence[usable] = est.probability
                 chosen[usable] = est.bin
@@ -254,7 +282,27 @@ class LiveEstimator:
                           node_labels=self.node_labels, status=status, distance_m=distance,
                           confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons,
                           raw_distance_m=raw, interval_lo_m=lo, interval_hi_m=hi,
-                          probabilities=probabilities, rssi_dbm=x[:, -1, :])
+                          probabilities=probabilities, rssi_dbm=self._latest(rssi))
+
+    def _latest(self, rssi: np.ndarray) -> np.ndarray:
+        """(K, N) each target's window columns' latest reading in dBm (not centred)."""
+        return rssi[self._columns] if len(self._columns) else \
+            np.zeros((0, self.model.meta.n_nodes), np.float32)
+
+    def _track(self, t_s: float, usable: np.ndarray, probabilities: np.ndarray,
+               now_age: np.ndarray) -> TrackEstimate:
+        """The filter's estimate for `usable` targets, fed only those whose own reading is
+        new since their last update (module doc); the others keep their posterior."""
+        tracker = self.tracker
+        assert tracker is not None
+        heard_at = t_s - now_age[usable, self._target_col].astype(np.float64)
+        new = ~(np.abs(heard_at - self._heard_at[usable]) < 1e-6)  # NaN (never): new
+        fresh = usable[new]
+        if len(fresh):
+            tracker.update(t_s, fresh, probabilities[new])
+            self._heard_at[fresh] = heard_at[new]
+        tracker.resize(int(usable.max()) + 1)
+        return tracker.summary(tracker.post[usable])
 
     def describe_tracking(self) -> str:
         """One line: how estimates are filtered and whether the calibration is fitted."""

@@ -5,7 +5,10 @@ what is in force at every tick. A recording logged at another row interval
 (the authors' 0.12 s or 1.05 s rows) is replayed the same way: at each tick of
 the model's period the latest row at or before it is in force, so a row is held
 until the next one arrives. Windows of the model's W ticks then go through the
-exported network in batches. Nothing here knows about training or scoring.
+exported network in batches, and the forward filter runs over their probabilities as
+the live estimator runs it (same settings from the model's metadata, evidence taken
+only at ticks that bring a new row): `distance_m` is what `host.infer` would print,
+`raw_distance_m` the network's own arg-max. Nothing here knows about training or scoring.
 """
 
 from __future__ import annotations
@@ -15,7 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.core.references import reference_level
-from host.runtime.onnx_model import DistanceModel, ModelError
+from host.core.tracker import TrackEstimate, stated_summary, track_sequence
+from host.runtime.estimator import track_settings
+from host.runtime.onnx_model import DistanceModel, ModelError, ModelMetadata
 
 BATCH = 4096
 
@@ -26,8 +31,11 @@ class HeldEstimates:
 
     t_s: np.ndarray  # (M,) tick time of the window's last tick
     row: np.ndarray  # (M,) index of the recording's row in force at that tick
-    distance_m: np.ndarray  # (M,) the model's estimate
-    bin: np.ndarray  # (M,) int64
+    distance_m: np.ndarray  # (M,) the estimate host.infer prints (filtered unless track=False)
+    bin: np.ndarray  # (M,) int64, the network's arg-max bin
+    raw_distance_m: np.ndarray  # (M,) the network's arg-max distance
+    lo_m: np.ndarray  # (M,) the stated central interval (NaN unfiltered)
+    hi_m: np.ndarray
 
 
 def tick_rows(t_s: np.ndarray, tick_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -40,8 +48,23 @@ def tick_rows(t_s: np.ndarray, tick_s: float) -> tuple[np.ndarray, np.ndarray]:
     return ticks, rows.astype(np.int64)
 
 
+def running_centred(held: np.ndarray) -> np.ndarray:
+    """Each column minus the mean of its ticks so far (the live estimator's running sums)."""
+    finite = np.isfinite(held)
+    total = np.cumsum(np.where(finite, held, 0.0), axis=0, dtype=np.float64)
+    count = np.cumsum(finite, axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+    return (held - mean).astype(np.float32)
+
+
+def _empty() -> HeldEstimates:
+    z = np.zeros(0)
+    return HeldEstimates(z, z.astype(np.int64), z, z.astype(np.int64), z, z, z)
+
+
 def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
-                node_ids: tuple[int, ...]) -> HeldEstimates:
+                node_ids: tuple[int, ...], track: bool = True) -> HeldEstimates:
     """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick."""
     meta = model.meta
     missing = [n for n in meta.node_ids if n not in node_ids]
@@ -66,18 +89,42 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
         start = complete[0] if len(complete) else 0
         level = reference_level(ticks[start:], held[start:], refs, meta.reference_settle_s)
         held = held - np.float32(level)
+    if meta.running_centre:
+        held = running_centred(held)
+    if meta.zero_references:
+        refs = [meta.node_ids.index(r) for r in meta.reference_ids]
+        held[:, refs] = np.where(np.isfinite(held[:, refs]), np.float32(0), np.nan)
     w = meta.window
     if len(held) < w:
-        empty = np.zeros(0)
-        return HeldEstimates(empty, empty.astype(np.int64), empty, empty.astype(np.int64))
+        return _empty()
     windows = np.lib.stride_tricks.sliding_window_view(held, w, axis=0).transpose(0, 2, 1)
     end = np.flatnonzero(np.isfinite(windows).all(axis=(1, 2)))  # a view: nothing copied yet
-    distance = np.zeros(len(end))
+    raw = np.zeros(len(end))
     bins = np.zeros(len(end), dtype=np.int64)
+    probabilities = np.zeros((len(end), meta.n_classes))
     for start in range(0, len(end), BATCH):
         part = end[start:start + BATCH]
         p = model.predict(np.ascontiguousarray(windows[part]))
-        distance[start:start + len(part)] = p.distance_m
+        raw[start:start + len(part)] = p.distance_m
         bins[start:start + len(part)] = p.bin
+        probabilities[start:start + len(part)] = p.probabilities
     last = end + w - 1
-    return HeldEstimates(ticks[last], rows[last], distance, bins)
+    if not track or not len(end):
+        nan = np.full(len(end), np.nan)
+        return HeldEstimates(ticks[last], rows[last], raw, bins, raw, nan, nan.copy())
+    est = _tracked(meta, ticks[last], rows[last], probabilities)
+    return HeldEstimates(ticks[last], rows[last], est.distance_m, bins, raw, est.lo_m, est.hi_m)
+
+
+def _tracked(meta: ModelMetadata, t_s: np.ndarray, rows: np.ndarray,
+             probabilities: np.ndarray) -> TrackEstimate:
+    """The filter over the ticks that bring a new row; a held tick states the posterior
+    of the last new one (what the live estimator does)."""
+    settings, _ = track_settings(meta)
+    fresh = np.flatnonzero(np.append(True, np.diff(rows) != 0))
+    post = track_sequence(probabilities[fresh], t_s[fresh], np.asarray(meta.bin_edges_m),
+                          settings)
+    stated = stated_summary(post, np.asarray(meta.bin_edges_m), settings)
+    latest = np.searchsorted(fresh, np.arange(len(rows)), side="right") - 1
+    return TrackEstimate(*(np.asarray(a)[latest] for a in (
+        stated.distance_m, stated.lo_m, stated.hi_m, stated.probability, stated.bin)))
