@@ -27,6 +27,12 @@ import numpy as np
 from host.core.tracker import TrackSettings, track_sequence, widen
 
 TEMPERATURE_GRID = np.geomspace(1.0, 1000.0, 19)
+# The filter's evidence temperature, as a multiple of the window temperature: windows of
+# consecutive ticks share W-1 of their W ticks, so the filter must count each less.
+EVIDENCE_GRID = np.array([1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0, 80.0])
+# Fitting the evidence temperature runs G filters over the held-out windows; whole
+# sessions are taken until this many windows (the rest would only add time).
+EVIDENCE_FIT_WINDOWS = 150_000
 # The filtered posterior's blur, in bins (a bin is ~7 cm on the real sessions).
 SPREAD_GRID = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 13.0, 16.0])
 
@@ -70,6 +76,22 @@ def window_nll(fold: FoldEvidence, grid: np.ndarray = TEMPERATURE_GRID) -> np.nd
 def tracked(fold: FoldEvidence, settings: TrackSettings) -> np.ndarray:
     """(M, B) the fold's filtered posteriors (evidence temperature from `settings`)."""
     return track_sequence(fold.probabilities, fold.t_s, fold.edges_m, settings, fold.segment)
+
+
+def evidence_nll(fold: FoldEvidence, settings: TrackSettings,
+                 grid: np.ndarray = EVIDENCE_GRID) -> np.ndarray:
+    """(G,) the filtered posteriors' summed NLL with the evidence temperature at each grid
+    multiple of settings.temperature, over the fold's first sessions (EVIDENCE_FIT_WINDOWS)."""
+    # Windows come in session order, each session in time order (make_windows).
+    starts = np.flatnonzero(np.append(True, np.diff(fold.segment) != 0))
+    ends = np.append(starts[1:], len(fold.segment))
+    fit = ends[ends <= EVIDENCE_FIT_WINDOWS]
+    n = int(fit[-1]) if len(fit) else int(ends[0])
+    part = FoldEvidence(fold.probabilities[:n], fold.y_m[:n], fold.t_s[:n],
+                        fold.segment[:n], fold.edges_m)
+    posts = track_sequence(part.probabilities, part.t_s, part.edges_m, settings, part.segment,
+                           temperatures=settings.temperature * np.asarray(grid))
+    return np.array([_nll(p, part) for p in posts])
 
 
 def output_nll(post: np.ndarray, fold: FoldEvidence,
