@@ -9,9 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from host.evaluate.__main__ import main
-from host.learning.dataset import DistanceBins, make_windows, prepare_session
 from host.core.tracker import stated_summary, track_sequence
+from host.evaluate.__main__ import main
+from host.learning.dataset import (
+    DistanceBins,
+    centred_on_running_mean,
+    make_windows,
+    prepare_session,
+    without_reference_moves,
+)
 from host.runtime.estimator import LiveEstimator, track_settings
 from host.runtime.held_replay import replay_held, running_centred, tick_rows
 from host.runtime.onnx_model import load_model
@@ -63,7 +69,12 @@ def test_tick_rate_session_scores_like_the_training_windows(sim_result, tmp_path
     from host.core.session import load_session
 
     model = load_model(MODEL)
-    windows = make_windows([prepare_session(load_session(session_dir))], model.meta.window)
+    series = prepare_session(load_session(session_dir))
+    if model.meta.running_centre:  # the model's input as training made it
+        series = centred_on_running_mean(series)
+    if model.meta.zero_references:
+        series = without_reference_moves(series)
+    windows = make_windows([series], model.meta.window)
     pred = model.predict(windows.x_dbm)
     raw = pred.distance_m.astype(float)
     truth = windows.y_m

@@ -7,7 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from host.learning.dataset import SessionSeries, centred_on_running_mean, make_windows
+from host.learning.dataset import (
+    SessionSeries,
+    centred_on_running_mean,
+    make_windows,
+    without_reference_moves,
+)
 from host.runtime.estimator import LiveEstimator
 from host.runtime.onnx_model import load_model
 
@@ -39,7 +44,10 @@ def test_live_estimator_feeds_the_model_what_training_did():
     model.meta.running_centre = True
     tick = model.meta.tick_s
     s = _series(300, tick, seed=2)
-    offline = make_windows([centred_on_running_mean(s)], model.meta.window)
+    offline_series = centred_on_running_mean(s)
+    if model.meta.zero_references:
+        offline_series = without_reference_moves(offline_series)
+    offline = make_windows([offline_series], model.meta.window)
     expected = model.predict(offline.x_dbm).distance_m
     live = LiveEstimator(model, target_ids=[0], track=False)
     got = []
