@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.core.tracker import TrackSettings, track_sequence, widen
+from host.core.tracker import TrackSettings, stated_summary, track_sequence, widen
 
 TEMPERATURE_GRID = np.geomspace(1.0, 1000.0, 19)
 # The filtered posterior's blur, in bins (a bin is ~7 cm on the real sessions).
@@ -94,3 +94,76 @@ def cross_fit(scores: list[np.ndarray],
         return [every] * len(scores), every
     return [pick_temperature([c for j, c in enumerate(scores) if j != k], grid)
             for k in range(len(scores))], every
+
+
+# The stated interval's blur, in bins, searched for the coverage that matches the stated
+# share on held-out folds (a split-conformal width): wider than SPREAD_GRID, since a
+# short session's held-out blocks can sit far from the rest.
+COVERAGE_SPREAD_GRID = np.concatenate([SPREAD_GRID, [20.0, 25.0, 30.0]])
+
+
+@dataclass
+class TrackChoice:
+    """What the tracked recipe states, chosen on held-out folds."""
+
+    weight: int  # index into the candidate evidences (a blend's mixing weights)
+    temperature: float  # the filter's evidence exponent 1/T
+    spread_bins: float  # the stated posterior's Gaussian blur
+
+
+def choose_tracking(folds: list[list[FoldEvidence]], speeds: list[float], interval: float,
+                    grid: np.ndarray = TEMPERATURE_GRID
+                    ) -> tuple[list[TrackChoice], TrackChoice, list[np.ndarray]]:
+    """Per fold (cross-fitted: from the other folds' held-out windows) and for the shipped
+    model (from every fold): which candidate evidence (`folds[k][a]`, e.g. a blend's
+    weights), which evidence temperature and which output blur.
+
+    The candidate and the temperature minimise the pooled NLL of the filtered, blurred
+    posterior (blur at its NLL-best): evidence from overlapping windows is not
+    independent, so the exponent that makes the *filter's* output honest is larger than
+    the one that makes one window honest. The blur of the stated interval is then the
+    grid value whose interval covers the stated share of held-out windows most nearly
+    (a split-conformal width; the NLL's Gaussian tail is too short for the few blocks
+    that sit far from the rest). Returns the per-fold choices, the shipped one, and each
+    fold's filtered posteriors under its own choice."""
+    scores = []
+    for k, options in enumerate(folds):
+        s = np.zeros((len(options), len(grid), len(SPREAD_GRID)))
+        for a, e in enumerate(options):
+            post = track_sequence(e.probabilities, e.t_s, e.edges_m,
+                                  TrackSettings(max_speed_mps=speeds[k]), e.segment,
+                                  temperatures=grid)
+            s[a] = [output_nll(p, e) for p in post]
+        scores.append(s)
+    cache: dict[tuple[int, int, int], np.ndarray] = {}
+
+    def post_of(j: int, a: int, g: int) -> np.ndarray:
+        if (j, a, g) not in cache:
+            e = folds[j][a]
+            cache[(j, a, g)] = track_sequence(
+                e.probabilities, e.t_s, e.edges_m,
+                TrackSettings(max_speed_mps=speeds[j], temperature=float(grid[g])), e.segment)
+        return cache[(j, a, g)]
+
+    def choose(fit_on: list[int]) -> TrackChoice:
+        total = np.sum([scores[j] for j in fit_on], axis=0)
+        a, g, _ = np.unravel_index(int(np.argmin(total)), total.shape)
+        hits, n = np.zeros(len(COVERAGE_SPREAD_GRID)), 0
+        for j in fit_on:
+            e = folds[j][a]
+            width = float(np.mean(np.diff(e.edges_m)))
+            for c, spread in enumerate(COVERAGE_SPREAD_GRID):
+                st = stated_summary(post_of(j, a, g), e.edges_m,
+                                    TrackSettings(output_spread_m=spread * width,
+                                                  interval=interval))
+                hits[c] += np.sum((e.y_m >= st.lo_m) & (e.y_m <= st.hi_m))
+            n += len(e.y_m)
+        c = int(np.argmin(np.abs(hits / max(n, 1) - interval)))  # ties: the narrower
+        return TrackChoice(int(a), float(grid[g]), float(COVERAGE_SPREAD_GRID[c]))
+
+    every = list(range(len(folds)))
+    shipped = choose(every)
+    per_fold = [choose([j for j in every if j != k] or every) for k in every]
+    posts = [post_of(k, ch.weight, int(np.flatnonzero(grid == ch.temperature)[0]))
+             for k, ch in enumerate(per_fold)]
+    return per_fold, shipped, posts

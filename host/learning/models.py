@@ -376,17 +376,23 @@ class KernelFingerprint(nn.Module):
 
 
 class Blend(nn.Module):
-    """An even mixture of two model families' bin probabilities: ContextRidge (linear in
-    the running means, extrapolates) and KernelFingerprint (nonlinear, bounded by what
-    it has seen). Neither is tuned to the other: p = ½·softmax(ridge) + ½·softmax(kfp).
-    `ridge` and `fingerprint` are the two models' keyword arguments."""
+    """A mixture of two model families' bin probabilities: ContextRidge (linear in the
+    running means, extrapolates) and KernelFingerprint (nonlinear, bounded by what it
+    has seen): p = w·softmax(ridge) + (1 − w)·softmax(kfp). Neither is tuned to the
+    other; w (`ridge_weight`, ½ until chosen) is chosen with the tracker's calibration on
+    held-out folds (training.calibrate, calibration.choose_tracking) and kept in
+    build_kwargs. `ridge` and `fingerprint` are the two models' keyword arguments."""
 
     closed_form = True
 
     def __init__(self, window: int = 400, n_nodes: int = DEFAULT_NODES,
                  n_bins: int = DEFAULT_BINS, ridge: dict[str, Any] | None = None,
-                 fingerprint: dict[str, Any] | None = None) -> None:
+                 fingerprint: dict[str, Any] | None = None,
+                 ridge_weight: float = 0.5) -> None:
         super().__init__()
+        if not 0.0 <= float(ridge_weight) <= 1.0:
+            raise InputError(f"ridge_weight {ridge_weight} is not between 0 and 1")
+        self.ridge_weight = float(ridge_weight)
         def kw(d: dict[str, Any] | None) -> dict[str, Any]:
             return {k: tuple(v) if isinstance(v, list) else v for k, v in (d or {}).items()}
         self.ridge = ContextRidge(window, n_nodes, n_bins, **kw(ridge))
@@ -394,9 +400,24 @@ class Blend(nn.Module):
         self.selected: dict[str, Any] = {}
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        p = 0.5 * torch.softmax(self.ridge(x), dim=1) + 0.5 * torch.softmax(
+        w = self.ridge_weight
+        p = w * torch.softmax(self.ridge(x), dim=1) + (1.0 - w) * torch.softmax(
             self.fingerprint(x), dim=1)
         return torch.log(p)
+
+    def components(self) -> tuple[nn.Module, nn.Module]:
+        """The two mixed models, in the order of `mix`'s weight."""
+        return self.ridge, self.fingerprint
+
+    @staticmethod
+    def mix(ridge_p: np.ndarray, fingerprint_p: np.ndarray, weight: float) -> np.ndarray:
+        """The blend's probabilities from its components' at ridge weight `weight`."""
+        return weight * ridge_p + (1.0 - weight) * fingerprint_p
+
+    def set_ridge_weight(self, weight: float) -> None:
+        self.ridge_weight = float(weight)
+        if hasattr(self, "build_kwargs"):
+            self.build_kwargs["ridge_weight"] = float(weight)
 
     def fit_closed_form(self, x: torch.Tensor, y_m: np.ndarray, centres: np.ndarray,
                         end_tick: np.ndarray | None = None) -> None:

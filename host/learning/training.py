@@ -9,7 +9,7 @@ import contextlib
 import signal
 import sys
 import threading
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +26,11 @@ from host.core.tracker import (
     stated_summary,
 )
 from host.learning.calibration import (
-    SPREAD_GRID,
     FoldEvidence,
+    choose_tracking,
     cross_fit,
-    output_nll,
     softmax,
     temper,
-    tracked,
     window_nll,
 )
 from host.learning.dataset import (
@@ -68,6 +66,8 @@ DEFAULT_SETTLE_S = 60.0
 # Models whose input is not the paper's 20-tick window (see docs/evaluation.md).
 MODEL_WINDOWS = {"ctxridge": 400, "kernelfp": 400, "blend": 400}
 PREDICT_BATCH = 4096
+# A blend's ridge weight, chosen with the tracker's calibration on held-out folds
+BLEND_WEIGHT_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
 @dataclass
@@ -152,10 +152,12 @@ class TrainConfig:
 
 
 def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
-    """The recipe a lab gets by default: an even blend of ContextRidge and kernel
-    fingerprinting on running means in seconds (models.Blend), every link relative to
-    the references' level, the forward filter on top; under loso with adapt_s, the
-    target's column shifted by the dB offset that best fits the adaptation windows."""
+    """The recipe a lab gets by default: a blend of ContextRidge and kernel
+    fingerprinting on running means in seconds (models.Blend; its weight, the filter's
+    evidence temperature and the stated interval's width chosen on held-out folds by
+    `calibrate`), every link relative to the references' level, the forward filter on
+    top; under loso with adapt_s, the target's column shifted by the dB offset that best
+    fits the adaptation windows."""
     def ticks(seconds: tuple[float, ...]) -> list[int]:
         return sorted({max(1, int(round(c / tick_s))) for c in seconds})
     contexts = ticks(DEFAULT_CONTEXTS_S)
@@ -184,6 +186,10 @@ class FoldResult:
     output_spread_m: float = 0.0  # the tracked posterior's Gaussian blur
     raw_pred_m: np.ndarray | None = None  # the model's own arg-max prediction
     offset_m: float = 0.0  # loso adaptation: metres added to the distance, or dB to the target
+    # a mixture's components' (M, B) softmax on split.test (models.Blend), so that the
+    # mixing weight can be chosen with the calibration; and the weight chosen
+    components: list[np.ndarray] | None = None
+    blend_weight: float | None = None
 
 
 @dataclass
@@ -399,6 +405,8 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
         x_test = normaliser.apply(shifted)
         offset_adapt = False  # the offset is in the input, not the output
     probs = predict_probabilities(model, x_test) if len(test) else None
+    parts = ([predict_probabilities(m, x_test) for m in model.components()]
+             if hasattr(model, "components") and len(test) else None)
     pred = predict_distance(model, x_test, bins)
     if offset_adapt:
         adapt = windows.subset(split.adapt)
@@ -407,8 +415,10 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
         pred = pred + offset
         if probs is not None:
             probs = shift_bins(probs, offset / bins.width_m)
+        if parts is not None:
+            parts = [shift_bins(p, offset / bins.width_m) for p in parts]
     return FoldResult(split, model, normaliser, bins, pred, curve, probabilities=probs,
-                      raw_pred_m=pred, offset_m=offset)
+                      raw_pred_m=pred, offset_m=offset, components=parts)
 
 
 def shift_bins(probabilities: np.ndarray, shift_bins_: float) -> np.ndarray:
@@ -434,9 +444,11 @@ def training_speed(windows: WindowSet, index: np.ndarray) -> float:
 
 
 def calibrate(result: ProtocolResult) -> None:
-    """Fit temperatures on held-out folds (cross-fitted per fold) and fill each fold's
-    stated interval and probability; with cfg.track the estimate becomes the tracked one
-    (host.learning.calibration)."""
+    """Fit the calibration on held-out folds (cross-fitted per fold) and fill each fold's
+    stated interval and probability. Untracked: a window temperature. With cfg.track the
+    estimate becomes the tracked one, and the evidence temperature, the output blur and,
+    for a blend, its mixing weight are chosen together on the filter's held-out output
+    (host.learning.calibration.choose_tracking)."""
     cfg, ws = result.config, result.windows
     usable = [f for f in result.folds if f.probabilities is not None and len(f.split.test)]
     if not usable:
@@ -444,39 +456,46 @@ def calibrate(result: ProtocolResult) -> None:
     evidence = [FoldEvidence(f.probabilities, ws.y_m[f.split.test], ws.t_s[f.split.test],
                              ws.session[f.split.test], f.bins.edges) for f in usable]
     window_t, shipped_window_t = cross_fit([window_nll(e) for e in evidence])
-    out_t, shipped_out_t = [0.0] * len(usable), 0.0
+    shipped_out, shipped_weight = 0.0, None
     if cfg.track:
-        settings = [TrackSettings(max_speed_mps=cfg.max_speed_mps
-                                  or training_speed(ws, f.split.train),
-                                  temperature=t, interval=cfg.interval)
-                    for f, t in zip(usable, window_t, strict=True)]
-        posts = [tracked(e, st) for e, st in zip(evidence, settings, strict=True)]
-        out_t, shipped_out_t = cross_fit([output_nll(p, e)
-                                          for p, e in zip(posts, evidence, strict=True)],
-                                         SPREAD_GRID)
+        blended = all(f.components is not None for f in usable)
+        weights = BLEND_WEIGHT_GRID if blended else (None,)
+        options = [[e if w is None else replace(e, probabilities=MODELS["blend"].mix(
+            *f.components, w)) for w in weights] for f, e in zip(usable, evidence, strict=True)]
+        speeds = [cfg.max_speed_mps or training_speed(ws, f.split.train) for f in usable]
+        choices, shipped, posts = choose_tracking(options, speeds, cfg.interval)
+        shipped_window_t, shipped_out = shipped.temperature, shipped.spread_bins
+        shipped_weight = weights[shipped.weight]
     for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):
-        f.temperature = window_t[k]
         if cfg.track:
-            out_t[k] *= f.bins.width_m  # bins -> metres
+            ch = choices[k]
+            f.temperature, f.blend_weight = ch.temperature, weights[ch.weight]
+            f.probabilities = options[k][ch.weight].probabilities
+            f.output_spread_m = ch.spread_bins * f.bins.width_m
             s = stated_summary(posts[k], e.edges_m,
-                               TrackSettings(output_spread_m=out_t[k], interval=cfg.interval))
+                               TrackSettings(output_spread_m=f.output_spread_m,
+                                             interval=cfg.interval))
             f.y_pred_m, f.confidence = s.distance_m, s.probability
         else:
+            f.temperature = window_t[k]
             p = temper(e.probabilities, window_t[k])
             s = posterior_summary(p, e.edges_m, cfg.interval)
             f.confidence = p[np.arange(len(p)), f.bins.label(f.y_pred_m)]
-        f.output_spread_m = out_t[k]
         f.lo_m, f.hi_m = s.lo_m, s.hi_m
+    if shipped_weight is not None and hasattr(result.final.model, "set_ridge_weight"):
+        result.final.model.set_ridge_weight(shipped_weight)
     result.calibration = {
         "interval": cfg.interval,
         "temperature": shipped_window_t,
-        "output_spread_m": shipped_out_t * result.final.bins.width_m,
+        "output_spread_m": shipped_out * result.final.bins.width_m,
         "max_speed_mps": cfg.max_speed_mps or training_speed(ws, result.final.split.train),
         "tracked": cfg.track,
         "fitted_on": f"held-out windows of {len(usable)} {cfg.protocol} fold(s), "
                      f"{sum(len(e.y_m) for e in evidence)} windows",
         "reference_settle_s": cfg.reference_settle_s,
     }
+    if shipped_weight is not None:
+        result.calibration["blend_ridge_weight"] = shipped_weight
 
 
 def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
@@ -554,6 +573,7 @@ def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
                    "n_train": len(f.split.train), "n_test": len(f.split.test),
                    "selected": getattr(f.model, "selected", None),
                    "temperature": f.temperature, "output_spread_m": f.output_spread_m,
+                   "blend_ridge_weight": f.blend_weight,
                    "offset_m": f.offset_m,
                    **train_sessions(result.windows, f.split),
                    "curve": f.curve} for f in result.folds],
