@@ -50,6 +50,15 @@ def test_default_recipe_ships_its_calibration_and_reference_level(default_model:
     assert "constant_baseline" in meta.metrics
 
 
+def test_default_recipe_keeps_the_blend_weight_chosen_on_held_out_folds(
+        default_model: Path) -> None:
+    ckpt = json.loads((default_model.parent / "run" / "checkpoint.json").read_text())
+    weight = ckpt["model_kwargs"]["ridge_weight"]
+    assert weight in (0.0, 0.25, 0.5, 0.75, 1.0)
+    meta = load_model(default_model, threads=1).meta
+    assert meta.tracking.get("blend_ridge_weight", weight) == weight
+
+
 def test_live_estimate_is_filtered_and_stated_with_its_interval(default_model: Path) -> None:
     model = load_model(default_model, threads=1)
     est = LiveEstimator(model, target_ids=[0])

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from host.learning.models import CNN, FCN, LSTM, ContextRidge, build_model
+from host.core.errors import InputError
+from host.learning.models import CNN, FCN, LSTM, Blend, ContextRidge, build_model
 
 
 @pytest.mark.parametrize("name", ["fcn", "cnn", "lstm"])
@@ -70,3 +71,19 @@ def test_context_ridge_recovers_a_linear_law_and_picks_by_inner_cv() -> None:
     assert (logits.argmax(1).numpy() == nearest).mean() > 0.99
     with pytest.raises(ValueError, match="longer than the window"):
         ContextRidge(window=20, contexts=(1, 400))
+
+
+def test_blend_mixes_its_components_at_the_weight_chosen_and_keeps_it() -> None:
+    kw = {"window": 20, "ridge": {"contexts": [1, 20]}, "fingerprint": {"contexts": [20]}}
+    x = torch.randn(4, 20, 5)
+    for w in (0.0, 0.25, 1.0):
+        m = build_model("blend", ridge_weight=w, **kw)
+        want = Blend.mix(torch.softmax(m.ridge(x), 1).detach().numpy(),
+                         torch.softmax(m.fingerprint(x), 1).detach().numpy(), w)
+        assert np.allclose(torch.exp(m(x)).detach().numpy(), want, atol=1e-6)
+    m = build_model("blend", **kw)
+    assert m.ridge_weight == 0.5 and m.build_kwargs["ridge_weight"] == 0.5
+    m.set_ridge_weight(0.75)
+    assert m.build_kwargs["ridge_weight"] == 0.75  # a checkpoint rebuilds the chosen mix
+    with pytest.raises(InputError):
+        build_model("blend", ridge_weight=1.5, **kw)

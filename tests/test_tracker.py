@@ -17,6 +17,7 @@ from host.core.tracker import (
 )
 from host.learning.calibration import (
     FoldEvidence,
+    choose_tracking,
     cross_fit,
     temper,
     window_nll,
@@ -143,6 +144,37 @@ def test_temperature_fitted_on_held_out_folds_makes_an_overconfident_model_hones
     q = temper(p, shipped)
     after = expected_calibration_error(q[np.arange(len(q)), chosen], hit)
     assert before > 0.2 and after < 0.08
+
+
+def _drifting_evidence(truth: np.ndarray, sd_m: float, seed: int) -> np.ndarray:
+    """Window probabilities that say sd 0.05 m around a reading whose error drifts
+    slowly (sd_m, correlated over ~20 windows): like overlapping windows' evidence."""
+    rng = np.random.default_rng(seed)
+    err = np.convolve(rng.normal(0, 1, len(truth) + 19), np.ones(20) / np.sqrt(20), "valid")
+    reading = truth + sd_m * err
+    logp = -0.5 * ((CENTRES[None, :] - reading[:, None]) / 0.05) ** 2
+    p = np.exp(logp - logp.max(axis=1, keepdims=True))
+    return p / p.sum(axis=1, keepdims=True)
+
+
+def test_tracking_choice_on_held_out_folds_picks_the_better_evidence_and_states_80pc() -> None:
+    n, tick = 1200, 0.5
+    truth = _walk(n, tick, 0.02)
+    t = np.arange(n) * tick
+    good, bad = _drifting_evidence(truth, 0.15, 1), _drifting_evidence(truth, 0.5, 2)
+    blocks = np.array_split(np.arange(n), 4)
+    folds = [[FoldEvidence(p[b], truth[b], t[b], np.zeros(len(b)), EDGES) for p in (bad, good)]
+             for b in blocks]
+    per_fold, shipped, posts = choose_tracking(folds, [0.05] * 4, 0.8)
+    assert shipped.weight == 1 and all(c.weight == 1 for c in per_fold)  # the better one
+    # correlated evidence: the filter needs an exponent far above one window's
+    assert shipped.temperature > 3
+    assert len(posts) == 4 and posts[0].shape == (len(blocks[0]), len(CENTRES))
+    hits = 0
+    for k, (c, b) in enumerate(zip(per_fold, blocks, strict=True)):
+        s = stated_summary(posts[k], EDGES, TrackSettings(output_spread_m=c.spread_bins * WIDTH))
+        hits += np.sum((truth[b] >= s.lo_m) & (truth[b] <= s.hi_m))
+    assert hits / n == pytest.approx(0.8, abs=0.1)
 
 
 def test_metrics_carry_coverage_and_ece_with_intervals_only_when_stated() -> None:
