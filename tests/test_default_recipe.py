@@ -132,3 +132,34 @@ def test_target_offset_adaptation_finds_the_new_sessions_db_offset(tmp_path: Pat
     unadapted_fold = next(f for f in plain.folds if "day1" in f.split.description)
     unadapted = np.mean(np.abs(unadapted_fold.raw_pred_m[-len(test):] - windows.y_m[test]))
     assert adapted < 0.5 * unadapted
+
+
+def test_target_offset_is_used_only_where_it_helped_inside_the_training_sessions(
+        tmp_path: Path) -> None:
+    from dataclasses import replace as dc_replace
+
+    from host.learning.dataset import load_sessions, make_windows, prepare_session
+    from host.learning.training import TrainConfig, target_offset_check
+
+    for k in range(3):
+        write_synthetic_session(tmp_path / f"day{k}", n_ticks=2500, seed=k)
+    days = [prepare_session(s) for s in load_sessions(tmp_path)]
+    cfg = TrainConfig(model="ctxridge", model_kwargs={"contexts": [1, 20]}, window=20,
+                      protocol="loso", adapt_s=60.0, adapt_method="target-offset",
+                      iterations=0, threads=1)
+
+    def check(offsets_db: list[float]) -> dict:
+        moved = []
+        for d, off in zip(days, offsets_db, strict=True):
+            x = d.rssi_dbm.copy()
+            x[:, 0] += off
+            moved.append(dc_replace(d, rssi_dbm=x))
+        w = make_windows(moved, 20)
+        return target_offset_check(w, np.flatnonzero(w.session != 2), cfg)
+
+    differ = check([0.0, 8.0, 0.0])  # the training days' targets read 8 dB apart
+    assert differ["use"] and len(differ["inner_mae_cm_with_offset"]) == 2
+    assert sum(differ["inner_mae_cm_with_offset"]) < sum(differ["inner_mae_cm_without"])
+    one = target_offset_check(make_windows(days[:2], 20), np.flatnonzero(
+        make_windows(days[:2], 20).session == 0), cfg)
+    assert one["use"] and "unchecked" in one["why"]  # one training session: nothing to ask

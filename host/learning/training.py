@@ -49,7 +49,7 @@ from host.learning.dataset import (
 from host.learning.metrics import WindowErrors, summarise_errors
 from host.learning.models import MODELS, build_model
 from host.learning.scoring import FoldPrediction, baseline_folds, pooled_errors
-from host.learning.splits import PROTOCOLS, Split, make_splits
+from host.learning.splits import PROTOCOLS, Split, _adaptation_part, make_splits
 
 LR_SCHEDULES = ("constant", "cosine")
 ADAPT_METHODS = ("retrain", "offset", "target-offset")
@@ -190,6 +190,8 @@ class FoldResult:
     # mixing weight can be chosen with the calibration; and the weight chosen
     components: list[np.ndarray] | None = None
     blend_weight: float | None = None
+    # target-offset adaptation: whether the offset helped inside the training sessions
+    adapt_check: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -389,17 +391,14 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
                               cfg, bar, resume, interrupt)
     model.eval()
     offset = 0.0
+    adapt_check: dict[str, Any] = {}
     if offset_adapt and cfg.adapt_method == "target-offset":
         # The new session's target reads δ dB off (antenna, orientation, a re-seated
-        # node): δ is the grid value whose predictions fit the adaptation windows best.
-        adapt = windows.subset(split.adapt)
-        maes = []
-        for delta in TARGET_OFFSET_GRID_DB:
-            shifted = adapt.x_dbm.copy()
-            shifted[:, :, 0] += delta
-            maes.append(np.mean(np.abs(predict_distance(model, normaliser.apply(shifted), bins)
-                                       - adapt.y_m)))
-        offset = float(TARGET_OFFSET_GRID_DB[int(np.argmin(maes))])
+        # node): δ is the grid value whose predictions fit the adaptation windows best,
+        # used only where the same adaptation helped inside the training sessions.
+        adapt_check = target_offset_check(windows, train_idx, cfg)
+        if adapt_check["use"]:
+            offset = fit_target_offset(model, normaliser, bins, windows.subset(split.adapt))
         shifted = test.x_dbm.copy()
         shifted[:, :, 0] += offset
         x_test = normaliser.apply(shifted)
@@ -418,7 +417,60 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
         if parts is not None:
             parts = [shift_bins(p, offset / bins.width_m) for p in parts]
     return FoldResult(split, model, normaliser, bins, pred, curve, probabilities=probs,
-                      raw_pred_m=pred, offset_m=offset, components=parts)
+                      raw_pred_m=pred, offset_m=offset, components=parts,
+                      adapt_check=adapt_check)
+
+
+def fit_target_offset(model: torch.nn.Module, normaliser: Normaliser, bins: DistanceBins,
+                      adapt: WindowSet) -> float:
+    """The dB on the target's column (TARGET_OFFSET_GRID_DB) whose arg-max predictions
+    fit the adaptation windows best."""
+    maes = []
+    for delta in TARGET_OFFSET_GRID_DB:
+        shifted = adapt.x_dbm.copy()
+        shifted[:, :, 0] += delta
+        maes.append(np.mean(np.abs(predict_distance(model, normaliser.apply(shifted), bins)
+                                   - adapt.y_m)))
+    return float(TARGET_OFFSET_GRID_DB[int(np.argmin(maes))])
+
+
+def target_offset_check(windows: WindowSet, train_idx: np.ndarray,
+                        cfg: TrainConfig) -> dict[str, Any]:
+    """Does the target offset fitted on a new session's first adapt_s seconds help? Asked
+    of the training sessions alone (leave one training session out: the model fitted on
+    the others, adapted on that session's first adapt_s seconds, scored on its purged
+    rest, against the same model unadapted). The offset is used only where it lowered the
+    summed MAE. With fewer than two training sessions, or a model that is not closed
+    form (too costly to refit), nothing can tell, and the offset asked for is fitted."""
+    sessions = [int(s) for s in np.unique(windows.session[train_idx])]
+    closed = getattr(MODELS[cfg.model], "closed_form", False)
+    if len(sessions) < 2 or not closed:
+        return {"use": True, "why": "unchecked: " + ("fewer than two training sessions"
+                                                      if closed else "not a closed-form model")}
+    with_offset, without = [], []
+    for s in sessions:
+        inner = windows.subset(train_idx[windows.session[train_idx] != s])
+        adapt, rest = _adaptation_part(windows, s, cfg.adapt_s, windows.window)
+        if not len(adapt) or not len(rest):
+            continue
+        normaliser = Normaliser.fit(inner.x_dbm)
+        bins = DistanceBins.fit(inner.y_m, cfg.n_bins)
+        model = build_model(cfg.model, window=windows.window, n_nodes=windows.x_dbm.shape[2],
+                            n_bins=cfg.n_bins, **cfg.model_kwargs)
+        model.fit_closed_form(torch.from_numpy(normaliser.apply(inner.x_dbm)), inner.y_m,
+                              bins.centres, end_tick=inner.session * 10**9 + inner.end_tick)
+        model.eval()
+        delta = fit_target_offset(model, normaliser, bins, windows.subset(adapt))
+        test = windows.subset(rest)
+        shifted = test.x_dbm.copy()
+        shifted[:, :, 0] += delta
+        with_offset.append(float(np.mean(np.abs(
+            predict_distance(model, normaliser.apply(shifted), bins) - test.y_m))))
+        without.append(float(np.mean(np.abs(
+            predict_distance(model, normaliser.apply(test.x_dbm), bins) - test.y_m))))
+    use = bool(with_offset) and sum(with_offset) < sum(without)
+    return {"use": use, "inner_mae_cm_with_offset": [100 * v for v in with_offset],
+            "inner_mae_cm_without": [100 * v for v in without]}
 
 
 def shift_bins(probabilities: np.ndarray, shift_bins_: float) -> np.ndarray:
@@ -574,6 +626,7 @@ def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
                    "selected": getattr(f.model, "selected", None),
                    "temperature": f.temperature, "output_spread_m": f.output_spread_m,
                    "blend_ridge_weight": f.blend_weight,
+                   "target_offset_check": f.adapt_check or None,
                    "offset_m": f.offset_m,
                    **train_sessions(result.windows, f.split),
                    "curve": f.curve} for f in result.folds],
