@@ -145,19 +145,26 @@ def choose_tracking(folds: list[list[FoldEvidence]], speeds: list[float], interv
                 TrackSettings(max_speed_mps=speeds[j], temperature=float(grid[g])), e.segment)
         return cache[(j, a, g)]
 
+    covered: dict[tuple[int, int, int], np.ndarray] = {}
+
+    def hits_of(j: int, a: int, g: int) -> np.ndarray:
+        """(C,) how many of fold j's windows each grid blur's interval holds."""
+        if (j, a, g) not in covered:
+            e = folds[j][a]
+            width = float(np.mean(np.diff(e.edges_m)))
+            covered[(j, a, g)] = np.array([np.sum((e.y_m >= st.lo_m) & (e.y_m <= st.hi_m))
+                                           for st in (stated_summary(
+                                               post_of(j, a, g), e.edges_m,
+                                               TrackSettings(output_spread_m=spread * width,
+                                                             interval=interval))
+                                               for spread in COVERAGE_SPREAD_GRID)])
+        return covered[(j, a, g)]
+
     def choose(fit_on: list[int]) -> TrackChoice:
         total = np.sum([scores[j] for j in fit_on], axis=0)
         a, g, _ = np.unravel_index(int(np.argmin(total)), total.shape)
-        hits, n = np.zeros(len(COVERAGE_SPREAD_GRID)), 0
-        for j in fit_on:
-            e = folds[j][a]
-            width = float(np.mean(np.diff(e.edges_m)))
-            for c, spread in enumerate(COVERAGE_SPREAD_GRID):
-                st = stated_summary(post_of(j, a, g), e.edges_m,
-                                    TrackSettings(output_spread_m=spread * width,
-                                                  interval=interval))
-                hits[c] += np.sum((e.y_m >= st.lo_m) & (e.y_m <= st.hi_m))
-            n += len(e.y_m)
+        hits = np.sum([hits_of(j, int(a), int(g)) for j in fit_on], axis=0)
+        n = sum(len(folds[j][a].y_m) for j in fit_on)
         c = int(np.argmin(np.abs(hits / max(n, 1) - interval)))  # ties: the narrower
         return TrackChoice(int(a), float(grid[g]), float(COVERAGE_SPREAD_GRID[c]))
 
