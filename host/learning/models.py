@@ -403,7 +403,9 @@ class Blend(nn.Module):
         w = self.ridge_weight
         p = w * torch.softmax(self.ridge(x), dim=1) + (1.0 - w) * torch.softmax(
             self.fingerprint(x), dim=1)
-        return torch.log(p)
+        # at w = 1 nothing floors the ridge's far tail: a bin it rules out in float32
+        # keeps a finite logit (the fingerprint's own floor does that below w = 1)
+        return torch.log(p.clamp_min(1e-30))
 
     def components(self) -> tuple[nn.Module, nn.Module]:
         """The two mixed models, in the order of `mix`'s weight."""

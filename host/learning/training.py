@@ -523,6 +523,11 @@ def calibrate(result: ProtocolResult) -> None:
             ch = choices[k]
             f.temperature, f.blend_weight = ch.temperature, weights[ch.weight]
             f.probabilities = options[k][ch.weight].probabilities
+            if f.blend_weight is not None:
+                f.model.set_ridge_weight(f.blend_weight)
+                if cfg.adapt_method != "offset" or not len(f.split.adapt):
+                    # the unfiltered arg-max of the same mixture (metrics_untracked)
+                    f.raw_pred_m = f.bins.centre(f.probabilities.argmax(axis=1))
             f.output_spread_m = ch.spread_bins * f.bins.width_m
             s = stated_summary(posts[k], e.edges_m,
                                TrackSettings(output_spread_m=f.output_spread_m,
