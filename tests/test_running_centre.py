@@ -85,21 +85,28 @@ def test_held_series_reads_as_the_replay_of_a_slow_log():
 
 def test_repeated_evidence_gets_a_higher_evidence_temperature():
     """A window's evidence counted once per tick while it barely changes makes the filter
-    over-sure; the fitted evidence temperature must grow with the repetition."""
-    from host.core.tracker import TrackSettings
-    from host.learning.calibration import EVIDENCE_GRID, FoldEvidence, evidence_nll
+    over-sure; the fitted evidence temperature must grow with the repetition, also when
+    the fit uses only a fold's first sessions (calibration.head)."""
+    from host.learning.calibration import FoldEvidence, choose_tracking, head
 
     rng = np.random.default_rng(7)
     edges = np.linspace(1.0, 4.0, 31)
     centres = (edges[:-1] + edges[1:]) / 2
-    t = np.arange(6000) * 0.05
+    t = np.arange(4000) * 0.05
     y = 2.5 + 0.8 * np.sin(t / 40)
+    segment = np.repeat([0, 1], len(t) // 2)
 
     def fold(repeat: int) -> FoldEvidence:
         noisy = np.repeat(y[::repeat] + rng.normal(0, 0.4, len(y[::repeat])), repeat)[:len(y)]
         p = np.exp(-0.5 * ((centres[None, :] - noisy[:, None]) / 0.4) ** 2)
-        return FoldEvidence(p / p.sum(axis=1, keepdims=True), y, t, np.zeros(len(t), int), edges)
+        return FoldEvidence(p / p.sum(axis=1, keepdims=True), y, t, segment, edges)
 
-    settings = TrackSettings(max_speed_mps=0.1)
-    best = [EVIDENCE_GRID[int(np.argmin(evidence_nll(fold(r), settings)))] for r in (1, 20)]
-    assert best[1] > best[0]
+    first = head(fold(1), limit=2500)
+    assert len(first.y_m) == 2000 and (first.segment == 0).all()  # whole sessions only
+    chosen = []
+    for repeat in (1, 20):
+        folds = [[fold(repeat)], [fold(repeat)]]
+        _, shipped, posts = choose_tracking(folds, [0.1, 0.1], 0.8)
+        assert [len(p) for p in posts] == [len(t), len(t)]
+        chosen.append(shipped.temperature)
+    assert chosen[1] > chosen[0]

@@ -24,15 +24,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.core.tracker import TrackSettings, track_sequence, widen
+from host.core.tracker import TrackSettings, stated_summary, track_sequence, widen
 
 TEMPERATURE_GRID = np.geomspace(1.0, 1000.0, 19)
-# The filter's evidence temperature, as a multiple of the window temperature: windows of
-# consecutive ticks share W-1 of their W ticks, so the filter must count each less.
-EVIDENCE_GRID = np.array([1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0, 80.0])
-# Fitting the evidence temperature runs G filters over the held-out windows; whole
-# sessions are taken until this many windows (the rest would only add time).
-EVIDENCE_FIT_WINDOWS = 150_000
+# choose_tracking runs one filter per grid temperature over a fold's held-out windows;
+# past this many windows it fits on the fold's first whole sessions (a simulated fold
+# holds ~400 000 windows: 19 filters over all of them would need gigabytes, and add
+# nothing a few sessions do not already say).
+FIT_WINDOWS = 150_000
 # The filtered posterior's blur, in bins (a bin is ~7 cm on the real sessions).
 SPREAD_GRID = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 13.0, 16.0])
 
@@ -78,20 +77,17 @@ def tracked(fold: FoldEvidence, settings: TrackSettings) -> np.ndarray:
     return track_sequence(fold.probabilities, fold.t_s, fold.edges_m, settings, fold.segment)
 
 
-def evidence_nll(fold: FoldEvidence, settings: TrackSettings,
-                 grid: np.ndarray = EVIDENCE_GRID) -> np.ndarray:
-    """(G,) the filtered posteriors' summed NLL with the evidence temperature at each grid
-    multiple of settings.temperature, over the fold's first sessions (EVIDENCE_FIT_WINDOWS)."""
-    # Windows come in session order, each session in time order (make_windows).
+def head(fold: FoldEvidence, limit: int = FIT_WINDOWS) -> FoldEvidence:
+    """The fold's first whole sessions, up to `limit` windows (at least one session);
+    windows come in session order, each session in time order (make_windows)."""
+    if len(fold.y_m) <= limit:
+        return fold
     starts = np.flatnonzero(np.append(True, np.diff(fold.segment) != 0))
     ends = np.append(starts[1:], len(fold.segment))
-    fit = ends[ends <= EVIDENCE_FIT_WINDOWS]
+    fit = ends[ends <= limit]
     n = int(fit[-1]) if len(fit) else int(ends[0])
-    part = FoldEvidence(fold.probabilities[:n], fold.y_m[:n], fold.t_s[:n],
+    return FoldEvidence(fold.probabilities[:n], fold.y_m[:n], fold.t_s[:n],
                         fold.segment[:n], fold.edges_m)
-    posts = track_sequence(part.probabilities, part.t_s, part.edges_m, settings, part.segment,
-                           temperatures=settings.temperature * np.asarray(grid))
-    return np.array([_nll(p, part) for p in posts])
 
 
 def output_nll(post: np.ndarray, fold: FoldEvidence,
@@ -116,3 +112,88 @@ def cross_fit(scores: list[np.ndarray],
         return [every] * len(scores), every
     return [pick_temperature([c for j, c in enumerate(scores) if j != k], grid)
             for k in range(len(scores))], every
+
+
+# The stated interval's blur, in bins, searched for the coverage that matches the stated
+# share on held-out folds (a split-conformal width): wider than SPREAD_GRID, since a
+# short session's held-out blocks can sit far from the rest.
+COVERAGE_SPREAD_GRID = np.concatenate([SPREAD_GRID, [20.0, 25.0, 30.0]])
+
+
+@dataclass
+class TrackChoice:
+    """What the tracked recipe states, chosen on held-out folds."""
+
+    weight: int  # index into the candidate evidences (a blend's mixing weights)
+    temperature: float  # the filter's evidence exponent 1/T
+    spread_bins: float  # the stated posterior's Gaussian blur
+
+
+def choose_tracking(folds: list[list[FoldEvidence]], speeds: list[float], interval: float,
+                    grid: np.ndarray = TEMPERATURE_GRID
+                    ) -> tuple[list[TrackChoice], TrackChoice, list[np.ndarray]]:
+    """Per fold (cross-fitted: from the other folds' held-out windows) and for the shipped
+    model (from every fold): which candidate evidence (`folds[k][a]`, e.g. a blend's
+    weights), which evidence temperature and which output blur.
+
+    The candidate and the temperature minimise the pooled NLL of the filtered, blurred
+    posterior (blur at its NLL-best): evidence from overlapping windows is not
+    independent, so the exponent that makes the *filter's* output honest is larger than
+    the one that makes one window honest. The blur of the stated interval is then the
+    grid value whose interval covers the stated share of held-out windows most nearly
+    (a split-conformal width; the NLL's Gaussian tail is too short for the few blocks
+    that sit far from the rest). Returns the per-fold choices, the shipped one, and each
+    fold's filtered posteriors under its own choice."""
+    full, folds = folds, [[head(e) for e in options] for options in folds]
+    scores = []
+    for k, options in enumerate(folds):
+        s = np.zeros((len(options), len(grid), len(SPREAD_GRID)))
+        for a, e in enumerate(options):
+            post = track_sequence(e.probabilities, e.t_s, e.edges_m,
+                                  TrackSettings(max_speed_mps=speeds[k]), e.segment,
+                                  temperatures=grid)
+            s[a] = [output_nll(p, e) for p in post]
+        scores.append(s)
+    cache: dict[tuple[int, int, int], np.ndarray] = {}
+
+    def post_of(j: int, a: int, g: int) -> np.ndarray:
+        if (j, a, g) not in cache:
+            e = folds[j][a]
+            cache[(j, a, g)] = track_sequence(
+                e.probabilities, e.t_s, e.edges_m,
+                TrackSettings(max_speed_mps=speeds[j], temperature=float(grid[g])), e.segment)
+        return cache[(j, a, g)]
+
+    covered: dict[tuple[int, int, int], np.ndarray] = {}
+
+    def hits_of(j: int, a: int, g: int) -> np.ndarray:
+        """(C,) how many of fold j's windows each grid blur's interval holds."""
+        if (j, a, g) not in covered:
+            e = folds[j][a]
+            width = float(np.mean(np.diff(e.edges_m)))
+            covered[(j, a, g)] = np.array([np.sum((e.y_m >= st.lo_m) & (e.y_m <= st.hi_m))
+                                           for st in (stated_summary(
+                                               post_of(j, a, g), e.edges_m,
+                                               TrackSettings(output_spread_m=spread * width,
+                                                             interval=interval))
+                                               for spread in COVERAGE_SPREAD_GRID)])
+        return covered[(j, a, g)]
+
+    def choose(fit_on: list[int]) -> TrackChoice:
+        total = np.sum([scores[j] for j in fit_on], axis=0)
+        a, g, _ = np.unravel_index(int(np.argmin(total)), total.shape)
+        hits = np.sum([hits_of(j, int(a), int(g)) for j in fit_on], axis=0)
+        n = sum(len(folds[j][a].y_m) for j in fit_on)
+        c = int(np.argmin(np.abs(hits / max(n, 1) - interval)))  # ties: the narrower
+        return TrackChoice(int(a), float(grid[g]), float(COVERAGE_SPREAD_GRID[c]))
+
+    every = list(range(len(folds)))
+    shipped = choose(every)
+    per_fold = [choose([j for j in every if j != k] or every) for k in every]
+    posts = [track_sequence(e.probabilities, e.t_s, e.edges_m,
+                            TrackSettings(max_speed_mps=speeds[k], temperature=ch.temperature),
+                            e.segment)
+             if e is not folds[k][ch.weight] else
+             post_of(k, ch.weight, int(np.flatnonzero(grid == ch.temperature)[0]))
+             for k, ch in enumerate(per_fold) for e in (full[k][ch.weight],)]
+    return per_fold, shipped, posts

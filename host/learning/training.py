@@ -26,15 +26,11 @@ from host.core.tracker import (
     stated_summary,
 )
 from host.learning.calibration import (
-    EVIDENCE_GRID,
-    SPREAD_GRID,
     FoldEvidence,
+    choose_tracking,
     cross_fit,
-    evidence_nll,
-    output_nll,
     softmax,
     temper,
-    tracked,
     window_nll,
 )
 from host.learning.dataset import (
@@ -56,7 +52,7 @@ from host.learning.dataset import (
 from host.learning.metrics import WindowErrors, summarise_errors
 from host.learning.models import MODELS, build_model
 from host.learning.scoring import FoldPrediction, baseline_folds, pooled_errors
-from host.learning.splits import PROTOCOLS, Split, make_splits
+from host.learning.splits import PROTOCOLS, Split, _adaptation_part, make_splits
 
 LR_SCHEDULES = ("constant", "cosine")
 ADAPT_METHODS = ("retrain", "offset", "target-offset")
@@ -73,6 +69,8 @@ DEFAULT_SETTLE_S = 60.0
 # Models whose input is not the paper's 20-tick window (see docs/evaluation.md).
 MODEL_WINDOWS = {"ctxridge": 400, "kernelfp": 400, "blend": 400}
 PREDICT_BATCH = 4096
+# A blend's ridge weight, chosen with the tracker's calibration on held-out folds
+BLEND_WEIGHT_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
 @dataclass
@@ -166,10 +164,12 @@ class TrainConfig:
 
 
 def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
-    """The recipe a lab gets by default: an even blend of ContextRidge and kernel
-    fingerprinting on running means in seconds (models.Blend), every link relative to
-    the references' level, the forward filter on top; under loso with adapt_s, the
-    target's column shifted by the dB offset that best fits the adaptation windows."""
+    """The recipe a lab gets by default: a blend of ContextRidge and kernel
+    fingerprinting on running means in seconds (models.Blend; its weight, the filter's
+    evidence temperature and the stated interval's width chosen on held-out folds by
+    `calibrate`), every link relative to the references' level, the forward filter on
+    top; under loso with adapt_s, the target's column shifted by the dB offset that best
+    fits the adaptation windows."""
     def ticks(seconds: tuple[float, ...]) -> list[int]:
         return sorted({max(1, int(round(c / tick_s))) for c in seconds})
     contexts = ticks(DEFAULT_CONTEXTS_S)
@@ -198,6 +198,12 @@ class FoldResult:
     output_spread_m: float = 0.0  # the tracked posterior's Gaussian blur
     raw_pred_m: np.ndarray | None = None  # the model's own arg-max prediction
     offset_m: float = 0.0  # loso adaptation: metres added to the distance, or dB to the target
+    # a mixture's components' (M, B) softmax on split.test (models.Blend), so that the
+    # mixing weight can be chosen with the calibration; and the weight chosen
+    components: list[np.ndarray] | None = None
+    blend_weight: float | None = None
+    # target-offset adaptation: whether the offset helped inside the training sessions
+    adapt_check: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -397,22 +403,21 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
                               cfg, bar, resume, interrupt)
     model.eval()
     offset = 0.0
+    adapt_check: dict[str, Any] = {}
     if offset_adapt and cfg.adapt_method == "target-offset":
         # The new session's target reads δ dB off (antenna, orientation, a re-seated
-        # node): δ is the grid value whose predictions fit the adaptation windows best.
-        adapt = windows.subset(split.adapt)
-        maes = []
-        for delta in TARGET_OFFSET_GRID_DB:
-            shifted = adapt.x_dbm.copy()
-            shifted[:, :, 0] += delta
-            maes.append(np.mean(np.abs(predict_distance(model, normaliser.apply(shifted), bins)
-                                       - adapt.y_m)))
-        offset = float(TARGET_OFFSET_GRID_DB[int(np.argmin(maes))])
+        # node): δ is the grid value whose predictions fit the adaptation windows best,
+        # used only where the same adaptation helped inside the training sessions.
+        adapt_check = target_offset_check(windows, train_idx, cfg)
+        if adapt_check["use"]:
+            offset = fit_target_offset(model, normaliser, bins, windows.subset(split.adapt))
         shifted = test.x_dbm.copy()
         shifted[:, :, 0] += offset
         x_test = normaliser.apply(shifted)
         offset_adapt = False  # the offset is in the input, not the output
     probs = predict_probabilities(model, x_test) if len(test) else None
+    parts = ([predict_probabilities(m, x_test) for m in model.components()]
+             if hasattr(model, "components") and len(test) else None)
     pred = predict_distance(model, x_test, bins)
     if offset_adapt:
         adapt = windows.subset(split.adapt)
@@ -421,8 +426,63 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
         pred = pred + offset
         if probs is not None:
             probs = shift_bins(probs, offset / bins.width_m)
+        if parts is not None:
+            parts = [shift_bins(p, offset / bins.width_m) for p in parts]
     return FoldResult(split, model, normaliser, bins, pred, curve, probabilities=probs,
-                      raw_pred_m=pred, offset_m=offset)
+                      raw_pred_m=pred, offset_m=offset, components=parts,
+                      adapt_check=adapt_check)
+
+
+def fit_target_offset(model: torch.nn.Module, normaliser: Normaliser, bins: DistanceBins,
+                      adapt: WindowSet) -> float:
+    """The dB on the target's column (TARGET_OFFSET_GRID_DB) whose arg-max predictions
+    fit the adaptation windows best."""
+    maes = []
+    for delta in TARGET_OFFSET_GRID_DB:
+        shifted = adapt.x_dbm.copy()
+        shifted[:, :, 0] += delta
+        maes.append(np.mean(np.abs(predict_distance(model, normaliser.apply(shifted), bins)
+                                   - adapt.y_m)))
+    return float(TARGET_OFFSET_GRID_DB[int(np.argmin(maes))])
+
+
+def target_offset_check(windows: WindowSet, train_idx: np.ndarray,
+                        cfg: TrainConfig) -> dict[str, Any]:
+    """Does the target offset fitted on a new session's first adapt_s seconds help? Asked
+    of the training sessions alone (leave one training session out: the model fitted on
+    the others, adapted on that session's first adapt_s seconds, scored on its purged
+    rest, against the same model unadapted). The offset is used only where it lowered the
+    summed MAE. With fewer than two training sessions, or a model that is not closed
+    form (too costly to refit), nothing can tell, and the offset asked for is fitted."""
+    sessions = [int(s) for s in np.unique(windows.session[train_idx])]
+    closed = getattr(MODELS[cfg.model], "closed_form", False)
+    if len(sessions) < 2 or not closed:
+        return {"use": True, "why": "unchecked: " + ("fewer than two training sessions"
+                                                      if closed else "not a closed-form model")}
+    with_offset, without = [], []
+    for s in sessions:
+        inner = windows.subset(train_idx[windows.session[train_idx] != s])
+        adapt, rest = _adaptation_part(windows, s, cfg.adapt_s, windows.window)
+        if not len(adapt) or not len(rest):
+            continue
+        normaliser = Normaliser.fit(inner.x_dbm)
+        bins = DistanceBins.fit(inner.y_m, cfg.n_bins)
+        model = build_model(cfg.model, window=windows.window, n_nodes=windows.x_dbm.shape[2],
+                            n_bins=cfg.n_bins, **cfg.model_kwargs)
+        model.fit_closed_form(torch.from_numpy(normaliser.apply(inner.x_dbm)), inner.y_m,
+                              bins.centres, end_tick=inner.session * 10**9 + inner.end_tick)
+        model.eval()
+        delta = fit_target_offset(model, normaliser, bins, windows.subset(adapt))
+        test = windows.subset(rest)
+        shifted = test.x_dbm.copy()
+        shifted[:, :, 0] += delta
+        with_offset.append(float(np.mean(np.abs(
+            predict_distance(model, normaliser.apply(shifted), bins) - test.y_m))))
+        without.append(float(np.mean(np.abs(
+            predict_distance(model, normaliser.apply(test.x_dbm), bins) - test.y_m))))
+    use = bool(with_offset) and sum(with_offset) < sum(without)
+    return {"use": use, "inner_mae_cm_with_offset": [100 * v for v in with_offset],
+            "inner_mae_cm_without": [100 * v for v in without]}
 
 
 def shift_bins(probabilities: np.ndarray, shift_bins_: float) -> np.ndarray:
@@ -448,9 +508,11 @@ def training_speed(windows: WindowSet, index: np.ndarray) -> float:
 
 
 def calibrate(result: ProtocolResult) -> None:
-    """Fit temperatures on held-out folds (cross-fitted per fold) and fill each fold's
-    stated interval and probability; with cfg.track the estimate becomes the tracked one
-    (host.learning.calibration)."""
+    """Fit the calibration on held-out folds (cross-fitted per fold) and fill each fold's
+    stated interval and probability. Untracked: a window temperature. With cfg.track the
+    estimate becomes the tracked one, and the evidence temperature, the output blur and,
+    for a blend, its mixing weight are chosen together on the filter's held-out output
+    (host.learning.calibration.choose_tracking)."""
     cfg, ws = result.config, result.windows
     usable = [f for f in result.folds if f.probabilities is not None and len(f.split.test)]
     if not usable:
@@ -458,41 +520,43 @@ def calibrate(result: ProtocolResult) -> None:
     evidence = [FoldEvidence(f.probabilities, ws.y_m[f.split.test], ws.t_s[f.split.test],
                              ws.session[f.split.test], f.bins.edges) for f in usable]
     window_t, shipped_window_t = cross_fit([window_nll(e) for e in evidence])
-    out_t, shipped_out_t = [0.0] * len(usable), 0.0
+    shipped_out, shipped_weight = 0.0, None
     if cfg.track:
-        settings = [TrackSettings(max_speed_mps=cfg.max_speed_mps
-                                  or training_speed(ws, f.split.train),
-                                  temperature=t, interval=cfg.interval)
-                    for f, t in zip(usable, window_t, strict=True)]
-        # The filter's evidence temperature, fitted on its own held-out output: it moves
-        # the estimate, where the output spread below only widens what is stated.
-        factor, shipped_factor = cross_fit([evidence_nll(e, st) for e, st in
-                                            zip(evidence, settings, strict=True)],
-                                           EVIDENCE_GRID)
-        settings = [replace(st, temperature=st.temperature * k)
-                    for st, k in zip(settings, factor, strict=True)]
-        posts = [tracked(e, st) for e, st in zip(evidence, settings, strict=True)]
-        out_t, shipped_out_t = cross_fit([output_nll(p, e)
-                                          for p, e in zip(posts, evidence, strict=True)],
-                                         SPREAD_GRID)
+        blended = all(f.components is not None for f in usable)
+        weights = BLEND_WEIGHT_GRID if blended else (None,)
+        options = [[e if w is None else replace(e, probabilities=MODELS["blend"].mix(
+            *f.components, w)) for w in weights] for f, e in zip(usable, evidence, strict=True)]
+        speeds = [cfg.max_speed_mps or training_speed(ws, f.split.train) for f in usable]
+        choices, shipped, posts = choose_tracking(options, speeds, cfg.interval)
+        shipped_window_t, shipped_out = shipped.temperature, shipped.spread_bins
+        shipped_weight = weights[shipped.weight]
     for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):
-        f.temperature = window_t[k]
         if cfg.track:
-            out_t[k] *= f.bins.width_m  # bins -> metres
+            ch = choices[k]
+            f.temperature, f.blend_weight = ch.temperature, weights[ch.weight]
+            f.probabilities = options[k][ch.weight].probabilities
+            if f.blend_weight is not None:
+                f.model.set_ridge_weight(f.blend_weight)
+                if cfg.adapt_method != "offset" or not len(f.split.adapt):
+                    # the unfiltered arg-max of the same mixture (metrics_untracked)
+                    f.raw_pred_m = f.bins.centre(f.probabilities.argmax(axis=1))
+            f.output_spread_m = ch.spread_bins * f.bins.width_m
             s = stated_summary(posts[k], e.edges_m,
-                               TrackSettings(output_spread_m=out_t[k], interval=cfg.interval))
+                               TrackSettings(output_spread_m=f.output_spread_m,
+                                             interval=cfg.interval))
             f.y_pred_m, f.confidence = s.distance_m, s.probability
         else:
+            f.temperature = window_t[k]
             p = temper(e.probabilities, window_t[k])
             s = posterior_summary(p, e.edges_m, cfg.interval)
             f.confidence = p[np.arange(len(p)), f.bins.label(f.y_pred_m)]
-        f.output_spread_m = out_t[k]
         f.lo_m, f.hi_m = s.lo_m, s.hi_m
+    if shipped_weight is not None and hasattr(result.final.model, "set_ridge_weight"):
+        result.final.model.set_ridge_weight(shipped_weight)
     result.calibration = {
         "interval": cfg.interval,
-        "temperature": shipped_window_t * (shipped_factor if cfg.track else 1.0),
-        "window_temperature": shipped_window_t,
-        "output_spread_m": shipped_out_t * result.final.bins.width_m,
+        "temperature": shipped_window_t,
+        "output_spread_m": shipped_out * result.final.bins.width_m,
         "max_speed_mps": cfg.max_speed_mps or training_speed(ws, result.final.split.train),
         "tracked": cfg.track,
         "fitted_on": f"held-out windows of {len(usable)} {cfg.protocol} fold(s), "
@@ -501,6 +565,8 @@ def calibrate(result: ProtocolResult) -> None:
         "running_centre": cfg.running_centre,
         "zero_references": cfg.zero_references,
     }
+    if shipped_weight is not None:
+        result.calibration["blend_ridge_weight"] = shipped_weight
 
 
 def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
@@ -578,6 +644,8 @@ def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
                    "n_train": len(f.split.train), "n_test": len(f.split.test),
                    "selected": getattr(f.model, "selected", None),
                    "temperature": f.temperature, "output_spread_m": f.output_spread_m,
+                   "blend_ridge_weight": f.blend_weight,
+                   "target_offset_check": f.adapt_check or None,
                    "offset_m": f.offset_m,
                    **train_sessions(result.windows, f.split),
                    "curve": f.curve} for f in result.folds],
