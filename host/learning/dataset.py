@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from host.core.centring import running_mean
 from host.core.errors import InputError
 from host.core.references import reference_level
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
@@ -161,17 +162,6 @@ def relative_to_references(series: SessionSeries, settle_s: float) -> SessionSer
     if not np.isfinite(level):
         raise SessionError(f"{series.name}: no reference reading to take the room's level from")
     return replace(series, rssi_dbm=(series.rssi_dbm - level).astype(np.float32))
-
-
-def running_mean(values: np.ndarray) -> np.ndarray:
-    """Each column's mean over its rows so far, from its first finite value on (causal:
-    row i sees rows up to i only); NaN before a column's first value."""
-    x = np.asarray(values, dtype=np.float64)
-    finite = np.isfinite(x)
-    total = np.cumsum(np.where(finite, x, 0.0), axis=0)
-    count = np.cumsum(finite, axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
 def centred_on_running_mean(series: SessionSeries) -> SessionSeries:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from host.core.centring import running_mean
 from host.core.references import reference_level
 from host.core.tracker import TrackEstimate, stated_summary, track_sequence
 from host.runtime.estimator import track_settings
@@ -50,12 +51,7 @@ def tick_rows(t_s: np.ndarray, tick_s: float) -> tuple[np.ndarray, np.ndarray]:
 
 def running_centred(held: np.ndarray) -> np.ndarray:
     """Each column minus the mean of its ticks so far (the live estimator's running sums)."""
-    finite = np.isfinite(held)
-    total = np.cumsum(np.where(finite, held, 0.0), axis=0, dtype=np.float64)
-    count = np.cumsum(finite, axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
-    return (held - mean).astype(np.float32)
+    return (held - running_mean(held)).astype(np.float32)
 
 
 def _empty() -> HeldEstimates:
