@@ -94,7 +94,7 @@ def _cfg(**kw) -> TrainConfig:  # noqa: ANN003
 
 
 def test_an_interrupted_and_resumed_run_equals_an_uninterrupted_one(data: Path) -> None:
-    _, windows = load_windows(data, 20, 11)
+    _, windows = load_windows(data, _cfg())
     torch.manual_seed(0)
     straight = run_protocol(windows, _cfg(), progress=False)
     torch.manual_seed(0)
