@@ -182,3 +182,13 @@ def test_running_centre_is_causal_and_matches_training():
     later = x.copy()
     later[100:] += 30  # the future never moves the past
     assert np.allclose(running_centred(later)[:100], centred[:100], equal_nan=True)
+
+
+def test_a_session_without_rows_is_a_one_line_error(sim_result, tmp_path, capsys):
+    session_dir = write_sim_session(sim_result, tmp_path / "rec")
+    ticks = session_dir / "ticks.csv"
+    ticks.write_text(ticks.read_text().splitlines()[0] + "\n")  # the header alone
+    assert main(["--onnx", str(MODEL), "--data", str(session_dir)]) == 2
+    err = capsys.readouterr().err
+    assert str(ticks) in err and "0 rows" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from host.core.errors import InputError
+from host.core.session import Session
 from host.learning.dataset import DEFAULT_KERNEL, DistanceBins, load_sessions, median_filter
 from host.learning.metrics import WindowErrors, block_bootstrap, summarise_errors
 from host.runtime.held_replay import replay_held
@@ -44,6 +45,13 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def _rows_file(session: Session) -> Path:
+    """The file that holds a session's rows, for an error to name (the directory when
+    it has no ticks.csv: its rows came from raw.bin)."""
+    ticks = Path(session.path) / "ticks.csv"
+    return ticks if ticks.exists() else Path(session.path)
+
+
 def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
                   n_boot: int = N_BOOT, seed: int = 0) -> list[dict[str, Any]]:
     """One result row per recording in `data`."""
@@ -58,6 +66,9 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
     for session in load_sessions(data):
         table = session.ticks
         est = replay_held(model, table.t_s, table.rssi_dbm, table.node_ids)
+        if len(est.row) < 3:
+            raise InputError(f"{session.name}: {len(table.t_s)} rows, fewer than 3 with a "
+                             f"complete window of {meta.window} ticks", _rows_file(session))
         # One score per recorded row: the last tick at which it was in force.
         last = np.flatnonzero(np.append(np.diff(est.row) != 0, True))
         row, estimate, raw = est.row[last], est.distance_m[last], est.raw_distance_m[last]
@@ -67,7 +78,7 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
         row, estimate, truth, raw, lo, hi = (a[ok] for a in (row, estimate, truth, raw, lo, hi))
         if len(row) < 3:
             raise InputError(f"{session.name}: fewer than 3 rows with a complete window of "
-                             f"{meta.window} ticks and a camera distance", session.path)
+                             f"{meta.window} ticks and a camera distance", _rows_file(session))
         interval = float(np.median(np.diff(table.t_s)))
         block = max(1, int(round(BLOCK_S / interval)))
         mine = summarise_errors(WindowErrors.of(truth, estimate, bins), block, n_boot, seed)
