@@ -158,10 +158,8 @@ def choose_tracking(folds: list[list[FoldEvidence]], speeds: list[float], interv
 
     def post_of(j: int, a: int, g: int) -> np.ndarray:
         if (j, a, g) not in cache:
-            e = folds[j][a]
-            cache[(j, a, g)] = track_sequence(
-                e.probabilities, e.t_s, e.edges_m,
-                TrackSettings(max_speed_mps=speeds[j], temperature=float(grid[g])), e.segment)
+            cache[(j, a, g)] = tracked(folds[j][a], TrackSettings(
+                max_speed_mps=speeds[j], temperature=float(grid[g])))
         return cache[(j, a, g)]
 
     covered: dict[tuple[int, int, int], np.ndarray] = {}
@@ -190,10 +188,11 @@ def choose_tracking(folds: list[list[FoldEvidence]], speeds: list[float], interv
     every = list(range(len(folds)))
     shipped = choose(every)
     per_fold = [choose([j for j in every if j != k] or every) for k in every]
-    posts = [track_sequence(e.probabilities, e.t_s, e.edges_m,
-                            TrackSettings(max_speed_mps=speeds[k], temperature=ch.temperature),
-                            e.segment)
-             if e is not folds[k][ch.weight] else
-             post_of(k, ch.weight, int(np.flatnonzero(grid == ch.temperature)[0]))
-             for k, ch in enumerate(per_fold) for e in (full[k][ch.weight],)]
+    posts = []
+    for k, ch in enumerate(per_fold):
+        if full[k][ch.weight] is folds[k][ch.weight]:  # fitted on the whole fold
+            posts.append(post_of(k, ch.weight, int(np.flatnonzero(grid == ch.temperature)[0])))
+        else:
+            posts.append(tracked(full[k][ch.weight], TrackSettings(
+                max_speed_mps=speeds[k], temperature=ch.temperature)))
     return per_fold, shipped, posts
