@@ -171,7 +171,7 @@ def test_held_replay_filters_as_the_live_estimator_does():
 
 
 def test_running_centre_is_causal_and_matches_training():
-    from host.core.centring import running_mean
+    from host.core.model_input import running_mean
 
     rng = np.random.default_rng(5)
     x = rng.normal(-60, 4, (200, 3)).astype(np.float32)

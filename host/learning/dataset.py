@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from host.core.centring import running_mean
 from host.core.errors import InputError
+from host.core.model_input import in_force, running_mean, tick_rows, zero_columns
 from host.core.references import reference_level
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.core.session import Session, SessionError, find_sessions, load_session
@@ -183,9 +183,7 @@ def without_reference_moves(series: SessionSeries) -> SessionSeries:
     changing between sessions), so a network trained in simulated rooms that share one
     geometry learns a pattern that does not carry over (models/README.md)."""
     refs = [j for j, r in enumerate(series.node_roles) if r != ROLE_TARGET]
-    x = series.rssi_dbm.copy()
-    x[:, refs] = np.where(np.isfinite(x[:, refs]), 0.0, np.nan)
-    return replace(series, rssi_dbm=x)
+    return replace(series, rssi_dbm=zero_columns(series.rssi_dbm, refs))
 
 
 def held_at_row_interval(series: SessionSeries, interval_s: float) -> SessionSeries:
@@ -194,12 +192,10 @@ def held_at_row_interval(series: SessionSeries, interval_s: float) -> SessionSer
     latest row, a row holds each node's latest value at its time. Only ticks that bring a
     new row are `fresh` (the others repeat a window the model has already seen; live, the
     filter takes no evidence from them). The labels stay each tick's own distance."""
-    t = series.t_s
-    if len(t) == 0 or interval_s <= series.tick_s:
+    if len(series.t_s) == 0 or interval_s <= series.tick_s:
         return series
-    row_t = t[0] + np.arange(int(np.floor((t[-1] - t[0]) / interval_s)) + 1) * interval_s
-    source = np.searchsorted(t, row_t + 1e-9, side="right") - 1  # tick in force at each row
-    row = np.searchsorted(row_t, t + 1e-9, side="right") - 1  # row in force at each tick
+    row_t, source = tick_rows(series.t_s, interval_s)  # the tick each row was written from
+    row = in_force(row_t, series.t_s)  # the row in force at each tick
     return replace(series, rssi_dbm=series.rssi_dbm[source[row]],
                    fresh=np.append(True, np.diff(row) != 0))
 

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from host.core.model_input import zero_columns
 from host.core.roles import ROLE_TARGET
 from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackEstimate, TrackSettings
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
@@ -230,9 +231,7 @@ class LiveEstimator:
         level = self._reference_level(t_s, rssi)
         model_rssi = self._centred(rssi) if self._centre else rssi
         if self.model.meta.zero_references:  # node_ids start with the references
-            is_ref = np.arange(len(model_rssi)) < len(self.reference_ids)
-            model_rssi = np.where(np.isfinite(model_rssi) & is_ref, np.float32(0),
-                                  model_rssi).astype(np.float32)
+            model_rssi = zero_columns(model_rssi, range(len(self.reference_ids)))
         self._rssi_hist[self._pos] = model_rssi
         self._age_hist[self._pos] = age
         self._pos = (self._pos + 1) % self.window

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.core.centring import running_mean
+from host.core.model_input import in_force, running_mean, tick_rows, zero_columns
 from host.core.references import reference_level
 from host.core.tracker import TrackEstimate, stated_summary, track_sequence
 from host.runtime.estimator import track_settings
@@ -32,21 +32,11 @@ class HeldEstimates:
 
     t_s: np.ndarray  # (M,) tick time of the window's last tick
     row: np.ndarray  # (M,) index of the recording's row in force at that tick
-    distance_m: np.ndarray  # (M,) the estimate host.infer prints (filtered unless track=False)
+    distance_m: np.ndarray  # (M,) the estimate host.infer prints (filtered)
     bin: np.ndarray  # (M,) int64, the network's arg-max bin
     raw_distance_m: np.ndarray  # (M,) the network's arg-max distance
-    lo_m: np.ndarray  # (M,) the stated central interval (NaN unfiltered)
+    lo_m: np.ndarray  # (M,) the stated central interval
     hi_m: np.ndarray
-
-
-def tick_rows(t_s: np.ndarray, tick_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Tick times from the first row on, and the index of the row in force at each."""
-    t_s = np.asarray(t_s, dtype=np.float64)
-    if len(t_s) == 0:
-        return np.zeros(0), np.zeros(0, dtype=np.int64)
-    ticks = t_s[0] + np.arange(int(np.floor((t_s[-1] - t_s[0]) / tick_s + 1e-9)) + 1) * tick_s
-    rows = np.searchsorted(t_s, ticks + 1e-9, side="right") - 1
-    return ticks, rows.astype(np.int64)
 
 
 def running_centred(held: np.ndarray) -> np.ndarray:
@@ -60,7 +50,7 @@ def _empty() -> HeldEstimates:
 
 
 def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
-                node_ids: tuple[int, ...], track: bool = True) -> HeldEstimates:
+                node_ids: tuple[int, ...]) -> HeldEstimates:
     """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick."""
     meta = model.meta
     missing = [n for n in meta.node_ids if n not in node_ids]
@@ -88,8 +78,7 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
     if meta.running_centre:
         held = running_centred(held)
     if meta.zero_references:
-        refs = [meta.node_ids.index(r) for r in meta.reference_ids]
-        held[:, refs] = np.where(np.isfinite(held[:, refs]), np.float32(0), np.nan)
+        held = zero_columns(held, [meta.node_ids.index(r) for r in meta.reference_ids])
     w = meta.window
     if len(held) < w:
         return _empty()
@@ -105,9 +94,8 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
         bins[start:start + len(part)] = p.bin
         probabilities[start:start + len(part)] = p.probabilities
     last = end + w - 1
-    if not track or not len(end):
-        nan = np.full(len(end), np.nan)
-        return HeldEstimates(ticks[last], rows[last], raw, bins, raw, nan, nan.copy())
+    if not len(end):
+        return _empty()
     est = _tracked(meta, ticks[last], rows[last], probabilities)
     return HeldEstimates(ticks[last], rows[last], est.distance_m, bins, raw, est.lo_m, est.hi_m)
 
@@ -121,6 +109,6 @@ def _tracked(meta: ModelMetadata, t_s: np.ndarray, rows: np.ndarray,
     post = track_sequence(probabilities[fresh], t_s[fresh], np.asarray(meta.bin_edges_m),
                           settings)
     stated = stated_summary(post, np.asarray(meta.bin_edges_m), settings)
-    latest = np.searchsorted(fresh, np.arange(len(rows)), side="right") - 1
+    latest = in_force(fresh, np.arange(len(rows)))
     return TrackEstimate(*(np.asarray(a)[latest] for a in (
         stated.distance_m, stated.lo_m, stated.hi_m, stated.probability, stated.bin)))

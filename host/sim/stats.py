@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from host.core.model_input import in_force
 from host.core.session import Session, TickTable
 
 STAT_NAMES = ("std_db", "change_fraction", "corr_distance", "lag1_autocorr")
@@ -79,7 +80,7 @@ def row_interval_s(table: TickTable) -> float:
 def resample(table: TickTable, interval_s: float) -> TickTable:
     """The table's row in force at t0, t0 + interval, ... (the latest row at or before)."""
     times = np.arange(table.t_s[0], table.t_s[-1] + 1e-9, interval_s)
-    idx = np.searchsorted(table.t_s, times + 1e-9, side="right") - 1
+    idx = in_force(table.t_s, times)
     return TickTable(t_s=times, node_ids=table.node_ids, rssi_dbm=table.rssi_dbm[idx],
                      age_s=table.age_s[idx], distance_m=table.distance_m[idx],
                      x_m=table.x_m[idx], y_m=table.y_m[idx])
