@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from host.core.errors import InputError
-from host.core.session import Session
+from host.core.session import TICKS_FILE, Session
 from host.learning.dataset import DEFAULT_KERNEL, DistanceBins, load_sessions, median_filter
 from host.learning.metrics import WindowErrors, block_bootstrap, summarise_errors
 from host.runtime.held_replay import replay_held
@@ -48,7 +48,7 @@ def _sha256(path: Path) -> str:
 def _rows_file(session: Session) -> Path:
     """The file that holds a session's rows, for an error to name (the directory when
     it has no ticks.csv: its rows came from raw.bin)."""
-    ticks = Path(session.path) / "ticks.csv"
+    ticks = Path(session.path) / TICKS_FILE
     return ticks if ticks.exists() else Path(session.path)
 
 
@@ -84,9 +84,8 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
         mine = summarise_errors(WindowErrors.of(truth, estimate, bins), block, n_boot, seed)
         unfiltered = summarise_errors(WindowErrors.of(truth, raw, bins), block, n_boot, seed)
         covered = ((lo <= truth) & (truth <= hi)).astype(np.float64)
-        cov_lo, cov_hi = (block_bootstrap(covered[:, None], lambda c: float(c.mean()), block,
-                                          n_boot, seed) if np.isfinite(lo).all()
-                          else (float("nan"), float("nan")))
+        cov_lo, cov_hi = block_bootstrap(covered[:, None], lambda c: float(c.mean()), block,
+                                         n_boot, seed)
         const = summarise_errors(WindowErrors.of(truth, np.full(len(truth),
                                                                 meta.constant_prediction_m),
                                                  bins), block, n_boot, seed)
@@ -111,8 +110,7 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
             "raw_mae_cm": _interval(unfiltered.mae_cm.value, unfiltered.mae_cm.lo,
                                     unfiltered.mae_cm.hi),
             "raw_corr": _corr(raw, truth),
-            "interval_coverage": _interval(float(covered.mean()) if np.isfinite(cov_lo)
-                                           else float("nan"), cov_lo, cov_hi),
+            "interval_coverage": _interval(float(covered.mean()), cov_lo, cov_hi),
             "distinct_bins": int(len(np.unique(est.bin))),
         })
     return rows
@@ -129,11 +127,9 @@ def markdown(rows: list[dict[str, Any]]) -> str:
              "| bin acc. % | constant bin acc. % |",
              "|" + "---|" * 10]
     for r in rows:
-        cover = r.get("interval_coverage")
-        cover_text = _fmt(cover, 0, 100) if cover and np.isfinite(cover["value"]) else "-"
         lines.append(f"| {r['protocol']} | {r['session']} | {r['n_rows']} | {_fmt(r['mae_cm'])} "
                      f"| {_fmt(r['constant_mae_cm'])} ({r['constant_m']:.2f} m) "
-                     f"| {_fmt(r['corr'], 2)} | {cover_text} "
+                     f"| {_fmt(r['corr'], 2)} | {_fmt(r['interval_coverage'], 0, 100)} "
                      f"| {r['raw_mae_cm']['value']:.1f} ({r['raw_corr']:+.2f}) "
                      f"| {_fmt(r['bin_accuracy'], 1, 100)} "
                      f"| {100 * r['constant_bin_accuracy']:.1f} |")
