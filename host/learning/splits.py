@@ -107,7 +107,7 @@ def loso_splits(windows: WindowSet, adapt_s: float = 0.0, purge: int | None = No
         held_out = order[k::n_folds]
         train, test, adapted = [np.flatnonzero(~np.isin(windows.session, held_out))], [], []
         for s in held_out:
-            adapt, rest = _adaptation_part(windows, s, adapt_s, purge)
+            adapt, rest = adaptation_part(windows, s, adapt_s, purge)
             train.append(adapt)
             test.append(rest)
             adapted.append(adapt)
@@ -120,7 +120,7 @@ def loso_splits(windows: WindowSet, adapt_s: float = 0.0, purge: int | None = No
     return splits
 
 
-def _adaptation_part(windows: WindowSet, session: int, adapt_s: float,
+def adaptation_part(windows: WindowSet, session: int, adapt_s: float,
                      purge: int) -> tuple[np.ndarray, np.ndarray]:
     """A held-out session's first adapt_s seconds (training) and the purged rest (test)."""
     held = np.flatnonzero(windows.session == session)

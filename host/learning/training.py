@@ -52,7 +52,7 @@ from host.learning.dataset import (
 from host.learning.metrics import WindowErrors, summarise_errors
 from host.learning.models import MODELS, build_model
 from host.learning.scoring import FoldPrediction, baseline_folds, pooled_errors
-from host.learning.splits import PROTOCOLS, Split, _adaptation_part, make_splits
+from host.learning.splits import PROTOCOLS, Split, adaptation_part, make_splits
 
 LR_SCHEDULES = ("constant", "cosine")
 ADAPT_METHODS = ("retrain", "offset", "target-offset")
@@ -411,9 +411,7 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
         adapt_check = target_offset_check(windows, train_idx, cfg)
         if adapt_check["use"]:
             offset = fit_target_offset(model, normaliser, bins, windows.subset(split.adapt))
-        shifted = test.x_dbm.copy()
-        shifted[:, :, 0] += offset
-        x_test = normaliser.apply(shifted)
+        x_test = normaliser.apply(with_target_offset(test.x_dbm, offset))
         offset_adapt = False  # the offset is in the input, not the output
     probs = predict_probabilities(model, x_test) if len(test) else None
     parts = ([predict_probabilities(m, x_test) for m in model.components()]
@@ -433,14 +431,20 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
                       adapt_check=adapt_check)
 
 
+def with_target_offset(x_dbm: np.ndarray, delta_db: float) -> np.ndarray:
+    """Windows (M, W, N) with delta_db added to the target's column (column 0)."""
+    shifted = x_dbm.copy()
+    shifted[:, :, 0] += delta_db
+    return shifted
+
+
 def fit_target_offset(model: torch.nn.Module, normaliser: Normaliser, bins: DistanceBins,
                       adapt: WindowSet) -> float:
     """The dB on the target's column (TARGET_OFFSET_GRID_DB) whose arg-max predictions
     fit the adaptation windows best."""
     maes = []
     for delta in TARGET_OFFSET_GRID_DB:
-        shifted = adapt.x_dbm.copy()
-        shifted[:, :, 0] += delta
+        shifted = with_target_offset(adapt.x_dbm, delta)
         maes.append(np.mean(np.abs(predict_distance(model, normaliser.apply(shifted), bins)
                                    - adapt.y_m)))
     return float(TARGET_OFFSET_GRID_DB[int(np.argmin(maes))])
@@ -462,7 +466,7 @@ def target_offset_check(windows: WindowSet, train_idx: np.ndarray,
     with_offset, without = [], []
     for s in sessions:
         inner = windows.subset(train_idx[windows.session[train_idx] != s])
-        adapt, rest = _adaptation_part(windows, s, cfg.adapt_s, windows.window)
+        adapt, rest = adaptation_part(windows, s, cfg.adapt_s, windows.window)
         if not len(adapt) or not len(rest):
             continue
         normaliser = Normaliser.fit(inner.x_dbm)
@@ -474,8 +478,7 @@ def target_offset_check(windows: WindowSet, train_idx: np.ndarray,
         model.eval()
         delta = fit_target_offset(model, normaliser, bins, windows.subset(adapt))
         test = windows.subset(rest)
-        shifted = test.x_dbm.copy()
-        shifted[:, :, 0] += delta
+        shifted = with_target_offset(test.x_dbm, delta)
         with_offset.append(float(np.mean(np.abs(
             predict_distance(model, normaliser.apply(shifted), bins) - test.y_m))))
         without.append(float(np.mean(np.abs(
@@ -519,7 +522,7 @@ def calibrate(result: ProtocolResult) -> None:
         return
     evidence = [FoldEvidence(f.probabilities, ws.y_m[f.split.test], ws.t_s[f.split.test],
                              ws.session[f.split.test], f.bins.edges) for f in usable]
-    window_t, shipped_window_t = cross_fit([window_nll(e) for e in evidence])
+    window_t, shipped_t = cross_fit([window_nll(e) for e in evidence])
     shipped_out, shipped_weight = 0.0, None
     if cfg.track:
         blended = all(f.components is not None for f in usable)
@@ -528,7 +531,7 @@ def calibrate(result: ProtocolResult) -> None:
             *f.components, w)) for w in weights] for f, e in zip(usable, evidence, strict=True)]
         speeds = [cfg.max_speed_mps or training_speed(ws, f.split.train) for f in usable]
         choices, shipped, posts = choose_tracking(options, speeds, cfg.interval)
-        shipped_window_t, shipped_out = shipped.temperature, shipped.spread_bins
+        shipped_t, shipped_out = shipped.temperature, shipped.spread_bins
         shipped_weight = weights[shipped.weight]
     for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):
         if cfg.track:
@@ -555,7 +558,7 @@ def calibrate(result: ProtocolResult) -> None:
         result.final.model.set_ridge_weight(shipped_weight)
     result.calibration = {
         "interval": cfg.interval,
-        "temperature": shipped_window_t,
+        "temperature": shipped_t,  # the filter's evidence T when tracked
         "output_spread_m": shipped_out * result.final.bins.width_m,
         "max_speed_mps": cfg.max_speed_mps or training_speed(ws, result.final.split.train),
         "tracked": cfg.track,
