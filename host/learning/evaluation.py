@@ -113,8 +113,7 @@ def model_key(cfg: TrainConfig, label: str, fp: str) -> RowKey:
 
 def model_row(series: list[SessionSeries], cfg: TrainConfig, label: str,
               progress: bool) -> dict[str, Any]:
-    windows = make_windows(
-        model_series(series, cfg), cfg.window)
+    windows = make_windows(model_series(series, cfg), cfg.window)
     result = run_protocol(windows, cfg, progress)
     metrics = summarise(result, cfg.seed)
     row = {**model_key(cfg, label, fingerprint(series)).fields(), "kind": "model",

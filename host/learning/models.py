@@ -400,9 +400,8 @@ class Blend(nn.Module):
         self.selected: dict[str, Any] = {}
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        w = self.ridge_weight
-        p = w * torch.softmax(self.ridge(x), dim=1) + (1.0 - w) * torch.softmax(
-            self.fingerprint(x), dim=1)
+        p = self.mix(torch.softmax(self.ridge(x), dim=1),
+                     torch.softmax(self.fingerprint(x), dim=1), self.ridge_weight)
         # at w = 1 nothing floors the ridge's far tail: a bin it rules out in float32
         # keeps a finite logit (the fingerprint's own floor does that below w = 1)
         return torch.log(p.clamp_min(1e-30))
@@ -412,8 +411,9 @@ class Blend(nn.Module):
         return self.ridge, self.fingerprint
 
     @staticmethod
-    def mix(ridge_p: np.ndarray, fingerprint_p: np.ndarray, weight: float) -> np.ndarray:
-        """The blend's probabilities from its components' at ridge weight `weight`."""
+    def mix(ridge_p: Any, fingerprint_p: Any, weight: float) -> Any:
+        """The blend's probabilities from its components' (numpy arrays or tensors) at
+        ridge weight `weight`."""
         return weight * ridge_p + (1.0 - weight) * fingerprint_p
 
     def set_ridge_weight(self, weight: float) -> None:

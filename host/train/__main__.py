@@ -245,8 +245,7 @@ def _run(args: argparse.Namespace, cfg: TrainConfig) -> int:
     set_determinism(cfg.seed, cfg.threads)
     series = [prepare_session(s, cfg.kernel) for s in load_sessions(args.data)]
     try:
-        windows = make_windows(
-            model_series(series, cfg), cfg.window)
+        windows = make_windows(model_series(series, cfg), cfg.window)
     except SessionError:
         report_sessions(series, None, cfg.window, True)  # why each one gave nothing
         raise
