@@ -15,6 +15,13 @@ if TYPE_CHECKING:
     from host.learning.training import ProtocolResult
 
 
+def _save(fig: plt.Figure, path: Path) -> None:
+    """Lay out, write at the plots' one resolution, and free the figure."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _label(result: ProtocolResult) -> str:
     return f"{result.config.model} ({result.config.protocol} protocol)"
 
@@ -35,9 +42,7 @@ def plot_curves(path: Path, result: ProtocolResult) -> None:
         ax.grid(alpha=0.3)
         if len(result.folds) > 1:
             ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_error_cdf(path: Path, result: ProtocolResult) -> None:
@@ -54,9 +59,7 @@ def plot_error_cdf(path: Path, result: ProtocolResult) -> None:
            title="error CDF")
     ax.grid(alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_trace(path: Path, result: ProtocolResult) -> None:
@@ -74,9 +77,7 @@ def plot_trace(path: Path, result: ProtocolResult) -> None:
         ax.set(xlabel="session time (s)", ylabel="distance to WAP (m)",
                title=f"{ws.names[s]}: {_label(result)}, test windows")
         ax.legend(fontsize=7, markerscale=4)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def write_plots(run_dir: Path, result: ProtocolResult, metrics: dict[str, Any]) -> None:
