@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from host.core.lag import peak_lag
 from host.core.tracker import stated_summary, track_sequence
 from host.evaluate.__main__ import main
 from host.learning.dataset import (
@@ -95,13 +96,19 @@ def test_tick_rate_session_scores_like_the_training_windows(sim_result, tmp_path
     assert row["constant_m"] == c
     assert row["constant_mae_cm"]["value"] == pytest.approx(np.mean(np.abs(c - truth)) * 100,
                                                             abs=1e-3)
-    assert row["corr"]["value"] == pytest.approx(np.corrcoef(estimate, truth)[0, 1], abs=1e-3)
+    # (the same stamp jitter: within 0.005)
+    assert row["corr"]["value"] == pytest.approx(np.corrcoef(estimate, truth)[0, 1], abs=5e-3)
     bins = DistanceBins(np.asarray(model.meta.bin_edges_m))
     hit = np.mean(bins.label(estimate) == bins.label(truth))
-    assert row["bin_accuracy"]["value"] == pytest.approx(hit)
+    assert row["bin_accuracy"]["value"] == pytest.approx(hit, abs=0.01)  # (the same jitter)
     for key in ("mae_cm", "constant_mae_cm", "corr", "bin_accuracy"):
         assert np.isfinite([row[key]["lo"], row[key]["hi"]]).all()
         assert row[key]["lo"] <= row[key]["hi"]
+    # the lag diagnostics: the estimate's best correlation is at least its in-step one
+    interval = row["row_interval_s"]
+    assert abs(row["estimate_peak_lag_s"] - peak_lag(truth, estimate, interval)[0]) <= 2.0
+    assert row["estimate_peak_corr"] >= row["corr"]["value"] - 1e-9
+    assert np.isfinite(row["rssi_peak_lag_s"])
 
     # a rerun replaces its own row in --json rather than adding a second one
     assert main(["--onnx", str(MODEL), "--data", str(session_dir), "--json", str(js)]) == 0

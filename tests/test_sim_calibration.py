@@ -76,3 +76,40 @@ def test_default_sessions_have_the_real_law_and_pace(real_stats, tmp_path, day, 
         c = checks[stat]
         assert c.ok, f"{stat} = {c.value:.3f} not in [{c.low:.3f}, {c.high:.3f}]"
     assert bands(real_stats)[("target", "exponent")] == ACCEPTANCE["exponent"]
+
+
+def _sweep_table(lag_s: float) -> TickTable:
+    """A four-minute sweep (the authors' pace) whose path loss follows the distance `lag_s`
+    later (> 0: behind)."""
+    t = np.arange(8000) * 0.12
+    d = 2.0 + 0.9 * np.sin(2 * np.pi * t / 240.0)
+    seen = 2.0 + 0.9 * np.sin(2 * np.pi * (t - lag_s) / 240.0)
+    rssi = (-45.0 - 18.0 * np.log10(seen)).astype(np.float32)
+    return TickTable(t_s=t, node_ids=(0,), rssi_dbm=rssi[:, None],
+                     age_s=np.zeros((len(t), 1), np.float32), distance_m=d,
+                     x_m=np.zeros(len(t)), y_m=np.zeros(len(t)))
+
+
+@pytest.mark.parametrize("lag_s", [-30.0, 0.0, 40.0])
+def test_peak_lag_finds_an_rssi_ahead_of_or_behind_the_camera(lag_s):
+    k = link_stats(_sweep_table(lag_s), 0)
+    assert k.peak_lag_s == pytest.approx(lag_s, abs=2.0)
+    assert k.peak_corr > 0.99
+    if lag_s:  # in step the law shows fully at lag 0; out of step it does not
+        assert k.link_corr < k.peak_corr - 0.05
+
+
+def test_real_sessions_lead_and_lag_the_camera(real_stats):
+    """31-05_2's target RSSI runs about 30 s ahead of the camera, 31-05_3's about 40 s
+    behind; a simulator with one heading term for every session gives one sign only."""
+    fast = {s.name: s.link for s in real_stats if abs(s.row_interval_s - 0.12) < 0.01}
+    lags = sorted(k.peak_lag_s for k in fast.values())
+    assert lags[0] < -15 and lags[-1] > 15, lags
+    assert all(k.peak_corr > k.link_corr + 0.1 for k in fast.values())
+
+
+def test_the_mount_turns_per_session_so_sessions_lead_and_lag():
+    scenario = load_scenario()
+    lags = [link_stats(simulate(scenario, day_index=0, minutes=20.0, seed=seed).ticks, 0
+                       ).peak_lag_s for seed in range(6)]
+    assert min(lags) < -5 and max(lags) > 5, lags

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from host.core.errors import InputError
+from host.core.lag import peak_lag
 from host.core.session import TICKS_FILE, Session
 from host.learning.dataset import DEFAULT_KERNEL, DistanceBins, load_sessions, median_filter
 from host.learning.metrics import WindowErrors, block_bootstrap, summarise_errors
@@ -89,6 +90,11 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
         const = summarise_errors(WindowErrors.of(truth, np.full(len(truth),
                                                                 meta.constant_prediction_m),
                                                  bins), block, n_boot, seed)
+        # How far the estimate runs behind the camera (a filter lags its input), beside how
+        # far the recording's own target RSSI does (host.core.lag; docs/simulator.md).
+        est_lag, est_lag_corr = peak_lag(truth, estimate, interval)
+        loss = -table.rssi_dbm[row, table.column(meta.node_ids[meta.target_column])]
+        rssi_lag = peak_lag(truth, loss.astype(np.float64), interval)[0]
         pairs = np.column_stack([estimate, truth])
         # A resample whose estimates are all equal has no correlation to speak of: 0.
         corr_lo, corr_hi = block_bootstrap(
@@ -112,6 +118,8 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
             "raw_corr": _corr(raw, truth),
             "interval_coverage": _interval(float(covered.mean()), cov_lo, cov_hi),
             "distinct_bins": int(len(np.unique(est.bin))),
+            "estimate_peak_lag_s": est_lag, "estimate_peak_corr": est_lag_corr,
+            "rssi_peak_lag_s": rssi_lag,
         })
     return rows
 
@@ -124,15 +132,18 @@ def _fmt(i: dict[str, float], digits: int = 1, scale: float = 1.0) -> str:
 def markdown(rows: list[dict[str, Any]]) -> str:
     lines = ["| protocol | session | rows | model MAE cm | constant MAE cm | corr(estimate, "
              "truth) | 80 % interval coverage % | unfiltered arg-max MAE cm (corr) "
-             "| bin acc. % | constant bin acc. % |",
-             "|" + "---|" * 10]
+             "| bin acc. % | constant bin acc. % | estimate, RSSI behind the camera s |",
+             "|" + "---|" * 11]
     for r in rows:
         lines.append(f"| {r['protocol']} | {r['session']} | {r['n_rows']} | {_fmt(r['mae_cm'])} "
                      f"| {_fmt(r['constant_mae_cm'])} ({r['constant_m']:.2f} m) "
                      f"| {_fmt(r['corr'], 2)} | {_fmt(r['interval_coverage'], 0, 100)} "
                      f"| {r['raw_mae_cm']['value']:.1f} ({r['raw_corr']:+.2f}) "
                      f"| {_fmt(r['bin_accuracy'], 1, 100)} "
-                     f"| {100 * r['constant_bin_accuracy']:.1f} |")
+                     f"| {100 * r['constant_bin_accuracy']:.1f} "
+                     f"| {r.get('estimate_peak_lag_s', float('nan')):+.0f} "
+                     f"({r.get('estimate_peak_corr', float('nan')):+.2f}), "
+                     f"{r.get('rssi_peak_lag_s', float('nan')):+.0f} |")
     worse = [r["session"] for r in rows if r["mae_cm"]["value"] > r["constant_mae_cm"]["value"]]
     negative = [r["session"] for r in rows if not r["corr"]["value"] > 0]
     lines.append("")

@@ -88,9 +88,9 @@ def sweep_rows(scenario: Scenario, days: range, seeds: range, minutes: float,
 def sweep_table(rows: list[tuple[int, int, SessionStats]],
                 limits: dict[tuple[str, str], tuple[float, float]], minutes: float) -> str:
     """Markdown: one row per simulated session, its target-link figures and what is outside."""
-    lines = ["| day | seed | corr(d, -dBm) | exponent | half-life s | range m | target std | "
-             "target changes | target lag1 | outside the real range |",
-             "|" + "---|" * 10]
+    lines = ["| day | seed | corr(d, -dBm) | exponent | half-life s | range m | RSSI lag s | "
+             "target std | target changes | target lag1 | outside the real range |",
+             "|" + "---|" * 11]
     per_stat: dict[tuple[str, str], list[int]] = {}
     failing = []
     for day, seed, stats in rows:
@@ -108,13 +108,19 @@ def sweep_table(rows: list[tuple[int, int, SessionStats]],
                             f"{c.stat} {_fmt(c.value)}" for c in bad) or "none"
         lines.append(f"| {day} | {seed} | {k.link_corr:.3f} | {k.exponent:.2f} | "
                      f"{k.half_life_s:.1f} | {k.distance_lo_m:.2f}-{k.distance_hi_m:.2f} | "
-                     f"{target.std_db:.2f} | {target.change_fraction:.3f} | "
+                     f"{k.peak_lag_s:+.0f} | {target.std_db:.2f} | {target.change_fraction:.3f} | "
                      f"{target.lag1_autocorr:.3f} | {outside} |")
     lines += ["", "| role | statistic | sessions inside |", "|---|---|---|"]
     for (role, stat), (ok, n) in sorted(per_stat.items()):
         lines.append(f"| {role} | {stat} | {ok}/{n} |")
     lines.append("")
     n = len(rows)
+    lags = np.array([stats.link.peak_lag_s for _, _, stats in rows])
+    lines.append(f"The target's RSSI correlates best with the camera distance "
+                 f"{int((lags < 0).sum())} times ahead of it, {int((lags > 0).sum())} times "
+                 f"behind it and {int((lags == 0).sum())} times in step (lags "
+                 f"{np.nanmin(lags):+.0f} to {np.nanmax(lags):+.0f} s; RSSI lag s, > 0 behind).")
+    lines.append("")
     lines.append(f"({n} sessions of {minutes:g} min, resampled to {CALIBRATION_INTERVAL_S} s; "
                  "reference counts are per node, 4 per session.)")
     if failing:

@@ -123,7 +123,9 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
     bearing = np.arctan2(s.wap[1] - xy[:, 1], s.wap[0] - xy[:, 0])
     antenna = draw_antenna(r.target_antenna_ripple_db,
                            rng_for(s.hardware_seed, "antenna", node_id))
-    power += antenna.gain_db(np.radians(trajectory.heading_deg(t)) - bearing)
+    mount = (float(rng_for(seed, "antenna-mount", node_id).uniform(0.0, 2.0 * np.pi))
+             if r.target_mount_per_session else 0.0)
+    power += antenna.gain_db(np.radians(trajectory.heading_deg(t)) - bearing - mount)
     return power - obstacle_loss(xy, s.wap, world.day.obstacles) + drift
 
 

@@ -78,7 +78,7 @@ class DaySpec:
 class RadioParams:
     frequency_ghz: float = 2.437  # channel 6
     rssi_at_1m_dbm: float = -50.0  # includes TX power and antenna gains
-    path_loss_exponent: float = 2.05
+    path_loss_exponent: float = 2.03
     shadowing_sigma_db: float = 0.8
     shadowing_decorrelation_m: float = 0.4
     shadowing_grid_m: float = 0.2
@@ -87,7 +87,12 @@ class RadioParams:
     body_block_db: float = 4.0
     # The target's PCB antenna is not isotropic: its gain towards the WAP changes
     # with the robot's heading (std over all headings, dB).
-    target_antenna_ripple_db: float = 4.5
+    target_antenna_ripple_db: float = 4.0
+    # ... and the board is mounted on the robot anew each session, at any angle: the
+    # pattern turns with the mount. The heading term's first harmonic then makes the
+    # target's RSSI lead the camera distance in some sessions and lag it in others, as
+    # the authors' two 0.12 s sessions do (by about 30 s and 40 s; docs/simulator.md).
+    target_mount_per_session: bool = True
     chip_offset_sigma_db: float = 2.0
     day_offset_sigma_db: float = 3.0
     # Every node's level moves together from one session to the next (the WAP's transmit

@@ -6,9 +6,11 @@ the node's RSSI, and the lag-1 autocorrelation. For the target's own link
 (what a distance model learns from): the correlation of distance with the path
 loss (-dBm), the path-loss exponent fitted to -dBm against 10 log10 d, the
 distance's autocorrelation half-life (how fast the robot sweeps its range) and
-the distance range covered. Distance is the camera's, median-filtered over 11
-rows as the authors and our training do, so that a camera glitch does not
-count as a position.
+the distance range covered, and the lag at which the distance correlates best
+with the path loss (the heading term of the target's antenna makes the RSSI lead
+the camera in one real session and lag it in another). Distance is the camera's,
+median-filtered over 11 rows as the authors and our training do, so that a
+camera glitch does not count as a position.
 
 The change fraction and lag-1 autocorrelation depend on the row interval (a
 value held over 102.4 ms beacons repeats on most 50 ms ticks but rarely on 1 s
@@ -24,13 +26,15 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from host.core.lag import peak_lag
 from host.core.model_input import in_force
 from host.core.session import Session, TickTable
 
 STAT_NAMES = ("std_db", "change_fraction", "corr_distance", "lag1_autocorr")
-LINK_STAT_NAMES = ("link_corr", "exponent", "half_life_s", "distance_lo_m", "distance_hi_m")
+LINK_STAT_NAMES = ("link_corr", "exponent", "half_life_s", "distance_lo_m", "distance_hi_m",
+                   "peak_lag_s")
 # Compared with real sessions at the same row interval only.
-INTERVAL_DEPENDENT = frozenset({"change_fraction", "lag1_autocorr", "half_life_s"})
+INTERVAL_DEPENDENT = frozenset({"change_fraction", "lag1_autocorr", "half_life_s", "peak_lag_s"})
 DISTANCE_KERNEL = 11  # rows; the authors' median filter on the camera distance
 CALIBRATION_INTERVAL_S = 0.12  # the row interval of the real sessions 31-05_2 and 31-05_3
 # Issue 12's acceptance for the target link: the real sessions' range with each end moved
@@ -60,6 +64,10 @@ class LinkStats:
     half_life_s: float  # lag at which the distance autocorrelation first drops below 0.5
     distance_lo_m: float  # 1st percentile of the distance
     distance_hi_m: float  # 99th percentile
+    # Lag (s) of the largest corr(d(t), -dBm(t + lag)): > 0 the RSSI lags the camera,
+    # < 0 it leads it (what a causal estimator can and cannot follow); and that correlation.
+    peak_lag_s: float = float("nan")
+    peak_corr: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -140,12 +148,14 @@ def link_stats(table: TickTable, node_id: int, distance: np.ndarray | None = Non
     ok = np.isfinite(loss) & np.isfinite(d) & (d > 0.05)
     if ok.sum() < 3:
         nan = float("nan")
-        return LinkStats(node_id, nan, nan, nan, nan, nan)
+        return LinkStats(node_id, nan, nan, nan, nan, nan, nan, nan)
     level = 10.0 * np.log10(d[ok])
     exponent = float(np.polyfit(level, loss[ok], 1)[0]) if np.std(level) > 0 else float("nan")
     lo, hi = np.percentile(d[np.isfinite(d)], [1, 99])
-    return LinkStats(node_id, _corr(d[ok], loss[ok]), exponent,
-                     half_life_s(d, row_interval_s(table)), float(lo), float(hi))
+    interval = row_interval_s(table)
+    lag_s, lag_corr = peak_lag(np.where(ok, d, np.nan), np.where(ok, loss, np.nan), interval)
+    return LinkStats(node_id, _corr(d[ok], loss[ok]), exponent, half_life_s(d, interval),
+                     float(lo), float(hi), lag_s, lag_corr)
 
 
 def table_stats(name: str, table: TickTable, roles: dict[int, str],
@@ -247,6 +257,14 @@ def check_against(sim: Session, real_stats: list[SessionStats],
     return check_stats(session_stats(sim, interval_s), bands(real_stats, interval_s))
 
 
+def _lag_words(lag_s: float) -> str:
+    if not np.isfinite(lag_s):
+        return "(no lag found)"
+    if lag_s == 0:
+        return "in step"
+    return f"{abs(lag_s):.0f} s {'behind' if lag_s > 0 else 'ahead of'} the camera"
+
+
 def format_stats(stats: SessionStats) -> str:
     lines = [f"{stats.name}  (row interval {stats.row_interval_s:.3f} s)",
              f"  {'node':>4} {'rows':>7} {'std_db':>7} {'changes':>8} {'corr_d':>7} {'lag1':>7}"]
@@ -257,5 +275,6 @@ def format_stats(stats: SessionStats) -> str:
         k = stats.link
         lines.append(f"  target link {k.node_id}: corr(d, -dBm) {k.link_corr:+.3f}, exponent "
                      f"{k.exponent:+.2f}, distance half-life {k.half_life_s:.1f} s, "
-                     f"range {k.distance_lo_m:.2f}-{k.distance_hi_m:.2f} m")
+                     f"range {k.distance_lo_m:.2f}-{k.distance_hi_m:.2f} m, "
+                     f"best corr {k.peak_corr:+.3f} with the RSSI {_lag_words(k.peak_lag_s)}")
     return "\n".join(lines)

@@ -1,0 +1,46 @@
+"""How far one series runs ahead of or behind another: the lag of their best correlation.
+
+The authors' target RSSI correlates best with the camera distance some 30 s away
+from it, ahead in one session and behind in another (docs/simulator.md); an
+estimate smoothed by a filter runs behind its input. Both are read with the same
+search: the lag (s) that maximises corr(a(t), b(t + lag)), > 0 when b runs behind a.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Searched over lags up to this, in steps of PEAK_LAG_STEP_S: longer than the real leads
+# and lags (30-40 s), shorter than half of the authors' sweep (~120 s), so a sweep's
+# next pass is not mistaken for a lag.
+PEAK_LAG_MAX_S = 90.0
+PEAK_LAG_STEP_S = 2.0
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    if len(a) < 3 or np.std(a) == 0 or np.std(b) == 0:
+        return float("nan")
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def peak_lag(a: np.ndarray, b: np.ndarray, interval_s: float,
+             max_s: float = PEAK_LAG_MAX_S, step_s: float = PEAK_LAG_STEP_S
+             ) -> tuple[float, float]:
+    """(lag s, correlation) maximising corr(a(t), b(t + lag)) over |lag| <= max_s, for two
+    series sampled together every `interval_s`; NaN where no lag has a correlation.
+
+    Rows missing either value are left out of every lag's correlation."""
+    n = len(a)
+    best = (float("nan"), float("nan"))
+    if not np.isfinite(interval_s) or interval_s <= 0:
+        return best
+    for lag_s in np.arange(-max_s, max_s + 1e-9, step_s):
+        k = int(round(lag_s / interval_s))
+        if abs(k) >= n - 3:
+            continue
+        x, y = (a[:n - k], b[k:]) if k >= 0 else (a[-k:], b[:n + k])
+        ok = np.isfinite(x) & np.isfinite(y)
+        c = _corr(x[ok], y[ok])
+        if np.isfinite(c) and not c <= best[1]:
+            best = (float(lag_s), c)
+    return best
