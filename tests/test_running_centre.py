@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from host.core.tracker import TrackSettings
 from host.learning.dataset import (
     SessionSeries,
     centred_on_running_mean,
@@ -106,7 +107,7 @@ def test_repeated_evidence_gets_a_higher_evidence_temperature():
     chosen = []
     for repeat in (1, 20):
         folds = [[fold(repeat)], [fold(repeat)]]
-        _, shipped, posts = choose_tracking(folds, [0.1, 0.1], 0.8)
+        _, shipped, posts = choose_tracking(folds, [TrackSettings(max_speed_mps=0.1)] * 2, 0.8)
         assert [len(p) for p in posts] == [len(t), len(t)]
         chosen.append(shipped.temperature)
     assert chosen[1] > chosen[0]

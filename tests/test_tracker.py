@@ -9,6 +9,8 @@ from host.core.tracker import (
     BinTracker,
     TrackSettings,
     blur_matrix,
+    diffusion_from_track,
+    diffusion_kernel,
     max_speed_from_track,
     motion_kernel,
     posterior_summary,
@@ -76,6 +78,37 @@ def test_filter_beats_the_window_estimate_on_a_moving_target() -> None:
     # It follows the sweeps rather than sitting in the middle.
     assert np.percentile(tracked, 95) - np.percentile(tracked, 5) > 0.8 * (
         np.percentile(truth, 95) - np.percentile(truth, 5))
+
+
+def test_diffusion_prior_is_the_same_at_any_tick_and_matches_the_track() -> None:
+    # Two steps of dt spread a point mass as one step of 2 dt (a Gaussian random walk
+    # composes; the box prior does not: two 0.05 s boxes reach less than one 0.1 s box).
+    q, width = 90 * WIDTH**2, WIDTH  # 3 bins in 0.1 s: far from both ends and the grid
+    one = diffusion_kernel(np.sqrt(q * 0.1) / width, 30, floor=0.0)
+    half = diffusion_kernel(np.sqrt(q * 0.05) / width, 30, floor=0.0)
+    start = np.zeros(30)
+    start[15] = 1.0
+    var = [float(np.sum((np.arange(30) - 15) ** 2 * p)) for p in (one @ start,
+                                                                 half @ (half @ start))]
+    assert var[0] == pytest.approx(9.0, rel=0.05)
+    assert var[1] == pytest.approx(var[0], rel=0.05)
+    assert np.allclose(one.sum(axis=0), 1.0)
+    # the diffusion measured on a track: a sweep at v m/s has (v·10 s)² / 10 s
+    t = np.arange(20000) * 0.05
+    d = _walk(20000, 0.05, 0.02)  # 2 cm/s: 20 cm in 10 s, no turn in most windows
+    assert diffusion_from_track(t, d) == pytest.approx(0.2**2 / 10, rel=0.15)
+
+
+def test_diffusion_prior_keeps_up_with_a_target_the_box_prior_lags() -> None:
+    tick, speed = 0.05, 0.1
+    truth = _walk(6000, tick, speed)
+    probs = _noisy_evidence(truth, sd_m=0.35) ** (1 / 20)  # weak, as tempered evidence is
+    t = np.arange(len(truth)) * tick
+    box = posterior_summary(track_sequence(probs, t, EDGES, TrackSettings(
+        max_speed_mps=speed)), EDGES, 0.8).distance_m
+    walk = posterior_summary(track_sequence(probs, t, EDGES, TrackSettings(
+        diffusion_m2ps=diffusion_from_track(t, truth))), EDGES, 0.8).distance_m
+    assert np.mean(np.abs(walk - truth)) < 0.8 * np.mean(np.abs(box - truth))
 
 
 def test_targets_are_filtered_independently_and_alike() -> None:
@@ -165,7 +198,7 @@ def test_tracking_choice_on_held_out_folds_picks_the_better_evidence_and_states_
     blocks = np.array_split(np.arange(n), 4)
     folds = [[FoldEvidence(p[b], truth[b], t[b], np.zeros(len(b)), EDGES) for p in (bad, good)]
              for b in blocks]
-    per_fold, shipped, posts = choose_tracking(folds, [0.05] * 4, 0.8)
+    per_fold, shipped, posts = choose_tracking(folds, [TrackSettings(max_speed_mps=0.05)] * 4, 0.8)
     assert shipped.weight == 1 and all(c.weight == 1 for c in per_fold)  # the better one
     # correlated evidence: the filter needs an exponent far above one window's
     assert shipped.temperature > 3

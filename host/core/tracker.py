@@ -1,10 +1,16 @@
 """A forward (Bayes) filter over the distance bins, on top of any exported model.
 
 Each tick the model gives every target a probability per distance bin (its evidence).
-The robot moves at most `max_speed_mps`, so between two estimates Δt apart the
-distance changes by at most v·Δt: the motion prior spreads the previous posterior
-over that reach (a box of half-width v·Δt, smeared by the bin width, the target being
-anywhere inside its bin), mixed with a small floor so a wrong lock can always be left.
+The motion prior spreads the previous posterior over how far the robot may have gone
+in the Δt since: a Gaussian random walk whose displacement over Δt has variance q·Δt
+(`diffusion_m2ps`, q measured on the training tracks as the mean squared displacement
+over DIFFUSION_HORIZON_S per second), smeared by the bin width (the target is anywhere
+inside its bin), mixed with a small floor so a wrong lock can always be left. Over the
+filter's memory (some seconds) q·τ matches how far the robot really goes; steps of any
+Δt compose to the same spread, so a 20 Hz tick and 0.12 s rows see one prior. (Files
+without q use the older box of half-width `max_speed_mps`·Δt per step: as a random walk
+that lets the robot wander only sqrt(n) steps in n, some 4 cm in 10 s of 50 ms steps
+at 0.1 m/s where the robot moves 20 cm, so the filter lagged.)
 The posterior is that prior times the evidence raised to 1/T (`temperature`, the
 temperature that makes one window's own probabilities calibrated). Windows of
 consecutive ticks share most of their ticks and their errors drift slowly, so their
@@ -35,6 +41,9 @@ DEFAULT_MAX_SPEED_MPS = 0.5  # when a model carries no speed from its training d
 DEFAULT_FLOOR = 1e-3  # per-step probability of a jump anywhere (recovery from a wrong lock)
 SPEED_QUANTILE = 99.0
 SPEED_HORIZON_S = 1.0  # speeds measured over about a second: camera jitter averages out
+# The diffusion is matched over the filter's memory: at its evidence temperatures
+# (about 100) a few seconds of ticks, so ten seconds.
+DIFFUSION_HORIZON_S = 10.0
 
 
 def max_speed_from_track(t_s: np.ndarray, distance_m: np.ndarray,
@@ -58,6 +67,51 @@ def max_speed_from_track(t_s: np.ndarray, distance_m: np.ndarray,
     return float(max(np.percentile(speed, quantile), 1e-3))
 
 
+def diffusion_from_track(t_s: np.ndarray, distance_m: np.ndarray,
+                         horizon_s: float = DIFFUSION_HORIZON_S) -> float:
+    """Mean squared displacement over `horizon_s`, per second (m²/s), of a (filtered)
+    camera track; 0 when the track is too short to tell."""
+    t, d = np.asarray(t_s, float), np.asarray(distance_m, float)
+    ok = np.isfinite(t) & np.isfinite(d)
+    t, d = t[ok], d[ok]
+    if len(t) < 3:
+        return 0.0
+    tick = float(np.median(np.diff(t)))
+    lag = max(1, int(round(horizon_s / max(tick, 1e-6))))
+    if len(t) <= lag:
+        return 0.0
+    dt = t[lag:] - t[:-lag]
+    good = dt > 0
+    if not good.any():
+        return 0.0
+    return float(np.mean((d[lag:] - d[:-lag])[good] ** 2 / dt[good]))
+
+
+def _bin_smeared(k: np.ndarray, u: np.ndarray, w: np.ndarray | None, n_bins: int,
+                 floor: float) -> np.ndarray:
+    """The column-stochastic kernel of displacements u (bins) with weights w (None: all
+    equal), each smeared by the triangle of two unit boxes (the target uniform within
+    its bin)."""
+    tri = np.clip(1.0 - np.abs(k[:, None] - u[None, :]), 0.0, None)
+    weights = tri.mean(axis=1) if w is None else (tri * w).sum(axis=1)
+    shift = np.arange(n_bins)[:, None] - np.arange(n_bins)[None, :]  # j - i
+    p = weights[shift + n_bins - 1]
+    p /= p.sum(axis=0, keepdims=True)
+    return (1.0 - floor) * p + floor / n_bins
+
+
+def diffusion_kernel(spread_bins: float, n_bins: int, floor: float = DEFAULT_FLOOR
+                     ) -> np.ndarray:
+    """(n_bins, n_bins) P[j, i] for a Gaussian displacement of std spread_bins."""
+    k = np.arange(-(n_bins - 1), n_bins)
+    s = max(float(spread_bins), 0.0)
+    if s < 1e-3:
+        return _bin_smeared(k, np.zeros(1), None, n_bins, floor)
+    u = np.linspace(-5.0 * s, 5.0 * s, 401)
+    w = np.exp(-0.5 * (u / s) ** 2)
+    return _bin_smeared(k, u, w / w.sum(), n_bins, floor)
+
+
 def motion_kernel(reach_bins: float, n_bins: int, floor: float = DEFAULT_FLOOR) -> np.ndarray:
     """(n_bins, n_bins) column-stochastic transition: P[j, i] = P(bin j now | bin i before).
 
@@ -68,18 +122,15 @@ def motion_kernel(reach_bins: float, n_bins: int, floor: float = DEFAULT_FLOOR) 
     reach = max(float(reach_bins), 0.0)
     k = np.arange(-(n_bins - 1), n_bins)
     u = np.linspace(-reach, reach, 201) if reach > 0 else np.zeros(1)
-    weights = np.clip(1.0 - np.abs(k[:, None] - u[None, :]), 0.0, None).mean(axis=1)
-    shift = np.arange(n_bins)[:, None] - np.arange(n_bins)[None, :]  # j - i
-    p = weights[shift + n_bins - 1]
-    p /= p.sum(axis=0, keepdims=True)
-    return (1.0 - floor) * p + floor / n_bins
+    return _bin_smeared(k, u, None, n_bins, floor)
 
 
 @dataclass
 class TrackSettings:
     """What the tracker needs besides the bins; stored in a model's metadata."""
 
-    max_speed_mps: float = DEFAULT_MAX_SPEED_MPS
+    max_speed_mps: float = DEFAULT_MAX_SPEED_MPS  # the box prior, where diffusion_m2ps is 0
+    diffusion_m2ps: float = 0.0  # > 0: the random walk's variance per second (m²/s)
     temperature: float = 1.0  # evidence exponent 1/T (fitted on held-out folds)
     output_spread_m: float = 0.0  # the stated posterior is the state blurred by N(0, s²)
     interval: float = DEFAULT_INTERVAL
@@ -131,6 +182,7 @@ class BinTracker:
         self.n_bins = len(self.edges) - 1
         width = float(np.mean(np.diff(self.edges)))
         self._speed_bins = self.settings.max_speed_mps / width  # bins per second
+        self._diffusion_bins = self.settings.diffusion_m2ps / width**2  # bins² per second
         self._kernels: dict[int, np.ndarray] = {}
         base = np.ones(self.n_bins) if prior is None else np.asarray(prior, float)
         self.prior = base / base.sum()
@@ -143,7 +195,10 @@ class BinTracker:
         key = int(round(max(dt_s, 0.0) * 1000))
         k = self._kernels.get(key)
         if k is None:
-            k = motion_kernel(self._speed_bins * key / 1000, self.n_bins, self.settings.floor)
+            dt = key / 1000
+            k = (diffusion_kernel(np.sqrt(self._diffusion_bins * dt), self.n_bins,
+                                  self.settings.floor) if self._diffusion_bins > 0 else
+                 motion_kernel(self._speed_bins * dt, self.n_bins, self.settings.floor))
             if len(self._kernels) < 256:
                 self._kernels[key] = k
         return k

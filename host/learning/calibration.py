@@ -20,7 +20,7 @@ run ships gets the T fitted on every fold's held-out predictions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -129,11 +129,13 @@ class TrackChoice:
     spread_bins: float  # the stated posterior's Gaussian blur
 
 
-def choose_tracking(folds: list[list[FoldEvidence]], speeds: list[float], interval: float,
+def choose_tracking(folds: list[list[FoldEvidence]], motions: list[TrackSettings],
+                    interval: float,
                     grid: np.ndarray = TEMPERATURE_GRID
                     ) -> tuple[list[TrackChoice], TrackChoice, list[np.ndarray]]:
     """Per fold (cross-fitted: from the other folds' held-out windows) and for the shipped
-    model (from every fold): which candidate evidence (`folds[k][a]`, e.g. a blend's
+    model (from every fold), each fold with its own motion prior (`motions[k]`, from its
+    training data): which candidate evidence (`folds[k][a]`, e.g. a blend's
     weights), which evidence temperature and which output blur.
 
     The candidate and the temperature minimise the pooled NLL of the filtered, blurred
@@ -150,7 +152,7 @@ def choose_tracking(folds: list[list[FoldEvidence]], speeds: list[float], interv
         s = np.zeros((len(options), len(grid), len(SPREAD_GRID)))
         for a, e in enumerate(options):
             post = track_sequence(e.probabilities, e.t_s, e.edges_m,
-                                  TrackSettings(max_speed_mps=speeds[k]), e.segment,
+                                  motions[k], e.segment,
                                   temperatures=grid)
             s[a] = [output_nll(p, e) for p in post]
         scores.append(s)
@@ -158,8 +160,8 @@ def choose_tracking(folds: list[list[FoldEvidence]], speeds: list[float], interv
 
     def post_of(j: int, a: int, g: int) -> np.ndarray:
         if (j, a, g) not in cache:
-            cache[(j, a, g)] = tracked(folds[j][a], TrackSettings(
-                max_speed_mps=speeds[j], temperature=float(grid[g])))
+            cache[(j, a, g)] = tracked(folds[j][a], replace(motions[j],
+                                                            temperature=float(grid[g])))
         return cache[(j, a, g)]
 
     covered: dict[tuple[int, int, int], np.ndarray] = {}
@@ -193,6 +195,6 @@ def choose_tracking(folds: list[list[FoldEvidence]], speeds: list[float], interv
         if full[k][ch.weight] is folds[k][ch.weight]:  # fitted on the whole fold
             posts.append(post_of(k, ch.weight, int(np.flatnonzero(grid == ch.temperature)[0])))
         else:
-            posts.append(tracked(full[k][ch.weight], TrackSettings(
-                max_speed_mps=speeds[k], temperature=ch.temperature)))
+            posts.append(tracked(full[k][ch.weight], replace(motions[k],
+                                                             temperature=ch.temperature)))
     return per_fold, shipped, posts

@@ -21,6 +21,7 @@ from host.core.errors import InputError
 from host.core.session import SessionError
 from host.core.tracker import (
     TrackSettings,
+    diffusion_from_track,
     max_speed_from_track,
     posterior_summary,
     stated_summary,
@@ -99,7 +100,8 @@ class TrainConfig:
     recipe: str = ""  # "default" for the recipe `default_config` builds (rows are named so)
     track: bool = False  # score the forward filter's estimate (host.core.tracker)
     interval: float = 0.8  # the stated central interval
-    max_speed_mps: float = 0.0  # tracker's motion prior; 0 = from the training data
+    max_speed_mps: float = 0.0  # the box prior's speed (old files); 0 = from the training data
+    diffusion_m2ps: float = 0.0  # tracker's random-walk prior (m²/s); 0 = from the training data
     reference_settle_s: float = 0.0  # > 0: RSSI relative to the references' level (dataset)
     running_centre: bool = False  # every link relative to its own running mean (dataset)
     # Training session k is held at row interval hold_row_intervals_s[k % n] (0: as
@@ -499,15 +501,43 @@ def shift_bins(probabilities: np.ndarray, shift_bins_: float) -> np.ndarray:
     return out
 
 
-def training_speed(windows: WindowSet, index: np.ndarray) -> float:
-    """The tracker's speed limit from training windows: the fastest session's 99th
-    percentile of |Δd|/Δt over about a second (host.core.tracker)."""
-    speeds = []
+def _per_session(windows: WindowSet, index: np.ndarray, measure) -> list[float]:
+    out = []
     for s in np.unique(windows.session[index]):
         part = index[windows.session[index] == s]
         part = part[np.argsort(windows.t_s[part], kind="stable")]
-        speeds.append(max_speed_from_track(windows.t_s[part], windows.y_m[part]))
-    return max(speeds) if speeds else TrackSettings().max_speed_mps
+        out.append(measure(windows.t_s[part], windows.y_m[part]))
+    return out
+
+
+def training_speed(windows: WindowSet, index: np.ndarray) -> float:
+    """The box prior's speed limit from training windows: the fastest session's 99th
+    percentile of |Δd|/Δt over about a second (host.core.tracker)."""
+    return max(_per_session(windows, index, max_speed_from_track),
+               default=TrackSettings().max_speed_mps)
+
+
+def training_diffusion(windows: WindowSet, index: np.ndarray) -> float:
+    """The random-walk prior from training windows: the median over sessions of each
+    one's mean squared displacement over ten seconds per second (host.core.tracker);
+    the median, so one session's camera glitches do not set it."""
+    q = [v for v in _per_session(windows, index, diffusion_from_track) if v > 0]
+    return float(np.median(q)) if q else 0.0
+
+
+def track_motion(cfg: TrainConfig, windows: WindowSet, index: np.ndarray) -> TrackSettings:
+    """The motion prior a model trained on windows[index] carries: the configuration's
+    values, or the training data's where they are 0."""
+    return TrackSettings(max_speed_mps=cfg.max_speed_mps or training_speed(windows, index),
+                         diffusion_m2ps=cfg.diffusion_m2ps or training_diffusion(windows, index),
+                         interval=cfg.interval)
+
+
+def _motion_metadata(motion: TrackSettings) -> dict[str, float]:
+    out = {"max_speed_mps": motion.max_speed_mps}
+    if motion.diffusion_m2ps > 0:
+        out["diffusion_m2ps"] = motion.diffusion_m2ps
+    return out
 
 
 def calibrate(result: ProtocolResult) -> None:
@@ -529,8 +559,8 @@ def calibrate(result: ProtocolResult) -> None:
         weights = BLEND_WEIGHT_GRID if blended else (None,)
         options = [[e if w is None else replace(e, probabilities=MODELS["blend"].mix(
             *f.components, w)) for w in weights] for f, e in zip(usable, evidence, strict=True)]
-        speeds = [cfg.max_speed_mps or training_speed(ws, f.split.train) for f in usable]
-        choices, shipped, posts = choose_tracking(options, speeds, cfg.interval)
+        motions = [track_motion(cfg, ws, f.split.train) for f in usable]
+        choices, shipped, posts = choose_tracking(options, motions, cfg.interval)
         shipped_t, shipped_out = shipped.temperature, shipped.spread_bins
         shipped_weight = weights[shipped.weight]
     for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):
@@ -560,7 +590,7 @@ def calibrate(result: ProtocolResult) -> None:
         "interval": cfg.interval,
         "temperature": shipped_t,  # the filter's evidence T when tracked
         "output_spread_m": shipped_out * result.final.bins.width_m,
-        "max_speed_mps": cfg.max_speed_mps or training_speed(ws, result.final.split.train),
+        **_motion_metadata(track_motion(cfg, ws, result.final.split.train)),
         "tracked": cfg.track,
         "fitted_on": f"held-out windows of {len(usable)} {cfg.protocol} fold(s), "
                      f"{sum(len(e.y_m) for e in evidence)} windows",

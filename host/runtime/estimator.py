@@ -308,8 +308,9 @@ class LiveEstimator:
         if self.tracker is None:
             return "unfiltered: the model's arg-max per window"
         st = self.settings
-        how = (f"forward filter (max speed {st.max_speed_mps:.2f} m/s, "
-               f"{st.interval:.0%} interval)")
+        motion = (f"random walk {np.sqrt(st.diffusion_m2ps * 10.0) * 100:.0f} cm in 10 s"
+                  if st.diffusion_m2ps > 0 else f"max speed {st.max_speed_mps:.2f} m/s")
+        how = f"forward filter ({motion}, {st.interval:.0%} interval)"
         if self.calibrated and self.model.meta.tracking.get("tracked"):
             return how + (f", calibrated on held-out folds: T = {st.temperature:g}, "
                           f"spread {st.output_spread_m * 100:.1f} cm")
@@ -354,6 +355,7 @@ def track_settings(meta: ModelMetadata,
     t = meta.tracking or {}
     settings = TrackSettings(
         max_speed_mps=float(t.get("max_speed_mps") or TrackSettings().max_speed_mps),
+        diffusion_m2ps=float(t.get("diffusion_m2ps") or 0.0),
         temperature=float(t.get("temperature") or 1.0),
         output_spread_m=float(t.get("output_spread_m") or 0.0),
         interval=float(interval or t.get("interval") or DEFAULT_INTERVAL))

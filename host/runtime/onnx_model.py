@@ -63,8 +63,9 @@ class ModelMetadata:
     distance_rule: str = DISTANCE_RULE
     format: int = METADATA_FORMAT
     # The forward filter's settings and the calibration fitted on held-out folds
-    # (max_speed_mps, temperature, output_spread_m, interval, fitted_on); empty in files
-    # exported before it was stored: those run uncalibrated (T = 1), and say so.
+    # (max_speed_mps, diffusion_m2ps, temperature, output_spread_m, interval, fitted_on);
+    # empty in files exported before it was stored: those run uncalibrated (T = 1), and
+    # say so. Without diffusion_m2ps the filter uses the older box prior of max_speed_mps.
     tracking: dict[str, Any] = field(default_factory=dict)
     # > 0: the graph's input is RSSI minus the references' mean level over the first
     # this many seconds of the session (host.core.references); 0: raw dBm.
@@ -181,7 +182,7 @@ class ModelMetadata:
                              "distance in metres")
         if not isinstance(self.tracking, dict):
             raise ModelError("model metadata tracking is not a JSON object")
-        for key in ("max_speed_mps", "temperature"):
+        for key in ("max_speed_mps", "diffusion_m2ps", "temperature"):
             v = self.tracking.get(key)
             if v is not None and not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ModelError(f"model metadata tracking.{key}={v!r} is not a positive number")
