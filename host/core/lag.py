@@ -23,24 +23,35 @@ def _corr(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(a, b)[0, 1])
 
 
-def peak_lag(a: np.ndarray, b: np.ndarray, interval_s: float,
-             max_s: float = PEAK_LAG_MAX_S, step_s: float = PEAK_LAG_STEP_S
-             ) -> tuple[float, float]:
-    """(lag s, correlation) maximising corr(a(t), b(t + lag)) over |lag| <= max_s, for two
-    series sampled together every `interval_s`; NaN where no lag has a correlation.
+def lag_curve(a: np.ndarray, b: np.ndarray, interval_s: float,
+              max_s: float = PEAK_LAG_MAX_S, step_s: float = PEAK_LAG_STEP_S
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """(lags s, corr(a(t), b(t + lag)) at each) over |lag| <= max_s, for two series
+    sampled together every `interval_s`; NaN where a lag leaves too few rows.
 
     Rows missing either value are left out of every lag's correlation."""
+    lags = np.arange(-max_s, max_s + 1e-9, step_s)
+    corr = np.full(len(lags), np.nan)
     n = len(a)
-    best = (float("nan"), float("nan"))
     if not np.isfinite(interval_s) or interval_s <= 0:
-        return best
-    for lag_s in np.arange(-max_s, max_s + 1e-9, step_s):
+        return lags, corr
+    for i, lag_s in enumerate(lags):
         k = int(round(lag_s / interval_s))
         if abs(k) >= n - 3:
             continue
         x, y = (a[:n - k], b[k:]) if k >= 0 else (a[-k:], b[:n + k])
         ok = np.isfinite(x) & np.isfinite(y)
-        c = _corr(x[ok], y[ok])
-        if np.isfinite(c) and not c <= best[1]:
-            best = (float(lag_s), c)
-    return best
+        corr[i] = _corr(x[ok], y[ok])
+    return lags, corr
+
+
+def peak_lag(a: np.ndarray, b: np.ndarray, interval_s: float,
+             max_s: float = PEAK_LAG_MAX_S, step_s: float = PEAK_LAG_STEP_S
+             ) -> tuple[float, float]:
+    """(lag s, correlation) of lag_curve's largest correlation (the earliest of ties);
+    NaN where no lag has one."""
+    lags, corr = lag_curve(a, b, interval_s, max_s, step_s)
+    if not np.isfinite(corr).any():
+        return float("nan"), float("nan")
+    i = int(np.nanargmax(corr))
+    return float(lags[i]), float(corr[i])

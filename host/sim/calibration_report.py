@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from host.core.lag import lag_curve  # noqa: E402
 from host.core.sankhe2019 import import_sankhe2019  # noqa: E402
 from host.core.session import Session, load_session  # noqa: E402
 from host.sim.generate import build_world, simulate  # noqa: E402
@@ -34,7 +35,9 @@ from host.sim.stats import (  # noqa: E402
     SessionStats,
     bands,
     check_stats,
+    filtered_distance,
     resample,
+    row_interval_s,
     session_stats,
 )
 
@@ -136,6 +139,7 @@ def sweep_table(rows: list[tuple[int, int, SessionStats]],
 # furniture layouts for training the shipped model. The sweep covers all of them.
 CALIBRATED_DAYS = 4
 SWEEP_SEEDS = 5
+LEAD_LAG_SEEDS = 4  # sessions of one layout: each its own mount, so its own lead or lag
 
 
 def calibrated_days(scenario: Scenario) -> range:
@@ -205,6 +209,28 @@ def plot_shadowing_days(scenario: Scenario, path: Path) -> None:
     plt.close(fig)
 
 
+def plot_lead_lag(real: list[Session], sims: list[Session], path: Path) -> None:
+    """corr(distance(t), path loss(t + lag)) against the lag, the real 0.12 s sessions
+    beside simulated ones: where each peaks is its `peak_lag_s`."""
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    for s, style in [(s, "-") for s in real] + [(s, ":") for s in sims]:
+        t = resample(s.ticks, CALIBRATION_INTERVAL_S) if s.meta.source == "sim" else s.ticks
+        if abs(row_interval_s(t) - CALIBRATION_INTERVAL_S) > 0.01:
+            continue  # pos1's 1 s rows and slow robot: no lag to speak of
+        loss = -t.rssi_dbm[:, t.column(0)].astype(np.float64)
+        lags, corr = lag_curve(filtered_distance(t.distance_m), loss, row_interval_s(t))
+        ax.plot(lags, corr, style, lw=1.5 if style == "-" else 1.0, label=s.name)
+    ax.axvline(0.0, color="0.5", lw=0.8)
+    ax.set_xlabel("lag (s): > 0, the target's RSSI runs behind the camera")
+    ax.set_ylabel("corr(distance, -dBm later)")
+    ax.set_title("Lead or lag of the target's RSSI against the camera distance")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def plot_traces(real: Session, sim: Session, path: Path, seconds: float = 300.0) -> None:
     fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
     for ax, s, label in ((axes[0], real, f"real: {real.name}"),
@@ -244,4 +270,8 @@ def build_report(real_dir: Path, img_dir: Path, minutes: float, seeds: int = SWE
         plot_rssi_vs_distance(real, sims, img_dir / "sim_rssi_vs_distance.png")
         plot_shadowing_days(scenario, img_dir / "sim_shadowing_days.png")
         plot_traces(real[1], sims[0], img_dir / "sim_traces.png")
+        mounts = [Session(Path("."), r.meta, r.ticks) for r in (
+            simulate(scenario, 0, minutes, seed=k, name=f"sim day 0 seed {k}")
+            for k in range(LEAD_LAG_SEEDS))]
+        plot_lead_lag(real, mounts, img_dir / "sim_lead_lag.png")
     return report
