@@ -44,6 +44,7 @@ def test_default_recipe_ships_its_calibration_and_reference_level(default_model:
     t = meta.tracking
     assert t["tracked"] and t["interval"] == 0.8 and t["temperature"] >= 1
     assert t["max_speed_mps"] > 0 and t["output_spread_m"] >= 0
+    assert t["diffusion_m2ps"] > 0  # the random-walk prior, measured on the training track
     assert meta.reference_settle_s == 60.0
     cov = meta.metrics["interval_coverage"]
     assert 0 <= cov["lo"] <= cov["value"] <= cov["hi"] <= 1

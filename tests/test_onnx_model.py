@@ -91,6 +91,9 @@ BAD_MODELS = {
         x, "tick_s", '"fast"')), "tick_s='fast' is not a positive number"),
     "window a float": (lambda m, d: _edited(m, d / "wf.onnx", lambda x: _set_prop(
         x, "window", "20.5")), "window=20.5 is not a positive integer"),
+    "negative diffusion": (lambda m, d: _edited(m, d / "nd.onnx", lambda x: _set_prop(
+        x, "tracking", '{"diffusion_m2ps": -0.01, "temperature": 100}')),
+        "tracking.diffusion_m2ps=-0.01 is not a positive number"),
 }
 
 

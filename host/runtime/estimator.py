@@ -46,7 +46,13 @@ import numpy as np
 
 from host.core.model_input import zero_columns
 from host.core.roles import ROLE_TARGET
-from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackEstimate, TrackSettings
+from host.core.tracker import (
+    DEFAULT_INTERVAL,
+    DIFFUSION_HORIZON_S,
+    BinTracker,
+    TrackEstimate,
+    TrackSettings,
+)
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel, ModelMetadata
@@ -308,7 +314,8 @@ class LiveEstimator:
         if self.tracker is None:
             return "unfiltered: the model's arg-max per window"
         st = self.settings
-        motion = (f"random walk {np.sqrt(st.diffusion_m2ps * 10.0) * 100:.0f} cm in 10 s"
+        h = DIFFUSION_HORIZON_S
+        motion = (f"random walk {np.sqrt(st.diffusion_m2ps * h) * 100:.0f} cm in {h:g} s"
                   if st.diffusion_m2ps > 0 else f"max speed {st.max_speed_mps:.2f} m/s")
         how = f"forward filter ({motion}, {st.interval:.0%} interval)"
         if self.calibrated and self.model.meta.tracking.get("tracked"):
