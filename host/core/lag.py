@@ -17,7 +17,8 @@ PEAK_LAG_MAX_S = 90.0
 PEAK_LAG_STEP_S = 2.0
 
 
-def _corr(a: np.ndarray, b: np.ndarray) -> float:
+def correlation(a: np.ndarray, b: np.ndarray) -> float:
+    """Pearson's r; NaN for fewer than 3 pairs or a constant side (no correlation to speak of)."""
     if len(a) < 3 or np.std(a) == 0 or np.std(b) == 0:
         return float("nan")
     return float(np.corrcoef(a, b)[0, 1])
@@ -41,7 +42,7 @@ def lag_curve(a: np.ndarray, b: np.ndarray, interval_s: float,
             continue
         x, y = (a[:n - k], b[k:]) if k >= 0 else (a[-k:], b[:n + k])
         ok = np.isfinite(x) & np.isfinite(y)
-        corr[i] = _corr(x[ok], y[ok])
+        corr[i] = correlation(x[ok], y[ok])
     return lags, corr
 
 

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from host.core.errors import InputError
-from host.core.lag import peak_lag
+from host.core.lag import correlation, peak_lag
 from host.core.session import TICKS_FILE, Session
 from host.learning.dataset import DEFAULT_KERNEL, DistanceBins, load_sessions, median_filter
 from host.learning.metrics import WindowErrors, block_bootstrap, summarise_errors
@@ -31,11 +31,6 @@ PROTOCOL = "sim-to-real"
 BLOCK_S = 30.0
 N_BOOT = 500
 
-
-def _corr(a: np.ndarray, b: np.ndarray) -> float:
-    if len(a) < 3 or np.std(a) == 0 or np.std(b) == 0:
-        return float("nan")
-    return float(np.corrcoef(a, b)[0, 1])
 
 
 def _interval(value: float, lo: float, hi: float) -> dict[str, float]:
@@ -98,7 +93,7 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
         pairs = np.column_stack([estimate, truth])
         # A resample whose estimates are all equal has no correlation to speak of: 0.
         corr_lo, corr_hi = block_bootstrap(
-            pairs, lambda p: np.nan_to_num(_corr(p[:, 0], p[:, 1])), block, n_boot, seed)
+            pairs, lambda p: np.nan_to_num(correlation(p[:, 0], p[:, 1])), block, n_boot, seed)
         rows.append({
             "protocol": PROTOCOL, "session": session.name, "onnx": str(onnx),
             "onnx_sha256": digest, "model": meta.model_name, "n_rows": int(len(truth)),
@@ -107,7 +102,7 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
             "mae_cm": _interval(mine.mae_cm.value, mine.mae_cm.lo, mine.mae_cm.hi),
             "constant_mae_cm": _interval(const.mae_cm.value, const.mae_cm.lo, const.mae_cm.hi),
             "median_cm": mine.median_cm.value, "constant_median_cm": const.median_cm.value,
-            "corr": _interval(_corr(estimate, truth), corr_lo, corr_hi),
+            "corr": _interval(correlation(estimate, truth), corr_lo, corr_hi),
             "bin_accuracy": _interval(mine.bin_accuracy.value, mine.bin_accuracy.lo,
                                       mine.bin_accuracy.hi),
             "constant_bin_accuracy": const.bin_accuracy.value,
@@ -115,7 +110,7 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
             "estimate": "filtered posterior median (host.infer's distance)",
             "raw_mae_cm": _interval(unfiltered.mae_cm.value, unfiltered.mae_cm.lo,
                                     unfiltered.mae_cm.hi),
-            "raw_corr": _corr(raw, truth),
+            "raw_corr": correlation(raw, truth),
             "interval_coverage": _interval(float(covered.mean()), cov_lo, cov_hi),
             "distinct_bins": int(len(np.unique(est.bin))),
             "estimate_peak_lag_s": est_lag, "estimate_peak_corr": est_lag_corr,

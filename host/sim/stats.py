@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from host.core.lag import peak_lag
+from host.core.lag import correlation, peak_lag
 from host.core.model_input import in_force
 from host.core.session import Session, TickTable
 
@@ -94,11 +94,6 @@ def resample(table: TickTable, interval_s: float) -> TickTable:
                      x_m=table.x_m[idx], y_m=table.y_m[idx])
 
 
-def _corr(a: np.ndarray, b: np.ndarray) -> float:
-    if len(a) < 3 or np.std(a) == 0 or np.std(b) == 0:
-        return float("nan")
-    return float(np.corrcoef(a, b)[0, 1])
-
 
 def filtered_distance(distance_m: np.ndarray, kernel: int = DISTANCE_KERNEL) -> np.ndarray:
     """Running median over `kernel` rows (edges padded), gaps (NaN) filled from neighbours."""
@@ -125,8 +120,8 @@ def node_stats(table: TickTable, node_id: int, role: str,
         rows=int(valid.sum()),
         std_db=float(np.std(v)) if len(v) else float("nan"),
         change_fraction=float(np.mean(np.diff(v) != 0)) if len(v) > 1 else float("nan"),
-        corr_distance=_corr(d[both], x[both]),
-        lag1_autocorr=_corr(v[:-1], v[1:]),
+        corr_distance=correlation(d[both], x[both]),
+        lag1_autocorr=correlation(v[:-1], v[1:]),
     )
 
 
@@ -154,7 +149,7 @@ def link_stats(table: TickTable, node_id: int, distance: np.ndarray | None = Non
     lo, hi = np.percentile(d[np.isfinite(d)], [1, 99])
     interval = row_interval_s(table)
     lag_s, lag_corr = peak_lag(np.where(ok, d, np.nan), np.where(ok, loss, np.nan), interval)
-    return LinkStats(node_id, _corr(d[ok], loss[ok]), exponent, half_life_s(d, interval),
+    return LinkStats(node_id, correlation(d[ok], loss[ok]), exponent, half_life_s(d, interval),
                      float(lo), float(hi), lag_s, lag_corr)
 
 
