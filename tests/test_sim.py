@@ -17,6 +17,7 @@ from host.sim.generate import build_world, simulate
 from host.sim.radio import RSSI_FAILURE, body_block_loss
 from host.sim.scenario import ScenarioError, load_scenario, scenario_from_dict
 from host.sim.session_files import write_sim_session
+from host.sim.stats import link_stats
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "host/sim/scenarios/default.json"
 SESSION_FILES = ("session.json", "ticks.csv", "camera.csv", "traces.csv", "truth.csv")
@@ -308,3 +309,19 @@ def test_camera_track_has_mm_noise_glitch_jumps_and_gaps():
     assert cam.glitch.any() and (err[cam.glitch] > 0.3).all()  # jumps onto the distractor
     gaps = cam.quality == 0
     assert gaps.any() and np.isnan(cam.x_m[gaps]).all()
+
+
+def test_one_mount_for_every_session_can_be_asked_for_in_a_scenario():
+    """`radio.target_mount_per_session: false` brings back one mount (the old simulator);
+    a value that is not true or false is refused by name."""
+    raw = json.loads(DEFAULT_SCENARIO.read_text())
+    raw["radio"] = {"target_mount_per_session": False}
+    fixed = scenario_from_dict(raw)
+    assert fixed.radio.target_mount_per_session is False
+    assert load_scenario().radio.target_mount_per_session is True
+    # one mount: every session's RSSI runs the same way against the camera (all ahead)
+    lags = [link_stats(simulate(fixed, 0, 20.0, seed=s).ticks, 0).peak_lag_s for s in range(6)]
+    assert all(lag < 0 for lag in lags), lags
+    raw["radio"] = {"target_mount_per_session": "no"}
+    with pytest.raises(ScenarioError, match="target_mount_per_session: expected true or false"):
+        scenario_from_dict(raw)

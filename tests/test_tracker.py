@@ -71,7 +71,7 @@ def test_filter_beats_the_window_estimate_on_a_moving_target() -> None:
         post = track_sequence(probs, t, EDGES, TrackSettings(max_speed_mps=v))
         tracked = posterior_summary(post, EDGES, 0.8).distance_m
         maes[v] = np.mean(np.abs(tracked - truth))
-    # A random-walk prior lags a target that keeps its heading: at the true top speed
+    # The box prior (a random walk too) lags a target that keeps its heading: at the true top speed
     # it gains little, with headroom it averages the noise away (docs/evaluation.md).
     assert maes[speed * 1.2] < raw_mae
     assert maes[speed * 3] < 0.75 * raw_mae
@@ -222,3 +222,18 @@ def test_metrics_carry_coverage_and_ece_with_intervals_only_when_stated() -> Non
     assert r.ece.lo <= r.ece.value <= r.ece.hi
     mixed = WindowErrors.concat([stated, WindowErrors.of(y, y, bins)])
     assert summarise_errors(mixed, n_boot=20).interval_coverage is None  # not all stated
+
+
+def test_the_box_prior_is_still_a_setting() -> None:
+    from host.core.errors import InputError
+    from host.learning.training import TrainConfig, track_motion
+
+    box = TrainConfig.from_dict({"motion_prior": "box", "max_speed_mps": 0.2, "track": True})
+    walk = TrainConfig.from_dict({"diffusion_m2ps": 0.004, "track": True})
+    with pytest.raises(InputError, match="unknown motion_prior 'boxy'"):
+        TrainConfig.from_dict({"motion_prior": "boxy"})
+    # with both set explicitly nothing is measured: the windows are not looked at
+    assert track_motion(box, None, None).diffusion_m2ps == 0.0
+    assert track_motion(box, None, None).max_speed_mps == 0.2
+    walk.max_speed_mps = 0.1
+    assert track_motion(walk, None, None).diffusion_m2ps == 0.004

@@ -28,16 +28,18 @@ def lag_curve(a: np.ndarray, b: np.ndarray, interval_s: float,
               max_s: float = PEAK_LAG_MAX_S, step_s: float = PEAK_LAG_STEP_S
               ) -> tuple[np.ndarray, np.ndarray]:
     """(lags s, corr(a(t), b(t + lag)) at each) over |lag| <= max_s, for two series
-    sampled together every `interval_s`; NaN where a lag leaves too few rows.
+    sampled together every `interval_s`; NaN where a lag leaves too few rows. A lag is
+    the whole number of rows nearest each step of `step_s`, in seconds (rows coarser than
+    the step give each row shift once).
 
     Rows missing either value are left out of every lag's correlation."""
-    lags = np.arange(-max_s, max_s + 1e-9, step_s)
+    if not np.isfinite(interval_s) or interval_s <= 0:
+        return np.zeros(0), np.zeros(0)
+    shifts = np.unique(np.round(np.arange(-max_s, max_s + 1e-9, step_s) / interval_s))
+    lags = shifts * interval_s
     corr = np.full(len(lags), np.nan)
     n = len(a)
-    if not np.isfinite(interval_s) or interval_s <= 0:
-        return lags, corr
-    for i, lag_s in enumerate(lags):
-        k = int(round(lag_s / interval_s))
+    for i, k in enumerate(shifts.astype(int)):
         if abs(k) >= n - 3:
             continue
         x, y = (a[:n - k], b[k:]) if k >= 0 else (a[-k:], b[:n + k])
@@ -52,7 +54,7 @@ def peak_lag(a: np.ndarray, b: np.ndarray, interval_s: float,
     """(lag s, correlation) of lag_curve's largest correlation (the earliest of ties);
     NaN where no lag has one."""
     lags, corr = lag_curve(a, b, interval_s, max_s, step_s)
-    if not np.isfinite(corr).any():
+    if not len(corr) or not np.isfinite(corr).any():
         return float("nan"), float("nan")
     i = int(np.nanargmax(corr))
     return float(lags[i]), float(corr[i])

@@ -2,15 +2,21 @@
 
 Each tick the model gives every target a probability per distance bin (its evidence).
 The motion prior spreads the previous posterior over how far the robot may have gone
-in the Δt since: a Gaussian random walk whose displacement over Δt has variance q·Δt
-(`diffusion_m2ps`, q measured on the training tracks as the mean squared displacement
-over DIFFUSION_HORIZON_S per second), smeared by the bin width (the target is anywhere
-inside its bin), mixed with a small floor so a wrong lock can always be left. Over the
-filter's memory (some seconds) q·τ matches how far the robot really goes; steps of any
-Δt compose to the same spread, so a 20 Hz tick and 0.12 s rows see one prior. (Files
-without q use the older box of half-width `max_speed_mps`·Δt per step: as a random walk
-that lets the robot wander only sqrt(n) steps in n, some 4 cm in 10 s of 50 ms steps
-at 0.1 m/s where the robot moves 20 cm, so the filter lagged.)
+in the Δt since, mixed with a small floor so a wrong lock can always be left. Two kinds:
+
+- the random walk (`diffusion_m2ps` = q > 0, q measured on the training tracks as the
+  mean squared displacement over DIFFUSION_HORIZON_S, per second): a Gaussian
+  displacement of variance q·Δt, then the triangle of two unit boxes (the target
+  anywhere inside its bin, before and after). For steps whose displacement is far below
+  a bin the triangle dominates (it moves a share |u| of the mass to the next bin), so
+  this prior does NOT compose across Δt: with the shipped q (0.0049 m²/s, 22 cm RMS in
+  10 s) and 13.1 cm bins a point spreads 57 cm in 10 s of 50 ms steps, 46 cm of 0.12 s
+  steps and 28 cm of 1 s steps. It is the looser prior the calibration and the
+  figures in models/README.md were measured with; one that composes (a discrete
+  diffusion generator) is the known fix (docs/evaluation.md).
+- the box (`diffusion_m2ps` = 0; older files, or `motion_prior` "box" in training): a
+  uniform displacement within ±`max_speed_mps`·Δt, smeared the same way; its variance
+  grows linearly in Δt, so it composes: 26 cm in 10 s at 0.1 m/s at any step.
 The posterior is that prior times the evidence raised to 1/T (`temperature`, the
 temperature that makes one window's own probabilities calibrated). Windows of
 consecutive ticks share most of their ticks and their errors drift slowly, so their
@@ -39,6 +45,7 @@ import numpy as np
 DEFAULT_INTERVAL = 0.8
 DEFAULT_MAX_SPEED_MPS = 0.5  # when a model carries no speed from its training data
 DEFAULT_FLOOR = 1e-3  # per-step probability of a jump anywhere (recovery from a wrong lock)
+# (per step, so also Δt-dependent: more steps a second, more chances to jump)
 SPEED_QUANTILE = 99.0
 SPEED_HORIZON_S = 1.0  # speeds measured over about a second: camera jitter averages out
 # The diffusion is matched over the filter's memory: at its evidence temperatures
@@ -102,9 +109,11 @@ def _bin_smeared(k: np.ndarray, u: np.ndarray, w: np.ndarray | None, n_bins: int
 
 def diffusion_kernel(spread_bins: float, n_bins: int, floor: float = DEFAULT_FLOOR
                      ) -> np.ndarray:
-    """(n_bins, n_bins) P[j, i] for a Gaussian displacement of std spread_bins."""
+    """(n_bins, n_bins) P[j, i] for a Gaussian displacement of std spread_bins, smeared
+    by the bin (see the module's note: for spreads far below a bin the smear dominates)."""
     k = np.arange(-(n_bins - 1), n_bins)
-    s = max(float(spread_bins), 0.0)
+    s = float(spread_bins) if np.isfinite(spread_bins) else 0.0
+    s = max(s, 0.0)
     if s < 1e-3:
         return _bin_smeared(k, np.zeros(1), None, n_bins, floor)
     u = np.linspace(-5.0 * s, 5.0 * s, 401)

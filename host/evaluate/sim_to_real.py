@@ -87,9 +87,14 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
                                                  bins), block, n_boot, seed)
         # How far the estimate runs behind the camera (a filter lags its input), beside how
         # far the recording's own target RSSI does (host.core.lag; docs/simulator.md).
-        est_lag, est_lag_corr = peak_lag(truth, estimate, interval)
-        loss = -table.rssi_dbm[row, table.column(meta.node_ids[meta.target_column])]
-        rssi_lag = peak_lag(truth, loss.astype(np.float64), interval)[0]
+        # On the recording's own rows (NaN where a row was not scored), so that a shift
+        # by k rows is k row intervals even across rows left out.
+        on_rows = np.full(len(table.t_s), np.nan)
+        scored_truth, scored_estimate = on_rows.copy(), on_rows.copy()
+        scored_truth[row], scored_estimate[row] = truth, estimate
+        est_lag, est_lag_corr = peak_lag(scored_truth, scored_estimate, interval)
+        loss = -table.rssi_dbm[:, table.column(meta.node_ids[meta.target_column])]
+        rssi_lag = peak_lag(scored_truth, loss.astype(np.float64), interval)[0]
         pairs = np.column_stack([estimate, truth])
         # A resample whose estimates are all equal has no correlation to speak of: 0.
         corr_lo, corr_hi = block_bootstrap(

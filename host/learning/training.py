@@ -9,6 +9,7 @@ import contextlib
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,9 @@ from host.learning.splits import PROTOCOLS, Split, adaptation_part, make_splits
 
 LR_SCHEDULES = ("constant", "cosine")
 ADAPT_METHODS = ("retrain", "offset", "target-offset")
+# The tracker's motion prior (host.core.tracker): a random walk of the training tracks'
+# diffusion, or the older box of the training tracks' top speed.
+MOTION_PRIORS = ("random-walk", "box")
 # target-offset: the dB added to the target's column, searched over this grid
 TARGET_OFFSET_GRID_DB = np.arange(-12.0, 12.5, 0.5)
 DEFAULT_RECIPE = "default"
@@ -102,6 +106,7 @@ class TrainConfig:
     interval: float = 0.8  # the stated central interval
     max_speed_mps: float = 0.0  # the box prior's speed (old files); 0 = from the training data
     diffusion_m2ps: float = 0.0  # tracker's random-walk prior (m²/s); 0 = from the training data
+    motion_prior: str = "random-walk"  # or "box": max_speed_mps alone (MOTION_PRIORS)
     reference_settle_s: float = 0.0  # > 0: RSSI relative to the references' level (dataset)
     running_centre: bool = False  # every link relative to its own running mean (dataset)
     # Training session k is held at row interval hold_row_intervals_s[k % n] (0: as
@@ -147,7 +152,8 @@ class TrainConfig:
         """Names that must be known: model, protocol, learning-rate schedule."""
         for key, value, have in (("model", self.model, sorted(MODELS)),
                                  ("protocol", self.protocol, PROTOCOLS),
-                                 ("lr_schedule", self.lr_schedule, LR_SCHEDULES)):
+                                 ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
+                                 ("motion_prior", self.motion_prior, MOTION_PRIORS)):
             if value not in have:
                 raise InputError(f"unknown {key} {value!r} (have: {', '.join(have)})", source)
         for key in ("batch_size", "window", "n_bins", "n_folds", "eval_every", "threads"):
@@ -501,7 +507,8 @@ def shift_bins(probabilities: np.ndarray, shift_bins_: float) -> np.ndarray:
     return out
 
 
-def _per_session(windows: WindowSet, index: np.ndarray, measure) -> list[float]:
+def _per_session(windows: WindowSet, index: np.ndarray,
+                 measure: Callable[[np.ndarray, np.ndarray], float]) -> list[float]:
     out = []
     for s in np.unique(windows.session[index]):
         part = index[windows.session[index] == s]
@@ -527,10 +534,12 @@ def training_diffusion(windows: WindowSet, index: np.ndarray) -> float:
 
 def track_motion(cfg: TrainConfig, windows: WindowSet, index: np.ndarray) -> TrackSettings:
     """The motion prior a model trained on windows[index] carries: the configuration's
-    values, or the training data's where they are 0."""
+    values, or the training data's where they are 0; the box alone for motion_prior
+    "box"."""
+    diffusion = 0.0 if cfg.motion_prior == "box" else (
+        cfg.diffusion_m2ps or training_diffusion(windows, index))
     return TrackSettings(max_speed_mps=cfg.max_speed_mps or training_speed(windows, index),
-                         diffusion_m2ps=cfg.diffusion_m2ps or training_diffusion(windows, index),
-                         interval=cfg.interval)
+                         diffusion_m2ps=diffusion, interval=cfg.interval)
 
 
 def _motion_metadata(motion: TrackSettings) -> dict[str, float]:

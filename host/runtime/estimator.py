@@ -19,8 +19,9 @@ whatever its flags, and readings from nodes the model has no column for (a
 reference id not in its layout, a target not among `only_targets` when the
 recording names its targets) are ignored; both are counted.
 The estimate a target gets is the forward filter's (host.core.tracker): the model's
-bin probabilities are its evidence, the model's metadata gives the motion prior's
-speed and the calibration fitted on held-out folds; `distance_m` is the posterior
+bin probabilities are its evidence, the model's metadata gives the motion prior (a
+random walk's diffusion, or an older file's box speed) and the calibration fitted on
+held-out folds; `distance_m` is the posterior
 median, `interval_lo_m`/`interval_hi_m` its stated central interval and `confidence`
 the posterior probability of the bin holding it. The model's own arg-max stays in
 `raw_distance_m`. A model whose metadata carries no calibration (exported before it
@@ -46,13 +47,7 @@ import numpy as np
 
 from host.core.model_input import zero_columns
 from host.core.roles import ROLE_TARGET
-from host.core.tracker import (
-    DEFAULT_INTERVAL,
-    DIFFUSION_HORIZON_S,
-    BinTracker,
-    TrackEstimate,
-    TrackSettings,
-)
+from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackEstimate, TrackSettings
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel, ModelMetadata
@@ -314,8 +309,7 @@ class LiveEstimator:
         if self.tracker is None:
             return "unfiltered: the model's arg-max per window"
         st = self.settings
-        h = DIFFUSION_HORIZON_S
-        motion = (f"random walk {np.sqrt(st.diffusion_m2ps * h) * 100:.0f} cm in {h:g} s"
+        motion = (f"random-walk prior q = {st.diffusion_m2ps:.2g} m²/s"
                   if st.diffusion_m2ps > 0 else f"max speed {st.max_speed_mps:.2f} m/s")
         how = f"forward filter ({motion}, {st.interval:.0%} interval)"
         if self.calibrated and self.model.meta.tracking.get("tracked"):

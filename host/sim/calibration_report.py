@@ -119,11 +119,14 @@ def sweep_table(rows: list[tuple[int, int, SessionStats]],
     lines.append("")
     n = len(rows)
     lags = np.array([stats.link.peak_lag_s for _, _, stats in rows])
-    lines.append(f"The target's RSSI correlates best with the camera distance "
-                 f"{int((lags < 0).sum())} times ahead of it, {int((lags > 0).sum())} times "
-                 f"behind it and {int((lags == 0).sum())} times in step (lags "
-                 f"{np.nanmin(lags):+.0f} to {np.nanmax(lags):+.0f} s; RSSI lag s, > 0 behind).")
-    lines.append("")
+    if np.isfinite(lags).any():
+        lines.append(f"The target's RSSI correlates best with the camera distance "
+                     f"{int((lags < 0).sum())} times ahead of it, {int((lags > 0).sum())} "
+                     f"times behind it and {int((lags == 0).sum())} times in step (lags "
+                     f"{np.nanmin(lags):+.0f} to {np.nanmax(lags):+.0f} s; RSSI lag s, > 0 "
+                     f"behind; the mount is drawn from the session seed, as the path is, "
+                     f"so the {len(set(seed for _, seed, _ in rows))} seeds are the draws).")
+        lines.append("")
     lines.append(f"({n} sessions of {minutes:g} min, resampled to {CALIBRATION_INTERVAL_S} s; "
                  "reference counts are per node, 4 per session.)")
     if failing:

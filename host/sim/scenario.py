@@ -224,6 +224,10 @@ def _convert(hint: Any, value: Any, where: str) -> Any:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(f"{where}: expected an integer, got {value!r}")
         return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where}: expected true or false, got {value!r}")
+        return value
     if hint is str:
         if not isinstance(value, str):
             raise ScenarioError(f"{where}: expected a string, got {value!r}")

@@ -16,7 +16,8 @@ The change fraction and lag-1 autocorrelation depend on the row interval (a
 value held over 102.4 ms beacons repeats on most 50 ms ticks but rarely on 1 s
 rows), so a simulated session is resampled to the real 0.12 s interval (the
 tick value in force at those times, as the authors' logger saw it) and those
-two, with the half-life, are compared with the two 0.12 s real sessions only.
+two, with the half-life and the lead or lag, are compared with the two 0.12 s
+real sessions only.
 Every statistic is per session: nothing is pooled over sessions.
 """
 

@@ -74,6 +74,7 @@ from host.learning.training import (
     DEFAULT_RECIPE,
     LR_SCHEDULES,
     MODEL_WINDOWS,
+    MOTION_PRIORS,
     TrainConfig,
     TrainingInterrupted,
     default_config,
@@ -144,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zero-references", action="store_true",
                    help="the reference columns enter the network as 0 (it reads the target "
                         "link only; the references still gate which estimates are trusted)")
+    p.add_argument("--motion-prior", choices=MOTION_PRIORS, default=d.motion_prior,
+                   help="the tracker's motion prior: a random walk of the training tracks' "
+                        "diffusion over 10 s, or a box of their top speed over 1 s")
     p.add_argument("--refit", action="store_true",
                    help="after the folds, train the checkpoint's model on every window")
     p.add_argument("--eval-every", type=positive_int, default=d.eval_every,
@@ -215,7 +219,7 @@ def _train(args: argparse.Namespace) -> int:
                       refit=args.refit, eval_every=args.eval_every, track=args.track,
                       threads=args.threads, running_centre=args.running_centre,
                       hold_row_intervals_s=list(args.hold_rows),
-                      zero_references=args.zero_references)
+                      zero_references=args.zero_references, motion_prior=args.motion_prior)
     _reserved_kwargs(cfg.model_kwargs)
     build_model(cfg.model, **cfg.model_kwargs)  # an unknown or bad --set fails here, not later
     return _run(args, cfg)
@@ -230,7 +234,8 @@ def _train_default(args: argparse.Namespace) -> int:
     tick = float(np.median([s.tick_s for s in series]))
     cfg = default_config(tick, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
                          n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
-                         loso_groups=args.loso_groups, refit=True, threads=args.threads)
+                         loso_groups=args.loso_groups, refit=True, threads=args.threads,
+                         motion_prior=args.motion_prior)
     if args.window:
         raise InputError("--window does not apply to the default recipe (its window is "
                          "48 s of the data's ticks)")
