@@ -80,9 +80,10 @@ def test_filter_beats_the_window_estimate_on_a_moving_target() -> None:
         np.percentile(truth, 95) - np.percentile(truth, 5))
 
 
-def test_diffusion_prior_is_the_same_at_any_tick_and_matches_the_track() -> None:
-    # Two steps of dt spread a point mass as one step of 2 dt (a Gaussian random walk
-    # composes; the box prior does not: two 0.05 s boxes reach less than one 0.1 s box).
+def test_diffusion_prior_composes_only_when_a_step_spans_bins() -> None:
+    # Two steps of dt spread a point mass as one step of 2 dt while the Gaussian spans
+    # several bins; far below a bin the bin smear dominates and it does not (the known
+    # looseness host/core/tracker.py states: more, shorter steps spread further).
     q, width = 90 * WIDTH**2, WIDTH  # 3 bins in 0.1 s: far from both ends and the grid
     one = diffusion_kernel(np.sqrt(q * 0.1) / width, 30, floor=0.0)
     half = diffusion_kernel(np.sqrt(q * 0.05) / width, 30, floor=0.0)
@@ -92,6 +93,14 @@ def test_diffusion_prior_is_the_same_at_any_tick_and_matches_the_track() -> None
                                                                  half @ (half @ start))]
     assert var[0] == pytest.approx(9.0, rel=0.05)
     assert var[1] == pytest.approx(var[0], rel=0.05)
+    small = [diffusion_kernel(0.1 / np.sqrt(n), 30, floor=0.0) for n in (1, 4)]
+    spread = []
+    for kernel, n in zip(small, (1, 4), strict=True):
+        p = start
+        for _ in range(n):
+            p = kernel @ p
+        spread.append(float(np.sum((np.arange(30) - 15) ** 2 * p)))
+    assert spread[1] > 1.5 * spread[0]  # four quarter-steps spread more than one step
     assert np.allclose(one.sum(axis=0), 1.0)
     # the diffusion measured on a track: a sweep at v m/s has (v·10 s)² / 10 s
     t = np.arange(20000) * 0.05
