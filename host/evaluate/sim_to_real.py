@@ -32,7 +32,6 @@ BLOCK_S = 30.0
 N_BOOT = 500
 
 
-
 def _interval(value: float, lo: float, hi: float) -> dict[str, float]:
     return {"value": value, "lo": lo, "hi": hi}
 
@@ -89,8 +88,8 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
         # far the recording's own target RSSI does (host.core.lag; docs/simulator.md).
         # On the recording's own rows (NaN where a row was not scored), so that a shift
         # by k rows is k row intervals even across rows left out.
-        on_rows = np.full(len(table.t_s), np.nan)
-        scored_truth, scored_estimate = on_rows.copy(), on_rows.copy()
+        scored_truth = np.full(len(table.t_s), np.nan)
+        scored_estimate = np.full(len(table.t_s), np.nan)
         scored_truth[row], scored_estimate[row] = truth, estimate
         est_lag, est_lag_corr = peak_lag(scored_truth, scored_estimate, interval)
         loss = -table.rssi_dbm[:, table.column(meta.node_ids[meta.target_column])]

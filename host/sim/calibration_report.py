@@ -20,7 +20,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from host.core.lag import lag_curve  # noqa: E402
 from host.core.sankhe2019 import import_sankhe2019  # noqa: E402
 from host.core.session import Session, load_session  # noqa: E402
 from host.sim.generate import build_world, simulate  # noqa: E402
@@ -35,10 +34,11 @@ from host.sim.stats import (  # noqa: E402
     SessionStats,
     bands,
     check_stats,
-    filtered_distance,
+    link_lag_curve,
     resample,
     row_interval_s,
     session_stats,
+    session_target,
 )
 
 REAL_FILES = ("31-05_2_sorted.csv", "31-05_3_sorted.csv", "pos1_sorted.csv")
@@ -220,8 +220,10 @@ def plot_lead_lag(real: list[Session], sims: list[Session], path: Path) -> None:
         t = resample(s.ticks, CALIBRATION_INTERVAL_S) if s.meta.source == "sim" else s.ticks
         if abs(row_interval_s(t) - CALIBRATION_INTERVAL_S) > 0.01:
             continue  # pos1's 1 s rows and slow robot: no lag to speak of
-        loss = -t.rssi_dbm[:, t.column(0)].astype(np.float64)
-        lags, corr = lag_curve(filtered_distance(t.distance_m), loss, row_interval_s(t))
+        target = session_target(s, t)
+        if target is None:
+            continue
+        lags, corr = link_lag_curve(t, target)
         ax.plot(lags, corr, style, lw=1.5 if style == "-" else 1.0, label=s.name)
     ax.axvline(0.0, color="0.5", lw=0.8)
     ax.set_xlabel("lag (s): > 0, the target's RSSI runs behind the camera")

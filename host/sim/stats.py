@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from host.core.lag import correlation, peak_lag
+from host.core.lag import correlation, lag_curve, peak_lag
 from host.core.model_input import in_force
 from host.core.session import Session, TickTable
 
@@ -95,7 +95,6 @@ def resample(table: TickTable, interval_s: float) -> TickTable:
                      x_m=table.x_m[idx], y_m=table.y_m[idx])
 
 
-
 def filtered_distance(distance_m: np.ndarray, kernel: int = DISTANCE_KERNEL) -> np.ndarray:
     """Running median over `kernel` rows (edges padded), gaps (NaN) filled from neighbours."""
     d = np.asarray(distance_m, dtype=np.float64)
@@ -138,10 +137,25 @@ def half_life_s(distance: np.ndarray, interval_s: float) -> float:
     return float(below[0] * interval_s) if len(below) else float("nan")
 
 
-def link_stats(table: TickTable, node_id: int, distance: np.ndarray | None = None) -> LinkStats:
+def _link_series(table: TickTable, node_id: int, distance: np.ndarray | None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(filtered distance, path loss -dBm, rows where both count) of the node's link."""
     d = filtered_distance(table.distance_m) if distance is None else distance
     loss = -table.rssi_dbm[:, table.column(node_id)].astype(np.float64)
-    ok = np.isfinite(loss) & np.isfinite(d) & (d > 0.05)
+    return d, loss, np.isfinite(loss) & np.isfinite(d) & (d > 0.05)
+
+
+def link_lag_curve(table: TickTable, node_id: int, distance: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """corr(d(t), -dBm(t + lag)) against the lag (host.core.lag.lag_curve), over the rows
+    link_stats counts: its peak is `peak_lag_s`."""
+    d, loss, ok = _link_series(table, node_id, distance)
+    return lag_curve(np.where(ok, d, np.nan), np.where(ok, loss, np.nan),
+                     row_interval_s(table))
+
+
+def link_stats(table: TickTable, node_id: int, distance: np.ndarray | None = None) -> LinkStats:
+    d, loss, ok = _link_series(table, node_id, distance)
     if ok.sum() < 3:
         nan = float("nan")
         return LinkStats(node_id, nan, nan, nan, nan, nan, nan, nan)
@@ -155,22 +169,28 @@ def link_stats(table: TickTable, node_id: int, distance: np.ndarray | None = Non
 
 
 def table_stats(name: str, table: TickTable, roles: dict[int, str],
-                target: int | None = None) -> SessionStats:
+                target: int | None) -> SessionStats:
+    """Every node's statistics, and the link statistics of `target` (None: no link)."""
     d = filtered_distance(table.distance_m)
-    if target is None:
-        target = next((n for n in table.node_ids if roles.get(n) == "target"), None)
     link = link_stats(table, target, d) if target is not None else None
     return SessionStats(name, row_interval_s(table),
                         tuple(node_stats(table, n, roles[n], d) for n in table.node_ids), link)
 
 
+def session_target(session: Session, table: TickTable) -> int | None:
+    """The node whose link is the target's: the simulator's truth_target, else the node
+    with the role "target"."""
+    target = session.meta.extra.get("truth_target") if session.meta.extra else None
+    if target in table.node_ids:
+        return target
+    roles = {n.node_id: n.role for n in session.meta.nodes}
+    return next((n for n in table.node_ids if roles.get(n) == "target"), None)
+
+
 def session_stats(session: Session, interval_s: float | None = None) -> SessionStats:
     table = session.ticks if interval_s is None else resample(session.ticks, interval_s)
     roles = {n.node_id: n.role for n in session.meta.nodes}
-    target = session.meta.extra.get("truth_target") if session.meta.extra else None
-    if target not in table.node_ids:
-        target = None
-    return table_stats(session.name, table, roles, target)
+    return table_stats(session.name, table, roles, session_target(session, table))
 
 
 @dataclass(frozen=True)
