@@ -13,6 +13,7 @@ from test_dataset import write_synthetic_session
 
 from export.__main__ import export
 from host.evaluate.__main__ import main as evaluate_main
+from host.learning.calibration import LOOSENESS_GRID
 from host.runtime.estimator import STATUS_NONE, LiveEstimator
 from host.runtime.onnx_model import load_model
 from host.train.__main__ import main as train_main
@@ -164,3 +165,22 @@ def test_target_offset_is_used_only_where_it_helped_inside_the_training_sessions
     one = target_offset_check(make_windows(days[:2], 20), np.flatnonzero(
         make_windows(days[:2], 20).session == 0), cfg)
     assert one["use"] and "unchecked" in one["why"]  # one training session: nothing to ask
+
+
+def test_the_composing_walk_goes_from_training_to_the_live_filter(
+        data_dir: Path, tmp_path: Path) -> None:
+    # host.train --motion-prior composing-walk: the looseness chosen on held-out folds is
+    # stored beside the measured q, and the live filter runs the walk it says.
+    run = tmp_path / "run"
+    assert train_main(["--data", str(data_dir), "--no-plots", "--threads", "1",
+                       "--motion-prior", "composing-walk", "--out", str(run)]) == 0
+    out = tmp_path / "walk.onnx"
+    export(run, out, data_dir)
+    model = load_model(out, threads=1)
+    t = model.meta.tracking
+    assert "diffusion_m2ps" not in t and t["walk_measured_m2ps"] > 0
+    assert t["walk_looseness"] in LOOSENESS_GRID
+    assert t["walk_m2ps"] == pytest.approx(t["walk_measured_m2ps"] * t["walk_looseness"])
+    est = LiveEstimator(model, target_ids=[0])
+    assert est.settings.walk_m2ps == t["walk_m2ps"]
+    assert f"composing random-walk prior q = {t['walk_m2ps']:.2g}" in est.describe_tracking()

@@ -94,6 +94,9 @@ BAD_MODELS = {
     "negative diffusion": (lambda m, d: _edited(m, d / "nd.onnx", lambda x: _set_prop(
         x, "tracking", '{"diffusion_m2ps": -0.01, "temperature": 100}')),
         "tracking.diffusion_m2ps=-0.01 is not a positive number"),
+    "walk a string": (lambda m, d: _edited(m, d / "nw.onnx", lambda x: _set_prop(
+        x, "tracking", '{"walk_m2ps": "fast", "temperature": 100}')),
+        "tracking.walk_m2ps='fast' is not a positive number"),
 }
 
 

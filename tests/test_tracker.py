@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -16,6 +18,7 @@ from host.core.tracker import (
     posterior_summary,
     stated_summary,
     track_sequence,
+    walk_kernel,
 )
 from host.learning.calibration import (
     FoldEvidence,
@@ -80,10 +83,32 @@ def test_filter_beats_the_window_estimate_on_a_moving_target() -> None:
         np.percentile(truth, 95) - np.percentile(truth, 5))
 
 
-def test_diffusion_prior_composes_only_when_a_step_spans_bins() -> None:
-    # Two steps of dt spread a point mass as one step of 2 dt while the Gaussian spans
-    # several bins; far below a bin the bin smear dominates and it does not (the known
-    # looseness host/core/tracker.py states: more, shorter steps spread further).
+def test_the_walk_composes_at_any_step() -> None:
+    # k steps of dt are one step of k·dt, whatever dt: the same 10 s spread at 50 ms
+    # ticks, 0.12 s rows and 1 s rows, and it is sqrt(10 q) (far from both ends).
+    q = 0.005
+    rate = q / WIDTH**2
+    ten = walk_kernel(rate, 10.0, 30, jump_rate_ps=0.0)
+    for dt in (0.05, 0.12, 1.0):
+        steps = int(round(10.0 / dt))
+        composed = np.linalg.matrix_power(walk_kernel(rate, dt, 30, jump_rate_ps=0.0), steps)
+        assert np.abs(composed - walk_kernel(rate, steps * dt, 30, jump_rate_ps=0.0)).max() < 1e-9
+    start = np.zeros(30)
+    start[15] = 1.0
+    var = float(np.sum((np.arange(30) - 15) ** 2 * (ten @ start))) * WIDTH**2
+    assert var == pytest.approx(10 * q, rel=0.02)
+    assert np.allclose(ten.sum(axis=0), 1.0) and np.allclose(ten, ten.T)
+    jumpy = walk_kernel(rate, 0.05, 30)
+    assert jumpy.min() > 0  # a wrong lock can always be left
+    # the jumps are a rate too: twenty 50 ms steps move as much mass far away as one 1 s step
+    far = lambda k: float(k[25:, 5].sum())  # noqa: E731
+    assert far(np.linalg.matrix_power(jumpy, 20)) == pytest.approx(far(walk_kernel(rate, 1.0, 30)))
+
+
+def test_smeared_prior_composes_only_when_a_step_spans_bins() -> None:
+    # The 2026-12-20 files' walk: two steps of dt spread a point mass as one step of 2 dt
+    # while the Gaussian spans several bins; far below a bin the bin smear dominates and
+    # it does not (more, shorter steps spread further), which is why it was replaced.
     q, width = 90 * WIDTH**2, WIDTH  # 3 bins in 0.1 s: far from both ends and the grid
     one = diffusion_kernel(np.sqrt(q * 0.1) / width, 30, floor=0.0)
     half = diffusion_kernel(np.sqrt(q * 0.05) / width, 30, floor=0.0)
@@ -108,7 +133,7 @@ def test_diffusion_prior_composes_only_when_a_step_spans_bins() -> None:
     assert diffusion_from_track(t, d) == pytest.approx(0.2**2 / 10, rel=0.15)
 
 
-def test_diffusion_prior_keeps_up_with_a_target_the_box_prior_lags() -> None:
+def test_walk_prior_keeps_up_with_a_target_the_box_prior_lags() -> None:
     tick, speed = 0.05, 0.1
     truth = _walk(6000, tick, speed)
     probs = _noisy_evidence(truth, sd_m=0.35) ** (1 / 20)  # weak, as tempered evidence is
@@ -116,7 +141,7 @@ def test_diffusion_prior_keeps_up_with_a_target_the_box_prior_lags() -> None:
     box = posterior_summary(track_sequence(probs, t, EDGES, TrackSettings(
         max_speed_mps=speed)), EDGES, 0.8).distance_m
     walk = posterior_summary(track_sequence(probs, t, EDGES, TrackSettings(
-        diffusion_m2ps=diffusion_from_track(t, truth))), EDGES, 0.8).distance_m
+        walk_m2ps=diffusion_from_track(t, truth))), EDGES, 0.8).distance_m
     assert np.mean(np.abs(walk - truth)) < 0.8 * np.mean(np.abs(box - truth))
 
 
@@ -219,6 +244,24 @@ def test_tracking_choice_on_held_out_folds_picks_the_better_evidence_and_states_
     assert hits / n == pytest.approx(0.8, abs=0.1)
 
 
+def test_a_walk_measured_too_tight_is_loosened_on_held_out_folds() -> None:
+    # The robot moves at 10 cm/s but the training tracks said a tenth of its q: the
+    # held-out folds choose a looser walk; with no walk (the box) there is nothing to loosen.
+    n, tick = 2400, 0.25
+    truth = _walk(n, tick, 0.1)
+    t = np.arange(n) * tick
+    evidence = _drifting_evidence(truth, 0.1, 3)
+    blocks = np.array_split(np.arange(n), 4)
+    folds = [[FoldEvidence(evidence[b], truth[b], t[b], np.zeros(len(b)), EDGES)]
+             for b in blocks]
+    measured = diffusion_from_track(t, truth)
+    tight = [TrackSettings(walk_m2ps=measured / 10)] * 4
+    per_fold, shipped, _ = choose_tracking(folds, tight, 0.8)
+    assert shipped.looseness >= 4 and all(c.looseness >= 4 for c in per_fold)
+    _, box, _ = choose_tracking(folds, [TrackSettings(max_speed_mps=0.1)] * 4, 0.8)
+    assert box.looseness == 1.0
+
+
 def test_metrics_carry_coverage_and_ece_with_intervals_only_when_stated() -> None:
     bins = DistanceBins(EDGES)
     y = np.linspace(1.2, 2.8, 500)
@@ -233,9 +276,10 @@ def test_metrics_carry_coverage_and_ece_with_intervals_only_when_stated() -> Non
     assert summarise_errors(mixed, n_boot=20).interval_coverage is None  # not all stated
 
 
-def test_the_box_prior_is_still_a_setting() -> None:
+def test_the_box_and_the_composing_walk_are_settings() -> None:
     from host.core.errors import InputError
-    from host.learning.training import TrainConfig, track_motion
+    from host.learning.training import TrainConfig, _motion_metadata, track_motion
+    from host.runtime.estimator import track_settings
 
     box = TrainConfig.from_dict({"motion_prior": "box", "max_speed_mps": 0.2, "track": True})
     walk = TrainConfig.from_dict({"diffusion_m2ps": 0.004, "track": True})
@@ -243,6 +287,17 @@ def test_the_box_prior_is_still_a_setting() -> None:
         TrainConfig.from_dict({"motion_prior": "boxy"})
     # with both set explicitly nothing is measured: the windows are not looked at
     assert track_motion(box, None, None).diffusion_m2ps == 0.0
+    assert track_motion(box, None, None).walk_m2ps == 0.0
     assert track_motion(box, None, None).max_speed_mps == 0.2
     walk.max_speed_mps = 0.1
-    assert track_motion(walk, None, None).diffusion_m2ps == 0.004
+    assert track_motion(walk, None, None).diffusion_m2ps == 0.004  # the smeared walk
+    composing = TrainConfig.from_dict({"diffusion_m2ps": 0.004, "max_speed_mps": 0.1,
+                                       "motion_prior": "composing-walk", "track": True})
+    motion = track_motion(composing, None, None)
+    assert motion.walk_m2ps == 0.004 and motion.diffusion_m2ps == 0.0
+    # its metadata: the walk the filter runs, the measured q and the looseness chosen
+    assert _motion_metadata(motion, 4.0) == {"max_speed_mps": 0.1, "walk_m2ps": 0.016,
+                                             "walk_measured_m2ps": 0.004,
+                                             "walk_looseness": 4.0}
+    meta = SimpleNamespace(tracking=_motion_metadata(motion, 4.0))  # what track_settings reads
+    assert track_settings(meta)[0].walk_m2ps == 0.016

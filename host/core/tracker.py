@@ -2,21 +2,30 @@
 
 Each tick the model gives every target a probability per distance bin (its evidence).
 The motion prior spreads the previous posterior over how far the robot may have gone
-in the Δt since, mixed with a small floor so a wrong lock can always be left. Two kinds:
+in the Δt since. Three kinds:
 
-- the random walk (`diffusion_m2ps` = q > 0, q measured on the training tracks as the
-  mean squared displacement over DIFFUSION_HORIZON_S, per second): a Gaussian
+- the smeared random walk (`diffusion_m2ps` = q > 0; training's default): a Gaussian
   displacement of variance q·Δt, then the triangle of two unit boxes (the target
-  anywhere inside its bin, before and after). For steps whose displacement is far below
-  a bin the triangle dominates (it moves a share |u| of the mass to the next bin), so
-  this prior does NOT compose across Δt: with the shipped q (0.0049 m²/s, 22 cm RMS in
-  10 s) and 13.1 cm bins a point spreads 57 cm in 10 s of 50 ms steps, 46 cm of 0.12 s
-  steps and 28 cm of 1 s steps. It is the looser prior the calibration and the
-  figures in models/README.md were measured with; one that composes (a discrete
-  diffusion generator) is the known fix (docs/evaluation.md).
-- the box (`diffusion_m2ps` = 0; older files, or `motion_prior` "box" in training): a
-  uniform displacement within ±`max_speed_mps`·Δt, smeared the same way; its variance
-  grows linearly in Δt, so it composes: 26 cm in 10 s at 0.1 m/s at any step.
+  anywhere inside its bin, before and after), mixed with a per-step `floor`. For steps
+  far below a bin the triangle dominates, so it does NOT compose: with q 0.0049 m²/s and
+  13.1 cm bins a point spreads 57 cm in 10 s of 50 ms steps, 46 cm of 0.12 s steps and
+  28 cm of 1 s steps. It is looser, per second, where rows come faster, which is where
+  the filter also takes more evidence per second (one tempered window per fresh row);
+  that is one reason the walk below, which composes, did not beat it on held-out folds
+  (docs/evaluation.md has the figures).
+- the composing random walk (`walk_m2ps` = q > 0; `motion_prior` "composing-walk"): a
+  continuous-time walk between neighbouring bins whose displacement variance grows by
+  q per second, with jumps to any bin at `jump_rate_ps` (recovery from a wrong lock).
+  Its kernel is exp(Δt·G) of one generator G, so k steps of Δt are exactly one step of
+  k·Δt: a 10 s spread is sqrt(10·q) at 50 ms ticks, 0.12 s rows and 1 s rows alike.
+  Training multiplies the measured q by a looseness chosen on held-out folds with the
+  evidence temperature (host.learning.calibration): overlapping windows err slowly, and
+  the state must be allowed to move faster than the robot to leave such an error.
+- the box (neither set; older files, or `motion_prior` "box" in training): a uniform
+  displacement within ±`max_speed_mps`·Δt, smeared the same way; its variance grows
+  linearly in Δt, so it composes: 26 cm in 10 s at 0.1 m/s at any step.
+Training measures q on its tracks: the mean squared displacement over
+DIFFUSION_HORIZON_S, per second.
 The posterior is that prior times the evidence raised to 1/T (`temperature`, the
 temperature that makes one window's own probabilities calibrated). Windows of
 consecutive ticks share most of their ticks and their errors drift slowly, so their
@@ -45,7 +54,13 @@ import numpy as np
 DEFAULT_INTERVAL = 0.8
 DEFAULT_MAX_SPEED_MPS = 0.5  # when a model carries no speed from its training data
 DEFAULT_FLOOR = 1e-3  # per-step probability of a jump anywhere (recovery from a wrong lock)
-# (per step, so also Δt-dependent: more steps a second, more chances to jump)
+# (per step, so also Δt-dependent: more steps a second, more chances to jump; the box and
+# the smeared walk)
+# The composing walk's jumps are a rate instead, one in 200 s: with the shipped
+# recipe's network on its held-out folds (T 100, looseness 5.66) the filter's NLL per
+# window was 2.7948, 2.7944, 2.7942, 2.7963 and 2.8196 at 0.0005, 0.002, 0.005, 0.02
+# (the box's floor at 20 steps a second) and 0.08 jumps per second.
+DEFAULT_JUMP_RATE_PS = 0.005
 SPEED_QUANTILE = 99.0
 SPEED_HORIZON_S = 1.0  # speeds measured over about a second: camera jitter averages out
 # The diffusion is matched over the filter's memory: at its evidence temperatures
@@ -121,6 +136,33 @@ def diffusion_kernel(spread_bins: float, n_bins: int, floor: float = DEFAULT_FLO
     return _bin_smeared(k, u, w / w.sum(), n_bins, floor)
 
 
+@functools.lru_cache(maxsize=8)
+def _walk_modes(rate_bins2ps: float, jump_rate_ps: float, n_bins: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Eigen-decomposition of the walk's generator G (symmetric: every bin sends rate/2
+    per second to each neighbour, reflected at the ends, so the variance grows by
+    `rate` bins² per second; plus jumps to every bin alike at `jump_rate_ps`)."""
+    g = np.zeros((n_bins, n_bins))
+    i = np.arange(n_bins - 1)
+    g[i, i + 1] = g[i + 1, i] = rate_bins2ps / 2
+    g += jump_rate_ps / n_bins
+    g[np.diag_indices(n_bins)] = 0.0
+    g[np.diag_indices(n_bins)] = -g.sum(axis=0)
+    values, vectors = np.linalg.eigh(g)
+    return values, vectors
+
+
+def walk_kernel(rate_bins2ps: float, dt_s: float, n_bins: int,
+                jump_rate_ps: float = DEFAULT_JUMP_RATE_PS) -> np.ndarray:
+    """(n_bins, n_bins) P[j, i] = exp(Δt·G)[j, i] of the composing walk (module note):
+    walk_kernel(r, a) @ walk_kernel(r, b) equals walk_kernel(r, a + b)."""
+    values, vectors = _walk_modes(round(max(float(rate_bins2ps), 0.0), 12),
+                                  max(float(jump_rate_ps), 0.0), n_bins)
+    p = (vectors * np.exp(max(float(dt_s), 0.0) * values)) @ vectors.T
+    p = np.clip(p, 0.0, None)  # rounding leaves ~1e-17 negatives far from the diagonal
+    return p / p.sum(axis=0, keepdims=True)
+
+
 def motion_kernel(reach_bins: float, n_bins: int, floor: float = DEFAULT_FLOOR) -> np.ndarray:
     """(n_bins, n_bins) column-stochastic transition: P[j, i] = P(bin j now | bin i before).
 
@@ -138,12 +180,14 @@ def motion_kernel(reach_bins: float, n_bins: int, floor: float = DEFAULT_FLOOR) 
 class TrackSettings:
     """What the tracker needs besides the bins; stored in a model's metadata."""
 
-    max_speed_mps: float = DEFAULT_MAX_SPEED_MPS  # the box prior, where diffusion_m2ps is 0
-    diffusion_m2ps: float = 0.0  # > 0: the random walk's variance per second (m²/s)
+    max_speed_mps: float = DEFAULT_MAX_SPEED_MPS  # the box prior, where no walk is set
+    walk_m2ps: float = 0.0  # > 0: the composing walk's variance per second (m²/s)
+    diffusion_m2ps: float = 0.0  # > 0 (and no composing walk): the smeared walk's q (m²/s)
     temperature: float = 1.0  # evidence exponent 1/T (fitted on held-out folds)
     output_spread_m: float = 0.0  # the stated posterior is the state blurred by N(0, s²)
     interval: float = DEFAULT_INTERVAL
-    floor: float = DEFAULT_FLOOR
+    floor: float = DEFAULT_FLOOR  # the box's and the smeared walk's per-step jump
+    jump_rate_ps: float = DEFAULT_JUMP_RATE_PS  # the composing walk's jumps per second
 
 
 @dataclass
@@ -192,6 +236,7 @@ class BinTracker:
         width = float(np.mean(np.diff(self.edges)))
         self._speed_bins = self.settings.max_speed_mps / width  # bins per second
         self._diffusion_bins = self.settings.diffusion_m2ps / width**2  # bins² per second
+        self._walk_bins = self.settings.walk_m2ps / width**2  # bins² per second
         self._kernels: dict[int, np.ndarray] = {}
         base = np.ones(self.n_bins) if prior is None else np.asarray(prior, float)
         self.prior = base / base.sum()
@@ -205,7 +250,9 @@ class BinTracker:
         k = self._kernels.get(key)
         if k is None:
             dt = key / 1000
-            k = (diffusion_kernel(np.sqrt(self._diffusion_bins * dt), self.n_bins,
+            k = (walk_kernel(self._walk_bins, dt, self.n_bins, self.settings.jump_rate_ps)
+                 if self._walk_bins > 0 else
+                 diffusion_kernel(np.sqrt(self._diffusion_bins * dt), self.n_bins,
                                   self.settings.floor) if self._diffusion_bins > 0 else
                  motion_kernel(self._speed_bins * dt, self.n_bins, self.settings.floor))
             if len(self._kernels) < 256:
@@ -318,13 +365,23 @@ def track_sequence(probabilities: np.ndarray, t_s: np.ndarray, edges_m: np.ndarr
     seg = np.zeros(m, dtype=np.int64) if segment is None else np.asarray(segment)
     temps = np.atleast_1d(settings.temperature if temperatures is None else temperatures)
     g = len(temps)
+    # BinTracker.update's arithmetic, step for step, without its bookkeeping for targets
+    # that join, leave or skip a tick (here all G filters see every window): a tenth of
+    # the time, which the calibration's grid of filters over 150 000 windows needs.
     tracker = BinTracker(edges_m, settings, prior)
-    tracker.resize(g)
+    exponent = (1.0 / temps)[None, :, None]
     post = np.zeros((g, m, probs.shape[1]))
-    rows = np.arange(g)
-    for i in range(m):
-        if i and seg[i] != seg[i - 1]:
-            tracker.reset()
-        evidence = np.broadcast_to(probs[i], (g, probs.shape[1]))
-        post[:, i] = tracker.update(float(t_s[i]), rows, evidence, temps)
+    state = np.tile(tracker.prior, (g, 1))
+    chunk = 4096
+    for start in range(0, m, chunk):
+        ev = np.maximum(probs[start:start + chunk], 1e-12)[:, None, :] ** exponent
+        for i in range(start, min(start + chunk, m)):
+            if i == 0 or seg[i] != seg[i - 1]:
+                new = np.tile(tracker.prior, (g, 1))
+            else:
+                kernel = tracker._kernel(float(round(float(t_s[i]) - float(t_s[i - 1]), 3)))
+                new = np.einsum("ki,ji->kj", state, kernel)
+            state = new * ev[i - start]
+            state /= state.sum(axis=1, keepdims=True)
+            post[:, i] = state
     return post if temperatures is not None else post[0]

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from host.core.tracker import TrackSettings, stated_summary, track_sequence, widen
+from host.core.tracker import TrackSettings, blur_matrix, stated_summary, track_sequence
 
 TEMPERATURE_GRID = np.geomspace(1.0, 1000.0, 19)
 # choose_tracking runs one filter per grid temperature over a fold's held-out windows;
@@ -60,10 +60,13 @@ class FoldEvidence:
     edges_m: np.ndarray  # the fold's bin edges
 
 
+def _true_bin(fold: FoldEvidence, n_bins: int) -> np.ndarray:
+    return np.clip(np.searchsorted(fold.edges_m, fold.y_m, side="right") - 1, 0, n_bins - 1)
+
+
 def _nll(p: np.ndarray, fold: FoldEvidence) -> float:
     """Summed −log probability of each window's true bin."""
-    true_bin = np.clip(np.searchsorted(fold.edges_m, fold.y_m, side="right") - 1, 0,
-                       p.shape[1] - 1)
+    true_bin = _true_bin(fold, p.shape[1])
     return float(-np.log(np.maximum(p[np.arange(len(p)), true_bin], 1e-12)).sum())
 
 
@@ -92,8 +95,19 @@ def head(fold: FoldEvidence, limit: int = FIT_WINDOWS) -> FoldEvidence:
 
 def output_nll(post: np.ndarray, fold: FoldEvidence,
                grid: np.ndarray = SPREAD_GRID) -> np.ndarray:
-    """(G,) the blurred filtered posteriors' summed NLL at each grid spread (bins)."""
-    return np.array([_nll(widen(post, float(t)), fold) for t in grid])
+    """(G,) the blurred filtered posteriors' summed NLL at each grid spread (bins): the
+    NLL of widen(post, spread), from the one blurred bin it needs (the true one)."""
+    n_bins = post.shape[1]
+    true_bin = _true_bin(fold, n_bins)
+    out = []
+    for spread in grid:
+        if spread <= 0:
+            p_true = post[np.arange(len(post)), true_bin]
+        else:
+            rows = blur_matrix(n_bins, round(float(spread), 4))[true_bin]  # (M, B)
+            p_true = np.einsum("mi,mi->m", post, rows)
+        out.append(float(-np.log(np.maximum(p_true, 1e-12)).sum()))
+    return np.array(out)
 
 
 def pick_temperature(scores: list[np.ndarray], grid: np.ndarray = TEMPERATURE_GRID) -> float:
@@ -120,6 +134,13 @@ def cross_fit(scores: list[np.ndarray],
 COVERAGE_SPREAD_GRID = np.concatenate([SPREAD_GRID, [20.0, 25.0, 30.0]])
 
 
+# How much looser than the training tracks' own displacement the composing walk may be
+# (host.core.tracker): chosen with the temperature on the filter's held-out output, in
+# steps of sqrt(2) (the temperature grid's are 1.47; on the shipped recipe's folds the
+# held-out NLL is flat between 4 and 8, so a coarser grid would decide by its spacing).
+LOOSENESS_GRID = np.geomspace(1.0, 32.0, 11)
+
+
 @dataclass
 class TrackChoice:
     """What the tracked recipe states, chosen on held-out folds."""
@@ -127,74 +148,88 @@ class TrackChoice:
     weight: int  # index into the candidate evidences (a blend's mixing weights)
     temperature: float  # the filter's evidence exponent 1/T
     spread_bins: float  # the stated posterior's Gaussian blur
+    looseness: float = 1.0  # the composing walk's q is this times the measured one
+
+
+def loosened(motion: TrackSettings, looseness: float) -> TrackSettings:
+    """The motion prior with its composing walk `looseness` times the measured one (the
+    box and the smeared walk have none: unchanged)."""
+    return replace(motion, walk_m2ps=motion.walk_m2ps * looseness)
 
 
 def choose_tracking(folds: list[list[FoldEvidence]], motions: list[TrackSettings],
                     interval: float,
-                    grid: np.ndarray = TEMPERATURE_GRID
+                    grid: np.ndarray = TEMPERATURE_GRID,
+                    looseness: np.ndarray = LOOSENESS_GRID
                     ) -> tuple[list[TrackChoice], TrackChoice, list[np.ndarray]]:
     """Per fold (cross-fitted: from the other folds' held-out windows) and for the shipped
     model (from every fold), each fold with its own motion prior (`motions[k]`, from its
     training data): which candidate evidence (`folds[k][a]`, e.g. a blend's
-    weights), which evidence temperature and which output blur.
+    weights), which looseness of the composing walk (`looseness`; 1 alone for priors
+    without one), which evidence temperature and which output blur.
 
-    The candidate and the temperature minimise the pooled NLL of the filtered, blurred
-    posterior (blur at its NLL-best): evidence from overlapping windows is not
-    independent, so the exponent that makes the *filter's* output honest is larger than
-    the one that makes one window honest. The blur of the stated interval is then the
-    grid value whose interval covers the stated share of held-out windows most nearly
-    (a split-conformal width; the NLL's Gaussian tail is too short for the few blocks
-    that sit far from the rest). Returns the per-fold choices, the shipped one, and each
-    fold's filtered posteriors under its own choice."""
+    The candidate, the looseness and the temperature minimise the pooled NLL of the
+    filtered, blurred posterior (blur at its NLL-best): evidence from overlapping windows
+    is not independent, so the exponent that makes the *filter's* output honest is
+    larger than the one that makes one window honest, and the state must move faster
+    than the robot to leave a slowly drifting error. The blur of the stated interval is
+    then the grid value whose interval covers the stated share of held-out windows most
+    nearly (a split-conformal width; the NLL's Gaussian tail is too short for the few
+    blocks that sit far from the rest). Returns the per-fold choices, the shipped one,
+    and each fold's filtered posteriors under its own choice."""
     full, folds = folds, [[head(e) for e in options] for options in folds]
+    loose = np.asarray(looseness if all(m.walk_m2ps > 0 for m in motions) else [1.0])
     scores = []
     for k, options in enumerate(folds):
-        s = np.zeros((len(options), len(grid), len(SPREAD_GRID)))
+        s = np.zeros((len(options), len(loose), len(grid), len(SPREAD_GRID)))
         for a, e in enumerate(options):
-            post = track_sequence(e.probabilities, e.t_s, e.edges_m,
-                                  motions[k], e.segment,
-                                  temperatures=grid)
-            s[a] = [output_nll(p, e) for p in post]
+            for b, factor in enumerate(loose):
+                post = track_sequence(e.probabilities, e.t_s, e.edges_m,
+                                      loosened(motions[k], float(factor)), e.segment,
+                                      temperatures=grid)
+                s[a, b] = [output_nll(p, e) for p in post]
         scores.append(s)
-    cache: dict[tuple[int, int, int], np.ndarray] = {}
+    cache: dict[tuple[int, int, int, int], np.ndarray] = {}
 
-    def post_of(j: int, a: int, g: int) -> np.ndarray:
-        if (j, a, g) not in cache:
-            cache[(j, a, g)] = tracked(folds[j][a], replace(motions[j],
-                                                            temperature=float(grid[g])))
-        return cache[(j, a, g)]
+    def settings_of(j: int, b: int, g: int) -> TrackSettings:
+        return replace(loosened(motions[j], float(loose[b])), temperature=float(grid[g]))
 
-    covered: dict[tuple[int, int, int], np.ndarray] = {}
+    def post_of(j: int, a: int, b: int, g: int) -> np.ndarray:
+        if (j, a, b, g) not in cache:
+            cache[(j, a, b, g)] = tracked(folds[j][a], settings_of(j, b, g))
+        return cache[(j, a, b, g)]
 
-    def hits_of(j: int, a: int, g: int) -> np.ndarray:
+    covered: dict[tuple[int, int, int, int], np.ndarray] = {}
+
+    def hits_of(j: int, a: int, b: int, g: int) -> np.ndarray:
         """(C,) how many of fold j's windows each grid blur's interval holds."""
-        if (j, a, g) not in covered:
+        if (j, a, b, g) not in covered:
             e = folds[j][a]
             width = float(np.mean(np.diff(e.edges_m)))
-            covered[(j, a, g)] = np.array([np.sum((e.y_m >= st.lo_m) & (e.y_m <= st.hi_m))
-                                           for st in (stated_summary(
-                                               post_of(j, a, g), e.edges_m,
-                                               TrackSettings(output_spread_m=spread * width,
-                                                             interval=interval))
-                                               for spread in COVERAGE_SPREAD_GRID)])
-        return covered[(j, a, g)]
+            covered[(j, a, b, g)] = np.array([np.sum((e.y_m >= st.lo_m) & (e.y_m <= st.hi_m))
+                                              for st in (stated_summary(
+                                                  post_of(j, a, b, g), e.edges_m,
+                                                  TrackSettings(output_spread_m=spread * width,
+                                                                interval=interval))
+                                                  for spread in COVERAGE_SPREAD_GRID)])
+        return covered[(j, a, b, g)]
 
-    def choose(fit_on: list[int]) -> TrackChoice:
+    def choose(fit_on: list[int]) -> tuple[TrackChoice, tuple[int, int, int]]:
         total = np.sum([scores[j] for j in fit_on], axis=0)
-        a, g, _ = np.unravel_index(int(np.argmin(total)), total.shape)
-        hits = np.sum([hits_of(j, int(a), int(g)) for j in fit_on], axis=0)
+        a, b, g, _ = (int(i) for i in np.unravel_index(int(np.argmin(total)), total.shape))
+        hits = np.sum([hits_of(j, a, b, g) for j in fit_on], axis=0)
         n = sum(len(folds[j][a].y_m) for j in fit_on)
         c = int(np.argmin(np.abs(hits / max(n, 1) - interval)))  # ties: the narrower
-        return TrackChoice(int(a), float(grid[g]), float(COVERAGE_SPREAD_GRID[c]))
+        return TrackChoice(a, float(grid[g]), float(COVERAGE_SPREAD_GRID[c]),
+                           float(loose[b])), (a, b, g)
 
     every = list(range(len(folds)))
-    shipped = choose(every)
-    per_fold = [choose([j for j in every if j != k] or every) for k in every]
+    shipped, _ = choose(every)
+    picked = [choose([j for j in every if j != k] or every) for k in every]
     posts = []
-    for k, ch in enumerate(per_fold):
-        if full[k][ch.weight] is folds[k][ch.weight]:  # fitted on the whole fold
-            posts.append(post_of(k, ch.weight, int(np.flatnonzero(grid == ch.temperature)[0])))
+    for k, (_, (a, b, g)) in enumerate(picked):
+        if full[k][a] is folds[k][a]:  # fitted on the whole fold
+            posts.append(post_of(k, a, b, g))
         else:
-            posts.append(tracked(full[k][ch.weight], replace(motions[k],
-                                                             temperature=ch.temperature)))
-    return per_fold, shipped, posts
+            posts.append(tracked(full[k][a], settings_of(k, b, g)))
+    return [ch for ch, _ in picked], shipped, posts

@@ -58,9 +58,11 @@ from host.learning.splits import PROTOCOLS, Split, adaptation_part, make_splits
 
 LR_SCHEDULES = ("constant", "cosine")
 ADAPT_METHODS = ("retrain", "offset", "target-offset")
-# The tracker's motion prior (host.core.tracker): a random walk of the training tracks'
-# diffusion, or the older box of the training tracks' top speed.
-MOTION_PRIORS = ("random-walk", "box")
+# The tracker's motion prior (host.core.tracker): the smeared random walk of the
+# training tracks' diffusion; the composing walk of the same diffusion, loosened on
+# held-out folds (measured, not the default: docs/evaluation.md says why); or the older
+# box of the training tracks' top speed.
+MOTION_PRIORS = ("random-walk", "composing-walk", "box")
 # target-offset: the dB added to the target's column, searched over this grid
 TARGET_OFFSET_GRID_DB = np.arange(-12.0, 12.5, 0.5)
 DEFAULT_RECIPE = "default"
@@ -105,8 +107,8 @@ class TrainConfig:
     track: bool = False  # score the forward filter's estimate (host.core.tracker)
     interval: float = 0.8  # the stated central interval
     max_speed_mps: float = 0.0  # the box prior's speed (old files); 0 = from the training data
-    diffusion_m2ps: float = 0.0  # tracker's random-walk prior (m²/s); 0 = from the training data
-    motion_prior: str = "random-walk"  # or "box": max_speed_mps alone (MOTION_PRIORS)
+    diffusion_m2ps: float = 0.0  # the random walk's q (m²/s); 0 = from the training data
+    motion_prior: str = "random-walk"  # or "composing-walk", "box" (MOTION_PRIORS)
     reference_settle_s: float = 0.0  # > 0: RSSI relative to the references' level (dataset)
     running_centre: bool = False  # every link relative to its own running mean (dataset)
     # Training session k is held at row interval hold_row_intervals_s[k % n] (0: as
@@ -204,6 +206,7 @@ class FoldResult:
     confidence: np.ndarray | None = None  # stated probability of the chosen bin
     temperature: float = 1.0  # the window distribution's (and the tracker's evidence's)
     output_spread_m: float = 0.0  # the tracked posterior's Gaussian blur
+    walk_looseness: float = 1.0  # the composing walk's q over the measured one
     raw_pred_m: np.ndarray | None = None  # the model's own arg-max prediction
     offset_m: float = 0.0  # loso adaptation: metres added to the distance, or dB to the target
     # a mixture's components' (M, B) softmax on split.test (models.Blend), so that the
@@ -533,19 +536,28 @@ def training_diffusion(windows: WindowSet, index: np.ndarray) -> float:
 
 
 def track_motion(cfg: TrainConfig, windows: WindowSet, index: np.ndarray) -> TrackSettings:
-    """The motion prior a model trained on windows[index] carries: the configuration's
-    values, or the training data's where they are 0; the box alone for motion_prior
-    "box"."""
-    diffusion = 0.0 if cfg.motion_prior == "box" else (
-        cfg.diffusion_m2ps or training_diffusion(windows, index))
-    return TrackSettings(max_speed_mps=cfg.max_speed_mps or training_speed(windows, index),
-                         diffusion_m2ps=diffusion, interval=cfg.interval)
+    """The motion prior a model trained on windows[index] carries (before calibration
+    loosens a composing walk): the configuration's values, or the training data's where
+    they are 0; the box alone for motion_prior "box"."""
+    speed = cfg.max_speed_mps or training_speed(windows, index)
+    if cfg.motion_prior == "box":
+        return TrackSettings(max_speed_mps=speed, interval=cfg.interval)
+    diffusion = cfg.diffusion_m2ps or training_diffusion(windows, index)
+    if cfg.motion_prior == "composing-walk":
+        return TrackSettings(max_speed_mps=speed, walk_m2ps=diffusion, interval=cfg.interval)
+    return TrackSettings(max_speed_mps=speed, diffusion_m2ps=diffusion, interval=cfg.interval)
 
 
-def _motion_metadata(motion: TrackSettings) -> dict[str, float]:
+def _motion_metadata(motion: TrackSettings, looseness: float) -> dict[str, float]:
+    """The tracking metadata of a motion prior whose walk (if any) is `looseness` times
+    the measured one: the walk the filter runs, and what it was made of."""
     out = {"max_speed_mps": motion.max_speed_mps}
     if motion.diffusion_m2ps > 0:
         out["diffusion_m2ps"] = motion.diffusion_m2ps
+    if motion.walk_m2ps > 0:
+        out["walk_m2ps"] = motion.walk_m2ps * looseness
+        out["walk_measured_m2ps"] = motion.walk_m2ps
+        out["walk_looseness"] = looseness
     return out
 
 
@@ -562,7 +574,7 @@ def calibrate(result: ProtocolResult) -> None:
     evidence = [FoldEvidence(f.probabilities, ws.y_m[f.split.test], ws.t_s[f.split.test],
                              ws.session[f.split.test], f.bins.edges) for f in usable]
     window_t, shipped_t = cross_fit([window_nll(e) for e in evidence])
-    shipped_out, shipped_weight = 0.0, None
+    shipped_out, shipped_weight, shipped_loose = 0.0, None, 1.0
     if cfg.track:
         blended = all(f.components is not None for f in usable)
         weights = BLEND_WEIGHT_GRID if blended else (None,)
@@ -571,11 +583,12 @@ def calibrate(result: ProtocolResult) -> None:
         motions = [track_motion(cfg, ws, f.split.train) for f in usable]
         choices, shipped, posts = choose_tracking(options, motions, cfg.interval)
         shipped_t, shipped_out = shipped.temperature, shipped.spread_bins
-        shipped_weight = weights[shipped.weight]
+        shipped_weight, shipped_loose = weights[shipped.weight], shipped.looseness
     for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):
         if cfg.track:
             ch = choices[k]
             f.temperature, f.blend_weight = ch.temperature, weights[ch.weight]
+            f.walk_looseness = ch.looseness
             f.probabilities = options[k][ch.weight].probabilities
             if f.blend_weight is not None:
                 f.model.set_ridge_weight(f.blend_weight)
@@ -599,7 +612,7 @@ def calibrate(result: ProtocolResult) -> None:
         "interval": cfg.interval,
         "temperature": shipped_t,  # the filter's evidence T when tracked
         "output_spread_m": shipped_out * result.final.bins.width_m,
-        **_motion_metadata(track_motion(cfg, ws, result.final.split.train)),
+        **_motion_metadata(track_motion(cfg, ws, result.final.split.train), shipped_loose),
         "tracked": cfg.track,
         "fitted_on": f"held-out windows of {len(usable)} {cfg.protocol} fold(s), "
                      f"{sum(len(e.y_m) for e in evidence)} windows",
@@ -686,6 +699,7 @@ def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
                    "n_train": len(f.split.train), "n_test": len(f.split.test),
                    "selected": getattr(f.model, "selected", None),
                    "temperature": f.temperature, "output_spread_m": f.output_spread_m,
+                   "walk_looseness": f.walk_looseness,
                    "blend_ridge_weight": f.blend_weight,
                    "target_offset_check": f.adapt_check or None,
                    "offset_m": f.offset_m,

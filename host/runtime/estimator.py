@@ -20,8 +20,8 @@ reference id not in its layout, a target not among `only_targets` when the
 recording names its targets) are ignored; both are counted.
 The estimate a target gets is the forward filter's (host.core.tracker): the model's
 bin probabilities are its evidence, the model's metadata gives the motion prior (a
-random walk's diffusion, or an older file's box speed) and the calibration fitted on
-held-out folds; `distance_m` is the posterior
+random walk's diffusion, smeared or composing, or an older file's box speed) and the
+calibration fitted on held-out folds; `distance_m` is the posterior
 median, `interval_lo_m`/`interval_hi_m` its stated central interval and `confidence`
 the posterior probability of the bin holding it. The model's own arg-max stays in
 `raw_distance_m`. A model whose metadata carries no calibration (exported before it
@@ -309,7 +309,9 @@ class LiveEstimator:
         if self.tracker is None:
             return "unfiltered: the model's arg-max per window"
         st = self.settings
-        motion = (f"random-walk prior q = {st.diffusion_m2ps:.2g} m²/s"
+        motion = (f"composing random-walk prior q = {st.walk_m2ps:.2g} m²/s"
+                  if st.walk_m2ps > 0 else
+                  f"random-walk prior q = {st.diffusion_m2ps:.2g} m²/s"
                   if st.diffusion_m2ps > 0 else f"max speed {st.max_speed_mps:.2f} m/s")
         how = f"forward filter ({motion}, {st.interval:.0%} interval)"
         if self.calibrated and self.model.meta.tracking.get("tracked"):
@@ -356,6 +358,7 @@ def track_settings(meta: ModelMetadata,
     t = meta.tracking or {}
     settings = TrackSettings(
         max_speed_mps=float(t.get("max_speed_mps") or TrackSettings().max_speed_mps),
+        walk_m2ps=float(t.get("walk_m2ps") or 0.0),
         diffusion_m2ps=float(t.get("diffusion_m2ps") or 0.0),
         temperature=float(t.get("temperature") or 1.0),
         output_spread_m=float(t.get("output_spread_m") or 0.0),

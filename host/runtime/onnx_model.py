@@ -63,9 +63,10 @@ class ModelMetadata:
     distance_rule: str = DISTANCE_RULE
     format: int = METADATA_FORMAT
     # The forward filter's settings and the calibration fitted on held-out folds
-    # (max_speed_mps, diffusion_m2ps, temperature, output_spread_m, interval, fitted_on);
+    # (max_speed_mps, walk_m2ps, temperature, output_spread_m, interval, fitted_on);
     # empty in files exported before it was stored: those run uncalibrated (T = 1), and
-    # say so. Without diffusion_m2ps the filter uses the older box prior of max_speed_mps.
+    # say so. diffusion_m2ps is the smeared random walk, walk_m2ps the composing one
+    # (host.core.tracker); with neither the filter uses the older box of max_speed_mps.
     tracking: dict[str, Any] = field(default_factory=dict)
     # > 0: the graph's input is RSSI minus the references' mean level over the first
     # this many seconds of the session (host.core.references); 0: raw dBm.
@@ -182,7 +183,7 @@ class ModelMetadata:
                              "distance in metres")
         if not isinstance(self.tracking, dict):
             raise ModelError("model metadata tracking is not a JSON object")
-        for key in ("max_speed_mps", "diffusion_m2ps", "temperature"):
+        for key in ("max_speed_mps", "walk_m2ps", "diffusion_m2ps", "temperature"):
             v = self.tracking.get(key)
             if v is not None and not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ModelError(f"model metadata tracking.{key}={v!r} is not a positive number")

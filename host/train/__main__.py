@@ -147,7 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "link only; the references still gate which estimates are trusted)")
     p.add_argument("--motion-prior", choices=MOTION_PRIORS, default=d.motion_prior,
                    help="the tracker's motion prior: a random walk of the training tracks' "
-                        "diffusion over 10 s, or a box of their top speed over 1 s")
+                        "diffusion over 10 s (smeared by the bin at each step), the same "
+                        "walk composing across steps and loosened on held-out folds, or "
+                        "a box of their top speed over 1 s")
     p.add_argument("--refit", action="store_true",
                    help="after the folds, train the checkpoint's model on every window")
     p.add_argument("--eval-every", type=positive_int, default=d.eval_every,
