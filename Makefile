@@ -10,7 +10,7 @@ SIL    := firmware/build/sil/rssi_sil
 
 .DEFAULT_GOAL := help
 .PHONY: help setup demo test lint format firmware-test firmware-cross firmware-fuzz sil \
-        pytest test-data demo-data model bench bench-infer bench-train bench-sim \
+        pytest test-data demo-data model bench bench-infer bench-train bench-sim bench-calibration \
         bench-camera bench-mqtt clean
 
 help: ## list every target with one line each
@@ -65,6 +65,9 @@ bench: $(STAMP) sil ## run every benchmark (python -m host.bench NAME), each pri
 
 bench-sim: $(STAMP) ## simulator speed: a 60-minute session at 20 Hz on one core
 	$(PY) -m host.bench sim
+
+bench-calibration: $(STAMP) ## the tracked calibration: filter and NLL per window, the whole choice per motion prior
+	$(PY) -m host.bench calibration
 
 bench-camera: $(STAMP) ## camera tracker: frames/s at 1280x720 on one core, RMS error, distractors
 	$(PY) -m host.bench camera

@@ -24,6 +24,7 @@ TOOLS = [  # (module with main(argv), argv before the option, the name --version
     ("host.evaluate.__main__", [], "host.evaluate"),
     ("host.infer.__main__", [], "host.infer"),
     ("export.__main__", [], "export"),
+    ("host.bench.__main__", ["calibration"], "host.bench calibration"),
     ("host.bench.__main__", ["camera"], "host.bench camera"),
     ("host.bench.__main__", ["infer"], "host.bench infer"),
     ("host.bench.__main__", ["sim"], "host.bench sim"),
