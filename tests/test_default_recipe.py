@@ -181,6 +181,9 @@ def test_the_composing_walk_goes_from_training_to_the_live_filter(
     assert "diffusion_m2ps" not in t and t["walk_measured_m2ps"] > 0
     assert t["walk_looseness"] in LOOSENESS_GRID
     assert t["walk_m2ps"] == pytest.approx(t["walk_measured_m2ps"] * t["walk_looseness"])
+    folds = json.loads((run / "metrics.json").read_text())["folds"]
+    assert all(f["walk_looseness"] in LOOSENESS_GRID for f in folds)  # per fold, cross-fitted
     est = LiveEstimator(model, target_ids=[0])
     assert est.settings.walk_m2ps == t["walk_m2ps"]
+    assert est.settings.jump_rate_ps == t["walk_jump_rate_ps"]
     assert f"composing random-walk prior q = {t['walk_m2ps']:.2g}" in est.describe_tracking()

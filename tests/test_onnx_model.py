@@ -97,6 +97,9 @@ BAD_MODELS = {
     "walk a string": (lambda m, d: _edited(m, d / "nw.onnx", lambda x: _set_prop(
         x, "tracking", '{"walk_m2ps": "fast", "temperature": 100}')),
         "tracking.walk_m2ps='fast' is not a positive number"),
+    "negative jump rate": (lambda m, d: _edited(m, d / "nj.onnx", lambda x: _set_prop(
+        x, "tracking", '{"walk_m2ps": 0.01, "walk_jump_rate_ps": -1, "temperature": 100}')),
+        "tracking.walk_jump_rate_ps=-1 is not a number >= 0"),
 }
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -108,7 +109,8 @@ def test_the_walk_composes_at_any_step() -> None:
 def test_smeared_prior_composes_only_when_a_step_spans_bins() -> None:
     # The 2026-12-20 files' walk: two steps of dt spread a point mass as one step of 2 dt
     # while the Gaussian spans several bins; far below a bin the bin smear dominates and
-    # it does not (more, shorter steps spread further), which is why it was replaced.
+    # it does not (more, shorter steps spread further), which is why the composing walk
+    # was tried.
     q, width = 90 * WIDTH**2, WIDTH  # 3 bins in 0.1 s: far from both ends and the grid
     one = diffusion_kernel(np.sqrt(q * 0.1) / width, 30, floor=0.0)
     half = diffusion_kernel(np.sqrt(q * 0.05) / width, 30, floor=0.0)
@@ -133,7 +135,9 @@ def test_smeared_prior_composes_only_when_a_step_spans_bins() -> None:
     assert diffusion_from_track(t, d) == pytest.approx(0.2**2 / 10, rel=0.15)
 
 
-def test_walk_prior_keeps_up_with_a_target_the_box_prior_lags() -> None:
+@pytest.mark.parametrize("kind", ["diffusion_m2ps", "walk_m2ps"])
+def test_walk_prior_keeps_up_with_a_target_the_box_prior_lags(kind: str) -> None:
+    # both walks, the smeared one (shipped) and the composing one
     tick, speed = 0.05, 0.1
     truth = _walk(6000, tick, speed)
     probs = _noisy_evidence(truth, sd_m=0.35) ** (1 / 20)  # weak, as tempered evidence is
@@ -141,8 +145,32 @@ def test_walk_prior_keeps_up_with_a_target_the_box_prior_lags() -> None:
     box = posterior_summary(track_sequence(probs, t, EDGES, TrackSettings(
         max_speed_mps=speed)), EDGES, 0.8).distance_m
     walk = posterior_summary(track_sequence(probs, t, EDGES, TrackSettings(
-        walk_m2ps=diffusion_from_track(t, truth))), EDGES, 0.8).distance_m
+        **{kind: diffusion_from_track(t, truth)})), EDGES, 0.8).distance_m
     assert np.mean(np.abs(walk - truth)) < 0.8 * np.mean(np.abs(box - truth))
+
+
+@pytest.mark.parametrize("settings", [TrackSettings(diffusion_m2ps=0.01),
+                                      TrackSettings(walk_m2ps=0.01),
+                                      TrackSettings(max_speed_mps=0.2)])
+def test_the_offline_filter_gives_the_live_filters_bits(settings: TrackSettings) -> None:
+    # track_sequence (calibration, evaluation) against BinTracker.update (host.infer),
+    # step for step: three segments, several temperatures, irregular steps and steps on
+    # a half millisecond, where Python's round() and numpy's differ.
+    rng = np.random.default_rng(4)
+    n = 600
+    probs = rng.dirichlet(np.full(30, 0.3), n)
+    t = np.cumsum(rng.choice([0.05, 0.12, 0.013, 1.0], n))
+    t[-200:] = np.arange(200) * 0.0125  # the last segment at 80 Hz: some steps on the tie
+    segment = np.repeat([0, 1, 2], n // 3)
+    temps = np.array([1.0, 7.0, 100.0])
+    offline = track_sequence(probs, t, EDGES, settings, segment, temperatures=temps)
+    live = BinTracker(EDGES, settings)
+    rows = np.arange(len(temps))
+    for i in range(n):
+        if i and segment[i] != segment[i - 1]:
+            live.reset()
+        expected = live.update(float(t[i]), rows, np.broadcast_to(probs[i], (3, 30)), temps)
+        assert np.array_equal(offline[:, i], expected), i
 
 
 def test_targets_are_filtered_independently_and_alike() -> None:
@@ -244,7 +272,8 @@ def test_tracking_choice_on_held_out_folds_picks_the_better_evidence_and_states_
     assert hits / n == pytest.approx(0.8, abs=0.1)
 
 
-def test_a_walk_measured_too_tight_is_loosened_on_held_out_folds() -> None:
+def test_a_walk_measured_too_tight_is_loosened_on_held_out_folds(
+        monkeypatch: pytest.MonkeyPatch) -> None:
     # The robot moves at 10 cm/s but the training tracks said a tenth of its q: the
     # held-out folds choose a looser walk; with no walk (the box) there is nothing to loosen.
     n, tick = 2400, 0.25
@@ -258,8 +287,18 @@ def test_a_walk_measured_too_tight_is_loosened_on_held_out_folds() -> None:
     tight = [TrackSettings(walk_m2ps=measured / 10)] * 4
     per_fold, shipped, _ = choose_tracking(folds, tight, 0.8)
     assert shipped.looseness >= 4 and all(c.looseness >= 4 for c in per_fold)
+    # a prior without a walk is filtered once per fold, not once per looseness
+    import host.learning.calibration as calibration
+
+    passes = []
+
+    def counted(*args: object, **kwargs: object) -> np.ndarray:
+        passes.append(kwargs.get("temperatures") is not None)
+        return track_sequence(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(calibration, "track_sequence", counted)
     _, box, _ = choose_tracking(folds, [TrackSettings(max_speed_mps=0.1)] * 4, 0.8)
-    assert box.looseness == 1.0
+    assert box.looseness == 1.0 and sum(passes) == 4
 
 
 def test_metrics_carry_coverage_and_ece_with_intervals_only_when_stated() -> None:
@@ -298,6 +337,8 @@ def test_the_box_and_the_composing_walk_are_settings() -> None:
     # its metadata: the walk the filter runs, the measured q and the looseness chosen
     assert _motion_metadata(motion, 4.0) == {"max_speed_mps": 0.1, "walk_m2ps": 0.016,
                                              "walk_measured_m2ps": 0.004,
-                                             "walk_looseness": 4.0}
-    meta = SimpleNamespace(tracking=_motion_metadata(motion, 4.0))  # what track_settings reads
-    assert track_settings(meta)[0].walk_m2ps == 0.016
+                                             "walk_looseness": 4.0,
+                                             "walk_jump_rate_ps": motion.jump_rate_ps}
+    stored = _motion_metadata(replace(motion, jump_rate_ps=0.03), 4.0)
+    read, _ = track_settings(SimpleNamespace(tracking=stored))  # what track_settings reads
+    assert read.walk_m2ps == 0.016 and read.jump_rate_ps == 0.03

@@ -3,14 +3,15 @@
     python -m host.bench calibration                  # 4 folds of 20 000 windows
     python -m host.bench calibration --windows 150000 # the size `make model` fits on
 
-`make model` chooses the filter's evidence temperature (19 grid values), the output
-blur (13) and, for the composing walk, its looseness (11) on four folds' held-out
-windows. This prints, per motion prior, the time per held-out window of one filter
-pass running all 19 grid temperatures at once, of the output NLL of those 19
-posteriors at each of the 13 blurs, and the time of the whole choice over the folds,
-which is what the calibration adds to a run. The windows are synthetic: probabilities
-a noisy Gaussian around a robot sweeping the room at 10 cm/s, one window per 50 ms
-tick.
+The tracked calibration (host.learning.calibration.choose_tracking; `make model` runs it
+on four folds of up to 150 000 windows) chooses the filter's evidence temperature (19
+grid values), the output blur (13) and, for the composing walk, its looseness (11) on
+the folds' held-out windows. This prints, per motion prior, the time per held-out
+window of one filter pass running all 19 grid temperatures at once, of the output NLL
+of those 19 posteriors at each of the 13 blurs, and the time of the whole choice over
+the folds, which is what the calibration adds to a run. The windows are synthetic:
+probabilities a noisy Gaussian around a robot sweeping the room at 10 cm/s, one window
+per 50 ms tick.
 """
 
 from __future__ import annotations

@@ -40,8 +40,10 @@ error), its central `interval` (default 80 %) from the posterior's CDF, and the
 probability the posterior gives the bin holding the estimate.
 
 Pure numpy, vectorised over targets: one `step` updates K targets at once. It lives
-in host.core so that the same class runs offline in host.learning (evaluation,
-calibration) and live in host.runtime.estimator, which may not import each other.
+in host.core so that the same filter runs offline in host.learning (evaluation,
+calibration: `track_sequence`, BinTracker's kernels and arithmetic in a leaner loop; a
+test checks the two give the same bits) and live in host.runtime.estimator
+(BinTracker), which may not import each other.
 """
 
 from __future__ import annotations
@@ -149,6 +151,8 @@ def _walk_modes(rate_bins2ps: float, jump_rate_ps: float, n_bins: int
     g[np.diag_indices(n_bins)] = 0.0
     g[np.diag_indices(n_bins)] = -g.sum(axis=0)
     values, vectors = np.linalg.eigh(g)
+    values.setflags(write=False)  # cached: shared by every caller
+    vectors.setflags(write=False)
     return values, vectors
 
 
@@ -366,9 +370,12 @@ def track_sequence(probabilities: np.ndarray, t_s: np.ndarray, edges_m: np.ndarr
     temps = np.atleast_1d(settings.temperature if temperatures is None else temperatures)
     g = len(temps)
     # BinTracker.update's arithmetic, step for step, without its bookkeeping for targets
-    # that join, leave or skip a tick (here all G filters see every window): a tenth of
-    # the time, which the calibration's grid of filters over 150 000 windows needs.
+    # that join, leave or skip a tick (here all G filters see every window): about a
+    # quarter of the time, which the calibration's grid of filters over 150 000 windows
+    # needs. Δt rounded as update rounds it (numpy's rounding, which differs from
+    # Python's round() on ties such as 0.0125), so the same kernels are used.
     tracker = BinTracker(edges_m, settings, prior)
+    dts = np.round(np.diff(np.asarray(t_s, dtype=np.float64)), 3)
     exponent = (1.0 / temps)[None, :, None]
     post = np.zeros((g, m, probs.shape[1]))
     state = np.tile(tracker.prior, (g, 1))
@@ -379,7 +386,7 @@ def track_sequence(probabilities: np.ndarray, t_s: np.ndarray, edges_m: np.ndarr
             if i == 0 or seg[i] != seg[i - 1]:
                 new = np.tile(tracker.prior, (g, 1))
             else:
-                kernel = tracker._kernel(float(round(float(t_s[i]) - float(t_s[i - 1]), 3)))
+                kernel = tracker._kernel(float(dts[i - 1]))
                 new = np.einsum("ki,ji->kj", state, kernel)
             state = new * ev[i - start]
             state /= state.sum(axis=1, keepdims=True)

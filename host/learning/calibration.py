@@ -8,10 +8,11 @@ same T as its evidence exponent. T is chosen from a fixed grid to minimise the
 negative log-likelihood of the true bin on held-out windows (temperature scaling,
 Guo et al. 2017): a proper score, so its minimum is where stated probabilities match
 frequencies, and a smooth one, unlike matching the coverage of one interval, which
-jumps with a few biased blocks. A tracked recipe gets a second temperature, the
-widening of the filtered posterior (`output_temperature`), fitted the same way on the
-filter's held-out output: evidence from overlapping windows is not independent, so
-the filter is sure of itself beyond what its errors justify.
+jumps with a few biased blocks. A tracked recipe gets the filter's own evidence
+temperature, a blur of the filtered posterior and, for the composing walk, its
+looseness, fitted the same way on the filter's held-out output (choose_tracking):
+evidence from overlapping windows is not independent, so the filter is sure of itself
+beyond what its errors justify.
 
 Honest scoring needs the temperature of each fold fitted without that fold's labels:
 `cross_fit` picks fold k's T from the other folds' held-out predictions. The model a

@@ -558,14 +558,16 @@ def _motion_metadata(motion: TrackSettings, looseness: float) -> dict[str, float
         out["walk_m2ps"] = motion.walk_m2ps * looseness
         out["walk_measured_m2ps"] = motion.walk_m2ps
         out["walk_looseness"] = looseness
+        out["walk_jump_rate_ps"] = motion.jump_rate_ps
     return out
 
 
 def calibrate(result: ProtocolResult) -> None:
     """Fit the calibration on held-out folds (cross-fitted per fold) and fill each fold's
     stated interval and probability. Untracked: a window temperature. With cfg.track the
-    estimate becomes the tracked one, and the evidence temperature, the output blur and,
-    for a blend, its mixing weight are chosen together on the filter's held-out output
+    estimate becomes the tracked one, and the evidence temperature, the output blur, for
+    a composing walk its looseness and, for a blend, its mixing weight are chosen
+    together on the filter's held-out output
     (host.learning.calibration.choose_tracking)."""
     cfg, ws = result.config, result.windows
     usable = [f for f in result.folds if f.probabilities is not None and len(f.split.test)]

@@ -47,7 +47,13 @@ import numpy as np
 
 from host.core.model_input import zero_columns
 from host.core.roles import ROLE_TARGET
-from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackEstimate, TrackSettings
+from host.core.tracker import (
+    DEFAULT_INTERVAL,
+    DEFAULT_JUMP_RATE_PS,
+    BinTracker,
+    TrackEstimate,
+    TrackSettings,
+)
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel, ModelMetadata
@@ -359,6 +365,7 @@ def track_settings(meta: ModelMetadata,
     settings = TrackSettings(
         max_speed_mps=float(t.get("max_speed_mps") or TrackSettings().max_speed_mps),
         walk_m2ps=float(t.get("walk_m2ps") or 0.0),
+        jump_rate_ps=float(t.get("walk_jump_rate_ps", DEFAULT_JUMP_RATE_PS)),
         diffusion_m2ps=float(t.get("diffusion_m2ps") or 0.0),
         temperature=float(t.get("temperature") or 1.0),
         output_spread_m=float(t.get("output_spread_m") or 0.0),

@@ -187,6 +187,10 @@ class ModelMetadata:
             v = self.tracking.get(key)
             if v is not None and not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ModelError(f"model metadata tracking.{key}={v!r} is not a positive number")
+        v = self.tracking.get("walk_jump_rate_ps")
+        if v is not None and not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+            raise ModelError(f"model metadata tracking.walk_jump_rate_ps={v!r} is not a "
+                             "number >= 0")
         r = self.reference_settle_s
         if not (isinstance(r, (int, float)) and np.isfinite(r) and r >= 0):
             raise ModelError(f"model metadata reference_settle_s={r!r} is not a number of "
