@@ -12,6 +12,7 @@ import pytest
 from host.core.lag import peak_lag
 from host.core.tracker import stated_summary, track_sequence
 from host.evaluate.__main__ import main
+from host.evaluate.sim_to_real import truth_at_lag
 from host.learning.dataset import (
     DistanceBins,
     centred_on_running_mean,
@@ -109,6 +110,12 @@ def test_tick_rate_session_scores_like_the_training_windows(sim_result, tmp_path
     assert abs(row["estimate_peak_lag_s"] - peak_lag(truth, estimate, interval)[0]) <= 2.0
     assert row["estimate_peak_corr"] >= row["corr"]["value"] - 1e-9
     assert np.isfinite(row["rssi_peak_lag_s"])
+    # ... and what a perfect reading of a signal that late would score, on the same rows
+    # as its constant (within 1 %: the replay's grid against the session's jittered
+    # stamps, as above; the exact semantics are tested below)
+    late, late_constant = truth_at_lag(truth, row["rssi_peak_lag_s"], interval, c)
+    assert row["truth_at_rssi_lag_mae_cm"] == pytest.approx(late, rel=0.01)
+    assert row["truth_at_rssi_lag_constant_mae_cm"] == pytest.approx(late_constant, rel=0.01)
 
     # a rerun replaces its own row in --json rather than adding a second one
     assert main(["--onnx", str(MODEL), "--data", str(session_dir), "--json", str(js)]) == 0
@@ -199,3 +206,17 @@ def test_a_session_without_rows_is_a_one_line_error(sim_result, tmp_path, capsys
     err = capsys.readouterr().err
     assert str(ticks) in err and "0 rows" in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_truth_at_lag_scores_the_distance_that_late_against_the_distance_now() -> None:
+    # a robot moving 0.5 m per 1 s row: one row late is 50 cm off; early is the same
+    # pairs; a NaN row (not scored) leaves its pairs out, and the constant is scored on
+    # exactly the rows kept
+    truth = np.array([1.0, 1.5, 2.0, np.nan, 3.0, 3.5])
+    late, constant = truth_at_lag(truth, 1.0, 1.0, 2.0)
+    assert late == pytest.approx(50.0)  # pairs (1.5,1), (2,1.5), (3.5,3)
+    assert constant == pytest.approx(100 * np.mean(np.abs(2.0 - np.array([1.5, 2.0, 3.5]))))
+    assert truth_at_lag(truth, -1.0, 1.0, 2.0)[0] == pytest.approx(50.0)
+    assert truth_at_lag(truth, 0.0, 1.0, 2.0)[0] == 0.0
+    assert np.isnan(truth_at_lag(truth, float("nan"), 1.0, 2.0)[0])
+    assert np.isnan(truth_at_lag(truth, 9.0, 1.0, 2.0)[0])  # beyond the recording

@@ -9,6 +9,13 @@ distance median-filtered over 11 rows, as the authors and our training filter it
 Beside every figure: the model's own constant prediction (`constant_prediction_m`,
 its training mean) scored on the same rows. Intervals are 95 % moving-block
 bootstrap intervals over blocks of 30 s of rows (host.learning.metrics).
+
+Two diagnostics of the recording itself stand beside them: the lag at which its target
+RSSI correlates best with the camera (host.core.lag), and what a perfect reading of a
+signal that late would score: the camera's own distance shifted by that lag, against
+the distance now, with the constant on the same rows (`truth_at_lag`). Where that is
+no better than the constant, no causal estimator reading the target link can be
+expected to beat the constant either.
 """
 
 from __future__ import annotations
@@ -45,6 +52,25 @@ def _rows_file(session: Session) -> Path:
     it has no ticks.csv: its rows came from raw.bin)."""
     ticks = Path(session.path) / TICKS_FILE
     return ticks if ticks.exists() else Path(session.path)
+
+
+def truth_at_lag(truth: np.ndarray, lag_s: float, interval_s: float,
+                 constant_m: float) -> tuple[float, float]:
+    """(MAE cm of the camera distance `lag_s` earlier (later, for lag_s < 0) against the
+    distance now, the constant's MAE cm on the same rows): what a perfect reading of a
+    signal that runs lag_s behind the robot would score. `truth` is on the recording's
+    own row grid, NaN where a row is not scored; NaN where the lag leaves no row."""
+    if not (np.isfinite(lag_s) and np.isfinite(interval_s) and interval_s > 0):
+        return float("nan"), float("nan")
+    k, n = int(round(lag_s / interval_s)), len(truth)
+    if abs(k) >= n:
+        return float("nan"), float("nan")
+    now, then = (truth[k:], truth[:n - k]) if k >= 0 else (truth[:n + k], truth[-k:])
+    ok = np.isfinite(now) & np.isfinite(then)
+    if not ok.any():
+        return float("nan"), float("nan")
+    return (100 * float(np.mean(np.abs(then[ok] - now[ok]))),
+            100 * float(np.mean(np.abs(constant_m - now[ok]))))
 
 
 def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
@@ -94,6 +120,10 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
         est_lag, est_lag_corr = peak_lag(scored_truth, scored_estimate, interval)
         loss = -table.rssi_dbm[:, table.column(meta.node_ids[meta.target_column])]
         rssi_lag = peak_lag(scored_truth, loss.astype(np.float64), interval)[0]
+        # How much that lag costs whatever the model: the camera's own distance, as late
+        # (or early) as the RSSI runs, scored against the distance now.
+        late_mae, late_constant = truth_at_lag(scored_truth, rssi_lag, interval,
+                                               meta.constant_prediction_m)
         pairs = np.column_stack([estimate, truth])
         # A resample whose estimates are all equal has no correlation to speak of: 0.
         corr_lo, corr_hi = block_bootstrap(
@@ -119,6 +149,8 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
             "distinct_bins": int(len(np.unique(est.bin))),
             "estimate_peak_lag_s": est_lag, "estimate_peak_corr": est_lag_corr,
             "rssi_peak_lag_s": rssi_lag,
+            "truth_at_rssi_lag_mae_cm": late_mae,
+            "truth_at_rssi_lag_constant_mae_cm": late_constant,
         })
     return rows
 
@@ -131,8 +163,9 @@ def _fmt(i: dict[str, float], digits: int = 1, scale: float = 1.0) -> str:
 def markdown(rows: list[dict[str, Any]]) -> str:
     lines = ["| protocol | session | rows | model MAE cm | constant MAE cm | corr(estimate, "
              "truth) | 80 % interval coverage % | unfiltered arg-max MAE cm (corr) "
-             "| bin acc. % | constant bin acc. % | estimate, RSSI behind the camera s |",
-             "|" + "---|" * 11]
+             "| bin acc. % | constant bin acc. % | estimate, RSSI behind the camera s "
+             "| the camera's own distance that late, MAE cm (constant) |",
+             "|" + "---|" * 12]
     for r in rows:
         lines.append(f"| {r['protocol']} | {r['session']} | {r['n_rows']} | {_fmt(r['mae_cm'])} "
                      f"| {_fmt(r['constant_mae_cm'])} ({r['constant_m']:.2f} m) "
@@ -142,7 +175,9 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                      f"| {100 * r['constant_bin_accuracy']:.1f} "
                      f"| {r.get('estimate_peak_lag_s', float('nan')):+.0f} "
                      f"({r.get('estimate_peak_corr', float('nan')):+.2f}), "
-                     f"{r.get('rssi_peak_lag_s', float('nan')):+.0f} |")
+                     f"{r.get('rssi_peak_lag_s', float('nan')):+.0f} "
+                     f"| {r.get('truth_at_rssi_lag_mae_cm', float('nan')):.1f} "
+                     f"({r.get('truth_at_rssi_lag_constant_mae_cm', float('nan')):.1f}) |")
     worse = [r["session"] for r in rows if r["mae_cm"]["value"] > r["constant_mae_cm"]["value"]]
     negative = [r["session"] for r in rows if not r["corr"]["value"] > 0]
     lines.append("")
