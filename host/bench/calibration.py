@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         nll_s, _ = _timed(lambda q=post: [output_nll(x, one) for x in q])
         choice_s, (_, shipped, _) = _timed(lambda m=motion: choose_tracking(
             folds, [m] * args.folds, 0.8))
-        loosen = len(LOOSENESS_GRID) if motion.walk_m2ps > 0 else 1
+        loosen = len(LOOSENESS_GRID) if motion.motion_prior == "composing-walk" else 1
         print(f"{name:15} {loosen:6d} {1e6 * filter_s / args.windows:14.1f} "
               f"{1e6 * nll_s / args.windows:11.1f} {choice_s:9.1f} "
               f"{shipped.temperature:9.1f} {shipped.looseness:10.2f}")

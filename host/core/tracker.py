@@ -70,45 +70,50 @@ SPEED_HORIZON_S = 1.0  # speeds measured over about a second: camera jitter aver
 DIFFUSION_HORIZON_S = 10.0
 
 
-def max_speed_from_track(t_s: np.ndarray, distance_m: np.ndarray,
-                         horizon_s: float = SPEED_HORIZON_S,
-                         quantile: float = SPEED_QUANTILE) -> float:
-    """The 99th percentile of |Δd|/Δt over about a second of a (filtered) camera track."""
+def _displacements(t_s: np.ndarray, distance_m: np.ndarray, horizon_s: float,
+                   short_track_one_row: bool) -> tuple[np.ndarray, np.ndarray] | None:
+    """(Δd, Δt) between rows about `horizon_s` apart on a (filtered) camera track's finite
+    rows, the pairs with Δt > 0 only; None when it cannot tell: fewer than 3 rows, no
+    pair moving forward in time, or a track no longer than the horizon (which, with
+    `short_track_one_row`, is measured from row to row instead)."""
     t, d = np.asarray(t_s, float), np.asarray(distance_m, float)
     ok = np.isfinite(t) & np.isfinite(d)
     t, d = t[ok], d[ok]
     if len(t) < 3:
-        return DEFAULT_MAX_SPEED_MPS
+        return None
     tick = float(np.median(np.diff(t)))
     lag = max(1, int(round(horizon_s / max(tick, 1e-6))))
     if len(t) <= lag:
+        if not short_track_one_row:
+            return None
         lag = 1
     dt = t[lag:] - t[:-lag]
     good = dt > 0
     if not good.any():
+        return None
+    return (d[lag:] - d[:-lag])[good], dt[good]
+
+
+def max_speed_from_track(t_s: np.ndarray, distance_m: np.ndarray,
+                         horizon_s: float = SPEED_HORIZON_S,
+                         quantile: float = SPEED_QUANTILE) -> float:
+    """The 99th percentile of |Δd|/Δt over about a second of a (filtered) camera track."""
+    steps = _displacements(t_s, distance_m, horizon_s, short_track_one_row=True)
+    if steps is None:
         return DEFAULT_MAX_SPEED_MPS
-    speed = np.abs(d[lag:] - d[:-lag])[good] / dt[good]
-    return float(max(np.percentile(speed, quantile), 1e-3))
+    dd, dt = steps
+    return float(max(np.percentile(np.abs(dd) / dt, quantile), 1e-3))
 
 
 def diffusion_from_track(t_s: np.ndarray, distance_m: np.ndarray,
                          horizon_s: float = DIFFUSION_HORIZON_S) -> float:
     """Mean squared displacement over `horizon_s`, per second (m²/s), of a (filtered)
     camera track; 0 when the track is too short to tell."""
-    t, d = np.asarray(t_s, float), np.asarray(distance_m, float)
-    ok = np.isfinite(t) & np.isfinite(d)
-    t, d = t[ok], d[ok]
-    if len(t) < 3:
+    steps = _displacements(t_s, distance_m, horizon_s, short_track_one_row=False)
+    if steps is None:
         return 0.0
-    tick = float(np.median(np.diff(t)))
-    lag = max(1, int(round(horizon_s / max(tick, 1e-6))))
-    if len(t) <= lag:
-        return 0.0
-    dt = t[lag:] - t[:-lag]
-    good = dt > 0
-    if not good.any():
-        return 0.0
-    return float(np.mean((d[lag:] - d[:-lag])[good] ** 2 / dt[good]))
+    dd, dt = steps
+    return float(np.mean(dd ** 2 / dt))
 
 
 def _bin_smeared(k: np.ndarray, u: np.ndarray, w: np.ndarray | None, n_bins: int,
@@ -180,6 +185,10 @@ def motion_kernel(reach_bins: float, n_bins: int, floor: float = DEFAULT_FLOOR) 
     return _bin_smeared(k, u, None, n_bins, floor)
 
 
+# The motion priors by name (module note), as training and host.train spell them.
+MOTION_PRIORS = ("random-walk", "composing-walk", "box")
+
+
 @dataclass
 class TrackSettings:
     """What the tracker needs besides the bins; stored in a model's metadata."""
@@ -192,6 +201,14 @@ class TrackSettings:
     interval: float = DEFAULT_INTERVAL
     floor: float = DEFAULT_FLOOR  # the box's and the smeared walk's per-step jump
     jump_rate_ps: float = DEFAULT_JUMP_RATE_PS  # the composing walk's jumps per second
+
+    @property
+    def motion_prior(self) -> str:
+        """The prior the filter runs (MOTION_PRIORS): the composing walk where walk_m2ps
+        is set, else the smeared walk where diffusion_m2ps is, else the box."""
+        if self.walk_m2ps > 0:
+            return "composing-walk"
+        return "random-walk" if self.diffusion_m2ps > 0 else "box"
 
 
 @dataclass
@@ -229,6 +246,25 @@ def posterior_summary(post: np.ndarray, edges_m: np.ndarray,
     return TrackEstimate(median, quantile(tail), quantile(1.0 - tail), mass, chosen)
 
 
+def _tempered(evidence: np.ndarray, inverse_temperature: np.ndarray) -> np.ndarray:
+    """Evidence raised to 1/T (broadcast), floored so that no bin is ruled out."""
+    return np.maximum(evidence, 1e-12) ** inverse_temperature
+
+
+def _moved(post: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """(K, B) posteriors carried through the (B, B) motion kernel. einsum, not @: a BLAS
+    call hands a (K, 30) x (30, 30) product to its thread pool, which on a busy 2-core
+    CCU costs milliseconds to wake."""
+    return np.einsum("ki,ji->kj", post, kernel)
+
+
+def _weighed(prior: np.ndarray, tempered: np.ndarray) -> np.ndarray:
+    """Bayes' rule: the prior times the tempered evidence, renormalised per row."""
+    post = prior * tempered
+    post /= post.sum(axis=1, keepdims=True)
+    return post
+
+
 class BinTracker:
     """Streaming forward filter for K targets over the same bins."""
 
@@ -253,12 +289,14 @@ class BinTracker:
         key = int(round(max(dt_s, 0.0) * 1000))
         k = self._kernels.get(key)
         if k is None:
-            dt = key / 1000
-            k = (walk_kernel(self._walk_bins, dt, self.n_bins, self.settings.jump_rate_ps)
-                 if self._walk_bins > 0 else
-                 diffusion_kernel(np.sqrt(self._diffusion_bins * dt), self.n_bins,
-                                  self.settings.floor) if self._diffusion_bins > 0 else
-                 motion_kernel(self._speed_bins * dt, self.n_bins, self.settings.floor))
+            dt, prior = key / 1000, self.settings.motion_prior
+            if prior == "composing-walk":
+                k = walk_kernel(self._walk_bins, dt, self.n_bins, self.settings.jump_rate_ps)
+            elif prior == "random-walk":
+                k = diffusion_kernel(np.sqrt(self._diffusion_bins * dt), self.n_bins,
+                                     self.settings.floor)
+            else:
+                k = motion_kernel(self._speed_bins * dt, self.n_bins, self.settings.floor)
             if len(self._kernels) < 256:
                 self._kernels[key] = k
         return k
@@ -285,8 +323,7 @@ class BinTracker:
         if len(rows) and rows.max() >= len(self.post):
             self.resize(int(rows.max()) + 1)
         temp = self.settings.temperature if temperature is None else temperature
-        ev = np.maximum(np.asarray(evidence, dtype=np.float64), 1e-12)
-        ev = ev ** (1.0 / np.reshape(temp, (-1, 1)))
+        ev = _tempered(np.asarray(evidence, dtype=np.float64), 1.0 / np.reshape(temp, (-1, 1)))
         prev = self.post[rows]
         dt = t_s - self.last_t[rows]
         new = np.where(self.started[rows][:, None], 0.0, self.prior)  # first step: the prior
@@ -294,11 +331,8 @@ class BinTracker:
         if len(moving):
             for value in np.unique(np.round(dt[moving], 3)):
                 pick = moving[np.round(dt[moving], 3) == value]
-                # einsum, not @: a BLAS call hands a (K, 30) x (30, 30) product to its
-                # thread pool, which on a busy 2-core CCU costs milliseconds to wake
-                new[pick] = np.einsum("ki,ji->kj", prev[pick], self._kernel(float(value)))
-        post = new * ev
-        post /= post.sum(axis=1, keepdims=True)
+                new[pick] = _moved(prev[pick], self._kernel(float(value)))
+        post = _weighed(new, ev)
         self.post[rows] = post
         self.last_t[rows] = t_s
         self.started[rows] = True
@@ -378,17 +412,13 @@ def track_sequence(probabilities: np.ndarray, t_s: np.ndarray, edges_m: np.ndarr
     dts = np.round(np.diff(np.asarray(t_s, dtype=np.float64)), 3)
     exponent = (1.0 / temps)[None, :, None]
     post = np.zeros((g, m, probs.shape[1]))
-    state = np.tile(tracker.prior, (g, 1))
     chunk = 4096
     for start in range(0, m, chunk):
-        ev = np.maximum(probs[start:start + chunk], 1e-12)[:, None, :] ** exponent
+        ev = _tempered(probs[start:start + chunk][:, None, :], exponent)
         for i in range(start, min(start + chunk, m)):
             if i == 0 or seg[i] != seg[i - 1]:
                 new = np.tile(tracker.prior, (g, 1))
             else:
-                kernel = tracker._kernel(float(dts[i - 1]))
-                new = np.einsum("ki,ji->kj", state, kernel)
-            state = new * ev[i - start]
-            state /= state.sum(axis=1, keepdims=True)
-            post[:, i] = state
+                new = _moved(post[:, i - 1], tracker._kernel(float(dts[i - 1])))
+            post[:, i] = _weighed(new, ev[i - start])
     return post if temperatures is not None else post[0]

@@ -179,7 +179,8 @@ def choose_tracking(folds: list[list[FoldEvidence]], motions: list[TrackSettings
     blocks that sit far from the rest). Returns the per-fold choices, the shipped one,
     and each fold's filtered posteriors under its own choice."""
     full, folds = folds, [[head(e) for e in options] for options in folds]
-    loose = np.asarray(looseness if all(m.walk_m2ps > 0 for m in motions) else [1.0])
+    loose = np.asarray(looseness if all(m.motion_prior == "composing-walk" for m in motions)
+                       else [1.0])
     scores = []
     for k, options in enumerate(folds):
         s = np.zeros((len(options), len(loose), len(grid), len(SPREAD_GRID)))

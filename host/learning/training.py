@@ -21,6 +21,7 @@ from tqdm import tqdm
 from host.core.errors import InputError
 from host.core.session import SessionError
 from host.core.tracker import (
+    MOTION_PRIORS,
     TrackSettings,
     diffusion_from_track,
     max_speed_from_track,
@@ -58,11 +59,6 @@ from host.learning.splits import PROTOCOLS, Split, adaptation_part, make_splits
 
 LR_SCHEDULES = ("constant", "cosine")
 ADAPT_METHODS = ("retrain", "offset", "target-offset")
-# The tracker's motion prior (host.core.tracker): the smeared random walk of the
-# training tracks' diffusion; the composing walk of the same diffusion, loosened on
-# held-out folds (measured, not the default: docs/evaluation.md says why); or the older
-# box of the training tracks' top speed.
-MOTION_PRIORS = ("random-walk", "composing-walk", "box")
 # target-offset: the dB added to the target's column, searched over this grid
 TARGET_OFFSET_GRID_DB = np.arange(-12.0, 12.5, 0.5)
 DEFAULT_RECIPE = "default"
@@ -108,7 +104,11 @@ class TrainConfig:
     interval: float = 0.8  # the stated central interval
     max_speed_mps: float = 0.0  # the box prior's speed (old files); 0 = from the training data
     diffusion_m2ps: float = 0.0  # the random walk's q (m²/s); 0 = from the training data
-    motion_prior: str = "random-walk"  # or "composing-walk", "box" (MOTION_PRIORS)
+    # The tracker's motion prior (host.core.tracker.MOTION_PRIORS): the smeared random
+    # walk of the training tracks' diffusion; the composing walk of the same diffusion,
+    # loosened on held-out folds (measured, not the default: docs/evaluation.md says
+    # why); or the older box of the training tracks' top speed.
+    motion_prior: str = "random-walk"
     reference_settle_s: float = 0.0  # > 0: RSSI relative to the references' level (dataset)
     running_centre: bool = False  # every link relative to its own running mean (dataset)
     # Training session k is held at row interval hold_row_intervals_s[k % n] (0: as

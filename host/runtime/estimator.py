@@ -47,13 +47,7 @@ import numpy as np
 
 from host.core.model_input import zero_columns
 from host.core.roles import ROLE_TARGET
-from host.core.tracker import (
-    DEFAULT_INTERVAL,
-    DEFAULT_JUMP_RATE_PS,
-    BinTracker,
-    TrackEstimate,
-    TrackSettings,
-)
+from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackEstimate, TrackSettings
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel, ModelMetadata
@@ -315,10 +309,9 @@ class LiveEstimator:
         if self.tracker is None:
             return "unfiltered: the model's arg-max per window"
         st = self.settings
-        motion = (f"composing random-walk prior q = {st.walk_m2ps:.2g} m²/s"
-                  if st.walk_m2ps > 0 else
-                  f"random-walk prior q = {st.diffusion_m2ps:.2g} m²/s"
-                  if st.diffusion_m2ps > 0 else f"max speed {st.max_speed_mps:.2f} m/s")
+        motion = {"composing-walk": f"composing random-walk prior q = {st.walk_m2ps:.2g} m²/s",
+                  "random-walk": f"random-walk prior q = {st.diffusion_m2ps:.2g} m²/s",
+                  "box": f"max speed {st.max_speed_mps:.2f} m/s"}[st.motion_prior]
         how = f"forward filter ({motion}, {st.interval:.0%} interval)"
         if self.calibrated and self.model.meta.tracking.get("tracked"):
             return how + (f", calibrated on held-out folds: T = {st.temperature:g}, "
@@ -365,7 +358,7 @@ def track_settings(meta: ModelMetadata,
     settings = TrackSettings(
         max_speed_mps=float(t.get("max_speed_mps") or TrackSettings().max_speed_mps),
         walk_m2ps=float(t.get("walk_m2ps") or 0.0),
-        jump_rate_ps=float(t.get("walk_jump_rate_ps", DEFAULT_JUMP_RATE_PS)),
+        jump_rate_ps=float(t.get("walk_jump_rate_ps", TrackSettings().jump_rate_ps)),
         diffusion_m2ps=float(t.get("diffusion_m2ps") or 0.0),
         temperature=float(t.get("temperature") or 1.0),
         output_spread_m=float(t.get("output_spread_m") or 0.0),
