@@ -24,6 +24,13 @@ def correlation(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(a, b)[0, 1])
 
 
+def shifted(a: np.ndarray, b: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs (a(t), b(t + k rows)) of two series sampled together, for k of either
+    sign (|k| below their length)."""
+    n = len(a)
+    return (a[:n - k], b[k:]) if k >= 0 else (a[-k:], b[:n + k])
+
+
 def lag_curve(a: np.ndarray, b: np.ndarray, interval_s: float,
               max_s: float = PEAK_LAG_MAX_S, step_s: float = PEAK_LAG_STEP_S
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -42,7 +49,7 @@ def lag_curve(a: np.ndarray, b: np.ndarray, interval_s: float,
     for i, k in enumerate(shifts.astype(int)):
         if abs(k) >= n - 3:
             continue
-        x, y = (a[:n - k], b[k:]) if k >= 0 else (a[-k:], b[:n + k])
+        x, y = shifted(a, b, k)
         ok = np.isfinite(x) & np.isfinite(y)
         corr[i] = correlation(x[ok], y[ok])
     return lags, corr

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from host.core.errors import InputError
-from host.core.lag import correlation, peak_lag
+from host.core.lag import correlation, peak_lag, shifted
 from host.core.session import TICKS_FILE, Session
 from host.learning.dataset import DEFAULT_KERNEL, DistanceBins, load_sessions, median_filter
 from host.learning.metrics import WindowErrors, block_bootstrap, summarise_errors
@@ -62,10 +62,10 @@ def truth_at_lag(truth: np.ndarray, lag_s: float, interval_s: float,
     own row grid, NaN where a row is not scored; NaN where the lag leaves no row."""
     if not (np.isfinite(lag_s) and np.isfinite(interval_s) and interval_s > 0):
         return float("nan"), float("nan")
-    k, n = int(round(lag_s / interval_s)), len(truth)
-    if abs(k) >= n:
+    k = int(round(lag_s / interval_s))
+    if abs(k) >= len(truth):
         return float("nan"), float("nan")
-    now, then = (truth[k:], truth[:n - k]) if k >= 0 else (truth[:n + k], truth[-k:])
+    then, now = shifted(truth, truth, k)
     ok = np.isfinite(now) & np.isfinite(then)
     if not ok.any():
         return float("nan"), float("nan")
