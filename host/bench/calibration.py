@@ -23,7 +23,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from host.core.cli import make_parser
+from host.core.cli import make_parser, positive_int
 from host.core.tracker import TrackSettings, track_sequence
 from host.learning.calibration import (
     LOOSENESS_GRID,
@@ -66,8 +66,10 @@ def _timed(fn: Callable[[], T]) -> tuple[float, T]:
 
 def main(argv: list[str] | None = None) -> int:
     p = make_parser("host.bench calibration", __doc__)
-    p.add_argument("--windows", type=int, default=20_000, help="held-out windows per fold")
-    p.add_argument("--folds", type=int, default=4, help="folds (the shipped recipe has 4)")
+    p.add_argument("--windows", type=positive_int, default=20_000,
+                   help="held-out windows per fold")
+    p.add_argument("--folds", type=positive_int, default=4,
+                   help="folds (the shipped recipe has 4)")
     p.add_argument("--priors", nargs="+", choices=sorted(PRIORS), default=list(PRIORS),
                    help="motion priors to time")
     args = p.parse_args(argv)
