@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import contextlib
 import signal
-import sys
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
@@ -52,8 +51,17 @@ from host.learning.dataset import (
     relative_to_references,
     without_reference_moves,
 )
+from host.learning.early_stopping import (
+    BestCheckpoint,
+    StopRule,
+    check_sample,
+    held_out_loss,
+    held_out_part,
+)
 from host.learning.metrics import WindowErrors, summarise_errors
 from host.learning.models import MODELS, build_model
+from host.learning.pace import Pace, iteration_pace
+from host.learning.progress import FoldBars
 from host.learning.scoring import FoldPrediction, baseline_folds, pooled_errors
 from host.learning.splits import PROTOCOLS, Split, adaptation_part, make_splits
 
@@ -98,6 +106,14 @@ class TrainConfig:
     loso_groups: int = 0  # loso: 0 = one session per fold, G = sessions dealt into G folds
     refit: bool = False  # after the folds, train the checkpoint's model on every window
     eval_every: int = 100
+    # Early stopping (host.learning.early_stopping): every check_every iterations the
+    # loss on held_out_share of the fold's training windows is measured, the best
+    # weights kept, and training stops after `patience` checks without a new best;
+    # `iterations` is then a ceiling. patience 0: every iteration, the last weights
+    # (the authors' fixed 3 000 under `paper`).
+    patience: int = 5
+    held_out_share: float = 0.1
+    check_every: int = 100
     threads: int = 2
     recipe: str = ""  # "default" for the recipe `default_config` builds (rows are named so)
     track: bool = False  # score the forward filter's estimate (host.core.tracker)
@@ -158,11 +174,15 @@ class TrainConfig:
                                  ("motion_prior", self.motion_prior, MOTION_PRIORS)):
             if value not in have:
                 raise InputError(f"unknown {key} {value!r} (have: {', '.join(have)})", source)
-        for key in ("batch_size", "window", "n_bins", "n_folds", "eval_every", "threads"):
+        for key in ("batch_size", "window", "n_bins", "n_folds", "eval_every", "threads",
+                    "check_every"):
             if getattr(self, key) < 1:
                 raise InputError(f"training setting {key} must be at least 1", source)
         if self.iterations < 0 or self.lr <= 0:
             raise InputError("training settings need iterations >= 0 and lr > 0", source)
+        if self.patience < 0 or not 0 <= self.held_out_share < 1:
+            raise InputError("training settings need patience >= 0 and 0 <= "
+                             "held_out_share < 1", source)
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
                    and v >= 0 for v in self.hold_row_intervals_s):
             raise InputError("training setting hold_row_intervals_s must be a list of "
@@ -171,6 +191,10 @@ class TrainConfig:
     @property
     def name(self) -> str:
         return self.recipe or self.model
+
+    @property
+    def stop_rule(self) -> StopRule:
+        return StopRule(self.patience, self.held_out_share, self.check_every)
 
 
 def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
@@ -215,6 +239,11 @@ class FoldResult:
     blend_weight: float | None = None
     # target-offset adaptation: whether the offset helped inside the training sessions
     adapt_check: dict[str, Any] = field(default_factory=dict)
+    # early stopping: the iteration whose weights were kept, the last one run, and the
+    # held-out loss at each check (host.learning.early_stopping)
+    best_iteration: int | None = None
+    stopped_iteration: int | None = None
+    held_out_curve: list[tuple[int, float]] = field(default_factory=list)
 
 
 @dataclass
@@ -290,7 +319,9 @@ class TrainingInterrupted(Exception):  # noqa: N818 - it is how Ctrl-C arrives h
     def resume_state(self) -> dict[str, Any]:
         """Plain tensors and values only (torch.load(weights_only=True) reads it back)."""
         return {"finished": [{"fold": f.split.fold, "model": f.model.state_dict(),
-                              "curve": f.curve} for f in self.folds],
+                              "curve": f.curve, "best_iteration": f.best_iteration,
+                              "stopped_iteration": f.stopped_iteration}
+                             for f in self.folds],
                 "current": self.state}
 
 
@@ -317,14 +348,29 @@ class _DeferredInterrupt:
             signal.signal(signal.SIGINT, self._previous)
 
 
+@dataclass
+class GradientFit:
+    """What a gradient fit ran: the test curve, the last iteration, and with early
+    stopping the best checkpoint (its weights are already back in the model)."""
+
+    curve: list[dict[str, float]]
+    last_iteration: int
+    best: BestCheckpoint | None = None
+
+
 def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarray,
                   x_test: np.ndarray, y_test: np.ndarray, bins: DistanceBins,
                   cfg: TrainConfig, bar: tqdm | None,
                   resume: dict[str, Any] | None = None,
-                  interrupt: _DeferredInterrupt | None = None) -> list[dict[str, float]]:
-    """Adam on cross-entropy with global-norm clipping; shuffled epochs of batches.
-    On Ctrl-C (through `interrupt`), raises TrainingInterrupted with the state after
-    the last whole iteration; `resume` continues from such a state, bit for bit."""
+                  interrupt: _DeferredInterrupt | None = None,
+                  fit_rows: np.ndarray | None = None,
+                  check_rows: np.ndarray | None = None) -> GradientFit:
+    """Adam on cross-entropy with global-norm clipping; shuffled epochs of batches of
+    the rows `fit_rows` of x_train (all of them when None). With `check_rows` (rows held
+    out of the fit) and cfg.patience, stops early and keeps the best weights
+    (host.learning.early_stopping). On Ctrl-C (through `interrupt`), raises
+    TrainingInterrupted with the state after the last whole iteration; `resume`
+    continues from such a state, bit for bit."""
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     # Cosine decay: the last iterations take small steps, so the weights kept do not
     # depend on where the last few noisy mini-batches happened to throw them.
@@ -333,8 +379,15 @@ def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarra
     loss_fn = torch.nn.CrossEntropyLoss()
     gen = torch.Generator().manual_seed(cfg.seed)
     xt, yt = torch.from_numpy(x_train), torch.from_numpy(labels)
-    batch = min(cfg.batch_size, len(xt))
-    order, pos = torch.randperm(len(xt), generator=gen), 0
+    rows = None if fit_rows is None else torch.from_numpy(fit_rows)
+    n_fit = len(xt) if rows is None else len(rows)
+    rule = cfg.stop_rule
+    stopping = rule.active and check_rows is not None and len(check_rows) > 0
+    if stopping:
+        x_check, y_check = xt[torch.from_numpy(check_rows)], yt[torch.from_numpy(check_rows)]
+    best = BestCheckpoint(rule.patience) if stopping else None
+    batch = min(cfg.batch_size, n_fit)
+    order, pos = torch.randperm(n_fit, generator=gen), 0
     curve: list[dict[str, float]] = []
     first = 1
     if resume is not None:
@@ -347,12 +400,17 @@ def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarra
         order, pos = resume["order"], int(resume["pos"])
         curve = list(resume["curve"])
         first = int(resume["iteration"]) + 1
+        if best is not None and resume.get("best"):
+            best = BestCheckpoint.from_state(rule.patience, resume["best"])
         if bar is not None:
             bar.update(first - 1)
+    it = first - 1
     for it in range(first, cfg.iterations + 1):
         if pos + batch > len(order):
-            order, pos = torch.randperm(len(xt), generator=gen), 0
+            order, pos = torch.randperm(n_fit, generator=gen), 0
         idx = order[pos:pos + batch]
+        if rows is not None:
+            idx = rows[idx]
         pos += batch
         model.train()
         opt.zero_grad()
@@ -368,13 +426,21 @@ def _fit_gradient(model: torch.nn.Module, x_train: np.ndarray, labels: np.ndarra
                 bar.set_postfix(loss=f"{loss.item():.3f}")
         if len(x_test) and (it % cfg.eval_every == 0 or it == cfg.iterations):
             curve.append(_eval_point(model, x_test, y_test, bins, it))
+        if best is not None and (it % rule.every == 0 or it == cfg.iterations):
+            if best.update(model, it, held_out_loss(model, x_check, y_check)):
+                if bar is not None:
+                    bar.update(cfg.iterations - it)  # the ceiling's rest is not run
+                break
         if interrupt is not None and interrupt.requested and it < cfg.iterations:
             raise TrainingInterrupted([], {
                 "iteration": it, "model": model.state_dict(), "optimizer": opt.state_dict(),
                 "schedule": schedule.state_dict() if schedule is not None else {},
                 "generator": gen.get_state(), "torch_rng": torch.get_rng_state(),
-                "order": order, "pos": pos, "curve": curve})
-    return curve
+                "order": order, "pos": pos, "curve": curve,
+                "best": best.state() if best is not None else {}})
+    if best is not None:
+        best.restore(model)
+    return GradientFit(curve, it, best)
 
 
 def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
@@ -397,9 +463,13 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
     torch.manual_seed(cfg.seed + split.fold)
     model = build_model(cfg.model, window=windows.window, n_nodes=windows.x_dbm.shape[2],
                         n_bins=cfg.n_bins, **cfg.model_kwargs)
+    best_it: int | None = None
+    stopped: int | None = None
+    checks: list[tuple[int, float]] = []
     if trained is not None:
         model.load_state_dict(trained["model"])
         curve = list(trained["curve"])
+        best_it, stopped = trained.get("best_iteration"), trained.get("stopped_iteration")
         if bar is not None:
             bar.update(cfg.iterations)
     elif getattr(model, "closed_form", False):
@@ -410,8 +480,12 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
         if bar is not None:
             bar.update(cfg.iterations)
     else:
-        curve = _fit_gradient(model, x_train, bins.label(train.y_m), x_test, test.y_m, bins,
-                              cfg, bar, resume, interrupt)
+        fit_rows, check_rows = _check_rows(windows, train_idx, cfg)
+        fit = _fit_gradient(model, x_train, bins.label(train.y_m), x_test, test.y_m, bins,
+                            cfg, bar, resume, interrupt, fit_rows, check_rows)
+        curve, stopped = fit.curve, fit.last_iteration
+        if fit.best is not None:
+            best_it, checks = fit.best.iteration, fit.best.losses
     model.eval()
     offset = 0.0
     adapt_check: dict[str, Any] = {}
@@ -439,7 +513,20 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
             parts = [shift_bins(p, offset / bins.width_m) for p in parts]
     return FoldResult(split, model, normaliser, bins, pred, curve, probabilities=probs,
                       raw_pred_m=pred, offset_m=offset, components=parts,
-                      adapt_check=adapt_check)
+                      adapt_check=adapt_check, best_iteration=best_it,
+                      stopped_iteration=stopped, held_out_curve=checks)
+
+
+def _check_rows(windows: WindowSet, train_idx: np.ndarray,
+                cfg: TrainConfig) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Rows of the fold's training windows (positions in train_idx) to fit on and to
+    check early stopping on; (None, None): no early stopping, fit on every row."""
+    if not cfg.stop_rule.active:
+        return None, None
+    fit, held = held_out_part(windows, train_idx, cfg.protocol, cfg.held_out_share, cfg.seed)
+    if not len(held) or not len(fit):
+        return None, None
+    return np.searchsorted(train_idx, fit), np.searchsorted(train_idx, check_sample(held))
 
 
 def with_target_offset(x_dbm: np.ndarray, delta_db: float) -> np.ndarray:
@@ -643,16 +730,21 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
     finished = {f["fold"]: f for f in (resume or {}).get("finished", [])}
     current = (resume or {}).get("current")
     done: list[FoldResult] = []
-    with tqdm(total=cfg.iterations * len(todo), desc=f"{cfg.model}/{cfg.protocol}",
-              unit="it", disable=not progress, file=sys.stderr) as bar, \
+    gradient = not getattr(MODELS[cfg.model], "closed_form", False) and cfg.iterations > 0
+    bars = FoldBars(cfg.name, cfg.protocol, len(splits), cfg.refit, cfg.iterations, progress)
+    if progress and gradient and len(finished) < len(todo):
+        bars.estimate(run_pace(windows, cfg), cfg.stop_rule.active)
+    with contextlib.closing(bars), \
             (_DeferredInterrupt() if catch_interrupt else contextlib.nullcontext()) as stop:
         for split in todo:
             state = current if split.fold == len(done) and split.fold not in finished else None
+            bar = bars.start(split.fold, gradient)
             try:
                 done.append(train_fold(windows, split, cfg, bar, resume=state,
                                        interrupt=stop, trained=finished.get(split.fold)))
             except TrainingInterrupted as exc:
                 raise TrainingInterrupted(done, exc.state) from None
+            bars.finish(split.fold, done[-1])
             if stop is not None and stop.requested and split is not todo[-1]:
                 raise TrainingInterrupted(done, None)  # between folds: nothing in progress
     folds = done[:len(splits)]
@@ -660,6 +752,17 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
     result = ProtocolResult(cfg, windows, folds, refitted)
     calibrate(result)
     return result
+
+
+def run_pace(windows: WindowSet, cfg: TrainConfig) -> Pace:
+    """One training iteration's time for cfg's model on windows of this shape
+    (host.learning.pace: the measurement the training benchmark reports too)."""
+    with torch.random.fork_rng(devices=[]):  # the folds' initial weights stay the same
+        model = build_model(cfg.model, window=windows.window,
+                            n_nodes=windows.x_dbm.shape[2], n_bins=cfg.n_bins,
+                            **cfg.model_kwargs)
+    return iteration_pace(model, windows.x_dbm[:cfg.batch_size], cfg.n_bins,
+                          min(cfg.batch_size, len(windows)), cfg.lr)
 
 
 def fold_predictions(result: ProtocolResult, constant: bool = False) -> list[FoldPrediction]:
@@ -705,6 +808,9 @@ def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
                    "blend_ridge_weight": f.blend_weight,
                    "target_offset_check": f.adapt_check or None,
                    "offset_m": f.offset_m,
+                   "best_iteration": f.best_iteration,
+                   "stopped_iteration": f.stopped_iteration,
+                   "held_out_loss": [[i, v] for i, v in f.held_out_curve],
                    **train_sessions(result.windows, f.split),
                    "curve": f.curve} for f in result.folds],
     }

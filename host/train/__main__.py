@@ -2,6 +2,8 @@
 
     python -m host.train --data DIR --model lstm --protocol paper --out runs/lstm
     python -m host.train --data DIR --out runs/default     # the default recipe
+    python -m host.train --data DIR --model lstm --quick   # a first try: minutes
+    python -m host.train --data DIR --model lstm --protocol paper --patience 0  # the authors'
 
 With no --model, the default recipe is trained (training.default_config; see
 docs/evaluation.md): ContextRidge on running means over 0.12 to 48 s, every link
@@ -27,12 +29,21 @@ the checkpoint holds the last fold's model, or with `--refit` one more model tra
 the same way on every window (the metrics then describe the recipe, measured on
 data each fold's model never saw).
 
+A network stops early: every --check-every iterations its loss on a held-out share
+of the fold's training windows (--held-out-share; the latest part of each session,
+under `paper` a random share) is measured, and after --patience checks without a new
+best the fold stops with its best weights; --iterations is a ceiling, and each fold's
+stopping iteration is printed and kept in metrics.json. --patience 0 runs every
+iteration (the authors' fixed 3 000 under `paper`). Before the first fold it says how
+long an iteration takes here and what the run costs at most at that pace.
+
 It prints which sessions it loaded and which it skipped (and why: too short, no
 camera distance, no complete window), and refuses sessions with different tick
 intervals unless `--mix-tick-intervals`. Ctrl-C stops after the iteration in hand
 and saves the folds done and the fold in progress to `OUT/resume.pt` (exit 130);
 the same command with `--resume` continues it and ends with the weights an
-uninterrupted run would have had. A second Ctrl-C stops at once, saving nothing.
+uninterrupted run would have had; `--force` discards it and starts afresh. A second
+Ctrl-C stops at once, saving nothing.
 """
 
 from __future__ import annotations
@@ -41,7 +52,7 @@ import argparse
 import json
 import os
 import sys
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -87,6 +98,17 @@ from host.learning.training import (
 TOOL = "host.train"
 TICK_TOLERANCE = 0.05  # relative: tick intervals closer than this are the same kind
 RESUME_FILE = "resume.pt"  # the state Ctrl-C saves (read back with weights_only=True)
+
+
+# --quick: what a first try needs to see the pipeline through (host.train --help)
+QUICK = {"n_folds": 2, "iterations": 300, "check_every": 25}
+
+
+def _share(text: str) -> float:
+    value = non_negative_float(text)
+    if value >= 1:
+        raise argparse.ArgumentTypeError(f"must be below 1, got {text}")
+    return value
 
 
 def _parse_kwargs(items: list[str]) -> dict[str, Any]:
@@ -154,6 +176,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="after the folds, train the checkpoint's model on every window")
     p.add_argument("--eval-every", type=positive_int, default=d.eval_every,
                    help="iterations between test evaluations (for the curves)")
+    p.add_argument("--patience", type=non_negative_int, default=d.patience,
+                   help="early stopping: checks of the held-out loss without a new best "
+                        "before a fold stops (its best weights kept); 0: run every "
+                        "iteration (the authors' fixed count, e.g. --protocol paper "
+                        "--patience 0)")
+    p.add_argument("--held-out-share", type=_share, default=d.held_out_share,
+                   help="early stopping: share of each fold's training windows held out "
+                        "for the check (the latest of each session; under paper a random "
+                        "share)")
+    p.add_argument("--check-every", type=positive_int, default=d.check_every,
+                   help="early stopping: iterations between checks")
+    p.add_argument("--quick", action="store_true",
+                   help=f"a quick try: {QUICK['n_folds']} folds, at most "
+                        f"{QUICK['iterations']} iterations each, checked every "
+                        f"{QUICK['check_every']} (minutes, not hours; the figures are a "
+                        "try's, not a measurement)")
+    p.add_argument("--force", action="store_true",
+                   help=f"start afresh in an --out that holds an interrupted run (its "
+                        f"{RESUME_FILE} is deleted)")
     p.add_argument("--threads", type=positive_int, default=d.threads)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="model keyword argument, e.g. --set cells=[32,64] (repeatable)")
@@ -221,7 +262,13 @@ def _train(args: argparse.Namespace) -> int:
                       refit=args.refit, eval_every=args.eval_every, track=args.track,
                       threads=args.threads, running_centre=args.running_centre,
                       hold_row_intervals_s=list(args.hold_rows),
-                      zero_references=args.zero_references, motion_prior=args.motion_prior)
+                      zero_references=args.zero_references, motion_prior=args.motion_prior,
+                      patience=args.patience, held_out_share=args.held_out_share,
+                      check_every=args.check_every)
+    if args.quick:
+        cfg = replace(cfg, n_folds=QUICK["n_folds"],
+                      iterations=min(cfg.iterations, QUICK["iterations"]),
+                      check_every=min(cfg.check_every, QUICK["check_every"]))
     _reserved_kwargs(cfg.model_kwargs)
     build_model(cfg.model, **cfg.model_kwargs)  # an unknown or bad --set fails here, not later
     return _run(args, cfg)
@@ -238,6 +285,8 @@ def _train_default(args: argparse.Namespace) -> int:
                          n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
                          loso_groups=args.loso_groups, refit=True, threads=args.threads,
                          motion_prior=args.motion_prior)
+    if args.quick:
+        cfg = replace(cfg, n_folds=QUICK["n_folds"])
     if args.window:
         raise InputError("--window does not apply to the default recipe (its window is "
                          "48 s of the data's ticks)")
@@ -246,9 +295,14 @@ def _train_default(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, cfg: TrainConfig) -> int:
     resume = _read_resume(args.out, cfg) if args.resume else None
+    if args.resume and args.force:
+        raise InputError("--resume continues the interrupted run, --force discards it: "
+                         "give one of them")
     if not args.resume and (args.out / RESUME_FILE).is_file():
-        raise InputError("holds an interrupted run: pass --resume to continue it, or "
-                         "another --out", args.out)
+        if not args.force:
+            raise InputError("holds an interrupted run: pass --resume to continue it, "
+                             "--force to start afresh, or another --out", args.out)
+        (args.out / RESUME_FILE).unlink()
     set_determinism(cfg.seed, cfg.threads)
     series = [prepare_session(s, cfg.kernel) for s in load_sessions(args.data)]
     try:

@@ -1,0 +1,141 @@
+"""Stop when learning stops: a held-out part of each training fold, checked as training goes.
+
+A fold's training windows are split once more: most are fitted, a share (`share`) is
+held out and only scored. Every `every` iterations the model's mean cross-entropy on
+the held-out windows is measured; the weights with the lowest so far are kept, and
+training stops once `patience` checks in a row brought no new lowest. The iteration
+count is then a ceiling, and the model a fold returns is its best checkpoint, not its
+last. `patience` 0 turns this off: every iteration runs and the last weights are kept
+(the authors' fixed 3 000 iterations under the `paper` protocol).
+
+Which windows are held out follows the protocol, so the check is no easier than the
+test it stands in for: under `paper` (a random split of overlapping windows) a random
+share of each session's training windows; under `blocked` and `loso` the latest share
+of each training session in time, with the fitted windows that overlap it (within W
+ticks) dropped, as the test folds purge theirs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from host.learning.dataset import WindowSet
+
+# The held-out check scores at most this many windows (evenly spread over the held-out
+# part): a fold of a simulated training set holds ~80 000, and scoring all of them at
+# every check would cost as much as the training between checks.
+CHECK_WINDOWS = 8192
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """When a gradient fit stops (TrainConfig's patience, held_out_share, check_every)."""
+
+    patience: int  # checks without a new lowest held-out loss before stopping; 0: never
+    share: float  # of each fold's training windows held out for the check
+    every: int  # iterations between checks
+
+    @property
+    def active(self) -> bool:
+        return self.patience > 0 and self.share > 0
+
+
+def held_out_part(windows: WindowSet, train: np.ndarray, protocol: str, share: float,
+                  seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(fitted, held out) index arrays from a fold's training windows `train`.
+
+    A session with fewer than two training windows gives none to the check."""
+    if share <= 0 or not len(train):
+        return train, train[:0]
+    rng = np.random.default_rng(seed)
+    fit, held = [], []
+    for s in np.unique(windows.session[train]):
+        members = train[windows.session[train] == s]
+        n_held = int(round(share * len(members)))
+        if len(members) < 2 or n_held < 1:
+            fit.append(members)
+            continue
+        if protocol == "paper":
+            shuffled = rng.permutation(members)
+            held.append(shuffled[:n_held])
+            fit.append(shuffled[n_held:])
+            continue
+        order = members[np.argsort(windows.end_tick[members], kind="stable")]
+        tail = order[-n_held:]
+        first_tick = int(windows.end_tick[tail].min()) - windows.window + 1
+        # a fitted window must end W ticks before the held-out part's first tick
+        fit.append(order[:-n_held][windows.end_tick[order[:-n_held]]
+                                   < first_tick - windows.window])
+        held.append(tail)
+    return _joined(fit), _joined(held)
+
+
+def _joined(parts: list[np.ndarray]) -> np.ndarray:
+    return np.sort(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
+
+
+def check_sample(held: np.ndarray, limit: int = CHECK_WINDOWS) -> np.ndarray:
+    """At most `limit` of the held-out indices, evenly spaced (deterministic)."""
+    if len(held) <= limit:
+        return held
+    return held[np.linspace(0, len(held) - 1, limit).round().astype(np.int64)]
+
+
+def held_out_loss(model: torch.nn.Module, x: torch.Tensor, labels: torch.Tensor,
+                  batch: int = 4096) -> float:
+    """Mean cross-entropy of the model's logits on held-out windows (no gradient)."""
+    was_training = model.training
+    model.eval()
+    total = 0.0
+    with torch.no_grad():
+        for i in range(0, len(x), batch):
+            total += float(torch.nn.functional.cross_entropy(
+                model(x[i:i + batch]), labels[i:i + batch], reduction="sum"))
+    model.train(was_training)
+    return total / max(1, len(x))
+
+
+class BestCheckpoint:
+    """The lowest held-out loss so far, the weights and iteration that had it, and how
+    many checks since. Its `state()` is plain tensors and numbers (a resume file)."""
+
+    def __init__(self, patience: int) -> None:
+        self.patience = patience
+        self.loss = float("inf")
+        self.iteration = 0
+        self.weights: dict[str, torch.Tensor] | None = None
+        self.since = 0
+        self.losses: list[tuple[int, float]] = []
+
+    def update(self, model: torch.nn.Module, iteration: int, loss: float) -> bool:
+        """Record a check; True when training should stop."""
+        self.losses.append((iteration, loss))
+        if loss < self.loss:
+            self.loss, self.iteration, self.since = loss, iteration, 0
+            self.weights = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            return False
+        self.since += 1
+        return self.since >= self.patience
+
+    def restore(self, model: torch.nn.Module) -> None:
+        """Put the best weights back into `model` (nothing to do before the first check)."""
+        if self.weights is not None:
+            model.load_state_dict(self.weights)
+
+    def state(self) -> dict[str, object]:
+        return {"loss": self.loss, "iteration": self.iteration, "since": self.since,
+                "weights": self.weights or {},
+                "losses": [[i, v] for i, v in self.losses]}
+
+    @classmethod
+    def from_state(cls, patience: int, state: dict[str, object]) -> BestCheckpoint:
+        best = cls(patience)
+        best.loss = float(state["loss"])  # type: ignore[arg-type]
+        best.iteration = int(state["iteration"])  # type: ignore[call-overload]
+        best.since = int(state["since"])  # type: ignore[call-overload]
+        best.weights = dict(state["weights"]) or None  # type: ignore[call-overload]
+        best.losses = [(int(i), float(v)) for i, v in state["losses"]]  # type: ignore[attr-defined]
+        return best

@@ -1,0 +1,74 @@
+"""How long training will take, said before it starts: one iteration's pace, measured.
+
+`iteration_pace` times a few optimiser steps of a copy of the model on a batch of the
+run's own shape (an iteration's time does not depend on the values), with the random
+state put back afterwards, so measuring changes nothing the run then computes.
+host.learning.training prints the estimate from it before the first fold, and
+`python -m host.bench train` reports the same measurement beside the machine's
+dense-matmul rate.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+PACE_ITERATIONS = 8  # timed, after PACE_WARMUP untimed ones
+PACE_WARMUP = 2
+
+
+@dataclass(frozen=True)
+class Pace:
+    """Seconds per training iteration, from `timed` iterations at batch `batch`."""
+
+    seconds: float
+    timed: int
+    batch: int
+
+
+def iteration_pace(model: torch.nn.Module, x: np.ndarray, n_bins: int, batch: int,
+                   lr: float = 1e-3, iterations: int = PACE_ITERATIONS,
+                   warmup: int = PACE_WARMUP) -> Pace:
+    """The median time of one Adam step on cross-entropy (forward, backward, clipping,
+    update) of a copy of `model` on `batch` windows drawn from x (N, W, nodes)."""
+    probe = copy.deepcopy(model)
+    opt = torch.optim.Adam(probe.parameters(), lr=lr)
+    rows = np.resize(np.arange(len(x)), batch)  # x repeated when it holds fewer windows
+    xt = torch.from_numpy(np.ascontiguousarray(x[rows], dtype=np.float32))
+    yt = torch.from_numpy((rows % n_bins).astype(np.int64))
+    times = []
+    with torch.random.fork_rng(devices=[]):  # dropout draws leave the run's stream as it was
+        probe.train()
+        for i in range(warmup + iterations):
+            start = time.perf_counter()
+            opt.zero_grad()
+            loss = torch.nn.functional.cross_entropy(probe(xt), yt)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(probe.parameters(), 10.0)
+            opt.step()
+            if i >= warmup:
+                times.append(time.perf_counter() - start)
+    return Pace(float(np.median(times)), iterations, batch)
+
+
+def duration(seconds: float) -> str:
+    """'45 s', '12 min', '1 h 15 min'."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    minutes = int(round(seconds / 60))
+    return f"{minutes} min" if minutes < 60 else f"{minutes // 60} h {minutes % 60} min"
+
+
+def estimate_line(name: str, pace: Pace, folds: int, iterations: int,
+                  early_stopping: bool) -> str:
+    """What the run will cost at this pace, as one line for the terminal."""
+    total = pace.seconds * folds * iterations
+    ceiling = "at most " if early_stopping else ""
+    sooner = "; early stopping usually ends each fold sooner" if early_stopping else ""
+    return (f"{name}: {pace.seconds:.3f} s an iteration here (batch {pace.batch}, median "
+            f"of {pace.timed}); {folds} fold(s) x {ceiling}{iterations} iterations: "
+            f"{ceiling}{duration(total)}{sooner}")

@@ -1,0 +1,130 @@
+"""Early stopping: the held-out part of a fold, the best checkpoint kept, the stopping
+iteration reported, the same bits twice; training says its pace before it starts; an
+interrupted --out can be discarded with --force."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from test_dataset import write_synthetic_session
+
+from host.learning.early_stopping import (
+    BestCheckpoint,
+    check_sample,
+    held_out_loss,
+    held_out_part,
+)
+from host.learning.splits import make_splits
+from host.learning.training import TrainConfig, load_windows, run_protocol, set_determinism
+from host.train.__main__ import RESUME_FILE, main
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("sessions")
+    write_synthetic_session(root / "a", n_ticks=400, seed=1)
+    write_synthetic_session(root / "b", n_ticks=400, seed=2)
+    return root
+
+
+def _cfg(**kw) -> TrainConfig:  # noqa: ANN003
+    base = dict(model="fcn", protocol="blocked", iterations=300, batch_size=32,
+                eval_every=50, threads=1, n_folds=2, lr=0.05, patience=2, check_every=5,
+                held_out_share=0.2)
+    return TrainConfig(**{**base, **kw})
+
+
+def test_the_held_out_part_is_each_sessions_latest_share_purged(data: Path) -> None:
+    _, windows = load_windows(data, _cfg())
+    split = make_splits(windows, "blocked", n_folds=2)[0]
+    fit, held = held_out_part(windows, split.train, "blocked", 0.2)
+    assert len(np.intersect1d(fit, held)) == 0 and set(held) <= set(split.train)
+    for s in np.unique(windows.session[split.train]):
+        train_s = split.train[windows.session[split.train] == s]
+        held_s, fit_s = held[windows.session[held] == s], fit[windows.session[fit] == s]
+        assert len(held_s) == round(0.2 * len(train_s))
+        # the latest windows, and no fitted window within W ticks of them
+        assert windows.end_tick[held_s].min() > windows.end_tick[fit_s].max()
+        gap = (windows.end_tick[held_s].min() - windows.window + 1) - windows.end_tick[fit_s].max()
+        assert gap > windows.window
+    # under paper a random share of each session, the rest fitted
+    fit_p, held_p = held_out_part(windows, split.train, "paper", 0.2)
+    assert len(fit_p) + len(held_p) == len(split.train)
+    assert not np.array_equal(np.sort(held_p), held_p[np.argsort(windows.end_tick[held_p])])
+    # share 0: nothing held out
+    assert len(held_out_part(windows, split.train, "blocked", 0.0)[1]) == 0
+    assert len(check_sample(np.arange(10_000), 100)) == 100
+
+
+def test_best_checkpoint_keeps_the_lowest_and_stops_after_patience() -> None:
+    model = torch.nn.Linear(2, 2)
+    best = BestCheckpoint(patience=2)
+    assert not best.update(model, 10, 1.0)
+    kept = {k: v.clone() for k, v in model.state_dict().items()}
+    with torch.no_grad():
+        model.weight += 1
+    assert not best.update(model, 20, 1.5)
+    assert best.update(model, 30, 1.2)  # two checks without a new lowest
+    best.restore(model)
+    assert all(torch.equal(v, kept[k]) for k, v in model.state_dict().items())
+    again = BestCheckpoint.from_state(2, best.state())
+    assert (again.iteration, again.loss, again.losses) == (10, 1.0, best.losses)
+
+
+def test_a_fold_stops_early_with_its_best_weights_and_the_same_bits_twice(data: Path) -> None:
+    _, windows = load_windows(data, _cfg())
+    runs = []
+    for _ in range(2):
+        set_determinism(0, 1)
+        runs.append(run_protocol(windows, _cfg(), progress=False))
+    for fold in runs[0].folds:
+        assert fold.stopped_iteration < 300  # the ceiling was not reached
+        losses = dict(fold.held_out_curve)
+        assert fold.best_iteration == min(losses, key=losses.get)
+        assert fold.stopped_iteration == max(losses)
+        assert fold.stopped_iteration - fold.best_iteration == 2 * 5  # patience x every
+    for a, b in zip(*(r.folds for r in runs), strict=True):
+        for k, v in a.model.state_dict().items():
+            assert torch.equal(v, b.model.state_dict()[k]), k
+        assert (a.best_iteration, a.stopped_iteration) == (b.best_iteration, b.stopped_iteration)
+    # the weights returned are the best check's: their held-out loss is the lowest seen
+    fold = runs[0].folds[0]
+    from host.learning.training import _check_rows
+
+    train = windows.subset(fold.split.train)
+    x = torch.from_numpy(fold.normaliser.apply(train.x_dbm))
+    y = torch.from_numpy(fold.bins.label(train.y_m))
+    rows = torch.from_numpy(_check_rows(windows, fold.split.train, _cfg())[1])
+    assert held_out_loss(fold.model, x[rows], y[rows]) == pytest.approx(
+        min(v for _, v in fold.held_out_curve), rel=1e-6)
+
+
+def test_patience_0_runs_every_iteration_as_before(data: Path) -> None:
+    _, windows = load_windows(data, _cfg())
+    set_determinism(0, 1)
+    fixed = run_protocol(windows, _cfg(patience=0, iterations=40), progress=False)
+    assert all(f.stopped_iteration == 40 and f.best_iteration is None for f in fixed.folds)
+
+
+def test_the_tool_says_its_pace_and_each_folds_stop(data: Path, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "run"
+    argv = ["--data", str(data), "--model", "fcn", "--protocol", "blocked", "--folds", "2",
+            "--iterations", "300", "--batch-size", "32", "--lr", "0.05", "--threads", "1",
+            "--patience", "2", "--check-every", "5", "--no-plots", "--out", str(out)]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "s an iteration here" in err and "2 fold(s) x at most 300 iterations" in err
+    assert "fcn blocked fold 1/2: stopped at iteration" in err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert all(f["stopped_iteration"] < 300 and f["best_iteration"] for f in metrics["folds"])
+    # an interrupted run in --out: refused without --force, discarded with it
+    (out / RESUME_FILE).write_bytes(b"left by a Ctrl-C")
+    assert main(argv) == 2
+    assert "--force to start afresh" in capsys.readouterr().err
+    assert main([*argv, "--force"]) == 0 and not (out / RESUME_FILE).exists()
+    assert main([*argv, "--force", "--resume"]) == 2
