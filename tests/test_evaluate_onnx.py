@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from host.core.lag import peak_lag
-from host.core.tracker import stated_summary, track_sequence
+from host.estimation.lag import peak_lag
+from host.estimation.tracker import stated_summary, track_sequence
 from host.evaluate.__main__ import main
 from host.evaluate.sim_to_real import truth_at_lag
 from host.learning.dataset import (
@@ -185,7 +185,7 @@ def test_held_replay_filters_as_the_live_estimator_does():
 
 
 def test_running_centre_is_causal_and_matches_training():
-    from host.core.model_input import running_mean
+    from host.estimation.model_input import running_mean
 
     rng = np.random.default_rng(5)
     x = rng.normal(-60, 4, (200, 3)).astype(np.float32)

@@ -40,6 +40,9 @@ def test_the_layer_contract_holds(tree_copy: Path) -> None:
 @pytest.mark.parametrize(("module", "upward"), [
     ("host/core/session.py", "host.link.protocol"),        # core reaching up to the link
     ("host/link/ticks.py", "host.runtime.estimator"),      # link reaching up to runtime
+    ("host/core/session.py", "host.estimation.tracker"),   # core reaching up to estimation
+    ("host/estimation/tracker.py", "host.learning.metrics"),  # estimation reaching up to learning
+    ("host/estimation/lag.py", "host.link.ticks"),         # estimation and link are independent
     ("host/learning/dataset.py", "host.runtime.onnx_model"),  # two siblings that are independent
     ("host/runtime/output.py", "host.infer.__main__"),     # runtime reaching up to a tool
     ("export/graph.py", "host.release.shipped"),           # export reaching up to a tool

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from host.core.tracker import TrackSettings
+from host.estimation.tracker import TrackSettings
 from host.learning.dataset import (
     SessionSeries,
     centred_on_running_mean,

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from host.core.tracker import (
+from host.estimation.tracker import (
     BinTracker,
     TrackSettings,
     blur_matrix,

@@ -24,7 +24,7 @@ from typing import TypeVar
 import numpy as np
 
 from host.core.cli import make_parser, positive_int
-from host.core.tracker import TrackSettings, track_sequence
+from host.estimation.tracker import TrackSettings, track_sequence
 from host.learning.calibration import (
     LOOSENESS_GRID,
     TEMPERATURE_GRID,
@@ -35,7 +35,7 @@ from host.learning.calibration import (
 
 EDGES = np.linspace(0.17, 4.10, 31)  # the shipped file's 30 bins
 TICK_S = 0.05
-PRIORS = {  # the three motion priors training can write (host.core.tracker)
+PRIORS = {  # the three motion priors training can write (host.estimation.tracker)
     "random-walk": TrackSettings(diffusion_m2ps=0.0049),
     "composing-walk": TrackSettings(walk_m2ps=0.0049),
     "box": TrackSettings(max_speed_mps=0.1),

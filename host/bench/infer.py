@@ -7,7 +7,7 @@ Four measurements, one table:
 - batched throughput (windows/s) of both at batch 1000;
 - end-to-end latency from a frame's arrival on a real pty (pyserial) to its
   printed estimate, through the same TickLoop `host.infer` runs;
-- tracker: the forward filter's cost (host.core.tracker: motion prior, evidence,
+- tracker: the forward filter's cost (host.estimation.tracker: motion prior, evidence,
   median, interval) per tick and per target-tick, for growing numbers of targets, on
   the model's own bins and tracking settings (the capacity figures include it too);
 - capacity: per-tick latency through host.infer's own TickLoop (decode the tick's
@@ -283,7 +283,7 @@ def machine() -> str:
 def bench_tracker(model: DistanceModel, targets: tuple[int, ...] = TRACKER_TARGETS,
                   ticks: int = 400) -> list[tuple[int, float, float]]:
     """(targets, p50 µs per tick, p50 µs per target-tick) of BinTracker.step."""
-    from host.core.tracker import BinTracker
+    from host.estimation.tracker import BinTracker
     from host.runtime.estimator import track_settings
 
     settings, _ = track_settings(model.meta)
@@ -351,7 +351,7 @@ def main(argv: list[str]) -> int:
     if capacity:
         _print_capacity(capacity, args.ticks, threads)
     if "tracker" in args.parts:
-        print("forward filter (host.core.tracker), one step for every target at once:")
+        print("forward filter (host.estimation.tracker), one step for every target at once:")
         print(f"| {'targets':>7} | {'p50 us/tick':>11} | {'p50 us/target-tick':>18} |")
         print(f"|{'-' * 9}|{'-' * 13}|{'-' * 20}|")
         for k, per_tick, per_target in bench_tracker(model):

@@ -11,7 +11,7 @@ its training mean) scored on the same rows. Intervals are 95 % moving-block
 bootstrap intervals over blocks of 30 s of rows (host.learning.metrics).
 
 Two diagnostics of the recording itself stand beside them: the lag at which its target
-RSSI correlates best with the camera (host.core.lag), and what a perfect reading of a
+RSSI correlates best with the camera (host.estimation.lag), and what a perfect reading of a
 signal that late would score: the camera's own distance shifted by that lag, against
 the distance now, with the constant on the same rows (`truth_at_lag`). Where that is
 no better than the constant, no causal estimator reading the target link can be
@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from host.core.errors import InputError
-from host.core.lag import correlation, peak_lag, shifted
 from host.core.session import TICKS_FILE, Session
+from host.estimation.lag import correlation, peak_lag, shifted
 from host.learning.dataset import DEFAULT_KERNEL, DistanceBins, load_sessions, median_filter
 from host.learning.metrics import WindowErrors, block_bootstrap, summarise_errors
 from host.runtime.held_replay import replay_held
@@ -111,7 +111,7 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
                                                                 meta.constant_prediction_m),
                                                  bins), block, n_boot, seed)
         # How far the estimate runs behind the camera (a filter lags its input), beside how
-        # far the recording's own target RSSI does (host.core.lag; docs/simulator.md).
+        # far the recording's own target RSSI does (host.estimation.lag; docs/simulator.md).
         # On the recording's own rows (NaN where a row was not scored), so that a shift
         # by k rows is k row intervals even across rows left out.
         scored_truth = np.full(len(table.t_s), np.nan)

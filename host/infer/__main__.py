@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "refused (exit 2)")
     p.add_argument("--no-track", action="store_true",
                    help="print the model's arg-max per window instead of the forward "
-                        "filter's estimate (host.core.tracker)")
+                        "filter's estimate (host.estimation.tracker)")
     p.add_argument("--interval", type=float, default=None, metavar="P",
                    help="stated central interval of the filtered estimate (default: the "
                         "model's, else 0.8)")

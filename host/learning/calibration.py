@@ -3,7 +3,7 @@
 A model's softmax is not a probability until checked: ctxridge's is a Gaussian of the
 inner-CV error spread, the paper's networks are trained on cross-entropy and are
 overconfident on windows unlike their training set. A temperature T turns a window's
-probabilities p into p^(1/T), renormalised; the tracker (host.core.tracker) uses the
+probabilities p into p^(1/T), renormalised; the tracker (host.estimation.tracker) uses the
 same T as its evidence exponent. T is chosen from a fixed grid to minimise the
 negative log-likelihood of the true bin on held-out windows (temperature scaling,
 Guo et al. 2017): a proper score, so its minimum is where stated probabilities match
@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from host.core.tracker import TrackSettings, blur_matrix, stated_summary, track_sequence
+from host.estimation.tracker import TrackSettings, blur_matrix, stated_summary, track_sequence
 
 TEMPERATURE_GRID = np.geomspace(1.0, 1000.0, 19)
 # choose_tracking runs one filter per grid temperature over a fold's held-out windows;
@@ -136,7 +136,7 @@ COVERAGE_SPREAD_GRID = np.concatenate([SPREAD_GRID, [20.0, 25.0, 30.0]])
 
 
 # How much looser than the training tracks' own displacement the composing walk may be
-# (host.core.tracker): chosen with the temperature on the filter's held-out output, in
+# (host.estimation.tracker): chosen with the temperature on the filter's held-out output, in
 # steps of sqrt(2) (the temperature grid's are 1.47; on the shipped recipe's folds the
 # held-out NLL is flat between 4 and 8, so a coarser grid would decide by its spacing).
 LOOSENESS_GRID = np.geomspace(1.0, 32.0, 11)

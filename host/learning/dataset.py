@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from host.core.errors import InputError
-from host.core.model_input import in_force, running_mean, tick_rows, zero_columns
-from host.core.references import reference_level
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.core.session import Session, SessionError, find_sessions, load_session
+from host.estimation.model_input import in_force, running_mean, tick_rows, zero_columns
+from host.estimation.references import reference_level
 
 DEFAULT_WINDOW = 20
 DEFAULT_KERNEL = 11
@@ -156,7 +156,7 @@ def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSe
 
 def relative_to_references(series: SessionSeries, settle_s: float) -> SessionSeries:
     """The session with every column's RSSI minus the references' common-mode level over
-    its first settle_s seconds (host.core.references): the room's offset removed."""
+    its first settle_s seconds (host.estimation.references): the room's offset removed."""
     refs = [j for j, r in enumerate(series.node_roles) if r != ROLE_TARGET]
     level = reference_level(series.t_s, series.rssi_dbm, refs, settle_s)
     if not np.isfinite(level):

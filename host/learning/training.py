@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from host.core.errors import InputError
 from host.core.session import SessionError
-from host.core.tracker import (
+from host.estimation.tracker import (
     MOTION_PRIORS,
     TrackSettings,
     diffusion_from_track,
@@ -100,11 +100,11 @@ class TrainConfig:
     eval_every: int = 100
     threads: int = 2
     recipe: str = ""  # "default" for the recipe `default_config` builds (rows are named so)
-    track: bool = False  # score the forward filter's estimate (host.core.tracker)
+    track: bool = False  # score the forward filter's estimate (host.estimation.tracker)
     interval: float = 0.8  # the stated central interval
     max_speed_mps: float = 0.0  # the box prior's speed (old files); 0 = from the training data
     diffusion_m2ps: float = 0.0  # the random walk's q (m²/s); 0 = from the training data
-    # The tracker's motion prior (host.core.tracker.MOTION_PRIORS): the smeared random
+    # The tracker's motion prior (host.estimation.tracker.MOTION_PRIORS): the smeared random
     # walk of the training tracks' diffusion; the composing walk of the same diffusion,
     # loosened on held-out folds (measured, not the default: docs/evaluation.md says
     # why); or the older box of the training tracks' top speed.
@@ -522,14 +522,14 @@ def _per_session(windows: WindowSet, index: np.ndarray,
 
 def training_speed(windows: WindowSet, index: np.ndarray) -> float:
     """The box prior's speed limit from training windows: the fastest session's 99th
-    percentile of |Δd|/Δt over about a second (host.core.tracker)."""
+    percentile of |Δd|/Δt over about a second (host.estimation.tracker)."""
     return max(_per_session(windows, index, max_speed_from_track),
                default=TrackSettings().max_speed_mps)
 
 
 def training_diffusion(windows: WindowSet, index: np.ndarray) -> float:
     """The random-walk prior from training windows: the median over sessions of each
-    one's mean squared displacement over ten seconds per second (host.core.tracker);
+    one's mean squared displacement over ten seconds per second (host.estimation.tracker);
     the median, so one session's camera glitches do not set it."""
     q = [v for v in _per_session(windows, index, diffusion_from_track) if v > 0]
     return float(np.median(q)) if q else 0.0

@@ -18,7 +18,7 @@ Garbage never enters a window: a reading outside the chip's range
 whatever its flags, and readings from nodes the model has no column for (a
 reference id not in its layout, a target not among `only_targets` when the
 recording names its targets) are ignored; both are counted.
-The estimate a target gets is the forward filter's (host.core.tracker): the model's
+The estimate a target gets is the forward filter's (host.estimation.tracker): the model's
 bin probabilities are its evidence, the model's metadata gives the motion prior (a
 random walk's diffusion, smeared or composing, or an older file's box speed) and the
 calibration fitted on held-out folds; `distance_m` is the posterior
@@ -45,9 +45,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from host.core.model_input import zero_columns
 from host.core.roles import ROLE_TARGET
-from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackEstimate, TrackSettings
+from host.estimation.model_input import zero_columns
+from host.estimation.tracker import DEFAULT_INTERVAL, BinTracker, TrackEstimate, TrackSettings
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel, ModelMetadata

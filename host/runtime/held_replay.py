@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.core.model_input import in_force, running_mean, tick_rows, zero_columns
-from host.core.references import reference_level
-from host.core.tracker import TrackEstimate, stated_summary, track_sequence
+from host.estimation.model_input import in_force, running_mean, tick_rows, zero_columns
+from host.estimation.references import reference_level
+from host.estimation.tracker import TrackEstimate, stated_summary, track_sequence
 from host.runtime.estimator import track_settings
 from host.runtime.onnx_model import DistanceModel, ModelError, ModelMetadata
 

@@ -66,10 +66,10 @@ class ModelMetadata:
     # (max_speed_mps, walk_m2ps, temperature, output_spread_m, interval, fitted_on);
     # empty in files exported before it was stored: those run uncalibrated (T = 1), and
     # say so. diffusion_m2ps is the smeared random walk, walk_m2ps the composing one
-    # (host.core.tracker); with neither the filter uses the older box of max_speed_mps.
+    # (host.estimation.tracker); with neither the filter uses the older box of max_speed_mps.
     tracking: dict[str, Any] = field(default_factory=dict)
     # > 0: the graph's input is RSSI minus the references' mean level over the first
-    # this many seconds of the session (host.core.references); 0: raw dBm.
+    # this many seconds of the session (host.estimation.references); 0: raw dBm.
     reference_settle_s: float = 0.0
     # True: the graph's input is each column minus its own running mean since the
     # session started (host.learning.dataset.centred_on_running_mean); the runtime keeps

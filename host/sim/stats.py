@@ -27,9 +27,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from host.core.lag import correlation, lag_curve, peak_lag
-from host.core.model_input import in_force
 from host.core.session import Session, TickTable
+from host.estimation.lag import correlation, lag_curve, peak_lag
+from host.estimation.model_input import in_force
 
 STAT_NAMES = ("std_db", "change_fraction", "corr_distance", "lag1_autocorr")
 LINK_STAT_NAMES = ("link_corr", "exponent", "half_life_s", "distance_lo_m", "distance_hi_m",
@@ -147,7 +147,7 @@ def _link_series(table: TickTable, node_id: int, distance: np.ndarray | None
 
 def link_lag_curve(table: TickTable, node_id: int, distance: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """corr(d(t), -dBm(t + lag)) against the lag (host.core.lag.lag_curve), over the rows
+    """corr(d(t), -dBm(t + lag)) against the lag (host.estimation.lag.lag_curve), over the rows
     link_stats counts: its peak is `peak_lag_s`."""
     d, loss, ok = _link_series(table, node_id, distance)
     return lag_curve(np.where(ok, d, np.nan), np.where(ok, loss, np.nan),

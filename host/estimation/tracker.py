@@ -2,48 +2,32 @@
 
 Each tick the model gives every target a probability per distance bin (its evidence).
 The motion prior spreads the previous posterior over how far the robot may have gone
-in the Δt since. Three kinds:
+in the Δt since; the posterior is that prior times the evidence raised to 1/T.
+Three motion priors (MOTION_PRIORS; docs/evaluation.md has the measurements behind
+each choice):
 
 - the smeared random walk (`diffusion_m2ps` = q > 0; training's default): a Gaussian
   displacement of variance q·Δt, then the triangle of two unit boxes (the target
   anywhere inside its bin, before and after), mixed with a per-step `floor`. For steps
-  far below a bin the triangle dominates, so it does NOT compose: with q 0.0049 m²/s and
-  13.1 cm bins a point spreads 57 cm in 10 s of 50 ms steps, 46 cm of 0.12 s steps and
-  28 cm of 1 s steps. It is looser, per second, where rows come faster, which is where
-  the filter also takes more evidence per second (one tempered window per fresh row);
-  that is one reason the walk below, which composes, did not beat it on held-out folds
-  (docs/evaluation.md has the figures).
-- the composing random walk (`walk_m2ps` = q > 0; `motion_prior` "composing-walk"): a
-  continuous-time walk between neighbouring bins whose displacement variance grows by
-  q per second, with jumps to any bin at `jump_rate_ps` (recovery from a wrong lock).
-  Its kernel is exp(Δt·G) of one generator G, so k steps of Δt are exactly one step of
-  k·Δt: a 10 s spread is sqrt(10·q) at 50 ms ticks, 0.12 s rows and 1 s rows alike.
-  Training multiplies the measured q by a looseness chosen on held-out folds with the
-  evidence temperature (host.learning.calibration): overlapping windows err slowly, and
-  the state must be allowed to move faster than the robot to leave such an error.
-- the box (neither set; older files, or `motion_prior` "box" in training): a uniform
-  displacement within ±`max_speed_mps`·Δt, smeared the same way; its variance grows
-  linearly in Δt, so it composes: 26 cm in 10 s at 0.1 m/s at any step.
-Training measures q on its tracks: the mean squared displacement over
-DIFFUSION_HORIZON_S, per second.
-The posterior is that prior times the evidence raised to 1/T (`temperature`, the
-temperature that makes one window's own probabilities calibrated). Windows of
-consecutive ticks share most of their ticks and their errors drift slowly, so their
-evidence is far from independent and the filtered posterior comes out too sure of
-itself; what is stated is therefore the posterior blurred by a Gaussian of
-`output_spread_m` (the slow bias the filter cannot see), fitted on held-out folds so
-that the stated probabilities mean what they say (host.learning.calibration). The
-filter's own state is never widened.
+  far below a bin the triangle dominates, so it does not compose: it is looser per
+  second where rows come faster.
+- the composing random walk (`walk_m2ps` = q > 0): a continuous-time walk between
+  neighbouring bins with jumps to any bin at `jump_rate_ps`; its kernel is exp(Δt·G)
+  of one generator G, so k steps of Δt are exactly one step of k·Δt.
+- the box (neither set; older files): a uniform displacement within
+  ±`max_speed_mps`·Δt, smeared the same way.
 
-The estimate is the posterior median (the value that minimises the expected absolute
-error), its central `interval` (default 80 %) from the posterior's CDF, and the
-probability the posterior gives the bin holding the estimate.
+Windows of consecutive ticks share most of their ticks, so their evidence is far from
+independent and the filtered posterior is too sure of itself: what is stated is the
+posterior blurred by a Gaussian of `output_spread_m`, fitted on held-out folds
+(host.learning.calibration); the filter's own state is never widened. The estimate is
+the posterior median, its central `interval` from the posterior's CDF, and the
+probability of the bin holding the estimate.
 
-Pure numpy, vectorised over targets: one `step` updates K targets at once. It lives
-in host.core so that the same filter runs offline in host.learning (evaluation,
-calibration: `track_sequence`, BinTracker's kernels and arithmetic in a leaner loop; a
-test checks the two give the same bits) and live in host.runtime.estimator
-(BinTracker), which may not import each other.
+Pure numpy, vectorised over targets. The same filter runs live (BinTracker, in
+host.runtime.estimator) and offline (`track_sequence`, in evaluation and calibration:
+the same kernels and arithmetic in a leaner loop; a test checks the two give the same
+bits).
 """
 
 from __future__ import annotations
@@ -55,13 +39,11 @@ import numpy as np
 
 DEFAULT_INTERVAL = 0.8
 DEFAULT_MAX_SPEED_MPS = 0.5  # when a model carries no speed from its training data
-DEFAULT_FLOOR = 1e-3  # per-step probability of a jump anywhere (recovery from a wrong lock)
-# (per step, so also Δt-dependent: more steps a second, more chances to jump; the box and
-# the smeared walk)
-# The composing walk's jumps are a rate instead, one in 200 s: with the shipped
-# recipe's network on its held-out folds (T 100, looseness 5.66) the filter's NLL per
-# window was 2.7948, 2.7944, 2.7942, 2.7963 and 2.8196 at 0.0005, 0.002, 0.005, 0.02
-# (the box's floor at 20 steps a second) and 0.08 jumps per second.
+# Per-step probability of a jump anywhere (recovery from a wrong lock), for the box and
+# the smeared walk; per step, so more steps a second give more chances to jump.
+DEFAULT_FLOOR = 1e-3
+# The composing walk's jumps are a rate instead, one in 200 s (chosen on held-out
+# folds: docs/evaluation.md).
 DEFAULT_JUMP_RATE_PS = 0.005
 SPEED_QUANTILE = 99.0
 SPEED_HORIZON_S = 1.0  # speeds measured over about a second: camera jitter averages out

@@ -1,7 +1,6 @@
 """What the network's input is made of, computed the same way by training
 (host.learning.dataset), the held replay (host.runtime.held_replay) and the live
-estimator (host.runtime.estimator, which keeps the running sums tick by tick). It lives
-in host.core because learning and runtime may not import each other.
+estimator (host.runtime.estimator, which keeps the running sums tick by tick).
 
 - Rows held at a period: a recording or coordinator slower than the tick gives, at every
   tick, the latest row at or before it (`in_force`, `tick_rows`).

@@ -1,0 +1,11 @@
+"""Estimation: what turns ticks into the network's input and its output into a tracked
+estimate, the same code offline (host.learning) and live (host.runtime).
+
+- `tracker`: the forward filter over the distance bins.
+- `model_input`: held rows, running means and zeroed columns of the network's input.
+- `references`: the reference nodes' common-mode level (the room's offset).
+- `lag`: the lag at which one series correlates best with another.
+
+Pure numpy on top of host.core; it sits below learning and runtime, which may not
+import each other, so that both share one implementation.
+"""
