@@ -24,6 +24,7 @@ from typing import TypeVar
 import numpy as np
 
 from host.core.cli import make_parser, positive_int
+from host.core.defaults import TICK_S
 from host.estimation.tracker import TrackSettings, track_sequence
 from host.learning.calibration import (
     LOOSENESS_GRID,
@@ -34,7 +35,6 @@ from host.learning.calibration import (
 )
 
 EDGES = np.linspace(0.17, 4.10, 31)  # the shipped file's 30 bins
-TICK_S = 0.05
 PRIORS = {  # the three motion priors training can write (host.estimation.tracker)
     "random-walk": TrackSettings(diffusion_m2ps=0.0049),
     "composing-walk": TrackSettings(walk_m2ps=0.0049),

@@ -18,7 +18,8 @@ import time
 import numpy as np
 
 from host.core.cli import make_parser
-from host.learning.dataset import DEFAULT_WINDOW, WindowSet
+from host.core.defaults import WINDOW_TICKS
+from host.learning.dataset import WindowSet
 from host.learning.splits import paper_split
 from host.learning.training import TrainConfig, load_windows, set_determinism, train_fold
 
@@ -26,7 +27,7 @@ PAPER_ITERATIONS = 3000
 TARGET_S = 15 * 60  # the product's target for the LSTM on the 2-core CCU
 
 
-def synthetic_windows(n: int = 12000, window: int = DEFAULT_WINDOW, nodes: int = 5,
+def synthetic_windows(n: int = 12000, window: int = WINDOW_TICKS, nodes: int = 5,
                       seed: int = 0) -> WindowSet:
     rng = np.random.default_rng(seed)
     x = (-60 + 5 * rng.standard_normal((n, window, nodes))).astype(np.float32)
@@ -44,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data", help="train on these real windows (session dir or authors' CSV)")
     args = p.parse_args(argv)
 
-    windows = (load_windows(args.data, TrainConfig(window=DEFAULT_WINDOW, kernel=11))[1]
+    windows = (load_windows(args.data, TrainConfig(window=WINDOW_TICKS, kernel=11))[1]
                if args.data else synthetic_windows())
     split = paper_split(windows, seed=0)[0]
     rows = []

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from host.collect.rebuild import hello_fields
+from host.core.defaults import TICK_S
 from host.core.errors import WifiDistanceError
 from host.core.sankhe2019 import WAP, layout_nodes
 from host.core.session import META_FILE, RAW_FILE, NodeInfo, Point, SessionMeta
@@ -19,7 +20,6 @@ from host.link.replay import ReplaySource
 from host.link.serial_port import SerialSource
 from host.link.source import Clock
 from host.link.sources import open_source
-from host.link.ticks import DEFAULT_TICK_S
 
 
 class RecordError(WifiDistanceError, ValueError):
@@ -117,7 +117,7 @@ def session_meta(name: str, inputs: Inputs, started_utc: str, baud: int) -> Sess
     """session.json as it stands when recording starts."""
     cam = inputs.camera
     return SessionMeta(
-        name=name, source="collect", tick_s=DEFAULT_TICK_S,
+        name=name, source="collect", tick_s=TICK_S,
         wap=inputs.wap, nodes=list(inputs.nodes), started_utc=started_utc,
         host=socket.gethostname(),
         firmware=hello_fields(inputs.hello) if inputs.hello else {},

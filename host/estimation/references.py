@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import numpy as np
 
-DEFAULT_SETTLE_S = 60.0
+from host.core.defaults import REFERENCE_SETTLE_S
 
 
 def reference_level(t_s: np.ndarray, rssi_dbm: np.ndarray, reference_columns: list[int],
-                    settle_s: float = DEFAULT_SETTLE_S) -> float:
+                    settle_s: float = REFERENCE_SETTLE_S) -> float:
     """Mean RSSI (dBm) of the reference columns over the first settle_s seconds."""
     t = np.asarray(t_s, dtype=np.float64)
     x = np.asarray(rssi_dbm, dtype=np.float64)[:, reference_columns]

@@ -37,7 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-DEFAULT_INTERVAL = 0.8
+from host.core.defaults import INTERVAL
+
 DEFAULT_MAX_SPEED_MPS = 0.5  # when a model carries no speed from its training data
 # Per-step probability of a jump anywhere (recovery from a wrong lock), for the box and
 # the smeared walk; per step, so more steps a second give more chances to jump.
@@ -180,7 +181,7 @@ class TrackSettings:
     diffusion_m2ps: float = 0.0  # > 0 (and no composing walk): the smeared walk's q (m²/s)
     temperature: float = 1.0  # evidence exponent 1/T (fitted on held-out folds)
     output_spread_m: float = 0.0  # the stated posterior is the state blurred by N(0, s²)
-    interval: float = DEFAULT_INTERVAL
+    interval: float = INTERVAL
     floor: float = DEFAULT_FLOOR  # the box's and the smeared walk's per-step jump
     jump_rate_ps: float = DEFAULT_JUMP_RATE_PS  # the composing walk's jumps per second
 

@@ -46,6 +46,7 @@ from typing import IO
 import numpy as np
 
 from host.core.cli import make_parser, parse_speed, positive_float, positive_int, report_error
+from host.core.defaults import MAX_AGE_S, NODE_WAIT_S, STALE_AFTER_S
 from host.core.errors import InputError
 from host.core.session import META_FILE, SessionError, SessionMeta
 from host.link.detect import DEFAULT_BAUD
@@ -56,8 +57,6 @@ from host.link.source import LinkError, Source, monotonic_clock
 from host.runtime import live
 from host.runtime.console import ConsoleWriter
 from host.runtime.estimator import (
-    DEFAULT_MAX_AGE_S,
-    DEFAULT_STALE_AFTER_S,
     LiveEstimator,
     TickResult,
 )
@@ -79,7 +78,6 @@ from host.sim.sil_recording import DEMO_RECORDING, SimulationError, simulate_rec
 DEFAULT_MODEL = Path("models/lstm.onnx")
 
 TOOL = "host.infer"
-DEFAULT_NODE_WAIT_S = 10.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -102,11 +100,11 @@ def build_parser() -> argparse.ArgumentParser:
     pace.add_argument("--fast", action="store_true",
                       help="deprecated: the same as --speed max")
     p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD, help="serial baud rate")
-    p.add_argument("--stale-after", type=positive_float, default=DEFAULT_STALE_AFTER_S,
+    p.add_argument("--stale-after", type=positive_float, default=STALE_AFTER_S,
                    metavar="S", help="a node silent this long marks estimates degraded")
-    p.add_argument("--max-age", type=positive_float, default=DEFAULT_MAX_AGE_S, metavar="S",
+    p.add_argument("--max-age", type=positive_float, default=MAX_AGE_S, metavar="S",
                    help="a window holding older data gives no estimate")
-    p.add_argument("--node-wait", type=positive_float, default=DEFAULT_NODE_WAIT_S,
+    p.add_argument("--node-wait", type=positive_float, default=NODE_WAIT_S,
                    metavar="S", help="a port that has not given a valid reading from every "
                    "reference node the model needs this long after the first tick is "
                    "refused (exit 2)")

@@ -22,15 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
+from host.core.defaults import N_BINS, WINDOW_TICKS
 from host.core.errors import InputError
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.core.session import Session, SessionError, find_sessions, load_session
 from host.estimation.model_input import in_force, running_mean, tick_rows, zero_columns
 from host.estimation.references import reference_level
 
-DEFAULT_WINDOW = 20
 DEFAULT_KERNEL = 11
-DEFAULT_BINS = 30
 # A node whose RSSI never changes in training has std 0; dividing by a floor
 # keeps its normalised input at 0 instead of inf.
 STD_FLOOR_DB = 1e-3
@@ -200,7 +199,7 @@ def held_at_row_interval(series: SessionSeries, interval_s: float) -> SessionSer
                    fresh=np.append(True, np.diff(row) != 0))
 
 
-def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> WindowSet:
+def make_windows(series: list[SessionSeries], window: int = WINDOW_TICKS) -> WindowSet:
     """Every complete window of every session (see module doc for what is dropped)."""
     if len({s.node_ids for s in series}) > 1:
         raise SessionError("sessions disagree on their nodes: "
@@ -253,7 +252,7 @@ class DistanceBins:
     edges: np.ndarray  # (n_bins + 1,) metres
 
     @classmethod
-    def fit(cls, y_m: np.ndarray, n_bins: int = DEFAULT_BINS) -> DistanceBins:
+    def fit(cls, y_m: np.ndarray, n_bins: int = N_BINS) -> DistanceBins:
         lo, hi = float(np.min(y_m)), float(np.max(y_m))
         if hi <= lo:  # a robot that never moved: give the bins a nominal 1 cm width
             hi = lo + 0.01 * n_bins

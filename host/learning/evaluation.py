@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from host.learning.dataset import DEFAULT_WINDOW, SessionSeries, fingerprint, make_windows
+from host.core.defaults import WINDOW_TICKS
+from host.learning.dataset import SessionSeries, fingerprint, make_windows
 from host.learning.models import MODELS
 from host.learning.scoring import FoldPrediction, baseline_folds, summarise_folds
 from host.learning.splits import PROTOCOLS, make_splits
@@ -51,7 +52,7 @@ def recipe_config(name: str, series: list[SessionSeries], base: TrainConfig,
                               **over)
     return replace(base, model=name, protocol=protocol, adapt_s=adapt_s,
                    iterations=iterations.get(name, base.iterations),
-                   window=MODEL_WINDOWS.get(name, DEFAULT_WINDOW))
+                   window=MODEL_WINDOWS.get(name, WINDOW_TICKS))
 
 # The paper's Table II (LSTM, its random-split protocol), for the comparison table.
 PAPER_TABLE_II = [("Day 1", 93.94, 8.67), ("Day 2", 92.51, 7.36), ("Day 3", 93.89, 8.12),
@@ -149,9 +150,9 @@ def evaluate(all_series: list[SessionSeries], protocols: list[str], models: list
             fp = fingerprint(series)
             configs = {m: recipe_config(m, series, base, protocol, adapt, iterations)
                        for m in models}
-            windows_used = sorted({DEFAULT_WINDOW} | {c.window for c in configs.values()})
+            windows_used = sorted({WINDOW_TICKS} | {c.window for c in configs.values()})
             for w in windows_used:
-                wanted = baselines if w == DEFAULT_WINDOW else ["constant"]
+                wanted = baselines if w == WINDOW_TICKS else ["constant"]
                 missing = [n for n in wanted
                            if RowKey(label, protocol, n, 0, w, adapt, base.seed, fp) not in have]
                 if missing:

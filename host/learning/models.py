@@ -16,11 +16,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from host.core.defaults import CONTEXT_WINDOW_TICKS, N_BINS, N_NODES, WINDOW_TICKS
 from host.core.errors import InputError, one_line
-
-DEFAULT_WINDOW = 20
-DEFAULT_NODES = 5
-DEFAULT_BINS = 30
 
 
 def xavier_init(module: nn.Module) -> None:
@@ -45,8 +42,8 @@ def relu_mlp(width: int, hidden: tuple[int, ...], n_out: int) -> list[nn.Module]
 class FCN(nn.Module):
     """Fully connected: the flattened window through hidden layers (64, 128) to the bins."""
 
-    def __init__(self, window: int = DEFAULT_WINDOW, n_nodes: int = DEFAULT_NODES,
-                 n_bins: int = DEFAULT_BINS, hidden: tuple[int, ...] = (64, 128)) -> None:
+    def __init__(self, window: int = WINDOW_TICKS, n_nodes: int = N_NODES,
+                 n_bins: int = N_BINS, hidden: tuple[int, ...] = (64, 128)) -> None:
         super().__init__()
         self.net = nn.Sequential(nn.Flatten(), *relu_mlp(window * n_nodes, hidden, n_bins))
         xavier_init(self)
@@ -63,8 +60,8 @@ class CNN(nn.Module):
     since a 5-node-wide image cannot survive unpadded 3 × 3 convolutions.
     """
 
-    def __init__(self, window: int = DEFAULT_WINDOW, n_nodes: int = DEFAULT_NODES,
-                 n_bins: int = DEFAULT_BINS, filters_before_pool: tuple[int, ...] = (8, 16),
+    def __init__(self, window: int = WINDOW_TICKS, n_nodes: int = N_NODES,
+                 n_bins: int = N_BINS, filters_before_pool: tuple[int, ...] = (8, 16),
                  filters_after_pool: tuple[int, ...] = (32, 32, 64), kernel: int = 3,
                  pool: int = 3, pool_stride: int = 2, keep_prob: float = 0.75) -> None:
         super().__init__()
@@ -91,8 +88,8 @@ class CNN(nn.Module):
 class LSTM(nn.Module):
     """Stacked LSTM (64, 128 cells); the last step's state through FC 64 → 32 (ReLU) → bins."""
 
-    def __init__(self, window: int = DEFAULT_WINDOW, n_nodes: int = DEFAULT_NODES,
-                 n_bins: int = DEFAULT_BINS, cells: tuple[int, ...] = (64, 128),
+    def __init__(self, window: int = WINDOW_TICKS, n_nodes: int = N_NODES,
+                 n_bins: int = N_BINS, cells: tuple[int, ...] = (64, 128),
                  hidden: tuple[int, ...] = (64, 32)) -> None:
         super().__init__()
         del window  # any length works; kept in the signature so every model builds alike
@@ -128,8 +125,8 @@ class ContextRidge(nn.Module):
 
     closed_form = True
 
-    def __init__(self, window: int = 400, n_nodes: int = DEFAULT_NODES,
-                 n_bins: int = DEFAULT_BINS, contexts: tuple[int, ...] = (1, 20, 100, 200, 400),
+    def __init__(self, window: int = CONTEXT_WINDOW_TICKS, n_nodes: int = N_NODES,
+                 n_bins: int = N_BINS, contexts: tuple[int, ...] = (1, 20, 100, 200, 400),
                  ridge_grid: tuple[float, ...] = (1.0, 100.0, 1000.0, 10000.0),
                  inner_folds: int = 4, top_k: int = 1,
                  spreads: tuple[int, ...] = (), log_distance: bool = False) -> None:
@@ -276,8 +273,8 @@ class KernelFingerprint(nn.Module):
 
     closed_form = True
 
-    def __init__(self, window: int = 400, n_nodes: int = DEFAULT_NODES,
-                 n_bins: int = DEFAULT_BINS, contexts: tuple[int, ...] = (100, 200, 400),
+    def __init__(self, window: int = CONTEXT_WINDOW_TICKS, n_nodes: int = N_NODES,
+                 n_bins: int = N_BINS, contexts: tuple[int, ...] = (100, 200, 400),
                  neighbours: tuple[int, ...] = (25, 50, 100, 200, 400),
                  alpha: float = 0.01, max_stored: int = 4000, inner_folds: int = 4,
                  n_stored: int = 1, k: int = 1) -> None:
@@ -385,8 +382,8 @@ class Blend(nn.Module):
 
     closed_form = True
 
-    def __init__(self, window: int = 400, n_nodes: int = DEFAULT_NODES,
-                 n_bins: int = DEFAULT_BINS, ridge: dict[str, Any] | None = None,
+    def __init__(self, window: int = CONTEXT_WINDOW_TICKS, n_nodes: int = N_NODES,
+                 n_bins: int = N_BINS, ridge: dict[str, Any] | None = None,
                  fingerprint: dict[str, Any] | None = None,
                  ridge_weight: float = 0.5) -> None:
         super().__init__()

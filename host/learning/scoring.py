@@ -17,8 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from host.core.defaults import N_BINS
 from host.learning.baselines import build_baseline
-from host.learning.dataset import DEFAULT_BINS, DistanceBins, WindowSet
+from host.learning.dataset import DistanceBins, WindowSet
 from host.learning.metrics import WindowErrors, summarise_errors
 from host.learning.splits import Split
 
@@ -55,7 +56,7 @@ def summarise_folds(windows: WindowSet, folds: Sequence[FoldPrediction],
 
 
 def baseline_folds(windows: WindowSet, splits: Sequence[Split], name: str,
-                   n_bins: int = DEFAULT_BINS,
+                   n_bins: int = N_BINS,
                    bins: Sequence[DistanceBins] | None = None) -> list[FoldPrediction]:
     """A baseline (host.learning.baselines, e.g. "constant") fitted on each split's
     training part and predicting its test part. `bins`: the folds' own bins when a

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from host.core.defaults import CONTEXT_WINDOW_TICKS, N_BINS, REFERENCE_SETTLE_S, WINDOW_TICKS
 from host.core.errors import InputError
 from host.core.session import SessionError
 from host.estimation.tracker import (
@@ -37,9 +38,7 @@ from host.learning.calibration import (
     window_nll,
 )
 from host.learning.dataset import (
-    DEFAULT_BINS,
     DEFAULT_KERNEL,
-    DEFAULT_WINDOW,
     DistanceBins,
     Normaliser,
     SessionSeries,
@@ -68,9 +67,8 @@ DEFAULT_CONTEXTS_S = (0.12, 2.4, 12.0, 24.0, 48.0)
 # ... and the fingerprint's: the longer running means only (single readings are noise
 # to a nearest-neighbour distance)
 FINGERPRINT_CONTEXTS_S = (12.0, 24.0, 48.0)
-DEFAULT_SETTLE_S = 60.0
 # Models whose input is not the paper's 20-tick window (see docs/evaluation.md).
-MODEL_WINDOWS = {"ctxridge": 400, "kernelfp": 400, "blend": 400}
+MODEL_WINDOWS = dict.fromkeys(("ctxridge", "kernelfp", "blend"), CONTEXT_WINDOW_TICKS)
 PREDICT_BATCH = 4096
 # A blend's ridge weight, chosen with the tracker's calibration on held-out folds
 BLEND_WEIGHT_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -90,9 +88,9 @@ class TrainConfig:
     clip_norm: float = 10.0
     weight_decay: float = 0.0
     seed: int = 0
-    window: int = DEFAULT_WINDOW  # ticks per window; build_parser picks the model's default
+    window: int = WINDOW_TICKS  # ticks per window; build_parser picks the model's default
     kernel: int = DEFAULT_KERNEL
-    n_bins: int = DEFAULT_BINS
+    n_bins: int = N_BINS
     n_folds: int = 5
     adapt_s: float = 0.0
     loso_groups: int = 0  # loso: 0 = one session per fold, G = sessions dealt into G folds
@@ -144,7 +142,7 @@ class TrainConfig:
                 raise InputError(f"training setting {key}={value!r} is not of type "
                                  f"{want.__name__}", source)
         values = {"window": MODEL_WINDOWS.get(values.get("model", defaults.model),
-                                              DEFAULT_WINDOW), **values}
+                                              WINDOW_TICKS), **values}
         cfg = cls(**{k: float(v) if type(getattr(defaults, k)) is float else v
                      for k, v in values.items()})
         cfg.validate(source)
@@ -187,7 +185,7 @@ def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
                                              "fingerprint": {"contexts": ticks(
                                                  FINGERPRINT_CONTEXTS_S)}},
                 window=max(contexts), adapt_method="target-offset",
-                recipe=DEFAULT_RECIPE, track=True, reference_settle_s=DEFAULT_SETTLE_S,
+                recipe=DEFAULT_RECIPE, track=True, reference_settle_s=REFERENCE_SETTLE_S,
                 iterations=0)
     return TrainConfig(**{**base, **overrides})
 

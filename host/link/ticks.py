@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from host.core.defaults import TICK_S
 from host.core.session import CameraSample, Point, TickTable
 
-DEFAULT_TICK_S = 0.05
 # Camera samples further apart than this are not bridged by interpolation:
 # the tick between them is a ground-truth gap, never a guess.
 DEFAULT_CAMERA_MAX_GAP_S = 0.25
@@ -95,7 +95,7 @@ def interpolate_camera(camera: Sequence[CameraSample], ticks: np.ndarray,
 
 
 def derive_ticks(readings: Sequence[TimedReading], camera: Sequence[CameraSample],
-                 node_ids: Sequence[int], wap: Point, tick_s: float = DEFAULT_TICK_S,
+                 node_ids: Sequence[int], wap: Point, tick_s: float = TICK_S,
                  start_s: float | None = None, end_s: float | None = None) -> TickTable:
     """The tick table of a whole session (readings need not be sorted)."""
     node_ids = tuple(node_ids)

@@ -45,9 +45,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from host.core.defaults import INTERVAL, MAX_AGE_S, STALE_AFTER_S
 from host.core.roles import ROLE_TARGET
 from host.estimation.model_input import zero_columns
-from host.estimation.tracker import DEFAULT_INTERVAL, BinTracker, TrackEstimate, TrackSettings
+from host.estimation.tracker import BinTracker, TrackEstimate, TrackSettings
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel, ModelMetadata
@@ -57,8 +58,6 @@ STATUS_DEGRADED = 1
 STATUS_NONE = 2
 STATUS_NAMES = ("ok", "degraded", "none")
 
-DEFAULT_STALE_AFTER_S = 0.5
-DEFAULT_MAX_AGE_S = 2.0
 
 
 @dataclass
@@ -89,8 +88,8 @@ class TickResult:
 class LiveEstimator:
     """Readings in, `TickResult`s out; targets are learned from the stream."""
 
-    def __init__(self, model: DistanceModel, stale_after_s: float = DEFAULT_STALE_AFTER_S,
-                 max_age_s: float = DEFAULT_MAX_AGE_S, target_ids: Sequence[int] = (),
+    def __init__(self, model: DistanceModel, stale_after_s: float = STALE_AFTER_S,
+                 max_age_s: float = MAX_AGE_S, target_ids: Sequence[int] = (),
                  only_targets: Sequence[int] | None = None, track: bool = True,
                  interval: float | None = None) -> None:
         if not 0 < stale_after_s <= max_age_s:
@@ -362,5 +361,5 @@ def track_settings(meta: ModelMetadata,
         diffusion_m2ps=float(t.get("diffusion_m2ps") or 0.0),
         temperature=float(t.get("temperature") or 1.0),
         output_spread_m=float(t.get("output_spread_m") or 0.0),
-        interval=float(interval or t.get("interval") or DEFAULT_INTERVAL))
+        interval=float(interval or t.get("interval") or INTERVAL))
     return settings, "temperature" in t

@@ -18,12 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from host.core.defaults import MAX_AGE_S, STALE_AFTER_S
 from host.core.session import META_FILE, SessionMeta, read_meta
 from host.link.replay import ReplaySource
 from host.link.source import Source
 from host.runtime.estimator import (
-    DEFAULT_MAX_AGE_S,
-    DEFAULT_STALE_AFTER_S,
     LiveEstimator,
     TickResult,
 )
@@ -119,8 +118,8 @@ def recording_meta(recording: Path) -> tuple[Path, SessionMeta | None]:
 
 
 def replay_recording(model: DistanceModel, recording: Path,
-                     stale_after_s: float = DEFAULT_STALE_AFTER_S,
-                     max_age_s: float = DEFAULT_MAX_AGE_S) -> SourceRun:
+                     stale_after_s: float = STALE_AFTER_S,
+                     max_age_s: float = MAX_AGE_S) -> SourceRun:
     """Replay a recorded session (its raw.bin) as fast as it goes, scored against its
     camera; every target in its session.json is estimated."""
     directory, meta = recording_meta(recording)

@@ -26,12 +26,12 @@ from datetime import datetime, timezone
 
 import numpy as np
 
+from host.core.defaults import INTERVAL
 from host.core.session import SessionMeta
 from host.runtime.estimator import STATUS_NONE, TickResult
 from host.runtime.output import TruthColumns
 
 STATE_STATUS = ("ok", "degraded", "no-estimate")  # indexed by STATUS_OK/DEGRADED/NONE
-INTERVAL_LEVEL = 0.8
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ class RateGate:
 
 
 def central_interval(probabilities: np.ndarray, edges: np.ndarray,
-                     level: float = INTERVAL_LEVEL) -> tuple[np.ndarray, np.ndarray]:
+                     level: float = INTERVAL) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) in metres of the central `level` of each row's bin distribution.
 
     The mass is taken as spread evenly within each bin, so the bounds fall between
@@ -144,7 +144,7 @@ def target_states(result: TickResult, edges: np.ndarray, site: str,
             "distance_m": _r(result.distance_m[row]) if has else None,
             "interval_low_m": _r(low[row]) if has else None,
             "interval_high_m": _r(high[row]) if has else None,
-            "interval_level": INTERVAL_LEVEL if has and method != "bin" else None,
+            "interval_level": INTERVAL if has and method != "bin" else None,
             "interval_method": method if has else None,
             "probability": _r(result.confidence[row]) if has else None,
             "bin": int(result.bin[row]) if has else None,

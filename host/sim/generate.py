@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from host.core.defaults import TICK_S
 from host.core.session import ROLE_REFERENCE as SESSION_REFERENCE
 from host.core.session import ROLE_TARGET as SESSION_TARGET
 from host.core.session import CameraSample, NodeInfo, Point, SessionMeta, TickTable
@@ -39,7 +40,6 @@ from host.sim.radio import (
 from host.sim.scenario import ROLE_REFERENCE, DaySpec, MotionParams, Scenario, ScenarioError
 from host.sim.shadowing import ShadowingField, gudmundson_field, obstacle_loss
 
-TICK_S = 0.05
 MAIN_TARGET_ID = 0
 
 

@@ -15,6 +15,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar, get_type_hints
 
+from host.core.defaults import NODE_SAMPLE_PERIOD_S
 from host.core.errors import WifiDistanceError
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET, ROLES
 
@@ -123,7 +124,7 @@ class RadioParams:
     beacon_interval_s: float = 0.1024  # 100 TU, the 802.11 default
     beacon_miss_prob: float = 0.01
     failure_prob: float = 0.0005  # per beacon: WiFi.RSSI() returns 31
-    sample_period_s: float = 0.05
+    sample_period_s: float = NODE_SAMPLE_PERIOD_S
     latency_s: float = 0.004  # node sample -> CCU receive (ESP-NOW + serial + USB)
     latency_jitter_s: float = 0.0015
     reading_loss_prob: float = 0.002

@@ -57,11 +57,11 @@ from host.core.cli import (
     positive_int,
     run_tool,
 )
+from host.core.defaults import WINDOW_TICKS
 from host.core.errors import InputError, one_line
 from host.core.session import SessionError
 from host.learning.checkpoint import CONFIG_FILE, save_run
 from host.learning.dataset import (
-    DEFAULT_WINDOW,
     SessionSeries,
     WindowSet,
     load_sessions,
@@ -215,7 +215,7 @@ def _train(args: argparse.Namespace) -> int:
                       batch_size=args.batch_size, lr=args.lr,
                       lr_schedule=args.lr_schedule, clip_norm=args.clip_norm,
                       weight_decay=args.weight_decay, seed=args.seed,
-                      window=args.window or MODEL_WINDOWS.get(args.model, DEFAULT_WINDOW),
+                      window=args.window or MODEL_WINDOWS.get(args.model, WINDOW_TICKS),
                       kernel=args.kernel, n_bins=args.bins, n_folds=args.folds,
                       adapt_s=args.adapt_s, loso_groups=args.loso_groups,
                       refit=args.refit, eval_every=args.eval_every, track=args.track,
