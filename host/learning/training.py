@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import signal
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -251,6 +252,7 @@ class ProtocolResult:
     folds: list[FoldResult]
     refitted: FoldResult | None = None  # trained on every window (cfg.refit); no test part
     calibration: dict[str, Any] = field(default_factory=dict)  # for the shipped model
+    timings: dict[str, float] = field(default_factory=dict)  # wall seconds per stage
 
     @property
     def final(self) -> FoldResult:
@@ -728,6 +730,7 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
     finished = {f["fold"]: f for f in (resume or {}).get("finished", [])}
     current = (resume or {}).get("current")
     done: list[FoldResult] = []
+    started = time.monotonic()
     gradient = not getattr(MODELS[cfg.model], "closed_form", False) and cfg.iterations > 0
     bars = FoldBars(cfg.name, cfg.protocol, len(splits), cfg.refit, cfg.iterations, progress)
     if progress and gradient and len(finished) < len(todo):
@@ -748,7 +751,9 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
     folds = done[:len(splits)]
     refitted = done[len(splits)] if cfg.refit else None
     result = ProtocolResult(cfg, windows, folds, refitted)
+    trained = time.monotonic()
     calibrate(result)
+    result.timings = {"fit_s": trained - started, "calibrate_s": time.monotonic() - trained}
     return result
 
 

@@ -13,7 +13,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from host.core.cli import make_parser, run_tool
+from host.core.cli import make_parser, positive_int, run_tool
+from host.release.parallel import available_cores
 from host.release.recipe import DEFAULT_RECIPE, load_recipe
 from host.release.shipped import ReleaseError, build
 
@@ -32,6 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated minutes per training day; None: the recipe's")
     p.add_argument("--heldout-minutes", type=float, default=None,
                    help="minutes of each unseen layout; None: the recipe's")
+    p.add_argument("--jobs", type=positive_int, default=available_cores(),
+                   help="worker processes for the independent steps (simulated sessions, "
+                        "held-out layouts); the same bytes for any number")
     return p
 
 
@@ -48,7 +52,8 @@ def _release(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and value <= 0:
             raise ReleaseError(f"--{name.replace('_', '-')} must be positive, got {value}")
-    card = build(recipe, args.out, args.work, args.minutes, args.heldout_minutes)
+    card = build(recipe, args.out, args.work, args.minutes, args.heldout_minutes,
+                 jobs=args.jobs)
     protocol = recipe.train.protocol
     b, h = card[protocol], card["held_out"]
     print(f"parity: {card['parity']}")
@@ -65,8 +70,11 @@ def _release(args: argparse.Namespace) -> int:
     print(f"bundled demo via SIL + runtime replay: LSTM MAE {d['lstm_mae_cm']:.1f} cm, "
           f"constant {d['constant_mae_cm']:.1f} cm ({d['n']} estimates); bins used: "
           f"{d['bin_spread']}")
-    print(f"wrote {args.out} and {args.work / 'card.json'} in "
-          f"{card['timings']['total_s']:.0f} s")
+    t = card["timings"]
+    print("stages: " + ", ".join(f"{k.removesuffix('_s')} {v:.0f} s" for k, v in t.items()
+                                 if k.endswith("_s") and k != "total_s")
+          + f" ({t['jobs']} jobs)")
+    print(f"wrote {args.out} and {args.work / 'card.json'} in {t['total_s']:.0f} s")
     return 0
 
 

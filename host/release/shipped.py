@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import time
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +38,9 @@ from export.__main__ import export
 from host.core.errors import WifiDistanceError
 from host.learning.checkpoint import save_run
 from host.learning.training import load_windows, run_protocol, set_determinism, summarise
+from host.release.parallel import available_cores, run_jobs
 from host.release.recipe import Recipe, SimSession
+from host.release.stages import StageClock
 from host.runtime.onnx_model import DistanceModel, load_model
 from host.runtime.run_source import replay_recording
 from host.sim.sil_recording import DEMO_RECORDING, simulate_recording, simulate_session
@@ -49,26 +50,34 @@ class ReleaseError(WifiDistanceError, RuntimeError):
     """A step of the release pipeline cannot go on (one-line message)."""
 
 
-def simulate_sessions(data: Path, sessions: list[SimSession]) -> list[Path]:
+def simulate_sessions(data: Path, sessions: list[SimSession], jobs: int = 1) -> list[Path]:
     """The training sessions, written under `data` (which is emptied first: sessions of
-    an older recipe would join training)."""
+    an older recipe would join training), `jobs` at a time."""
     if data.exists():
         shutil.rmtree(data)
-    out = []
-    for s in sessions:
-        simulate_session(data / s.name, s.day, s.minutes, s.seed)
-        out.append(data / s.name)
-    return out
+    run_jobs(_simulate, [(data / s.name, s.day, s.minutes, s.seed) for s in sessions], jobs)
+    return [data / s.name for s in sessions]
 
 
-def train_run(data: Path, recipe: Recipe, run: Path, progress: bool = True) -> dict[str, Any]:
-    """Train the recipe's configuration on `data` into run directory `run`; its metrics."""
+def _simulate(out: Path, day: int, minutes: float, seed: int) -> None:
+    simulate_session(out, day, minutes, seed)  # its files, not its arrays, come back
+
+
+def train_run(data: Path, recipe: Recipe, run: Path, progress: bool = True,
+              clock: StageClock | None = None) -> dict[str, Any]:
+    """Train the recipe's configuration on `data` into run directory `run`; its metrics
+    (the stages' wall times into `clock`)."""
+    clock = clock or StageClock()
     cfg = recipe.train
     set_determinism(cfg.seed, cfg.threads)
-    series, windows = load_windows(data, cfg)
+    with clock("windows_s"):
+        series, windows = load_windows(data, cfg)
     result = run_protocol(windows, cfg, progress)
-    metrics = summarise(result, cfg.seed)
-    save_run(run, result, series, metrics)
+    for name, seconds in result.timings.items():
+        clock.stages[name] = seconds
+    with clock("summary_s"):
+        metrics = summarise(result, cfg.seed)
+        save_run(run, result, series, metrics)
     return metrics
 
 
@@ -100,12 +109,11 @@ def score_replay(model: DistanceModel, recording: Path) -> dict[str, Any]:
                      "(host.runtime.run_source.replay_recording)"}
 
 
-def held_out(model: DistanceModel, work: Path, sessions: list[SimSession]) -> dict[str, Any]:
+def held_out(model: DistanceModel, work: Path, sessions: list[SimSession],
+             jobs: int = 1) -> dict[str, Any]:
     """Unseen layouts through the SIL and the runtime: the "furniture moved" figures."""
-    days = {}
-    for s in sessions:
-        rec = simulate_recording(work / s.name, day=s.day, minutes=s.minutes, seed=s.seed)
-        days[str(s.day)] = score_replay(model, rec)
+    scores = run_jobs(_held_out_day, [(model.path, work / s.name, s) for s in sessions], jobs)
+    days = {str(s.day): score for s, score in zip(sessions, scores, strict=True)}
     n = sum(d["n"] for d in days.values())
     pooled = {key: sum(d[key] * d["n"] for d in days.values()) / n
               for key in ("lstm_mae_cm", "constant_mae_cm")}
@@ -114,21 +122,29 @@ def held_out(model: DistanceModel, work: Path, sessions: list[SimSession]) -> di
             "per_day": days}
 
 
+def _held_out_day(model_path: Path, out: Path, s: SimSession) -> dict[str, Any]:
+    """One unseen layout recorded through the SIL and scored (a worker's job)."""
+    rec = simulate_recording(out, day=s.day, minutes=s.minutes, seed=s.seed)
+    return score_replay(load_model(model_path), rec)
+
+
 def build(recipe: Recipe, out: Path, work: Path, minutes_per_day: float | None = None,
           heldout_minutes: float | None = None, demo: Path = DEMO_RECORDING,
-          progress: bool = True) -> dict[str, Any]:
-    """Run every step; returns the model card (also written to work/card.json)."""
-    timings: dict[str, float] = {}
-    t0 = time.monotonic()
+          progress: bool = True, jobs: int | None = None) -> dict[str, Any]:
+    """Run every step, the independent ones `jobs` at a time (default: one per core);
+    returns the model card (also written to work/card.json), with each stage's wall time
+    under "timings"."""
+    jobs = available_cores() if jobs is None else jobs
+    clock = StageClock()
     data = work / "data"
     sessions = recipe.train_sessions.sessions(minutes_per_day)
-    simulate_sessions(data, sessions)
-    timings["simulate_s"] = time.monotonic() - t0
+    with clock("simulate_s"):
+        simulate_sessions(data, sessions, jobs)
     run = work / "run"
-    t1 = time.monotonic()
-    train_run(data, recipe, run, progress)
-    timings["train_s"] = time.monotonic() - t1
-    parity = export(run, out, data)
+    with clock("train_s"):
+        train_run(data, recipe, run, progress, clock)
+    with clock("export_s"):
+        parity = export(run, out, data)
     model = load_model(out)
     metrics = model.meta.metrics  # the run's metrics + its constant baseline
     card = {
@@ -143,9 +159,11 @@ def build(recipe: Recipe, out: Path, work: Path, minutes_per_day: float | None =
             "constant": metrics["constant_baseline"]},
         "constant_prediction_m": model.meta.constant_prediction_m,
     }
-    card["held_out"] = held_out(model, work, recipe.held_out.sessions(heldout_minutes))
-    card["demo"] = score_replay(model, demo)
-    timings["total_s"] = time.monotonic() - t0
-    card["timings"] = timings
+    with clock("held_out_s"):
+        card["held_out"] = held_out(model, work, recipe.held_out.sessions(heldout_minutes),
+                                    jobs)
+    with clock("demo_s"):
+        card["demo"] = score_replay(model, demo)
+    card["timings"] = {**clock.stages, "total_s": clock.total(), "jobs": jobs}
     (work / "card.json").write_text(json.dumps(card, indent=2) + "\n")
     return card
