@@ -1,16 +1,41 @@
-"""The training benchmark runs and labels a short run as extrapolated (no timing asserted)."""
+"""The training benchmark's iteration table, and the FLOP count it divides by (no timing
+asserted: tests stay fast and deterministic)."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
+import torch
 
 from host.bench.train import main
+from host.learning.models import build_model
+from host.learning.pace import iteration_pace, training_flops
 
 
-def test_short_benchmark_prints_an_extrapolated_table(capsys: pytest.CaptureFixture) -> None:
-    assert main(["--models", "fcn", "--iterations", "2", "--batch-size", "32",
-                 "--threads", "1"]) == 0
+def test_the_iteration_table_names_the_bound(capsys: pytest.CaptureFixture) -> None:
+    assert main(["--parts", "iterations", "--models", "fcn", "--iterations", "2"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[1].split()[:3] == ["model", "iters", "batch"]
-    row = out[2].split()
-    assert row[0] == "fcn" and row[1] == "2" and "extrapolated" in row
+    header = next(line for line in out if line.startswith("architecture"))
+    assert "GFLOP/it" in header and "matmul GFLOP/s" in header and "x bound" in header
+    row = next(line for line in out if line.startswith("fcn (paper)")).split()
+    assert float(row[4]) > 0 and float(row[5]) > 0  # GFLOP per iteration, seconds
+    assert row[-2] in ("yes", "NO")
+
+
+def test_an_lstm_iteration_counts_its_recurrent_products() -> None:
+    # the paper's LSTM (64 + 128 cells) at batch 1024: 2·4H(I+H) per step and layer,
+    # 20 steps, forward and twice that backward, is 14.25 GFLOP before its FC head
+    model = build_model("lstm", window=20, n_nodes=5, n_bins=30)
+    x = np.zeros((1024, 20, 5), np.float32)
+    recurrent = 3 * 1024 * 20 * 2 * 4 * (64 * (5 + 64) + 128 * (64 + 128))
+    flops = training_flops(model, x, 30)
+    assert recurrent < flops < recurrent * 1.01
+
+
+def test_measuring_the_pace_leaves_the_random_stream_alone() -> None:
+    model = build_model("fcn", window=20, n_nodes=5, n_bins=30)
+    torch.manual_seed(3)
+    expected = torch.rand(4)
+    torch.manual_seed(3)
+    pace = iteration_pace(model, np.zeros((64, 20, 5), np.float32), 30, 32, iterations=2)
+    assert torch.equal(torch.rand(4), expected) and pace.seconds > 0 and pace.batch == 32

@@ -1,76 +1,172 @@
-"""Benchmark: wall time to train the paper's configuration (3000 iterations × batch 1024).
+"""Benchmark: what training costs on this machine, and how near its bound it runs.
 
-    python -m host.bench train                      # the full LSTM run (minutes)
-    python -m host.bench train --iterations 200     # shorter, extrapolated to 3000
-    python -m host.bench train --data ../shared/datasets/sankhe2019/31-05_2_sorted.csv
+    python -m host.bench train                       # every part (about 10 minutes)
+    python -m host.bench train --parts iterations    # the iteration table alone (a minute)
+    python -m host.bench train --parts default --data ../shared/datasets/sankhe2019
 
-The time of one iteration does not depend on the RSSI values, so without --data the
-benchmark trains on random windows of the real data's shape (12,000 windows of
-20 ticks × 5 nodes); with --data it trains on the real windows under the paper
-protocol and also prints the test bin accuracy reached. A run shorter than the
-paper's 3000 iterations is scaled up linearly and labelled "extrapolated".
+Parts:
+- iterations: for each network architecture the repository trains (the paper's LSTM,
+  CNN and FCN at host.train's defaults, and the shipped LSTM of 32 + 64 cells at the
+  shipped recipe's batch and thread count), one iteration's time (host.learning.pace,
+  the measurement host.train's estimate is read from), its FLOP count, the same
+  machine's dense-matmul rate at the same thread count in the same run, and the
+  iteration's time over its bound (FLOPs / matmul rate; at most 2 passes);
+- release: `make model`'s pipeline (host.release.shipped.build, the shipped recipe)
+  into a temporary directory, each stage's wall time;
+- default: the default recipe (host.train with no --model) under `blocked` on --data,
+  each stage's wall time.
+
+The load average is printed before and after: on a shared machine the times are that
+minute's, not the machine's.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 import time
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+import torch
 
 from host.core.cli import make_parser
-from host.core.defaults import WINDOW_TICKS
-from host.learning.dataset import WindowSet
-from host.learning.splits import paper_split
-from host.learning.training import TrainConfig, load_windows, set_determinism, train_fold
+from host.learning.dataset import load_sessions, make_windows, prepare_session
+from host.learning.models import build_model
+from host.learning.pace import iteration_pace, training_flops
+from host.learning.training import (
+    TrainConfig,
+    default_config,
+    model_series,
+    run_protocol,
+    set_determinism,
+    summarise,
+)
 
-PAPER_ITERATIONS = 3000
-TARGET_S = 15 * 60  # the product's target for the LSTM on the 2-core CCU
+PARTS = ("iterations", "release", "default")
+BOUND_FACTOR = 2.0  # an iteration within 2x its dense-matmul bound passes
+MATMUL_N = 1024  # the matmul timed: (N x N) @ (N x N), float32
+DEFAULT_DATA = Path("../shared/datasets/sankhe2019")
 
 
-def synthetic_windows(n: int = 12000, window: int = WINDOW_TICKS, nodes: int = 5,
-                      seed: int = 0) -> WindowSet:
-    rng = np.random.default_rng(seed)
-    x = (-60 + 5 * rng.standard_normal((n, window, nodes))).astype(np.float32)
-    y = rng.uniform(0.8, 3.4, n)
-    end = np.arange(n, dtype=np.int64) + window - 1
-    return WindowSet(x, y, end, end * 0.12, np.zeros(n, np.int64), ("synthetic",))
+@dataclass(frozen=True)
+class Architecture:
+    label: str
+    model: str
+    kwargs: dict
+    batch: int
+    threads: int
+
+
+def architectures() -> list[Architecture]:
+    """The networks host.train offers at its defaults, and the shipped recipe's LSTM."""
+    from host.release.recipe import load_recipe
+
+    d = TrainConfig()
+    shipped = load_recipe().train
+    return [Architecture("lstm (paper 64+128)", "lstm", {}, d.batch_size, d.threads),
+            Architecture("cnn (paper)", "cnn", {}, d.batch_size, d.threads),
+            Architecture("fcn (paper)", "fcn", {}, d.batch_size, d.threads),
+            Architecture("lstm (shipped " + "+".join(map(str, shipped.model_kwargs["cells"]))
+                         + ")", "lstm", dict(shipped.model_kwargs), shipped.batch_size,
+                         shipped.threads)]
+
+
+class MatmulClock:
+    """A dense float32 (N x N) @ (N x N), timed once per call; `rate` is the FLOP/s of
+    the median call."""
+
+    def __init__(self) -> None:
+        self.a, self.b = torch.randn(MATMUL_N, MATMUL_N), torch.randn(MATMUL_N, MATMUL_N)
+        self.a @ self.b  # warm-up: the thread pool and the caches
+        self.times: list[float] = []
+
+    def __call__(self) -> None:
+        start = time.perf_counter()
+        self.a @ self.b
+        self.times.append(time.perf_counter() - start)
+
+    @property
+    def rate(self) -> float:
+        return 2 * MATMUL_N**3 / float(np.median(self.times))
+
+
+def iteration_rows(names: list[str] | None, timed: int) -> list[str]:
+    rng = np.random.default_rng(0)
+    out = [f"{'architecture':22} {'batch':>5} {'thr':>3} {'GFLOP/it':>9} {'s/it':>8} "
+           f"{'matmul GFLOP/s':>14} {'bound s':>8} {'x bound':>7} {'ok':>3} "
+           f"{'3000 it':>9}"]
+    for arch in architectures():
+        if names and arch.model not in names:
+            continue
+        torch.set_num_threads(arch.threads)
+        torch.manual_seed(0)
+        model = build_model(arch.model, window=20, n_nodes=5, n_bins=30, **arch.kwargs)
+        x = (-60 + 5 * rng.standard_normal((arch.batch, 20, 5))).astype(np.float32)
+        flops = training_flops(model, x, 30)
+        matmul = MatmulClock()  # at the same thread count, between the timed iterations
+        pace = iteration_pace(model, x, 30, arch.batch, iterations=timed, between=matmul)
+        rate = matmul.rate
+        bound = flops / rate
+        ratio = pace.seconds / bound
+        out.append(f"{arch.label:22} {arch.batch:5d} {arch.threads:3d} {flops / 1e9:9.3f} "
+                   f"{pace.seconds:8.4f} {rate / 1e9:14.1f} {bound:8.4f} {ratio:7.2f} "
+                   f"{'yes' if ratio <= BOUND_FACTOR else 'NO':>3} "
+                   f"{pace.seconds * 3000:8.0f}s")
+    return out
+
+
+def release_rows() -> list[str]:
+    """make model's pipeline in a temporary directory, its stages' wall times."""
+    from host.release.recipe import load_recipe
+    from host.release.shipped import build
+
+    with tempfile.TemporaryDirectory(prefix="bench-release-") as tmp:
+        card = build(load_recipe(), Path(tmp) / "lstm.onnx", Path(tmp) / "work",
+                     progress=False)
+    t = card["timings"]
+    return [f"make model ({t['jobs']} jobs): " + ", ".join(
+        f"{k.removesuffix('_s')} {v:.1f} s" for k, v in t.items() if k.endswith("_s"))]
+
+
+def default_rows(data: Path) -> list[str]:
+    """The default recipe under blocked on `data`, its stages' wall times."""
+    start = time.monotonic()
+    series = [prepare_session(s) for s in load_sessions(data)]
+    cfg = default_config(float(np.median([s.tick_s for s in series])), refit=True)
+    set_determinism(cfg.seed, cfg.threads)
+    windows = make_windows(model_series(series, cfg), cfg.window)
+    loaded = time.monotonic()
+    result = run_protocol(windows, cfg, progress=False)
+    folds = time.monotonic()
+    summarise(result, cfg.seed)
+    done = time.monotonic()
+    t = result.timings
+    return [f"default recipe, blocked, {len(windows)} windows of {data}: windows "
+            f"{loaded - start:.1f} s, fit {t['fit_s']:.1f} s ({len(result.folds)} folds + "
+            f"refit), calibrate {t['calibrate_s']:.1f} s, summary {done - folds:.1f} s, "
+            f"total {done - start:.1f} s"]
 
 
 def main(argv: list[str] | None = None) -> int:
     p = make_parser("host.bench train", __doc__)
-    p.add_argument("--models", nargs="+", default=["lstm"], help="models to time")
-    p.add_argument("--iterations", type=int, default=PAPER_ITERATIONS)
-    p.add_argument("--batch-size", type=int, default=1024)
-    p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--data", help="train on these real windows (session dir or authors' CSV)")
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
+    p.add_argument("--models", nargs="+", default=None,
+                   help="iterations: only these models (lstm, cnn, fcn)")
+    p.add_argument("--iterations", type=int, default=8,
+                   help="iterations: timed iterations per architecture (median)")
+    p.add_argument("--data", type=Path, default=DEFAULT_DATA,
+                   help="default: the sessions the default recipe trains on")
     args = p.parse_args(argv)
-
-    windows = (load_windows(args.data, TrainConfig(window=WINDOW_TICKS, kernel=11))[1]
-               if args.data else synthetic_windows())
-    split = paper_split(windows, seed=0)[0]
-    rows = []
-    for name in args.models:
-        cfg = TrainConfig(model=name, iterations=args.iterations, batch_size=args.batch_size,
-                          threads=args.threads, eval_every=10**9)
-        set_determinism(cfg.seed, cfg.threads)
-        start = time.perf_counter()
-        fold = train_fold(windows, split, cfg)
-        wall = time.perf_counter() - start
-        per_it = wall / args.iterations
-        full = per_it * PAPER_ITERATIONS
-        acc = (float(np.mean(fold.bins.label(windows.y_m[split.test])
-                             == fold.bins.label(fold.y_pred_m))) if args.data else float("nan"))
-        rows.append((name, args.iterations, args.batch_size, args.threads, wall, per_it, full,
-                     args.iterations < PAPER_ITERATIONS, acc))
-
-    print(f"train benchmark ({'real windows: ' + args.data if args.data else 'random windows'},"
-          f" {len(split.train)} training windows, paper protocol)")
-    print(f"{'model':8} {'iters':>6} {'batch':>6} {'thr':>4} {'wall s':>9} {'s/iter':>8} "
-          f"{'3000 iters s':>13} {'how':>13} {'target s':>9} {'ok':>4} {'test acc':>9}")
-    for name, its, bs, thr, wall, per_it, full, extra, acc in rows:
-        how = "extrapolated" if extra else "measured"
-        ok = "yes" if full <= TARGET_S else "NO"
-        acc_s = f"{acc:.1%}" if acc == acc else "-"
-        print(f"{name:8} {its:6d} {bs:6d} {thr:4d} {wall:9.1f} {per_it:8.4f} {full:13.1f} "
-              f"{how:>13} {TARGET_S:9d} {ok:>4} {acc_s:>9}")
+    print(f"train benchmark, {os.cpu_count()} CPUs, load average "
+          f"{os.getloadavg()[0]:.2f} before")
+    if "iterations" in args.parts:
+        print("\n".join(iteration_rows(args.models, max(1, args.iterations))))
+    if "release" in args.parts:
+        print("\n".join(release_rows()))
+    if "default" in args.parts:
+        print("\n".join(default_rows(args.data)) if args.data.exists()
+              else f"default recipe: skipped ({args.data}: no such directory)")
+    print(f"load average {os.getloadavg()[0]:.2f} after")
     return 0

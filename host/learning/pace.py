@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,9 +33,12 @@ class Pace:
 
 def iteration_pace(model: torch.nn.Module, x: np.ndarray, n_bins: int, batch: int,
                    lr: float = 1e-3, iterations: int = PACE_ITERATIONS,
-                   warmup: int = PACE_WARMUP) -> Pace:
+                   warmup: int = PACE_WARMUP,
+                   between: Callable[[], object] | None = None) -> Pace:
     """The median time of one Adam step on cross-entropy (forward, backward, clipping,
-    update) of a copy of `model` on `batch` windows drawn from x (N, W, nodes)."""
+    update) of a copy of `model` on `batch` windows drawn from x (N, W, nodes).
+    `between` runs untimed after each timed step (a benchmark's reference measurement,
+    interleaved so that both see the same minute of a shared machine)."""
     probe = copy.deepcopy(model)
     opt = torch.optim.Adam(probe.parameters(), lr=lr)
     rows = np.resize(np.arange(len(x)), batch)  # x repeated when it holds fewer windows
@@ -52,6 +56,8 @@ def iteration_pace(model: torch.nn.Module, x: np.ndarray, n_bins: int, batch: in
             opt.step()
             if i >= warmup:
                 times.append(time.perf_counter() - start)
+                if between is not None:
+                    between()
     return Pace(float(np.median(times)), iterations, batch)
 
 
@@ -72,3 +78,26 @@ def estimate_line(name: str, pace: Pace, folds: int, iterations: int,
     return (f"{name}: {pace.seconds:.3f} s an iteration here (batch {pace.batch}, median "
             f"of {pace.timed}); {folds} fold(s) x {ceiling}{iterations} iterations: "
             f"{ceiling}{duration(total)}{sooner}")
+
+
+def training_flops(model: torch.nn.Module, x: np.ndarray, n_bins: int) -> float:
+    """Floating-point operations of one training iteration on the windows x: PyTorch's
+    FLOP counter for the matrix products and convolutions it sees, plus the LSTM layers'
+    own products, which it does not (aten.lstm runs them inside one CPU kernel):
+    2·4H(I + H) per window, step and layer forward, and twice that backward."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    probe = copy.deepcopy(model)
+    xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
+    yt = torch.from_numpy(np.arange(len(x)) % n_bins)
+    with torch.random.fork_rng(devices=[]), FlopCounterMode(display=False) as counter:
+        torch.nn.functional.cross_entropy(probe(xt), yt).backward()
+    batch, steps = int(xt.shape[0]), int(xt.shape[1])
+    recurrent = 0
+    for lstm in (m for m in probe.modules() if isinstance(m, torch.nn.LSTM)):
+        size_in, hidden = lstm.input_size, lstm.hidden_size
+        directions = 2 if lstm.bidirectional else 1
+        for layer in range(lstm.num_layers):
+            width = size_in if layer == 0 else hidden * directions
+            recurrent += directions * 2 * 4 * hidden * (width + hidden)
+    return float(counter.get_total_flops() + 3 * recurrent * batch * steps)
