@@ -149,9 +149,11 @@ def _evaluate(args: argparse.Namespace) -> int:
         if args.json:
             args.json.write_text(json.dumps(rows, indent=1) + "\n")
 
+    # patience 0: every model trains its fixed iterations, as the documented tables (and
+    # the paper's protocol) do; host.train stops early by default
     base = TrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
                        seed=args.seed, eval_every=args.eval_every, threads=args.threads,
-                       kernel=args.kernel)
+                       kernel=args.kernel, patience=0)
     rows = existing if args.report_only else evaluate(
         series, args.protocols, args.models, args.baselines, iterations, base, args.adapt_s,
         existing, save, progress=not args.quiet)
