@@ -20,10 +20,10 @@ from typing import Any
 
 from host.learning.baselines import ConstantMean
 from host.learning.checkpoint import METRICS_FILE
+from host.learning.config import TrainConfig
 from host.learning.dataset import SessionSeries, make_windows
 from host.learning.scoring import baseline_folds, summarise_folds
 from host.learning.splits import make_splits
-from host.learning.training import TrainConfig
 
 
 @dataclass(frozen=True)

@@ -113,8 +113,9 @@ def test_evaluate_default_rows_carry_coverage_and_ece(data_dir: Path, tmp_path: 
 def test_target_offset_adaptation_finds_the_new_sessions_db_offset(tmp_path: Path) -> None:
     from dataclasses import replace as dc_replace
 
+    from host.learning.config import TrainConfig
     from host.learning.dataset import load_sessions, make_windows, prepare_session
-    from host.learning.training import TrainConfig, run_protocol
+    from host.learning.protocol import run_protocol
 
     for k in range(2):
         write_synthetic_session(tmp_path / f"day{k}", n_ticks=3000, seed=k)
@@ -140,8 +141,9 @@ def test_target_offset_is_used_only_where_it_helped_inside_the_training_sessions
         tmp_path: Path) -> None:
     from dataclasses import replace as dc_replace
 
+    from host.learning.adaptation import target_offset_check
+    from host.learning.config import TrainConfig
     from host.learning.dataset import load_sessions, make_windows, prepare_session
-    from host.learning.training import TrainConfig, target_offset_check
 
     for k in range(3):
         write_synthetic_session(tmp_path / f"day{k}", n_ticks=2500, seed=k)

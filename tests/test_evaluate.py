@@ -56,9 +56,10 @@ def test_the_constant_row_and_a_models_own_constant_are_one_score_over_the_same_
         data_dir: Path) -> None:
     """host.train's "constant" beside a model and host.evaluate's constant row come from
     the one fold-scoring function on the same folds, so they are the same numbers."""
+    from host.learning.config import TrainConfig
     from host.learning.dataset import load_sessions, make_windows, prepare_session
     from host.learning.evaluation import RowKey, baseline_rows, model_key
-    from host.learning.training import TrainConfig, run_protocol, summarise
+    from host.learning.protocol import run_protocol, summarise
 
     series = [prepare_session(s) for s in load_sessions(data_dir / "day0")]
     cfg = TrainConfig(model="fcn", protocol="blocked", iterations=2, batch_size=32, threads=1)

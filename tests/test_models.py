@@ -7,7 +7,9 @@ import pytest
 import torch
 
 from host.core.errors import InputError
-from host.learning.models import CNN, FCN, LSTM, Blend, ContextRidge, build_model
+from host.learning.closed_form import ContextRidge
+from host.learning.models import MODELS, build_model, capabilities
+from host.learning.networks import CNN, FCN, LSTM
 
 
 @pytest.mark.parametrize("name", ["fcn", "cnn", "lstm"])
@@ -78,12 +80,28 @@ def test_blend_mixes_its_components_at_the_weight_chosen_and_keeps_it() -> None:
     x = torch.randn(4, 20, 5)
     for w in (0.0, 0.25, 1.0):
         m = build_model("blend", ridge_weight=w, **kw)
-        want = Blend.mix(torch.softmax(m.ridge(x), 1).detach().numpy(),
-                         torch.softmax(m.fingerprint(x), 1).detach().numpy(), w)
+        want = m.mix(torch.softmax(m.ridge(x), 1).detach().numpy(),
+                     torch.softmax(m.fingerprint(x), 1).detach().numpy(), w)
         assert np.allclose(torch.exp(m(x)).detach().numpy(), want, atol=1e-6)
     m = build_model("blend", **kw)
     assert m.ridge_weight == 0.5 and m.build_kwargs["ridge_weight"] == 0.5
-    m.set_ridge_weight(0.75)
+    m.set_mixing_weight(0.75)
     assert m.build_kwargs["ridge_weight"] == 0.75  # a checkpoint rebuilds the chosen mix
     with pytest.raises(InputError):
         build_model("blend", ridge_weight=1.5, **kw)
+
+
+def test_every_model_declares_what_it_can_do() -> None:
+    # the closed-form models are fitted in one solve; only the blend is a mixture
+    assert {n for n in MODELS if capabilities(n).closed_form} == {"ctxridge", "kernelfp", "blend"}
+    assert {n for n in MODELS if capabilities(n).mixture} == {"blend"}
+    lstm = build_model("lstm")
+    assert lstm.components() == ()
+    with pytest.raises(NotImplementedError, match="gradient"):
+        lstm.fit_closed_form(torch.zeros(2, 20, 5), np.zeros(2), np.zeros(30))
+    with pytest.raises(NotImplementedError, match="not a mixture"):
+        lstm.set_mixing_weight(0.5)
+    blend = build_model("blend", window=20, ridge={"contexts": [1, 20]},
+                        fingerprint={"contexts": [20]})
+    assert [type(c).__name__ for c in blend.components()] == ["ContextRidge",
+                                                             "KernelFingerprint"]

@@ -317,7 +317,8 @@ def test_metrics_carry_coverage_and_ece_with_intervals_only_when_stated() -> Non
 
 def test_the_box_and_the_composing_walk_are_settings() -> None:
     from host.core.errors import InputError
-    from host.learning.training import TrainConfig, _motion_metadata, track_motion
+    from host.learning.config import TrainConfig
+    from host.learning.motion import motion_metadata, track_motion
     from host.runtime.estimator import track_settings
 
     box = TrainConfig.from_dict({"motion_prior": "box", "max_speed_mps": 0.2, "track": True})
@@ -335,10 +336,10 @@ def test_the_box_and_the_composing_walk_are_settings() -> None:
     motion = track_motion(composing, None, None)
     assert motion.walk_m2ps == 0.004 and motion.diffusion_m2ps == 0.0
     # its metadata: the walk the filter runs, the measured q and the looseness chosen
-    assert _motion_metadata(motion, 4.0) == {"max_speed_mps": 0.1, "walk_m2ps": 0.016,
+    assert motion_metadata(motion, 4.0) == {"max_speed_mps": 0.1, "walk_m2ps": 0.016,
                                              "walk_measured_m2ps": 0.004,
                                              "walk_looseness": 4.0,
                                              "walk_jump_rate_ps": motion.jump_rate_ps}
-    stored = _motion_metadata(replace(motion, jump_rate_ps=0.03), 4.0)
+    stored = motion_metadata(replace(motion, jump_rate_ps=0.03), 4.0)
     read, _ = track_settings(SimpleNamespace(tracking=stored))  # what track_settings reads
     assert read.walk_m2ps == 0.016 and read.jump_rate_ps == 0.03

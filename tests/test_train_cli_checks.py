@@ -15,7 +15,10 @@ import pytest
 import torch
 from test_dataset import write_synthetic_session
 
-from host.learning.training import TrainConfig, TrainingInterrupted, load_windows, run_protocol
+from host.learning.config import TrainConfig
+from host.learning.preparation import load_windows
+from host.learning.protocol import run_protocol
+from host.learning.training import TrainingInterrupted
 from host.train.__main__ import RESUME_FILE, main
 
 
@@ -101,7 +104,7 @@ def test_an_interrupted_and_resumed_run_equals_an_uninterrupted_one(data: Path) 
     # Ctrl-C arrives (as SIGINT, to this process's main thread) during the second fold
     import host.learning.training as training
 
-    real = training._eval_point
+    real = training.eval_point
     calls = {"n": 0}
 
     def eval_point(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
@@ -110,12 +113,12 @@ def test_an_interrupted_and_resumed_run_equals_an_uninterrupted_one(data: Path) 
             os.kill(os.getpid(), signal.SIGINT)
         return real(*args, **kwargs)
 
-    training._eval_point = eval_point
+    training.eval_point = eval_point
     try:
         with pytest.raises(TrainingInterrupted) as info:
             run_protocol(windows, _cfg(), progress=False, catch_interrupt=True)
     finally:
-        training._eval_point = real
+        training.eval_point = real
     stopped = info.value
     assert len(stopped.folds) == 1 and stopped.state["iteration"] == 150
     resumed = run_protocol(windows, _cfg(), progress=False, resume=stopped.resume_state())

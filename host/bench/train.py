@@ -19,9 +19,11 @@ import numpy as np
 
 from host.core.cli import make_parser
 from host.core.defaults import WINDOW_TICKS
+from host.learning.config import TrainConfig
 from host.learning.dataset import WindowSet
+from host.learning.preparation import load_windows
 from host.learning.splits import paper_split
-from host.learning.training import TrainConfig, load_windows, set_determinism, train_fold
+from host.learning.training import set_determinism, train_fold
 
 PAPER_ITERATIONS = 3000
 TARGET_S = 15 * 60  # the product's target for the LSTM on the 2-core CCU

@@ -3,7 +3,7 @@
     python -m host.evaluate --data ../shared/datasets/sankhe2019 --out report.md --json r.json
 
 For each session (paper, blocked) or the set of sessions (loso), each model is trained
-with host.learning.training's code on each split and each baseline is fitted on the same splits.
+with host.learning.protocol's code on each split and each baseline is fitted on the same splits.
 Every row names its protocol, and the constant training-mean baseline scored on the
 same test windows stands next to every figure. Results accumulate in --json: a row
 already there (same session, protocol, model, iterations, window, adaptation, seed and
@@ -37,6 +37,7 @@ from host.core.cli import (
 )
 from host.core.errors import InputError
 from host.learning.baselines import BASELINES
+from host.learning.config import TrainConfig
 from host.learning.dataset import DEFAULT_KERNEL, load_sessions, prepare_session
 from host.learning.evaluation import (
     RECIPES,
@@ -47,7 +48,7 @@ from host.learning.evaluation import (
 )
 from host.learning.models import MODELS
 from host.learning.splits import PROTOCOLS
-from host.learning.training import TrainConfig, set_determinism
+from host.learning.training import set_determinism
 
 TOOL = "host.evaluate"
 

@@ -27,7 +27,7 @@ import torch
 from host.core.errors import InputError, one_line, read_json_file
 from host.learning.dataset import SessionSeries, fingerprint
 from host.learning.models import build_model
-from host.learning.training import ProtocolResult
+from host.learning.results import ProtocolResult
 
 CHECKPOINT_FILE = "checkpoint.json"
 WEIGHTS_FILE = "weights.safetensors"

@@ -11,19 +11,13 @@ from typing import Any
 import numpy as np
 
 from host.core.defaults import WINDOW_TICKS
+from host.learning.config import DEFAULT_RECIPE, MODEL_WINDOWS, TrainConfig, default_config
 from host.learning.dataset import SessionSeries, fingerprint, make_windows
 from host.learning.models import MODELS
+from host.learning.preparation import model_series
+from host.learning.protocol import run_protocol, summarise
 from host.learning.scoring import FoldPrediction, baseline_folds, summarise_folds
 from host.learning.splits import PROTOCOLS, make_splits
-from host.learning.training import (
-    DEFAULT_RECIPE,
-    MODEL_WINDOWS,
-    TrainConfig,
-    default_config,
-    model_series,
-    run_protocol,
-    summarise,
-)
 
 # Recipes host.evaluate knows besides the bare models: the default one, and the same
 # without its reference-level preprocessing (the "with and without" of the references).

@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 if TYPE_CHECKING:
-    from host.learning.training import ProtocolResult
+    from host.learning.results import ProtocolResult
 
 
 def _save(fig: plt.Figure, path: Path) -> None:

@@ -3,7 +3,7 @@
 A fold's predictions for its test windows are scored with the distance bins fitted
 on that fold's training part, the folds' per-window errors are pooled and put in
 (session, time) order (the block bootstrap needs time order), and the pooled errors
-are summarised. `host.learning.training` scores its folds' models this way,
+are summarised. `host.learning.protocol` scores its folds' models this way,
 `host.learning.evaluation` its baselines, and export's constant baseline is either
 the run's own stored figure or, for a run that has none, computed here too: so the
 model and the constant are always scored by this one function over the same folds.

@@ -34,7 +34,7 @@ class Split:
     test: np.ndarray
     description: str = ""
     # loso: the held-out sessions' first adapt_s seconds (also in `train`), so a recipe
-    # can adapt on them some other way than retraining (an offset, training.py)
+    # can adapt on them some other way than retraining (an offset, host.learning.adaptation)
     adapt: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 

@@ -2,7 +2,7 @@
 
 `models/recipes/shipped.json` is the one for models/lstm.onnx (`make model`). It holds
 the simulated sessions the model trains on (layouts, sessions per layout, minutes,
-seeds), the training configuration (host.learning.training.TrainConfig, the same keys
+seeds), the training configuration (host.learning.config.TrainConfig, the same keys
 as a run's config.json) and the unseen layouts it is scored on afterwards. Unknown
 keys and values of the wrong type are errors naming the file, so a typo cannot fall
 back to a default.
@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from host.core.errors import InputError, read_json_file
-from host.learning.training import TrainConfig
+from host.learning.config import TrainConfig
 
 DEFAULT_RECIPE = Path("models/recipes/shipped.json")
 

@@ -7,7 +7,7 @@ Everything comes from what the repository can produce itself, as the recipe
    same room), four sessions each with their own seeds, so the network sees many
    layouts and, per layout, several session-level radio drifts instead of learning one
    session's RSSI levels;
-2. training under the recipe's TrainConfig (host.learning.training.run_protocol, then
+2. training under the recipe's TrainConfig (host.learning.recipe.train_recipe: run_protocol, then
    host.learning.checkpoint.save_run): for the shipped model `loso` with four groups,
    each fold holding out one session of every layout, so the pooled test folds are the
    honest "new session in a known room" figure, then the same recipe refitted on every
@@ -37,8 +37,7 @@ import numpy as np
 
 from export.__main__ import export
 from host.core.errors import WifiDistanceError
-from host.learning.checkpoint import save_run
-from host.learning.training import load_windows, run_protocol, set_determinism, summarise
+from host.learning.recipe import train_recipe
 from host.release.recipe import Recipe, SimSession
 from host.runtime.onnx_model import DistanceModel, load_model
 from host.runtime.run_source import replay_recording
@@ -63,13 +62,7 @@ def simulate_sessions(data: Path, sessions: list[SimSession]) -> list[Path]:
 
 def train_run(data: Path, recipe: Recipe, run: Path, progress: bool = True) -> dict[str, Any]:
     """Train the recipe's configuration on `data` into run directory `run`; its metrics."""
-    cfg = recipe.train
-    set_determinism(cfg.seed, cfg.threads)
-    series, windows = load_windows(data, cfg)
-    result = run_protocol(windows, cfg, progress)
-    metrics = summarise(result, cfg.seed)
-    save_run(run, result, series, metrics)
-    return metrics
+    return train_recipe(data, recipe.train, run, progress=progress).metrics
 
 
 def bin_spread(bins: np.ndarray, n_classes: int) -> dict[str, Any]:

@@ -3,7 +3,7 @@
     python -m host.train --data DIR --model lstm --protocol paper --out runs/lstm
     python -m host.train --data DIR --out runs/default     # the default recipe
 
-With no --model, the default recipe is trained (training.default_config; see
+With no --model, the default recipe is trained (host.learning.config.default_config; see
 docs/evaluation.md): ContextRidge on running means over 0.12 to 48 s, every link
 relative to the references' level over the first 60 s, the forward filter on top,
 its temperatures fitted on the protocol's held-out folds and stored with the model,
@@ -59,30 +59,21 @@ from host.core.cli import (
 )
 from host.core.defaults import WINDOW_TICKS
 from host.core.errors import InputError, one_line
-from host.core.session import SessionError
-from host.learning.checkpoint import CONFIG_FILE, save_run
-from host.learning.dataset import (
-    SessionSeries,
-    WindowSet,
-    load_sessions,
-    make_windows,
-    prepare_session,
-)
-from host.learning.models import MODELS, build_model
-from host.learning.splits import PROTOCOLS
-from host.learning.training import (
+from host.estimation.tracker import MOTION_PRIORS
+from host.learning.checkpoint import CONFIG_FILE
+from host.learning.config import (
     DEFAULT_RECIPE,
     LR_SCHEDULES,
     MODEL_WINDOWS,
-    MOTION_PRIORS,
     TrainConfig,
-    TrainingInterrupted,
     default_config,
-    model_series,
-    run_protocol,
-    set_determinism,
-    summarise,
 )
+from host.learning.dataset import SessionSeries, WindowSet
+from host.learning.models import MODELS, build_model
+from host.learning.preparation import load_series
+from host.learning.recipe import train_recipe
+from host.learning.splits import PROTOCOLS
+from host.learning.training import TrainingInterrupted
 
 TOOL = "host.train"
 TICK_TOLERANCE = 0.05  # relative: tick intervals closer than this are the same kind
@@ -232,7 +223,7 @@ def _train_default(args: argparse.Namespace) -> int:
     if args.set:
         raise InputError("--set sets a model's arguments: give --model MODEL with it (the "
                          "default recipe has its own)")
-    series = [prepare_session(s, args.kernel) for s in load_sessions(args.data)]
+    series = load_series(args.data, TrainConfig(kernel=args.kernel))
     tick = float(np.median([s.tick_s for s in series]))
     cfg = default_config(tick, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
                          n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
@@ -249,20 +240,16 @@ def _run(args: argparse.Namespace, cfg: TrainConfig) -> int:
     if not args.resume and (args.out / RESUME_FILE).is_file():
         raise InputError("holds an interrupted run: pass --resume to continue it, or "
                          "another --out", args.out)
-    set_determinism(cfg.seed, cfg.threads)
-    series = [prepare_session(s, cfg.kernel) for s in load_sessions(args.data)]
+
+    def report(series: list[SessionSeries], windows: WindowSet | None) -> None:
+        report_sessions(series, windows, cfg.window, args.mix_tick_intervals or windows is None)
+
     try:
-        windows = make_windows(model_series(series, cfg), cfg.window)
-    except SessionError:
-        report_sessions(series, None, cfg.window, True)  # why each one gave nothing
-        raise
-    report_sessions(series, windows, cfg.window, args.mix_tick_intervals)
-    try:
-        result = run_protocol(windows, cfg, resume=resume, catch_interrupt=True)
+        run = train_recipe(args.data, cfg, args.out, plots=not args.no_plots, report=report,
+                           resume=resume, catch_interrupt=True)
     except TrainingInterrupted as exc:
         return _save_interrupted(args.out, cfg, exc)
-    metrics = summarise(result, cfg.seed)
-    save_run(args.out, result, series, metrics, plots=not args.no_plots)
+    metrics = run.metrics
     (args.out / RESUME_FILE).unlink(missing_ok=True)
     print(summary_line(cfg.name, cfg.protocol, metrics["overall"], metrics["constant"])
           + f"  -> {args.out}")

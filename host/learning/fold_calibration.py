@@ -1,0 +1,86 @@
+"""The calibration of a protocol's folds: each fold's stated interval and probability
+fitted on the other folds' held-out windows, and the values shipped with the model."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from host.estimation.tracker import TrackSettings, posterior_summary, stated_summary
+from host.learning.calibration import (
+    FoldEvidence,
+    choose_tracking,
+    cross_fit,
+    temper,
+    window_nll,
+)
+from host.learning.motion import motion_metadata, track_motion
+from host.learning.results import ProtocolResult
+
+# A blend's ridge weight, chosen with the tracker's calibration on held-out folds
+BLEND_WEIGHT_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+def calibrate(result: ProtocolResult) -> None:
+    """Fit the calibration on held-out folds (cross-fitted per fold) and fill each fold's
+    stated interval and probability. Untracked: a window temperature. With cfg.track the
+    estimate becomes the tracked one, and the evidence temperature, the output blur, for
+    a composing walk its looseness and, for a blend, its mixing weight are chosen
+    together on the filter's held-out output
+    (host.learning.calibration.choose_tracking)."""
+    cfg, ws = result.config, result.windows
+    usable = [f for f in result.folds if f.probabilities is not None and len(f.split.test)]
+    if not usable:
+        return
+    evidence = [FoldEvidence(f.probabilities, ws.y_m[f.split.test], ws.t_s[f.split.test],
+                             ws.session[f.split.test], f.bins.edges) for f in usable]
+    window_t, shipped_t = cross_fit([window_nll(e) for e in evidence])
+    shipped_out, shipped_weight, shipped_loose = 0.0, None, 1.0
+    if cfg.track:
+        blended = all(f.components is not None for f in usable)
+        weights = BLEND_WEIGHT_GRID if blended else (None,)
+        options = [[e if w is None else replace(e, probabilities=f.model.mix(
+            *f.components, w)) for w in weights] for f, e in zip(usable, evidence, strict=True)]
+        motions = [track_motion(cfg, ws, f.split.train) for f in usable]
+        choices, shipped, posts = choose_tracking(options, motions, cfg.interval)
+        shipped_t, shipped_out = shipped.temperature, shipped.spread_bins
+        shipped_weight, shipped_loose = weights[shipped.weight], shipped.looseness
+    for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):
+        if cfg.track:
+            ch = choices[k]
+            f.temperature, f.blend_weight = ch.temperature, weights[ch.weight]
+            f.walk_looseness = ch.looseness
+            f.probabilities = options[k][ch.weight].probabilities
+            if f.blend_weight is not None:
+                f.model.set_mixing_weight(f.blend_weight)
+                if cfg.adapt_method != "offset" or not len(f.split.adapt):
+                    # the unfiltered arg-max of the same mixture (metrics_untracked)
+                    f.raw_pred_m = f.bins.centre(f.probabilities.argmax(axis=1))
+            f.output_spread_m = ch.spread_bins * f.bins.width_m
+            s = stated_summary(posts[k], e.edges_m,
+                               TrackSettings(output_spread_m=f.output_spread_m,
+                                             interval=cfg.interval))
+            f.y_pred_m, f.confidence = s.distance_m, s.probability
+        else:
+            f.temperature = window_t[k]
+            p = temper(e.probabilities, window_t[k])
+            s = posterior_summary(p, e.edges_m, cfg.interval)
+            f.confidence = p[np.arange(len(p)), f.bins.label(f.y_pred_m)]
+        f.lo_m, f.hi_m = s.lo_m, s.hi_m
+    if shipped_weight is not None and result.final.model.capabilities.mixture:
+        result.final.model.set_mixing_weight(shipped_weight)
+    result.calibration = {
+        "interval": cfg.interval,
+        "temperature": shipped_t,  # the filter's evidence T when tracked
+        "output_spread_m": shipped_out * result.final.bins.width_m,
+        **motion_metadata(track_motion(cfg, ws, result.final.split.train), shipped_loose),
+        "tracked": cfg.track,
+        "fitted_on": f"held-out windows of {len(usable)} {cfg.protocol} fold(s), "
+                     f"{sum(len(e.y_m) for e in evidence)} windows",
+        "reference_settle_s": cfg.reference_settle_s,
+        "running_centre": cfg.running_centre,
+        "zero_references": cfg.zero_references,
+    }
+    if shipped_weight is not None:
+        result.calibration["blend_ridge_weight"] = shipped_weight
