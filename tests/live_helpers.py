@@ -169,7 +169,7 @@ class Tool:
 class Browser:
     """Headless Chromium with one page, driven over the DevTools protocol."""
 
-    def __init__(self, width: int = 1050, height: int = 1000) -> None:
+    def __init__(self, width: int = 1050, height: int = 1000, *extra: str) -> None:
         assert CHROMIUM is not None
         # Chromium's helper processes can still write the profile as it exits.
         self._profile = tempfile.TemporaryDirectory(prefix="chromium-",
@@ -178,7 +178,7 @@ class Browser:
             [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
              "--disable-dev-shm-usage", "--remote-debugging-port=0",
              f"--user-data-dir={self._profile.name}", f"--window-size={width},{height}",
-             "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+             *extra, "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         assert self.proc.stderr is not None
         browser_ws = None
         deadline = time.monotonic() + 60

@@ -45,7 +45,7 @@ class _ViewOutput(WebSink):
 
     def summary(self) -> str:
         return (f"web view {self.view.url}: {self.view.dropped} messages dropped for slow "
-                "browsers")
+                f"browsers, {self.view.refused} requests refused (another Host or Origin)")
 
     def close(self) -> None:
         super().close()

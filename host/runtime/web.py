@@ -6,6 +6,11 @@ GET /state.json  everything the page knows now (sites, layouts, latest states)
 GET /ws          a websocket: first {"type": "snapshot", "sites": ...}, then one
                  message per change: {"type": "state" | "layout" | "availability", ...}
 
+Every request passes `HostGuard` first: its `Host` must name a loopback address or the
+host the view was bound to (a DNS-rebinding page sends its own name), and an `Origin`,
+when a browser sends one, must be the view itself (another site's page opening the
+websocket sends its own); anything else is a 403, counted.
+
 `LiveView` is fed from any thread (host.infer's tick thread, host.dashboard's MQTT
 thread) with `update_state`, `update_layout` and `update_availability`; each only
 schedules the change on the server's event loop and returns. A slow browser gets
@@ -15,13 +20,16 @@ its messages dropped (a bounded queue per client), never the caller delayed.
 from __future__ import annotations
 
 import asyncio
+import ipaddress
 import json
+import socket
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 import numpy as np
 from aiohttp import WSMsgType, web
@@ -54,6 +62,79 @@ def parse_listen(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
     return host, number
 
 
+LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
+WILDCARD_HOSTS = frozenset({"", "0.0.0.0", "::"})
+
+
+def url_host(host: str) -> str:
+    """A host as it goes into a URL: an IPv6 address in brackets."""
+    return f"[{host}]" if ":" in host else host
+
+
+def _is_ip(name: str) -> bool:
+    try:
+        ipaddress.ip_address(name)
+    except ValueError:
+        return False
+    return True
+
+
+class HostGuard:
+    """Which Host and Origin headers the view answers.
+
+    Names: the loopback ones and the host it was bound to. Bound to every interface,
+    also this machine's host name and any address literal (a rebinding page can only
+    send a name it owns, never a bare address)."""
+
+    def __init__(self, bind_host: str) -> None:
+        bind = bind_host.strip("[]").lower()
+        self.wildcard = bind in WILDCARD_HOSTS
+        names = set(LOOPBACK_NAMES)
+        if self.wildcard:
+            names.add(socket.gethostname().lower())
+        else:
+            names.add(bind)
+        self.names = frozenset(names)
+
+    @staticmethod
+    def _split(authority: str) -> tuple[str, int | None] | None:
+        try:
+            parts = urlsplit("//" + authority)
+            name, port = parts.hostname, parts.port
+        except ValueError:
+            return None
+        if name is None or parts.path or parts.query or parts.username is not None:
+            return None
+        return name.rstrip("."), port
+
+    def host_allowed(self, host_header: str | None) -> bool:
+        split = self._split(host_header or "")
+        if split is None:
+            return False
+        name = split[0]
+        return name in self.names or (self.wildcard and _is_ip(name))
+
+    def origin_allowed(self, origin: str | None, host_header: str | None) -> bool:
+        """No Origin (not a browser's cross-site request) or the view's own origin."""
+        if origin is None:
+            return True
+        parts = urlsplit(origin)
+        if parts.scheme != "http" or not parts.netloc:
+            return False  # the view serves plain HTTP; "null" (sandboxed, file://) too
+        mine, theirs = self._split(host_header or ""), self._split(parts.netloc)
+        if mine is None or theirs is None:
+            return False
+        return (theirs[0], theirs[1] or 80) == (mine[0], mine[1] or 80)
+
+    def refusal(self, request: web.Request) -> str | None:
+        host = request.headers.get("Host")
+        if not self.host_allowed(host):
+            return f"Host {host!r} is not this view's"
+        if not self.origin_allowed(request.headers.get("Origin"), host):
+            return f"Origin {request.headers.get('Origin')!r} is not this view's"
+        return None
+
+
 class LiveView:
     """What the page shows, held on the server's loop, plus the server itself."""
 
@@ -69,12 +150,14 @@ class LiveView:
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self.dropped = 0
+        self.refused = 0  # requests answered 403 by the HostGuard
+        self.guard = HostGuard(host)
         self._history: dict[str, deque[tuple[float, dict[str, Any]]]] = {}
 
     @property
     def url(self) -> str:
-        host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
-        return f"http://{host}:{self.port}/"
+        host = {"": "127.0.0.1", "0.0.0.0": "127.0.0.1", "::": "::1"}.get(self.host, self.host)
+        return f"http://{url_host(host)}:{self.port}/"
 
     # --- lifecycle ----------------------------------------------------------------------
 
@@ -83,9 +166,9 @@ class LiveView:
         self._thread = threading.Thread(target=self._serve, name="web-view", daemon=True)
         self._thread.start()
         if not self._ready.wait(timeout):
-            raise WebError(f"--web {self.host}:{self.port}: server did not start")
+            raise WebError(f"--web {url_host(self.host)}:{self.port}: server did not start")
         if self._error is not None:
-            raise WebError(f"--web {self.host}:{self.port}: {self._error}")
+            raise WebError(f"--web {url_host(self.host)}:{self.port}: {self._error}")
 
     def _serve(self) -> None:
         loop = asyncio.new_event_loop()
@@ -103,7 +186,7 @@ class LiveView:
         loop.close()
 
     async def _start_site(self) -> None:
-        app = web.Application()
+        app = web.Application(middlewares=[self._guarded])
         app.router.add_get("/", self._index)
         app.router.add_get("/state.json", self._state_json)
         app.router.add_get("/ws", self._websocket)
@@ -115,6 +198,14 @@ class LiveView:
         server = site._server  # the bound socket tells the port chosen for port 0
         if server is not None and server.sockets:
             self.port = server.sockets[0].getsockname()[1]
+
+    @web.middleware
+    async def _guarded(self, request: web.Request, handler: Callable[..., Any]) -> Any:
+        reason = self.guard.refusal(request)
+        if reason is not None:
+            self.refused += 1
+            return web.Response(status=403, text=f"forbidden: {reason}\n")
+        return await handler(request)
 
     async def _shutdown(self) -> None:
         for q in list(self._clients):
