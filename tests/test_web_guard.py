@@ -176,3 +176,41 @@ def test_chromium_from_another_origin_or_a_rebinding_name_gets_nothing(
         assert page.startswith("forbidden: Host 'rebind.test:")
     finally:
         browser.close()
+
+
+HOSTILE_KEYS = ["__proto__", "constructor", "toString", "hasOwnProperty"]
+
+
+@needs_chromium
+def test_keys_from_mqtt_never_reach_a_prototype_on_the_page() -> None:
+    """Sites, targets and node ids named like Object.prototype's members: each is shown as
+    a site or row of its own, and no object on the page gains a property."""
+    view = LiveView("127.0.0.1", 0)
+    view.start()
+    browser = Browser()
+    try:
+        for key in HOSTILE_KEYS:
+            view.update_layout(key, {"wap": {"x_m": 0, "y_m": 0}, "polluted": key,
+                                     "nodes": [{"id": key, "x_m": 1, "y_m": 1}]})
+            view.update_availability(key, "online")
+            view.update_state(key, {**SECRET_STATE, "target": key, "polluted": key,
+                                    "rssi_dbm": {key: -50.0, "1": -60.0},
+                                    "node_ages_s": {key: 0.1}})
+        done = threading.Event()
+        view._call(done.set)
+        assert done.wait(10)
+        browser.open(view.url)
+        shown = wait_for(lambda: (n := browser.eval(
+            "[...document.querySelectorAll('section.site')].map(s => s.dataset.site)"))
+            and len(n) == len(HOSTILE_KEYS) and n, 30, "every hostile site on the page")
+        assert sorted(shown) == sorted(HOSTILE_KEYS)
+        rows = browser.eval("[...document.querySelectorAll('tr[data-target]')].map("
+                            "r => r.dataset.site + '/' + r.dataset.target)")
+        assert sorted(rows) == sorted(f"{k}/{k}" for k in HOSTILE_KEYS)
+        clean = browser.eval("({}).polluted === undefined && ({}).layout === undefined && "
+                             "({}).targets === undefined && typeof ({}).toString === 'function'"
+                             " && Object.getPrototypeOf({}) === Object.prototype")
+        assert clean is True
+    finally:
+        browser.close()
+        view.close()

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from host.core.cli import add_commands, make_parser, parse_speed, run_tool
+from host.core.limits import SESSION_MAX_S, bounded_float
 from host.core.session import SessionError
 from host.link.detect import DEFAULT_BAUD
 
@@ -50,14 +51,16 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--camera", help="camera device index (0) or a video file")
     rec.add_argument("--calibration", type=Path, help="calibration JSON from `calibrate` "
                                                       "(needed with --camera)")
-    rec.add_argument("--duration", type=float, metavar="S",
+    rec.add_argument("--duration", type=bounded_float(0.0, SESSION_MAX_S, " s", low_ok=False),
+                     metavar="S",
                      help="stop after S seconds of session time (a replay's: recorded time)")
     rec.add_argument("--speed", type=parse_speed, default=1.0,
                      help="replay speed when --port is a recording: a factor of real time, "
                           "or 'max' (as fast as possible)")
     rec.add_argument("--name", help="session name (default: the directory name)")
     rec.add_argument("--quiet", action="store_true", help="no live status line")
-    rec.add_argument("--status-every", type=float, metavar="S",
+    rec.add_argument("--status-every", type=bounded_float(0.0, 3600.0, " s", low_ok=False),
+                     metavar="S",
                      help="status line interval (default: 1 s on a terminal, 10 s otherwise)")
 
     dump = sub.add_parser("dump", help="print what a raw.bin (or session) holds")

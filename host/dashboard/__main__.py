@@ -111,7 +111,7 @@ def _object(payload: bytes) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        settings = broker_from_args(args)
+        settings = broker_from_args(args, _note)
         host, port = parse_listen(args.web)
         client = make_mqtt_client(settings, client_id="")
         view = LiveView(host, port, title="wifi-distance dashboard")

@@ -45,8 +45,9 @@ from typing import IO
 
 import numpy as np
 
-from host.core.cli import make_parser, parse_speed, positive_float, positive_int, report_error
+from host.core.cli import make_parser, parse_speed, positive_int, report_error
 from host.core.errors import InputError
+from host.core.limits import SESSION_MAX_S, bounded_float
 from host.core.session import META_FILE, SessionError, SessionMeta
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
@@ -80,6 +81,7 @@ DEFAULT_MODEL = Path("models/lstm.onnx")
 
 TOOL = "host.infer"
 DEFAULT_NODE_WAIT_S = 10.0
+_seconds = bounded_float(0.0, 3600.0, " s", low_ok=False)  # an hour's silence: no window
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -102,18 +104,19 @@ def build_parser() -> argparse.ArgumentParser:
     pace.add_argument("--fast", action="store_true",
                       help="deprecated: the same as --speed max")
     p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD, help="serial baud rate")
-    p.add_argument("--stale-after", type=positive_float, default=DEFAULT_STALE_AFTER_S,
+    p.add_argument("--stale-after", type=_seconds, default=DEFAULT_STALE_AFTER_S,
                    metavar="S", help="a node silent this long marks estimates degraded")
-    p.add_argument("--max-age", type=positive_float, default=DEFAULT_MAX_AGE_S, metavar="S",
+    p.add_argument("--max-age", type=_seconds, default=DEFAULT_MAX_AGE_S, metavar="S",
                    help="a window holding older data gives no estimate")
-    p.add_argument("--node-wait", type=positive_float, default=DEFAULT_NODE_WAIT_S,
+    p.add_argument("--node-wait", type=_seconds, default=DEFAULT_NODE_WAIT_S,
                    metavar="S", help="a port that has not given a valid reading from every "
                    "reference node the model needs this long after the first tick is "
                    "refused (exit 2)")
     p.add_argument("--no-track", action="store_true",
                    help="print the model's arg-max per window instead of the forward "
                         "filter's estimate (host.core.tracker)")
-    p.add_argument("--interval", type=float, default=None, metavar="P",
+    p.add_argument("--interval", type=bounded_float(0.0, 1.0, low_ok=False), default=None,
+                   metavar="P",
                    help="stated central interval of the filtered estimate (default: the "
                         "model's, else 0.8)")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
@@ -131,7 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="furniture layout (day) 0-15 (the default is a layout the "
                           "shipped model was NOT trained on, so expect it to do no better "
                           "than the constant; days 0-2 and 4-11 are the trained layouts)")
-    sim.add_argument("--sim-minutes", type=positive_float, default=1.0, help="session length")
+    sim.add_argument("--sim-minutes", type=bounded_float(0.0, SESSION_MAX_S / 60, " min",
+                                                         low_ok=False),
+                     default=1.0, help="session length")
     sim.add_argument("--sim-seed", type=int, default=7, help="session seed")
     sim.add_argument("--sim-targets", type=positive_int, default=1,
                      help="target nodes (ids 0, 5, 6 ...)")

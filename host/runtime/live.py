@@ -10,6 +10,7 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
+from host.core.limits import RATE_MAX_HZ, RATE_MIN_HZ, bounded_float
 from host.core.session import SessionMeta
 from host.runtime.mqtt import (
     DEFAULT_RATE_HZ,
@@ -31,7 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("live outputs (MQTT, web view)")
     g.add_argument("--site", default=DEFAULT_SITE,
                    help="this room's name in MQTT topics and the web view")
-    g.add_argument("--mqtt-rate", type=float, default=DEFAULT_RATE_HZ, metavar="HZ",
+    g.add_argument("--mqtt-rate", type=bounded_float(RATE_MIN_HZ, RATE_MAX_HZ, " Hz"),
+                   default=DEFAULT_RATE_HZ, metavar="HZ",
                    help="state messages per target per second")
     g.add_argument("--mqtt-raw", action="store_true",
                    help="also publish every tick's per-node RSSI on .../<target>/raw")
@@ -71,7 +73,7 @@ def open_outputs(args: argparse.Namespace, model: DistanceModel, meta: SessionMe
         note(f"web view: {view.url}")
     if args.mqtt is not None:
         try:
-            sinks.append(MqttSink(broker_from_args(args), site, m.bin_edges_m, m.model_name,
+            sinks.append(MqttSink(broker_from_args(args, note), site, m.bin_edges_m, m.model_name,
                                   arena, note, rate_hz=args.mqtt_rate, raw=args.mqtt_raw,
                                   truth_position=position))
         except Exception:

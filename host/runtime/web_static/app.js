@@ -6,12 +6,15 @@ const HISTORY_MS = 60000;
 const COLOURS = ["#1565c0", "#c2185b", "#2e7d32", "#6a1b9a", "#ef6c00", "#00838f"];
 const NODE_COLOURS = ["#37474f", "#1565c0", "#c2185b", "#2e7d32", "#6a1b9a", "#ef6c00",
                       "#00838f", "#8d6e63"];
-const sites = {};  // name -> {layout, availability, targets: {id: state}, seen: {id: ms}, history: []}
+// Keys below come from MQTT (site and target names, node ids): every map keyed by them
+// has no prototype, so "__proto__" or "constructor" is a key like any other.
+const dict = () => Object.create(null);
+const sites = dict();  // name -> {layout, availability, targets: {id: state}, seen: {id: ms}, history: []}
 let drawPending = false;
 
 function siteEntry(name) {
-  if (!sites[name]) sites[name] = {layout: null, availability: null, targets: {}, seen: {},
-                                   history: []};
+  if (!sites[name]) sites[name] = {layout: null, availability: null, targets: dict(),
+                                   seen: dict(), history: []};
   return sites[name];
 }
 
@@ -20,7 +23,7 @@ function applyState(name, state) {
   const now = Date.now();
   s.targets[String(state.target)] = state;
   s.seen[String(state.target)] = now;
-  const rssi = {};
+  const rssi = dict();
   for (const st of Object.values(s.targets)) Object.assign(rssi, st.rssi_dbm || {});
   s.history.push({t: now, rssi: rssi});
   while (s.history.length && s.history[0].t < now - HISTORY_MS) s.history.shift();
@@ -33,7 +36,8 @@ function onMessage(msg) {
       const s = siteEntry(name);
       s.layout = site.layout; s.availability = site.availability;
       const now = Date.now();
-      s.history = (site.history || []).map((h) => ({t: now - h.age_ms, rssi: h.rssi}));
+      s.history = (site.history || []).map((h) => ({t: now - h.age_ms,
+                                                    rssi: Object.assign(dict(), h.rssi)}));
       for (const st of Object.values(site.targets || {})) applyState(name, st);
     }
   } else if (msg.type === "state") {
@@ -126,7 +130,7 @@ function drawTable(table, name, s, ids) {
   const now = Date.now();
   ids.forEach((id, i) => {
     const st = s.targets[id];
-    s.rows = s.rows || {};
+    s.rows = s.rows || dict();
     let row = s.rows[id];
     if (!row) {
       row = s.rows[id] = el("tr", {"data-site": name, "data-target": id});
@@ -157,7 +161,8 @@ function drawTable(table, name, s, ids) {
 function nodeAge(s, nodeId) {
   let best = null;
   for (const st of Object.values(s.targets)) {
-    const a = (st.node_ages_s || {})[String(nodeId)];
+    const ages = st.node_ages_s || {};
+    const a = Object.hasOwn(ages, String(nodeId)) ? ages[String(nodeId)] : undefined;
     if (a !== undefined && a !== null && (best === null || a < best)) best = a;
   }
   return best;
