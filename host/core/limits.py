@@ -37,10 +37,12 @@ RSSI_MAX_DBM = 0.0  # above it a receiver is saturated: no reading of a real dis
 
 # --- files and messages -----------------------------------------------------------------
 RECORD_MAX_BYTES = 4096  # one raw.bin record (the longest frame is a few hundred bytes)
-MQTT_MESSAGE_MAX_BYTES = 64 * 1024  # a state or layout is a few KiB
+MQTT_MESSAGE_MAX_BYTES = 32 * 1024  # a state is ~1 KiB, a layout with 1024 bins ~12 KiB
 JSON_MAX_DEPTH = 16  # a layout nests 3 deep
-DASHBOARD_MAX_SITES = 256
-DASHBOARD_MAX_TARGETS = 256  # per site
+# What the dashboard holds: at most sites x targets x a message, 64 MiB.
+DASHBOARD_MAX_SITES = 64
+DASHBOARD_MAX_TARGETS = 32  # per site
+DASHBOARD_MAX_PENDING = 2000  # updates queued for the server's loop (a flood beyond: dropped)
 
 # --- rates and durations on the command line -------------------------------------------
 RATE_MIN_HZ = 0.01

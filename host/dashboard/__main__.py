@@ -12,7 +12,6 @@ cannot be used (one line on stderr).
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 import threading
@@ -21,7 +20,16 @@ from typing import Any
 import paho.mqtt.client as mqtt
 
 from host.core.cli import make_parser, report_error
-from host.runtime.mqtt import BASE_TOPIC, MqttError, add_broker_arguments, broker_from_args
+from host.runtime.inbound import InboundJson
+from host.runtime.mqtt import (
+    BASE_TOPIC,
+    OFFLINE,
+    ONLINE,
+    MqttError,
+    add_broker_arguments,
+    broker_from_args,
+    site_ok,
+)
 from host.runtime.mqtt import make_client as make_mqtt_client
 from host.runtime.web import LiveView, WebError, parse_listen
 
@@ -53,6 +61,7 @@ class Relay:
         self.messages = 0
         self.malformed = 0
         self.sites: set[str] = set()
+        self.json = InboundJson()
         self._warned: set[str] = set()
         self._connected_once = False
         self._said_unreachable = False
@@ -77,36 +86,46 @@ class Relay:
         _note(f"MQTT: lost the broker ({reason_code}); reconnecting")
 
     def on_message(self, client: mqtt.Client, userdata: Any, msg: mqtt.MQTTMessage) -> None:
+        """Any message is taken or ignored and counted: this is paho's only thread, and an
+        exception out of it would stop every later update."""
         self.messages += 1
-        parts = msg.topic.split("/")
+        try:
+            self._take(msg.topic, msg.payload)
+        except (ValueError, UnicodeDecodeError) as exc:
+            self._ignore(msg.topic, str(exc))
+        except Exception as exc:  # noqa: BLE001 - a bug must not stop the dashboard
+            self._ignore(msg.topic, f"{type(exc).__name__}: {exc}")
+
+    def _take(self, topic: str, payload: bytes) -> None:
+        parts = topic.split("/")
         if len(parts) < 3 or parts[0] != BASE_TOPIC:
             return
         site = parts[1]
-        try:
-            if parts[2:] == ["availability"]:
-                self.view.update_availability(site, msg.payload.decode())
-            elif parts[2:] == ["layout"]:
-                self.view.update_layout(site, _object(msg.payload))
-            elif len(parts) == 4 and parts[3] == "state":
-                state = _object(msg.payload)
-                if "target" not in state:
-                    raise ValueError("no 'target' field")
-                self.view.update_state(site, state)
-            else:
-                return
-            self.sites.add(site)
-        except (ValueError, UnicodeDecodeError) as exc:
-            self.malformed += 1
-            if msg.topic not in self._warned:
-                self._warned.add(msg.topic)
-                _note(f"ignored a malformed message on {msg.topic}: {exc}")
+        if parts[2:] not in (["availability"], ["layout"]) and (len(parts) != 4
+                                                                 or parts[3] != "state"):
+            return
+        if not site_ok(site):
+            raise ValueError("not a site name host.infer --site accepts")
+        if parts[2] == "availability":
+            value = payload.decode()
+            if value not in (ONLINE, OFFLINE):
+                raise ValueError(f"availability is {ONLINE!r} or {OFFLINE!r}")
+            self.view.update_availability(site, value)
+        elif parts[2] == "layout":
+            self.view.update_layout(site, self.json.parse_object(payload))
+        else:
+            state = self.json.parse_object(payload)
+            target = state.get("target")
+            if type(target) is not int or not 0 <= target <= 0xFFFF or parts[2] != str(target):
+                raise ValueError("'target' is not the topic's node id (0-65535)")
+            self.view.update_state(site, state)
+        self.sites.add(site)
 
-
-def _object(payload: bytes) -> dict[str, Any]:
-    value = json.loads(payload.decode())
-    if not isinstance(value, dict):
-        raise ValueError("not a JSON object")
-    return value
+    def _ignore(self, topic: str, why: str) -> None:
+        self.malformed += 1
+        if len(self._warned) < 100 and topic not in self._warned:  # bounded: a flood of topics
+            self._warned.add(topic)
+            _note(f"ignored a malformed message on {topic[:200]!r}: {why[:200]}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -139,7 +158,8 @@ def run(args: argparse.Namespace) -> int:
         client.loop_stop()
         view.close()
     _note(f"stopped: {relay.messages} messages from {len(relay.sites)} sites "
-          f"({relay.malformed} malformed, ignored)")
+          f"({relay.malformed} malformed, ignored; {relay.json.non_finite} non-finite "
+          f"numbers dropped; {view.dropped_updates} updates past the page's limits)")
     return 0
 
 

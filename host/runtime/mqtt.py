@@ -118,8 +118,12 @@ def parse_broker_url(url: str, ca_file: Path | None = None, cert_file: Path | No
                           tls, ca_file, cert_file, key_file, insecure)
 
 
+def site_ok(site: str) -> bool:
+    return _SITE_RE.match(site) is not None
+
+
 def check_site(site: str) -> str:
-    if not _SITE_RE.match(site):
+    if not site_ok(site):
         raise MqttError(f"--site {site!r}: use 1-64 letters, digits, '_', '-' or '.' (it is "
                         "part of MQTT topics and Home Assistant ids)")
     return site

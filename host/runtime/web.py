@@ -35,6 +35,12 @@ import numpy as np
 from aiohttp import WSMsgType, web
 
 from host.core.errors import WifiDistanceError
+from host.core.limits import (
+    DASHBOARD_MAX_PENDING,
+    DASHBOARD_MAX_SITES,
+    DASHBOARD_MAX_TARGETS,
+    NODES_MAX,
+)
 from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TruthColumns
 from host.runtime.state import RateGate, target_states, truth_snapshot
@@ -43,6 +49,7 @@ STATIC_DIR = Path(__file__).resolve().parent / "web_static"
 DEFAULT_WEB_RATE_HZ = 5.0
 _CLIENT_QUEUE = 200
 HISTORY_S = 60.0  # the RSSI chart's span
+HISTORY_MAX = 3000  # its points per site: 60 s at 50 updates a second, however many come
 
 
 class WebError(WifiDistanceError, ValueError):
@@ -151,6 +158,9 @@ class LiveView:
         self._error: BaseException | None = None
         self.dropped = 0
         self.refused = 0  # requests answered 403 by the HostGuard
+        self.dropped_updates = 0  # past DASHBOARD_MAX_SITES / _TARGETS / _PENDING
+        self._pending = 0  # calls handed to the loop, not yet run
+        self._pending_lock = threading.Lock()
         self.guard = HostGuard(host)
         self._history: dict[str, deque[tuple[float, dict[str, Any]]]] = {}
 
@@ -221,8 +231,21 @@ class LiveView:
     # --- feeding (any thread) -----------------------------------------------------------
 
     def _call(self, fn: Callable[..., None], *args: Any) -> None:
-        if self._loop is not None and self._ready.is_set() and self._error is None:
-            self._loop.call_soon_threadsafe(fn, *args)
+        """Run fn on the server's loop; dropped (counted) while the loop is this far behind,
+        so a flood costs a bounded queue, not memory without end."""
+        if self._loop is None or not self._ready.is_set() or self._error is not None:
+            return
+        with self._pending_lock:
+            if self._pending >= DASHBOARD_MAX_PENDING:
+                self.dropped_updates += 1
+                return
+            self._pending += 1
+        self._loop.call_soon_threadsafe(self._run_pending, fn, args)
+
+    def _run_pending(self, fn: Callable[..., None], args: tuple[Any, ...]) -> None:
+        with self._pending_lock:
+            self._pending -= 1
+        fn(*args)
 
     def update_layout(self, site: str, layout: dict[str, Any]) -> None:
         self._call(self._apply, "layout", site, layout)
@@ -239,10 +262,12 @@ class LiveView:
 
     # --- the server's loop --------------------------------------------------------------
 
-    def _site(self, site: str) -> dict[str, Any]:
+    def _site(self, site: str) -> dict[str, Any] | None:
         if site not in self.sites:
+            if len(self.sites) >= DASHBOARD_MAX_SITES:
+                return None
             self.sites[site] = {"layout": None, "availability": None, "targets": {}}
-            self._history[site] = deque()
+            self._history[site] = deque(maxlen=HISTORY_MAX)
         return self.sites[site]
 
     def _apply_many(self, site: str, make: Callable[[], list[dict[str, Any]]]) -> None:
@@ -250,10 +275,17 @@ class LiveView:
             self._apply("state", site, state)
 
     def _apply(self, kind: str, site: str, value: Any) -> None:
+        """One change, held and sent to every page; past the limits on sites and targets
+        per site (memory under a flood of names) dropped and counted."""
         entry = self._site(site)
+        key = str(value["target"]) if kind == "state" else ""
+        if entry is None or (kind == "state" and key not in entry["targets"]
+                             and len(entry["targets"]) >= DASHBOARD_MAX_TARGETS):
+            self.dropped_updates += 1
+            return
         message: dict[str, Any] = {"type": kind, "site": site}
         if kind == "state":
-            entry["targets"][str(value["target"])] = value
+            entry["targets"][key] = value
             self._remember(site, entry)
             message["target"] = value["target"]
             message["state"] = value
@@ -275,8 +307,12 @@ class LiveView:
         now = time.monotonic()
         rssi: dict[str, Any] = {}
         for state in entry["targets"].values():
-            if isinstance(state.get("rssi_dbm"), dict):
-                rssi.update(state["rssi_dbm"])
+            values = state.get("rssi_dbm")
+            if isinstance(values, dict):  # numbers only, NODES_MAX of them: bounded history
+                rssi.update((k, v) for k, v in values.items()
+                            if v is None or type(v) in (int, float))
+        if len(rssi) > NODES_MAX:
+            rssi = dict(list(rssi.items())[:NODES_MAX])
         history = self._history[site]
         history.append((now, rssi))
         while history and history[0][0] < now - HISTORY_S:
