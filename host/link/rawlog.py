@@ -15,7 +15,9 @@ an event that is not a JSON object, an unknown kind) is skipped to the next
 record whose mark and CRCs check out, and every skip is kept with its byte
 offset (`RawLogContents.skips`). A record cut short by the end of the file (what
 kill -9 or a power cut leaves) is the torn tail, counted apart
-(`ignored_trailing_bytes`). A record time that is not finite, implausibly large
+(`ignored_trailing_bytes`); a record mid-file that claims to run past the end while
+whole records follow is damage, skipped like any other. Resynchronising costs a
+bounded amount of CRC work (RESYNC_CRC_PER_BYTE), whatever the file holds. A record time that is not finite, implausibly large
 or earlier than the record before it is replaced by the previous record's time
 and listed in `time_repairs`, so replay and rebuild never see time run backwards
 or jump to 1e300. Format 1 files (``RSSIRAW1``: no mark, no CRCs) are still read;
@@ -36,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from host.core.errors import WifiDistanceError
+from host.core.limits import SESSION_MAX_S
 
 MAGIC = b"RSSIRAW2"
 MAGIC_V1 = b"RSSIRAW1"
@@ -49,11 +52,18 @@ _V2_HEAD = len(RECORD_MARK) + _HEADER.size  # 17 bytes covered by the header CRC
 _V2_HEADER_SIZE = _V2_HEAD + 4
 _CRC = struct.Struct("<I")
 RECORD_OVERHEAD = _V2_HEADER_SIZE + _CRC.size  # 25 bytes around each payload
-# A record longer than this is not something we wrote: treat it as damage.
-MAX_PAYLOAD = 16 * 1024 * 1024
+# A record longer than this is not something we wrote (the writer splits longer serial
+# reads; a port hands over a few KiB at a time): treat it as damage.
+MAX_PAYLOAD = 64 * 1024
 # Record times are seconds since the session started; anything outside this is damage.
 MIN_TIME_S = -1.0
-MAX_TIME_S = 1e7  # 115 days
+MAX_TIME_S = SESSION_MAX_S
+# Resynchronising checks candidate records' payload CRCs; up to a probe at byte P they
+# may have cost RESYNC_CRC_FLOOR + RESYNC_CRC_PER_BYTE * P bytes of CRC in all, so a
+# file of forged headers reads in time linear in its size. A candidate past that is
+# skipped unchecked; whole records further on are found again as the budget refills.
+RESYNC_CRC_PER_BYTE = 16
+RESYNC_CRC_FLOOR = 16 * 1024 * 1024
 DEFAULT_FSYNC_INTERVAL_S = 1.0
 
 
@@ -99,6 +109,7 @@ class RawLogContents:
     skips: list[Skip] = field(default_factory=list)  # damage, with byte offsets
     time_repairs: list[str] = field(default_factory=list)  # "byte N: why", one per record
     version: int = FORMAT_VERSION
+    resync_crc_bytes: int = 0  # CRC work spent on resync candidates (bounded)
 
     @property
     def serial_bytes(self) -> int:
@@ -161,7 +172,8 @@ class RawLogWriter:
         self.records_written = 0
 
     def write_serial(self, t_s: float, data: bytes) -> None:
-        self._write(t_s, KIND_SERIAL, data)
+        for start in range(0, max(len(data), 1), MAX_PAYLOAD):  # longer: several records
+            self._write(t_s, KIND_SERIAL, data[start:start + MAX_PAYLOAD])
 
     def write_event(self, t_s: float, event: str, **fields: Any) -> None:
         body = json.dumps({"event": event, **fields}, sort_keys=True).encode("utf-8")
@@ -224,17 +236,23 @@ class _Reader:
         self.time_repairs: list[str] = []
         self.torn = 0
         self._last_t: float | None = None
+        self.resync_crc_bytes = 0  # payload bytes CRC-checked for resync candidates
 
     # --- format 2 -----------------------------------------------------------------
 
-    def _at(self, pos: int) -> tuple[str, int, str]:
-        """("ok" | "short" | "bad", end of the record, why bad) for a record at pos."""
+    def _at(self, pos: int, candidate: bool = False) -> tuple[str, int, str]:
+        """("ok" | "short" | "bad", end of the record, why not ok) for a record at pos.
+
+        Everything cheap is checked before the payload's CRC: the mark, the header's CRC,
+        the claimed length against MAX_PAYLOAD and against the file. A `candidate` (a
+        resync probe) must also be followed by a record mark or the end of the file, and
+        its CRC is paid from the resync budget."""
         data, n = self.data, len(self.data)
         have = data[pos:pos + _V2_HEADER_SIZE]
         if not RECORD_MARK.startswith(have[:4]):  # a whole mark, or its start at the very end
             return "bad", pos, "no record mark"
         if len(have) < _V2_HEADER_SIZE:
-            return "short", n, ""
+            return "short", n, "a header cut short by the end of the file"
         (crc,) = _CRC.unpack_from(have, _V2_HEAD)
         if zlib.crc32(have[:_V2_HEAD]) != crc:
             return "bad", pos, "header CRC mismatch"
@@ -243,39 +261,56 @@ class _Reader:
             return "bad", pos, f"length {length} too large"
         end = pos + _V2_HEADER_SIZE + length + _CRC.size
         if end > n:
-            return "short", n, ""
+            return "short", n, f"length {length} runs past the end of the file"
+        if candidate:
+            if not RECORD_MARK.startswith(data[end:end + len(RECORD_MARK)]):
+                return "bad", pos, "not followed by a record"
+            allowed = RESYNC_CRC_FLOOR + RESYNC_CRC_PER_BYTE * pos
+            if self.resync_crc_bytes + length > allowed:
+                return "bad", pos, "resync budget spent"
+            self.resync_crc_bytes += length
         (pcrc,) = _CRC.unpack_from(data, end - _CRC.size)
         if zlib.crc32(data[pos + _V2_HEADER_SIZE:end - _CRC.size]) != pcrc:
             return "bad", pos, "payload CRC mismatch"
         return "ok", end, ""
 
-    def _resync(self, pos: int) -> tuple[int, str]:
-        """The next offset after pos where a whole record (or a torn tail) starts."""
+    def _scan(self, pos: int) -> tuple[int | None, int | None]:
+        """After pos: where the next whole record starts, and (when none does) where the
+        first record cut short by the end of the file starts (the torn tail)."""
+        first_short = None
         probe = pos + 1
-        while True:
-            probe = self.data.find(RECORD_MARK, probe)
-            if probe < 0:
-                return len(self.data), "ok"
-            state, _, _ = self._at(probe)
-            if state != "bad":
-                return probe, state
+        while (probe := self.data.find(RECORD_MARK, probe)) >= 0:
+            state, _, _ = self._at(probe, candidate=True)
+            if state == "ok":
+                return probe, None
+            if state == "short" and first_short is None:
+                first_short = probe
             probe += 1
+        return None, first_short
 
     def read_v2(self, pos: int) -> None:
+        """Records in order. A record that is damaged, or that claims to run past the end
+        of the file while whole records follow it, is skipped to the next whole record;
+        only a record with none after it is the torn tail."""
         n = len(self.data)
         while pos < n:
             state, end, why = self._at(pos)
-            if state == "short":
+            if state == "ok":
+                length, t_s, kind = _HEADER.unpack_from(self.data, pos + 4)
+                self._keep(pos, end, t_s, kind,
+                           self.data[pos + _V2_HEADER_SIZE:end - _CRC.size])
+                pos = end
+                continue
+            nxt, torn = self._scan(pos)
+            if nxt is None and state == "short":
                 self.torn = n - pos
                 return
-            if state == "bad":
-                nxt, _ = self._resync(pos)
-                self.skips.append(Skip(pos, nxt - pos, why))
-                pos = nxt
-                continue
-            length, t_s, kind = _HEADER.unpack_from(self.data, pos + 4)
-            self._keep(pos, end, t_s, kind, self.data[pos + _V2_HEADER_SIZE:end - _CRC.size])
-            pos = end
+            stop = nxt if nxt is not None else (torn if torn is not None else n)
+            self.skips.append(Skip(pos, stop - pos, why))
+            if nxt is None:
+                self.torn = n - stop
+                return
+            pos = nxt
 
     # --- format 1 -----------------------------------------------------------------
 
@@ -338,7 +373,8 @@ def read_raw_log(path: Path | str) -> RawLogContents:
         reader.read_v1(len(MAGIC))
     return RawLogContents(records=reader.records, ignored_trailing_bytes=reader.torn,
                           file_bytes=len(data), skips=reader.skips,
-                          time_repairs=reader.time_repairs, version=version)
+                          time_repairs=reader.time_repairs, version=version,
+                          resync_crc_bytes=reader.resync_crc_bytes)
 
 
 def serial_bytes(contents: RawLogContents) -> bytes:
