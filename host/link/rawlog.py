@@ -18,7 +18,8 @@ kill -9 or a power cut leaves) is the torn tail, counted apart
 (`ignored_trailing_bytes`); a record mid-file that claims to run past the end while
 whole records follow is damage, skipped like any other. Resynchronising costs a
 bounded amount of CRC work (RESYNC_CRC_PER_BYTE), whatever the file holds. A record
-time that is not finite, implausibly large or earlier than the record before it is replaced by the previous record's time
+time that is not finite, implausibly large or earlier than the record before it is
+replaced by the previous record's time
 and listed in `time_repairs`, so replay and rebuild never see time run backwards
 or jump to 1e300. Format 1 files (``RSSIRAW1``: no mark, no CRCs) are still read;
 they cannot be resynchronised, so the reader stops at the first implausible
