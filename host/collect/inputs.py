@@ -33,9 +33,17 @@ def load_layout(path: Path | None) -> tuple[Point, list[NodeInfo]]:
         return WAP, layout_nodes()
     try:
         raw = json.loads(Path(path).read_text())
-        return Point(**raw["wap"]), [NodeInfo(**n) for n in raw["nodes"]]
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise RecordError(f"layout {path}: unusable ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise RecordError(f"layout {path}: holds a JSON {type(raw).__name__}, expected an "
+                          "object with `wap` and `nodes`")
+    # The same checks as session.json's (finite positions, unique ids, known roles), so
+    # the recorder never writes a session every other tool refuses.
+    meta = SessionMeta.from_dict({"name": "layout", "source": "layout",
+                                  "tick_s": DEFAULT_TICK_S, "wap": raw.get("wap"),
+                                  "nodes": raw.get("nodes")}, path)
+    return meta.wap, meta.nodes
 
 
 def load_calibration(path: Path) -> Calibration:

@@ -21,8 +21,11 @@ TICK_MAX_S = 10.0  # a window of rows 10 s apart describes no walking target
 SESSION_MAX_S = 7 * 86_400.0  # a recording's span: a week of continuous capture
 SESSION_MAX_ROWS = 20_000_000  # ticks in one session's table (7 days at ~30 ms)
 # A jump in time longer than this is a gap (the recorder stopped, a clock reset): the
-# replay skips it and training splits there, rather than ticking through it.
-GAP_S = 10.0
+# replay skips it, rebuild derives no ticks across it and training splits there, rather
+# than ticking through it. The authors' recordings hold steps of up to 57 s between rows
+# (pos1) that they trained across; a minute keeps those as they are.
+GAP_S = 60.0
+TIME_MIN_S = -1.0  # a row or record time: seconds since the session started
 
 # --- model shapes -----------------------------------------------------------------------
 WINDOW_MAX_ROWS = 4096  # a model's window (rows of input), about 7 minutes at 0.1 s

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from host.core.errors import InputError, read_json_file
+from host.core.limits import SESSION_MAX_S, TICK_MAX_S, TICK_MIN_S, TIME_MIN_S
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 
 SCHEMA_VERSION = 1
@@ -114,8 +115,9 @@ class SessionMeta:
         if version > SCHEMA_VERSION:
             raise fail(f"session schema {version} is newer than this tool's {SCHEMA_VERSION}")
         tick_s = raw["tick_s"]
-        if not _is_number(tick_s) or not (math.isfinite(tick_s) and tick_s > 0):
-            raise fail(f"tick_s {tick_s!r} is not a positive number of seconds")
+        if not _is_number(tick_s) or not TICK_MIN_S <= tick_s <= TICK_MAX_S:  # NaN too
+            raise fail(f"tick_s {tick_s!r} is not a number of seconds in "
+                       f"{TICK_MIN_S:g}-{TICK_MAX_S:g}")
         for key in ("name", "source", "started_utc", "host"):
             if key in raw and not isinstance(raw[key], str):
                 raise fail(f"{key} {raw[key]!r} is not a string")
@@ -302,11 +304,26 @@ def _check_times(path: Path, t_s: np.ndarray, lines: list[int]) -> None:
     bad = np.flatnonzero(~np.isfinite(t_s))
     if len(bad):
         raise SessionError("t_s is empty or not finite", path, lines[bad[0]])
+    out = np.flatnonzero((t_s < TIME_MIN_S) | (t_s > SESSION_MAX_S))
+    if len(out):  # a time like this would size a tick grid of billions of rows
+        raise SessionError(f"t_s {t_s[out[0]]:g} is outside a session's span "
+                           f"({TIME_MIN_S:g} to {SESSION_MAX_S:g} s)", path, lines[out[0]])
     back = np.flatnonzero(np.diff(t_s) < 0)
     if len(back):
         k = back[0] + 1
         raise SessionError(f"t_s {t_s[k]:g} is before the previous row's "
                            f"{t_s[k - 1]:g}", path, lines[k])
+
+
+def _check_steps(path: Path, t_s: np.ndarray) -> None:
+    """A tick table's rows advance: the median step is a tick (TICK_MIN_S-TICK_MAX_S), so
+    no rate or block size derived from it is zero or a division by zero."""
+    if len(t_s) < 2:
+        return
+    step = float(np.median(np.diff(t_s)))
+    if not TICK_MIN_S <= step <= TICK_MAX_S:
+        raise SessionError(f"t_s: the median step between rows is {step:g} s, not a tick "
+                           f"({TICK_MIN_S:g}-{TICK_MAX_S:g} s)", path, 2)
 
 
 def read_ticks(path: Path) -> TickTable:
@@ -332,6 +349,7 @@ def read_ticks(path: Path) -> TickTable:
                     dtype=np.float64).reshape(len(rows), len(header))
     n = len(node_ids_t)
     _check_times(path, data[:, 0], lines)
+    _check_steps(path, data[:, 0])
     rssi = data[:, 1 : 1 + n]
     with np.errstate(invalid="ignore"):
         out = ~np.isnan(rssi) & ((rssi < FILE_RSSI_MIN_DBM) | (rssi > FILE_RSSI_MAX_DBM))

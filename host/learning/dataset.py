@@ -9,7 +9,8 @@ equal-width bins whose centres are the predicted distances.
 Missing RSSI (NaN: a node that has not reported yet) is forward-filled from the
 node's previous reading, which is what the coordinator's "latest value" semantics
 mean anyway; windows that still hold a NaN (before a node's first report) or whose
-label is NaN (camera gap) are dropped. Nothing is invented.
+label is NaN (camera gap) are dropped, and so are windows across a jump in time of
+more than GAP_S (host.core.limits: a stopped recorder). Nothing is invented.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from host.core.errors import InputError
+from host.core.limits import GAP_S
 from host.core.model_input import in_force, running_mean, tick_rows, zero_columns
 from host.core.references import reference_level
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
@@ -200,6 +202,13 @@ def held_at_row_interval(series: SessionSeries, interval_s: float) -> SessionSer
                    fresh=np.append(True, np.diff(row) != 0))
 
 
+def _spans_gap(t_s: np.ndarray, end: np.ndarray, window: int) -> np.ndarray:
+    """Whether the window ending at each `end` holds a jump of more than GAP_S between
+    rows (a stopped recorder): training splits there instead of bridging it."""
+    gaps = np.r_[0, np.cumsum(np.diff(t_s) > GAP_S)]
+    return gaps[end] != gaps[end - window + 1]
+
+
 def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> WindowSet:
     """Every complete window of every session (see module doc for what is dropped)."""
     if len({s.node_ids for s in series}) > 1:
@@ -213,7 +222,8 @@ def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> W
         x = np.ascontiguousarray(x.transpose(0, 2, 1))  # (M, W, N)
         end = np.arange(window - 1, len(s.t_s))
         y = s.distance_m[end]
-        keep = np.isfinite(x).all(axis=(1, 2)) & np.isfinite(y)
+        keep = np.isfinite(x).all(axis=(1, 2)) & np.isfinite(y) & ~_spans_gap(s.t_s, end,
+                                                                            window)
         if s.fresh is not None:  # a held series: only the windows a new row completes
             keep &= s.fresh[end]
         parts.append((x[keep], y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k)))

@@ -8,6 +8,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+from host.core.limits import GAP_S
 from host.link.detect import PROBE_TIMEOUT_S
 from host.link.protocol import FrameDecoder, Hello
 from host.link.rawlog import KIND_EVENT, KIND_SERIAL, MAGIC, RawLogError, read_raw_log
@@ -59,9 +60,12 @@ class ReplaySource:
         stop = stop or threading.Event()
         if not self._records:
             return
-        first_t = self._records[0].t_s
+        first_t = previous = self._records[0].t_s
         wall_start = time.monotonic()
         for rec in self._records:
+            if rec.t_s - previous > GAP_S:  # a stopped recorder: no waiting through it
+                first_t += rec.t_s - previous
+            previous = rec.t_s
             if not math.isinf(self.speed):
                 due = wall_start + (rec.t_s - first_t) / self.speed
                 if stop.wait(max(0.0, due - time.monotonic())):

@@ -6,6 +6,8 @@ feeds readings one at a time into a `TickAssembler`; the offline path
 (`host.collect rebuild`, the simulator) calls `derive_ticks` on a whole
 session. Both define "latest value" and "age" the same way: the newest reading
 received at or before the tick, and how long before the tick it was received.
+Ticks cover the stretches with data only: across a jump of more than GAP_S
+(host.core.limits) there are none (`tick_grid`).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from host.core.limits import GAP_S, SESSION_MAX_ROWS, LimitError, check_tick
 from host.core.session import CameraSample, Point, TickTable
 
 DEFAULT_TICK_S = 0.05
@@ -94,20 +97,38 @@ def interpolate_camera(camera: Sequence[CameraSample], ticks: np.ndarray,
     return x, y
 
 
+def tick_grid(times: np.ndarray, tick_s: float, gap_s: float = GAP_S) -> np.ndarray:
+    """Tick times (multiples of tick_s) over the stretches where `times` has data: none
+    across a jump of more than gap_s between consecutive times (a stopped recorder, a
+    reset clock), so a gap in time is a gap in the table, never rows ticked through it.
+    The row count is checked against SESSION_MAX_ROWS before anything is allocated."""
+    check_tick("tick_s", tick_s)
+    times = np.sort(np.asarray(times, dtype=np.float64))
+    if len(times) == 0:
+        return np.empty(0)
+    breaks = np.flatnonzero(np.diff(times) > gap_s)
+    starts = np.ceil(times[np.r_[0, breaks + 1]] / tick_s)
+    ends = np.floor(times[np.r_[breaks, len(times) - 1]] / tick_s)
+    counts = np.maximum(ends - starts + 1, 0)
+    rows = int(counts.sum())
+    if rows > SESSION_MAX_ROWS:
+        raise LimitError(f"{rows} ticks of {tick_s:g} s, more than {SESSION_MAX_ROWS}")
+    return np.concatenate([np.arange(a, b + 1) for a, b in zip(starts, ends, strict=True)]
+                          ) * tick_s
+
+
 def derive_ticks(readings: Sequence[TimedReading], camera: Sequence[CameraSample],
                  node_ids: Sequence[int], wap: Point, tick_s: float = DEFAULT_TICK_S,
                  start_s: float | None = None, end_s: float | None = None) -> TickTable:
     """The tick table of a whole session (readings need not be sorted)."""
     node_ids = tuple(node_ids)
-    if start_s is None or end_s is None:
-        times = [r.t_s for r in readings] + [s.t_s for s in camera]
-        if not times:
-            raise ValueError("no readings and no camera samples: nothing to derive ticks from")
-        start_s = min(times) if start_s is None else start_s
-        end_s = max(times) if end_s is None else end_s
-    first = np.ceil(start_s / tick_s)
-    last = np.floor(end_s / tick_s)
-    ticks = np.arange(first, last + 1) * tick_s
+    times = np.array([r.t_s for r in readings] + [s.t_s for s in camera], dtype=np.float64)
+    if not len(times):
+        raise ValueError("no readings and no camera samples: nothing to derive ticks from")
+    start_s = float(times.min()) if start_s is None else start_s
+    end_s = float(times.max()) if end_s is None else end_s
+    inside = times[(times >= start_s) & (times <= end_s)]
+    ticks = tick_grid(np.r_[start_s, inside, end_s], tick_s)
     rssi = np.full((len(ticks), len(node_ids)), np.nan, dtype=np.float32)
     age = np.full((len(ticks), len(node_ids)), np.nan, dtype=np.float32)
     by_node: dict[int, list[tuple[float, float]]] = {node_id: [] for node_id in node_ids}

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from host.core.limits import GAP_S
 from host.core.roles import ROLE_TARGET
 from host.link.protocol import Hello, Reading
 from host.link.source import Item, LinkEvent, StreamDecoder
@@ -66,6 +67,8 @@ class RunStats:
     last_t_s: float = math.nan
     tick_ms: list[float] = field(default_factory=list)  # each tick's work: model + outputs
     late_ticks: int = 0  # paced: finished more than one tick period after it was due
+    gaps_skipped: int = 0  # jumps of more than GAP_S between items: no ticks through them
+    gap_s_skipped: float = 0.0
 
     def tick_percentile_ms(self, q: float) -> float:
         return float(np.percentile(self.tick_ms, q)) if self.tick_ms else math.nan
@@ -100,12 +103,24 @@ class TickLoop:
 
     # --- one item ---------------------------------------------------------------------
 
-    def _tick_until(self, t_s: float) -> None:
-        """Emit every tick strictly before t_s (readings at t_s belong to the tick at t_s)."""
+    def _tick_until(self, t_s: float) -> float:
+        """Emit every tick strictly before t_s (readings at t_s belong to the tick at t_s);
+        past a gap of more than GAP_S, tick on from t_s instead (the seconds skipped)."""
         if self._next_tick is None:
             self._next_tick = math.ceil(t_s / self.tick_s) * self.tick_s
+        skipped = 0.0
+        if t_s - self._next_tick > GAP_S:  # a stopped recorder, a clock jump: not 10^6 ticks
+            resume = math.ceil(t_s / self.tick_s) * self.tick_s
+            skipped = resume - self._next_tick
+            self.stats.gaps_skipped += 1
+            self.stats.gap_s_skipped += skipped
+            text = f"time gap: {skipped:.1f} s without data skipped (no ticks through it)"
+            self.stats.events.append(text)
+            self.on_event(text)
+            self._next_tick = resume
         while self._next_tick < t_s:
             self.emit_tick()
+        return skipped
 
     def emit_tick(self) -> None:
         assert self._next_tick is not None
@@ -124,8 +139,9 @@ class TickLoop:
                 s.late_ticks += 1
         self._next_tick = round((self._next_tick + self.tick_s) / self.tick_s) * self.tick_s
 
-    def feed(self, item: Item) -> None:
-        self._tick_until(item.t_s)
+    def feed(self, item: Item) -> float:
+        """Take one item; the seconds of a gap skipped before it (0.0 mostly)."""
+        skipped = self._tick_until(item.t_s)
         if math.isnan(self.stats.first_t_s):
             self.stats.first_t_s = item.t_s
         self.stats.last_t_s = item.t_s
@@ -140,6 +156,7 @@ class TickLoop:
             decoder = self.decoders[item.link] = StreamDecoder()
         for t_s, msg in decoder.feed(item):
             self._handle(t_s, msg, item.link)
+        return skipped
 
     def _handle(self, t_s: float, msg: Any, link: int = 0) -> None:
         if isinstance(msg, Reading):
@@ -203,7 +220,9 @@ class TickLoop:
                     return
                 if isinstance(item, Exception):
                     raise item
-                self.feed(item)
+                if skipped := self.feed(item):  # the pacing resumes after the gap
+                    origin = (origin[0] + skipped, origin[1])
+                    self._pace = (*origin, speed)
         finally:
             stop.set()
             reader.join(timeout=1.0)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from host.core.session import CAMERA_FILE, SessionMeta, read_camera
-from host.link.ticks import interpolate_camera
+from host.link.ticks import interpolate_camera, tick_grid
 
 
 class CameraTruth:
@@ -23,7 +23,7 @@ class CameraTruth:
     def __init__(self, t_s: np.ndarray, distance_m: np.ndarray, tick_s: float,
                  target_id: int, x_m: np.ndarray | None = None,
                  y_m: np.ndarray | None = None) -> None:
-        self._t0 = float(t_s[0]) if len(t_s) else 0.0
+        self._t = np.asarray(t_s, dtype=np.float64)
         self._distance = distance_m
         self._x = x_m
         self._y = y_m
@@ -39,17 +39,20 @@ class CameraTruth:
         camera = read_camera(path, torn_tail_ok=True)  # a recorder killed mid-row
         if not camera:
             return None
-        first = math.ceil(camera[0].t_s / tick_s)
-        last = math.floor(camera[-1].t_s / tick_s)
-        grid = np.arange(first, last + 1) * tick_s
+        grid = tick_grid(np.array([c.t_s for c in camera]), tick_s)  # no ticks across gaps
         x, y = interpolate_camera(camera, grid)
         distance = np.hypot(x - meta.wap.x_m, y - meta.wap.y_m)
         target = int(meta.extra.get("truth_target", meta.target_ids[0]))
         return cls(grid, distance, tick_s, target, x, y)
 
     def _index(self, t_s: float) -> int | None:
-        k = int(round((t_s - self._t0) / self.tick_s))
-        return k if 0 <= k < len(self._distance) else None
+        """The grid tick nearest t_s, if one is within half a tick."""
+        if not len(self._t) or not math.isfinite(t_s):
+            return None
+        k = int(np.searchsorted(self._t, t_s))
+        best = min((j for j in (k - 1, k) if 0 <= j < len(self._t)),
+                   key=lambda j: abs(self._t[j] - t_s))
+        return best if abs(self._t[best] - t_s) <= self.tick_s / 2 else None
 
     def at(self, t_s: float) -> float:
         k = self._index(t_s)
