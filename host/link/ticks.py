@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from host.core.defaults import TICK_S
 from host.core.limits import GAP_S, SESSION_MAX_ROWS, LimitError, check_tick
 from host.core.session import CameraSample, Point, TickTable
 
-DEFAULT_TICK_S = 0.05
 # Camera samples further apart than this are not bridged by interpolation:
 # the tick between them is a ground-truth gap, never a guess.
 DEFAULT_CAMERA_MAX_GAP_S = 0.25
@@ -118,7 +118,7 @@ def tick_grid(times: np.ndarray, tick_s: float, gap_s: float = GAP_S) -> np.ndar
 
 
 def derive_ticks(readings: Sequence[TimedReading], camera: Sequence[CameraSample],
-                 node_ids: Sequence[int], wap: Point, tick_s: float = DEFAULT_TICK_S,
+                 node_ids: Sequence[int], wap: Point, tick_s: float = TICK_S,
                  start_s: float | None = None, end_s: float | None = None) -> TickTable:
     """The tick table of a whole session (readings need not be sorted)."""
     node_ids = tuple(node_ids)
