@@ -16,7 +16,8 @@ XFLAGS    := -std=c++17 -Os -mlongcalls -fno-exceptions -fno-rtti $(WARN) -Iincl
 PY        ?= python3
 SIL       := $(BUILD)/sil/rssi_sil
 VECGEN    := $(BUILD)/sil/make_vectors
-TESTS     := $(BUILD)/test/minunity_selftest $(BUILD)/test/test_link $(BUILD)/test/test_apps
+TESTS     := $(BUILD)/test/minunity_selftest $(BUILD)/test/test_link $(BUILD)/test/test_apps \
+             $(BUILD)/test/test_gyro
 DATA      := ../tests/data
 VECTORS   := ../tests/vectors
 
@@ -42,10 +43,14 @@ glue-check: $(wildcard src/*/*.cpp src/*/*.h test/arduino_stubs/*.h) $(LIB_H)
 	@$(CXX) $(GLUE_FLAGS) src/coordinator/main.cpp
 	@$(CXX) $(GLUE_FLAGS) -DWAP_BSSID='{1,2,3,4,5,6}' src/coordinator/main.cpp
 	@$(CXX) $(GLUE_FLAGS) -DWAP_BSSID='{1,2,3,4,5,6}' -DNODE_ID=2 src/node/main.cpp
+	@$(CXX) $(GLUE_FLAGS) -DNODE_ID=0 -DWITH_GYRO=1 src/node/main.cpp
+	@$(CXX) $(GLUE_FLAGS) -DNODE_ID=0 -DWITH_GYRO=1 -DWITH_OTA=1 src/node/main.cpp
+	@! $(CXX) $(GLUE_FLAGS) -DNODE_ID=1 -DWITH_GYRO=1 src/node/main.cpp 2>/dev/null || \
+	    { echo "glue-check: a reference node with WITH_GYRO was not refused"; exit 1; }
 	@$(CXX) $(GLUE_FLAGS) src/wap/main.cpp
 	@! $(CXX) $(filter-out -DRSSI_BENCH_SECRETS=1,$(GLUE_FLAGS)) src/wap/main.cpp 2>/dev/null || \
 	    { echo "glue-check: the example secrets were not refused without RSSI_BENCH_SECRETS"; exit 1; }
-	@echo "== glue of node (ids 0 1 5, with/without OTA, pinned BSSID), coordinator, wap: type-checks;"
+	@echo "== glue of node (ids 0 1 5, with/without OTA, pinned BSSID, gyro), coordinator, wap: type-checks;"
 	@echo "   the example secrets are refused without RSSI_BENCH_SECRETS"
 
 $(BUILD)/test/minunity_selftest: test/minunity/selftest.cpp test/minunity/unity.h

@@ -144,3 +144,67 @@
 #ifndef DEFAULT_LED_FAULT_PERIOD_MS
 #define DEFAULT_LED_FAULT_PERIOD_MS 1000u
 #endif
+
+// ---- optional gyro on a target node (build with -DWITH_GYRO=1; docs/hardware.md) ----
+// An MPU-6050-class gyro on I2C; the node integrates its yaw rate into a heading
+// and sends it with every reading (link version 3, docs/protocol.md).
+#ifndef WITH_GYRO
+#define WITH_GYRO 0
+#endif
+// 7-bit I2C address: 0x68 with AD0 low, 0x69 with AD0 high.
+#ifndef DEFAULT_GYRO_I2C_ADDRESS
+#define DEFAULT_GYRO_I2C_ADDRESS 0x68u
+#endif
+// NodeMCU D2 (GPIO4) = SDA, D1 (GPIO5) = SCL: the core's Wire defaults.
+#ifndef DEFAULT_GYRO_SDA_PIN
+#define DEFAULT_GYRO_SDA_PIN 4
+#endif
+#ifndef DEFAULT_GYRO_SCL_PIN
+#define DEFAULT_GYRO_SCL_PIN 5
+#endif
+#ifndef DEFAULT_GYRO_I2C_CLOCK_HZ
+#define DEFAULT_GYRO_I2C_CLOCK_HZ 400000u
+#endif
+// Period of the yaw-rate reads (5 ms = 200 Hz); the chip samples at the same rate
+// (1 kHz / (1 + DEFAULT_GYRO_SMPLRT_DIV)) behind its low-pass filter.
+#ifndef DEFAULT_GYRO_PERIOD_MS
+#define DEFAULT_GYRO_PERIOD_MS 5u
+#endif
+#ifndef DEFAULT_GYRO_SMPLRT_DIV
+#define DEFAULT_GYRO_SMPLRT_DIV 4u
+#endif
+// CONFIG.DLPF_CFG: 3 = 42 Hz gyro bandwidth (below the 100 Hz Nyquist of 200 Hz reads).
+#ifndef DEFAULT_GYRO_DLPF_CFG
+#define DEFAULT_GYRO_DLPF_CFG 3u
+#endif
+// At boot the robot must stand still this long: the mean rate is the bias.
+#ifndef DEFAULT_GYRO_CALIBRATION_MS
+#define DEFAULT_GYRO_CALIBRATION_MS 2000u
+#endif
+// "Still": every rate read within a window lies within this spread (max - min),
+// in centi-degrees per second (noise of an MPU-6050 at 42 Hz: ~0.05 deg/s RMS).
+#ifndef DEFAULT_GYRO_REST_SPREAD_CDPS
+#define DEFAULT_GYRO_REST_SPREAD_CDPS 60
+#endif
+// After calibration, every still window this long whose mean lies within
+// DEFAULT_GYRO_REST_RATE_CDPS of the bias moves the bias 1/2^DEFAULT_GYRO_REST_GAIN_SHIFT
+// of the way to that mean: the bias's slow wander is followed whenever the robot
+// stands or drives straight; a turn slower than that limit would be taken for bias.
+#ifndef DEFAULT_GYRO_REST_WINDOW_MS
+#define DEFAULT_GYRO_REST_WINDOW_MS 1000u
+#endif
+#ifndef DEFAULT_GYRO_REST_RATE_CDPS
+#define DEFAULT_GYRO_REST_RATE_CDPS 20
+#endif
+#ifndef DEFAULT_GYRO_REST_GAIN_SHIFT
+#define DEFAULT_GYRO_REST_GAIN_SHIFT 2u
+#endif
+// A gap between two reads longer than this (a stalled loop) is flagged: the rate
+// is assumed constant across it.
+#ifndef DEFAULT_GYRO_MAX_GAP_MS
+#define DEFAULT_GYRO_MAX_GAP_MS 50u
+#endif
+// After an I2C failure the chip is set up again at most this often.
+#ifndef DEFAULT_GYRO_RETRY_MS
+#define DEFAULT_GYRO_RETRY_MS 1000u
+#endif

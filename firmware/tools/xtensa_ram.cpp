@@ -5,4 +5,5 @@
 extern "C" {
 char ram_of_coordinator_app[sizeof(rssilink::CoordinatorApp)];
 char ram_of_node_app[sizeof(rssilink::NodeApp)];
+char ram_of_gyro_heading[sizeof(rssilink::GyroHeading)];
 }

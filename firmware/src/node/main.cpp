@@ -8,6 +8,9 @@ extern "C" {
 #include <espnow.h>
 #include <user_interface.h>
 }
+#if WITH_GYRO
+#include <Wire.h>
+#endif
 #if WITH_OTA
 #include <ArduinoOTA.h>
 #ifndef OTA_PASSWORD_MD5
@@ -26,6 +29,8 @@ extern "C" {
 #endif
 static_assert(NODE_ID >= 0 && NODE_ID <= 31,
               "NODE_ID must be 0..31 (the coordinator's id mask)");
+static_assert(!WITH_GYRO || rssilink::role_for_id(NODE_ID) == rssilink::kRoleTarget,
+              "WITH_GYRO: the heading is the robot's, so only a target node carries a gyro");
 #ifdef NODE_ROLE
 static_assert(NODE_ROLE == rssilink::role_for_id(NODE_ID),
               "NODE_ROLE disagrees with the id convention (1-4 reference, others target)");
@@ -80,7 +85,34 @@ rssilink::NodeConfig make_config() {
 }
 
 EspNodeHal hal;
+#if WITH_GYRO
+// The gyro's registers over the core's Wire (blocking for one transfer, about
+// 0.1 ms at 400 kHz, bounded by the clock-stretch limit; called from loop() only).
+class WireBus : public rssilink::I2cBus {
+public:
+    bool write_register(uint8_t address, uint8_t reg, uint8_t value) override {
+        Wire.beginTransmission(address);
+        if (Wire.write(reg) != 1 || Wire.write(value) != 1) return false;
+        return Wire.endTransmission(true) == 0;  // 0: acknowledged
+    }
+    bool read_registers(uint8_t address, uint8_t reg, uint8_t* out, size_t len) override {
+        Wire.beginTransmission(address);
+        if (Wire.write(reg) != 1 || Wire.endTransmission(false) != 0) return false;  // repeated start
+        if (Wire.requestFrom(address, len, true) != len) return false;
+        for (size_t i = 0; i < len; ++i) {
+            const int b = Wire.read();
+            if (b < 0) return false;
+            out[i] = static_cast<uint8_t>(b);
+        }
+        return true;
+    }
+};
+WireBus wire_bus;
+rssilink::GyroHeading gyro(wire_bus, rssilink::GyroConfig{});
+rssilink::NodeApp app(hal, make_config(), &gyro);
+#else
 rssilink::NodeApp app(hal, make_config());
+#endif
 
 // SDK context: record the outcome / copy into the mailbox, and return.
 void on_sent(uint8_t* /*mac*/, uint8_t status) { app.on_send_done(status == 0); }
@@ -132,6 +164,12 @@ void setup() {
     ArduinoOTA.setHostname(hostname);
     ArduinoOTA.setPasswordHash(OTA_PASSWORD_MD5);  // MD5 of RSSI_OTA_PASSWORD, never the password
     ArduinoOTA.begin();
+#endif
+#if WITH_GYRO
+    // Wire.begin() returns nothing to check; GyroHeading checks every transfer
+    // (an absent or silent chip shows as the readings' heading fault flag).
+    Wire.begin(DEFAULT_GYRO_SDA_PIN, DEFAULT_GYRO_SCL_PIN);
+    Wire.setClock(DEFAULT_GYRO_I2C_CLOCK_HZ);
 #endif
     app.set_fault(faults);  // the LED double-flashes
     if (faults) {

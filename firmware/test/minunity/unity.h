@@ -63,6 +63,11 @@ void tearDown(void);
 #define TEST_ASSERT_EQUAL_UINT16(e, a) TEST_ASSERT_EQUAL(e, a)
 #define TEST_ASSERT_EQUAL_UINT32(e, a) TEST_ASSERT_EQUAL(e, a)
 #define TEST_ASSERT_EQUAL_HEX16(e, a) TEST_ASSERT_EQUAL(e, a)
+// As Unity's: |expected - actual| <= delta.
+#define TEST_ASSERT_INT_WITHIN(d, e, a)                                                 \
+    MINUNITY_CHECK((long long)(a) - (long long)(e) <= (long long)(d) &&                 \
+                       (long long)(e) - (long long)(a) <= (long long)(d),               \
+                   #a " is not within " #d " of " #e)
 // As Unity 2.6's UnityAssertEqualMemory: a length of 0 is an error ("You Asked
 // Me To Compare Nothing, Which Was Pointless"), the same pointer passes, one
 // null pointer fails. A stand-in that passed n == 0 would hide tests that fail

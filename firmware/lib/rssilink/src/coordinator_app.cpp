@@ -70,6 +70,8 @@ void CoordinatorApp::on_radio_receive(const uint8_t* mac, const uint8_t* data, u
         cb_unknown_mac_ = cb_unknown_mac_ + 1;
         return;
     }
+    // 28: a reading; 32: a challenge's answer or a reading with heading (link version 3).
+    static_assert(kHeadingReadingPacketSize == kConfirmPacketSize, "one size check for both");
     if (len != kReadingPacketSize && len != kConfirmPacketSize) {
         cb_malformed_ = cb_malformed_ + 1;
         return;
@@ -154,6 +156,13 @@ void CoordinatorApp::accept(int index, const NodePacket& p, uint32_t arrival_ms,
         ++counts.forwarded;
         last_forward_ms_ = now;
         forwarded_any_ = true;
+        // The heading goes in a frame of its own right after the READING: a CCU
+        // that predates it skips it as an unknown type and keeps the reading.
+        if (p.has_heading) {
+            const Heading h{p.node_id, p.seq, p.node_ms, p.heading_cdeg, p.heading_flags,
+                            arrival_ms};
+            queue_frame(frame, encode_frame(h, frame, sizeof frame));  // full: counted there
+        }
     } else {
         ++counts.dropped;
     }

@@ -20,7 +20,7 @@
 namespace rssilink {
 
 constexpr uint8_t kFirmwareMajor = 2;
-constexpr uint8_t kFirmwareMinor = 0;
+constexpr uint8_t kFirmwareMinor = 1;  // 2.1: HEADING frames
 constexpr uint8_t kFirmwarePatch = 0;
 
 constexpr size_t kMaxRadioPayload = kMaxPacketSize;  // longer payloads are refused in the callback

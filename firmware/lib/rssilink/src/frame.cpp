@@ -67,6 +67,7 @@ bool FrameDecoder::finish() {
     }
     const uint8_t t = decoded_[1];
     if (t != kMsgReading && t != kMsgHello && t != kMsgStatus && t != kMsgHealth &&
+        t != kMsgHeading &&
         t != kMsgHelloRequest) {
         reject(&counters_.unknown_type);
         return false;

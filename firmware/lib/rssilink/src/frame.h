@@ -35,6 +35,9 @@ inline size_t encode_frame(const Status& m, uint8_t* out, size_t cap) {
 inline size_t encode_frame(const Health& m, uint8_t* out, size_t cap) {
     return encode_message(m, kMsgHealth, out, cap);
 }
+inline size_t encode_frame(const Heading& m, uint8_t* out, size_t cap) {
+    return encode_message(m, kMsgHeading, out, cap);
+}
 
 // What a decoder threw away; the same counters as host/protocol.py's DecoderStats.
 struct DecoderCounters {

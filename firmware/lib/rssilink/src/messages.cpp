@@ -140,18 +140,48 @@ bool decode_body(const uint8_t* b, size_t len, Health* m) {
     return true;
 }
 
+size_t encode_body(const Heading& m, uint8_t* b) {
+    b[0] = m.node_id;
+    put_u16(b + 1, m.seq);
+    put_u32(b + 3, m.node_ms);
+    put_u16(b + 7, m.heading_cdeg);
+    b[9] = m.heading_flags;
+    put_u32(b + 10, m.coord_ms);
+    return kHeadingBodySize;
+}
+
+bool decode_body(const uint8_t* b, size_t len, Heading* m) {
+    if (len != kHeadingBodySize || get_u16(b + 7) >= kHeadingCentiDegrees) return false;
+    m->node_id = b[0];
+    m->seq = get_u16(b + 1);
+    m->node_ms = get_u32(b + 3);
+    m->heading_cdeg = get_u16(b + 7);
+    m->heading_flags = b[9];
+    m->coord_ms = get_u32(b + 10);
+    return true;
+}
+
+// Without a heading the packet is byte for byte link version 2's; with one it
+// is version 3's, the heading after the counter and under the tag.
 size_t encode_packet(const NodePacket& p, const HmacSha256Key& key, uint8_t* out) {
-    out[0] = kLinkVersion;
+    out[0] = p.has_heading ? kLinkVersion : kLinkVersionBase;
     out[1] = kPacketReading;
     put_sample(out + 2, p);
     put_u32(out + 12, p.session);
     put_u32(out + 16, p.counter);
-    seal(key, out, kReadingPacketSize - kTagSize);
-    return kReadingPacketSize;
+    size_t size = kReadingPacketSize;
+    if (p.has_heading) {
+        put_u16(out + 20, p.heading_cdeg);
+        out[22] = p.heading_flags;
+        out[23] = 0;
+        size = kHeadingReadingPacketSize;
+    }
+    seal(key, out, size - kTagSize);
+    return size;
 }
 
 size_t encode_packet(const Challenge& c, const HmacSha256Key& key, uint8_t* out) {
-    out[0] = kLinkVersion;
+    out[0] = kLinkVersionBase;
     out[1] = kPacketChallenge;
     out[2] = c.node_id;
     out[3] = 0;
@@ -161,7 +191,7 @@ size_t encode_packet(const Challenge& c, const HmacSha256Key& key, uint8_t* out)
 }
 
 size_t encode_packet(const Confirm& c, const HmacSha256Key& key, uint8_t* out) {
-    out[0] = kLinkVersion;
+    out[0] = kLinkVersionBase;
     out[1] = kPacketConfirm;
     out[2] = c.node_id;
     out[3] = 0;
@@ -174,10 +204,16 @@ size_t encode_packet(const Confirm& c, const HmacSha256Key& key, uint8_t* out) {
 }
 
 bool decode_packet(const uint8_t* in, size_t len, NodePacket* p) {
-    if (len != kReadingPacketSize || packet_kind(in, len) != kPacketReading) return false;
+    if (packet_kind(in, len) != kPacketReading) return false;
+    const bool heading = in[0] == kLinkVersion;
+    if (len != (heading ? kHeadingReadingPacketSize : kReadingPacketSize)) return false;
+    if (heading && (get_u16(in + 20) >= kHeadingCentiDegrees || in[23] != 0)) return false;
     if (!get_sample(in + 2, p)) return false;
     p->session = get_u32(in + 12);
     p->counter = get_u32(in + 16);
+    p->has_heading = heading;
+    p->heading_cdeg = heading ? get_u16(in + 20) : 0;
+    p->heading_flags = heading ? in[22] : 0;
     return true;
 }
 

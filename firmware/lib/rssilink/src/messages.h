@@ -6,13 +6,19 @@
 namespace rssilink {
 
 constexpr uint8_t kProtocolVersion = 1;  // serial frames, coordinator <-> CCU
-constexpr uint8_t kLinkVersion = 2;      // ESP-NOW payloads (2: authenticated, replay-proof)
+// ESP-NOW payloads: 2 authenticated and replay-proof; 3 adds one layout, a
+// reading with the node's heading (a gyro node), under version byte 3. Every other
+// payload (readings without heading, challenges, answers) still carries 2, so
+// nodes without a gyro and coordinators of link version 2 interoperate unchanged.
+constexpr uint8_t kLinkVersion = 3;
+constexpr uint8_t kLinkVersionBase = 2;
 
 enum MsgType : uint8_t {
     kMsgReading = 0x01,
     kMsgHello = 0x02,
     kMsgStatus = 0x03,
     kMsgHealth = 0x04,  // sent after STATUS only when it has something to report
+    kMsgHeading = 0x05,  // after a READING that carried a heading (firmware >= 2.1)
     kMsgHelloRequest = 0x10,
 };
 
@@ -47,6 +53,19 @@ struct Reading {
     uint32_t node_ms;
     int8_t rssi_dbm;
     uint8_t flags;
+    uint32_t coord_ms;
+};
+
+constexpr uint16_t kHeadingCentiDegrees = 36000;  // headings are 0 .. 35999 cdeg
+
+// A node's heading, sent right after the READING it came with (same node_id,
+// seq, node_ms and coord_ms), so a CCU that predates it keeps every reading.
+struct Heading {
+    uint8_t node_id;
+    uint16_t seq;
+    uint32_t node_ms;
+    uint16_t heading_cdeg;  // 0 .. 35999, counter-clockwise, from the node's boot heading
+    uint8_t heading_flags;  // HeadingFlag (gyro_heading.h)
     uint32_t coord_ms;
 };
 
@@ -105,6 +124,7 @@ enum FaultBit : uint32_t {
 };
 
 constexpr size_t kReadingBodySize = 14;
+constexpr size_t kHeadingBodySize = 14;
 constexpr size_t kHelloBodySize = 20;
 constexpr size_t kStatusHeadSize = 18;
 constexpr size_t kStatusNodeSize = 21;
@@ -118,12 +138,14 @@ size_t encode_body(const Reading& m, uint8_t* body);
 size_t encode_body(const Hello& m, uint8_t* body);
 size_t encode_body(const Status& m, uint8_t* body);
 size_t encode_body(const Health& m, uint8_t* body);
+size_t encode_body(const Heading& m, uint8_t* body);
 
 // Body decoders: false if the length or a field is impossible for the type.
 bool decode_body(const uint8_t* body, size_t len, Reading* out);
 bool decode_body(const uint8_t* body, size_t len, Hello* out);
 bool decode_body(const uint8_t* body, size_t len, Status* out);
 bool decode_body(const uint8_t* body, size_t len, Health* out);
+bool decode_body(const uint8_t* body, size_t len, Heading* out);
 
 // ---- ESP-NOW payloads (docs/protocol.md, section 2) ------------------------------
 // Every payload: link version | kind | fields | 8-byte tag (auth.h) over all before it.
@@ -133,6 +155,7 @@ enum PacketKind : uint8_t {
     kPacketConfirm = 3,    // node -> coordinator: the answer, bound to the challenge's nonce
 };
 constexpr size_t kReadingPacketSize = 28;
+constexpr size_t kHeadingReadingPacketSize = 32;  // link version 3
 constexpr size_t kChallengePacketSize = 20;
 constexpr size_t kConfirmPacketSize = 32;
 constexpr size_t kMaxPacketSize = 32;
@@ -148,6 +171,10 @@ struct NodePacket {
     uint8_t flags;
     uint32_t session;
     uint32_t counter;
+    // Link version 3 only: a reading of a node with a gyro.
+    bool has_heading = false;
+    uint16_t heading_cdeg = 0;
+    uint8_t heading_flags = 0;
 };
 
 struct Challenge {
@@ -175,9 +202,12 @@ size_t encode_packet(const Confirm& c, const HmacSha256Key& key, uint8_t* out);
 bool decode_packet(const uint8_t* in, size_t len, NodePacket* out);
 bool decode_packet(const uint8_t* in, size_t len, Challenge* out);
 bool decode_packet(const uint8_t* in, size_t len, Confirm* out);
-// The kind byte of a payload, 0 if it is not one of this link version's.
+// The kind byte of a payload, 0 if it is not one of the layouts this link
+// knows (version 2: every kind; version 3: the reading with heading).
 inline uint8_t packet_kind(const uint8_t* in, size_t len) {
-    return (len >= 2 && in[0] == kLinkVersion) ? in[1] : 0;
+    if (len < 2) return 0;
+    if (in[0] == kLinkVersionBase) return in[1];
+    return (in[0] == kLinkVersion && in[1] == kPacketReading) ? in[1] : 0;
 }
 
 // Role a node id has by the project's convention: 1-4 reference, others target.

@@ -7,8 +7,9 @@
 
 namespace rssilink {
 
-NodeApp::NodeApp(NodeHal& hal, const NodeConfig& config)
+NodeApp::NodeApp(NodeHal& hal, const NodeConfig& config, GyroHeading* gyro)
     : hal_(hal),
+      gyro_(gyro),
       config_(config),
       key_(config.node_key, kNodeKeySize),
       sampler_(config.sample_period_ms),
@@ -27,12 +28,14 @@ void NodeApp::setup() {
     link_ = Link::kConnecting;
     link_deadline_ = now + config_.connect_timeout_ms;
     sampler_.start(now);  // first sample at once, then every period after it
+    if (gyro_) gyro_->setup(now);
 }
 
 void NodeApp::loop() {
     const uint32_t now = hal_.millis();
     if (rx_full_) answer_challenge(now);
     keep_association(now);
+    if (gyro_) gyro_->poll(now);  // before sampling: the reading gets the newest heading
     const uint32_t passed = sampler_.poll(now);
     if (passed) sample(now, passed);
     show_status(now);
@@ -96,9 +99,15 @@ void NodeApp::sample(uint32_t now, uint32_t deadlines_passed) {
         have_last_rssi_ = true;
     }
 
-    const NodePacket packet{config_.node_id, config_.role, seq_, now, rssi, flags, session_,
-                            counter_};
-    uint8_t bytes[kReadingPacketSize];
+    NodePacket packet{config_.node_id, config_.role, seq_, now, rssi, flags, session_,
+                      counter_};
+    if (gyro_) {
+        const HeadingSample h = gyro_->take();
+        packet.has_heading = true;
+        packet.heading_cdeg = h.heading_cdeg;
+        packet.heading_flags = h.flags;
+    }
+    uint8_t bytes[kMaxPacketSize];
     const size_t n = encode_packet(packet, key_, bytes);
     if (!hal_.radio_send(bytes, static_cast<uint8_t>(n))) ++counters_.send_refused;
     ++counter_;  // also when refused: a counter value is never used twice

@@ -7,6 +7,7 @@
 
 #include "auth.h"
 #include "defaults.h"
+#include "gyro_heading.h"
 #include "hal.h"
 #include "messages.h"
 #include "schedule.h"
@@ -39,7 +40,9 @@ struct NodeCountersLocal {
 
 class NodeApp {
 public:
-    NodeApp(NodeHal& hal, const NodeConfig& config);
+    // `gyro`: a target node's heading source (WITH_GYRO builds); its heading goes
+    // with every reading (link version 3). Null: readings as link version 2.
+    NodeApp(NodeHal& hal, const NodeConfig& config, GyroHeading* gyro = nullptr);
 
     void setup();
     void loop();
@@ -63,6 +66,7 @@ private:
     void show_status(uint32_t now);
 
     NodeHal& hal_;
+    GyroHeading* gyro_;
     NodeConfig config_;
     HmacSha256Key key_;
     PeriodicDeadline sampler_;
