@@ -9,9 +9,12 @@ from host.link.protocol import (
     FLAG_ASSOCIATED,
     FLAG_BOOT,
     FLAG_CHANGED,
+    HEADING_CALIBRATED,
+    HEADING_FAULT,
     MAX_ENCODED,
     MAX_NODES,
     FrameDecoder,
+    Heading,
     Hello,
     HelloRequest,
     NodeCounters,
@@ -30,7 +33,8 @@ READING = Reading(3, "reference", 65535, 123456789, -57, FLAG_ASSOCIATED | FLAG_
 HELLO = Hello(1, 2, 3, 1, 11, "02:52:53:53:49:fe", 0xDEADBEEF, 115200, 1)
 STATUS = Status(0xFFFFFFFF, 13, 1, 1 << 24, 255, tuple(
     NodeCounters(i, 0xFFFFFFFF, 1 << 31, i, 0, 0x00FF00FF) for i in range(MAX_NODES)))
-MESSAGES = [READING, HELLO, STATUS, HelloRequest()]
+HEADING = Heading(0, 4121, 206350, 35999, HEADING_CALIBRATED, 202011)
+MESSAGES = [READING, HELLO, STATUS, HEADING, HelloRequest()]
 
 
 def reading(node_id: int, seq: int, flags: int = FLAG_ASSOCIATED) -> Reading:
@@ -59,6 +63,14 @@ def test_round_trip(msg) -> None:
 
 def test_reading_properties() -> None:
     assert READING.associated and READING.changed and READING.valid and not READING.boot
+
+
+def test_heading_properties_and_range() -> None:
+    assert HEADING.heading_deg == 359.99 and HEADING.usable
+    assert not Heading(0, 1, 2, 100, HEADING_CALIBRATED | HEADING_FAULT, 3).usable
+    assert not Heading(0, 1, 2, 100, 0, 3).usable  # not calibrated yet
+    with pytest.raises(ProtocolError):
+        encode_frame(Heading(0, 1, 2, 36000, HEADING_CALIBRATED, 3))
 
 
 def test_max_size_frame_fits_limit() -> None:

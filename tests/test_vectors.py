@@ -14,6 +14,7 @@ import pytest
 from host.link.protocol import (
     PROTOCOL_VERSION,
     FrameDecoder,
+    Heading,
     Health,
     Hello,
     HelloRequest,
@@ -27,6 +28,8 @@ VECTORS = Path(__file__).parent / "vectors"
 FRAMES = json.loads((VECTORS / "frames.json").read_text())["vectors"]
 # HEALTH has vectors of its own: the coordinator sends it only once something was refused.
 HEALTH = json.loads((VECTORS / "health.json").read_text())["vectors"]
+# So has HEADING (firmware 2.1: a gyro node's heading after its READING).
+HEADING = json.loads((VECTORS / "heading.json").read_text())["vectors"]
 TYPE_CODES = {Reading: 1, Hello: 2, Status: 3, Health: 4, HelloRequest: 16}
 
 
@@ -40,6 +43,8 @@ def message_from(kind: str, fields: dict):
         return Status(**{**fields, "nodes": nodes})
     if kind == "health":
         return Health(**fields)
+    if kind == "heading":
+        return Heading(**fields)
     return HelloRequest()
 
 
@@ -49,7 +54,7 @@ def test_vectors_speak_this_protocol_version() -> None:
     assert {v["type"] for v in FRAMES} == {"reading", "hello", "status", "hello_request"}
 
 
-@pytest.mark.parametrize("vector", FRAMES + HEALTH, ids=lambda v: v["name"])
+@pytest.mark.parametrize("vector", FRAMES + HEALTH + HEADING, ids=lambda v: v["name"])
 def test_python_decodes_cpp_frame_to_same_fields(vector) -> None:
     decoder = FrameDecoder()
     [msg] = decoder.feed(bytes.fromhex(vector["wire_hex"]))
@@ -58,7 +63,7 @@ def test_python_decodes_cpp_frame_to_same_fields(vector) -> None:
     assert json.loads(json.dumps(asdict(msg))) == json.loads(json.dumps(vector["fields"]))
 
 
-@pytest.mark.parametrize("vector", FRAMES + HEALTH, ids=lambda v: v["name"])
+@pytest.mark.parametrize("vector", FRAMES + HEALTH + HEADING, ids=lambda v: v["name"])
 def test_python_encoder_matches_cpp_bytes(vector) -> None:
     assert encode_frame(message_from(vector["type"], vector["fields"])).hex() == \
         vector["wire_hex"]

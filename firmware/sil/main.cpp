@@ -49,6 +49,14 @@ const char kUsage[] =
     "  --attack replay       every packet on the air recorded and played back, soon after and\n"
     "                        from long ago (across reboots); challenges back to the nodes\n"
     "  --attack-rate HZ      attacker frames per second, per mode (default 200)\n"
+    "a gyro (MPU-6050) on target nodes, as the WITH_GYRO firmware has (counted under \"gyro\"):\n"
+    "  --gyro FILE           CSV t_s,node_id,heading_deg: each listed target's true heading,\n"
+    "                        linear between rows, in continuous degrees (never wrapped); its\n"
+    "                        node then sends link-version-3 readings\n"
+    "  --gyro-bias DPS       initial rate bias magnitude, sign drawn per node (default 1)\n"
+    "  --gyro-wander DPS     the bias's random walk: its std after one minute (default 0.01)\n"
+    "  --gyro-noise DPS      white noise per sample, RMS (default 0.05)\n"
+    "  --gyro-outage T0:T1   the gyro does not answer on I2C from T0 to T1 s (repeatable)\n"
     "  --summary-json FILE   write the run's counters as JSON (also printed on stderr)\n";
 
 [[noreturn]] void fail(const std::string& message) {
@@ -88,11 +96,11 @@ FaultPlan::WapLoss parse_wap_loss(const char* text) {
     return {a, b, n == 3 ? ch : 0};
 }
 
-FaultPlan::Stall parse_stall(const char* text) {
+FaultPlan::Stall parse_stall(const char* text, const char* option = "--coord-stall") {
     double a = 0, b = 0;
     char extra = 0;
     if (sscanf(text, "%lf:%lf%c", &a, &b, &extra) != 2 || b <= a)
-        fail(std::string("--coord-stall: expected T0:T1 with T0 < T1, got ") + text);
+        fail(std::string(option) + ": expected T0:T1 with T0 < T1, got " + text);
     return {a, b};
 }
 
@@ -100,7 +108,7 @@ FaultPlan::Stall parse_stall(const char* text) {
 
 int main(int argc, char** argv) {
     WorldConfig config;
-    std::string trace_path, out_path, summary_path;
+    std::string trace_path, out_path, summary_path, gyro_path;
     bool use_pty = false, duration_set = false;
     double speed = 1.0, linger = 1.0;
     for (int i = 1; i < argc; ++i) {
@@ -161,6 +169,17 @@ int main(int argc, char** argv) {
             config.attack.rate_hz = parse_number(value(), "--attack-rate");
             if (config.attack.rate_hz <= 0 || config.attack.rate_hz > 1000)
                 fail("--attack-rate must be in (0, 1000]");
+        } else if (arg == "--gyro") {
+            gyro_path = value();
+        } else if (arg == "--gyro-bias") {
+            config.gyro.bias_dps = parse_number(value(), "--gyro-bias");
+        } else if (arg == "--gyro-wander") {
+            config.gyro.wander_dps = parse_number(value(), "--gyro-wander");
+        } else if (arg == "--gyro-noise") {
+            config.gyro.noise_dps = parse_number(value(), "--gyro-noise");
+        } else if (arg == "--gyro-outage") {
+            const FaultPlan::Stall span = parse_stall(value(), "--gyro-outage");
+            config.gyro.outages.push_back({span.from_s, span.to_s});
         } else if (arg == "--summary-json") {
             summary_path = value();
         } else {
@@ -177,6 +196,13 @@ int main(int argc, char** argv) {
     if (!trace.load(trace_path, &error)) fail(error);
     if (trace.node_ids().size() > rssilink::kMaxNodes)
         fail("the trace has more nodes than a coordinator serves (10)");
+    HeadingTrace headings;
+    if (!gyro_path.empty()) {
+        if (!headings.load(gyro_path, &error)) fail(error);
+        if (config.gyro.bias_dps < 0 || config.gyro.wander_dps < 0 || config.gyro.noise_dps < 0)
+            fail("--gyro-bias, --gyro-wander and --gyro-noise must not be negative");
+        config.gyro.trace = &headings;
+    }
     if (!duration_set) config.duration_s = trace.end_s();
     if (config.duration_s <= 0) fail("--duration must be positive");
 

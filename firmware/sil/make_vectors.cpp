@@ -259,10 +259,39 @@ bool write_health(const std::string& dir) {
     return write_text(dir + "/health.json", json);
 }
 
+std::string heading_json(const char* name, const Heading& h) {
+    uint8_t frame[kMaxWireFrame];
+    char f[300];
+    snprintf(f, sizeof f,
+             "{\"node_id\": %u, \"seq\": %u, \"node_ms\": %u, \"heading_cdeg\": %u, "
+             "\"flags\": %u, \"coord_ms\": %u}",
+             h.node_id, h.seq, h.node_ms, h.heading_cdeg, h.heading_flags, h.coord_ms);
+    return std::string("    {\"name\": \"") + name + "\", \"type\": \"heading\", \"fields\": " + f +
+           ", \"wire_hex\": \"" + hex(wire_of(frame, encode_frame(h, frame, sizeof frame))) + "\"}";
+}
+
+// HEADING (firmware 2.1) has vectors of its own, as HEALTH does: frames.json and
+// stream.bin stay what a decoder of firmware 2.0 was checked against.
+bool write_heading(const std::string& dir) {
+    std::string json = "{\n  \"protocol_version\": " + std::to_string(kProtocolVersion) +
+                       ",\n  \"type_code\": " + std::to_string(kMsgHeading) + ",\n  \"vectors\": [\n";
+    json += heading_json("heading_uncalibrated", Heading{0, 0, 300, 0, 0, 320}) + ",\n";
+    json += heading_json("heading_calibrated", Heading{0, 4121, 206350, 9000,
+                                                       kHeadingCalibrated | kHeadingAtRest,
+                                                       202011}) + ",\n";
+    json += heading_json("heading_fault", Heading{5, 65535, 0xFFFFFFFFu, 35999,
+                                                  kHeadingCalibrated | kHeadingFault |
+                                                      kHeadingSaturated,
+                                                  0xFFFFFFFFu}) + "\n";
+    json += "  ]\n}\n";
+    return write_text(dir + "/heading.json", json);
+}
+
 bool write_radio_packets(const std::string& dir) {
     uint8_t master[kMasterKeySize];
     for (size_t i = 0; i < sizeof master; ++i) master[i] = static_cast<uint8_t>(i);
-    std::string json = "{\n  \"link_version\": " + std::to_string(kLinkVersion) +
+    std::string json = "{\n  \"link_versions\": [" + std::to_string(kLinkVersionBase) + ", " +
+                       std::to_string(kLinkVersion) + "]" +
                        ",\n  \"master_key_hex\": \"" +
                        hex(std::vector<uint8_t>(master, master + sizeof master)) +
                        "\",\n  \"node_keys_hex\": {";
@@ -283,6 +312,20 @@ bool write_radio_packets(const std::string& dir) {
              "\"rssi_dbm\": -52, \"flags\": 1, \"session\": %u, \"counter\": 411, ",
              r.session);
     json += std::string(line) + "\"hex\": \"" + hex(wire_of(p, encode_packet(r, key, p))) + "\"},\n";
+    // Link version 3: the same reading from a gyro node (a target: id 0's key).
+    uint8_t k0[kNodeKeySize];
+    derive_node_key(master, 0, k0);
+    const HmacSha256Key key0(k0, sizeof k0);
+    NodePacket g{0, kRoleTarget, 412, 24650, -52, kFlagAssociated, 0x1A2B3C4Du, 411};
+    g.has_heading = true;
+    g.heading_cdeg = 27015;
+    g.heading_flags = kHeadingCalibrated;
+    snprintf(line, sizeof line,
+             "    {\"kind\": \"reading_heading\", \"node_id\": 0, \"seq\": 412, \"node_ms\": 24650, "
+             "\"rssi_dbm\": -52, \"flags\": 1, \"session\": %u, \"counter\": 411, "
+             "\"heading_cdeg\": 27015, \"heading_flags\": 1, ",
+             g.session);
+    json += std::string(line) + "\"hex\": \"" + hex(wire_of(p, encode_packet(g, key0, p))) + "\"},\n";
     const Challenge c{3, {0x10, 0x32, 0x54, 0x76, 0x98, 0xBA, 0xDC, 0xFE}};
     json += "    {\"kind\": \"challenge\", \"node_id\": 3, \"nonce_hex\": \"1032547698badcfe\", "
             "\"hex\": \"" + hex(wire_of(p, encode_packet(c, key, p))) + "\"},\n";
@@ -324,7 +367,7 @@ int main(int argc, char** argv) {
     }
     json += "  ]\n}\n";
     if (!write_text(dir + "/frames.json", json) || !write_stream(dir, vectors) ||
-        !write_health(dir) || !write_radio_packets(dir)) {
+        !write_health(dir) || !write_heading(dir) || !write_radio_packets(dir)) {
         fprintf(stderr, "make_vectors: cannot write to %s\n", dir.c_str());
         return 1;
     }

@@ -5,12 +5,14 @@
 #include <sstream>
 
 SilNode::SilNode(NodeBoard& board, const uint8_t master_key[rssilink::kMasterKeySize])
-    : board_(board), config_{board.node_id(), rssilink::role_for_id(board.node_id())} {
+    : board_(board), config_{board.node_id(), rssilink::role_for_id(board.node_id())}, i2c_(board) {
     rssilink::derive_node_key(master_key, board.node_id(), config_.node_key);
 }
 
 void SilNode::boot() {
-    app_.reset(new rssilink::NodeApp(*this, config_));
+    app_.reset();
+    gyro_.reset(board_.gyro() ? new rssilink::GyroHeading(i2c_, rssilink::GyroConfig{}) : nullptr);
+    app_.reset(new rssilink::NodeApp(*this, config_, gyro_.get()));
     app_->setup();
 }
 
@@ -42,6 +44,21 @@ std::string firmware_summary_json(const std::vector<std::unique_ptr<SilNode>>& n
     o << "  \"nodes_last_boot\": {\"samples\": " << samples << ", \"missed_deadlines\": "
       << missed_deadlines << ", \"challenges_answered\": " << answered
       << ", \"challenges_refused\": " << refused << "},\n";
+    bool any_gyro = false;
+    for (const auto& n : nodes) {
+        const rssilink::GyroHeading* g = n->gyro();
+        if (!g) continue;
+        const rssilink::GyroCounters& c = g->counters();
+        o << (any_gyro ? ", " : "  \"gyro_last_boot\": {") << "\"" << int(n->node_id())
+          << "\": {\"reads\": " << c.reads << ", \"read_failures\": " << c.read_failures
+          << ", \"setups_failed\": " << c.setups_failed << ", \"saturated\": " << c.saturated
+          << ", \"gaps\": " << c.gaps << ", \"calibrated\": "
+          << (g->yaw().calibrated() ? "true" : "false") << ", \"rest_updates\": "
+          << g->yaw().rest_updates() << ", \"bias_dps\": "
+          << g->yaw().bias_q8() / (256.0 * rssilink::mpu6050::kLsbPerDps) << "}";
+        any_gyro = true;
+    }
+    if (any_gyro) o << "},\n";
     const rssilink::CoordinatorApp* app = coordinator.app();
     if (!app) {
         o << "  \"coordinator\": null,\n";

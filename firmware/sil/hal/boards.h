@@ -9,6 +9,21 @@
 #include "rssilink.h"
 #include "world.h"
 
+// The node's I2C bus: the board's simulated gyro answers it (no gyro: nothing does).
+class SilI2c : public rssilink::I2cBus {
+public:
+    explicit SilI2c(NodeBoard& board) : board_(board) {}
+    bool write_register(uint8_t address, uint8_t reg, uint8_t value) override {
+        return board_.gyro() && board_.gyro()->write_register(address, reg, value);
+    }
+    bool read_registers(uint8_t address, uint8_t reg, uint8_t* out, size_t len) override {
+        return board_.gyro() && board_.gyro()->read_registers(address, reg, out, len);
+    }
+
+private:
+    NodeBoard& board_;
+};
+
 class SilNode : public NodeFirmware, public rssilink::NodeHal {
 public:
     SilNode(NodeBoard& board, const uint8_t master_key[rssilink::kMasterKeySize]);
@@ -31,11 +46,15 @@ public:
     void led(bool) override {}
 
     const rssilink::NodeApp* app() const { return app_.get(); }
+    const rssilink::GyroHeading* gyro() const { return gyro_.get(); }
     uint8_t node_id() const { return board_.node_id(); }
 
 private:
     NodeBoard& board_;
     rssilink::NodeConfig config_;
+    SilI2c i2c_;
+    // A board with a gyro runs the WITH_GYRO firmware: a fresh GyroHeading per boot.
+    std::unique_ptr<rssilink::GyroHeading> gyro_;
     std::unique_ptr<rssilink::NodeApp> app_;
 };
 

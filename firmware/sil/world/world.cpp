@@ -35,10 +35,12 @@ void NodeBoard::power_on(int64_t now_us) {
     boot_us_ = now_us + kBootToFirmwareUs;
     associated_ = false;
     connecting_ = false;
+    if (gyro_) gyro_->power_on();  // one supply: a power cycle resets the chip too
 }
 
 void NodeBoard::step(int64_t now_us) {
     now_us_ = now_us;
+    if (gyro_ && powered_) gyro_->step(now_us);
     if (!powered_ || now_us < boot_us_) return;
     update_association(now_us);
     if (!firmware_) return;
@@ -191,6 +193,10 @@ World::World(const WorldConfig& config, const RssiTrace& trace, SerialLine& line
         power_on_us_.push_back(kNodesBootUs + devices.between(0, 500) * kMs);
         const int ppm = static_cast<int>(devices.between(-40, 40));
         nodes_.emplace_back(new NodeBoard(*this, id, ppm, config.seed * 0x100000001B3ull + id));
+        if (config.gyro.trace && config.gyro.trace->has(id) &&
+            rssilink::role_for_id(id) == rssilink::kRoleTarget) {
+            nodes_.back()->add_gyro(config_.gyro, config.seed * 0x9E3779B97F4A7C15ull + id);
+        }
         node_mask_ |= 1u << id;
     }
     coordinator_.reset(new CoordinatorBoard(*this, kCoordinatorBootUs,
@@ -517,6 +523,21 @@ std::string World::summary_json(const std::string& firmware_json) const {
       << ", \"rate_hz\": " << config_.attack.rate_hz << ", \"spoofed\": " << attack_.spoofed
       << ", \"replayed\": " << attack_.replayed
       << ", \"accepted_forgeries\": " << attack_.accepted_forgeries << "},\n";
+    if (config_.gyro.trace) {
+        o << "  \"gyro\": {\"bias_dps\": " << config_.gyro.bias_dps << ", \"wander_dps\": "
+          << config_.gyro.wander_dps << ", \"noise_dps\": " << config_.gyro.noise_dps
+          << ", \"outages\": " << config_.gyro.outages.size() << ", \"per_node\": {";
+        bool first = true;
+        for (const auto& n : nodes_) {
+            const SimMpu6050* g = n->gyro();
+            if (!g) continue;
+            o << (first ? "" : ", ") << "\"" << int(n->node_id()) << "\": {\"initial_bias_dps\": "
+              << g->initial_bias_dps() << ", \"final_bias_dps\": " << g->bias_dps()
+              << ", \"transfers\": " << g->transfers() << ", \"refused\": " << g->refused() << "}";
+            first = false;
+        }
+        o << "}},\n";
+    }
     o << firmware_json;
     static const char* kTypes[4] = {"reading", "hello", "status", "other"};
     o << "  \"serial\": {\"bytes\": " << line.bytes << ", \"frames\": " << line.frames

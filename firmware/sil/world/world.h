@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "gyro.h"
 #include "rng.h"
 #include "rssilink.h"
 #include "serial_line.h"
@@ -64,6 +65,7 @@ struct WorldConfig {
     uint8_t master_key[rssilink::kMasterKeySize] = {0x51, 0x4c};  // the SIL site's key
     FaultPlan faults;
     AttackPlan attack;
+    GyroPlan gyro;  // target nodes in its trace carry a simulated MPU-6050
 };
 
 struct RadioCounters {
@@ -116,6 +118,10 @@ public:
     int8_t wifi_rssi() const;
     bool radio_send(const uint8_t* data, uint8_t len);
     uint32_t random32() { return static_cast<uint32_t>(hw_rng_.next()); }
+    // The board's I2C gyro, null if it has none.
+    SimMpu6050* gyro() { return gyro_.get(); }
+    const SimMpu6050* gyro() const { return gyro_.get(); }
+    void add_gyro(const GyroPlan& plan, uint64_t seed) { gyro_.reset(new SimMpu6050(plan, id_, seed)); }
 
 private:
     void update_association(int64_t now_us);
@@ -133,6 +139,7 @@ private:
     bool connecting_ = false;
     int64_t connect_from_us_ = 0, connect_until_us_ = 0;
     int64_t assoc_delay_us_ = 0, beacon_loss_us_ = 0;
+    std::unique_ptr<SimMpu6050> gyro_;
 };
 
 // The coordinator's hardware: clock, radio (channel, scans), UART, hardware RNG.

@@ -169,10 +169,11 @@ void test_gyro_heading_schedule_faults_and_flags() {
     TEST_ASSERT_FALSE(gyro.running());
     TEST_ASSERT_EQUAL(1, gyro.counters().read_failures);
     TEST_ASSERT_TRUE(gyro.take().flags & kHeadingFault);
-    TEST_ASSERT_FALSE(gyro.take().flags & kHeadingFault);  // "since the last reading"
+    TEST_ASSERT_TRUE(gyro.take().flags & kHeadingFault);  // still down: still flagged
     for (const uint32_t end = now + DEFAULT_GYRO_RETRY_MS; now < end; ++now) gyro.poll(now);
     TEST_ASSERT_TRUE(gyro.running());
-    TEST_ASSERT_TRUE(gyro.take().flags & kHeadingCalibrated);  // the bias survives a re-setup
+    h = gyro.take();
+    TEST_ASSERT_EQUAL(kHeadingCalibrated, h.flags & ~kHeadingAtRest);  // the bias survives
     // A late read (a stalled loop) and a saturated one are flagged.
     gyro.poll(now += 5);
     gyro.poll(now += 5);

@@ -127,6 +127,7 @@ void GyroHeading::poll(uint32_t now) {
 
 HeadingSample GyroHeading::take() {
     uint8_t flags = sticky_;
+    if (!running_) flags |= kHeadingFault;  // the chip is down: the heading is not moving
     if (yaw_.calibrated()) flags |= kHeadingCalibrated;
     if (yaw_.at_rest()) flags |= kHeadingAtRest;
     sticky_ = 0;

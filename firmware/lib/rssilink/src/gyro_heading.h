@@ -16,8 +16,9 @@ enum HeadingFlag : uint8_t {
     kHeadingCalibrated = 0x01,  // the bias was calibrated: the heading means something
     kHeadingAtRest = 0x02,      // the last judged window was still (the bias was updated)
     kHeadingSaturated = 0x04,   // a rate read hit the +-250 deg/s range since the last reading
-    kHeadingFault = 0x08,       // an I2C read failed or reads were late since the last reading:
-                                // the heading may have jumped
+    kHeadingFault = 0x08,       // the chip is not being read (down, being set up again), or
+                                // a read failed or came late since the last reading: the
+                                // heading may be frozen or have jumped
 };
 
 struct YawConfig {
