@@ -47,7 +47,7 @@ def test_every_role_has_an_env_and_native_is_not_default(ini):
     assert "platformio_override.ini" in (ROOT / ".gitignore").read_text()
 
 
-@pytest.mark.parametrize("env", ROLE_ENVS + ["target_node_ota"])
+@pytest.mark.parametrize("env", ROLE_ENVS + ["target_node_ota", "target_node_gyro"])
 def test_envs_extend_common_and_pick_their_sources(ini, env):
     section = f"env:{env}"
     assert resolved(ini, section, "platform") == "espressif8266"

@@ -145,12 +145,9 @@
 #define DEFAULT_LED_FAULT_PERIOD_MS 1000u
 #endif
 
-// ---- optional gyro on a target node (build with -DWITH_GYRO=1; docs/hardware.md) ----
+// ---- optional gyro on a target node (the build flag -DWITH_GYRO=1; docs/hardware.md) ----
 // An MPU-6050-class gyro on I2C; the node integrates its yaw rate into a heading
 // and sends it with every reading (link version 3, docs/protocol.md).
-#ifndef WITH_GYRO
-#define WITH_GYRO 0
-#endif
 // 7-bit I2C address: 0x68 with AD0 low, 0x69 with AD0 high.
 #ifndef DEFAULT_GYRO_I2C_ADDRESS
 #define DEFAULT_GYRO_I2C_ADDRESS 0x68u

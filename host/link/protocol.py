@@ -37,6 +37,7 @@ MSG_READING = 0x01
 MSG_HELLO = 0x02
 MSG_STATUS = 0x03
 MSG_HEALTH = 0x04  # only once something was refused or an SDK call failed
+MSG_HEADING = 0x05  # a gyro node's heading, after its READING (firmware >= 2.1)
 MSG_HELLO_REQUEST = 0x10  # CCU -> coordinator
 
 # READING flag bits, set by the node (see docs/protocol.md).
@@ -52,6 +53,13 @@ RSSI_MIN_DBM = -100
 RSSI_MAX_DBM = -1
 RSSI_FAILURE_VALUE = 31
 
+# HEADING flag bits, set by the node's gyro (docs/protocol.md).
+HEADING_CALIBRATED = 0x01  # the rate's bias was calibrated at rest: the heading means something
+HEADING_AT_REST = 0x02  # the gyro's last judged window was still (its bias was updated)
+HEADING_SATURATED = 0x04  # a rate read hit +-250 deg/s since the node's previous reading
+HEADING_FAULT = 0x08  # an I2C read failed, or reads were late, since the previous reading
+HEADING_CENTIDEGREES = 36000
+
 ROLE_CODES = {0: ROLE_TARGET, 1: ROLE_REFERENCE}
 ROLE_BYTES = {name: code for code, name in ROLE_CODES.items()}
 
@@ -66,6 +74,7 @@ _READING = struct.Struct("<BBHIbBI")
 _HELLO = struct.Struct("<BBBBBB6sII")
 _STATUS_HEAD = struct.Struct("<IBIIIB")
 _HEALTH = struct.Struct("<11I")
+_HEADING = struct.Struct("<BHIHBI")
 _STATUS_NODE = struct.Struct("<BIIIII")
 
 
@@ -118,6 +127,31 @@ class Reading:
         """True when rssi_dbm is a real measurement: associated, read succeeded, and a
         plausible value whatever the flags say."""
         return self.associated and not self.rssi_failed and self.plausible
+
+
+@dataclass(frozen=True)
+class Heading:
+    """A gyro node's heading, sent right after the READING it came with (the same
+    node_id, seq, node_ms and coord_ms). Counter-clockwise from the node's heading when
+    its calibration ended: relative, so only differences between headings mean anything."""
+
+    TYPE: ClassVar[int] = MSG_HEADING
+
+    node_id: int
+    seq: int
+    node_ms: int
+    heading_cdeg: int  # 0 .. 35999
+    flags: int  # HEADING_*
+    coord_ms: int
+
+    @property
+    def heading_deg(self) -> float:
+        return self.heading_cdeg / 100.0
+
+    @property
+    def usable(self) -> bool:
+        """Calibrated and without a fault since the node's previous reading."""
+        return bool(self.flags & HEADING_CALIBRATED) and not self.flags & HEADING_FAULT
 
 
 @dataclass(frozen=True)
@@ -195,13 +229,14 @@ class HelloRequest:
     TYPE: ClassVar[int] = MSG_HELLO_REQUEST
 
 
-Message = Reading | Hello | Status | Health | HelloRequest
+Message = Reading | Hello | Status | Health | Heading | HelloRequest
 
 TYPE_NAMES = {
     MSG_READING: "reading",
     MSG_HELLO: "hello",
     MSG_STATUS: "status",
     MSG_HEALTH: "health",
+    MSG_HEADING: "heading",
     MSG_HELLO_REQUEST: "hello_request",
 }
 
@@ -335,6 +370,11 @@ def encode_body(msg: Message) -> bytes:
                                 msg.bad_tag, msg.replayed, msg.stale, msg.unconfirmed_dropped,
                                 msg.challenges_sent, msg.confirms_accepted,
                                 msg.hello_requests_deferred)
+        if isinstance(msg, Heading):
+            if not 0 <= msg.heading_cdeg < HEADING_CENTIDEGREES:
+                raise ProtocolError(f"heading {msg.heading_cdeg} cdeg is not in 0..35999")
+            return _HEADING.pack(msg.node_id, msg.seq, msg.node_ms, msg.heading_cdeg,
+                                 msg.flags, msg.coord_ms)
         if isinstance(msg, HelloRequest):
             return b""
     except struct.error as exc:
@@ -395,6 +435,15 @@ def _decode_health(body: bytes) -> Health:
     return Health(*_HEALTH.unpack(body))
 
 
+def _decode_heading(body: bytes) -> Heading:
+    if len(body) != _HEADING.size:
+        raise _Malformed
+    msg = Heading(*_HEADING.unpack(body))
+    if msg.heading_cdeg >= HEADING_CENTIDEGREES:
+        raise _Malformed
+    return msg
+
+
 def _decode_hello_request(body: bytes) -> HelloRequest:
     if body:
         raise _Malformed
@@ -406,6 +455,7 @@ _BODY_DECODERS = {
     MSG_HELLO: _decode_hello,
     MSG_STATUS: _decode_status,
     MSG_HEALTH: _decode_health,
+    MSG_HEADING: _decode_heading,
     MSG_HELLO_REQUEST: _decode_hello_request,
 }
 

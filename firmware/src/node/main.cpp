@@ -29,8 +29,10 @@ extern "C" {
 #endif
 static_assert(NODE_ID >= 0 && NODE_ID <= 31,
               "NODE_ID must be 0..31 (the coordinator's id mask)");
-static_assert(!WITH_GYRO || rssilink::role_for_id(NODE_ID) == rssilink::kRoleTarget,
+#if WITH_GYRO
+static_assert(rssilink::role_for_id(NODE_ID) == rssilink::kRoleTarget,
               "WITH_GYRO: the heading is the robot's, so only a target node carries a gyro");
+#endif
 #ifdef NODE_ROLE
 static_assert(NODE_ROLE == rssilink::role_for_id(NODE_ID),
               "NODE_ROLE disagrees with the id convention (1-4 reference, others target)");
