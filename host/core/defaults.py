@@ -36,3 +36,7 @@ NODE_WAIT_S = 10.0
 
 # The stated interval: the central share of the estimate's distribution.
 INTERVAL = 0.8
+
+# A target's heading (host.link.heading_input) older than this is not used: a robot's
+# odometry or the board's gyro reports at 10-20 Hz, so a second without one is a lost feed.
+HEADING_MAX_AGE_S = 1.0

@@ -46,7 +46,7 @@ from typing import IO
 import numpy as np
 
 from host.core.cli import make_parser, parse_speed, positive_float, positive_int, report_error
-from host.core.defaults import MAX_AGE_S, NODE_WAIT_S, STALE_AFTER_S
+from host.core.defaults import HEADING_MAX_AGE_S, MAX_AGE_S, NODE_WAIT_S, STALE_AFTER_S
 from host.core.errors import InputError
 from host.core.session import META_FILE, SessionError, SessionMeta
 from host.link.detect import DEFAULT_BAUD
@@ -60,7 +60,8 @@ from host.runtime.estimator import (
     LiveEstimator,
     TickResult,
 )
-from host.runtime.mqtt import MqttError
+from host.runtime.heading_sources import HeadingInput, open_heading_input
+from host.runtime.mqtt import MqttError, broker_from_args
 from host.runtime.onnx_model import DistanceModel, ModelError, load_model
 from host.runtime.output import (
     CsvWriter,
@@ -114,6 +115,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--interval", type=float, default=None, metavar="P",
                    help="stated central interval of the filtered estimate (default: the "
                         "model's, else 0.8)")
+    p.add_argument("--heading-from", metavar="FILE|-|mqtt",
+                   help="a robot's own heading as well as its boards' gyros: a JSON-lines "
+                        "file on the recording's clock, '-' for a live stream on stdin, or "
+                        "'mqtt' for wifi-distance/<site>/<target>/heading on the --mqtt "
+                        "broker (docs/integration.md)")
+    p.add_argument("--heading-max-age", type=positive_float, default=HEADING_MAX_AGE_S,
+                   metavar="S", help="a heading older than this is not used")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
     p.add_argument("--lines", action="store_true",
                    help="on a terminal too, a full line per target per tick (instead of "
@@ -237,15 +245,21 @@ def run(args: argparse.Namespace) -> int:
         report_error(TOOL, f"refused model: {exc}")
         return 2
     with tempfile.TemporaryDirectory(prefix="infer-") as scratch:
-        csv_file = None
+        csv_file, heading = None, None
         try:
             plan = _plan(args, Path(scratch))
             targets = _check_layout(model, plan.meta, plan.directory)
             if args.interval is not None and not 0 < args.interval < 1:
                 raise InputError(f"--interval must lie between 0 and 1, got {args.interval}")
+            if args.heading_from is not None:
+                heading = open_heading_input(
+                    args.heading_from, plan.source.clock, args.heading_max_age,
+                    lambda: broker_from_args(args) if args.mqtt else None, args.site, _note)
             estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
                                       only_targets=targets if plan.meta else None,
-                                      track=not args.no_track, interval=args.interval)
+                                      track=not args.no_track, interval=args.interval,
+                                      headings=[heading.source] if heading else [],
+                                      heading_max_age_s=args.heading_max_age)
             if args.out is not None and args.out.exists() and not args.force:
                 raise ValueError(f"{args.out} exists (use --force to replace it)")
             plan.source.open()
@@ -257,6 +271,8 @@ def run(args: argparse.Namespace) -> int:
                 truth = CameraTruth.from_session(plan.directory, plan.meta, model.meta.tick_s)
             csv_file = open(args.out, "w", newline="") if args.out else None
         except (LinkError, SessionError, SimulationError, ValueError, OSError) as exc:
+            if heading is not None:
+                heading.close()
             report_error(TOOL, exc)
             return 2
         for line in getattr(plan.source, "damage", []):  # a replay's damaged records
@@ -265,11 +281,15 @@ def run(args: argparse.Namespace) -> int:
               f"source {plan.source.description}"
               + ("; ground truth: camera.csv" if truth else ""))
         _note(f"estimates: {estimator.describe_tracking()}")
+        _note(f"heading: the boards' gyros{' and ' + heading.description if heading else ''}"
+              f", used up to {args.heading_max_age:g} s old")
         try:
-            return _loop(args, model, estimator, plan, truth, csv_file)
+            return _loop(args, model, estimator, plan, truth, csv_file, heading)
         finally:
             if csv_file is not None:
                 csv_file.close()
+            if heading is not None:
+                heading.close()
             plan.source.close()
 
 
@@ -286,7 +306,8 @@ def _honest_metrics(model: DistanceModel) -> str:
 
 
 def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
-          plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None) -> int:
+          plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None,
+          heading: HeadingInput | None = None) -> int:
     writers = _writers(args, model, estimator.node_labels, csv_file)
     try:
         sinks = live.open_outputs(args, model, plan.meta, truth, _note)
@@ -351,6 +372,10 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     _summary(run, model.meta.tick_s, estimator.ignored_readings, out, tracked)
     for sink in sinks:  # how the live outputs fared: notes, like their connection news
         _note(sink.summary())
+    s = run.stats
+    _note(f"heading: {s.headings} gyro HEADING frames ({s.unusable_headings} not used: "
+          "uncalibrated or faulty)" + (f"; {heading.summary()}" if heading and
+                                      heading.summary() else ""))
     return 0
 
 

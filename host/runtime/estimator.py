@@ -45,10 +45,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from host.core.defaults import INTERVAL, MAX_AGE_S, STALE_AFTER_S
+from host.core.defaults import HEADING_MAX_AGE_S, INTERVAL, MAX_AGE_S, STALE_AFTER_S
 from host.core.roles import ROLE_TARGET
 from host.estimation.model_input import zero_columns
 from host.estimation.tracker import BinTracker, TrackEstimate, TrackSettings
+from host.link.heading_input import (
+    SOURCE_GYRO,
+    HeadingRecord,
+    HeadingSource,
+    HeadingSources,
+    HeadingStore,
+    HeadingWatch,
+)
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel, ModelMetadata
@@ -80,6 +88,11 @@ class TickResult:
     raw_distance_m: np.ndarray | None = None  # (K,) the model's own arg-max distance
     interval_lo_m: np.ndarray | None = None  # (K,) the stated central interval (tracked)
     interval_hi_m: np.ndarray | None = None
+    # (K,) each target's heading (NaN: none, or older than its limit and so not used),
+    # its age (NaN: never heard) and its source ("": none); host.link.heading_input.
+    heading_deg: np.ndarray | None = None
+    heading_age_s: np.ndarray | None = None
+    heading_source: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return len(self.target_ids)
@@ -91,7 +104,8 @@ class LiveEstimator:
     def __init__(self, model: DistanceModel, stale_after_s: float = STALE_AFTER_S,
                  max_age_s: float = MAX_AGE_S, target_ids: Sequence[int] = (),
                  only_targets: Sequence[int] | None = None, track: bool = True,
-                 interval: float | None = None) -> None:
+                 interval: float | None = None, headings: Sequence[HeadingSource] = (),
+                 heading_max_age_s: float = HEADING_MAX_AGE_S) -> None:
         if not 0 < stale_after_s <= max_age_s:
             raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
                              f"({max_age_s})")
@@ -124,6 +138,12 @@ class LiveEstimator:
         self._sum = np.zeros(len(self.node_ids))  # per node: running sums (running_centre)
         self._count = np.zeros(len(self.node_ids))
         self._heard_at = np.zeros(0)  # per target: receive time of the evidence last used
+        # Headings: the boards' gyros (HEADING frames, add_heading) and any outside source.
+        self.gyro_headings = HeadingStore(SOURCE_GYRO, heading_max_age_s)
+        self.headings = HeadingSources([self.gyro_headings, *headings])
+        self._external_headings = bool(headings)
+        self._heading_watch = HeadingWatch()
+        self.heading_notes: list[str] = []  # changes of use since the last take_heading_notes
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
@@ -140,6 +160,15 @@ class LiveEstimator:
                 return
             self.add_targets([node_id])
         self.assembler.add(t_s, node_id, rssi_dbm)  # it counts ids it does not know
+
+    def add_heading(self, t_s: float, node_id: int, heading_deg: float) -> None:
+        """A target board's gyro heading received at t_s (host clock)."""
+        self.gyro_headings.put(HeadingRecord(t_s, node_id, heading_deg))
+
+    def take_heading_notes(self) -> list[str]:
+        """Lines saying which targets' headings started or stopped being used, and why."""
+        notes, self.heading_notes = self.heading_notes, []
+        return notes
 
     def add_targets(self, target_ids: Sequence[int]) -> None:
         """Give new targets a column; their history starts empty (no estimate until full)."""
@@ -255,6 +284,7 @@ class LiveEstimator:
             reasons[int(row)] = self._reason(row, x[row], ages[row], now_age[row],
                                              bool(unheard[row]), bool(too_old[row]))
 
+        heading, heading_age, heading_source = self._headings_at(t_s)
         distance = np.full(k, np.nan, dtype=np.float32)
         confidence = np.full(k, np.nan, dtype=np.float32)
         chosen = np.full(k, -1, dtype=np.int64)
@@ -281,7 +311,28 @@ class LiveEstimator:
                           node_labels=self.node_labels, status=status, distance_m=distance,
                           confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons,
                           raw_distance_m=raw, interval_lo_m=lo, interval_hi_m=hi,
-                          probabilities=probabilities, rssi_dbm=self._latest(rssi))
+                          probabilities=probabilities, rssi_dbm=self._latest(rssi),
+                          heading_deg=heading, heading_age_s=heading_age,
+                          heading_source=heading_source)
+
+    def _headings_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+        """Every target's heading fix at t_s; notes each change of use."""
+        k = len(self.target_ids)
+        heading = np.full(k, np.nan, dtype=np.float32)
+        age = np.full(k, np.nan, dtype=np.float32)
+        if not self._external_headings and not self.gyro_headings.accepted:
+            return heading, age, ("",) * k  # no heading anywhere: skip the per-target work
+        sources = []
+        for row, target in enumerate(self.target_ids):
+            fix = self.headings.latest(target, t_s)
+            if fix.heading_deg is not None:
+                heading[row] = fix.heading_deg
+            age[row] = fix.age_s
+            sources.append(fix.source)
+            note = self._heading_watch.changes(target, fix)
+            if note is not None:
+                self.heading_notes.append(note)
+        return heading, age, tuple(sources)
 
     def _latest(self, rssi: np.ndarray) -> np.ndarray:
         """(K, N) each target's window columns' latest reading in dBm (not centred)."""

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from host.core.roles import ROLE_TARGET
-from host.link.protocol import Hello, Reading
+from host.link.protocol import Heading, Hello, Reading
 from host.link.source import Item, LinkEvent, StreamDecoder
 from host.runtime.estimator import STATUS_DEGRADED, STATUS_NONE, LiveEstimator, TickResult
 
@@ -66,6 +66,8 @@ class RunStats:
     last_t_s: float = math.nan
     tick_ms: list[float] = field(default_factory=list)  # each tick's work: model + outputs
     late_ticks: int = 0  # paced: finished more than one tick period after it was due
+    headings: int = 0  # HEADING frames of the target boards' gyros
+    unusable_headings: int = 0  # of those: not calibrated yet, or flagged faulty: not used
 
     def tick_percentile_ms(self, q: float) -> float:
         return float(np.percentile(self.tick_ms, q)) if self.tick_ms else math.nan
@@ -111,6 +113,8 @@ class TickLoop:
         assert self._next_tick is not None
         started = time.perf_counter()
         result = self.estimator.tick(self._next_tick)
+        for note in self.estimator.take_heading_notes():
+            self.on_event(f"heading: {note}")
         s = self.stats
         s.ticks += 1
         s.no_estimate += int((result.status == STATUS_NONE).sum())
@@ -153,6 +157,13 @@ class TickLoop:
             node_id = global_target_id(link, msg.node_id) if target else msg.node_id
             self.estimator.add(t_s, node_id, float(msg.rssi_dbm), is_target=target)
             self.stats.unknown_node_readings = self.estimator.ignored_readings
+        elif isinstance(msg, Heading):
+            self.stats.headings += 1
+            if msg.usable:
+                self.estimator.add_heading(t_s, global_target_id(link, msg.node_id),
+                                           msg.heading_deg)
+            else:
+                self.stats.unusable_headings += 1
         elif isinstance(msg, Hello) and link not in self._hello_links:
             self._hello_links.add(link)
             if self.stats.hello is None:

@@ -154,8 +154,20 @@ def target_states(result: TickResult, edges: np.ndarray, site: str,
             "running_mae_m": _r(truth.mae_m, 4) if mine else None,
             "running_constant_mae_m": _r(truth.constant_mae_m, 4) if mine else None,
             "mae_count": truth.count if mine else None,
+            "heading": _heading(result, row),
         })
     return states
+
+
+def _heading(result: TickResult, row: int) -> dict[str, object] | None:
+    """The target's heading: in use (within its age limit) or not; None if never heard."""
+    if result.heading_age_s is None or not math.isfinite(float(result.heading_age_s[row])):
+        return None
+    deg = float(result.heading_deg[row]) if result.heading_deg is not None else math.nan
+    fresh = math.isfinite(deg)
+    return {"deg": _r(deg) if fresh else None, "age_s": _r(result.heading_age_s[row]),
+            "source": result.heading_source[row] if result.heading_source else None,
+            "fresh": fresh}
 
 
 def _truth(truth: TruthSnapshot) -> dict[str, object] | None:
