@@ -12,14 +12,17 @@ import pytest
 import torch
 from test_dataset import write_synthetic_session
 
+from host.learning.config import TrainConfig
 from host.learning.early_stopping import (
     BestCheckpoint,
     check_sample,
     held_out_loss,
     held_out_part,
 )
+from host.learning.preparation import load_windows
+from host.learning.protocol import run_protocol
 from host.learning.splits import make_splits
-from host.learning.training import TrainConfig, load_windows, run_protocol, set_determinism
+from host.learning.training import _check_rows, set_determinism
 from host.train.__main__ import RESUME_FILE, main
 
 
@@ -93,8 +96,6 @@ def test_a_fold_stops_early_with_its_best_weights_and_the_same_bits_twice(data: 
         assert (a.best_iteration, a.stopped_iteration) == (b.best_iteration, b.stopped_iteration)
     # the weights returned are the best check's: their held-out loss is the lowest seen
     fold = runs[0].folds[0]
-    from host.learning.training import _check_rows
-
     train = windows.subset(fold.split.train)
     x = torch.from_numpy(fold.normaliser.apply(train.x_dbm))
     y = torch.from_numpy(fold.bins.label(train.y_m))

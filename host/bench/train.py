@@ -32,17 +32,13 @@ import numpy as np
 import torch
 
 from host.core.cli import make_parser
-from host.learning.dataset import load_sessions, make_windows, prepare_session
+from host.learning.config import TrainConfig, default_config
+from host.learning.dataset import make_windows
 from host.learning.models import build_model
 from host.learning.pace import iteration_pace, training_flops
-from host.learning.training import (
-    TrainConfig,
-    default_config,
-    model_series,
-    run_protocol,
-    set_determinism,
-    summarise,
-)
+from host.learning.preparation import load_series, model_series
+from host.learning.protocol import run_protocol, summarise
+from host.learning.training import set_determinism
 
 PARTS = ("iterations", "release", "default")
 BOUND_FACTOR = 2.0  # an iteration within 2x its dense-matmul bound passes
@@ -133,7 +129,7 @@ def release_rows() -> list[str]:
 def default_rows(data: Path) -> list[str]:
     """The default recipe under blocked on `data`, its stages' wall times."""
     start = time.monotonic()
-    series = [prepare_session(s) for s in load_sessions(data)]
+    series = load_series(data, TrainConfig())
     cfg = default_config(float(np.median([s.tick_s for s in series])), refit=True)
     set_determinism(cfg.seed, cfg.threads)
     windows = make_windows(model_series(series, cfg), cfg.window)

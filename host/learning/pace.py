@@ -18,6 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from host.learning.config import TrainConfig
+from host.learning.dataset import WindowSet
+from host.learning.models import build_model
+
 PACE_ITERATIONS = 8  # timed, after PACE_WARMUP untimed ones
 PACE_WARMUP = 2
 
@@ -101,3 +105,14 @@ def training_flops(model: torch.nn.Module, x: np.ndarray, n_bins: int) -> float:
             width = size_in if layer == 0 else hidden * directions
             recurrent += directions * 2 * 4 * hidden * (width + hidden)
     return float(counter.get_total_flops() + 3 * recurrent * batch * steps)
+
+
+def run_pace(windows: WindowSet, cfg: TrainConfig) -> Pace:
+    """One training iteration's time for cfg's model on windows of this shape (what
+    host.learning.protocol states before the first fold)."""
+    with torch.random.fork_rng(devices=[]):  # the folds' initial weights stay the same
+        model = build_model(cfg.model, window=windows.window,
+                            n_nodes=windows.x_dbm.shape[2], n_bins=cfg.n_bins,
+                            **cfg.model_kwargs)
+    return iteration_pace(model, windows.x_dbm[:cfg.batch_size], cfg.n_bins,
+                          min(cfg.batch_size, len(windows)), cfg.lr)

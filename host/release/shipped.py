@@ -7,7 +7,7 @@ Everything comes from what the repository can produce itself, as the recipe
    same room), four sessions each with their own seeds, so the network sees many
    layouts and, per layout, several session-level radio drifts instead of learning one
    session's RSSI levels;
-2. training under the recipe's TrainConfig (host.learning.training.run_protocol, then
+2. training under the recipe's TrainConfig (host.learning.recipe.train_recipe: run_protocol, then
    host.learning.checkpoint.save_run): for the shipped model `loso` with four groups,
    each fold holding out one session of every layout, so the pooled test folds are the
    honest "new session in a known room" figure, then the same recipe refitted on every
@@ -36,8 +36,7 @@ import numpy as np
 
 from export.__main__ import export
 from host.core.errors import WifiDistanceError
-from host.learning.checkpoint import save_run
-from host.learning.training import load_windows, run_protocol, set_determinism, summarise
+from host.learning.recipe import train_recipe
 from host.release.parallel import available_cores, run_jobs
 from host.release.recipe import Recipe, SimSession
 from host.release.stages import StageClock
@@ -66,19 +65,11 @@ def _simulate(out: Path, day: int, minutes: float, seed: int) -> None:
 def train_run(data: Path, recipe: Recipe, run: Path, progress: bool = True,
               clock: StageClock | None = None) -> dict[str, Any]:
     """Train the recipe's configuration on `data` into run directory `run`; its metrics
-    (the stages' wall times into `clock`)."""
-    clock = clock or StageClock()
-    cfg = recipe.train
-    set_determinism(cfg.seed, cfg.threads)
-    with clock("windows_s"):
-        series, windows = load_windows(data, cfg)
-    result = run_protocol(windows, cfg, progress)
-    for name, seconds in result.timings.items():
-        clock.stages[name] = seconds
-    with clock("summary_s"):
-        metrics = summarise(result, cfg.seed)
-        save_run(run, result, series, metrics)
-    return metrics
+    (the folds' and the calibration's wall times into `clock`)."""
+    trained = train_recipe(data, recipe.train, run, progress=progress)
+    if clock is not None:
+        clock.stages.update(trained.result.timings)
+    return trained.metrics
 
 
 def bin_spread(bins: np.ndarray, n_classes: int) -> dict[str, Any]:
@@ -111,7 +102,8 @@ def score_replay(model: DistanceModel, recording: Path) -> dict[str, Any]:
 
 def held_out(model: DistanceModel, work: Path, sessions: list[SimSession],
              jobs: int = 1) -> dict[str, Any]:
-    """Unseen layouts through the SIL and the runtime: the "furniture moved" figures."""
+    """Unseen layouts through the SIL and the runtime: the "furniture moved" figures,
+    `jobs` layouts at a time."""
     scores = run_jobs(_held_out_day, [(model.path, work / s.name, s) for s in sessions], jobs)
     days = {str(s.day): score for s, score in zip(sessions, scores, strict=True)}
     n = sum(d["n"] for d in days.values())
