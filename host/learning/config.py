@@ -14,7 +14,7 @@ from host.core.defaults import CONTEXT_WINDOW_TICKS, N_BINS, REFERENCE_SETTLE_S,
 from host.core.errors import InputError
 from host.estimation.tracker import MOTION_PRIORS
 from host.learning.dataset import DEFAULT_KERNEL
-from host.learning.early_stopping import StopRule
+from host.learning.early_stopping import STOP_METRICS, StopRule
 from host.learning.models import MODELS
 from host.learning.splits import PROTOCOLS
 
@@ -61,6 +61,7 @@ class TrainConfig:
     patience: int = 5
     held_out_share: float = 0.1
     check_every: int = 100
+    stop_metric: str = "loss"  # what the check measures (early_stopping.STOP_METRICS)
     threads: int = 2
     recipe: str = ""  # "default" for the recipe `default_config` builds (rows are named so)
     track: bool = False  # score the forward filter's estimate (host.estimation.tracker)
@@ -118,7 +119,8 @@ class TrainConfig:
         for key, value, have in (("model", self.model, sorted(MODELS)),
                                  ("protocol", self.protocol, PROTOCOLS),
                                  ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
-                                 ("motion_prior", self.motion_prior, MOTION_PRIORS)):
+                                 ("motion_prior", self.motion_prior, MOTION_PRIORS),
+                                 ("stop_metric", self.stop_metric, STOP_METRICS)):
             if value not in have:
                 raise InputError(f"unknown {key} {value!r} (have: {', '.join(have)})", source)
         for key in ("batch_size", "window", "n_bins", "n_folds", "eval_every", "threads",
@@ -141,7 +143,8 @@ class TrainConfig:
 
     @property
     def stop_rule(self) -> StopRule:
-        return StopRule(self.patience, self.held_out_share, self.check_every)
+        return StopRule(self.patience, self.held_out_share, self.check_every,
+                        self.stop_metric)
 
 
 def default_config(tick_s: float, **overrides: Any) -> TrainConfig:

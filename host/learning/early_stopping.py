@@ -37,6 +37,7 @@ class StopRule:
     patience: int  # checks without a new lowest held-out loss before stopping; 0: never
     share: float  # of each fold's training windows held out for the check
     every: int  # iterations between checks
+    metric: str = "loss"  # STOP_METRICS
 
     @property
     def active(self) -> bool:
@@ -84,16 +85,27 @@ def check_sample(held: np.ndarray, limit: int = CHECK_WINDOWS) -> np.ndarray:
     return held[np.linspace(0, len(held) - 1, limit).round().astype(np.int64)]
 
 
+# What a check measures on the held-out windows (TrainConfig.stop_metric): the mean
+# cross-entropy of the true bin, or the mean distance in bins between the arg-max bin and
+# the true one (the error every figure reports, in bins; blind to over-confidence, which
+# the calibration's temperature corrects afterwards).
+STOP_METRICS = ("loss", "bin-error")
+
+
 def held_out_loss(model: torch.nn.Module, x: torch.Tensor, labels: torch.Tensor,
-                  batch: int = 4096) -> float:
-    """Mean cross-entropy of the model's logits on held-out windows (no gradient)."""
+                  batch: int = 4096, metric: str = "loss") -> float:
+    """The model's mean `metric` on held-out windows (no gradient)."""
     was_training = model.training
     model.eval()
     total = 0.0
     with torch.no_grad():
         for i in range(0, len(x), batch):
-            total += float(torch.nn.functional.cross_entropy(
-                model(x[i:i + batch]), labels[i:i + batch], reduction="sum"))
+            logits, truth = model(x[i:i + batch]), labels[i:i + batch]
+            if metric == "loss":
+                total += float(torch.nn.functional.cross_entropy(logits, truth,
+                                                                 reduction="sum"))
+            else:
+                total += float((logits.argmax(1) - truth).abs().sum())
     model.train(was_training)
     return total / max(1, len(x))
 

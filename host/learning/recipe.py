@@ -35,13 +35,16 @@ class TrainedRun:
 def train_recipe(data: Path | str, cfg: TrainConfig, out: Path, *, progress: bool = True,
                  plots: bool = True, report: SessionReport | None = None,
                  resume: dict[str, Any] | None = None,
-                 catch_interrupt: bool = False) -> TrainedRun:
-    """Train `cfg` on the sessions in `data` and save the run to `out`.
+                 catch_interrupt: bool = False,
+                 series: list[SessionSeries] | None = None) -> TrainedRun:
+    """Train `cfg` on the sessions in `data` and save the run to `out`. `series`: the
+    sessions already read and filtered with cfg.kernel (the default recipe reads them
+    first for their tick), so that nothing is read or median-filtered twice.
 
     `resume` and `catch_interrupt` are run_protocol's (Ctrl-C raises
     TrainingInterrupted, with what it takes to continue; nothing is saved here then)."""
     set_determinism(cfg.seed, cfg.threads)
-    series = load_series(data, cfg)
+    series = load_series(data, cfg) if series is None else series
     try:
         windows = make_windows(model_series(series, cfg), cfg.window)
     except SessionError:

@@ -167,7 +167,8 @@ def _fit_gradient(model: DistanceNet, x_train: np.ndarray, labels: np.ndarray,
         if len(x_test) and (it % cfg.eval_every == 0 or it == cfg.iterations):
             curve.append(eval_point(model, x_test, y_test, bins, it))
         if best is not None and (it % rule.every == 0 or it == cfg.iterations):
-            if best.update(model, it, held_out_loss(model, x_check, y_check)):
+            if best.update(model, it, held_out_loss(model, x_check, y_check,
+                                                    metric=rule.metric)):
                 if bar is not None:
                     bar.update(cfg.iterations - it)  # the ceiling's rest is not run
                 break

@@ -281,10 +281,11 @@ def _train_default(args: argparse.Namespace) -> int:
     if args.window:
         raise InputError("--window does not apply to the default recipe (its window is "
                          "48 s of the data's ticks)")
-    return _run(args, cfg)
+    return _run(args, cfg, series)
 
 
-def _run(args: argparse.Namespace, cfg: TrainConfig) -> int:
+def _run(args: argparse.Namespace, cfg: TrainConfig,
+         series: list[SessionSeries] | None = None) -> int:
     if args.resume and args.force:
         raise InputError("--resume continues the interrupted run, --force discards it: "
                          "give one of them")
@@ -300,7 +301,7 @@ def _run(args: argparse.Namespace, cfg: TrainConfig) -> int:
 
     try:
         run = train_recipe(args.data, cfg, args.out, plots=not args.no_plots, report=report,
-                           resume=resume, catch_interrupt=True)
+                           resume=resume, catch_interrupt=True, series=series)
     except TrainingInterrupted as exc:
         return _save_interrupted(args.out, cfg, exc)
     metrics = run.metrics
