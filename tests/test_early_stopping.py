@@ -129,3 +129,19 @@ def test_the_tool_says_its_pace_and_each_folds_stop(data: Path, tmp_path: Path,
     assert "--force to start afresh" in capsys.readouterr().err
     assert main([*argv, "--force"]) == 0 and not (out / RESUME_FILE).exists()
     assert main([*argv, "--force", "--resume"]) == 2
+
+
+def test_the_bin_error_check_is_the_mean_distance_to_the_true_bin() -> None:
+    class Fixed(torch.nn.Module):  # logits peaked at bin 2 for every window
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return torch.nn.functional.one_hot(torch.full((len(x),), 2), 5).float()
+
+    x = torch.zeros((4, 20, 5))
+    labels = torch.tensor([2, 3, 0, 4])
+    assert held_out_loss(Fixed(), x, labels, metric="bin-error") == (0 + 1 + 2 + 2) / 4
+    assert held_out_loss(Fixed(), x, labels) > 0  # the cross-entropy
+
+
+def test_a_bad_stop_metric_names_the_choices() -> None:
+    with pytest.raises(Exception, match="unknown stop_metric 'mae'"):
+        TrainConfig.from_dict({"stop_metric": "mae"})
