@@ -80,7 +80,7 @@ def test_live_estimate_is_filtered_and_stated_with_its_interval(default_model: P
     assert lo <= d <= hi and hi > lo
     assert np.isfinite(last.raw_distance_m[0]) and 0 < last.confidence[0] <= 1
     # The references' level was taken over the first 60 s, then frozen.
-    assert abs(est._level_n - 60 / tick) <= 1
+    assert abs(est.model_input.level_ticks - 60 / tick) <= 1
 
 
 def test_uncalibrated_models_are_tracked_and_say_so(default_model: Path) -> None:

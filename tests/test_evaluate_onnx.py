@@ -15,13 +15,12 @@ from host.evaluate.__main__ import main
 from host.evaluate.sim_to_real import truth_at_lag
 from host.learning.dataset import (
     DistanceBins,
-    centred_on_running_mean,
     make_windows,
     prepare_session,
-    without_reference_moves,
+    with_model_input,
 )
 from host.runtime.estimator import LiveEstimator, track_settings
-from host.runtime.held_replay import replay_held, running_centred, tick_rows
+from host.runtime.held_replay import replay_held, tick_rows
 from host.runtime.onnx_model import load_model
 from host.sim.generate import simulate
 from host.sim.scenario import load_scenario
@@ -72,10 +71,7 @@ def test_tick_rate_session_scores_like_the_training_windows(sim_result, tmp_path
 
     model = load_model(MODEL)
     series = prepare_session(load_session(session_dir))
-    if model.meta.running_centre:  # the model's input as training made it
-        series = centred_on_running_mean(series)
-    if model.meta.zero_references:
-        series = without_reference_moves(series)
+    series = with_model_input(series, model.meta.model_input)  # as training made it
     windows = make_windows([series], model.meta.window)
     pred = model.predict(windows.x_dbm)
     raw = pred.distance_m.astype(float)
@@ -185,17 +181,18 @@ def test_held_replay_filters_as_the_live_estimator_does():
 
 
 def test_running_centre_is_causal_and_matches_training():
-    from host.estimation.model_input import running_mean
+    from host.estimation.model_input import ModelInput, running_mean
 
     rng = np.random.default_rng(5)
     x = rng.normal(-60, 4, (200, 3)).astype(np.float32)
     x[:7, 1] = np.nan  # a node first heard at row 7
-    centred = running_centred(x)
+    centred = ModelInput(running_centre=True).rows(x)
     assert np.isnan(centred[:7, 1]).all() and centred[7, 1] == 0 and centred[0, 0] == 0
     assert np.allclose(centred, x - running_mean(x), atol=1e-4, equal_nan=True)
     later = x.copy()
     later[100:] += 30  # the future never moves the past
-    assert np.allclose(running_centred(later)[:100], centred[:100], equal_nan=True)
+    assert np.allclose(ModelInput(running_centre=True).rows(later)[:100], centred[:100],
+                       equal_nan=True)
 
 
 def test_a_session_without_rows_is_a_one_line_error(sim_result, tmp_path, capsys):

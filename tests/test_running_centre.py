@@ -7,13 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from host.estimation.model_input import ModelInput
 from host.estimation.tracker import TrackSettings
-from host.learning.dataset import (
-    SessionSeries,
-    centred_on_running_mean,
-    make_windows,
-    without_reference_moves,
-)
+from host.learning.dataset import SessionSeries, make_windows, with_model_input
 from host.runtime.estimator import LiveEstimator
 from host.runtime.onnx_model import load_model
 
@@ -35,7 +31,8 @@ def test_a_session_offset_disappears():
     s = _series(600, 0.05)
     shifted = SessionSeries(s.name, s.t_s, s.rssi_dbm + np.float32([-13, -12, -14, -11, -13]),
                             s.distance_m, s.node_ids, s.node_roles, s.tick_s)
-    a, b = centred_on_running_mean(s).rssi_dbm, centred_on_running_mean(shifted).rssi_dbm
+    centre = ModelInput(running_centre=True)
+    a, b = with_model_input(s, centre).rssi_dbm, with_model_input(shifted, centre).rssi_dbm
     assert np.allclose(a, b, atol=1e-3)
     assert np.allclose(a[0], 0)
 
@@ -45,9 +42,7 @@ def test_live_estimator_feeds_the_model_what_training_did():
     model.meta.running_centre = True
     tick = model.meta.tick_s
     s = _series(300, tick, seed=2)
-    offline_series = centred_on_running_mean(s)
-    if model.meta.zero_references:
-        offline_series = without_reference_moves(offline_series)
+    offline_series = with_model_input(s, model.meta.model_input)
     offline = make_windows([offline_series], model.meta.window)
     expected = model.predict(offline.x_dbm).distance_m
     live = LiveEstimator(model, target_ids=[0], track=False)

@@ -6,12 +6,12 @@ and not the robot: the paper's "changes in the environment". Pos1's target reads
 about 13 dB below the 31-05 sessions', and so do its references; target minus the
 references' mean differs by only a few dB between those sessions.
 
-`reference_level` is that level: the mean over the reference columns and over the
-first `settle_s` seconds of a session (RSSI only, no label). Subtracting it from every
-column expresses all links relative to the room's level at the start of the session,
-so a model trained in one session's level can read another's. Live, the level is the
-running mean of the references since the start until `settle_s` has passed, then
-frozen (host.runtime.estimator); offline the first `settle_s` seconds give it.
+`ReferenceLevel` is that level, tick by tick: the running mean of the references' mean
+from the first tick at which every reference is heard until `settle_s` has passed,
+then frozen (RSSI only, no label). Subtracting it from every column expresses all
+links relative to the room's level at the start of the session, so a model trained in
+one session's level can read another's. It is causal, so training, the held replay and
+the live estimator read the same level at every tick (host.estimation.model_input).
 """
 
 from __future__ import annotations
@@ -21,17 +21,26 @@ import numpy as np
 from host.core.defaults import REFERENCE_SETTLE_S
 
 
-def reference_level(t_s: np.ndarray, rssi_dbm: np.ndarray, reference_columns: list[int],
-                    settle_s: float = REFERENCE_SETTLE_S) -> float:
-    """Mean RSSI (dBm) of the reference columns over the first settle_s seconds."""
-    t = np.asarray(t_s, dtype=np.float64)
-    x = np.asarray(rssi_dbm, dtype=np.float64)[:, reference_columns]
-    if len(t) == 0 or x.size == 0:
-        return float("nan")
-    early = t - t[0] <= settle_s
-    with np.errstate(invalid="ignore"):
-        values = x[early]
-        values = values[np.isfinite(values)]
-    if values.size == 0:
-        values = x[np.isfinite(x)]
-    return float(values.mean()) if values.size else float("nan")
+class ReferenceLevel:
+    """The references' level, tick by tick: the running mean of their mean from the first
+    tick at which every reference is heard until `settle_s` has passed, then frozen."""
+
+    def __init__(self, settle_s: float = REFERENCE_SETTLE_S) -> None:
+        self.settle_s = float(settle_s)
+        self.total, self.count = 0.0, 0
+        self.first_t: float | None = None
+        self.frozen = False
+
+    def step(self, t_s: float, references: np.ndarray) -> float:
+        """The level in force at t_s, given the references' readings then (float32, as
+        the network's input is): NaN until every reference has been heard."""
+        refs = np.asarray(references, dtype=np.float32)
+        if not self.frozen and np.isfinite(refs).all():
+            if self.first_t is None:
+                self.first_t = t_s
+            if t_s - self.first_t <= self.settle_s:
+                self.total += float(refs.mean())
+                self.count += 1
+            else:
+                self.frozen = True
+        return self.total / self.count if self.count else float("nan")

@@ -12,6 +12,7 @@ import numpy as np
 
 from host.core.defaults import CONTEXT_WINDOW_TICKS, N_BINS, REFERENCE_SETTLE_S, WINDOW_TICKS
 from host.core.errors import InputError
+from host.estimation.model_input import ModelInput
 from host.estimation.tracker import MOTION_PRIORS
 from host.learning.dataset import DEFAULT_KERNEL
 from host.learning.models import MODELS
@@ -105,7 +106,8 @@ class TrainConfig:
         return cfg
 
     def validate(self, source: Path | str | None = None) -> None:
-        """Names that must be known: model, protocol, learning-rate schedule."""
+        """Names that must be known (model, protocol, learning-rate schedule, motion
+        prior), counts that must be positive, and an input the runtime can honour."""
         for key, value, have in (("model", self.model, sorted(MODELS)),
                                  ("protocol", self.protocol, PROTOCOLS),
                                  ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
@@ -121,6 +123,12 @@ class TrainConfig:
                    and v >= 0 for v in self.hold_row_intervals_s):
             raise InputError("training setting hold_row_intervals_s must be a list of "
                              "seconds >= 0", source)
+        self.model_input.validate(source)
+
+    @property
+    def model_input(self) -> ModelInput:
+        """How the network's input is made (stored in the model's metadata)."""
+        return ModelInput(self.reference_settle_s, self.running_centre, self.zero_references)
 
     @property
     def name(self) -> str:

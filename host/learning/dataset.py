@@ -17,7 +17,7 @@ from __future__ import annotations
 import hashlib
 import tempfile
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -26,8 +26,7 @@ from host.core.defaults import N_BINS, WINDOW_TICKS
 from host.core.errors import InputError
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.core.session import Session, SessionError, find_sessions, load_session
-from host.estimation.model_input import in_force, running_mean, tick_rows, zero_columns
-from host.estimation.references import reference_level
+from host.estimation.model_input import ModelInput, in_force, tick_rows
 
 DEFAULT_KERNEL = 11
 # A node whose RSSI never changes in training has std 0; dividing by a floor
@@ -49,6 +48,10 @@ class SessionSeries:
     # (T,) True at a tick that brought a new recorded row (a series held at a slower row
     # interval, held_at_row_interval); None: every tick is new.
     fresh: np.ndarray | None = None
+    # How the network's windows are made of rssi_dbm (with_model_input), and the level
+    # in force at each tick: a window gets its last tick's. Raw dBm by default.
+    model_input: ModelInput = field(default_factory=ModelInput)
+    level_dbm: np.ndarray | None = None
 
 
 @dataclass
@@ -153,36 +156,22 @@ def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSe
     )
 
 
-def relative_to_references(series: SessionSeries, settle_s: float) -> SessionSeries:
-    """The session with every column's RSSI minus the references' common-mode level over
-    its first settle_s seconds (host.estimation.references): the room's offset removed."""
-    refs = [j for j, r in enumerate(series.node_roles) if r != ROLE_TARGET]
-    level = reference_level(series.t_s, series.rssi_dbm, refs, settle_s)
-    if not np.isfinite(level):
+def with_model_input(series: SessionSeries, spec: ModelInput) -> SessionSeries:
+    """The session's rows as the network's windows are cut from them, with the level in
+    force at each tick (host.estimation.model_input: the same code the held replay and
+    the live estimator run). Where the references' level is asked for, a session none of
+    whose ticks has every reference heard is refused."""
+    refs = reference_columns(series.node_roles)
+    levels = spec.levels(series.t_s, series.rssi_dbm, refs)
+    if spec.levelled and not np.isfinite(levels).any():
         raise SessionError(f"{series.name}: no reference reading to take the room's level from")
-    return replace(series, rssi_dbm=(series.rssi_dbm - level).astype(np.float32))
+    return replace(series, rssi_dbm=spec.rows(series.rssi_dbm), level_dbm=levels,
+                   model_input=spec)
 
 
-def centred_on_running_mean(series: SessionSeries) -> SessionSeries:
-    """The session with every column's RSSI minus its own running mean since the session
-    started (running_mean): whatever sets a link's level for a whole session (the room,
-    a board's gain, the access point's power, the robot's mean distance) is removed and
-    only how each link moves about its own level is left. The first value of a column
-    reads 0; the level settles as the session goes on. The live estimator and the held
-    replay keep the same running sums (host.runtime)."""
-    centred = series.rssi_dbm - running_mean(series.rssi_dbm)
-    return replace(series, rssi_dbm=centred.astype(np.float32))
-
-
-def without_reference_moves(series: SessionSeries) -> SessionSeries:
-    """The session with every reference column set to 0: after centring, the network then
-    reads how the target link moves and nothing of how the references move. On the real
-    recordings the references move with the robot in a way that depends on the room (each
-    reference's correlation with the robot's distance runs from -0.56 to +0.50, its sign
-    changing between sessions), so a network trained in simulated rooms that share one
-    geometry learns a pattern that does not carry over (models/README.md)."""
-    refs = [j for j, r in enumerate(series.node_roles) if r != ROLE_TARGET]
-    return replace(series, rssi_dbm=zero_columns(series.rssi_dbm, refs))
+def reference_columns(node_roles: tuple[str, ...]) -> list[int]:
+    """The reference nodes' columns (every column but the target's)."""
+    return [j for j, r in enumerate(node_roles) if r != ROLE_TARGET]
 
 
 def held_at_row_interval(series: SessionSeries, interval_s: float) -> SessionSeries:
@@ -215,7 +204,9 @@ def make_windows(series: list[SessionSeries], window: int = WINDOW_TICKS) -> Win
         keep = np.isfinite(x).all(axis=(1, 2)) & np.isfinite(y)
         if s.fresh is not None:  # a held series: only the windows a new row completes
             keep &= s.fresh[end]
-        parts.append((x[keep], y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k)))
+        level = s.level_dbm[end[keep]] if s.level_dbm is not None else 0.0
+        x = s.model_input.finish(x[keep], level, reference_columns(s.node_roles))
+        parts.append((x, y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k)))
     if not parts or sum(len(p[1]) for p in parts) == 0:
         without_truth = [s.name for s in series if not np.isfinite(s.distance_m).any()]
         hint = (f" ({', '.join(without_truth)}: no camera distance at all; a session needs "

@@ -9,13 +9,11 @@ from host.learning.config import TrainConfig
 from host.learning.dataset import (
     SessionSeries,
     WindowSet,
-    centred_on_running_mean,
     held_at_row_interval,
     load_sessions,
     make_windows,
     prepare_session,
-    relative_to_references,
-    without_reference_moves,
+    with_model_input,
 )
 
 
@@ -33,16 +31,10 @@ def load_windows(data: Path | str, cfg: TrainConfig) -> tuple[list[SessionSeries
 
 def model_series(series: list[SessionSeries], cfg: TrainConfig) -> list[SessionSeries]:
     """The series as the model sees them: held at their row intervals (session k at the
-    k-th interval, cyclically), then relative to each link's own running mean or to the
-    references' level, then without the references' moves, each when cfg asks."""
+    k-th interval, cyclically), then made into the network's input as cfg.model_input
+    says (host.estimation.model_input, the code the runtime runs too)."""
     intervals = cfg.hold_row_intervals_s
     if intervals:
         series = [held_at_row_interval(s, float(intervals[k % len(intervals)]))
                   for k, s in enumerate(series)]
-    if cfg.running_centre:
-        series = [centred_on_running_mean(s) for s in series]
-    elif cfg.reference_settle_s > 0:
-        series = [relative_to_references(s, cfg.reference_settle_s) for s in series]
-    if cfg.zero_references:
-        series = [without_reference_moves(s) for s in series]
-    return series
+    return [with_model_input(s, cfg.model_input) for s in series]

@@ -26,11 +26,9 @@ median, `interval_lo_m`/`interval_hi_m` its stated central interval and `confide
 the posterior probability of the bin holding it. The model's own arg-max stays in
 `raw_distance_m`. A model whose metadata carries no calibration (exported before it
 was stored) is tracked uncalibrated (T = 1, speed 0.5 m/s): `calibrated` says so.
-A model trained relative to the references' level gets its input the same way: the
-mean of the reference readings from the first tick at which every reference has been
-heard, frozen after the model's `reference_settle_s`, is subtracted from every column.
-A model trained on running-centred input (`running_centre`) gets each column minus the
-mean of that node's tick samples since it was first heard, as in training.
+The window is made as training made it, by the streaming form of the model's
+ModelInput (host.estimation.model_input: running centre, the references' level,
+zeroed references), the same code as training's and the held replay's batch form.
 The filter takes a target's evidence only at ticks that bring a new reading of it: a
 tick that holds the same reading again (a coordinator or a recording slower than the
 tick) repeats evidence the filter already has, and counting it again would make the
@@ -47,7 +45,7 @@ import numpy as np
 
 from host.core.defaults import INTERVAL, MAX_AGE_S, STALE_AFTER_S
 from host.core.roles import ROLE_TARGET
-from host.estimation.model_input import zero_columns
+from host.estimation.model_input import column_order
 from host.estimation.tracker import BinTracker, TrackEstimate, TrackSettings
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
@@ -118,11 +116,11 @@ class LiveEstimator:
         self.ignored_targets = 0  # readings of targets not in only_targets
         self.settings, self.calibrated = track_settings(model.meta, interval)
         self.tracker = BinTracker(model.meta.bin_edges_m, self.settings) if track else None
-        self._settle_s = float(model.meta.reference_settle_s)
-        self._level_sum, self._level_n, self._first_t = 0.0, 0, None
-        self._centre = bool(model.meta.running_centre)
-        self._sum = np.zeros(len(self.node_ids))  # per node: running sums (running_centre)
-        self._count = np.zeros(len(self.node_ids))
+        # The model's input, tick by tick: node_ids start with the references, whose
+        # level it keeps; in a window the references are every column but the target's.
+        self.model_input = model.meta.model_input.stream(len(self.node_ids),
+                                                    range(len(self.reference_ids)))
+        self._window_refs = [j for j in range(model.meta.n_nodes) if j != self._target_col]
         self._heard_at = np.zeros(0)  # per target: receive time of the evidence last used
         self.add_targets(target_ids)
 
@@ -184,55 +182,25 @@ class LiveEstimator:
         pad = np.full((self.window, len(new)), np.nan, np.float32)
         self._rssi_hist = np.concatenate([self._rssi_hist, pad], axis=1)
         self._age_hist = np.concatenate([self._age_hist, pad.copy()], axis=1)
-        self._sum = np.concatenate([self._sum, np.zeros(len(new))])
-        self._count = np.concatenate([self._count, np.zeros(len(new))])
+        self.model_input.grow(len(new))
         self._heard_at = np.concatenate([self._heard_at, np.full(len(new), np.nan)])
         self._columns = self._window_columns()
 
     def _window_columns(self) -> np.ndarray:
-        """(K, N): for each target, the history columns in the model's input order."""
-        index = {node_id: j for j, node_id in enumerate(self.node_ids)}
-        refs = [index[r] for r in self.reference_ids]
-        rows = []
-        for target in self.target_ids:
-            row = list(refs)
-            row.insert(self._target_col, index[target])
-            rows.append(row)
-        return np.array(rows, dtype=np.int64).reshape(len(rows), len(refs) + 1)
+        """(K, N): for each target, the history columns in the model's input order (the
+        model's own target id stands for each target in turn)."""
+        meta = self.model.meta
+        rows = [column_order(self.node_ids, [target if j == self._target_col else n
+                                             for j, n in enumerate(meta.node_ids)])
+                for target in self.target_ids]
+        return np.array(rows, dtype=np.int64).reshape(len(rows), meta.n_nodes)
 
     # --- ticks ------------------------------------------------------------------------
 
-    def _reference_level(self, t_s: float, rssi: np.ndarray) -> float:
-        """The references' running mean level (0 for a model on raw dBm)."""
-        if self._settle_s <= 0:
-            return 0.0
-        refs = rssi[:len(self.reference_ids)]  # node_ids start with the references
-        if not np.isfinite(refs).all():
-            return self._level_sum / self._level_n if self._level_n else float("nan")
-        if self._first_t is None:  # the settling period starts when every reference is heard
-            self._first_t = t_s
-        if t_s - self._first_t <= self._settle_s:
-            self._level_sum += float(refs.mean())
-            self._level_n += 1
-        return self._level_sum / self._level_n if self._level_n else float("nan")
-
-    def _centred(self, rssi: np.ndarray) -> np.ndarray:
-        """This tick's samples minus each node's running mean including them
-        (host.learning.dataset.centred_on_running_mean, tick by tick)."""
-        heard = np.isfinite(rssi)
-        self._sum[heard] += rssi[heard]
-        self._count[heard] += 1
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean = np.where(self._count > 0, self._sum / np.maximum(self._count, 1), np.nan)
-        return (rssi - mean).astype(np.float32)
-
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
-        level = self._reference_level(t_s, rssi)
-        model_rssi = self._centred(rssi) if self._centre else rssi
-        if self.model.meta.zero_references:  # node_ids start with the references
-            model_rssi = zero_columns(model_rssi, range(len(self.reference_ids)))
-        self._rssi_hist[self._pos] = model_rssi
+        row, level = self.model_input.step(t_s, rssi)
+        self._rssi_hist[self._pos] = row
         self._age_hist[self._pos] = age
         self._pos = (self._pos + 1) % self.window
         self._filled = min(self._filled + 1, self.window)
@@ -264,7 +232,7 @@ class LiveEstimator:
         usable = np.flatnonzero(status != STATUS_NONE)
         if len(usable):
             # the tick's one onnxruntime call
-            pred = self.model.predict(x[usable] - np.float32(level) if level else x[usable])
+            pred = self.model.predict(self.model_input.finish(x[usable], level, self._window_refs))
             raw[usable] = pred.distance_m
             probabilities[usable] = pred.probabilities
             if self.tracker is None:

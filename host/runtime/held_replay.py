@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.estimation.model_input import in_force, running_mean, tick_rows, zero_columns
-from host.estimation.references import reference_level
+from host.core.errors import InputError
+from host.estimation.model_input import column_order, in_force, tick_rows
 from host.estimation.tracker import TrackEstimate, stated_summary, track_sequence
 from host.runtime.estimator import track_settings
 from host.runtime.onnx_model import DistanceModel, ModelError, ModelMetadata
@@ -39,11 +39,6 @@ class HeldEstimates:
     hi_m: np.ndarray
 
 
-def running_centred(held: np.ndarray) -> np.ndarray:
-    """Each column minus the mean of its ticks so far (the live estimator's running sums)."""
-    return (held - running_mean(held)).astype(np.float32)
-
-
 def _empty() -> HeldEstimates:
     z = np.zeros(0)
     return HeldEstimates(z, z.astype(np.int64), z, z.astype(np.int64), z, z, z)
@@ -53,11 +48,10 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
                 node_ids: tuple[int, ...]) -> HeldEstimates:
     """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick."""
     meta = model.meta
-    missing = [n for n in meta.node_ids if n not in node_ids]
-    if missing:
-        raise ModelError(f"the recording has no column for node(s) {missing} the model reads "
-                         f"(it has {list(node_ids)})")
-    cols = [node_ids.index(n) for n in meta.node_ids]
+    try:
+        cols = column_order(node_ids, meta.node_ids)
+    except InputError as exc:
+        raise ModelError(f"the recording has {exc}") from None
     values = np.asarray(rssi_dbm, dtype=np.float32)[:, cols]
     # Latest-value semantics: a node's missing reading keeps its previous value.
     for j in range(values.shape[1]):
@@ -66,19 +60,10 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
         last = np.maximum.accumulate(np.where(known, np.arange(len(col)), -1))
         values[:, j] = np.where(last >= 0, col[np.maximum(last, 0)], np.nan)
     ticks, rows = tick_rows(t_s, meta.tick_s)
-    held = values[rows]
-    if meta.reference_settle_s > 0:
-        # A model trained relative to the references' level reads every link minus
-        # the references' mean over the first settle seconds, as the live estimator does.
-        refs = [meta.node_ids.index(r) for r in meta.reference_ids]
-        complete = np.flatnonzero(np.isfinite(held[:, refs]).all(axis=1))
-        start = complete[0] if len(complete) else 0
-        level = reference_level(ticks[start:], held[start:], refs, meta.reference_settle_s)
-        held = held - np.float32(level)
-    if meta.running_centre:
-        held = running_centred(held)
-    if meta.zero_references:
-        held = zero_columns(held, [meta.node_ids.index(r) for r in meta.reference_ids])
+    spec = meta.model_input
+    refs = [meta.node_ids.index(r) for r in meta.reference_ids]
+    levels = spec.levels(ticks, values[rows], refs)
+    held = spec.rows(values[rows])
     w = meta.window
     if len(held) < w:
         return _empty()
@@ -89,7 +74,8 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
     probabilities = np.zeros((len(end), meta.n_classes))
     for start in range(0, len(end), BATCH):
         part = end[start:start + BATCH]
-        p = model.predict(np.ascontiguousarray(windows[part]))
+        p = model.predict(spec.finish(np.ascontiguousarray(windows[part]),
+                                      levels[part + w - 1], refs))
         raw[start:start + len(part)] = p.distance_m
         bins[start:start + len(part)] = p.bin
         probabilities[start:start + len(part)] = p.probabilities

@@ -22,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from host.core.errors import WifiDistanceError, one_line
+from host.core.errors import InputError, WifiDistanceError, one_line
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET, ROLES
+from host.estimation.model_input import ModelInput
 
 METADATA_FORMAT = 1
 INPUT_NAME = "rssi_dbm"
@@ -72,12 +73,17 @@ class ModelMetadata:
     # this many seconds of the session (host.estimation.references); 0: raw dBm.
     reference_settle_s: float = 0.0
     # True: the graph's input is each column minus its own running mean since the
-    # session started (host.learning.dataset.centred_on_running_mean); the runtime keeps
-    # the running sums. reference_settle_s is then 0.
+    # session started; the runtime keeps the running sums. reference_settle_s is then 0.
     running_centre: bool = False
-    # True: the reference columns enter the graph as 0 (host.learning.dataset.
-    # without_reference_moves): the network reads the target link only.
+    # True: the reference columns enter the graph as 0: the network reads the target
+    # link only. These three fields are the model's ModelInput (model_input).
     zero_references: bool = False
+
+    @property
+    def model_input(self) -> ModelInput:
+        """How the graph's input is made (host.estimation.model_input)."""
+        return ModelInput(float(self.reference_settle_s), self.running_centre,
+                          self.zero_references)
 
     @property
     def n_nodes(self) -> int:
@@ -199,6 +205,10 @@ class ModelMetadata:
             if not isinstance(getattr(self, name), bool):
                 raise ModelError(f"model metadata {name}={getattr(self, name)!r} is not "
                                  "true or false")
+        try:
+            self.model_input.validate()
+        except InputError as exc:
+            raise ModelError(f"model metadata: {exc}") from None
         for name in ("norm_mean", "norm_std"):
             if len(getattr(self, name)) != self.n_nodes:
                 raise ModelError(f"model metadata {name} has {len(getattr(self, name))} "

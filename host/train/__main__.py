@@ -236,6 +236,7 @@ def _train_default(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, cfg: TrainConfig) -> int:
+    cfg.validate()
     resume = _read_resume(args.out, cfg) if args.resume else None
     if not args.resume and (args.out / RESUME_FILE).is_file():
         raise InputError("holds an interrupted run: pass --resume to continue it, or "

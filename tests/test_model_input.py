@@ -1,0 +1,128 @@
+"""One input specification: for every combination ModelInput allows, training's windows,
+the held replay's and the live estimator's are the same arrays, bit for bit, on one
+recording; the combination it cannot honour is refused in one line everywhere."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from host.core.errors import InputError
+from host.estimation.model_input import ModelInput, column_order
+from host.learning.config import TrainConfig
+from host.learning.dataset import SessionSeries, make_windows, with_model_input
+from host.runtime.estimator import LiveEstimator
+from host.runtime.held_replay import replay_held
+from host.runtime.onnx_model import DistanceModel, ModelError, load_model
+
+MODEL = Path(__file__).resolve().parents[1] / "models" / "lstm.onnx"
+SETTLE_S = 3.01  # the level settles inside the recording, after some windows are complete
+
+ALLOWED = {
+    "raw": ModelInput(),
+    "running centre": ModelInput(running_centre=True),
+    "reference level": ModelInput(reference_settle_s=SETTLE_S),
+    "zeroed references": ModelInput(zero_references=True),
+    "running centre + zeroed references": ModelInput(running_centre=True,
+                                                     zero_references=True),
+    "reference level + zeroed references": ModelInput(reference_settle_s=SETTLE_S,
+                                                      zero_references=True),
+}
+REFUSED = {
+    "running centre + reference level": ModelInput(SETTLE_S, running_centre=True),
+    "all three": ModelInput(SETTLE_S, running_centre=True, zero_references=True),
+}
+
+
+def _recording(n: int, tick_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(t, rssi) of the target and four references; two references are first heard late
+    (the level starts when every reference is heard), the target later still."""
+    rng = np.random.default_rng(11)
+    t = np.arange(n) * tick_s
+    rssi = np.column_stack([-50 + 4 * np.sin(t / 3) + rng.normal(0, 2, n),
+                            *(-62 + k + rng.normal(0, 1.5, n) for k in range(4))])
+    rssi = np.round(rssi, 2).astype(np.float32)
+    rssi[:25, 0] = np.nan
+    rssi[:9, 2] = np.nan
+    rssi[:14, 4] = np.nan
+    return t, rssi
+
+
+def _recorded_predict(model: DistanceModel) -> list[np.ndarray]:
+    """What `model.predict` is handed from now on (it still runs onnxruntime)."""
+    seen: list[np.ndarray] = []
+    real = model.predict
+
+    def predict(rssi_dbm: np.ndarray):  # noqa: ANN202 - the real one's return
+        seen.append(np.array(rssi_dbm, copy=True))
+        return real(rssi_dbm)
+
+    model.predict = predict  # type: ignore[method-assign]
+    return seen
+
+
+@pytest.fixture(scope="module")
+def onnx_model() -> DistanceModel:
+    return load_model(MODEL, threads=1)
+
+
+@pytest.mark.parametrize("name", sorted(ALLOWED))
+def test_training_held_replay_and_live_feed_the_network_the_same_bits(
+        onnx_model: DistanceModel, name: str) -> None:
+    spec = ALLOWED[name]
+    meta = dataclasses.replace(onnx_model.meta, **dataclasses.asdict(spec))
+    meta.validate()
+    model = load_model(MODEL, threads=1)
+    model.meta = meta  # the same network, told its input is made this way
+    t, rssi = _recording(240, meta.tick_s)
+    ids = tuple(meta.node_ids)
+
+    series = SessionSeries("rec", t, rssi, np.full(len(t), 2.0), ids, tuple(meta.node_roles),
+                           meta.tick_s)
+    training = make_windows([with_model_input(series, spec)], meta.window).x_dbm
+
+    held_seen = _recorded_predict(model)
+    order = ids[::-1]  # the recording's columns in another order than the model's
+    replay_held(model, t, rssi[:, column_order(ids, order)], order)
+    held = np.concatenate(held_seen)
+
+    live_seen = _recorded_predict(model)
+    target = ids[meta.target_column]
+    live = LiveEstimator(model, target_ids=[target], track=False)
+    for k in range(len(t)):
+        for j, node in enumerate(ids):
+            if np.isfinite(rssi[k, j]):
+                live.add(float(t[k]), node, float(rssi[k, j]), is_target=node == target)
+        live.tick(float(t[k]))
+    online = np.concatenate(live_seen)
+
+    assert training.dtype == held.dtype == online.dtype == np.float32
+    assert len(training) == len(t) - 25 - meta.window + 1
+    assert training.tobytes() == held.tobytes()
+    assert training.tobytes() == online.tobytes()
+    refs = [j for j in range(meta.n_nodes) if j != meta.target_column]
+    if spec.zero_references:  # zeroed is 0, whatever the level
+        assert not training[..., refs].any()
+    if spec.levelled:  # the windows cut while the level settled read it as it was then
+        settling = with_model_input(series, spec).level_dbm
+        assert len(np.unique(settling[np.isfinite(settling)])) > 10
+
+
+@pytest.mark.parametrize("name", sorted(REFUSED))
+def test_a_combination_that_cannot_be_honoured_is_refused_in_one_line(
+        onnx_model: DistanceModel, name: str, tmp_path: Path) -> None:
+    spec = REFUSED[name]
+    with pytest.raises(InputError) as exc:
+        spec.validate()
+    assert "\n" not in str(exc.value) and "running_centre" in str(exc.value)
+    recipe = tmp_path / "recipe.json"
+    with pytest.raises(InputError, match=str(recipe)) as exc:
+        TrainConfig.from_dict(dataclasses.asdict(spec), recipe)
+    assert "\n" not in str(exc.value)
+    meta = dataclasses.replace(onnx_model.meta, **dataclasses.asdict(spec))
+    with pytest.raises(ModelError) as bad:
+        meta.validate()
+    assert "\n" not in str(bad.value) and "cannot be combined" in str(bad.value)
