@@ -7,7 +7,8 @@ import pkgutil
 import sys
 
 import host.bench
-from host.core.cli import EXIT_BAD_INPUT, PACKAGE, package_version, report_error
+from host.core.cli import PACKAGE, package_version, run_tool
+from host.core.errors import InputError
 
 
 def available() -> list[str]:
@@ -16,6 +17,10 @@ def available() -> list[str]:
 
 
 def main(argv: list[str]) -> int:
+    return run_tool("host.bench", lambda: _bench(argv))
+
+
+def _bench(argv: list[str]) -> int:
     names = available()
     if argv and argv[0] == "--version":
         print(f"host.bench ({PACKAGE}) {package_version()}")
@@ -26,8 +31,7 @@ def main(argv: list[str]) -> int:
         return 0
     name, rest = argv[0], argv[1:]
     if name not in names:
-        report_error("host.bench", f"no benchmark {name!r} (have: {', '.join(names)})")
-        return EXIT_BAD_INPUT
+        raise InputError(f"no benchmark {name!r} (have: {', '.join(names)})")
     module = importlib.import_module(f"host.bench.{name}")
     return int(module.main(rest) or 0)
 

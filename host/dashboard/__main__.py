@@ -20,10 +20,10 @@ from typing import Any
 
 import paho.mqtt.client as mqtt
 
-from host.core.cli import make_parser, report_error
-from host.runtime.mqtt import BASE_TOPIC, MqttError, add_broker_arguments, broker_from_args
+from host.core.cli import make_parser, run_tool
+from host.runtime.mqtt import BASE_TOPIC, add_broker_arguments, broker_from_args
 from host.runtime.mqtt import make_client as make_mqtt_client
-from host.runtime.web import LiveView, WebError, parse_listen
+from host.runtime.web import LiveView, parse_listen
 
 TOOL = "host.dashboard"
 DEFAULT_WEB = "8080"
@@ -110,15 +110,11 @@ def _object(payload: bytes) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        settings = broker_from_args(args)
-        host, port = parse_listen(args.web)
-        client = make_mqtt_client(settings, client_id="")
-        view = LiveView(host, port, title="wifi-distance dashboard")
-        view.start()
-    except (MqttError, WebError) as exc:
-        report_error(TOOL, exc)
-        return 2
+    settings = broker_from_args(args)  # a bad broker URL or address: MqttError, WebError
+    host, port = parse_listen(args.web)
+    client = make_mqtt_client(settings, client_id="")
+    view = LiveView(host, port, title="wifi-distance dashboard")
+    view.start()
     relay = Relay(view, args.topic)
     client.on_connect = relay.on_connect
     client.on_disconnect = relay.on_disconnect
@@ -144,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run(build_parser().parse_args(argv))
+    args = build_parser().parse_args(argv)
+    return run_tool(TOOL, lambda: run(args))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,185 @@
+"""host.infer's run as one library call: load the model, plan the source and check it
+can give estimates, open the writers and the live outputs, run every tick, sum up.
+
+`run_inference(args, recording)` takes host.infer's parsed options (the live outputs'
+flags are host.runtime.live's, read from the same namespace) and the recording to
+replay (None for --port), or what makes it once the model is known to load (a
+simulation); it returns the exit status or raises a WifiDistanceError (one line,
+exit 2), as every tool's body does under host.core.cli.run_tool.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+from host.core.errors import InputError
+from host.link.replay import ReplaySource
+from host.link.source import LinkError
+from host.runtime import live
+from host.runtime.console import ConsoleWriter
+from host.runtime.estimator import LiveEstimator, TickResult
+from host.runtime.node_wait import NodeWait
+from host.runtime.onnx_model import DistanceModel, ModelError, load_model
+from host.runtime.output import (
+    CsvWriter,
+    EstimateWriter,
+    JsonLinesWriter,
+    TextWriter,
+    TruthColumns,
+)
+from host.runtime.run_source import run_source
+from host.runtime.run_summary import TrackedSpread, honest_metrics, print_summary
+from host.runtime.runner import settle_heap
+from host.runtime.source_plan import (
+    SourcePlan,
+    check_layout,
+    check_stream,
+    plan_ports,
+    plan_recording,
+)
+from host.runtime.truth import CameraTruth
+
+
+def note(text: str) -> None:
+    """A comment line on stderr (`# ...`): what the run is doing, never an estimate."""
+    print(f"# {text}", file=sys.stderr, flush=True)
+
+
+def run_inference(args: argparse.Namespace,
+                  recording: Path | Callable[[], Path] | None) -> int:
+    """host.infer with its options `args` on `recording` (None: the ports of args.port)."""
+    try:
+        model = load_model(args.onnx, threads=args.threads)
+    except ModelError as exc:
+        raise ModelError(f"refused model: {exc}") from None
+    if args.interval is not None and not 0 < args.interval < 1:
+        raise InputError(f"--interval must lie between 0 and 1, got {args.interval}")
+    if not 0 < args.stale_after <= args.max_age:
+        raise InputError(f"need 0 < --stale-after ({args.stale_after}) <= --max-age "
+                         f"({args.max_age})")
+    speed = math.inf if args.fast else args.speed
+    if callable(recording):
+        recording = recording()
+    plan = plan_ports(args.port, args.baud) if recording is None else \
+        plan_recording(recording, speed)
+    targets = check_layout(model, plan.meta, plan.directory)
+    estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
+                              only_targets=targets if plan.meta else None,
+                              track=not args.no_track, interval=args.interval)
+    if args.out is not None and args.out.exists() and not args.force:
+        raise InputError(f"{args.out} exists (use --force to replace it)")
+    plan.source.open()
+    try:
+        if isinstance(plan.source, ReplaySource):
+            check_stream(model, plan.source, targets if plan.meta else
+                         sorted(plan.source.reporting_nodes()["target"]))
+        truth = None
+        if plan.meta is not None and plan.directory is not None:
+            truth = CameraTruth.from_session(plan.directory, plan.meta, model.meta.tick_s)
+        with _csv(args.out) as csv_file:
+            for line in getattr(plan.source, "damage", []):  # a replay's damaged records
+                note(f"warning: {line}")
+            note(f"model {args.onnx} ({model.meta.model_name}; {honest_metrics(model)}); "
+                 f"source {plan.source.description}"
+                 + ("; ground truth: camera.csv" if truth else ""))
+            note(f"estimates: {estimator.describe_tracking()}")
+            return _loop(args, model, estimator, plan, truth, csv_file)
+    finally:
+        plan.source.close()
+
+
+class _csv:
+    """--out's file (or nothing), closed however the run ends."""
+
+    def __init__(self, path: Path | None) -> None:
+        self.file: IO[str] | None = open(path, "w", newline="") if path else None
+
+    def __enter__(self) -> IO[str] | None:
+        return self.file
+
+    def __exit__(self, *exc: object) -> None:
+        if self.file is not None:
+            self.file.close()
+
+
+def console_wanted(args: argparse.Namespace) -> bool:
+    """Status lines redrawn in place: text output to a terminal, unless --lines."""
+    return not (args.quiet or args.json or args.lines) and sys.stdout.isatty()
+
+
+def _writers(args: argparse.Namespace, model: DistanceModel, labels: tuple[str, ...],
+             csv_file: IO[str] | None) -> list[EstimateWriter]:
+    edges = model.meta.bin_edges_m
+    writers: list[EstimateWriter] = []
+    if console_wanted(args):
+        writers.append(ConsoleWriter(sys.stdout, edges, labels))
+    elif not args.quiet:
+        writers.append(JsonLinesWriter(sys.stdout, edges) if args.json
+                       else TextWriter(sys.stdout, edges))
+    if csv_file is not None:
+        writers.append(CsvWriter(csv_file, edges, labels))
+    return writers
+
+
+def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
+          plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None) -> int:
+    writers = _writers(args, model, estimator.node_labels, csv_file)
+    try:
+        sinks = live.open_outputs(args, model, plan.meta, truth, note)
+    except BaseException:
+        for w in writers:
+            w.close()
+        raise
+    writers += sinks
+    spread = TrackedSpread()
+    node_wait = NodeWait(estimator, args.node_wait) if plan.is_port else None
+
+    def on_tick(result: TickResult, columns: TruthColumns) -> None:
+        if node_wait is not None:
+            node_wait.check(result.t_s)
+        if truth is not None and result.raw_distance_m is not None:
+            for i in np.flatnonzero(result.target_ids == truth.target_id).tolist():
+                spread.update(result, i, columns.truth_m)
+        for w in writers:
+            w.write(result, columns)
+
+    console = next((w for w in writers if isinstance(w, ConsoleWriter)), None)
+
+    def on_event(text: str) -> None:
+        if console is None:
+            note(text)
+            return
+        console.pause()  # the note goes where the status block was; the block below it
+        note(text)
+        console.resume()
+
+    settle_heap()
+    try:
+        # Ticks are due on the source's clock: a port's own, a replay's recorded time.
+        run = run_source(model, plan.source, estimator, truth, on_tick, on_event=on_event,
+                         paced=plan.paced, speed=plan.speed)
+    except (LinkError, OSError) as exc:
+        raise LinkError(f"source failed: {exc}") from None
+    finally:
+        for w in writers:
+            w.close()
+    out = sys.stderr if args.json else sys.stdout
+    tracked = (spread.summary(estimator.tracker is not None)
+               if truth is not None and spread.raw.count else None)
+    print_summary(run, model.meta.tick_s, estimator.ignored_readings, out, tracked)
+    for sink in sinks:  # how the live outputs fared: notes, like their connection news
+        note(sink.summary())
+    return 0
+
+
+def scratch_directory() -> tempfile.TemporaryDirectory[str]:
+    """Where a --sim recording is written for the run (removed after it)."""
+    return tempfile.TemporaryDirectory(prefix="infer-")
