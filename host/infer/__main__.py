@@ -40,7 +40,8 @@ import sys
 from pathlib import Path
 
 from host.core.cli import make_parser, parse_speed, positive_float, positive_int, run_tool
-from host.core.defaults import MAX_AGE_S, NODE_WAIT_S, STALE_AFTER_S
+from host.core.defaults import HEADING_MAX_AGE_S, MAX_AGE_S, NODE_WAIT_S, STALE_AFTER_S
+from host.core.limits import SESSION_MAX_S, bounded_float
 from host.link.detect import DEFAULT_BAUD
 from host.runtime import live
 from host.runtime.inference import note, run_inference, scratch_directory
@@ -49,6 +50,7 @@ from host.sim.sil_recording import DEMO_RECORDING, simulate_recording
 DEFAULT_MODEL = Path("models/lstm.onnx")
 
 TOOL = "host.infer"
+_seconds = bounded_float(0.0, 3600.0, " s", low_ok=False)  # an hour's silence: no window
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exported model (python -m export)")
     add_source_arguments(p)
     add_estimate_arguments(p)
+    add_heading_arguments(p)
     add_output_arguments(p)
     live.add_arguments(p)  # --mqtt, --site, --mqtt-rate, --mqtt-raw, TLS, --web
     add_sim_arguments(p)
@@ -81,7 +84,7 @@ def add_source_arguments(p: argparse.ArgumentParser) -> None:
     pace.add_argument("--fast", action="store_true",
                       help="deprecated: the same as --speed max")
     p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD, help="serial baud rate")
-    p.add_argument("--node-wait", type=positive_float, default=NODE_WAIT_S,
+    p.add_argument("--node-wait", type=_seconds, default=NODE_WAIT_S,
                    metavar="S", help="a port that has not given a valid reading from every "
                    "reference node the model needs this long after the first tick is "
                    "refused (exit 2)")
@@ -89,18 +92,30 @@ def add_source_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_estimate_arguments(p: argparse.ArgumentParser) -> None:
     """When a window gives an estimate, and which estimate is printed."""
-    p.add_argument("--stale-after", type=positive_float, default=STALE_AFTER_S,
+    p.add_argument("--stale-after", type=_seconds, default=STALE_AFTER_S,
                    metavar="S", help="a node silent this long marks estimates degraded")
-    p.add_argument("--max-age", type=positive_float, default=MAX_AGE_S, metavar="S",
+    p.add_argument("--max-age", type=_seconds, default=MAX_AGE_S, metavar="S",
                    help="a window holding older data gives no estimate")
     p.add_argument("--no-track", action="store_true",
                    help="print the model's arg-max per window instead of the forward "
                         "filter's estimate (host.estimation.tracker)")
-    p.add_argument("--interval", type=float, default=None, metavar="P",
+    p.add_argument("--interval", type=bounded_float(0.0, 1.0, low_ok=False), default=None,
+                   metavar="P",
                    help="stated central interval of the filtered estimate (default: the "
                         "model's, else 0.8)")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="onnxruntime intra-op threads (default: all cores)")
+
+
+def add_heading_arguments(p: argparse.ArgumentParser) -> None:
+    """A robot's heading from outside, beside its boards' gyros."""
+    p.add_argument("--heading-from", metavar="FILE|-|mqtt",
+                   help="a robot's own heading as well as its boards' gyros: a JSON-lines "
+                        "file on the recording's clock, '-' for a live stream on stdin, or "
+                        "'mqtt' for wifi-distance/<site>/<target>/heading on the --mqtt "
+                        "broker (docs/integration.md)")
+    p.add_argument("--heading-max-age", type=positive_float, default=HEADING_MAX_AGE_S,
+                   metavar="S", help="a heading older than this is not used")
 
 
 def add_output_arguments(p: argparse.ArgumentParser) -> None:
@@ -120,7 +135,9 @@ def add_sim_arguments(p: argparse.ArgumentParser) -> None:
                      help="furniture layout (day) 0-15 (the default is a layout the "
                           "shipped model was NOT trained on, so expect it to do no better "
                           "than the constant; days 0-2 and 4-11 are the trained layouts)")
-    sim.add_argument("--sim-minutes", type=positive_float, default=1.0, help="session length")
+    sim.add_argument("--sim-minutes", type=bounded_float(0.0, SESSION_MAX_S / 60, " min",
+                                                         low_ok=False),
+                     default=1.0, help="session length")
     sim.add_argument("--sim-seed", type=int, default=7, help="session seed")
     sim.add_argument("--sim-targets", type=positive_int, default=1,
                      help="target nodes (ids 0, 5, 6 ...)")

@@ -26,6 +26,8 @@ from host.link.source import LinkError
 from host.runtime import live
 from host.runtime.console import ConsoleWriter
 from host.runtime.estimator import LiveEstimator, TickResult
+from host.runtime.heading_sources import HeadingInput, open_heading_input
+from host.runtime.mqtt import broker_from_args
 from host.runtime.node_wait import NodeWait
 from host.runtime.onnx_model import DistanceModel, ModelError, load_model
 from host.runtime.output import (
@@ -71,12 +73,22 @@ def run_inference(args: argparse.Namespace,
     plan = plan_ports(args.port, args.baud) if recording is None else \
         plan_recording(recording, speed)
     targets = check_layout(model, plan.meta, plan.directory)
-    estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
-                              only_targets=targets if plan.meta else None,
-                              track=not args.no_track, interval=args.interval)
     if args.out is not None and args.out.exists() and not args.force:
         raise InputError(f"{args.out} exists (use --force to replace it)")
-    plan.source.open()
+    heading = None if args.heading_from is None else open_heading_input(
+        args.heading_from, plan.source.clock, args.heading_max_age,
+        lambda: broker_from_args(args) if args.mqtt else None, args.site, note)
+    try:
+        estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
+                                  only_targets=targets if plan.meta else None,
+                                  track=not args.no_track, interval=args.interval,
+                                  headings=[heading.source] if heading else [],
+                                  heading_max_age_s=args.heading_max_age)
+        plan.source.open()
+    except BaseException:
+        if heading is not None:
+            heading.close()
+        raise
     try:
         if isinstance(plan.source, ReplaySource):
             check_stream(model, plan.source, targets if plan.meta else
@@ -91,8 +103,12 @@ def run_inference(args: argparse.Namespace,
                  f"source {plan.source.description}"
                  + ("; ground truth: camera.csv" if truth else ""))
             note(f"estimates: {estimator.describe_tracking()}")
-            return _loop(args, model, estimator, plan, truth, csv_file)
+            note(f"heading: the boards' gyros{' and ' + heading.description if heading else ''}"
+                 f", used up to {args.heading_max_age:g} s old")
+            return _loop(args, model, estimator, plan, truth, csv_file, heading)
     finally:
+        if heading is not None:
+            heading.close()
         plan.source.close()
 
 
@@ -130,7 +146,8 @@ def _writers(args: argparse.Namespace, model: DistanceModel, labels: tuple[str, 
 
 
 def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
-          plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None) -> int:
+          plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None,
+          heading: HeadingInput | None) -> int:
     writers = _writers(args, model, estimator.node_labels, csv_file)
     try:
         sinks = live.open_outputs(args, model, plan.meta, truth, note)
@@ -177,6 +194,10 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     print_summary(run, model.meta.tick_s, estimator.ignored_readings, out, tracked)
     for sink in sinks:  # how the live outputs fared: notes, like their connection news
         note(sink.summary())
+    s = run.stats
+    note(f"heading: {s.headings} gyro HEADING frames ({s.unusable_headings} not used: "
+         "uncalibrated or faulty)" + (f"; {heading.summary()}" if heading and
+                                     heading.summary() else ""))
     return 0
 
 
