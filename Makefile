@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed-stamp
 SIL    := firmware/build/sil/rssi_sil
 
 .DEFAULT_GOAL := help
-.PHONY: help setup demo test lint format firmware-test firmware-cross firmware-fuzz sil \
+.PHONY: help setup demo test check lint format firmware-test firmware-cross firmware-fuzz sil \
         pytest test-data demo-data model bench bench-infer bench-train bench-sim bench-calibration \
         bench-camera bench-mqtt clean
 
@@ -40,9 +40,13 @@ firmware-fuzz: ## 10^6 mutated frames per link through the C++ decoders (ASan+UB
 sil: ## build the software-in-the-loop binary (the node and coordinator sources on a host HAL)
 	$(MAKE) -C firmware sil
 
-lint: $(STAMP) ## ruff over the Python sources (must be clean)
+lint: $(STAMP) ## ruff, the layer contract (import-linter) and mypy over the Python sources (must be clean)
 	$(PY) -m ruff check host export tests
 	$(VENV)/bin/lint-imports
+	$(VENV)/bin/mypy
+
+check: $(STAMP) lint ## lint plus the fast tests (those not marked slow): under 90 s on the 2-core CCU
+	$(PY) -m pytest -m "not slow"
 
 format: $(STAMP) ## ruff's import sorting and autofixes
 	$(PY) -m ruff check --fix host export tests

@@ -6,6 +6,7 @@ import io
 import warnings
 
 import numpy as np
+import numpy.typing as npt
 import torch
 from torch import nn
 
@@ -22,11 +23,15 @@ class RawRssiNetwork(nn.Module):
     training metrics were computed with, so the shipped numbers describe this output.
     """
 
-    def __init__(self, network: nn.Module, norm_mean: np.ndarray, norm_std: np.ndarray,
-                 bin_edges_m: np.ndarray) -> None:
+    mean: torch.Tensor  # buffers, registered in __init__
+    std: torch.Tensor
+    centres: torch.Tensor
+
+    def __init__(self, network: nn.Module, norm_mean: npt.ArrayLike, norm_std: npt.ArrayLike,
+                 bin_edges_m: npt.ArrayLike) -> None:
         super().__init__()
         self.network = network
-        n = len(norm_mean)
+        n = len(np.asarray(norm_mean))
         self.register_buffer("mean", torch.tensor(norm_mean, dtype=torch.float32).view(1, 1, n))
         self.register_buffer("std", torch.tensor(norm_std, dtype=torch.float32).view(1, 1, n))
         edges = np.asarray(bin_edges_m, dtype=np.float64)
@@ -49,20 +54,24 @@ def to_onnx_bytes(model: RawRssiNetwork, window: int, n_nodes: int) -> bytes:
     model.eval()
     example = torch.full((2, window, n_nodes), -60.0)
     buffer = io.BytesIO()
-    names = {"input_names": [INPUT_NAME], "output_names": list(OUTPUT_NAMES)}
     with warnings.catch_warnings(), torch.no_grad():
         # The exporter warns about its own deprecation and about LSTM batch sizes;
         # parity is checked numerically afterwards, which is what matters.
         warnings.simplefilter("ignore")
         try:
-            torch.onnx.export(model, (example,), buffer, dynamo=False, opset_version=OPSET,
+            # the TorchScript exporter writes to a file object too; the stubs say a path
+            torch.onnx.export(model, (example,), buffer,  # type: ignore[arg-type]
+                              dynamo=False, opset_version=OPSET,
                               dynamic_axes={name: {0: "batch"}
                                             for name in (INPUT_NAME, *OUTPUT_NAMES)},
-                              **names)
+                              input_names=[INPUT_NAME], output_names=list(OUTPUT_NAMES))
         except (TypeError, RuntimeError):  # a torch without the TorchScript exporter
             buffer = io.BytesIO()
             program = torch.onnx.export(
                 model, (example,), dynamo=True, opset_version=max(OPSET, 18),
-                dynamic_shapes={"rssi_dbm": {0: torch.export.Dim("batch")}}, **names)
-            program.save(buffer)
+                dynamic_shapes={"rssi_dbm": {0: torch.export.Dim("batch")}},
+                input_names=[INPUT_NAME], output_names=list(OUTPUT_NAMES))
+            if program is None:  # only without a file does the dynamo exporter return one
+                raise RuntimeError("the dynamo ONNX exporter returned no program") from None
+            program.save(buffer)  # type: ignore[arg-type]  # a file object works; stubs: a path
     return buffer.getvalue()

@@ -8,7 +8,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from test_dataset import write_synthetic_session
+from support.sessions import write_synthetic_session
 
 from host.collect.__main__ import main as collect_main
 from host.core.sankhe2019 import EXPECTED_COLUMNS, read_sankhe2019_csv
@@ -119,6 +119,7 @@ def test_bad_ticks_csv(good: Path, tmp_path: Path, case: str,
     _one_line(capsys, "host.train: error: ", f"ticks.csv:{line}:")
 
 
+@pytest.mark.slow
 def test_header_only_ticks_csv_is_a_clear_error_for_evaluate(good: Path, tmp_path: Path,
                                                               capsys) -> None:
     d = _copy(good, tmp_path)

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from live_helpers import Tool
-from test_dataset import write_synthetic_session
+from support.live import Tool
+from support.sessions import write_synthetic_session
 
 from host.collect.__main__ import main as collect_main
 from host.core.limits import GAP_S, SESSION_MAX_ROWS, LimitError
@@ -23,6 +23,8 @@ from host.learning.dataset import make_windows, prepare_session
 from host.link.rawlog import RawLogWriter, read_raw_log
 from host.link.ticks import tick_grid
 from host.train.__main__ import main as train_main
+
+pytestmark = pytest.mark.slow  # host.infer subprocesses on long recordings
 
 DEMO = Path(__file__).resolve().parent.parent / "host" / "data" / "demo"
 META = {"name": "s", "source": "collect", "wap": {"x_m": 0, "y_m": 0},

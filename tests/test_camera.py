@@ -9,50 +9,21 @@ import json
 import math
 import subprocess
 import sys
-from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
+from support.camera import CORNERS_M, ROOT, calibration, lawnmower, options, write_video
 
-from host.core.sankhe2019 import REFERENCE_POSITIONS, WAP
+from host.core.sankhe2019 import WAP
 from host.link.camera import Calibration, CameraError, FrameSource, PatchDetector, PatchTracker
 from host.sim.camera_render import (
     Distractor,
-    Lighting,
     RenderOptions,
-    default_distractors,
     metre_to_pixel_homography,
     pixel_to_metre_homography,
     project,
     render_frame,
 )
-
-ROOT = Path(__file__).resolve().parents[1]
-CORNERS_M = [REFERENCE_POSITIONS[i] for i in (1, 2, 3, 4)]
-
-
-def calibration() -> Calibration:
-    return Calibration.from_points([project(x, y) for x, y in CORNERS_M], CORNERS_M)
-
-
-def lawnmower(n: int, dt: float = 0.05) -> np.ndarray:
-    """Positions of a robot sweeping the arena at 0.5 m/s (n samples)."""
-    path, x, y, direction = [], -1.6, -1.25, 1.0
-    for _ in range(n):
-        path.append((x, y))
-        x += direction * 0.5 * dt
-        if not -1.65 < x < 2.05:
-            direction, y = -direction, y + 0.3
-    return np.array(path)
-
-
-def options(k: int) -> RenderOptions:
-    """Half the frames under the lab lights, half dimmer with a gradient (a lighting change)."""
-    lighting = Lighting() if k % 2 == 0 else Lighting(gain=0.65, gradient=0.35,
-                                                      gradient_angle_deg=30.0)
-    return RenderOptions(blur_sigma_px=1.2, noise_sigma=4.0, lighting=lighting,
-                         distractors=default_distractors())
 
 
 def test_calibration_from_four_corners_matches_the_camera():
@@ -65,6 +36,7 @@ def test_calibration_from_four_corners_matches_the_camera():
         Calibration.from_points([(0, 0), (1, 1), (2, 2), (3, 3)], CORNERS_M)
 
 
+@pytest.mark.slow
 def test_tracker_error_on_synthetic_frames_is_within_4_mm():
     rng = np.random.default_rng(7)
     tracker = PatchTracker(calibration(), wap=WAP)
@@ -79,6 +51,7 @@ def test_tracker_error_on_synthetic_frames_is_within_4_mm():
     assert rms_mm <= 4.0
 
 
+@pytest.mark.slow
 def test_distractors_alone_are_never_detected():
     rng = np.random.default_rng(8)
     detector = PatchDetector(calibration())
@@ -119,15 +92,9 @@ def test_empty_frames_and_two_lookalike_patches_at_start_are_gaps():
     assert ambiguous.quality == 0 and tracker.stats.ambiguous == 1
 
 
-def write_video(path: Path, positions: np.ndarray, fps: float = 20.0) -> None:
-    rng = np.random.default_rng(11)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (1280, 720))
-    assert writer.isOpened()
-    for k, (x, y) in enumerate(positions):
-        writer.write(render_frame(x, y, rng, options=options(k)))
-    writer.release()
 
 
+@pytest.mark.slow
 def test_video_file_source_and_headless_calibrate(tmp_path):
     video = tmp_path / "ceiling.avi"
     positions = lawnmower(20)

@@ -12,7 +12,7 @@ import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from test_dataset import write_synthetic_session
+from support.sessions import write_synthetic_session
 
 import export.__main__ as export_cli
 from host.learning.checkpoint import (

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_collect_streams import DATA_DIR, coordinator_stream
+from support.streams import DATA_DIR, coordinator_stream
 
 from host.collect.rebuild import align_readings, decode_raw
 from host.link.clock import fit_clock

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 import serial.tools.list_ports
 from serial.tools.list_ports_common import ListPortInfo
-from test_camera import CORNERS_M, lawnmower, write_video
-from test_collect_record import start_recorder, wait_for_port_open
-from test_collect_streams import Player, PtyDevice, coordinator_stream
+from support.camera import CORNERS_M, lawnmower, write_video
+from support.recorder import start_recorder, wait_for_port_open
+from support.streams import Player, PtyDevice, coordinator_stream
 
 from host.collect.__main__ import main
 from host.collect.record import RecordOptions, record
@@ -28,6 +28,8 @@ from host.core.session import load_session, read_camera, read_meta
 from host.link.protocol import Reading, encode_frame
 from host.link.rawlog import KIND_SERIAL, RawLogWriter, encode_record, read_raw_log
 from host.sim.camera_render import project
+
+pytestmark = pytest.mark.slow  # host.collect in subprocesses on real ptys
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -15,11 +15,13 @@ import signal
 import time
 
 import pytest
-from test_collect_record import start_recorder, wait_for_port_open
-from test_collect_streams import Player, PtyDevice, coordinator_stream
+from support.recorder import start_recorder, wait_for_port_open
+from support.streams import Player, PtyDevice, coordinator_stream
 
 from host.link.protocol import Reading, decode_all
 from host.link.rawlog import read_raw_log, serial_bytes
+
+pytestmark = pytest.mark.slow  # recorders killed mid-run in subprocesses
 
 SEED = int(os.environ.get("KILL9_SEED", random.SystemRandom().randrange(1 << 30)))
 LOSS_BOUND_S = 1.0
@@ -143,7 +145,7 @@ def test_raw_bin_that_cannot_be_written_stops_the_recording_and_says_so(device, 
     import subprocess
     import sys
 
-    from test_collect_record import ROOT
+    from support.recorder import ROOT
 
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))

@@ -13,34 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_collect_streams import Player, PtyDevice, coordinator_stream, recorded_stream
+from support.recorder import ROOT, start_recorder, wait_for_port_open
+from support.streams import Player, PtyDevice, coordinator_stream, recorded_stream
 
 from host.collect.rebuild import decode_raw, rebuild_session
 from host.core.session import CameraSample, load_session, read_meta, write_camera
 from host.link.protocol import Hello, Reading, decode_all
 from host.link.rawlog import read_raw_log, serial_bytes
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def start_recorder(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "host.collect", *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def wait_for_port_open(device: PtyDevice, proc: subprocess.Popen, timeout_s: float = 15.0
-                       ) -> None:
-    """The recorder asks for HELLO as soon as it has the port open (pyserial flushes
-    the input buffer on open, so bytes written before that would be lost, as with a
-    real adapter)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if device.drain_input():
-            return
-        if proc.poll() is not None:
-            raise AssertionError(f"recorder exited early: {proc.communicate()}")
-        time.sleep(0.02)
-    raise AssertionError("recorder never opened the port")
+pytestmark = pytest.mark.slow  # host.collect in subprocesses on real ptys
 
 
 @pytest.fixture

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import paho.mqtt.client as mqtt
 import pytest
-from live_helpers import MOSQUITTO, Broker, Tool, wait_for
+from support.live import MOSQUITTO, Broker, Tool, wait_for
 
 from host.core.limits import DASHBOARD_MAX_PENDING, DASHBOARD_MAX_SITES, NODES_MAX
 from host.dashboard.__main__ import Relay
@@ -138,6 +138,7 @@ def test_inbound_bounds() -> None:
         parse.parse(b" " * 101)
 
 
+@pytest.mark.slow
 @needs_mosquitto
 def test_a_retained_100000_deep_layout_does_not_stop_the_dashboard(tmp_path: Path) -> None:
     broker = Broker(tmp_path)

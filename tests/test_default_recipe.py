@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_dataset import write_synthetic_session
+from support.sessions import write_synthetic_session
 
 from export.__main__ import export
 from host.evaluate.__main__ import main as evaluate_main
@@ -17,6 +17,8 @@ from host.learning.calibration import LOOSENESS_GRID
 from host.runtime.estimator import STATUS_NONE, LiveEstimator
 from host.runtime.onnx_model import load_model
 from host.train.__main__ import main as train_main
+
+pytestmark = pytest.mark.slow  # trains the default recipe
 
 
 @pytest.fixture(scope="module")

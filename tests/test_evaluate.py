@@ -6,9 +6,11 @@ import json
 from pathlib import Path
 
 import pytest
-from test_dataset import write_synthetic_session
+from support.sessions import write_synthetic_session
 
 from host.evaluate.__main__ import main
+
+pytestmark = pytest.mark.slow  # trains every model of host.evaluate
 
 
 @pytest.fixture(scope="module")

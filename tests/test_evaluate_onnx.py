@@ -27,6 +27,8 @@ from host.sim.scenario import load_scenario
 from host.sim.session_files import write_sim_session
 from host.sim.stats import resample
 
+pytestmark = pytest.mark.slow  # host.evaluate --onnx on simulated sessions
+
 MODEL = Path(__file__).resolve().parents[1] / "models" / "lstm.onnx"
 
 

@@ -145,6 +145,7 @@ def test_infer_with_a_bad_heading_file_is_one_line_and_exit_2(tmp_path, capsys) 
     assert rc == 2 and "--heading-from mqtt needs --mqtt URL" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_infer_takes_a_heading_file_and_says_when_it_is_too_old(tmp_path, capsys) -> None:
     path = demo_headings(tmp_path / "odometry.jsonl")
     rc = infer_main(["--replay", str(DEMO_RECORDING), "--speed", "max", "--quiet",
@@ -162,6 +163,7 @@ def test_infer_takes_a_heading_file_and_says_when_it_is_too_old(tmp_path, capsys
     assert notes[3] == notes[1]
 
 
+@pytest.mark.slow
 def test_ticks_carry_the_file_heading_and_its_age(tmp_path) -> None:
     model = load_model(MODEL)
     timeline = HeadingTimeline("file", read_heading_file(demo_headings(tmp_path / "h.jsonl")),
@@ -190,6 +192,7 @@ def test_ticks_carry_the_file_heading_and_its_age(tmp_path) -> None:
 # --- the board's gyro, through the SIL and a replay -----------------------------------------
 
 
+@pytest.mark.slow
 def test_a_gyro_recording_replays_with_the_boards_heading(tmp_path) -> None:
     firmware = ROOT / "firmware"
     subprocess.run(["make", "-s", "-C", str(firmware), "sil"], check=True, capture_output=True)

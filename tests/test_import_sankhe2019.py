@@ -25,6 +25,7 @@ def needs_dataset() -> None:
         pytest.skip(f"the authors' data is not at {DATASET} (only tests and reports use it)")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,rows", sorted(SESSIONS.items()))
 def test_every_row_keeps_its_rssi_and_distance(tmp_path, name, rows):
     needs_dataset()
@@ -63,6 +64,7 @@ def test_a_file_of_another_shape_is_refused(tmp_path):
         read_sankhe2019_csv(bad)
 
 
+@pytest.mark.slow
 def test_the_whole_folder_imports_in_one_command(tmp_path):
     needs_dataset()
     run = subprocess.run([sys.executable, "-m", "host.collect", "import-sankhe2019",

@@ -5,18 +5,16 @@ from __future__ import annotations
 import csv
 import json
 import os
-import queue
 import signal
 import subprocess
 import sys
 import threading
-import time
-import tty
 from pathlib import Path
 
 import numpy as np
 import pytest
-from test_export import stream_chunks, tiny_model, write_recording
+from support.export_model import stream_chunks, write_recording
+from support.ptys import INFER, Lines, feed, new_pty
 
 from host.infer.__main__ import main
 from host.link.replay import ReplaySource
@@ -24,12 +22,7 @@ from host.runtime.estimator import STATUS_NONE, STATUS_OK, LiveEstimator
 from host.runtime.onnx_model import load_model
 from host.runtime.runner import TickLoop
 
-INFER = [sys.executable, "-m", "host.infer"]
-
-
-@pytest.fixture(scope="module")
-def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tiny_model(tmp_path_factory)
+pytestmark = pytest.mark.slow  # host.infer end to end, subprocesses and ptys
 
 
 @pytest.fixture(scope="module")
@@ -139,71 +132,18 @@ def test_several_targets_one_onnxruntime_call_per_tick(
     assert (last.status == STATUS_OK).all()
 
 
-class _Lines:
-    """Lines of a subprocess's stream, collected on a thread."""
-
-    def __init__(self, stream) -> None:  # noqa: ANN001
-        self.q: queue.Queue[str] = queue.Queue()
-        self.all: list[str] = []
-        threading.Thread(target=self._pump, args=(stream,), daemon=True).start()
-
-    def _pump(self, stream) -> None:  # noqa: ANN001
-        for line in stream:
-            self.q.put(line)
-
-    def drain(self) -> list[str]:
-        """Everything so far, once the process has exited (its pipes are at EOF)."""
-        time.sleep(0.2)
-        while not self.q.empty():
-            self.all.append(self.q.get())
-        return self.all
-
-    def wait_for(self, predicate, timeout_s: float) -> list[str]:  # noqa: ANN001
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                line = self.q.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            self.all.append(line)
-            if predicate(self.all):
-                return self.all
-        raise AssertionError("timed out; got:\n" + "".join(self.all[-20:]))
-
-
-def _new_pty(link: Path) -> int:
-    """A pty pair whose slave `link` points at (atomically); returns the master fd."""
-    master, slave = os.openpty()
-    tty.setraw(slave)  # no echo, no line discipline: bytes pass as on a USB serial port
-    tmp = link.with_suffix(".new")
-    tmp.unlink(missing_ok=True)
-    tmp.symlink_to(os.ttyname(slave))
-    os.replace(tmp, link)
-    os.close(slave)
-    return master
-
-
-def _feed(master: int, chunks: list[tuple[float, bytes]], stop: threading.Event) -> None:
-    start = time.monotonic()
-    for t_s, data in chunks:
-        if stop.wait(max(0.0, start + t_s - time.monotonic())):
-            return
-        try:
-            os.write(master, data)
-        except OSError:
-            return
 
 
 def test_live_port_through_real_pty_survives_unplug(model_path: Path, tmp_path: Path) -> None:
     link = tmp_path / "coordinator"
-    master = _new_pty(link)
+    master = new_pty(link)
     proc = subprocess.Popen([*INFER, "--onnx", str(model_path), "--port", str(link), "--json",
                              "--stale-after", "0.3", "--max-age", "1.0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    out, err = _Lines(proc.stdout), _Lines(proc.stderr)
+    out, err = Lines(proc.stdout), Lines(proc.stderr)
     stop = threading.Event()
     try:
-        feeder = threading.Thread(target=_feed, args=(master, stream_chunks(30.0), stop))
+        feeder = threading.Thread(target=feed, args=(master, stream_chunks(30.0), stop))
         feeder.start()
         ok = lambda rows: sum('"status": "ok"' in r for r in rows) >= 10  # noqa: E731
         out.wait_for(ok, timeout_s=20)
@@ -212,11 +152,11 @@ def test_live_port_through_real_pty_survives_unplug(model_path: Path, tmp_path: 
         os.close(master)  # the USB cable comes out
         err.wait_for(lambda ls: any("port_lost" in x for x in ls), timeout_s=10)
         out.wait_for(lambda rows: '"status": "none"' in rows[-1], timeout_s=10)
-        master = _new_pty(link)  # ... and goes back in (a new device node)
+        master = new_pty(link)  # ... and goes back in (a new device node)
         err.wait_for(lambda ls: any("port_reopened" in x for x in ls), timeout_s=10)
         n_before = len(out.all)
         stop = threading.Event()
-        feeder = threading.Thread(target=_feed, args=(master, stream_chunks(30.0), stop))
+        feeder = threading.Thread(target=feed, args=(master, stream_chunks(30.0), stop))
         feeder.start()
         out.wait_for(lambda rows: len(rows) > n_before and sum(
             '"status": "ok"' in r for r in rows[n_before:]) >= 5, timeout_s=20)
@@ -239,15 +179,15 @@ def test_two_coordinators_on_two_real_ptys_give_two_target_streams(model_path: P
     """Target 0 and the references on one coordinator, another target 0 on a second one:
     the second is target 256 (link 1), its window uses the first link's references."""
     links = [tmp_path / "coordinator_a", tmp_path / "coordinator_b"]
-    masters = [_new_pty(link) for link in links]
+    masters = [new_pty(link) for link in links]
     streams = [stream_chunks(30.0),
                stream_chunks(30.0, seed=4, silent={1: 0, 2: 0, 3: 0, 4: 0})]
     proc = subprocess.Popen([*INFER, "--onnx", str(model_path), "--port", str(links[0]),
                              "--port", str(links[1]), "--json"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    out = _Lines(proc.stdout)
+    out = Lines(proc.stdout)
     stop = threading.Event()
-    feeders = [threading.Thread(target=_feed, args=(m, c, stop))
+    feeders = [threading.Thread(target=feed, args=(m, c, stop))
                for m, c in zip(masters, streams, strict=True)]
     try:
         for f in feeders:
@@ -300,7 +240,7 @@ def test_replay_in_real_time_stops_cleanly_on_ctrl_c(model_path: Path, recording
                                                      ) -> None:
     proc = subprocess.Popen([*INFER, "--onnx", str(model_path), "--replay", str(recording)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    out = _Lines(proc.stdout)
+    out = Lines(proc.stdout)
     out.wait_for(lambda ls: len(ls) >= 25, timeout_s=20)  # real time: ~1.3 s of ticks
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=10) == 0

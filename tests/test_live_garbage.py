@@ -12,8 +12,8 @@ import threading
 from pathlib import Path
 
 import pytest
-from test_export import TICK_S, reading_frames, stream_chunks, tiny_model, write_recording
-from test_infer import INFER, _feed, _new_pty
+from support.export_model import TICK_S, reading_frames, stream_chunks, write_recording
+from support.ptys import INFER, feed, new_pty
 
 from host.infer.__main__ import main
 from host.link.protocol import FLAG_ASSOCIATED, Reading
@@ -23,10 +23,7 @@ from host.runtime.estimator import STATUS_NONE, LiveEstimator
 from host.runtime.onnx_model import load_model
 from host.runtime.runner import TickLoop
 
-
-@pytest.fixture(scope="module")
-def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tiny_model(tmp_path_factory)
+pytestmark = pytest.mark.slow  # host.infer end to end on hostile streams
 
 
 @pytest.mark.parametrize("rssi, valid", [(-60, True), (-1, True), (-100, True), (0, False),
@@ -110,9 +107,9 @@ def test_a_recording_without_a_reference_the_model_needs_is_refused(
 def test_a_port_without_one_of_the_models_nodes_is_refused_after_the_wait(
         model_path: Path, tmp_path: Path) -> None:
     link = tmp_path / "coordinator"
-    master = _new_pty(link)
+    master = new_pty(link)
     stop = threading.Event()
-    feeder = threading.Thread(target=_feed, args=(master, stream_chunks(20.0,
+    feeder = threading.Thread(target=feed, args=(master, stream_chunks(20.0,
                                                                         silent={2: 0.0}),
                                                   stop))
     feeder.start()

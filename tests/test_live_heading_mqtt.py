@@ -11,8 +11,10 @@ from pathlib import Path
 
 import paho.mqtt.client as mqtt
 import pytest
-from live_helpers import MOSQUITTO, MOSQUITTO_SUB, Broker, Subscriber, Tool, wait_for
 from paho.mqtt.enums import CallbackAPIVersion
+from support.live import MOSQUITTO, MOSQUITTO_SUB, Broker, Subscriber, Tool, wait_for
+
+pytestmark = pytest.mark.slow  # a real Mosquitto broker
 
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None or MOSQUITTO_SUB is None,
                                      reason="mosquitto / mosquitto_sub not installed")

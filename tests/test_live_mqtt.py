@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from live_helpers import MOSQUITTO, MOSQUITTO_SUB, Broker, Subscriber, Tool, wait_for
+from support.live import MOSQUITTO, MOSQUITTO_SUB, Broker, Subscriber, Tool, wait_for
 
 from host.infer.__main__ import main as infer_main
 from host.runtime.mqtt import (
@@ -28,6 +28,8 @@ from host.runtime.mqtt import (
     parse_broker_url,
 )
 from host.runtime.state import central_interval
+
+pytestmark = pytest.mark.slow  # a real Mosquitto broker
 
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None or MOSQUITTO_SUB is None,
                                      reason="mosquitto / mosquitto_sub not installed")

@@ -14,7 +14,8 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-from live_helpers import (
+from support.export_model import stream_chunks, tiny_model
+from support.live import (
     CHROMIUM,
     MOSQUITTO,
     PAGE_TARGETS_JS,
@@ -23,8 +24,9 @@ from live_helpers import (
     Tool,
     wait_for,
 )
-from test_export import stream_chunks, tiny_model
-from test_infer import _feed, _new_pty
+from support.ptys import feed, new_pty
+
+pytestmark = pytest.mark.slow  # a real headless Chromium
 
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed")
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None, reason="mosquitto not installed")
@@ -122,9 +124,9 @@ def test_web_view_of_a_live_port_through_a_real_pty(tmp_path: Path, browser: Bro
     """A port has no session file: no node positions, but the distance is on the page."""
     model = tiny_model(tmp_path_factory)
     link = tmp_path / "coordinator"
-    master = _new_pty(link)
+    master = new_pty(link)
     stop = threading.Event()
-    feeder = threading.Thread(target=_feed, args=(master, stream_chunks(40.0), stop))
+    feeder = threading.Thread(target=feed, args=(master, stream_chunks(40.0), stop))
     feeder.start()
     infer = Tool("host.infer", "--onnx", str(model), "--port", str(link), "--quiet",
                  "--web", "0", "--site", "bench")

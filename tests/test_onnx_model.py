@@ -9,14 +9,8 @@ from pathlib import Path
 import onnx
 import pytest
 from onnx import TensorProto, helper
-from test_export import tiny_model
 
 from host.runtime.onnx_model import ModelError, load_model
-
-
-@pytest.fixture(scope="module")
-def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tiny_model(tmp_path_factory)
 
 
 def _edited(model_path: Path, out: Path, edit) -> Path:  # noqa: ANN001
@@ -103,6 +97,7 @@ BAD_MODELS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(BAD_MODELS))
 def test_bad_model_is_refused_in_one_line(case: str, model_path: Path, tmp_path: Path) -> None:
     make, reason = BAD_MODELS[case]
@@ -112,6 +107,7 @@ def test_bad_model_is_refused_in_one_line(case: str, model_path: Path, tmp_path:
     assert "\n" not in str(info.value) and str(bad) in str(info.value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["truncated", "window mismatch", "no metadata"])
 def test_infer_refuses_bad_model_before_reading_data(case: str, model_path: Path,
                                                      tmp_path: Path) -> None:

@@ -87,6 +87,7 @@ def test_encoder_rejects_out_of_range_fields() -> None:
                                                  for i in range(MAX_NODES + 1))))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("msg", MESSAGES, ids=lambda m: type(m).__name__)
 def test_every_single_byte_corruption_is_rejected(msg) -> None:
     good = encode_frame(msg)

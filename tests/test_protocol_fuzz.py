@@ -4,6 +4,7 @@ frames after any damage are decoded again."""
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -35,6 +36,7 @@ messages = st.one_of(readings, hellos, statuses, st.just(HelloRequest()))
 @given(st.lists(messages, min_size=1, max_size=8),
        st.lists(st.tuples(st.integers(0, 10_000), u8.filter(bool)), max_size=6),
        st.integers(1, 64))
+@pytest.mark.slow
 def test_corrupted_frames_never_accepted(sent, damage, chunk) -> None:
     originals = [encode_frame(m) for m in sent]
     frames = [bytearray(f) for f in originals]
@@ -53,6 +55,7 @@ def test_corrupted_frames_never_accepted(sent, damage, chunk) -> None:
     assert decoder.stats.crc_failures == len(damaged)
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=600), messages, messages)
 def test_resyncs_after_arbitrary_garbage(garbage, first, second) -> None:

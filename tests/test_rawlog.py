@@ -213,6 +213,7 @@ def test_format_1_damage_is_reported_not_silent(tmp_path):
 
 @settings(max_examples=150, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
+@pytest.mark.slow
 @given(st.data())
 def test_no_mutation_makes_the_reader_raise_or_invent_a_record(tmp_path, data):
     clean = tmp_path / "clean.bin"

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from test_dataset import write_synthetic_session
+from support.sessions import write_synthetic_session
 
 from host.core.errors import InputError
 from host.core.sankhe2019 import EXPECTED_COLUMNS, read_sankhe2019_csv
@@ -45,6 +45,7 @@ def _only_input_errors(fn, path: Path) -> None:  # noqa: ANN001
 @FUZZ
 @given(field=st.sampled_from(["name", "source", "tick_s", "wap", "nodes", "schema_version",
                               "camera", "extra", "started_utc"]), value=json_values)
+@pytest.mark.slow
 def test_session_json_fields(good: Path, field: str, value: object) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp) / "s"
@@ -58,6 +59,7 @@ def test_session_json_fields(good: Path, field: str, value: object) -> None:
 @FUZZ
 @given(node=st.dictionaries(st.sampled_from(["node_id", "role", "x_m", "y_m", "mac",
                                              "other"]), json_values, max_size=5))
+@pytest.mark.slow
 def test_session_json_nodes(good: Path, node: dict) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp) / "s"
@@ -71,6 +73,7 @@ def test_session_json_nodes(good: Path, node: dict) -> None:
 cells = st.text(alphabet="0123456789.-+eE naif,\"\n\r\x00\xff", max_size=12)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(row=st.integers(1, 40), text=cells)
 def test_ticks_csv_rows(good: Path, row: int, text: str) -> None:
@@ -110,6 +113,7 @@ GOOD_PROPS = ModelMetadata(
     protocol="loso", metrics={}, norm_mean=[-60.0] * 5, norm_std=[3.0] * 5).to_props()
 
 
+@pytest.mark.slow
 @FUZZ
 @given(key=st.sampled_from(sorted(GOOD_PROPS)), value=json_values)
 def test_onnx_metadata_props(key: str, value: object) -> None:

@@ -22,7 +22,8 @@ TINY_RECIPE = {
     "held_out": {"days": [3], "minutes": 0.25, "seed_base": 400, "seed_per_day": 1},
 }
 
-pytestmark = pytest.mark.skipif(not REPO_SIL.is_file(), reason="SIL binary not built (make sil)")
+pytestmark = [pytest.mark.slow,  # the shipped-model pipeline
+              pytest.mark.skipif(not REPO_SIL.is_file(), reason="SIL binary not built (make sil)")]
 
 
 def test_release_builds_exports_and_scores_every_figure_beside_the_constant(

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from host.estimation.model_input import ModelInput
 from host.estimation.tracker import TrackSettings
@@ -79,6 +80,7 @@ def test_held_series_reads_as_the_replay_of_a_slow_log():
     assert held_at_row_interval(s, 0.05) is s  # at the tick nothing is held
 
 
+@pytest.mark.slow
 def test_repeated_evidence_gets_a_higher_evidence_temperature():
     """A window's evidence counted once per tick while it barely changes makes the filter
     over-sure; the fitted evidence temperature must grow with the repetition, also when

@@ -11,7 +11,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from live_helpers import MOSQUITTO, Broker, Tool, wait_for
+from support.live import MOSQUITTO, Broker, Tool, wait_for
 
 from host.dashboard.__main__ import main as dashboard_main
 from host.infer.__main__ import main as infer_main
@@ -113,6 +113,7 @@ def test_a_password_without_a_user_is_refused(tmp_path: Path) -> None:
     assert SECRET not in str(caught.value)
 
 
+@pytest.mark.slow
 @needs_login_broker
 def test_a_login_broker_every_way_and_no_output_shows_the_password(tmp_path: Path) -> None:
     passwd = tmp_path / "passwd"

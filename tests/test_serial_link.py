@@ -10,7 +10,7 @@ import time
 import pytest
 import serial.tools.list_ports
 from serial.tools.list_ports_common import ListPortInfo
-from test_collect_streams import Player, PtyDevice, coordinator_stream
+from support.streams import Player, PtyDevice, coordinator_stream
 
 from host.link.detect import find_coordinator
 from host.link.protocol import HelloRequest, Reading, decode_all, encode_frame
@@ -151,6 +151,7 @@ def test_replay_plays_back_with_timing_and_events(tmp_path):
     assert open_source(str(tmp_path)).__class__ is ReplaySource  # a session directory too
 
 
+@pytest.mark.slow
 def test_unplug_reopens_through_the_link_within_two_seconds(tmp_path):
     dev = PtyDevice(tmp_path / "ttyUSB0")
     source = SerialSource(str(dev.link))

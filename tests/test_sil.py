@@ -29,6 +29,8 @@ from host.link.protocol import (
 )
 from host.link.rawlog import KIND_SERIAL, read_raw_log, serial_bytes
 
+pytestmark = pytest.mark.slow  # the firmware SIL build
+
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware"
 SIL = FIRMWARE / "build" / "sil" / "rssi_sil"

@@ -20,6 +20,8 @@ from host.link import protocol
 from host.link.protocol import FrameDecoder, Heading, Reading
 from host.link.rawlog import KIND_SERIAL, read_raw_log
 
+pytestmark = pytest.mark.slow  # the firmware SIL build
+
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware"
 SIL = FIRMWARE / "build" / "sil" / "rssi_sil"

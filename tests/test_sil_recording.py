@@ -11,6 +11,8 @@ from host.sim.__main__ import main as sim_main
 from host.sim.sil_binary import ENV_VAR, REPO_SIL, SimulationError, sil_binary
 from host.sim.sil_recording import simulate_recording, simulate_session
 
+pytestmark = pytest.mark.slow  # the firmware SIL build
+
 
 def test_the_sil_binary_comes_from_the_environment_else_the_repository(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

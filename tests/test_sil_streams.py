@@ -13,6 +13,8 @@ import pytest
 from host.link.protocol import Hello, Reading, decode_all
 from host.link.rawlog import read_raw_log, serial_bytes
 
+pytestmark = pytest.mark.slow  # the firmware SIL build
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
 VECTORS = ROOT / "tests" / "vectors"

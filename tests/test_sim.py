@@ -37,6 +37,7 @@ def _traces(path: Path) -> dict[int, list[tuple[float, int]]]:
     return out
 
 
+@pytest.mark.slow
 def test_same_seed_gives_byte_identical_files_and_another_seed_does_not(tmp_path):
     for parent in ("a", "b"):
         assert main(["session", "--out", str(tmp_path / parent / "s"), "--minutes", "3",
@@ -65,6 +66,7 @@ def test_session_reads_back_through_the_session_format(tmp_path):
     assert any(s.quality == 0 for s in camera) or len(camera) < 3000
 
 
+@pytest.mark.slow
 def test_rssi_falls_with_distance_on_average():
     # Pooled over the four furniture layouts the shadowing averages out and the
     # fitted slope comes back close to the model's -10 n dB per decade.
@@ -163,6 +165,7 @@ def test_cramer_rao_bound():
     assert {b.node_id for b in bounds if b.role == "reference"} == {1, 2, 3, 4}
 
 
+@pytest.mark.slow
 def test_cli_help_runs_as_a_module():
     for sub in ([], ["session"], ["frames"], ["stats"], ["crb"]):
         done = subprocess.run([sys.executable, "-m", "host.sim", *sub, "--help"],
@@ -208,6 +211,7 @@ def test_existing_session_is_not_overwritten(tmp_path, capsys):
     assert (out / "ticks.csv").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_stats_json_and_frames(tmp_path, capsys):
     out = tmp_path / "s"
     assert main(["session", "--out", str(out), "--minutes", "2"]) == 0
@@ -311,6 +315,7 @@ def test_camera_track_has_mm_noise_glitch_jumps_and_gaps():
     assert gaps.any() and np.isnan(cam.x_m[gaps]).all()
 
 
+@pytest.mark.slow
 def test_one_mount_for_every_session_can_be_asked_for_in_a_scenario():
     """`radio.target_mount_per_session: false` brings back one mount (the old simulator);
     a value that is not true or false is refused by name."""

@@ -35,6 +35,7 @@ def real_stats(tmp_path_factory):
             for f in REAL_FILES]
 
 
+@pytest.mark.slow
 def test_real_sessions_have_the_intervals_the_readme_states(real_stats):
     intervals = sorted(round(s.row_interval_s, 2) for s in real_stats)
     assert intervals[0] == pytest.approx(0.12, abs=0.01)
@@ -67,6 +68,7 @@ def test_real_sessions_show_the_path_loss_law(real_stats):
     assert all(30 < s.link.half_life_s < 50 for s in fast)  # the authors' pace
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("day, seed", [(0, 0), (3, 1)])
 def test_default_sessions_have_the_real_law_and_pace(real_stats, tmp_path, day, seed):
     result = simulate(load_scenario(), day_index=day, minutes=DEFAULT_MINUTES, seed=seed)
@@ -108,6 +110,7 @@ def test_real_sessions_lead_and_lag_the_camera(real_stats):
     assert all(k.peak_corr > k.link_corr + 0.1 for k in fast.values())
 
 
+@pytest.mark.slow
 def test_the_mount_turns_per_session_so_sessions_lead_and_lag():
     scenario = load_scenario()
     lags = [link_stats(simulate(scenario, day_index=0, minutes=20.0, seed=seed).ticks, 0

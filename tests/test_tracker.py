@@ -173,6 +173,7 @@ def test_the_offline_filter_gives_the_live_filters_bits(settings: TrackSettings)
         assert np.array_equal(offline[:, i], expected), i
 
 
+@pytest.mark.slow
 def test_targets_are_filtered_independently_and_alike() -> None:
     truth = _walk(400, 0.12, 0.3)
     a, b = _noisy_evidence(truth, 0.3, seed=1), _noisy_evidence(truth[::-1], 0.3, seed=2)
@@ -272,6 +273,7 @@ def test_tracking_choice_on_held_out_folds_picks_the_better_evidence_and_states_
     assert hits / n == pytest.approx(0.8, abs=0.1)
 
 
+@pytest.mark.slow
 def test_a_walk_measured_too_tight_is_loosened_on_held_out_folds(
         monkeypatch: pytest.MonkeyPatch) -> None:
     # The robot moves at 10 cm/s but the training tracks said a tenth of its q: the

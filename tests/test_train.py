@@ -10,11 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_dataset import write_synthetic_session
+from support.sessions import write_synthetic_session
 
 from host.learning.checkpoint import CHECKPOINT_FILE, WEIGHTS_FILE, load_checkpoint
 from host.learning.dataset import load_sessions, make_windows, prepare_session
 from host.train.__main__ import main
+
+pytestmark = pytest.mark.slow  # trains models
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -6,6 +6,8 @@ import pytest
 
 from host.bench.train import main
 
+pytestmark = pytest.mark.slow  # the training benchmark
+
 
 def test_short_benchmark_prints_an_extrapolated_table(capsys: pytest.CaptureFixture) -> None:
     assert main(["--models", "fcn", "--iterations", "2", "--batch-size", "32",

@@ -13,13 +13,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_dataset import write_synthetic_session
+from support.sessions import write_synthetic_session
 
 from host.learning.config import TrainConfig
 from host.learning.preparation import load_windows
 from host.learning.protocol import run_protocol
 from host.learning.training import TrainingInterrupted
 from host.train.__main__ import RESUME_FILE, main
+
+pytestmark = pytest.mark.slow  # trains models, Ctrl-C in subprocesses
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ import threading
 from collections.abc import Iterator
 
 import pytest
-from live_helpers import CHROMIUM, Browser, wait_for
+from support.live import CHROMIUM, Browser, wait_for
 
 from host.runtime.web import HostGuard, LiveView
 
@@ -148,6 +148,7 @@ def _probe(browser: Browser, page: str, ws: str, state: str) -> dict:
                     and (p["closed"] or p["messages"]) and p, 30, "the probe to finish")
 
 
+@pytest.mark.slow
 @needs_chromium
 def test_chromium_from_another_origin_or_a_rebinding_name_gets_nothing(
         view: LiveView, attacker: int) -> None:
@@ -181,6 +182,7 @@ def test_chromium_from_another_origin_or_a_rebinding_name_gets_nothing(
 HOSTILE_KEYS = ["__proto__", "constructor", "toString", "hasOwnProperty"]
 
 
+@pytest.mark.slow
 @needs_chromium
 def test_keys_from_mqtt_never_reach_a_prototype_on_the_page() -> None:
     """Sites, targets and node ids named like Object.prototype's members: each is shown as

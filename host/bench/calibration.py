@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import replace
+from functools import partial
 from typing import TypeVar
 
 import numpy as np
@@ -58,6 +59,10 @@ def synthetic_fold(n: int, seed: int) -> FoldEvidence:
 T = TypeVar("T")
 
 
+def _nlls(posteriors: np.ndarray, fold: FoldEvidence) -> list[np.ndarray]:
+    return [output_nll(x, fold) for x in posteriors]
+
+
 def _timed(fn: Callable[[], T]) -> tuple[float, T]:
     start = time.perf_counter()
     out = fn()
@@ -81,12 +86,12 @@ def main(argv: list[str] | None = None) -> int:
           f"{'choice s':>9} {'chosen T':>9} {'looseness':>10}")
     for name in args.priors:
         motion = replace(PRIORS[name], interval=0.8)
-        filter_s, post = _timed(lambda m=motion: track_sequence(
-            one.probabilities, one.t_s, one.edges_m, m, one.segment,
-            temperatures=TEMPERATURE_GRID))
-        nll_s, _ = _timed(lambda q=post: [output_nll(x, one) for x in q])
-        choice_s, (_, shipped, _) = _timed(lambda m=motion: choose_tracking(
-            folds, [m] * args.folds, 0.8))
+        filter_s, post = _timed(partial(track_sequence, one.probabilities, one.t_s,
+                                        one.edges_m, motion, one.segment,
+                                        temperatures=TEMPERATURE_GRID))
+        nll_s, _ = _timed(partial(_nlls, post, one))
+        choice_s, (_, shipped, _) = _timed(partial(choose_tracking, folds,
+                                                   [motion] * args.folds, 0.8))
         loosen = len(LOOSENESS_GRID) if motion.motion_prior == "composing-walk" else 1
         print(f"{name:15} {loosen:6d} {1e6 * filter_s / args.windows:14.1f} "
               f"{1e6 * nll_s / args.windows:11.1f} {choice_s:9.1f} "

@@ -70,7 +70,8 @@ def _rms_mm(errors: list[float]) -> float:
 
 def _trajectory(n: int, rng: np.random.Generator) -> np.ndarray:
     """A lawnmower sweep at up to 0.5 m/s, 20 fps, covering the arena."""
-    pts, x, y, dx, dy = [], -1.7, -1.3, 1.0, 0.25
+    pts: list[tuple[float, float]] = []
+    x, y, dx, dy = -1.7, -1.3, 1.0, 0.25
     while len(pts) < n:
         pts.append((x + rng.normal(0, 0.002), y))
         x += dx * 0.5 / 20.0 * 6  # every 6th camera frame: more of the arena in n frames

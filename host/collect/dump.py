@@ -99,9 +99,10 @@ def print_messages(path: Path | str, out: TextIO, as_json: bool) -> None:
     for rec in contents.records:
         if rec.kind == KIND_EVENT:
             ev = dict(rec.event)
-            item: Chunk | LinkEvent = LinkEvent(rec.t_s, str(ev.pop("event", "")), ev)
-            text = json.dumps({"t_s": rec.t_s, "event": item.name, **ev}) if as_json else \
-                f"{rec.t_s:10.4f}  event {item.name} {ev}"
+            event = LinkEvent(rec.t_s, str(ev.pop("event", "")), ev)
+            item: Chunk | LinkEvent = event
+            text = json.dumps({"t_s": rec.t_s, "event": event.name, **ev}) if as_json else \
+                f"{rec.t_s:10.4f}  event {event.name} {ev}"
             print(text, file=out)
         elif rec.kind == KIND_SERIAL:
             item = Chunk(rec.t_s, rec.payload)

@@ -127,7 +127,7 @@ def add_commands(parser: ToolParser, **kwargs: object) -> argparse._SubParsersAc
         _add_version(command)  # `TOOL COMMAND --version` answers too
         return command
 
-    return parser.add_subparsers(parser_class=command_parser, **kwargs)  # type: ignore[arg-type]
+    return parser.add_subparsers(parser_class=command_parser, **kwargs)  # type: ignore[call-overload]
 
 
 def parse_speed(text: str) -> float:

@@ -89,7 +89,7 @@ class Relay:
         exception out of it would stop every later update."""
         self.messages += 1
         try:
-            self._take(msg.topic, msg.payload)
+            self._take(msg.topic, bytes(msg.payload))
         except (ValueError, UnicodeDecodeError) as exc:
             self._ignore(msg.topic, str(exc))
         except Exception as exc:  # noqa: BLE001 - a bug must not stop the dashboard

@@ -38,6 +38,12 @@ class ContextRidge(DistanceNet):
     """
 
     capabilities: ClassVar[Capabilities] = CLOSED_FORM
+    feature_mean: torch.Tensor  # buffers, registered in __init__
+    feature_std: torch.Tensor
+    weight: torch.Tensor
+    bias: torch.Tensor
+    centres: torch.Tensor
+    sigma_m: torch.Tensor
 
     def __init__(self, window: int = CONTEXT_WINDOW_TICKS, n_nodes: int = N_NODES,
                  n_bins: int = N_BINS, contexts: tuple[int, ...] = (1, 20, 100, 200, 400),
@@ -83,7 +89,7 @@ class ContextRidge(DistanceNet):
         d = self.distance(x)
         return -0.5 * ((d.unsqueeze(1) - self.centres) / self.sigma_m) ** 2
 
-    def candidate_masks(self) -> list[tuple[str, tuple[int, ...], np.ndarray]]:
+    def candidate_masks(self) -> list[tuple[str, tuple[int | str, ...], np.ndarray]]:
         """(node set, contexts, feature mask) for every candidate feature set; a
         context list ending in "spread" also uses the running standard deviations."""
         n, k_means = self.n_nodes, len(self.contexts)
@@ -185,6 +191,10 @@ class KernelFingerprint(DistanceNet):
     """
 
     capabilities: ClassVar[Capabilities] = CLOSED_FORM
+    feature_mean: torch.Tensor  # buffers, registered in __init__
+    feature_scale: torch.Tensor
+    stored: torch.Tensor
+    stored_onehot: torch.Tensor
 
     def __init__(self, window: int = CONTEXT_WINDOW_TICKS, n_nodes: int = N_NODES,
                  n_bins: int = N_BINS, contexts: tuple[int, ...] = (100, 200, 400),

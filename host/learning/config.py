@@ -76,7 +76,7 @@ class TrainConfig:
     adapt_method: str = "retrain"
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any], source: Path | str | None = None) -> TrainConfig:
+    def from_dict(cls, values: object, source: Path | str | None = None) -> TrainConfig:
         """A configuration from JSON data (a run's config.json, a recipe's "train" part).
 
         Unknown keys and values of the wrong type are errors naming `source`, so a typo
@@ -100,8 +100,9 @@ class TrainConfig:
                                  f"{want.__name__}", source)
         values = {"window": MODEL_WINDOWS.get(values.get("model", defaults.model),
                                               WINDOW_TICKS), **values}
-        cfg = cls(**{k: float(v) if type(getattr(defaults, k)) is float else v
-                     for k, v in values.items()})
+        typed: dict[str, Any] = {k: float(v) if type(getattr(defaults, k)) is float else v
+                                 for k, v in values.items()}
+        cfg = cls(**typed)
         cfg.validate(source)
         return cfg
 

@@ -223,7 +223,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                                                         r["adapt_s"])):
                 for name, m in sorted(r["sessions"].items()):
                     c = r["sessions_constant"][name]
-                    fold = next((f for f in r["folds"] if name in f["description"]), {})
+                    fold: dict[str, Any] = next(
+                        (f for f in r["folds"] if name in f["description"]), {})
                     trained = ", ".join(fold.get("train_sessions", [])) or "?"
                     if fold.get("mixed_ticks"):
                         trained += " (MIXED row intervals)"

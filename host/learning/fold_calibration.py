@@ -16,7 +16,7 @@ from host.learning.calibration import (
     window_nll,
 )
 from host.learning.motion import motion_metadata, track_motion
-from host.learning.results import ProtocolResult
+from host.learning.results import FoldResult, ProtocolResult
 
 # A blend's ridge weight, chosen with the tracker's calibration on held-out folds
 BLEND_WEIGHT_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -33,15 +33,15 @@ def calibrate(result: ProtocolResult) -> None:
     usable = [f for f in result.folds if f.probabilities is not None and len(f.split.test)]
     if not usable:
         return
-    evidence = [FoldEvidence(f.probabilities, ws.y_m[f.split.test], ws.t_s[f.split.test],
+    evidence = [FoldEvidence(_probabilities(f), ws.y_m[f.split.test], ws.t_s[f.split.test],
                              ws.session[f.split.test], f.bins.edges) for f in usable]
     window_t, shipped_t = cross_fit([window_nll(e) for e in evidence])
     shipped_out, shipped_weight, shipped_loose = 0.0, None, 1.0
     if cfg.track:
         blended = all(f.components is not None for f in usable)
         weights = BLEND_WEIGHT_GRID if blended else (None,)
-        options = [[e if w is None else replace(e, probabilities=f.model.mix(
-            *f.components, w)) for w in weights] for f, e in zip(usable, evidence, strict=True)]
+        options = [[e if w is None else replace(e, probabilities=_mixed(f, w))
+                    for w in weights] for f, e in zip(usable, evidence, strict=True)]
         motions = [track_motion(cfg, ws, f.split.train) for f in usable]
         choices, shipped, posts = choose_tracking(options, motions, cfg.interval)
         shipped_t, shipped_out = shipped.temperature, shipped.spread_bins
@@ -84,3 +84,16 @@ def calibrate(result: ProtocolResult) -> None:
     }
     if shipped_weight is not None:
         result.calibration["blend_ridge_weight"] = shipped_weight
+
+
+def _probabilities(fold: FoldResult) -> np.ndarray:
+    """A usable fold's test probabilities (calibrate keeps only folds that have them)."""
+    assert fold.probabilities is not None
+    return fold.probabilities
+
+
+def _mixed(fold: FoldResult, weight: float) -> np.ndarray:
+    """A mixture's test probabilities at `weight` from its components'."""
+    assert fold.components is not None
+    first, second = fold.components
+    return np.asarray(fold.model.mix(first, second, weight))

@@ -146,9 +146,11 @@ class WindowErrors:
     @classmethod
     def concat(cls, parts: list[WindowErrors]) -> WindowErrors:
         intervals = {p.interval for p in parts if p.interval is not None}
-        return cls(*(np.concatenate([p._optional(f) for p in parts])
-                     for f in ("hit", "e_cm", "abs_cm", "bin_width_cm", "covered",
-                               "confidence")),
+        def joined(name: str) -> np.ndarray:
+            return np.concatenate([p._optional(name) for p in parts])
+
+        return cls(joined("hit"), joined("e_cm"), joined("abs_cm"), joined("bin_width_cm"),
+                   joined("covered"), joined("confidence"),
                    interval=intervals.pop() if len(intervals) == 1 else None)
 
     def take(self, index: np.ndarray) -> WindowErrors:

@@ -29,7 +29,7 @@ class FoldResult:
     temperature: float = 1.0  # the window distribution's (and the tracker's evidence's)
     output_spread_m: float = 0.0  # the tracked posterior's Gaussian blur
     walk_looseness: float = 1.0  # the composing walk's q over the measured one
-    raw_pred_m: np.ndarray | None = None  # the model's own arg-max prediction
+    raw_pred_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # own arg-max
     offset_m: float = 0.0  # loso adaptation: metres added to the distance, or dB to the target
     # a mixture's components' (M, B) softmax on split.test (models.Blend), so that the
     # mixing weight can be chosen with the calibration; and the weight chosen

@@ -75,8 +75,11 @@ class Calibration:
             raise CameraError("calibration points are degenerate (three on a line?)")
         # getPerspectiveTransform works in float32 inputs; refine in float64 via DLT.
         hom = _dlt_homography(px, world)
-        return cls(tuple(map(tuple, px.tolist())), tuple(map(tuple, world.tolist())),
-                   tuple(map(tuple, hom.tolist())), image_size)
+        def pairs(a: np.ndarray) -> tuple[tuple[float, float], ...]:
+            return tuple((float(u), float(v)) for u, v in a.tolist())
+
+        return cls(pairs(px), pairs(world), tuple(tuple(float(v) for v in row)
+                                                   for row in hom.tolist()), image_size)
 
     @property
     def matrix(self) -> np.ndarray:

@@ -107,10 +107,12 @@ def find_coordinator(baud: int = DEFAULT_BAUD, clock: Clock | None = None,
         def read_once(ser: serial.SerialBase = ser) -> Chunk | None:
             return read_chunk(ser, clock)
 
+        def request_hello(ser: serial.SerialBase = ser) -> None:
+            ser.write(encode_frame(HelloRequest()))
+
         try:
-            items, hello, frames = read_for_frames(
-                read_once, lambda ser=ser: ser.write(encode_frame(HelloRequest())), timeout_s,
-                hello_grace_s)
+            items, hello, frames = read_for_frames(read_once, request_hello, timeout_s,
+                                                   hello_grace_s)
         except (serial.SerialException, OSError) as exc:
             items, hello, frames = [], None, 0
             tried.append(f"{device}: {short_error(exc)}")

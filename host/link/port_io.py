@@ -48,7 +48,9 @@ def read_chunk(ser: serial.SerialBase, clock: Clock) -> Chunk | None:
     data = ser.read(1)
     if not data:
         return None
-    waiting = ser.in_waiting
+    # Every concrete pyserial port (Serial and the URL handlers) has in_waiting; the
+    # stubs put it on none of their bases.
+    waiting = ser.in_waiting  # type: ignore[attr-defined]
     if waiting:
         data += ser.read(waiting)
     return Chunk(clock(), bytes(data))

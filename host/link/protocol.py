@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import binascii
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -450,7 +451,7 @@ def _decode_hello_request(body: bytes) -> HelloRequest:
     return HelloRequest()
 
 
-_BODY_DECODERS = {
+_BODY_DECODERS: dict[int, Callable[[bytes], Message]] = {
     MSG_READING: _decode_reading,
     MSG_HELLO: _decode_hello,
     MSG_STATUS: _decode_status,

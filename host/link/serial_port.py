@@ -114,7 +114,7 @@ class SerialSource:
     def _drain(self) -> Iterator[Item]:
         """On stop, what the port already holds (received before the stop: recorded too)."""
         try:
-            while self._ser is not None and self._ser.in_waiting:
+            while self._ser is not None and self._ser.in_waiting:  # type: ignore[attr-defined]
                 chunk = self._read_once()
                 if chunk is None:
                     return

@@ -66,8 +66,10 @@ class Source(Protocol):
     `clock` is the clock the source stamps its items with (a recording's is the
     recorded time of the record last handed out)."""
 
-    description: str
-    clock: Clock
+    @property
+    def description(self) -> str: ...
+
+    def clock(self) -> float: ...
 
     def open(self) -> None: ...
 

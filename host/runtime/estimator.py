@@ -228,8 +228,8 @@ class LiveEstimator:
 
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
-        row, level = self.model_input.step(t_s, rssi)
-        self._rssi_hist[self._pos] = row
+        sample, level = self.model_input.step(t_s, rssi)
+        self._rssi_hist[self._pos] = sample
         self._age_hist[self._pos] = age
         self._pos = (self._pos + 1) % self.window
         self._filled = min(self._filled + 1, self.window)
@@ -242,15 +242,16 @@ class LiveEstimator:
         k = len(self.target_ids)
         status = np.full(k, STATUS_OK, dtype=np.int8)
         reasons: dict[int, str] = {}
-        unheard = np.isnan(x).any(axis=(1, 2))
+        unheard = np.asarray(np.isnan(x).any(axis=(1, 2)))  # (K,) a window with a gap
         with np.errstate(invalid="ignore"):
-            too_old = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0) > self.max_age_s)
+            too_old: np.ndarray = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0)
+                                              > self.max_age_s)
             stale = now_age > self.stale_after_s
         status[stale.any(axis=1)] = STATUS_DEGRADED
         status[unheard | too_old] = STATUS_NONE
-        for row in np.flatnonzero(status != STATUS_OK):
-            reasons[int(row)] = self._reason(row, x[row], ages[row], now_age[row],
-                                             bool(unheard[row]), bool(too_old[row]))
+        for row in np.flatnonzero(status != STATUS_OK).tolist():
+            reasons[row] = self._reason(row, x[row], ages[row], now_age[row],
+                                        bool(unheard[row]), bool(too_old[row]))
 
         heading, heading_age, heading_source = self._headings_at(t_s)
         distance = np.full(k, np.nan, dtype=np.float32)

@@ -267,7 +267,9 @@ class CsvWriter(EstimateWriter):
         rows = TickRows(result, self.edges)
         for row in range(len(rows)):
             d = rows.as_dict(row, truth)
-            ages = list(d["ages_s"].values())  # type: ignore[union-attr]
+            ages_s = d["ages_s"]
+            assert isinstance(ages_s, dict)  # TickRows.as_dict: node label -> age
+            ages = list(ages_s.values())
             self._csv.writerow([d["t_s"], d["target"], d["status"], _cell(d["distance_m"]),
                                 _cell(d["confidence"]), _cell(d["bin"]),
                                 *(_cell(a) for a in ages), _cell(d["truth_m"]),

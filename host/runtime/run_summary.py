@@ -43,9 +43,10 @@ class TrackedSpread:
 
     def update(self, result: TickResult, row: int, truth_m: float) -> None:
         estimate = float(result.distance_m[row])
-        if not (math.isfinite(estimate) and math.isfinite(truth_m)):
+        raw = result.raw_distance_m
+        if raw is None or not (math.isfinite(estimate) and math.isfinite(truth_m)):
             return
-        self.raw.update(float(result.raw_distance_m[row]), truth_m)
+        self.raw.update(float(raw[row]), truth_m)
         self.estimates.append(estimate)
         self.truths.append(truth_m)
         lo, hi = result.interval_lo_m, result.interval_hi_m

@@ -42,7 +42,7 @@ def plan_ports(ports: list[str], baud: int) -> SourcePlan:
     clock = monotonic_clock()
     sources = [SerialSource(None if p == "auto" else p, baud=baud, clock=clock)
                for p in ports]
-    source = sources[0] if len(sources) == 1 else MergedSource(sources)
+    source: Source = sources[0] if len(sources) == 1 else MergedSource(sources)
     return SourcePlan(source, paced=True, speed=1.0, meta=None, directory=None)
 
 

@@ -155,7 +155,7 @@ class LiveView:
         self._runner: web.AppRunner | None = None
         self._thread: threading.Thread | None = None
         self._ready = threading.Event()
-        self._error: BaseException | None = None
+        self._error: str | None = None  # why the server could not start
         self.dropped = 0
         self.refused = 0  # requests answered 403 by the HostGuard
         self.dropped_updates = 0  # past DASHBOARD_MAX_SITES / _TARGETS / _PENDING
@@ -186,7 +186,7 @@ class LiveView:
         try:
             loop.run_until_complete(self._start_site())
         except OSError as exc:
-            self._error = exc.strerror or exc
+            self._error = exc.strerror or str(exc)
             self._ready.set()
             loop.close()
             return
@@ -206,7 +206,7 @@ class LiveView:
         site = web.TCPSite(self._runner, self.host, self.port)
         await site.start()
         server = site._server  # the bound socket tells the port chosen for port 0
-        if server is not None and server.sockets:
+        if isinstance(server, asyncio.Server) and server.sockets:
             self.port = server.sockets[0].getsockname()[1]
 
     @web.middleware

@@ -7,6 +7,7 @@ import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from host.core.cli import add_commands, make_parser, run_tool
 from host.core.session import META_FILE, SessionError, find_sessions, load_session
@@ -81,7 +82,7 @@ def cmd_stats(args: argparse.Namespace) -> int:
             if args.against else [])
     checks = {s.name: check_against(s, real) for s in sessions} if real else {}
     if args.json:
-        doc = {"sessions": [s.to_dict() for s in stats]}
+        doc: dict[str, Any] = {"sessions": [s.to_dict() for s in stats]}
         if checks:
             doc["checks"] = {name: [{**asdict(c), "ok": c.ok} for c in cs]
                              for name, cs in checks.items()}

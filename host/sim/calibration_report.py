@@ -106,6 +106,7 @@ def sweep_table(rows: list[tuple[int, int, SessionStats]],
         if any(c.stat in ACCEPTANCE for c in bad):
             failing.append(f"day {day} seed {seed}")
         k = stats.link
+        assert k is not None, "a simulated session always has its target link"
         target = next(n for n in stats.nodes if n.node_id == k.node_id)
         outside = ", ".join(f"{'node ' + str(c.node_id) + ' ' if c.role != 'target' else ''}"
                             f"{c.stat} {_fmt(c.value)}" for c in bad) or "none"
@@ -118,7 +119,7 @@ def sweep_table(rows: list[tuple[int, int, SessionStats]],
         lines.append(f"| {role} | {stat} | {ok}/{n} |")
     lines.append("")
     n = len(rows)
-    lags = np.array([stats.link.peak_lag_s for _, _, stats in rows])
+    lags = np.array([stats.link.peak_lag_s for _, _, stats in rows if stats.link is not None])
     if np.isfinite(lags).any():
         lines.append(f"The target's RSSI correlates best with the camera distance "
                      f"{int((lags < 0).sum())} times ahead of it, {int((lags > 0).sum())} "

@@ -197,7 +197,8 @@ def render_frame(x_m: float, y_m: float, rng: np.random.Generator, *,
     # A light stripe on the body shows the heading (and is not red).
     a = np.radians(heading_deg)
     nose = np.array([[x_m + 0.10 * np.cos(a), y_m + 0.10 * np.sin(a)]])
-    _fill_metric_polygon(img, hom, _circle_m(*nose[0], 0.025), (200, 200, 200))
+    nose_circle = _circle_m(float(nose[0, 0]), float(nose[0, 1]), 0.025)
+    _fill_metric_polygon(img, hom, nose_circle, (200, 200, 200))
     _fill_metric_polygon(img, hom, _circle_m(x_m, y_m, PATCH_RADIUS_M), _PATCH_BGR)
     frame = _apply_lighting(img, options.lighting)
     if options.blur_sigma_px > 0:

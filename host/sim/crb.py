@@ -111,7 +111,8 @@ def scenario_bounds(scenario: Scenario, target_distances_m: list[float],
                              float(range_crb_m(d, t_sigma, n, samples))))
     r_sigma = reference_sigma(r).total_db
     for node in scenario.references:
-        d = math.hypot(node.x_m - scenario.wap[0], node.y_m - scenario.wap[1])
+        x, y = node.position
+        d = math.hypot(x - scenario.wap[0], y - scenario.wap[1])
         out.append(LinkBound(node.node_id, ROLE_REFERENCE, d, r_sigma,
                              float(range_crb_m(d, r_sigma, n, samples))))
     return out

@@ -56,7 +56,7 @@ def render_sequence(scenario: Scenario, out: Path, count: int, seed: int,
     csv_path = out.with_suffix(".csv") if video else out / "frames.csv"
     writer = None
     if video:
-        fourcc = cv2.VideoWriter_fourcc(*("mp4v" if out.suffix.lower() == ".mp4" else "MJPG"))
+        fourcc = cv2.VideoWriter.fourcc(*("mp4v" if out.suffix.lower() == ".mp4" else "MJPG"))
         writer = cv2.VideoWriter(str(out), fourcc, fps, FRAME_SIZE)
         if not writer.isOpened():
             raise OSError(f"{out}: OpenCV cannot write this video format")

@@ -111,7 +111,7 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
                                 world.fading[node_id])[0]
         static -= obstacle_loss(xy, s.wap, world.day.obstacles)[0]
         robots = np.stack([traj.position(t) for traj in trajectories.values()])
-        block = body_block_loss((node.x_m, node.y_m), s.wap, robots, s.robot_radius_m,
+        block = body_block_loss(node.position, s.wap, robots, s.robot_radius_m,
                                 r.body_block_db, wavelength_m(r.frequency_ghz))
         return static - block + drift
     drift += smooth_process(t, r.target_drift_sigma_db, r.target_drift_tau_s,

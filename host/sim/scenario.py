@@ -56,6 +56,13 @@ class NodeSpec:
     # None: drawn from the hardware seed with chip_offset_sigma_db.
     offset_db: float | None = None
 
+    @property
+    def position(self) -> tuple[float, float]:
+        """Where a fixed node stands (references always have a place: validate())."""
+        if self.x_m is None or self.y_m is None:
+            raise ScenarioError(f"node {self.node_id} ({self.role}) has no position")
+        return self.x_m, self.y_m
+
 
 @dataclass(frozen=True)
 class Obstacle:
@@ -182,7 +189,8 @@ class Scenario:
         if count < 0:
             raise ScenarioError(f"number of extra targets must be >= 0, got {count}")
         used = {n.node_id for n in self.nodes}
-        extra, next_id = [], FIRST_EXTRA_TARGET_ID
+        extra: list[NodeSpec] = []
+        next_id = FIRST_EXTRA_TARGET_ID
         while len(extra) < count:
             if next_id not in used:
                 extra.append(NodeSpec(next_id, ROLE_TARGET))
@@ -213,7 +221,7 @@ def _build(cls: type[T], raw: Any, where: str) -> T:
 
 def _convert(hint: Any, value: Any, where: str) -> Any:
     text = str(hint)
-    if is_dataclass(hint):
+    if isinstance(hint, type) and is_dataclass(hint):
         return _build(hint, value, where)
     if hint is float or text == "float | None":
         if value is None and "None" in text:

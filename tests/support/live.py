@@ -2,7 +2,7 @@
 host.infer / host.dashboard processes, and headless Chromium driven over the DevTools
 protocol (aiohttp's websocket client).
 
-`python tests/live_helpers.py URL OUT.png` saves a screenshot of a page (how
+`python tests/support/live.py URL OUT.png` saves a screenshot of a page (how
 docs/img/web-view.png was made)."""
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ MOSQUITTO = shutil.which("mosquitto") or ("/usr/sbin/mosquitto"
                                           if os.path.exists("/usr/sbin/mosquitto") else None)
 MOSQUITTO_SUB = shutil.which("mosquitto_sub")
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]  # the repository
 
 
 def free_port() -> int:
