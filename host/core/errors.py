@@ -55,3 +55,8 @@ def read_json_file(path: Path | str, error: type[InputError] = InputError) -> ob
         raise error(f"not valid JSON ({exc.msg})", path, exc.lineno) from None
     except RecursionError:
         raise error("JSON nested too deeply", path) from None
+
+
+class SessionError(InputError):
+    """A session directory that is missing files or holds malformed data
+    (`SessionError(message, path, line)` renders `FILE:LINE: message`)."""

@@ -19,8 +19,9 @@ from typing import Any, TypeGuard
 
 import numpy as np
 
-from host.core.errors import InputError, read_json_file
-from host.core.limits import SESSION_MAX_S, TICK_MAX_S, TICK_MIN_S, TIME_MIN_S
+from host.core.csv_rows import check_steps, check_times, csv_rows, format_float, parse_row
+from host.core.errors import SessionError, read_json_file
+from host.core.limits import TICK_MAX_S, TICK_MIN_S
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 
 SCHEMA_VERSION = 1
@@ -39,16 +40,6 @@ ROLES = (ROLE_TARGET, ROLE_REFERENCE)
 # ESP8266's failure value) and anything not finite are not readings.
 FILE_RSSI_MIN_DBM = -128.0
 FILE_RSSI_MAX_DBM = -1.0
-
-# Fixed formatting keeps CSV output byte-identical for identical data (the
-# simulator's same-seed guarantee depends on it).
-_FLOAT_FORMAT = "{:.4f}"
-
-
-class SessionError(InputError):
-    """A session directory that is missing files or holds malformed data
-    (`SessionError(message, path, line)` renders `FILE:LINE: message`)."""
-
 
 @dataclass(frozen=True)
 class Point:
@@ -230,14 +221,6 @@ class CameraSample:
     quality: float  # 0 = no trusted detection (a gap), 1 = best
 
 
-def _fmt(value: float) -> str:
-    return "" if math.isnan(value) else _FLOAT_FORMAT.format(value)
-
-
-def _parse(text: str) -> float:
-    return float(text) if text != "" else math.nan
-
-
 def write_ticks(path: Path, table: TickTable) -> None:
     header = ["t_s"]
     header += [f"rssi_{i}" for i in table.node_ids]
@@ -247,90 +230,18 @@ def write_ticks(path: Path, table: TickTable) -> None:
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(header)
         for k in range(len(table)):
-            row = [_fmt(table.t_s[k])]
-            row += [_fmt(v) for v in table.rssi_dbm[k]]
-            row += [_fmt(v) for v in table.age_s[k]]
-            row += [_fmt(table.distance_m[k]), _fmt(table.x_m[k]), _fmt(table.y_m[k])]
+            row = [format_float(table.t_s[k])]
+            row += [format_float(v) for v in table.rssi_dbm[k]]
+            row += [format_float(v) for v in table.age_s[k]]
+            row += [format_float(v) for v in (table.distance_m[k], table.x_m[k], table.y_m[k])]
             writer.writerow(row)
-
-
-def _csv_rows(path: Path, torn_tail_ok: bool = False
-              ) -> tuple[list[str], list[tuple[int, list[str]]]]:
-    """(header, [(line number, row)]) of a CSV file; SessionError naming the line for
-    text that is not UTF-8 or a field over the csv module's limit (128 KiB). With
-    `torn_tail_ok`, a last line without its newline (a writer killed mid-row) is dropped."""
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            lines: Any = f
-            if torn_tail_ok:
-                lines = f.read().splitlines(keepends=True)
-                if lines and not lines[-1].endswith("\n"):
-                    lines = lines[:-1]
-            reader = csv.reader(lines)
-            header = next(reader, None)
-            if header is None:
-                raise SessionError("empty file (no header)", path)
-            rows = [(reader.line_num, row) for row in reader if row]
-    except UnicodeDecodeError as exc:
-        raise SessionError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", path) from None
-    except csv.Error as exc:
-        raise SessionError(f"unreadable CSV ({exc})", path, reader.line_num) from None
-    return header, rows
-
-
-def _parse_row(path: Path, line: int, row: list[str], width: int) -> list[float]:
-    if len(row) != width:
-        raise SessionError(f"{len(row)} fields, expected {width}", path, line)
-    try:
-        values = [_parse(v) for v in row]
-    except ValueError:
-        bad = next(v for v in row if not _is_float(v))
-        raise SessionError(f"{bad[:40]!r} is not a number", path, line) from None
-    if any(math.isinf(v) for v in values):
-        raise SessionError("an infinite value", path, line)
-    return values
-
-
-def _is_float(text: str) -> bool:
-    try:
-        _parse(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _check_times(path: Path, t_s: np.ndarray, lines: list[int]) -> None:
-    """Row times finite and never decreasing (the authors' data repeats a time once)."""
-    bad = np.flatnonzero(~np.isfinite(t_s))
-    if len(bad):
-        raise SessionError("t_s is empty or not finite", path, lines[bad[0]])
-    out = np.flatnonzero((t_s < TIME_MIN_S) | (t_s > SESSION_MAX_S))
-    if len(out):  # a time like this would size a tick grid of billions of rows
-        raise SessionError(f"t_s {t_s[out[0]]:g} is outside a session's span "
-                           f"({TIME_MIN_S:g} to {SESSION_MAX_S:g} s)", path, lines[out[0]])
-    back = np.flatnonzero(np.diff(t_s) < 0)
-    if len(back):
-        k = back[0] + 1
-        raise SessionError(f"t_s {t_s[k]:g} is before the previous row's "
-                           f"{t_s[k - 1]:g}", path, lines[k])
-
-
-def _check_steps(path: Path, t_s: np.ndarray) -> None:
-    """A tick table's rows advance: the median step is a tick (TICK_MIN_S-TICK_MAX_S), so
-    no rate or block size derived from it is zero or a division by zero."""
-    if len(t_s) < 2:
-        return
-    step = float(np.median(np.diff(t_s)))
-    if not TICK_MIN_S <= step <= TICK_MAX_S:
-        raise SessionError(f"t_s: the median step between rows is {step:g} s, not a tick "
-                           f"({TICK_MIN_S:g}-{TICK_MAX_S:g} s)", path, 2)
 
 
 def read_ticks(path: Path) -> TickTable:
     """ticks.csv, checked: the documented columns, numbers, finite ordered t_s, RSSI
     (dBm) empty or within FILE_RSSI_MIN_DBM..FILE_RSSI_MAX_DBM, ages not negative."""
     path = Path(path)
-    header, rows = _csv_rows(path)
+    header, rows = csv_rows(path)
     node_ids = []
     for h in header:
         if h.startswith("rssi_"):
@@ -345,11 +256,11 @@ def read_ticks(path: Path) -> TickTable:
     if header != expected or len(set(node_ids_t)) != len(node_ids_t):
         raise SessionError(f"unexpected columns {header[:12]}", path, 1)
     lines = [line for line, _ in rows]
-    data = np.array([_parse_row(path, line, row, len(header)) for line, row in rows],
+    data = np.array([parse_row(path, line, row, len(header)) for line, row in rows],
                     dtype=np.float64).reshape(len(rows), len(header))
     n = len(node_ids_t)
-    _check_times(path, data[:, 0], lines)
-    _check_steps(path, data[:, 0])
+    check_times(path, data[:, 0], lines)
+    check_steps(path, data[:, 0])
     rssi = data[:, 1 : 1 + n]
     with np.errstate(invalid="ignore"):
         out = ~np.isnan(rssi) & ((rssi < FILE_RSSI_MIN_DBM) | (rssi > FILE_RSSI_MAX_DBM))
@@ -378,7 +289,7 @@ CAMERA_COLUMNS = ("t_s", "x_m", "y_m", "quality")
 
 
 def _camera_row(s: CameraSample) -> list[str]:
-    return [_fmt(s.t_s), _fmt(s.x_m), _fmt(s.y_m), _fmt(s.quality)]
+    return [format_float(s.t_s), format_float(s.x_m), format_float(s.y_m), format_float(s.quality)]
 
 
 def write_camera(path: Path, samples: list[CameraSample]) -> None:
@@ -417,12 +328,12 @@ def read_camera(path: Path, torn_tail_ok: bool = False) -> list[CameraSample]:
     """camera.csv, checked: the four columns, numbers, finite ordered t_s, quality
     in 0..1 (`torn_tail_ok`: a last row without its newline is dropped, not refused)."""
     path = Path(path)
-    header, rows = _csv_rows(path, torn_tail_ok)
+    header, rows = csv_rows(path, torn_tail_ok)
     if header != list(CAMERA_COLUMNS):
         raise SessionError(f"unexpected camera columns {header[:8]}", path, 1)
-    values = [_parse_row(path, line, row, 4) for line, row in rows]
+    values = [parse_row(path, line, row, 4) for line, row in rows]
     lines = [line for line, _ in rows]
-    _check_times(path, np.array([v[0] for v in values], dtype=np.float64), lines)
+    check_times(path, np.array([v[0] for v in values], dtype=np.float64), lines)
     for line, v in zip(lines, values, strict=True):
         if not (0.0 <= v[3] <= 1.0):
             raise SessionError(f"quality {v[3]:g} is not within 0..1", path, line)
