@@ -91,11 +91,13 @@ bool body_ok(const FrameDecoder& d) {
     Hello h;
     Status s;
     Health x;
+    Heading g;
     switch (d.type()) {
         case kMsgReading: return decode_body(d.body(), d.body_len(), &r);
         case kMsgHello: return decode_body(d.body(), d.body_len(), &h);
         case kMsgStatus: return decode_body(d.body(), d.body_len(), &s);
         case kMsgHealth: return decode_body(d.body(), d.body_len(), &x);
+        case kMsgHeading: return decode_body(d.body(), d.body_len(), &g);
         default: return d.body_len() == 0;
     }
 }
@@ -145,6 +147,7 @@ int main(int argc, char** argv) {
         frames.push_back(wire(f, encode_frame(s, f, sizeof f)));
     }
     frames.push_back(wire(f, encode_frame(Health{7000, 0, 1, 2, 3, 4, 0, 0, 5, 5, 0}, f, sizeof f)));
+    frames.push_back(wire(f, encode_frame(Heading{0, 4121, 206350, 9000, 0x03, 202011}, f, sizeof f)));
     uint8_t empty = 0;
     frames.push_back(wire(f, encode_frame(kMsgHelloRequest, &empty, 0, f, sizeof f)));
     const std::vector<uint8_t> sentinel = frames[0];
@@ -186,13 +189,18 @@ int main(int argc, char** argv) {
     printf("  %.1f s, %.0f frames/s (mutated and clean), %.1f MB fed\n\n", serial_s,
            2.0 * count / serial_s, bytes / 1e6);
 
-    // ---- radio packets: reading, challenge, confirm under one node key
+    // ---- radio packets: reading (v2 and v3), challenge, confirm under one node key
     uint8_t master[kMasterKeySize] = {0x5A}, key_bytes[kNodeKeySize];
     derive_node_key(master, 4, key_bytes);
     const HmacSha256Key key(key_bytes, sizeof key_bytes);
     std::vector<std::vector<uint8_t>> packets;
     uint8_t p[kMaxPacketSize];
     packets.push_back(wire(p, encode_packet(NodePacket{4, kRoleReference, 77, 3850, -61, 0x01, 0xABCDEF01u, 77}, key, p)));
+    NodePacket with_heading{4, kRoleReference, 78, 3900, -60, 0x01, 0xABCDEF01u, 78};
+    with_heading.has_heading = true;  // link version 3 (a gyro node's layout)
+    with_heading.heading_cdeg = 27015;
+    with_heading.heading_flags = 0x03;
+    packets.push_back(wire(p, encode_packet(with_heading, key, p)));
     packets.push_back(wire(p, encode_packet(Challenge{4, {1, 2, 3, 4, 5, 6, 7, 8}}, key, p)));
     packets.push_back(wire(p, encode_packet(Confirm{4, 0xABCDEF01u, 78, 3900, {1, 2, 3, 4, 5, 6, 7, 8}}, key, p)));
     Tally radio;
