@@ -48,6 +48,7 @@ import numpy as np
 from host.core.cli import make_parser, parse_speed, positive_float, positive_int, report_error
 from host.core.defaults import HEADING_MAX_AGE_S, MAX_AGE_S, NODE_WAIT_S, STALE_AFTER_S
 from host.core.errors import InputError
+from host.core.limits import SESSION_MAX_S, bounded_float
 from host.core.session import META_FILE, SessionError, SessionMeta
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
@@ -79,6 +80,7 @@ from host.sim.sil_recording import DEMO_RECORDING, SimulationError, simulate_rec
 DEFAULT_MODEL = Path("models/lstm.onnx")
 
 TOOL = "host.infer"
+_seconds = bounded_float(0.0, 3600.0, " s", low_ok=False)  # an hour's silence: no window
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -101,18 +103,19 @@ def build_parser() -> argparse.ArgumentParser:
     pace.add_argument("--fast", action="store_true",
                       help="deprecated: the same as --speed max")
     p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD, help="serial baud rate")
-    p.add_argument("--stale-after", type=positive_float, default=STALE_AFTER_S,
+    p.add_argument("--stale-after", type=_seconds, default=STALE_AFTER_S,
                    metavar="S", help="a node silent this long marks estimates degraded")
-    p.add_argument("--max-age", type=positive_float, default=MAX_AGE_S, metavar="S",
+    p.add_argument("--max-age", type=_seconds, default=MAX_AGE_S, metavar="S",
                    help="a window holding older data gives no estimate")
-    p.add_argument("--node-wait", type=positive_float, default=NODE_WAIT_S,
+    p.add_argument("--node-wait", type=_seconds, default=NODE_WAIT_S,
                    metavar="S", help="a port that has not given a valid reading from every "
                    "reference node the model needs this long after the first tick is "
                    "refused (exit 2)")
     p.add_argument("--no-track", action="store_true",
                    help="print the model's arg-max per window instead of the forward "
                         "filter's estimate (host.estimation.tracker)")
-    p.add_argument("--interval", type=float, default=None, metavar="P",
+    p.add_argument("--interval", type=bounded_float(0.0, 1.0, low_ok=False), default=None,
+                   metavar="P",
                    help="stated central interval of the filtered estimate (default: the "
                         "model's, else 0.8)")
     p.add_argument("--heading-from", metavar="FILE|-|mqtt",
@@ -137,7 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="furniture layout (day) 0-15 (the default is a layout the "
                           "shipped model was NOT trained on, so expect it to do no better "
                           "than the constant; days 0-2 and 4-11 are the trained layouts)")
-    sim.add_argument("--sim-minutes", type=positive_float, default=1.0, help="session length")
+    sim.add_argument("--sim-minutes", type=bounded_float(0.0, SESSION_MAX_S / 60, " min",
+                                                         low_ok=False),
+                     default=1.0, help="session length")
     sim.add_argument("--sim-seed", type=int, default=7, help="session seed")
     sim.add_argument("--sim-targets", type=positive_int, default=1,
                      help="target nodes (ids 0, 5, 6 ...)")
