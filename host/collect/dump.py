@@ -10,7 +10,7 @@ from typing import Any, TextIO
 
 from host.collect.rebuild import decode_raw
 from host.core.session import RAW_FILE
-from host.link.protocol import Health, Hello, Reading, Status
+from host.link.protocol import Heading, Health, Hello, Reading, Status
 from host.link.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
 from host.link.source import Chunk, LinkEvent, StreamDecoder
 
@@ -88,6 +88,9 @@ def _describe(msg: object) -> str:
                 f"unknown_mac={msg.unknown_mac} malformed={msg.malformed} bad_tag={msg.bad_tag} "
                 f"replayed={msg.replayed} stale={msg.stale} "
                 f"unconfirmed_dropped={msg.unconfirmed_dropped}")
+    if isinstance(msg, Heading):
+        return (f"heading node={msg.node_id} seq={msg.seq} deg={msg.heading_deg:.2f} "
+                f"flags=0x{msg.flags:02x} node_ms={msg.node_ms} coord_ms={msg.coord_ms}")
     return type(msg).__name__
 
 
