@@ -226,3 +226,18 @@ def test_a_gyro_recording_replays_with_the_boards_heading(tmp_path) -> None:
     err = np.radians(est - truth)
     offset = math.atan2(np.sin(err).mean(), np.cos(err).mean())
     assert np.abs(np.degrees(np.angle(np.exp(1j * (err - offset))))).max() < 5.0
+
+
+def test_infer_reads_headings_from_stdin_and_skips_a_bad_line() -> None:
+    lines = "\n".join(['{"target": 0, "heading_deg": 10}', "not json",
+                       '{"target": 0, "heading_deg": 11}', '{"target": 0, "heading_deg": 12}'])
+    proc = subprocess.run([sys.executable, "-m", "host.infer", "--replay", str(DEMO_RECORDING),
+                           "--speed", "20", "--quiet", "--heading-from", "-"], cwd=ROOT,
+                          input=lines + "\n", capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    notes = [line for line in proc.stderr.splitlines() if line.startswith("# heading: target 0")]
+    assert "from stdin" in notes[0] and notes[0].startswith("# heading: target 0: heading 1")
+    assert notes[-1].endswith("> limit 1 s: not used")  # nothing more came: too old
+    assert "heading input stdin: 3 headings accepted, 1 rejected (first: stdin:2: not JSON " \
+           "(Expecting value))" in proc.stderr
