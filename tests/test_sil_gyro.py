@@ -132,3 +132,29 @@ def test_an_i2c_outage_is_flagged_and_survived(sil, tmp_path) -> None:
     assert during and not any(m.usable for m in during)
     after = [(t, m) for t, m in fixes if t > 14.0]
     assert after and all(m.usable for _, m in after)  # set up again, still calibrated
+
+
+def test_a_simulated_session_through_the_sil_carries_the_gyro(sil, tmp_path) -> None:
+    """host.sim session --sil --gyro: the simulator's robot, its travel heading as the
+    simulated gyro's truth, raw.bin with a HEADING per target reading."""
+    from host.sim.sil_recording import GYRO_TRUTH_FILE, simulate_recording
+
+    out = simulate_recording(tmp_path / "session", day=0, minutes=3.0, seed=5, gyro=True)
+    messages = timed_messages(out / "raw.bin")
+    readings = [m for _, m in messages if isinstance(m, Reading) and m.node_id == 0]
+    fixes = [(t, m) for t, m in messages if isinstance(m, Heading)]
+    assert len(fixes) == len(readings) > 3500 and all(m.usable for _, m in fixes)
+    t = np.array([t for t, _ in fixes])
+    truth = true_heading(out / GYRO_TRUTH_FILE, 0, t)
+    err = error_after_offset(t, np.array([m.heading_deg for _, m in fixes]), truth)
+    assert np.abs(np.diff(truth)).sum() >= 180  # the path turned its corners
+    assert err.max() <= 10.0
+
+
+def test_gyro_without_sil_is_refused(tmp_path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "host.sim", "session", "--out",
+                           str(tmp_path / "s"), "--gyro"], cwd=ROOT, capture_output=True,
+                          text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "host.sim: error: --gyro needs --sil (the gyro is simulated in the firmware's SIL)"]

@@ -72,7 +72,8 @@ class HeadingFix:
     def describe(self) -> str:
         """One line for the status: used, too old (and so not used), or none."""
         if self.heading_deg is not None:
-            return f"heading {self.heading_deg:.1f} deg from {self.source}, {self.age_s:.2f} s old"
+            shown = round(self.heading_deg, 1) % 360.0  # 359.96 reads 0.0, not 360.0
+            return f"heading {shown:.1f} deg from {self.source}, {self.age_s:.2f} s old"
         if self.stale:
             return (f"heading from {self.source} {self.age_s:.2f} s old > limit "
                     f"{self.max_age_s:g} s: not used")

@@ -30,6 +30,8 @@ def cmd_session(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if (out / META_FILE).exists() and not args.force:
         raise SessionError(f"{out} already holds a session (use --force to overwrite it)")
+    if args.gyro and not args.sil:
+        raise SessionError("--gyro needs --sil (the gyro is simulated in the firmware's SIL)")
     if args.sil:
         return _session_through_sil(args, out)
     scenario = _scenario(args)
@@ -49,7 +51,7 @@ def _session_through_sil(args: argparse.Namespace, out: Path) -> int:
         raise SessionError("--sil runs the default scenario only (drop --scenario, or run "
                            "firmware/build/sil/rssi_sil on the session's traces.csv)")
     simulate_recording(out, day=args.day, minutes=args.minutes, seed=args.seed,
-                       targets=args.targets + 1)
+                       targets=args.targets + 1, gyro=args.gyro)
     meta = load_session(out).meta
     print(f"wrote {out}: a simulated session with raw.bin from the firmware SIL "
           f"(day {args.day}, seed {args.seed}, {args.minutes:g} min, "
@@ -146,6 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write raw.bin: the coordinator's serial stream from the "
                         "firmware's SIL build (`make sil`) run on the traces, so the "
                         "session replays like a recording (host.infer --replay)")
+    s.add_argument("--gyro", action="store_true",
+                   help="with --sil: the targets carry a simulated MPU-6050 (the WITH_GYRO "
+                        "firmware), so raw.bin holds their heading; gyro_truth.csv its truth")
     s.add_argument("--force", action="store_true", help="overwrite an existing session")
     s.set_defaults(func=cmd_session)
 
