@@ -143,6 +143,11 @@ def test_infer_with_a_bad_heading_file_is_one_line_and_exit_2(tmp_path, capsys) 
     rc = infer_main(["--replay", str(DEMO_RECORDING), "--speed", "max", "--quiet",
                      "--heading-from", "mqtt"])
     assert rc == 2 and "--heading-from mqtt needs --mqtt URL" in capsys.readouterr().err
+    rc = infer_main(["--port", "loop://", "--quiet", "--heading-from", str(bad)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and err == [f"host.infer: error: --heading-from {bad}: a file's t_s is on a "
+                               "recording's clock; with --port give '-' (a live stream on "
+                               "stdin) or 'mqtt'"]
 
 
 def test_infer_takes_a_heading_file_and_says_when_it_is_too_old(tmp_path, capsys) -> None:

@@ -259,7 +259,8 @@ def run(args: argparse.Namespace) -> int:
             if args.heading_from is not None:
                 heading = open_heading_input(
                     args.heading_from, plan.source.clock, args.heading_max_age,
-                    lambda: broker_from_args(args) if args.mqtt else None, args.site, _note)
+                    lambda: broker_from_args(args) if args.mqtt else None, args.site, _note,
+                    live=args.port is not None)
             estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
                                       only_targets=targets if plan.meta else None,
                                       track=not args.no_track, interval=args.interval,

@@ -40,8 +40,9 @@ class HeadingInput:
 
 def open_heading_input(spec: str, clock: Callable[[], float], max_age_s: float,
                        broker: Callable[[], BrokerSettings | None], site: str,
-                       note: Callable[[str], None]) -> HeadingInput:
-    """Open `spec` (FILE, '-' or 'mqtt'); raises InputError / MqttError (one line)."""
+                       note: Callable[[str], None], live: bool = False) -> HeadingInput:
+    """Open `spec` (FILE, '-' or 'mqtt'); `live`: the source is a port, whose clock no
+    file can be on. Raises InputError / MqttError (one line)."""
     if spec == MQTT:
         settings = broker()
         if settings is None:
@@ -54,6 +55,9 @@ def open_heading_input(spec: str, clock: Callable[[], float], max_age_s: float,
         stream = HeadingStream(sys.stdin, clock, max_age_s)
         stream.start()
         return HeadingInput(stream, "JSON lines on stdin", stream.summary)
+    if live:
+        raise InputError(f"--heading-from {spec}: a file's t_s is on a recording's clock; "
+                         "with --port give '-' (a live stream on stdin) or 'mqtt'")
     records = read_heading_file(Path(spec))
     timeline = HeadingTimeline("file", records, max_age_s)
     return HeadingInput(timeline, f"{spec} ({len(records)} headings of target(s) "
