@@ -78,9 +78,17 @@ def error_after_offset(t_s: np.ndarray, est: np.ndarray, truth: np.ndarray) -> n
     return np.abs(wrapped(np.degrees(err - offset)))
 
 
+# "A residual bias wandering by 0.01 deg/s per minute", read both ways: a random walk
+# whose std after a minute is 0.01 deg/s, or a steady ramp of 0.01 deg/s each minute
+# (0.1 deg/s after ten). Integrated without the rest windows the ramp alone costs 19-23
+# degrees over the ten minutes (a build with DEFAULT_GYRO_REST_RATE_CDPS=-1, seeds 1-3).
+WANDER = {"walk": (), "ramp": ("--gyro-wander", "0", "--gyro-drift", "0.01")}
+
+
+@pytest.mark.parametrize("wander", sorted(WANDER))
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_heading_stays_within_10_degrees_over_10_minutes(sil, tmp_path, seed) -> None:
-    raw, summary, headings = run_gyro_sil(sil, tmp_path, TEN_MINUTES, seed)
+def test_heading_stays_within_10_degrees_over_10_minutes(sil, tmp_path, seed, wander) -> None:
+    raw, summary, headings = run_gyro_sil(sil, tmp_path, TEN_MINUTES, seed, *WANDER[wander])
     chip = summary["gyro"]["per_node"]["0"]
     assert abs(chip["initial_bias_dps"]) == 1.0  # the worst case of "up to 1 deg/s"
     firmware = summary["gyro_last_boot"]["0"]
@@ -101,7 +109,7 @@ def test_heading_stays_within_10_degrees_over_10_minutes(sil, tmp_path, seed) ->
     turned = np.abs(np.diff(truth)).sum()
     assert turned > 3000  # the robot really turned: many full turns' worth
     err = error_after_offset(t, est, truth)
-    print(f"seed {seed}: max heading error {err.max():.2f} deg after offset, "
+    print(f"{wander} seed {seed}: max heading error {err.max():.2f} deg after offset, "
           f"p95 {np.percentile(err, 95):.2f} deg, {turned:.0f} deg turned, "
           f"bias true {chip['final_bias_dps']:+.4f} estimated {firmware['bias_dps']:+.4f} deg/s")
     assert err.max() <= 10.0

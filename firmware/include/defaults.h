@@ -174,6 +174,11 @@
 #ifndef DEFAULT_GYRO_DLPF_CFG
 #define DEFAULT_GYRO_DLPF_CFG 3u
 #endif
+// +1: the chip lies flat, component side up (a counter-clockwise turn seen from above
+// is a growing heading); -1: mounted upside down.
+#ifndef DEFAULT_GYRO_Z_SIGN
+#define DEFAULT_GYRO_Z_SIGN 1
+#endif
 // At boot the robot must stand still this long: the mean rate is the bias.
 #ifndef DEFAULT_GYRO_CALIBRATION_MS
 #define DEFAULT_GYRO_CALIBRATION_MS 2000u

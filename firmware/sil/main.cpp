@@ -55,6 +55,7 @@ const char kUsage[] =
     "                        node then sends link-version-3 readings\n"
     "  --gyro-bias DPS       initial rate bias magnitude, sign drawn per node (default 1)\n"
     "  --gyro-wander DPS     the bias's random walk: its std after one minute (default 0.01)\n"
+    "  --gyro-drift DPM      a steady ramp of the bias on top, deg/s per minute (default 0)\n"
     "  --gyro-noise DPS      white noise per sample, RMS (default 0.05)\n"
     "  --gyro-outage T0:T1   the gyro does not answer on I2C from T0 to T1 s (repeatable)\n"
     "  --summary-json FILE   write the run's counters as JSON (also printed on stderr)\n";
@@ -175,6 +176,8 @@ int main(int argc, char** argv) {
             config.gyro.bias_dps = parse_number(value(), "--gyro-bias");
         } else if (arg == "--gyro-wander") {
             config.gyro.wander_dps = parse_number(value(), "--gyro-wander");
+        } else if (arg == "--gyro-drift") {
+            config.gyro.drift_dps_per_min = parse_number(value(), "--gyro-drift");
         } else if (arg == "--gyro-noise") {
             config.gyro.noise_dps = parse_number(value(), "--gyro-noise");
         } else if (arg == "--gyro-outage") {

@@ -106,7 +106,7 @@ bool SimMpu6050::answering() const {
 void SimMpu6050::step(int64_t now_us) {
     now_us_ = now_us;
     while (now_us >= next_wander_us_) {  // a random walk in 1 s steps
-        bias_dps_ += plan_.wander_dps / sqrt(60.0) * gaussian();
+        bias_dps_ += plan_.wander_dps / sqrt(60.0) * gaussian() + plan_.drift_dps_per_min / 60.0;
         next_wander_us_ += 1000000;
     }
     if (regs_[kRegPwrMgmt1] & kSleep) {

@@ -32,6 +32,7 @@ struct GyroPlan {
     const HeadingTrace* trace = nullptr;  // null: no node has a gyro
     double bias_dps = 1.0;     // initial bias magnitude, sign drawn per node
     double wander_dps = 0.01;  // the bias's random walk: its std after one minute
+    double drift_dps_per_min = 0.0;  // a steady ramp of the bias on top (deg/s per minute)
     double noise_dps = 0.05;   // white noise per sample (RMS)
     struct Outage {
         double from_s, to_s;  // the bus does not answer (a loose wire)

@@ -525,7 +525,8 @@ std::string World::summary_json(const std::string& firmware_json) const {
       << ", \"accepted_forgeries\": " << attack_.accepted_forgeries << "},\n";
     if (config_.gyro.trace) {
         o << "  \"gyro\": {\"bias_dps\": " << config_.gyro.bias_dps << ", \"wander_dps\": "
-          << config_.gyro.wander_dps << ", \"noise_dps\": " << config_.gyro.noise_dps
+          << config_.gyro.wander_dps << ", \"drift_dps_per_min\": " << config_.gyro.drift_dps_per_min
+          << ", \"noise_dps\": " << config_.gyro.noise_dps
           << ", \"outages\": " << config_.gyro.outages.size() << ", \"per_node\": {";
         bool first = true;
         for (const auto& n : nodes_) {

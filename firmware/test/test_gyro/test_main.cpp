@@ -196,6 +196,23 @@ void test_gyro_heading_schedule_faults_and_flags() {
     TEST_ASSERT_EQUAL(kHeadingFault, absent.take().flags);
 }
 
+void test_an_upside_down_chip_turns_the_other_way() {
+    FakeMpuBus bus;
+    GyroConfig config = test_config();
+    config.z_sign = -1;
+    GyroHeading gyro(bus, config);
+    uint32_t now = 0;
+    gyro.setup(now);
+    for (; now <= DEFAULT_GYRO_CALIBRATION_MS + 5; ++now) gyro.poll(now);
+    TEST_ASSERT_TRUE(gyro.take().flags & kHeadingCalibrated);
+    bus.set_rate(static_cast<int16_t>(90 * kLsb));  // the chip sees +90 deg/s ...
+    for (const uint32_t end = now + 1000; now < end; ++now) gyro.poll(now);
+    TEST_ASSERT_INT_WITHIN(30, 27000, gyro.take().heading_cdeg);  // ... the robot turned -90
+    bus.set_rate(INT16_MIN);
+    gyro.poll(now += DEFAULT_GYRO_PERIOD_MS);
+    TEST_ASSERT_TRUE(gyro.take().flags & kHeadingSaturated);
+}
+
 HmacSha256Key test_key(uint8_t id) {
     const uint8_t master[kMasterKeySize] = {0x42};
     uint8_t key[kNodeKeySize];
@@ -385,6 +402,7 @@ int main() {
     RUN_TEST(test_motion_during_calibration_restarts_it);
     RUN_TEST(test_rest_windows_follow_a_wandering_bias_but_not_a_turn);
     RUN_TEST(test_gyro_heading_schedule_faults_and_flags);
+    RUN_TEST(test_an_upside_down_chip_turns_the_other_way);
     RUN_TEST(test_heading_packet_version_3_and_version_2_unchanged);
     RUN_TEST(test_heading_frame_round_trip_and_range);
     RUN_TEST(test_gyro_node_through_coordinator_gives_heading_frames);

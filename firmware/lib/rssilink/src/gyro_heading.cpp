@@ -77,6 +77,9 @@ void YawIntegrator::judge_window() {
     }
 }
 
+static_assert(DEFAULT_GYRO_Z_SIGN == 1 || DEFAULT_GYRO_Z_SIGN == -1,
+              "DEFAULT_GYRO_Z_SIGN is +1 (component side up) or -1 (upside down)");
+
 GyroHeading::GyroHeading(I2cBus& bus, const GyroConfig& config)
     : chip_(bus, config.chip), config_(config), yaw_(config.yaw), reads_(config.period_ms) {}
 
@@ -119,7 +122,10 @@ void GyroHeading::poll(uint32_t now) {
             ++counters_.gaps;
             sticky_ |= kHeadingFault;
         }
-        yaw_.add(raw, dt);  // the rate is taken as constant since the previous read
+        // The rate is taken as constant since the previous read. -INT16_MIN does not fit
+        // an int16: an upside-down chip's saturated read is clipped (and flagged above).
+        const int16_t up = config_.z_sign < 0 ? (raw == INT16_MIN ? INT16_MAX : -raw) : raw;
+        yaw_.add(up, dt);
     }
     have_last_ = true;
     last_read_ms_ = now;

@@ -70,6 +70,7 @@ struct GyroConfig {
     uint32_t period_ms = DEFAULT_GYRO_PERIOD_MS;
     uint32_t max_gap_ms = DEFAULT_GYRO_MAX_GAP_MS;
     uint32_t retry_ms = DEFAULT_GYRO_RETRY_MS;
+    int8_t z_sign = DEFAULT_GYRO_Z_SIGN;  // -1: the chip is mounted upside down
     YawConfig yaw{};
 };
 
