@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from host.core.errors import InputError
@@ -35,7 +35,6 @@ class HeadingInput:
     description: str
     summary: Callable[[], str | None] = lambda: None
     close: Callable[[], None] = lambda: None
-    sources: list[HeadingSource] = field(default_factory=list)
 
 
 def open_heading_input(spec: str, clock: Callable[[], float], max_age_s: float,
