@@ -146,6 +146,47 @@ def test_bad_camera_csv(tmp_path: Path, case: str) -> None:
         read_camera(path)
 
 
+HEADER = "t_s,x_m,y_m,quality,heading_deg,marker_id,heading_source"
+HEADING_CASES = {
+    "heading garbage": ("0.2,1,1,1,north,3,marker", "heading_deg 'north' is not a number"),
+    "heading 360": ("0.2,1,1,1,360,3,marker", r"heading_deg 360 is not within \[0, 360\)"),
+    "heading negative": ("0.2,1,1,1,-5,,motion", r"heading_deg -5 is not within"),
+    "heading inf": ("0.2,1,1,1,inf,,motion", "heading_deg inf is not within"),
+    "source unknown": ("0.2,1,1,1,10,,compass", "heading_source 'compass' is not one of"),
+    "heading without source": ("0.2,1,1,1,10,,none", "heading_source none with heading_deg"),
+    "source without heading": ("0.2,1,1,1,,,motion", "heading_source motion with heading_deg"),
+    "marker without id": ("0.2,1,1,1,10,,marker", "heading_source marker without a marker_id"),
+    "marker id garbage": ("0.2,1,1,1,10,-3,marker", "marker_id '-3' is not a non-negative"),
+    "marker id unicode": ("0.2,1,1,1,10,\u00b2,marker", "marker_id '\u00b2' is not a non-neg"),
+    "short row": ("0.2,1,1,1,10,3", "6 fields, expected 7"),
+}
+
+
+@pytest.mark.parametrize("case", list(HEADING_CASES))
+def test_bad_heading_in_camera_csv(tmp_path: Path, case: str) -> None:
+    row, message = HEADING_CASES[case]
+    path = tmp_path / "camera.csv"
+    path.write_text(f"{HEADER}\n0.1,1.0,1.0,1.0,45.00,3,marker\n{row}\n", encoding="utf-8")
+    with pytest.raises(SessionError, match=rf"camera.csv:3: {message}"):
+        read_camera(path)
+
+
+@pytest.mark.parametrize("case", ["heading garbage", "heading 360"])
+def test_rebuild_with_a_bad_heading_names_file_and_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str) -> None:
+    d = tmp_path / "rec"
+    d.mkdir()
+    (d / "session.json").write_text(json.dumps({
+        "name": "s", "source": "collect", "tick_s": 0.05, "wap": {"x_m": 0, "y_m": 0},
+        "nodes": [{"node_id": 0, "role": "target"}]}))
+    with RawLogWriter(d / "raw.bin") as log:
+        log.write_event(0.0, "recording_started")
+    (d / "camera.csv").write_text(f"{HEADER}\n0.1,1,1,1,45,3,marker\n"
+                                  f"{HEADING_CASES[case][0]}\n")
+    assert collect_main(["rebuild", str(d)]) == 2
+    _one_line(capsys, "host.collect: error: ", "camera.csv:3: heading_deg")
+
+
 def test_rebuild_with_a_bad_camera_row_names_it(tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
     d = tmp_path / "rec"

@@ -76,6 +76,31 @@ def test_camera_round_trip(tmp_path):
     assert back[0] == samples[0] and back[1].quality == 0.0 and math.isnan(back[1].x_m)
 
 
+def test_camera_heading_round_trip_and_wrapping(tmp_path):
+    samples = [CameraSample(0.0, 1.0, 2.0, 1.0, 359.996, 7, "marker"),  # rounds to 0.00
+               CameraSample(0.05, 1.01, 2.0, 0.9, -90.0, None, "motion"),
+               CameraSample(0.1, math.nan, math.nan, 0.0)]
+    write_camera(tmp_path / "camera.csv", samples)
+    lines = (tmp_path / "camera.csv").read_text().splitlines()
+    assert lines[0] == "t_s,x_m,y_m,quality,heading_deg,marker_id,heading_source"
+    assert lines[1].endswith(",0.00,7,marker") and lines[2].endswith(",270.00,,motion")
+    assert lines[3] == "0.1000,,,0.0000,,,none"
+    back = read_camera(tmp_path / "camera.csv")
+    assert (back[0].heading_deg, back[0].marker_id, back[0].heading_source) == (0.0, 7, "marker")
+    assert (back[1].heading_deg, back[1].marker_id, back[1].heading_source) == (
+        270.0, None, "motion")
+    assert math.isnan(back[2].heading_deg) and back[2].heading_source == "none"
+
+
+def test_camera_csv_from_before_the_heading_still_loads(tmp_path):
+    path = tmp_path / "camera.csv"
+    path.write_text("t_s,x_m,y_m,quality\n0.0,1.0,2.0,1.0\n0.05,,,0\n")
+    back = read_camera(path)
+    assert [(s.t_s, s.x_m, s.quality) for s in back[:1]] == [(0.0, 1.0, 1.0)]
+    assert all(math.isnan(s.heading_deg) and s.marker_id is None
+               and s.heading_source == "none" for s in back)
+
+
 def test_table_shape_mismatch_is_refused():
     with pytest.raises(SessionError, match="rssi_dbm has shape"):
         TickTable(t_s=np.zeros(3), node_ids=(0,), rssi_dbm=np.zeros((2, 1)),

@@ -220,12 +220,27 @@ class TickTable:
                                f"(nodes {list(self.node_ids)})") from None
 
 
+HEADING_SOURCES = ("marker", "motion", "none")
+
+
 @dataclass(frozen=True)
 class CameraSample:
+    """One camera frame's report on the robot.
+
+    Heading convention (docs/recording.md): degrees in [0, 360), counter-clockwise
+    from the arena's +x axis towards +y (the direction the robot's front faces, in
+    the arena frame, not in pixels). `heading_source` says where it came from:
+    "marker" (the ArUco marker's orientation), "motion" (the direction the red
+    patch moved in: the robot's travel, which is its front only when it drives
+    forwards) or "none" (NaN heading)."""
+
     t_s: float
     x_m: float
     y_m: float
     quality: float  # 0 = no trusted detection (a gap), 1 = best
+    heading_deg: float = math.nan
+    marker_id: int | None = None  # the ArUco marker seen, if the position came from one
+    heading_source: str = "none"
 
 
 def _fmt(value: float) -> str:
@@ -356,11 +371,24 @@ def read_ticks(path: Path) -> TickTable:
     )
 
 
-CAMERA_COLUMNS = ("t_s", "x_m", "y_m", "quality")
+CAMERA_COLUMNS = ("t_s", "x_m", "y_m", "quality", "heading_deg", "marker_id",
+                  "heading_source")
+CAMERA_COLUMNS_V1 = CAMERA_COLUMNS[:4]  # before the heading: still read
+
+
+def wrap_heading(deg: float) -> float:
+    """`deg` in [0, 360) as written to camera.csv (two decimals; NaN stays NaN)."""
+    if math.isnan(deg):
+        return deg
+    wrapped = round(deg % 360.0, 2)
+    return 0.0 if wrapped >= 360.0 else wrapped
 
 
 def _camera_row(s: CameraSample) -> list[str]:
-    return [_fmt(s.t_s), _fmt(s.x_m), _fmt(s.y_m), _fmt(s.quality)]
+    heading = wrap_heading(s.heading_deg)
+    return [_fmt(s.t_s), _fmt(s.x_m), _fmt(s.y_m), _fmt(s.quality),
+            "" if math.isnan(heading) else f"{heading:.2f}",
+            "" if s.marker_id is None else str(s.marker_id), s.heading_source]
 
 
 def write_camera(path: Path, samples: list[CameraSample]) -> None:
@@ -395,20 +423,58 @@ class CameraAppender:
         self.close()
 
 
+def _camera_heading(path: Path, line: int, fields: list[str]
+                    ) -> tuple[float, int | None, str]:
+    """(heading_deg, marker_id, heading_source) of one row's last three fields, checked:
+    heading empty or in [0, 360), marker id empty or a non-negative integer, the source
+    one of HEADING_SOURCES and consistent (a heading has a source; a marker heading, a
+    marker id)."""
+    text, marker_text, source = fields
+    try:
+        heading = _parse(text)
+    except ValueError:
+        raise SessionError(f"heading_deg {text[:40]!r} is not a number", path, line) from None
+    if not math.isnan(heading) and not 0.0 <= heading < 360.0:
+        raise SessionError(f"heading_deg {heading:g} is not within [0, 360)", path, line)
+    marker_id = None
+    if marker_text != "":
+        if not (marker_text.isascii() and marker_text.isdigit() and len(marker_text) <= 9):
+            raise SessionError(f"marker_id {marker_text[:40]!r} is not a non-negative "
+                               "integer", path, line)
+        marker_id = int(marker_text)
+    if source not in HEADING_SOURCES:
+        raise SessionError(f"heading_source {source[:40]!r} is not one of "
+                           f"{', '.join(HEADING_SOURCES)}", path, line)
+    if (source == "none") != math.isnan(heading):
+        raise SessionError(f"heading_source {source} with heading_deg {text!r}", path, line)
+    if source == "marker" and marker_id is None:
+        raise SessionError("heading_source marker without a marker_id", path, line)
+    return heading, marker_id, source
+
+
 def read_camera(path: Path, torn_tail_ok: bool = False) -> list[CameraSample]:
-    """camera.csv, checked: the four columns, numbers, finite ordered t_s, quality
-    in 0..1 (`torn_tail_ok`: a last row without its newline is dropped, not refused)."""
+    """camera.csv, checked: the columns (CAMERA_COLUMNS, or the four of CAMERA_COLUMNS_V1
+    that files from before the heading have), numbers, finite ordered t_s, quality in
+    0..1, the heading as `_camera_heading` checks it (`torn_tail_ok`: a last row without
+    its newline is dropped, not refused)."""
     path = Path(path)
     header, rows = _csv_rows(path, torn_tail_ok)
-    if header != list(CAMERA_COLUMNS):
+    if header not in (list(CAMERA_COLUMNS), list(CAMERA_COLUMNS_V1)):
         raise SessionError(f"unexpected camera columns {header[:8]}", path, 1)
-    values = [_parse_row(path, line, row, 4) for line, row in rows]
+    with_heading = len(header) == len(CAMERA_COLUMNS)
+    samples = []
+    for line, row in rows:
+        if len(row) != len(header):
+            raise SessionError(f"{len(row)} fields, expected {len(header)}", path, line)
+        t_s, x_m, y_m, quality = _parse_row(path, line, row[:4], 4)
+        if not (0.0 <= quality <= 1.0):
+            raise SessionError(f"quality {quality:g} is not within 0..1", path, line)
+        heading = _camera_heading(path, line, row[4:]) if with_heading else (
+            math.nan, None, "none")
+        samples.append(CameraSample(t_s, x_m, y_m, quality, *heading))
     lines = [line for line, _ in rows]
-    _check_times(path, np.array([v[0] for v in values], dtype=np.float64), lines)
-    for line, v in zip(lines, values, strict=True):
-        if not (0.0 <= v[3] <= 1.0):
-            raise SessionError(f"quality {v[3]:g} is not within 0..1", path, line)
-    return [CameraSample(*v) for v in values]
+    _check_times(path, np.array([s.t_s for s in samples], dtype=np.float64), lines)
+    return samples
 
 
 @dataclass
