@@ -1,4 +1,5 @@
-"""The red-patch tracker on synthetic ceiling-camera frames with known positions.
+"""The camera tracker (ArUco marker, red patch fallback) on synthetic ceiling-camera
+frames with known positions and headings.
 
 (The ≥500-frame acceptance run is `python -m host.bench camera`; this keeps to ~50.)
 """
@@ -16,7 +17,16 @@ import numpy as np
 import pytest
 
 from host.core.sankhe2019 import REFERENCE_POSITIONS, WAP
-from host.link.camera import Calibration, CameraError, FrameSource, PatchDetector, PatchTracker
+from host.link.camera import (
+    Calibration,
+    CameraError,
+    CameraTracker,
+    FrameSource,
+    PatchDetector,
+    PatchTracker,
+    TrackerConfig,
+)
+from host.link.marker import heading_from_corners
 from host.sim.camera_render import (
     Distractor,
     Lighting,
@@ -77,6 +87,69 @@ def test_tracker_error_on_synthetic_frames_is_within_4_mm():
         assert det.distance_m == pytest.approx(math.hypot(x - WAP.x_m, y - WAP.y_m), abs=0.005)
     rms_mm = 1000 * math.sqrt(np.mean(np.square(errors)))
     assert rms_mm <= 4.0
+
+
+def _angle_error(a: float, b: float) -> float:
+    return (a - b + 180.0) % 360.0 - 180.0
+
+
+def test_marker_heading_and_position_on_synthetic_frames():
+    """The acceptance figure at test size: heading RMS < 3 degrees, position as the patch's
+    (<= 4 mm), through perspective, blur, noise and a lighting change."""
+    rng = np.random.default_rng(12)
+    tracker = CameraTracker(calibration(), TrackerConfig(marker_id=7), wap=WAP)
+    heading_err, position_err = [], []
+    for k, (x, y) in enumerate(lawnmower(300)[::6]):
+        heading = float(k * 37 % 360) + 0.3
+        frame = render_frame(x, y, rng, options=options(k), heading_deg=heading, marker_id=7)
+        sample, det = tracker.track(k * 0.3, frame)
+        assert sample.quality > 0, f"no detection at ({x:.2f}, {y:.2f})"
+        assert (sample.heading_source, sample.marker_id) == ("marker", 7)
+        heading_err.append(_angle_error(sample.heading_deg, heading))
+        position_err.append(math.hypot(sample.x_m - x, sample.y_m - y))
+        assert det.distance_m == pytest.approx(math.hypot(x - WAP.x_m, y - WAP.y_m), abs=0.005)
+    assert math.sqrt(np.mean(np.square(heading_err))) < 3.0
+    assert 1000 * math.sqrt(np.mean(np.square(position_err))) <= 4.0
+    assert tracker.stats.markers == tracker.stats.detections == 50
+
+
+def test_another_robots_marker_is_not_followed():
+    rng = np.random.default_rng(13)
+    opts = RenderOptions(distractors=())
+    frame = render_frame(0.4, -0.3, rng, options=opts, heading_deg=120.0, marker_id=3)
+    mine = CameraTracker(calibration(), TrackerConfig(marker_id=7))
+    sample, _ = mine.track(0.0, frame)  # marker 3 is not ours, and there is no red patch
+    assert sample.quality == 0 and sample.heading_source == "none"
+    anyone = CameraTracker(calibration())  # no id configured: the one marker in view
+    sample, _ = anyone.track(0.0, frame)
+    assert sample.marker_id == 3 and abs(_angle_error(sample.heading_deg, 120.0)) < 2.0
+
+
+def test_patch_fallback_takes_its_heading_from_motion():
+    """A robot with only the red patch: heading from its travel, flagged "motion", and
+    "none" until it has moved far enough to tell."""
+    rng = np.random.default_rng(14)
+    tracker = CameraTracker(calibration())
+    opts = RenderOptions(distractors=())
+    path = [(0.02 * k, 0.0) for k in range(6)] + [(0.1, 0.02 * k) for k in range(1, 6)]
+    samples = [tracker.track(0.1 * k, render_frame(x, y, rng, options=opts,
+                                                   heading_deg=33.0))[0]
+               for k, (x, y) in enumerate(path)]
+    assert all(s.quality > 0 and s.marker_id is None for s in samples)
+    assert [s.heading_source for s in samples[:2]] == ["none", "none"]  # 2 cm: too little
+    assert math.isnan(samples[0].heading_deg)
+    assert all(s.heading_source == "motion" for s in samples[2:])
+    assert abs(_angle_error(samples[5].heading_deg, 0.0)) < 5.0  # driving along +x
+    assert abs(_angle_error(samples[-1].heading_deg, 90.0)) < 5.0  # then along +y
+
+
+def test_heading_from_corners_follows_the_frame_not_the_pixels():
+    square = np.array([[-1, 1], [1, 1], [1, -1], [-1, -1]], dtype=float)  # top edge at +y
+    assert heading_from_corners(square) == pytest.approx(90.0)
+    turned = square @ np.array([[0, -1], [1, 0]], dtype=float).T  # 90 deg counter-clockwise
+    assert heading_from_corners(turned) == pytest.approx(180.0)
+    mirrored = square * [1, -1]  # a calibration whose y axis is flipped: top edge at -y
+    assert heading_from_corners(mirrored) == pytest.approx(270.0)
 
 
 def test_distractors_alone_are_never_detected():

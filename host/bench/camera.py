@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from host.core.cli import make_parser
 from host.core.sankhe2019 import REFERENCE_POSITIONS, WAP
-from host.link.camera import Calibration, PatchDetector, PatchTracker
+from host.link.camera import Calibration, CameraTracker, PatchDetector
 from host.sim.camera_render import (
     Distractor,
     Lighting,
@@ -53,7 +53,7 @@ HARSH = RenderOptions(blur_sigma_px=3.0, noise_sigma=8.0,
 def _errors(calibration: Calibration, frames: list[np.ndarray], truth: np.ndarray
             ) -> tuple[list[float], int]:
     """Position errors of the frames with a trusted detection, and the gap count."""
-    tracker = PatchTracker(calibration, wap=WAP)
+    tracker = CameraTracker(calibration, wap=WAP)
     errors, gaps = [], 0
     for k, (frame, (x, y)) in enumerate(zip(frames, truth, strict=True)):
         sample, _ = tracker.track(k * 0.3, frame)
@@ -122,7 +122,7 @@ def main(argv: list[str]) -> int:
     detector = PatchDetector(calibration)
     false_hits = sum(1 for f in empty if detector.detect(f))
 
-    timer = PatchTracker(calibration, wap=WAP)
+    timer = CameraTracker(calibration, wap=WAP)
     start = time.perf_counter()
     for r in range(args.repeats):
         for k, frame in enumerate(frames):

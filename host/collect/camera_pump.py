@@ -14,7 +14,7 @@ from pathlib import Path
 
 from host.collect.snapshots import CameraSnapshot, Finished, Update
 from host.core.session import CameraAppender
-from host.link.camera import FrameSource, PatchTracker
+from host.link.camera import CameraTracker, FrameSource
 
 SNAPSHOT_INTERVAL_S = 0.2
 
@@ -22,7 +22,7 @@ SNAPSHOT_INTERVAL_S = 0.2
 class CameraPump(threading.Thread):
     """Tracks frames from a camera source into camera.csv until told to stop."""
 
-    def __init__(self, source: FrameSource, tracker: PatchTracker, path: Path,
+    def __init__(self, source: FrameSource, tracker: CameraTracker, path: Path,
                  updates: queue.Queue[Update], stop: threading.Event) -> None:
         super().__init__(name="camera", daemon=True)
         self.source, self.tracker, self.updates, self.stop = source, tracker, updates, stop

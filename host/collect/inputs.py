@@ -13,7 +13,7 @@ from host.collect.rebuild import hello_fields
 from host.core.errors import WifiDistanceError
 from host.core.sankhe2019 import WAP, layout_nodes
 from host.core.session import META_FILE, RAW_FILE, NodeInfo, Point, SessionMeta
-from host.link.camera import Calibration, CameraError, FrameSource, PatchTracker
+from host.link.camera import Calibration, CameraError, CameraTracker, FrameSource
 from host.link.protocol import Hello
 from host.link.replay import ReplaySource
 from host.link.serial_port import SerialSource
@@ -56,7 +56,7 @@ def prepare_out(out: Path) -> None:
 @dataclass(frozen=True)
 class CameraInput:
     source: FrameSource
-    tracker: PatchTracker
+    tracker: CameraTracker
     calibration: Calibration
     spec: str
 
@@ -79,7 +79,7 @@ def open_camera(camera: str | None, calibration_path: Path | None, clock: Clock,
         raise RecordError(f"camera {camera} delivers {size[0]}x{size[1]} frames but "
                           f"{calibration_path} was made on {calibration.image_size[0]}x"
                           f"{calibration.image_size[1]}: calibrate again")
-    return CameraInput(source, PatchTracker(calibration, wap=wap), calibration, camera)
+    return CameraInput(source, CameraTracker(calibration, wap=wap), calibration, camera)
 
 
 @dataclass(frozen=True)

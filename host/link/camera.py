@@ -1,20 +1,27 @@
-"""Camera ground truth: where the robot's red patch is, in metres, frame by frame.
+"""Camera ground truth: where the robot is, in metres, and which way it faces, frame by frame.
 
-A ceiling camera looks down on the arena. Each frame is searched for the red
-circular patch on top of the robot:
+A ceiling camera looks down on the arena. Each robot carries an ArUco marker
+(host.link.marker: its id tells robots apart, its corners give the heading) or,
+the fallback, a red circular patch (position only):
 
-1. Detect in a 4x downscaled copy (cheap): red in HSV is two hue ranges (it
-   wraps around 0/180), a morphological opening removes speckle, and blobs far
-   from the patch's size are dropped.
-2. Measure each survivor in a full-resolution window: it must be about the
+0. The marker: searched in a window around the robot's last trusted place (the
+   whole frame until there is one), mapped corner by corner through the
+   homography; position and heading from the marker, `heading_source` "marker".
+   A marker of another id than the one followed, or of another size, is ignored.
+1. Without a marker, the red patch: detected in a 4x downscaled copy (cheap):
+   red in HSV is two hue ranges (it wraps around 0/180), a morphological opening
+   removes speckle, and blobs far from the patch's size are dropped.
+2. Each survivor is measured in a full-resolution window: it must be about the
    patch's size *at its place in the image* (the scale comes from the
    homography, so perspective does not break the limit), round (enclosing-
    circle fill and radial spread) and solid (no ring); its centroid is the
-   moment centroid of the red pixels, which is sub-pixel.
-3. Map the centroid through the pixel->metre homography fitted to the four
-   arena corners, and gate it: a position further from the last trusted one
-   than the robot can drive in the elapsed time (the authors' camera data
-   has such jumps) is rejected.
+   moment centroid of the red pixels, which is sub-pixel. Its heading is the
+   direction the robot moved in over the last second (`heading_source`
+   "motion": the travel direction, which is the front only when driving
+   forwards), none until it has moved far enough.
+3. Either way the position is gated: one further from the last trusted one
+   than the robot can drive in the elapsed time (the authors' camera data has
+   such jumps) is rejected.
 
 A frame with no trusted detection is reported as a gap (quality 0), never as
 a guess.
@@ -25,7 +32,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +41,7 @@ import numpy as np
 
 from host.core.errors import WifiDistanceError
 from host.core.session import CameraSample, Point
+from host.link.marker import MARKER_SIDE_M, MarkerDetector, MarkerFix
 
 PATCH_RADIUS_M = 0.06  # the printed red disc on the robot
 ROI_SMOOTH_SIGMA_PX = 1.0
@@ -152,6 +160,15 @@ class TrackerConfig:
     min_circularity: float = 0.80
     max_radial_spread: float = 0.065
     min_solidity: float = 0.85  # red pixels / pixels inside the outline (a ring fails)
+    # The marker: which one to follow (None: any, while only one is in view), whether
+    # to look for one at all (a patch-only robot saves the search).
+    marker_id: int | None = None
+    markers: bool = True
+    marker_side_m: float = MARKER_SIDE_M
+    # The patch's heading from motion: the direction from the trusted position at
+    # least `motion_min_m` back along the track, no older than `motion_window_s`.
+    motion_min_m: float = 0.03
+    motion_window_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -160,8 +177,16 @@ class Detection:
     v_px: float
     x_m: float
     y_m: float
-    quality: float  # (0, 1]: how round and solid the blob was
+    quality: float  # (0, 1]: how round and solid the blob was (1 for a marker)
     distance_m: float | None = None  # to the WAP, when the tracker knows it
+    heading_deg: float = math.nan  # arena frame, see host.core.session.CameraSample
+    marker_id: int | None = None  # set when the position came from a marker
+    heading_source: str = "none"
+
+    @classmethod
+    def of_marker(cls, fix: MarkerFix) -> Detection:
+        return cls(fix.u_px, fix.v_px, fix.x_m, fix.y_m, 1.0, None, fix.heading_deg,
+                   fix.marker_id, "marker")
 
 
 def _red_mask(hsv: np.ndarray, cfg: TrackerConfig) -> np.ndarray:
@@ -274,6 +299,7 @@ def _roundness(contour: np.ndarray, area: float) -> tuple[float, float]:
 class TrackerStats:
     frames: int = 0
     detections: int = 0  # frames with a trusted position
+    markers: int = 0  # of which from a marker (the rest from the red patch)
     no_candidate: int = 0
     ambiguous: int = 0  # several patch-like blobs and none clearly the robot
     gated: int = 0  # rejected as a jump faster than the robot can move
@@ -284,8 +310,9 @@ class TrackerStats:
 
 
 @dataclass
-class PatchTracker:
-    """Frame-by-frame positions with the speed gate; every frame yields a sample."""
+class CameraTracker:
+    """Frame-by-frame positions and headings with the speed gate; every frame yields a
+    sample. The marker first, the red patch when no marker is found (see the module)."""
 
     calibration: Calibration
     config: TrackerConfig = field(default_factory=TrackerConfig)
@@ -294,37 +321,95 @@ class PatchTracker:
 
     def __post_init__(self) -> None:
         self.detector = PatchDetector(self.calibration, self.config)
+        hom = self.calibration.matrix
+        self.markers = MarkerDetector(lambda px: _apply(hom, px), self.config.marker_side_m)
         self._last: tuple[float, float, float] | None = None  # t, x, y of last trusted
+        self._last_px: tuple[float, float] | None = None
+        self._recent: list[tuple[float, float, float]] = []  # trusted (t, x, y), last second
 
     def track(self, t_s: float, frame: np.ndarray) -> tuple[CameraSample, Detection | None]:
         self.stats.frames += 1
-        candidates = self.detector.detect(frame)
-        chosen = self._choose(t_s, candidates)
+        chosen = self._choose(t_s, self._find_markers(t_s, frame))
+        if chosen is None:
+            chosen = self._choose(t_s, self.detector.detect(frame), count=True)
+            if chosen is not None:
+                chosen = self._with_motion_heading(t_s, chosen)
+        else:
+            self.stats.markers += 1
         if chosen is None:
             return CameraSample(t_s, math.nan, math.nan, 0.0), None
         self.stats.detections += 1
-        self._last = (t_s, chosen.x_m, chosen.y_m)
+        self._remember(t_s, chosen)
         if self.wap is not None:
-            chosen = Detection(chosen.u_px, chosen.v_px, chosen.x_m, chosen.y_m, chosen.quality,
-                               math.hypot(chosen.x_m - self.wap.x_m, chosen.y_m - self.wap.y_m))
-        return CameraSample(t_s, chosen.x_m, chosen.y_m, chosen.quality), chosen
+            chosen = replace(chosen, distance_m=math.hypot(chosen.x_m - self.wap.x_m,
+                                                           chosen.y_m - self.wap.y_m))
+        return CameraSample(t_s, chosen.x_m, chosen.y_m, chosen.quality, chosen.heading_deg,
+                            chosen.marker_id, chosen.heading_source), chosen
 
-    def _choose(self, t_s: float, candidates: list[Detection]) -> Detection | None:
+    def _find_markers(self, t_s: float, frame: np.ndarray) -> list[Detection]:
+        """Markers of the followed id (any id without one), in the window the robot can
+        have reached since its last trusted place (the whole frame before one)."""
+        cfg = self.config
+        if not cfg.markers:
+            return []
+        h, w = frame.shape[:2]
+        u0, v0, u1, v1 = 0, 0, w, h
+        if self._last is not None and self._last_px is not None:
+            reach_m = (cfg.max_speed_mps * max(0.0, t_s - self._last[0]) + cfg.gate_slack_m
+                       + cfg.marker_side_m)  # its half-diagonal with the margin, about
+            half = int(math.ceil(reach_m * self.calibration.pixels_per_metre(*self._last_px)))
+            u, v = int(self._last_px[0]), int(self._last_px[1])
+            u0, v0 = max(0, u - half), max(0, v - half)
+            u1, v1 = min(w, u + half + 1), min(h, v + half + 1)
+        gray = cv2.cvtColor(frame[v0:v1, u0:u1], cv2.COLOR_BGR2GRAY)
+        return [Detection.of_marker(f) for f in self.markers.detect(gray, (u0, v0))
+                if cfg.marker_id is None or f.marker_id == cfg.marker_id]
+
+    def _with_motion_heading(self, t_s: float, det: Detection) -> Detection:
+        """The patch's heading: the direction from the newest trusted position at least
+        motion_min_m behind it, within motion_window_s; none if it has not moved so far."""
+        cfg = self.config
+        for t0, x0, y0 in reversed(self._recent):
+            if t_s - t0 > cfg.motion_window_s:
+                break
+            if math.hypot(det.x_m - x0, det.y_m - y0) >= cfg.motion_min_m:
+                heading = math.degrees(math.atan2(det.y_m - y0, det.x_m - x0)) % 360.0
+                return replace(det, heading_deg=heading, heading_source="motion")
+        return det
+
+    def _remember(self, t_s: float, det: Detection) -> None:
+        self._last = (t_s, det.x_m, det.y_m)
+        self._last_px = (det.u_px, det.v_px)
+        self._recent.append(self._last)
+        horizon = t_s - self.config.motion_window_s
+        while self._recent and self._recent[0][0] < horizon:
+            self._recent.pop(0)
+
+    def _choose(self, t_s: float, candidates: list[Detection], count: bool = False
+                ) -> Detection | None:
+        """The candidate that is the robot; None (counted in the stats when `count`,
+        i.e. for the last resort) when there is none, or no telling which."""
         if not candidates:
-            self.stats.no_candidate += 1
+            if count:
+                self.stats.no_candidate += 1
             return None
         if self._last is None:
             if len(candidates) > 1:
-                self.stats.ambiguous += 1  # no history to tell them apart: wait
+                if count:
+                    self.stats.ambiguous += 1  # no history to tell them apart: wait
                 return None
             return candidates[0]
         t0, x0, y0 = self._last
         reach = self.config.max_speed_mps * max(0.0, t_s - t0) + self.config.gate_slack_m
         near = [c for c in candidates if math.hypot(c.x_m - x0, c.y_m - y0) <= reach]
         if not near:
-            self.stats.gated += 1
+            if count:
+                self.stats.gated += 1
             return None
         return min(near, key=lambda c: math.hypot(c.x_m - x0, c.y_m - y0))
+
+
+PatchTracker = CameraTracker  # the name from before the marker
 
 
 # --- sources ----------------------------------------------------------------------------

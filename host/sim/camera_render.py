@@ -1,11 +1,14 @@
-"""Synthetic ceiling-camera frames of the arena with the robot's red patch.
+"""Synthetic ceiling-camera frames of the arena with the robot's red patch or ArUco marker.
 
 The tracker (`host.link.camera`) is tested on these frames: each is rendered from a
 known patch position through a pinhole camera that hangs above the arena,
 slightly tilted and rotated, so the pixel-to-metre mapping is a genuine
 perspective homography. Everything a real camera adds that the tracker must
 survive is here: defocus blur, sensor noise, a lighting change (gain and a
-gradient across the image) and red distractors that are not the patch.
+gradient across the image) and red distractors that are not the patch. A robot
+carries either the red patch or (with `marker_id`) the printed ArUco marker of
+`host.link.marker`, drawn through the same homography at its heading, so the
+real detector reads it.
 
 Coordinates: metres in the arena frame (the authors' camera frame, WAP at
 (0, 1.376)), on the plane of the patch (the top of the robot). Pixels: (u, v)
@@ -20,6 +23,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from host.link.marker import MARKER_CELLS, MARKER_QUIET_CELLS, MARKER_SIDE_M, marker_image
+
 FRAME_SIZE = (1280, 720)  # (width, height) in pixels
 PATCH_RADIUS_M = 0.06  # the red circular patch on top of the robot
 ROBOT_RADIUS_M = 0.17  # the robot's dark body around the patch
@@ -29,6 +34,9 @@ _PATCH_BGR = (40, 30, 205)  # a saturated red, as a printed patch photographs
 _ROBOT_BGR = (45, 45, 50)
 _FLOOR_BGR = (150, 155, 160)
 _LINE_BGR = (235, 235, 235)
+_INK_BGR = (30, 30, 30)  # the marker's black, as printed ink photographs
+_PAPER_BGR = (225, 225, 225)
+_MARKER_SUPERSAMPLE = 4  # the marker is warped at 4x and averaged down (anti-aliasing)
 _CIRCLE_POINTS = 72  # polygon vertices for a projected circle (sub-pixel smooth)
 _SUBPIXEL_BITS = 4  # cv2 fixed-point drawing: 1/16 pixel
 
@@ -178,14 +186,59 @@ def _apply_lighting(img: np.ndarray, lighting: Lighting) -> np.ndarray:
     return img.astype(np.float32) * scale
 
 
+def _draw_marker(img: np.ndarray, hom: np.ndarray, x_m: float, y_m: float,
+                 heading_deg: float, marker_id: int) -> None:
+    """The printed marker (with its white margin) flat on the robot, its top edge
+    towards `heading_deg`: warped at 4x resolution, then averaged down to pixels."""
+    cell_px = 16
+    picture = marker_image(marker_id, cell_px)
+    n = picture.shape[0]
+    cells = MARKER_CELLS + 2 * MARKER_QUIET_CELLS
+    half = MARKER_SIDE_M / MARKER_CELLS * cells / 2.0
+    step = 2.0 * half / n  # metres per picture pixel
+    a = np.radians(heading_deg)
+    # picture pixel (i right, j down) -> robot frame (forward, left) -> arena -> frame.
+    to_robot = np.array([[0.0, -step, half - step / 2], [-step, 0.0, half - step / 2],
+                         [0.0, 0.0, 1.0]])
+    to_arena = np.array([[np.cos(a), -np.sin(a), x_m], [np.sin(a), np.cos(a), y_m],
+                         [0.0, 0.0, 1.0]])
+    to_frame = hom @ to_arena @ to_robot
+    outline = apply_homography(to_frame, np.array([[-0.5, -0.5], [n - 0.5, -0.5],
+                                                   [n - 0.5, n - 0.5], [-0.5, n - 0.5]]))
+    h, w = img.shape[:2]
+    u0, v0 = np.maximum(np.floor(outline.min(axis=0)).astype(int) - 2, 0)
+    u1, v1 = np.minimum(np.ceil(outline.max(axis=0)).astype(int) + 3, (w, h))
+    if u1 <= u0 or v1 <= v0:
+        return  # out of view
+    k = _MARKER_SUPERSAMPLE
+    # Frame pixel u covers supersampled pixels k(u - u0) .. k(u - u0) + k - 1.
+    to_super = np.array([[k, 0.0, -k * u0 + (k - 1) / 2], [0.0, k, -k * v0 + (k - 1) / 2],
+                         [0.0, 0.0, 1.0]]) @ to_frame
+    size = (int(u1 - u0) * k, int(v1 - v0) * k)
+    shade = cv2.warpPerspective(picture.astype(np.float32) / 255.0, to_super, size,
+                                flags=cv2.INTER_LINEAR, borderValue=0.0)
+    cover = cv2.warpPerspective(np.ones_like(picture, dtype=np.float32), to_super, size,
+                                flags=cv2.INTER_LINEAR, borderValue=0.0)
+    down = (int(u1 - u0), int(v1 - v0))
+    shade = cv2.resize(shade, down, interpolation=cv2.INTER_AREA)[:, :, None]
+    cover = cv2.resize(cover, down, interpolation=cv2.INTER_AREA)[:, :, None]
+    ink, paper = np.array(_INK_BGR, np.float32), np.array(_PAPER_BGR, np.float32)
+    roi = img[v0:v1, u0:u1].astype(np.float32)
+    # `shade` is already weighted by coverage (0 outside), so ink fills the rest.
+    printed = ink * cover + (paper - ink) * shade
+    img[v0:v1, u0:u1] = np.clip(np.rint(roi * (1.0 - cover) + printed), 0, 255).astype(np.uint8)
+
+
 def render_frame(x_m: float, y_m: float, rng: np.random.Generator, *,
                  camera: CameraModel | None = None,
                  options: RenderOptions | None = None,
-                 heading_deg: float = 0.0) -> np.ndarray:
-    """One BGR uint8 frame (height, width, 3) with the patch centred on (x_m, y_m).
+                 heading_deg: float = 0.0, marker_id: int | None = None) -> np.ndarray:
+    """One BGR uint8 frame (height, width, 3) with the robot centred on (x_m, y_m).
 
-    `rng` draws the sensor noise, so the same generator state gives the same
-    frame. The patch centre projects exactly to `project(x_m, y_m, camera)`.
+    The robot carries the red patch, or with `marker_id` that ArUco marker, turned to
+    `heading_deg` (the arena-frame convention of host.link.marker). `rng` draws the
+    sensor noise, so the same generator state gives the same frame. The patch's (or
+    marker's) centre projects exactly to `project(x_m, y_m, camera)`.
     """
     camera = camera or CameraModel()
     options = options or RenderOptions()
@@ -194,11 +247,14 @@ def render_frame(x_m: float, y_m: float, rng: np.random.Generator, *,
     for d in options.distractors:
         _draw_distractor(img, hom, d)
     _fill_metric_polygon(img, hom, _circle_m(x_m, y_m, ROBOT_RADIUS_M), _ROBOT_BGR)
-    # A light stripe on the body shows the heading (and is not red).
-    a = np.radians(heading_deg)
-    nose = np.array([[x_m + 0.10 * np.cos(a), y_m + 0.10 * np.sin(a)]])
-    _fill_metric_polygon(img, hom, _circle_m(*nose[0], 0.025), (200, 200, 200))
-    _fill_metric_polygon(img, hom, _circle_m(x_m, y_m, PATCH_RADIUS_M), _PATCH_BGR)
+    if marker_id is not None:
+        _draw_marker(img, hom, x_m, y_m, heading_deg, marker_id)
+    else:
+        # A light stripe on the body shows the heading (and is not red).
+        a = np.radians(heading_deg)
+        nose = np.array([[x_m + 0.10 * np.cos(a), y_m + 0.10 * np.sin(a)]])
+        _fill_metric_polygon(img, hom, _circle_m(*nose[0], 0.025), (200, 200, 200))
+        _fill_metric_polygon(img, hom, _circle_m(x_m, y_m, PATCH_RADIUS_M), _PATCH_BGR)
     frame = _apply_lighting(img, options.lighting)
     if options.blur_sigma_px > 0:
         frame = cv2.GaussianBlur(frame, (0, 0), options.blur_sigma_px)
