@@ -13,7 +13,8 @@ import pytest
 from host.core.session import load_session, read_camera
 from host.sim.__main__ import main
 from host.sim.crb import range_crb_m, scenario_bounds
-from host.sim.generate import build_world, simulate
+from host.sim.generate import build_world, rng_for, simulate
+from host.sim.motion import make_trajectory
 from host.sim.radio import RSSI_FAILURE, body_block_loss
 from host.sim.scenario import ScenarioError, load_scenario, scenario_from_dict
 from host.sim.session_files import write_sim_session
@@ -63,6 +64,26 @@ def test_session_reads_back_through_the_session_format(tmp_path):
     camera = read_camera(out / "camera.csv")
     assert abs(len(camera) - 2 * 60 * 20) <= 1
     assert any(s.quality == 0 for s in camera) or len(camera) < 3000
+
+
+def test_simulated_camera_csv_carries_the_true_heading(tmp_path):
+    """The marker's heading in camera.csv is the path's heading (detector noise 0.7 deg),
+    empty in gaps and on frames locked onto a distractor."""
+    result = simulate(load_scenario(), day_index=0, minutes=2, seed=5)
+    out = write_sim_session(result, tmp_path)
+    camera = read_camera(out / "camera.csv")
+    meta = load_session(out).meta
+    assert meta.camera["marker"]["followed"] == 7
+    trajectory = make_trajectory(load_scenario().motion, 120.0, rng_for(5, "motion", 0))
+    seen = [s for s in camera if s.heading_source == "marker"]
+    assert len(seen) > 0.9 * len(camera) and all(s.marker_id == 7 for s in seen)
+    true = trajectory.heading_deg(np.array([s.t_s for s in seen]))
+    error = (np.array([s.heading_deg for s in seen]) - true + 180.0) % 360.0 - 180.0
+    assert 0.4 < float(np.sqrt(np.mean(error ** 2))) < 1.0
+    glitches = {round(float(t), 4) for t in result.camera.t_s[result.camera.glitch]}
+    for s in camera:
+        if s.quality == 0 or round(s.t_s, 4) in glitches:
+            assert s.heading_source == "none" and np.isnan(s.heading_deg)
 
 
 def test_rssi_falls_with_distance_on_average():

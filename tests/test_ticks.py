@@ -5,8 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from host.core.session import CameraSample, Point
-from host.link.ticks import TickAssembler, TimedReading, derive_ticks, interpolate_camera
+from host.core.session import CameraSample, NodeInfo, Point, SessionMeta, write_camera
+from host.link.ticks import (
+    TickAssembler,
+    TimedReading,
+    derive_ticks,
+    interpolate_camera,
+    interpolate_heading,
+)
+from host.runtime.output import TruthColumns
+from host.runtime.state import truth_snapshot
+from host.runtime.truth import CameraTruth, RunningComparison
 
 
 def test_assembler_latest_value_and_age():
@@ -51,6 +60,38 @@ def test_camera_gaps_are_not_bridged():
     assert np.isnan(x[2])  # 0.9 s between trusted samples: a gap
     assert x[3] == pytest.approx(2.0)
     assert np.isnan(x[4])  # after the last sample
+
+
+def test_heading_interpolates_the_short_way_round_and_not_across_gaps():
+    cam = [CameraSample(0.0, 0.0, 0.0, 1.0, 350.0, 7, "marker"),
+           CameraSample(0.1, 0.0, 0.0, 1.0, 10.0, 7, "marker"),  # through 0, not back round
+           CameraSample(0.15, 0.0, 0.0, 1.0),  # trusted but no heading yet
+           CameraSample(0.2, 0.0, 0.0, 1.0, 20.0, None, "motion"),
+           CameraSample(0.25, 9.0, 9.0, 0.0),
+           CameraSample(1.0, 0.0, 0.0, 1.0, 90.0, 7, "marker")]
+    heading, source = interpolate_heading(cam, np.array([0.05, 0.1, 0.15, 0.2, 0.5, 1.0]))
+    assert heading[0] == pytest.approx(0.0) and heading[1] == pytest.approx(10.0)
+    assert heading[2] == pytest.approx(15.0) and source[2] == "marker"  # 0.1 s apart
+    assert heading[3] == pytest.approx(20.0) and source[3] == "motion"
+    assert np.isnan(heading[4]) and source[4] == "none"  # 0.8 s without a heading
+    assert heading[5] == pytest.approx(90.0)
+
+
+def test_live_truth_gives_the_heading_beside_the_position(tmp_path):
+    meta = SessionMeta(name="s", source="collect", tick_s=0.05, wap=Point(0.0, 0.0),
+                       nodes=[NodeInfo(0, "target")])
+    write_camera(tmp_path / "camera.csv",
+                 [CameraSample(0.05 * k, 1.0 + 0.01 * k, 2.0, 1.0, 30.0 + k, 7, "marker")
+                  for k in range(5)] + [CameraSample(0.25, 1.05, 2.0, 1.0, 40.0, None,
+                                                     "motion")])
+    truth = CameraTruth.from_session(tmp_path, meta, 0.05)
+    assert truth is not None and truth.position_at(0.1) == pytest.approx((1.02, 2.0))
+    assert truth.heading_at(0.1) == (pytest.approx(32.0), "marker")
+    assert truth.heading_at(0.25) == (pytest.approx(40.0), "motion")
+    assert truth.heading_at(5.0) is None
+    columns = TruthColumns(0, truth.at(0.1), RunningComparison(None))
+    shown = truth_snapshot(columns, 0.1, truth.position_at, truth.heading_at)
+    assert shown.heading == (pytest.approx(32.0), "marker")
 
 
 def test_distance_is_to_the_wap():

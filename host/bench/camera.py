@@ -1,10 +1,12 @@
 """`python -m host.bench camera`: tracker speed and accuracy on synthetic ceiling frames.
 
-Renders frames of the 4.14 m x 2.86 m arena with known patch positions
+Renders frames of the 4.14 m x 2.86 m arena with known robot positions and headings
 (host.sim.camera_render: perspective, blur, noise, a lighting change, red
-distractors), then times the tracker on one core at 1280x720 and measures its
-position error against the truth, plus frames that show only distractors.
-Targets: >= 200 frames/s, RMS error <= 4 mm, no detection on a distractor.
+distractors), once with the red patch and once with the ArUco marker (id 7, the one
+the tracker follows), then times the tracker on one core at 1280x720 and measures its
+position and heading error against the truth, plus frames that show only distractors.
+Targets: >= 200 frames/s, position RMS <= 4 mm, marker heading RMS < 3 degrees, no
+detection on a distractor.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -19,7 +22,7 @@ from tqdm import tqdm
 
 from host.core.cli import make_parser
 from host.core.sankhe2019 import REFERENCE_POSITIONS, WAP
-from host.link.camera import Calibration, CameraTracker, PatchDetector
+from host.link.camera import Calibration, CameraTracker, PatchDetector, TrackerConfig
 from host.sim.camera_render import (
     Distractor,
     Lighting,
@@ -31,6 +34,8 @@ from host.sim.camera_render import (
 
 TARGET_FPS = 200.0
 TARGET_RMS_MM = 4.0
+TARGET_HEADING_RMS_DEG = 3.0
+MARKER_ID = 7
 # Patch-sized lookalikes on top of the renderer's defaults: the hard cases.
 LOOKALIKES = (Distractor(0.5, 0.4, "box", 0.12, 10.0), Distractor(-0.8, -0.5, "ring", 0.07),
               Distractor(1.4, 0.9, "disc", 0.02), Distractor(-1.2, 0.8, "disc", 0.16))
@@ -50,22 +55,50 @@ HARSH = RenderOptions(blur_sigma_px=3.0, noise_sigma=8.0,
                       distractors=default_distractors() + LOOKALIKES)
 
 
-def _errors(calibration: Calibration, frames: list[np.ndarray], truth: np.ndarray
-            ) -> tuple[list[float], int]:
-    """Position errors of the frames with a trusted detection, and the gap count."""
-    tracker = CameraTracker(calibration, wap=WAP)
-    errors, gaps = [], 0
+@dataclass
+class Errors:
+    """A tracker's errors over the frames it trusted, and the frames it did not."""
+
+    position_m: list[float] = field(default_factory=list)
+    heading_deg: list[float] = field(default_factory=list)
+    gaps: int = 0
+    fps: float = math.nan
+
+
+def _errors(calibration: Calibration, frames: list[np.ndarray], truth: np.ndarray,
+            headings: np.ndarray | None = None, config: TrackerConfig | None = None
+            ) -> Errors:
+    """Position (and, given the true headings, marker heading) errors frame by frame."""
+    tracker = CameraTracker(calibration, config or TrackerConfig(), wap=WAP)
+    out = Errors()
     for k, (frame, (x, y)) in enumerate(zip(frames, truth, strict=True)):
         sample, _ = tracker.track(k * 0.3, frame)
-        if sample.quality > 0:
-            errors.append(math.hypot(sample.x_m - x, sample.y_m - y))
-        else:
-            gaps += 1
-    return errors, gaps
+        if sample.quality == 0:
+            out.gaps += 1
+            continue
+        out.position_m.append(math.hypot(sample.x_m - x, sample.y_m - y))
+        if headings is not None:
+            out.heading_deg.append((sample.heading_deg - headings[k] + 180.0) % 360.0 - 180.0)
+    return out
+
+
+def _fps(calibration: Calibration, frames: list[np.ndarray], repeats: int,
+         config: TrackerConfig) -> float:
+    timer = CameraTracker(calibration, config, wap=WAP)
+    start = time.perf_counter()
+    for r in range(repeats):
+        for k, frame in enumerate(frames):
+            timer.track((r * len(frames) + k) * 0.3, frame)
+    return repeats * len(frames) / (time.perf_counter() - start)
+
+
+def _rms(errors: list[float]) -> float:
+    """RMS of the errors (NaN ones, a heading-less frame, count as infinitely wrong)."""
+    return float(np.sqrt(np.mean(np.square(errors)))) if errors else math.inf
 
 
 def _rms_mm(errors: list[float]) -> float:
-    return 1000.0 * float(np.sqrt(np.mean(np.square(errors)))) if errors else math.inf
+    return 1000.0 * _rms(errors)
 
 
 def _trajectory(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -98,6 +131,8 @@ def main(argv: list[str]) -> int:
                         help="frames with only distractors in view")
     parser.add_argument("--harsh-frames", type=int, default=100,
                         help="frames under harsh conditions (dim, blurred, noisy)")
+    parser.add_argument("--marker-frames", type=int, default=500,
+                        help="frames with the robot carrying the ArUco marker")
     parser.add_argument("--seed", type=int, default=2019)
     parser.add_argument("--repeats", "--repeat", type=int, default=3,
                         help="timing passes over the frames (--repeat: the old name)")
@@ -115,42 +150,82 @@ def main(argv: list[str]) -> int:
     harsh_truth = _trajectory(args.harsh_frames, rng)
     harsh = [render_frame(x, y, rng, options=HARSH)
              for x, y in tqdm(harsh_truth, desc="harsh", unit="frame")]
+    marker_truth = _trajectory(args.marker_frames, rng)
+    marker_headings = rng.uniform(0.0, 360.0, len(marker_truth))
+    marker_frames = [render_frame(x, y, rng, options=_options(k),
+                                  heading_deg=float(marker_headings[k]), marker_id=MARKER_ID)
+                     for k, (x, y) in enumerate(tqdm(marker_truth, desc="markers",
+                                                     unit="frame"))]
+    harsh_markers = [render_frame(x, y, rng, options=HARSH, heading_deg=float(h),
+                                  marker_id=MARKER_ID)
+                     for (x, y), h in zip(harsh_truth, marker_headings, strict=False)]
 
     core = _pin_one_core()
-    errors, gaps = _errors(calibration, frames, truth)
-    harsh_errors, harsh_gaps = _errors(calibration, harsh, harsh_truth)
+    follow = TrackerConfig(marker_id=MARKER_ID)
+    patch = _errors(calibration, frames, truth, config=follow)
+    harsh_patch = _errors(calibration, harsh, harsh_truth, config=follow)
+    marker = _errors(calibration, marker_frames, marker_truth, marker_headings, follow)
+    harsh_marker = _errors(calibration, harsh_markers, harsh_truth[:len(harsh_markers)],
+                           marker_headings[:len(harsh_markers)], follow)
     detector = PatchDetector(calibration)
     false_hits = sum(1 for f in empty if detector.detect(f))
+    any_marker = CameraTracker(calibration).markers
+    false_markers = sum(1 for f in empty
+                        if any_marker.detect(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)))
+    patch.fps = _fps(calibration, frames, args.repeats, follow)
+    marker.fps = _fps(calibration, marker_frames, args.repeats, follow)
 
-    timer = CameraTracker(calibration, wap=WAP)
-    start = time.perf_counter()
-    for r in range(args.repeats):
-        for k, frame in enumerate(frames):
-            timer.track((r * len(frames) + k) * 0.3, frame)
-    fps = args.repeats * len(frames) / (time.perf_counter() - start)
-
-    err_mm = 1000.0 * np.array(errors) if errors else np.array([math.inf])
-    rms = _rms_mm(errors)
-    rows = [
-        ("frames/s at 1280x720, one core", f"{fps:.0f}", f">= {TARGET_FPS:.0f}",
-         fps >= TARGET_FPS),
-        (f"RMS position error, {len(frames)} frames", f"{rms:.2f} mm", f"<= {TARGET_RMS_MM} mm",
-         rms <= TARGET_RMS_MM),
-        ("p95 / max position error", f"{np.percentile(err_mm, 95):.2f} / {err_mm.max():.2f} mm",
-         "", None),
-        ("frames without a detection", f"{gaps}/{len(frames)}", "0", gaps == 0),
-        ("distractor-only frames with a detection", f"{false_hits}/{len(empty)}", "0",
-         false_hits == 0),
-        (f"harsh conditions: RMS error, {len(harsh)} frames",
-         f"{_rms_mm(harsh_errors):.2f} mm", "", None),
-        ("harsh conditions: frames without detection", f"{harsh_gaps}/{len(harsh)}", "", None),
-    ]
+    rows = _rows(patch, harsh_patch, marker, harsh_marker, len(frames), len(marker_frames),
+                 len(harsh), false_hits, false_markers, len(empty))
     print(f"camera tracker benchmark (seed {args.seed}, {core}, OpenCV {cv2.__version__})")
-    print(f"| {'measure':<42} | {'value':>16} | {'target':>9} |  ok |")
-    print(f"|{'-' * 44}|{'-' * 18}|{'-' * 11}|-----|")
+    print(f"| {'measure':<46} | {'value':>18} | {'target':>9} |  ok |")
+    print(f"|{'-' * 48}|{'-' * 20}|{'-' * 11}|-----|")
     for name, value, target, ok in rows:
         verdict = "-" if ok is None else ("yes" if ok else "NO")
-        print(f"| {name:<42} | {value:>16} | {target:>9} | {verdict:>3} |")
+        print(f"| {name:<46} | {value:>18} | {target:>9} | {verdict:>3} |")
     print("harsh conditions: gain 0.5 with a 40 % gradient, blur sigma 3 px, noise sigma 8 "
           "(informational)")
     return 0 if all(ok is not False for *_, ok in rows) else 1
+
+
+Row = tuple[str, str, str, bool | None]
+
+
+def _rows(patch: Errors, harsh_patch: Errors, marker: Errors, harsh_marker: Errors,
+          n_patch: int, n_marker: int, n_harsh: int, false_hits: int, false_markers: int,
+          n_empty: int) -> list[Row]:
+    err_mm = 1000.0 * np.array(patch.position_m) if patch.position_m else np.array([math.inf])
+    rms = _rms_mm(patch.position_m)
+    marker_rms = _rms_mm(marker.position_m)
+    heading_rms = _rms(marker.heading_deg)
+    head = np.abs(marker.heading_deg) if marker.heading_deg else np.array([math.inf])
+    return [
+        ("patch: frames/s at 1280x720, one core", f"{patch.fps:.0f}", f">= {TARGET_FPS:.0f}",
+         patch.fps >= TARGET_FPS),
+        (f"patch: RMS position error, {n_patch} frames", f"{rms:.2f} mm",
+         f"<= {TARGET_RMS_MM} mm", rms <= TARGET_RMS_MM),
+        ("patch: p95 / max position error",
+         f"{np.percentile(err_mm, 95):.2f} / {err_mm.max():.2f} mm", "", None),
+        ("patch: frames without a detection", f"{patch.gaps}/{n_patch}", "0", patch.gaps == 0),
+        ("marker: frames/s at 1280x720, one core", f"{marker.fps:.0f}",
+         f">= {TARGET_FPS:.0f}", marker.fps >= TARGET_FPS),
+        (f"marker: RMS position error, {n_marker} frames", f"{marker_rms:.2f} mm",
+         f"<= {TARGET_RMS_MM} mm", marker_rms <= TARGET_RMS_MM),
+        (f"marker: RMS heading error, {n_marker} frames", f"{heading_rms:.2f} deg",
+         f"< {TARGET_HEADING_RMS_DEG:g} deg", heading_rms < TARGET_HEADING_RMS_DEG),
+        ("marker: p95 / max heading error",
+         f"{np.percentile(head, 95):.2f} / {head.max():.2f} deg", "", None),
+        ("marker: frames without a detection", f"{marker.gaps}/{n_marker}", "0",
+         marker.gaps == 0),
+        ("distractor-only frames with a detection", f"{false_hits}/{n_empty}", "0",
+         false_hits == 0),
+        ("distractor-only frames with a marker", f"{false_markers}/{n_empty}", "0",
+         false_markers == 0),
+        (f"harsh: patch RMS error, {n_harsh} frames", f"{_rms_mm(harsh_patch.position_m):.2f} mm",
+         "", None),
+        ("harsh: patch frames without detection", f"{harsh_patch.gaps}/{n_harsh}", "", None),
+        ("harsh: marker RMS position / heading error",
+         f"{_rms_mm(harsh_marker.position_m):.2f} mm / {_rms(harsh_marker.heading_deg):.2f} deg",
+         "", None),
+        ("harsh: marker frames without detection", f"{harsh_marker.gaps}/{n_harsh}", "", None),
+    ]

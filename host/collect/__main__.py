@@ -12,7 +12,7 @@ from host.core.cli import add_commands, make_parser, parse_speed, run_tool
 from host.core.session import SessionError
 from host.link.detect import DEFAULT_BAUD
 
-COMMANDS = ("record", "dump", "rebuild", "calibrate", "import-sankhe2019")
+COMMANDS = ("record", "dump", "rebuild", "calibrate", "marker", "import-sankhe2019")
 EXIT_BAD_INPUT = 2
 
 
@@ -28,7 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
                "  python -m host.collect --port /dev/ttyUSB0 --out sessions/run1\n"
                "  python -m host.collect --out sessions/run2 --camera 0 --calibration cal.json\n"
                "  python -m host.collect calibrate --camera 0 --points 102,80 1180,84 98,650 "
-               "1176,640\n"
+               "1176,640 --marker 0=7\n"
+               "  python -m host.collect marker 7\n"
                "  python -m host.collect dump sessions/run1 --summary\n"
                "  python -m host.collect rebuild sessions/run1\n"
                "  python -m host.collect import-sankhe2019 ../shared/datasets/sankhe2019 "
@@ -79,6 +80,16 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--layout", type=Path, help="layout JSON (default: the paper's layout)")
     cal.add_argument("--out", type=Path, default=Path("cal.json"),
                      help="calibration JSON to write (a .png preview goes next to it)")
+    cal.add_argument("--marker", action="append", metavar="NODE=ID",
+                     help="target NODE carries ArUco marker ID (DICT_4X4_50; repeatable); "
+                          "the recorder follows the first target's marker, any single "
+                          "marker in view without one")
+
+    mark = sub.add_parser("marker", help="write a printable ArUco marker (PNG)",
+                          description="The marker a robot carries (docs/recording.md: print "
+                                      "it so the black square is 200 mm across).")
+    mark.add_argument("id", type=int, help="marker id, 0..49 (DICT_4X4_50)")
+    mark.add_argument("--out", type=Path, help="PNG to write (default: marker_ID.png)")
 
     imp = sub.add_parser("import-sankhe2019", help="convert the authors' CSV files to sessions")
     imp.add_argument("csv", type=Path, help="one of their *_sorted.csv files, or a folder of "
@@ -128,16 +139,27 @@ def _run_rebuild(args: argparse.Namespace) -> int:
 
 
 def _run_calibrate(args: argparse.Namespace) -> int:
-    from host.collect.calibrate import calibrate
+    from host.collect.calibrate import calibrate, parse_marker_flags
     from host.collect.inputs import load_layout
 
     _, nodes = load_layout(args.layout)
-    result = calibrate(args.camera, args.points, nodes, args.out)
+    markers = parse_marker_flags(args.marker, nodes)
+    result = calibrate(args.camera, args.points, nodes, args.out, markers)
     preview = f"; preview {result.preview}" if result.preview else ""
     print(f"wrote {args.out}: homography from pixels "
           f"{list(result.calibration.pixel_points)}{preview}")
     if result.note:
         print(f"note: {result.note}", file=sys.stderr)
+    return 0
+
+
+def _run_marker(args: argparse.Namespace) -> int:
+    from host.collect.calibrate import write_marker_png
+    from host.link.marker import MARKER_SIDE_M
+
+    out = write_marker_png(args.id, args.out or Path(f"marker_{args.id}.png"))
+    print(f"wrote {out}: print it so the black square is {MARKER_SIDE_M * 1000:.0f} mm "
+          "across, and mount it flat on the robot, its top edge to the front")
     return 0
 
 
@@ -160,7 +182,8 @@ def _run_import(args: argparse.Namespace) -> int:
 
 
 HANDLERS = {"record": _run_record, "dump": _run_dump, "rebuild": _run_rebuild,
-            "calibrate": _run_calibrate, "import-sankhe2019": _run_import}
+            "calibrate": _run_calibrate, "marker": _run_marker,
+            "import-sankhe2019": _run_import}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,7 +5,9 @@ the layout are the world points; a person marks the same four corners in a
 camera frame (click them in order, node 1 first) or, headless, passes their
 pixel coordinates with --points. The result is a JSON file that `record
 --calibration` stores in session.json, plus a preview image with the corners
-and the arena outline drawn, to check by eye.
+and the arena outline drawn, to check by eye. `--marker NODE=ID` (repeatable)
+records which ArUco marker each target robot carries; the recorder follows the
+first target's.
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from host.core.session import ROLE_REFERENCE, NodeInfo
+from host.core.session import ROLE_REFERENCE, ROLE_TARGET, NodeInfo
 from host.link.camera import Calibration, CameraError, FrameSource
+from host.link.marker import MARKER_DICTIONARY, MARKER_IDS, marker_image, parse_marker_map
 
 
 def corner_world_points(nodes: list[NodeInfo]) -> list[tuple[float, float]]:
@@ -42,6 +45,40 @@ def parse_points(texts: list[str]) -> list[tuple[float, float]]:
     if len(points) != 4:
         raise CameraError(f"--points takes 4 pixel points U,V (nodes 1..4), got {len(points)}")
     return points
+
+
+def parse_marker_flags(texts: list[str] | None, nodes: list[NodeInfo]) -> dict[int, int]:
+    """{node id: marker id} from --marker NODE=ID flags, each node a target of the layout
+    and each id a marker of the dictionary, none twice."""
+    raw: dict[str, int] = {}
+    for text in texts or []:
+        node, _, marker = text.partition("=")
+        if not (node.strip().isdigit() and marker.strip().isdigit()):
+            raise CameraError(f"--marker {text!r} is not NODE=ID (e.g. 0=7)")
+        if node.strip() in raw:
+            raise CameraError(f"--marker: node {node.strip()} is given twice")
+        raw[str(int(node))] = int(marker)
+    try:
+        markers = parse_marker_map(raw, "--marker")
+    except ValueError as exc:
+        raise CameraError(str(exc)) from None
+    targets = {n.node_id for n in nodes if n.role == ROLE_TARGET}
+    for node in markers:
+        if node not in targets:
+            raise CameraError(f"--marker: node {node} is not a target in the layout "
+                              f"(targets {sorted(targets)})")
+    return markers
+
+
+def write_marker_png(marker_id: int, out: Path) -> Path:
+    """The printable marker with its white margin (100 px a cell) as a PNG."""
+    if marker_id not in MARKER_IDS:
+        raise CameraError(f"marker {marker_id} is not an id of {MARKER_DICTIONARY} "
+                          f"(0..{MARKER_IDS[-1]})")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(out), marker_image(marker_id, cell_px=100)):
+        raise CameraError(f"{out}: cannot write a PNG there")
+    return out
 
 
 def first_frame(camera: str) -> np.ndarray:
@@ -104,7 +141,7 @@ class CalibrationResult:
 
 
 def calibrate(camera: str | None, points: list[str] | None, nodes: list[NodeInfo],
-              out: Path) -> CalibrationResult:
+              out: Path, markers: dict[int, int] | None = None) -> CalibrationResult:
     """Build the calibration, write it as JSON to `out` (and a preview next to it).
 
     With --points the camera is optional: its first frame, if it can be read, gives the
@@ -127,8 +164,10 @@ def calibrate(camera: str | None, points: list[str] | None, nodes: list[NodeInfo
     size = (int(frame.shape[1]), int(frame.shape[0])) if frame is not None else None
     calibration = Calibration.from_points(pixel, corner_world_points(nodes), size)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"camera": camera, "calibration": calibration.to_dict()},
-                              indent=2) + "\n")
+    content: dict[str, object] = {"camera": camera, "calibration": calibration.to_dict()}
+    if markers:
+        content["markers"] = {str(k): v for k, v in sorted(markers.items())}
+    out.write_text(json.dumps(content, indent=2) + "\n")
     preview = None
     if frame is not None:
         preview = out.with_suffix(".png")

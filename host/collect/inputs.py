@@ -11,9 +11,11 @@ from pathlib import Path
 
 from host.collect.rebuild import hello_fields
 from host.core.errors import WifiDistanceError
+from host.core.roles import ROLE_TARGET
 from host.core.sankhe2019 import WAP, layout_nodes
 from host.core.session import META_FILE, RAW_FILE, NodeInfo, Point, SessionMeta
-from host.link.camera import Calibration, CameraError, CameraTracker, FrameSource
+from host.link.camera import Calibration, CameraError, CameraTracker, FrameSource, TrackerConfig
+from host.link.marker import MARKER_DICTIONARY, MARKER_SIDE_M, parse_marker_map
 from host.link.protocol import Hello
 from host.link.replay import ReplaySource
 from host.link.serial_port import SerialSource
@@ -38,12 +40,32 @@ def load_layout(path: Path | None) -> tuple[Point, list[NodeInfo]]:
         raise RecordError(f"layout {path}: unusable ({exc})") from exc
 
 
-def load_calibration(path: Path) -> Calibration:
+def load_calibration(path: Path) -> tuple[Calibration, dict[int, int]]:
+    """The homography and the {target node id: ArUco marker id} map (`calibrate --marker`;
+    empty if the file has none) of a calibration file."""
     try:
         raw = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise RecordError(f"calibration {path}: unreadable ({exc})") from exc
-    return Calibration.from_dict(raw.get("calibration", raw))
+    if not isinstance(raw, dict):
+        raise RecordError(f"calibration {path}: not a JSON object")
+    try:
+        markers = parse_marker_map(raw.get("markers", {}), f"calibration {path}")
+    except ValueError as exc:
+        raise RecordError(str(exc)) from None
+    return Calibration.from_dict(raw.get("calibration", raw)), markers
+
+
+def followed_marker(markers: dict[int, int], nodes: list[NodeInfo] | tuple[NodeInfo, ...]
+                    ) -> int | None:
+    """The marker of the robot the camera follows: the first target's, if the map names
+    it (None: whichever single marker is in view)."""
+    targets = [n.node_id for n in nodes if n.role == ROLE_TARGET]
+    unknown = sorted(set(markers) - set(targets))
+    if unknown:
+        raise RecordError(f"markers name node(s) {unknown}, which are not targets in the "
+                          f"layout (targets {targets})")
+    return markers.get(targets[0]) if targets else None
 
 
 def prepare_out(out: Path) -> None:
@@ -59,16 +81,26 @@ class CameraInput:
     tracker: CameraTracker
     calibration: Calibration
     spec: str
+    markers: dict[int, int]  # target node id -> ArUco marker id
+
+    def meta(self) -> dict[str, object]:
+        """What session.json's `camera` records of it."""
+        return {"source": self.spec, "calibration": self.calibration.to_dict(),
+                "fps": self.source.fps,
+                "marker": {"dictionary": MARKER_DICTIONARY, "side_m": MARKER_SIDE_M,
+                           "followed": self.tracker.config.marker_id,
+                           "by_node": {str(k): v for k, v in sorted(self.markers.items())}}}
 
 
 def open_camera(camera: str | None, calibration_path: Path | None, clock: Clock,
-                wap: Point) -> CameraInput | None:
+                wap: Point, nodes: list[NodeInfo] | None = None) -> CameraInput | None:
     if camera is None:
         return None
     if calibration_path is None:
         raise RecordError("--camera needs --calibration FILE (make one with "
                           "`python -m host.collect calibrate`)")
-    calibration = load_calibration(calibration_path)
+    calibration, markers = load_calibration(calibration_path)
+    config = TrackerConfig(marker_id=followed_marker(markers, nodes or layout_nodes()))
     try:
         source = FrameSource(camera, clock=clock, size=calibration.image_size)
         size = source.frame_size()
@@ -79,7 +111,8 @@ def open_camera(camera: str | None, calibration_path: Path | None, clock: Clock,
         raise RecordError(f"camera {camera} delivers {size[0]}x{size[1]} frames but "
                           f"{calibration_path} was made on {calibration.image_size[0]}x"
                           f"{calibration.image_size[1]}: calibrate again")
-    return CameraInput(source, CameraTracker(calibration, wap=wap), calibration, camera)
+    return CameraInput(source, CameraTracker(calibration, config, wap=wap), calibration,
+                       camera, markers)
 
 
 @dataclass(frozen=True)
@@ -98,7 +131,7 @@ def open_inputs(port: str | None, baud: int, speed: float | None, layout: Path |
     """Layout, camera and port, each refused with a one-line error if unusable."""
     wap, nodes = load_layout(layout)
     try:
-        cam = open_camera(camera, calibration, clock, wap)
+        cam = open_camera(camera, calibration, clock, wap, nodes)
     except CameraError as exc:
         raise RecordError(str(exc)) from exc
     source = open_source(port, baud=baud, clock=clock, speed=speed)
@@ -121,6 +154,5 @@ def session_meta(name: str, inputs: Inputs, started_utc: str, baud: int) -> Sess
         wap=inputs.wap, nodes=list(inputs.nodes), started_utc=started_utc,
         host=socket.gethostname(),
         firmware=hello_fields(inputs.hello) if inputs.hello else {},
-        camera={"source": cam.spec, "calibration": cam.calibration.to_dict(),
-                "fps": cam.source.fps} if cam else {},
+        camera=cam.meta() if cam else {},
         extra={"port": inputs.source.description, "baud": baud})

@@ -28,6 +28,25 @@ MARKER_SIDE_M = 0.20  # the black border's outer edge
 MARKER_CELLS = 6  # 4 data bits + 1 border cell on each side
 MARKER_QUIET_CELLS = 1  # white around the border: the detector needs the contrast
 MARKER_SIDE_TOLERANCE = 0.2  # a marker this far off the printed size is not ours
+MARKER_IDS = range(50)  # the dictionary's markers
+
+
+def parse_marker_map(raw: object, where: str) -> dict[int, int]:
+    """{target node id: marker id} from a calibration file's `markers` object
+    ({"5": 7}: node 5 carries marker 7); ValueError naming `where` otherwise."""
+    if not isinstance(raw, dict):
+        raise ValueError(f"{where}: markers is not an object of node id -> marker id")
+    out: dict[int, int] = {}
+    for node, marker in raw.items():
+        if not (isinstance(node, str) and node.isascii() and node.isdigit() and len(node) < 10):
+            raise ValueError(f"{where}: markers key {node!r} is not a node id")
+        if isinstance(marker, bool) or not isinstance(marker, int) or marker not in MARKER_IDS:
+            raise ValueError(f"{where}: marker {marker!r} of node {node} is not an id of "
+                             f"{MARKER_DICTIONARY} (0..{MARKER_IDS[-1]})")
+        if marker in out.values():
+            raise ValueError(f"{where}: marker {marker} is given to two nodes")
+        out[int(node)] = marker
+    return out
 
 
 def dictionary() -> cv2.aruco.Dictionary:

@@ -94,6 +94,33 @@ def interpolate_camera(camera: Sequence[CameraSample], ticks: np.ndarray,
     return x, y
 
 
+def interpolate_heading(camera: Sequence[CameraSample], ticks: np.ndarray,
+                        max_gap_s: float = DEFAULT_CAMERA_MAX_GAP_S
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """(heading_deg, heading_source) at each tick from the trusted samples that have a
+    heading: interpolated the short way round between the two around the tick, in
+    [0, 360), NaN (source "none") where they are further apart than `max_gap_s`. The
+    source is the earlier sample's ("marker" or "motion")."""
+    good = [s for s in camera if s.quality > 0 and np.isfinite(s.heading_deg)]
+    heading = np.full(len(ticks), np.nan)
+    source = np.full(len(ticks), "none", dtype=object)
+    if not good:
+        return heading, source
+    t = np.array([s.t_s for s in good])
+    # Unwrapped, a turn through 0/360 interpolates through 0/360, not back round.
+    turned = np.degrees(np.unwrap(np.radians([s.heading_deg for s in good])))
+    right = np.searchsorted(t, ticks, side="left")
+    exact = (right < len(t)) & (t[np.minimum(right, len(t) - 1)] == ticks)
+    left = np.clip(right - 1, 0, len(t) - 1)
+    right_c = np.clip(right, 0, len(t) - 1)
+    bridged = (right > 0) & (right < len(t)) & ((t[right_c] - t[left]) <= max_gap_s)
+    ok = bridged | exact
+    heading[ok] = np.interp(ticks[ok], t, turned) % 360.0
+    names = np.array([s.heading_source for s in good], dtype=object)
+    source[ok] = names[np.where(exact, right_c, left)[ok]]
+    return heading, source
+
+
 def derive_ticks(readings: Sequence[TimedReading], camera: Sequence[CameraSample],
                  node_ids: Sequence[int], wap: Point, tick_s: float = DEFAULT_TICK_S,
                  start_s: float | None = None, end_s: float | None = None) -> TickTable:

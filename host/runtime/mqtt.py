@@ -40,7 +40,15 @@ from host.core.cli import package_version
 from host.core.errors import WifiDistanceError
 from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TruthColumns
-from host.runtime.state import STATE_STATUS, RateGate, TruthSnapshot, target_states, truth_snapshot
+from host.runtime.state import (
+    STATE_STATUS,
+    HeadingAt,
+    PositionAt,
+    RateGate,
+    TruthSnapshot,
+    target_states,
+    truth_snapshot,
+)
 
 BASE_TOPIC = "wifi-distance"
 DISCOVERY_PREFIX = "homeassistant"
@@ -317,7 +325,8 @@ class MqttSink:
     def __init__(self, settings: BrokerSettings, site: str, edges: list[float],
                  model_name: str, layout: dict[str, object], note: Callable[[str], None],
                  rate_hz: float = DEFAULT_RATE_HZ, raw: bool = False,
-                 truth_position: Callable[[float], tuple[float, float] | None] | None = None,
+                 truth_position: PositionAt | None = None,
+                 truth_heading: HeadingAt | None = None,
                  queue_size: int = DEFAULT_QUEUE) -> None:
         if not rate_hz > 0:
             raise MqttError(f"--mqtt-rate must be positive, got {rate_hz}")
@@ -328,6 +337,7 @@ class MqttSink:
         self.rate_hz = rate_hz
         self.raw = raw
         self.truth_position = truth_position
+        self.truth_heading = truth_heading
         self._layout = json.dumps(layout)
         self._targets: list[int] = []
         self._lock = threading.Lock()
@@ -357,7 +367,7 @@ class MqttSink:
             self.publisher.submit(lambda: self._raw_messages(result), len(result))
         if not self._gate.due():
             return
-        snapshot = truth_snapshot(truth, result.t_s, self.truth_position)
+        snapshot = truth_snapshot(truth, result.t_s, self.truth_position, self.truth_heading)
         self.publisher.submit(lambda: self._state_messages(result, snapshot), len(result))
 
     def _state_messages(self, result: TickResult, truth: TruthSnapshot) -> Iterator[Message]:

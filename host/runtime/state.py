@@ -6,7 +6,7 @@ Fields (docs/integration.md is the reference for users):
   interval_low_m / interval_high_m / interval_level / interval_method (the
   uncertainty interval), probability (of the chosen bin), bin, node_ages_s and
   rssi_dbm (per window column: the target's id, then the reference ids), truth
-  (camera distance and position, or None), running_mae_m,
+  (camera distance, position and heading with its source, or None), running_mae_m,
   running_constant_mae_m and mae_count (None without ground truth).
 
 The interval: if the tick result carries its own (`interval_lo_m` /
@@ -44,27 +44,34 @@ class TruthSnapshot:
     mae_m: float = math.nan
     constant_mae_m: float = math.nan
     count: int = 0
+    heading: tuple[float, str] | None = None  # degrees, and "marker" or "motion"
 
     @classmethod
-    def of(cls, columns: TruthColumns, position: tuple[float, float] | None = None
-           ) -> TruthSnapshot:
+    def of(cls, columns: TruthColumns, position: tuple[float, float] | None = None,
+           heading: tuple[float, str] | None = None) -> TruthSnapshot:
         if columns.target_id is None:
             return NO_TRUTH_SNAPSHOT
         e = columns.error
         return cls(columns.target_id, columns.truth_m, position, e.model.mae_m,
-                   e.constant.mae_m, e.count)
+                   e.constant.mae_m, e.count, heading)
 
 
 NO_TRUTH_SNAPSHOT = TruthSnapshot(None)
 
 
-def truth_snapshot(truth: TruthColumns, t_s: float,
-                   position_at: Callable[[float], tuple[float, float] | None] | None
-                   ) -> TruthSnapshot:
-    """The tick's ground truth, with the camera position when a track gives one."""
-    position = (position_at(t_s) if position_at is not None and truth.target_id is not None
-                else None)
-    return TruthSnapshot.of(truth, position)
+PositionAt = Callable[[float], tuple[float, float] | None]
+HeadingAt = Callable[[float], tuple[float, str] | None]
+
+
+def truth_snapshot(truth: TruthColumns, t_s: float, position_at: PositionAt | None,
+                   heading_at: HeadingAt | None = None) -> TruthSnapshot:
+    """The tick's ground truth, with the camera position and heading when a track gives
+    them (host.runtime.truth.CameraTruth.position_at / heading_at)."""
+    if truth.target_id is None:
+        return TruthSnapshot.of(truth)
+    position = position_at(t_s) if position_at is not None else None
+    heading = heading_at(t_s) if heading_at is not None else None
+    return TruthSnapshot.of(truth, position, heading)
 
 
 class RateGate:
@@ -162,7 +169,9 @@ def _truth(truth: TruthSnapshot) -> dict[str, object] | None:
     if not math.isfinite(truth.distance_m):
         return None
     x, y = truth.position if truth.position is not None else (math.nan, math.nan)
-    return {"distance_m": _r(truth.distance_m), "x_m": _r(x), "y_m": _r(y)}
+    heading, source = truth.heading if truth.heading is not None else (math.nan, None)
+    return {"distance_m": _r(truth.distance_m), "x_m": _r(x), "y_m": _r(y),
+            "heading_deg": _r(heading, 1), "heading_source": source}
 
 
 def _intervals(result: TickResult, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:

@@ -1,5 +1,6 @@
-"""Ground truth for a replayed session: the camera's distance at each tick, running MAE
-of the model and, over exactly the same ticks, of the constant baseline."""
+"""Ground truth for a replayed session: the camera's distance, position and heading at
+each tick, running MAE of the model and, over exactly the same ticks, of the constant
+baseline."""
 
 from __future__ import annotations
 
@@ -10,23 +11,29 @@ from pathlib import Path
 import numpy as np
 
 from host.core.session import CAMERA_FILE, SessionMeta, read_camera
-from host.link.ticks import interpolate_camera
+from host.link.ticks import interpolate_camera, interpolate_heading
 
 
 class CameraTruth:
-    """The camera track's target-to-WAP distance, looked up by tick time.
+    """The camera track's target-to-WAP distance, position and heading, by tick time.
 
     Interpolated once onto the tick grid with the same gap rule as the tick
     tables (host.link.ticks), so a camera gap is NaN here too, never a guess.
+    The heading (degrees, [0, 360), counter-clockwise from the arena's +x; see
+    host.core.session.CameraSample) is what an estimator that models the antenna's
+    pattern reads, with its source ("marker", "motion" or "none").
     """
 
     def __init__(self, t_s: np.ndarray, distance_m: np.ndarray, tick_s: float,
                  target_id: int, x_m: np.ndarray | None = None,
-                 y_m: np.ndarray | None = None) -> None:
+                 y_m: np.ndarray | None = None, heading_deg: np.ndarray | None = None,
+                 heading_source: np.ndarray | None = None) -> None:
         self._t0 = float(t_s[0]) if len(t_s) else 0.0
         self._distance = distance_m
         self._x = x_m
         self._y = y_m
+        self._heading = heading_deg
+        self._heading_source = heading_source
         self.tick_s = tick_s
         self.target_id = target_id
 
@@ -44,8 +51,9 @@ class CameraTruth:
         grid = np.arange(first, last + 1) * tick_s
         x, y = interpolate_camera(camera, grid)
         distance = np.hypot(x - meta.wap.x_m, y - meta.wap.y_m)
+        heading, source = interpolate_heading(camera, grid)
         target = int(meta.extra.get("truth_target", meta.target_ids[0]))
-        return cls(grid, distance, tick_s, target, x, y)
+        return cls(grid, distance, tick_s, target, x, y, heading, source)
 
     def _index(self, t_s: float) -> int | None:
         k = int(round((t_s - self._t0) / self.tick_s))
@@ -62,6 +70,15 @@ class CameraTruth:
             return None
         x, y = float(self._x[k]), float(self._y[k])
         return (x, y) if math.isfinite(x) and math.isfinite(y) else None
+
+    def heading_at(self, t_s: float) -> tuple[float, str] | None:
+        """The camera's heading of the target at t_s and where it came from ("marker"
+        or "motion"); None in a gap, before the robot moved (patch only) or without one."""
+        k = self._index(t_s)
+        if k is None or self._heading is None or self._heading_source is None:
+            return None
+        heading = float(self._heading[k])
+        return (heading, str(self._heading_source[k])) if math.isfinite(heading) else None
 
 
 @dataclass

@@ -29,7 +29,13 @@ from aiohttp import WSMsgType, web
 from host.core.errors import WifiDistanceError
 from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TruthColumns
-from host.runtime.state import RateGate, target_states, truth_snapshot
+from host.runtime.state import (
+    HeadingAt,
+    PositionAt,
+    RateGate,
+    target_states,
+    truth_snapshot,
+)
 
 STATIC_DIR = Path(__file__).resolve().parent / "web_static"
 DEFAULT_WEB_RATE_HZ = 5.0
@@ -236,12 +242,14 @@ class WebSink:
 
     def __init__(self, view: LiveView, site: str, edges: list[float],
                  layout: dict[str, Any],
-                 truth_position: Callable[[float], tuple[float, float] | None] | None = None,
+                 truth_position: PositionAt | None = None,
+                 truth_heading: HeadingAt | None = None,
                  rate_hz: float = DEFAULT_WEB_RATE_HZ) -> None:
         self.view = view
         self.site = site
         self.edges = np.asarray(edges, dtype=np.float64)
         self.truth_position = truth_position
+        self.truth_heading = truth_heading
         self._gate = RateGate(rate_hz)
         view.update_layout(site, layout)
         view.update_availability(site, "online")
@@ -249,7 +257,7 @@ class WebSink:
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
         if not self._gate.due():
             return
-        snapshot = truth_snapshot(truth, result.t_s, self.truth_position)
+        snapshot = truth_snapshot(truth, result.t_s, self.truth_position, self.truth_heading)
         self.view.update_states(self.site, lambda: target_states(result, self.edges,
                                                                  self.site, snapshot))
 

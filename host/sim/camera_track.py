@@ -3,7 +3,9 @@
 Millimetre noise on every frame; bursts in which the tracker locks onto a red
 object elsewhere in the room for single frames (the jumps out and straight
 back in the authors' distance column); and runs of frames without a trusted
-detection (quality 0, position empty: a gap, never a guess).
+detection (quality 0, position empty: a gap, never a guess). The robot carries a
+marker: each trusted frame reports the path's heading with the detector's noise
+(source "marker"); a frame locked onto a red distractor has no heading.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ class CameraTrack:
     y_m: np.ndarray
     quality: np.ndarray  # (F,) 1 = trusted detection, 0 = gap
     glitch: np.ndarray  # (F,) bool: this frame reports the distractor (simulator's truth)
+    heading_deg: np.ndarray | None = None  # (F,) [0, 360), NaN where none; None: no marker
+    marker_id: int | None = None
 
 
 def _bursts(n: int, rate_per_frame: float, mean_len: float, rng: np.random.Generator
@@ -52,4 +56,9 @@ def camera_track(trajectory: Trajectory, duration_s: float, params: CameraParams
     gap = _bursts(len(t), params.gap_rate_hz * period, params.gap_frames, rng)
     xy[gap] = np.nan
     quality = np.where(gap, 0.0, 1.0)
-    return CameraTrack(t, xy[:, 0], xy[:, 1], quality, glitch & ~gap)
+    # Drawn last, so the positions are the same draws as before the heading was added.
+    heading = (trajectory.heading_deg(t) + rng.normal(0.0, params.heading_noise_deg, len(t))
+               ) % 360.0
+    heading[gap | glitch] = np.nan
+    return CameraTrack(t, xy[:, 0], xy[:, 1], quality, glitch & ~gap, heading,
+                       params.marker_id)

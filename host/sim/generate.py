@@ -18,6 +18,7 @@ import numpy as np
 from host.core.session import ROLE_REFERENCE as SESSION_REFERENCE
 from host.core.session import ROLE_TARGET as SESSION_TARGET
 from host.core.session import CameraSample, NodeInfo, Point, SessionMeta, TickTable
+from host.link.marker import MARKER_DICTIONARY, MARKER_SIDE_M
 from host.link.ticks import interpolate_camera, latest_before
 from host.sim.camera_render import pixel_to_metre_homography
 from host.sim.camera_track import CameraTrack, camera_track
@@ -165,7 +166,10 @@ def _session_meta(world: World, seed: int, minutes: float, scenario_label: str,
         name=name, source="sim", tick_s=TICK_S, wap=Point(*s.wap), nodes=nodes, host="sim",
         camera={"source": "sim", "fps": s.camera.fps,
                 "homography_pixel_to_metre": [[round(v, 12) for v in row]
-                                              for row in homography.tolist()]},
+                                              for row in homography.tolist()],
+                "marker": {"dictionary": MARKER_DICTIONARY, "side_m": MARKER_SIDE_M,
+                           "followed": s.camera.marker_id,
+                           "by_node": {str(MAIN_TARGET_ID): s.camera.marker_id}}},
         firmware={"source": "sim"},
         extra={"scenario": s.name, "scenario_file": scenario_label, "day": world.day_index,
                "seed": seed, "minutes": minutes, "truth_target": MAIN_TARGET_ID,
@@ -225,5 +229,14 @@ def simulate(scenario: Scenario, day_index: int = 0, minutes: float = 30.0, seed
 
 
 def camera_samples(track: CameraTrack) -> list[CameraSample]:
-    return [CameraSample(float(t), float(x), float(y), float(q))
-            for t, x, y, q in zip(track.t_s, track.x_m, track.y_m, track.quality, strict=True)]
+    """camera.csv's rows of a simulated track (with the marker's heading, where it has one)."""
+    headings = (track.heading_deg if track.heading_deg is not None
+                else np.full(len(track.t_s), np.nan))
+    samples = []
+    for t, x, y, q, h in zip(track.t_s, track.x_m, track.y_m, track.quality, headings,
+                             strict=True):
+        seen = bool(np.isfinite(h))
+        samples.append(CameraSample(float(t), float(x), float(y), float(q), float(h),
+                                    track.marker_id if seen else None,
+                                    "marker" if seen else "none"))
+    return samples

@@ -152,6 +152,10 @@ class CameraParams:
     glitch_fraction_in_burst: float = 0.5
     gap_rate_hz: float = 0.01  # runs of frames without a trusted detection
     gap_frames: float = 8.0
+    # The robot's ArUco marker: its id, and the heading's noise (degrees, as
+    # `python -m host.bench camera` measures the detector on rendered frames).
+    marker_id: int = 7
+    heading_noise_deg: float = 0.7
 
 
 @dataclass(frozen=True)

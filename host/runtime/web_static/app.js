@@ -228,6 +228,7 @@ function drawArena(cv, s, ids) {
       const px = X(t.x_m), py = Y(t.y_m);
       ctx.beginPath(); ctx.moveTo(px - 7, py - 7); ctx.lineTo(px + 7, py + 7);
       ctx.moveTo(px - 7, py + 7); ctx.lineTo(px + 7, py - 7); ctx.stroke();
+      if (t.heading_deg !== null && t.heading_deg !== undefined) drawHeading(ctx, px, py, t, c);
       ctx.font = "11px sans-serif"; ctx.fillText(`camera ${t.distance_m.toFixed(2)} m`, px + 9, py + 12);
     }
   });
@@ -246,6 +247,24 @@ function drawArena(cv, s, ids) {
   ctx.lineTo(X(wap.x_m) + 8, Y(wap.y_m) + 6); ctx.closePath(); ctx.fill();
   ctx.font = "bold 11px sans-serif"; ctx.fillText("WAP", X(wap.x_m) + 10, Y(wap.y_m) + 4);
   if (!L.wap) { ctx.fillStyle = "#667"; ctx.fillText("node positions unknown (live port): rings only", 8, 14); }
+}
+
+// The camera's heading of the robot: an arrow from the cross, counter-clockwise from +x in
+// the arena frame (canvas y points down, hence the minus); dashed when it is only the
+// direction of motion (no marker seen).
+function drawHeading(ctx, px, py, t, colour) {
+  const a = t.heading_deg * Math.PI / 180, len = 26;
+  const hx = px + len * Math.cos(a), hy = py - len * Math.sin(a);
+  ctx.save();
+  ctx.strokeStyle = colour; ctx.fillStyle = colour; ctx.lineWidth = 2;
+  ctx.setLineDash(t.heading_source === "motion" ? [4, 3] : []);
+  ctx.beginPath(); ctx.moveTo(px, py); ctx.lineTo(hx, hy); ctx.stroke();
+  ctx.setLineDash([]);
+  ctx.beginPath(); ctx.moveTo(hx, hy);
+  ctx.lineTo(hx - 8 * Math.cos(a - 0.45), hy + 8 * Math.sin(a - 0.45));
+  ctx.lineTo(hx - 8 * Math.cos(a + 0.45), hy + 8 * Math.sin(a + 0.45));
+  ctx.closePath(); ctx.fill();
+  ctx.restore();
 }
 
 function drawRssi(cv, s) {
