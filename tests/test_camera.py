@@ -192,12 +192,17 @@ def test_empty_frames_and_two_lookalike_patches_at_start_are_gaps():
     assert ambiguous.quality == 0 and tracker.stats.ambiguous == 1
 
 
-def write_video(path: Path, positions: np.ndarray, fps: float = 20.0) -> None:
+def write_video(path: Path, positions: np.ndarray, fps: float = 20.0,
+                headings: np.ndarray | None = None, marker_id: int | None = None) -> None:
+    """An MJPEG video of the robot at `positions` (with `marker_id`: carrying that
+    marker, turned to `headings`)."""
     rng = np.random.default_rng(11)
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (1280, 720))
     assert writer.isOpened()
     for k, (x, y) in enumerate(positions):
-        writer.write(render_frame(x, y, rng, options=options(k)))
+        heading = float(headings[k]) if headings is not None else 0.0
+        writer.write(render_frame(x, y, rng, options=options(k), heading_deg=heading,
+                                  marker_id=marker_id))
     writer.release()
 
 

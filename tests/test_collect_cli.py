@@ -27,6 +27,7 @@ from host.core.sankhe2019 import WAP
 from host.core.session import load_session, read_camera, read_meta
 from host.link.protocol import Reading, encode_frame
 from host.link.rawlog import KIND_SERIAL, RawLogWriter, encode_record, read_raw_log
+from host.runtime.truth import CameraTruth
 from host.sim.camera_render import project
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -153,6 +154,10 @@ def test_record_with_camera_video_gives_distance_on_ticks(tmp_path):
     errors = [math.hypot(s.x_m - x, s.y_m - y) for s, (x, y) in zip(camera, positions,
                                                                     strict=True)]
     assert max(errors) < 0.01
+    # The red patch alone: heading from the motion, flagged so (driving along +x).
+    assert all(s.marker_id is None for s in camera) and camera[0].heading_source == "none"
+    assert {s.heading_source for s in camera[2:]} == {"motion"}
+    assert all(abs((s.heading_deg + 180) % 360 - 180) < 5 for s in camera[2:])
     meta = read_meta(out)
     assert meta.camera["calibration"]["pixel_points"][0] == pytest.approx(
         [float(v) for v in points[0].split(",")])
@@ -161,6 +166,67 @@ def test_record_with_camera_video_gives_distance_on_ticks(tmp_path):
     assert have.sum() >= 30  # ~2 s of camera at 20 Hz ticks
     expected = np.hypot(ticks.x_m[have] - WAP.x_m, ticks.y_m[have] - WAP.y_m)
     assert np.allclose(ticks.distance_m[have], expected, atol=2e-4)  # CSV keeps 0.1 mm
+
+
+def _record_pty(tmp_path: Path, out: Path, *flags: str, seconds: float = 2.6
+                ) -> subprocess.Popen:
+    device = PtyDevice(tmp_path / f"ttyUSB-{out.name}")
+    try:
+        proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet", *flags)
+        wait_for_port_open(device, proc)
+        Player(device, coordinator_stream(seconds).chunks, speed=1.0).run()
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    finally:
+        device.close()
+    return proc
+
+
+def test_marker_heading_round_trips_through_record_rebuild_and_replay(tmp_path):
+    """A marker robot on video: camera.csv gets its heading (arena frame, through MJPEG);
+    rebuild keeps it, dump sums it up, a replay of raw.bin carries the same camera.csv,
+    and the live truth reads it back."""
+    video = tmp_path / "ceiling.avi"
+    positions = lawnmower(40)
+    headings = np.linspace(10.0, 350.0, len(positions))  # all the way round
+    write_video(video, positions, headings=headings, marker_id=7)
+    calibration = tmp_path / "calibration.json"
+    points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    made = cli("calibrate", "--points", *points, "--out", str(calibration), "--marker", "0=7")
+    assert made.returncode == 0, made.stderr
+    assert json.loads(calibration.read_text())["markers"] == {"0": 7}
+    out = tmp_path / "session"
+    proc = _record_pty(tmp_path, out, "--camera", str(video), "--calibration",
+                       str(calibration))
+    assert proc.returncode == 0
+    camera = read_camera(out / "camera.csv")
+    assert len(camera) == 40 and all(s.heading_source == "marker" and s.marker_id == 7
+                                     for s in camera)
+    error = (np.array([s.heading_deg for s in camera]) - headings + 180.0) % 360.0 - 180.0
+    assert float(np.sqrt(np.mean(error ** 2))) < 3.0
+    assert read_meta(out).camera["marker"]["followed"] == 7
+
+    recorded = (out / "camera.csv").read_bytes()
+    rebuilt = cli("rebuild", str(out))
+    assert rebuilt.returncode == 0 and "40 camera fixes (40 with a heading)" in rebuilt.stdout
+    assert (out / "camera.csv").read_bytes() == recorded
+    info = json.loads(cli("dump", str(out), "--summary", "--json").stdout)["camera"]
+    assert info["with_heading"] == 40 and info["heading_coverage"] == 1.0
+    assert info["heading_sources"]["marker"] == 40 and info["markers"] == {"7": 40}
+    assert "heading on 40 (100.0 % of trusted)" in cli("dump", str(out), "--summary").stdout
+
+    replay = tmp_path / "replay"
+    again = cli("--port", str(out / "raw.bin"), "--out", str(replay), "--speed", "max",
+                "--quiet")
+    assert again.returncode == 0, again.stderr
+    assert (replay / "camera.csv").read_bytes() == recorded
+    meta = read_meta(replay)
+    assert meta.camera["marker"]["followed"] == 7
+    truth = CameraTruth.from_session(replay, meta, meta.tick_s)
+    t = camera[10].t_s
+    shown = truth.heading_at(round(t / meta.tick_s) * meta.tick_s)
+    assert shown is not None and shown[1] == "marker"
+    assert abs((shown[0] - camera[10].heading_deg + 180) % 360 - 180) < 15.0
 
 
 def test_camera_without_calibration_or_unreadable_is_refused(tmp_path):

@@ -8,8 +8,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any, TextIO
 
-from host.collect.rebuild import decode_raw
-from host.core.session import RAW_FILE
+from host.collect.rebuild import decode_raw, read_camera_track
+from host.core.session import CAMERA_FILE, HEADING_SOURCES, RAW_FILE
 from host.link.protocol import Health, Hello, Reading, Status
 from host.link.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
 from host.link.source import Chunk, LinkEvent, StreamDecoder
@@ -21,7 +21,27 @@ def raw_path(path: Path | str) -> Path:
     return path / RAW_FILE if path.is_dir() else path
 
 
+def camera_summary(path: Path) -> dict[str, Any] | None:
+    """Counts of a camera.csv: frames, trusted fixes, how many of those have a heading
+    and from where, which markers were seen (None without the file)."""
+    if not path.is_file():
+        return None
+    samples = read_camera_track(path)
+    trusted = [s for s in samples if s.quality > 0]
+    sources = {k: sum(1 for s in trusted if s.heading_source == k) for k in HEADING_SOURCES}
+    markers: dict[str, int] = {}
+    for s in trusted:
+        if s.marker_id is not None:
+            markers[str(s.marker_id)] = markers.get(str(s.marker_id), 0) + 1
+    with_heading = len(trusted) - sources["none"]
+    return {"file": str(path), "frames": len(samples), "trusted": len(trusted),
+            "with_heading": with_heading,
+            "heading_coverage": round(with_heading / len(trusted), 4) if trusted else None,
+            "heading_sources": sources, "markers": dict(sorted(markers.items()))}
+
+
 def summary(path: Path | str) -> dict[str, Any]:
+    """raw.bin's counts, and camera.csv's (`camera_summary`) when the session has one."""
     decoded = decode_raw(raw_path(path))
     st = decoded.stats
     duration = decoded.duration_s
@@ -52,6 +72,7 @@ def summary(path: Path | str) -> dict[str, Any]:
                             for s in decoded.skips],
         "time_repairs": decoded.time_repairs,
         "raw_damage": decoded.damage,
+        "camera": camera_summary(raw_path(path).parent / CAMERA_FILE),
     }
 
 
@@ -70,6 +91,14 @@ def print_summary(info: dict[str, Any], out: TextIO) -> None:
         print(f"  event at {ev['t_s']} s: {ev['event']}", file=out)
     for line in info["raw_damage"]:  # skipped records with offsets, repaired times, torn tail
         print(f"  raw.bin: {line}", file=out)
+    cam = info.get("camera")
+    if cam is not None:
+        coverage = ("" if cam["heading_coverage"] is None
+                    else f" ({100 * cam['heading_coverage']:.1f} % of trusted)")
+        src = cam["heading_sources"]
+        print(f"  camera: {cam['frames']} frames, {cam['trusted']} trusted, heading on "
+              f"{cam['with_heading']}{coverage}: marker {src['marker']}, motion "
+              f"{src['motion']}; markers seen {cam['markers'] or 'none'}", file=out)
 
 
 def _describe(msg: object) -> str:

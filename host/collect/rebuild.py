@@ -117,6 +117,7 @@ class RebuildReport:
     valid_readings: int
     camera_samples: int
     clock_segments: int
+    camera_headings: int  # of the camera_samples, those with a heading
     median_delay_ms: float | None
     ignored_trailing_bytes: int
     damaged_records: int = 0  # stretches of raw.bin skipped as damaged
@@ -175,6 +176,7 @@ def rebuild_session(directory: Path | str) -> RebuildReport:
     return RebuildReport(
         ticks=len(table), readings=len(decoded.readings), valid_readings=len(timed),
         camera_samples=sum(1 for s in camera if s.quality > 0),
+        camera_headings=sum(1 for s in camera if s.quality > 0 and s.heading_source != "none"),
         clock_segments=len(fit.segments) if fit else 0,
         median_delay_ms=round(1000 * float(np.median(delays)), 2) if delays else None,
         ignored_trailing_bytes=decoded.ignored_trailing_bytes,
