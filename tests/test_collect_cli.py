@@ -109,13 +109,22 @@ def test_calibrate_as_the_readme_says_needs_no_camera_with_points(tmp_path):
     """README step 2 (`calibrate --camera 0 --points ...`) on a machine without that
     camera writes cal.json, which README step 3 reads (`--calibration cal.json`)."""
     points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    marker = subprocess.run([sys.executable, "-m", "host.collect", "marker", "7"],
+                            cwd=tmp_path, capture_output=True, text=True, env=env)
+    assert marker.returncode == 0 and "200 mm across" in marker.stdout, marker.stderr
+    printed = cv2.imread(str(tmp_path / "marker_7.png"), cv2.IMREAD_GRAYSCALE)
+    corners, ids, _ = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(
+        cv2.aruco.DICT_4X4_50)).detectMarkers(printed)
+    assert printed.shape == (800, 800) and ids is not None and ids.ravel().tolist() == [7]
     run = subprocess.run([sys.executable, "-m", "host.collect", "calibrate", "--camera",
-                          str(tmp_path / "no-such-camera.avi"), "--points", *points],
-                         cwd=tmp_path, capture_output=True, text=True,
-                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+                          str(tmp_path / "no-such-camera.avi"), "--points", *points,
+                          "--marker", "0=7"],
+                         cwd=tmp_path, capture_output=True, text=True, env=env)
     assert run.returncode == 0, run.stderr
     assert run.stdout.startswith("wrote cal.json")
     assert "note: no preview" in run.stderr
+    assert json.loads((tmp_path / "cal.json").read_text())["markers"] == {"0": 7}
     saved = json.loads((tmp_path / "cal.json").read_text())["calibration"]
     assert saved["pixel_points"][0] == pytest.approx([float(p) for p in points[0].split(",")])
     assert not (tmp_path / "cal.png").exists()
@@ -233,6 +242,33 @@ def test_camera_without_calibration_or_unreadable_is_refused(tmp_path):
     result = cli("--port", "loop://", "--out", str(tmp_path / "s"), "--camera", "7")
     assert result.returncode == 2 and "--calibration" in result.stderr
     assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--marker", "3=7"], "node 3 is not a target in the layout"),
+    (["--marker", "0=50"], "marker 50 of node 0 is not an id of DICT_4X4_50"),
+    (["--marker", "0:7"], "--marker '0:7' is not NODE=ID"),
+    (["--marker", "0=7", "--marker", "0=8"], "node 0 is given twice"),
+])
+def test_bad_marker_flags_are_one_line_errors(tmp_path, flags, message):
+    points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    run = cli("calibrate", "--points", *points, "--out", str(tmp_path / "c.json"), *flags)
+    assert run.returncode == 2 and run.stderr.count("\n") == 1 and message in run.stderr
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_a_calibration_with_a_bad_marker_map_is_refused_before_recording(tmp_path):
+    points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    cal = tmp_path / "c.json"
+    assert cli("calibrate", "--points", *points, "--out", str(cal)).returncode == 0
+    raw = json.loads(cal.read_text())
+    cal.write_text(json.dumps({**raw, "markers": {"0": "seven"}}))
+    video = tmp_path / "v.avi"
+    write_video(video, lawnmower(2))
+    run = cli("--port", "loop://", "--out", str(tmp_path / "s"), "--camera", str(video),
+              "--calibration", str(cal))
+    assert run.returncode == 2 and "marker 'seven' of node 0" in run.stderr
+    assert run.stderr.count("\n") == 1 and not (tmp_path / "s").exists()
 
 
 def test_record_without_port_finds_the_coordinator_and_says_which(tmp_path, monkeypatch):
