@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -242,8 +243,14 @@ def test_stats_json_and_frames(tmp_path, capsys):
     assert main(["frames", "--out", str(frames), "--count", "3"]) == 0
     assert len(list(frames.glob("frame_*.png"))) == 3
     rows = (frames / "frames.csv").read_text().splitlines()
-    assert rows[0] == "frame,t_s,x_m,y_m,u_px,v_px" and len(rows) == 4
+    assert rows[0] == "frame,t_s,x_m,y_m,heading_deg,u_px,v_px" and len(rows) == 4
     assert "pixel_to_metre" in json.loads((frames / "homography.json").read_text())
+    marked = tmp_path / "marked"
+    assert main(["frames", "--out", str(marked), "--count", "3", "--marker", "7"]) == 0
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(
+        cv2.aruco.DICT_4X4_50))
+    _, ids, _ = detector.detectMarkers(cv2.imread(str(marked / "frame_00002.png")))
+    assert ids is not None and ids.ravel().tolist() == [7]
 
 
 SIL = Path(__file__).resolve().parents[1] / "firmware/build/sil/rssi_sil"

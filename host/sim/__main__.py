@@ -62,7 +62,8 @@ def cmd_frames(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     csv_path = render_sequence(scenario, Path(args.out), args.count, args.seed,
                                speed_mps=args.speed, distractors=not args.no_distractors,
-                               lighting_change=not args.no_lighting_change)
+                               lighting_change=not args.no_lighting_change,
+                               marker_id=args.marker)
     print(f"wrote {args.count} frames to {args.out}; truth in {csv_path}")
     return 0
 
@@ -150,8 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_session)
 
     f = sub.add_parser("frames", help="render ceiling-camera frames with true positions",
-                       description="Render 1280x720 frames of the robot's red patch (perspective, "
-                                   "blur, noise, lighting change, red distractors).")
+                       description="Render 1280x720 frames of the robot's red patch or ArUco "
+                                   "marker (perspective, blur, noise, lighting change, red "
+                                   "distractors).")
     f.add_argument("--out", required=True, help="a directory (PNGs) or a .mp4/.avi file")
     f.add_argument("--count", type=int, default=100, help="number of frames")
     f.add_argument("--seed", type=int, default=0)
@@ -160,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--no-distractors", action="store_true", help="no red distractor objects")
     f.add_argument("--no-lighting-change", action="store_true",
                    help="keep the lighting constant")
+    f.add_argument("--marker", type=int, choices=range(50), metavar="ID",
+                   help="the robot carries ArUco marker ID (DICT_4X4_50, 0..49) instead of "
+                        "the red patch")
     f.set_defaults(func=cmd_frames)
 
     st = sub.add_parser("stats", help="calibration statistics of sessions",

@@ -1,7 +1,9 @@
-"""Rendered ceiling-camera frame sequences with their true patch positions.
+"""Rendered ceiling-camera frame sequences with their true positions and headings.
 
 `python -m host.sim frames --out DIR` writes frame_00000.png ... plus
-frames.csv; `--out video.mp4` writes the video plus video.csv next to it.
+frames.csv (frame, t_s, x_m, y_m, heading_deg, u_px, v_px); `--out video.mp4`
+writes the video plus video.csv next to it. `--marker ID` puts that ArUco
+marker on the robot instead of the red patch.
 Either way a homography.json holds the pixel→metre calibration, so a tracker
 test can compare its output with the truth in metres.
 """
@@ -41,8 +43,10 @@ def _lighting_at(k: int, count: int, change: bool) -> Lighting:
 
 def render_sequence(scenario: Scenario, out: Path, count: int, seed: int,
                     speed_mps: float = 0.3, distractors: bool = True,
-                    lighting_change: bool = True, progress: bool = True) -> Path:
-    """Render `count` frames at 20 fps of a robot on a smooth random path; returns the CSV."""
+                    lighting_change: bool = True, progress: bool = True,
+                    marker_id: int | None = None) -> Path:
+    """Render `count` frames at 20 fps of a robot on a smooth random path (carrying the
+    red patch, or marker `marker_id`); returns the CSV of the truth."""
     motion = replace(scenario.motion, pattern="random", speed_mps=speed_mps, step_m=0.0)
     fps = scenario.camera.fps
     duration = count / fps + 1.0
@@ -62,18 +66,19 @@ def render_sequence(scenario: Scenario, out: Path, count: int, seed: int,
             raise OSError(f"{out}: OpenCV cannot write this video format")
     rng = rng_for(seed, "frames-noise")
     base = RenderOptions(distractors=default_distractors() if distractors else ())
-    rows = ["frame,t_s,x_m,y_m,u_px,v_px"]
+    rows = ["frame,t_s,x_m,y_m,heading_deg,u_px,v_px"]
     try:
         for k in tqdm(range(count), desc="frames", disable=not progress):
             options = replace(base, lighting=_lighting_at(k, count, lighting_change))
             img = render_frame(float(xy[k, 0]), float(xy[k, 1]), rng, options=options,
-                               heading_deg=float(heading[k]))
+                               heading_deg=float(heading[k]), marker_id=marker_id)
             if writer is not None:
                 writer.write(img)
             else:
                 cv2.imwrite(str(folder / f"frame_{k:05d}.png"), img)
             u, v = project(float(xy[k, 0]), float(xy[k, 1]))
-            rows.append(f"{k},{t[k]:.4f},{xy[k, 0]:.5f},{xy[k, 1]:.5f},{u:.3f},{v:.3f}")
+            rows.append(f"{k},{t[k]:.4f},{xy[k, 0]:.5f},{xy[k, 1]:.5f},"
+                        f"{heading[k] % 360.0:.2f},{u:.3f},{v:.3f}")
     finally:
         if writer is not None:
             writer.release()
