@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from host.collect.rebuild import hello_fields
+from host.core.defaults import TICK_S
 from host.core.errors import WifiDistanceError
 from host.core.roles import ROLE_TARGET
 from host.core.sankhe2019 import WAP, layout_nodes
@@ -21,7 +22,6 @@ from host.link.replay import ReplaySource
 from host.link.serial_port import SerialSource
 from host.link.source import Clock
 from host.link.sources import open_source
-from host.link.ticks import DEFAULT_TICK_S
 
 
 class RecordError(WifiDistanceError, ValueError):
@@ -35,9 +35,17 @@ def load_layout(path: Path | None) -> tuple[Point, list[NodeInfo]]:
         return WAP, layout_nodes()
     try:
         raw = json.loads(Path(path).read_text())
-        return Point(**raw["wap"]), [NodeInfo(**n) for n in raw["nodes"]]
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise RecordError(f"layout {path}: unusable ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise RecordError(f"layout {path}: holds a JSON {type(raw).__name__}, expected an "
+                          "object with `wap` and `nodes`")
+    # The same checks as session.json's (finite positions, unique ids, known roles), so
+    # the recorder never writes a session every other tool refuses.
+    meta = SessionMeta.from_dict({"name": "layout", "source": "layout",
+                                  "tick_s": TICK_S, "wap": raw.get("wap"),
+                                  "nodes": raw.get("nodes")}, path)
+    return meta.wap, meta.nodes
 
 
 def load_calibration(path: Path) -> tuple[Calibration, dict[int, int]]:
@@ -150,7 +158,7 @@ def session_meta(name: str, inputs: Inputs, started_utc: str, baud: int) -> Sess
     """session.json as it stands when recording starts."""
     cam = inputs.camera
     return SessionMeta(
-        name=name, source="collect", tick_s=DEFAULT_TICK_S,
+        name=name, source="collect", tick_s=TICK_S,
         wap=inputs.wap, nodes=list(inputs.nodes), started_utc=started_utc,
         host=socket.gethostname(),
         firmware=hello_fields(inputs.hello) if inputs.hello else {},

@@ -9,7 +9,8 @@ equal-width bins whose centres are the predicted distances.
 Missing RSSI (NaN: a node that has not reported yet) is forward-filled from the
 node's previous reading, which is what the coordinator's "latest value" semantics
 mean anyway; windows that still hold a NaN (before a node's first report) or whose
-label is NaN (camera gap) are dropped. Nothing is invented.
+label is NaN (camera gap) are dropped, and so are windows across a jump in time of
+more than GAP_S (host.core.limits: a stopped recorder). Nothing is invented.
 """
 
 from __future__ import annotations
@@ -22,15 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
+from host.core.defaults import N_BINS, WINDOW_TICKS
 from host.core.errors import InputError
-from host.core.model_input import in_force, running_mean, tick_rows, zero_columns
-from host.core.references import reference_level
+from host.core.limits import GAP_S
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.core.session import Session, SessionError, find_sessions, load_session
+from host.estimation.model_input import in_force, running_mean, tick_rows, zero_columns
+from host.estimation.references import reference_level
 
-DEFAULT_WINDOW = 20
 DEFAULT_KERNEL = 11
-DEFAULT_BINS = 30
 # A node whose RSSI never changes in training has std 0; dividing by a floor
 # keeps its normalised input at 0 instead of inf.
 STD_FLOOR_DB = 1e-3
@@ -156,7 +157,7 @@ def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSe
 
 def relative_to_references(series: SessionSeries, settle_s: float) -> SessionSeries:
     """The session with every column's RSSI minus the references' common-mode level over
-    its first settle_s seconds (host.core.references): the room's offset removed."""
+    its first settle_s seconds (host.estimation.references): the room's offset removed."""
     refs = [j for j, r in enumerate(series.node_roles) if r != ROLE_TARGET]
     level = reference_level(series.t_s, series.rssi_dbm, refs, settle_s)
     if not np.isfinite(level):
@@ -200,7 +201,14 @@ def held_at_row_interval(series: SessionSeries, interval_s: float) -> SessionSer
                    fresh=np.append(True, np.diff(row) != 0))
 
 
-def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> WindowSet:
+def _spans_gap(t_s: np.ndarray, end: np.ndarray, window: int) -> np.ndarray:
+    """Whether the window ending at each `end` holds a jump of more than GAP_S between
+    rows (a stopped recorder): training splits there instead of bridging it."""
+    gaps = np.r_[0, np.cumsum(np.diff(t_s) > GAP_S)]
+    return gaps[end] != gaps[end - window + 1]
+
+
+def make_windows(series: list[SessionSeries], window: int = WINDOW_TICKS) -> WindowSet:
     """Every complete window of every session (see module doc for what is dropped)."""
     if len({s.node_ids for s in series}) > 1:
         raise SessionError("sessions disagree on their nodes: "
@@ -213,7 +221,8 @@ def make_windows(series: list[SessionSeries], window: int = DEFAULT_WINDOW) -> W
         x = np.ascontiguousarray(x.transpose(0, 2, 1))  # (M, W, N)
         end = np.arange(window - 1, len(s.t_s))
         y = s.distance_m[end]
-        keep = np.isfinite(x).all(axis=(1, 2)) & np.isfinite(y)
+        keep = np.isfinite(x).all(axis=(1, 2)) & np.isfinite(y) & ~_spans_gap(s.t_s, end,
+                                                                            window)
         if s.fresh is not None:  # a held series: only the windows a new row completes
             keep &= s.fresh[end]
         parts.append((x[keep], y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k)))
@@ -253,7 +262,7 @@ class DistanceBins:
     edges: np.ndarray  # (n_bins + 1,) metres
 
     @classmethod
-    def fit(cls, y_m: np.ndarray, n_bins: int = DEFAULT_BINS) -> DistanceBins:
+    def fit(cls, y_m: np.ndarray, n_bins: int = N_BINS) -> DistanceBins:
         lo, hi = float(np.min(y_m)), float(np.max(y_m))
         if hi <= lo:  # a robot that never moved: give the bins a nominal 1 cm width
             hi = lo + 0.01 * n_bins

@@ -26,12 +26,12 @@ from datetime import datetime, timezone
 
 import numpy as np
 
+from host.core.defaults import INTERVAL
 from host.core.session import SessionMeta
 from host.runtime.estimator import STATUS_NONE, TickResult
 from host.runtime.output import TruthColumns
 
 STATE_STATUS = ("ok", "degraded", "no-estimate")  # indexed by STATUS_OK/DEGRADED/NONE
-INTERVAL_LEVEL = 0.8
 
 
 @dataclass(frozen=True)
@@ -93,7 +93,7 @@ class RateGate:
 
 
 def central_interval(probabilities: np.ndarray, edges: np.ndarray,
-                     level: float = INTERVAL_LEVEL) -> tuple[np.ndarray, np.ndarray]:
+                     level: float = INTERVAL) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) in metres of the central `level` of each row's bin distribution.
 
     The mass is taken as spread evenly within each bin, so the bounds fall between
@@ -151,7 +151,7 @@ def target_states(result: TickResult, edges: np.ndarray, site: str,
             "distance_m": _r(result.distance_m[row]) if has else None,
             "interval_low_m": _r(low[row]) if has else None,
             "interval_high_m": _r(high[row]) if has else None,
-            "interval_level": INTERVAL_LEVEL if has and method != "bin" else None,
+            "interval_level": INTERVAL if has and method != "bin" else None,
             "interval_method": method if has else None,
             "probability": _r(result.confidence[row]) if has else None,
             "bin": int(result.bin[row]) if has else None,
@@ -161,8 +161,20 @@ def target_states(result: TickResult, edges: np.ndarray, site: str,
             "running_mae_m": _r(truth.mae_m, 4) if mine else None,
             "running_constant_mae_m": _r(truth.constant_mae_m, 4) if mine else None,
             "mae_count": truth.count if mine else None,
+            "heading": _heading(result, row),
         })
     return states
+
+
+def _heading(result: TickResult, row: int) -> dict[str, object] | None:
+    """The target's heading: in use (within its age limit) or not; None if never heard."""
+    if result.heading_age_s is None or not math.isfinite(float(result.heading_age_s[row])):
+        return None
+    deg = float(result.heading_deg[row]) if result.heading_deg is not None else math.nan
+    fresh = math.isfinite(deg)
+    return {"deg": _r(deg) if fresh else None, "age_s": _r(result.heading_age_s[row]),
+            "source": result.heading_source[row] if result.heading_source else None,
+            "fresh": fresh}
 
 
 def _truth(truth: TruthSnapshot) -> dict[str, object] | None:
