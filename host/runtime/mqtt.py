@@ -41,7 +41,15 @@ from host.core.errors import WifiDistanceError
 from host.core.limits import RATE_MAX_HZ, RATE_MIN_HZ
 from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TruthColumns
-from host.runtime.state import STATE_STATUS, RateGate, TruthSnapshot, target_states, truth_snapshot
+from host.runtime.state import (
+    STATE_STATUS,
+    HeadingAt,
+    PositionAt,
+    RateGate,
+    TruthSnapshot,
+    target_states,
+    truth_snapshot,
+)
 
 BASE_TOPIC = "wifi-distance"
 DISCOVERY_PREFIX = "homeassistant"
@@ -382,7 +390,8 @@ class MqttSink:
     def __init__(self, settings: BrokerSettings, site: str, edges: list[float],
                  model_name: str, layout: dict[str, object], note: Callable[[str], None],
                  rate_hz: float = DEFAULT_RATE_HZ, raw: bool = False,
-                 truth_position: Callable[[float], tuple[float, float] | None] | None = None,
+                 truth_position: PositionAt | None = None,
+                 truth_heading: HeadingAt | None = None,
                  queue_size: int = DEFAULT_QUEUE) -> None:
         check_rate(rate_hz)
         self.site = check_site(site)
@@ -392,6 +401,7 @@ class MqttSink:
         self.rate_hz = rate_hz
         self.raw = raw
         self.truth_position = truth_position
+        self.truth_heading = truth_heading
         self._layout = json.dumps(layout)
         self._targets: list[int] = []
         self._lock = threading.Lock()
@@ -421,7 +431,7 @@ class MqttSink:
             self.publisher.submit(lambda: self._raw_messages(result), len(result))
         if not self._gate.due():
             return
-        snapshot = truth_snapshot(truth, result.t_s, self.truth_position)
+        snapshot = truth_snapshot(truth, result.t_s, self.truth_position, self.truth_heading)
         self.publisher.submit(lambda: self._state_messages(result, snapshot), len(result))
 
     def _state_messages(self, result: TickResult, truth: TruthSnapshot) -> Iterator[Message]:
