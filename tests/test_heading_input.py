@@ -89,15 +89,16 @@ def test_a_heading_older_than_its_limit_is_not_used() -> None:
     assert watch.changes(0, fix).endswith("not used")
 
 
-def test_the_freshest_usable_source_wins() -> None:
-    gyro, mqtt = HeadingStore("gyro", 1.0), HeadingStore("mqtt", 5.0)
-    both = HeadingSources([gyro, mqtt])
-    gyro.put(HeadingRecord(0.0, 0, 10.0))
-    mqtt.put(HeadingRecord(1.0, 0, 20.0))
-    assert both.latest(0, 1.2) == mqtt.latest(0, 1.2)  # the newer one
-    assert both.latest(0, 3.0).source == "mqtt"  # gyro too old for its limit, mqtt not
+def test_the_first_usable_source_wins() -> None:
+    mqtt, gyro = HeadingStore("mqtt", 1.0), HeadingStore("gyro", 5.0)
+    both = HeadingSources([mqtt, gyro])  # the outside source first, as the estimator has it
+    mqtt.put(HeadingRecord(0.0, 0, 10.0))
+    gyro.put(HeadingRecord(0.5, 0, 200.0))  # fresher, but in its own frame: not mixed in
+    assert both.latest(0, 0.8) == mqtt.latest(0, 0.8)
+    assert both.latest(0, 3.0) == gyro.latest(0, 3.0)  # mqtt too old for its limit
+    assert both.latest(0, 9.0).stale and both.latest(0, 9.0).source == "mqtt"
     gyro_only = HeadingSources([gyro])
-    assert gyro_only.latest(0, 3.0).stale  # none usable: the too-old one, marked so
+    assert gyro_only.latest(0, 9.0).stale  # none usable: the too-old one, marked so
     timeline = HeadingTimeline("file", [HeadingRecord(t, 0, t * 10) for t in (1.0, 2.0)], 0.5)
     assert timeline.latest(0, 0.5).heading_deg is None  # nothing taken yet at 0.5 s
     assert timeline.latest(0, 1.4).heading_deg == 10.0
@@ -246,3 +247,24 @@ def test_infer_reads_headings_from_stdin_and_skips_a_bad_line() -> None:
     assert notes[-1].endswith("> limit 1 s: not used")  # nothing more came: too old
     assert "heading input stdin: 3 headings accepted, 1 rejected (first: stdin:2: not JSON " \
            "(Expecting value))" in proc.stderr
+
+
+def test_infer_takes_the_cameras_heading_before_the_gyros(tmp_path, capsys) -> None:
+    """--heading-from camera on a simulated session whose target also has a gyro: the
+    camera's heading (the marker's, an absolute one) is used; the gyro stands by."""
+    from host.sim.sil_recording import simulate_recording
+
+    session = simulate_recording(tmp_path / "s", day=0, minutes=0.5, seed=5, gyro=True)
+    rc = infer_main(["--replay", str(session), "--speed", "max", "--quiet",
+                     "--heading-from", "camera"])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert f"{session / 'camera.csv'} (the camera's headings of target 0)" in err
+    notes = [line for line in err.splitlines() if line.startswith("# heading: target 0")]
+    assert len(notes) == 1 and "from camera" in notes[0]
+    assert "# heading: 599 gyro HEADING frames (0 not used" in err
+    rc = infer_main(["--speed", "max", "--quiet", "--heading-from", "camera"])  # the demo
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and err == [f"host.infer: error: {DEMO_RECORDING / 'camera.csv'}: no "
+                               "trusted frame with a heading (an older camera.csv, or no "
+                               "marker and no motion)"]

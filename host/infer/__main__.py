@@ -109,11 +109,12 @@ def add_estimate_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_heading_arguments(p: argparse.ArgumentParser) -> None:
     """A robot's heading from outside, beside its boards' gyros."""
-    p.add_argument("--heading-from", metavar="FILE|-|mqtt",
+    p.add_argument("--heading-from", metavar="FILE|-|mqtt|camera",
                    help="a robot's own heading as well as its boards' gyros: a JSON-lines "
-                        "file on the recording's clock, '-' for a live stream on stdin, or "
+                        "file on the recording's clock, '-' for a live stream on stdin, "
                         "'mqtt' for wifi-distance/<site>/<target>/heading on the --mqtt "
-                        "broker (docs/integration.md)")
+                        "broker, or 'camera' for a replayed session's camera.csv headings "
+                        "(docs/integration.md)")
     p.add_argument("--heading-max-age", type=positive_float, default=HEADING_MAX_AGE_S,
                    metavar="S", help="a heading older than this is not used")
 

@@ -1,5 +1,6 @@
 """A target's heading from wherever it comes: the target board's gyro (HEADING frames),
-a robot's own odometry on a JSON-lines file or stream, or MQTT (host.runtime.heading_mqtt).
+a robot's own odometry on a JSON-lines file or stream, MQTT (host.runtime.heading_mqtt),
+or a recording's camera.csv.
 
 Every source answers one question the same way::
 
@@ -37,8 +38,10 @@ from typing import IO, Protocol
 
 from host.core.defaults import HEADING_MAX_AGE_S
 from host.core.errors import InputError
+from host.core.session import CameraSample
 
 SOURCE_GYRO = "gyro"  # the target board's MPU-6050 (HEADING frames)
+SOURCE_CAMERA = "camera"  # a recording's camera.csv (the marker's or the travel heading)
 STDIN = "-"
 
 
@@ -164,21 +167,35 @@ class HeadingTimeline:
         return judge(self.name, times[i], self._values[target][i], now, self.max_age_s)
 
 
+def camera_headings(samples: Iterable[CameraSample], target: int,
+                    max_age_s: float = HEADING_MAX_AGE_S) -> HeadingTimeline:
+    """A recording's camera headings as a source for its camera's target: every trusted
+    sample with a heading (the marker's, or the direction of travel), on its clock."""
+    records = [HeadingRecord(c.t_s, target, c.heading_deg % 360.0) for c in samples
+               if c.quality > 0 and math.isfinite(c.heading_deg)]
+    return HeadingTimeline(SOURCE_CAMERA, records, max_age_s)
+
+
 class HeadingSources:
-    """Several sources for the same targets: the freshest heading within its limit wins;
-    with none usable, the freshest too-old one is reported (so the status can say so)."""
+    """Several sources for the same targets, in order of preference: the first with a
+    heading within its limit wins. Not the freshest: two sources rarely share a zero (a
+    gyro's is where it was calibrated), so mixing them tick by tick would make the
+    heading jump. With none usable, the first too-old one is reported (so the status
+    can say so)."""
 
     def __init__(self, sources: Sequence[HeadingSource]) -> None:
         self.sources = list(sources)
         self.name = "+".join(s.name for s in self.sources) or "none"
 
     def latest(self, target: int, now: float) -> HeadingFix:
-        fixes = [s.latest(target, now) for s in self.sources]
-        usable = [f for f in fixes if f.heading_deg is not None]
-        if usable:
-            return min(usable, key=lambda f: f.age_s)
-        stale = [f for f in fixes if f.stale]
-        return min(stale, key=lambda f: f.age_s) if stale else NO_FIX
+        stale = None
+        for source in self.sources:
+            fix = source.latest(target, now)
+            if fix.heading_deg is not None:
+                return fix
+            if fix.stale and stale is None:
+                stale = fix
+        return NO_FIX if stale is None else stale
 
 
 # --- JSON-lines records -----------------------------------------------------------------

@@ -136,9 +136,10 @@ class LiveEstimator:
                                                     range(len(self.reference_ids)))
         self._window_refs = [j for j in range(model.meta.n_nodes) if j != self._target_col]
         self._heard_at = np.zeros(0)  # per target: receive time of the evidence last used
-        # Headings: the boards' gyros (HEADING frames, add_heading) and any outside source.
+        # Headings: any outside source first, the boards' gyros (HEADING frames,
+        # add_heading) when it has none within its limit.
         self.gyro_headings = HeadingStore(SOURCE_GYRO, heading_max_age_s)
-        self.headings = HeadingSources([self.gyro_headings, *headings])
+        self.headings = HeadingSources([*headings, self.gyro_headings])
         self._external_headings = bool(headings)
         self._heading_watch = HeadingWatch()
         self.heading_notes: list[str] = []  # changes of use since the last take_heading_notes

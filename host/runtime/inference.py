@@ -78,7 +78,8 @@ def run_inference(args: argparse.Namespace,
     heading = None if args.heading_from is None else open_heading_input(
         args.heading_from, plan.source.clock, args.heading_max_age,
         lambda: broker_from_args(args) if args.mqtt else None, args.site, note,
-        live=recording is None)
+        live=recording is None, session=None if plan.meta is None or plan.directory is None
+        else (plan.directory, plan.meta))
     try:
         estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
                                   only_targets=targets if plan.meta else None,
