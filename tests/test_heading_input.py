@@ -97,6 +97,10 @@ def test_the_first_usable_source_wins() -> None:
     assert both.latest(0, 0.8) == mqtt.latest(0, 0.8)
     assert both.latest(0, 3.0) == gyro.latest(0, 3.0)  # mqtt too old for its limit
     assert both.latest(0, 9.0).stale and both.latest(0, 9.0).source == "mqtt"
+    watch = HeadingWatch()
+    assert "from mqtt" in watch.changes(0, both.latest(0, 0.8))
+    assert watch.changes(0, both.latest(0, 3.0)).startswith("target 0: heading 200.0 deg "
+                                                            "from gyro")  # took over: said
     gyro_only = HeadingSources([gyro])
     assert gyro_only.latest(0, 9.0).stale  # none usable: the too-old one, marked so
     timeline = HeadingTimeline("file", [HeadingRecord(t, 0, t * 10) for t in (1.0, 2.0)], 0.5)

@@ -367,16 +367,18 @@ def live_summary(name: str, counters: LiveCounters) -> str:
 
 
 class HeadingWatch:
-    """Per target, whether its heading is used, too old or absent: a line each time
-    that changes (the status says when a heading stops being used, and why)."""
+    """Per target, whether its heading is used (and from which source), too old or
+    absent: a line each time that changes (the status says when a heading stops being
+    used, and why, and when another source takes over)."""
 
     def __init__(self) -> None:
-        self._state: dict[int, str] = {}
+        self._state: dict[int, tuple[str, str]] = {}
 
     def changes(self, target: int, fix: HeadingFix) -> str | None:
-        state = "used" if fix.heading_deg is not None else "stale" if fix.stale else "none"
+        use = "used" if fix.heading_deg is not None else "stale" if fix.stale else "none"
+        state = (use, fix.source)
         before = self._state.get(target)
         self._state[target] = state
-        if before == state or (before is None and state == "none"):
+        if before == state or (before is None and use == "none"):
             return None
         return f"target {target}: {fix.describe()}"
