@@ -1,0 +1,1 @@
+"""Estimation: the filter and the evidence models it runs on (distance, heading)."""
