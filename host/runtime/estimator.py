@@ -31,6 +31,12 @@ mean of the reference readings from the first tick at which every reference has 
 heard, frozen after the model's `reference_settle_s`, is subtracted from every column.
 A model trained on running-centred input (`running_centre`) gets each column minus the
 mean of that node's tick samples since it was first heard, as in training.
+With a heading per target (`observe_heading`, optional: any source, stamped with the
+time it was measured), the target's RSSI the network reads is its reading minus the
+pattern g(heading) (host.estimation.heading_term): learned label-free from a flat
+start as the session runs, or fixed from a fitted file (`antenna`); a heading older
+than `heading_max_age_s` is not used. Each result's `heading` says, per target,
+whether it was used and how settled the pattern is.
 The filter takes a target's evidence only at ticks that bring a new reading of it: a
 tick that holds the same reading again (a coordinator or a recording slower than the
 tick) repeats evidence the filter already has, and counting it again would make the
@@ -48,6 +54,8 @@ import numpy as np
 from host.core.model_input import zero_columns
 from host.core.roles import ROLE_TARGET
 from host.core.tracker import DEFAULT_INTERVAL, BinTracker, TrackEstimate, TrackSettings
+from host.estimation.antenna import HeadingPattern
+from host.estimation.heading_term import DEFAULT_HEADING_MAX_AGE_S, HeadingState, HeadingTerm
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel, ModelMetadata
@@ -81,6 +89,8 @@ class TickResult:
     raw_distance_m: np.ndarray | None = None  # (K,) the model's own arg-max distance
     interval_lo_m: np.ndarray | None = None  # (K,) the stated central interval (tracked)
     interval_hi_m: np.ndarray | None = None
+    # Per row: the heading term's state, None for a target that never had a heading.
+    heading: list[HeadingState | None] | None = None
 
     def __len__(self) -> int:
         return len(self.target_ids)
@@ -92,7 +102,9 @@ class LiveEstimator:
     def __init__(self, model: DistanceModel, stale_after_s: float = DEFAULT_STALE_AFTER_S,
                  max_age_s: float = DEFAULT_MAX_AGE_S, target_ids: Sequence[int] = (),
                  only_targets: Sequence[int] | None = None, track: bool = True,
-                 interval: float | None = None) -> None:
+                 interval: float | None = None,
+                 heading_max_age_s: float = DEFAULT_HEADING_MAX_AGE_S,
+                 antenna: HeadingPattern | None = None) -> None:
         if not 0 < stale_after_s <= max_age_s:
             raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
                              f"({max_age_s})")
@@ -125,6 +137,9 @@ class LiveEstimator:
         self._sum = np.zeros(len(self.node_ids))  # per node: running sums (running_centre)
         self._count = np.zeros(len(self.node_ids))
         self._heard_at = np.zeros(0)  # per target: receive time of the evidence last used
+        self.heading_max_age_s = heading_max_age_s
+        self.antenna = antenna
+        self._heading: dict[int, HeadingTerm] = {}  # per target id, from its first heading
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
@@ -141,6 +156,29 @@ class LiveEstimator:
                 return
             self.add_targets([node_id])
         self.assembler.add(t_s, node_id, rssi_dbm)  # it counts ids it does not know
+
+    def observe_heading(self, t_s: float, target_id: int, heading_deg: float) -> None:
+        """The robot carrying `target_id` had this heading (°, any fixed frame) at t_s."""
+        term = self._heading.get(int(target_id))
+        if term is None:
+            term = self._heading[int(target_id)] = HeadingTerm(self.heading_max_age_s,
+                                                               self.antenna)
+        term.observe_heading(t_s, heading_deg)
+
+    def _heading_corrected(self, t_s: float, rssi: np.ndarray, age: np.ndarray) -> np.ndarray:
+        """The tick's samples with each target's heading term removed (the term learning
+        from each new reading first)."""
+        if not self._heading:
+            return rssi
+        out = rssi.copy()
+        for j, node_id in enumerate(self.node_ids):
+            term = self._heading.get(node_id)
+            if term is None or not np.isfinite(rssi[j]):
+                continue
+            heard = round(t_s - float(age[j]), 6)
+            term.learn(heard, float(rssi[j]))
+            out[j] = term.corrected(heard, float(rssi[j]))
+        return out
 
     def add_targets(self, target_ids: Sequence[int]) -> None:
         """Give new targets a column; their history starts empty (no estimate until full)."""
@@ -230,7 +268,8 @@ class LiveEstimator:
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
         level = self._reference_level(t_s, rssi)
-        model_rssi = self._centred(rssi) if self._centre else rssi
+        model_rssi = self._heading_corrected(t_s, rssi, age)
+        model_rssi = self._centred(model_rssi) if self._centre else model_rssi
         if self.model.meta.zero_references:  # node_ids start with the references
             model_rssi = zero_columns(model_rssi, range(len(self.reference_ids)))
         self._rssi_hist[self._pos] = model_rssi
@@ -282,7 +321,14 @@ class LiveEstimator:
                           node_labels=self.node_labels, status=status, distance_m=distance,
                           confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons,
                           raw_distance_m=raw, interval_lo_m=lo, interval_hi_m=hi,
-                          probabilities=probabilities, rssi_dbm=self._latest(rssi))
+                          probabilities=probabilities, rssi_dbm=self._latest(rssi),
+                          heading=self._heading_states(t_s))
+
+    def _heading_states(self, t_s: float) -> list[HeadingState | None] | None:
+        if not self._heading:
+            return None
+        return [term.state(t_s) if (term := self._heading.get(target)) is not None else None
+                for target in self.target_ids]
 
     def _latest(self, rssi: np.ndarray) -> np.ndarray:
         """(K, N) each target's window columns' latest reading in dBm (not centred)."""

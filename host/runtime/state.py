@@ -7,7 +7,9 @@ Fields (docs/integration.md is the reference for users):
   uncertainty interval), probability (of the chosen bin), bin, node_ages_s and
   rssi_dbm (per window column: the target's id, then the reference ids), truth
   (camera distance and position, or None), running_mae_m,
-  running_constant_mae_m and mae_count (None without ground truth).
+  running_constant_mae_m and mae_count (None without ground truth), heading (None
+  for a target that never had a heading; else used, reason, age_s and pattern:
+  source "learned" or "file", peak_to_peak_db, peak_to_peak_sd_db, settled).
 
 The interval: if the tick result carries its own (`interval_lo_m` /
 `interval_hi_m`, the forward filter's stated interval around its estimate), those are
@@ -154,8 +156,14 @@ def target_states(result: TickResult, edges: np.ndarray, site: str,
             "running_mae_m": _r(truth.mae_m, 4) if mine else None,
             "running_constant_mae_m": _r(truth.constant_mae_m, 4) if mine else None,
             "mae_count": truth.count if mine else None,
+            "heading": _heading(result, row),
         })
     return states
+
+
+def _heading(result: TickResult, row: int) -> dict[str, object] | None:
+    state = result.heading[row] if result.heading is not None else None
+    return state.to_dict() if state is not None else None
 
 
 def _truth(truth: TruthSnapshot) -> dict[str, object] | None:

@@ -139,7 +139,7 @@ function drawTable(table, name, s, ids) {
     cells[0].textContent = "\u25cf " + id; cells[0].style.color = targetColour(i);
     const silent = (now - s.seen[id]) / 1000;
     cells[1].textContent = st.status + (st.reason ? ": " + st.reason : "") +
-      (silent > 3 ? ` (no update for ${silent.toFixed(0)} s)` : "");
+      (silent > 3 ? ` (no update for ${silent.toFixed(0)} s)` : "") + headingText(st.heading);
     cells[1].className = "status status-" + st.status;
     cells[2].textContent = fmt(st.distance_m, 2, " m");
     cells[3].textContent = st.interval_low_m === null ? "\u2014"
@@ -152,6 +152,15 @@ function drawTable(table, name, s, ids) {
     cells[8].textContent = Object.entries(st.node_ages_s || {})
       .map(([k, v]) => `${k}:${v === null ? "never" : v.toFixed(2)}`).join(" ");
   });
+}
+
+function headingText(h) {
+  if (!h) return "";
+  const p = h.pattern || {};
+  const pattern = p.peak_to_peak_db === null ? "" : ` pattern ${p.peak_to_peak_db.toFixed(1)}` +
+    ` \u00b1 ${p.peak_to_peak_sd_db.toFixed(1)} dB p-p, ${p.source}` +
+    (p.settled ? ", settled" : ", settling");
+  return h.used ? ` \u00b7 heading used;${pattern}` : ` \u00b7 heading not used (${h.reason});${pattern}`;
 }
 
 function nodeAge(s, nodeId) {

@@ -1,0 +1,82 @@
+"""The live estimator with a heading per target: the network reads the reading minus
+g(heading), the pattern is learned label-free or taken from a file, a stale heading is
+not used, and the state says which."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from host.estimation.antenna import HeadingPattern
+from host.runtime.estimator import LiveEstimator
+from host.runtime.onnx_model import load_model
+from host.runtime.state import target_states
+
+MODEL = Path(__file__).resolve().parents[1] / "models" / "lstm.onnx"
+PATTERN = HeadingPattern(np.array([3.0, -1.0, 1.0, 0.0]), np.eye(4) * 0.01)
+
+
+def _readings(n: int, tick: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times, headings (30 s each of 90, 0, -90, 180) and (n, 5) RSSI whose target column
+    carries PATTERN."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * tick
+    heading = np.array([90.0, 0.0, -90.0, 180.0])[(t // 30).astype(int) % 4]
+    target = -50 + 2 * np.sin(t / 40) + PATTERN.gain_db(heading) + rng.normal(0, 1, n)
+    refs = [-62 + rng.normal(0, 1, n) for _ in range(4)]
+    return t, heading, np.column_stack([target, *refs]).astype(np.float32)
+
+
+def _run(live: LiveEstimator, t, rssi, heading=None, until=None):
+    results = []
+    for k in range(len(t) if until is None else until):
+        if heading is not None:
+            live.observe_heading(float(t[k]), 0, float(heading[k]))
+        for node in range(5):
+            live.add(float(t[k]), node, float(rssi[k, node]), is_target=node == 0)
+        results.append(live.tick(float(t[k]) + 0.01))
+    return results
+
+
+def test_a_fitted_pattern_is_removed_before_the_network():
+    model = load_model(MODEL, threads=1)
+    t, heading, rssi = _readings(400, model.meta.tick_s)
+    with_heading = _run(LiveEstimator(model, target_ids=[0], antenna=PATTERN), t, rssi, heading)
+    corrected = rssi.copy()
+    corrected[:, 0] -= PATTERN.gain_db(heading).astype(np.float32)
+    without = _run(LiveEstimator(model, target_ids=[0]), t, corrected)
+    a = np.array([r.distance_m[0] for r in with_heading])
+    b = np.array([r.distance_m[0] for r in without])
+    assert np.isfinite(a).sum() > 300
+    np.testing.assert_allclose(a, b, atol=1e-5, equal_nan=True)
+    state = with_heading[-1].heading[0]
+    assert state.used and state.pattern_source == "file" and state.settled
+    assert without[-1].heading is None
+    # ... and the raw reading is still what is shown.
+    assert np.allclose(with_heading[-1].rssi_dbm[0, 0], rssi[-1, 0])
+
+
+def test_the_pattern_is_learned_from_a_flat_start_and_a_stale_heading_is_not_used():
+    model = load_model(MODEL, threads=1)
+    tick = model.meta.tick_s
+    t, heading, rssi = _readings(int(130 / tick), tick, seed=3)
+    live = LiveEstimator(model, target_ids=[0], heading_max_age_s=1.0)
+    first = _run(live, t[:2], rssi[:2], heading[:2])[-1].heading[0]
+    assert first.used and not first.settled and first.pattern_source == "learned"
+    results = _run(live, t[2:], rssi[2:], heading[2:])
+    state = results[-1].heading[0]
+    truth = HeadingPattern(PATTERN.coefficients, PATTERN.covariance,
+                           live._heading[0].pattern.support_deg)
+    assert abs(state.peak_to_peak_db - truth.peak_to_peak_db()) < 1.5
+    # Readings go on, headings stop: after the limit the heading is not used.
+    later = t[-1] + tick * (1 + np.arange(40))
+    for k, tk in enumerate(later):
+        for node in range(5):
+            live.add(float(tk), node, float(rssi[k, node]), is_target=node == 0)
+        last = live.tick(float(tk) + 0.01)
+    stale = last.heading[0]
+    assert not stale.used and "over its limit 1 s" in stale.reason
+    published = target_states(last, np.asarray(model.meta.bin_edges_m), "lab")[0]["heading"]
+    assert published["used"] is False and published["pattern"]["source"] == "learned"
+    assert published["pattern"]["peak_to_peak_db"] > 0
