@@ -13,9 +13,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from host.core.defaults import HEADING_MAX_AGE_S
 from host.estimation.antenna import HeadingPattern, OnlinePattern
 
-DEFAULT_HEADING_MAX_AGE_S = 1.0
 SOURCE_LEARNED = "learned"
 SOURCE_FILE = "file"
 
@@ -45,7 +45,7 @@ class HeadingState:
 class HeadingTerm:
     """A target's latest heading and its pattern (learned, or fixed from a file)."""
 
-    def __init__(self, max_age_s: float = DEFAULT_HEADING_MAX_AGE_S,
+    def __init__(self, max_age_s: float = HEADING_MAX_AGE_S,
                  pattern: HeadingPattern | None = None) -> None:
         if not max_age_s > 0:
             raise ValueError(f"the heading's age limit must be > 0 s, got {max_age_s}")
