@@ -17,6 +17,15 @@ trains nothing: it replays each recording through an exported model at the model
 model's MAE beside its own constant prediction's, the correlation of estimate and truth
 and the bin accuracy, with block-bootstrap intervals (protocol `sim-to-real`,
 host/evaluate/sim_to_real.py). Its rows join --json like the others.
+
+    python -m host.evaluate --heading-sim [--onnx models/lstm.onnx] [--sessions 5]
+
+trains nothing and needs no --data: fresh simulated sessions in layouts and mounts
+the model never saw (protocol `loso`), each replayed without heading, with the
+robot's heading and a pattern learned label-free, with the simulator's own heading
+term removed (a bound), and through the direction-aware filter; per session and
+pooled, MAE beside the constant and the plain estimator, 80 % interval coverage and
+how soon the label-free pattern settles (host/evaluate/heading.py).
 """
 
 from __future__ import annotations
@@ -50,6 +59,7 @@ from host.learning.splits import PROTOCOLS
 from host.learning.training import TrainConfig, set_determinism
 
 TOOL = "host.evaluate"
+DEFAULT_ONNX = Path(__file__).resolve().parents[2] / "models" / "lstm.onnx"
 
 
 def _parse_iterations(items: list[str]) -> dict[str, int]:
@@ -72,8 +82,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--onnx", type=Path, metavar="MODEL",
                    help="score this exported model on --data instead of training anything "
                         "(protocol sim-to-real)")
-    p.add_argument("--data", required=True,
-                   help="session dir, dir of sessions, or an authors' CSV file")
+    p.add_argument("--data",
+                   help="session dir, dir of sessions, or an authors' CSV file (required "
+                        "unless --heading-sim)")
+    p.add_argument("--heading-sim", action="store_true",
+                   help="score heading-aware and direction-aware tracking of --onnx (default "
+                        "models/lstm.onnx) on fresh simulated sessions instead")
+    p.add_argument("--sessions", type=positive_int, default=5,
+                   help="--heading-sim: how many sessions")
+    p.add_argument("--minutes", type=positive_float, default=30.0,
+                   help="--heading-sim: minutes per session")
     p.add_argument("--protocols", nargs="+", default=list(PROTOCOLS), choices=PROTOCOLS)
     p.add_argument("--models", nargs="*", default=["default", "lstm", "cnn", "fcn", "ctxridge"],
                    choices=[*RECIPES, *sorted(MODELS)],
@@ -137,7 +155,38 @@ def _evaluate_onnx(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate_heading(args: argparse.Namespace) -> int:
+    from host.evaluate.heading import heading_markdown, run_heading_evaluation
+    from host.runtime.onnx_model import load_model
+    from host.sim.scenario import load_scenario
+
+    onnx = args.onnx or DEFAULT_ONNX
+    if not onnx.is_file():
+        raise InputError("no such model file", onnx)
+    model = load_model(onnx, threads=1)
+    if model.meta.constant_prediction_m is None:
+        raise InputError("the model's metadata has no constant_prediction_m", onnx)
+
+    def progress(name: str) -> None:
+        if not args.quiet:
+            print(f"  scored {name}", file=sys.stderr, flush=True)
+
+    reports = run_heading_evaluation(model, load_scenario(None), args.sessions, args.minutes,
+                                     progress=progress)
+    report = (f"## {onnx} with and without heading on {args.sessions} simulated sessions "
+              f"of {args.minutes:g} min in unseen layouts and mounts (protocol `loso`; the "
+              "constant is the model's training mean)\n\n" + heading_markdown(reports))
+    if args.out:
+        args.out.write_text(report + "\n")
+    print(report)
+    return 0
+
+
 def _evaluate(args: argparse.Namespace) -> int:
+    if args.heading_sim:
+        return _evaluate_heading(args)
+    if args.data is None:
+        raise InputError("--data is required (unless --heading-sim)")
     if args.onnx is not None:
         return _evaluate_onnx(args)
     iterations = _parse_iterations(args.model_iterations)

@@ -37,8 +37,12 @@ from host.estimation.antenna import (
     OnlinePattern,
     fit_pattern,
 )
+from host.estimation.direction import DirectionSettings, shifts_needed, track_directions
+from host.estimation.model_input import in_force
+from host.estimation.tracker import stated_summary
 from host.learning.dataset import DEFAULT_KERNEL, median_filter
-from host.runtime.held_replay import replay_held
+from host.runtime.estimator import track_settings
+from host.runtime.held_replay import held_input, replay_held, window_probabilities
 from host.runtime.onnx_model import DistanceModel
 from host.sim.generate import MAIN_TARGET_ID, SimResult, _motion_for, rng_for, simulate
 from host.sim.motion import make_trajectory
@@ -150,6 +154,40 @@ def score_replay(model: DistanceModel, session: HeadingSession, target_rssi: np.
                         (lo <= truth) & (truth <= hi))
 
 
+def score_direction(model: DistanceModel, session: HeadingSession,
+                    direction: DirectionSettings | None = None,
+                    kernel: int = DEFAULT_KERNEL) -> VariantScore:
+    """The direction-aware filter (no heading) over the session, the network run once
+    per shift of the target's centred RSSI it needs."""
+    meta = model.meta
+    table = session.sim.ticks
+    d = direction or DirectionSettings()
+    ticks, rows, held = held_input(meta, table.t_s, table.rssi_dbm, table.node_ids)
+    evidence = {}
+    windows = None
+    for shift in shifts_needed(d):
+        moved = held.copy()
+        moved[:, meta.target_column] += np.float32(shift)
+        windows = window_probabilities(model, ticks, rows, moved)
+        evidence[shift] = windows.probabilities
+    assert windows is not None
+    fresh = np.flatnonzero(np.append(True, np.diff(windows.row) != 0))
+    settings, _ = track_settings(meta)
+    edges = np.asarray(meta.bin_edges_m)
+    track = track_directions({k: v[fresh] for k, v in evidence.items()}, windows.t_s[fresh],
+                             edges, settings, d)
+    stated = stated_summary(track.posterior, edges, settings)
+    latest = in_force(fresh, np.arange(len(windows.row)))
+    truth = median_filter(table.distance_m, kernel)[windows.row]
+    estimate, lo, hi = (np.asarray(a)[latest] for a in (stated.distance_m, stated.lo_m,
+                                                         stated.hi_m))
+    ok = np.isfinite(truth) & np.isfinite(estimate)
+    constant = float(meta.constant_prediction_m or np.nan)
+    return VariantScore(np.abs(estimate[ok] - truth[ok]), np.abs(constant - truth[ok]),
+                        (lo[ok] <= truth[ok]) & (truth[ok] <= hi[ok]),
+                        {"delta_db": float(track.delta_db[-1])})
+
+
 def true_pattern(session: HeadingSession, order: int = DEFAULT_ORDER) -> HeadingPattern:
     """The simulator's heading term as the same harmonics see it over the whole session."""
     return fit_pattern(session.heading_deg, session.antenna_db, order).pattern
@@ -177,3 +215,111 @@ def settle_time_s(history: Sequence[tuple[float, HeadingPattern]], truth: Headin
 
 
 VariantFn = Callable[[DistanceModel, HeadingSession], VariantScore]
+
+
+@dataclass
+class SessionReport:
+    """Every variant on one session, and the label-free pattern's settling."""
+
+    name: str
+    scores: dict[str, VariantScore]
+    true_p2p_db: float
+    fitted_p2p_db: float  # at the end of the session
+    fitted_p2p_5min_db: float  # five minutes after the first turn
+    first_turn_s: float
+    settle_s: float  # from which the fitted peak-to-peak stays within 2 dB; NaN: never
+    heading_term_std_db: float
+
+
+def evaluate_session(model: DistanceModel, session: HeadingSession,
+                     variants: Sequence[str] = VARIANTS) -> SessionReport:
+    table = session.sim.ticks
+    target = table.rssi_dbm[:, session.target_column].astype(np.float64)
+    corrected, history = label_free_correction(table.t_s, session.heading_deg, target,
+                                               OnlinePattern())
+    scores: dict[str, VariantScore] = {}
+    for name in variants:
+        if name == "plain":
+            scores[name] = score_replay(model, session, target)
+        elif name == "heading":
+            scores[name] = score_replay(model, session, corrected)
+        elif name == "heading-oracle":
+            scores[name] = score_replay(model, session, target - session.antenna_db)
+        elif name == "direction":
+            scores[name] = score_direction(model, session)
+    truth = true_pattern(session)
+    turn = first_turn_s(table.t_s, session.heading_deg)
+    times = np.array([h[0] for h in history])
+
+    def fitted_at(t: float) -> float:
+        if not np.isfinite(t):
+            return float("nan")
+        i = min(int(np.searchsorted(times, t)), len(history) - 1)
+        return history[i][1].peak_to_peak_db()
+
+    return SessionReport(session.name, scores, truth.peak_to_peak_db(),
+                         history[-1][1].peak_to_peak_db(), fitted_at(turn + 300.0), turn,
+                         settle_time_s(history, truth) - turn, float(np.std(session.antenna_db)))
+
+
+def run_heading_evaluation(model: DistanceModel, scenario: Scenario, sessions: int = 5,
+                           minutes: float = 30.0, seed_base: int = EVAL_SEED_BASE,
+                           variants: Sequence[str] = VARIANTS,
+                           progress: Callable[[str], None] | None = None
+                           ) -> list[SessionReport]:
+    """`sessions` fresh sessions over EVAL_DAYS (cycled), each scored on every variant."""
+    reports = []
+    for k in range(sessions):
+        day = EVAL_DAYS[k % len(EVAL_DAYS)]
+        session = make_session(scenario, day, seed_base + k, minutes)
+        reports.append(evaluate_session(model, session, variants))
+        if progress is not None:
+            progress(session.name)
+    return reports
+
+
+def _pooled(reports: Sequence[SessionReport], variant: str) -> VariantScore:
+    parts = [r.scores[variant] for r in reports]
+    return VariantScore(np.concatenate([p.abs_err_m for p in parts]),
+                        np.concatenate([p.constant_abs_err_m for p in parts]),
+                        np.concatenate([p.covered for p in parts]))
+
+
+def heading_markdown(reports: Sequence[SessionReport], variants: Sequence[str] = VARIANTS
+                     ) -> str:
+    """One row per session and a pooled row: each variant's MAE cm (× the constant), the
+    constant's, the 80 % interval coverage, and the pattern's settling."""
+    head = ["session", "rows", "constant MAE cm"]
+    head += [f"{v} MAE cm (× constant, coverage %)" for v in variants]
+    head += ["heading term std dB", "true p-p dB", "label-free p-p dB at 5 min / end",
+             "settled s after the first turn"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+    def cells(scores: dict[str, VariantScore]) -> list[str]:
+        first = next(iter(scores.values()))
+        out = [str(len(first.abs_err_m)), f"{first.constant_mae_cm:.1f}"]
+        for v in variants:
+            s = scores[v]
+            out.append(f"{s.mae_cm:.1f} ({s.mae_cm / s.constant_mae_cm:.2f}, "
+                       f"{100 * s.covered.mean():.0f})")
+        return out
+
+    for r in reports:
+        settle = "never" if not np.isfinite(r.settle_s) else f"{r.settle_s:.0f}"
+        lines.append("| " + " | ".join([r.name, *cells(r.scores), f"{r.heading_term_std_db:.1f}",
+                                        f"{r.true_p2p_db:.1f}",
+                                        f"{r.fitted_p2p_5min_db:.1f} / {r.fitted_p2p_db:.1f}",
+                                        settle]) + " |")
+    pooled = {v: _pooled(reports, v) for v in variants}
+    lines.append("| " + " | ".join(["**pooled**", *cells(pooled), "", "", "", ""]) + " |")
+    lines.append("")
+    for v in variants:
+        if v == "plain":
+            continue
+        below_const = sum(r.scores[v].mae_cm < r.scores[v].constant_mae_cm for r in reports)
+        below_plain = sum(r.scores[v].mae_cm < r.scores["plain"].mae_cm for r in reports)
+        lines.append(f"- {v}: pooled {pooled[v].mae_cm / pooled[v].constant_mae_cm:.2f} × the "
+                     f"constant, {pooled[v].mae_cm / pooled['plain'].mae_cm:.3f} × plain; "
+                     f"below the constant on {below_const} of {len(reports)} sessions, below "
+                     f"plain on {below_plain}.")
+    return "\n".join(lines)

@@ -49,10 +49,22 @@ def _empty() -> HeldEstimates:
     return HeldEstimates(z, z.astype(np.int64), z, z.astype(np.int64), z, z, z)
 
 
-def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
-                node_ids: tuple[int, ...]) -> HeldEstimates:
-    """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick."""
-    meta = model.meta
+@dataclass(frozen=True)
+class WindowProbabilities:
+    """The network's output for every complete window of a held recording."""
+
+    t_s: np.ndarray  # (M,) tick time of each window's last tick
+    row: np.ndarray  # (M,) the recording's row in force then
+    probabilities: np.ndarray  # (M, classes)
+    bin: np.ndarray  # (M,) int64 arg-max
+    raw_distance_m: np.ndarray  # (M,)
+
+
+def held_input(meta: ModelMetadata, t_s: np.ndarray, rssi_dbm: np.ndarray,
+               node_ids: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(tick times, row in force at each, (ticks, nodes) input) of a recording held at the
+    model's tick, in the model's column order, as the network reads it (the references'
+    level removed, running-centred, zeroed columns) but not yet windowed."""
     missing = [n for n in meta.node_ids if n not in node_ids]
     if missing:
         raise ModelError(f"the recording has no column for node(s) {missing} the model reads "
@@ -79,9 +91,18 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
         held = running_centred(held)
     if meta.zero_references:
         held = zero_columns(held, [meta.node_ids.index(r) for r in meta.reference_ids])
+    return ticks, rows, held
+
+
+def window_probabilities(model: DistanceModel, ticks: np.ndarray, rows: np.ndarray,
+                         held: np.ndarray) -> WindowProbabilities:
+    """The network over every complete window of `held_input`'s output, in batches."""
+    meta = model.meta
     w = meta.window
     if len(held) < w:
-        return _empty()
+        z = np.zeros(0)
+        return WindowProbabilities(z, z.astype(np.int64), np.zeros((0, meta.n_classes)),
+                                   z.astype(np.int64), z)
     windows = np.lib.stride_tricks.sliding_window_view(held, w, axis=0).transpose(0, 2, 1)
     end = np.flatnonzero(np.isfinite(windows).all(axis=(1, 2)))  # a view: nothing copied yet
     raw = np.zeros(len(end))
@@ -94,10 +115,18 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
         bins[start:start + len(part)] = p.bin
         probabilities[start:start + len(part)] = p.probabilities
     last = end + w - 1
-    if not len(end):
+    return WindowProbabilities(ticks[last], rows[last], probabilities, bins, raw)
+
+
+def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
+                node_ids: tuple[int, ...]) -> HeldEstimates:
+    """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick."""
+    windows = window_probabilities(model, *held_input(model.meta, t_s, rssi_dbm, node_ids))
+    if not len(windows.t_s):
         return _empty()
-    est = _tracked(meta, ticks[last], rows[last], probabilities)
-    return HeldEstimates(ticks[last], rows[last], est.distance_m, bins, raw, est.lo_m, est.hi_m)
+    est = _tracked(model.meta, windows.t_s, windows.row, windows.probabilities)
+    return HeldEstimates(windows.t_s, windows.row, est.distance_m, windows.bin,
+                         windows.raw_distance_m, est.lo_m, est.hi_m)
 
 
 def _tracked(meta: ModelMetadata, t_s: np.ndarray, rows: np.ndarray,
