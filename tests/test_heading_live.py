@@ -32,7 +32,7 @@ def _run(live: LiveEstimator, t, rssi, heading=None, until=None):
     results = []
     for k in range(len(t) if until is None else until):
         if heading is not None:
-            live.observe_heading(float(t[k]), 0, float(heading[k]))
+            live.add_heading(float(t[k]), 0, float(heading[k]) % 360.0)
         for node in range(5):
             live.add(float(t[k]), node, float(rssi[k, node]), is_target=node == 0)
         results.append(live.tick(float(t[k]) + 0.01))
@@ -50,9 +50,9 @@ def test_a_fitted_pattern_is_removed_before_the_network():
     b = np.array([r.distance_m[0] for r in without])
     assert np.isfinite(a).sum() > 300
     np.testing.assert_allclose(a, b, atol=1e-5, equal_nan=True)
-    state = with_heading[-1].heading[0]
-    assert state.used and state.pattern_source == "file" and state.settled
-    assert without[-1].heading is None
+    state = with_heading[-1].pattern[0]
+    assert state.source == "file" and state.settled
+    assert without[-1].pattern == ()
     # ... and the raw reading is still what is shown.
     assert np.allclose(with_heading[-1].rssi_dbm[0, 0], rssi[-1, 0])
 
@@ -62,12 +62,12 @@ def test_the_pattern_is_learned_from_a_flat_start_and_a_stale_heading_is_not_use
     tick = model.meta.tick_s
     t, heading, rssi = _readings(int(130 / tick), tick, seed=3)
     live = LiveEstimator(model, target_ids=[0], heading_max_age_s=1.0)
-    first = _run(live, t[:2], rssi[:2], heading[:2])[-1].heading[0]
-    assert first.used and not first.settled and first.pattern_source == "learned"
+    first = _run(live, t[:2], rssi[:2], heading[:2])[-1].pattern[0]
+    assert not first.settled and first.source == "learned" and first.readings == 2
     results = _run(live, t[2:], rssi[2:], heading[2:])
-    state = results[-1].heading[0]
+    state = results[-1].pattern[0]
     truth = HeadingPattern(PATTERN.coefficients, PATTERN.covariance,
-                           live._heading[0].pattern.support_deg)
+                           live._terms[0].pattern.support_deg)
     assert abs(state.peak_to_peak_db - truth.peak_to_peak_db()) < 1.5
     # Readings go on, headings stop: after the limit the heading is not used.
     later = t[-1] + tick * (1 + np.arange(40))
@@ -75,8 +75,10 @@ def test_the_pattern_is_learned_from_a_flat_start_and_a_stale_heading_is_not_use
         for node in range(5):
             live.add(float(tk), node, float(rssi[k, node]), is_target=node == 0)
         last = live.tick(float(tk) + 0.01)
-    stale = last.heading[0]
-    assert not stale.used and "over its limit 1 s" in stale.reason
     published = target_states(last, np.asarray(model.meta.bin_edges_m), "lab")[0]["heading"]
-    assert published["used"] is False and published["pattern"]["source"] == "learned"
+    assert published["used"] is False and published["fresh"] is False
+    assert published["pattern"]["source"] == "learned"
     assert published["pattern"]["peak_to_peak_db"] > 0
+    # ... and a stale heading leaves the readings as they are: the same input as none.
+    assert live._heading_corrected(np.float32([-50, -60, -60, -60, -60]), np.zeros(5),
+                                   float(later[-1]), np.float32([np.nan]))[0] == -50

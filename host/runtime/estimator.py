@@ -31,12 +31,11 @@ mean of the reference readings from the first tick at which every reference has 
 heard, frozen after the model's `reference_settle_s`, is subtracted from every column.
 A model trained on running-centred input (`running_centre`) gets each column minus the
 mean of that node's tick samples since it was first heard, as in training.
-With a heading per target (`observe_heading`, optional: any source, stamped with the
-time it was measured), the target's RSSI the network reads is its reading minus the
-pattern g(heading) (host.estimation.heading_term): learned label-free from a flat
-start as the session runs, or fixed from a fitted file (`antenna`); a heading older
-than `heading_max_age_s` is not used. Each result's `heading` says, per target,
-whether it was used and how settled the pattern is.
+With a heading in force for a target (the heading sources below), the target's RSSI
+the network reads is its reading minus the pattern g(heading)
+(host.estimation.heading_term): learned label-free from a flat start as the session
+runs, or fixed from a fitted file (`antenna`). Each result's `pattern` says, per
+target, how settled it is.
 The filter takes a target's evidence only at ticks that bring a new reading of it: a
 tick that holds the same reading again (a coordinator or a recording slower than the
 tick) repeats evidence the filter already has, and counting it again would make the
@@ -54,9 +53,17 @@ import numpy as np
 from host.core.defaults import HEADING_MAX_AGE_S, INTERVAL, MAX_AGE_S, STALE_AFTER_S
 from host.core.roles import ROLE_TARGET
 from host.estimation.antenna import HeadingPattern
-from host.estimation.heading_term import HeadingState, HeadingTerm
+from host.estimation.heading_term import HeadingTerm, PatternState
 from host.estimation.model_input import zero_columns
 from host.estimation.tracker import BinTracker, TrackEstimate, TrackSettings
+from host.link.heading_input import (
+    SOURCE_GYRO,
+    HeadingRecord,
+    HeadingSource,
+    HeadingSources,
+    HeadingStore,
+    HeadingWatch,
+)
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
 from host.runtime.onnx_model import DistanceModel, ModelMetadata
@@ -88,8 +95,13 @@ class TickResult:
     raw_distance_m: np.ndarray | None = None  # (K,) the model's own arg-max distance
     interval_lo_m: np.ndarray | None = None  # (K,) the stated central interval (tracked)
     interval_hi_m: np.ndarray | None = None
-    # Per row: the heading term's state, None for a target that never had a heading.
-    heading: list[HeadingState | None] | None = None
+    # (K,) each target's heading (NaN: none, or older than its limit and so not used),
+    # its age (NaN: never heard) and its source ("": none); host.link.heading_input.
+    heading_deg: np.ndarray | None = None
+    heading_age_s: np.ndarray | None = None
+    heading_source: tuple[str, ...] = ()
+    # Per row: the heading term's pattern (None: the target never had a heading).
+    pattern: tuple[PatternState | None, ...] = ()
 
     def __len__(self) -> int:
         return len(self.target_ids)
@@ -101,7 +113,7 @@ class LiveEstimator:
     def __init__(self, model: DistanceModel, stale_after_s: float = STALE_AFTER_S,
                  max_age_s: float = MAX_AGE_S, target_ids: Sequence[int] = (),
                  only_targets: Sequence[int] | None = None, track: bool = True,
-                 interval: float | None = None,
+                 interval: float | None = None, headings: Sequence[HeadingSource] = (),
                  heading_max_age_s: float = HEADING_MAX_AGE_S,
                  antenna: HeadingPattern | None = None) -> None:
         if not 0 < stale_after_s <= max_age_s:
@@ -136,9 +148,15 @@ class LiveEstimator:
         self._sum = np.zeros(len(self.node_ids))  # per node: running sums (running_centre)
         self._count = np.zeros(len(self.node_ids))
         self._heard_at = np.zeros(0)  # per target: receive time of the evidence last used
-        self.heading_max_age_s = heading_max_age_s
+        # Headings: the boards' gyros (HEADING frames, add_heading) and any outside source.
+        self.gyro_headings = HeadingStore(SOURCE_GYRO, heading_max_age_s)
+        self.headings = HeadingSources([self.gyro_headings, *headings])
+        self._external_headings = bool(headings)
+        self._heading_watch = HeadingWatch()
+        self.heading_notes: list[str] = []  # changes of use since the last take_heading_notes
+        # Per target, from its first heading: the pattern removed from its readings.
         self.antenna = antenna
-        self._heading: dict[int, HeadingTerm] = {}  # per target id, from its first heading
+        self._terms: dict[int, HeadingTerm] = {}
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
@@ -156,27 +174,32 @@ class LiveEstimator:
             self.add_targets([node_id])
         self.assembler.add(t_s, node_id, rssi_dbm)  # it counts ids it does not know
 
-    def observe_heading(self, t_s: float, target_id: int, heading_deg: float) -> None:
-        """The robot carrying `target_id` had this heading (°, any fixed frame) at t_s."""
-        term = self._heading.get(int(target_id))
-        if term is None:
-            term = self._heading[int(target_id)] = HeadingTerm(self.heading_max_age_s,
-                                                               self.antenna)
-        term.observe_heading(t_s, heading_deg)
+    def add_heading(self, t_s: float, node_id: int, heading_deg: float) -> None:
+        """A target board's gyro heading received at t_s (host clock)."""
+        self.gyro_headings.put(HeadingRecord(t_s, node_id, heading_deg))
 
-    def _heading_corrected(self, t_s: float, rssi: np.ndarray, age: np.ndarray) -> np.ndarray:
-        """The tick's samples with each target's heading term removed (the term learning
-        from each new reading first)."""
-        if not self._heading:
+    def take_heading_notes(self) -> list[str]:
+        """Lines saying which targets' headings started or stopped being used, and why."""
+        notes, self.heading_notes = self.heading_notes, []
+        return notes
+
+    def _heading_corrected(self, rssi: np.ndarray, age: np.ndarray, t_s: float,
+                           heading: np.ndarray) -> np.ndarray:
+        """The tick's samples with each target's heading term removed, where a heading is
+        in force (the term learning from each new reading first)."""
+        if not np.isfinite(heading).any():
             return rssi
         out = rssi.copy()
-        for j, node_id in enumerate(self.node_ids):
-            term = self._heading.get(node_id)
-            if term is None or not np.isfinite(rssi[j]):
+        column = {node_id: j for j, node_id in enumerate(self.node_ids)}
+        for row, target in enumerate(self.target_ids):
+            j = column[target]
+            if not (np.isfinite(heading[row]) and np.isfinite(rssi[j])):
                 continue
-            heard = round(t_s - float(age[j]), 6)
-            term.learn(heard, float(rssi[j]))
-            out[j] = term.corrected(heard, float(rssi[j]))
+            term = self._terms.get(target)
+            if term is None:
+                term = self._terms[target] = HeadingTerm(self.antenna)
+            term.learn(round(t_s - float(age[j]), 6), float(heading[row]), float(rssi[j]))
+            out[j] = term.corrected(float(heading[row]), float(rssi[j]))
         return out
 
     def add_targets(self, target_ids: Sequence[int]) -> None:
@@ -267,7 +290,8 @@ class LiveEstimator:
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
         level = self._reference_level(t_s, rssi)
-        model_rssi = self._heading_corrected(t_s, rssi, age)
+        heading, heading_age, heading_source = self._headings_at(t_s)
+        model_rssi = self._heading_corrected(rssi, age, t_s, heading)
         model_rssi = self._centred(model_rssi) if self._centre else model_rssi
         if self.model.meta.zero_references:  # node_ids start with the references
             model_rssi = zero_columns(model_rssi, range(len(self.reference_ids)))
@@ -321,13 +345,33 @@ class LiveEstimator:
                           confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons,
                           raw_distance_m=raw, interval_lo_m=lo, interval_hi_m=hi,
                           probabilities=probabilities, rssi_dbm=self._latest(rssi),
-                          heading=self._heading_states(t_s))
+                          heading_deg=heading, heading_age_s=heading_age,
+                          heading_source=heading_source, pattern=self._patterns())
 
-    def _heading_states(self, t_s: float) -> list[HeadingState | None] | None:
-        if not self._heading:
-            return None
-        return [term.state(t_s) if (term := self._heading.get(target)) is not None else None
-                for target in self.target_ids]
+    def _headings_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+        """Every target's heading fix at t_s; notes each change of use."""
+        k = len(self.target_ids)
+        heading = np.full(k, np.nan, dtype=np.float32)
+        age = np.full(k, np.nan, dtype=np.float32)
+        if not self._external_headings and not self.gyro_headings.accepted:
+            return heading, age, ("",) * k  # no heading anywhere: skip the per-target work
+        sources = []
+        for row, target in enumerate(self.target_ids):
+            fix = self.headings.latest(target, t_s)
+            if fix.heading_deg is not None:
+                heading[row] = fix.heading_deg
+            age[row] = fix.age_s
+            sources.append(fix.source)
+            note = self._heading_watch.changes(target, fix)
+            if note is not None:
+                self.heading_notes.append(note)
+        return heading, age, tuple(sources)
+
+    def _patterns(self) -> tuple[PatternState | None, ...]:
+        if not self._terms:
+            return ()
+        return tuple(term.state() if (term := self._terms.get(target)) is not None else None
+                     for target in self.target_ids)
 
     def _latest(self, rssi: np.ndarray) -> np.ndarray:
         """(K, N) each target's window columns' latest reading in dBm (not centred)."""
