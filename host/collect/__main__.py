@@ -13,7 +13,8 @@ from host.core.limits import SESSION_MAX_S, bounded_float
 from host.core.session import SessionError
 from host.link.detect import DEFAULT_BAUD
 
-COMMANDS = ("record", "dump", "rebuild", "calibrate", "import-sankhe2019")
+COMMANDS = ("record", "spin", "fit-antenna", "dump", "rebuild", "calibrate",
+            "import-sankhe2019")
 EXIT_BAD_INPUT = 2
 
 
@@ -40,28 +41,28 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Record raw serial bytes, the camera track and, at the "
                                      "end, the 20 Hz tick table. Ctrl-C or SIGTERM ends it "
                                      "cleanly.")
-    rec.add_argument("--out", type=Path, required=True, help="new session directory")
-    rec.add_argument("--port", help="serial device, glob (/dev/serial/by-id/*CP210x*), pyserial "
-                                    "URL (socket://host:port, rfc2217://, loop://) or a raw.bin "
-                                    "to replay; omitted: find the coordinator by USB VID:PID "
-                                    "and HELLO")
-    rec.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="serial baud rate")
-    rec.add_argument("--layout", type=Path, help="JSON with `wap` and `nodes` as in "
-                                                 "session.json (default: the paper's layout)")
-    rec.add_argument("--camera", help="camera device index (0) or a video file")
-    rec.add_argument("--calibration", type=Path, help="calibration JSON from `calibrate` "
-                                                      "(needed with --camera)")
-    rec.add_argument("--duration", type=bounded_float(0.0, SESSION_MAX_S, " s", low_ok=False),
-                     metavar="S",
-                     help="stop after S seconds of session time (a replay's: recorded time)")
-    rec.add_argument("--speed", type=parse_speed, default=1.0,
-                     help="replay speed when --port is a recording: a factor of real time, "
-                          "or 'max' (as fast as possible)")
-    rec.add_argument("--name", help="session name (default: the directory name)")
-    rec.add_argument("--quiet", action="store_true", help="no live status line")
-    rec.add_argument("--status-every", type=bounded_float(0.0, 3600.0, " s", low_ok=False),
-                     metavar="S",
-                     help="status line interval (default: 1 s on a terminal, 10 s otherwise)")
+    spin = sub.add_parser("spin", help="record the robot turning in place and fit its "
+                                       "antenna pattern (antenna.json)",
+                          description="Record a session (as `record`) while the robot turns "
+                                      "in place, two turns or more, then fit the target's "
+                                      "heading pattern and write DIR/antenna.json for "
+                                      "`host.infer --antenna` (docs/recording.md).")
+    for p in (rec, spin):  # a spin is recorded as any session is
+        _record_options(p)
+    _antenna_options(spin, turns_default=2.0)
+
+    fit = sub.add_parser("fit-antenna", help="fit the antenna pattern from a recorded stretch "
+                                             "with the camera's distance",
+                         description="Fit the target's heading pattern beside the path-loss "
+                                     "law on a recorded session's camera-labelled stretch "
+                                     "(or, with --spin, a recorded spin in place).")
+    fit.add_argument("session", type=Path)
+    fit.add_argument("--out", type=Path, help="antenna file (default SESSION/antenna.json)")
+    fit.add_argument("--start", type=float, metavar="S", help="stretch start, session time")
+    fit.add_argument("--end", type=float, metavar="S", help="stretch end, session time")
+    fit.add_argument("--spin", action="store_true",
+                     help="the stretch is a spin in place: no camera distance needed")
+    _antenna_options(fit, turns_default=None)
 
     dump = sub.add_parser("dump", help="print what a raw.bin (or session) holds")
     dump.add_argument("file", type=Path, help="raw.bin or session directory")
@@ -89,6 +90,68 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument("--out", type=Path, required=True, help="session directory to write")
     imp.add_argument("--name", help="session name (default: the file's stem)")
     return parser
+
+
+def _record_options(rec: argparse.ArgumentParser) -> None:
+    rec.add_argument("--out", type=Path, required=True, help="new session directory")
+    rec.add_argument("--port", help="serial device, glob (/dev/serial/by-id/*CP210x*), pyserial "
+                                    "URL (socket://host:port, rfc2217://, loop://) or a raw.bin "
+                                    "to replay; omitted: find the coordinator by USB VID:PID "
+                                    "and HELLO")
+    rec.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="serial baud rate")
+    rec.add_argument("--layout", type=Path, help="JSON with `wap` and `nodes` as in "
+                                                 "session.json (default: the paper's layout)")
+    rec.add_argument("--camera", help="camera device index (0) or a video file")
+    rec.add_argument("--calibration", type=Path, help="calibration JSON from `calibrate` "
+                                                      "(needed with --camera)")
+    rec.add_argument("--duration", type=bounded_float(0.0, SESSION_MAX_S, " s", low_ok=False),
+                     metavar="S",
+                     help="stop after S seconds of session time (a replay's: recorded time)")
+    rec.add_argument("--speed", type=parse_speed, default=1.0,
+                     help="replay speed when --port is a recording: a factor of real time, "
+                          "or 'max' (as fast as possible)")
+    rec.add_argument("--name", help="session name (default: the directory name)")
+    rec.add_argument("--quiet", action="store_true", help="no live status line")
+    rec.add_argument("--status-every", type=bounded_float(0.0, 3600.0, " s", low_ok=False),
+                     metavar="S",
+                     help="status line interval (default: 1 s on a terminal, 10 s otherwise)")
+
+
+def _antenna_options(p: argparse.ArgumentParser, turns_default: float | None) -> None:
+    p.add_argument("--heading-from", type=Path, metavar="FILE",
+                   help="the robot's heading as JSON lines on the recording's clock (odometry, "
+                        "a gyro log); without it a spin assumes a steady turn")
+    p.add_argument("--turns", type=float, default=turns_default,
+                   help="full turns made over the stretch, for the steady-turn assumption")
+    p.add_argument("--target", type=int, help="the target node (default: the only one)")
+    p.add_argument("--order", type=int, default=2, choices=(1, 2, 3),
+                   help="harmonics in the pattern")
+
+
+def _run_antenna(args: argparse.Namespace, session: Path, out: Path | None,
+                 with_distance: bool, start: float | None = None,
+                 end: float | None = None) -> int:
+    from host.collect.spin import calibrate_antenna
+
+    if args.turns is not None and not args.turns > 0:
+        raise SessionError(f"--turns must be > 0, got {args.turns}")
+    result = calibrate_antenna(session, out, args.target, args.heading_from, args.turns,
+                               with_distance, start, end, args.order)
+    for line in result.lines():
+        print(line)
+    return 0
+
+
+def _run_spin(args: argparse.Namespace) -> int:
+    status = _run_record(args)
+    if status:
+        return status
+    return _run_antenna(args, args.out, None, with_distance=False)
+
+
+def _run_fit_antenna(args: argparse.Namespace) -> int:
+    return _run_antenna(args, args.session, args.out, with_distance=not args.spin,
+                        start=args.start, end=args.end)
 
 
 def _run_record(args: argparse.Namespace) -> int:
@@ -162,7 +225,8 @@ def _run_import(args: argparse.Namespace) -> int:
     return 0
 
 
-HANDLERS = {"record": _run_record, "dump": _run_dump, "rebuild": _run_rebuild,
+HANDLERS = {"record": _run_record, "spin": _run_spin, "fit-antenna": _run_fit_antenna,
+            "dump": _run_dump, "rebuild": _run_rebuild,
             "calibrate": _run_calibrate, "import-sankhe2019": _run_import}
 
 

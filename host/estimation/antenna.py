@@ -30,10 +30,14 @@ evaluation checks the fitted peak-to-peak against the true one with.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+
+from host.core.errors import InputError
 
 DEFAULT_ORDER = 2
 # The prior on each harmonic coefficient (dB): a flat start that lets a pattern of the
@@ -62,6 +66,11 @@ MIN_SECTOR_S = 20.0
 
 class AntennaError(ValueError):
     """A pattern that cannot be used (wrong shape, not finite)."""
+
+
+# What an antenna file (`host.collect spin`'s antenna.json) says it is.
+ANTENNA_FORMAT = "wifi-distance antenna pattern"
+ANTENNA_FILE = "antenna.json"
 
 
 def harmonics(heading_deg: np.ndarray | float, order: int = DEFAULT_ORDER) -> np.ndarray:
@@ -164,10 +173,12 @@ class PatternFit:
     rms_db: float  # what is left
     n: int
     heading_span_deg: float  # the widest gap between visited headings, subtracted from 360
+    exponent: float = float("nan")  # the path-loss n, where the distance was fitted too
 
     def to_dict(self) -> dict[str, object]:
         return {**self.pattern.to_dict(), "level_db": self.level_db, "r2": self.r2,
-                "rms_db": self.rms_db, "n": self.n, "heading_span_deg": self.heading_span_deg}
+                "rms_db": self.rms_db, "n": self.n, "heading_span_deg": self.heading_span_deg,
+                "path_loss_exponent": self.exponent if math.isfinite(self.exponent) else None}
 
 
 def heading_span_deg(heading_deg: np.ndarray) -> float:
@@ -181,19 +192,27 @@ def heading_span_deg(heading_deg: np.ndarray) -> float:
 
 
 def fit_pattern(heading_deg: np.ndarray, residual_db: np.ndarray, order: int = DEFAULT_ORDER,
-                effective_fraction: float = 1.0) -> PatternFit:
-    """Least squares of `residual_db` (the RSSI minus what the rest of the model explains;
-    for a spin in place the RSSI itself) on [1, harmonics]; rows with a NaN are skipped.
+                effective_fraction: float = 1.0,
+                distance_m: np.ndarray | None = None) -> PatternFit:
+    """Least squares of `residual_db` (for a spin in place, the RSSI itself) on
+    [1, harmonics], and on log10 d too where `distance_m` is given (a camera-labelled
+    stretch: the path-loss law fitted with the pattern); rows with a NaN are skipped.
     `effective_fraction` scales the sample count the covariance believes (correlated
     readings). AntennaError when too few rows remain."""
     h, y = np.asarray(heading_deg, float), np.asarray(residual_db, float)
+    d = None if distance_m is None else np.asarray(distance_m, float)
     ok = np.isfinite(h) & np.isfinite(y)
+    if d is not None:
+        ok &= np.isfinite(d) & (d > 0)
     h, y = h[ok], y[ok]
     x = np.column_stack([np.ones(len(h)), harmonics(h, order)])
+    if d is not None:
+        x = np.column_stack([x, np.log10(d[ok])])
     if len(h) < 2 * x.shape[1]:
         raise AntennaError(f"{len(h)} rows with a heading and an RSSI: too few to fit "
                            f"{2 * order} harmonic coefficients")
-    prior = np.diag([PRIOR_LEVEL_DB ** -2] + [PRIOR_COEFFICIENT_DB ** -2] * (2 * order))
+    prior = np.diag([PRIOR_LEVEL_DB ** -2] + [PRIOR_COEFFICIENT_DB ** -2] * (2 * order)
+                    + ([PRIOR_LEVEL_DB ** -2] if d is not None else []))
     gram = x.T @ x
     beta = np.linalg.solve(gram + prior * 1e-6, x.T @ y)
     resid = y - x @ beta
@@ -203,8 +222,10 @@ def fit_pattern(heading_deg: np.ndarray, residual_db: np.ndarray, order: int = D
     cov = np.linalg.inv(gram * (n_eff / len(y)) / max(sigma2, 1e-9) + prior)
     total = float(np.sum((y - y.mean()) ** 2))
     r2 = 1.0 - float(resid @ resid) / total if total > 0 else 0.0
-    return PatternFit(HeadingPattern(beta[1:], cov[1:, 1:]), float(beta[0]), r2,
-                      math.sqrt(sigma2), int(len(y)), heading_span_deg(h))
+    k = 1 + 2 * order
+    return PatternFit(HeadingPattern(beta[1:k], cov[1:k, 1:k]), float(beta[0]), r2,
+                      math.sqrt(sigma2), int(len(y)), heading_span_deg(h),
+                      -float(beta[k]) / 10 if d is not None else float("nan"))
 
 
 @dataclass
@@ -303,3 +324,28 @@ class OnlinePattern:
         if not math.isfinite(heading_deg):
             return rssi_dbm
         return float(rssi_dbm - self.pattern().gain_db(heading_deg)[0])
+
+
+def write_antenna_file(path: Path | str, fit: PatternFit, **about: object) -> None:
+    """An antenna file: the fitted pattern, how well it fits, and `about` (the target,
+    the session, where the heading came from)."""
+    Path(path).write_text(json.dumps({"format": ANTENNA_FORMAT, **about, **fit.to_dict()},
+                                     indent=1) + "\n")
+
+
+def read_antenna_file(path: Path | str) -> HeadingPattern:
+    """The pattern in an antenna file; InputError naming the file when it is not one."""
+    path = Path(path)
+    try:
+        raw = json.loads(path.read_text())
+    except OSError as exc:
+        raise InputError(f"cannot read the antenna file ({exc.strerror or exc})", path) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"not a JSON antenna file ({exc})", path) from None
+    if not isinstance(raw, dict) or raw.get("format") != ANTENNA_FORMAT:
+        raise InputError(f"not an antenna file (no \"format\": \"{ANTENNA_FORMAT}\"; "
+                         "make one with `python -m host.collect spin`)", path)
+    try:
+        return HeadingPattern.from_dict(raw)
+    except AntennaError as exc:
+        raise InputError(str(exc), path) from None

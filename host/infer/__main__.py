@@ -50,6 +50,7 @@ from host.core.defaults import HEADING_MAX_AGE_S, MAX_AGE_S, NODE_WAIT_S, STALE_
 from host.core.errors import InputError
 from host.core.limits import SESSION_MAX_S, bounded_float
 from host.core.session import META_FILE, SessionError, SessionMeta
+from host.estimation.antenna import read_antenna_file
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
 from host.link.replay import ReplaySource
@@ -125,6 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "broker (docs/integration.md)")
     p.add_argument("--heading-max-age", type=positive_float, default=HEADING_MAX_AGE_S,
                    metavar="S", help="a heading older than this is not used")
+    p.add_argument("--antenna", type=Path, metavar="FILE",
+                   help="the target's heading pattern fitted by `python -m host.collect spin` "
+                        "(antenna.json), used instead of learning it as the session runs")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
     p.add_argument("--lines", action="store_true",
                    help="on a terminal too, a full line per target per tick (instead of "
@@ -260,11 +264,13 @@ def run(args: argparse.Namespace) -> int:
                 heading = open_heading_input(
                     args.heading_from, plan.source.clock, args.heading_max_age,
                     lambda: broker_from_args(args) if args.mqtt else None, args.site, _note)
+            antenna = read_antenna_file(args.antenna) if args.antenna else None
             estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
                                       only_targets=targets if plan.meta else None,
                                       track=not args.no_track, interval=args.interval,
                                       headings=[heading.source] if heading else [],
-                                      heading_max_age_s=args.heading_max_age)
+                                      heading_max_age_s=args.heading_max_age,
+                                      antenna=antenna)
             if args.out is not None and args.out.exists() and not args.force:
                 raise ValueError(f"{args.out} exists (use --force to replace it)")
             plan.source.open()
@@ -287,7 +293,9 @@ def run(args: argparse.Namespace) -> int:
               + ("; ground truth: camera.csv" if truth else ""))
         _note(f"estimates: {estimator.describe_tracking()}")
         _note(f"heading: the boards' gyros{' and ' + heading.description if heading else ''}"
-              f", used up to {args.heading_max_age:g} s old")
+              f", used up to {args.heading_max_age:g} s old; its pattern "
+              + (f"from {args.antenna} ({antenna.peak_to_peak_db():.1f} dB peak to peak)"
+                 if antenna is not None else "learned as the session runs, from flat"))
         try:
             return _loop(args, model, estimator, plan, truth, csv_file, heading)
         finally:
