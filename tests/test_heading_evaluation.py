@@ -1,0 +1,50 @@
+"""host.evaluate --heading-sim on one short simulated session: every variant scored on the
+same rows beside the constant, the direction filter's pieces, the settling measure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from host.estimation.antenna import HeadingPattern
+from host.estimation.direction import DirectionSettings, directional_kernels, shifts_needed
+from host.evaluate.__main__ import main as evaluate_main
+from host.evaluate.heading import first_turn_s, settle_time_s
+
+
+def test_heading_sim_prints_every_variant_beside_the_constant(tmp_path, capsys):
+    out = tmp_path / "h.md"
+    assert evaluate_main(["--heading-sim", "--sessions", "1", "--minutes", "2", "--quiet",
+                          "--out", str(out)]) == 0
+    table = out.read_text()
+    row = next(line for line in table.splitlines() if line.startswith("| day3-seed700"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    rows, constant = int(cells[1]), float(cells[2])
+    assert rows > 2000 and 20 < constant < 200
+    maes = [float(c.split()[0]) for c in cells[3:7]]
+    assert all(0 < m < 200 for m in maes)
+    assert "**pooled**" in table and "protocol `loso`" in table
+    assert "heading-oracle: pooled" in capsys.readouterr().out
+
+
+def test_direction_kernels_drift_the_right_way():
+    approach, recede = directional_kernels(0.5, 2.0, 30, 1e-3)
+    start = np.zeros(30)
+    start[15] = 1.0
+    assert (approach @ start) @ np.arange(30) < 15 < (recede @ start) @ np.arange(30)
+    np.testing.assert_allclose(approach.sum(axis=0), 1.0)
+    assert shifts_needed(DirectionSettings(deltas_db=(0.0, 2.0))) == [-2.0, 0.0, 2.0]
+
+
+def test_settling_is_the_time_from_which_the_fit_stays_within_2_db():
+    truth = HeadingPattern(np.array([0.0, 3.0]), np.zeros((2, 2)))  # 6 dB peak to peak
+    fits = [HeadingPattern(np.array([0.0, a]), np.zeros((2, 2))) for a in (0, 2.5, 1.5, 2.5, 3)]
+    assert settle_time_s(list(zip([0.0, 1, 2, 3, 4], fits, strict=True)), truth) == 3.0
+    t = np.arange(10.0)
+    assert first_turn_s(t, np.array([90.0] * 4 + [0.0] * 6)) == 4.0
+
+
+def test_heading_sim_needs_no_data_but_plain_evaluation_does(capsys):
+    assert evaluate_main(["--onnx", str(Path("models/lstm.onnx"))]) == 2
+    assert "--data is required" in capsys.readouterr().err
