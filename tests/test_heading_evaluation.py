@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from host.estimation.antenna import HeadingPattern
 from host.estimation.direction import DirectionSettings, directional_kernels, shifts_needed
@@ -48,3 +49,20 @@ def test_settling_is_the_time_from_which_the_fit_stays_within_2_db():
 def test_heading_sim_needs_no_data_but_plain_evaluation_does(capsys):
     assert evaluate_main(["--onnx", str(Path("models/lstm.onnx"))]) == 2
     assert "--data is required" in capsys.readouterr().err
+
+
+def test_direction_on_a_recording_scores_plain_as_sim_to_real_does(tmp_path):
+    from host.evaluate.heading import direction_on_recording
+    from host.evaluate.sim_to_real import evaluate_onnx
+    from host.learning.dataset import load_sessions
+    from host.runtime.onnx_model import load_model
+
+    demo = Path(__file__).resolve().parents[1] / "host" / "data" / "demo"
+    onnx = Path(__file__).resolve().parents[1] / "models" / "lstm.onnx"
+    scores = direction_on_recording(load_model(onnx, threads=1),
+                                    load_sessions(demo)[0].ticks)
+    reference = evaluate_onnx(onnx, demo, n_boot=10)[0]
+    assert scores["plain"].mae_cm == pytest.approx(
+        reference["mae_cm"]["value"], abs=1e-6)
+    assert len(scores["direction"].abs_err_m) == reference["n_rows"]
+    assert 0 < scores["direction"].mae_cm < scores["direction"].constant_mae_cm

@@ -89,6 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heading-sim", action="store_true",
                    help="score heading-aware and direction-aware tracking of --onnx (default "
                         "models/lstm.onnx) on fresh simulated sessions instead")
+    p.add_argument("--direction", action="store_true",
+                   help="with --onnx: the direction-aware filter beside the plain one on "
+                        "--data's recordings (report only)")
     p.add_argument("--sessions", type=positive_int, default=5,
                    help="--heading-sim: how many sessions")
     p.add_argument("--minutes", type=positive_float, default=30.0,
@@ -156,6 +159,24 @@ def _evaluate_onnx(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate_direction(args: argparse.Namespace) -> int:
+    from host.evaluate.heading import direction_on_recording, recordings_markdown
+    from host.runtime.onnx_model import load_model
+
+    if not args.onnx.is_file():
+        raise InputError("no such model file", args.onnx)
+    model = load_model(args.onnx, threads=1)
+    results = [(s.name, direction_on_recording(model, s.ticks, args.kernel))
+               for s in load_sessions(args.data)]
+    report = (f"## {args.onnx} on {args.data}: the direction-aware filter beside the plain "
+              "one (protocol `sim-to-real`, each recorded row scored once; the constant is "
+              "the model's training mean)\n\n" + recordings_markdown(results))
+    if args.out:
+        args.out.write_text(report + "\n")
+    print(report)
+    return 0
+
+
 def _evaluate_heading(args: argparse.Namespace) -> int:
     from host.evaluate.heading import heading_markdown, run_heading_evaluation
     from host.runtime.onnx_model import load_model
@@ -188,6 +209,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         return _evaluate_heading(args)
     if args.data is None:
         raise InputError("--data is required (unless --heading-sim)")
+    if args.onnx is not None and args.direction:
+        return _evaluate_direction(args)
     if args.onnx is not None:
         return _evaluate_onnx(args)
     iterations = _parse_iterations(args.model_iterations)

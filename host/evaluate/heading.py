@@ -30,6 +30,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from host.core.session import TickTable
 from host.estimation.antenna import (
     DEFAULT_ORDER,
     SETTLED_P2P_DB,
@@ -154,15 +155,25 @@ def score_replay(model: DistanceModel, session: HeadingSession, target_rssi: np.
                         (lo <= truth) & (truth <= hi))
 
 
-def score_direction(model: DistanceModel, session: HeadingSession,
-                    direction: DirectionSettings | None = None,
-                    kernel: int = DEFAULT_KERNEL) -> VariantScore:
-    """The direction-aware filter (no heading) over the session, the network run once
-    per shift of the target's centred RSSI it needs."""
+@dataclass(frozen=True)
+class TickEstimates:
+    """The direction-aware filter's statement at every tick with a complete window."""
+
+    row: np.ndarray  # the recording's row in force
+    distance_m: np.ndarray
+    lo_m: np.ndarray
+    hi_m: np.ndarray
+    delta_db: float  # the learned half-offset at the end
+
+
+def direction_estimates(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
+                        node_ids: tuple[int, ...],
+                        direction: DirectionSettings | None = None) -> TickEstimates:
+    """The direction-aware filter (no heading) over a recording held at the model's tick,
+    the network run once per shift of the target's centred RSSI it needs."""
     meta = model.meta
-    table = session.sim.ticks
     d = direction or DirectionSettings()
-    ticks, rows, held = held_input(meta, table.t_s, table.rssi_dbm, table.node_ids)
+    ticks, rows, held = held_input(meta, t_s, rssi_dbm, node_ids)
     evidence = {}
     windows = None
     for shift in shifts_needed(d):
@@ -178,14 +189,59 @@ def score_direction(model: DistanceModel, session: HeadingSession,
                              edges, settings, d)
     stated = stated_summary(track.posterior, edges, settings)
     latest = in_force(fresh, np.arange(len(windows.row)))
-    truth = median_filter(table.distance_m, kernel)[windows.row]
-    estimate, lo, hi = (np.asarray(a)[latest] for a in (stated.distance_m, stated.lo_m,
-                                                         stated.hi_m))
-    ok = np.isfinite(truth) & np.isfinite(estimate)
-    constant = float(meta.constant_prediction_m or np.nan)
-    return VariantScore(np.abs(estimate[ok] - truth[ok]), np.abs(constant - truth[ok]),
-                        (lo[ok] <= truth[ok]) & (truth[ok] <= hi[ok]),
-                        {"delta_db": float(track.delta_db[-1])})
+    return TickEstimates(windows.row, *(np.asarray(a)[latest] for a in (
+        stated.distance_m, stated.lo_m, stated.hi_m)), float(track.delta_db[-1]))
+
+
+def score_direction(model: DistanceModel, session: HeadingSession,
+                    direction: DirectionSettings | None = None,
+                    kernel: int = DEFAULT_KERNEL) -> VariantScore:
+    """The direction-aware filter over a simulated session, scored at every tick."""
+    table = session.sim.ticks
+    est = direction_estimates(model, table.t_s, table.rssi_dbm, table.node_ids, direction)
+    truth = median_filter(table.distance_m, kernel)[est.row]
+    ok = np.isfinite(truth) & np.isfinite(est.distance_m)
+    constant = float(model.meta.constant_prediction_m or np.nan)
+    return VariantScore(np.abs(est.distance_m[ok] - truth[ok]), np.abs(constant - truth[ok]),
+                        (est.lo_m[ok] <= truth[ok]) & (truth[ok] <= est.hi_m[ok]),
+                        {"delta_db": est.delta_db})
+
+
+def direction_on_recording(model: DistanceModel, table: TickTable,
+                           kernel: int = DEFAULT_KERNEL) -> dict[str, VariantScore]:
+    """Plain and direction-aware filters on a recording, each recorded row scored once, by
+    the estimate of the last tick it was in force (as host.evaluate --onnx scores)."""
+    plain = replay_held(model, table.t_s, table.rssi_dbm, table.node_ids)
+    aware = direction_estimates(model, table.t_s, table.rssi_dbm, table.node_ids)
+    truth_all = median_filter(table.distance_m, kernel)
+    constant = float(model.meta.constant_prediction_m or np.nan)
+    out = {}
+    for name, row, distance, lo, hi in (("plain", plain.row, plain.distance_m, plain.lo_m,
+                                         plain.hi_m),
+                                        ("direction", aware.row, aware.distance_m, aware.lo_m,
+                                         aware.hi_m)):
+        last = np.flatnonzero(np.append(np.diff(row) != 0, True))
+        truth = truth_all[row[last]]
+        est, lo_, hi_ = distance[last], lo[last], hi[last]
+        ok = np.isfinite(truth) & np.isfinite(est)
+        out[name] = VariantScore(np.abs(est[ok] - truth[ok]), np.abs(constant - truth[ok]),
+                                 (lo_[ok] <= truth[ok]) & (truth[ok] <= hi_[ok]),
+                                 {"delta_db": aware.delta_db})
+    return out
+
+
+def recordings_markdown(results: Sequence[tuple[str, dict[str, VariantScore]]]) -> str:
+    lines = ["| session | rows | constant MAE cm | plain MAE cm (× constant, coverage %) | "
+             "direction-aware MAE cm (× constant, coverage %) | learned half-offset dB |",
+             "|" + "---|" * 6]
+    for name, scores in results:
+        p, d = scores["plain"], scores["direction"]
+        lines.append(f"| {name} | {len(p.abs_err_m)} | {p.constant_mae_cm:.1f} | "
+                     f"{p.mae_cm:.1f} ({p.mae_cm / p.constant_mae_cm:.2f}, "
+                     f"{100 * p.covered.mean():.0f}) | {d.mae_cm:.1f} "
+                     f"({d.mae_cm / d.constant_mae_cm:.2f}, {100 * d.covered.mean():.0f}) | "
+                     f"{d.extra['delta_db']:+.2f} |")
+    return "\n".join(lines)
 
 
 def true_pattern(session: HeadingSession, order: int = DEFAULT_ORDER) -> HeadingPattern:
