@@ -92,6 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--direction", action="store_true",
                    help="with --onnx: the direction-aware filter beside the plain one on "
                         "--data's recordings (report only)")
+    p.add_argument("--boards", type=positive_int, nargs="+", metavar="K",
+                   help="--heading-sim: instead, how much a target of K boards facing "
+                        "different ways shrinks the heading term (e.g. --boards 1 2 4)")
     p.add_argument("--sessions", type=positive_int, default=5,
                    help="--heading-sim: how many sessions")
     p.add_argument("--minutes", type=positive_float, default=30.0,
@@ -177,11 +180,34 @@ def _evaluate_direction(args: argparse.Namespace) -> int:
     return 0
 
 
+def _boards(args: argparse.Namespace, scenario: Any) -> int:
+    from host.evaluate.heading import (
+        EVAL_DAYS,
+        EVAL_SEED_BASE,
+        boards_markdown,
+        boards_study,
+        make_session,
+    )
+
+    sessions = [make_session(scenario, EVAL_DAYS[k % len(EVAL_DAYS)], EVAL_SEED_BASE + k,
+                             args.minutes) for k in range(args.sessions)]
+    report = (f"## The heading term of a target of several boards facing different ways, "
+              f"fused (the mean of their RSSI), over {args.sessions} simulated sessions of "
+              f"{args.minutes:g} min, 200 antenna draws each\n\n"
+              + boards_markdown(boards_study(scenario, sessions, args.boards)))
+    if args.out:
+        args.out.write_text(report + "\n")
+    print(report)
+    return 0
+
+
 def _evaluate_heading(args: argparse.Namespace) -> int:
     from host.evaluate.heading import heading_markdown, run_heading_evaluation
     from host.runtime.onnx_model import load_model
     from host.sim.scenario import load_scenario
 
+    if args.boards:
+        return _boards(args, load_scenario(None))
     onnx = args.onnx or DEFAULT_ONNX
     if not onnx.is_file():
         raise InputError("no such model file", onnx)

@@ -379,3 +379,54 @@ def heading_markdown(reports: Sequence[SessionReport], variants: Sequence[str] =
                      f"below the constant on {below_const} of {len(reports)} sessions, below "
                      f"plain on {below_plain}.")
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class BoardsStudy:
+    """The heading term of a target made of `boards` boards on one robot, fused."""
+
+    boards: int
+    std_db: float  # mean over draws of the fused heading term's std over the session
+    p2p_db: float  # mean over draws of its peak to peak (1st to 99th percentile)
+    ratio: float  # std against one board's
+
+
+def boards_study(scenario: Scenario, sessions: Sequence[HeadingSession],
+                 board_counts: Sequence[int] = (1, 2, 4), draws: int = 200,
+                 seed: int = 0) -> list[BoardsStudy]:
+    """How much fusing boards that face different ways shrinks the heading term: each
+    board its own antenna (drawn as the simulator draws one) mounted 360°/k apart from
+    the next, the whole set at a random mount; the target's RSSI the mean of the
+    boards' (dB). Over the sessions' own headings and bearings."""
+    r = scenario.radio
+    rng = np.random.default_rng(seed)
+    angles = []
+    for s in sessions:
+        xy = s.sim.truth_xy[s.sim.meta.extra["truth_target"]]
+        bearing = np.arctan2(scenario.wap[1] - xy[:, 1], scenario.wap[0] - xy[:, 0])
+        angles.append((np.radians(s.heading_deg) - bearing)[::20])  # 1 s apart
+    out = []
+    one = None
+    for k in board_counts:
+        stds, p2ps = [], []
+        for _ in range(draws):
+            a = angles[int(rng.integers(len(angles)))]
+            mount = rng.uniform(0, 2 * np.pi)
+            term = np.zeros(len(a))
+            for b in range(k):
+                antenna = draw_antenna(r.target_antenna_ripple_db, rng)
+                term += antenna.gain_db(a - mount - 2 * np.pi * b / k) / k
+            stds.append(float(np.std(term)))
+            p2ps.append(float(np.percentile(term, 99) - np.percentile(term, 1)))
+        std = float(np.mean(stds))
+        one = std if one is None else one
+        out.append(BoardsStudy(k, std, float(np.mean(p2ps)), std / one))
+    return out
+
+
+def boards_markdown(rows: Sequence[BoardsStudy]) -> str:
+    lines = ["| boards on the robot | heading term std dB | peak to peak dB (1st-99th "
+             "percentile) | std against one board |", "|---|---|---|---|"]
+    for b in rows:
+        lines.append(f"| {b.boards} | {b.std_db:.2f} | {b.p2p_db:.1f} | {b.ratio:.2f} |")
+    return "\n".join(lines)

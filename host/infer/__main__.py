@@ -51,6 +51,7 @@ from host.core.errors import InputError
 from host.core.limits import SESSION_MAX_S, bounded_float
 from host.core.session import META_FILE, SessionError, SessionMeta
 from host.estimation.antenna import read_antenna_file
+from host.estimation.boards import parse_target_groups
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
 from host.link.replay import ReplaySource
@@ -126,6 +127,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "broker (docs/integration.md)")
     p.add_argument("--heading-max-age", type=positive_float, default=HEADING_MAX_AGE_S,
                    metavar="S", help="a heading older than this is not used")
+    p.add_argument("--target-group", action="append", default=[], metavar="ID,ID[,...]",
+                   help="boards on one robot fused as one target named by the first id "
+                        "(repeat for several robots; a recording's session.json may carry "
+                        "them as \"extra\": {\"target_groups\": [[0, 5]]})")
     p.add_argument("--antenna", type=Path, metavar="FILE",
                    help="the target's heading pattern fitted by `python -m host.collect spin` "
                         "(antenna.json), used instead of learning it as the session runs")
@@ -233,6 +238,22 @@ def _check_layout(model: DistanceModel, meta: SessionMeta | None,
     return list(meta.target_ids)
 
 
+def _target_groups(args: argparse.Namespace, meta: SessionMeta | None) -> list[tuple[int, ...]]:
+    """--target-group's groups, else the recording's (session.json extra.target_groups)."""
+    if args.target_group:
+        raw = []
+        for item in args.target_group:
+            try:
+                raw.append([int(v) for v in item.split(",")])
+            except ValueError:
+                raise InputError(f"--target-group expects comma-separated node ids, got "
+                                 f"{item!r}") from None
+        return parse_target_groups(raw, "--target-group")
+    if meta is not None and "target_groups" in meta.extra:
+        return parse_target_groups(meta.extra["target_groups"], "session.json target_groups")
+    return []
+
+
 def _check_stream(model: DistanceModel, source: ReplaySource, targets: list[int]) -> None:
     """A recording must supply every reference the model needs and one of its targets
     with at least one valid reading, or no estimate could ever be made."""
@@ -265,12 +286,15 @@ def run(args: argparse.Namespace) -> int:
                     args.heading_from, plan.source.clock, args.heading_max_age,
                     lambda: broker_from_args(args) if args.mqtt else None, args.site, _note)
             antenna = read_antenna_file(args.antenna) if args.antenna else None
+            groups = _target_groups(args, plan.meta)
+            merged = {n for g in groups for n in g[1:]}
+            targets = [t for t in targets if t not in merged]
             estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
                                       only_targets=targets if plan.meta else None,
                                       track=not args.no_track, interval=args.interval,
                                       headings=[heading.source] if heading else [],
                                       heading_max_age_s=args.heading_max_age,
-                                      antenna=antenna)
+                                      antenna=antenna, target_groups=groups)
             if args.out is not None and args.out.exists() and not args.force:
                 raise ValueError(f"{args.out} exists (use --force to replace it)")
             plan.source.open()

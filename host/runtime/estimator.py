@@ -36,6 +36,8 @@ the network reads is its reading minus the pattern g(heading)
 (host.estimation.heading_term): learned label-free from a flat start as the session
 runs, or fixed from a fitted file (`antenna`). Each result's `pattern` says, per
 target, how settled it is.
+Boards grouped as one target (`target_groups`, the first id naming it) are fused into
+that target's reading as they arrive (host.estimation.boards).
 The filter takes a target's evidence only at ticks that bring a new reading of it: a
 tick that holds the same reading again (a coordinator or a recording slower than the
 tick) repeats evidence the filter already has, and counting it again would make the
@@ -53,6 +55,7 @@ import numpy as np
 from host.core.defaults import HEADING_MAX_AGE_S, INTERVAL, MAX_AGE_S, STALE_AFTER_S
 from host.core.roles import ROLE_TARGET
 from host.estimation.antenna import HeadingPattern
+from host.estimation.boards import BoardGroups
 from host.estimation.heading_term import HeadingTerm, PatternState
 from host.estimation.model_input import zero_columns
 from host.estimation.tracker import BinTracker, TrackEstimate, TrackSettings
@@ -115,7 +118,8 @@ class LiveEstimator:
                  only_targets: Sequence[int] | None = None, track: bool = True,
                  interval: float | None = None, headings: Sequence[HeadingSource] = (),
                  heading_max_age_s: float = HEADING_MAX_AGE_S,
-                 antenna: HeadingPattern | None = None) -> None:
+                 antenna: HeadingPattern | None = None,
+                 target_groups: Sequence[Sequence[int]] = ()) -> None:
         if not 0 < stale_after_s <= max_age_s:
             raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
                              f"({max_age_s})")
@@ -157,6 +161,8 @@ class LiveEstimator:
         # Per target, from its first heading: the pattern removed from its readings.
         self.antenna = antenna
         self._terms: dict[int, HeadingTerm] = {}
+        # Boards on one robot fused as one target (host.estimation.boards).
+        self.boards = BoardGroups(target_groups, max_age_s) if target_groups else None
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
@@ -167,6 +173,9 @@ class LiveEstimator:
         if not (math.isfinite(rssi_dbm) and RSSI_MIN_DBM <= rssi_dbm <= RSSI_MAX_DBM):
             self.rejected_readings += 1
             return
+        if self.boards is not None and self.boards.target_of(node_id) is not None:
+            node_id, rssi_dbm = self.boards.fuse(t_s, node_id, rssi_dbm)
+            is_target = True
         if is_target and node_id not in self._known_targets:
             if self.only_targets is not None and node_id not in self.only_targets:
                 self.ignored_targets += 1
