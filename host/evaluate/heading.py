@@ -173,13 +173,13 @@ def direction_estimates(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndar
     the network run once per shift of the target's centred RSSI it needs."""
     meta = model.meta
     d = direction or DirectionSettings()
-    ticks, rows, held = held_input(meta, t_s, rssi_dbm, node_ids)
+    inp = held_input(meta, t_s, rssi_dbm, node_ids)
     evidence = {}
     windows = None
     for shift in shifts_needed(d):
-        moved = held.copy()
+        moved = inp.held.copy()
         moved[:, meta.target_column] += np.float32(shift)
-        windows = window_probabilities(model, ticks, rows, moved)
+        windows = window_probabilities(model, replace(inp, held=moved))
         evidence[shift] = windows.probabilities
     assert windows is not None
     fresh = np.flatnonzero(np.append(True, np.diff(windows.row) != 0))
