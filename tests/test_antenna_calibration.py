@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from host.collect.__main__ import main as collect_main
-from host.core.session import load_session, write_ticks
+from host.core.session import CameraSample, load_session, write_camera, write_ticks
 from host.estimation.antenna import HeadingPattern, read_antenna_file
 from host.infer.__main__ import main as infer_main
 
@@ -60,6 +60,19 @@ def test_a_heading_file_gives_the_heading(tmp_path):
     assert collect_main(["fit-antenna", str(session), "--spin", "--heading-from",
                          str(headings), "--out", str(out)]) == 0
     assert abs(read_antenna_file(out).peak_to_peak_db() - PATTERN.peak_to_peak_db()) < 0.5
+
+
+def test_the_cameras_marker_gives_the_heading(tmp_path, capsys):
+    session = _spin_session(tmp_path, turns=2.5)
+    t = load_session(session).ticks.t_s
+    turned = 360.0 * 2.5 * (t - t[0]) / (t[-1] - t[0])
+    write_camera(session / "camera.csv", [
+        CameraSample(float(x), 0.5, 0.2, 1.0, float(h % 360.0), 7, "marker")
+        for x, h in zip(t[::4], turned[::4], strict=True)])
+    assert collect_main(["fit-antenna", str(session), "--spin"]) == 0
+    assert "heading from the camera's marker" in capsys.readouterr().out
+    pattern = read_antenna_file(session / "antenna.json")
+    assert abs(pattern.peak_to_peak_db() - PATTERN.peak_to_peak_db()) < 0.5
 
 
 def test_too_little_turning_is_refused_in_one_line(tmp_path, capsys):

@@ -7,9 +7,12 @@ in place the distance does not change, so the RSSI is the level plus g plus nois
 with the camera's distance, the path-loss law fitted beside the pattern.
 
 The heading comes, in this order, from a JSON-lines heading file (host.link.heading_input's
-format: a robot's odometry, a gyro's log), else, for a spin, from the assumption that
-the robot turned at a steady rate through `turns` full turns over the stretch (said
-so in the file and the printout). The pattern is written to DIR/antenna.json;
+format: a robot's odometry, a gyro's log), else from the camera's ArUco marker
+(camera.csv's heading_deg where heading_source is "marker": the direction of motion
+says nothing in a spin, and only the front when driving forwards, so it is not used),
+else, for a spin, from the assumption that the robot turned at a steady rate through
+`turns` full turns over the stretch (said so in the file and the printout). The
+pattern is written to DIR/antenna.json;
 `host.infer --antenna DIR/antenna.json` uses it.
 """
 
@@ -21,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from host.core.errors import InputError
-from host.core.session import Session, load_session
+from host.core.session import CAMERA_FILE, Session, load_session, read_camera
 from host.estimation.antenna import (
     ANTENNA_FILE,
     DEFAULT_DECORRELATION_S,
@@ -32,6 +35,7 @@ from host.estimation.antenna import (
     write_antenna_file,
 )
 from host.link.heading_input import read_heading_file
+from host.link.ticks import interpolate_heading
 
 # Less of the circle than this and the pattern is mostly guessed.
 MIN_SPAN_DEG = 300.0
@@ -85,9 +89,15 @@ def _headings(session: Session, target: int, t: np.ndarray, heading_file: Path |
             [records[i].heading_deg for i in order]))))
         heading = np.interp(t, rt, unwrapped, left=np.nan, right=np.nan)
         return heading, f"{heading_file}"
+    camera = Path(session.path) / CAMERA_FILE
+    if camera.exists():
+        marked = [c for c in read_camera(camera) if c.heading_source == "marker"]
+        if len(marked) >= 10:
+            heading, _ = interpolate_heading(marked, t)
+            return heading, "the camera's marker"
     if turns is None:
-        raise InputError("no heading: give a --heading-from FILE (or, for a spin, --turns)",
-                         session.path)
+        raise InputError("no heading: give a --heading-from FILE, record with the camera's "
+                         "marker, or (for a spin) --turns", session.path)
     return 360.0 * turns * (t - t[0]) / max(t[-1] - t[0], 1e-9), HEADING_STEADY
 
 
