@@ -117,6 +117,13 @@ def add_heading_arguments(p: argparse.ArgumentParser) -> None:
                         "(docs/integration.md)")
     p.add_argument("--heading-max-age", type=positive_float, default=HEADING_MAX_AGE_S,
                    metavar="S", help="a heading older than this is not used")
+    p.add_argument("--antenna", type=Path, metavar="FILE",
+                   help="the target's heading pattern fitted by `python -m host.collect spin` "
+                        "(antenna.json), used instead of learning it as the session runs")
+    p.add_argument("--target-group", action="append", default=[], metavar="ID,ID[,...]",
+                   help="boards on one robot fused as one target named by the first id "
+                        "(repeat for several robots; a recording's session.json may carry "
+                        "them as \"extra\": {\"target_groups\": [[0, 5]]})")
 
 
 def add_output_arguments(p: argparse.ArgumentParser) -> None:
