@@ -5,8 +5,9 @@ A ceiling camera looks down on the arena. Each robot carries an ArUco marker
 the fallback, a red circular patch (position only):
 
 0. The marker: searched in a window around the robot's last trusted place (the
-   whole frame until there is one), mapped corner by corner through the
-   homography; position and heading from the marker, `heading_source` "marker".
+   whole frame until there is one; while the patch is followed, once a second),
+   mapped corner by corner through the homography; position and heading from
+   the marker, `heading_source` "marker".
    A marker of another id than the one followed, or of another size, is ignored.
 1. Without a marker, the red patch: detected in a 4x downscaled copy (cheap):
    red in HSV is two hue ranges (it wraps around 0/180), a morphological opening
@@ -165,6 +166,9 @@ class TrackerConfig:
     marker_id: int | None = None
     markers: bool = True
     marker_side_m: float = MARKER_SIDE_M
+    # While the robot is followed by its red patch, the marker is looked for at most this
+    # often (the search would double the patch's cost per frame).
+    marker_retry_s: float = 1.0
     # The patch's heading from motion: the direction from the trusted position at
     # least `motion_min_m` back along the track, no older than `motion_window_s`.
     motion_min_m: float = 0.03
@@ -326,6 +330,8 @@ class CameraTracker:
         self._last: tuple[float, float, float] | None = None  # t, x, y of last trusted
         self._last_px: tuple[float, float] | None = None
         self._recent: list[tuple[float, float, float]] = []  # trusted (t, x, y), last second
+        self._on_patch = False  # the last trusted fix came from the red patch
+        self._marker_tried = -math.inf  # when the marker was last searched for
 
     def track(self, t_s: float, frame: np.ndarray) -> tuple[CameraSample, Detection | None]:
         self.stats.frames += 1
@@ -350,8 +356,9 @@ class CameraTracker:
         """Markers of the followed id (any id without one), in the window the robot can
         have reached since its last trusted place (the whole frame before one)."""
         cfg = self.config
-        if not cfg.markers:
+        if not cfg.markers or (self._on_patch and t_s - self._marker_tried < cfg.marker_retry_s):
             return []
+        self._marker_tried = t_s
         h, w = frame.shape[:2]
         u0, v0, u1, v1 = 0, 0, w, h
         if self._last is not None and self._last_px is not None:
@@ -378,6 +385,7 @@ class CameraTracker:
         return det
 
     def _remember(self, t_s: float, det: Detection) -> None:
+        self._on_patch = det.marker_id is None
         self._last = (t_s, det.x_m, det.y_m)
         self._last_px = (det.u_px, det.v_px)
         self._recent.append(self._last)
