@@ -4,8 +4,10 @@ showing two host.infer processes (two sites) through one real Mosquitto."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
+import shutil
 import socket
 import subprocess
 import sys
@@ -18,6 +20,7 @@ from live_helpers import (
     CHROMIUM,
     MOSQUITTO,
     PAGE_TARGETS_JS,
+    ROOT,
     Broker,
     Browser,
     Tool,
@@ -25,6 +28,8 @@ from live_helpers import (
 )
 from test_export import stream_chunks, tiny_model
 from test_infer import _feed, _new_pty
+
+from host.core.session import CameraSample, read_camera, write_camera
 
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed")
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None, reason="mosquitto not installed")
@@ -99,6 +104,51 @@ def test_dashboard_lists_both_sites_with_live_distances(tmp_path: Path, browser:
         dashboard.interrupt()
         broker.stop()
     assert "messages from 2 sites" in dashboard.stderr
+
+
+def _demo_with_marker_heading(directory: Path) -> Path:
+    """The bundled demo recording, its camera.csv rewritten as a marker camera would have
+    written it: each row's heading the direction the robot drove in (marker 7)."""
+    demo = ROOT / "host/data/demo"
+    directory.mkdir()
+    for name in ("raw.bin", "session.json"):
+        shutil.copyfile(demo / name, directory / name)
+    track = read_camera(demo / "camera.csv")
+    rows = []
+    for k, s in enumerate(track):
+        ahead = track[min(k + 5, len(track) - 1)]
+        heading = math.degrees(math.atan2(ahead.y_m - s.y_m, ahead.x_m - s.x_m))
+        seen = s.quality > 0 and ahead.quality > 0 and math.isfinite(heading)
+        rows.append(CameraSample(s.t_s, s.x_m, s.y_m, s.quality,
+                                 heading if seen else math.nan, 7 if seen else None,
+                                 "marker" if seen else "none"))
+    write_camera(directory / "camera.csv", rows)
+    return directory
+
+
+@needs_chromium
+def test_web_view_draws_the_cameras_heading_arrow(tmp_path: Path, browser: Browser) -> None:
+    """A replay whose camera.csv has the marker's heading: the state carries it and the
+    page draws the arrow on the camera's cross with that heading."""
+    session = _demo_with_marker_heading(tmp_path / "demo")
+    infer = Tool("host.infer", "--quiet", "--web", "0", "--site", "lab", "--replay",
+                 str(session), "--speed", "2")
+    try:
+        url = infer.web_url()
+        browser.open(url)
+        wait_for(lambda: browser.eval("typeof drawHeading === 'function'"), 30, "the page")
+        browser.eval("window.arrows = []; const drawn = drawHeading; "
+                     "window.drawHeading = (ctx, px, py, t, c) => "
+                     "{ window.arrows.push([t.heading_deg, t.heading_source]); "
+                     "drawn(ctx, px, py, t, c); }")
+        arrows = wait_for(lambda: browser.eval("window.arrows.length > 3 && window.arrows"),
+                          60, "the heading arrow drawn")
+        assert all(0 <= deg < 360 and source == "marker" for deg, source in arrows)
+        with urllib.request.urlopen(url + "state.json", timeout=10) as r:
+            truth = json.load(r)["sites"]["lab"]["targets"]["0"]["truth"]
+        assert truth["heading_source"] == "marker" and 0 <= truth["heading_deg"] < 360
+    finally:
+        infer.interrupt()
 
 
 def test_web_port_in_use_is_one_line_and_exit_2() -> None:
