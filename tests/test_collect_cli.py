@@ -27,6 +27,7 @@ from host.core.sankhe2019 import WAP
 from host.core.session import load_session, read_camera, read_meta
 from host.link.protocol import Reading, encode_frame
 from host.link.rawlog import KIND_SERIAL, RawLogWriter, encode_record, read_raw_log
+from host.runtime.truth import CameraTruth
 from host.sim.camera_render import project
 
 pytestmark = pytest.mark.slow  # host.collect in subprocesses on real ptys
@@ -110,13 +111,22 @@ def test_calibrate_as_the_readme_says_needs_no_camera_with_points(tmp_path):
     """README step 2 (`calibrate --camera 0 --points ...`) on a machine without that
     camera writes cal.json, which README step 3 reads (`--calibration cal.json`)."""
     points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    marker = subprocess.run([sys.executable, "-m", "host.collect", "marker", "7"],
+                            cwd=tmp_path, capture_output=True, text=True, env=env)
+    assert marker.returncode == 0 and "200 mm across" in marker.stdout, marker.stderr
+    printed = cv2.imread(str(tmp_path / "marker_7.png"), cv2.IMREAD_GRAYSCALE)
+    corners, ids, _ = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(
+        cv2.aruco.DICT_4X4_50)).detectMarkers(printed)
+    assert printed.shape == (800, 800) and ids is not None and ids.ravel().tolist() == [7]
     run = subprocess.run([sys.executable, "-m", "host.collect", "calibrate", "--camera",
-                          str(tmp_path / "no-such-camera.avi"), "--points", *points],
-                         cwd=tmp_path, capture_output=True, text=True,
-                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+                          str(tmp_path / "no-such-camera.avi"), "--points", *points,
+                          "--marker", "0=7"],
+                         cwd=tmp_path, capture_output=True, text=True, env=env)
     assert run.returncode == 0, run.stderr
     assert run.stdout.startswith("wrote cal.json")
     assert "note: no preview" in run.stderr
+    assert json.loads((tmp_path / "cal.json").read_text())["markers"] == {"0": 7}
     saved = json.loads((tmp_path / "cal.json").read_text())["calibration"]
     assert saved["pixel_points"][0] == pytest.approx([float(p) for p in points[0].split(",")])
     assert not (tmp_path / "cal.png").exists()
@@ -155,6 +165,10 @@ def test_record_with_camera_video_gives_distance_on_ticks(tmp_path):
     errors = [math.hypot(s.x_m - x, s.y_m - y) for s, (x, y) in zip(camera, positions,
                                                                     strict=True)]
     assert max(errors) < 0.01
+    # The red patch alone: heading from the motion, flagged so (driving along +x).
+    assert all(s.marker_id is None for s in camera) and camera[0].heading_source == "none"
+    assert {s.heading_source for s in camera[2:]} == {"motion"}
+    assert all(abs((s.heading_deg + 180) % 360 - 180) < 5 for s in camera[2:])
     meta = read_meta(out)
     assert meta.camera["calibration"]["pixel_points"][0] == pytest.approx(
         [float(v) for v in points[0].split(",")])
@@ -165,10 +179,98 @@ def test_record_with_camera_video_gives_distance_on_ticks(tmp_path):
     assert np.allclose(ticks.distance_m[have], expected, atol=2e-4)  # CSV keeps 0.1 mm
 
 
+def _record_pty(tmp_path: Path, out: Path, *flags: str, seconds: float = 2.6
+                ) -> subprocess.Popen:
+    device = PtyDevice(tmp_path / f"ttyUSB-{out.name}")
+    try:
+        proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet", *flags)
+        wait_for_port_open(device, proc)
+        Player(device, coordinator_stream(seconds).chunks, speed=1.0).run()
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    finally:
+        device.close()
+    return proc
+
+
+def test_marker_heading_round_trips_through_record_rebuild_and_replay(tmp_path):
+    """A marker robot on video: camera.csv gets its heading (arena frame, through MJPEG);
+    rebuild keeps it, dump sums it up, a replay of raw.bin carries the same camera.csv,
+    and the live truth reads it back."""
+    video = tmp_path / "ceiling.avi"
+    positions = lawnmower(40)
+    headings = np.linspace(10.0, 350.0, len(positions))  # all the way round
+    write_video(video, positions, headings=headings, marker_id=7)
+    calibration = tmp_path / "calibration.json"
+    points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    made = cli("calibrate", "--points", *points, "--out", str(calibration), "--marker", "0=7")
+    assert made.returncode == 0, made.stderr
+    assert json.loads(calibration.read_text())["markers"] == {"0": 7}
+    out = tmp_path / "session"
+    proc = _record_pty(tmp_path, out, "--camera", str(video), "--calibration",
+                       str(calibration))
+    assert proc.returncode == 0
+    camera = read_camera(out / "camera.csv")
+    assert len(camera) == 40 and all(s.heading_source == "marker" and s.marker_id == 7
+                                     for s in camera)
+    error = (np.array([s.heading_deg for s in camera]) - headings + 180.0) % 360.0 - 180.0
+    assert float(np.sqrt(np.mean(error ** 2))) < 3.0
+    assert read_meta(out).camera["marker"]["followed"] == 7
+
+    recorded = (out / "camera.csv").read_bytes()
+    rebuilt = cli("rebuild", str(out))
+    assert rebuilt.returncode == 0 and "40 camera fixes (40 with a heading)" in rebuilt.stdout
+    assert (out / "camera.csv").read_bytes() == recorded
+    info = json.loads(cli("dump", str(out), "--summary", "--json").stdout)["camera"]
+    assert info["with_heading"] == 40 and info["heading_coverage"] == 1.0
+    assert info["heading_sources"]["marker"] == 40 and info["markers"] == {"7": 40}
+    assert "heading on 40 (100.0 % of trusted)" in cli("dump", str(out), "--summary").stdout
+
+    replay = tmp_path / "replay"
+    again = cli("--port", str(out / "raw.bin"), "--out", str(replay), "--speed", "max",
+                "--quiet")
+    assert again.returncode == 0, again.stderr
+    assert (replay / "camera.csv").read_bytes() == recorded
+    meta = read_meta(replay)
+    assert meta.camera["marker"]["followed"] == 7
+    truth = CameraTruth.from_session(replay, meta, meta.tick_s)
+    t = camera[10].t_s
+    shown = truth.heading_at(round(t / meta.tick_s) * meta.tick_s)
+    assert shown is not None and shown[1] == "marker"
+    assert abs((shown[0] - camera[10].heading_deg + 180) % 360 - 180) < 15.0
+
+
 def test_camera_without_calibration_or_unreadable_is_refused(tmp_path):
     result = cli("--port", "loop://", "--out", str(tmp_path / "s"), "--camera", "7")
     assert result.returncode == 2 and "--calibration" in result.stderr
     assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--marker", "3=7"], "node 3 is not a target in the layout"),
+    (["--marker", "0=50"], "marker 50 of node 0 is not an id of DICT_4X4_50"),
+    (["--marker", "0:7"], "--marker '0:7' is not NODE=ID"),
+    (["--marker", "0=7", "--marker", "0=8"], "node 0 is given twice"),
+])
+def test_bad_marker_flags_are_one_line_errors(tmp_path, flags, message):
+    points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    run = cli("calibrate", "--points", *points, "--out", str(tmp_path / "c.json"), *flags)
+    assert run.returncode == 2 and run.stderr.count("\n") == 1 and message in run.stderr
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_a_calibration_with_a_bad_marker_map_is_refused_before_recording(tmp_path):
+    points = [f"{u:.3f},{v:.3f}" for u, v in (project(x, y) for x, y in CORNERS_M)]
+    cal = tmp_path / "c.json"
+    assert cli("calibrate", "--points", *points, "--out", str(cal)).returncode == 0
+    raw = json.loads(cal.read_text())
+    cal.write_text(json.dumps({**raw, "markers": {"0": "seven"}}))
+    video = tmp_path / "v.avi"
+    write_video(video, lawnmower(2))
+    run = cli("--port", "loop://", "--out", str(tmp_path / "s"), "--camera", str(video),
+              "--calibration", str(cal))
+    assert run.returncode == 2 and "marker 'seven' of node 0" in run.stderr
+    assert run.stderr.count("\n") == 1 and not (tmp_path / "s").exists()
 
 
 def test_record_without_port_finds_the_coordinator_and_says_which(tmp_path, monkeypatch):

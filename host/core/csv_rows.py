@@ -97,3 +97,32 @@ def check_steps(path: Path, t_s: np.ndarray) -> None:
     if not TICK_MIN_S <= step <= TICK_MAX_S:
         raise SessionError(f"t_s: the median step between rows is {step:g} s, not a tick "
                            f"({TICK_MIN_S:g}-{TICK_MAX_S:g} s)", path, 2)
+
+
+def camera_heading(path: Path, line: int, sources: tuple[str, ...], fields: list[str]
+                   ) -> tuple[float, int | None, str]:
+    """(heading_deg, marker_id, heading_source) of one row's last three fields, checked:
+    heading empty or in [0, 360), marker id empty or a non-negative integer, the source
+    one of `sources` and consistent (a heading has a source; a marker heading, a
+    marker id)."""
+    text, marker_text, source = fields
+    try:
+        heading = parse_float(text)
+    except ValueError:
+        raise SessionError(f"heading_deg {text[:40]!r} is not a number", path, line) from None
+    if not math.isnan(heading) and not 0.0 <= heading < 360.0:
+        raise SessionError(f"heading_deg {heading:g} is not within [0, 360)", path, line)
+    marker_id = None
+    if marker_text != "":
+        if not (marker_text.isascii() and marker_text.isdigit() and len(marker_text) <= 9):
+            raise SessionError(f"marker_id {marker_text[:40]!r} is not a non-negative "
+                               "integer", path, line)
+        marker_id = int(marker_text)
+    if source not in sources:
+        raise SessionError(f"heading_source {source[:40]!r} is not one of "
+                           f"{', '.join(sources)}", path, line)
+    if (source == "none") != math.isnan(heading):
+        raise SessionError(f"heading_source {source} with heading_deg {text!r}", path, line)
+    if source == "marker" and marker_id is None:
+        raise SessionError("heading_source marker without a marker_id", path, line)
+    return heading, marker_id, source

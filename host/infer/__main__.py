@@ -109,13 +109,21 @@ def add_estimate_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_heading_arguments(p: argparse.ArgumentParser) -> None:
     """A robot's heading from outside, beside its boards' gyros."""
-    p.add_argument("--heading-from", metavar="FILE|-|mqtt",
+    p.add_argument("--heading-from", metavar="FILE|-|mqtt|camera",
                    help="a robot's own heading as well as its boards' gyros: a JSON-lines "
-                        "file on the recording's clock, '-' for a live stream on stdin, or "
+                        "file on the recording's clock, '-' for a live stream on stdin, "
                         "'mqtt' for wifi-distance/<site>/<target>/heading on the --mqtt "
-                        "broker (docs/integration.md)")
+                        "broker, or 'camera' for a replayed session's camera.csv headings "
+                        "(docs/integration.md)")
     p.add_argument("--heading-max-age", type=positive_float, default=HEADING_MAX_AGE_S,
                    metavar="S", help="a heading older than this is not used")
+    p.add_argument("--antenna", type=Path, metavar="FILE",
+                   help="the target's heading pattern fitted by `python -m host.collect spin` "
+                        "(antenna.json), used instead of learning it as the session runs")
+    p.add_argument("--target-group", action="append", default=[], metavar="ID,ID[,...]",
+                   help="boards on one robot fused as one target named by the first id "
+                        "(repeat for several robots; a recording's session.json may carry "
+                        "them as \"extra\": {\"target_groups\": [[0, 5]]})")
 
 
 def add_output_arguments(p: argparse.ArgumentParser) -> None:

@@ -29,6 +29,13 @@ was stored) is tracked uncalibrated (T = 1, speed 0.5 m/s): `calibrated` says so
 The window is made as training made it, by the streaming form of the model's
 ModelInput (host.estimation.model_input: running centre, the references' level,
 zeroed references), the same code as training's and the held replay's batch form.
+With a heading in force for a target (the heading sources below), the target's RSSI
+the network reads is its reading minus the pattern g(heading)
+(host.estimation.heading_term): learned label-free from a flat start as the session
+runs, or fixed from a fitted file (`antenna`). Each result's `pattern` says, per
+target, how settled it is.
+Boards grouped as one target (`target_groups`, the first id naming it) are fused into
+that target's reading as they arrive (host.estimation.boards).
 The filter takes a target's evidence only at ticks that bring a new reading of it: a
 tick that holds the same reading again (a coordinator or a recording slower than the
 tick) repeats evidence the filter already has, and counting it again would make the
@@ -45,6 +52,9 @@ import numpy as np
 
 from host.core.defaults import HEADING_MAX_AGE_S, INTERVAL, MAX_AGE_S, STALE_AFTER_S
 from host.core.roles import ROLE_TARGET
+from host.estimation.antenna import HeadingPattern
+from host.estimation.boards import BoardGroups
+from host.estimation.heading_term import HeadingTerm, PatternState
 from host.estimation.model_input import column_order
 from host.estimation.tracker import BinTracker, TrackEstimate, TrackSettings
 from host.link.heading_input import (
@@ -91,6 +101,8 @@ class TickResult:
     heading_deg: np.ndarray | None = None
     heading_age_s: np.ndarray | None = None
     heading_source: tuple[str, ...] = ()
+    # Per row: the heading term's pattern (None: the target never had a heading).
+    pattern: tuple[PatternState | None, ...] = ()
 
     def __len__(self) -> int:
         return len(self.target_ids)
@@ -103,7 +115,9 @@ class LiveEstimator:
                  max_age_s: float = MAX_AGE_S, target_ids: Sequence[int] = (),
                  only_targets: Sequence[int] | None = None, track: bool = True,
                  interval: float | None = None, headings: Sequence[HeadingSource] = (),
-                 heading_max_age_s: float = HEADING_MAX_AGE_S) -> None:
+                 heading_max_age_s: float = HEADING_MAX_AGE_S,
+                 antenna: HeadingPattern | None = None,
+                 target_groups: Sequence[Sequence[int]] = ()) -> None:
         if not 0 < stale_after_s <= max_age_s:
             raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
                              f"({max_age_s})")
@@ -136,12 +150,18 @@ class LiveEstimator:
                                                     range(len(self.reference_ids)))
         self._window_refs = [j for j in range(model.meta.n_nodes) if j != self._target_col]
         self._heard_at = np.zeros(0)  # per target: receive time of the evidence last used
-        # Headings: the boards' gyros (HEADING frames, add_heading) and any outside source.
+        # Headings: any outside source first, the boards' gyros (HEADING frames,
+        # add_heading) when it has none within its limit.
         self.gyro_headings = HeadingStore(SOURCE_GYRO, heading_max_age_s)
-        self.headings = HeadingSources([self.gyro_headings, *headings])
+        self.headings = HeadingSources([*headings, self.gyro_headings])
         self._external_headings = bool(headings)
         self._heading_watch = HeadingWatch()
         self.heading_notes: list[str] = []  # changes of use since the last take_heading_notes
+        # Per target, from its first heading: the pattern removed from its readings.
+        self.antenna = antenna
+        self._terms: dict[int, HeadingTerm] = {}
+        # Boards on one robot fused as one target (host.estimation.boards).
+        self.boards = BoardGroups(target_groups, max_age_s) if target_groups else None
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
@@ -152,6 +172,9 @@ class LiveEstimator:
         if not (math.isfinite(rssi_dbm) and RSSI_MIN_DBM <= rssi_dbm <= RSSI_MAX_DBM):
             self.rejected_readings += 1
             return
+        if self.boards is not None and self.boards.target_of(node_id) is not None:
+            node_id, rssi_dbm = self.boards.fuse(t_s, node_id, rssi_dbm)
+            is_target = True
         if is_target and node_id not in self._known_targets:
             if self.only_targets is not None and node_id not in self.only_targets:
                 self.ignored_targets += 1
@@ -167,6 +190,25 @@ class LiveEstimator:
         """Lines saying which targets' headings started or stopped being used, and why."""
         notes, self.heading_notes = self.heading_notes, []
         return notes
+
+    def _heading_corrected(self, rssi: np.ndarray, age: np.ndarray, t_s: float,
+                           heading: np.ndarray) -> np.ndarray:
+        """The tick's samples with each target's heading term removed, where a heading is
+        in force (the term learning from each new reading first)."""
+        if not np.isfinite(heading).any():
+            return rssi
+        out = rssi.copy()
+        column = {node_id: j for j, node_id in enumerate(self.node_ids)}
+        for row, target in enumerate(self.target_ids):
+            j = column[target]
+            if not (np.isfinite(heading[row]) and np.isfinite(rssi[j])):
+                continue
+            term = self._terms.get(target)
+            if term is None:
+                term = self._terms[target] = HeadingTerm(self.antenna)
+            term.learn(round(t_s - float(age[j]), 6), float(heading[row]), float(rssi[j]))
+            out[j] = term.corrected(float(heading[row]), float(rssi[j]))
+        return out
 
     def add_targets(self, target_ids: Sequence[int]) -> None:
         """Give new targets a column; their history starts empty (no estimate until full)."""
@@ -228,7 +270,9 @@ class LiveEstimator:
 
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
-        sample, level = self.model_input.step(t_s, rssi)
+        heading, heading_age, heading_source = self._headings_at(t_s)
+        sample, level = self.model_input.step(t_s, self._heading_corrected(rssi, age, t_s,
+                                                                        heading))
         self._rssi_hist[self._pos] = sample
         self._age_hist[self._pos] = age
         self._pos = (self._pos + 1) % self.window
@@ -253,7 +297,6 @@ class LiveEstimator:
             reasons[row] = self._reason(row, x[row], ages[row], now_age[row],
                                         bool(unheard[row]), bool(too_old[row]))
 
-        heading, heading_age, heading_source = self._headings_at(t_s)
         distance = np.full(k, np.nan, dtype=np.float32)
         confidence = np.full(k, np.nan, dtype=np.float32)
         chosen = np.full(k, -1, dtype=np.int64)
@@ -282,7 +325,7 @@ class LiveEstimator:
                           raw_distance_m=raw, interval_lo_m=lo, interval_hi_m=hi,
                           probabilities=probabilities, rssi_dbm=self._latest(rssi),
                           heading_deg=heading, heading_age_s=heading_age,
-                          heading_source=heading_source)
+                          heading_source=heading_source, pattern=self._patterns())
 
     def _headings_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
         """Every target's heading fix at t_s; notes each change of use."""
@@ -302,6 +345,12 @@ class LiveEstimator:
             if note is not None:
                 self.heading_notes.append(note)
         return heading, age, tuple(sources)
+
+    def _patterns(self) -> tuple[PatternState | None, ...]:
+        if not self._terms:
+            return ()
+        return tuple(term.state() if (term := self._terms.get(target)) is not None else None
+                     for target in self.target_ids)
 
     def _latest(self, rssi: np.ndarray) -> np.ndarray:
         """(K, N) each target's window columns' latest reading in dBm (not centred)."""

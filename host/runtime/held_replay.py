@@ -44,10 +44,33 @@ def _empty() -> HeldEstimates:
     return HeldEstimates(z, z.astype(np.int64), z, z.astype(np.int64), z, z, z)
 
 
-def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
-                node_ids: tuple[int, ...]) -> HeldEstimates:
-    """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick."""
-    meta = model.meta
+@dataclass(frozen=True)
+class HeldInput:
+    """A recording held at the model's tick, in the model's column order, as its windows
+    are cut (centred where the model asks), with the references' level in force at each
+    tick (subtracted, and the zeroed columns zeroed, per window: ModelInput.finish)."""
+
+    ticks: np.ndarray  # (T,) tick times
+    rows: np.ndarray  # (T,) the recording's row in force at each
+    held: np.ndarray  # (T, N) float32
+    levels: np.ndarray  # (T,)
+    reference_columns: list[int]
+
+
+@dataclass(frozen=True)
+class WindowProbabilities:
+    """The network's output for every complete window of a held recording."""
+
+    t_s: np.ndarray  # (M,) tick time of each window's last tick
+    row: np.ndarray  # (M,) the recording's row in force then
+    probabilities: np.ndarray  # (M, classes)
+    bin: np.ndarray  # (M,) int64 arg-max
+    raw_distance_m: np.ndarray  # (M,)
+
+
+def held_input(meta: ModelMetadata, t_s: np.ndarray, rssi_dbm: np.ndarray,
+               node_ids: tuple[int, ...]) -> HeldInput:
+    """The recording (rows at t_s, columns node_ids) as the model's windows are cut."""
     try:
         cols = column_order(node_ids, meta.node_ids)
     except InputError as exc:
@@ -62,11 +85,20 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
     ticks, rows = tick_rows(t_s, meta.tick_s)
     spec = meta.model_input
     refs = [meta.node_ids.index(r) for r in meta.reference_ids]
-    levels = spec.levels(ticks, values[rows], refs)
-    held = spec.rows(values[rows])
+    return HeldInput(ticks, rows, spec.rows(values[rows]),
+                     spec.levels(ticks, values[rows], refs), refs)
+
+
+def window_probabilities(model: DistanceModel, inp: HeldInput) -> WindowProbabilities:
+    """The network over every complete window of a held recording, in batches."""
+    meta = model.meta
+    spec = meta.model_input
     w = meta.window
+    held = inp.held
     if len(held) < w:
-        return _empty()
+        z = np.zeros(0)
+        return WindowProbabilities(z, z.astype(np.int64), np.zeros((0, meta.n_classes)),
+                                   z.astype(np.int64), z)
     windows = np.lib.stride_tricks.sliding_window_view(held, w, axis=0).transpose(0, 2, 1)
     end = np.flatnonzero(np.isfinite(windows).all(axis=(1, 2)))  # a view: nothing copied yet
     raw = np.zeros(len(end))
@@ -75,15 +107,23 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
     for start in range(0, len(end), BATCH):
         part = end[start:start + BATCH]
         p = model.predict(spec.finish(np.ascontiguousarray(windows[part]),
-                                      levels[part + w - 1], refs))
+                                      inp.levels[part + w - 1], inp.reference_columns))
         raw[start:start + len(part)] = p.distance_m
         bins[start:start + len(part)] = p.bin
         probabilities[start:start + len(part)] = p.probabilities
     last = end + w - 1
-    if not len(end):
+    return WindowProbabilities(inp.ticks[last], inp.rows[last], probabilities, bins, raw)
+
+
+def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
+                node_ids: tuple[int, ...]) -> HeldEstimates:
+    """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick."""
+    windows = window_probabilities(model, held_input(model.meta, t_s, rssi_dbm, node_ids))
+    if not len(windows.t_s):
         return _empty()
-    est = _tracked(meta, ticks[last], rows[last], probabilities)
-    return HeldEstimates(ticks[last], rows[last], est.distance_m, bins, raw, est.lo_m, est.hi_m)
+    est = _tracked(model.meta, windows.t_s, windows.row, windows.probabilities)
+    return HeldEstimates(windows.t_s, windows.row, est.distance_m, windows.bin,
+                         windows.raw_distance_m, est.lo_m, est.hi_m)
 
 
 def _tracked(meta: ModelMetadata, t_s: np.ndarray, rows: np.ndarray,

@@ -21,6 +21,9 @@ from typing import IO
 import numpy as np
 
 from host.core.errors import InputError
+from host.core.session import SessionMeta
+from host.estimation.antenna import read_antenna_file
+from host.estimation.boards import parse_target_groups
 from host.link.replay import ReplaySource
 from host.link.source import LinkError
 from host.runtime import live
@@ -75,15 +78,22 @@ def run_inference(args: argparse.Namespace,
     targets = check_layout(model, plan.meta, plan.directory)
     if args.out is not None and args.out.exists() and not args.force:
         raise InputError(f"{args.out} exists (use --force to replace it)")
+    antenna = read_antenna_file(args.antenna) if args.antenna else None
+    groups = target_groups(args.target_group, plan.meta)
+    merged = {n for g in groups for n in g[1:]}
+    targets = [t for t in targets if t not in merged]
     heading = None if args.heading_from is None else open_heading_input(
         args.heading_from, plan.source.clock, args.heading_max_age,
-        lambda: broker_from_args(args) if args.mqtt else None, args.site, note)
+        lambda: broker_from_args(args) if args.mqtt else None, args.site, note,
+        live=recording is None, session=None if plan.meta is None or plan.directory is None
+        else (plan.directory, plan.meta))
     try:
         estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
                                   only_targets=targets if plan.meta else None,
                                   track=not args.no_track, interval=args.interval,
                                   headings=[heading.source] if heading else [],
-                                  heading_max_age_s=args.heading_max_age)
+                                  heading_max_age_s=args.heading_max_age,
+                                  antenna=antenna, target_groups=groups)
         plan.source.open()
     except BaseException:
         if heading is not None:
@@ -104,7 +114,9 @@ def run_inference(args: argparse.Namespace,
                  + ("; ground truth: camera.csv" if truth else ""))
             note(f"estimates: {estimator.describe_tracking()}")
             note(f"heading: the boards' gyros{' and ' + heading.description if heading else ''}"
-                 f", used up to {args.heading_max_age:g} s old")
+                 f", used up to {args.heading_max_age:g} s old; its pattern "
+                 + (f"from {args.antenna} ({antenna.peak_to_peak_db():.1f} dB peak to peak)"
+                    if antenna is not None else "learned as the session runs, from flat"))
             return _loop(args, model, estimator, plan, truth, csv_file, heading)
     finally:
         if heading is not None:
@@ -204,3 +216,20 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
 def scratch_directory() -> tempfile.TemporaryDirectory[str]:
     """Where a --sim recording is written for the run (removed after it)."""
     return tempfile.TemporaryDirectory(prefix="infer-")
+
+
+def target_groups(items: list[str], meta: SessionMeta | None) -> list[tuple[int, ...]]:
+    """--target-group's groups ("0,5"), else the recording's (session.json
+    extra.target_groups), else none."""
+    if items:
+        raw = []
+        for item in items:
+            try:
+                raw.append([int(v) for v in item.split(",")])
+            except ValueError:
+                raise InputError(f"--target-group expects comma-separated node ids, got "
+                                 f"{item!r}") from None
+        return parse_target_groups(raw, "--target-group")
+    if meta is not None and "target_groups" in meta.extra:
+        return parse_target_groups(meta.extra["target_groups"], "session.json target_groups")
+    return []
