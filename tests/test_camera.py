@@ -20,11 +20,11 @@ from host.link.camera import (
     Calibration,
     CameraError,
     CameraTracker,
-    FrameSource,
     PatchDetector,
     PatchTracker,
     TrackerConfig,
 )
+from host.link.frame_source import FrameSource
 from host.link.marker import heading_from_corners
 from host.sim.camera_render import (
     Distractor,

@@ -20,7 +20,8 @@ import cv2
 import numpy as np
 
 from host.core.session import ROLE_REFERENCE, ROLE_TARGET, NodeInfo
-from host.link.camera import Calibration, CameraError, FrameSource
+from host.link.camera import Calibration, CameraError
+from host.link.frame_source import FrameSource
 from host.link.marker import MARKER_DICTIONARY, MARKER_IDS, marker_image, parse_marker_map
 
 

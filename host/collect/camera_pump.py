@@ -14,7 +14,8 @@ from pathlib import Path
 
 from host.collect.snapshots import CameraSnapshot, Finished, Update
 from host.core.session import CameraAppender
-from host.link.camera import CameraTracker, FrameSource
+from host.link.camera import CameraTracker
+from host.link.frame_source import FrameSource
 
 SNAPSHOT_INTERVAL_S = 0.2
 

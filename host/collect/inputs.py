@@ -15,7 +15,8 @@ from host.core.errors import WifiDistanceError
 from host.core.roles import ROLE_TARGET
 from host.core.sankhe2019 import WAP, layout_nodes
 from host.core.session import META_FILE, RAW_FILE, NodeInfo, Point, SessionMeta
-from host.link.camera import Calibration, CameraError, CameraTracker, FrameSource, TrackerConfig
+from host.link.camera import Calibration, CameraError, CameraTracker, TrackerConfig
+from host.link.frame_source import FrameSource
 from host.link.marker import MARKER_DICTIONARY, MARKER_SIDE_M, parse_marker_map
 from host.link.protocol import Hello
 from host.link.replay import ReplaySource
