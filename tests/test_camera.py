@@ -113,6 +113,21 @@ def test_marker_heading_and_position_on_synthetic_frames():
     assert tracker.stats.markers == tracker.stats.detections == 50
 
 
+def test_a_marker_jump_is_gated_and_counted_so():
+    rng = np.random.default_rng(15)
+    tracker = CameraTracker(calibration(), TrackerConfig(marker_id=7))
+    opts = RenderOptions(distractors=())
+    first, _ = tracker.track(0.0, render_frame(0.0, 0.0, rng, options=opts, marker_id=7))
+    assert first.heading_source == "marker"
+    jumped, _ = tracker.track(0.05, render_frame(1.5, 0.5, rng, options=opts, marker_id=7))
+    assert jumped.quality == 0 and jumped.heading_source == "none"
+    assert (tracker.stats.gated, tracker.stats.no_candidate) == (0, 1)  # out of the window
+    tracker = CameraTracker(calibration(), TrackerConfig(marker_id=7, max_speed_mps=0.1))
+    tracker.track(0.0, render_frame(0.0, 0.0, rng, options=opts, marker_id=7))
+    near, _ = tracker.track(0.05, render_frame(0.05, 0.0, rng, options=opts, marker_id=7))
+    assert near.quality == 0 and tracker.stats.gated == 1  # in the window, too fast
+
+
 def test_another_robots_marker_is_not_followed():
     rng = np.random.default_rng(13)
     opts = RenderOptions(distractors=())

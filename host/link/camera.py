@@ -335,15 +335,17 @@ class CameraTracker:
 
     def track(self, t_s: float, frame: np.ndarray) -> tuple[CameraSample, Detection | None]:
         self.stats.frames += 1
-        chosen = self._choose(t_s, self._find_markers(t_s, frame))
+        chosen, marker_miss = self._choose(t_s, self._find_markers(t_s, frame))
         if chosen is None:
-            chosen = self._choose(t_s, self.detector.detect(frame), count=True)
+            chosen, patch_miss = self._choose(t_s, self.detector.detect(frame))
             if chosen is not None:
                 chosen = self._with_motion_heading(t_s, chosen)
+            else:  # why: the patch's reason, unless there was no patch but a marker
+                miss = marker_miss if patch_miss == "no_candidate" else patch_miss
+                setattr(self.stats, miss, getattr(self.stats, miss) + 1)
+                return CameraSample(t_s, math.nan, math.nan, 0.0), None
         else:
             self.stats.markers += 1
-        if chosen is None:
-            return CameraSample(t_s, math.nan, math.nan, 0.0), None
         self.stats.detections += 1
         self._remember(t_s, chosen)
         if self.wap is not None:
@@ -393,28 +395,22 @@ class CameraTracker:
         while self._recent and self._recent[0][0] < horizon:
             self._recent.pop(0)
 
-    def _choose(self, t_s: float, candidates: list[Detection], count: bool = False
-                ) -> Detection | None:
-        """The candidate that is the robot; None (counted in the stats when `count`,
-        i.e. for the last resort) when there is none, or no telling which."""
+    def _choose(self, t_s: float, candidates: list[Detection]
+                ) -> tuple[Detection | None, str]:
+        """(the candidate that is the robot, "") or (None, why not: the TrackerStats
+        counter "no_candidate", "ambiguous" or "gated")."""
         if not candidates:
-            if count:
-                self.stats.no_candidate += 1
-            return None
+            return None, "no_candidate"
         if self._last is None:
             if len(candidates) > 1:
-                if count:
-                    self.stats.ambiguous += 1  # no history to tell them apart: wait
-                return None
-            return candidates[0]
+                return None, "ambiguous"  # no history to tell them apart: wait
+            return candidates[0], ""
         t0, x0, y0 = self._last
         reach = self.config.max_speed_mps * max(0.0, t_s - t0) + self.config.gate_slack_m
         near = [c for c in candidates if math.hypot(c.x_m - x0, c.y_m - y0) <= reach]
         if not near:
-            if count:
-                self.stats.gated += 1
-            return None
-        return min(near, key=lambda c: math.hypot(c.x_m - x0, c.y_m - y0))
+            return None, "gated"
+        return min(near, key=lambda c: math.hypot(c.x_m - x0, c.y_m - y0)), ""
 
 
 PatchTracker = CameraTracker  # the name from before the marker
