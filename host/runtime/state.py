@@ -7,7 +7,10 @@ Fields (docs/integration.md is the reference for users):
   uncertainty interval), probability (of the chosen bin), bin, node_ages_s and
   rssi_dbm (per window column: the target's id, then the reference ids), truth
   (camera distance, position and heading with its source, or None), running_mae_m,
-  running_constant_mae_m and mae_count (None without ground truth).
+  running_constant_mae_m and mae_count (None without ground truth), heading (None
+  for a target that never had one; else deg, age_s, source, fresh (within its age
+  limit), used (its heading term removed from the target's RSSI) and pattern:
+  source "learned" or "file", peak_to_peak_db, peak_to_peak_sd_db, settled, readings).
 
 The interval: if the tick result carries its own (`interval_lo_m` /
 `interval_hi_m`, the forward filter's stated interval around its estimate), those are
@@ -172,9 +175,11 @@ def _heading(result: TickResult, row: int) -> dict[str, object] | None:
         return None
     deg = float(result.heading_deg[row]) if result.heading_deg is not None else math.nan
     fresh = math.isfinite(deg)
+    pattern = result.pattern[row] if result.pattern else None
     return {"deg": _r(deg) if fresh else None, "age_s": _r(result.heading_age_s[row]),
             "source": result.heading_source[row] if result.heading_source else None,
-            "fresh": fresh}
+            "fresh": fresh, "used": fresh and pattern is not None,
+            "pattern": pattern.to_dict() if pattern is not None else None}
 
 
 def _truth(truth: TruthSnapshot) -> dict[str, object] | None:
