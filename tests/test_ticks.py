@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from host.core.session import CameraSample, NodeInfo, Point, SessionMeta, write_camera
-from host.link.heading_input import HeadingRecord, HeadingTimeline
 from host.link.ticks import (
     TickAssembler,
     TimedReading,
@@ -93,10 +92,6 @@ def test_live_truth_gives_the_heading_beside_the_position(tmp_path):
     columns = TruthColumns(0, truth.at(0.1), RunningComparison(None))
     shown = truth_snapshot(columns, 0.1, truth.position_at, truth.heading_at)
     assert shown.heading == (pytest.approx(32.0), "marker")
-    timeline = HeadingTimeline("camera", truth.heading_records())
-    assert timeline.targets == [0] and len(truth.heading_records()) == 6
-    assert truth.heading_records()[2] == HeadingRecord(pytest.approx(0.1), 0,
-                                                       pytest.approx(32.0))
 
 
 def test_distance_is_to_the_wap():

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 
 from host.core.session import CAMERA_FILE, SessionMeta, read_camera
-from host.link.heading_input import HeadingRecord
 from host.link.ticks import interpolate_camera, interpolate_heading, tick_grid
 
 
@@ -74,16 +73,6 @@ class CameraTruth:
             return None
         x, y = float(self._x[k]), float(self._y[k])
         return (x, y) if math.isfinite(x) and math.isfinite(y) else None
-
-    def heading_records(self) -> list[HeadingRecord]:
-        """The camera's headings of the target, one per tick that has one, as a heading
-        source takes them: `HeadingTimeline("camera", truth.heading_records())` feeds the
-        camera's heading to an estimator as host.infer's --heading-from FILE does a file's."""
-        if self._heading is None:
-            return []
-        have = np.flatnonzero(np.isfinite(self._heading))
-        return [HeadingRecord(float(self._t[k]), self.target_id, float(self._heading[k]))
-                for k in have]
 
     def heading_at(self, t_s: float) -> tuple[float, str] | None:
         """The camera's heading of the target at t_s and where it came from ("marker"
