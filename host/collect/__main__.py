@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 from host.core.cli import add_commands, make_parser, parse_speed, run_tool
+from host.core.sankhe2019_raw import ROUTER_CM
 from host.core.session import SessionError
 from host.link.detect import DEFAULT_BAUD
 
@@ -80,12 +82,36 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--out", type=Path, default=Path("cal.json"),
                      help="calibration JSON to write (a .png preview goes next to it)")
 
-    imp = sub.add_parser("import-sankhe2019", help="convert the authors' CSV files to sessions")
-    imp.add_argument("csv", type=Path, help="one of their *_sorted.csv files, or a folder of "
-                                            "them (one session per file under --out)")
+    imp = sub.add_parser("import-sankhe2019", help="convert the authors' CSV files to sessions",
+                         description="Their sorted files (distance, dt, T, rssi_0..4) or their "
+                                     "raw logs (x,y,angle,ID,dt,T,obj0,rssi0,...), told apart "
+                                     "by the header. A raw log gives one session per run of "
+                                     "increasing T (DIR itself for one run, DIR/run1, "
+                                     "DIR/run2, ... for several) and counts the rows its "
+                                     "rules refuse (docs/recording.md).")
+    imp.add_argument("csv", type=Path, help="one of their CSV files, or a folder of them "
+                                            "(one session, or one folder of runs, per file "
+                                            "under --out)")
     imp.add_argument("--out", type=Path, required=True, help="session directory to write")
     imp.add_argument("--name", help="session name (default: the file's stem)")
+    imp.add_argument("--router", type=_cm_point, default=ROUTER_CM, metavar="X,Y",
+                     help="raw logs: where the router stands, cm in the camera frame; the "
+                          "distance is computed from it (default: %(default)s, the authors')")
+    imp.add_argument("--row-interval", type=float, metavar="S",
+                     help="sorted files: seconds between rows (their T and dt are not the "
+                          "rows' times; default: the released file's true mean step, 0.220 / "
+                          "0.216 / 1.28 s, else estimated from dt)")
     return parser
+
+
+def _cm_point(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not X,Y in cm") from None
+    if not all(math.isfinite(v) for v in (x, y)):
+        raise argparse.ArgumentTypeError(f"{text!r} is not finite")
+    return x, y
 
 
 def _run_record(args: argparse.Namespace) -> int:
@@ -142,7 +168,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
 
 
 def _run_import(args: argparse.Namespace) -> int:
-    from host.core.sankhe2019 import import_sankhe2019
+    from host.core.sankhe2019 import import_any
     from host.core.session import load_session
 
     if args.csv.is_dir():  # the whole folder: one session per CSV under --out
@@ -153,9 +179,20 @@ def _run_import(args: argparse.Namespace) -> int:
     else:
         targets = [(args.csv, args.out, args.name)]
     for csv_path, out, name in targets:
-        session = load_session(import_sankhe2019(csv_path, out, name=name))
-        print(f"imported {csv_path} -> {out}: {len(session.ticks)} rows, "
-              f"tick {session.meta.tick_s} s")
+        result = import_any(csv_path, out, name=name, row_interval_s=args.row_interval,
+                            router_cm=args.router)
+        if isinstance(result, Path):
+            session = load_session(result)
+            print(f"imported {csv_path} -> {out}: {len(session.ticks)} rows, "
+                  f"tick {session.meta.tick_s} s, rows spaced "
+                  f"{session.meta.extra['row_interval_s']} s apart (approximate times: "
+                  f"{session.meta.extra['row_interval_source']})")
+            continue
+        for directory, rows, span in result.sessions:
+            print(f"imported {csv_path} -> {directory}: {rows} rows, {span:.1f} s")
+        refused = ", ".join(f"{n} {reason}" for reason, n in sorted(result.refused.items()))
+        print(f"{csv_path}: {result.rows_read} rows read, {result.kept} kept, "
+              f"{result.rows_read - result.kept} refused" + (f" ({refused})" if refused else ""))
     return 0
 
 

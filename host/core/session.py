@@ -28,6 +28,7 @@ META_FILE = "session.json"
 TICKS_FILE = "ticks.csv"
 CAMERA_FILE = "camera.csv"
 RAW_FILE = "raw.bin"
+APPROXIMATE_TIMES = "approximate_times"  # SessionMeta.extra key, see approximate_times
 
 # ROLE_TARGET / ROLE_REFERENCE (imported above) live in host.core.roles; importing them
 # from here keeps working.
@@ -85,6 +86,12 @@ class SessionMeta:
     @property
     def node_ids(self) -> tuple[int, ...]:
         return tuple(n.node_id for n in self.nodes)
+
+    @property
+    def approximate_times(self) -> bool:
+        """Row times not measured but assigned (extra[APPROXIMATE_TIMES]): anything in
+        seconds computed on the session is approximate."""
+        return bool(self.extra.get(APPROXIMATE_TIMES, False))
 
     @property
     def target_ids(self) -> tuple[int, ...]:
@@ -226,6 +233,9 @@ class CameraSample:
     x_m: float
     y_m: float
     quality: float  # 0 = no trusted detection (a gap), 1 = best
+    # The robot's heading in the camera frame, degrees; NaN where not known (a camera.csv
+    # without the column, or a frame without it).
+    heading_deg: float = math.nan
 
 
 def _fmt(value: float) -> str:
@@ -356,11 +366,13 @@ def read_ticks(path: Path) -> TickTable:
     )
 
 
-CAMERA_COLUMNS = ("t_s", "x_m", "y_m", "quality")
+CAMERA_COLUMNS = ("t_s", "x_m", "y_m", "quality", "heading_deg")
+# camera.csv written before the heading was tracked: read as heading NaN.
+CAMERA_COLUMNS_NO_HEADING = CAMERA_COLUMNS[:4]
 
 
 def _camera_row(s: CameraSample) -> list[str]:
-    return [_fmt(s.t_s), _fmt(s.x_m), _fmt(s.y_m), _fmt(s.quality)]
+    return [_fmt(s.t_s), _fmt(s.x_m), _fmt(s.y_m), _fmt(s.quality), _fmt(s.heading_deg)]
 
 
 def write_camera(path: Path, samples: list[CameraSample]) -> None:
@@ -396,13 +408,14 @@ class CameraAppender:
 
 
 def read_camera(path: Path, torn_tail_ok: bool = False) -> list[CameraSample]:
-    """camera.csv, checked: the four columns, numbers, finite ordered t_s, quality
-    in 0..1 (`torn_tail_ok`: a last row without its newline is dropped, not refused)."""
+    """camera.csv, checked: the columns (heading_deg optional), numbers, finite ordered
+    t_s, quality in 0..1 (`torn_tail_ok`: a last row without its newline is dropped,
+    not refused)."""
     path = Path(path)
     header, rows = _csv_rows(path, torn_tail_ok)
-    if header != list(CAMERA_COLUMNS):
+    if header not in (list(CAMERA_COLUMNS), list(CAMERA_COLUMNS_NO_HEADING)):
         raise SessionError(f"unexpected camera columns {header[:8]}", path, 1)
-    values = [_parse_row(path, line, row, 4) for line, row in rows]
+    values = [_parse_row(path, line, row, len(header)) for line, row in rows]
     lines = [line for line, _ in rows]
     _check_times(path, np.array([v[0] for v in values], dtype=np.float64), lines)
     for line, v in zip(lines, values, strict=True):
