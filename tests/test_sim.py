@@ -287,9 +287,10 @@ def test_lawnmower_stays_in_its_region_stops_and_goes_and_turns_at_the_edge():
     speed = np.hypot(*np.diff(xy, axis=0).T) / 0.05
     assert speed.max() <= p.speed_mps + 1e-6
     assert np.mean(speed < 1e-6) > 0.7  # parked most of the time, as the authors' robot
-    # The authors' pace: a 1.8 m pass in about a minute and a quarter (docs/simulator.md).
+    # The authors' pace on their rows' true times: a 1.8 m pass in about 2.2 minutes
+    # (docs/simulator.md).
     pace = np.sum(speed) * 0.05 / 600.0  # mean speed over the session, m/s
-    assert 0.02 < pace < 0.03
+    assert 0.011 < pace < 0.016
     # Passes run along y and reverse only at the region's edge.
     vy = np.diff(xy[:, 1])
     moving = np.abs(vy) > 1e-9
@@ -297,6 +298,38 @@ def test_lawnmower_stays_in_its_region_stops_and_goes_and_turns_at_the_edge():
     ys = xy[1:, 1][moving][flips]
     assert len(flips) >= 1
     assert np.all(np.minimum(abs(ys - r.y_min), abs(ys - r.y_max)) < 0.05)
+
+
+def test_every_lane_is_driven_both_ways_and_the_camera_reports_the_heading():
+    """The heading is not a function of place (issue 22): each lane is driven up and down
+    in turn, and the camera's heading is the direction of travel, to its noise."""
+    from host.sim.generate import rng_for
+    from host.sim.motion import make_trajectory
+
+    p = load_scenario().motion
+    traj = make_trajectory(p, 7200.0, rng_for(0, "motion", 0))
+    t = np.arange(0.0, 7200.0, 0.5)
+    xy, heading = traj.position(t), traj.heading_deg(t)
+    along = np.abs(np.abs(heading) - 90.0) < 1.0  # on a lane, not between lanes
+    directions = {}
+    for x, h in zip(np.round(xy[along, 0], 2), np.sign(heading[along]), strict=True):
+        directions.setdefault(x, set()).add(h)
+    assert len(directions) == 5 and all(d == {-1.0, 1.0} for d in directions.values())
+    r = simulate(load_scenario(), minutes=10, seed=4)
+    cam = r.camera
+    ok = cam.quality > 0
+    assert np.isnan(cam.heading_deg[~ok]).all()
+    truth = r.camera.t_s[ok]
+    error = (cam.heading_deg[ok] - load_trajectory_heading(r, truth) + 180.0) % 360.0 - 180.0
+    assert 1.0 < np.sqrt(np.mean(error ** 2)) < 2.0  # heading_noise_deg 1.5
+
+
+def load_trajectory_heading(result, t_s):
+    from host.sim.generate import rng_for
+    from host.sim.motion import make_trajectory
+
+    traj = make_trajectory(load_scenario().motion, 600.0, rng_for(4, "motion", 0))
+    return traj.heading_deg(t_s)
 
 
 def test_camera_track_has_mm_noise_glitch_jumps_and_gaps():

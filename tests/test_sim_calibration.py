@@ -36,9 +36,13 @@ def real_stats(tmp_path_factory):
 
 
 def test_real_sessions_have_the_intervals_the_readme_states(real_stats):
-    intervals = sorted(round(s.row_interval_s, 2) for s in real_stats)
-    assert intervals[0] == pytest.approx(0.12, abs=0.01)
-    assert intervals[-1] == pytest.approx(1.0, abs=0.06)
+    """Rows spaced at the true mean step (0.220, 0.216, 1.28 s), grouped by the nominal
+    (median) one, and every figure in seconds labelled approximate."""
+    assert sorted(round(s.row_interval_s, 2) for s in real_stats) == [0.22, 0.22, 1.28]
+    nominal = sorted(round(s.grouping_interval_s, 2) for s in real_stats)
+    assert nominal[0] == pytest.approx(0.12, abs=0.01)
+    assert nominal[-1] == pytest.approx(1.0, abs=0.06)
+    assert all(s.approximate_times for s in real_stats)
 
 
 def test_link_statistics_recover_a_known_law_without_real_data():
@@ -63,8 +67,9 @@ def test_real_sessions_show_the_path_loss_law(real_stats):
     for s in real_stats:
         assert 0.25 < s.link.link_corr < 0.55, s.name
         assert 1.4 < s.link.exponent < 2.2, s.name
-    fast = [s for s in real_stats if abs(s.row_interval_s - 0.12) < 0.01]
-    assert all(30 < s.link.half_life_s < 50 for s in fast)  # the authors' pace
+    fast = [s for s in real_stats if abs(s.grouping_interval_s - 0.12) < 0.01]
+    assert len(fast) == 2
+    assert all(60 < s.link.half_life_s < 90 for s in fast)  # the authors' pace, true times
 
 
 @pytest.mark.parametrize("day, seed", [(0, 0), (3, 1)])
@@ -100,9 +105,11 @@ def test_peak_lag_finds_an_rssi_ahead_of_or_behind_the_camera(lag_s):
 
 
 def test_real_sessions_lead_and_lag_the_camera(real_stats):
-    """31-05_2's target RSSI runs about 30 s ahead of the camera, 31-05_3's about 40 s
-    behind; a simulator with one heading term for every session gives one sign only."""
-    fast = {s.name: s.link for s in real_stats if abs(s.row_interval_s - 0.12) < 0.01}
+    """31-05_2's target RSSI runs ahead of the camera, 31-05_3's behind (on their rows
+    spaced evenly, about 60 and 76 s; on the raw logs' times 36 and 66 s, issue 22); a
+    simulator with one heading term for every session gives one sign only."""
+    fast = {s.name: s.link for s in real_stats if abs(s.grouping_interval_s - 0.12) < 0.01}
+    assert len(fast) == 2
     lags = sorted(k.peak_lag_s for k in fast.values())
     assert lags[0] < -15 and lags[-1] > 15, lags
     assert all(k.peak_corr > k.link_corr + 0.1 for k in fast.values())

@@ -149,6 +149,9 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
             "distinct_bins": int(len(np.unique(est.bin))),
             "estimate_peak_lag_s": est_lag, "estimate_peak_corr": est_lag_corr,
             "rssi_peak_lag_s": rssi_lag,
+            # Rows spaced at an assigned interval (the authors' sorted files): the lags
+            # and the block length in seconds are approximate.
+            "approximate_times": session.meta.approximate_times,
             "truth_at_rssi_lag_mae_cm": late_mae,
             "truth_at_rssi_lag_constant_mae_cm": late_constant,
         })
@@ -173,14 +176,20 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                      f"| {r['raw_mae_cm']['value']:.1f} ({r['raw_corr']:+.2f}) "
                      f"| {_fmt(r['bin_accuracy'], 1, 100)} "
                      f"| {100 * r['constant_bin_accuracy']:.1f} "
-                     f"| {r.get('estimate_peak_lag_s', float('nan')):+.0f} "
+                     f"| {'≈' if r.get('approximate_times') else ''}"
+                     f"{r.get('estimate_peak_lag_s', float('nan')):+.0f} "
                      f"({r.get('estimate_peak_corr', float('nan')):+.2f}), "
+                     f"{'≈' if r.get('approximate_times') else ''}"
                      f"{r.get('rssi_peak_lag_s', float('nan')):+.0f} "
                      f"| {r.get('truth_at_rssi_lag_mae_cm', float('nan')):.1f} "
                      f"({r.get('truth_at_rssi_lag_constant_mae_cm', float('nan')):.1f}) |")
     worse = [r["session"] for r in rows if r["mae_cm"]["value"] > r["constant_mae_cm"]["value"]]
     negative = [r["session"] for r in rows if not r["corr"]["value"] > 0]
     lines.append("")
+    if any(r.get("approximate_times") for r in rows):
+        lines.append("≈: the recording's rows are spaced at an assigned interval (the "
+                     "authors' sorted files, whose T is not the rows' time): its lags in "
+                     "seconds are approximate.")
     lines.append(f"MAE above the constant's on {len(worse)} of {len(rows)} sessions"
                  + (f" ({', '.join(worse)})" if worse else "") + "; correlation not positive on "
                  f"{len(negative)}" + (f" ({', '.join(negative)})" if negative else "") + ".")

@@ -168,7 +168,14 @@ def build_parser() -> argparse.ArgumentParser:
                                     "autocorrelation; for the target link: correlation of "
                                     "distance with -dBm, the path-loss exponent fitted against "
                                     "10 log10 d, the distance half-life and range. At each "
-                                    "session's own row interval unless --interval.")
+                                    "session's own row interval unless --interval. Where "
+                                    "camera.csv has the robot's heading: R² of distance alone, "
+                                    "with 3 heading harmonics, with a smooth x,y field, with "
+                                    "both, the heading term's std and the RSSI's lag before and "
+                                    "after removing it, on a 0.12 s grid (docs/simulator.md, "
+                                    "Heading). Figures in seconds of a session with "
+                                    "approximate times (the authors' sorted files) are "
+                                    "labelled so.")
     st.add_argument("sessions", nargs="+", help="session directories (or folders of them)")
     st.add_argument("--interval", type=float,
                     help="resample to this row interval first (s), e.g. 0.12 or 1.0")

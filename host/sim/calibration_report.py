@@ -20,9 +20,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from host.core.sankhe2019 import import_sankhe2019  # noqa: E402
+from host.core.errors import read_json_file  # noqa: E402
+from host.core.sankhe2019 import import_any, import_sankhe2019  # noqa: E402
+from host.core.sankhe2019_raw import RawImport  # noqa: E402
 from host.core.session import Session, load_session  # noqa: E402
 from host.sim.generate import build_world, simulate  # noqa: E402
+from host.sim.heading_stats import BANDS, REAL_FIGURES, HeadingStats  # noqa: E402
 from host.sim.scenario import Scenario, load_scenario  # noqa: E402
 from host.sim.session_files import write_sim_session  # noqa: E402
 from host.sim.stats import (  # noqa: E402
@@ -76,16 +79,80 @@ def bands_table(limits: dict[tuple[str, str], tuple[float, float]]) -> str:
     return "\n".join(lines)
 
 
+def simulated_stats(scenario: Scenario, day: int, seed: int, minutes: float) -> SessionStats:
+    """One simulated session's statistics at the real 0.12 s row interval, its heading
+    statistics from its camera track."""
+    result = simulate(scenario, day, minutes, seed, name=f"day {day} seed {seed}")
+    session = Session(Path("."), result.meta, result.ticks)
+    return session_stats(session, CALIBRATION_INTERVAL_S,
+                         camera=(result.camera.t_s, result.camera.heading_deg))
+
+
 def sweep_rows(scenario: Scenario, days: range, seeds: range, minutes: float,
                progress: bool = True) -> list[tuple[int, int, SessionStats]]:
     """Every (day, seed) session's statistics at the real 0.12 s row interval."""
     runs = [(day, seed) for day in days for seed in seeds]
-    out = []
-    for day, seed in tqdm(runs, desc="days x seeds", disable=not progress):
-        result = simulate(scenario, day, minutes, seed, name=f"day {day} seed {seed}")
-        session = Session(Path("."), result.meta, result.ticks)
-        out.append((day, seed, session_stats(session, CALIBRATION_INTERVAL_S)))
-    return out
+    return [(day, seed, simulated_stats(scenario, day, seed, minutes))
+            for day, seed in tqdm(runs, desc="days x seeds", disable=not progress)]
+
+
+SHIPPED_RECIPE = Path(__file__).resolve().parents[2] / "models" / "recipes" / "shipped.json"
+
+
+def training_sessions(recipe: Path = SHIPPED_RECIPE) -> list[tuple[int, int, float]]:
+    """(day, seed, minutes) of the recipe's training sessions, by host.release.recipe's
+    rule (session k of day D: seed seed_base + seed_per_day * D + k), read here because
+    host.release sits beside host.sim and imports it."""
+    spec = read_json_file(recipe)["train_sessions"]
+    minutes = spec["minutes_per_day"] / spec["sessions_per_day"]
+    return [(day, spec["seed_base"] + spec["seed_per_day"] * day + k, minutes)
+            for day in spec["days"] for k in range(spec["sessions_per_day"])]
+
+
+def training_rows(scenario: Scenario, progress: bool = True
+                  ) -> list[tuple[int, int, SessionStats]]:
+    """The statistics of every training session of the shipped model's recipe."""
+    runs = training_sessions() if SHIPPED_RECIPE.is_file() else []
+    return [(day, seed, simulated_stats(scenario, day, seed, minutes))
+            for day, seed, minutes in tqdm(runs, desc="training sessions",
+                                           disable=not progress)]
+
+
+def _heading_cells(h: HeadingStats | None) -> str:
+    if h is None:
+        return "| no heading | | | | | | |"
+    after = "" if h.moving else " (hardly moves: no band)"
+    return (f"| {h.r2_distance:.2f} | {h.r2_heading:.2f} | {h.r2_field:.2f} | {h.r2_both:.2f} "
+            f"| {h.heading_std_db:.1f} | {h.lag_s:+.0f} -> {h.lag_after_s:+.0f} "
+            f"| {', '.join(h.outside()) or 'none'}{after} |")
+
+
+HEADING_HEAD = ("| session | R² distance | + heading | + x,y field | + both | heading term dB "
+                "| RSSI lag s -> without heading | outside the moving-session bands |")
+
+
+def heading_table(real: list[SessionStats], groups: list[tuple[str, list[tuple[int, int,
+                  SessionStats]]]]) -> str:
+    """Markdown: the issue's real figures, any real session with heading, and every
+    simulated session's heading statistics with a count of those inside the bands."""
+    lines = [HEADING_HEAD, "|" + "---|" * 8]
+    for name, *v in REAL_FIGURES:
+        lag = "—" if not np.isfinite(v[5]) else f"{v[5]:+.0f} -> {v[6]:+.0f}"
+        lines.append(f"| real {name} (issue 22, raw log) | {v[0]:.2f} | {v[1]:.2f} | "
+                     f"{v[2]:.2f} | {v[3]:.2f} | {v[4]:.1f} | {lag} | |")
+    for s in real:
+        if s.heading is not None:
+            lines.append(f"| real {s.name} (imported here) " + _heading_cells(s.heading))
+    summary = []
+    for label, rows in groups:
+        inside = 0
+        for day, seed, stats in rows:
+            lines.append(f"| {label} day {day} seed {seed} " + _heading_cells(stats.heading))
+            inside += int(stats.heading is not None and not stats.heading.outside())
+        summary.append(f"{label}: {inside}/{len(rows)} inside")
+    bands = ", ".join(f"{k} [{lo:g}, {hi:g}]" for k, (lo, hi) in BANDS.items())
+    return "\n".join(lines + ["", f"Moving-session bands ({bands}): " + "; ".join(summary)
+                              + "."])
 
 
 def sweep_table(rows: list[tuple[int, int, SessionStats]],
@@ -218,7 +285,9 @@ def plot_lead_lag(real: list[Session], sims: list[Session], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 4.2))
     for s, style in [(s, "-") for s in real] + [(s, ":") for s in sims]:
         t = resample(s.ticks, CALIBRATION_INTERVAL_S) if s.meta.source == "sim" else s.ticks
-        if abs(row_interval_s(t) - CALIBRATION_INTERVAL_S) > 0.01:
+        # The sorted files' rows are spaced at their mean step: group them by the nominal.
+        nominal = s.meta.tick_s if s.meta.approximate_times else row_interval_s(t)
+        if abs(nominal - CALIBRATION_INTERVAL_S) > 0.01:
             continue  # pos1's 1 s rows and slow robot: no lag to speak of
         target = session_target(s, t)
         if target is None:
@@ -255,6 +324,16 @@ def plot_traces(real: Session, sim: Session, path: Path, seconds: float = 300.0)
     plt.close(fig)
 
 
+def _raw_sessions(real_dir: Path, root: Path) -> list[Path]:
+    """Every raw log among real_dir's CSV files imported (their runs), for their heading."""
+    out: list[Path] = []
+    for f in sorted(real_dir.glob("*.csv")):
+        result = import_any(f, root / "raw" / f.stem)
+        if isinstance(result, RawImport):
+            out += [directory for directory, _, _ in result.sessions]
+    return out
+
+
 def build_report(real_dir: Path, img_dir: Path, minutes: float, seeds: int = SWEEP_SEEDS,
                  progress: bool = True) -> str:
     img_dir.mkdir(parents=True, exist_ok=True)
@@ -262,6 +341,7 @@ def build_report(real_dir: Path, img_dir: Path, minutes: float, seeds: int = SWE
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         real = [load_session(import_sankhe2019(real_dir / f, root / f[:-4])) for f in REAL_FILES]
+        heading_real = [session_stats(load_session(p)) for p in _raw_sessions(real_dir, root)]
         sims = [load_session(write_sim_session(
                     simulate(scenario, day, minutes, seed=0, name=f"sim day {day}"),
                     root / f"sim{day}")) for day in calibrated_days(scenario)]
@@ -271,7 +351,11 @@ def build_report(real_dir: Path, img_dir: Path, minutes: float, seeds: int = SWE
         report = ("### Real sessions\n\n" + real_table(real_stats)
                   + "\n\n### Bands\n\n" + bands_table(limits)
                   + f"\n\n### Every default session: days 0-{len(scenario.days) - 1} x seeds "
-                  f"0-{seeds - 1}\n\n" + sweep_table(rows, limits, minutes))
+                  f"0-{seeds - 1}\n\n" + sweep_table(rows, limits, minutes)
+                  + "\n\n### Heading (issue 22), real beside simulated\n\n"
+                  + heading_table(heading_real, [("default", rows),
+                                                 ("training", training_rows(scenario,
+                                                                            progress))]))
         plot_rssi_vs_distance(real, sims, img_dir / "sim_rssi_vs_distance.png")
         plot_shadowing_days(scenario, img_dir / "sim_shadowing_days.png")
         plot_traces(real[1], sims[0], img_dir / "sim_traces.png")

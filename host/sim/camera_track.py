@@ -25,6 +25,7 @@ class CameraTrack:
     y_m: np.ndarray
     quality: np.ndarray  # (F,) 1 = trusted detection, 0 = gap
     glitch: np.ndarray  # (F,) bool: this frame reports the distractor (simulator's truth)
+    heading_deg: np.ndarray  # (F,) the robot's heading as a marker tracker reports it; NaN in gaps
 
 
 def _bursts(n: int, rate_per_frame: float, mean_len: float, rng: np.random.Generator
@@ -52,4 +53,7 @@ def camera_track(trajectory: Trajectory, duration_s: float, params: CameraParams
     gap = _bursts(len(t), params.gap_rate_hz * period, params.gap_frames, rng)
     xy[gap] = np.nan
     quality = np.where(gap, 0.0, 1.0)
-    return CameraTrack(t, xy[:, 0], xy[:, 1], quality, glitch & ~gap)
+    # Drawn last, so that adding it left every other draw of the stream as it was.
+    heading = trajectory.heading_deg(t) + rng.normal(0.0, params.heading_noise_deg, len(t))
+    heading = np.where(gap, np.nan, (heading + 180.0) % 360.0 - 180.0)
+    return CameraTrack(t, xy[:, 0], xy[:, 1], quality, glitch & ~gap, heading)

@@ -120,13 +120,26 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
     xy = trajectory.position(t)
     power = link_power_dbm(xy, s.wap, r, world.offset_db[node_id], world.shadowing,
                            world.fading[node_id])
-    bearing = np.arctan2(s.wap[1] - xy[:, 1], s.wap[0] - xy[:, 0])
-    antenna = draw_antenna(r.target_antenna_ripple_db,
+    bearing = _arrival_direction(s, xy, r.target_antenna_bearing_weight)
+    antenna = draw_antenna(r.target_antenna_ripple_db, r.target_antenna_second_share,
                            rng_for(s.hardware_seed, "antenna", node_id))
     mount = (float(rng_for(seed, "antenna-mount", node_id).uniform(0.0, 2.0 * np.pi))
              if r.target_mount_per_session else 0.0)
     power += antenna.gain_db(np.radians(trajectory.heading_deg(t)) - bearing - mount)
     return power - obstacle_loss(xy, s.wap, world.day.obstacles) + drift
+
+
+def _arrival_direction(s: Scenario, xy: np.ndarray, weight: float) -> np.ndarray:
+    """The direction (rad) the target's antenna gain is taken towards, at positions xy:
+    the line-of-sight bearing to the WAP turned towards the bearing from the middle of the
+    robot's region by 1 - weight (weight 1: the bearing itself). Indoors the power comes
+    over the direct path and reflections together, so the pattern follows the direct
+    bearing only in part (docs/simulator.md, "Antenna pattern")."""
+    bearing = np.arctan2(s.wap[1] - xy[:, 1], s.wap[0] - xy[:, 0])
+    region = s.motion.region
+    centre = np.arctan2(s.wap[1] - 0.5 * (region.y_min + region.y_max),
+                        s.wap[0] - 0.5 * (region.x_min + region.x_max))
+    return centre + weight * np.angle(np.exp(1j * (bearing - centre)))
 
 
 def _sampled_readings(trace: BeaconTrace, duration_s: float, scenario: Scenario,
@@ -225,5 +238,6 @@ def simulate(scenario: Scenario, day_index: int = 0, minutes: float = 30.0, seed
 
 
 def camera_samples(track: CameraTrack) -> list[CameraSample]:
-    return [CameraSample(float(t), float(x), float(y), float(q))
-            for t, x, y, q in zip(track.t_s, track.x_m, track.y_m, track.quality, strict=True)]
+    return [CameraSample(float(t), float(x), float(y), float(q), float(h))
+            for t, x, y, q, h in zip(track.t_s, track.x_m, track.y_m, track.quality,
+                                     track.heading_deg, strict=True)]

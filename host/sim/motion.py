@@ -59,8 +59,12 @@ def lawnmower_path(region: Rect, lane_axis: str, spacing_m: float, start_lane: i
                           else (region.x_min, region.x_max))
     n_lanes = max(2, int(np.floor((across_hi - across_lo) / spacing_m)) + 1)
     lanes = np.linspace(across_lo, across_hi, n_lanes)
-    # Sweep over the lanes and back (without repeating the end lanes), forever.
-    order = np.concatenate([np.arange(n_lanes), np.arange(n_lanes - 2, 0, -1)])
+    # Sweep over the lanes and back, the end lanes driven twice (there and back along
+    # them): a sweep then has an odd number of passes between two visits of a lane, so
+    # every lane is driven in both directions in turn, as the authors' robot's heading
+    # is not a function of where it is (issue 22). Without the repeat each lane kept one
+    # direction, and a smooth x, y field could stand in for the heading.
+    order = np.concatenate([np.arange(n_lanes), np.arange(n_lanes - 1, -1, -1)])
     order = np.roll(order, -(start_lane % len(order)))
     lane_length = along_hi - along_lo
     n_passes = int(np.ceil(min_length_m / (lane_length + spacing_m))) + 2

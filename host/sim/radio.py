@@ -125,9 +125,11 @@ class AntennaPattern:
         return a1 * np.cos(angle_rad - self.phase1) + a2 * np.cos(2.0 * angle_rad - self.phase2)
 
 
-def draw_antenna(ripple_db: float, rng: np.random.Generator) -> AntennaPattern:
+def draw_antenna(ripple_db: float, second_share: float, rng: np.random.Generator
+                 ) -> AntennaPattern:
+    """The pattern's phases drawn; `second_share` of its power in the second harmonic."""
     return AntennaPattern(ripple_db, float(rng.uniform(0, 2 * np.pi)),
-                          float(rng.uniform(0, 2 * np.pi)), float(rng.uniform(0.2, 0.6)))
+                          float(rng.uniform(0, 2 * np.pi)), second_share)
 
 
 @dataclass(frozen=True)

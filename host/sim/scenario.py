@@ -86,13 +86,26 @@ class RadioParams:
     rician_k_db: float = 12.0
     fading_paths: int = 24
     body_block_db: float = 4.0
-    # The target's PCB antenna is not isotropic: its gain towards the WAP changes
-    # with the robot's heading (std over all headings, dB).
-    target_antenna_ripple_db: float = 4.0
+    # The target's board (its PCB antenna, the robot's body around it) is not isotropic:
+    # its gain towards the WAP changes with the robot's heading (std over all headings,
+    # dB). 3.6 dB: issue 22 measured a heading term of 3.0-3.7 dB std on the authors'
+    # moving sessions (the harmonics fitted beside 10 log10 d), about 9-16 dB peak to peak.
+    target_antenna_ripple_db: float = 3.6
+    # Share of that ripple's power in the second harmonic: none, because on lanes driven
+    # up and down the second harmonic is the same both ways, a function of place, and the
+    # authors' smooth x, y field explains little (issue 22: R² +0.06 to +0.19 over
+    # distance alone, against +0.08 to +0.50 for the heading).
+    target_antenna_second_share: float = 0.0
+    # How far the pattern turns with the line-of-sight bearing to the WAP as the robot
+    # moves (1: fully, 0: a pattern in the robot's frame only). Fully, removing a term in
+    # the heading alone left the simulated RSSI up to 16 s off the camera; the authors'
+    # sessions show 0-10 s (issue 22), as a pattern that follows a quarter of it does.
+    target_antenna_bearing_weight: float = 0.25
     # ... and the board is mounted on the robot anew each session, at any angle: the
     # pattern turns with the mount. The heading term's first harmonic then makes the
     # target's RSSI lead the camera distance in some sessions and lag it in others, as
-    # the authors' two 0.12 s sessions do (by about 30 s and 40 s; docs/simulator.md).
+    # the authors' 0.12 s sessions do (36 s ahead, 66 s and 18 s behind on the raw logs'
+    # times, issue 22; docs/simulator.md).
     target_mount_per_session: bool = True
     chip_offset_sigma_db: float = 2.0
     day_offset_sigma_db: float = 3.0
@@ -137,10 +150,13 @@ class MotionParams:
     lane_axis: str = "y"  # passes run along this axis
     lane_spacing_m: float = 0.9
     start_lane: int = 0  # lane the sweep starts on; -1 = drawn from the session seed
-    speed_mps: float = 0.1  # while moving
+    # The authors' pace on their rows' true times (issue 22: the sorted files' rows are
+    # 0.22 s apart on average, not the 0.12 s their T column suggested): the earlier
+    # 0.1 m/s, 1.8 +- 0.5 s pauses stretched by 0.22 / 0.12.
+    speed_mps: float = 0.055  # while moving
     step_m: float = 0.06  # stop-and-go: distance per move (0 = drive continuously)
-    dwell_s: float = 1.8  # stop-and-go: pause between moves
-    dwell_jitter_s: float = 0.5
+    dwell_s: float = 3.25  # stop-and-go: pause between moves
+    dwell_jitter_s: float = 0.9
     random_waypoints: int = 40  # "random": waypoints per loop of the smooth path
 
 
@@ -153,6 +169,8 @@ class CameraParams:
     glitch_fraction_in_burst: float = 0.5
     gap_rate_hz: float = 0.01  # runs of frames without a trusted detection
     gap_frames: float = 8.0
+    # An orientation marker's heading error (issue 22's tracker: RMS under 3 degrees).
+    heading_noise_deg: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -274,6 +292,11 @@ def _check(s: Scenario) -> None:
     if r.beacon_interval_s <= 0 or r.sample_period_s <= 0 or r.fading_paths < 1:
         raise ScenarioError("radio: beacon_interval_s, sample_period_s > 0 and "
                             "fading_paths >= 1 required")
+    for name in ("target_antenna_second_share", "target_antenna_bearing_weight"):
+        if not 0.0 <= getattr(r, name) <= 1.0:
+            raise ScenarioError(f"radio.{name} must be in [0, 1]")
+    if s.camera.heading_noise_deg < 0:
+        raise ScenarioError("camera.heading_noise_deg must be >= 0")
     for name in ("beacon_miss_prob", "failure_prob", "reading_loss_prob"):
         if not 0.0 <= getattr(r, name) < 1.0:
             raise ScenarioError(f"radio.{name} must be in [0, 1)")

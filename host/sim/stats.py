@@ -23,13 +23,14 @@ Every statistic is per session: nothing is pooled over sessions.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from host.core.session import Session, TickTable
+from host.core.session import CAMERA_FILE, Session, TickTable, read_camera
 from host.estimation.lag import correlation, lag_curve, peak_lag
 from host.estimation.model_input import in_force
+from host.sim.heading_stats import GRID_S, HeadingStats, format_heading, heading_at, heading_stats
 
 STAT_NAMES = ("std_db", "change_fraction", "corr_distance", "lag1_autocorr")
 LINK_STAT_NAMES = ("link_corr", "exponent", "half_life_s", "distance_lo_m", "distance_hi_m",
@@ -77,6 +78,17 @@ class SessionStats:
     row_interval_s: float
     nodes: tuple[NodeStats, ...]
     link: LinkStats | None = None
+    # Row times assigned, not measured (the authors' sorted files): every figure in
+    # seconds (half-life, lags) is approximate, and labelled so.
+    approximate_times: bool = False
+    # The rows' nominal interval, which the bands group sessions by: the median step the
+    # session's metadata states where its times are approximate, else row_interval_s.
+    nominal_row_s: float = float("nan")
+    heading: HeadingStats | None = None  # where the session has the robot's heading
+
+    @property
+    def grouping_interval_s(self) -> float:
+        return self.nominal_row_s if np.isfinite(self.nominal_row_s) else self.row_interval_s
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -187,10 +199,41 @@ def session_target(session: Session, table: TickTable) -> int | None:
     return next((n for n in table.node_ids if roles.get(n) == "target"), None)
 
 
-def session_stats(session: Session, interval_s: float | None = None) -> SessionStats:
+def camera_heading(session: Session) -> tuple[np.ndarray, np.ndarray] | None:
+    """(times, heading deg) of the session's camera.csv, None where it has no heading."""
+    path = session.path / CAMERA_FILE
+    if not path.is_file():
+        return None
+    samples = read_camera(path)
+    heading = np.array([c.heading_deg for c in samples], dtype=np.float64)
+    if not np.isfinite(heading).any():
+        return None
+    return np.array([c.t_s for c in samples], dtype=np.float64), heading
+
+
+def session_heading_stats(session: Session,
+                          camera: tuple[np.ndarray, np.ndarray] | None = None
+                          ) -> HeadingStats | None:
+    """host.sim.heading_stats on the session resampled to its 0.12 s grid; `camera`:
+    (times, heading) where the session is not on disk (a simulation in memory)."""
+    camera = camera if camera is not None else camera_heading(session)
+    target = session_target(session, session.ticks)
+    if camera is None or target is None or len(session.ticks) < 2:
+        return None
+    grid = resample(session.ticks, GRID_S)
+    return heading_stats(grid, heading_at(grid.t_s, *camera), target,
+                         filtered_distance(grid.distance_m), session.meta.approximate_times)
+
+
+def session_stats(session: Session, interval_s: float | None = None,
+                  camera: tuple[np.ndarray, np.ndarray] | None = None) -> SessionStats:
     table = session.ticks if interval_s is None else resample(session.ticks, interval_s)
     roles = {n.node_id: n.role for n in session.meta.nodes}
-    return table_stats(session.name, table, roles, session_target(session, table))
+    stats = table_stats(session.name, table, roles, session_target(session, table))
+    approximate = session.meta.approximate_times and interval_s is None
+    return replace(stats, approximate_times=session.meta.approximate_times,
+                   nominal_row_s=session.meta.tick_s if approximate else float("nan"),
+                   heading=session_heading_stats(session, camera))
 
 
 @dataclass(frozen=True)
@@ -232,7 +275,7 @@ def bands(real: list[SessionStats], interval_s: float = CALIBRATION_INTERVAL_S
     """
     pooled: dict[tuple[str, str], list[float]] = {}
     for session in real:
-        here = _same_interval(session.row_interval_s, interval_s)
+        here = _same_interval(session.grouping_interval_s, interval_s)
         for n in session.nodes:
             for stat in STAT_NAMES:
                 value = getattr(n, stat)
@@ -282,7 +325,9 @@ def _lag_words(lag_s: float) -> str:
 
 
 def format_stats(stats: SessionStats) -> str:
-    lines = [f"{stats.name}  (row interval {stats.row_interval_s:.3f} s)",
+    approx = (f"; times approximate (rows spaced evenly, nominal {stats.nominal_row_s:g} s): "
+              f"every figure in seconds is approximate" if stats.approximate_times else "")
+    lines = [f"{stats.name}  (row interval {stats.row_interval_s:.3f} s{approx})",
              f"  {'node':>4} {'rows':>7} {'std_db':>7} {'changes':>8} {'corr_d':>7} {'lag1':>7}"]
     for n in stats.nodes:
         lines.append(f"  {n.node_id:>4} {n.rows:>7} {n.std_db:>7.2f} {n.change_fraction:>8.3f} "
@@ -292,5 +337,8 @@ def format_stats(stats: SessionStats) -> str:
         lines.append(f"  target link {k.node_id}: corr(d, -dBm) {k.link_corr:+.3f}, exponent "
                      f"{k.exponent:+.2f}, distance half-life {k.half_life_s:.1f} s, "
                      f"range {k.distance_lo_m:.2f}-{k.distance_hi_m:.2f} m, "
-                     f"best corr {k.peak_corr:+.3f} with the RSSI {_lag_words(k.peak_lag_s)}")
+                     f"best corr {k.peak_corr:+.3f} with the RSSI {_lag_words(k.peak_lag_s)}"
+                     + (" (approximate times)" if stats.approximate_times else ""))
+    if stats.heading is not None:
+        lines.append(format_heading(stats.heading))
     return "\n".join(lines)
