@@ -98,7 +98,7 @@ class RadioParams:
     target_antenna_second_share: float = 0.0
     # How far the pattern turns with the line-of-sight bearing to the WAP as the robot
     # moves (1: fully, 0: a pattern in the robot's frame only). Fully, removing a term in
-    # the heading alone left the simulated RSSI up to 16 s off the camera; the authors'
+    # the heading alone left the simulated RSSI up to 14 s off the camera; the authors'
     # sessions show 0-10 s (issue 22), as a pattern that follows a quarter of it does.
     target_antenna_bearing_weight: float = 0.25
     # ... and the board is mounted on the robot anew each session, at any angle: the
