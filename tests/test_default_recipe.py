@@ -80,7 +80,7 @@ def test_live_estimate_is_filtered_and_stated_with_its_interval(default_model: P
     assert lo <= d <= hi and hi > lo
     assert np.isfinite(last.raw_distance_m[0]) and 0 < last.confidence[0] <= 1
     # The references' level was taken over the first 60 s, then frozen.
-    assert abs(est._level_n - 60 / tick) <= 1
+    assert abs(est.model_input.level_ticks - 60 / tick) <= 1
 
 
 def test_uncalibrated_models_are_tracked_and_say_so(default_model: Path) -> None:
@@ -113,8 +113,9 @@ def test_evaluate_default_rows_carry_coverage_and_ece(data_dir: Path, tmp_path: 
 def test_target_offset_adaptation_finds_the_new_sessions_db_offset(tmp_path: Path) -> None:
     from dataclasses import replace as dc_replace
 
+    from host.learning.config import TrainConfig
     from host.learning.dataset import load_sessions, make_windows, prepare_session
-    from host.learning.training import TrainConfig, run_protocol
+    from host.learning.protocol import run_protocol
 
     for k in range(2):
         write_synthetic_session(tmp_path / f"day{k}", n_ticks=3000, seed=k)
@@ -140,8 +141,9 @@ def test_target_offset_is_used_only_where_it_helped_inside_the_training_sessions
         tmp_path: Path) -> None:
     from dataclasses import replace as dc_replace
 
+    from host.learning.adaptation import target_offset_check
+    from host.learning.config import TrainConfig
     from host.learning.dataset import load_sessions, make_windows, prepare_session
-    from host.learning.training import TrainConfig, target_offset_check
 
     for k in range(3):
         write_synthetic_session(tmp_path / f"day{k}", n_ticks=2500, seed=k)

@@ -183,8 +183,10 @@ def _run_table(run: RawRun, router_cm: tuple[float, float]) -> TickTable:
 
 
 def _run_camera(run: RawRun, t0: float) -> list[CameraSample]:
-    return [CameraSample(r.t_s - t0, r.x_cm / 100.0, r.y_cm / 100.0, 1.0, r.angle_deg)
-            for r in run.rows]
+    # Their angle in their camera's convention (its sign and zero are not documented);
+    # the heading statistics do not depend on either (harmonics with free phases).
+    return [CameraSample(r.t_s - t0, r.x_cm / 100.0, r.y_cm / 100.0, 1.0, r.angle_deg,
+                         None, "imported") for r in run.rows]
 
 
 def import_raw(path: Path, out_dir: Path, name: str | None, router_cm: tuple[float, float],

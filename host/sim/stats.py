@@ -212,13 +212,13 @@ def camera_heading(session: Session) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def session_heading_stats(session: Session,
-                          camera: tuple[np.ndarray, np.ndarray] | None = None
+                          camera: tuple[np.ndarray, np.ndarray | None] | None = None
                           ) -> HeadingStats | None:
     """host.sim.heading_stats on the session resampled to its 0.12 s grid; `camera`:
     (times, heading) where the session is not on disk (a simulation in memory)."""
     camera = camera if camera is not None else camera_heading(session)
     target = session_target(session, session.ticks)
-    if camera is None or target is None or len(session.ticks) < 2:
+    if camera is None or camera[1] is None or target is None or len(session.ticks) < 2:
         return None
     grid = resample(session.ticks, GRID_S)
     return heading_stats(grid, heading_at(grid.t_s, *camera), target,
@@ -226,7 +226,8 @@ def session_heading_stats(session: Session,
 
 
 def session_stats(session: Session, interval_s: float | None = None,
-                  camera: tuple[np.ndarray, np.ndarray] | None = None) -> SessionStats:
+                  camera: tuple[np.ndarray, np.ndarray | None] | None = None
+                  ) -> SessionStats:
     table = session.ticks if interval_s is None else resample(session.ticks, interval_s)
     roles = {n.node_id: n.role for n in session.meta.nodes}
     stats = table_stats(session.name, table, roles, session_target(session, table))

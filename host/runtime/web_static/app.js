@@ -6,12 +6,15 @@ const HISTORY_MS = 60000;
 const COLOURS = ["#1565c0", "#c2185b", "#2e7d32", "#6a1b9a", "#ef6c00", "#00838f"];
 const NODE_COLOURS = ["#37474f", "#1565c0", "#c2185b", "#2e7d32", "#6a1b9a", "#ef6c00",
                       "#00838f", "#8d6e63"];
-const sites = {};  // name -> {layout, availability, targets: {id: state}, seen: {id: ms}, history: []}
+// Keys below come from MQTT (site and target names, node ids): every map keyed by them
+// has no prototype, so "__proto__" or "constructor" is a key like any other.
+const dict = () => Object.create(null);
+const sites = dict();  // name -> {layout, availability, targets: {id: state}, seen: {id: ms}, history: []}
 let drawPending = false;
 
 function siteEntry(name) {
-  if (!sites[name]) sites[name] = {layout: null, availability: null, targets: {}, seen: {},
-                                   history: []};
+  if (!sites[name]) sites[name] = {layout: null, availability: null, targets: dict(),
+                                   seen: dict(), history: []};
   return sites[name];
 }
 
@@ -20,7 +23,7 @@ function applyState(name, state) {
   const now = Date.now();
   s.targets[String(state.target)] = state;
   s.seen[String(state.target)] = now;
-  const rssi = {};
+  const rssi = dict();
   for (const st of Object.values(s.targets)) Object.assign(rssi, st.rssi_dbm || {});
   s.history.push({t: now, rssi: rssi});
   while (s.history.length && s.history[0].t < now - HISTORY_MS) s.history.shift();
@@ -33,7 +36,8 @@ function onMessage(msg) {
       const s = siteEntry(name);
       s.layout = site.layout; s.availability = site.availability;
       const now = Date.now();
-      s.history = (site.history || []).map((h) => ({t: now - h.age_ms, rssi: h.rssi}));
+      s.history = (site.history || []).map((h) => ({t: now - h.age_ms,
+                                                    rssi: Object.assign(dict(), h.rssi)}));
       for (const st of Object.values(site.targets || {})) applyState(name, st);
     }
   } else if (msg.type === "state") {
@@ -126,7 +130,7 @@ function drawTable(table, name, s, ids) {
   const now = Date.now();
   ids.forEach((id, i) => {
     const st = s.targets[id];
-    s.rows = s.rows || {};
+    s.rows = s.rows || dict();
     let row = s.rows[id];
     if (!row) {
       row = s.rows[id] = el("tr", {"data-site": name, "data-target": id});
@@ -139,7 +143,7 @@ function drawTable(table, name, s, ids) {
     cells[0].textContent = "\u25cf " + id; cells[0].style.color = targetColour(i);
     const silent = (now - s.seen[id]) / 1000;
     cells[1].textContent = st.status + (st.reason ? ": " + st.reason : "") +
-      (silent > 3 ? ` (no update for ${silent.toFixed(0)} s)` : "");
+      (silent > 3 ? ` (no update for ${silent.toFixed(0)} s)` : "") + headingText(st.heading);
     cells[1].className = "status status-" + st.status;
     cells[2].textContent = fmt(st.distance_m, 2, " m");
     cells[3].textContent = st.interval_low_m === null ? "\u2014"
@@ -154,10 +158,22 @@ function drawTable(table, name, s, ids) {
   });
 }
 
+function headingText(h) {
+  if (!h) return "";
+  const p = h.pattern;
+  const pattern = !p || p.peak_to_peak_db === null ? "" :
+    `; pattern ${p.peak_to_peak_db.toFixed(1)} \u00b1 ${p.peak_to_peak_sd_db.toFixed(1)} dB` +
+    ` p-p (${p.source}, ${p.settled ? "settled" : "settling"})`;
+  const age = h.age_s === null ? "" : ` ${h.age_s.toFixed(1)} s old`;
+  return h.used ? ` \u00b7 heading ${h.source}: used${pattern}`
+    : ` \u00b7 heading ${h.source || ""}${age}: not used${pattern}`;
+}
+
 function nodeAge(s, nodeId) {
   let best = null;
   for (const st of Object.values(s.targets)) {
-    const a = (st.node_ages_s || {})[String(nodeId)];
+    const ages = st.node_ages_s || {};
+    const a = Object.hasOwn(ages, String(nodeId)) ? ages[String(nodeId)] : undefined;
     if (a !== undefined && a !== null && (best === null || a < best)) best = a;
   }
   return best;
@@ -228,6 +244,7 @@ function drawArena(cv, s, ids) {
       const px = X(t.x_m), py = Y(t.y_m);
       ctx.beginPath(); ctx.moveTo(px - 7, py - 7); ctx.lineTo(px + 7, py + 7);
       ctx.moveTo(px - 7, py + 7); ctx.lineTo(px + 7, py - 7); ctx.stroke();
+      if (t.heading_deg !== null && t.heading_deg !== undefined) drawHeading(ctx, px, py, t, c);
       ctx.font = "11px sans-serif"; ctx.fillText(`camera ${t.distance_m.toFixed(2)} m`, px + 9, py + 12);
     }
   });
@@ -246,6 +263,24 @@ function drawArena(cv, s, ids) {
   ctx.lineTo(X(wap.x_m) + 8, Y(wap.y_m) + 6); ctx.closePath(); ctx.fill();
   ctx.font = "bold 11px sans-serif"; ctx.fillText("WAP", X(wap.x_m) + 10, Y(wap.y_m) + 4);
   if (!L.wap) { ctx.fillStyle = "#667"; ctx.fillText("node positions unknown (live port): rings only", 8, 14); }
+}
+
+// The camera's heading of the robot: an arrow from the cross, counter-clockwise from +x in
+// the arena frame (canvas y points down, hence the minus); dashed when it is only the
+// direction of motion (no marker seen).
+function drawHeading(ctx, px, py, t, colour) {
+  const a = t.heading_deg * Math.PI / 180, len = 26;
+  const hx = px + len * Math.cos(a), hy = py - len * Math.sin(a);
+  ctx.save();
+  ctx.strokeStyle = colour; ctx.fillStyle = colour; ctx.lineWidth = 2;
+  ctx.setLineDash(t.heading_source === "motion" ? [4, 3] : []);
+  ctx.beginPath(); ctx.moveTo(px, py); ctx.lineTo(hx, hy); ctx.stroke();
+  ctx.setLineDash([]);
+  ctx.beginPath(); ctx.moveTo(hx, hy);
+  ctx.lineTo(hx - 8 * Math.cos(a - 0.45), hy + 8 * Math.sin(a - 0.45));
+  ctx.lineTo(hx - 8 * Math.cos(a + 0.45), hy + 8 * Math.sin(a + 0.45));
+  ctx.closePath(); ctx.fill();
+  ctx.restore();
 }
 
 function drawRssi(cv, s) {
