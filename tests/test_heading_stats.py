@@ -76,3 +76,37 @@ def test_a_simulated_session_carries_its_heading_through_camera_csv(tmp_path: Pa
 def _session(result):
     from host.core.session import Session
     return Session(Path("."), result.meta, result.ticks)
+
+
+def test_a_raw_log_of_a_simulated_session_gives_the_simulated_figures(tmp_path: Path):
+    """The same statistics through the authors' raw-log format: a simulated session
+    written as their log (x, y cm, angle, T, the five pairs in a shuffled order),
+    imported, gives the figures of the simulated session itself."""
+    from host.core.sankhe2019 import import_any
+    from host.sim.stats import resample
+
+    result = simulate(load_scenario(), day_index=0, minutes=20.0, seed=3)
+    grid = resample(result.ticks, 0.12)
+    seen = np.isfinite(result.camera.heading_deg)
+    angle = np.interp(grid.t_s, result.camera.t_s[seen],
+                      np.unwrap(result.camera.heading_deg[seen], period=360.0))
+    rng = np.random.default_rng(0)
+    lines = ["x,y,angle,ID,dt,T," + ",".join(f"obj{i},rssi{i}" for i in range(5))]
+    for k in range(len(grid)):
+        if not np.isfinite(grid.x_m[k]) or np.isnan(grid.rssi_dbm[k]).any():
+            continue
+        order = rng.permutation(5)
+        pairs = ",".join(f"{i},{-grid.rssi_dbm[k, i]:.0f}" for i in order)
+        lines.append(f"{100 * grid.x_m[k]:.2f},{100 * grid.y_m[k]:.2f},{angle[k]:.2f},1,0.12,"
+                     f"{grid.t_s[k]:.2f},{pairs}")
+    log = tmp_path / "sim_raw.csv"
+    log.write_text("\n".join(lines) + "\n")
+    imported = session_stats(load_session(import_any(log, tmp_path / "s").sessions[0][0]))
+    simulated = session_stats(_session(result), 0.12,
+                              camera=(result.camera.t_s, result.camera.heading_deg))
+    a, b = imported.heading, simulated.heading
+    assert a is not None and b is not None and a.moving and b.moving
+    for stat in ("r2_distance", "r2_heading", "r2_field", "r2_both"):
+        assert getattr(a, stat) == pytest.approx(getattr(b, stat), abs=0.03), stat
+    assert a.heading_std_db == pytest.approx(b.heading_std_db, abs=0.15)
+    assert abs(a.lag_s - b.lag_s) <= 2.5 and abs(a.lag_after_s - b.lag_after_s) <= 2.5
