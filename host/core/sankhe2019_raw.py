@@ -30,6 +30,7 @@ from host.core.session import (
     CAMERA_FILE,
     TICKS_FILE,
     CameraSample,
+    NodeInfo,
     Point,
     SessionError,
     SessionMeta,
@@ -190,7 +191,7 @@ def _run_camera(run: RawRun, t0: float) -> list[CameraSample]:
 
 
 def import_raw(path: Path, out_dir: Path, name: str | None, router_cm: tuple[float, float],
-               nodes: list) -> RawImport:
+               nodes: list[NodeInfo]) -> RawImport:
     """Every run of the log as a session: `out_dir` itself when the file holds one run,
     `out_dir/run1`, `out_dir/run2`, ... when it holds several."""
     runs, refused, rows_read = read_raw_runs(path)

@@ -146,9 +146,10 @@ def heading_at(t_s: np.ndarray, camera_t_s: np.ndarray, camera_heading_deg: np.n
     it; NaN before the first)."""
     known = np.isfinite(camera_heading_deg)
     ct, ch = camera_t_s[known], camera_heading_deg[known]
+    if not len(ct):
+        return np.full(len(t_s), np.nan)
     idx = np.searchsorted(ct, t_s + 1e-9, side="right") - 1
-    return np.where(idx >= 0, ch[np.maximum(idx, 0)], np.nan) if len(ct) else \
-        np.full(len(t_s), np.nan)
+    return np.where(idx >= 0, ch[np.maximum(idx, 0)], np.nan)
 
 
 def format_heading(h: HeadingStats) -> str:

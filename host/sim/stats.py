@@ -218,10 +218,13 @@ def session_heading_stats(session: Session,
     (times, heading) where the session is not on disk (a simulation in memory)."""
     camera = camera if camera is not None else camera_heading(session)
     target = session_target(session, session.ticks)
-    if camera is None or camera[1] is None or target is None or len(session.ticks) < 2:
+    if camera is None or target is None or len(session.ticks) < 2:
+        return None
+    frame_t, frame_heading = camera
+    if frame_heading is None:  # a simulated track without a marker
         return None
     grid = resample(session.ticks, GRID_S)
-    return heading_stats(grid, heading_at(grid.t_s, *camera), target,
+    return heading_stats(grid, heading_at(grid.t_s, frame_t, frame_heading), target,
                          filtered_distance(grid.distance_m), session.meta.approximate_times)
 
 
