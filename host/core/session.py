@@ -37,6 +37,7 @@ META_FILE = "session.json"
 TICKS_FILE = "ticks.csv"
 CAMERA_FILE = "camera.csv"
 RAW_FILE = "raw.bin"
+APPROXIMATE_TIMES = "approximate_times"  # SessionMeta.extra key, see approximate_times
 
 # ROLE_TARGET / ROLE_REFERENCE (imported above) live in host.core.roles; importing them
 # from here keeps working.
@@ -84,6 +85,12 @@ class SessionMeta:
     @property
     def node_ids(self) -> tuple[int, ...]:
         return tuple(n.node_id for n in self.nodes)
+
+    @property
+    def approximate_times(self) -> bool:
+        """Row times not measured but assigned (extra[APPROXIMATE_TIMES]): anything in
+        seconds computed on the session is approximate."""
+        return bool(self.extra.get(APPROXIMATE_TIMES, False))
 
     @property
     def target_ids(self) -> tuple[int, ...]:
@@ -220,7 +227,7 @@ class TickTable:
                                f"(nodes {list(self.node_ids)})") from None
 
 
-HEADING_SOURCES = ("marker", "motion", "none")
+HEADING_SOURCES = ("marker", "motion", "imported", "none")
 
 
 @dataclass(frozen=True)
@@ -232,7 +239,8 @@ class CameraSample:
     the arena frame, not in pixels). `heading_source` says where it came from:
     "marker" (the ArUco marker's orientation), "motion" (the direction the red
     patch moved in: the robot's travel, which is its front only when it drives
-    forwards) or "none" (NaN heading)."""
+    forwards), "imported" (another system's logged heading, such as the `angle` of the
+    authors' raw logs, in that system's convention) or "none" (NaN heading)."""
 
     t_s: float
     x_m: float
