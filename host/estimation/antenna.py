@@ -56,6 +56,7 @@ DEFAULT_DECORRELATION_S = 5.0
 # 4.9–6.2 dB without, and their stated sd covered the error less often (|z| < 2 on
 # 81–87 % of the time against 92–94 %).
 DEFAULT_HIGHPASS_S = 0.0
+DEFAULT_REFRESH_S = 1.0
 # Angles the peak-to-peak is searched over, and the sectors an online pattern marks visited.
 _GRID_DEG = np.arange(0.0, 360.0, 2.0)
 SECTOR_DEG = 10.0
@@ -83,6 +84,16 @@ def harmonics(heading_deg: np.ndarray | float, order: int = DEFAULT_ORDER) -> np
     return out
 
 
+def _harmonic_row(heading_deg: float, order: int) -> list[float]:
+    """One heading's [cos θ, sin θ, cos 2θ, ...] in plain floats (the live path calls
+    this per reading; numpy's per-call overhead is most of the cost for five values)."""
+    theta = math.radians(heading_deg)
+    row = []
+    for k in range(1, order + 1):
+        row += [math.cos(k * theta), math.sin(k * theta)]
+    return row
+
+
 @dataclass(frozen=True)
 class HeadingPattern:
     """g(θ) by its harmonic coefficients, with their covariance (dB²)."""
@@ -104,6 +115,12 @@ class HeadingPattern:
     def gain_db(self, heading_deg: np.ndarray | float) -> np.ndarray:
         """g at each heading (NaN heading: NaN)."""
         return harmonics(heading_deg, self.order) @ self.coefficients
+
+    def gain_at(self, heading_deg: float) -> float:
+        """g at one heading, as a float."""
+        return float(sum(c * h for c, h in zip(self.coefficients.tolist(),
+                                                _harmonic_row(heading_deg, self.order),
+                                                strict=True)))
 
     def _extremes(self) -> tuple[float, float]:
         grid = _GRID_DEG if self.support_deg is None or not len(self.support_deg) \
@@ -237,11 +254,16 @@ class OnlinePattern:
     memory_s: float = DEFAULT_MEMORY_S
     decorrelation_s: float = DEFAULT_DECORRELATION_S
     highpass_s: float = DEFAULT_HIGHPASS_S
+    # The fit is solved again at most this often (reading time): a pattern a second old
+    # corrects as well, and solving at every reading of every target costs ~0.4 ms each.
+    refresh_s: float = DEFAULT_REFRESH_S
     _info: np.ndarray = field(init=False, repr=False)
     _vector: np.ndarray = field(init=False, repr=False)
     _noise: float = field(init=False, default=float("nan"))
     _last_t: float = field(init=False, default=float("nan"))
     _cache: HeadingPattern | None = field(init=False, default=None, repr=False)
+    _beta: np.ndarray | None = field(init=False, default=None, repr=False)
+    _solved_t: float = field(init=False, default=-math.inf, repr=False)
     n: int = field(init=False, default=0)
     _mean_x: np.ndarray | None = field(init=False, default=None, repr=False)
     _mean_y: float = field(init=False, default=0.0, repr=False)
@@ -268,7 +290,7 @@ class OnlinePattern:
             decay = math.exp(-dt / self.memory_s)
             self._info *= decay
             self._vector *= decay
-        x = np.concatenate([[1.0], harmonics(heading_deg, self.order)[0]])
+        x = np.array([1.0, *_harmonic_row(heading_deg, self.order)])
         y = rssi_dbm
         if self.highpass_s > 0:
             if self._mean_x is None:
@@ -281,9 +303,8 @@ class OnlinePattern:
             x[0] = 1.0
             y = y - self._mean_y
         # The residual against the current fit, for the noise level the covariance uses.
-        if self.n >= 2 * len(x):
-            beta = self._solve()
-            r2 = (y - x @ beta) ** 2
+        if self.n >= 2 * len(x) and self._beta is not None:
+            r2 = (y - x @ self._beta) ** 2
             self._noise = r2 if not math.isfinite(self._noise) else \
                 self._noise + min(dt / 60.0, 1.0) * (r2 - self._noise)
         weight = min(dt / self.decorrelation_s, 1.0) if dt > 0 else 1.0 / 20
@@ -296,34 +317,33 @@ class OnlinePattern:
         # the headings driven, where unseen harmonics extrapolate).
         theta = math.radians(heading_deg)
         self._sector_xy[sector] += max(dt, 1e-3) * np.array([math.cos(theta), math.sin(theta)])
-        self._cache = None
+        if t_s - self._solved_t >= self.refresh_s:
+            self._solve(t_s)
 
-    def _solve(self) -> np.ndarray:
-        # The data's information plus a weak prior (so that unseen directions stay flat).
+    def _solve(self, t_s: float) -> None:
+        """The fit now: the data's information plus a weak prior (so that unseen
+        directions stay flat)."""
         noise = self._noise if math.isfinite(self._noise) else 9.0
-        return np.linalg.solve(self._info / noise + self._prior, self._vector / noise)
+        a = self._info / noise + self._prior
+        cov = np.linalg.inv(a)
+        self._beta = cov @ (self._vector / noise)
+        seen = self._sector_s >= MIN_SECTOR_S
+        support = np.degrees(np.arctan2(self._sector_xy[seen, 1], self._sector_xy[seen, 0]))
+        self._cache = HeadingPattern(self._beta[1:], cov[1:, 1:], support)
+        self._solved_t = t_s
 
     def pattern(self) -> HeadingPattern:
-        """The current g and its covariance (flat before any reading)."""
+        """The fit as of its last solve (at most `refresh_s` old; flat before any
+        reading)."""
         if self._cache is None:
-            if self.n == 0:
-                self._cache = HeadingPattern.flat(self.order)
-            else:
-                noise = self._noise if math.isfinite(self._noise) else 9.0
-                a = self._info / noise + self._prior
-                beta = np.linalg.solve(a, self._vector / noise)
-                cov = np.linalg.inv(a)
-                seen = self._sector_s >= MIN_SECTOR_S
-                support = np.degrees(np.arctan2(self._sector_xy[seen, 1],
-                                                self._sector_xy[seen, 0]))
-                self._cache = HeadingPattern(beta[1:], cov[1:, 1:], support)
+            self._cache = HeadingPattern.flat(self.order)
         return self._cache
 
     def correct(self, heading_deg: float, rssi_dbm: float) -> float:
         """The reading with the heading term removed (unchanged without a heading)."""
         if not math.isfinite(heading_deg):
             return rssi_dbm
-        return float(rssi_dbm - self.pattern().gain_db(heading_deg)[0])
+        return float(rssi_dbm - self.pattern().gain_at(heading_deg))
 
 
 def write_antenna_file(path: Path | str, fit: PatternFit, **about: object) -> None:

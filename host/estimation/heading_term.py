@@ -46,6 +46,8 @@ class HeadingTerm:
         self.learner = OnlinePattern(order=pattern.order) if pattern is not None else \
             OnlinePattern()
         self._learned_at = math.nan  # receive time of the last reading learned from
+        self._state_of: HeadingPattern | None = None
+        self._summary = (math.nan, math.nan, False)
 
     @property
     def pattern(self) -> HeadingPattern:
@@ -64,10 +66,12 @@ class HeadingTerm:
         """The reading minus g(heading); unchanged without a heading."""
         if not (math.isfinite(heading_deg) and math.isfinite(rssi_dbm)):
             return rssi_dbm
-        return float(rssi_dbm - self.pattern.gain_db(heading_deg)[0])
+        return float(rssi_dbm - self.pattern.gain_at(heading_deg))
 
     def state(self) -> PatternState:
         p = self.pattern
+        if self._state_of is not p:  # the pattern changes at most once a second
+            self._state_of = p
+            self._summary = (p.peak_to_peak_db(), p.peak_to_peak_sd_db(), p.settled)
         return PatternState(SOURCE_FILE if self.fixed is not None else SOURCE_LEARNED,
-                            p.peak_to_peak_db(), p.peak_to_peak_sd_db(), p.settled,
-                            0 if self.fixed is not None else self.learner.n)
+                            *self._summary, 0 if self.fixed is not None else self.learner.n)
