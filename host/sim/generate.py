@@ -121,13 +121,22 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
     xy = trajectory.position(t)
     power = link_power_dbm(xy, s.wap, r, world.offset_db[node_id], world.shadowing,
                            world.fading[node_id])
+    power += heading_term_db(s, seed, node_id, xy, trajectory.heading_deg(t))
+    return power - obstacle_loss(xy, s.wap, world.day.obstacles) + drift
+
+
+def heading_term_db(s: Scenario, seed: int, node_id: int, xy: np.ndarray,
+                    heading_deg: np.ndarray) -> np.ndarray:
+    """The target antenna's gain (dB) at positions xy and headings: the board's pattern
+    (drawn once per board), turned by the session's mount, towards the arrival direction.
+    The simulator adds it to the link; evaluations read the same truth from here."""
+    r = s.radio
     bearing = _arrival_direction(s, xy, r.target_antenna_bearing_weight)
     antenna = draw_antenna(r.target_antenna_ripple_db, r.target_antenna_second_share,
                            rng_for(s.hardware_seed, "antenna", node_id))
     mount = (float(rng_for(seed, "antenna-mount", node_id).uniform(0.0, 2.0 * np.pi))
              if r.target_mount_per_session else 0.0)
-    power += antenna.gain_db(np.radians(trajectory.heading_deg(t)) - bearing - mount)
-    return power - obstacle_loss(xy, s.wap, world.day.obstacles) + drift
+    return antenna.gain_db(np.radians(heading_deg) - bearing - mount)
 
 
 def _arrival_direction(s: Scenario, xy: np.ndarray, weight: float) -> np.ndarray:
