@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_dataset import write_synthetic_session
+from support.sessions import write_synthetic_session
 
 from export.__main__ import export
 from host.evaluate.__main__ import main as evaluate_main
@@ -17,6 +17,8 @@ from host.learning.calibration import LOOSENESS_GRID
 from host.runtime.estimator import STATUS_NONE, LiveEstimator
 from host.runtime.onnx_model import load_model
 from host.train.__main__ import main as train_main
+
+pytestmark = pytest.mark.slow  # trains the default recipe
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +82,7 @@ def test_live_estimate_is_filtered_and_stated_with_its_interval(default_model: P
     assert lo <= d <= hi and hi > lo
     assert np.isfinite(last.raw_distance_m[0]) and 0 < last.confidence[0] <= 1
     # The references' level was taken over the first 60 s, then frozen.
-    assert abs(est._level_n - 60 / tick) <= 1
+    assert abs(est.model_input.level_ticks - 60 / tick) <= 1
 
 
 def test_uncalibrated_models_are_tracked_and_say_so(default_model: Path) -> None:

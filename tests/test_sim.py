@@ -7,13 +7,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 from host.core.session import load_session, read_camera
 from host.sim.__main__ import main
 from host.sim.crb import range_crb_m, scenario_bounds
-from host.sim.generate import build_world, simulate
+from host.sim.generate import build_world, rng_for, simulate
+from host.sim.motion import make_trajectory
 from host.sim.radio import RSSI_FAILURE, body_block_loss
 from host.sim.scenario import ScenarioError, load_scenario, scenario_from_dict
 from host.sim.session_files import write_sim_session
@@ -37,6 +39,7 @@ def _traces(path: Path) -> dict[int, list[tuple[float, int]]]:
     return out
 
 
+@pytest.mark.slow
 def test_same_seed_gives_byte_identical_files_and_another_seed_does_not(tmp_path):
     for parent in ("a", "b"):
         assert main(["session", "--out", str(tmp_path / parent / "s"), "--minutes", "3",
@@ -65,6 +68,27 @@ def test_session_reads_back_through_the_session_format(tmp_path):
     assert any(s.quality == 0 for s in camera) or len(camera) < 3000
 
 
+def test_simulated_camera_csv_carries_the_true_heading(tmp_path):
+    """The marker's heading in camera.csv is the path's heading (detector noise 0.7 deg),
+    empty in gaps and on frames locked onto a distractor."""
+    result = simulate(load_scenario(), day_index=0, minutes=2, seed=5)
+    out = write_sim_session(result, tmp_path)
+    camera = read_camera(out / "camera.csv")
+    meta = load_session(out).meta
+    assert meta.camera["marker"]["followed"] == 7
+    trajectory = make_trajectory(load_scenario().motion, 120.0, rng_for(5, "motion", 0))
+    seen = [s for s in camera if s.heading_source == "marker"]
+    assert len(seen) > 0.9 * len(camera) and all(s.marker_id == 7 for s in seen)
+    true = trajectory.heading_deg(np.array([s.t_s for s in seen]))
+    error = (np.array([s.heading_deg for s in seen]) - true + 180.0) % 360.0 - 180.0
+    assert 0.4 < float(np.sqrt(np.mean(error ** 2))) < 1.0
+    glitches = {round(float(t), 4) for t in result.camera.t_s[result.camera.glitch]}
+    for s in camera:
+        if s.quality == 0 or round(s.t_s, 4) in glitches:
+            assert s.heading_source == "none" and np.isnan(s.heading_deg)
+
+
+@pytest.mark.slow
 def test_rssi_falls_with_distance_on_average():
     # Pooled over the four furniture layouts the shadowing averages out and the
     # fitted slope comes back close to the model's -10 n dB per decade.
@@ -163,6 +187,7 @@ def test_cramer_rao_bound():
     assert {b.node_id for b in bounds if b.role == "reference"} == {1, 2, 3, 4}
 
 
+@pytest.mark.slow
 def test_cli_help_runs_as_a_module():
     for sub in ([], ["session"], ["frames"], ["stats"], ["crb"]):
         done = subprocess.run([sys.executable, "-m", "host.sim", *sub, "--help"],
@@ -208,6 +233,7 @@ def test_existing_session_is_not_overwritten(tmp_path, capsys):
     assert (out / "ticks.csv").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_stats_json_and_frames(tmp_path, capsys):
     out = tmp_path / "s"
     assert main(["session", "--out", str(out), "--minutes", "2"]) == 0
@@ -221,8 +247,14 @@ def test_stats_json_and_frames(tmp_path, capsys):
     assert main(["frames", "--out", str(frames), "--count", "3"]) == 0
     assert len(list(frames.glob("frame_*.png"))) == 3
     rows = (frames / "frames.csv").read_text().splitlines()
-    assert rows[0] == "frame,t_s,x_m,y_m,u_px,v_px" and len(rows) == 4
+    assert rows[0] == "frame,t_s,x_m,y_m,heading_deg,u_px,v_px" and len(rows) == 4
     assert "pixel_to_metre" in json.loads((frames / "homography.json").read_text())
+    marked = tmp_path / "marked"
+    assert main(["frames", "--out", str(marked), "--count", "3", "--marker", "7"]) == 0
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(
+        cv2.aruco.DICT_4X4_50))
+    _, ids, _ = detector.detectMarkers(cv2.imread(str(marked / "frame_00002.png")))
+    assert ids is not None and ids.ravel().tolist() == [7]
 
 
 SIL = Path(__file__).resolve().parents[1] / "firmware/build/sil/rssi_sil"
@@ -287,9 +319,10 @@ def test_lawnmower_stays_in_its_region_stops_and_goes_and_turns_at_the_edge():
     speed = np.hypot(*np.diff(xy, axis=0).T) / 0.05
     assert speed.max() <= p.speed_mps + 1e-6
     assert np.mean(speed < 1e-6) > 0.7  # parked most of the time, as the authors' robot
-    # The authors' pace: a 1.8 m pass in about a minute and a quarter (docs/simulator.md).
+    # The authors' pace on their rows' true times: a 1.8 m pass in about 2.2 minutes
+    # (docs/simulator.md).
     pace = np.sum(speed) * 0.05 / 600.0  # mean speed over the session, m/s
-    assert 0.02 < pace < 0.03
+    assert 0.011 < pace < 0.016
     # Passes run along y and reverse only at the region's edge.
     vy = np.diff(xy[:, 1])
     moving = np.abs(vy) > 1e-9
@@ -297,6 +330,31 @@ def test_lawnmower_stays_in_its_region_stops_and_goes_and_turns_at_the_edge():
     ys = xy[1:, 1][moving][flips]
     assert len(flips) >= 1
     assert np.all(np.minimum(abs(ys - r.y_min), abs(ys - r.y_max)) < 0.05)
+
+
+def test_every_lane_is_driven_both_ways_and_the_camera_reports_the_heading():
+    """The heading is not a function of place (issue 22): each lane is driven up and down
+    in turn, and the camera's heading is the direction of travel, to its noise."""
+    from host.sim.generate import rng_for
+    from host.sim.motion import make_trajectory
+
+    p = load_scenario().motion
+    traj = make_trajectory(p, 7200.0, rng_for(0, "motion", 0))
+    t = np.arange(0.0, 7200.0, 0.5)
+    xy, heading = traj.position(t), traj.heading_deg(t)
+    along = np.abs(np.abs(heading) - 90.0) < 1.0  # on a lane, not between lanes
+    directions = {}
+    for x, h in zip(np.round(xy[along, 0], 2), np.sign(heading[along]), strict=True):
+        directions.setdefault(x, set()).add(h)
+    assert len(directions) == 5 and all(d == {-1.0, 1.0} for d in directions.values())
+    r = simulate(load_scenario(), minutes=10, seed=4)
+    cam = r.camera
+    seen = np.isfinite(cam.heading_deg)
+    assert not seen[cam.quality == 0].any() and seen.mean() > 0.9
+    # The session's own trajectory (the motion stream of session seed 4, target 0).
+    path = make_trajectory(p, 600.0, rng_for(4, "motion", 0))
+    error = (cam.heading_deg[seen] - path.heading_deg(cam.t_s[seen]) + 180.0) % 360.0 - 180.0
+    assert 0.4 < np.sqrt(np.mean(error ** 2)) < 1.0  # camera.heading_noise_deg 0.7
 
 
 def test_camera_track_has_mm_noise_glitch_jumps_and_gaps():
@@ -311,6 +369,7 @@ def test_camera_track_has_mm_noise_glitch_jumps_and_gaps():
     assert gaps.any() and np.isnan(cam.x_m[gaps]).all()
 
 
+@pytest.mark.slow
 def test_one_mount_for_every_session_can_be_asked_for_in_a_scenario():
     """`radio.target_mount_per_session: false` brings back one mount (the old simulator);
     a value that is not true or false is refused by name."""

@@ -11,6 +11,8 @@ from host.bench.train import main
 from host.learning.models import build_model
 from host.learning.pace import iteration_pace, training_flops
 
+pytestmark = pytest.mark.slow  # the training benchmark
+
 
 def test_the_iteration_table_names_the_bound(capsys: pytest.CaptureFixture) -> None:
     assert main(["--parts", "iterations", "--models", "fcn", "--iterations", "2"]) == 0

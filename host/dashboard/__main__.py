@@ -19,19 +19,18 @@ from typing import Any
 
 import paho.mqtt.client as mqtt
 
-from host.core.cli import make_parser, report_error
+from host.core.cli import make_parser, run_tool
 from host.runtime.inbound import InboundJson
 from host.runtime.mqtt import (
     BASE_TOPIC,
     OFFLINE,
     ONLINE,
-    MqttError,
     add_broker_arguments,
     broker_from_args,
     site_ok,
 )
 from host.runtime.mqtt import make_client as make_mqtt_client
-from host.runtime.web import LiveView, WebError, parse_listen
+from host.runtime.web import LiveView, parse_listen
 
 TOOL = "host.dashboard"
 DEFAULT_WEB = "8080"
@@ -90,7 +89,7 @@ class Relay:
         exception out of it would stop every later update."""
         self.messages += 1
         try:
-            self._take(msg.topic, msg.payload)
+            self._take(msg.topic, bytes(msg.payload))
         except (ValueError, UnicodeDecodeError) as exc:
             self._ignore(msg.topic, str(exc))
         except Exception as exc:  # noqa: BLE001 - a bug must not stop the dashboard
@@ -129,15 +128,12 @@ class Relay:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        settings = broker_from_args(args, _note)
-        host, port = parse_listen(args.web)
-        client = make_mqtt_client(settings, client_id="")
-        view = LiveView(host, port, title="wifi-distance dashboard")
-        view.start()
-    except (MqttError, WebError) as exc:
-        report_error(TOOL, exc)
-        return 2
+    # a bad broker URL or listen address raises MqttError / WebError: one line (run_tool)
+    settings = broker_from_args(args, _note)
+    host, port = parse_listen(args.web)
+    client = make_mqtt_client(settings, client_id="")
+    view = LiveView(host, port, title="wifi-distance dashboard")
+    view.start()
     relay = Relay(view, args.topic)
     client.on_connect = relay.on_connect
     client.on_disconnect = relay.on_disconnect
@@ -164,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run(build_parser().parse_args(argv))
+    args = build_parser().parse_args(argv)
+    return run_tool(TOOL, lambda: run(args))
 
 
 if __name__ == "__main__":

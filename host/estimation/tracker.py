@@ -229,7 +229,7 @@ def posterior_summary(post: np.ndarray, edges_m: np.ndarray,
     return TrackEstimate(median, quantile(tail), quantile(1.0 - tail), mass, chosen)
 
 
-def _tempered(evidence: np.ndarray, inverse_temperature: np.ndarray) -> np.ndarray:
+def _tempered(evidence: np.ndarray, inverse_temperature: np.ndarray | float) -> np.ndarray:
     """Evidence raised to 1/T (broadcast), floored so that no bin is ruled out."""
     return np.maximum(evidence, 1e-12) ** inverse_temperature
 

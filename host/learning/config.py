@@ -12,6 +12,7 @@ import numpy as np
 
 from host.core.defaults import CONTEXT_WINDOW_TICKS, N_BINS, REFERENCE_SETTLE_S, WINDOW_TICKS
 from host.core.errors import InputError
+from host.estimation.model_input import ModelInput
 from host.estimation.tracker import MOTION_PRIORS
 from host.learning.dataset import DEFAULT_KERNEL
 from host.learning.early_stopping import STOP_METRICS, StopRule
@@ -85,7 +86,7 @@ class TrainConfig:
     adapt_method: str = "retrain"
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any], source: Path | str | None = None) -> TrainConfig:
+    def from_dict(cls, values: object, source: Path | str | None = None) -> TrainConfig:
         """A configuration from JSON data (a run's config.json, a recipe's "train" part).
 
         Unknown keys and values of the wrong type are errors naming `source`, so a typo
@@ -109,13 +110,15 @@ class TrainConfig:
                                  f"{want.__name__}", source)
         values = {"window": MODEL_WINDOWS.get(values.get("model", defaults.model),
                                               WINDOW_TICKS), **values}
-        cfg = cls(**{k: float(v) if type(getattr(defaults, k)) is float else v
-                     for k, v in values.items()})
+        typed: dict[str, Any] = {k: float(v) if type(getattr(defaults, k)) is float else v
+                                 for k, v in values.items()}
+        cfg = cls(**typed)
         cfg.validate(source)
         return cfg
 
     def validate(self, source: Path | str | None = None) -> None:
-        """Names that must be known: model, protocol, learning-rate schedule."""
+        """Names that must be known (model, protocol, learning-rate schedule, motion
+        prior), counts that must be positive, and an input the runtime can honour."""
         for key, value, have in (("model", self.model, sorted(MODELS)),
                                  ("protocol", self.protocol, PROTOCOLS),
                                  ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
@@ -136,6 +139,12 @@ class TrainConfig:
                    and v >= 0 for v in self.hold_row_intervals_s):
             raise InputError("training setting hold_row_intervals_s must be a list of "
                              "seconds >= 0", source)
+        self.model_input.validate(source)
+
+    @property
+    def model_input(self) -> ModelInput:
+        """How the network's input is made (stored in the model's metadata)."""
+        return ModelInput(self.reference_settle_s, self.running_centre, self.zero_references)
 
     @property
     def name(self) -> str:

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.estimation.model_input import in_force, running_mean, tick_rows, zero_columns
-from host.estimation.references import reference_level
+from host.core.errors import InputError
+from host.estimation.model_input import column_order, in_force, tick_rows
 from host.estimation.tracker import TrackEstimate, stated_summary, track_sequence
 from host.runtime.estimator import track_settings
 from host.runtime.onnx_model import DistanceModel, ModelError, ModelMetadata
@@ -39,25 +39,42 @@ class HeldEstimates:
     hi_m: np.ndarray
 
 
-def running_centred(held: np.ndarray) -> np.ndarray:
-    """Each column minus the mean of its ticks so far (the live estimator's running sums)."""
-    return (held - running_mean(held)).astype(np.float32)
-
-
 def _empty() -> HeldEstimates:
     z = np.zeros(0)
     return HeldEstimates(z, z.astype(np.int64), z, z.astype(np.int64), z, z, z)
 
 
-def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
-                node_ids: tuple[int, ...]) -> HeldEstimates:
-    """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick."""
-    meta = model.meta
-    missing = [n for n in meta.node_ids if n not in node_ids]
-    if missing:
-        raise ModelError(f"the recording has no column for node(s) {missing} the model reads "
-                         f"(it has {list(node_ids)})")
-    cols = [node_ids.index(n) for n in meta.node_ids]
+@dataclass(frozen=True)
+class HeldInput:
+    """A recording held at the model's tick, in the model's column order, as its windows
+    are cut (centred where the model asks), with the references' level in force at each
+    tick (subtracted, and the zeroed columns zeroed, per window: ModelInput.finish)."""
+
+    ticks: np.ndarray  # (T,) tick times
+    rows: np.ndarray  # (T,) the recording's row in force at each
+    held: np.ndarray  # (T, N) float32
+    levels: np.ndarray  # (T,)
+    reference_columns: list[int]
+
+
+@dataclass(frozen=True)
+class WindowProbabilities:
+    """The network's output for every complete window of a held recording."""
+
+    t_s: np.ndarray  # (M,) tick time of each window's last tick
+    row: np.ndarray  # (M,) the recording's row in force then
+    probabilities: np.ndarray  # (M, classes)
+    bin: np.ndarray  # (M,) int64 arg-max
+    raw_distance_m: np.ndarray  # (M,)
+
+
+def held_input(meta: ModelMetadata, t_s: np.ndarray, rssi_dbm: np.ndarray,
+               node_ids: tuple[int, ...]) -> HeldInput:
+    """The recording (rows at t_s, columns node_ids) as the model's windows are cut."""
+    try:
+        cols = column_order(node_ids, meta.node_ids)
+    except InputError as exc:
+        raise ModelError(f"the recording has {exc}") from None
     values = np.asarray(rssi_dbm, dtype=np.float32)[:, cols]
     # Latest-value semantics: a node's missing reading keeps its previous value.
     for j in range(values.shape[1]):
@@ -66,22 +83,22 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
         last = np.maximum.accumulate(np.where(known, np.arange(len(col)), -1))
         values[:, j] = np.where(last >= 0, col[np.maximum(last, 0)], np.nan)
     ticks, rows = tick_rows(t_s, meta.tick_s)
-    held = values[rows]
-    if meta.reference_settle_s > 0:
-        # A model trained relative to the references' level reads every link minus
-        # the references' mean over the first settle seconds, as the live estimator does.
-        refs = [meta.node_ids.index(r) for r in meta.reference_ids]
-        complete = np.flatnonzero(np.isfinite(held[:, refs]).all(axis=1))
-        start = complete[0] if len(complete) else 0
-        level = reference_level(ticks[start:], held[start:], refs, meta.reference_settle_s)
-        held = held - np.float32(level)
-    if meta.running_centre:
-        held = running_centred(held)
-    if meta.zero_references:
-        held = zero_columns(held, [meta.node_ids.index(r) for r in meta.reference_ids])
+    spec = meta.model_input
+    refs = [meta.node_ids.index(r) for r in meta.reference_ids]
+    return HeldInput(ticks, rows, spec.rows(values[rows]),
+                     spec.levels(ticks, values[rows], refs), refs)
+
+
+def window_probabilities(model: DistanceModel, inp: HeldInput) -> WindowProbabilities:
+    """The network over every complete window of a held recording, in batches."""
+    meta = model.meta
+    spec = meta.model_input
     w = meta.window
+    held = inp.held
     if len(held) < w:
-        return _empty()
+        z = np.zeros(0)
+        return WindowProbabilities(z, z.astype(np.int64), np.zeros((0, meta.n_classes)),
+                                   z.astype(np.int64), z)
     windows = np.lib.stride_tricks.sliding_window_view(held, w, axis=0).transpose(0, 2, 1)
     end = np.flatnonzero(np.isfinite(windows).all(axis=(1, 2)))  # a view: nothing copied yet
     raw = np.zeros(len(end))
@@ -89,15 +106,24 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
     probabilities = np.zeros((len(end), meta.n_classes))
     for start in range(0, len(end), BATCH):
         part = end[start:start + BATCH]
-        p = model.predict(np.ascontiguousarray(windows[part]))
+        p = model.predict(spec.finish(np.ascontiguousarray(windows[part]),
+                                      inp.levels[part + w - 1], inp.reference_columns))
         raw[start:start + len(part)] = p.distance_m
         bins[start:start + len(part)] = p.bin
         probabilities[start:start + len(part)] = p.probabilities
     last = end + w - 1
-    if not len(end):
+    return WindowProbabilities(inp.ticks[last], inp.rows[last], probabilities, bins, raw)
+
+
+def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
+                node_ids: tuple[int, ...]) -> HeldEstimates:
+    """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick."""
+    windows = window_probabilities(model, held_input(model.meta, t_s, rssi_dbm, node_ids))
+    if not len(windows.t_s):
         return _empty()
-    est = _tracked(meta, ticks[last], rows[last], probabilities)
-    return HeldEstimates(ticks[last], rows[last], est.distance_m, bins, raw, est.lo_m, est.hi_m)
+    est = _tracked(model.meta, windows.t_s, windows.row, windows.probabilities)
+    return HeldEstimates(windows.t_s, windows.row, est.distance_m, windows.bin,
+                         windows.raw_distance_m, est.lo_m, est.hi_m)
 
 
 def _tracked(meta: ModelMetadata, t_s: np.ndarray, rows: np.ndarray,

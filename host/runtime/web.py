@@ -43,7 +43,13 @@ from host.core.limits import (
 )
 from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TruthColumns
-from host.runtime.state import RateGate, target_states, truth_snapshot
+from host.runtime.state import (
+    HeadingAt,
+    PositionAt,
+    RateGate,
+    target_states,
+    truth_snapshot,
+)
 
 STATIC_DIR = Path(__file__).resolve().parent / "web_static"
 DEFAULT_WEB_RATE_HZ = 5.0
@@ -155,7 +161,7 @@ class LiveView:
         self._runner: web.AppRunner | None = None
         self._thread: threading.Thread | None = None
         self._ready = threading.Event()
-        self._error: BaseException | None = None
+        self._error: str | None = None  # why the server could not start
         self.dropped = 0
         self.refused = 0  # requests answered 403 by the HostGuard
         self.dropped_updates = 0  # past DASHBOARD_MAX_SITES / _TARGETS / _PENDING
@@ -186,7 +192,7 @@ class LiveView:
         try:
             loop.run_until_complete(self._start_site())
         except OSError as exc:
-            self._error = exc.strerror or exc
+            self._error = exc.strerror or str(exc)
             self._ready.set()
             loop.close()
             return
@@ -206,7 +212,7 @@ class LiveView:
         site = web.TCPSite(self._runner, self.host, self.port)
         await site.start()
         server = site._server  # the bound socket tells the port chosen for port 0
-        if server is not None and server.sockets:
+        if isinstance(server, asyncio.Server) and server.sockets:
             self.port = server.sockets[0].getsockname()[1]
 
     @web.middleware
@@ -363,12 +369,14 @@ class WebSink:
 
     def __init__(self, view: LiveView, site: str, edges: list[float],
                  layout: dict[str, Any],
-                 truth_position: Callable[[float], tuple[float, float] | None] | None = None,
+                 truth_position: PositionAt | None = None,
+                 truth_heading: HeadingAt | None = None,
                  rate_hz: float = DEFAULT_WEB_RATE_HZ) -> None:
         self.view = view
         self.site = site
         self.edges = np.asarray(edges, dtype=np.float64)
         self.truth_position = truth_position
+        self.truth_heading = truth_heading
         self._gate = RateGate(rate_hz)
         view.update_layout(site, layout)
         view.update_availability(site, "online")
@@ -376,7 +384,7 @@ class WebSink:
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
         if not self._gate.due():
             return
-        snapshot = truth_snapshot(truth, result.t_s, self.truth_position)
+        snapshot = truth_snapshot(truth, result.t_s, self.truth_position, self.truth_heading)
         self.view.update_states(self.site, lambda: target_states(result, self.edges,
                                                                  self.site, snapshot))
 

@@ -7,6 +7,7 @@ import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from host.core.cli import add_commands, make_parser, run_tool
 from host.core.session import META_FILE, SessionError, find_sessions, load_session
@@ -30,6 +31,8 @@ def cmd_session(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if (out / META_FILE).exists() and not args.force:
         raise SessionError(f"{out} already holds a session (use --force to overwrite it)")
+    if args.gyro and not args.sil:
+        raise SessionError("--gyro needs --sil (the gyro is simulated in the firmware's SIL)")
     if args.sil:
         return _session_through_sil(args, out)
     scenario = _scenario(args)
@@ -49,7 +52,7 @@ def _session_through_sil(args: argparse.Namespace, out: Path) -> int:
         raise SessionError("--sil runs the default scenario only (drop --scenario, or run "
                            "firmware/build/sil/rssi_sil on the session's traces.csv)")
     simulate_recording(out, day=args.day, minutes=args.minutes, seed=args.seed,
-                       targets=args.targets + 1)
+                       targets=args.targets + 1, gyro=args.gyro)
     meta = load_session(out).meta
     print(f"wrote {out}: a simulated session with raw.bin from the firmware SIL "
           f"(day {args.day}, seed {args.seed}, {args.minutes:g} min, "
@@ -62,7 +65,8 @@ def cmd_frames(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     csv_path = render_sequence(scenario, Path(args.out), args.count, args.seed,
                                speed_mps=args.speed, distractors=not args.no_distractors,
-                               lighting_change=not args.no_lighting_change)
+                               lighting_change=not args.no_lighting_change,
+                               marker_id=args.marker)
     print(f"wrote {args.count} frames to {args.out}; truth in {csv_path}")
     return 0
 
@@ -81,7 +85,7 @@ def cmd_stats(args: argparse.Namespace) -> int:
             if args.against else [])
     checks = {s.name: check_against(s, real) for s in sessions} if real else {}
     if args.json:
-        doc = {"sessions": [s.to_dict() for s in stats]}
+        doc: dict[str, Any] = {"sessions": [s.to_dict() for s in stats]}
         if checks:
             doc["checks"] = {name: [{**asdict(c), "ok": c.ok} for c in cs]
                              for name, cs in checks.items()}
@@ -146,12 +150,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write raw.bin: the coordinator's serial stream from the "
                         "firmware's SIL build (`make sil`) run on the traces, so the "
                         "session replays like a recording (host.infer --replay)")
+    s.add_argument("--gyro", action="store_true",
+                   help="with --sil: the targets carry a simulated MPU-6050 (the WITH_GYRO "
+                        "firmware), so raw.bin holds their heading; gyro_truth.csv its truth")
     s.add_argument("--force", action="store_true", help="overwrite an existing session")
     s.set_defaults(func=cmd_session)
 
     f = sub.add_parser("frames", help="render ceiling-camera frames with true positions",
-                       description="Render 1280x720 frames of the robot's red patch (perspective, "
-                                   "blur, noise, lighting change, red distractors).")
+                       description="Render 1280x720 frames of the robot's red patch or ArUco "
+                                   "marker (perspective, blur, noise, lighting change, red "
+                                   "distractors).")
     f.add_argument("--out", required=True, help="a directory (PNGs) or a .mp4/.avi file")
     f.add_argument("--count", type=int, default=100, help="number of frames")
     f.add_argument("--seed", type=int, default=0)
@@ -160,6 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--no-distractors", action="store_true", help="no red distractor objects")
     f.add_argument("--no-lighting-change", action="store_true",
                    help="keep the lighting constant")
+    f.add_argument("--marker", type=int, choices=range(50), metavar="ID",
+                   help="the robot carries ArUco marker ID (DICT_4X4_50, 0..49) instead of "
+                        "the red patch")
     f.set_defaults(func=cmd_frames)
 
     st = sub.add_parser("stats", help="calibration statistics of sessions",
@@ -168,7 +179,14 @@ def build_parser() -> argparse.ArgumentParser:
                                     "autocorrelation; for the target link: correlation of "
                                     "distance with -dBm, the path-loss exponent fitted against "
                                     "10 log10 d, the distance half-life and range. At each "
-                                    "session's own row interval unless --interval.")
+                                    "session's own row interval unless --interval. Where "
+                                    "camera.csv has the robot's heading: R² of distance alone, "
+                                    "with 3 heading harmonics, with a smooth x,y field, with "
+                                    "both, the heading term's std and the RSSI's lag before and "
+                                    "after removing it, on a 0.12 s grid (docs/simulator.md, "
+                                    "Heading). Figures in seconds of a session with "
+                                    "approximate times (the authors' sorted files) are "
+                                    "labelled so.")
     st.add_argument("sessions", nargs="+", help="session directories (or folders of them)")
     st.add_argument("--interval", type=float,
                     help="resample to this row interval first (s), e.g. 0.12 or 1.0")

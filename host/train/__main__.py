@@ -286,6 +286,7 @@ def _train_default(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, cfg: TrainConfig,
          series: list[SessionSeries] | None = None) -> int:
+    cfg.validate()
     if args.resume and args.force:
         raise InputError("--resume continues the interrupted run, --force discards it: "
                          "give one of them")
