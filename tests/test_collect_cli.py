@@ -157,7 +157,7 @@ def test_record_with_camera_video_gives_distance_on_ticks(tmp_path):
     finally:
         device.close()
     assert proc.returncode == 0, err
-    assert "camera: 40 frames, 100.0% with a detection" in err
+    assert "camera: 40 frames, 100.0% with a detection, 0 from the marker" in err
     camera = read_camera(out / "camera.csv")
     assert len(camera) == 40 and all(s.quality > 0 for s in camera)
     errors = [math.hypot(s.x_m - x, s.y_m - y) for s, (x, y) in zip(camera, positions,
@@ -178,17 +178,18 @@ def test_record_with_camera_video_gives_distance_on_ticks(tmp_path):
 
 
 def _record_pty(tmp_path: Path, out: Path, *flags: str, seconds: float = 2.6
-                ) -> subprocess.Popen:
+                ) -> tuple[subprocess.Popen, str]:
+    """A recording from a real pty fed a synthetic coordinator stream: (process, stderr)."""
     device = PtyDevice(tmp_path / f"ttyUSB-{out.name}")
     try:
         proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet", *flags)
         wait_for_port_open(device, proc)
         Player(device, coordinator_stream(seconds).chunks, speed=1.0).run()
         proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=30)
     finally:
         device.close()
-    return proc
+    return proc, err
 
 
 def test_marker_heading_round_trips_through_record_rebuild_and_replay(tmp_path):
@@ -205,9 +206,10 @@ def test_marker_heading_round_trips_through_record_rebuild_and_replay(tmp_path):
     assert made.returncode == 0, made.stderr
     assert json.loads(calibration.read_text())["markers"] == {"0": 7}
     out = tmp_path / "session"
-    proc = _record_pty(tmp_path, out, "--camera", str(video), "--calibration",
-                       str(calibration))
-    assert proc.returncode == 0
+    proc, err = _record_pty(tmp_path, out, "--camera", str(video), "--calibration",
+                            str(calibration))
+    assert proc.returncode == 0, err
+    assert "camera: 40 frames, 100.0% with a detection, 40 from the marker" in err
     camera = read_camera(out / "camera.csv")
     assert len(camera) == 40 and all(s.heading_source == "marker" and s.marker_id == 7
                                      for s in camera)

@@ -30,7 +30,8 @@ class CameraPump(threading.Thread):
 
     def _snapshot(self, error: str | None = None) -> CameraSnapshot:
         ts = self.tracker.stats
-        return CameraSnapshot(frames=ts.frames, detections=ts.detections, error=error)
+        return CameraSnapshot(frames=ts.frames, detections=ts.detections, markers=ts.markers,
+                              error=error)
 
     def run(self) -> None:
         error = None

@@ -74,6 +74,7 @@ class RecordSummary:
     camera_detections: int
     ticks: int | None
     stopped_by: str
+    camera_markers: int = 0  # of the detections, those from the marker
 
     def lines(self) -> list[str]:
         per_node = ", ".join(f"{k}: {v}" for k, v in sorted(self.readings_per_node.items()))
@@ -85,7 +86,8 @@ class RecordSummary:
                f"{self.port_losses} port losses"]
         if self.camera_frames:
             rate = 100.0 * self.camera_detections / self.camera_frames
-            out.append(f"  camera: {self.camera_frames} frames, {rate:.1f}% with a detection")
+            out.append(f"  camera: {self.camera_frames} frames, {rate:.1f}% with a detection"
+                       f", {self.camera_markers} from the marker")
         out.append(f"  ticks.csv: {self.ticks} rows" if self.ticks is not None
                    else "  ticks.csv: not derived (run `python -m host.collect rebuild`)")
         return out
@@ -192,4 +194,5 @@ def _finish(supervisor: Supervisor, elapsed_s: float, stopped_by: str) -> Record
         frames_ok=link.frames_ok, readings_per_node=link.readings,
         seq_gaps=dict(link.seq_gaps), crc_failures=link.crc_failures,
         port_losses=link.port_losses, camera_frames=cam.frames,
-        camera_detections=cam.detections, ticks=ticks, stopped_by=stopped_by)
+        camera_detections=cam.detections, camera_markers=cam.markers, ticks=ticks,
+        stopped_by=stopped_by)

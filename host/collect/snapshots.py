@@ -40,6 +40,7 @@ class LinkSnapshot:
 class CameraSnapshot:
     frames: int = 0
     detections: int = 0
+    markers: int = 0  # of the detections, those from the ArUco marker (with its heading)
     error: str | None = None  # why the camera stopped early, if it did
 
 
