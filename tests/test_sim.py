@@ -39,6 +39,7 @@ def _traces(path: Path) -> dict[int, list[tuple[float, int]]]:
     return out
 
 
+@pytest.mark.slow
 def test_same_seed_gives_byte_identical_files_and_another_seed_does_not(tmp_path):
     for parent in ("a", "b"):
         assert main(["session", "--out", str(tmp_path / parent / "s"), "--minutes", "3",
@@ -87,6 +88,7 @@ def test_simulated_camera_csv_carries_the_true_heading(tmp_path):
             assert s.heading_source == "none" and np.isnan(s.heading_deg)
 
 
+@pytest.mark.slow
 def test_rssi_falls_with_distance_on_average():
     # Pooled over the four furniture layouts the shadowing averages out and the
     # fitted slope comes back close to the model's -10 n dB per decade.
@@ -185,6 +187,7 @@ def test_cramer_rao_bound():
     assert {b.node_id for b in bounds if b.role == "reference"} == {1, 2, 3, 4}
 
 
+@pytest.mark.slow
 def test_cli_help_runs_as_a_module():
     for sub in ([], ["session"], ["frames"], ["stats"], ["crb"]):
         done = subprocess.run([sys.executable, "-m", "host.sim", *sub, "--help"],
@@ -230,6 +233,7 @@ def test_existing_session_is_not_overwritten(tmp_path, capsys):
     assert (out / "ticks.csv").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_stats_json_and_frames(tmp_path, capsys):
     out = tmp_path / "s"
     assert main(["session", "--out", str(out), "--minutes", "2"]) == 0
@@ -315,9 +319,10 @@ def test_lawnmower_stays_in_its_region_stops_and_goes_and_turns_at_the_edge():
     speed = np.hypot(*np.diff(xy, axis=0).T) / 0.05
     assert speed.max() <= p.speed_mps + 1e-6
     assert np.mean(speed < 1e-6) > 0.7  # parked most of the time, as the authors' robot
-    # The authors' pace: a 1.8 m pass in about a minute and a quarter (docs/simulator.md).
+    # The authors' pace on their rows' true times: a 1.8 m pass in about 2.2 minutes
+    # (docs/simulator.md).
     pace = np.sum(speed) * 0.05 / 600.0  # mean speed over the session, m/s
-    assert 0.02 < pace < 0.03
+    assert 0.011 < pace < 0.016
     # Passes run along y and reverse only at the region's edge.
     vy = np.diff(xy[:, 1])
     moving = np.abs(vy) > 1e-9
@@ -325,6 +330,31 @@ def test_lawnmower_stays_in_its_region_stops_and_goes_and_turns_at_the_edge():
     ys = xy[1:, 1][moving][flips]
     assert len(flips) >= 1
     assert np.all(np.minimum(abs(ys - r.y_min), abs(ys - r.y_max)) < 0.05)
+
+
+def test_every_lane_is_driven_both_ways_and_the_camera_reports_the_heading():
+    """The heading is not a function of place (issue 22): each lane is driven up and down
+    in turn, and the camera's heading is the direction of travel, to its noise."""
+    from host.sim.generate import rng_for
+    from host.sim.motion import make_trajectory
+
+    p = load_scenario().motion
+    traj = make_trajectory(p, 7200.0, rng_for(0, "motion", 0))
+    t = np.arange(0.0, 7200.0, 0.5)
+    xy, heading = traj.position(t), traj.heading_deg(t)
+    along = np.abs(np.abs(heading) - 90.0) < 1.0  # on a lane, not between lanes
+    directions = {}
+    for x, h in zip(np.round(xy[along, 0], 2), np.sign(heading[along]), strict=True):
+        directions.setdefault(x, set()).add(h)
+    assert len(directions) == 5 and all(d == {-1.0, 1.0} for d in directions.values())
+    r = simulate(load_scenario(), minutes=10, seed=4)
+    cam = r.camera
+    seen = np.isfinite(cam.heading_deg)
+    assert not seen[cam.quality == 0].any() and seen.mean() > 0.9
+    # The session's own trajectory (the motion stream of session seed 4, target 0).
+    path = make_trajectory(p, 600.0, rng_for(4, "motion", 0))
+    error = (cam.heading_deg[seen] - path.heading_deg(cam.t_s[seen]) + 180.0) % 360.0 - 180.0
+    assert 0.4 < np.sqrt(np.mean(error ** 2)) < 1.0  # camera.heading_noise_deg 0.7
 
 
 def test_camera_track_has_mm_noise_glitch_jumps_and_gaps():
@@ -339,6 +369,7 @@ def test_camera_track_has_mm_noise_glitch_jumps_and_gaps():
     assert gaps.any() and np.isnan(cam.x_m[gaps]).all()
 
 
+@pytest.mark.slow
 def test_one_mount_for_every_session_can_be_asked_for_in_a_scenario():
     """`radio.target_mount_per_session: false` brings back one mount (the old simulator);
     a value that is not true or false is refused by name."""

@@ -271,9 +271,9 @@ class LiveEstimator:
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
         heading, heading_age, heading_source = self._headings_at(t_s)
-        row, level = self.model_input.step(t_s, self._heading_corrected(rssi, age, t_s,
+        sample, level = self.model_input.step(t_s, self._heading_corrected(rssi, age, t_s,
                                                                         heading))
-        self._rssi_hist[self._pos] = row
+        self._rssi_hist[self._pos] = sample
         self._age_hist[self._pos] = age
         self._pos = (self._pos + 1) % self.window
         self._filled = min(self._filled + 1, self.window)
@@ -286,15 +286,16 @@ class LiveEstimator:
         k = len(self.target_ids)
         status = np.full(k, STATUS_OK, dtype=np.int8)
         reasons: dict[int, str] = {}
-        unheard = np.isnan(x).any(axis=(1, 2))
+        unheard = np.asarray(np.isnan(x).any(axis=(1, 2)))  # (K,) a window with a gap
         with np.errstate(invalid="ignore"):
-            too_old = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0) > self.max_age_s)
+            too_old: np.ndarray = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0)
+                                              > self.max_age_s)
             stale = now_age > self.stale_after_s
         status[stale.any(axis=1)] = STATUS_DEGRADED
         status[unheard | too_old] = STATUS_NONE
-        for row in np.flatnonzero(status != STATUS_OK):
-            reasons[int(row)] = self._reason(row, x[row], ages[row], now_age[row],
-                                             bool(unheard[row]), bool(too_old[row]))
+        for row in np.flatnonzero(status != STATUS_OK).tolist():
+            reasons[row] = self._reason(row, x[row], ages[row], now_age[row],
+                                        bool(unheard[row]), bool(too_old[row]))
 
         distance = np.full(k, np.nan, dtype=np.float32)
         confidence = np.full(k, np.nan, dtype=np.float32)

@@ -112,7 +112,7 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
                                 world.fading[node_id])[0]
         static -= obstacle_loss(xy, s.wap, world.day.obstacles)[0]
         robots = np.stack([traj.position(t) for traj in trajectories.values()])
-        block = body_block_loss((node.x_m, node.y_m), s.wap, robots, s.robot_radius_m,
+        block = body_block_loss(node.position, s.wap, robots, s.robot_radius_m,
                                 r.body_block_db, wavelength_m(r.frequency_ghz))
         return static - block + drift
     drift += smooth_process(t, r.target_drift_sigma_db, r.target_drift_tau_s,
@@ -121,13 +121,35 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
     xy = trajectory.position(t)
     power = link_power_dbm(xy, s.wap, r, world.offset_db[node_id], world.shadowing,
                            world.fading[node_id])
-    bearing = np.arctan2(s.wap[1] - xy[:, 1], s.wap[0] - xy[:, 0])
-    antenna = draw_antenna(r.target_antenna_ripple_db,
+    power += heading_term_db(s, seed, node_id, xy, trajectory.heading_deg(t))
+    return power - obstacle_loss(xy, s.wap, world.day.obstacles) + drift
+
+
+def heading_term_db(s: Scenario, seed: int, node_id: int, xy: np.ndarray,
+                    heading_deg: np.ndarray) -> np.ndarray:
+    """The target antenna's gain (dB) at positions xy and headings: the board's pattern
+    (drawn once per board), turned by the session's mount, towards the arrival direction.
+    The simulator adds it to the link; evaluations read the same truth from here."""
+    r = s.radio
+    bearing = _arrival_direction(s, xy, r.target_antenna_bearing_weight)
+    antenna = draw_antenna(r.target_antenna_ripple_db, r.target_antenna_second_share,
                            rng_for(s.hardware_seed, "antenna", node_id))
     mount = (float(rng_for(seed, "antenna-mount", node_id).uniform(0.0, 2.0 * np.pi))
              if r.target_mount_per_session else 0.0)
-    power += antenna.gain_db(np.radians(trajectory.heading_deg(t)) - bearing - mount)
-    return power - obstacle_loss(xy, s.wap, world.day.obstacles) + drift
+    return antenna.gain_db(np.radians(heading_deg) - bearing - mount)
+
+
+def _arrival_direction(s: Scenario, xy: np.ndarray, weight: float) -> np.ndarray:
+    """The direction (rad) the target's antenna gain is taken towards, at positions xy:
+    the line-of-sight bearing to the WAP turned towards the bearing from the middle of the
+    robot's region by 1 - weight (weight 1: the bearing itself). Indoors the power comes
+    over the direct path and reflections together, so the pattern follows the direct
+    bearing only in part (docs/simulator.md, "Antenna pattern")."""
+    bearing = np.arctan2(s.wap[1] - xy[:, 1], s.wap[0] - xy[:, 0])
+    region = s.motion.region
+    centre = np.arctan2(s.wap[1] - 0.5 * (region.y_min + region.y_max),
+                        s.wap[0] - 0.5 * (region.x_min + region.x_max))
+    return centre + weight * np.angle(np.exp(1j * (bearing - centre)))
 
 
 def _sampled_readings(trace: BeaconTrace, duration_s: float, scenario: Scenario,
