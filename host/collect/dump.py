@@ -96,9 +96,10 @@ def print_summary(info: dict[str, Any], out: TextIO) -> None:
         coverage = ("" if cam["heading_coverage"] is None
                     else f" ({100 * cam['heading_coverage']:.1f} % of trusted)")
         src = cam["heading_sources"]
+        by_source = ", ".join(f"{k} {n}" for k, n in src.items() if k != "none")
         print(f"  camera: {cam['frames']} frames, {cam['trusted']} trusted, heading on "
-              f"{cam['with_heading']}{coverage}: marker {src['marker']}, motion "
-              f"{src['motion']}; markers seen {cam['markers'] or 'none'}", file=out)
+              f"{cam['with_heading']}{coverage}: {by_source}; markers seen "
+              f"{cam['markers'] or 'none'}", file=out)
 
 
 def _describe(msg: object) -> str:
