@@ -15,6 +15,7 @@ from host.core.errors import InputError
 from host.estimation.model_input import ModelInput
 from host.estimation.tracker import MOTION_PRIORS
 from host.learning.dataset import DEFAULT_KERNEL
+from host.learning.early_stopping import STOP_METRICS, StopRule
 from host.learning.models import MODELS
 from host.learning.splits import PROTOCOLS
 
@@ -53,6 +54,15 @@ class TrainConfig:
     loso_groups: int = 0  # loso: 0 = one session per fold, G = sessions dealt into G folds
     refit: bool = False  # after the folds, train the checkpoint's model on every window
     eval_every: int = 100
+    # Early stopping (host.learning.early_stopping): every check_every iterations the
+    # loss on held_out_share of the fold's training windows is measured, the best
+    # weights kept, and training stops after `patience` checks without a new best;
+    # `iterations` is then a ceiling. patience 0: every iteration, the last weights
+    # (the authors' fixed 3 000 under `paper`).
+    patience: int = 5
+    held_out_share: float = 0.1
+    check_every: int = 100
+    stop_metric: str = "loss"  # what the check measures (early_stopping.STOP_METRICS)
     threads: int = 2
     recipe: str = ""  # "default" for the recipe `default_config` builds (rows are named so)
     track: bool = False  # score the forward filter's estimate (host.estimation.tracker)
@@ -112,14 +122,19 @@ class TrainConfig:
         for key, value, have in (("model", self.model, sorted(MODELS)),
                                  ("protocol", self.protocol, PROTOCOLS),
                                  ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
-                                 ("motion_prior", self.motion_prior, MOTION_PRIORS)):
+                                 ("motion_prior", self.motion_prior, MOTION_PRIORS),
+                                 ("stop_metric", self.stop_metric, STOP_METRICS)):
             if value not in have:
                 raise InputError(f"unknown {key} {value!r} (have: {', '.join(have)})", source)
-        for key in ("batch_size", "window", "n_bins", "n_folds", "eval_every", "threads"):
+        for key in ("batch_size", "window", "n_bins", "n_folds", "eval_every", "threads",
+                    "check_every"):
             if getattr(self, key) < 1:
                 raise InputError(f"training setting {key} must be at least 1", source)
         if self.iterations < 0 or self.lr <= 0:
             raise InputError("training settings need iterations >= 0 and lr > 0", source)
+        if self.patience < 0 or not 0 <= self.held_out_share < 1:
+            raise InputError("training settings need patience >= 0 and 0 <= "
+                             "held_out_share < 1", source)
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
                    and v >= 0 for v in self.hold_row_intervals_s):
             raise InputError("training setting hold_row_intervals_s must be a list of "
@@ -134,6 +149,11 @@ class TrainConfig:
     @property
     def name(self) -> str:
         return self.recipe or self.model
+
+    @property
+    def stop_rule(self) -> StopRule:
+        return StopRule(self.patience, self.held_out_share, self.check_every,
+                        self.stop_metric)
 
 
 def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
