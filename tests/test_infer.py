@@ -71,8 +71,10 @@ def test_json_and_csv_outputs_agree(model_path: Path, recording: Path, tmp_path:
                                     capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "est.csv"
     assert main(["--onnx", str(model_path), "--replay", str(recording), "--fast", "--json",
-                 "--out", str(out)]) == 0
+                 "--out", str(out), "--interval", "0.9"]) == 0
     rows = _json_rows(capsys.readouterr().out)
+    # the level the bounds were drawn at, on every line with an estimate
+    assert {r["interval_level"] for r in rows if r["status"] != "none"} == {0.9}
     with open(out, newline="") as f:
         table = list(csv.DictReader(f))
     assert len(rows) == len(table) == 399
@@ -539,9 +541,12 @@ def _on_a_terminal(args: list[str]) -> tuple[str, str, int]:
 def test_on_a_terminal_one_status_line_per_target_under_a_legend(model_path: Path,
                                                                   recording: Path) -> None:
     out, err, status = _on_a_terminal(["--onnx", str(model_path), "--replay",
-                                       str(recording), "--speed", "max"])
+                                       str(recording), "--speed", "max", "--interval",
+                                       "0.9"])
     assert status == 0, err
     assert out.startswith("# one line per target, updated in place")
+    assert "[low, high] m: the stated 90% interval" in out  # the level asked for
+    assert "90% interval" in err  # the note on how estimates are made says it too
     assert "seconds since each node's last reading" in out and "constant baseline" in out
     assert "\x1b[1F" in out  # the target's line is redrawn in place ...
     lines = out.splitlines()

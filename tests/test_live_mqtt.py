@@ -51,7 +51,7 @@ def _states(sub: Subscriber, topic: str) -> list[tuple[float, dict]]:
 def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
     sub = Subscriber(broker.port, "wifi-distance/#")
     infer = Tool("host.infer", "--quiet", "--mqtt", broker.url, "--site", "lab",
-                 "--mqtt-rate", "4", "--mqtt-raw")
+                 "--mqtt-rate", "4", "--mqtt-raw", "--interval", "0.9")
     try:
         state_topic = "wifi-distance/lab/0/state"
         wait_for(lambda: len([s for _, s in _states(sub, state_topic) if s["status"] == "ok"])
@@ -87,7 +87,7 @@ def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
         assert first["distance_m"] is None and first["interval_low_m"] is None
         last = _states(sub, state_topic)[-1][1]
         assert last["interval_low_m"] <= last["distance_m"] <= last["interval_high_m"]
-        assert last["interval_level"] == 0.8 and 0 < last["probability"] <= 1
+        assert last["interval_level"] == 0.9 and 0 < last["probability"] <= 1
         assert set(last["node_ages_s"]) == {"0", "1", "2", "3", "4"}
         assert last["truth"]["distance_m"] > 0 and last["mae_count"] > 0
         assert last["running_constant_mae_m"] > 0

@@ -44,7 +44,8 @@ def _shown(b: Browser) -> dict:
 
 @needs_chromium
 def test_infer_web_view_shows_the_distance_and_updates(browser: Browser) -> None:
-    infer = Tool("host.infer", "--quiet", "--web", "0", "--site", "lab", "--speed", "2")
+    infer = Tool("host.infer", "--quiet", "--web", "0", "--site", "lab", "--speed", "2",
+                 "--interval", "0.9")
     try:
         url = infer.web_url()
         assert url.startswith("http://127.0.0.1:")  # loopback unless told otherwise
@@ -58,6 +59,10 @@ def test_infer_web_view_shows_the_distance_and_updates(browser: Browser) -> None
         with urllib.request.urlopen(url + "state.json", timeout=10) as r:
             state = json.load(r)["sites"]["lab"]["targets"]["0"]
         assert abs(state["t_s"] - later[1]) < 5 and state["distance_m"] > 0
+        assert state["interval_level"] == 0.9  # --interval's level, not a constant
+        interval = browser.eval("document.querySelector('tr[data-target] td.interval')"
+                                ".textContent")
+        assert interval.endswith("m (90%)"), interval
         mae = browser.eval("document.querySelector('.mae-big').textContent")
         assert "running MAE" in mae and "constant baseline" in mae
         assert browser.eval("document.querySelectorAll('canvas.arena, canvas.rssi').length") == 2

@@ -21,12 +21,14 @@ CLEAR_TO_END = "\x1b[J"
 DEFAULT_REFRESH_S = 0.1
 
 
-def legend(node_labels: tuple[str, ...]) -> list[str]:
+def legend(node_labels: tuple[str, ...], interval_level: float = 0.8) -> list[str]:
     refs = ", ".join(label for label in node_labels if label != "target")
     return [
         "# one line per target, updated in place; columns:",
-        "#   TIME s  target ID  DISTANCE m  p=probability of that distance bin  "
-        "bin N [low, high) m",
+        "#   TIME s  target ID  DISTANCE m  [low, high] m  p=probability of that distance "
+        "bin  bin N [low, high) m",
+        f"#   [low, high] m: the stated {interval_level:.0%} interval, meant to hold the "
+        f"true distance {interval_level:.0%} of the time (--interval sets the level)",
         f"#   | age: seconds since each node's last reading (the target's own id, then "
         f"reference nodes {refs})",
         "#   | truth: camera distance, MAE: running error beside the constant baseline's "
@@ -47,10 +49,17 @@ class ConsoleWriter(TextWriter):
         self._drawn = 0  # lines of the block on screen now
         self._last_draw = -float("inf")
         self._pending = False  # lines changed since the last draw
-        self.stream.write("\n".join(legend(node_labels)) + "\n")
-        self.stream.flush()
+        self._node_labels = node_labels
+        self._legend_shown = False  # shown with the first result, which gives the level
+
+    def _legend(self, interval_level: float = 0.8) -> None:
+        if not self._legend_shown:
+            self._legend_shown = True
+            self.stream.write("\n".join(legend(self._node_labels, interval_level)) + "\n")
+            self.stream.flush()
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
+        self._legend(result.interval_level)
         rows = TickRows(result, self.edges)
         for row in range(len(rows)):
             line = self.format_row(rows, row, truth).rstrip("\n")
@@ -80,6 +89,7 @@ class ConsoleWriter(TextWriter):
         self._draw()
 
     def close(self) -> None:
+        self._legend()
         if self._pending or not self._drawn:
             self._draw()
         super().close()

@@ -81,6 +81,9 @@ class TickResult:
     raw_distance_m: np.ndarray | None = None  # (K,) the model's own arg-max distance
     interval_lo_m: np.ndarray | None = None  # (K,) the stated central interval (tracked)
     interval_hi_m: np.ndarray | None = None
+    # the central mass the interval holds (--interval, else the model's, else 0.8): the
+    # filter's interval, or the bin-probability interval outputs draw without a filter
+    interval_level: float = DEFAULT_INTERVAL
 
     def __len__(self) -> int:
         return len(self.target_ids)
@@ -282,7 +285,8 @@ class LiveEstimator:
                           node_labels=self.node_labels, status=status, distance_m=distance,
                           confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons,
                           raw_distance_m=raw, interval_lo_m=lo, interval_hi_m=hi,
-                          probabilities=probabilities, rssi_dbm=self._latest(rssi))
+                          probabilities=probabilities, rssi_dbm=self._latest(rssi),
+                          interval_level=self.settings.interval)
 
     def _latest(self, rssi: np.ndarray) -> np.ndarray:
         """(K, N) each target's window columns' latest reading in dBm (not centred)."""

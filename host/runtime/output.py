@@ -66,6 +66,7 @@ class TickRows:
         self.raw = _rounded(result.raw_distance_m, nan)
         self.interval_low = _rounded(result.interval_lo_m, nan)
         self.interval_high = _rounded(result.interval_hi_m, nan)
+        self.interval_level = round(float(result.interval_level), 4)
         self.low = np.round(edges[chosen], 4).tolist()
         self.high = np.round(edges[chosen + 1], 4).tolist()
         self._ages = np.round(result.ages_s.astype(np.float64), 3)
@@ -95,6 +96,7 @@ class TickRows:
             "bin_high_m": self.high[row] if has else None,
             "interval_low_m": _finite(self.interval_low[row]) if has else None,
             "interval_high_m": _finite(self.interval_high[row]) if has else None,
+            "interval_level": self.interval_level if has else None,
             "raw_distance_m": _finite(self.raw[row]) if has else None,
             "ages_s": {(str(target) if label == "target" else label): _finite(a)
                        for label, a in zip(self.labels, self.ages[row], strict=True)},
@@ -206,6 +208,7 @@ class JsonLinesWriter(EstimateWriter):
         template = ('{"t_s": ' + repr(rows.t_s) + ', "target": %d, "status": "ok", '
                     '"distance_m": %r, "confidence": %r, "bin": %d, "bin_low_m": %r, '
                     '"bin_high_m": %r, "interval_low_m": %r, "interval_high_m": %r, '
+                    '"interval_level": ' + repr(rows.interval_level) + ', '
                     '"raw_distance_m": %r, "ages_s": {' + ages + '}, "reason": null, '
                     '"truth_m": null, "running_mae_m": null, '
                     '"running_constant_mae_m": null}\n')
@@ -227,7 +230,8 @@ class JsonLinesWriter(EstimateWriter):
         if status == STATUS_NONE:
             estimate = ('"distance_m": null, "confidence": null, "bin": null, '
                         '"bin_low_m": null, "bin_high_m": null, "interval_low_m": null, '
-                        '"interval_high_m": null, "raw_distance_m": null')
+                        '"interval_high_m": null, "interval_level": null, '
+                        '"raw_distance_m": null')
         else:
             estimate = (f'"distance_m": {_json_num(rows.distance[row])}, '
                         f'"confidence": {_json_num(rows.confidence[row])}, '
@@ -235,6 +239,7 @@ class JsonLinesWriter(EstimateWriter):
                         f'"bin_high_m": {rows.high[row]!r}, '
                         f'"interval_low_m": {_json_num(rows.interval_low[row])}, '
                         f'"interval_high_m": {_json_num(rows.interval_high[row])}, '
+                        f'"interval_level": {rows.interval_level!r}, '
                         f'"raw_distance_m": {_json_num(rows.raw[row])}')
         mine = truth.applies(target)
         truth_m = _json_num(_num(truth.truth_m, 4) if mine else None)

@@ -11,9 +11,11 @@ Fields (docs/integration.md is the reference for users):
 
 The interval: if the tick result carries its own (`interval_lo_m` /
 `interval_hi_m`, the forward filter's stated interval around its estimate), those are
-used as they are ("method": "tracker"); otherwise the central 80% of the model's bin
-probabilities, linear within a bin ("bin-probabilities"); for a result without
-probabilities, the chosen bin's edges ("bin").
+used as they are ("method": "tracker"); otherwise the central `interval_level` of the
+model's bin probabilities, linear within a bin ("bin-probabilities"); for a result
+without probabilities, the chosen bin's edges ("bin", no level). The level is the
+result's own (`--interval`, else the model's, else 0.8), so every output states the
+level the bounds were drawn at.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from host.runtime.estimator import STATUS_NONE, TickResult
 from host.runtime.output import TruthColumns
 
 STATE_STATUS = ("ok", "degraded", "no-estimate")  # indexed by STATUS_OK/DEGRADED/NONE
-INTERVAL_LEVEL = 0.8
+INTERVAL_LEVEL = 0.8  # central_interval's default, when no level is given
 
 
 @dataclass(frozen=True)
@@ -144,7 +146,7 @@ def target_states(result: TickResult, edges: np.ndarray, site: str,
             "distance_m": _r(result.distance_m[row]) if has else None,
             "interval_low_m": _r(low[row]) if has else None,
             "interval_high_m": _r(high[row]) if has else None,
-            "interval_level": INTERVAL_LEVEL if has and method != "bin" else None,
+            "interval_level": result.interval_level if has and method != "bin" else None,
             "interval_method": method if has else None,
             "probability": _r(result.confidence[row]) if has else None,
             "bin": int(result.bin[row]) if has else None,
@@ -170,7 +172,7 @@ def _intervals(result: TickResult, edges: np.ndarray) -> tuple[np.ndarray, np.nd
     if own_low is not None and own_high is not None and np.isfinite(own_low).any():
         return np.asarray(own_low), np.asarray(own_high), "tracker"
     if result.probabilities is not None:
-        low, high = central_interval(result.probabilities, edges)
+        low, high = central_interval(result.probabilities, edges, result.interval_level)
         return low, high, "bin-probabilities"
     chosen = np.where(result.bin >= 0, result.bin, 0)
     return edges[chosen], edges[chosen + 1], "bin"
