@@ -117,6 +117,7 @@ def test_web_port_in_use_is_one_line_and_exit_2() -> None:
     assert proc.returncode == 2, proc.stderr
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith(f"host.infer: error: --web 127.0.0.1:{port}: "), last
+    assert "`--web 0` for any free port" in last  # the next step
     assert "Traceback" not in proc.stderr
 
 

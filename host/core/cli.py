@@ -11,8 +11,10 @@ bug and shows its traceback.
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib.metadata
 import math
+import re
 import sys
 from collections.abc import Callable
 from typing import NoReturn
@@ -46,15 +48,32 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter,
 
 
 class ToolParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors read `NAME: error: ...` like the tool's own."""
+    """An ArgumentParser whose errors read `NAME: error: ...` like the tool's own: one
+    line, with the option meant when a misspelt one is close to it, and where to look
+    (the full usage is --help's job, not the error's)."""
 
     def __init__(self, *args: object, tool: str, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
         self.tool = tool
 
     def error(self, message: str) -> NoReturn:
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_BAD_INPUT, f"{self.tool}: error: {message}\n")
+        hint = self.suggestion(message)
+        self.exit(EXIT_BAD_INPUT, f"{self.tool}: error: {message}"
+                  f"{f' (did you mean {hint}?)' if hint else ''}; "
+                  f"`{self.prog} --help` lists every option\n")
+
+    def suggestion(self, message: str) -> str | None:
+        """The known option (or command) nearest to what an argparse error names."""
+        if message.startswith("unrecognized arguments:"):
+            words = [w.split("=", 1)[0] for w in message.split(":", 1)[1].split()
+                     if w.startswith("-")]
+            known = list(self._option_string_actions)
+        elif m := re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message):
+            words, known = [m.group(1)], re.findall(r"'([^']*)'", m.group(2))
+        else:
+            return None
+        close = [c for w in words for c in difflib.get_close_matches(w, known, n=1)]
+        return " / ".join(dict.fromkeys(close)) or None
 
 
 def make_parser(tool: str, description: str | None, **kwargs: object) -> ToolParser:

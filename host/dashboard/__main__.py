@@ -21,7 +21,14 @@ from typing import Any
 import paho.mqtt.client as mqtt
 
 from host.core.cli import make_parser, report_error
-from host.runtime.mqtt import BASE_TOPIC, MqttError, add_broker_arguments, broker_from_args
+from host.runtime.mqtt import (
+    BASE_TOPIC,
+    BrokerSettings,
+    MqttError,
+    add_broker_arguments,
+    broker_from_args,
+    unreachable_hint,
+)
 from host.runtime.mqtt import make_client as make_mqtt_client
 from host.runtime.web import LiveView, WebError, parse_listen
 
@@ -47,9 +54,10 @@ def _note(text: str) -> None:
 class Relay:
     """MQTT messages in, LiveView updates out (on paho's thread)."""
 
-    def __init__(self, view: LiveView, topic: str) -> None:
+    def __init__(self, view: LiveView, topic: str, settings: BrokerSettings) -> None:
         self.view = view
         self.topic = topic
+        self.settings = settings
         self.messages = 0
         self.malformed = 0
         self.sites: set[str] = set()
@@ -70,7 +78,8 @@ class Relay:
     def on_connect_fail(self, client: mqtt.Client, userdata: Any) -> None:
         if not self._said_unreachable:
             self._said_unreachable = True
-            _note("MQTT: cannot reach the broker yet; retrying")
+            _note(f"MQTT: cannot reach {self.settings.where} yet; retrying; "
+                  + unreachable_hint(self.settings))
 
     def on_disconnect(self, client: mqtt.Client, userdata: Any, flags: Any,
                       reason_code: Any, properties: Any) -> None:
@@ -119,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     except (MqttError, WebError) as exc:
         report_error(TOOL, exc)
         return 2
-    relay = Relay(view, args.topic)
+    relay = Relay(view, args.topic, settings)
     client.on_connect = relay.on_connect
     client.on_disconnect = relay.on_disconnect
     client.on_connect_fail = relay.on_connect_fail

@@ -330,6 +330,19 @@ class PatchTracker:
 # --- sources ----------------------------------------------------------------------------
 
 
+def _why_not_open(spec: str, is_device: bool) -> str:
+    """What a camera that OpenCV cannot open most likely lacks, and the next step."""
+    if not is_device:
+        return "cannot open it with OpenCV: not a video it can decode (an .mp4 or .avi?)"
+    devices = sorted(str(d) for d in Path("/dev").glob("video*"))
+    if not Path(f"/dev/video{spec}").exists() and Path("/dev").is_dir():
+        return (f"no /dev/video{spec} (video devices seen: {', '.join(devices) or 'none'}); "
+                "is the camera plugged in? `--camera N` picks another index, or give a "
+                "video file")
+    return ("OpenCV cannot open it: another program may have it open, or you lack "
+            "permission (add yourself to the video group: `sudo usermod -aG video $USER`)")
+
+
 @dataclass
 class FrameSource:
     """Frames from a camera (device index) or a video file, with their times.
@@ -349,9 +362,11 @@ class FrameSource:
         target: int | str = int(self.spec) if self.is_device else self.spec
         if not self.is_device and not Path(self.spec).is_file():
             raise CameraError(f"camera {self.spec}: no such video file or device index")
+        # OpenCV's own warnings (one per backend it tries) would say it twice, in its words
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
         self._cap = cv2.VideoCapture(target)
         if not self._cap.isOpened():
-            raise CameraError(f"camera {self.spec}: cannot open it with OpenCV")
+            raise CameraError(f"camera {self.spec}: {_why_not_open(self.spec, self.is_device)}")
         if self.size is not None and self.is_device:
             self._cap.set(cv2.CAP_PROP_FRAME_WIDTH, self.size[0])
             self._cap.set(cv2.CAP_PROP_FRAME_HEIGHT, self.size[1])

@@ -95,8 +95,11 @@ def find_coordinator(baud: int = DEFAULT_BAUD, clock: Clock | None = None,
     clock = clock or monotonic_clock()
     candidates = candidate_ports()
     if not candidates:
+        seen = ", ".join(sorted(p.device for p in serial.tools.list_ports.comports()))
         raise LinkError("no coordinator found: no CP210x (10C4:EA60) or CH340 (1A86:7523) "
-                        "USB serial adapter is attached; pass --port")
+                        f"USB serial adapter is attached (serial ports seen: {seen or 'none'})"
+                        "; is the board plugged in? On another adapter, name its port: "
+                        "--port /dev/ttyUSB0")
     tried = []
     for device, adapter in candidates:
         try:
@@ -118,4 +121,5 @@ def find_coordinator(baud: int = DEFAULT_BAUD, clock: Clock | None = None,
             return DetectedPort(device, adapter, ser, hello, list(items))
         ser.close()
         tried.append(f"{device}: no coordinator frames")
-    raise LinkError("no coordinator found among " + "; ".join(tried))
+    raise LinkError("no coordinator found among " + "; ".join(tried)
+                    + " (is the coordinator's firmware flashed? docs/hardware.md)")

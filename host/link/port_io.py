@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import glob
 
 import serial
@@ -32,8 +33,24 @@ def open_serial(port: str, baud: int) -> serial.SerialBase:
         else:
             ser = serial.Serial(port, baudrate=baud, timeout=READ_TIMEOUT_S)
     except (serial.SerialException, OSError, ValueError) as exc:
-        raise LinkError(f"cannot open serial port {port}: {short_error(exc)}") from exc
+        raise LinkError(f"cannot open serial port {port}: {_open_failure(exc)}") from exc
     return ser
+
+
+# why a port would not open, and the next step, by errno (pyserial keeps the OS's)
+_OPEN_HINTS = {
+    errno.ENOENT: "no such device; is the board plugged in? `--port auto` finds the "
+                  "coordinator by itself and lists the serial ports it saw",
+    errno.EACCES: "permission denied; add yourself to the dialout group (`sudo usermod "
+                  "-aG dialout $USER`, then log in again)",
+    errno.EBUSY: "busy: another program (a serial monitor, another host.collect) has it "
+                 "open",
+}
+
+
+def _open_failure(exc: BaseException) -> str:
+    hint = _OPEN_HINTS.get(getattr(exc, "errno", None) or 0)
+    return hint if hint is not None else short_error(exc)
 
 
 def short_error(exc: BaseException) -> str:

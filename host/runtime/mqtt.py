@@ -95,6 +95,12 @@ def parse_broker_url(url: str, ca_file: Path | None = None, cert_file: Path | No
                           tls, ca_file, cert_file, key_file, insecure)
 
 
+def unreachable_hint(settings: BrokerSettings) -> str:
+    """The next step when no broker answers at the address given."""
+    return (f"check the host and port, or start a broker: `mosquitto -p {settings.port}` "
+            "(Debian: apt-get install mosquitto)")
+
+
 def check_site(site: str) -> str:
     if not _SITE_RE.match(site):
         raise MqttError(f"--site {site!r}: use 1-64 letters, digits, '_', '-' or '.' (it is "
@@ -216,7 +222,8 @@ class Publisher:
         if not self._said_unreachable and self._lost_at is None:
             self._said_unreachable = True
             self.note(f"MQTT: cannot reach {self.settings.where} yet; retrying (estimates "
-                      "are dropped, not held, until it answers)")
+                      "are dropped, not held, until it answers); "
+                      + unreachable_hint(self.settings))
 
     def _on_disconnect(self, client: mqtt.Client, userdata: object, flags: object,
                        reason_code: object, properties: object) -> None:

@@ -15,6 +15,7 @@ its messages dropped (a bounded queue per client), never the caller delayed.
 from __future__ import annotations
 
 import asyncio
+import errno
 import json
 import threading
 import time
@@ -94,6 +95,10 @@ class LiveView:
             loop.run_until_complete(self._start_site())
         except OSError as exc:
             self._error = exc.strerror or exc
+            if exc.errno == errno.EADDRINUSE:
+                self._error = (f"{self._error}: another program has that port; choose "
+                               "another, or `--web 0` for any free port (the address is "
+                               "printed)")
             self._ready.set()
             loop.close()
             return
