@@ -71,6 +71,10 @@ def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
         assert config["device_class"] == "distance" and config["unit_of_measurement"] == "m"
         assert config["device"]["identifiers"] == ["wifi_distance_lab_0"]
         assert config["default_entity_id"] == "sensor.wifi_distance_lab_0_distance"
+        assert config["object_id"] == "wifi_distance_lab_0_distance"  # HA before 2025.10
+        assert config["device"]["suggested_area"] == "lab"
+        assert "configuration_url" not in config["device"]  # no --web: no page to link
+        assert config["json_attributes_topic"] == "wifi-distance/lab/0/attributes"
         status = json.loads(retained["homeassistant/sensor/wifi_distance_lab_0/status/config"][1])
         assert status["options"] == ["ok", "degraded", "no-estimate"]
         # About 4 states a second (the replay's ticks come at 20 Hz).
@@ -91,6 +95,19 @@ def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
         assert set(last["node_ages_s"]) == {"0", "1", "2", "3", "4"}
         assert last["truth"]["distance_m"] > 0 and last["mae_count"] > 0
         assert last["running_constant_mae_m"] > 0
+        # Home Assistant's mqtt_room message, from the same state stream
+        rooms = _states(sub, "wifi-distance/rooms/wifi-distance-target-0/lab")
+        assert rooms and set(rooms[-1][1]) == {"id", "name", "distance", "status"}
+        assert rooms[-1][1]["id"] == "wifi-distance-target-0"
+        estimates = [s["distance_m"] for _, s in _states(sub, state_topic)
+                     if s["distance_m"] is not None]
+        assert [r["distance"] for _, r in rooms] == estimates[:len(rooms)]
+        # the attributes: trimmed, and at a modest pace (the first state, then every 10 s)
+        attributes = _states(sub, "wifi-distance/lab/0/attributes")
+        span = _states(sub, state_topic)[-1][0] - _states(sub, state_topic)[0][0]
+        assert 1 <= len(attributes) <= 1 + span / 10, (len(attributes), span)
+        assert "time" not in attributes[0][1] and "interval_level" in attributes[0][1]
+        assert "node_ages_s" not in attributes[-1][1]
         # Killed: no goodbye from the process, the broker's last will says offline.
         infer.kill()
         wait_for(lambda: sub.on("wifi-distance/lab/availability")[-1][3] == "offline", 10,

@@ -63,17 +63,19 @@ def open_outputs(args: argparse.Namespace, model: DistanceModel, meta: SessionMe
                    args.stale_after, args.max_age)
     position = truth.position_at if truth is not None else None
     sinks: list[Any] = []
+    page = None  # Home Assistant's link to the device's page
     if args.web is not None:
         host, port = parse_listen(args.web)
         view = LiveView(host, port, title=f"wifi-distance: {site}")
         view.start()
         sinks.append(_ViewOutput(view, site, m.bin_edges_m, arena, position))
         note(f"web view: {view.url}")
+        page = view.url
     if args.mqtt is not None:
         try:
             sinks.append(MqttSink(broker_from_args(args), site, m.bin_edges_m, m.model_name,
                                   arena, note, rate_hz=args.mqtt_rate, raw=args.mqtt_raw,
-                                  truth_position=position))
+                                  truth_position=position, configuration_url=page))
         except Exception:
             for sink in sinks:
                 sink.close()

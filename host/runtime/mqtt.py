@@ -4,7 +4,11 @@ Topics (BASE = "wifi-distance"; docs/integration.md has the payloads):
   BASE/<site>/availability          "online" / "offline", retained; the last will
   BASE/<site>/layout                the arena (WAP, reference nodes, model), retained
   BASE/<site>/<target>/state        JSON state (host.runtime.state), at --mqtt-rate Hz
+  BASE/<site>/<target>/attributes   what Home Assistant keeps as attributes (the
+                                    interval, probability, running MAE), every 10 s
   BASE/<site>/<target>/raw          opt-in (--mqtt-raw): every tick, latest RSSI per node
+  BASE/rooms/<id>/<site>            {"id", "name", "distance"} for Home Assistant's
+                                    mqtt_room (as ESPresense's espresense/devices/<id>/<room>)
   homeassistant/sensor/<node>/distance/config, .../status/config   retained discovery
 
 The tick thread never waits on the network: `MqttSink.write` only decides whether a
@@ -46,6 +50,14 @@ BASE_TOPIC = "wifi-distance"
 DISCOVERY_PREFIX = "homeassistant"
 DEFAULT_RATE_HZ = 2.0
 DEFAULT_QUEUE = 256  # jobs (one per due tick), about two minutes of state at 2 Hz
+# Home Assistant's recorder writes an entity's attributes whenever they change: at the
+# state's 2 Hz that is a database row every half second per entity, so they have their
+# own topic at a modest pace
+ATTRIBUTES_PERIOD_S = 10.0
+ATTRIBUTE_FIELDS = ("status", "reason", "interval_low_m", "interval_high_m",
+                    "interval_level", "interval_method", "probability", "running_mae_m",
+                    "running_constant_mae_m", "mae_count")
+ROOMS = "rooms"  # BASE/rooms/...: not a site name
 ONLINE, OFFLINE = "online", "offline"
 _SITE_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
@@ -102,6 +114,9 @@ def unreachable_hint(settings: BrokerSettings) -> str:
 
 
 def check_site(site: str) -> str:
+    if site == ROOMS:
+        raise MqttError(f"--site {site!r}: that name is taken by the room-presence topics "
+                        f"({BASE_TOPIC}/{ROOMS}/...); choose another")
     if not _SITE_RE.match(site):
         raise MqttError(f"--site {site!r}: use 1-64 letters, digits, '_', '-' or '.' (it is "
                         "part of MQTT topics and Home Assistant ids)")
@@ -286,31 +301,71 @@ class Publisher:
         self.client.loop_stop()
 
 
+def node_name(site: str, target: int) -> str:
+    """Home Assistant's device id of one target at one site: wifi_distance_<site>_<target>."""
+    return re.sub(r"[^A-Za-z0-9_-]", "_", f"wifi_distance_{site}_{target}")
+
+
+def room_device_id(target: int) -> str:
+    """The id a target has in every site's room-presence message: one tag on one robot
+    is one device to Home Assistant's mqtt_room, whichever room hears it."""
+    return f"wifi-distance-target-{target}"
+
+
+def room_topic(site: str, target: int, base: str = BASE_TOPIC) -> str:
+    """mqtt_room subscribes to `<state_topic>/+` and takes the last level as the room."""
+    return f"{base}/{ROOMS}/{room_device_id(target)}/{site}"
+
+
+def room_message(state: dict[str, object], base: str = BASE_TOPIC) -> Message | None:
+    """{"id", "name", "distance"} on the room topic, as ESPresense sends it; None without
+    an estimate (mqtt_room then keeps the last room until its timeout)."""
+    if state.get("distance_m") is None:
+        return None
+    site, target = str(state["site"]), int(state["target"])  # type: ignore[call-overload]
+    payload = {"id": room_device_id(target), "name": f"WiFi distance target {target}",
+               "distance": state["distance_m"], "status": state["status"]}
+    return room_topic(site, target, base), json.dumps(payload), 0, False
+
+
+def attributes_payload(state: dict[str, object]) -> str:
+    """The fields a user graphs or automates on, without the always-changing rest."""
+    return json.dumps({key: state.get(key) for key in ATTRIBUTE_FIELDS})
+
+
 def discovery_messages(site: str, target: int, model_name: str,
                        prefix: str = DISCOVERY_PREFIX, base: str = BASE_TOPIC,
-                       rate_hz: float = DEFAULT_RATE_HZ) -> list[Message]:
+                       rate_hz: float = DEFAULT_RATE_HZ,
+                       configuration_url: str | None = None) -> list[Message]:
     """Home Assistant discovery: one device per target, a distance and a status sensor.
 
     The sensors expire (become unavailable) after 30 s without a state, or three state
-    periods at a rate below 0.1 Hz."""
-    node = re.sub(r"[^A-Za-z0-9_-]", "_", f"wifi_distance_{site}_{target}")
+    periods at a rate below 0.1 Hz. The device's suggested area is the site; its
+    configuration URL the live page, when host.infer serves one."""
+    node = node_name(site, target)
     state = f"{base}/{site}/{target}/state"
     device = {"identifiers": [node], "name": f"WiFi distance {site} target {target}",
               "manufacturer": "wifi-distance", "model": model_name,
-              "sw_version": package_version()}
-    common = {"state_topic": state, "json_attributes_topic": state,
+              "sw_version": package_version(), "suggested_area": site}
+    if configuration_url is not None:
+        device["configuration_url"] = configuration_url
+    common = {"state_topic": state,
+              "json_attributes_topic": f"{base}/{site}/{target}/attributes",
               "availability_topic": f"{base}/{site}/availability",
               "payload_available": ONLINE, "payload_not_available": OFFLINE,
               "expire_after": max(30, math.ceil(3.0 / rate_hz)), "device": device,
               "origin": {"name": "wifi-distance", "sw_version": package_version()}}
+    # the entity id: `default_entity_id` from Home Assistant 2025.10 on, `object_id`
+    # (deprecated there, the only one before) for every older one
     distance = {**common, "name": "Distance", "unique_id": f"{node}_distance",
-                # the entity id HA gives it (`object_id` is deprecated since HA 2025.10)
+                "object_id": f"{node}_distance",
                 "default_entity_id": f"sensor.{node}_distance", "device_class": "distance",
                 "state_class": "measurement", "unit_of_measurement": "m",
                 "suggested_display_precision": 2,
                 # None (no estimate) renders "None", which HA shows as unknown
                 "value_template": "{{ value_json.distance_m }}"}
     status = {**common, "name": "Status", "unique_id": f"{node}_status",
+              "object_id": f"{node}_status",
               "default_entity_id": f"sensor.{node}_status", "device_class": "enum",
               "options": list(STATE_STATUS), "icon": "mdi:map-marker-distance",
               "value_template": "{{ value_json.status }}"}
@@ -325,7 +380,8 @@ class MqttSink:
                  model_name: str, layout: dict[str, object], note: Callable[[str], None],
                  rate_hz: float = DEFAULT_RATE_HZ, raw: bool = False,
                  truth_position: Callable[[float], tuple[float, float] | None] | None = None,
-                 queue_size: int = DEFAULT_QUEUE) -> None:
+                 queue_size: int = DEFAULT_QUEUE, configuration_url: str | None = None
+                 ) -> None:
         if not rate_hz > 0:
             raise MqttError(f"--mqtt-rate must be positive, got {rate_hz}")
         self.site = check_site(site)
@@ -337,6 +393,8 @@ class MqttSink:
         self.truth_position = truth_position
         self._layout = json.dumps(layout)
         self._targets: list[int] = []
+        self.configuration_url = configuration_url
+        self._attributes_due: dict[int, float] = {}  # target -> monotonic time (worker)
         self._lock = threading.Lock()
         self.availability = f"{BASE_TOPIC}/{site}/availability"
         self.publisher = Publisher(settings, f"wifi-distance-{site}-{os.getpid()}",
@@ -349,28 +407,40 @@ class MqttSink:
         messages: list[Message] = [(self.availability, ONLINE, 1, True),
                                    (f"{BASE_TOPIC}/{self.site}/layout", self._layout, 1, True)]
         for target in targets:
-            messages += discovery_messages(self.site, target, self.model_name,
-                                           rate_hz=self.rate_hz)
+            messages += self._discovery(target)
         return messages
+
+    def _discovery(self, target: int) -> list[Message]:
+        return discovery_messages(self.site, target, self.model_name, rate_hz=self.rate_hz,
+                                  configuration_url=self.configuration_url)
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
         new = [t for t in result.target_ids.tolist() if t not in self._targets]
         if new:
             with self._lock:
                 self._targets += new
-            self.publisher.submit(lambda: [m for t in new for m in discovery_messages(
-                self.site, t, self.model_name, rate_hz=self.rate_hz)], 2 * len(new))
+            self.publisher.submit(lambda: [m for t in new for m in self._discovery(t)],
+                                  2 * len(new))
         if self.raw:
             self.publisher.submit(lambda: self._raw_messages(result), len(result))
         if not self._gate.due():
             return
         snapshot = truth_snapshot(truth, result.t_s, self.truth_position)
-        self.publisher.submit(lambda: self._state_messages(result, snapshot), len(result))
+        self.publisher.submit(lambda: self._state_messages(result, snapshot), 2 * len(result))
 
     def _state_messages(self, result: TickResult, truth: TruthSnapshot) -> Iterator[Message]:
+        """Each target's state and room-presence message; its attributes when due."""
+        now = time.monotonic()
         for state in target_states(result, self.edges, self.site, truth):
-            yield (f"{BASE_TOPIC}/{self.site}/{state['target']}/state", json.dumps(state),
-                   0, False)
+            target = int(state["target"])  # type: ignore[call-overload]
+            yield (f"{BASE_TOPIC}/{self.site}/{target}/state", json.dumps(state), 0, False)
+            room = room_message(state)
+            if room is not None:
+                yield room
+            if now >= self._attributes_due.get(target, 0.0):
+                self._attributes_due[target] = now + ATTRIBUTES_PERIOD_S
+                yield (f"{BASE_TOPIC}/{self.site}/{target}/attributes",
+                       attributes_payload(state), 0, False)
 
     def _raw_messages(self, result: TickResult) -> Iterator[Message]:
         labels = list(result.node_labels)
