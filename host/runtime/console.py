@@ -13,6 +13,7 @@ import os
 import time
 from typing import IO
 
+from host.core.defaults import INTERVAL
 from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TextWriter, TickRows, TruthColumns
 
@@ -21,7 +22,7 @@ CLEAR_TO_END = "\x1b[J"
 DEFAULT_REFRESH_S = 0.1
 
 
-def legend(node_labels: tuple[str, ...], interval_level: float = 0.8) -> list[str]:
+def legend(node_labels: tuple[str, ...], interval_level: float = INTERVAL) -> list[str]:
     refs = ", ".join(label for label in node_labels if label != "target")
     return [
         "# one line per target, updated in place; columns:",
@@ -52,7 +53,7 @@ class ConsoleWriter(TextWriter):
         self._node_labels = node_labels
         self._legend_shown = False  # shown with the first result, which gives the level
 
-    def _legend(self, interval_level: float = 0.8) -> None:
+    def _legend(self, interval_level: float = INTERVAL) -> None:
         if not self._legend_shown:
             self._legend_shown = True
             self.stream.write("\n".join(legend(self._node_labels, interval_level)) + "\n")

@@ -28,12 +28,12 @@ from datetime import datetime, timezone
 
 import numpy as np
 
+from host.core.defaults import INTERVAL
 from host.core.session import SessionMeta
 from host.runtime.estimator import STATUS_NONE, TickResult
 from host.runtime.output import TruthColumns
 
 STATE_STATUS = ("ok", "degraded", "no-estimate")  # indexed by STATUS_OK/DEGRADED/NONE
-INTERVAL_LEVEL = 0.8  # central_interval's default, when no level is given
 
 
 @dataclass(frozen=True)
@@ -88,7 +88,7 @@ class RateGate:
 
 
 def central_interval(probabilities: np.ndarray, edges: np.ndarray,
-                     level: float = INTERVAL_LEVEL) -> tuple[np.ndarray, np.ndarray]:
+                     level: float = INTERVAL) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) in metres of the central `level` of each row's bin distribution.
 
     The mass is taken as spread evenly within each bin, so the bounds fall between
