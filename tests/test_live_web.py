@@ -23,7 +23,7 @@ from live_helpers import (
     Tool,
     wait_for,
 )
-from test_export import stream_chunks, tiny_model
+from test_export import stream_chunks, tiny_model, write_recording
 from test_infer import _feed, _new_pty
 
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed")
@@ -98,6 +98,26 @@ def test_dashboard_lists_both_sites_with_live_distances(tmp_path: Path, browser:
         wait_for(lambda: browser.eval(
             "document.querySelector('#site-north .avail').textContent") == "offline", 15,
             "north offline on the page")
+        # its target is offline too, not the `ok` of its last state; south's is live
+        north = browser.eval("document.querySelector('#site-north td.status').textContent")
+        assert north.startswith("offline (last: "), north
+        assert browser.eval("document.querySelector('#site-south td.status')"
+                            ".textContent").startswith("ok")
+        # forgotten on request: the broker's retained topics cleared, the page updated
+        forget = subprocess.run([sys.executable, "-m", "host.dashboard", "--mqtt",
+                                 broker.url, "--forget", "north"], capture_output=True,
+                                text=True, timeout=60)
+        assert forget.returncode == 0, forget.stderr
+        cleared = re.search(r"forgot site north: cleared (\d+) retained topics",
+                            forget.stderr)
+        assert cleared and int(cleared.group(1)) == 4, forget.stderr  # avail, layout, 2 HA
+        wait_for(lambda: browser.eval("document.querySelector('#site-north') === null"), 15,
+                 "north gone from the page")
+        assert browser.eval("document.querySelector('#site-south') !== null")
+        left = subprocess.run(["mosquitto_sub", "-p", str(broker.port), "-t",
+                               "wifi-distance/north/#", "-t", "homeassistant/#", "-v",
+                               "--retained-only", "-W", "2"], capture_output=True, text=True)
+        assert "north" not in left.stdout, left.stdout
     finally:
         for tool in rooms:
             tool.kill()
@@ -150,3 +170,66 @@ def test_web_view_of_a_live_port_through_a_real_pty(tmp_path: Path, browser: Bro
         stop.set()
         feeder.join()
         os.close(master)
+
+
+ARENA_OUTLINE_PIXELS_JS = """(() => {
+  const cv = document.querySelector('canvas.arena');
+  const d = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data;
+  let n = 0;  // the arena outline's colour, #8a93a6
+  for (let i = 0; i < d.length; i += 4)
+    if (d[i] === 138 && d[i + 1] === 147 && d[i + 2] === 166) n++;
+  return n;
+})()"""
+
+
+@needs_chromium
+def test_page_opened_after_a_replay_ended_is_served_and_says_ended(
+        tmp_path: Path, browser: Browser, tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The replay ends; the page still answers (until Ctrl-C), says "ended", shows no
+    `ok`, and explains its terms to a reader who has not seen the code."""
+    model = tiny_model(tmp_path_factory)
+    recording = write_recording(tmp_path / "session", seconds=8.0)
+    infer = Tool("host.infer", "--onnx", str(model), "--replay", str(recording), "--speed",
+                 "max", "--quiet", "--web", "0", "--site", "lab")
+    try:
+        url = infer.web_url()
+        wait_for(lambda: "the source has ended; the web view stays at" in infer.stderr, 60,
+                 "the end of the replay")
+        assert "until Ctrl-C" in infer.stderr and infer.proc.poll() is None
+        browser.open(url)  # opened after the end: served, not "connection refused"
+        wait_for(lambda: _shown(browser).get("lab", {}).get("0"), 30, "the last estimate")
+        wait_for(lambda: browser.eval("document.querySelector('#site-lab .avail')"
+                                      ".textContent") == "ended", 15, "'ended' on the page")
+        status = browser.eval("[...document.querySelectorAll('td.status')].map(e => "
+                              "e.textContent)")
+        assert status and all(s.startswith("ended (last: ") for s in status), status
+        assert not any(s.startswith("ok") for s in status)
+        assert browser.eval("document.querySelector('tr[data-target]').classList"
+                            ".contains('not-live')")
+        # every column explained, in a tooltip and in the legend under the table
+        titles = browser.eval("[...document.querySelectorAll('th')].map(e => e.title)")
+        assert len(titles) == 9 and all(len(t) > 20 for t in titles), titles
+        legend = browser.eval("document.querySelector('dl.legend').textContent")
+        for term in ("p(bin)", "constant MAE", "always says the training data's mean",
+                     "node ages", "'never' = not heard yet", "stated interval"):
+            assert term in legend, term
+        assert browser.eval(ARENA_OUTLINE_PIXELS_JS) > 100  # the arena's outline is drawn
+        with urllib.request.urlopen(url + "state.json", timeout=10) as r:
+            assert json.load(r)["sites"]["lab"]["availability"] == "ended"
+    finally:
+        rc = infer.interrupt()
+    assert rc == 0 and "Traceback" not in infer.stderr
+
+
+def test_web_linger_stops_the_page_after_its_seconds(tmp_path: Path,
+                                                     tmp_path_factory: pytest.TempPathFactory
+                                                     ) -> None:
+    model = tiny_model(tmp_path_factory)
+    recording = write_recording(tmp_path / "session", seconds=4.0)
+    done = subprocess.run([sys.executable, "-m", "host.infer", "--onnx", str(model),
+                           "--replay", str(recording), "--speed", "max", "--quiet", "--web",
+                           "0", "--web-linger", "1.5"], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "the web view stays at http://127.0.0.1:" in done.stderr
+    assert "for 1.5 s (--web-linger)" in done.stderr

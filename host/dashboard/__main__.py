@@ -3,10 +3,17 @@
 Subscribes to wifi-distance/# on the broker that the rooms' `host.infer --mqtt`
 processes publish to (each with its own `--site`), and serves the same live page
 as `host.infer --web`, with one section per site and every target in it. The
-page shows a site offline when its host.infer says so or its last will fires.
+page shows a site offline when its host.infer says so or its last will fires, and
+its targets' last estimates greyed out as offline, not `ok`.
 
-Exit status: 0 on Ctrl-C or SIGTERM, 2 for a broker URL or web address that
-cannot be used (one line on stderr).
+`--forget SITE` (repeatable) clears what the broker retains for a site that is gone
+(its availability, layout and Home Assistant discovery configs: empty retained
+messages), so neither this page nor Home Assistant shows it again, and exits; a
+dashboard that is running takes the site off its page at once.
+
+Exit status: 0 on Ctrl-C or SIGTERM (or once --forget is done), 2 for a broker URL
+or web address that cannot be used, or a --forget site the broker holds nothing of
+(one line on stderr).
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ import json
 import signal
 import sys
 import threading
+import time
 from typing import Any
 
 import paho.mqtt.client as mqtt
@@ -44,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "0.0.0.0:8080)")
     p.add_argument("--topic", default=f"{BASE_TOPIC}/#",
                    help="subscription")
+    p.add_argument("--forget", action="append", metavar="SITE",
+                   help="clear the broker's retained topics of SITE (a room that is gone) "
+                        "and exit")
     return p
 
 
@@ -92,6 +103,10 @@ class Relay:
             return
         site = parts[1]
         try:
+            if not msg.payload:  # a retained topic cleared (--forget): not malformed
+                if parts[2:] == ["availability"]:
+                    self.view.forget_site(site)
+                return
             if parts[2:] == ["availability"]:
                 self.view.update_availability(site, msg.payload.decode())
             elif parts[2:] == ["layout"]:
@@ -118,7 +133,66 @@ def _object(payload: bytes) -> dict[str, Any]:
     return value
 
 
+RETAINED_WAIT_S = 2.0  # how long --forget listens for the retained messages to clear
+
+
+def forget(settings: BrokerSettings, sites: list[str]) -> int:
+    """Empty retained messages over every retained topic of `sites`: theirs under
+    BASE_TOPIC, and the discovery configs whose state topic is one of theirs."""
+    client = make_mqtt_client(settings, client_id="")
+    retained: dict[str, str] = {}  # topic -> the site it belongs to
+
+    def site_of(topic: str) -> str | None:
+        parts = topic.split("/")
+        return parts[1] if len(parts) > 2 and parts[0] == BASE_TOPIC and parts[1] in sites \
+            else None
+
+    def on_message(client: mqtt.Client, userdata: Any, msg: mqtt.MQTTMessage) -> None:
+        if not msg.retain or not msg.payload:
+            return
+        site = site_of(msg.topic)
+        if site is None and msg.topic.startswith("homeassistant/"):
+            try:
+                site = site_of(str(json.loads(msg.payload).get("state_topic", "")))
+            except (ValueError, AttributeError):
+                return
+        if site is not None:
+            retained[msg.topic] = site
+
+    def on_connect(client: mqtt.Client, *_: Any) -> None:
+        client.subscribe([(f"{BASE_TOPIC}/#", 1), ("homeassistant/#", 1)])
+
+    client.on_message = on_message
+    client.on_connect = on_connect
+    try:
+        client.connect(settings.host, settings.port, keepalive=10)
+    except OSError as exc:
+        report_error(TOOL, f"--mqtt {settings.where}: {exc.strerror or exc}; "
+                     + unreachable_hint(settings))
+        return 2
+    client.loop_start()
+    time.sleep(RETAINED_WAIT_S)
+    for topic in sorted(retained):
+        client.publish(topic, b"", qos=1, retain=True).wait_for_publish(5)
+    client.disconnect()
+    client.loop_stop()
+    for site in sites:
+        mine = sum(owner == site for owner in retained.values())
+        _note(f"forgot site {site}: cleared {mine} retained topics")
+    if not retained:
+        report_error(TOOL, f"--forget {', '.join(sites)}: the broker retains nothing for "
+                     "that site (the names are as --site gave them)")
+        return 2
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.forget:
+        try:
+            return forget(broker_from_args(args), args.forget)
+        except MqttError as exc:
+            report_error(TOOL, exc)
+            return 2
     try:
         settings = broker_from_args(args)
         host, port = parse_listen(args.web)

@@ -341,6 +341,7 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
                          paced=plan.paced, speed=plan.speed)
     except (LinkError, OSError) as exc:
         report_error(TOOL, f"source failed: {exc}")
+        live.linger(sinks, 0, False, _note)  # the web server stops with us
         return 2
     finally:
         for w in writers:
@@ -351,6 +352,7 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     _summary(run, model.meta.tick_s, estimator.ignored_readings, out, tracked)
     for sink in sinks:  # how the live outputs fared: notes, like their connection news
         _note(sink.summary())
+    live.linger(sinks, args.web_linger, not run.interrupted, _note)  # the page: "ended"
     return 0
 
 

@@ -2,14 +2,17 @@
 
 `add_arguments` adds their options to a parser; `open_outputs` builds the sinks the
 tick loop writes to (each has write(result, truth) and close(), and a `summary()`
-line for the end of the run)."""
+line for the end of the run); `linger` keeps the web view serving once the source
+has ended (until Ctrl-C, or --web-linger seconds), then stops it."""
 
 from __future__ import annotations
 
 import argparse
+import time
 from collections.abc import Callable
 from typing import Any
 
+from host.core.cli import non_negative_float
 from host.core.session import SessionMeta
 from host.runtime.mqtt import (
     DEFAULT_RATE_HZ,
@@ -38,6 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--web", metavar="[HOST:]PORT",
                    help="serve the live web view (loopback unless HOST is given, e.g. "
                         "0.0.0.0:8080)")
+    g.add_argument("--web-linger", type=non_negative_float, metavar="S",
+                   help="once a replay or --sim has ended, keep serving the web view "
+                        "(which then says 'ended') for S seconds (default: until Ctrl-C)")
 
 
 class _ViewOutput(WebSink):
@@ -48,8 +54,26 @@ class _ViewOutput(WebSink):
                 "browsers")
 
     def close(self) -> None:
-        super().close()
-        self.view.close()
+        super().close()  # the page says "ended"; the server stays until `linger` stops it
+
+
+def linger(sinks: list[Any], seconds: float | None, ended: bool,
+           note: Callable[[str], None]) -> None:
+    """Keep serving the web view after the source `ended` (not after Ctrl-C): for
+    `seconds`, or until Ctrl-C when None; then stop every web server among `sinks`."""
+    views = [sink.view for sink in sinks if isinstance(sink, _ViewOutput)]
+    try:
+        if views and ended and seconds != 0:
+            until = "until Ctrl-C" if seconds is None else f"for {seconds:g} s (--web-linger)"
+            note(f"the source has ended; the web view stays at {views[0].url} {until}")
+            deadline = time.monotonic() + (seconds if seconds is not None else float("inf"))
+            while time.monotonic() < deadline:
+                time.sleep(min(0.2, max(0.0, deadline - time.monotonic())))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for view in views:
+            view.close()
 
 
 def open_outputs(args: argparse.Namespace, model: DistanceModel, meta: SessionMeta | None,

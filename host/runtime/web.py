@@ -4,7 +4,12 @@ GET /            the page (host/runtime/web_static/index.html, plain HTML + JS)
 GET /static/...  its script and style
 GET /state.json  everything the page knows now (sites, layouts, latest states)
 GET /ws          a websocket: first {"type": "snapshot", "sites": ...}, then one
-                 message per change: {"type": "state" | "layout" | "availability", ...}
+                 message per change: {"type": "state" | "layout" | "availability" |
+                 "forget", ...}
+
+A site's availability is "online" while its source runs, "ended" once a replay or
+--sim has ended (host.infer keeps serving the page), "offline" when its host.infer
+stopped or died (MQTT's last will); "forget" removes a site from the page.
 
 `LiveView` is fed from any thread (host.infer's tick thread, host.dashboard's MQTT
 thread) with `update_state`, `update_layout` and `update_availability`; each only
@@ -144,6 +149,10 @@ class LiveView:
     def update_availability(self, site: str, value: str) -> None:
         self._call(self._apply, "availability", site, value)
 
+    def forget_site(self, site: str) -> None:
+        """Take a site off the page (host.dashboard --forget cleared its retained topics)."""
+        self._call(self._forget, site)
+
     def update_state(self, site: str, state: dict[str, Any]) -> None:
         self._call(self._apply, "state", site, state)
 
@@ -158,6 +167,12 @@ class LiveView:
             self.sites[site] = {"layout": None, "availability": None, "targets": {}}
             self._history[site] = deque()
         return self.sites[site]
+
+    def _forget(self, site: str) -> None:
+        if self.sites.pop(site, None) is None:
+            return
+        self._history.pop(site, None)
+        self._broadcast(json.dumps({"type": "forget", "site": site}))
 
     def _apply_many(self, site: str, make: Callable[[], list[dict[str, Any]]]) -> None:
         for state in make():
@@ -177,7 +192,9 @@ class LiveView:
         else:
             entry["availability"] = value
             message["value"] = value
-        text = json.dumps(message)
+        self._broadcast(json.dumps(message))
+
+    def _broadcast(self, text: str) -> None:
         for q in self._clients:
             try:
                 q.put_nowait(text)
@@ -259,4 +276,5 @@ class WebSink:
                                                                  self.site, snapshot))
 
     def close(self) -> None:
-        self.view.update_availability(self.site, "offline")
+        """The source is done: the page says so (its server may keep serving)."""
+        self.view.update_availability(self.site, "ended")

@@ -8,6 +8,41 @@ const NODE_COLOURS = ["#37474f", "#1565c0", "#c2185b", "#2e7d32", "#6a1b9a", "#e
                       "#00838f", "#8d6e63"];
 const sites = {};  // name -> {layout, availability, targets: {id: state}, seen: {id: ms}, history: []}
 let drawPending = false;
+let connected = false;  // the websocket is up: what the page shows is live
+
+// What each column and term means, for a reader who has not seen the code (tooltips,
+// and the legend under each site's table).
+const TERMS = {
+  target: "The tracked node (on the robot): its id, and its colour in the arena.",
+  status: "ok: an estimate from fresh readings. warming-up: an estimate from the first " +
+    "seconds, before the model's window is full (wider interval). degraded: some node " +
+    "has been silent longer than --stale-after. no-estimate: why not, in words. " +
+    "ended / offline: the source has ended or its host.infer stopped; the last values " +
+    "are shown greyed out.",
+  distance: "Estimated distance from the target to the WAP (the ring in the arena).",
+  interval: "The stated interval: it should hold the true distance with the given " +
+    "probability (the shaded band in the arena; --interval sets the level).",
+  probability: "p(bin): the probability the estimate gives the distance bin it lies in " +
+    "(one of the model's bins). The model's own score, not checked against the camera.",
+  camera: "Ground truth: the distance the ceiling camera measured (replays of " +
+    "recordings with camera.csv only).",
+  mae: "Running MAE: the mean absolute error of the estimates against the camera so far.",
+  constant: "Constant MAE: the error of a 'model' that always says the training data's " +
+    "mean distance, over the same estimates: the figure to beat.",
+  ages: "Node ages: seconds since each node's last reading (the target's own id first, " +
+    "then the reference nodes); 'never' = not heard yet.",
+};
+const COLUMNS = [["target", "target"], ["status", "status"], ["distance", "distance"],
+                 ["interval", "interval"], ["probability", "p(bin)"], ["camera", "camera"],
+                 ["mae", "running MAE"], ["constant", "constant MAE"], ["ages", "node ages (s)"]];
+
+// A site is live while its source runs and the page is connected; otherwise its last
+// values stay, greyed out, and no target says "ok".
+function siteLive(s) { return connected && s.availability === "online"; }
+function endedWord(s) {
+  if (!connected) return "disconnected";
+  return s.availability === "ended" ? "ended" : s.availability === "online" ? "online" : "offline";
+}
 
 function siteEntry(name) {
   if (!sites[name]) sites[name] = {layout: null, availability: null, targets: {}, seen: {},
@@ -42,6 +77,10 @@ function onMessage(msg) {
     siteEntry(msg.site).layout = msg.layout;
   } else if (msg.type === "availability") {
     siteEntry(msg.site).availability = msg.value;
+  } else if (msg.type === "forget") {
+    delete sites[msg.site];
+    const sec = document.getElementById("site-" + msg.site);
+    if (sec) sec.remove();
   }
   if (!drawPending) { drawPending = true; requestAnimationFrame(drawAll); }
 }
@@ -49,10 +88,15 @@ function onMessage(msg) {
 function connect() {
   const pill = document.getElementById("connection");
   const ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws");
-  ws.onopen = () => { pill.textContent = "live"; pill.className = "pill"; };
+  ws.onopen = () => { pill.textContent = "live"; pill.className = "pill"; connected = true; };
   ws.onmessage = (ev) => onMessage(JSON.parse(ev.data));
-  ws.onclose = () => { pill.textContent = "disconnected, retrying"; pill.className = "pill bad";
-                       setTimeout(connect, 2000); };
+  ws.onclose = () => {
+    const ended = Object.values(sites).length && Object.values(sites).every((s) => s.availability === "ended");
+    pill.textContent = ended ? "ended; server stopped" : "disconnected, retrying";
+    pill.className = "pill bad"; connected = false;
+    if (!drawPending) { drawPending = true; requestAnimationFrame(drawAll); }
+    setTimeout(connect, 2000);
+  };
 }
 
 function fmt(v, digits, unit) { return v === null || v === undefined ? "\u2014" : v.toFixed(digits) + (unit || ""); }
@@ -80,10 +124,11 @@ function section(name) {
                 el("canvas", {class: "rssi", width: 480, height: 400}));
   const table = el("table", {class: "targets"});
   const head = el("tr");
-  for (const c of ["target", "status", "distance", "interval", "p(bin)", "camera",
-                   "running MAE", "constant MAE", "node ages (s)"]) head.append(el("th", {}, c));
+  for (const [key, label] of COLUMNS) head.append(el("th", {title: TERMS[key]}, label));
   table.append(head);
-  sec.append(h, mae, panels, table);
+  const legend = el("dl", {class: "legend"});
+  for (const [key, label] of COLUMNS) legend.append(el("dt", {}, label), el("dd", {}, TERMS[key]));
+  sec.append(h, mae, panels, table, legend);
   document.getElementById("sites").append(sec);
   return sec;
 }
@@ -100,8 +145,10 @@ function targetColour(i) { return COLOURS[i % COLOURS.length]; }
 function drawSite(name, s) {
   const sec = section(name);
   const avail = sec.querySelector(".avail");
-  avail.textContent = s.availability || "unknown";
-  avail.className = "pill avail" + (s.availability === "online" ? "" : " bad");
+  const live = siteLive(s);
+  avail.textContent = s.availability ? endedWord(s) : "unknown";
+  avail.className = "pill avail" + (live ? "" : " bad");
+  sec.classList.toggle("not-live", !live);
   const L = s.layout || {};
   sec.querySelector(".about").textContent = [L.session ? "recording " + L.session : null,
     L.model ? "model " + L.model : null].filter(Boolean).join(" \u00b7 ");
@@ -110,10 +157,11 @@ function drawSite(name, s) {
   const mae = sec.querySelector(".mae-big");
   mae.replaceChildren();
   if (withTruth) {
+    const constant = L.constant_m ? ` (always says ${L.constant_m.toFixed(2)} m, the training mean)` : "";
     mae.append(`Target ${withTruth.target} against the camera: running MAE `,
-               el("b", {}, cm(withTruth.running_mae_m)), " \u00b7 constant baseline ",
-               el("b", {}, cm(withTruth.running_constant_mae_m)),
-               ` (same ${withTruth.mae_count} estimates)`);
+               el("b", {title: TERMS.mae}, cm(withTruth.running_mae_m)), " \u00b7 constant baseline",
+               constant, " ", el("b", {title: TERMS.constant}, cm(withTruth.running_constant_mae_m)),
+               ` (same ${withTruth.mae_count} estimates; lower is better)`);
   } else {
     mae.textContent = "No ground truth in this source: no running error to show.";
   }
@@ -130,17 +178,23 @@ function drawTable(table, name, s, ids) {
     let row = s.rows[id];
     if (!row) {
       row = s.rows[id] = el("tr", {"data-site": name, "data-target": id});
-      for (const c of ["target", "status", "distance", "interval", "probability", "camera",
-                       "mae", "constant", "ages"]) row.append(el("td", {class: c}));
+      for (const [c] of COLUMNS) row.append(el("td", {class: c, title: TERMS[c]}));
       table.append(row);
     }
     row.setAttribute("data-t", String(st.t_s));
     const cells = row.children;
     cells[0].textContent = "\u25cf " + id; cells[0].style.color = targetColour(i);
     const silent = (now - s.seen[id]) / 1000;
-    cells[1].textContent = st.status + (st.reason ? ": " + st.reason : "") +
-      (silent > 3 ? ` (no update for ${silent.toFixed(0)} s)` : "");
-    cells[1].className = "status status-" + st.status;
+    const live = siteLive(s);
+    row.classList.toggle("not-live", !live);
+    if (live) {
+      cells[1].textContent = st.status + (st.reason ? ": " + st.reason : "") +
+        (silent > 3 ? ` (no update for ${silent.toFixed(0)} s)` : "");
+      cells[1].className = "status status-" + st.status;
+    } else {  // the last values stay, greyed; the status says why they are not live
+      cells[1].textContent = `${endedWord(s)} (last: ${st.status}, t = ${st.t_s.toFixed(1)} s)`;
+      cells[1].className = "status status-ended";
+    }
     cells[2].textContent = fmt(st.distance_m, 2, " m");
     cells[3].textContent = st.interval_low_m === null ? "\u2014"
       : `${st.interval_low_m.toFixed(2)}\u2013${st.interval_high_m.toFixed(2)} m` +
@@ -179,14 +233,16 @@ function drawArena(cv, s, ids) {
   if (nodes.length) {
     minx = Math.min(...pts.map((p) => p.x_m)) - 0.6; maxx = Math.max(...pts.map((p) => p.x_m)) + 0.6;
     miny = Math.min(...pts.map((p) => p.y_m)) - 0.6; maxy = Math.max(...pts.map((p) => p.y_m)) + 0.6;
-    // room for the rings, up to 1.5 m past the nodes
-    const far = Math.max(0, ...ids.map((id) => s.targets[id].interval_high_m || s.targets[id].distance_m || 0));
-    minx = Math.max(Math.min(minx, wap.x_m - far), minx - 1.5); maxx = Math.min(Math.max(maxx, wap.x_m + far), maxx + 1.5);
-    miny = Math.max(Math.min(miny, wap.y_m - far), miny - 1.5); maxy = Math.min(Math.max(maxy, wap.y_m + far), maxy + 1.5);
+    // room for the whole ring and its band (up to the model's range), so no band is cut
+    const far = Math.min(L.max_distance_m || 10, Math.max(0, ...ids.map((id) =>
+      s.targets[id].interval_high_m || s.targets[id].distance_m || 0)));
+    minx = Math.min(minx, wap.x_m - far - 0.2); maxx = Math.max(maxx, wap.x_m + far + 0.2);
+    miny = Math.min(miny, wap.y_m - far - 0.2); maxy = Math.max(maxy, wap.y_m + far + 0.2);
   } else {
     const r = Math.min(L.max_distance_m || 5, 6);
     minx = wap.x_m - r; maxx = wap.x_m + r; miny = wap.y_m - r; maxy = wap.y_m + r;
   }
+  const live = siteLive(s);
   const scale = Math.min((W - 2 * pad) / (maxx - minx), (H - 2 * pad) / (maxy - miny));
   const ox = (W - scale * (maxx - minx)) / 2, oy = (H - scale * (maxy - miny)) / 2;
   const X = (x) => ox + (x - minx) * scale;
@@ -201,27 +257,39 @@ function drawArena(cv, s, ids) {
     ctx.beginPath(); ctx.moveTo(X(minx), Y(y)); ctx.lineTo(X(maxx), Y(y)); ctx.stroke();
     ctx.fillText(y + " m", 2, Y(y) - 2);
   }
+  // the arena: the outline through the reference nodes (at its corners), in angle order
+  if (nodes.length >= 3) {
+    const cx = nodes.reduce((a, n) => a + n.x_m, 0) / nodes.length;
+    const cy = nodes.reduce((a, n) => a + n.y_m, 0) / nodes.length;
+    const ring = [...nodes].sort((a, b) => Math.atan2(a.y_m - cy, a.x_m - cx) - Math.atan2(b.y_m - cy, b.x_m - cx));
+    ctx.beginPath(); ring.forEach((n, k) => (k ? ctx.lineTo : ctx.moveTo).call(ctx, X(n.x_m), Y(n.y_m)));
+    ctx.closePath(); ctx.strokeStyle = "#8a93a6"; ctx.lineWidth = 1.5; ctx.setLineDash([4, 3]); ctx.stroke();
+    ctx.setLineDash([]); ctx.fillStyle = "#8a93a6"; ctx.font = "11px sans-serif";
+    const top = ring.reduce((a, n) => (n.y_m > a.y_m ? n : a));
+    ctx.fillText("arena (reference nodes at its corners)", X(top.x_m) + 10, Y(top.y_m) - 10);
+  }
   ctx.save();
   ctx.beginPath(); ctx.rect(0, 0, W, H); ctx.clip();
   ids.forEach((id, i) => {
     const st = s.targets[id];
     if (st.distance_m === null) return;
-    const c = targetColour(i);
+    const c = live ? targetColour(i) : "#9e9e9e";  // not live: grey, last values only
     if (st.interval_low_m !== null && st.interval_high_m !== null) {
       ctx.beginPath();
       ctx.arc(X(wap.x_m), Y(wap.y_m), st.interval_high_m * scale, 0, 2 * Math.PI);
       ctx.arc(X(wap.x_m), Y(wap.y_m), Math.max(st.interval_low_m, 0) * scale, 0, 2 * Math.PI, true);
-      ctx.globalAlpha = st.status === "ok" ? 0.16 : 0.08; ctx.fillStyle = c; ctx.fill("evenodd");
+      ctx.globalAlpha = st.status === "ok" && live ? 0.16 : 0.08; ctx.fillStyle = c; ctx.fill("evenodd");
       ctx.globalAlpha = 1;
     }
     ctx.beginPath(); ctx.arc(X(wap.x_m), Y(wap.y_m), st.distance_m * scale, 0, 2 * Math.PI);
-    ctx.strokeStyle = c; ctx.lineWidth = 2.5; ctx.setLineDash(st.status === "ok" ? [] : [6, 4]);
+    ctx.strokeStyle = c; ctx.lineWidth = 2.5; ctx.setLineDash(st.status === "ok" && live ? [] : [6, 4]);
     ctx.stroke(); ctx.setLineDash([]);
     ctx.fillStyle = c; ctx.font = "bold 12px sans-serif";
     // the label where the ring is on the canvas: below-right of the WAP, else above-right
     const r = st.distance_m * scale * 0.71;
     const ly = Y(wap.y_m) + r + 14 < H - 4 ? Y(wap.y_m) + r + 14 : Y(wap.y_m) - r - 4;
-    ctx.fillText(`target ${id}: ${st.distance_m.toFixed(2)} m`, Math.min(X(wap.x_m) + r + 4, W - 110), ly);
+    ctx.fillText(`target ${id}: ${st.distance_m.toFixed(2)} m${live ? "" : " (" + endedWord(s) + ")"}`,
+                 Math.min(X(wap.x_m) + r + 4, W - 150), ly);
     const t = st.truth;
     if (t && t.x_m !== null) {
       ctx.strokeStyle = c; ctx.lineWidth = 2.5;
@@ -236,10 +304,11 @@ function drawArena(cv, s, ids) {
   const stale = L.stale_after_s || 0.5, maxAge = L.max_age_s || 2.0;
   for (const n of nodes) {
     const a = nodeAge(s, n.id);
-    ctx.fillStyle = a === null ? "#9e9e9e" : a <= stale ? "#2e7d32" : a <= maxAge ? "#ef8f00" : "#c62828";
+    ctx.fillStyle = !live || a === null ? "#9e9e9e" : a <= stale ? "#2e7d32" : a <= maxAge ? "#ef8f00" : "#c62828";
     ctx.fillRect(X(n.x_m) - 7, Y(n.y_m) - 7, 14, 14);
     ctx.fillStyle = "#1d2330"; ctx.font = "11px sans-serif";
-    ctx.fillText(`node ${n.id} ${a === null ? "never" : a.toFixed(2) + " s"}`, X(n.x_m) - 30, Y(n.y_m) + 20);
+    const heard = !live ? endedWord(s) : a === null ? "not heard yet" : `last read ${a.toFixed(2)} s ago`;
+    ctx.fillText(`node ${n.id}: ${heard}`, X(n.x_m) - 40, Y(n.y_m) + 20);
   }
   ctx.fillStyle = "#1d2330";
   ctx.beginPath(); ctx.moveTo(X(wap.x_m), Y(wap.y_m) - 9); ctx.lineTo(X(wap.x_m) - 8, Y(wap.y_m) + 6);
@@ -253,7 +322,7 @@ function drawRssi(cv, s) {
   const W = cv.width, H = cv.height, left = 44, bottom = 24, top = 22;
   ctx.clearRect(0, 0, W, H);
   ctx.fillStyle = "#1d2330"; ctx.font = "bold 12px sans-serif";
-  ctx.fillText("RSSI per node, last minute (dBm)", left, 14);
+  ctx.fillText("RSSI per node, last minute (dBm; the target's own reading and the references')", left, 14);
   const hist = s.history;
   if (!hist.length) return;
   const keys = [...new Set(hist.flatMap((h) => Object.keys(h.rssi)))].sort((a, b) => Number(a) - Number(b));
@@ -268,6 +337,7 @@ function drawRssi(cv, s) {
     ctx.beginPath(); ctx.moveTo(left, Y(v)); ctx.lineTo(W - 8, Y(v)); ctx.stroke(); ctx.fillText(String(v), 8, Y(v) + 3);
   }
   for (let sec = 0; sec <= 60; sec += 15) ctx.fillText(`-${sec} s`, X(now - sec * 1000) - 12, H - 6);
+  let lx = left + 4;  // the legend's next entry
   keys.forEach((k, i) => {
     ctx.strokeStyle = NODE_COLOURS[i % NODE_COLOURS.length]; ctx.lineWidth = 1.5; ctx.beginPath();
     let pen = false;
@@ -279,8 +349,10 @@ function drawRssi(cv, s) {
     }
     ctx.stroke();
     ctx.fillStyle = ctx.strokeStyle; ctx.font = "11px sans-serif";
-    ctx.fillRect(left + 4 + 62 * i, H - bottom + 2 - 30, 10, 3);
-    ctx.fillText("node " + k, left + 17 + 62 * i, H - bottom + 6 - 30);
+    const label = k in s.targets ? `node ${k} (target)` : "node " + k;
+    ctx.fillRect(lx, H - bottom + 2 - 30, 10, 3);
+    ctx.fillText(label, lx + 13, H - bottom + 6 - 30);
+    lx += 13 + ctx.measureText(label).width + 12;
   });
 }
 
