@@ -14,7 +14,7 @@ from test_dataset import write_synthetic_session
 from export.__main__ import export
 from host.evaluate.__main__ import main as evaluate_main
 from host.learning.calibration import LOOSENESS_GRID
-from host.runtime.estimator import STATUS_NONE, LiveEstimator
+from host.runtime.estimator import STATUS_DEGRADED, STATUS_NONE, STATUS_OK, LiveEstimator
 from host.runtime.onnx_model import load_model
 from host.train.__main__ import main as train_main
 
@@ -74,13 +74,43 @@ def test_live_estimate_is_filtered_and_stated_with_its_interval(default_model: P
         for ref in (1, 2, 3, 4):
             est.add(t, ref, float(-60 + rng.normal(0, 1)))
         results.append(est.tick(t + tick / 2))
-    assert results[0].status[0] == STATUS_NONE  # filling the window
+    assert results[0].status[0] == STATUS_NONE  # filling the window (one row of 400)
     last = results[-1]
     d, lo, hi = last.distance_m[0], last.interval_lo_m[0], last.interval_hi_m[0]
     assert lo <= d <= hi and hi > lo
     assert np.isfinite(last.raw_distance_m[0]) and 0 < last.confidence[0] <= 1
     # The references' level was taken over the first 60 s, then frozen.
     assert abs(est._level_n - 60 / tick) <= 1
+
+
+def test_first_estimate_within_two_seconds_marked_warming_up(default_model: Path) -> None:
+    """Not 48 s of "filling the window": an estimate from what the window holds once
+    WARM_UP_S of it holds every node, degraded with its reason, its interval wider than
+    once the window is full."""
+    model = load_model(default_model, threads=1)
+    est = LiveEstimator(model, target_ids=[0])
+    tick = model.meta.tick_s
+    rng = np.random.default_rng(1)
+    first, widths = None, {}
+    for k in range(int(60 / tick)):
+        t = k * tick  # the first readings at t = 0
+        est.add(t, 0, float(-50 + rng.normal(0, 1)), is_target=True)
+        for ref in (1, 2, 3, 4):
+            est.add(t, ref, float(-60 + rng.normal(0, 1)))
+        r = est.tick(t + tick / 2)
+        if r.status[0] != STATUS_NONE:
+            first = r.t_s if first is None else first
+            widths[k] = float(r.interval_hi_m[0] - r.interval_lo_m[0])
+            if k * tick < 47:  # the window (400 ticks, 48 s) not full yet
+                assert r.status[0] == STATUS_DEGRADED and r.reasons[0].startswith(
+                    "warming up: the window holds "), r.reasons
+            assert r.interval_lo_m[0] <= r.distance_m[0] <= r.interval_hi_m[0]
+        else:
+            assert "filling the window" in r.reasons[0]
+    assert first is not None and first <= 2.0, first
+    assert r.status[0] == STATUS_OK and 0 not in r.reasons  # full: no longer warming up
+    ks = sorted(widths)
+    assert widths[ks[0]] > widths[ks[-1]]  # the first interval is the wider
 
 
 def test_uncalibrated_models_are_tracked_and_say_so(default_model: Path) -> None:

@@ -34,5 +34,10 @@ MAX_AGE_S = 2.0
 # are missing.
 NODE_WAIT_S = 10.0
 
+# Live: a target whose window is not full yet (the first seconds of a run, 48 s under
+# the default recipe) gets an estimate once this many seconds of it hold every node,
+# from what the window holds, marked warming up.
+WARM_UP_S = 1.0
+
 # The stated interval: the central share of the estimate's distribution.
 INTERVAL = 0.8

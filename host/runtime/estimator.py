@@ -8,7 +8,13 @@ the model in a single batch. The reference nodes are shared by every target,
 so their readings are stored once, not once per target.
 
 Trust rules, checked per target and tick:
-- a window that is not full yet, or that holds a node never heard, gets no estimate;
+- a window that holds a node never heard gets no estimate, unless its newest
+  WARM_UP_S seconds or more hold every node (the start of a run, before the window is
+  full): then the older rows are filled with each column's mean over the rows it has
+  (so a running mean over the window is the mean over what it holds), the estimate is
+  marked degraded ("warming up: ..."), and the filter weighs its evidence by
+  sqrt(rows held / W), so the stated interval starts wide and narrows as the window
+  fills (a heuristic: the calibration was fitted on full windows only);
 - a window holding any value older than `max_age_s` gets no estimate (not a guess);
 - an estimate while some node has been silent longer than `stale_after_s` is
   marked degraded, naming the node.
@@ -45,7 +51,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from host.core.defaults import INTERVAL, MAX_AGE_S, STALE_AFTER_S
+from host.core.defaults import INTERVAL, MAX_AGE_S, STALE_AFTER_S, WARM_UP_S
 from host.core.roles import ROLE_TARGET
 from host.estimation.model_input import zero_columns
 from host.estimation.tracker import BinTracker, TrackEstimate, TrackSettings
@@ -112,6 +118,8 @@ class LiveEstimator:
         self._age_hist = np.full_like(self._rssi_hist, np.nan)
         self._pos = 0  # next history row to write
         self._filled = 0  # ticks recorded so far (saturates at W)
+        # rows a window must hold (every node) for a warming-up estimate
+        self._warm_rows = min(self.window, max(1, math.ceil(WARM_UP_S / model.meta.tick_s)))
         self._columns = np.zeros((0, model.meta.n_nodes), dtype=np.int64)
         self._ignored_before = 0  # unknown-node readings counted by replaced assemblers
         # None: any node with the target role becomes a target on sight (a live port);
@@ -249,14 +257,20 @@ class LiveEstimator:
         status = np.full(k, STATUS_OK, dtype=np.int8)
         reasons: dict[int, str] = {}
         unheard = np.isnan(x).any(axis=(1, 2))
+        held = _rows_held(x)  # (K,) newest rows with every column heard
+        warming = unheard & (held >= self._warm_rows)
+        for row in np.flatnonzero(warming):  # the rows it lacks: its columns' means
+            x[row, :self.window - held[row]] = x[row, self.window - held[row]:].mean(axis=0)
+        unheard &= ~warming
         with np.errstate(invalid="ignore"):
             too_old = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0) > self.max_age_s)
             stale = now_age > self.stale_after_s
-        status[stale.any(axis=1)] = STATUS_DEGRADED
+        status[stale.any(axis=1) | warming] = STATUS_DEGRADED
         status[unheard | too_old] = STATUS_NONE
         for row in np.flatnonzero(status != STATUS_OK):
             reasons[int(row)] = self._reason(row, x[row], ages[row], now_age[row],
-                                             bool(unheard[row]), bool(too_old[row]))
+                                             bool(unheard[row]), bool(too_old[row]),
+                                             int(held[row]) if warming[row] else 0)
 
         distance = np.full(k, np.nan, dtype=np.float32)
         confidence = np.full(k, np.nan, dtype=np.float32)
@@ -275,7 +289,8 @@ class LiveEstimator:
                 confidence[usable] = pred.confidence
                 chosen[usable] = pred.bin
             else:
-                est = self._track(t_s, usable, pred.probabilities, now_age)
+                weight = np.sqrt(np.minimum(held[usable], self.window) / self.window)
+                est = self._track(t_s, usable, pred.probabilities, now_age, weight)
                 distance[usable] = est.distance_m
                 confidence[usable] = est.probability
                 chosen[usable] = est.bin
@@ -293,16 +308,20 @@ class LiveEstimator:
             np.zeros((0, self.model.meta.n_nodes), np.float32)
 
     def _track(self, t_s: float, usable: np.ndarray, probabilities: np.ndarray,
-               now_age: np.ndarray) -> TrackEstimate:
+               now_age: np.ndarray, weight: np.ndarray) -> TrackEstimate:
         """The filter's estimate for `usable` targets, fed only those whose own reading is
-        new since their last update (module doc); the others keep their posterior."""
+        new since their last update (module doc); the others keep their posterior.
+        `weight` (per usable row, 1 for a full window) weakens a warming-up window's
+        evidence: its temperature is divided by it."""
         tracker = self.tracker
         assert tracker is not None
         heard_at = t_s - now_age[usable, self._target_col].astype(np.float64)
         new = ~(np.abs(heard_at - self._heard_at[usable]) < 1e-6)  # NaN (never): new
         fresh = usable[new]
         if len(fresh):
-            tracker.update(t_s, fresh, probabilities[new])
+            temperature = (None if (weight[new] >= 1).all()
+                           else self.settings.temperature / weight[new])
+            tracker.update(t_s, fresh, probabilities[new], temperature)
             self._heard_at[fresh] = heard_at[new]
         tracker.resize(int(usable.max()) + 1)
         return tracker.summary(tracker.post[usable])
@@ -337,8 +356,13 @@ class LiveEstimator:
         return names
 
     def _reason(self, row: int, x: np.ndarray, ages: np.ndarray, now_age: np.ndarray,
-                unheard: bool, too_old: bool) -> str:
+                unheard: bool, too_old: bool, warm_rows: int = 0) -> str:
         names = self._column_names(row)
+        if warm_rows and not too_old:
+            tick = self.model.meta.tick_s
+            return (f"warming up: the window holds {warm_rows * tick:.1f} s of its "
+                    f"{self.window * tick:.0f} s (estimate from what it holds, wider "
+                    "interval)")
         if unheard:
             missing = [names[j] for j in np.flatnonzero(np.isnan(x).any(axis=0))]
             if self._filled < self.window:
@@ -352,6 +376,14 @@ class LiveEstimator:
         silent = [f"{names[j]} silent {now_age[j]:.2f} s"
                   for j in np.flatnonzero(now_age > self.stale_after_s)]
         return "degraded: " + ", ".join(silent)
+
+
+def _rows_held(x: np.ndarray) -> np.ndarray:
+    """(K,) for (K, W, N) windows: how many of the newest rows hold every column."""
+    gap = ~np.isfinite(x).all(axis=2)  # (K, W) a row missing some column
+    w = x.shape[1]
+    last_gap = np.where(gap.any(axis=1), w - 1 - np.argmax(gap[:, ::-1], axis=1), -1)
+    return (w - 1 - last_gap).astype(np.int64)
 
 
 def track_settings(meta: ModelMetadata,

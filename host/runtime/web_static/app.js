@@ -14,9 +14,10 @@ let connected = false;  // the websocket is up: what the page shows is live
 // and the legend under each site's table).
 const TERMS = {
   target: "The tracked node (on the robot): its id, and its colour in the arena.",
-  status: "ok: an estimate from fresh readings. warming-up: an estimate from the first " +
-    "seconds, before the model's window is full (wider interval). degraded: some node " +
-    "has been silent longer than --stale-after. no-estimate: why not, in words. " +
+  status: "ok: an estimate from fresh readings over a full window. degraded: an estimate " +
+    "to trust less, with why: 'warming up' (the first seconds, before the model's window " +
+    "is full: from what it holds, with a wider interval) or a node silent longer than " +
+    "--stale-after. no-estimate: why not, in words. " +
     "ended / offline: the source has ended or its host.infer stopped; the last values " +
     "are shown greyed out.",
   distance: "Estimated distance from the target to the WAP (the ring in the arena).",
