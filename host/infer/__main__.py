@@ -46,8 +46,9 @@ from typing import IO
 import numpy as np
 
 from host.core.cli import make_parser, parse_speed, positive_float, positive_int, report_error
-from host.core.defaults import MAX_AGE_S, NODE_WAIT_S, STALE_AFTER_S
+from host.core.defaults import HEADING_MAX_AGE_S, MAX_AGE_S, NODE_WAIT_S, STALE_AFTER_S
 from host.core.errors import InputError
+from host.core.limits import SESSION_MAX_S, bounded_float
 from host.core.session import META_FILE, SessionError, SessionMeta
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
@@ -60,7 +61,8 @@ from host.runtime.estimator import (
     LiveEstimator,
     TickResult,
 )
-from host.runtime.mqtt import MqttError
+from host.runtime.heading_sources import HeadingInput, open_heading_input
+from host.runtime.mqtt import MqttError, broker_from_args
 from host.runtime.onnx_model import DistanceModel, ModelError, load_model
 from host.runtime.output import (
     CsvWriter,
@@ -78,6 +80,7 @@ from host.sim.sil_recording import DEMO_RECORDING, SimulationError, simulate_rec
 DEFAULT_MODEL = Path("models/lstm.onnx")
 
 TOOL = "host.infer"
+_seconds = bounded_float(0.0, 3600.0, " s", low_ok=False)  # an hour's silence: no window
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -100,20 +103,28 @@ def build_parser() -> argparse.ArgumentParser:
     pace.add_argument("--fast", action="store_true",
                       help="deprecated: the same as --speed max")
     p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD, help="serial baud rate")
-    p.add_argument("--stale-after", type=positive_float, default=STALE_AFTER_S,
+    p.add_argument("--stale-after", type=_seconds, default=STALE_AFTER_S,
                    metavar="S", help="a node silent this long marks estimates degraded")
-    p.add_argument("--max-age", type=positive_float, default=MAX_AGE_S, metavar="S",
+    p.add_argument("--max-age", type=_seconds, default=MAX_AGE_S, metavar="S",
                    help="a window holding older data gives no estimate")
-    p.add_argument("--node-wait", type=positive_float, default=NODE_WAIT_S,
+    p.add_argument("--node-wait", type=_seconds, default=NODE_WAIT_S,
                    metavar="S", help="a port that has not given a valid reading from every "
                    "reference node the model needs this long after the first tick is "
                    "refused (exit 2)")
     p.add_argument("--no-track", action="store_true",
                    help="print the model's arg-max per window instead of the forward "
                         "filter's estimate (host.estimation.tracker)")
-    p.add_argument("--interval", type=float, default=None, metavar="P",
+    p.add_argument("--interval", type=bounded_float(0.0, 1.0, low_ok=False), default=None,
+                   metavar="P",
                    help="stated central interval of the filtered estimate (default: the "
                         "model's, else 0.8)")
+    p.add_argument("--heading-from", metavar="FILE|-|mqtt",
+                   help="a robot's own heading as well as its boards' gyros: a JSON-lines "
+                        "file on the recording's clock, '-' for a live stream on stdin, or "
+                        "'mqtt' for wifi-distance/<site>/<target>/heading on the --mqtt "
+                        "broker (docs/integration.md)")
+    p.add_argument("--heading-max-age", type=positive_float, default=HEADING_MAX_AGE_S,
+                   metavar="S", help="a heading older than this is not used")
     p.add_argument("--json", action="store_true", help="JSON lines on stdout instead of text")
     p.add_argument("--lines", action="store_true",
                    help="on a terminal too, a full line per target per tick (instead of "
@@ -129,7 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="furniture layout (day) 0-15 (the default is a layout the "
                           "shipped model was NOT trained on, so expect it to do no better "
                           "than the constant; days 0-2 and 4-11 are the trained layouts)")
-    sim.add_argument("--sim-minutes", type=positive_float, default=1.0, help="session length")
+    sim.add_argument("--sim-minutes", type=bounded_float(0.0, SESSION_MAX_S / 60, " min",
+                                                         low_ok=False),
+                     default=1.0, help="session length")
     sim.add_argument("--sim-seed", type=int, default=7, help="session seed")
     sim.add_argument("--sim-targets", type=positive_int, default=1,
                      help="target nodes (ids 0, 5, 6 ...)")
@@ -237,15 +250,21 @@ def run(args: argparse.Namespace) -> int:
         report_error(TOOL, f"refused model: {exc}")
         return 2
     with tempfile.TemporaryDirectory(prefix="infer-") as scratch:
-        csv_file = None
+        csv_file, heading = None, None
         try:
             plan = _plan(args, Path(scratch))
             targets = _check_layout(model, plan.meta, plan.directory)
             if args.interval is not None and not 0 < args.interval < 1:
                 raise InputError(f"--interval must lie between 0 and 1, got {args.interval}")
+            if args.heading_from is not None:
+                heading = open_heading_input(
+                    args.heading_from, plan.source.clock, args.heading_max_age,
+                    lambda: broker_from_args(args) if args.mqtt else None, args.site, _note)
             estimator = LiveEstimator(model, args.stale_after, args.max_age, targets,
                                       only_targets=targets if plan.meta else None,
-                                      track=not args.no_track, interval=args.interval)
+                                      track=not args.no_track, interval=args.interval,
+                                      headings=[heading.source] if heading else [],
+                                      heading_max_age_s=args.heading_max_age)
             if args.out is not None and args.out.exists() and not args.force:
                 raise ValueError(f"{args.out} exists (use --force to replace it)")
             plan.source.open()
@@ -257,6 +276,8 @@ def run(args: argparse.Namespace) -> int:
                 truth = CameraTruth.from_session(plan.directory, plan.meta, model.meta.tick_s)
             csv_file = open(args.out, "w", newline="") if args.out else None
         except (LinkError, SessionError, SimulationError, ValueError, OSError) as exc:
+            if heading is not None:
+                heading.close()
             report_error(TOOL, exc)
             return 2
         for line in getattr(plan.source, "damage", []):  # a replay's damaged records
@@ -265,11 +286,15 @@ def run(args: argparse.Namespace) -> int:
               f"source {plan.source.description}"
               + ("; ground truth: camera.csv" if truth else ""))
         _note(f"estimates: {estimator.describe_tracking()}")
+        _note(f"heading: the boards' gyros{' and ' + heading.description if heading else ''}"
+              f", used up to {args.heading_max_age:g} s old")
         try:
-            return _loop(args, model, estimator, plan, truth, csv_file)
+            return _loop(args, model, estimator, plan, truth, csv_file, heading)
         finally:
             if csv_file is not None:
                 csv_file.close()
+            if heading is not None:
+                heading.close()
             plan.source.close()
 
 
@@ -286,7 +311,8 @@ def _honest_metrics(model: DistanceModel) -> str:
 
 
 def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
-          plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None) -> int:
+          plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None,
+          heading: HeadingInput | None = None) -> int:
     writers = _writers(args, model, estimator.node_labels, csv_file)
     try:
         sinks = live.open_outputs(args, model, plan.meta, truth, _note)
@@ -352,6 +378,10 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     _summary(run, model.meta.tick_s, estimator.ignored_readings, out, tracked)
     for sink in sinks:  # how the live outputs fared: notes, like their connection news
         _note(sink.summary())
+    s = run.stats
+    _note(f"heading: {s.headings} gyro HEADING frames ({s.unusable_headings} not used: "
+          "uncalibrated or faulty)" + (f"; {heading.summary()}" if heading and
+                                      heading.summary() else ""))
     live.linger(sinks, args.web_linger, not run.interrupted, _note)  # the page: "ended"
     return 0
 
