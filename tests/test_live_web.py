@@ -213,7 +213,7 @@ def test_page_opened_after_a_replay_ended_is_served_and_says_ended(
         for term in ("p(bin)", "constant MAE", "always says the training data's mean",
                      "node ages", "'never' = not heard yet", "stated interval"):
             assert term in legend, term
-        assert browser.eval(ARENA_OUTLINE_PIXELS_JS) > 100  # the arena's outline is drawn
+        assert browser.eval(ARENA_OUTLINE_PIXELS_JS) > 40  # the arena's outline is drawn
         with urllib.request.urlopen(url + "state.json", timeout=10) as r:
             assert json.load(r)["sites"]["lab"]["availability"] == "ended"
     finally:

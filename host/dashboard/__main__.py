@@ -63,7 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _note(text: str) -> None:
-    print(f"# {text}", file=sys.stderr, flush=True)
+    # one write, newline included: MQTT's thread notes too, and print's separate write of
+    # the newline let two notes run into one line
+    sys.stderr.write(f"# {text}\n")
+    sys.stderr.flush()
 
 
 class Relay:

@@ -210,7 +210,10 @@ def _writers(args: argparse.Namespace, model: DistanceModel, labels: tuple[str, 
 
 
 def _note(text: str) -> None:
-    print(f"# {text}", file=sys.stderr, flush=True)
+    # one write, newline included: MQTT's thread notes too, and print's separate write of
+    # the newline let two notes run into one line
+    sys.stderr.write(f"# {text}\n")
+    sys.stderr.flush()
 
 
 def _check_layout(model: DistanceModel, meta: SessionMeta | None,

@@ -271,8 +271,8 @@ function drawArena(cv, s, ids) {
     ctx.beginPath(); ring.forEach((n, k) => (k ? ctx.lineTo : ctx.moveTo).call(ctx, X(n.x_m), Y(n.y_m)));
     ctx.closePath(); ctx.strokeStyle = "#8a93a6"; ctx.lineWidth = 1.5; ctx.setLineDash([4, 3]); ctx.stroke();
     ctx.setLineDash([]); ctx.fillStyle = "#8a93a6"; ctx.font = "11px sans-serif";
-    const top = ring.reduce((a, n) => (n.y_m > a.y_m ? n : a));
-    ctx.fillText("arena (reference nodes at its corners)", X(top.x_m) + 10, Y(top.y_m) - 10);
+    const corner = ring.reduce((a, n) => (n.y_m - n.x_m > a.y_m - a.x_m ? n : a));  // top left
+    ctx.fillText("arena: reference nodes at its corners", X(corner.x_m), Y(corner.y_m) - 10);
   }
   ctx.save();
   ctx.beginPath(); ctx.rect(0, 0, W, H); ctx.clip();
@@ -328,7 +328,7 @@ function drawRssi(cv, s) {
   const W = cv.width, H = cv.height, left = 44, bottom = 24, top = 22;
   ctx.clearRect(0, 0, W, H);
   ctx.fillStyle = "#1d2330"; ctx.font = "bold 12px sans-serif";
-  ctx.fillText("RSSI per node, last minute (dBm; the target's own reading and the references')", left, 14);
+  ctx.fillText("RSSI per node, last minute (dBm)", left, 14);
   const hist = s.history;
   if (!hist.length) return;
   const keys = [...new Set(hist.flatMap((h) => Object.keys(h.rssi)))].sort((a, b) => Number(a) - Number(b));
