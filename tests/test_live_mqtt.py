@@ -51,7 +51,7 @@ def _states(sub: Subscriber, topic: str) -> list[tuple[float, dict]]:
 def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
     sub = Subscriber(broker.port, "wifi-distance/#")
     infer = Tool("host.infer", "--quiet", "--mqtt", broker.url, "--site", "lab",
-                 "--mqtt-rate", "4", "--mqtt-raw", "--interval", "0.9")
+                 "--mqtt-rate", "4", "--mqtt-raw", "--interval", "0.9", "--web", "0")
     try:
         state_topic = "wifi-distance/lab/0/state"
         wait_for(lambda: len([s for _, s in _states(sub, state_topic) if s["status"] == "ok"])
@@ -73,7 +73,8 @@ def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
         assert config["default_entity_id"] == "sensor.wifi_distance_lab_0_distance"
         assert config["object_id"] == "wifi_distance_lab_0_distance"  # HA before 2025.10
         assert config["device"]["suggested_area"] == "lab"
-        assert "configuration_url" not in config["device"]  # no --web: no page to link
+        page = infer.web_url()  # --web: Home Assistant's link to the device's page
+        assert config["device"]["configuration_url"] == page
         assert config["json_attributes_topic"] == "wifi-distance/lab/0/attributes"
         status = json.loads(retained["homeassistant/sensor/wifi_distance_lab_0/status/config"][1])
         assert status["options"] == ["ok", "degraded", "no-estimate"]
