@@ -13,7 +13,8 @@ from host.core.limits import SESSION_MAX_S, bounded_float
 from host.core.session import SessionError
 from host.link.detect import DEFAULT_BAUD
 
-COMMANDS = ("record", "dump", "rebuild", "calibrate", "import-sankhe2019")
+COMMANDS = ("record", "spin", "fit-antenna", "dump", "rebuild", "calibrate", "marker",
+            "import-sankhe2019")
 EXIT_BAD_INPUT = 2
 
 
@@ -29,7 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
                "  python -m host.collect --port /dev/ttyUSB0 --out sessions/run1\n"
                "  python -m host.collect --out sessions/run2 --camera 0 --calibration cal.json\n"
                "  python -m host.collect calibrate --camera 0 --points 102,80 1180,84 98,650 "
-               "1176,640\n"
+               "1176,640 --marker 0=7\n"
+               "  python -m host.collect marker 7\n"
                "  python -m host.collect dump sessions/run1 --summary\n"
                "  python -m host.collect rebuild sessions/run1\n"
                "  python -m host.collect import-sankhe2019 ../shared/datasets/sankhe2019 "
@@ -40,6 +42,68 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Record raw serial bytes, the camera track and, at the "
                                      "end, the 20 Hz tick table. Ctrl-C or SIGTERM ends it "
                                      "cleanly.")
+    spin = sub.add_parser("spin", help="record the robot turning in place and fit its "
+                                       "antenna pattern (antenna.json)",
+                          description="Record a session (as `record`) while the robot turns "
+                                      "in place, two turns or more, then fit the target's "
+                                      "heading pattern and write DIR/antenna.json for "
+                                      "`host.infer --antenna` (docs/recording.md).")
+    for p in (rec, spin):  # a spin is recorded as any session is
+        _record_options(p)
+    _antenna_options(spin, turns_default=2.0)
+
+    fit = sub.add_parser("fit-antenna", help="fit the antenna pattern from a recorded stretch "
+                                             "with the camera's distance",
+                         description="Fit the target's heading pattern beside the path-loss "
+                                     "law on a recorded session's camera-labelled stretch "
+                                     "(or, with --spin, a recorded spin in place).")
+    fit.add_argument("session", type=Path)
+    fit.add_argument("--out", type=Path, help="antenna file (default SESSION/antenna.json)")
+    fit.add_argument("--start", type=float, metavar="S", help="stretch start, session time")
+    fit.add_argument("--end", type=float, metavar="S", help="stretch end, session time")
+    fit.add_argument("--spin", action="store_true",
+                     help="the stretch is a spin in place: no camera distance needed")
+    _antenna_options(fit, turns_default=None)
+
+    dump = sub.add_parser("dump", help="print what a raw.bin (or session) holds")
+    dump.add_argument("file", type=Path, help="raw.bin or session directory")
+    dump.add_argument("--summary", action="store_true", help="counts instead of messages")
+    dump.add_argument("--json", action="store_true", help="JSON (lines) instead of text")
+
+    reb = sub.add_parser("rebuild", help="re-derive ticks.csv from raw.bin and camera.csv")
+    reb.add_argument("session", type=Path)
+
+    cal = sub.add_parser("calibrate", help="pixel->metre homography from the 4 arena corners",
+                         description="Mark the corners where reference nodes 1..4 stand, in "
+                                     "that order: click them in a frame from --camera, or "
+                                     "pass --points (headless).")
+    cal.add_argument("--camera", help="device index or video file (its first frame is used; "
+                                      "optional with --points: it gives the preview and "
+                                      "the image size)")
+    cal.add_argument("--points", nargs=4, metavar="U,V", help="corner pixels of nodes 1..4")
+    cal.add_argument("--layout", type=Path, help="layout JSON (default: the paper's layout)")
+    cal.add_argument("--out", type=Path, default=Path("cal.json"),
+                     help="calibration JSON to write (a .png preview goes next to it)")
+    cal.add_argument("--marker", action="append", metavar="NODE=ID",
+                     help="target NODE carries ArUco marker ID (DICT_4X4_50; repeatable); "
+                          "the recorder follows the first target's marker, any single "
+                          "marker in view without one")
+
+    mark = sub.add_parser("marker", help="write a printable ArUco marker (PNG)",
+                          description="The marker a robot carries (docs/recording.md: print "
+                                      "it so the black square is 200 mm across).")
+    mark.add_argument("id", type=int, help="marker id, 0..49 (DICT_4X4_50)")
+    mark.add_argument("--out", type=Path, help="PNG to write (default: marker_ID.png)")
+
+    imp = sub.add_parser("import-sankhe2019", help="convert the authors' CSV files to sessions")
+    imp.add_argument("csv", type=Path, help="one of their *_sorted.csv files, or a folder of "
+                                            "them (one session per file under --out)")
+    imp.add_argument("--out", type=Path, required=True, help="session directory to write")
+    imp.add_argument("--name", help="session name (default: the file's stem)")
+    return parser
+
+
+def _record_options(rec: argparse.ArgumentParser) -> None:
     rec.add_argument("--out", type=Path, required=True, help="new session directory")
     rec.add_argument("--port", help="serial device, glob (/dev/serial/by-id/*CP210x*), pyserial "
                                     "URL (socket://host:port, rfc2217://, loop://) or a raw.bin "
@@ -63,32 +127,42 @@ def build_parser() -> argparse.ArgumentParser:
                      metavar="S",
                      help="status line interval (default: 1 s on a terminal, 10 s otherwise)")
 
-    dump = sub.add_parser("dump", help="print what a raw.bin (or session) holds")
-    dump.add_argument("file", type=Path, help="raw.bin or session directory")
-    dump.add_argument("--summary", action="store_true", help="counts instead of messages")
-    dump.add_argument("--json", action="store_true", help="JSON (lines) instead of text")
 
-    reb = sub.add_parser("rebuild", help="re-derive ticks.csv from raw.bin and camera.csv")
-    reb.add_argument("session", type=Path)
+def _antenna_options(p: argparse.ArgumentParser, turns_default: float | None) -> None:
+    p.add_argument("--heading-from", type=Path, metavar="FILE",
+                   help="the robot's heading as JSON lines on the recording's clock (odometry, "
+                        "a gyro log); without it a spin assumes a steady turn")
+    p.add_argument("--turns", type=float, default=turns_default,
+                   help="full turns made over the stretch, for the steady-turn assumption")
+    p.add_argument("--target", type=int, help="the target node (default: the only one)")
+    p.add_argument("--order", type=int, default=2, choices=(1, 2, 3),
+                   help="harmonics in the pattern")
 
-    cal = sub.add_parser("calibrate", help="pixel->metre homography from the 4 arena corners",
-                         description="Mark the corners where reference nodes 1..4 stand, in "
-                                     "that order: click them in a frame from --camera, or "
-                                     "pass --points (headless).")
-    cal.add_argument("--camera", help="device index or video file (its first frame is used; "
-                                      "optional with --points: it gives the preview and "
-                                      "the image size)")
-    cal.add_argument("--points", nargs=4, metavar="U,V", help="corner pixels of nodes 1..4")
-    cal.add_argument("--layout", type=Path, help="layout JSON (default: the paper's layout)")
-    cal.add_argument("--out", type=Path, default=Path("cal.json"),
-                     help="calibration JSON to write (a .png preview goes next to it)")
 
-    imp = sub.add_parser("import-sankhe2019", help="convert the authors' CSV files to sessions")
-    imp.add_argument("csv", type=Path, help="one of their *_sorted.csv files, or a folder of "
-                                            "them (one session per file under --out)")
-    imp.add_argument("--out", type=Path, required=True, help="session directory to write")
-    imp.add_argument("--name", help="session name (default: the file's stem)")
-    return parser
+def _run_antenna(args: argparse.Namespace, session: Path, out: Path | None,
+                 with_distance: bool, start: float | None = None,
+                 end: float | None = None) -> int:
+    from host.collect.spin import calibrate_antenna
+
+    if args.turns is not None and not args.turns > 0:
+        raise SessionError(f"--turns must be > 0, got {args.turns}")
+    result = calibrate_antenna(session, out, args.target, args.heading_from, args.turns,
+                               with_distance, start, end, args.order)
+    for line in result.lines():
+        print(line)
+    return 0
+
+
+def _run_spin(args: argparse.Namespace) -> int:
+    status = _run_record(args)
+    if status:
+        return status
+    return _run_antenna(args, args.out, None, with_distance=False)
+
+
+def _run_fit_antenna(args: argparse.Namespace) -> int:
+    return _run_antenna(args, args.session, args.out, with_distance=not args.spin,
+                        start=args.start, end=args.end)
 
 
 def _run_record(args: argparse.Namespace) -> int:
@@ -123,7 +197,8 @@ def _run_rebuild(args: argparse.Namespace) -> int:
     rep = rebuild_session(args.session)
     delay = f", median USB delay {rep.median_delay_ms} ms" if rep.median_delay_ms else ""
     print(f"{args.session}: {rep.ticks} ticks from {rep.valid_readings} valid readings "
-          f"({rep.readings} total), {rep.camera_samples} camera fixes, "
+          f"({rep.readings} total), {rep.camera_samples} camera fixes "
+          f"({rep.camera_headings} with a heading), "
           f"{rep.clock_segments} clock segment(s){delay}")
     for line in rep.damage:  # damaged records skipped (with offsets), times, torn tail
         print(f"  raw.bin: {line}")
@@ -131,16 +206,27 @@ def _run_rebuild(args: argparse.Namespace) -> int:
 
 
 def _run_calibrate(args: argparse.Namespace) -> int:
-    from host.collect.calibrate import calibrate
+    from host.collect.calibrate import calibrate, parse_marker_flags
     from host.collect.inputs import load_layout
 
     _, nodes = load_layout(args.layout)
-    result = calibrate(args.camera, args.points, nodes, args.out)
+    markers = parse_marker_flags(args.marker, nodes)
+    result = calibrate(args.camera, args.points, nodes, args.out, markers)
     preview = f"; preview {result.preview}" if result.preview else ""
     print(f"wrote {args.out}: homography from pixels "
           f"{list(result.calibration.pixel_points)}{preview}")
     if result.note:
         print(f"note: {result.note}", file=sys.stderr)
+    return 0
+
+
+def _run_marker(args: argparse.Namespace) -> int:
+    from host.collect.calibrate import write_marker_png
+    from host.link.marker import MARKER_SIDE_M
+
+    out = write_marker_png(args.id, args.out or Path(f"marker_{args.id}.png"))
+    print(f"wrote {out}: print it so the black square is {MARKER_SIDE_M * 1000:.0f} mm "
+          "across, and mount it flat on the robot, its top edge to the front")
     return 0
 
 
@@ -162,8 +248,9 @@ def _run_import(args: argparse.Namespace) -> int:
     return 0
 
 
-HANDLERS = {"record": _run_record, "dump": _run_dump, "rebuild": _run_rebuild,
-            "calibrate": _run_calibrate, "import-sankhe2019": _run_import}
+HANDLERS = {"record": _run_record, "spin": _run_spin, "fit-antenna": _run_fit_antenna,
+            "dump": _run_dump, "rebuild": _run_rebuild, "calibrate": _run_calibrate,
+            "marker": _run_marker, "import-sankhe2019": _run_import}
 
 
 def main(argv: list[str] | None = None) -> int:

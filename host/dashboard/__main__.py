@@ -28,7 +28,7 @@ from typing import Any
 
 import paho.mqtt.client as mqtt
 
-from host.core.cli import make_parser, report_error
+from host.core.cli import make_parser, run_tool
 from host.runtime.inbound import InboundJson
 from host.runtime.mqtt import (
     BASE_TOPIC,
@@ -42,7 +42,7 @@ from host.runtime.mqtt import (
     unreachable_hint,
 )
 from host.runtime.mqtt import make_client as make_mqtt_client
-from host.runtime.web import LiveView, WebError, parse_listen
+from host.runtime.web import LiveView, parse_listen
 
 TOOL = "host.dashboard"
 DEFAULT_WEB = "8080"
@@ -185,9 +185,8 @@ def forget(settings: BrokerSettings, sites: list[str]) -> int:
     try:
         client.connect(settings.host, settings.port, keepalive=10)
     except OSError as exc:
-        report_error(TOOL, f"--mqtt {settings.where}: {exc.strerror or exc}; "
-                     + unreachable_hint(settings))
-        return 2
+        raise MqttError(f"--mqtt {settings.where}: {exc.strerror or exc}; "
+                        + unreachable_hint(settings)) from None
     client.loop_start()
     time.sleep(RETAINED_WAIT_S)
     for topic in sorted(retained):
@@ -198,28 +197,20 @@ def forget(settings: BrokerSettings, sites: list[str]) -> int:
         mine = sum(owner == site for owner in retained.values())
         _note(f"forgot site {site}: cleared {mine} retained topics")
     if not retained:
-        report_error(TOOL, f"--forget {', '.join(sites)}: the broker retains nothing for "
-                     "that site (the names are as --site gave them)")
-        return 2
+        raise MqttError(f"--forget {', '.join(sites)}: the broker retains nothing for that "
+                        "site (the names are as --site gave them)")
     return 0
 
 
 def run(args: argparse.Namespace) -> int:
     if args.forget:
-        try:
-            return forget(broker_from_args(args), args.forget)
-        except MqttError as exc:
-            report_error(TOOL, exc)
-            return 2
-    try:
-        settings = broker_from_args(args, _note)
-        host, port = parse_listen(args.web)
-        client = make_mqtt_client(settings, client_id="")
-        view = LiveView(host, port, title="wifi-distance dashboard")
-        view.start()
-    except (MqttError, WebError) as exc:
-        report_error(TOOL, exc)
-        return 2
+        return forget(broker_from_args(args, _note), args.forget)
+    # a bad broker URL or listen address raises MqttError / WebError: one line (run_tool)
+    settings = broker_from_args(args, _note)
+    host, port = parse_listen(args.web)
+    client = make_mqtt_client(settings, client_id="")
+    view = LiveView(host, port, title="wifi-distance dashboard")
+    view.start()
     relay = Relay(view, args.topic, settings)
     client.on_connect = relay.on_connect
     client.on_disconnect = relay.on_disconnect
@@ -246,7 +237,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run(build_parser().parse_args(argv))
+    args = build_parser().parse_args(argv)
+    return run_tool(TOOL, lambda: run(args))
 
 
 if __name__ == "__main__":

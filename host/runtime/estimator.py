@@ -32,11 +32,16 @@ median, `interval_lo_m`/`interval_hi_m` its stated central interval and `confide
 the posterior probability of the bin holding it. The model's own arg-max stays in
 `raw_distance_m`. A model whose metadata carries no calibration (exported before it
 was stored) is tracked uncalibrated (T = 1, speed 0.5 m/s): `calibrated` says so.
-A model trained relative to the references' level gets its input the same way: the
-mean of the reference readings from the first tick at which every reference has been
-heard, frozen after the model's `reference_settle_s`, is subtracted from every column.
-A model trained on running-centred input (`running_centre`) gets each column minus the
-mean of that node's tick samples since it was first heard, as in training.
+The window is made as training made it, by the streaming form of the model's
+ModelInput (host.estimation.model_input: running centre, the references' level,
+zeroed references), the same code as training's and the held replay's batch form.
+With a heading in force for a target (the heading sources below), the target's RSSI
+the network reads is its reading minus the pattern g(heading)
+(host.estimation.heading_term): learned label-free from a flat start as the session
+runs, or fixed from a fitted file (`antenna`). Each result's `pattern` says, per
+target, how settled it is.
+Boards grouped as one target (`target_groups`, the first id naming it) are fused into
+that target's reading as they arrive (host.estimation.boards).
 The filter takes a target's evidence only at ticks that bring a new reading of it: a
 tick that holds the same reading again (a coordinator or a recording slower than the
 tick) repeats evidence the filter already has, and counting it again would make the
@@ -59,7 +64,10 @@ from host.core.defaults import (
     WARM_UP_S,
 )
 from host.core.roles import ROLE_TARGET
-from host.estimation.model_input import zero_columns
+from host.estimation.antenna import HeadingPattern
+from host.estimation.boards import BoardGroups
+from host.estimation.heading_term import HeadingTerm, PatternState
+from host.estimation.model_input import column_order
 from host.estimation.tracker import BinTracker, TrackEstimate, TrackSettings
 from host.link.heading_input import (
     SOURCE_GYRO,
@@ -108,6 +116,8 @@ class TickResult:
     heading_deg: np.ndarray | None = None
     heading_age_s: np.ndarray | None = None
     heading_source: tuple[str, ...] = ()
+    # Per row: the heading term's pattern (None: the target never had a heading).
+    pattern: tuple[PatternState | None, ...] = ()
 
     def __len__(self) -> int:
         return len(self.target_ids)
@@ -120,7 +130,9 @@ class LiveEstimator:
                  max_age_s: float = MAX_AGE_S, target_ids: Sequence[int] = (),
                  only_targets: Sequence[int] | None = None, track: bool = True,
                  interval: float | None = None, headings: Sequence[HeadingSource] = (),
-                 heading_max_age_s: float = HEADING_MAX_AGE_S) -> None:
+                 heading_max_age_s: float = HEADING_MAX_AGE_S,
+                 antenna: HeadingPattern | None = None,
+                 target_groups: Sequence[Sequence[int]] = ()) -> None:
         if not 0 < stale_after_s <= max_age_s:
             raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
                              f"({max_age_s})")
@@ -149,18 +161,24 @@ class LiveEstimator:
         self.ignored_targets = 0  # readings of targets not in only_targets
         self.settings, self.calibrated = track_settings(model.meta, interval)
         self.tracker = BinTracker(model.meta.bin_edges_m, self.settings) if track else None
-        self._settle_s = float(model.meta.reference_settle_s)
-        self._level_sum, self._level_n, self._first_t = 0.0, 0, None
-        self._centre = bool(model.meta.running_centre)
-        self._sum = np.zeros(len(self.node_ids))  # per node: running sums (running_centre)
-        self._count = np.zeros(len(self.node_ids))
+        # The model's input, tick by tick: node_ids start with the references, whose
+        # level it keeps; in a window the references are every column but the target's.
+        self.model_input = model.meta.model_input.stream(len(self.node_ids),
+                                                    range(len(self.reference_ids)))
+        self._window_refs = [j for j in range(model.meta.n_nodes) if j != self._target_col]
         self._heard_at = np.zeros(0)  # per target: receive time of the evidence last used
-        # Headings: the boards' gyros (HEADING frames, add_heading) and any outside source.
+        # Headings: any outside source first, the boards' gyros (HEADING frames,
+        # add_heading) when it has none within its limit.
         self.gyro_headings = HeadingStore(SOURCE_GYRO, heading_max_age_s)
-        self.headings = HeadingSources([self.gyro_headings, *headings])
+        self.headings = HeadingSources([*headings, self.gyro_headings])
         self._external_headings = bool(headings)
         self._heading_watch = HeadingWatch()
         self.heading_notes: list[str] = []  # changes of use since the last take_heading_notes
+        # Per target, from its first heading: the pattern removed from its readings.
+        self.antenna = antenna
+        self._terms: dict[int, HeadingTerm] = {}
+        # Boards on one robot fused as one target (host.estimation.boards).
+        self.boards = BoardGroups(target_groups, max_age_s) if target_groups else None
         self.add_targets(target_ids)
 
     # --- readings ---------------------------------------------------------------------
@@ -171,6 +189,9 @@ class LiveEstimator:
         if not (math.isfinite(rssi_dbm) and RSSI_MIN_DBM <= rssi_dbm <= RSSI_MAX_DBM):
             self.rejected_readings += 1
             return
+        if self.boards is not None and self.boards.target_of(node_id) is not None:
+            node_id, rssi_dbm = self.boards.fuse(t_s, node_id, rssi_dbm)
+            is_target = True
         if is_target and node_id not in self._known_targets:
             if self.only_targets is not None and node_id not in self.only_targets:
                 self.ignored_targets += 1
@@ -186,6 +207,25 @@ class LiveEstimator:
         """Lines saying which targets' headings started or stopped being used, and why."""
         notes, self.heading_notes = self.heading_notes, []
         return notes
+
+    def _heading_corrected(self, rssi: np.ndarray, age: np.ndarray, t_s: float,
+                           heading: np.ndarray) -> np.ndarray:
+        """The tick's samples with each target's heading term removed, where a heading is
+        in force (the term learning from each new reading first)."""
+        if not np.isfinite(heading).any():
+            return rssi
+        out = rssi.copy()
+        column = {node_id: j for j, node_id in enumerate(self.node_ids)}
+        for row, target in enumerate(self.target_ids):
+            j = column[target]
+            if not (np.isfinite(heading[row]) and np.isfinite(rssi[j])):
+                continue
+            term = self._terms.get(target)
+            if term is None:
+                term = self._terms[target] = HeadingTerm(self.antenna)
+            term.learn(round(t_s - float(age[j]), 6), float(heading[row]), float(rssi[j]))
+            out[j] = term.corrected(float(heading[row]), float(rssi[j]))
+        return out
 
     def add_targets(self, target_ids: Sequence[int]) -> None:
         """Give new targets a column; their history starts empty (no estimate until full)."""
@@ -230,55 +270,27 @@ class LiveEstimator:
         pad = np.full((self.window, len(new)), np.nan, np.float32)
         self._rssi_hist = np.concatenate([self._rssi_hist, pad], axis=1)
         self._age_hist = np.concatenate([self._age_hist, pad.copy()], axis=1)
-        self._sum = np.concatenate([self._sum, np.zeros(len(new))])
-        self._count = np.concatenate([self._count, np.zeros(len(new))])
+        self.model_input.grow(len(new))
         self._heard_at = np.concatenate([self._heard_at, np.full(len(new), np.nan)])
         self._columns = self._window_columns()
 
     def _window_columns(self) -> np.ndarray:
-        """(K, N): for each target, the history columns in the model's input order."""
-        index = {node_id: j for j, node_id in enumerate(self.node_ids)}
-        refs = [index[r] for r in self.reference_ids]
-        rows = []
-        for target in self.target_ids:
-            row = list(refs)
-            row.insert(self._target_col, index[target])
-            rows.append(row)
-        return np.array(rows, dtype=np.int64).reshape(len(rows), len(refs) + 1)
+        """(K, N): for each target, the history columns in the model's input order (the
+        model's own target id stands for each target in turn)."""
+        meta = self.model.meta
+        rows = [column_order(self.node_ids, [target if j == self._target_col else n
+                                             for j, n in enumerate(meta.node_ids)])
+                for target in self.target_ids]
+        return np.array(rows, dtype=np.int64).reshape(len(rows), meta.n_nodes)
 
     # --- ticks ------------------------------------------------------------------------
 
-    def _reference_level(self, t_s: float, rssi: np.ndarray) -> float:
-        """The references' running mean level (0 for a model on raw dBm)."""
-        if self._settle_s <= 0:
-            return 0.0
-        refs = rssi[:len(self.reference_ids)]  # node_ids start with the references
-        if not np.isfinite(refs).all():
-            return self._level_sum / self._level_n if self._level_n else float("nan")
-        if self._first_t is None:  # the settling period starts when every reference is heard
-            self._first_t = t_s
-        if t_s - self._first_t <= self._settle_s:
-            self._level_sum += float(refs.mean())
-            self._level_n += 1
-        return self._level_sum / self._level_n if self._level_n else float("nan")
-
-    def _centred(self, rssi: np.ndarray) -> np.ndarray:
-        """This tick's samples minus each node's running mean including them
-        (host.learning.dataset.centred_on_running_mean, tick by tick)."""
-        heard = np.isfinite(rssi)
-        self._sum[heard] += rssi[heard]
-        self._count[heard] += 1
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean = np.where(self._count > 0, self._sum / np.maximum(self._count, 1), np.nan)
-        return (rssi - mean).astype(np.float32)
-
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
-        level = self._reference_level(t_s, rssi)
-        model_rssi = self._centred(rssi) if self._centre else rssi
-        if self.model.meta.zero_references:  # node_ids start with the references
-            model_rssi = zero_columns(model_rssi, range(len(self.reference_ids)))
-        self._rssi_hist[self._pos] = model_rssi
+        heading, heading_age, heading_source = self._headings_at(t_s)
+        row, level = self.model_input.step(t_s, self._heading_corrected(rssi, age, t_s,
+                                                                        heading))
+        self._rssi_hist[self._pos] = row
         self._age_hist[self._pos] = age
         self._pos = (self._pos + 1) % self.window
         self._filled = min(self._filled + 1, self.window)
@@ -307,7 +319,6 @@ class LiveEstimator:
                                              bool(unheard[row]), bool(too_old[row]),
                                              int(held[row]) if warming[row] else 0)
 
-        heading, heading_age, heading_source = self._headings_at(t_s)
         distance = np.full(k, np.nan, dtype=np.float32)
         confidence = np.full(k, np.nan, dtype=np.float32)
         chosen = np.full(k, -1, dtype=np.int64)
@@ -317,7 +328,7 @@ class LiveEstimator:
         usable = np.flatnonzero(status != STATUS_NONE)
         if len(usable):
             # the tick's one onnxruntime call
-            pred = self.model.predict(x[usable] - np.float32(level) if level else x[usable])
+            pred = self.model.predict(self.model_input.finish(x[usable], level, self._window_refs))
             raw[usable] = pred.distance_m
             probabilities[usable] = pred.probabilities
             if self.tracker is None:
@@ -338,7 +349,7 @@ class LiveEstimator:
                           probabilities=probabilities, rssi_dbm=self._latest(rssi),
                           interval_level=self.settings.interval,
                           heading_deg=heading, heading_age_s=heading_age,
-                          heading_source=heading_source)
+                          heading_source=heading_source, pattern=self._patterns())
 
     def _headings_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
         """Every target's heading fix at t_s; notes each change of use."""
@@ -358,6 +369,12 @@ class LiveEstimator:
             if note is not None:
                 self.heading_notes.append(note)
         return heading, age, tuple(sources)
+
+    def _patterns(self) -> tuple[PatternState | None, ...]:
+        if not self._terms:
+            return ()
+        return tuple(term.state() if (term := self._terms.get(target)) is not None else None
+                     for target in self.target_ids)
 
     def _latest(self, rssi: np.ndarray) -> np.ndarray:
         """(K, N) each target's window columns' latest reading in dBm (not centred)."""

@@ -1,0 +1,73 @@
+"""One target's heading term and the correction it gives its RSSI, for the live path.
+
+The heading itself comes from the heading sources (host.link.heading_input: the
+board's gyro, odometry, MQTT), which already refuse one older than its limit. With a
+heading in force, each new reading of the target teaches its pattern (label-free,
+host.estimation.antenna.OnlinePattern, from a flat start), unless a fitted pattern was
+given (a spin's file: `host.infer --antenna FILE`), and the RSSI the network reads is
+the reading minus g(heading). `state` says how settled the pattern is: host.runtime.state
+publishes it beside the heading's own fields.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from host.estimation.antenna import HeadingPattern, OnlinePattern
+
+SOURCE_LEARNED = "learned"
+SOURCE_FILE = "file"
+
+
+@dataclass(frozen=True)
+class PatternState:
+    """What the status says about one target's pattern at one tick."""
+
+    source: str  # SOURCE_LEARNED or SOURCE_FILE
+    peak_to_peak_db: float
+    peak_to_peak_sd_db: float
+    settled: bool
+    readings: int  # learned from so far (0 for a file's)
+
+    def to_dict(self) -> dict[str, object]:
+        def r(v: float) -> float | None:
+            return round(v, 2) if math.isfinite(v) else None
+        return {"source": self.source, "peak_to_peak_db": r(self.peak_to_peak_db),
+                "peak_to_peak_sd_db": r(self.peak_to_peak_sd_db), "settled": self.settled,
+                "readings": self.readings}
+
+
+class HeadingTerm:
+    """A target's pattern (learned, or fixed from a file) and its use on readings."""
+
+    def __init__(self, pattern: HeadingPattern | None = None) -> None:
+        self.fixed = pattern
+        self.learner = OnlinePattern(order=pattern.order) if pattern is not None else \
+            OnlinePattern()
+        self._learned_at = math.nan  # receive time of the last reading learned from
+
+    @property
+    def pattern(self) -> HeadingPattern:
+        return self.fixed if self.fixed is not None else self.learner.pattern()
+
+    def learn(self, heard_t_s: float, heading_deg: float, rssi_dbm: float) -> None:
+        """A reading of the target received at heard_t_s, with the heading in force: the
+        learner takes each reading once (a held reading is not new evidence)."""
+        if self.fixed is not None or heard_t_s == self._learned_at:
+            return
+        if math.isfinite(heading_deg) and math.isfinite(rssi_dbm):
+            self.learner.update(heard_t_s, heading_deg, rssi_dbm)
+            self._learned_at = heard_t_s
+
+    def corrected(self, heading_deg: float, rssi_dbm: float) -> float:
+        """The reading minus g(heading); unchanged without a heading."""
+        if not (math.isfinite(heading_deg) and math.isfinite(rssi_dbm)):
+            return rssi_dbm
+        return float(rssi_dbm - self.pattern.gain_db(heading_deg)[0])
+
+    def state(self) -> PatternState:
+        p = self.pattern
+        return PatternState(SOURCE_FILE if self.fixed is not None else SOURCE_LEARNED,
+                            p.peak_to_peak_db(), p.peak_to_peak_sd_db(), p.settled,
+                            0 if self.fixed is not None else self.learner.n)
