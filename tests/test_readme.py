@@ -133,7 +133,7 @@ def test_readme_commands_work_as_pasted(tmp_path: Path) -> None:
         broker.start()
     ran = []
     try:
-        for command in commands[2:]:
+        for command in [commands[0], *commands[2:]]:  # `make test` is this suite
             ran.append(_run_one(shell, command, broker))
     finally:
         if broker is not None:
