@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import serial.tools.list_ports
-from live_helpers import Tool, free_port, wait_for
+from support.live import Tool, free_port, wait_for
 
 from host.collect.__main__ import main as collect_main
 from host.infer.__main__ import main as infer_main
@@ -71,6 +71,7 @@ def test_port_auto_lists_the_ports_it_saw(capsys: pytest.CaptureFixture[str]) ->
     assert "is the board plugged in?" in err and "--port /dev/ttyUSB0" in err
 
 
+@pytest.mark.slow  # two subprocesses
 def test_a_camera_that_is_not_there_gets_a_hint_not_opencv_warnings(tmp_path: Path) -> None:
     index = next(i for i in range(9, 64) if not Path(f"/dev/video{i}").exists())
     cal = tmp_path / "cal.json"
@@ -89,6 +90,7 @@ def test_a_camera_that_is_not_there_gets_a_hint_not_opencv_warnings(tmp_path: Pa
     assert "is the camera plugged in?" in record.stderr and "WARN" not in record.stderr
 
 
+@pytest.mark.slow  # host.infer as a subprocess
 def test_an_unreachable_broker_says_how_to_start_one() -> None:
     port = free_port()  # nothing listens there
     infer = Tool("host.infer", "--quiet", "--mqtt", f"mqtt://127.0.0.1:{port}")

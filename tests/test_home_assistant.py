@@ -51,6 +51,7 @@ def _state(distance: float | None) -> dict:
 
 
 @needs_ha
+@pytest.mark.slow  # Home Assistant's own Python, a few seconds to import
 def test_discovery_and_room_presence_pass_home_assistants_schemas() -> None:
     configs = [json.loads(payload) for _, payload, _, _ in discovery_messages(
         "north", 0, "lstm", configuration_url="http://127.0.0.1:8080/")]

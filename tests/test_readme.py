@@ -27,7 +27,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from live_helpers import MOSQUITTO, Broker, free_port, wait_for
+from support.live import MOSQUITTO, Broker, free_port, wait_for
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"

@@ -31,10 +31,8 @@ a guess.
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import cv2
@@ -84,8 +82,11 @@ class Calibration:
             raise CameraError("calibration points are degenerate (three on a line?)")
         # getPerspectiveTransform works in float32 inputs; refine in float64 via DLT.
         hom = _dlt_homography(px, world)
-        return cls(tuple(map(tuple, px.tolist())), tuple(map(tuple, world.tolist())),
-                   tuple(map(tuple, hom.tolist())), image_size)
+        def pairs(a: np.ndarray) -> tuple[tuple[float, float], ...]:
+            return tuple((float(u), float(v)) for u, v in a.tolist())
+
+        return cls(pairs(px), pairs(world), tuple(tuple(float(v) for v in row)
+                                                   for row in hom.tolist()), image_size)
 
     @property
     def matrix(self) -> np.ndarray:
@@ -335,15 +336,17 @@ class CameraTracker:
 
     def track(self, t_s: float, frame: np.ndarray) -> tuple[CameraSample, Detection | None]:
         self.stats.frames += 1
-        chosen = self._choose(t_s, self._find_markers(t_s, frame))
+        chosen, marker_miss = self._choose(t_s, self._find_markers(t_s, frame))
         if chosen is None:
-            chosen = self._choose(t_s, self.detector.detect(frame), count=True)
+            chosen, patch_miss = self._choose(t_s, self.detector.detect(frame))
             if chosen is not None:
                 chosen = self._with_motion_heading(t_s, chosen)
+            else:  # why: the patch's reason, unless there was no patch but a marker
+                miss = marker_miss if patch_miss == "no_candidate" else patch_miss
+                setattr(self.stats, miss, getattr(self.stats, miss) + 1)
+                return CameraSample(t_s, math.nan, math.nan, 0.0), None
         else:
             self.stats.markers += 1
-        if chosen is None:
-            return CameraSample(t_s, math.nan, math.nan, 0.0), None
         self.stats.detections += 1
         self._remember(t_s, chosen)
         if self.wap is not None:
@@ -393,106 +396,22 @@ class CameraTracker:
         while self._recent and self._recent[0][0] < horizon:
             self._recent.pop(0)
 
-    def _choose(self, t_s: float, candidates: list[Detection], count: bool = False
-                ) -> Detection | None:
-        """The candidate that is the robot; None (counted in the stats when `count`,
-        i.e. for the last resort) when there is none, or no telling which."""
+    def _choose(self, t_s: float, candidates: list[Detection]
+                ) -> tuple[Detection | None, str]:
+        """(the candidate that is the robot, "") or (None, why not: the TrackerStats
+        counter "no_candidate", "ambiguous" or "gated")."""
         if not candidates:
-            if count:
-                self.stats.no_candidate += 1
-            return None
+            return None, "no_candidate"
         if self._last is None:
             if len(candidates) > 1:
-                if count:
-                    self.stats.ambiguous += 1  # no history to tell them apart: wait
-                return None
-            return candidates[0]
+                return None, "ambiguous"  # no history to tell them apart: wait
+            return candidates[0], ""
         t0, x0, y0 = self._last
         reach = self.config.max_speed_mps * max(0.0, t_s - t0) + self.config.gate_slack_m
         near = [c for c in candidates if math.hypot(c.x_m - x0, c.y_m - y0) <= reach]
         if not near:
-            if count:
-                self.stats.gated += 1
-            return None
-        return min(near, key=lambda c: math.hypot(c.x_m - x0, c.y_m - y0))
+            return None, "gated"
+        return min(near, key=lambda c: math.hypot(c.x_m - x0, c.y_m - y0)), ""
 
 
 PatchTracker = CameraTracker  # the name from before the marker
-
-
-# --- sources ----------------------------------------------------------------------------
-
-
-def _why_not_open(spec: str, is_device: bool) -> str:
-    """What a camera that OpenCV cannot open most likely lacks, and the next step."""
-    if not is_device:
-        return "cannot open it with OpenCV: not a video it can decode (an .mp4 or .avi?)"
-    devices = sorted(str(d) for d in Path("/dev").glob("video*"))
-    if not Path(f"/dev/video{spec}").exists() and Path("/dev").is_dir():
-        return (f"no /dev/video{spec} (video devices seen: {', '.join(devices) or 'none'}); "
-                "is the camera plugged in? `--camera N` picks another index, or give a "
-                "video file")
-    return ("OpenCV cannot open it: another program may have it open, or you lack "
-            "permission (add yourself to the video group: `sudo usermod -aG video $USER`)")
-
-
-@dataclass
-class FrameSource:
-    """Frames from a camera (device index) or a video file, with their times.
-
-    A device's frame is stamped by `clock` when it was grabbed. A file's frame
-    is stamped by its position in the file, offset by the clock at open, and
-    (with `realtime`) delivered no earlier than that time, so a file stands in
-    for a live camera alongside a live serial stream."""
-
-    spec: str
-    clock: Callable[[], float] | None = None  # session clock; None: time.monotonic
-    realtime: bool = True
-    size: tuple[int, int] | None = None  # ask a device for this (width, height)
-
-    def __post_init__(self) -> None:
-        self.is_device = self.spec.isdigit()
-        target: int | str = int(self.spec) if self.is_device else self.spec
-        if not self.is_device and not Path(self.spec).is_file():
-            raise CameraError(f"camera {self.spec}: no such video file or device index")
-        # OpenCV's own warnings (one per backend it tries) would say it twice, in its words
-        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
-        self._cap = cv2.VideoCapture(target)
-        if not self._cap.isOpened():
-            raise CameraError(f"camera {self.spec}: {_why_not_open(self.spec, self.is_device)}")
-        if self.size is not None and self.is_device:
-            self._cap.set(cv2.CAP_PROP_FRAME_WIDTH, self.size[0])
-            self._cap.set(cv2.CAP_PROP_FRAME_HEIGHT, self.size[1])
-        self.fps = float(self._cap.get(cv2.CAP_PROP_FPS) or 0.0)
-        self._t_open = self.clock() if self.clock else 0.0
-
-    def frame_size(self) -> tuple[int, int]:
-        """(width, height) the source delivers, read from a first frame (a file is
-        rewound afterwards, so frames() still starts at its beginning)."""
-        ok, frame = self._cap.read()
-        if not ok:
-            raise CameraError(f"camera {self.spec}: delivered no frame")
-        if not self.is_device:
-            self._cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
-        return int(frame.shape[1]), int(frame.shape[0])
-
-    def frames(self) -> Iterator[tuple[float, np.ndarray]]:
-        wall_open = time.monotonic()
-        index = 0
-        while True:
-            ok, frame = self._cap.read()
-            if not ok:
-                return
-            if self.is_device:
-                yield (self.clock() if self.clock else time.monotonic()), frame
-                continue
-            pos_s = index / (self.fps if self.fps > 0 else 20.0)
-            index += 1
-            if self.realtime:
-                delay = wall_open + pos_s - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-            yield self._t_open + pos_s, frame
-
-    def close(self) -> None:
-        self._cap.release()

@@ -288,9 +288,9 @@ class LiveEstimator:
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
         heading, heading_age, heading_source = self._headings_at(t_s)
-        row, level = self.model_input.step(t_s, self._heading_corrected(rssi, age, t_s,
+        sample, level = self.model_input.step(t_s, self._heading_corrected(rssi, age, t_s,
                                                                         heading))
-        self._rssi_hist[self._pos] = row
+        self._rssi_hist[self._pos] = sample
         self._age_hist[self._pos] = age
         self._pos = (self._pos + 1) % self.window
         self._filled = min(self._filled + 1, self.window)
@@ -303,21 +303,22 @@ class LiveEstimator:
         k = len(self.target_ids)
         status = np.full(k, STATUS_OK, dtype=np.int8)
         reasons: dict[int, str] = {}
-        unheard = np.isnan(x).any(axis=(1, 2))
+        unheard = np.asarray(np.isnan(x).any(axis=(1, 2)))  # (K,) a window with a gap
         held = _rows_held(x)  # (K,) newest rows with every column heard
         warming = unheard & (held >= self._warm_rows)
         for row in np.flatnonzero(warming):  # the rows it lacks: its columns' means
             x[row, :self.window - held[row]] = x[row, self.window - held[row]:].mean(axis=0)
         unheard &= ~warming
         with np.errstate(invalid="ignore"):
-            too_old = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0) > self.max_age_s)
+            too_old: np.ndarray = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0)
+                                              > self.max_age_s)
             stale = now_age > self.stale_after_s
         status[stale.any(axis=1) | warming] = STATUS_DEGRADED
         status[unheard | too_old] = STATUS_NONE
-        for row in np.flatnonzero(status != STATUS_OK):
-            reasons[int(row)] = self._reason(row, x[row], ages[row], now_age[row],
-                                             bool(unheard[row]), bool(too_old[row]),
-                                             int(held[row]) if warming[row] else 0)
+        for row in np.flatnonzero(status != STATUS_OK).tolist():
+            reasons[row] = self._reason(row, x[row], ages[row], now_age[row],
+                                        bool(unheard[row]), bool(too_old[row]),
+                                        int(held[row]) if warming[row] else 0)
 
         distance = np.full(k, np.nan, dtype=np.float32)
         confidence = np.full(k, np.nan, dtype=np.float32)
