@@ -53,7 +53,7 @@ def _states(sub: Subscriber, topic: str) -> list[tuple[float, dict]]:
 def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
     sub = Subscriber(broker.port, "wifi-distance/#")
     infer = Tool("host.infer", "--quiet", "--mqtt", broker.url, "--site", "lab",
-                 "--mqtt-rate", "4", "--mqtt-raw")
+                 "--mqtt-rate", "4", "--mqtt-raw", "--interval", "0.9", "--web", "0")
     try:
         state_topic = "wifi-distance/lab/0/state"
         wait_for(lambda: len([s for _, s in _states(sub, state_topic) if s["status"] == "ok"])
@@ -73,6 +73,11 @@ def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
         assert config["device_class"] == "distance" and config["unit_of_measurement"] == "m"
         assert config["device"]["identifiers"] == ["wifi_distance_lab_0"]
         assert config["default_entity_id"] == "sensor.wifi_distance_lab_0_distance"
+        assert config["object_id"] == "wifi_distance_lab_0_distance"  # HA before 2025.10
+        assert config["device"]["suggested_area"] == "lab"
+        page = infer.web_url()  # --web: Home Assistant's link to the device's page
+        assert config["device"]["configuration_url"] == page
+        assert config["json_attributes_topic"] == "wifi-distance/lab/0/attributes"
         status = json.loads(retained["homeassistant/sensor/wifi_distance_lab_0/status/config"][1])
         assert status["options"] == ["ok", "degraded", "no-estimate"]
         # About 4 states a second (the replay's ticks come at 20 Hz).
@@ -89,10 +94,23 @@ def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
         assert first["distance_m"] is None and first["interval_low_m"] is None
         last = _states(sub, state_topic)[-1][1]
         assert last["interval_low_m"] <= last["distance_m"] <= last["interval_high_m"]
-        assert last["interval_level"] == 0.8 and 0 < last["probability"] <= 1
+        assert last["interval_level"] == 0.9 and 0 < last["probability"] <= 1
         assert set(last["node_ages_s"]) == {"0", "1", "2", "3", "4"}
         assert last["truth"]["distance_m"] > 0 and last["mae_count"] > 0
         assert last["running_constant_mae_m"] > 0
+        # Home Assistant's mqtt_room message, from the same state stream
+        rooms = _states(sub, "wifi-distance/rooms/wifi-distance-target-0/lab")
+        assert rooms and set(rooms[-1][1]) == {"id", "name", "distance", "status"}
+        assert rooms[-1][1]["id"] == "wifi-distance-target-0"
+        estimates = [s["distance_m"] for _, s in _states(sub, state_topic)
+                     if s["distance_m"] is not None]
+        assert [r["distance"] for _, r in rooms] == estimates[:len(rooms)]
+        # the attributes: trimmed, and at a modest pace (the first state, then every 10 s)
+        attributes = _states(sub, "wifi-distance/lab/0/attributes")
+        span = _states(sub, state_topic)[-1][0] - _states(sub, state_topic)[0][0]
+        assert 1 <= len(attributes) <= 1 + span / 10, (len(attributes), span)
+        assert "time" not in attributes[0][1] and "interval_level" in attributes[0][1]
+        assert "node_ages_s" not in attributes[-1][1]
         # Killed: no goodbye from the process, the broker's last will says offline.
         infer.kill()
         wait_for(lambda: sub.on("wifi-distance/lab/availability")[-1][3] == "offline", 10,
