@@ -20,7 +20,8 @@ import cv2
 import numpy as np
 
 from host.core.session import ROLE_REFERENCE, ROLE_TARGET, NodeInfo
-from host.link.camera import Calibration, CameraError, FrameSource
+from host.link.camera import Calibration, CameraError
+from host.link.frame_source import FrameSource
 from host.link.marker import MARKER_DICTIONARY, MARKER_IDS, marker_image, parse_marker_map
 
 
@@ -63,9 +64,9 @@ def parse_marker_flags(texts: list[str] | None, nodes: list[NodeInfo]) -> dict[i
     except ValueError as exc:
         raise CameraError(str(exc)) from None
     targets = {n.node_id for n in nodes if n.role == ROLE_TARGET}
-    for node in markers:
-        if node not in targets:
-            raise CameraError(f"--marker: node {node} is not a target in the layout "
+    for node_id in markers:
+        if node_id not in targets:
+            raise CameraError(f"--marker: node {node_id} is not a target in the layout "
                               f"(targets {sorted(targets)})")
     return markers
 

@@ -189,8 +189,9 @@ def direction_estimates(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndar
                              edges, settings, d)
     stated = stated_summary(track.posterior, edges, settings)
     latest = in_force(fresh, np.arange(len(windows.row)))
-    return TickEstimates(windows.row, *(np.asarray(a)[latest] for a in (
-        stated.distance_m, stated.lo_m, stated.hi_m)), float(track.delta_db[-1]))
+    distance, lo, hi = (np.asarray(a)[latest] for a in (stated.distance_m, stated.lo_m,
+                                                         stated.hi_m))
+    return TickEstimates(windows.row, distance, lo, hi, float(track.delta_db[-1]))
 
 
 def score_direction(model: DistanceModel, session: HeadingSession,
