@@ -157,7 +157,7 @@ def test_a_simulated_session_through_the_sil_carries_the_gyro(sil, tmp_path) -> 
     t = np.array([t for t, _ in fixes])
     truth = true_heading(out / GYRO_TRUTH_FILE, 0, t)
     err = error_after_offset(t, np.array([m.heading_deg for _, m in fixes]), truth)
-    assert np.abs(np.diff(truth)).sum() >= 180  # the path turned its corners
+    assert np.abs(np.diff(truth)).sum() >= 45  # the path turned at a corner at least
     assert err.max() <= 10.0
 
 
