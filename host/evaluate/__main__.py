@@ -87,8 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="session dir, dir of sessions, or an authors' CSV file (required "
                         "unless --heading-sim)")
     p.add_argument("--heading-sim", action="store_true",
-                   help="score heading-aware and direction-aware tracking of --onnx (default "
-                        "models/lstm.onnx) on fresh simulated sessions instead")
+                   help="score heading-aware and direction-aware tracking of the --onnx "
+                        "model on fresh simulated sessions instead")
     p.add_argument("--direction", action="store_true",
                    help="with --onnx: the direction-aware filter beside the plain one on "
                         "--data's recordings (report only)")
