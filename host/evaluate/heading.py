@@ -45,7 +45,14 @@ from host.learning.dataset import DEFAULT_KERNEL, median_filter
 from host.runtime.estimator import track_settings
 from host.runtime.held_replay import held_input, replay_held, window_probabilities
 from host.runtime.onnx_model import DistanceModel
-from host.sim.generate import MAIN_TARGET_ID, SimResult, _motion_for, rng_for, simulate
+from host.sim.generate import (
+    MAIN_TARGET_ID,
+    SimResult,
+    _motion_for,
+    rng_for,
+    simulate,
+    target_antenna_db,
+)
 from host.sim.motion import make_trajectory
 from host.sim.radio import draw_antenna
 from host.sim.scenario import Scenario
@@ -84,13 +91,7 @@ def simulated_heading(scenario: Scenario, sim: SimResult, seed: int,
     t = sim.truth_t
     heading = traj.heading_deg(t)
     xy = traj.position(t)
-    r = scenario.radio
-    bearing = np.arctan2(scenario.wap[1] - xy[:, 1], scenario.wap[0] - xy[:, 0])
-    antenna = draw_antenna(r.target_antenna_ripple_db,
-                           rng_for(scenario.hardware_seed, "antenna", node.node_id))
-    mount = (float(rng_for(seed, "antenna-mount", node.node_id).uniform(0.0, 2.0 * np.pi))
-             if r.target_mount_per_session else 0.0)
-    return heading, antenna.gain_db(np.radians(heading) - bearing - mount)
+    return heading, target_antenna_db(scenario, node.node_id, seed, heading, xy)
 
 
 def make_session(scenario: Scenario, day: int, seed: int, minutes: float) -> HeadingSession:
@@ -415,7 +416,8 @@ def boards_study(scenario: Scenario, sessions: Sequence[HeadingSession],
             mount = rng.uniform(0, 2 * np.pi)
             term = np.zeros(len(a))
             for b in range(k):
-                antenna = draw_antenna(r.target_antenna_ripple_db, rng)
+                antenna = draw_antenna(r.target_antenna_ripple_db,
+                                       r.target_antenna_second_share, rng)
                 term += antenna.gain_db(a - mount - 2 * np.pi * b / k) / k
             stds.append(float(np.std(term)))
             p2ps.append(float(np.percentile(term, 99) - np.percentile(term, 1)))

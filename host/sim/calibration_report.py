@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from host.core.errors import read_json_file  # noqa: E402
+from host.core.errors import InputError, read_json_file  # noqa: E402
 from host.core.sankhe2019 import import_any, import_sankhe2019  # noqa: E402
 from host.core.sankhe2019_raw import RawImport  # noqa: E402
 from host.core.session import Session, load_session  # noqa: E402
@@ -103,7 +103,10 @@ def training_sessions(recipe: Path = SHIPPED_RECIPE) -> list[tuple[int, int, flo
     """(day, seed, minutes) of the recipe's training sessions, by host.release.recipe's
     rule (session k of day D: seed seed_base + seed_per_day * D + k), read here because
     host.release sits beside host.sim and imports it."""
-    spec = read_json_file(recipe)["train_sessions"]
+    raw = read_json_file(recipe)
+    spec = raw.get("train_sessions") if isinstance(raw, dict) else None
+    if not isinstance(spec, dict):
+        raise InputError("no train_sessions object", recipe)
     minutes = spec["minutes_per_day"] / spec["sessions_per_day"]
     return [(day, spec["seed_base"] + spec["seed_per_day"] * day + k, minutes)
             for day in spec["days"] for k in range(spec["sessions_per_day"])]

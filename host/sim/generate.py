@@ -121,13 +121,22 @@ def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[in
     xy = trajectory.position(t)
     power = link_power_dbm(xy, s.wap, r, world.offset_db[node_id], world.shadowing,
                            world.fading[node_id])
-    bearing = _arrival_direction(s, xy, r.target_antenna_bearing_weight)
+    power += target_antenna_db(s, node_id, seed, trajectory.heading_deg(t), xy)
+    return power - obstacle_loss(xy, s.wap, world.day.obstacles) + drift
+
+
+def target_antenna_db(s: Scenario, node_id: int, seed: int, heading_deg: np.ndarray,
+                      xy: np.ndarray) -> np.ndarray:
+    """The heading term in a target's received power (dB): its board's pattern (hardware
+    seed), turned by the session's mount (session seed), towards the arrival direction
+    at positions xy, for the robot's heading there."""
+    r = s.radio
     antenna = draw_antenna(r.target_antenna_ripple_db, r.target_antenna_second_share,
                            rng_for(s.hardware_seed, "antenna", node_id))
     mount = (float(rng_for(seed, "antenna-mount", node_id).uniform(0.0, 2.0 * np.pi))
              if r.target_mount_per_session else 0.0)
-    power += antenna.gain_db(np.radians(trajectory.heading_deg(t)) - bearing - mount)
-    return power - obstacle_loss(xy, s.wap, world.day.obstacles) + drift
+    arrival = _arrival_direction(s, xy, r.target_antenna_bearing_weight)
+    return antenna.gain_db(np.radians(heading_deg) - arrival - mount)
 
 
 def _arrival_direction(s: Scenario, xy: np.ndarray, weight: float) -> np.ndarray:
