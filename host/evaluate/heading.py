@@ -49,9 +49,9 @@ from host.sim.generate import (
     MAIN_TARGET_ID,
     SimResult,
     _motion_for,
-    heading_term_db,
     rng_for,
     simulate,
+    target_antenna_db,
 )
 from host.sim.motion import make_trajectory
 from host.sim.radio import draw_antenna
@@ -91,7 +91,7 @@ def simulated_heading(scenario: Scenario, sim: SimResult, seed: int,
     t = sim.truth_t
     heading = traj.heading_deg(t)
     xy = traj.position(t)
-    return heading, heading_term_db(scenario, seed, node.node_id, xy, heading)
+    return heading, target_antenna_db(scenario, node.node_id, seed, heading, xy)
 
 
 def make_session(scenario: Scenario, day: int, seed: int, minutes: float) -> HeadingSession:
