@@ -66,3 +66,19 @@ def test_direction_on_a_recording_scores_plain_as_sim_to_real_does(tmp_path):
         reference["mae_cm"]["value"], abs=1e-6)
     assert len(scores["direction"].abs_err_m) == reference["n_rows"]
     assert 0 < scores["direction"].mae_cm < scores["direction"].constant_mae_cm
+
+
+def test_the_reconstructed_heading_is_the_simulators_own():
+    """The evaluation draws the robot's path again from the simulator's seeds; the
+    simulated camera's marker heading (0.7° noise) must agree with it."""
+    from host.evaluate.heading import make_session
+    from host.sim.scenario import load_scenario
+
+    session = make_session(load_scenario(None), 3, 700, 10.0)  # turns within 10 min
+    track = session.sim.camera
+    assert track.heading_deg is not None
+    mine = np.interp(track.t_s, session.sim.truth_t, np.unwrap(np.radians(session.heading_deg)))
+    seen = np.isfinite(track.heading_deg) & (track.quality > 0)
+    gap = np.angle(np.exp(1j * (np.radians(track.heading_deg[seen]) - mine[seen])))
+    assert np.median(np.abs(np.degrees(gap))) < 2.0
+    assert 0.5 < float(np.std(session.antenna_db)) < 10.0

@@ -45,7 +45,14 @@ from host.learning.dataset import DEFAULT_KERNEL, median_filter
 from host.runtime.estimator import track_settings
 from host.runtime.held_replay import held_input, replay_held, window_probabilities
 from host.runtime.onnx_model import DistanceModel
-from host.sim.generate import MAIN_TARGET_ID, SimResult, _motion_for, rng_for, simulate
+from host.sim.generate import (
+    MAIN_TARGET_ID,
+    SimResult,
+    _arrival_direction,
+    _motion_for,
+    rng_for,
+    simulate,
+)
 from host.sim.motion import make_trajectory
 from host.sim.radio import draw_antenna
 from host.sim.scenario import Scenario
@@ -85,8 +92,8 @@ def simulated_heading(scenario: Scenario, sim: SimResult, seed: int,
     heading = traj.heading_deg(t)
     xy = traj.position(t)
     r = scenario.radio
-    bearing = np.arctan2(scenario.wap[1] - xy[:, 1], scenario.wap[0] - xy[:, 0])
-    antenna = draw_antenna(r.target_antenna_ripple_db,
+    bearing = _arrival_direction(scenario, xy, r.target_antenna_bearing_weight)
+    antenna = draw_antenna(r.target_antenna_ripple_db, r.target_antenna_second_share,
                            rng_for(scenario.hardware_seed, "antenna", node.node_id))
     mount = (float(rng_for(seed, "antenna-mount", node.node_id).uniform(0.0, 2.0 * np.pi))
              if r.target_mount_per_session else 0.0)
@@ -404,7 +411,7 @@ def boards_study(scenario: Scenario, sessions: Sequence[HeadingSession],
     angles = []
     for s in sessions:
         xy = s.sim.truth_xy[s.sim.meta.extra["truth_target"]]
-        bearing = np.arctan2(scenario.wap[1] - xy[:, 1], scenario.wap[0] - xy[:, 0])
+        bearing = _arrival_direction(scenario, xy, r.target_antenna_bearing_weight)
         angles.append((np.radians(s.heading_deg) - bearing)[::20])  # 1 s apart
     out = []
     one = None
@@ -415,7 +422,8 @@ def boards_study(scenario: Scenario, sessions: Sequence[HeadingSession],
             mount = rng.uniform(0, 2 * np.pi)
             term = np.zeros(len(a))
             for b in range(k):
-                antenna = draw_antenna(r.target_antenna_ripple_db, rng)
+                antenna = draw_antenna(r.target_antenna_ripple_db,
+                                       r.target_antenna_second_share, rng)
                 term += antenna.gain_db(a - mount - 2 * np.pi * b / k) / k
             stds.append(float(np.std(term)))
             p2ps.append(float(np.percentile(term, 99) - np.percentile(term, 1)))
