@@ -48,6 +48,7 @@ from host.runtime.onnx_model import DistanceModel
 from host.sim.generate import (
     MAIN_TARGET_ID,
     SimResult,
+    _arrival_direction,
     _motion_for,
     rng_for,
     simulate,
@@ -405,7 +406,7 @@ def boards_study(scenario: Scenario, sessions: Sequence[HeadingSession],
     angles = []
     for s in sessions:
         xy = s.sim.truth_xy[s.sim.meta.extra["truth_target"]]
-        bearing = np.arctan2(scenario.wap[1] - xy[:, 1], scenario.wap[0] - xy[:, 0])
+        bearing = _arrival_direction(scenario, xy, r.target_antenna_bearing_weight)
         angles.append((np.radians(s.heading_deg) - bearing)[::20])  # 1 s apart
     out = []
     one = None
