@@ -4,16 +4,18 @@ calibrated; their pooled errors and the run's summary beside the constant's."""
 from __future__ import annotations
 
 import contextlib
-import sys
+import time
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from host.learning.config import TrainConfig
 from host.learning.dataset import WindowSet
 from host.learning.fold_calibration import calibrate
 from host.learning.metrics import WindowErrors, summarise_errors
+from host.learning.models import MODELS
+from host.learning.pace import run_pace
+from host.learning.progress import FoldBars
 from host.learning.results import FoldResult, ProtocolResult
 from host.learning.scoring import FoldPrediction, baseline_folds, pooled_errors
 from host.learning.splits import Split, make_splits
@@ -37,22 +39,30 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
     finished = {f["fold"]: f for f in (resume or {}).get("finished", [])}
     current = (resume or {}).get("current")
     done: list[FoldResult] = []
-    with tqdm(total=cfg.iterations * len(todo), desc=f"{cfg.model}/{cfg.protocol}",
-              unit="it", disable=not progress, file=sys.stderr) as bar, \
+    started = time.monotonic()
+    gradient = not MODELS[cfg.model].capabilities.closed_form and cfg.iterations > 0
+    bars = FoldBars(cfg.name, cfg.protocol, len(splits), cfg.refit, cfg.iterations, progress)
+    if progress and gradient and len(finished) < len(todo):
+        bars.estimate(run_pace(windows, cfg), cfg.stop_rule.active)
+    with contextlib.closing(bars), \
             (DeferredInterrupt() if catch_interrupt else contextlib.nullcontext()) as stop:
         for split in todo:
             state = current if split.fold == len(done) and split.fold not in finished else None
+            bar = bars.start(split.fold, gradient)
             try:
                 done.append(train_fold(windows, split, cfg, bar, resume=state,
                                        interrupt=stop, trained=finished.get(split.fold)))
             except TrainingInterrupted as exc:
                 raise TrainingInterrupted(done, exc.state) from None
+            bars.finish(split.fold, done[-1])
             if stop is not None and stop.requested and split is not todo[-1]:
                 raise TrainingInterrupted(done, None)  # between folds: nothing in progress
     folds = done[:len(splits)]
     refitted = done[len(splits)] if cfg.refit else None
     result = ProtocolResult(cfg, windows, folds, refitted)
+    trained = time.monotonic()
     calibrate(result)
+    result.timings = {"fit_s": trained - started, "calibrate_s": time.monotonic() - trained}
     return result
 
 
@@ -99,6 +109,9 @@ def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
                    "blend_ridge_weight": f.blend_weight,
                    "target_offset_check": f.adapt_check or None,
                    "offset_m": f.offset_m,
+                   "best_iteration": f.best_iteration,
+                   "stopped_iteration": f.stopped_iteration,
+                   "held_out_loss": [[i, v] for i, v in f.held_out_curve],
                    **train_sessions(result.windows, f.split),
                    "curve": f.curve} for f in result.folds],
     }
