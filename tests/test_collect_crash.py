@@ -159,7 +159,9 @@ def test_raw_bin_that_cannot_be_written_stops_the_recording_and_says_so(device, 
     player.start()
     _, err = proc.communicate(timeout=30)
     player.stop.set()
-    player.join()
+    # With the recorder gone nothing reads the pty: the player may be blocked in a write
+    # that fills its buffer (a daemon thread; the device's teardown closes the pty).
+    player.join(timeout=5)
     assert proc.returncode == 1, err
     assert "raw.bin writer stopped: [Errno 27] File too large" in err
     assert "(raw.bin write failed)" in err and "Traceback" not in err
