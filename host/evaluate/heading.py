@@ -52,6 +52,7 @@ from host.sim.generate import (
     _motion_for,
     rng_for,
     simulate,
+    target_antenna_db,
 )
 from host.sim.motion import make_trajectory
 from host.sim.radio import draw_antenna
@@ -91,13 +92,7 @@ def simulated_heading(scenario: Scenario, sim: SimResult, seed: int,
     t = sim.truth_t
     heading = traj.heading_deg(t)
     xy = traj.position(t)
-    r = scenario.radio
-    bearing = _arrival_direction(scenario, xy, r.target_antenna_bearing_weight)
-    antenna = draw_antenna(r.target_antenna_ripple_db, r.target_antenna_second_share,
-                           rng_for(scenario.hardware_seed, "antenna", node.node_id))
-    mount = (float(rng_for(seed, "antenna-mount", node.node_id).uniform(0.0, 2.0 * np.pi))
-             if r.target_mount_per_session else 0.0)
-    return heading, antenna.gain_db(np.radians(heading) - bearing - mount)
+    return heading, target_antenna_db(scenario, node.node_id, seed, heading, xy)
 
 
 def make_session(scenario: Scenario, day: int, seed: int, minutes: float) -> HeadingSession:

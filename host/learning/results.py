@@ -37,6 +37,11 @@ class FoldResult:
     blend_weight: float | None = None
     # target-offset adaptation: whether the offset helped inside the training sessions
     adapt_check: dict[str, Any] = field(default_factory=dict)
+    # early stopping: the iteration whose weights were kept, the last one run, and the
+    # held-out loss at each check (host.learning.early_stopping)
+    best_iteration: int | None = None
+    stopped_iteration: int | None = None
+    held_out_curve: list[tuple[int, float]] = field(default_factory=list)
 
 
 @dataclass
@@ -46,6 +51,7 @@ class ProtocolResult:
     folds: list[FoldResult]
     refitted: FoldResult | None = None  # trained on every window (cfg.refit); no test part
     calibration: dict[str, Any] = field(default_factory=dict)  # for the shipped model
+    timings: dict[str, float] = field(default_factory=dict)  # wall seconds per stage
 
     @property
     def final(self) -> FoldResult:

@@ -55,7 +55,10 @@ from host.runtime.truth import CameraTruth
 
 def note(text: str) -> None:
     """A comment line on stderr (`# ...`): what the run is doing, never an estimate."""
-    print(f"# {text}", file=sys.stderr, flush=True)
+    # one write, newline included: MQTT's thread notes too, and print's separate write of
+    # the newline let two notes run into one line
+    sys.stderr.write(f"# {text}\n")
+    sys.stderr.flush()
 
 
 def run_inference(args: argparse.Namespace,
@@ -196,6 +199,7 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         run = run_source(model, plan.source, estimator, truth, on_tick, on_event=on_event,
                          paced=plan.paced, speed=plan.speed)
     except (LinkError, OSError) as exc:
+        live.linger(sinks, 0, False, note)  # the web server stops with us
         raise LinkError(f"source failed: {exc}") from None
     finally:
         for w in writers:
@@ -210,6 +214,7 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     note(f"heading: {s.headings} gyro HEADING frames ({s.unusable_headings} not used: "
          "uncalibrated or faulty)" + (f"; {heading.summary()}" if heading and
                                      heading.summary() else ""))
+    live.linger(sinks, args.web_linger, not run.interrupted, note)  # the page: "ended"
     return 0
 
 

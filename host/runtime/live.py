@@ -2,14 +2,17 @@
 
 `add_arguments` adds their options to a parser; `open_outputs` builds the sinks the
 tick loop writes to (each has write(result, truth) and close(), and a `summary()`
-line for the end of the run)."""
+line for the end of the run); `linger` keeps the web view serving once the source
+has ended (until Ctrl-C, or --web-linger seconds), then stops it."""
 
 from __future__ import annotations
 
 import argparse
+import time
 from collections.abc import Callable
 from typing import Any
 
+from host.core.cli import non_negative_float
 from host.core.limits import RATE_MAX_HZ, RATE_MIN_HZ, bounded_float
 from host.core.session import SessionMeta
 from host.runtime.mqtt import (
@@ -40,6 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--web", metavar="[HOST:]PORT",
                    help="serve the live web view (loopback unless HOST is given, e.g. "
                         "0.0.0.0:8080)")
+    g.add_argument("--web-linger", type=non_negative_float, metavar="S",
+                   help="once a replay or --sim has ended, keep serving the web view "
+                        "(which then says 'ended') for S seconds (default: until Ctrl-C)")
 
 
 class _ViewOutput(WebSink):
@@ -50,8 +56,26 @@ class _ViewOutput(WebSink):
                 f"browsers, {self.view.refused} requests refused (another Host or Origin)")
 
     def close(self) -> None:
-        super().close()
-        self.view.close()
+        super().close()  # the page says "ended"; the server stays until `linger` stops it
+
+
+def linger(sinks: list[Any], seconds: float | None, ended: bool,
+           note: Callable[[str], None]) -> None:
+    """Keep serving the web view after the source `ended` (not after Ctrl-C): for
+    `seconds`, or until Ctrl-C when None; then stop every web server among `sinks`."""
+    views = [sink.view for sink in sinks if isinstance(sink, _ViewOutput)]
+    try:
+        if views and ended and seconds != 0:
+            until = "until Ctrl-C" if seconds is None else f"for {seconds:g} s (--web-linger)"
+            note(f"the source has ended; the web view stays at {views[0].url} {until}")
+            deadline = time.monotonic() + (seconds if seconds is not None else float("inf"))
+            while time.monotonic() < deadline:
+                time.sleep(min(0.2, max(0.0, deadline - time.monotonic())))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for view in views:
+            view.close()
 
 
 def open_outputs(args: argparse.Namespace, model: DistanceModel, meta: SessionMeta | None,
@@ -66,17 +90,20 @@ def open_outputs(args: argparse.Namespace, model: DistanceModel, meta: SessionMe
     position = truth.position_at if truth is not None else None
     heading = truth.heading_at if truth is not None else None
     sinks: list[Any] = []
+    page = None  # Home Assistant's link to the device's page
     if args.web is not None:
         host, port = parse_listen(args.web)
         view = LiveView(host, port, title=f"wifi-distance: {site}")
         view.start()
         sinks.append(_ViewOutput(view, site, m.bin_edges_m, arena, position, heading))
         note(f"web view: {view.url}")
+        page = view.url
     if args.mqtt is not None:
         try:
             sinks.append(MqttSink(broker_from_args(args, note), site, m.bin_edges_m, m.model_name,
                                   arena, note, rate_hz=args.mqtt_rate, raw=args.mqtt_raw,
-                                  truth_position=position, truth_heading=heading))
+                                  truth_position=position, truth_heading=heading,
+                                  configuration_url=page))
         except Exception:
             for sink in sinks:
                 sink.close()
