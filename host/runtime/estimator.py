@@ -306,8 +306,9 @@ class LiveEstimator:
         unheard = np.asarray(np.isnan(x).any(axis=(1, 2)))  # (K,) a window with a gap
         held = _rows_held(x)  # (K,) newest rows with every column heard
         warming = unheard & (held >= self._warm_rows)
-        for row in np.flatnonzero(warming):  # the rows it lacks: its columns' means
-            x[row, :self.window - held[row]] = x[row, self.window - held[row]:].mean(axis=0)
+        for warm in np.flatnonzero(warming).tolist():  # the rows it lacks: columns' means
+            gap = self.window - int(held[warm])
+            x[warm, :gap] = x[warm, gap:].mean(axis=0)
         unheard &= ~warming
         with np.errstate(invalid="ignore"):
             too_old: np.ndarray = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0)
