@@ -18,6 +18,7 @@ from host.core.limits import RATE_MAX_HZ, RATE_MIN_HZ
 
 _SITE_RE = re.compile(r"[A-Za-z0-9_.-]{1,64}\Z")  # \Z: "$" would let "lab\n" through
 PASSWORD_ENV = "WIFI_DISTANCE_MQTT_PASSWORD"
+ROOMS = "rooms"  # wifi-distance/rooms/...: the room-presence topics, not a site name
 
 
 class MqttError(WifiDistanceError, ValueError):
@@ -86,11 +87,20 @@ def parse_broker_url(url: str, ca_file: Path | None = None, cert_file: Path | No
                           tls, ca_file, cert_file, key_file, insecure)
 
 
+def unreachable_hint(settings: BrokerSettings) -> str:
+    """The next step when no broker answers at the address given."""
+    return (f"check the host and port, or start a broker: `mosquitto -p {settings.port}` "
+            "(Debian: apt-get install mosquitto)")
+
+
 def site_ok(site: str) -> bool:
-    return _SITE_RE.match(site) is not None
+    return _SITE_RE.match(site) is not None and site != ROOMS
 
 
 def check_site(site: str) -> str:
+    if site == ROOMS:
+        raise MqttError(f"--site {site!r}: that name is taken by the room-presence topics "
+                        f"(wifi-distance/{ROOMS}/...); choose another")
     if not site_ok(site):
         raise MqttError(f"--site {site!r}: use 1-64 letters, digits, '_', '-' or '.' (it is "
                         "part of MQTT topics and Home Assistant ids)")

@@ -4,7 +4,12 @@ GET /            the page (host/runtime/web_static/index.html, plain HTML + JS)
 GET /static/...  its script and style
 GET /state.json  everything the page knows now (sites, layouts, latest states)
 GET /ws          a websocket: first {"type": "snapshot", "sites": ...}, then one
-                 message per change: {"type": "state" | "layout" | "availability", ...}
+                 message per change: {"type": "state" | "layout" | "availability" |
+                 "forget", ...}
+
+A site's availability is "online" while its source runs, "ended" once a replay or
+--sim has ended (host.infer keeps serving the page), "offline" when its host.infer
+stopped or died (MQTT's last will); "forget" removes a site from the page.
 
 Every request passes `HostGuard` first: its `Host` must name a loopback address or the
 host the view was bound to (a DNS-rebinding page sends its own name), and an `Origin`,
@@ -20,6 +25,7 @@ its messages dropped (a bounded queue per client), never the caller delayed.
 from __future__ import annotations
 
 import asyncio
+import errno
 import ipaddress
 import json
 import socket
@@ -193,6 +199,10 @@ class LiveView:
             loop.run_until_complete(self._start_site())
         except OSError as exc:
             self._error = exc.strerror or str(exc)
+            if exc.errno == errno.EADDRINUSE:
+                self._error = (f"{self._error}: another program has that port; choose "
+                               "another, or `--web 0` for any free port (the address is "
+                               "printed)")
             self._ready.set()
             loop.close()
             return
@@ -259,6 +269,10 @@ class LiveView:
     def update_availability(self, site: str, value: str) -> None:
         self._call(self._apply, "availability", site, value)
 
+    def forget_site(self, site: str) -> None:
+        """Take a site off the page (host.dashboard --forget cleared its retained topics)."""
+        self._call(self._forget, site)
+
     def update_state(self, site: str, state: dict[str, Any]) -> None:
         self._call(self._apply, "state", site, state)
 
@@ -275,6 +289,12 @@ class LiveView:
             self.sites[site] = {"layout": None, "availability": None, "targets": {}}
             self._history[site] = deque(maxlen=HISTORY_MAX)
         return self.sites[site]
+
+    def _forget(self, site: str) -> None:
+        if self.sites.pop(site, None) is None:
+            return
+        self._history.pop(site, None)
+        self._broadcast(json.dumps({"type": "forget", "site": site}))
 
     def _apply_many(self, site: str, make: Callable[[], list[dict[str, Any]]]) -> None:
         for state in make():
@@ -301,7 +321,9 @@ class LiveView:
         else:
             entry["availability"] = value
             message["value"] = value
-        text = json.dumps(message)
+        self._broadcast(json.dumps(message))
+
+    def _broadcast(self, text: str) -> None:
         for q in self._clients:
             try:
                 q.put_nowait(text)
@@ -389,4 +411,5 @@ class WebSink:
                                                                  self.site, snapshot))
 
     def close(self) -> None:
-        self.view.update_availability(self.site, "offline")
+        """The source is done: the page says so (its server may keep serving)."""
+        self.view.update_availability(self.site, "ended")
