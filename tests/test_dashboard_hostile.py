@@ -17,6 +17,7 @@ from support.live import MOSQUITTO, Broker, Tool, wait_for
 
 from host.core.limits import DASHBOARD_MAX_PENDING, DASHBOARD_MAX_SITES, NODES_MAX
 from host.dashboard.__main__ import Relay
+from host.runtime.broker import BrokerSettings
 from host.runtime.inbound import InboundJson, nesting_depth
 from host.runtime.web import LiveView
 
@@ -71,7 +72,7 @@ HOSTILE = [  # topic (under wifi-distance/), payload, malformed?, non-finite dro
     ("lab/7/state", GOOD, True, 0),  # the topic's id is not the payload's
     ("lab/0/state", b'{"target": 1' + b"0" * 5000 + b"}", True, 0),
     ("lab/0/state", b'{"distance_m": 1}', True, 0),
-    ("lab/0/state", b"", True, 0),
+    ("lab/0/state", b"", False, 0),  # an empty message clears a retained topic: not malformed
     ("lab/availability", b"maybe", True, 0),
     ("lab/availability", b"\xff", True, 0),
     ("a b/layout", b"{}", True, 0),
@@ -86,7 +87,7 @@ HOSTILE = [  # topic (under wifi-distance/), payload, malformed?, non-finite dro
                          ids=[f"{i}:{h[0][:20]}" for i, h in enumerate(HOSTILE)])
 def test_a_hostile_message_is_ignored_and_the_next_good_one_shows(
         view: LiveView, topic: str, payload: bytes, malformed: bool, non_finite: int) -> None:
-    relay = Relay(view, "wifi-distance/#")
+    relay = Relay(view, "wifi-distance/#", BrokerSettings("127.0.0.1", 1883))
     relay.on_message(None, None, _message(f"wifi-distance/{topic}", payload))
     assert (relay.malformed, relay.json.non_finite) == (int(malformed), non_finite)
     relay.on_message(None, None, _message("wifi-distance/lab/0/state", GOOD))
@@ -96,7 +97,7 @@ def test_a_hostile_message_is_ignored_and_the_next_good_one_shows(
 
 
 def test_sites_targets_and_history_are_bounded(view: LiveView) -> None:
-    relay = Relay(view, "wifi-distance/#")
+    relay = Relay(view, "wifi-distance/#", BrokerSettings("127.0.0.1", 1883))
     for i in range(DASHBOARD_MAX_SITES + 10):
         relay.on_message(None, None, _message(f"wifi-distance/s{i}/availability", b"online"))
     wide = {"target": 0, "rssi_dbm": {str(i): -50.0 for i in range(1000)}}
