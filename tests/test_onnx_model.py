@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import onnx
 import pytest
-from onnx import TensorProto, helper
+from onnx import TensorProto, helper, numpy_helper
 from test_export import tiny_model
 
 from host.runtime.onnx_model import ModelError, load_model
@@ -51,6 +54,18 @@ def _identity_graph(model_path: Path, out: Path) -> Path:
     return out
 
 
+def _scale_edges(model: onnx.ModelProto, factor: float, shift: float) -> None:
+    edges = next(json.loads(p.value) for p in model.metadata_props if p.key == "bin_edges_m")
+    _set_prop(model, "bin_edges_m", json.dumps([e * factor + shift for e in edges]))
+
+
+def _fill(model: onnx.ModelProto, name: str, value: float) -> None:
+    """Every value of the graph's initializer `name` (the baked-in std, bin centres)."""
+    init = next(i for i in model.graph.initializer if i.name == name)
+    array = numpy_helper.to_array(init)
+    init.CopyFrom(numpy_helper.from_array(np.full_like(array, value), name))
+
+
 def _written(path: Path, data: bytes) -> Path:
     path.write_bytes(data)
     return path
@@ -88,18 +103,41 @@ BAD_MODELS = {
     "edges strings": (lambda m, d: _edited(m, d / "es.onnx", lambda x: _set_prop(
         x, "bin_edges_m", '["a", "b"]')), "bin_edges_m is not a list of finite numbers"),
     "tick_s a string": (lambda m, d: _edited(m, d / "ts.onnx", lambda x: _set_prop(
-        x, "tick_s", '"fast"')), "tick_s='fast' is not a positive number"),
+        x, "tick_s", '"fast"')), "tick_s='fast' is not a tick of 0.001-10 s"),
     "window a float": (lambda m, d: _edited(m, d / "wf.onnx", lambda x: _set_prop(
         x, "window", "20.5")), "window=20.5 is not a positive integer"),
     "negative diffusion": (lambda m, d: _edited(m, d / "nd.onnx", lambda x: _set_prop(
         x, "tracking", '{"diffusion_m2ps": -0.01, "temperature": 100}')),
-        "tracking.diffusion_m2ps=-0.01 is not a positive number"),
+        "tracking.diffusion_m2ps=-0.01 is outside (0, 100]"),
     "walk a string": (lambda m, d: _edited(m, d / "nw.onnx", lambda x: _set_prop(
         x, "tracking", '{"walk_m2ps": "fast", "temperature": 100}')),
-        "tracking.walk_m2ps='fast' is not a positive number"),
+        "tracking.walk_m2ps='fast' is outside (0, 100]"),
     "negative jump rate": (lambda m, d: _edited(m, d / "nj.onnx", lambda x: _set_prop(
         x, "tracking", '{"walk_m2ps": 0.01, "walk_jump_rate_ps": -1, "temperature": 100}')),
-        "tracking.walk_jump_rate_ps=-1 is not a number >= 0"),
+        "tracking.walk_jump_rate_ps=-1 is outside [0, 100]"),
+    # issue 25: metadata that sizes work, or that the graph does not bear out
+    "window 1e9": (lambda m, d: _edited(m, d / "w9.onnx", lambda x: _set_prop(
+        x, "window", "1000000000")), "window=1000000000 x 5 nodes is more than 4096"),
+    "tick 1e-9": (lambda m, d: _edited(m, d / "t9.onnx", lambda x: _set_prop(
+        x, "tick_s", "1e-9")), "tick_s=1e-09 is not a tick of 0.001-10 s"),
+    "bins x10": (lambda m, d: _edited(m, d / "bx.onnx", lambda x: _scale_edges(x, 10, 0)),
+                 "bin_edges_m does not match the graph"),
+    "bins shifted": (lambda m, d: _edited(m, d / "bs.onnx", lambda x: _scale_edges(x, 1, 1)),
+                     "bin_edges_m does not match the graph"),
+    "bins past 1 km": (lambda m, d: _edited(m, d / "bk.onnx", lambda x: _scale_edges(
+        x, 1e4, 0)), "expected at most 1024 within 0-1000 m"),
+    "bins decreasing": (lambda m, d: _edited(m, d / "bd.onnx", lambda x: _scale_edges(
+        x, -1, 100)), "bin_edges_m must be strictly increasing"),
+    "interval 7": (lambda m, d: _edited(m, d / "i7.onnx", lambda x: _set_prop(
+        x, "tracking", '{"interval": 7, "temperature": 1}')), "tracking.interval=7 is outside"),
+    "negative spread": (lambda m, d: _edited(m, d / "sp.onnx", lambda x: _set_prop(
+        x, "tracking", '{"output_spread_m": -0.2}')), "tracking.output_spread_m=-0.2 is outside"),
+    "settle 1e9 s": (lambda m, d: _edited(m, d / "s9.onnx", lambda x: _set_prop(
+        x, "reference_settle_s", "1e9")), "reference_settle_s=1000000000.0 is not a number"),
+    "NaN normalisation in the graph": (lambda m, d: _edited(m, d / "nn.onnx", lambda x: _fill(
+        x, "std", np.nan)), "its output does not depend on its input"),
+    "a graph answering 0 m": (lambda m, d: _edited(m, d / "z.onnx", lambda x: _fill(
+        x, "centres", 0.0)), "does not match the graph: it answers 0 m for bin"),
 }
 
 
@@ -107,7 +145,7 @@ BAD_MODELS = {
 def test_bad_model_is_refused_in_one_line(case: str, model_path: Path, tmp_path: Path) -> None:
     make, reason = BAD_MODELS[case]
     bad = make(model_path, tmp_path)
-    with pytest.raises(ModelError, match=reason.replace("(", r"\(")) as info:
+    with pytest.raises(ModelError, match=re.escape(reason)) as info:
         load_model(bad, threads=1)
     assert "\n" not in str(info.value) and str(bad) in str(info.value)
 

@@ -23,6 +23,14 @@ from typing import Any
 import numpy as np
 
 from host.core.errors import WifiDistanceError, one_line
+from host.core.limits import (
+    BINS_MAX,
+    DISTANCE_MAX_M,
+    NODES_MAX,
+    TICK_MAX_S,
+    TICK_MIN_S,
+    WINDOW_MAX_ROWS,
+)
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET, ROLES
 
 METADATA_FORMAT = 1
@@ -31,8 +39,20 @@ OUTPUT_NAMES = ("logits", "probabilities", "distance_m", "bin")
 # How the graph turns class probabilities into metres (see export/graph.py).
 DISTANCE_RULE = "centre of the most probable bin"
 
-# A plausible window for the smoke run that proves the graph executes.
-_SMOKE_RSSI_DBM = -60.0
+# Plausible windows for the smoke run that proves the graph executes and answers what
+# its metadata says: near, middling and far levels, and seeded noise over the chip's range.
+_SMOKE_RSSI_DBM = (-35.0, -60.0, -85.0)
+# The forward filter's settings (metadata `tracking`): each must lie in its range.
+TRACKING_RANGES = {  # key: (low, high, low allowed)
+    "max_speed_mps": (0.0, 20.0, False),  # faster than a sprinter is no walking target
+    "walk_m2ps": (0.0, 100.0, False),
+    "diffusion_m2ps": (0.0, 100.0, False),
+    "temperature": (0.0, 1e4, False),
+    "walk_jump_rate_ps": (0.0, 100.0, True),
+    "interval": (0.0, 1.0, False),  # a probability: 7 would be a "700 %" interval
+    "output_spread_m": (0.0, DISTANCE_MAX_M, True),
+}
+REFERENCE_SETTLE_MAX_S = 3600.0  # the references' level: an hour at most
 
 
 class ModelError(WifiDistanceError, ValueError):
@@ -172,29 +192,34 @@ class ModelMetadata:
                 r not in ROLES for r in self.node_roles):
             raise ModelError(f"model metadata node_roles {self.node_roles} must hold exactly "
                              "one 'target' and otherwise 'reference'")
+        if self.window > WINDOW_MAX_ROWS or self.n_nodes > NODES_MAX:
+            raise ModelError(f"model metadata window={self.window} x {self.n_nodes} nodes is "
+                             f"more than {WINDOW_MAX_ROWS} x {NODES_MAX}")
         edges = np.asarray(self.bin_edges_m, dtype=np.float64)
         if edges.ndim != 1 or len(edges) < 2 or not np.all(np.diff(edges) > 0):
-            raise ModelError("model metadata bin_edges_m must be increasing metres")
-        if not (isinstance(self.tick_s, (int, float)) and self.tick_s > 0):
-            raise ModelError(f"model metadata tick_s={self.tick_s!r} is not a positive number")
+            raise ModelError("model metadata bin_edges_m must be strictly increasing metres")
+        if edges[0] < 0 or edges[-1] > DISTANCE_MAX_M or len(edges) > BINS_MAX + 1:
+            raise ModelError(f"model metadata bin_edges_m: {len(edges) - 1} bins over "
+                             f"{edges[0]:g}-{edges[-1]:g} m, expected at most {BINS_MAX} "
+                             f"within 0-{DISTANCE_MAX_M:g} m")
+        if not _in_range(self.tick_s, TICK_MIN_S, TICK_MAX_S, True):
+            raise ModelError(f"model metadata tick_s={self.tick_s!r} is not a tick of "
+                             f"{TICK_MIN_S:g}-{TICK_MAX_S:g} s")
         c = self.constant_prediction_m
-        if c is not None and not (isinstance(c, (int, float)) and np.isfinite(c) and c > 0):
+        if c is not None and not _in_range(c, 0.0, DISTANCE_MAX_M, False):
             raise ModelError(f"model metadata constant_prediction_m={c!r} is not a positive "
                              "distance in metres")
         if not isinstance(self.tracking, dict):
             raise ModelError("model metadata tracking is not a JSON object")
-        for key in ("max_speed_mps", "walk_m2ps", "diffusion_m2ps", "temperature"):
+        for key, (low, high, low_ok) in TRACKING_RANGES.items():
             v = self.tracking.get(key)
-            if v is not None and not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise ModelError(f"model metadata tracking.{key}={v!r} is not a positive number")
-        v = self.tracking.get("walk_jump_rate_ps")
-        if v is not None and not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
-            raise ModelError(f"model metadata tracking.walk_jump_rate_ps={v!r} is not a "
-                             "number >= 0")
+            if v is not None and not (_in_range(v, low, high, low_ok)):
+                raise ModelError(f"model metadata tracking.{key}={v!r} is outside "
+                                 f"{'[' if low_ok else '('}{low:g}, {high:g}]")
         r = self.reference_settle_s
-        if not (isinstance(r, (int, float)) and np.isfinite(r) and r >= 0):
+        if not _in_range(r, 0.0, REFERENCE_SETTLE_MAX_S, True):
             raise ModelError(f"model metadata reference_settle_s={r!r} is not a number of "
-                             "seconds >= 0")
+                             f"seconds in 0-{REFERENCE_SETTLE_MAX_S:g}")
         for name in ("running_centre", "zero_references"):
             if not isinstance(getattr(self, name), bool):
                 raise ModelError(f"model metadata {name}={getattr(self, name)!r} is not "
@@ -203,6 +228,13 @@ class ModelMetadata:
             if len(getattr(self, name)) != self.n_nodes:
                 raise ModelError(f"model metadata {name} has {len(getattr(self, name))} "
                                  f"values for {self.n_nodes} nodes")
+
+
+def _in_range(v: Any, low: float, high: float, low_ok: bool) -> bool:
+    """A finite number (not a bool) in [low, high] ((low, high] without low_ok)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+        return False
+    return (low <= v if low_ok else low < v) and v <= high
 
 
 @dataclass(frozen=True)
@@ -298,18 +330,46 @@ def _check_signature(path: Path, model: Any, meta: ModelMetadata) -> None:
                          f"{meta.n_classes} bins in the metadata")
 
 
+def _smoke_windows(meta: ModelMetadata) -> np.ndarray:
+    shape = (meta.window, meta.n_nodes)
+    rng = np.random.default_rng(0)
+    levels = [np.full(shape, level) for level in _SMOKE_RSSI_DBM]
+    return np.stack(levels + [rng.uniform(-90.0, -30.0, shape)]).astype(np.float32)
+
+
 def _smoke_run(path: Path, model: DistanceModel) -> None:
-    """Run the graph once: a model that loads but cannot execute is refused here."""
-    window = np.full((2, model.meta.window, model.meta.n_nodes), _SMOKE_RSSI_DBM, np.float32)
+    """Run the graph on a few synthetic windows: a model that loads but cannot execute,
+    answers no probabilities, or answers distances other than its metadata's bin centres
+    (edges scaled or shifted, a graph that says 0 m) is refused here."""
+    meta = model.meta
+    windows = _smoke_windows(meta)
     try:
-        pred = model.predict(window)
+        pred = model.predict(windows)
     except Exception as exc:
         raise ModelError(f"{path}: model fails to run ({one_line(exc, 160)})") from None
-    total = pred.probabilities.sum(axis=1)
-    if pred.probabilities.shape != (2, model.meta.n_classes) or not np.allclose(total, 1,
-                                                                                 atol=1e-3):
-        raise ModelError(f"{path}: probabilities are not a distribution over "
-                         f"{model.meta.n_classes} bins")
+    p = np.asarray(pred.probabilities, dtype=np.float64)
+    if p.shape != (len(windows), meta.n_classes) or not np.isfinite(p).all() or (
+            (p < -1e-6) | (p > 1 + 1e-6)).any() or not np.allclose(p.sum(axis=1), 1,
+                                                                   atol=1e-3):
+        raise ModelError(f"{path}: probabilities are not finite probabilities over "
+                         f"{meta.n_classes} bins (a NaN normalisation inside the graph?)")
+    if np.ptp(p, axis=0).max() < 1e-6:  # onnxruntime's LSTM turns NaN into numbers
+        raise ModelError(f"{path}: the graph gives the same probabilities for windows "
+                         "from -85 to -35 dBm: its output does not depend on its input (a NaN "
+                         "normalisation inside the graph?)")
+    bins = np.asarray(pred.bin, dtype=np.int64)
+    if bins.shape != (len(windows),) or ((bins < 0) | (bins >= meta.n_classes)).any() or (
+            p[np.arange(len(bins)), bins] < p.max(axis=1) - 1e-6).any():
+        raise ModelError(f"{path}: output bin is not the most probable class")
+    centres = meta.bin_centres_m()[bins]
+    distance = np.asarray(pred.distance_m, dtype=np.float64)
+    if distance.shape != centres.shape or not np.allclose(distance, centres, rtol=1e-4,
+                                                          atol=1e-4):
+        k = int(np.argmax(~np.isclose(distance, centres, rtol=1e-4, atol=1e-4))) if (
+            distance.shape == centres.shape) else 0
+        raise ModelError(f"{path}: model metadata bin_edges_m does not match the graph: it "
+                         f"answers {float(np.ravel(distance)[k]):.4g} m for bin {bins[k]}, "
+                         f"whose centre in the metadata is {centres[k]:.4g} m")
     model.calls = 0
 
 
