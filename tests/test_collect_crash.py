@@ -159,7 +159,7 @@ def test_raw_bin_that_cannot_be_written_stops_the_recording_and_says_so(device, 
     player.stop.set()
     player.join()
     assert proc.returncode == 1, err
-    assert "raw.bin writer stopped: [Errno 27] File too large" in err
+    assert f"{out / 'raw.bin'}: write failed (File too large)" in err
     assert "(raw.bin write failed)" in err and "Traceback" not in err
     assert 15_000 < (out / "raw.bin").stat().st_size <= 20_000
 

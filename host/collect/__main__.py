@@ -15,6 +15,7 @@ from host.link.detect import DEFAULT_BAUD
 
 COMMANDS = ("record", "dump", "rebuild", "calibrate", "import-sankhe2019")
 EXIT_BAD_INPUT = 2
+EXIT_WRITE_FAILED = 1  # docs/recording.md: raw.bin could not be written (a full disk)
 
 
 TOOL = "host.collect"
@@ -93,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _run_record(args: argparse.Namespace) -> int:
     from host.collect.record import RecordOptions, record
+    from host.collect.status import WRITE_FAILED
 
     summary = record(RecordOptions(
         out=args.out, port=args.port, baud=args.baud, layout=args.layout, camera=args.camera,
@@ -100,7 +102,7 @@ def _run_record(args: argparse.Namespace) -> int:
         name=args.name, quiet=args.quiet, status_interval_s=args.status_every))
     for line in summary.lines():
         print(line, file=sys.stderr)
-    return 1 if summary.stopped_by == "raw.bin write failed" else 0
+    return EXIT_WRITE_FAILED if summary.stopped_by == WRITE_FAILED else 0
 
 
 def _run_dump(args: argparse.Namespace) -> int:

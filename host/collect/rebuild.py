@@ -25,6 +25,7 @@ from host.core.session import (
     SessionError,
     SessionMeta,
     TickTable,
+    count_rows,
     read_camera,
     read_meta,
     write_meta,
@@ -165,6 +166,11 @@ def rebuild_session(directory: Path | str) -> RebuildReport:
     camera_path = directory / CAMERA_FILE
     camera = read_camera_track(camera_path) if camera_path.is_file() else []
     table, fit, timed = derive_session_ticks(meta, decoded, camera)
+    had = count_rows(directory / TICKS_FILE)
+    if had and not len(table):
+        raise SessionError(f"{directory / TICKS_FILE}: rebuild derived 0 ticks (tick_s "
+                           f"{meta.tick_s:g} s) and would replace its {had} rows; left as "
+                           "it was")
     write_ticks(directory / TICKS_FILE, table)
     if decoded.hellos and not meta.firmware:
         meta.firmware = hello_fields(decoded.hellos[0][1])

@@ -35,8 +35,15 @@ from host.collect.inputs import Inputs, open_inputs, prepare_out, session_meta
 from host.collect.rebuild import rebuild_session
 from host.collect.serial_pump import PortReader, RawRecorder, StopRecording
 from host.collect.snapshots import CameraSnapshot, LinkSnapshot, Update
-from host.collect.status import Supervisor
-from host.core.session import CAMERA_FILE, RAW_FILE, SessionError, SessionMeta, read_meta
+from host.collect.status import WRITE_FAILED, Supervisor
+from host.core.session import (
+    CAMERA_FILE,
+    RAW_FILE,
+    TICKS_FILE,
+    SessionError,
+    SessionMeta,
+    read_meta,
+)
 from host.link.detect import DEFAULT_BAUD
 from host.link.rawlog import RawLogWriter
 from host.link.replay import ReplaySource
@@ -173,6 +180,8 @@ def _copy_replayed_camera(inputs: Inputs, meta: SessionMeta, out: Path) -> None:
 
 def _finish(supervisor: Supervisor, elapsed_s: float, stopped_by: str) -> RecordSummary:
     supervisor.close_line()
+    if supervisor.finished.get("serial"):  # the writer failed, whatever else ended too
+        stopped_by = WRITE_FAILED
     for who in ("reader", "serial", "camera"):
         if supervisor.finished.get(who):
             supervisor.print(str(supervisor.finished[who]))
@@ -185,6 +194,10 @@ def _finish(supervisor: Supervisor, elapsed_s: float, stopped_by: str) -> Record
         ticks = rebuild_session(out).ticks
     except SessionError as exc:
         supervisor.print(f"ticks.csv not derived: {exc}")
+    except OSError as exc:  # a full disk: raw.bin is whole; rebuild once there is room
+        supervisor.print(f"ticks.csv not derived: {exc.filename or out / TICKS_FILE}: "
+                         f"{exc.strerror or exc}; run `python -m host.collect rebuild {out}` "
+                         "once there is room")
     link: LinkSnapshot = supervisor.link
     cam: CameraSnapshot = supervisor.camera or CameraSnapshot()
     return RecordSummary(

@@ -14,6 +14,7 @@ import queue
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 from host.collect.rebuild import hello_fields
 from host.collect.snapshots import Finished, FirmwareSeen, LinkNotice, LinkSnapshot, Update
@@ -85,14 +86,14 @@ class RawRecorder(threading.Thread):
                     break
                 self._write(item)
         except Exception as exc:  # noqa: BLE001 - a full disk, say: the supervisor stops
-            error = f"raw.bin writer stopped: {exc}"
+            error = _write_failed(self.raw.path, exc)
         finally:
             try:
                 self._t_s = max(self._t_s, self.clock())
                 self.raw.write_event(self._t_s, "recording_stopped", reason=reason)
                 self.raw.close()
             except OSError as exc:
-                error = error or f"raw.bin writer stopped: {exc}"
+                error = error or _write_failed(self.raw.path, exc)
             self.updates.put(self.snapshot())
             self.updates.put(Finished("serial", error))
 
@@ -128,3 +129,8 @@ class RawRecorder(threading.Thread):
                                  if status is not None else None),
             coordinator_overflows=(status.ring_overflows + status.serial_overflows
                                    if status is not None else None))
+
+
+def _write_failed(path: Path, exc: BaseException) -> str:
+    why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+    return f"{path}: write failed ({why}); every record before it is kept"

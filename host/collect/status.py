@@ -24,8 +24,18 @@ from host.collect.snapshots import (
     LinkSnapshot,
     Update,
 )
-from host.core.session import CAMERA_FILE, SessionMeta, write_meta
+from host.core.session import (
+    CAMERA_FILE,
+    META_FILE,
+    SessionError,
+    SessionMeta,
+    rewrite_meta_in_place,
+    write_meta,
+)
 from host.link.source import Clock
+
+META_RESERVE_BYTES = 4096  # room in session.json for the final fields on a full disk
+WRITE_FAILED = "raw.bin write failed"  # stopped_by; `record` then exits 1
 
 STATUS_INTERVAL_S = 1.0
 STATUS_INTERVAL_NOT_TTY_S = 10.0  # a log file does not need a line every second
@@ -87,7 +97,14 @@ class Supervisor:
         print(text, file=self.log, flush=True)
 
     def write_meta(self) -> None:
-        write_meta(self.out, self.meta)
+        """session.json with room to spare; on a full disk, rewritten in that room (the
+        final `stopped_by` must reach it), else SessionError naming the file."""
+        try:
+            write_meta(self.out, self.meta, reserve=META_RESERVE_BYTES)
+        except OSError as exc:
+            if not rewrite_meta_in_place(self.out, self.meta):
+                raise SessionError(f"cannot be written ({exc.strerror or exc})",
+                                   self.out / META_FILE) from None
 
     def handle(self, update: Update) -> None:
         if isinstance(update, LinkSnapshot):
@@ -129,7 +146,7 @@ class Supervisor:
             self.drain(POLL_S)
             now = self.clock()
             if "serial" in self.finished:  # raw.bin cannot be written: nothing to record to
-                return "raw.bin write failed"
+                return WRITE_FAILED
             if "reader" in self.finished:
                 return self.reasons.get("reader") or "source ended"
             if self.duration_s is not None and now >= self.duration_s:

@@ -239,19 +239,38 @@ def _parse(text: str) -> float:
 
 
 def write_ticks(path: Path, table: TickTable) -> None:
+    """ticks.csv written beside (`.ticks.csv.tmp`), synced and renamed over the old one:
+    a full disk or a crash leaves the old file whole, never half of the new one."""
+    path = Path(path)
     header = ["t_s"]
     header += [f"rssi_{i}" for i in table.node_ids]
     header += [f"age_{i}" for i in table.node_ids]
     header += ["distance_m", "x_m", "y_m"]
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f, lineterminator="\n")
-        writer.writerow(header)
-        for k in range(len(table)):
-            row = [_fmt(table.t_s[k])]
-            row += [_fmt(v) for v in table.rssi_dbm[k]]
-            row += [_fmt(v) for v in table.age_s[k]]
-            row += [_fmt(table.distance_m[k]), _fmt(table.x_m[k]), _fmt(table.y_m[k])]
-            writer.writerow(row)
+    temporary = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(temporary, "w", newline="") as f:
+            writer = csv.writer(f, lineterminator="\n")
+            writer.writerow(header)
+            for k in range(len(table)):
+                row = [_fmt(table.t_s[k])]
+                row += [_fmt(v) for v in table.rssi_dbm[k]]
+                row += [_fmt(v) for v in table.age_s[k]]
+                row += [_fmt(table.distance_m[k]), _fmt(table.x_m[k]), _fmt(table.y_m[k])]
+                writer.writerow(row)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)  # only still there if the rename did not happen
+
+
+def count_rows(path: Path) -> int:
+    """Data rows of a CSV file (lines after the header); 0 when there is no file."""
+    try:
+        with open(path, "rb") as f:
+            return max(0, sum(1 for _ in f) - 1)
+    except FileNotFoundError:
+        return 0
 
 
 def _csv_rows(path: Path, torn_tail_ok: bool = False
@@ -442,12 +461,13 @@ class Session:
         return self.meta.name
 
 
-def write_meta(directory: Path, meta: SessionMeta) -> None:
+def write_meta(directory: Path, meta: SessionMeta, reserve: int = 0) -> None:
     """session.json by write-and-rename: a reader (or a crash) sees the old file or the
-    new one, never half of one."""
+    new one, never half of one. `reserve` bytes of trailing spaces (JSON whitespace) keep
+    room for `rewrite_meta_in_place` when the disk is full."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    text = meta.to_json()
+    text = meta.to_json() + " " * reserve
     temporary = directory / f".{META_FILE}.tmp"
     try:
         with open(temporary, "w") as f:
@@ -457,6 +477,24 @@ def write_meta(directory: Path, meta: SessionMeta) -> None:
         os.replace(temporary, directory / META_FILE)
     finally:
         temporary.unlink(missing_ok=True)  # only still there if the rename did not happen
+
+
+def rewrite_meta_in_place(directory: Path, meta: SessionMeta) -> bool:
+    """session.json overwritten in the blocks it already has (a full disk has no room for
+    a new file): True if the new text fit in the old file's size, padded with spaces."""
+    path = Path(directory) / META_FILE
+    text = meta.to_json().encode()
+    try:
+        size = path.stat().st_size
+        if len(text) > size:
+            return False
+        with open(path, "r+b") as f:
+            f.write(text + b" " * (size - len(text)))
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError:
+        return False
+    return True
 
 
 def read_meta(directory: Path) -> SessionMeta:

@@ -36,6 +36,7 @@ before any data is read, or after --node-wait for a port).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import tempfile
@@ -67,6 +68,7 @@ from host.runtime.output import (
     CsvWriter,
     EstimateWriter,
     JsonLinesWriter,
+    OutputError,
     TextWriter,
     TruthColumns,
 )
@@ -274,7 +276,8 @@ def run(args: argparse.Namespace) -> int:
             return _loop(args, model, estimator, plan, truth, csv_file)
         finally:
             if csv_file is not None:
-                csv_file.close()
+                with contextlib.suppress(OSError):  # a failed write was said by its writer
+                    csv_file.close()
             plan.source.close()
 
 
@@ -344,12 +347,17 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         # Ticks are due on the source's clock: a port's own, a replay's recorded time.
         run = run_source(model, plan.source, estimator, truth, on_tick, on_event=on_event,
                          paced=plan.paced, speed=plan.speed)
+    except OutputError as exc:  # --out on a full disk: the rows before it are kept
+        report_error(TOOL, exc)
+        return 2
     except (LinkError, OSError) as exc:
         report_error(TOOL, f"source failed: {exc}")
         return 2
     finally:
-        for w in writers:
-            w.close()
+        unwritten = _close_all(writers)
+    if unwritten is not None:  # the last rows did not reach the disk
+        report_error(TOOL, unwritten)
+        return 2
     out = sys.stderr if args.json else sys.stdout
     tracked = (spread.summary(estimator.tracker is not None)
                if truth is not None and spread.raw.count else None)
@@ -357,6 +365,17 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     for sink in sinks:  # how the live outputs fared: notes, like their connection news
         _note(sink.summary())
     return 0
+
+
+def _close_all(writers: list[EstimateWriter]) -> OutputError | None:
+    """Close every writer; the first new write failure (one already said is not again)."""
+    first = None
+    for w in writers:
+        try:
+            w.close()
+        except OutputError as exc:
+            first = first or exc
+    return first
 
 
 @dataclass

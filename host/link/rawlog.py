@@ -165,7 +165,7 @@ class RawLogWriter:
         self.version = FORMAT_VERSION if fresh else _check_magic(self.path)
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         if fresh:
-            os.write(self._fd, MAGIC)
+            self._os_write(MAGIC)
         self._fsync_interval_s = fsync_interval_s
         self._last_fsync = time.monotonic()
         self._dirty = False  # written since the last fsync
@@ -184,13 +184,20 @@ class RawLogWriter:
         record = (encode_record(t_s, kind, payload) if self.version == FORMAT_VERSION
                   else _HEADER.pack(len(payload), t_s, kind) + payload)
         # os.write on a regular file writes everything or raises; loop anyway for safety.
-        view = memoryview(record)
-        while view:
-            view = view[os.write(self._fd, view):]
+        self._os_write(record)
         self.bytes_written += len(record)
         self.records_written += 1
         self._dirty = True
         self.sync_if_due()
+
+    def _os_write(self, data: bytes) -> None:
+        """All of data, or OSError naming the file (a full disk: ENOSPC)."""
+        view = memoryview(data)
+        try:
+            while view:
+                view = view[os.write(self._fd, view):]
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(self.path)) from None
 
     def sync_if_due(self) -> None:
         """fsync unsynced records once the last fsync is older than the interval. Call it

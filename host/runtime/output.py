@@ -15,10 +15,12 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Callable
 from typing import IO
 
 import numpy as np
 
+from host.core.errors import WifiDistanceError
 from host.runtime.estimator import STATUS_NAMES, STATUS_NONE, STATUS_OK, TickResult
 from host.runtime.truth import RunningComparison
 
@@ -109,23 +111,41 @@ def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+class OutputError(WifiDistanceError, OSError):
+    """An estimates file that cannot be written (one line naming it)."""
+
+
 class EstimateWriter:
     """Base: turns a TickResult into rows; subclasses say how a row is written."""
 
     def __init__(self, stream: IO[str], bin_edges_m: list[float]) -> None:
         self.stream = stream
         self.edges = np.asarray(bin_edges_m, dtype=np.float64)
+        self.failed = False
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
         rows = TickRows(result, self.edges)
-        self.stream.write("".join(self.format_row(rows, row, truth) for row in range(len(rows))))
-        self.stream.flush()
+        text = "".join(self.format_row(rows, row, truth) for row in range(len(rows)))
+        self._io(lambda: (self.stream.write(text), self.stream.flush()))
 
     def format_row(self, rows: TickRows, row: int, truth: TruthColumns) -> str:
         raise NotImplementedError
 
     def close(self) -> None:
-        self.stream.flush()
+        self._io(self.stream.flush)
+
+    def _io(self, action: Callable[[], object]) -> None:
+        """A failed write (a full disk) is an OutputError naming the file; after one, the
+        writer writes nothing more (the rows before it were flushed tick by tick)."""
+        if self.failed:
+            return
+        try:
+            action()
+        except OSError as exc:
+            self.failed = True
+            name = getattr(self.stream, "name", "output")
+            raise OutputError(f"{name}: cannot write the estimates "
+                              f"({exc.strerror or exc})") from None
 
 
 class TextWriter(EstimateWriter):
@@ -264,6 +284,9 @@ class CsvWriter(EstimateWriter):
                             "interval_low_m", "interval_high_m", "raw_distance_m"])
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
+        self._io(lambda: self._write_rows(result, truth))
+
+    def _write_rows(self, result: TickResult, truth: TruthColumns) -> None:
         rows = TickRows(result, self.edges)
         for row in range(len(rows)):
             d = rows.as_dict(row, truth)
