@@ -72,7 +72,7 @@ def test_discovery_state_rate_and_last_will(broker: Broker) -> None:
         assert config["device"]["identifiers"] == ["wifi_distance_lab_0"]
         assert config["default_entity_id"] == "sensor.wifi_distance_lab_0_distance"
         status = json.loads(retained["homeassistant/sensor/wifi_distance_lab_0/status/config"][1])
-        assert status["options"] == ["ok", "degraded", "no-estimate"]
+        assert status["options"] == ["ok", "degraded", "no-estimate", "implausible"]
         # About 4 states a second (the replay's ticks come at 20 Hz).
         times = [t for t, s in _states(sub, state_topic) if s["status"] == "ok"]
         rate = (len(times) - 1) / (times[-1] - times[0])

@@ -35,7 +35,7 @@ from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.link.protocol import FLAG_ASSOCIATED, Reading, encode_frame
 from host.link.serial_port import SerialSource
 from host.link.source import Chunk, monotonic_clock
-from host.runtime.estimator import STATUS_NONE, LiveEstimator
+from host.runtime.estimator import LiveEstimator, has_estimate
 from host.runtime.onnx_model import DistanceModel, default_threads, load_model
 from host.runtime.output import JsonLinesWriter
 from host.runtime.runner import LINK_ID_STRIDE, TickLoop, settle_heap
@@ -160,7 +160,7 @@ def _capacity_point(model: DistanceModel, k: int, ticks: int, rng: np.random.Gen
 
     def on_tick(result) -> None:  # noqa: ANN001 - TickResult
         marks.append(time.perf_counter())  # the estimates are ready; now the output
-        estimated.append(int((result.status != STATUS_NONE).sum()))
+        estimated.append(int(has_estimate(result.status).sum()))
         sink.write(result)
         sink.stream.seek(0)
         sink.stream.truncate()

@@ -125,7 +125,9 @@ def _run_rebuild(args: argparse.Namespace) -> int:
     rep = rebuild_session(args.session)
     delay = f", median USB delay {rep.median_delay_ms} ms" if rep.median_delay_ms else ""
     print(f"{args.session}: {rep.ticks} ticks from {rep.valid_readings} valid readings "
-          f"({rep.readings} total), {rep.camera_samples} camera fixes, "
+          f"({rep.readings} total), {rep.camera_samples} camera fixes"
+          + (f" ({rep.camera_outside_arena} outside the arena, ignored)"
+             if rep.camera_outside_arena else "") + ", "
           f"{rep.clock_segments} clock segment(s){delay}")
     for line in rep.damage:  # damaged records skipped (with offsets), times, torn tail
         print(f"  raw.bin: {line}")

@@ -35,7 +35,7 @@ from host.link.clock import ClockFit, fit_clock
 from host.link.protocol import DecoderStats, Hello, Reading, Status
 from host.link.rawlog import KIND_EVENT, KIND_SERIAL, Skip, read_raw_log
 from host.link.source import Chunk, LinkEvent, StreamDecoder
-from host.link.ticks import TimedReading, derive_ticks
+from host.link.ticks import Arena, TimedReading, derive_ticks
 
 
 @dataclass
@@ -123,6 +123,7 @@ class RebuildReport:
     damaged_records: int = 0  # stretches of raw.bin skipped as damaged
     skipped_bytes: int = 0
     damage: list[str] = field(default_factory=list)  # where, one line per kind of damage
+    camera_outside_arena: int = 0  # trusted fixes outside the arena (+ margin): not truth
 
 
 def _add_unlisted_nodes(meta: SessionMeta, decoded: DecodedRecording) -> bool:
@@ -150,7 +151,8 @@ def derive_session_ticks(meta: SessionMeta, decoded: DecodedRecording,
     # Ticks start at the session's start at the earliest (aligned reading times can
     # sit a millisecond before the first chunk's arrival).
     table = derive_ticks(timed, camera, meta.node_ids, meta.wap, tick_s=meta.tick_s,
-                         start_s=max(0.0, min(times)), end_s=max(times))
+                         start_s=max(0.0, min(times)), end_s=max(times),
+                         arena=Arena.of(meta.wap, meta.nodes))
     return table, fit, timed
 
 
@@ -181,6 +183,7 @@ def rebuild_session(directory: Path | str) -> RebuildReport:
     return RebuildReport(
         ticks=len(table), readings=len(decoded.readings), valid_readings=len(timed),
         camera_samples=sum(1 for s in camera if s.quality > 0),
+        camera_outside_arena=Arena.of(meta.wap, meta.nodes).outside(camera),
         clock_segments=len(fit.segments) if fit else 0,
         median_delay_ms=round(1000 * float(np.median(delays)), 2) if delays else None,
         ignored_trailing_bytes=decoded.ignored_trailing_bytes,

@@ -35,8 +35,11 @@ DISTANCE_MAX_M = 1000.0  # the radio's range with room to spare; bin edges past 
 
 # --- the arena and the camera -----------------------------------------------------------
 ARENA_MARGIN_M = 2.0  # a camera fix this far outside the nodes' bounding box is not the room
-RSSI_MIN_DBM = -120.0  # below the ESP8266's sensitivity
-RSSI_MAX_DBM = 0.0  # above it a receiver is saturated: no reading of a real distance
+# What RSSI the reference nodes cannot show (host.runtime.estimator: `implausible`):
+RSSI_LOUD_DBM = -15.0  # every node at once this loud: each antenna centimetres away
+RSSI_SPREAD_MAX_DB = 12.0  # a fixed reference's readings over a window: a radio's fades
+#   and a walker's shadow move it a few dB; a spread (SD) past this is no radio's
+REFERENCE_SHIFT_MAX_DB = 25.0  # a fixed reference this far from its settled level
 
 # --- files and messages -----------------------------------------------------------------
 RECORD_MAX_BYTES = 4096  # one raw.bin record (the longest frame is a few hundred bytes)

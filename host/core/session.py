@@ -382,6 +382,12 @@ def read_ticks(path: Path) -> TickTable:
     if neg_age.any():
         k, j = np.argwhere(neg_age)[0]
         raise SessionError(f"age_{node_ids_t[j]} is negative", path, lines[k])
+    with np.errstate(invalid="ignore"):
+        not_distance = np.flatnonzero(data[:, 1 + 2 * n] <= 0)  # NaN (no truth) passes
+    if len(not_distance):
+        k = not_distance[0]
+        raise SessionError(f"distance_m {data[k, 1 + 2 * n]:g} is not a distance (a target "
+                           "is more than 0 m from the WAP)", path, lines[k])
     return TickTable(
         t_s=data[:, 0].copy(),
         node_ids=node_ids_t,

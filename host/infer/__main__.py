@@ -49,7 +49,7 @@ import numpy as np
 from host.core.cli import make_parser, parse_speed, positive_float, positive_int, report_error
 from host.core.defaults import HEADING_MAX_AGE_S, MAX_AGE_S, NODE_WAIT_S, STALE_AFTER_S
 from host.core.errors import InputError
-from host.core.limits import SESSION_MAX_S, bounded_float
+from host.core.limits import ARENA_MARGIN_M, SESSION_MAX_S, bounded_float
 from host.core.session import META_FILE, SessionError, SessionMeta
 from host.link.detect import DEFAULT_BAUD
 from host.link.merge import MergedSource
@@ -286,7 +286,9 @@ def run(args: argparse.Namespace) -> int:
             _note(f"warning: {line}")
         _note(f"model {args.onnx} ({model.meta.model_name}; {_honest_metrics(model)}); "
               f"source {plan.source.description}"
-              + ("; ground truth: camera.csv" if truth else ""))
+              + ("; ground truth: camera.csv" if truth else "")
+              + (f" ({truth.outside_arena} fixes outside the arena, +{ARENA_MARGIN_M:g} m, "
+                 "ignored)" if truth and truth.outside_arena else ""))
         _note(f"estimates: {estimator.describe_tracking()}")
         _note(f"heading: the boards' gyros{' and ' + heading.description if heading else ''}"
               f", used up to {args.heading_max_age:g} s old")
@@ -449,7 +451,7 @@ def _summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str],
     s = run.stats
     ending = "interrupted" if run.interrupted else "end of source"
     _note(f"{ending}: {s.ticks} ticks, {s.estimates} estimates ({s.degraded} degraded), "
-          f"{s.no_estimate} without estimate; {s.readings} readings "
+          f"{s.no_estimate} without estimate, {s.implausible} implausible; {s.readings} readings "
           f"({s.invalid_readings} invalid: flagged or outside the chip's range, "
           f"{s.implausible_readings} of them flagged valid; "
           f"{ignored} from nodes not in the layout, ignored), {run.frames} frames, "

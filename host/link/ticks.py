@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.core.defaults import TICK_S
-from host.core.limits import GAP_S, SESSION_MAX_ROWS, LimitError, check_tick
-from host.core.session import CameraSample, Point, TickTable
+from host.core.limits import ARENA_MARGIN_M, GAP_S, SESSION_MAX_ROWS, LimitError, check_tick
+from host.core.session import CameraSample, NodeInfo, Point, TickTable
 
 # Camera samples further apart than this are not bridged by interpolation:
 # the tick between them is a ground-truth gap, never a guess.
@@ -71,11 +71,41 @@ def latest_before(times: np.ndarray, values: np.ndarray, ticks: np.ndarray
     return rssi, age
 
 
+@dataclass(frozen=True)
+class Arena:
+    """Where a camera fix can be: the WAP's and the placed nodes' bounding box, widened
+    by ARENA_MARGIN_M. A fix outside it (a reflection, a calibration gone wrong, 1 km
+    away) is no truth: it is dropped like an untrusted one, and counted."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+
+    @classmethod
+    def of(cls, wap: Point, nodes: Sequence[NodeInfo], margin_m: float = ARENA_MARGIN_M
+           ) -> Arena:
+        xs = [wap.x_m] + [n.x_m for n in nodes if n.x_m is not None and n.y_m is not None]
+        ys = [wap.y_m] + [n.y_m for n in nodes if n.x_m is not None and n.y_m is not None]
+        return cls(min(xs) - margin_m, max(xs) + margin_m, min(ys) - margin_m,
+                   max(ys) + margin_m)
+
+    def holds(self, x_m: float, y_m: float) -> bool:
+        return self.x_min <= x_m <= self.x_max and self.y_min <= y_m <= self.y_max
+
+    def outside(self, camera: Sequence[CameraSample]) -> int:
+        """Trusted fixes (quality > 0) outside the arena."""
+        return sum(1 for s in camera if s.quality > 0 and np.isfinite(s.x_m)
+                   and np.isfinite(s.y_m) and not self.holds(s.x_m, s.y_m))
+
+
 def interpolate_camera(camera: Sequence[CameraSample], ticks: np.ndarray,
-                       max_gap_s: float = DEFAULT_CAMERA_MAX_GAP_S
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """Target x, y at each tick from trusted camera samples; NaN across gaps."""
-    good = [s for s in camera if s.quality > 0 and np.isfinite(s.x_m) and np.isfinite(s.y_m)]
+                       max_gap_s: float = DEFAULT_CAMERA_MAX_GAP_S,
+                       arena: Arena | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Target x, y at each tick from trusted camera samples (inside `arena`, when
+    given); NaN across gaps."""
+    good = [s for s in camera if s.quality > 0 and np.isfinite(s.x_m) and np.isfinite(s.y_m)
+            and (arena is None or arena.holds(s.x_m, s.y_m))]
     x = np.full(len(ticks), np.nan)
     y = np.full(len(ticks), np.nan)
     if len(good) < 2:
@@ -119,7 +149,8 @@ def tick_grid(times: np.ndarray, tick_s: float, gap_s: float = GAP_S) -> np.ndar
 
 def derive_ticks(readings: Sequence[TimedReading], camera: Sequence[CameraSample],
                  node_ids: Sequence[int], wap: Point, tick_s: float = TICK_S,
-                 start_s: float | None = None, end_s: float | None = None) -> TickTable:
+                 start_s: float | None = None, end_s: float | None = None,
+                 arena: Arena | None = None) -> TickTable:
     """The tick table of a whole session (readings need not be sorted)."""
     node_ids = tuple(node_ids)
     times = np.array([r.t_s for r in readings] + [s.t_s for s in camera], dtype=np.float64)
@@ -140,7 +171,7 @@ def derive_ticks(readings: Sequence[TimedReading], camera: Sequence[CameraSample
             continue
         arr = np.array(sorted(by_node[node_id]), dtype=np.float64)
         rssi[:, j], age[:, j] = latest_before(arr[:, 0], arr[:, 1], ticks)
-    x, y = interpolate_camera(camera, ticks)
+    x, y = interpolate_camera(camera, ticks, arena=arena)
     distance = np.hypot(x - wap.x_m, y - wap.y_m)
     return TickTable(t_s=ticks, node_ids=node_ids, rssi_dbm=rssi, age_s=age,
                      distance_m=distance, x_m=x, y_m=y)

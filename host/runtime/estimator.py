@@ -11,7 +11,12 @@ Trust rules, checked per target and tick:
 - a window that is not full yet, or that holds a node never heard, gets no estimate;
 - a window holding any value older than `max_age_s` gets no estimate (not a guess);
 - an estimate while some node has been silent longer than `stale_after_s` is
-  marked degraded, naming the node.
+  marked degraded, naming the node;
+- a window whose raw RSSI the references cannot show gets no estimate and the status
+  `implausible` with its reason: every node at once louder than RSSI_LOUD_DBM, a
+  reference's readings spread more than RSSI_SPREAD_MAX_DB (SD) over the window, or a
+  reference more than REFERENCE_SHIFT_MAX_DB from the level it settled at over its first
+  REFERENCE_SETTLE_S of readings (host.core.limits).
 
 Garbage never enters a window: a reading outside the chip's range
 (RSSI_MIN_DBM..RSSI_MAX_DBM, so never 0 or the failure value +31) is rejected
@@ -45,7 +50,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from host.core.defaults import HEADING_MAX_AGE_S, INTERVAL, MAX_AGE_S, STALE_AFTER_S
+from host.core.defaults import (
+    HEADING_MAX_AGE_S,
+    INTERVAL,
+    MAX_AGE_S,
+    REFERENCE_SETTLE_S,
+    STALE_AFTER_S,
+)
+from host.core.limits import REFERENCE_SHIFT_MAX_DB, RSSI_LOUD_DBM, RSSI_SPREAD_MAX_DB
 from host.core.roles import ROLE_TARGET
 from host.estimation.model_input import zero_columns
 from host.estimation.tracker import BinTracker, TrackEstimate, TrackSettings
@@ -64,7 +76,13 @@ from host.runtime.onnx_model import DistanceModel, ModelMetadata
 STATUS_OK = 0
 STATUS_DEGRADED = 1
 STATUS_NONE = 2
-STATUS_NAMES = ("ok", "degraded", "none")
+STATUS_IMPLAUSIBLE = 3  # RSSI the references cannot show: no estimate, and a reason
+STATUS_NAMES = ("ok", "degraded", "none", "implausible")
+
+
+def has_estimate(status: np.ndarray | int) -> np.ndarray | bool:
+    """Rows that carry an estimate: ok or degraded (not none, not implausible)."""
+    return np.asarray(status) <= STATUS_DEGRADED
 
 
 
@@ -120,7 +138,10 @@ class LiveEstimator:
         self.node_ids: tuple[int, ...] = self.reference_ids
         self.assembler = TickAssembler(self.node_ids)
         self._rssi_hist = np.full((self.window, len(self.node_ids)), np.nan, np.float32)
+        self._raw_hist = np.full_like(self._rssi_hist, np.nan)  # dBm as read (the gates)
         self._age_hist = np.full_like(self._rssi_hist, np.nan)
+        self._settled = PlausibleLevels(len(self.reference_ids))
+        self.implausible_ticks = 0  # target rows flagged implausible
         self._pos = 0  # next history row to write
         self._filled = 0  # ticks recorded so far (saturates at W)
         self._columns = np.zeros((0, model.meta.n_nodes), dtype=np.int64)
@@ -213,6 +234,7 @@ class LiveEstimator:
         pad = np.full((self.window, len(new)), np.nan, np.float32)
         self._rssi_hist = np.concatenate([self._rssi_hist, pad], axis=1)
         self._age_hist = np.concatenate([self._age_hist, pad.copy()], axis=1)
+        self._raw_hist = np.concatenate([self._raw_hist, pad.copy()], axis=1)
         self._sum = np.concatenate([self._sum, np.zeros(len(new))])
         self._count = np.concatenate([self._count, np.zeros(len(new))])
         self._heard_at = np.concatenate([self._heard_at, np.full(len(new), np.nan)])
@@ -262,7 +284,9 @@ class LiveEstimator:
         if self.model.meta.zero_references:  # node_ids start with the references
             model_rssi = zero_columns(model_rssi, range(len(self.reference_ids)))
         self._rssi_hist[self._pos] = model_rssi
+        self._raw_hist[self._pos] = rssi
         self._age_hist[self._pos] = age
+        self._settled.update(t_s, rssi[:len(self.reference_ids)])
         self._pos = (self._pos + 1) % self.window
         self._filled = min(self._filled + 1, self.window)
 
@@ -283,6 +307,7 @@ class LiveEstimator:
         for row in np.flatnonzero(status != STATUS_OK):
             reasons[int(row)] = self._reason(row, x[row], ages[row], now_age[row],
                                              bool(unheard[row]), bool(too_old[row]))
+        self._gate_implausible(order, status, reasons)
 
         heading, heading_age, heading_source = self._headings_at(t_s)
         distance = np.full(k, np.nan, dtype=np.float32)
@@ -291,7 +316,7 @@ class LiveEstimator:
         raw = np.full(k, np.nan, dtype=np.float32)
         lo, hi = raw.copy(), raw.copy()
         probabilities = np.full((k, self.model.meta.n_classes), np.nan, dtype=np.float32)
-        usable = np.flatnonzero(status != STATUS_NONE)
+        usable = np.flatnonzero(has_estimate(status))
         if len(usable):
             # the tick's one onnxruntime call
             pred = self.model.predict(x[usable] - np.float32(level) if level else x[usable])
@@ -383,6 +408,19 @@ class LiveEstimator:
         names.insert(self._target_col, f"node {self.target_ids[row]}")
         return names
 
+    def _gate_implausible(self, order: np.ndarray, status: np.ndarray,
+                          reasons: dict[int, str]) -> None:
+        """Flag windows whose raw RSSI no radio in this room could give (module doc)."""
+        raw = self._raw_hist[order][:, self._columns].transpose(1, 0, 2)  # (K, W, N)
+        refs = [j for j in range(raw.shape[2]) if j != self._target_col]
+        names = [str(r) for r in self.reference_ids]
+        for row in np.flatnonzero(has_estimate(status)):
+            why = self._settled.implausible(raw[row][:, refs], raw[row][-1], names)
+            if why is not None:
+                status[row] = STATUS_IMPLAUSIBLE
+                reasons[int(row)] = "implausible: " + why
+                self.implausible_ticks += 1
+
     def _reason(self, row: int, x: np.ndarray, ages: np.ndarray, now_age: np.ndarray,
                 unheard: bool, too_old: bool) -> str:
         names = self._column_names(row)
@@ -399,6 +437,50 @@ class LiveEstimator:
         silent = [f"{names[j]} silent {now_age[j]:.2f} s"
                   for j in np.flatnonzero(now_age > self.stale_after_s)]
         return "degraded: " + ", ".join(silent)
+
+
+class PlausibleLevels:
+    """The reference nodes' settled levels (their mean over the first REFERENCE_SETTLE_S
+    of readings) and the rules a window's raw RSSI must pass."""
+
+    def __init__(self, n_refs: int, settle_s: float = REFERENCE_SETTLE_S) -> None:
+        self.settle_s = settle_s
+        self._sum = np.zeros(n_refs)
+        self._n = np.zeros(n_refs)
+        self._first_t = np.full(n_refs, np.nan)
+
+    def update(self, t_s: float, refs_dbm: np.ndarray) -> None:
+        heard = np.isfinite(refs_dbm)
+        self._first_t[heard & np.isnan(self._first_t)] = t_s
+        settling = heard & (t_s - self._first_t <= self.settle_s)
+        self._sum[settling] += refs_dbm[settling]
+        self._n[settling] += 1
+
+    def implausible(self, refs: np.ndarray, latest: np.ndarray, names: list[str]
+                    ) -> str | None:
+        """Why a window (refs: (W, R) raw dBm; latest: every column's last) cannot be,
+        or None."""
+        if len(latest) and np.all(latest >= RSSI_LOUD_DBM):
+            return (f"every node at once at {np.min(latest):.0f} dBm or louder (no room has "
+                    "each antenna centimetres away)")
+        if not refs.shape[1]:
+            return None
+        spread = np.std(refs, axis=0)
+        worst = int(np.argmax(spread))
+        if spread[worst] > RSSI_SPREAD_MAX_DB:
+            return (f"reference node {names[worst]}'s readings spread {spread[worst]:.0f} dB "
+                    f"over the window (no radio at a fixed place varies past "
+                    f"{RSSI_SPREAD_MAX_DB:g})")
+        settled = self._n >= 20  # a level needs a second of readings at least
+        if settled.any():
+            level = self._sum[settled] / self._n[settled]
+            shift = np.abs(refs[-1][settled] - level)
+            k = int(np.argmax(shift))
+            if shift[k] > REFERENCE_SHIFT_MAX_DB:
+                name = np.asarray(names)[settled][k]
+                return (f"reference node {name} at {refs[-1][settled][k]:.0f} dBm, "
+                        f"{shift[k]:.0f} dB from its settled {level[k]:.0f} dBm")
+        return None
 
 
 def track_settings(meta: ModelMetadata,

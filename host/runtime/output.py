@@ -21,7 +21,7 @@ from typing import IO
 import numpy as np
 
 from host.core.errors import WifiDistanceError
-from host.runtime.estimator import STATUS_NAMES, STATUS_NONE, STATUS_OK, TickResult
+from host.runtime.estimator import STATUS_NAMES, STATUS_OK, TickResult, has_estimate
 from host.runtime.truth import RunningComparison
 
 
@@ -56,7 +56,7 @@ class TickRows:
     targets a tick that adds up to tens of milliseconds, so writers read these."""
 
     def __init__(self, result: TickResult, edges: np.ndarray) -> None:
-        has = result.status != STATUS_NONE
+        has = has_estimate(result.status)
         chosen = np.where(has, result.bin, 0)
         self.t_s = round(result.t_s, 3)
         self.target = result.target_ids.tolist()
@@ -84,7 +84,7 @@ class TickRows:
 
     def as_dict(self, row: int, truth: TruthColumns) -> dict[str, object]:
         target = self.target[row]
-        has = self.status[row] != STATUS_NONE
+        has = bool(has_estimate(self.status[row]))
         mine = truth.applies(target)
         return {
             "t_s": self.t_s,
@@ -157,7 +157,7 @@ class TextWriter(EstimateWriter):
             f"{label if label != 'target' else target}:{_age_text(a)}"
             for label, a in zip(rows.labels, rows.ages[row], strict=True))
         head = f"{rows.t_s:8.2f} s  target {target}"
-        if rows.status[row] == STATUS_NONE:
+        if not has_estimate(rows.status[row]):
             return f"{head}  no estimate: {rows.reasons.get(row, '')}  | age {ages} s\n"
         text = f"{head}  {rows.distance[row]:5.2f} m  "
         if math.isfinite(rows.interval_low[row]):
@@ -244,7 +244,7 @@ class JsonLinesWriter(EstimateWriter):
                          for label, a in zip(rows.labels, rows.ages[row], strict=True))
         status = rows.status[row]
         reason = rows.reasons.get(row)
-        if status == STATUS_NONE:
+        if not has_estimate(status):
             estimate = ('"distance_m": null, "confidence": null, "bin": null, '
                         '"bin_low_m": null, "bin_high_m": null, "interval_low_m": null, '
                         '"interval_high_m": null, "raw_distance_m": null')

@@ -30,7 +30,14 @@ from host.core.limits import GAP_S
 from host.core.roles import ROLE_TARGET
 from host.link.protocol import Heading, Hello, Reading
 from host.link.source import Item, LinkEvent, StreamDecoder
-from host.runtime.estimator import STATUS_DEGRADED, STATUS_NONE, LiveEstimator, TickResult
+from host.runtime.estimator import (
+    STATUS_DEGRADED,
+    STATUS_IMPLAUSIBLE,
+    STATUS_NONE,
+    LiveEstimator,
+    TickResult,
+    has_estimate,
+)
 
 _END = object()  # the reader thread's "source exhausted" marker
 LINK_ID_STRIDE = 256  # target id on link k: k * 256 + its one-byte id on that link
@@ -67,6 +74,7 @@ class RunStats:
     last_t_s: float = math.nan
     tick_ms: list[float] = field(default_factory=list)  # each tick's work: model + outputs
     late_ticks: int = 0  # paced: finished more than one tick period after it was due
+    implausible: int = 0  # target rows whose RSSI the references cannot show: no estimate
     gaps_skipped: int = 0  # jumps of more than GAP_S between items: no ticks through them
     gap_s_skipped: float = 0.0
     headings: int = 0  # HEADING frames of the target boards' gyros
@@ -134,7 +142,8 @@ class TickLoop:
         s.ticks += 1
         s.no_estimate += int((result.status == STATUS_NONE).sum())
         s.degraded += int((result.status == STATUS_DEGRADED).sum())
-        s.estimates += int((result.status != STATUS_NONE).sum())
+        s.implausible += int((result.status == STATUS_IMPLAUSIBLE).sum())
+        s.estimates += int(has_estimate(result.status).sum())
         self.on_tick(result)
         s.tick_ms.append((time.perf_counter() - started) * 1e3)
         if self._pace is not None:

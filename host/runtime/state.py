@@ -28,10 +28,11 @@ import numpy as np
 
 from host.core.defaults import INTERVAL
 from host.core.session import SessionMeta
-from host.runtime.estimator import STATUS_NONE, TickResult
+from host.runtime.estimator import TickResult, has_estimate
 from host.runtime.output import TruthColumns
 
-STATE_STATUS = ("ok", "degraded", "no-estimate")  # indexed by STATUS_OK/DEGRADED/NONE
+# indexed by STATUS_OK / _DEGRADED / _NONE / _IMPLAUSIBLE
+STATE_STATUS = ("ok", "degraded", "no-estimate", "implausible")
 
 
 @dataclass(frozen=True)
@@ -129,7 +130,7 @@ def target_states(result: TickResult, edges: np.ndarray, site: str,
     states = []
     for row, target in enumerate(result.target_ids.tolist()):
         status = int(result.status[row])
-        has = status != STATUS_NONE
+        has = bool(has_estimate(status))
         keys = [str(target) if label == "target" else label for label in labels]
         rssi = (result.rssi_dbm[row].tolist() if result.rssi_dbm is not None
                 else [math.nan] * len(keys))

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from host.core.session import CAMERA_FILE, SessionMeta, read_camera
-from host.link.ticks import interpolate_camera, tick_grid
+from host.link.ticks import Arena, interpolate_camera, tick_grid
 
 
 class CameraTruth:
@@ -29,6 +29,7 @@ class CameraTruth:
         self._y = y_m
         self.tick_s = tick_s
         self.target_id = target_id
+        self.outside_arena = 0  # camera fixes dropped: outside the arena (+ margin)
 
     @classmethod
     def from_session(cls, directory: Path, meta: SessionMeta, tick_s: float
@@ -40,10 +41,13 @@ class CameraTruth:
         if not camera:
             return None
         grid = tick_grid(np.array([c.t_s for c in camera]), tick_s)  # no ticks across gaps
-        x, y = interpolate_camera(camera, grid)
+        arena = Arena.of(meta.wap, meta.nodes)
+        x, y = interpolate_camera(camera, grid, arena=arena)
         distance = np.hypot(x - meta.wap.x_m, y - meta.wap.y_m)
         target = int(meta.extra.get("truth_target", meta.target_ids[0]))
-        return cls(grid, distance, tick_s, target, x, y)
+        truth = cls(grid, distance, tick_s, target, x, y)
+        truth.outside_arena = arena.outside(camera)
+        return truth
 
     def _index(self, t_s: float) -> int | None:
         """The grid tick nearest t_s, if one is within half a tick."""
