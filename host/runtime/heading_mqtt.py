@@ -28,6 +28,7 @@ from host.link.heading_input import (
     live_summary,
     parse_heading_object,
 )
+from host.runtime.inbound import InboundJson
 from host.runtime.mqtt import BASE_TOPIC, BrokerSettings, MqttError, make_client
 
 SOURCE_MQTT = "mqtt"
@@ -56,6 +57,7 @@ class MqttHeadings:
         self.client = make_client(settings, f"wifi-distance-heading-{site}-{os.getpid()}")
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
+        self._json = InboundJson()
 
     def start(self) -> None:
         try:
@@ -86,7 +88,7 @@ class MqttHeadings:
             count_rejected(self.counters, f"{where}: the target must be a node id")
             return
         try:
-            obj = json.loads(message.payload.decode("utf-8"))
+            obj = self._json.parse(message.payload)  # bounded: size, depth, NaN (inbound)
             if isinstance(obj, (int, float)) and not isinstance(obj, bool):
                 obj = {"heading_deg": obj}
             parsed = parse_heading_object(obj, target=int(parts[2]))
