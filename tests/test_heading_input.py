@@ -89,15 +89,20 @@ def test_a_heading_older_than_its_limit_is_not_used() -> None:
     assert watch.changes(0, fix).endswith("not used")
 
 
-def test_the_freshest_usable_source_wins() -> None:
-    gyro, mqtt = HeadingStore("gyro", 1.0), HeadingStore("mqtt", 5.0)
-    both = HeadingSources([gyro, mqtt])
-    gyro.put(HeadingRecord(0.0, 0, 10.0))
-    mqtt.put(HeadingRecord(1.0, 0, 20.0))
-    assert both.latest(0, 1.2) == mqtt.latest(0, 1.2)  # the newer one
-    assert both.latest(0, 3.0).source == "mqtt"  # gyro too old for its limit, mqtt not
+def test_the_first_usable_source_wins() -> None:
+    mqtt, gyro = HeadingStore("mqtt", 1.0), HeadingStore("gyro", 5.0)
+    both = HeadingSources([mqtt, gyro])  # the outside source first, as the estimator has it
+    mqtt.put(HeadingRecord(0.0, 0, 10.0))
+    gyro.put(HeadingRecord(0.5, 0, 200.0))  # fresher, but in its own frame: not mixed in
+    assert both.latest(0, 0.8) == mqtt.latest(0, 0.8)
+    assert both.latest(0, 3.0) == gyro.latest(0, 3.0)  # mqtt too old for its limit
+    assert both.latest(0, 9.0).stale and both.latest(0, 9.0).source == "mqtt"
+    watch = HeadingWatch()
+    assert "from mqtt" in watch.changes(0, both.latest(0, 0.8))
+    assert watch.changes(0, both.latest(0, 3.0)).startswith("target 0: heading 200.0 deg "
+                                                            "from gyro")  # took over: said
     gyro_only = HeadingSources([gyro])
-    assert gyro_only.latest(0, 3.0).stale  # none usable: the too-old one, marked so
+    assert gyro_only.latest(0, 9.0).stale  # none usable: the too-old one, marked so
     timeline = HeadingTimeline("file", [HeadingRecord(t, 0, t * 10) for t in (1.0, 2.0)], 0.5)
     assert timeline.latest(0, 0.5).heading_deg is None  # nothing taken yet at 0.5 s
     assert timeline.latest(0, 1.4).heading_deg == 10.0
@@ -143,6 +148,11 @@ def test_infer_with_a_bad_heading_file_is_one_line_and_exit_2(tmp_path, capsys) 
     rc = infer_main(["--replay", str(DEMO_RECORDING), "--speed", "max", "--quiet",
                      "--heading-from", "mqtt"])
     assert rc == 2 and "--heading-from mqtt needs --mqtt URL" in capsys.readouterr().err
+    rc = infer_main(["--port", "loop://", "--quiet", "--heading-from", str(bad)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and err == [f"host.infer: error: --heading-from {bad}: a file's t_s is on a "
+                               "recording's clock; with --port give '-' (a live stream on "
+                               "stdin) or 'mqtt'"]
 
 
 def test_infer_takes_a_heading_file_and_says_when_it_is_too_old(tmp_path, capsys) -> None:
@@ -226,3 +236,39 @@ def test_a_gyro_recording_replays_with_the_boards_heading(tmp_path) -> None:
     err = np.radians(est - truth)
     offset = math.atan2(np.sin(err).mean(), np.cos(err).mean())
     assert np.abs(np.degrees(np.angle(np.exp(1j * (err - offset))))).max() < 5.0
+
+
+def test_infer_reads_headings_from_stdin_and_skips_a_bad_line() -> None:
+    lines = "\n".join(['{"target": 0, "heading_deg": 10}', "not json",
+                       '{"target": 0, "heading_deg": 11}', '{"target": 0, "heading_deg": 12}'])
+    proc = subprocess.run([sys.executable, "-m", "host.infer", "--replay", str(DEMO_RECORDING),
+                           "--speed", "20", "--quiet", "--heading-from", "-"], cwd=ROOT,
+                          input=lines + "\n", capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    notes = [line for line in proc.stderr.splitlines() if line.startswith("# heading: target 0")]
+    assert "from stdin" in notes[0] and notes[0].startswith("# heading: target 0: heading 1")
+    assert notes[-1].endswith("> limit 1 s: not used")  # nothing more came: too old
+    assert "heading input stdin: 3 headings accepted, 1 rejected (first: stdin:2: not JSON " \
+           "(Expecting value))" in proc.stderr
+
+
+def test_infer_takes_the_cameras_heading_before_the_gyros(tmp_path, capsys) -> None:
+    """--heading-from camera on a simulated session whose target also has a gyro: the
+    camera's heading (the marker's, an absolute one) is used; the gyro stands by."""
+    from host.sim.sil_recording import simulate_recording
+
+    session = simulate_recording(tmp_path / "s", day=0, minutes=0.5, seed=5, gyro=True)
+    rc = infer_main(["--replay", str(session), "--speed", "max", "--quiet",
+                     "--heading-from", "camera"])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert f"{session / 'camera.csv'} (the camera's headings of target 0)" in err
+    notes = [line for line in err.splitlines() if line.startswith("# heading: target 0")]
+    assert len(notes) == 1 and "from camera" in notes[0]
+    assert "# heading: 599 gyro HEADING frames (0 not used" in err
+    rc = infer_main(["--speed", "max", "--quiet", "--heading-from", "camera"])  # the demo
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and err == [f"host.infer: error: {DEMO_RECORDING / 'camera.csv'}: no "
+                               "trusted frame with a heading (an older camera.csv, or no "
+                               "marker and no motion)"]

@@ -30,6 +30,8 @@ def cmd_session(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if (out / META_FILE).exists() and not args.force:
         raise SessionError(f"{out} already holds a session (use --force to overwrite it)")
+    if args.gyro and not args.sil:
+        raise SessionError("--gyro needs --sil (the gyro is simulated in the firmware's SIL)")
     if args.sil:
         return _session_through_sil(args, out)
     scenario = _scenario(args)
@@ -49,7 +51,7 @@ def _session_through_sil(args: argparse.Namespace, out: Path) -> int:
         raise SessionError("--sil runs the default scenario only (drop --scenario, or run "
                            "firmware/build/sil/rssi_sil on the session's traces.csv)")
     simulate_recording(out, day=args.day, minutes=args.minutes, seed=args.seed,
-                       targets=args.targets + 1)
+                       targets=args.targets + 1, gyro=args.gyro)
     meta = load_session(out).meta
     print(f"wrote {out}: a simulated session with raw.bin from the firmware SIL "
           f"(day {args.day}, seed {args.seed}, {args.minutes:g} min, "
@@ -62,7 +64,8 @@ def cmd_frames(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     csv_path = render_sequence(scenario, Path(args.out), args.count, args.seed,
                                speed_mps=args.speed, distractors=not args.no_distractors,
-                               lighting_change=not args.no_lighting_change)
+                               lighting_change=not args.no_lighting_change,
+                               marker_id=args.marker)
     print(f"wrote {args.count} frames to {args.out}; truth in {csv_path}")
     return 0
 
@@ -146,12 +149,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write raw.bin: the coordinator's serial stream from the "
                         "firmware's SIL build (`make sil`) run on the traces, so the "
                         "session replays like a recording (host.infer --replay)")
+    s.add_argument("--gyro", action="store_true",
+                   help="with --sil: the targets carry a simulated MPU-6050 (the WITH_GYRO "
+                        "firmware), so raw.bin holds their heading; gyro_truth.csv its truth")
     s.add_argument("--force", action="store_true", help="overwrite an existing session")
     s.set_defaults(func=cmd_session)
 
     f = sub.add_parser("frames", help="render ceiling-camera frames with true positions",
-                       description="Render 1280x720 frames of the robot's red patch (perspective, "
-                                   "blur, noise, lighting change, red distractors).")
+                       description="Render 1280x720 frames of the robot's red patch or ArUco "
+                                   "marker (perspective, blur, noise, lighting change, red "
+                                   "distractors).")
     f.add_argument("--out", required=True, help="a directory (PNGs) or a .mp4/.avi file")
     f.add_argument("--count", type=int, default=100, help="number of frames")
     f.add_argument("--seed", type=int, default=0)
@@ -160,6 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--no-distractors", action="store_true", help="no red distractor objects")
     f.add_argument("--no-lighting-change", action="store_true",
                    help="keep the lighting constant")
+    f.add_argument("--marker", type=int, choices=range(50), metavar="ID",
+                   help="the robot carries ArUco marker ID (DICT_4X4_50, 0..49) instead of "
+                        "the red patch")
     f.set_defaults(func=cmd_frames)
 
     st = sub.add_parser("stats", help="calibration statistics of sessions",
