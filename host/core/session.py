@@ -15,12 +15,20 @@ import math
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
-from host.core.errors import InputError, read_json_file
-from host.core.limits import SESSION_MAX_S, TICK_MAX_S, TICK_MIN_S, TIME_MIN_S
+from host.core.csv_rows import (
+    camera_heading,
+    check_steps,
+    check_times,
+    csv_rows,
+    format_float,
+    parse_row,
+)
+from host.core.errors import SessionError, read_json_file
+from host.core.limits import TICK_MAX_S, TICK_MIN_S
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 
 SCHEMA_VERSION = 1
@@ -29,6 +37,7 @@ META_FILE = "session.json"
 TICKS_FILE = "ticks.csv"
 CAMERA_FILE = "camera.csv"
 RAW_FILE = "raw.bin"
+APPROXIMATE_TIMES = "approximate_times"  # SessionMeta.extra key, see approximate_times
 
 # ROLE_TARGET / ROLE_REFERENCE (imported above) live in host.core.roles; importing them
 # from here keeps working.
@@ -39,16 +48,6 @@ ROLES = (ROLE_TARGET, ROLE_REFERENCE)
 # ESP8266's failure value) and anything not finite are not readings.
 FILE_RSSI_MIN_DBM = -128.0
 FILE_RSSI_MAX_DBM = -1.0
-
-# Fixed formatting keeps CSV output byte-identical for identical data (the
-# simulator's same-seed guarantee depends on it).
-_FLOAT_FORMAT = "{:.4f}"
-
-
-class SessionError(InputError):
-    """A session directory that is missing files or holds malformed data
-    (`SessionError(message, path, line)` renders `FILE:LINE: message`)."""
-
 
 @dataclass(frozen=True)
 class Point:
@@ -86,6 +85,12 @@ class SessionMeta:
     @property
     def node_ids(self) -> tuple[int, ...]:
         return tuple(n.node_id for n in self.nodes)
+
+    @property
+    def approximate_times(self) -> bool:
+        """Row times not measured but assigned (extra[APPROXIMATE_TIMES]): anything in
+        seconds computed on the session is approximate."""
+        return bool(self.extra.get(APPROXIMATE_TIMES, False))
 
     @property
     def target_ids(self) -> tuple[int, ...]:
@@ -132,7 +137,7 @@ class SessionMeta:
             extra=dict(raw.get("extra", {})), schema_version=version)
 
 
-def _is_int(value: Any) -> bool:
+def _is_int(value: Any) -> TypeGuard[int]:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
@@ -222,7 +227,7 @@ class TickTable:
                                f"(nodes {list(self.node_ids)})") from None
 
 
-HEADING_SOURCES = ("marker", "motion", "none")
+HEADING_SOURCES = ("marker", "motion", "imported", "none")
 
 
 @dataclass(frozen=True)
@@ -234,7 +239,8 @@ class CameraSample:
     the arena frame, not in pixels). `heading_source` says where it came from:
     "marker" (the ArUco marker's orientation), "motion" (the direction the red
     patch moved in: the robot's travel, which is its front only when it drives
-    forwards) or "none" (NaN heading)."""
+    forwards), "imported" (another system's logged heading, such as the `angle` of the
+    authors' raw logs, in that system's convention) or "none" (NaN heading)."""
 
     t_s: float
     x_m: float
@@ -243,14 +249,6 @@ class CameraSample:
     heading_deg: float = math.nan
     marker_id: int | None = None  # the ArUco marker seen, if the position came from one
     heading_source: str = "none"
-
-
-def _fmt(value: float) -> str:
-    return "" if math.isnan(value) else _FLOAT_FORMAT.format(value)
-
-
-def _parse(text: str) -> float:
-    return float(text) if text != "" else math.nan
 
 
 def write_ticks(path: Path, table: TickTable) -> None:
@@ -267,10 +265,11 @@ def write_ticks(path: Path, table: TickTable) -> None:
             writer = csv.writer(f, lineterminator="\n")
             writer.writerow(header)
             for k in range(len(table)):
-                row = [_fmt(table.t_s[k])]
-                row += [_fmt(v) for v in table.rssi_dbm[k]]
-                row += [_fmt(v) for v in table.age_s[k]]
-                row += [_fmt(table.distance_m[k]), _fmt(table.x_m[k]), _fmt(table.y_m[k])]
+                row = [format_float(table.t_s[k])]
+                row += [format_float(v) for v in table.rssi_dbm[k]]
+                row += [format_float(v) for v in table.age_s[k]]
+                row += [format_float(v) for v in (table.distance_m[k], table.x_m[k],
+                                                  table.y_m[k])]
                 writer.writerow(row)
             f.flush()
             os.fsync(f.fileno())
@@ -288,83 +287,11 @@ def count_rows(path: Path) -> int:
         return 0
 
 
-def _csv_rows(path: Path, torn_tail_ok: bool = False
-              ) -> tuple[list[str], list[tuple[int, list[str]]]]:
-    """(header, [(line number, row)]) of a CSV file; SessionError naming the line for
-    text that is not UTF-8 or a field over the csv module's limit (128 KiB). With
-    `torn_tail_ok`, a last line without its newline (a writer killed mid-row) is dropped."""
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            lines: Any = f
-            if torn_tail_ok:
-                lines = f.read().splitlines(keepends=True)
-                if lines and not lines[-1].endswith("\n"):
-                    lines = lines[:-1]
-            reader = csv.reader(lines)
-            header = next(reader, None)
-            if header is None:
-                raise SessionError("empty file (no header)", path)
-            rows = [(reader.line_num, row) for row in reader if row]
-    except UnicodeDecodeError as exc:
-        raise SessionError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", path) from None
-    except csv.Error as exc:
-        raise SessionError(f"unreadable CSV ({exc})", path, reader.line_num) from None
-    return header, rows
-
-
-def _parse_row(path: Path, line: int, row: list[str], width: int) -> list[float]:
-    if len(row) != width:
-        raise SessionError(f"{len(row)} fields, expected {width}", path, line)
-    try:
-        values = [_parse(v) for v in row]
-    except ValueError:
-        bad = next(v for v in row if not _is_float(v))
-        raise SessionError(f"{bad[:40]!r} is not a number", path, line) from None
-    if any(math.isinf(v) for v in values):
-        raise SessionError("an infinite value", path, line)
-    return values
-
-
-def _is_float(text: str) -> bool:
-    try:
-        _parse(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _check_times(path: Path, t_s: np.ndarray, lines: list[int]) -> None:
-    """Row times finite and never decreasing (the authors' data repeats a time once)."""
-    bad = np.flatnonzero(~np.isfinite(t_s))
-    if len(bad):
-        raise SessionError("t_s is empty or not finite", path, lines[bad[0]])
-    out = np.flatnonzero((t_s < TIME_MIN_S) | (t_s > SESSION_MAX_S))
-    if len(out):  # a time like this would size a tick grid of billions of rows
-        raise SessionError(f"t_s {t_s[out[0]]:g} is outside a session's span "
-                           f"({TIME_MIN_S:g} to {SESSION_MAX_S:g} s)", path, lines[out[0]])
-    back = np.flatnonzero(np.diff(t_s) < 0)
-    if len(back):
-        k = back[0] + 1
-        raise SessionError(f"t_s {t_s[k]:g} is before the previous row's "
-                           f"{t_s[k - 1]:g}", path, lines[k])
-
-
-def _check_steps(path: Path, t_s: np.ndarray) -> None:
-    """A tick table's rows advance: the median step is a tick (TICK_MIN_S-TICK_MAX_S), so
-    no rate or block size derived from it is zero or a division by zero."""
-    if len(t_s) < 2:
-        return
-    step = float(np.median(np.diff(t_s)))
-    if not TICK_MIN_S <= step <= TICK_MAX_S:
-        raise SessionError(f"t_s: the median step between rows is {step:g} s, not a tick "
-                           f"({TICK_MIN_S:g}-{TICK_MAX_S:g} s)", path, 2)
-
-
 def read_ticks(path: Path) -> TickTable:
     """ticks.csv, checked: the documented columns, numbers, finite ordered t_s, RSSI
     (dBm) empty or within FILE_RSSI_MIN_DBM..FILE_RSSI_MAX_DBM, ages not negative."""
     path = Path(path)
-    header, rows = _csv_rows(path)
+    header, rows = csv_rows(path)
     node_ids = []
     for h in header:
         if h.startswith("rssi_"):
@@ -379,11 +306,11 @@ def read_ticks(path: Path) -> TickTable:
     if header != expected or len(set(node_ids_t)) != len(node_ids_t):
         raise SessionError(f"unexpected columns {header[:12]}", path, 1)
     lines = [line for line, _ in rows]
-    data = np.array([_parse_row(path, line, row, len(header)) for line, row in rows],
+    data = np.array([parse_row(path, line, row, len(header)) for line, row in rows],
                     dtype=np.float64).reshape(len(rows), len(header))
     n = len(node_ids_t)
-    _check_times(path, data[:, 0], lines)
-    _check_steps(path, data[:, 0])
+    check_times(path, data[:, 0], lines)
+    check_steps(path, data[:, 0])
     rssi = data[:, 1 : 1 + n]
     with np.errstate(invalid="ignore"):
         out = ~np.isnan(rssi) & ((rssi < FILE_RSSI_MIN_DBM) | (rssi > FILE_RSSI_MAX_DBM))
@@ -429,7 +356,7 @@ def wrap_heading(deg: float) -> float:
 
 def _camera_row(s: CameraSample) -> list[str]:
     heading = wrap_heading(s.heading_deg)
-    return [_fmt(s.t_s), _fmt(s.x_m), _fmt(s.y_m), _fmt(s.quality),
+    return [format_float(s.t_s), format_float(s.x_m), format_float(s.y_m), format_float(s.quality),
             "" if math.isnan(heading) else f"{heading:.2f}",
             "" if s.marker_id is None else str(s.marker_id), s.heading_source]
 
@@ -466,42 +393,13 @@ class CameraAppender:
         self.close()
 
 
-def _camera_heading(path: Path, line: int, fields: list[str]
-                    ) -> tuple[float, int | None, str]:
-    """(heading_deg, marker_id, heading_source) of one row's last three fields, checked:
-    heading empty or in [0, 360), marker id empty or a non-negative integer, the source
-    one of HEADING_SOURCES and consistent (a heading has a source; a marker heading, a
-    marker id)."""
-    text, marker_text, source = fields
-    try:
-        heading = _parse(text)
-    except ValueError:
-        raise SessionError(f"heading_deg {text[:40]!r} is not a number", path, line) from None
-    if not math.isnan(heading) and not 0.0 <= heading < 360.0:
-        raise SessionError(f"heading_deg {heading:g} is not within [0, 360)", path, line)
-    marker_id = None
-    if marker_text != "":
-        if not (marker_text.isascii() and marker_text.isdigit() and len(marker_text) <= 9):
-            raise SessionError(f"marker_id {marker_text[:40]!r} is not a non-negative "
-                               "integer", path, line)
-        marker_id = int(marker_text)
-    if source not in HEADING_SOURCES:
-        raise SessionError(f"heading_source {source[:40]!r} is not one of "
-                           f"{', '.join(HEADING_SOURCES)}", path, line)
-    if (source == "none") != math.isnan(heading):
-        raise SessionError(f"heading_source {source} with heading_deg {text!r}", path, line)
-    if source == "marker" and marker_id is None:
-        raise SessionError("heading_source marker without a marker_id", path, line)
-    return heading, marker_id, source
-
-
 def read_camera(path: Path, torn_tail_ok: bool = False) -> list[CameraSample]:
     """camera.csv, checked: the columns (CAMERA_COLUMNS, or the four of CAMERA_COLUMNS_V1
     that files from before the heading have), numbers, finite ordered t_s, quality in
-    0..1, the heading as `_camera_heading` checks it (`torn_tail_ok`: a last row without
+    0..1, the heading as `csv_rows.camera_heading` checks it (`torn_tail_ok`: a last row without
     its newline is dropped, not refused)."""
     path = Path(path)
-    header, rows = _csv_rows(path, torn_tail_ok)
+    header, rows = csv_rows(path, torn_tail_ok)
     if header not in (list(CAMERA_COLUMNS), list(CAMERA_COLUMNS_V1)):
         raise SessionError(f"unexpected camera columns {header[:8]}", path, 1)
     with_heading = len(header) == len(CAMERA_COLUMNS)
@@ -509,14 +407,14 @@ def read_camera(path: Path, torn_tail_ok: bool = False) -> list[CameraSample]:
     for line, row in rows:
         if len(row) != len(header):
             raise SessionError(f"{len(row)} fields, expected {len(header)}", path, line)
-        t_s, x_m, y_m, quality = _parse_row(path, line, row[:4], 4)
+        t_s, x_m, y_m, quality = parse_row(path, line, row[:4], 4)
         if not (0.0 <= quality <= 1.0):
             raise SessionError(f"quality {quality:g} is not within 0..1", path, line)
-        heading = _camera_heading(path, line, row[4:]) if with_heading else (
+        heading = camera_heading(path, line, HEADING_SOURCES, row[4:]) if with_heading else (
             math.nan, None, "none")
         samples.append(CameraSample(t_s, x_m, y_m, quality, *heading))
     lines = [line for line, _ in rows]
-    _check_times(path, np.array([s.t_s for s in samples], dtype=np.float64), lines)
+    check_times(path, np.array([s.t_s for s in samples], dtype=np.float64), lines)
     return samples
 
 

@@ -88,7 +88,7 @@ STATUS_IMPLAUSIBLE = 3  # RSSI the references cannot show: no estimate, and a re
 STATUS_NAMES = ("ok", "degraded", "none", "implausible")
 
 
-def has_estimate(status: np.ndarray | int) -> np.ndarray | bool:
+def has_estimate(status: np.ndarray | int) -> np.ndarray:
     """Rows that carry an estimate: ok or degraded (not none, not implausible)."""
     return np.asarray(status) <= STATUS_DEGRADED
 
@@ -293,9 +293,9 @@ class LiveEstimator:
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
         heading, heading_age, heading_source = self._headings_at(t_s)
-        row, level = self.model_input.step(t_s, self._heading_corrected(rssi, age, t_s,
+        sample, level = self.model_input.step(t_s, self._heading_corrected(rssi, age, t_s,
                                                                         heading))
-        self._rssi_hist[self._pos] = row
+        self._rssi_hist[self._pos] = sample
         self._raw_hist[self._pos] = rssi
         self._age_hist[self._pos] = age
         self._settled.update(t_s, rssi[:len(self.reference_ids)])
@@ -310,15 +310,16 @@ class LiveEstimator:
         k = len(self.target_ids)
         status = np.full(k, STATUS_OK, dtype=np.int8)
         reasons: dict[int, str] = {}
-        unheard = np.isnan(x).any(axis=(1, 2))
+        unheard = np.asarray(np.isnan(x).any(axis=(1, 2)))  # (K,) a window with a gap
         with np.errstate(invalid="ignore"):
-            too_old = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0) > self.max_age_s)
+            too_old: np.ndarray = ~unheard & (np.nanmax(ages, axis=(1, 2), initial=0.0)
+                                              > self.max_age_s)
             stale = now_age > self.stale_after_s
         status[stale.any(axis=1)] = STATUS_DEGRADED
         status[unheard | too_old] = STATUS_NONE
-        for row in np.flatnonzero(status != STATUS_OK):
-            reasons[int(row)] = self._reason(row, x[row], ages[row], now_age[row],
-                                             bool(unheard[row]), bool(too_old[row]))
+        for row in np.flatnonzero(status != STATUS_OK).tolist():
+            reasons[row] = self._reason(row, x[row], ages[row], now_age[row],
+                                        bool(unheard[row]), bool(too_old[row]))
         self._gate_implausible(order, status, reasons)
 
         distance = np.full(k, np.nan, dtype=np.float32)

@@ -88,7 +88,7 @@ class MqttHeadings:
             count_rejected(self.counters, f"{where}: the target must be a node id")
             return
         try:
-            obj = self._json.parse(message.payload)  # bounded: size, depth, NaN (inbound)
+            obj = self._json.parse(bytes(message.payload))  # bounded: size, depth, NaN
             if isinstance(obj, (int, float)) and not isinstance(obj, bool):
                 obj = {"heading_deg": obj}
             parsed = parse_heading_object(obj, target=int(parts[2]))

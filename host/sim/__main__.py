@@ -7,6 +7,7 @@ import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from host.core.cli import add_commands, make_parser, run_tool
 from host.core.session import META_FILE, SessionError, find_sessions, load_session
@@ -84,7 +85,7 @@ def cmd_stats(args: argparse.Namespace) -> int:
             if args.against else [])
     checks = {s.name: check_against(s, real) for s in sessions} if real else {}
     if args.json:
-        doc = {"sessions": [s.to_dict() for s in stats]}
+        doc: dict[str, Any] = {"sessions": [s.to_dict() for s in stats]}
         if checks:
             doc["checks"] = {name: [{**asdict(c), "ok": c.ok} for c in cs]
                              for name, cs in checks.items()}
@@ -178,7 +179,14 @@ def build_parser() -> argparse.ArgumentParser:
                                     "autocorrelation; for the target link: correlation of "
                                     "distance with -dBm, the path-loss exponent fitted against "
                                     "10 log10 d, the distance half-life and range. At each "
-                                    "session's own row interval unless --interval.")
+                                    "session's own row interval unless --interval. Where "
+                                    "camera.csv has the robot's heading: R² of distance alone, "
+                                    "with 3 heading harmonics, with a smooth x,y field, with "
+                                    "both, the heading term's std and the RSSI's lag before and "
+                                    "after removing it, on a 0.12 s grid (docs/simulator.md, "
+                                    "Heading). Figures in seconds of a session with "
+                                    "approximate times (the authors' sorted files) are "
+                                    "labelled so.")
     st.add_argument("sessions", nargs="+", help="session directories (or folders of them)")
     st.add_argument("--interval", type=float,
                     help="resample to this row interval first (s), e.g. 0.12 or 1.0")
