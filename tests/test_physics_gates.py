@@ -60,6 +60,7 @@ CASES: dict[str, tuple[Feed, int, str | None]] = {
 }
 
 
+@pytest.mark.slow  # up to 1400 ticks through onnxruntime each
 @pytest.mark.parametrize("case", list(CASES))
 def test_implausible_rssi_is_flagged_live(model, case: str) -> None:  # noqa: ANN001
     feed, ticks, reason = CASES[case]

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from live_helpers import Tool, wait_for
+from support.live import Tool, wait_for
 
 from host.collect.__main__ import main as collect_main
 from host.infer.__main__ import main as infer_main
@@ -99,6 +99,7 @@ def test_web_urls_put_ipv6_in_brackets(listen: str, url_host: str) -> None:
         view.close()
 
 
+@pytest.mark.slow  # a host.infer process
 def test_infer_prints_an_ipv6_web_url_that_works() -> None:
     if not _ipv6():
         pytest.skip("no IPv6 loopback here")
@@ -133,6 +134,7 @@ LAYOUTS = {
 }
 
 
+@pytest.mark.slow  # a host.collect process each
 @pytest.mark.parametrize("case", list(LAYOUTS))
 def test_collect_layout_is_checked_before_anything_is_written(tmp_path: Path,
                                                               case: str) -> None:

@@ -91,6 +91,7 @@ def test_write_ticks_on_a_full_disk_leaves_the_old_file(small_disk: Path) -> Non
     assert not list(small_disk.glob(".*.tmp"))
 
 
+@pytest.mark.slow  # a recorder process
 def test_the_recorder_on_a_full_disk(small_disk: Path) -> None:
     out = small_disk / "s"
     proc = subprocess.run([sys.executable, "-m", "host.collect", "record", "--port",
@@ -108,6 +109,7 @@ def test_the_recorder_on_a_full_disk(small_disk: Path) -> None:
     assert [r.payload for r in kept.records[1:50]] == [r.payload for r in original[:49]]
 
 
+@pytest.mark.slow  # a host.infer process
 def test_infer_out_on_a_full_disk_is_one_line(small_disk: Path) -> None:
     _fill(small_disk)
     out = small_disk / "estimates.csv"
