@@ -48,10 +48,11 @@ from host.runtime.onnx_model import DistanceModel
 from host.sim.generate import (
     MAIN_TARGET_ID,
     SimResult,
+    _arrival_direction,
     _motion_for,
-    heading_term_db,
     rng_for,
     simulate,
+    target_antenna_db,
 )
 from host.sim.motion import make_trajectory
 from host.sim.radio import draw_antenna
@@ -91,7 +92,7 @@ def simulated_heading(scenario: Scenario, sim: SimResult, seed: int,
     t = sim.truth_t
     heading = traj.heading_deg(t)
     xy = traj.position(t)
-    return heading, heading_term_db(scenario, seed, node.node_id, xy, heading)
+    return heading, target_antenna_db(scenario, node.node_id, seed, heading, xy)
 
 
 def make_session(scenario: Scenario, day: int, seed: int, minutes: float) -> HeadingSession:
@@ -405,7 +406,7 @@ def boards_study(scenario: Scenario, sessions: Sequence[HeadingSession],
     angles = []
     for s in sessions:
         xy = s.sim.truth_xy[s.sim.meta.extra["truth_target"]]
-        bearing = np.arctan2(scenario.wap[1] - xy[:, 1], scenario.wap[0] - xy[:, 0])
+        bearing = _arrival_direction(scenario, xy, r.target_antenna_bearing_weight)
         angles.append((np.radians(s.heading_deg) - bearing)[::20])  # 1 s apart
     out = []
     one = None

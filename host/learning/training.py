@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import signal
 import threading
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,12 @@ from host.learning.adaptation import (
 )
 from host.learning.config import TrainConfig
 from host.learning.dataset import DistanceBins, Normaliser, WindowSet
+from host.learning.early_stopping import (
+    BestCheckpoint,
+    check_sample,
+    held_out_loss,
+    held_out_part,
+)
 from host.learning.model_kind import DistanceNet
 from host.learning.models import build_model
 from host.learning.prediction import eval_point, predict_distance, predict_probabilities
@@ -52,7 +59,9 @@ class TrainingInterrupted(Exception):  # noqa: N818 - it is how Ctrl-C arrives h
     def resume_state(self) -> dict[str, Any]:
         """Plain tensors and values only (torch.load(weights_only=True) reads it back)."""
         return {"finished": [{"fold": f.split.fold, "model": f.model.state_dict(),
-                              "curve": f.curve} for f in self.folds],
+                              "curve": f.curve, "best_iteration": f.best_iteration,
+                              "stopped_iteration": f.stopped_iteration}
+                             for f in self.folds],
                 "current": self.state}
 
 
@@ -79,14 +88,29 @@ class DeferredInterrupt:
             signal.signal(signal.SIGINT, self._previous)
 
 
+@dataclass
+class GradientFit:
+    """What a gradient fit ran: the test curve, the last iteration, and with early
+    stopping the best checkpoint (its weights are already back in the model)."""
+
+    curve: list[dict[str, float]]
+    last_iteration: int
+    best: BestCheckpoint | None = None
+
+
 def _fit_gradient(model: DistanceNet, x_train: np.ndarray, labels: np.ndarray,
                   x_test: np.ndarray, y_test: np.ndarray, bins: DistanceBins,
                   cfg: TrainConfig, bar: tqdm | None,
                   resume: dict[str, Any] | None = None,
-                  interrupt: DeferredInterrupt | None = None) -> list[dict[str, float]]:
-    """Adam on cross-entropy with global-norm clipping; shuffled epochs of batches.
-    On Ctrl-C (through `interrupt`), raises TrainingInterrupted with the state after
-    the last whole iteration; `resume` continues from such a state, bit for bit."""
+                  interrupt: DeferredInterrupt | None = None,
+                  fit_rows: np.ndarray | None = None,
+                  check_rows: np.ndarray | None = None) -> GradientFit:
+    """Adam on cross-entropy with global-norm clipping; shuffled epochs of batches of
+    the rows `fit_rows` of x_train (all of them when None). With `check_rows` (rows held
+    out of the fit) and cfg.patience, stops early and keeps the best weights
+    (host.learning.early_stopping). On Ctrl-C (through `interrupt`), raises
+    TrainingInterrupted with the state after the last whole iteration; `resume`
+    continues from such a state, bit for bit."""
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     # Cosine decay: the last iterations take small steps, so the weights kept do not
     # depend on where the last few noisy mini-batches happened to throw them.
@@ -95,8 +119,15 @@ def _fit_gradient(model: DistanceNet, x_train: np.ndarray, labels: np.ndarray,
     loss_fn = torch.nn.CrossEntropyLoss()
     gen = torch.Generator().manual_seed(cfg.seed)
     xt, yt = torch.from_numpy(x_train), torch.from_numpy(labels)
-    batch = min(cfg.batch_size, len(xt))
-    order, pos = torch.randperm(len(xt), generator=gen), 0
+    rows = None if fit_rows is None else torch.from_numpy(fit_rows)
+    n_fit = len(xt) if rows is None else len(rows)
+    rule = cfg.stop_rule
+    stopping = rule.active and check_rows is not None and len(check_rows) > 0
+    if stopping:
+        x_check, y_check = xt[torch.from_numpy(check_rows)], yt[torch.from_numpy(check_rows)]
+    best = BestCheckpoint(rule.patience) if stopping else None
+    batch = min(cfg.batch_size, n_fit)
+    order, pos = torch.randperm(n_fit, generator=gen), 0
     curve: list[dict[str, float]] = []
     first = 1
     if resume is not None:
@@ -109,12 +140,17 @@ def _fit_gradient(model: DistanceNet, x_train: np.ndarray, labels: np.ndarray,
         order, pos = resume["order"], int(resume["pos"])
         curve = list(resume["curve"])
         first = int(resume["iteration"]) + 1
+        if best is not None and resume.get("best"):
+            best = BestCheckpoint.from_state(rule.patience, resume["best"])
         if bar is not None:
             bar.update(first - 1)
+    it = first - 1
     for it in range(first, cfg.iterations + 1):
         if pos + batch > len(order):
-            order, pos = torch.randperm(len(xt), generator=gen), 0
+            order, pos = torch.randperm(n_fit, generator=gen), 0
         idx = order[pos:pos + batch]
+        if rows is not None:
+            idx = rows[idx]
         pos += batch
         model.train()
         opt.zero_grad()
@@ -130,13 +166,22 @@ def _fit_gradient(model: DistanceNet, x_train: np.ndarray, labels: np.ndarray,
                 bar.set_postfix(loss=f"{loss.item():.3f}")
         if len(x_test) and (it % cfg.eval_every == 0 or it == cfg.iterations):
             curve.append(eval_point(model, x_test, y_test, bins, it))
+        if best is not None and (it % rule.every == 0 or it == cfg.iterations):
+            if best.update(model, it, held_out_loss(model, x_check, y_check,
+                                                    metric=rule.metric)):
+                if bar is not None:
+                    bar.update(cfg.iterations - it)  # the ceiling's rest is not run
+                break
         if interrupt is not None and interrupt.requested and it < cfg.iterations:
             raise TrainingInterrupted([], {
                 "iteration": it, "model": model.state_dict(), "optimizer": opt.state_dict(),
                 "schedule": schedule.state_dict() if schedule is not None else {},
                 "generator": gen.get_state(), "torch_rng": torch.get_rng_state(),
-                "order": order, "pos": pos, "curve": curve})
-    return curve
+                "order": order, "pos": pos, "curve": curve,
+                "best": best.state() if best is not None else {}})
+    if best is not None:
+        best.restore(model)
+    return GradientFit(curve, it, best)
 
 
 def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
@@ -159,9 +204,13 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
     torch.manual_seed(cfg.seed + split.fold)
     model = build_model(cfg.model, window=windows.window, n_nodes=windows.x_dbm.shape[2],
                         n_bins=cfg.n_bins, **cfg.model_kwargs)
+    best_it: int | None = None
+    stopped: int | None = None
+    checks: list[tuple[int, float]] = []
     if trained is not None:
         model.load_state_dict(trained["model"])
         curve = list(trained["curve"])
+        best_it, stopped = trained.get("best_iteration"), trained.get("stopped_iteration")
         if bar is not None:
             bar.update(cfg.iterations)
     elif model.capabilities.closed_form:
@@ -172,8 +221,12 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
         if bar is not None:
             bar.update(cfg.iterations)
     else:
-        curve = _fit_gradient(model, x_train, bins.label(train.y_m), x_test, test.y_m, bins,
-                              cfg, bar, resume, interrupt)
+        fit_rows, check_rows = _check_rows(windows, train_idx, cfg)
+        fit = _fit_gradient(model, x_train, bins.label(train.y_m), x_test, test.y_m, bins,
+                            cfg, bar, resume, interrupt, fit_rows, check_rows)
+        curve, stopped = fit.curve, fit.last_iteration
+        if fit.best is not None:
+            best_it, checks = fit.best.iteration, fit.best.losses
     model.eval()
     offset = 0.0
     adapt_check: dict[str, Any] = {}
@@ -201,4 +254,17 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
             parts = [shift_bins(p, offset / bins.width_m) for p in parts]
     return FoldResult(split, model, normaliser, bins, pred, curve, probabilities=probs,
                       raw_pred_m=pred, offset_m=offset, components=parts,
-                      adapt_check=adapt_check)
+                      adapt_check=adapt_check, best_iteration=best_it,
+                      stopped_iteration=stopped, held_out_curve=checks)
+
+
+def _check_rows(windows: WindowSet, train_idx: np.ndarray,
+                cfg: TrainConfig) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Rows of the fold's training windows (positions in train_idx) to fit on and to
+    check early stopping on; (None, None): no early stopping, fit on every row."""
+    if not cfg.stop_rule.active:
+        return None, None
+    fit, held = held_out_part(windows, train_idx, cfg.protocol, cfg.held_out_share, cfg.seed)
+    if not len(held) or not len(fit):
+        return None, None
+    return np.searchsorted(train_idx, fit), np.searchsorted(train_idx, check_sample(held))

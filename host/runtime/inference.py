@@ -58,7 +58,10 @@ from host.runtime.truth import CameraTruth
 
 def note(text: str) -> None:
     """A comment line on stderr (`# ...`): what the run is doing, never an estimate."""
-    print(f"# {text}", file=sys.stderr, flush=True)
+    # one write, newline included: MQTT's thread notes too, and print's separate write of
+    # the newline let two notes run into one line
+    sys.stderr.write(f"# {text}\n")
+    sys.stderr.flush()
 
 
 def run_inference(args: argparse.Namespace,
@@ -204,6 +207,7 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     except OutputError:
         raise  # --out on a full disk: one line naming the file, the rows before it kept
     except (LinkError, OSError) as exc:
+        live.linger(sinks, 0, False, note)  # the web server stops with us
         raise LinkError(f"source failed: {exc}") from None
     finally:
         unwritten = _close_all(writers)
@@ -219,6 +223,7 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     note(f"heading: {s.headings} gyro HEADING frames ({s.unusable_headings} not used: "
          "uncalibrated or faulty)" + (f"; {heading.summary()}" if heading and
                                      heading.summary() else ""))
+    live.linger(sinks, args.web_linger, not run.interrupted, note)  # the page: "ended"
     return 0
 
 

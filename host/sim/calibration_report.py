@@ -103,10 +103,10 @@ def training_sessions(recipe: Path = SHIPPED_RECIPE) -> list[tuple[int, int, flo
     """(day, seed, minutes) of the recipe's training sessions, by host.release.recipe's
     rule (session k of day D: seed seed_base + seed_per_day * D + k), read here because
     host.release sits beside host.sim and imports it."""
-    recipe_json = read_json_file(recipe)
-    if not isinstance(recipe_json, dict):
-        raise InputError(f"{recipe}: not a JSON object")
-    spec = recipe_json["train_sessions"]
+    raw = read_json_file(recipe)
+    spec = raw.get("train_sessions") if isinstance(raw, dict) else None
+    if not isinstance(spec, dict):
+        raise InputError("no train_sessions object", recipe)
     minutes = spec["minutes_per_day"] / spec["sessions_per_day"]
     return [(day, spec["seed_base"] + spec["seed_per_day"] * day + k, minutes)
             for day in spec["days"] for k in range(spec["sessions_per_day"])]
