@@ -18,6 +18,7 @@ from host.link.detect import DEFAULT_BAUD
 COMMANDS = ("record", "spin", "fit-antenna", "dump", "rebuild", "calibrate", "marker",
             "import-sankhe2019")
 EXIT_BAD_INPUT = 2
+EXIT_WRITE_FAILED = 1  # docs/recording.md: raw.bin could not be written (a full disk)
 
 
 TOOL = "host.collect"
@@ -193,6 +194,7 @@ def _run_fit_antenna(args: argparse.Namespace) -> int:
 
 def _run_record(args: argparse.Namespace) -> int:
     from host.collect.record import RecordOptions, record
+    from host.collect.status import WRITE_FAILED
 
     summary = record(RecordOptions(
         out=args.out, port=args.port, baud=args.baud, layout=args.layout, camera=args.camera,
@@ -200,7 +202,7 @@ def _run_record(args: argparse.Namespace) -> int:
         name=args.name, quiet=args.quiet, status_interval_s=args.status_every))
     for line in summary.lines():
         print(line, file=sys.stderr)
-    return 1 if summary.stopped_by == "raw.bin write failed" else 0
+    return EXIT_WRITE_FAILED if summary.stopped_by == WRITE_FAILED else 0
 
 
 def _run_dump(args: argparse.Namespace) -> int:
@@ -224,7 +226,9 @@ def _run_rebuild(args: argparse.Namespace) -> int:
     delay = f", median USB delay {rep.median_delay_ms} ms" if rep.median_delay_ms else ""
     print(f"{args.session}: {rep.ticks} ticks from {rep.valid_readings} valid readings "
           f"({rep.readings} total), {rep.camera_samples} camera fixes "
-          f"({rep.camera_headings} with a heading), "
+          f"({rep.camera_headings} with a heading"
+          + (f", {rep.camera_outside_arena} outside the arena, ignored"
+             if rep.camera_outside_arena else "") + "), "
           f"{rep.clock_segments} clock segment(s){delay}")
     for line in rep.damage:  # damaged records skipped (with offsets), times, torn tail
         print(f"  raw.bin: {line}")

@@ -25,6 +25,7 @@ from host.core.session import (
     SessionError,
     SessionMeta,
     TickTable,
+    count_rows,
     read_camera,
     read_meta,
     write_meta,
@@ -34,7 +35,7 @@ from host.link.clock import ClockFit, fit_clock
 from host.link.protocol import DecoderStats, Hello, Reading, Status
 from host.link.rawlog import KIND_EVENT, KIND_SERIAL, Skip, read_raw_log
 from host.link.source import Chunk, LinkEvent, StreamDecoder
-from host.link.ticks import TimedReading, derive_ticks
+from host.link.ticks import Arena, TimedReading, derive_ticks
 
 
 @dataclass
@@ -123,6 +124,7 @@ class RebuildReport:
     damaged_records: int = 0  # stretches of raw.bin skipped as damaged
     skipped_bytes: int = 0
     damage: list[str] = field(default_factory=list)  # where, one line per kind of damage
+    camera_outside_arena: int = 0  # trusted fixes outside the arena (+ margin): not truth
 
 
 def _add_unlisted_nodes(meta: SessionMeta, decoded: DecodedRecording) -> bool:
@@ -150,7 +152,8 @@ def derive_session_ticks(meta: SessionMeta, decoded: DecodedRecording,
     # Ticks start at the session's start at the earliest (aligned reading times can
     # sit a millisecond before the first chunk's arrival).
     table = derive_ticks(timed, camera, meta.node_ids, meta.wap, tick_s=meta.tick_s,
-                         start_s=max(0.0, min(times)), end_s=max(times))
+                         start_s=max(0.0, min(times)), end_s=max(times),
+                         arena=Arena.of(meta.wap, meta.nodes))
     return table, fit, timed
 
 
@@ -166,6 +169,11 @@ def rebuild_session(directory: Path | str) -> RebuildReport:
     camera_path = directory / CAMERA_FILE
     camera = read_camera_track(camera_path) if camera_path.is_file() else []
     table, fit, timed = derive_session_ticks(meta, decoded, camera)
+    had = count_rows(directory / TICKS_FILE)
+    if had and not len(table):
+        raise SessionError(f"{directory / TICKS_FILE}: rebuild derived 0 ticks (tick_s "
+                           f"{meta.tick_s:g} s) and would replace its {had} rows; left as "
+                           "it was")
     write_ticks(directory / TICKS_FILE, table)
     if decoded.hellos and not meta.firmware:
         meta.firmware = hello_fields(decoded.hellos[0][1])
@@ -176,6 +184,7 @@ def rebuild_session(directory: Path | str) -> RebuildReport:
     return RebuildReport(
         ticks=len(table), readings=len(decoded.readings), valid_readings=len(timed),
         camera_samples=sum(1 for s in camera if s.quality > 0),
+        camera_outside_arena=Arena.of(meta.wap, meta.nodes).outside(camera),
         camera_headings=sum(1 for s in camera if s.quality > 0 and s.heading_source != "none"),
         clock_segments=len(fit.segments) if fit else 0,
         median_delay_ms=round(1000 * float(np.median(delays)), 2) if delays else None,

@@ -252,19 +252,39 @@ class CameraSample:
 
 
 def write_ticks(path: Path, table: TickTable) -> None:
+    """ticks.csv written beside (`.ticks.csv.tmp`), synced and renamed over the old one:
+    a full disk or a crash leaves the old file whole, never half of the new one."""
+    path = Path(path)
     header = ["t_s"]
     header += [f"rssi_{i}" for i in table.node_ids]
     header += [f"age_{i}" for i in table.node_ids]
     header += ["distance_m", "x_m", "y_m"]
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f, lineterminator="\n")
-        writer.writerow(header)
-        for k in range(len(table)):
-            row = [format_float(table.t_s[k])]
-            row += [format_float(v) for v in table.rssi_dbm[k]]
-            row += [format_float(v) for v in table.age_s[k]]
-            row += [format_float(v) for v in (table.distance_m[k], table.x_m[k], table.y_m[k])]
-            writer.writerow(row)
+    temporary = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(temporary, "w", newline="") as f:
+            writer = csv.writer(f, lineterminator="\n")
+            writer.writerow(header)
+            for k in range(len(table)):
+                row = [format_float(table.t_s[k])]
+                row += [format_float(v) for v in table.rssi_dbm[k]]
+                row += [format_float(v) for v in table.age_s[k]]
+                row += [format_float(v) for v in (table.distance_m[k], table.x_m[k],
+                                                  table.y_m[k])]
+                writer.writerow(row)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)  # only still there if the rename did not happen
+
+
+def count_rows(path: Path) -> int:
+    """Data rows of a CSV file (lines after the header); 0 when there is no file."""
+    try:
+        with open(path, "rb") as f:
+            return max(0, sum(1 for _ in f) - 1)
+    except FileNotFoundError:
+        return 0
 
 
 def read_ticks(path: Path) -> TickTable:
@@ -304,6 +324,12 @@ def read_ticks(path: Path) -> TickTable:
     if neg_age.any():
         k, j = np.argwhere(neg_age)[0]
         raise SessionError(f"age_{node_ids_t[j]} is negative", path, lines[k])
+    with np.errstate(invalid="ignore"):
+        not_distance = np.flatnonzero(data[:, 1 + 2 * n] <= 0)  # NaN (no truth) passes
+    if len(not_distance):
+        k = not_distance[0]
+        raise SessionError(f"distance_m {data[k, 1 + 2 * n]:g} is not a distance (a target "
+                           "is more than 0 m from the WAP)", path, lines[k])
     return TickTable(
         t_s=data[:, 0].copy(),
         node_ids=node_ids_t,
@@ -405,12 +431,13 @@ class Session:
         return self.meta.name
 
 
-def write_meta(directory: Path, meta: SessionMeta) -> None:
+def write_meta(directory: Path, meta: SessionMeta, reserve: int = 0) -> None:
     """session.json by write-and-rename: a reader (or a crash) sees the old file or the
-    new one, never half of one."""
+    new one, never half of one. `reserve` bytes of trailing spaces (JSON whitespace) keep
+    room for `rewrite_meta_in_place` when the disk is full."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    text = meta.to_json()
+    text = meta.to_json() + " " * reserve
     temporary = directory / f".{META_FILE}.tmp"
     try:
         with open(temporary, "w") as f:
@@ -420,6 +447,24 @@ def write_meta(directory: Path, meta: SessionMeta) -> None:
         os.replace(temporary, directory / META_FILE)
     finally:
         temporary.unlink(missing_ok=True)  # only still there if the rename did not happen
+
+
+def rewrite_meta_in_place(directory: Path, meta: SessionMeta) -> bool:
+    """session.json overwritten in the blocks it already has (a full disk has no room for
+    a new file): True if the new text fit in the old file's size, padded with spaces."""
+    path = Path(directory) / META_FILE
+    text = meta.to_json().encode()
+    try:
+        size = path.stat().st_size
+        if len(text) > size:
+            return False
+        with open(path, "r+b") as f:
+            f.write(text + b" " * (size - len(text)))
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError:
+        return False
+    return True
 
 
 def read_meta(directory: Path) -> SessionMeta:

@@ -11,6 +11,7 @@ exit 2), as every tool's body does under host.core.cli.run_tool.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import tempfile
@@ -21,6 +22,7 @@ from typing import IO
 import numpy as np
 
 from host.core.errors import InputError
+from host.core.limits import ARENA_MARGIN_M
 from host.core.session import SessionMeta
 from host.estimation.antenna import read_antenna_file
 from host.estimation.boards import parse_target_groups
@@ -37,6 +39,7 @@ from host.runtime.output import (
     CsvWriter,
     EstimateWriter,
     JsonLinesWriter,
+    OutputError,
     TextWriter,
     TruthColumns,
 )
@@ -114,7 +117,9 @@ def run_inference(args: argparse.Namespace,
                 note(f"warning: {line}")
             note(f"model {args.onnx} ({model.meta.model_name}; {honest_metrics(model)}); "
                  f"source {plan.source.description}"
-                 + ("; ground truth: camera.csv" if truth else ""))
+                 + ("; ground truth: camera.csv" if truth else "")
+                 + (f" ({truth.outside_arena} fixes outside the arena, +{ARENA_MARGIN_M:g} "
+                    "m, ignored)" if truth and truth.outside_arena else ""))
             note(f"estimates: {estimator.describe_tracking()}")
             note(f"heading: the boards' gyros{' and ' + heading.description if heading else ''}"
                  f", used up to {args.heading_max_age:g} s old; its pattern "
@@ -138,7 +143,8 @@ class _csv:
 
     def __exit__(self, *exc: object) -> None:
         if self.file is not None:
-            self.file.close()
+            with contextlib.suppress(OSError):  # a failed write was raised by its writer
+                self.file.close()
 
 
 def console_wanted(args: argparse.Namespace) -> bool:
@@ -198,12 +204,15 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
         # Ticks are due on the source's clock: a port's own, a replay's recorded time.
         run = run_source(model, plan.source, estimator, truth, on_tick, on_event=on_event,
                          paced=plan.paced, speed=plan.speed)
+    except OutputError:
+        raise  # --out on a full disk: one line naming the file, the rows before it kept
     except (LinkError, OSError) as exc:
         live.linger(sinks, 0, False, note)  # the web server stops with us
         raise LinkError(f"source failed: {exc}") from None
     finally:
-        for w in writers:
-            w.close()
+        unwritten = _close_all(writers)
+    if unwritten is not None:  # the last rows did not reach the disk
+        raise unwritten
     out = sys.stderr if args.json else sys.stdout
     tracked = (spread.summary(estimator.tracker is not None)
                if truth is not None and spread.raw.count else None)
@@ -216,6 +225,17 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
                                      heading.summary() else ""))
     live.linger(sinks, args.web_linger, not run.interrupted, note)  # the page: "ended"
     return 0
+
+
+def _close_all(writers: list[EstimateWriter]) -> OutputError | None:
+    """Close every writer; the first new write failure (one already raised is not again)."""
+    first = None
+    for w in writers:
+        try:
+            w.close()
+        except OutputError as exc:
+            first = first or exc
+    return first
 
 
 def scratch_directory() -> tempfile.TemporaryDirectory[str]:

@@ -15,11 +15,13 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Callable
 from typing import IO
 
 import numpy as np
 
-from host.runtime.estimator import STATUS_NAMES, STATUS_NONE, STATUS_OK, TickResult
+from host.core.errors import WifiDistanceError
+from host.runtime.estimator import STATUS_NAMES, STATUS_OK, TickResult, has_estimate
 from host.runtime.truth import RunningComparison
 
 
@@ -54,7 +56,7 @@ class TickRows:
     targets a tick that adds up to tens of milliseconds, so writers read these."""
 
     def __init__(self, result: TickResult, edges: np.ndarray) -> None:
-        has = result.status != STATUS_NONE
+        has = has_estimate(result.status)
         chosen = np.where(has, result.bin, 0)
         self.t_s = round(result.t_s, 3)
         self.target = result.target_ids.tolist()
@@ -83,7 +85,7 @@ class TickRows:
 
     def as_dict(self, row: int, truth: TruthColumns) -> dict[str, object]:
         target = self.target[row]
-        has = self.status[row] != STATUS_NONE
+        has = bool(has_estimate(self.status[row]))
         mine = truth.applies(target)
         return {
             "t_s": self.t_s,
@@ -111,23 +113,41 @@ def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+class OutputError(WifiDistanceError, OSError):
+    """An estimates file that cannot be written (one line naming it)."""
+
+
 class EstimateWriter:
     """Base: turns a TickResult into rows; subclasses say how a row is written."""
 
     def __init__(self, stream: IO[str], bin_edges_m: list[float]) -> None:
         self.stream = stream
         self.edges = np.asarray(bin_edges_m, dtype=np.float64)
+        self.failed = False
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
         rows = TickRows(result, self.edges)
-        self.stream.write("".join(self.format_row(rows, row, truth) for row in range(len(rows))))
-        self.stream.flush()
+        text = "".join(self.format_row(rows, row, truth) for row in range(len(rows)))
+        self._io(lambda: (self.stream.write(text), self.stream.flush()))
 
     def format_row(self, rows: TickRows, row: int, truth: TruthColumns) -> str:
         raise NotImplementedError
 
     def close(self) -> None:
-        self.stream.flush()
+        self._io(self.stream.flush)
+
+    def _io(self, action: Callable[[], object]) -> None:
+        """A failed write (a full disk) is an OutputError naming the file; after one, the
+        writer writes nothing more (the rows before it were flushed tick by tick)."""
+        if self.failed:
+            return
+        try:
+            action()
+        except OSError as exc:
+            self.failed = True
+            name = getattr(self.stream, "name", "output")
+            raise OutputError(f"{name}: cannot write the estimates "
+                              f"({exc.strerror or exc})") from None
 
 
 class TextWriter(EstimateWriter):
@@ -139,7 +159,7 @@ class TextWriter(EstimateWriter):
             f"{label if label != 'target' else target}:{_age_text(a)}"
             for label, a in zip(rows.labels, rows.ages[row], strict=True))
         head = f"{rows.t_s:8.2f} s  target {target}"
-        if rows.status[row] == STATUS_NONE:
+        if not has_estimate(rows.status[row]):
             return f"{head}  no estimate: {rows.reasons.get(row, '')}  | age {ages} s\n"
         text = f"{head}  {rows.distance[row]:5.2f} m  "
         if math.isfinite(rows.interval_low[row]):
@@ -227,7 +247,7 @@ class JsonLinesWriter(EstimateWriter):
                          for label, a in zip(rows.labels, rows.ages[row], strict=True))
         status = rows.status[row]
         reason = rows.reasons.get(row)
-        if status == STATUS_NONE:
+        if not has_estimate(status):
             estimate = ('"distance_m": null, "confidence": null, "bin": null, '
                         '"bin_low_m": null, "bin_high_m": null, "interval_low_m": null, '
                         '"interval_high_m": null, "interval_level": null, '
@@ -269,6 +289,9 @@ class CsvWriter(EstimateWriter):
                             "interval_low_m", "interval_high_m", "raw_distance_m"])
 
     def write(self, result: TickResult, truth: TruthColumns = NO_TRUTH) -> None:
+        self._io(lambda: self._write_rows(result, truth))
+
+    def _write_rows(self, result: TickResult, truth: TruthColumns) -> None:
         rows = TickRows(result, self.edges)
         for row in range(len(rows)):
             d = rows.as_dict(row, truth)

@@ -76,7 +76,7 @@ def print_summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str],
     s = run.stats
     ending = "interrupted" if run.interrupted else "end of source"
     _note(f"{ending}: {s.ticks} ticks, {s.estimates} estimates ({s.degraded} degraded), "
-          f"{s.no_estimate} without estimate; {s.readings} readings "
+          f"{s.no_estimate} without estimate, {s.implausible} implausible; {s.readings} readings "
           f"({s.invalid_readings} invalid: flagged or outside the chip's range, "
           f"{s.implausible_readings} of them flagged valid; "
           f"{ignored} from nodes not in the layout, ignored), {run.frames} frames, "
