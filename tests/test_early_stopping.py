@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_dataset import write_synthetic_session
+from support.sessions import write_synthetic_session
 
 from host.learning.config import TrainConfig
 from host.learning.early_stopping import (
@@ -24,6 +24,8 @@ from host.learning.protocol import run_protocol
 from host.learning.splits import make_splits
 from host.learning.training import _check_rows, set_determinism
 from host.train.__main__ import RESUME_FILE, main
+
+pytestmark = pytest.mark.slow  # trains models
 
 
 @pytest.fixture(scope="module")

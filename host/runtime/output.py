@@ -19,7 +19,7 @@ from typing import IO
 
 import numpy as np
 
-from host.runtime.estimator import STATUS_NAMES, STATUS_NONE, STATUS_OK, TickResult
+from host.runtime.tick_result import STATUS_NAMES, STATUS_NONE, STATUS_OK, TickResult
 from host.runtime.truth import RunningComparison
 
 
