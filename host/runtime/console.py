@@ -14,8 +14,8 @@ import time
 from typing import IO
 
 from host.core.defaults import INTERVAL
-from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TextWriter, TickRows, TruthColumns
+from host.runtime.tick_result import TickResult
 
 CURSOR_UP_LINES = "\x1b[{}F"  # to the start of the line n lines up
 CLEAR_TO_END = "\x1b[J"

@@ -52,7 +52,6 @@ from host.runtime.broker import (
     site_ok,
     unreachable_hint,
 )
-from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TruthColumns
 from host.runtime.state import (
     STATE_STATUS,
@@ -63,6 +62,7 @@ from host.runtime.state import (
     target_states,
     truth_snapshot,
 )
+from host.runtime.tick_result import TickResult
 
 # The broker settings (host.runtime.broker) are imported from here too.
 __all__ = [

@@ -21,7 +21,7 @@ from typing import IO
 import numpy as np
 
 from host.core.errors import WifiDistanceError
-from host.runtime.estimator import STATUS_NAMES, STATUS_OK, TickResult, has_estimate
+from host.runtime.tick_result import STATUS_NAMES, STATUS_OK, TickResult, has_estimate
 from host.runtime.truth import RunningComparison
 
 

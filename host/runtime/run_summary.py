@@ -11,9 +11,9 @@ from typing import IO
 
 import numpy as np
 
-from host.runtime.estimator import TickResult
 from host.runtime.onnx_model import DistanceModel
 from host.runtime.run_source import SourceRun
+from host.runtime.tick_result import TickResult
 from host.runtime.truth import RunningComparison, RunningError
 
 

@@ -33,8 +33,8 @@ import numpy as np
 
 from host.core.defaults import INTERVAL
 from host.core.session import SessionMeta
-from host.runtime.estimator import TickResult, has_estimate
 from host.runtime.output import TruthColumns
+from host.runtime.tick_result import TickResult, has_estimate
 
 # indexed by STATUS_OK / _DEGRADED / _NONE / _IMPLAUSIBLE
 STATE_STATUS = ("ok", "degraded", "no-estimate", "implausible")

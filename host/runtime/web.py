@@ -47,7 +47,6 @@ from host.core.limits import (
     DASHBOARD_MAX_TARGETS,
     NODES_MAX,
 )
-from host.runtime.estimator import TickResult
 from host.runtime.output import NO_TRUTH, TruthColumns
 from host.runtime.state import (
     HeadingAt,
@@ -56,6 +55,7 @@ from host.runtime.state import (
     target_states,
     truth_snapshot,
 )
+from host.runtime.tick_result import TickResult
 
 STATIC_DIR = Path(__file__).resolve().parent / "web_static"
 DEFAULT_WEB_RATE_HZ = 5.0
