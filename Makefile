@@ -6,6 +6,10 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
+# Home Assistant, only for its MQTT discovery schema in tests/test_home_assistant.py: a venv
+# of its own, since it pins its own aiohttp and ~80 packages (400 MB), not a dev extra.
+HA_VENV  := .venv-ha
+HA_STAMP := $(HA_VENV)/.installed-stamp
 SIL    := firmware/build/sil/rssi_sil
 
 .DEFAULT_GOAL := help
@@ -19,6 +23,11 @@ help: ## list every target with one line each
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q -c constraints.txt -e '.[dev]'
+	@touch $@
+
+$(HA_STAMP):
+	@test -x $(HA_VENV)/bin/python || $(PYTHON) -m venv $(HA_VENV)
+	$(HA_VENV)/bin/pip install -q 'homeassistant==2024.3.3'
 	@touch $@
 
 setup: $(STAMP) ## create .venv and install the host package with its dev tools
@@ -51,7 +60,7 @@ check: $(STAMP) lint ## lint plus the fast tests (those not marked slow): under 
 format: $(STAMP) ## ruff's import sorting and autofixes
 	$(PY) -m ruff check --fix host export tests
 
-pytest: $(STAMP) sil ## the Python test suite (ends with pytest's summary line)
+pytest: $(STAMP) $(HA_STAMP) sil ## the Python test suite (ends with pytest's summary line)
 	$(PY) -m pytest
 
 test-data: $(STAMP) sil ## regenerate tests/data and tests/vectors byte for byte from the SIL build

@@ -1,7 +1,7 @@
 """host.infer's Home Assistant payloads against Home Assistant's own schemas.
 
 The `homeassistant` package pins its own aiohttp (and 80-odd other packages, 400 MB),
-so it lives in a separate venv: `.venv-ha` (which .ci/run makes with
+so it lives in a separate venv: `.venv-ha` (which make pytest makes with
 `pip install homeassistant==2024.3.3`, the last line to install on Python 3.11), or
 the Python named by $WIFI_DISTANCE_HA_PYTHON. tests/ha_schema_check.py runs there on
 what host.runtime.mqtt builds here: the discovery configs through the MQTT sensor's
