@@ -19,9 +19,10 @@ from host.learning.dataset import (
     prepare_session,
     with_model_input,
 )
-from host.runtime.estimator import LiveEstimator, track_settings
+from host.runtime.estimator import LiveEstimator
 from host.runtime.held_replay import replay_held, tick_rows
 from host.runtime.onnx_model import load_model
+from host.runtime.track_settings import track_settings
 from host.sim.generate import simulate
 from host.sim.scenario import load_scenario
 from host.sim.session_files import write_sim_session

@@ -321,7 +321,7 @@ def test_the_box_and_the_composing_walk_are_settings() -> None:
     from host.core.errors import InputError
     from host.learning.config import TrainConfig
     from host.learning.motion import motion_metadata, track_motion
-    from host.runtime.estimator import track_settings
+    from host.runtime.track_settings import track_settings
 
     box = TrainConfig.from_dict({"motion_prior": "box", "max_speed_mps": 0.2, "track": True})
     walk = TrainConfig.from_dict({"diffusion_m2ps": 0.004, "track": True})

@@ -284,7 +284,7 @@ def bench_tracker(model: DistanceModel, targets: tuple[int, ...] = TRACKER_TARGE
                   ticks: int = 400) -> list[tuple[int, float, float]]:
     """(targets, p50 µs per tick, p50 µs per target-tick) of BinTracker.step."""
     from host.estimation.tracker import BinTracker
-    from host.runtime.estimator import track_settings
+    from host.runtime.track_settings import track_settings
 
     settings, _ = track_settings(model.meta)
     rng = np.random.default_rng(0)

@@ -42,9 +42,9 @@ from host.estimation.direction import DirectionSettings, shifts_needed, track_di
 from host.estimation.model_input import in_force
 from host.estimation.tracker import stated_summary
 from host.learning.dataset import DEFAULT_KERNEL, median_filter
-from host.runtime.estimator import track_settings
 from host.runtime.held_replay import held_input, replay_held, window_probabilities
 from host.runtime.onnx_model import DistanceModel
+from host.runtime.track_settings import track_settings
 from host.sim.generate import (
     MAIN_TARGET_ID,
     SimResult,

@@ -19,10 +19,7 @@ Trust rules, checked per target and tick:
 - an estimate while some node has been silent longer than `stale_after_s` is
   marked degraded, naming the node;
 - a window whose raw RSSI the references cannot show gets no estimate and the status
-  `implausible` with its reason: every node at once louder than RSSI_LOUD_DBM, a
-  reference's readings spread more than RSSI_SPREAD_MAX_DB (SD) over the window, or a
-  reference more than REFERENCE_SHIFT_MAX_DB from the level it settled at over its first
-  REFERENCE_SETTLE_S of readings (host.core.limits).
+  `implausible` with its reason (the rules: host.runtime.plausibility).
 
 Garbage never enters a window: a reading outside the chip's range
 (RSSI_MIN_DBM..RSSI_MAX_DBM, so never 0 or the failure value +31) is rejected
@@ -48,9 +45,8 @@ target, how settled it is.
 Boards grouped as one target (`target_groups`, the first id naming it) are fused into
 that target's reading as they arrive (host.estimation.boards).
 The filter takes a target's evidence only at ticks that bring a new reading of it: a
-tick that holds the same reading again (a coordinator or a recording slower than the
-tick) repeats evidence the filter already has, and counting it again would make the
-filter as sure after a second of one held reading as after a second of twenty.
+held reading (a coordinator or a recording slower than the tick) repeats evidence the
+filter has, and counting it again would make one held second as sure as twenty readings.
 """
 
 from __future__ import annotations
@@ -62,19 +58,16 @@ import numpy as np
 
 from host.core.defaults import (
     HEADING_MAX_AGE_S,
-    INTERVAL,
     MAX_AGE_S,
-    REFERENCE_SETTLE_S,
     STALE_AFTER_S,
     WARM_UP_S,
 )
-from host.core.limits import REFERENCE_SHIFT_MAX_DB, RSSI_LOUD_DBM, RSSI_SPREAD_MAX_DB
 from host.core.roles import ROLE_TARGET
 from host.estimation.antenna import HeadingPattern
 from host.estimation.boards import BoardGroups
 from host.estimation.heading_term import HeadingTerm, PatternState
 from host.estimation.model_input import column_order
-from host.estimation.tracker import BinTracker, TrackEstimate, TrackSettings
+from host.estimation.tracker import BinTracker, TrackEstimate
 from host.link.heading_input import (
     SOURCE_GYRO,
     HeadingRecord,
@@ -85,7 +78,8 @@ from host.link.heading_input import (
 )
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
-from host.runtime.onnx_model import DistanceModel, ModelMetadata
+from host.runtime.onnx_model import DistanceModel
+from host.runtime.plausibility import PlausibleLevels
 from host.runtime.tick_result import (
     STATUS_DEGRADED,
     STATUS_IMPLAUSIBLE,
@@ -94,6 +88,7 @@ from host.runtime.tick_result import (
     TickResult,
     has_estimate,
 )
+from host.runtime.track_settings import track_settings
 
 
 class LiveEstimator:
@@ -447,68 +442,9 @@ class LiveEstimator:
         return "degraded: " + ", ".join(silent)
 
 
-class PlausibleLevels:
-    """The reference nodes' settled levels (their mean over the first REFERENCE_SETTLE_S
-    of readings) and the rules a window's raw RSSI must pass."""
-
-    def __init__(self, n_refs: int, settle_s: float = REFERENCE_SETTLE_S) -> None:
-        self.settle_s = settle_s
-        self._sum = np.zeros(n_refs)
-        self._n = np.zeros(n_refs)
-        self._first_t = np.full(n_refs, np.nan)
-
-    def update(self, t_s: float, refs_dbm: np.ndarray) -> None:
-        heard = np.isfinite(refs_dbm)
-        self._first_t[heard & np.isnan(self._first_t)] = t_s
-        settling = heard & (t_s - self._first_t <= self.settle_s)
-        self._sum[settling] += refs_dbm[settling]
-        self._n[settling] += 1
-
-    def implausible(self, refs: np.ndarray, latest: np.ndarray, names: list[str]
-                    ) -> str | None:
-        """Why a window (refs: (W, R) raw dBm; latest: every column's last) cannot be,
-        or None."""
-        if len(latest) and np.all(latest >= RSSI_LOUD_DBM):
-            return (f"every node at once at {np.min(latest):.0f} dBm or louder (no room has "
-                    "each antenna centimetres away)")
-        if not refs.shape[1]:
-            return None
-        spread = np.std(refs, axis=0)
-        worst = int(np.argmax(spread))
-        if spread[worst] > RSSI_SPREAD_MAX_DB:
-            return (f"reference node {names[worst]}'s readings spread {spread[worst]:.0f} dB "
-                    f"over the window (no radio at a fixed place varies past "
-                    f"{RSSI_SPREAD_MAX_DB:g})")
-        settled = self._n >= 20  # a level needs a second of readings at least
-        if settled.any():
-            level = self._sum[settled] / self._n[settled]
-            shift = np.abs(refs[-1][settled] - level)
-            k = int(np.argmax(shift))
-            if shift[k] > REFERENCE_SHIFT_MAX_DB:
-                name = np.asarray(names)[settled][k]
-                return (f"reference node {name} at {refs[-1][settled][k]:.0f} dBm, "
-                        f"{shift[k]:.0f} dB from its settled {level[k]:.0f} dBm")
-        return None
-
-
 def _rows_held(x: np.ndarray) -> np.ndarray:
     """(K,) for (K, W, N) windows: how many of the newest rows hold every column."""
     gap = ~np.isfinite(x).all(axis=2)  # (K, W) a row missing some column
     w = x.shape[1]
     last_gap = np.where(gap.any(axis=1), w - 1 - np.argmax(gap[:, ::-1], axis=1), -1)
     return (w - 1 - last_gap).astype(np.int64)
-
-
-def track_settings(meta: ModelMetadata,
-                   interval: float | None = None) -> tuple[TrackSettings, bool]:
-    """The tracker's settings from a model's metadata, and whether they are calibrated."""
-    t = meta.tracking or {}
-    settings = TrackSettings(
-        max_speed_mps=float(t.get("max_speed_mps") or TrackSettings().max_speed_mps),
-        walk_m2ps=float(t.get("walk_m2ps") or 0.0),
-        jump_rate_ps=float(t.get("walk_jump_rate_ps", TrackSettings().jump_rate_ps)),
-        diffusion_m2ps=float(t.get("diffusion_m2ps") or 0.0),
-        temperature=float(t.get("temperature") or 1.0),
-        output_spread_m=float(t.get("output_spread_m") or 0.0),
-        interval=float(interval or t.get("interval") or INTERVAL))
-    return settings, "temperature" in t

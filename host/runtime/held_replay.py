@@ -20,8 +20,8 @@ import numpy as np
 from host.core.errors import InputError
 from host.estimation.model_input import column_order, in_force, tick_rows
 from host.estimation.tracker import TrackEstimate, stated_summary, track_sequence
-from host.runtime.estimator import track_settings
 from host.runtime.onnx_model import DistanceModel, ModelError, ModelMetadata
+from host.runtime.track_settings import track_settings
 
 BATCH = 4096
 
