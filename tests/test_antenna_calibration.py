@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from host.collect.__main__ import main as collect_main
-from host.core.session import CameraSample, load_session, write_camera, write_ticks
+from host.core.camera_file import CameraSample, write_camera
+from host.core.session import load_session, write_ticks
 from host.estimation.antenna import HeadingPattern, read_antenna_file
 from host.infer.__main__ import main as infer_main
 

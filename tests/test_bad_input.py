@@ -11,8 +11,9 @@ import pytest
 from support.sessions import write_synthetic_session
 
 from host.collect.__main__ import main as collect_main
+from host.core.camera_file import read_camera
 from host.core.sankhe2019 import EXPECTED_COLUMNS, read_sankhe2019_csv
-from host.core.session import SessionError, load_session, read_camera, read_meta
+from host.core.session import SessionError, load_session, read_meta
 from host.evaluate.__main__ import main as evaluate_main
 from host.link.rawlog import RawLogWriter
 from host.train.__main__ import main as train_main

@@ -16,8 +16,9 @@ from support.live import Tool
 from support.sessions import write_synthetic_session
 
 from host.collect.__main__ import main as collect_main
+from host.core.camera_file import read_camera
 from host.core.limits import GAP_S, SESSION_MAX_ROWS, LimitError
-from host.core.session import SessionError, SessionMeta, load_session, read_camera, read_meta
+from host.core.session import SessionError, SessionMeta, load_session, read_meta
 from host.evaluate.__main__ import main as evaluate_main
 from host.learning.dataset import make_windows, prepare_session
 from host.link.rawlog import RawLogWriter, read_raw_log

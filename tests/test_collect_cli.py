@@ -23,8 +23,9 @@ from support.streams import Player, PtyDevice, coordinator_stream
 
 from host.collect.__main__ import main
 from host.collect.record import RecordOptions, record
+from host.core.camera_file import read_camera
 from host.core.sankhe2019 import WAP
-from host.core.session import load_session, read_camera, read_meta
+from host.core.session import load_session, read_meta
 from host.link.protocol import Reading, encode_frame
 from host.link.rawlog import KIND_SERIAL, RawLogWriter, encode_record, read_raw_log
 from host.runtime.truth import CameraTruth

@@ -17,7 +17,8 @@ from support.recorder import ROOT, start_recorder, wait_for_port_open
 from support.streams import Player, PtyDevice, coordinator_stream, recorded_stream
 
 from host.collect.rebuild import decode_raw, rebuild_session
-from host.core.session import CameraSample, load_session, read_meta, write_camera
+from host.core.camera_file import CameraSample, write_camera
+from host.core.session import load_session, read_meta
 from host.link.protocol import Hello, Reading, decode_all
 from host.link.rawlog import read_raw_log, serial_bytes
 

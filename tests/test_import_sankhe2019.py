@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from host.core.camera_file import read_camera
 from host.core.sankhe2019 import read_sankhe2019_csv
-from host.core.session import SessionError, load_session, read_camera
+from host.core.session import SessionError, load_session
 
 ROOT = Path(__file__).resolve().parents[1]
 DATASET = ROOT.parent / "shared" / "datasets" / "sankhe2019"

@@ -29,7 +29,7 @@ from support.live import (
 )
 from support.ptys import feed, new_pty
 
-from host.core.session import CameraSample, read_camera, write_camera
+from host.core.camera_file import CameraSample, read_camera, write_camera
 
 pytestmark = pytest.mark.slow  # a real headless Chromium
 

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from host.collect.rebuild import rebuild_session
-from host.core.session import SessionError, load_session, read_camera, read_meta
+from host.core.camera_file import read_camera
+from host.core.session import SessionError, load_session, read_meta
 from host.runtime.estimator import STATUS_IMPLAUSIBLE, STATUS_OK, LiveEstimator
 from host.runtime.onnx_model import load_model
 from host.runtime.state import STATE_STATUS

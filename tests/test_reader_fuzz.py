@@ -13,9 +13,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from support.sessions import write_synthetic_session
 
+from host.core.camera_file import read_camera
 from host.core.errors import InputError
 from host.core.sankhe2019 import EXPECTED_COLUMNS, read_sankhe2019_csv
-from host.core.session import read_camera, read_meta, read_ticks
+from host.core.session import read_meta, read_ticks
 from host.runtime.onnx_model import ModelError, ModelMetadata
 
 FUZZ = settings(max_examples=120, deadline=None,

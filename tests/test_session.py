@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
+from host.core.camera_file import CameraSample, read_camera, write_camera
 from host.core.session import (
-    CameraSample,
     NodeInfo,
     Point,
     SessionError,
@@ -17,10 +17,8 @@ from host.core.session import (
     TickTable,
     find_sessions,
     load_session,
-    read_camera,
     read_meta,
     read_ticks,
-    write_camera,
     write_meta,
     write_ticks,
 )

@@ -11,7 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from host.core.session import load_session, read_camera
+from host.core.camera_file import read_camera
+from host.core.session import load_session
 from host.sim.__main__ import main
 from host.sim.crb import range_crb_m, scenario_bounds
 from host.sim.generate import build_world, rng_for, simulate

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from host.core.session import CameraSample, NodeInfo, Point, SessionMeta, write_camera
+from host.core.camera_file import CameraSample, write_camera
+from host.core.session import NodeInfo, Point, SessionMeta
 from host.link.ticks import (
     TickAssembler,
     TimedReading,

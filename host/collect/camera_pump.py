@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from host.collect.snapshots import CameraSnapshot, Finished, Update
-from host.core.session import CameraAppender
+from host.core.camera_file import CameraAppender
 from host.link.camera import CameraTracker
 from host.link.frame_source import FrameSource
 

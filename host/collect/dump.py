@@ -9,7 +9,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from host.collect.rebuild import decode_raw, read_camera_track
-from host.core.session import CAMERA_FILE, HEADING_SOURCES, RAW_FILE
+from host.core.camera_file import HEADING_SOURCES
+from host.core.session import CAMERA_FILE, RAW_FILE
 from host.link.protocol import Heading, Health, Hello, Reading, Status
 from host.link.rawlog import KIND_EVENT, KIND_SERIAL, read_raw_log
 from host.link.source import Chunk, LinkEvent, StreamDecoder

@@ -16,17 +16,16 @@ from typing import Any
 
 import numpy as np
 
+from host.core.camera_file import CameraSample, read_camera
 from host.core.session import (
     CAMERA_FILE,
     RAW_FILE,
     TICKS_FILE,
-    CameraSample,
     NodeInfo,
     SessionError,
     SessionMeta,
     TickTable,
     count_rows,
-    read_camera,
     read_meta,
     write_meta,
     write_ticks,
@@ -100,7 +99,7 @@ def align_readings(readings: list[tuple[float, Reading]]) -> tuple[list[TimedRea
 
 
 def read_camera_track(path: Path) -> list[CameraSample]:
-    """camera.csv as host.core.session.read_camera reads it (checked, errors naming the
+    """camera.csv as host.core.camera_file.read_camera reads it (checked, errors naming the
     line), but tolerating a torn last row (the recorder killed mid-write): that row is
     dropped, the rest kept."""
     return read_camera(path, torn_tail_ok=True)

@@ -23,8 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+from host.core.camera_file import read_camera
 from host.core.errors import InputError
-from host.core.session import CAMERA_FILE, Session, load_session, read_camera
+from host.core.session import CAMERA_FILE, Session, load_session
 from host.estimation.antenna import (
     ANTENNA_FILE,
     DEFAULT_DECORRELATION_S,

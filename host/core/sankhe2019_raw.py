@@ -26,16 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
+from host.core.camera_file import CameraSample, write_camera
 from host.core.session import (
     CAMERA_FILE,
     TICKS_FILE,
-    CameraSample,
     NodeInfo,
     Point,
     SessionError,
     SessionMeta,
     TickTable,
-    write_camera,
     write_meta,
     write_ticks,
 )

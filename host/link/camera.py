@@ -38,8 +38,9 @@ from typing import Any
 import cv2
 import numpy as np
 
+from host.core.camera_file import CameraSample
 from host.core.errors import WifiDistanceError
-from host.core.session import CameraSample, Point
+from host.core.session import Point
 from host.link.marker import MARKER_SIDE_M, MarkerDetector, MarkerFix
 
 PATCH_RADIUS_M = 0.06  # the printed red disc on the robot
@@ -184,7 +185,7 @@ class Detection:
     y_m: float
     quality: float  # (0, 1]: how round and solid the blob was (1 for a marker)
     distance_m: float | None = None  # to the WAP, when the tracker knows it
-    heading_deg: float = math.nan  # arena frame, see host.core.session.CameraSample
+    heading_deg: float = math.nan  # arena frame, see host.core.camera_file.CameraSample
     marker_id: int | None = None  # set when the position came from a marker
     heading_source: str = "none"
 

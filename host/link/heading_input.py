@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Protocol
 
+from host.core.camera_file import CameraSample
 from host.core.defaults import HEADING_MAX_AGE_S
 from host.core.errors import InputError
-from host.core.session import CameraSample
 
 SOURCE_GYRO = "gyro"  # the target board's MPU-6050 (HEADING frames)
 SOURCE_CAMERA = "camera"  # a recording's camera.csv (the marker's or the travel heading)

@@ -17,9 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from host.core.camera_file import CameraSample
 from host.core.defaults import TICK_S
 from host.core.limits import ARENA_MARGIN_M, GAP_S, SESSION_MAX_ROWS, LimitError, check_tick
-from host.core.session import CameraSample, NodeInfo, Point, TickTable
+from host.core.session import NodeInfo, Point, TickTable
 
 # Camera samples further apart than this are not bridged by interpolation:
 # the tick between them is a ground-truth gap, never a guess.

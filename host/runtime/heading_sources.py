@@ -15,8 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from host.core.camera_file import read_camera
 from host.core.errors import InputError
-from host.core.session import CAMERA_FILE, SessionMeta, read_camera
+from host.core.session import CAMERA_FILE, SessionMeta
 from host.link.heading_input import (
     SOURCE_CAMERA,
     STDIN,

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from host.core.session import CAMERA_FILE, SessionMeta, read_camera
+from host.core.camera_file import read_camera
+from host.core.session import CAMERA_FILE, SessionMeta
 from host.link.ticks import Arena, interpolate_camera, interpolate_heading, tick_grid
 
 
@@ -20,7 +21,7 @@ class CameraTruth:
     Interpolated once onto the tick grid with the same gap rule as the tick
     tables (host.link.ticks), so a camera gap is NaN here too, never a guess.
     The heading (degrees, [0, 360), counter-clockwise from the arena's +x; see
-    host.core.session.CameraSample) is what an estimator that models the antenna's
+    host.core.camera_file.CameraSample) is what an estimator that models the antenna's
     pattern reads, with its source ("marker", "motion" or "none").
     """
 

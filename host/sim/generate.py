@@ -15,10 +15,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from host.core.camera_file import CameraSample
 from host.core.defaults import TICK_S
 from host.core.session import ROLE_REFERENCE as SESSION_REFERENCE
 from host.core.session import ROLE_TARGET as SESSION_TARGET
-from host.core.session import CameraSample, NodeInfo, Point, SessionMeta, TickTable
+from host.core.session import NodeInfo, Point, SessionMeta, TickTable
 from host.link.marker import MARKER_DICTIONARY, MARKER_SIDE_M
 from host.link.ticks import interpolate_camera, latest_before
 from host.sim.camera_render import pixel_to_metre_homography

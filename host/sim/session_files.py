@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from host.core.session import CAMERA_FILE, TICKS_FILE, write_camera, write_meta, write_ticks
+from host.core.camera_file import write_camera
+from host.core.session import CAMERA_FILE, TICKS_FILE, write_meta, write_ticks
 from host.sim.generate import SimResult, camera_samples
 
 TRACES_FILE = "traces.csv"

@@ -27,7 +27,8 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from host.core.session import CAMERA_FILE, Session, TickTable, read_camera
+from host.core.camera_file import read_camera
+from host.core.session import CAMERA_FILE, Session, TickTable
 from host.estimation.lag import correlation, lag_curve, peak_lag
 from host.estimation.model_input import in_force
 from host.sim.heading_stats import GRID_S, HeadingStats, format_heading, heading_at, heading_stats

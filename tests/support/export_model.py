@@ -9,16 +9,8 @@ import numpy as np
 import pytest
 
 from export.__main__ import export
-from host.core.session import (
-    CameraSample,
-    NodeInfo,
-    Point,
-    SessionMeta,
-    TickTable,
-    write_camera,
-    write_meta,
-    write_ticks,
-)
+from host.core.camera_file import CameraSample, write_camera
+from host.core.session import NodeInfo, Point, SessionMeta, TickTable, write_meta, write_ticks
 from host.link.protocol import FLAG_ASSOCIATED, Reading, encode_frame
 from host.link.rawlog import RawLogWriter
 
