@@ -57,6 +57,7 @@ class MqttHeadings:
         self.client = make_client(settings, f"wifi-distance-heading-{site}-{os.getpid()}")
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
+        self.client.on_subscribe = self._on_subscribe
         self._json = InboundJson()
 
     def start(self) -> None:
@@ -76,6 +77,14 @@ class MqttHeadings:
         if getattr(reason_code, "is_failure", False):
             return  # paho retries; the publishing side says so when --mqtt publishes too
         client.subscribe(self.topic, qos=0)  # again on every reconnect: a clean session
+
+    def _on_subscribe(self, client: mqtt.Client, userdata: object, mid: int,
+                      reason_codes: list[object], properties: object) -> None:
+        # Said on the broker's SUBACK, not on sending SUBSCRIBE: only from here on is a
+        # published heading sure to reach us (a robot that waits for this line loses none).
+        if any(getattr(code, "is_failure", False) for code in reason_codes):
+            self._note(f"heading: the broker refused the subscription to {self.topic}")
+            return
         if not self._subscribed_once:
             self._subscribed_once = True
             self._note(f"heading: subscribed to {self.topic} on {self.settings.where}")
