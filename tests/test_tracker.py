@@ -10,15 +10,20 @@ import pytest
 
 from host.estimation.tracker import (
     BinTracker,
+    FilterState,
+    MotionModel,
     TrackSettings,
     blur_matrix,
     diffusion_from_track,
     diffusion_kernel,
+    likelihood,
     max_speed_from_track,
     motion_kernel,
     posterior_summary,
+    predict,
     stated_summary,
     track_sequence,
+    update,
     walk_kernel,
 )
 from host.learning.calibration import (
@@ -171,6 +176,63 @@ def test_the_offline_filter_gives_the_live_filters_bits(settings: TrackSettings)
             live.reset()
         expected = live.update(float(t[i]), rows, np.broadcast_to(probs[i], (3, 30)), temps)
         assert np.array_equal(offline[:, i], expected), i
+
+
+def test_predict_moves_each_row_by_its_own_step_and_update_is_bayes_rule() -> None:
+    settings = TrackSettings(diffusion_m2ps=0.02)
+    motion = MotionModel(EDGES, settings)
+    rng = np.random.default_rng(7)
+    belief = rng.dirichlet(np.ones(30), 3)
+    state = FilterState(belief.copy(), np.array([0.0, 0.5, np.nan]))  # row 2: no step yet
+    prior = predict(state, 1.0, motion)
+    assert np.array_equal(state.belief, belief)  # pure: the input state is unchanged
+    assert np.allclose(prior.belief[0], motion.kernel(1.0) @ belief[0])
+    assert np.allclose(prior.belief[1], motion.kernel(0.5) @ belief[1])
+    assert np.array_equal(prior.belief[2], motion.start)  # a first step starts from the prior
+    assert np.array_equal(prior.t_s, np.full(3, 1.0)) and prior.started.all()
+    # a longer step spreads further (the walk's variance grows with Δt)
+    spread = [np.sum(p * (np.arange(30) - np.sum(p * np.arange(30))) ** 2)
+              for p in (predict(FilterState(np.eye(30)[[15]], np.zeros(1)), dt, motion).belief[0]
+                        for dt in (0.1, 1.0, 10.0))]
+    assert spread[0] < spread[1] < spread[2]
+    evidence = rng.dirichlet(np.ones(30), 3)
+    lik = likelihood(evidence, np.array([1.0, 2.0, 4.0]))
+    assert np.allclose(lik[1], np.maximum(evidence[1], 1e-12) ** 0.5)
+    post = update(prior, lik)
+    expected = prior.belief * lik
+    assert np.allclose(post.belief, expected / expected.sum(axis=1, keepdims=True))
+    assert np.allclose(post.belief.sum(axis=1), 1.0)
+    assert np.array_equal(post.t_s, prior.t_s)
+
+
+@pytest.mark.parametrize("settings", [TrackSettings(diffusion_m2ps=0.01),
+                                      TrackSettings(walk_m2ps=0.01),
+                                      TrackSettings(max_speed_mps=0.2, temperature=3.0)])
+def test_the_tracker_is_the_pure_steps_bit_for_bit(settings: TrackSettings) -> None:
+    # BinTracker (host.infer) against predict / update on a FilterState kept by hand:
+    # targets that join late, skip ticks, share or not a Δt, get their own temperature
+    # or are reset.
+    rng = np.random.default_rng(11)
+    tracker = BinTracker(EDGES, settings)
+    motion = MotionModel(EDGES, settings)
+    state = FilterState.initial(0, motion.start)
+    t = 0.0
+    for i in range(400):
+        t += float(rng.choice([0.05, 0.0125, 0.12, 1.0]))
+        rows = np.sort(rng.choice(6, size=int(rng.integers(1, 5)), replace=False))
+        evidence = rng.dirichlet(np.full(30, 0.4), len(rows))
+        temps = None if i % 3 else rng.uniform(1.0, 60.0, len(rows))
+        got = tracker.update(t, rows, evidence, temps)
+        state = state.grown(int(rows.max()) + 1, motion.start)
+        part = predict(state.take(rows), t, motion)
+        part = update(part, likelihood(evidence, settings.temperature if temps is None
+                                       else temps))
+        state = state.put(rows, part)
+        assert np.array_equal(got, part.belief), i
+        assert np.array_equal(tracker.post, state.belief), i
+        if i % 97 == 50:
+            tracker.reset(rows[:1])
+            state = state.put(rows[:1], FilterState.initial(1, motion.start))
 
 
 @pytest.mark.slow

@@ -1,33 +1,17 @@
 """A forward (Bayes) filter over the distance bins, on top of any exported model.
 
-Each tick the model gives every target a probability per distance bin (its evidence).
-The motion prior spreads the previous posterior over how far the robot may have gone
-in the Δt since; the posterior is that prior times the evidence raised to 1/T.
-Three motion priors (MOTION_PRIORS; docs/evaluation.md has the measurements behind
-each choice):
-
-- the smeared random walk (`diffusion_m2ps` = q > 0; training's default): a Gaussian
-  displacement of variance q·Δt, then the triangle of two unit boxes (the target
-  anywhere inside its bin, before and after), mixed with a per-step `floor`. For steps
-  far below a bin the triangle dominates, so it does not compose: it is looser per
-  second where rows come faster.
-- the composing random walk (`walk_m2ps` = q > 0): a continuous-time walk between
-  neighbouring bins with jumps to any bin at `jump_rate_ps`; its kernel is exp(Δt·G)
-  of one generator G, so k steps of Δt are exactly one step of k·Δt.
-- the box (neither set; older files): a uniform displacement within
-  ±`max_speed_mps`·Δt, smeared the same way.
-
-Windows of consecutive ticks share most of their ticks, so their evidence is far from
-independent and the filtered posterior is too sure of itself: what is stated is the
-posterior blurred by a Gaussian of `output_spread_m`, fitted on held-out folds
-(host.learning.calibration); the filter's own state is never widened. The estimate is
-the posterior median, its central `interval` from the posterior's CDF, and the
-probability of the bin holding the estimate.
-
-Pure numpy, vectorised over targets. The same filter runs live (BinTracker, in
-host.runtime.estimator) and offline (`track_sequence`, in evaluation and calibration:
-the same kernels and arithmetic in a leaner loop; a test checks the two give the same
-bits).
+A discrete Bayes filter, one per target, vectorised over targets: the state
+(`FilterState`) is each target's distribution over the bins; `predict` carries it
+through the motion prior's kernel for the Δt since its last step (a target's first
+step starts from the prior instead), `update` multiplies it by the likelihood (the
+model's bin probabilities raised to 1/T: `likelihood`) and renormalises. Both are pure
+functions of the state; `BinTracker` (the live path, host.runtime.estimator) keeps a
+state for K targets and runs the two steps on the rows that bring new evidence, and
+`track_sequence` (evaluation and calibration) runs the same arithmetic in a leaner loop.
+Tests check that the three give the same bits. Three motion priors (MOTION_PRIORS):
+the smeared random walk, the composing walk and the box; `summary` states the median,
+its interval and its bin's mass. docs/architecture.md ("The forward filter") gives the
+reasoning behind each part, docs/evaluation.md the measurements behind the choices.
 """
 
 from __future__ import annotations
@@ -48,8 +32,8 @@ DEFAULT_FLOOR = 1e-3
 DEFAULT_JUMP_RATE_PS = 0.005
 SPEED_QUANTILE = 99.0
 SPEED_HORIZON_S = 1.0  # speeds measured over about a second: camera jitter averages out
-# The diffusion is matched over the filter's memory: at its evidence temperatures
-# (about 100) a few seconds of ticks, so ten seconds.
+# The diffusion is matched over the filter's memory at its fitted evidence temperatures,
+# a few seconds of ticks (docs/architecture.md, "The forward filter").
 DIFFUSION_HORIZON_S = 10.0
 
 
@@ -248,27 +232,63 @@ def _weighed(prior: np.ndarray, tempered: np.ndarray) -> np.ndarray:
     return post
 
 
-class BinTracker:
-    """Streaming forward filter for K targets over the same bins."""
+@dataclass(frozen=True)
+class FilterState:
+    """K targets' distributions over the bins, each as of its own last step."""
 
-    def __init__(self, edges_m: np.ndarray | list[float], settings: TrackSettings | None = None,
+    belief: np.ndarray  # (K, B) float64, each row sums to 1
+    t_s: np.ndarray  # (K,) when each row's belief holds; NaN: no step yet (the prior)
+
+    @classmethod
+    def initial(cls, k: int, prior: np.ndarray) -> FilterState:
+        """k targets that have had no step: each belief is `prior`."""
+        return cls(np.tile(np.asarray(prior, np.float64), (k, 1)), np.full(k, np.nan))
+
+    @property
+    def started(self) -> np.ndarray:
+        """(K,) bool: the rows that have had a step (their next predict moves them)."""
+        return np.isfinite(self.t_s)
+
+    def take(self, rows: np.ndarray) -> FilterState:
+        """The state of `rows` alone (copies)."""
+        return FilterState(self.belief[rows], self.t_s[rows])
+
+    def put(self, rows: np.ndarray, part: FilterState) -> FilterState:
+        """This state with `rows` replaced by `part` (a new state; this one unchanged)."""
+        belief, t_s = self.belief.copy(), self.t_s.copy()
+        belief[rows], t_s[rows] = part.belief, part.t_s
+        return FilterState(belief, t_s)
+
+    def grown(self, k: int, prior: np.ndarray) -> FilterState:
+        """At least k rows, the new ones as `initial` makes them."""
+        n = len(self.belief)
+        if k <= n:
+            return self
+        extra = FilterState.initial(k - n, prior)
+        return FilterState(np.concatenate([self.belief, extra.belief]),
+                           np.concatenate([self.t_s, extra.t_s]))
+
+
+class MotionModel:
+    """The motion prior for one set of bins and settings: the distribution a target
+    starts from, and the (B, B) column-stochastic kernel P[j, i] = P(bin j at t + Δt |
+    bin i at t) for any Δt (cached per millisecond: ticks repeat a few values)."""
+
+    def __init__(self, edges_m: np.ndarray | list[float], settings: TrackSettings,
                  prior: np.ndarray | None = None) -> None:
-        self.edges = np.asarray(edges_m, dtype=np.float64)
-        self.settings = settings or TrackSettings()
-        self.n_bins = len(self.edges) - 1
-        width = float(np.mean(np.diff(self.edges)))
-        self._speed_bins = self.settings.max_speed_mps / width  # bins per second
-        self._diffusion_bins = self.settings.diffusion_m2ps / width**2  # bins² per second
-        self._walk_bins = self.settings.walk_m2ps / width**2  # bins² per second
+        edges = np.asarray(edges_m, dtype=np.float64)
+        self.settings = settings
+        self.n_bins = len(edges) - 1
+        width = float(np.mean(np.diff(edges)))
+        self._speed_bins = settings.max_speed_mps / width  # bins per second
+        self._diffusion_bins = settings.diffusion_m2ps / width**2  # bins² per second
+        self._walk_bins = settings.walk_m2ps / width**2  # bins² per second
         self._kernels: dict[int, np.ndarray] = {}
         base = np.ones(self.n_bins) if prior is None else np.asarray(prior, float)
-        self.prior = base / base.sum()
-        self.post = np.zeros((0, self.n_bins))
-        self.last_t = np.zeros(0)
-        self.started = np.zeros(0, dtype=bool)
+        self.start = base / base.sum()
 
-    def _kernel(self, dt_s: float) -> np.ndarray:
-        # Δt rounded to the millisecond: ticks repeat the same few values, so a cache works.
+    def kernel(self, dt_s: float) -> np.ndarray:
+        """The kernel for a step of dt_s (rounded to the millisecond; < 0 as 0)."""
         key = int(round(max(dt_s, 0.0) * 1000))
         k = self._kernels.get(key)
         if k is None:
@@ -284,19 +304,63 @@ class BinTracker:
                 self._kernels[key] = k
         return k
 
+
+def likelihood(evidence: np.ndarray, temperature: np.ndarray | float) -> np.ndarray:
+    """(K, B) the filter's likelihood from the model's (K, B) bin probabilities: each
+    raised to 1/T (`temperature` one for all rows, or one per row), floored so that no
+    bin is ruled out."""
+    return _tempered(np.asarray(evidence, dtype=np.float64),
+                     1.0 / np.reshape(temperature, (-1, 1)))
+
+
+def predict(state: FilterState, t_s: float, motion: MotionModel) -> FilterState:
+    """The prior at t_s: each started row's belief carried through the motion kernel of
+    its own Δt (rounded to the millisecond as numpy rounds), a row with no step yet the
+    motion model's start. Rows sharing a Δt share one kernel product."""
+    started = state.started
+    prior = np.where(started[:, None], 0.0, motion.start)
+    moving = np.flatnonzero(started)
+    if len(moving):
+        dt = np.round(t_s - state.t_s[moving], 3)
+        for value in np.unique(dt):
+            pick = moving[dt == value]
+            prior[pick] = _moved(state.belief[pick], motion.kernel(float(value)))
+    return FilterState(prior, np.full(len(prior), float(t_s)))
+
+
+def update(state: FilterState, likelihood: np.ndarray) -> FilterState:
+    """Bayes' rule: each row's belief times its (K, B) likelihood, renormalised."""
+    return FilterState(_weighed(state.belief, likelihood), state.t_s)
+
+
+class BinTracker:
+    """Streaming forward filter for K targets over the same bins: a FilterState, and
+    `predict` then `update` on the rows that bring evidence."""
+
+    def __init__(self, edges_m: np.ndarray | list[float], settings: TrackSettings | None = None,
+                 prior: np.ndarray | None = None) -> None:
+        self.edges = np.asarray(edges_m, dtype=np.float64)
+        self.settings = settings or TrackSettings()
+        self.n_bins = len(self.edges) - 1
+        self.motion = MotionModel(self.edges, self.settings, prior)
+        self.prior = self.motion.start
+        self.state = FilterState.initial(0, self.prior)
+
+    @property
+    def post(self) -> np.ndarray:
+        """(K, B) every target's current belief (read only: the state is replaced)."""
+        return self.state.belief
+
+    def _kernel(self, dt_s: float) -> np.ndarray:
+        return self.motion.kernel(dt_s)
+
     def resize(self, k: int) -> None:
         """Grow to k targets (new ones start from the prior)."""
-        n = len(self.post)
-        if k > n:
-            self.post = np.concatenate([self.post, np.tile(self.prior, (k - n, 1))])
-            self.last_t = np.concatenate([self.last_t, np.full(k - n, np.nan)])
-            self.started = np.concatenate([self.started, np.zeros(k - n, dtype=bool)])
+        self.state = self.state.grown(k, self.prior)
 
     def reset(self, rows: np.ndarray | None = None) -> None:
         rows = np.arange(len(self.post)) if rows is None else np.asarray(rows)
-        self.post[rows] = self.prior
-        self.started[rows] = False
-        self.last_t[rows] = np.nan
+        self.state = self.state.put(rows, FilterState.initial(len(rows), self.prior))
 
     def update(self, t_s: float, rows: np.ndarray, evidence: np.ndarray,
                temperature: np.ndarray | float | None = None) -> np.ndarray:
@@ -306,20 +370,10 @@ class BinTracker:
         if len(rows) and rows.max() >= len(self.post):
             self.resize(int(rows.max()) + 1)
         temp = self.settings.temperature if temperature is None else temperature
-        ev = _tempered(np.asarray(evidence, dtype=np.float64), 1.0 / np.reshape(temp, (-1, 1)))
-        prev = self.post[rows]
-        dt = t_s - self.last_t[rows]
-        new = np.where(self.started[rows][:, None], 0.0, self.prior)  # first step: the prior
-        moving = np.flatnonzero(self.started[rows])
-        if len(moving):
-            for value in np.unique(np.round(dt[moving], 3)):
-                pick = moving[np.round(dt[moving], 3) == value]
-                new[pick] = _moved(prev[pick], self._kernel(float(value)))
-        post = _weighed(new, ev)
-        self.post[rows] = post
-        self.last_t[rows] = t_s
-        self.started[rows] = True
-        return post
+        part = predict(self.state.take(rows), t_s, self.motion)
+        part = update(part, likelihood(evidence, temp))
+        self.state = self.state.put(rows, part)
+        return part.belief
 
     def step(self, t_s: float, rows: np.ndarray, evidence: np.ndarray) -> TrackEstimate:
         """`update`, then each row's median, interval and chosen-bin probability."""
