@@ -15,9 +15,11 @@ import contextlib
 import math
 import sys
 import tempfile
+import threading
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 
@@ -32,6 +34,7 @@ from host.runtime import live
 from host.runtime.console import ConsoleWriter
 from host.runtime.estimator import LiveEstimator, TickResult
 from host.runtime.heading_sources import HeadingInput, open_heading_input
+from host.runtime.interrupt import stop_requests
 from host.runtime.mqtt import broker_from_args
 from host.runtime.node_wait import NodeWait
 from host.runtime.onnx_model import DistanceModel, ModelError, load_model
@@ -43,7 +46,7 @@ from host.runtime.output import (
     TextWriter,
     TruthColumns,
 )
-from host.runtime.run_source import run_source
+from host.runtime.run_source import SourceRun, run_source
 from host.runtime.run_summary import TrackedSpread, honest_metrics, print_summary
 from host.runtime.runner import settle_heap
 from host.runtime.source_plan import (
@@ -169,6 +172,20 @@ def _writers(args: argparse.Namespace, model: DistanceModel, labels: tuple[str, 
 def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
           plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None,
           heading: HeadingInput | None) -> int:
+    # From here on a Ctrl-C stops the run at its next tick rather than wherever it lands
+    # (host.runtime.interrupt): the outputs are closed and the summary printed.
+    stop = threading.Event()
+    with stop_requests(stop) as ctrl_c:
+        run, sinks = _run_and_sum_up(args, model, estimator, plan, truth, csv_file, heading,
+                                     stop, ctrl_c)
+    live.linger(sinks, args.web_linger, not run.interrupted, note)  # the page: "ended"
+    return 0
+
+
+def _run_and_sum_up(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
+                    plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None,
+                    heading: HeadingInput | None, stop: threading.Event,
+                    ctrl_c: threading.Event) -> tuple[SourceRun, list[Any]]:
     writers = _writers(args, model, estimator.node_labels, csv_file)
     try:
         sinks = live.open_outputs(args, model, plan.meta, truth, note)
@@ -203,7 +220,9 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     try:
         # Ticks are due on the source's clock: a port's own, a replay's recorded time.
         run = run_source(model, plan.source, estimator, truth, on_tick, on_event=on_event,
-                         paced=plan.paced, speed=plan.speed)
+                         paced=plan.paced, speed=plan.speed, stop=stop)
+        if ctrl_c.is_set():
+            run = replace(run, interrupted=True)
     except OutputError:
         raise  # --out on a full disk: one line naming the file, the rows before it kept
     except (LinkError, OSError) as exc:
@@ -223,8 +242,7 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     note(f"heading: {s.headings} gyro HEADING frames ({s.unusable_headings} not used: "
          "uncalibrated or faulty)" + (f"; {heading.summary()}" if heading and
                                      heading.summary() else ""))
-    live.linger(sinks, args.web_linger, not run.interrupted, note)  # the page: "ended"
-    return 0
+    return run, sinks
 
 
 def _close_all(writers: list[EstimateWriter]) -> OutputError | None:
