@@ -261,24 +261,27 @@ def test_live_sil_coordinator_through_its_pty(tmp_path):
     trace.write_text("t_s,node_id,rssi_dbm\n" + "".join(
         f"{t * 0.25:.2f},{n},{-50 - n - (t % 7)}\n" for t in range(120) for n in range(5)))
     sil_raw = tmp_path / "sil.raw"
-    # 12 simulated seconds at 5x: 2.4 s of wall time, then the pty stays open 3 s more,
-    # and the recorder is stopped in that window (once the SIL closes the pty, its
-    # number is free for any other process on the machine).
+    # The SIL starts its 12 simulated seconds (2.4 s of wall time at 5x) once the recorder
+    # has the pty open (--wait-open: the recorder's start-up takes seconds on a loaded
+    # machine), then keeps the pty open 5 s more; the recorder is stopped in that window
+    # (once the SIL closes the pty, its number is free for any other process).
     sil = subprocess.Popen([str(SIL), "--trace", str(trace), "--pty", "--speed", "5",
-                            "--duration", "12", "--linger", "3", "--out", str(sil_raw)],
+                            "--duration", "12", "--linger", "5", "--wait-open", "120",
+                            "--out", str(sil_raw)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    started = time.monotonic()
     pty_path = sil.stdout.readline().removeprefix("pty: ").strip()
     out = tmp_path / "session"
     proc = start_recorder("--port", pty_path, "--out", str(out), "--quiet")
-    time.sleep(max(0.0, started + 12 / 5 + 1.0 - time.monotonic()))
+    assert sil.stdout.readline().strip() == "opened", sil.communicate()
+    opened = time.monotonic()
+    time.sleep(max(0.0, opened + 12 / 5 + 1.0 - time.monotonic()))
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     sil.communicate(timeout=30)
     assert proc.returncode == 0, err
     everything = serial_bytes(read_raw_log(sil_raw))
     recorded = serial_bytes(read_raw_log(out / "raw.bin"))
-    assert len(recorded) > 0.5 * len(everything)
+    assert len(recorded) > 0.9 * len(everything)  # all but what came before pyserial's flush
     assert everything.endswith(recorded)  # a suffix: all from the open on, nothing else
     # The boot HELLO, or the answer to the recorder's request if it opened too late
     # for that (a request sent while the coordinator boots goes unanswered; it is
@@ -286,6 +289,24 @@ def test_live_sil_coordinator_through_its_pty(tmp_path):
     hellos = [m for m in decode_all(recorded)[0] if isinstance(m, Hello)]
     assert hellos
     assert read_meta(out).firmware["fw_version"] == hellos[0].fw_version
+
+
+def test_ctrl_c_while_the_port_is_probed_keeps_what_the_probe_read(device, tmp_path):
+    """A Ctrl-C that lands while the recorder still waits for the coordinator's HELLO
+    ends the session once the probe is done, with the frames it read: not an interrupt
+    that loses them (it used to escape before the stop handlers were installed)."""
+    stream = coordinator_stream(1.0)
+    out = tmp_path / "session"
+    proc = start_recorder("--port", str(device.link), "--out", str(out), "--quiet")
+    wait_for_port_open(device, proc)  # its HELLO request came: the probe is on
+    proc.send_signal(signal.SIGINT)
+    Player(device, stream.chunks, speed=4.0).run()
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err and read_meta(out).extra["stopped_by"] == "SIGINT"
+    recorded = serial_bytes(read_raw_log(out / "raw.bin"))
+    assert recorded and stream.data.startswith(recorded)
+    assert any(isinstance(m, Hello) for m in decode_all(recorded)[0])
 
 
 def test_duration_of_a_fast_replay_is_recorded_time(device, tmp_path):

@@ -27,6 +27,8 @@ const char kUsage[] =
     "                        path is printed on stdout as 'pty: /dev/pts/N'\n"
     "  --speed X             pty pacing: X times real time (default 1)\n"
     "  --linger S            keep the pty open S wall seconds after the run (default 1)\n"
+    "  --wait-open S         start the run only once a CCU has opened the pty (fail after S\n"
+    "                        wall seconds without one); prints 'opened' on stdout then\n"
     "  --duration S          simulated seconds after the CCU opens the port (default: trace end)\n"
     "  --seed N              random seed; same seed and options, same bytes (default 1)\n"
     "  --wap-channel N       the WAP's WiFi channel (default 6 = DEFAULT_WIFI_CHANNEL)\n"
@@ -111,7 +113,7 @@ int main(int argc, char** argv) {
     WorldConfig config;
     std::string trace_path, out_path, summary_path, gyro_path;
     bool use_pty = false, duration_set = false;
-    double speed = 1.0, linger = 1.0;
+    double speed = 1.0, linger = 1.0, wait_open = 0.0;
     for (int i = 1; i < argc; ++i) {
         const std::string arg = argv[i];
         auto value = [&]() -> const char* {
@@ -131,6 +133,9 @@ int main(int argc, char** argv) {
             speed = parse_number(value(), "--speed");
         } else if (arg == "--linger") {
             linger = parse_number(value(), "--linger");
+        } else if (arg == "--wait-open") {
+            wait_open = parse_number(value(), "--wait-open");
+            if (wait_open <= 0) fail("--wait-open must be positive");
         } else if (arg == "--duration") {
             config.duration_s = parse_number(value(), "--duration");
             duration_set = true;
@@ -220,6 +225,11 @@ int main(int argc, char** argv) {
         if (!pty.open(speed, &error)) fail(error);
         printf("pty: %s\n", pty.slave_path().c_str());
         fflush(stdout);
+        if (wait_open > 0) {
+            if (!pty.wait_for_open(wait_open)) fail("--wait-open: no CCU opened the pty");
+            printf("opened\n");
+            fflush(stdout);
+        }
         line.add_pty(&pty);
     }
 

@@ -114,6 +114,12 @@ def record(opts: RecordOptions, log: TextIO = sys.stderr) -> RecordSummary:
     prepare_out(out)
     wall_clock = monotonic_clock(time.monotonic())
     started_utc = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    # Before the port opens: a Ctrl-C while it is probed for HELLO (up to a few seconds)
+    # ends the session once the probe is done, with what it read, instead of escaping
+    # as an interrupt that would lose it.
+    stop = threading.Event()
+    stop_reason: list[str] = []
+    _install_stop_handlers(stop, stop_reason)
     inputs = open_inputs(opts.port, opts.baud, opts.speed, opts.layout, opts.camera,
                          opts.calibration, wall_clock)
     source, hello = inputs.source, inputs.hello
@@ -131,9 +137,6 @@ def record(opts: RecordOptions, log: TextIO = sys.stderr) -> RecordSummary:
                             quiet=opts.quiet, status_interval_s=opts.status_interval_s,
                             has_camera=inputs.camera is not None)
     supervisor.write_meta()
-    stop = threading.Event()
-    stop_reason: list[str] = []
-    _install_stop_handlers(stop, stop_reason)
     items: queue.Queue = queue.Queue()
     writer = RawRecorder(RawLogWriter(out / RAW_FILE), items, updates, clock,
                          port=source.description, known_firmware=bool(meta.firmware))

@@ -1,6 +1,7 @@
 #include "serial_line.h"
 
 #include <fcntl.h>
+#include <poll.h>
 #include <stdlib.h>
 #include <string.h>
 #include <termios.h>
@@ -83,6 +84,23 @@ bool PtySink::open(double speed, std::string* error) {
     speed_ = speed > 0 ? speed : 1.0;
     wall_start_ = wall_now();
     return true;
+}
+
+bool PtySink::wait_for_open(double timeout_s) {
+    ::close(slave_);
+    slave_ = -1;
+    const double deadline = wall_now() + timeout_s;
+    bool opened = false;
+    while (!opened && wall_now() < deadline) {
+        pollfd p{master_, POLLIN, 0};
+        if (poll(&p, 1, 20) < 0) break;
+        opened = (p.revents & POLLHUP) == 0;  // a slave fd is open again: the CCU's
+        if (!opened) usleep(5000);  // POLLHUP is level-triggered: poll returns at once
+    }
+    // Hold the slave again, as open() does: writes keep working when the CCU closes it.
+    slave_ = ::open(slave_path_.c_str(), O_RDWR | O_NOCTTY);
+    wall_start_ = wall_now();
+    return opened && slave_ >= 0;
 }
 
 void PtySink::wait_until(double host_t_s) {

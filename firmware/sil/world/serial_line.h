@@ -25,6 +25,11 @@ public:
     // Opens a pseudo-terminal pair in raw mode; slave_path() names it.
     bool open(double speed, std::string* error);
     const std::string& slave_path() const { return slave_path_; }
+    // Blocks until another process opens the slave (at most timeout_s wall seconds;
+    // false if none did), then starts the wall clock the writes are paced on. Linux
+    // tells the master so: with no slave fd open it polls POLLHUP (as socat's
+    // wait-slave relies on), so our own slave fd is closed while we wait.
+    bool wait_for_open(double timeout_s);
     // Writes at wall time start + host_t_s / speed (blocking: a slow reader
     // slows the simulation rather than losing bytes).
     void write(double host_t_s, const uint8_t* data, size_t len);
