@@ -14,7 +14,7 @@ from support.sessions import write_synthetic_session
 
 from host.learning.checkpoint import CHECKPOINT_FILE, WEIGHTS_FILE, load_checkpoint
 from host.learning.dataset import load_sessions, make_windows, prepare_session
-from host.train.__main__ import main
+from host.train.__main__ import main, summary_line
 
 pytestmark = pytest.mark.slow  # trains models
 
@@ -174,3 +174,16 @@ def test_simulated_session_is_valid_data(tmp_path: Path) -> None:
     _, ckpt = load_checkpoint(tmp_path / "run")
     assert ckpt["tick_s"] == pytest.approx(0.05)
     assert ckpt["node_ids"][0] == 0
+
+
+def test_the_summary_line_leaves_out_an_ece_that_was_not_measured() -> None:
+    # Coverage stated but some window's confidence not finite: the report has no ECE,
+    # and the one line says the rest (it used to raise TypeError after training).
+    figure = {"value": 0.5, "lo": 0.4, "hi": 0.6}
+    scores = {"bin_accuracy": figure, "e_cm": figure, "mae_cm": figure, "interval": 0.8,
+              "interval_coverage": {"value": 0.79, "lo": 0.7, "hi": 0.85}, "ece": None}
+    constant = {"bin_accuracy": figure, "e_cm": figure, "mae_cm": figure}
+    line = summary_line("default", "blocked", scores, constant)
+    assert "80% interval covers 79.0%" in line and "ECE" not in line
+    with_ece = summary_line("default", "blocked", {**scores, "ece": figure}, constant)
+    assert with_ece.endswith("ECE 0.500")

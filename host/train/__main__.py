@@ -350,10 +350,11 @@ def summary_line(model: str, protocol: str, scores: dict[str, Any],
                 f"{format(constant[key]['value'], fmt)})")
     line = (f"{model} [{protocol}] bin accuracy {pair('bin_accuracy', '.1%')}  "
             f"E {pair('e_cm', '.2f')} cm  MAE {pair('mae_cm', '.1f')} cm")
-    cov = scores.get("interval_coverage")
+    cov, ece = scores.get("interval_coverage"), scores.get("ece")
     if cov:
-        line += (f"  {scores['interval']:.0%} interval covers {cov['value']:.1%}  "
-                 f"ECE {scores['ece']['value']:.3f}")
+        line += f"  {scores['interval']:.0%} interval covers {cov['value']:.1%}"
+    if ece:  # absent where a window's confidence is not finite, though coverage is stated
+        line += f"  ECE {ece['value']:.3f}"
     return line
 
 
