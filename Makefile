@@ -32,8 +32,8 @@ $(HA_STAMP):
 
 setup: $(STAMP) ## create .venv and install the host package with its dev tools
 
-demo: $(STAMP) ## live inference with the shipped model on the bundled demo recording
-	$(PY) -m host.infer --onnx models/lstm.onnx
+demo: $(STAMP) ## live inference with the shipped model on the bundled demo recording (ARGS='...': more host.infer flags)
+	$(PY) -m host.infer --onnx models/lstm.onnx $(ARGS)
 
 test: $(STAMP) firmware-test firmware-cross sil lint pytest ## every test: firmware unit tests, cross-compile, lint, pytest
 

@@ -33,8 +33,11 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 pytestmark = pytest.mark.slow
 
-# what the test appends to a command that would take long (argparse: the last wins)
-SMALLER = {"host.train": ["--iterations", "2", "--batch-size", "64", "--no-plots"]}
+# what the test appends to a command that would take long (argparse: the last wins):
+# fewer iterations, a shorter simulated session, the demo replayed as fast as it goes
+# (its pacing in real time is tests/test_infer.py's)
+SMALLER = {"host.train": ["--iterations", "2", "--batch-size", "64", "--no-plots"],
+           "host.sim": ["--minutes", "3"], "make demo": ["ARGS=--speed max"]}
 
 
 def sh_commands(text: str) -> list[str]:
@@ -68,6 +71,11 @@ def _fresh_copy(dest: Path) -> Path:
             (dest / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dest / name)
     os.symlink(Path(sys.prefix), dest / ".venv")
+    # The SIL already built here, times kept: the copy's `make sil` still runs and
+    # rebuilds whatever is older than its sources (the build itself is `make test`'s).
+    built = ROOT / "firmware" / "build"
+    if built.is_dir():
+        shutil.copytree(built, dest / "firmware" / "build", symlinks=True)
     for name in ("pyproject.toml", "constraints.txt"):  # make: the venv is up to date
         os.utime(dest / name, (0, 0))
     return dest
@@ -152,12 +160,12 @@ def _run_one(shell: Shell, command: str, broker: Broker | None) -> tuple[str, st
     """One README command by the rule that fits it; returns (command, what it printed)."""
     words = shlex.split(command)
     if command in ("make demo", "make sil", ". .venv/bin/activate"):
-        done = shell.run(command)
+        done = shell.run(shlex.join([*words, *SMALLER.get(command, [])]))
         return command, done.stdout + done.stderr
-    if words[:2] == ["python", "-m"] and words[2] == "host.train":
-        done = shell.run(shlex.join([*words, *SMALLER["host.train"]]))
+    if words[:2] == ["python", "-m"] and words[2] in ("host.train", "host.sim"):
+        done = shell.run(shlex.join([*words, *SMALLER[words[2]]]))
         return command, done.stdout + done.stderr
-    if words[:3] == ["python", "-m", "host.sim"] or words[:3] == ["python", "-m", "export"]:
+    if words[:3] == ["python", "-m", "export"]:
         done = shell.run(command)
         return command, done.stdout + done.stderr
     if words[:3] == ["python", "-m", "host.infer"] and "--web" not in words \

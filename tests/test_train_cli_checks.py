@@ -94,8 +94,10 @@ def test_mixed_tick_intervals_are_refused_unless_asked(tmp_path: Path, capsys) -
 
 
 def _cfg(**kw) -> TrainConfig:  # noqa: ANN003
-    return TrainConfig(model="fcn", protocol="blocked", iterations=400, batch_size=32,
-                       eval_every=50, threads=1, n_folds=2, **kw)
+    # 8 evaluation points per fold, as few iterations as that allows: what is checked is
+    # that the resumed run is the same bits, not how well it trains
+    return TrainConfig(model="fcn", protocol="blocked", iterations=160, batch_size=32,
+                       eval_every=20, threads=1, n_folds=2, **kw)
 
 
 def test_an_interrupted_and_resumed_run_equals_an_uninterrupted_one(data: Path) -> None:
@@ -111,7 +113,7 @@ def test_an_interrupted_and_resumed_run_equals_an_uninterrupted_one(data: Path) 
 
     def eval_point(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
         calls["n"] += 1
-        if calls["n"] == 11:  # fold 1, iteration 150 (8 evaluation points per fold)
+        if calls["n"] == 11:  # fold 1, iteration 60 (8 evaluation points per fold)
             os.kill(os.getpid(), signal.SIGINT)
         return real(*args, **kwargs)
 
@@ -122,7 +124,7 @@ def test_an_interrupted_and_resumed_run_equals_an_uninterrupted_one(data: Path) 
     finally:
         training.eval_point = real
     stopped = info.value
-    assert len(stopped.folds) == 1 and stopped.state["iteration"] == 150
+    assert len(stopped.folds) == 1 and stopped.state["iteration"] == 60
     resumed = run_protocol(windows, _cfg(), progress=False, resume=stopped.resume_state())
     for a, b in zip(straight.folds, resumed.folds, strict=True):
         for k, v in a.model.state_dict().items():
