@@ -84,6 +84,7 @@ def test_too_little_turning_is_refused_in_one_line(tmp_path, capsys):
     assert not (session / "antenna.json").exists()
 
 
+@pytest.mark.slow
 def test_spin_records_fits_and_infer_uses_the_file(tmp_path, capsys):
     out = tmp_path / "spin"
     assert collect_main(["spin", "--port", str(DEMO / "raw.bin"), "--speed", "max",

@@ -241,6 +241,7 @@ def test_a_gyro_recording_replays_with_the_boards_heading(tmp_path) -> None:
     assert np.abs(np.degrees(np.angle(np.exp(1j * (err - offset))))).max() < 5.0
 
 
+@pytest.mark.slow
 def test_infer_reads_headings_from_stdin_and_skips_a_bad_line() -> None:
     lines = "\n".join(['{"target": 0, "heading_deg": 10}', "not json",
                        '{"target": 0, "heading_deg": 11}', '{"target": 0, "heading_deg": 12}'])

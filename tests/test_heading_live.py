@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from host.estimation.antenna import HeadingPattern
 from host.runtime.estimator import LiveEstimator
@@ -57,6 +58,7 @@ def test_a_fitted_pattern_is_removed_before_the_network():
     assert np.allclose(with_heading[-1].rssi_dbm[0, 0], rssi[-1, 0])
 
 
+@pytest.mark.slow
 def test_the_pattern_is_learned_from_a_flat_start_and_a_stale_heading_is_not_used():
     model = load_model(MODEL, threads=1)
     tick = model.meta.tick_s

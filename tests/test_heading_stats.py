@@ -60,6 +60,7 @@ def test_the_design_blocks():
     assert BANDS["abs_lag_after_s"] == (0.0, 12.0)
 
 
+@pytest.mark.slow
 def test_a_simulated_session_carries_its_heading_through_camera_csv(tmp_path: Path):
     result = simulate(load_scenario(), day_index=0, minutes=20.0, seed=1)
     in_memory = session_stats(_session(result), 0.12,
@@ -78,6 +79,7 @@ def _session(result):
     return Session(Path("."), result.meta, result.ticks)
 
 
+@pytest.mark.slow
 def test_a_raw_log_of_a_simulated_session_gives_the_simulated_figures(tmp_path: Path):
     """The same statistics through the authors' raw-log format: a simulated session
     written as their log (x, y cm, angle, T, the five pairs in a shuffled order),

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from host.release.parallel import run_jobs
 from host.release.recipe import SimSession
 from host.release.shipped import simulate_sessions
+
+pytestmark = pytest.mark.slow  # worker processes, each importing torch: 15 s a test
 
 
 def _square_plus(a: int, b: int) -> int:

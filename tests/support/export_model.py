@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from filelock import FileLock
 
 from export.__main__ import export
 from host.core.camera_file import CameraSample, write_camera
@@ -112,11 +114,21 @@ def train_tiny_run(base: Path) -> tuple[Path, Path]:
     return run, data
 
 
+def shared_directory(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A directory every test process of this run shares: the session's base temporary
+    directory, or under pytest-xdist the one above the workers' own (xdist's recipe)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
 def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A tiny exported model, built once per test session and shared by the test modules."""
-    base = tmp_path_factory.getbasetemp() / "tiny-model"
+    """A tiny exported model, built once per test run and shared by the test modules
+    (and by pytest-xdist's workers: the first to get the lock trains it)."""
+    base = shared_directory(tmp_path_factory) / "tiny-model"
     onnx_path = base / "tiny.onnx"
-    if not onnx_path.is_file():
-        run, data = train_tiny_run(base)
-        export(run, onnx_path, data)
+    base.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(base) + ".lock"):
+        if not onnx_path.is_file():
+            run, data = train_tiny_run(base)
+            export(run, onnx_path, data)  # written whole or not at all (export renames)
     return onnx_path
