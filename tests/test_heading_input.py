@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support.firmware import build_sil
 
 from host.infer.__main__ import main as infer_main
 from host.link.heading_input import (
@@ -205,7 +206,7 @@ def test_ticks_carry_the_file_heading_and_its_age(tmp_path) -> None:
 @pytest.mark.slow
 def test_a_gyro_recording_replays_with_the_boards_heading(tmp_path) -> None:
     firmware = ROOT / "firmware"
-    subprocess.run(["make", "-s", "-C", str(firmware), "sil"], check=True, capture_output=True)
+    build_sil()
     trace, headings, raw = tmp_path / "t.csv", tmp_path / "h.csv", tmp_path / "raw.bin"
     subprocess.run([sys.executable, str(firmware / "sil" / "make_trace.py"), "--out",
                     str(trace), "--seconds", "40", "--headings", str(headings)],

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import serial
+from support.firmware import build_sil
 
 from host.link.protocol import (
     HELLO_REASON_BOOT,
@@ -40,8 +41,7 @@ MAKE_TRACE = FIRMWARE / "sil" / "make_trace.py"
 @pytest.fixture(scope="module")
 def sil() -> Path:
     # make is a no-op when the binary is up to date; it rebuilds after source edits.
-    subprocess.run(["make", "-s", "-C", str(FIRMWARE), "sil"], check=True, capture_output=True)
-    return SIL
+    return build_sil()
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support.firmware import build_sil
 
 from host.link import protocol
 from host.link.protocol import FrameDecoder, Heading, Reading
@@ -31,8 +32,7 @@ TEN_MINUTES = 600.0
 
 @pytest.fixture(scope="module")
 def sil() -> Path:
-    subprocess.run(["make", "-s", "-C", str(FIRMWARE), "sil"], check=True, capture_output=True)
-    return SIL
+    return build_sil()
 
 
 def make_traces(directory: Path, seconds: float, seed: int) -> tuple[Path, Path]:
