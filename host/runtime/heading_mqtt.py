@@ -16,6 +16,8 @@ import time
 from collections.abc import Callable
 
 import paho.mqtt.client as mqtt
+from paho.mqtt.properties import Properties
+from paho.mqtt.reasoncodes import ReasonCode
 
 from host.core.defaults import HEADING_MAX_AGE_S
 from host.link.heading_input import (
@@ -79,10 +81,10 @@ class MqttHeadings:
         client.subscribe(self.topic, qos=0)  # again on every reconnect: a clean session
 
     def _on_subscribe(self, client: mqtt.Client, userdata: object, mid: int,
-                      reason_codes: list[object], properties: object) -> None:
+                      reason_codes: list[ReasonCode], properties: Properties | None) -> None:
         # Said on the broker's SUBACK, not on sending SUBSCRIBE: only from here on is a
         # published heading sure to reach us (a robot that waits for this line loses none).
-        if any(getattr(code, "is_failure", False) for code in reason_codes):
+        if any(code.is_failure for code in reason_codes):
             self._note(f"heading: the broker refused the subscription to {self.topic}")
             return
         if not self._subscribed_once:
