@@ -7,13 +7,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
 import threading
 from pathlib import Path
 
 import pytest
 from support.export_model import TICK_S, reading_frames, stream_chunks, write_recording
-from support.ptys import INFER, feed, new_pty
+from support.ptys import INFER, Lines, feed, new_pty
 
 from host.infer.__main__ import main
 from host.link.protocol import FLAG_ASSOCIATED, Reading
@@ -166,3 +167,66 @@ def test_replay_says_where_raw_bin_was_damaged(model_path: Path, tmp_path: Path,
     assert main(["--onnx", str(model_path), "--replay", str(rec), "--fast", "--quiet"]) == 0
     err = capsys.readouterr().err
     assert f"byte {victim}:" in err and "payload CRC mismatch" in err
+
+
+def _layout_file(path: Path, references: tuple[int, ...] = (1, 2, 3, 4)) -> Path:
+    nodes = [{"node_id": 0, "role": "target"}] + [
+        {"node_id": r, "role": "reference", "x_m": 1.0 + r, "y_m": -1.0} for r in references]
+    path.write_text(json.dumps({"wap": {"x_m": 0.0, "y_m": 1.376}, "nodes": nodes}))
+    return path
+
+
+def test_a_target_not_in_a_ports_layout_is_ignored_and_counted(model_path: Path,
+                                                               tmp_path: Path) -> None:
+    """A live port with --layout: a stray target 9 gets no stream, is said once and
+    counted in the summary, while target 0 is estimated as usual."""
+    link = tmp_path / "coordinator"
+    master = new_pty(link)
+    stop = threading.Event()
+    feeder = threading.Thread(target=feed, args=(
+        master, stream_chunks(30.0, extra_targets=(9,)), stop))
+    proc = subprocess.Popen([*INFER, "--onnx", str(model_path), "--port", str(link),
+                             "--layout", str(_layout_file(tmp_path / "room.json")), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out = Lines(proc.stdout)
+    feeder.start()
+    try:
+        out.wait_for(lambda rows: sum('"status": "ok"' in r for r in rows) >= 20,
+                     timeout_s=30)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        stop.set()
+        feeder.join()
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
+    err = proc.stderr.read()
+    rows = [json.loads(x) for x in out.drain() if x.startswith("{")]
+    assert {r["target"] for r in rows} == {0}
+    assert "targets: 0, from --layout" in err and "Traceback" not in err
+    assert err.count("target 9 is not in the layout") == 1
+    summary = next(x for x in err.splitlines() if "from nodes not in the layout" in x)
+    ignored = int(summary.split(" from nodes not in the layout")[0].rsplit("; ", 1)[-1])
+    assert ignored >= 20 and "(target 9 among them)" in summary
+
+
+@pytest.mark.parametrize("case, needle", [
+    ("no reference 4", "no reference node 4 that the model needs"),
+    ("a replay", "--layout is for --port"),
+    ("not JSON", "not valid JSON"),
+])
+def test_a_bad_layout_is_refused_in_one_line(model_path: Path, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str], case: str,
+                                             needle: str) -> None:
+    layout = _layout_file(tmp_path / "room.json",
+                          (1, 2, 3) if case == "no reference 4" else (1, 2, 3, 4))
+    if case == "not JSON":
+        layout.write_text('{"wap": ')
+    source = ["--replay", str(write_recording(tmp_path / "s", seconds=2.0))] \
+        if case == "a replay" else ["--port", str(tmp_path / "nothing-here")]
+    assert main(["--onnx", str(model_path), *source, "--layout", str(layout)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    if case != "a replay":
+        assert str(layout) in err[0]

@@ -130,7 +130,7 @@ LAYOUTS = {
                      '"anchor"}]}', "unknown role"),
     "no nodes": ('{"wap": {"x_m": 0, "y_m": 0}}', "nodes is not a non-empty list"),
     "a list": ("[1, 2]", "holds a JSON list"),
-    "deep": ("[" * 100_000, "unusable"),
+    "deep": ("[" * 100_000, "JSON nested too deeply"),
 }
 
 

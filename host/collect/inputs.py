@@ -14,7 +14,7 @@ from host.core.defaults import TICK_S
 from host.core.errors import WifiDistanceError
 from host.core.roles import ROLE_TARGET
 from host.core.sankhe2019 import WAP, layout_nodes
-from host.core.session import META_FILE, RAW_FILE, NodeInfo, Point, SessionMeta
+from host.core.session import META_FILE, RAW_FILE, NodeInfo, Point, SessionMeta, read_layout
 from host.link.camera import Calibration, CameraError, CameraTracker, TrackerConfig
 from host.link.frame_source import FrameSource
 from host.link.marker import MARKER_DICTIONARY, MARKER_SIDE_M, parse_marker_map
@@ -34,18 +34,9 @@ def load_layout(path: Path | None) -> tuple[Point, list[NodeInfo]]:
     or the paper's layout."""
     if path is None:
         return WAP, layout_nodes()
-    try:
-        raw = json.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise RecordError(f"layout {path}: unusable ({exc})") from exc
-    if not isinstance(raw, dict):
-        raise RecordError(f"layout {path}: holds a JSON {type(raw).__name__}, expected an "
-                          "object with `wap` and `nodes`")
     # The same checks as session.json's (finite positions, unique ids, known roles), so
     # the recorder never writes a session every other tool refuses.
-    meta = SessionMeta.from_dict({"name": "layout", "source": "layout",
-                                  "tick_s": TICK_S, "wap": raw.get("wap"),
-                                  "nodes": raw.get("nodes")}, path)
+    meta = read_layout(path)
     return meta.wap, meta.nodes
 
 

@@ -372,6 +372,24 @@ def read_meta(directory: Path) -> SessionMeta:
     return SessionMeta.from_dict(read_json_file(path, SessionError), path)
 
 
+def read_layout(path: Path | str) -> SessionMeta:
+    """A layout file: a JSON object with session.json's `wap` and `nodes` (a session.json
+    will do; its other fields are not read), checked as session.json's are (finite
+    positions, unique ids, known roles). SessionError naming the file otherwise."""
+    path = Path(path)
+    try:
+        raw = read_json_file(path, SessionError)
+    except OSError as exc:
+        raise SessionError(f"unreadable ({exc.strerror or exc})", path) from None
+    if not isinstance(raw, dict):
+        raise SessionError(f"holds a JSON {type(raw).__name__}, expected an object with "
+                           "`wap` and `nodes`", path)
+    # tick_s is session.json's and checked there; a layout has none, so any valid one
+    return SessionMeta.from_dict({"name": path.stem, "source": "layout",
+                                  "tick_s": TICK_MIN_S, "wap": raw.get("wap"),
+                                  "nodes": raw.get("nodes")}, path)
+
+
 def load_session(directory: Path | str) -> Session:
     directory = Path(directory)
     meta = read_meta(directory)

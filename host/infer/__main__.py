@@ -21,10 +21,11 @@ summary at the end goes to stdout (to stderr with `--json`, whose stdout is JSON
 
 Garbage is refused: a reading outside the chip's range (-100..-1 dBm; +31 is the
 ESP8266's failure value) is never used whatever its flags, readings from nodes the
-model has no place for (and, for a recording, targets its session.json does not
-list) are ignored and counted in the summary, and a recording that cannot supply
-every reference node the model needs is refused before the loop starts; a port,
-once no valid reading from one of them has come within `--node-wait` seconds.
+model has no place for (and targets the layout does not list: a recording's
+session.json, a port's `--layout FILE`) are ignored and counted in the summary, and
+a recording that cannot supply every reference node the model needs is refused
+before the loop starts; a port, once no valid reading from one of them has come
+within `--node-wait` seconds.
 `p=` on each line is the model's softmax score of the printed bin: not calibrated,
 so not the chance that the distance lies in that bin.
 
@@ -84,6 +85,12 @@ def add_source_arguments(p: argparse.ArgumentParser) -> None:
     pace.add_argument("--fast", action="store_true",
                       help="deprecated: the same as --speed max")
     p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD, help="serial baud rate")
+    p.add_argument("--layout", type=Path, metavar="FILE",
+                   help="with --port: the room's layout (`wap` and `nodes` as in "
+                        "session.json, the file `host.collect record --layout` takes): only "
+                        "its targets are estimated, any other target is ignored and counted, "
+                        "and the web view draws its nodes (default: every target on sight; "
+                        "a recording's layout is its session.json)")
     p.add_argument("--node-wait", type=_seconds, default=NODE_WAIT_S,
                    metavar="S", help="a port that has not given a valid reading from every "
                    "reference node the model needs this long after the first tick is "

@@ -130,6 +130,7 @@ class LiveEstimator:
         self.only_targets = None if only_targets is None else {int(t) for t in only_targets}
         self.rejected_readings = 0  # outside the chip's range: never used
         self.ignored_targets = 0  # readings of targets not in only_targets
+        self.ignored_target_ids: set[int] = set()  # those targets' ids
         self.settings, self.calibrated = track_settings(model.meta, interval)
         self.tracker = BinTracker(model.meta.bin_edges_m, self.settings) if track else None
         # The model's input, tick by tick: node_ids start with the references, whose
@@ -166,6 +167,7 @@ class LiveEstimator:
         if is_target and node_id not in self._known_targets:
             if self.only_targets is not None and node_id not in self.only_targets:
                 self.ignored_targets += 1
+                self.ignored_target_ids.add(node_id)
                 return
             self.add_targets([node_id])
         self.assembler.add(t_s, node_id, rssi_dbm)  # it counts ids it does not know

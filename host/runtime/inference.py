@@ -77,11 +77,14 @@ def run_inference(args: argparse.Namespace,
         raise InputError(f"need 0 < --stale-after ({args.stale_after}) <= --max-age "
                          f"({args.max_age})")
     speed = math.inf if args.fast else args.speed
+    layout = getattr(args, "layout", None)
+    if layout is not None and recording is not None:
+        raise InputError("--layout is for --port: a recording's layout is its session.json")
     if callable(recording):
         recording = recording()
-    plan = plan_ports(args.port, args.baud) if recording is None else \
+    plan = plan_ports(args.port, args.baud, layout) if recording is None else \
         plan_recording(recording, speed)
-    targets = check_layout(model, plan.meta, plan.directory)
+    targets = check_layout(model, plan.meta, plan.meta_file)
     if args.out is not None and args.out.exists() and not args.force:
         raise InputError(f"{args.out} exists (use --force to replace it)")
     antenna = read_antenna_file(args.antenna) if args.antenna else None
@@ -121,6 +124,8 @@ def run_inference(args: argparse.Namespace,
                  + (f" ({truth.outside_arena} fixes outside the arena, +{ARENA_MARGIN_M:g} "
                     "m, ignored)" if truth and truth.outside_arena else ""))
             note(f"estimates: {estimator.describe_tracking()}")
+            if plan.is_port:
+                note(_targets_line(plan, targets))
             note(f"heading: the boards' gyros{' and ' + heading.description if heading else ''}"
                  f", used up to {args.heading_max_age:g} s old; its pattern "
                  + (f"from {args.antenna} ({antenna.peak_to_peak_db():.1f} dB peak to peak)"
@@ -145,6 +150,15 @@ class _csv:
         if self.file is not None:
             with contextlib.suppress(OSError):  # a failed write was raised by its writer
                 self.file.close()
+
+
+def _targets_line(plan: SourcePlan, targets: list[int]) -> str:
+    """Which targets a port's run estimates: its layout's, or any on sight."""
+    if plan.meta is None:
+        return ("targets: every target node heard (--layout FILE names the room's "
+                "targets; any other is then ignored)")
+    return (f"targets: {', '.join(map(str, targets))}, from --layout {plan.layout_file} "
+            "(any other target is ignored and counted)")
 
 
 def console_wanted(args: argparse.Namespace) -> bool:
@@ -216,7 +230,8 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     out = sys.stderr if args.json else sys.stdout
     tracked = (spread.summary(estimator.tracker is not None)
                if truth is not None and spread.raw.count else None)
-    print_summary(run, model.meta.tick_s, estimator.ignored_readings, out, tracked)
+    print_summary(run, model.meta.tick_s, estimator.ignored_readings, out, tracked,
+                  estimator.ignored_target_ids)
     for sink in sinks:  # how the live outputs fared: notes, like their connection news
         note(sink.summary())
     s = run.stats

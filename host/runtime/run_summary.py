@@ -6,6 +6,7 @@ unfiltered arg-max's, the estimates' spread beside the truth's and the interval'
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import IO
 
@@ -68,8 +69,9 @@ class TrackedSpread:
 
 
 def print_summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str],
-             tracked: str | None = None) -> None:
-    """The run summed up, on stdout (stderr when stdout carries JSON lines)."""
+                  tracked: str | None = None, stray_targets: Iterable[int] = ()) -> None:
+    """The run summed up, on stdout (stderr when stdout carries JSON lines);
+    `stray_targets`: the target ids heard that the layout does not list."""
     def _note(text: str) -> None:
         print(f"# {text}", file=out, flush=True)
 
@@ -79,7 +81,8 @@ def print_summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str],
           f"{s.no_estimate} without estimate, {s.implausible} implausible; {s.readings} readings "
           f"({s.invalid_readings} invalid: flagged or outside the chip's range, "
           f"{s.implausible_readings} of them flagged valid; "
-          f"{ignored} from nodes not in the layout, ignored), {run.frames} frames, "
+          f"{ignored} from nodes not in the layout, ignored{_strays(stray_targets)}), "
+          f"{run.frames} frames, "
           f"{run.crc_failures} CRC failures; {run.model_calls} onnxruntime calls")
     if run.has_truth:
         _note(truth_line(run.comparison))
@@ -88,6 +91,16 @@ def print_summary(run: SourceRun, tick_s: float, ignored: int, out: IO[str],
     _note(f"tick time p50 {s.tick_percentile_ms(50):.2f} ms, p99 "
           f"{s.tick_percentile_ms(99):.2f} ms (model + outputs); {s.late_ticks} late ticks "
           f"(done more than one {tick_s * 1e3:.0f} ms tick after due)")
+
+
+def _strays(ids: Iterable[int]) -> str:
+    """`: targets 9, 12` for the summary's ignored count (nothing when none)."""
+    listed = sorted(ids)
+    if not listed:
+        return ""
+    shown = ", ".join(map(str, listed[:8])) + (f" and {len(listed) - 8} more"
+                                               if len(listed) > 8 else "")
+    return f" (target{'s' if len(listed) > 1 else ''} {shown} among them)"
 
 
 def truth_line(error: RunningComparison) -> str:

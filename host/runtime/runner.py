@@ -181,7 +181,11 @@ class TickLoop:
                 return
             target = msg.role == ROLE_TARGET
             node_id = global_target_id(link, msg.node_id) if target else msg.node_id
+            strays = len(self.estimator.ignored_target_ids)
             self.estimator.add(t_s, node_id, float(msg.rssi_dbm), is_target=target)
+            if len(self.estimator.ignored_target_ids) > strays:  # said once per id
+                self.on_event(f"target {node_id} is not in the layout: its readings are "
+                              "ignored (counted in the summary)")
             self.stats.unknown_node_readings = self.estimator.ignored_readings
         elif isinstance(msg, Heading):
             self.stats.headings += 1

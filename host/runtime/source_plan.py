@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from host.core.session import META_FILE, SessionMeta
+from host.core.session import META_FILE, SessionMeta, read_layout
 from host.link.merge import MergedSource
 from host.link.replay import ReplaySource
 from host.link.serial_port import SerialSource
@@ -26,16 +26,25 @@ class SourcePlan:
     source: Source
     paced: bool
     speed: float
-    meta: SessionMeta | None
+    meta: SessionMeta | None  # a recording's session.json, or a port's --layout
     directory: Path | None
+    layout_file: Path | None = None  # --layout's file (a port)
+
+    @property
+    def meta_file(self) -> Path | None:
+        """The file `meta` was read from, for messages."""
+        return self.directory / META_FILE if self.directory else self.layout_file
 
     @property
     def is_port(self) -> bool:
         return not isinstance(self.source, ReplaySource)
 
 
-def plan_ports(ports: list[str], baud: int) -> SourcePlan:
-    """One coordinator, or several read at once on one clock (links in --port order)."""
+def plan_ports(ports: list[str], baud: int, layout: Path | None = None) -> SourcePlan:
+    """One coordinator, or several read at once on one clock (links in --port order);
+    `layout` (--layout's file) names the room's nodes, as a recording's session.json
+    does (a target on link k by its global id, k * 256 + its id on that link)."""
+    meta = read_layout(layout) if layout is not None else None
     if len(ports) > 1 and "auto" in ports:
         raise LinkError("--port auto finds one coordinator; name every port when giving "
                         "several")
@@ -43,7 +52,8 @@ def plan_ports(ports: list[str], baud: int) -> SourcePlan:
     sources = [SerialSource(None if p == "auto" else p, baud=baud, clock=clock)
                for p in ports]
     source: Source = sources[0] if len(sources) == 1 else MergedSource(sources)
-    return SourcePlan(source, paced=True, speed=1.0, meta=None, directory=None)
+    return SourcePlan(source, paced=True, speed=1.0, meta=meta, directory=None,
+                      layout_file=layout)
 
 
 def plan_recording(recording: Path, speed: float) -> SourcePlan:
@@ -58,11 +68,12 @@ def plan_recording(recording: Path, speed: float) -> SourcePlan:
 
 def check_layout(model: DistanceModel, meta: SessionMeta | None,
                  where: Path | None) -> list[int]:
-    """Target ids of the recording; refuses one whose session.json lacks a reference node
-    the model needs (every estimate would be absent)."""
+    """Target ids of the layout (a recording's session.json, a port's --layout, the file
+    `where`); refuses one that lacks a reference node the model needs (every estimate
+    would be absent)."""
     if meta is None:
         return [model.meta.node_ids[model.meta.target_column]]
-    name = where / META_FILE if where else "the recording"
+    name = where or "the layout"
     missing = [r for r in model.meta.reference_ids if r not in meta.reference_ids]
     if missing:
         raise LinkError(f"{name}: no reference node {', '.join(map(str, missing))} that the "
