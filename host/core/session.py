@@ -27,7 +27,7 @@ from host.core.csv_rows import (
     parse_row,
 )
 from host.core.errors import SessionError, read_json_file
-from host.core.limits import TICK_MAX_S, TICK_MIN_S
+from host.core.limits import GAP_S, TICK_MAX_S, TICK_MIN_S
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 
 SCHEMA_VERSION = 1
@@ -262,9 +262,16 @@ def count_rows(path: Path) -> int:
         return 0
 
 
-def read_ticks(path: Path) -> TickTable:
+# Sources whose ticks.csv is derived on the tick grid (host.collect rebuild, host.sim):
+# every row one tick after the one before, or after a gap of more than GAP_S.
+GRID_SOURCES = ("collect", "sim")
+GRID_TOLERANCE = 0.01  # of a tick: the CSV's rounding, never a second rate
+
+
+def read_ticks(path: Path, grid_tick_s: float | None = None) -> TickTable:
     """ticks.csv, checked: the documented columns, numbers, finite ordered t_s, RSSI
-    (dBm) empty or within FILE_RSSI_MIN_DBM..FILE_RSSI_MAX_DBM, ages not negative."""
+    (dBm) empty or within FILE_RSSI_MIN_DBM..FILE_RSSI_MAX_DBM, ages not negative;
+    with `grid_tick_s`, rows one tick apart (or a gap: GAP_S)."""
     path = Path(path)
     header, rows = csv_rows(path)
     node_ids = []
@@ -286,6 +293,8 @@ def read_ticks(path: Path) -> TickTable:
     n = len(node_ids_t)
     check_times(path, data[:, 0], lines)
     check_steps(path, data[:, 0])
+    if grid_tick_s is not None:
+        _check_grid(path, data[:, 0], lines, grid_tick_s)
     rssi = data[:, 1 : 1 + n]
     with np.errstate(invalid="ignore"):
         out = ~np.isnan(rssi) & ((rssi < FILE_RSSI_MIN_DBM) | (rssi > FILE_RSSI_MAX_DBM))
@@ -314,6 +323,20 @@ def read_ticks(path: Path) -> TickTable:
         x_m=data[:, 2 + 2 * n].copy(),
         y_m=data[:, 3 + 2 * n].copy(),
     )
+
+
+def _check_grid(path: Path, t_s: np.ndarray, lines: list[int], tick_s: float) -> None:
+    """Rows of a grid source one tick apart: another step (the rows of two rates mixed,
+    rows dropped or added by hand) would make every window span the wrong time."""
+    steps = np.diff(t_s)
+    off = np.flatnonzero((np.abs(steps - tick_s) > GRID_TOLERANCE * tick_s) &
+                         (steps <= GAP_S))
+    if len(off):
+        k = int(off[0])
+        raise SessionError(f"t_s steps {steps[k]:.6g} s from the row before, not one tick "
+                           f"({tick_s:g} s, session.json) nor a gap of more than "
+                           f"{GAP_S:g} s ({len(off)} such rows): rows of this source are "
+                           "one tick apart", path, lines[k + 1])
 
 
 @dataclass
@@ -397,7 +420,8 @@ def load_session(directory: Path | str) -> Session:
     if not ticks_path.is_file():
         raise SessionError(f"{directory}: no {TICKS_FILE} (run `python -m host.collect "
                            f"rebuild {directory}` to derive it from the raw records)")
-    return Session(path=directory, meta=meta, ticks=read_ticks(ticks_path))
+    grid = meta.tick_s if meta.source in GRID_SOURCES else None
+    return Session(path=directory, meta=meta, ticks=read_ticks(ticks_path, grid))
 
 
 def find_sessions(root: Path | str) -> list[Path]:
