@@ -108,7 +108,8 @@ def _export(args: argparse.Namespace) -> int:
         raise ExportError(f"{args.out}: exists (use --force to replace it)")
     summary = export(args.run, args.out, args.data, args.min_windows)
     print(f"parity ok: {summary}")
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out}; run it with `python -m host.infer --onnx {args.out}` "
+          "(--replay SESSION or --port auto)")
     return 0
 
 

@@ -93,7 +93,7 @@ def test_spin_records_fits_and_infer_uses_the_file(tmp_path, capsys):
     assert read_antenna_file(antenna).order == 2
     assert infer_main(["--replay", str(out), "--fast", "--quiet", "--antenna",
                        str(antenna)]) == 0
-    assert "its pattern from" in capsys.readouterr().err
+    assert "antenna pattern from" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("text, message", [

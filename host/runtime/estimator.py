@@ -393,8 +393,8 @@ class LiveEstimator:
                           f"spread {st.output_spread_m * 100:.1f} cm")
         if self.calibrated:
             return how + (f", window probabilities calibrated on held-out folds (T = "
-                          f"{st.temperature:g}); the filtered interval was not (trained "
-                          "without --track)")
+                          f"{st.temperature:g}); the filtered interval is not (the model "
+                          "was trained without host.train --track, which fits it)")
         return how + ", UNCALIBRATED: the model carries no calibration (T = 1)"
 
     @property

@@ -127,9 +127,11 @@ def run_inference(args: argparse.Namespace,
             if plan.is_port:
                 note(_targets_line(plan, targets))
             note(f"heading: the boards' gyros{' and ' + heading.description if heading else ''}"
-                 f", used up to {args.heading_max_age:g} s old; its pattern "
+                 f", each heading used until it is {args.heading_max_age:g} s old; the "
+                 "antenna pattern "
                  + (f"from {args.antenna} ({antenna.peak_to_peak_db():.1f} dB peak to peak)"
-                    if antenna is not None else "learned as the session runs, from flat"))
+                    if antenna is not None else "learned as the session runs, starting "
+                    "flat (--antenna FILE gives a measured one)"))
             return _loop(args, model, estimator, plan, truth, csv_file, heading)
     finally:
         if heading is not None:
@@ -235,9 +237,12 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     for sink in sinks:  # how the live outputs fared: notes, like their connection news
         note(sink.summary())
     s = run.stats
-    note(f"heading: {s.headings} gyro HEADING frames ({s.unusable_headings} not used: "
-         "uncalibrated or faulty)" + (f"; {heading.summary()}" if heading and
-                                     heading.summary() else ""))
+    extra = heading.summary() if heading else ""
+    if s.headings or extra:
+        note(f"heading: {s.headings} gyro HEADING frames ({s.unusable_headings} not used: "
+             "uncalibrated or faulty)" + (f"; {extra}" if extra else ""))
+    else:  # nothing to count: say so in words
+        note("heading: no gyro HEADING frames (no board with a gyro sent one)")
     live.linger(sinks, args.web_linger, not run.interrupted, note)  # the page: "ended"
     return 0
 

@@ -56,7 +56,7 @@ def _session_through_sil(args: argparse.Namespace, out: Path) -> int:
     meta = load_session(out).meta
     print(f"wrote {out}: a simulated session with raw.bin from the firmware SIL "
           f"(day {args.day}, seed {args.seed}, {args.minutes:g} min, "
-          f"{len(meta.target_ids)} target(s)); train on it with `python -m host.train "
+          f"{_count(len(meta.target_ids), 'target')}); train on it with `python -m host.train "
           f"--data {out}`, replay it with `python -m host.infer --replay {out}`")
     return 0
 
@@ -100,6 +100,11 @@ def cmd_stats(args: argparse.Namespace) -> int:
                 print(f"  outside: node {c.node_id} {c.stat} at {c.interval_s:.3f} s = "
                       f"{c.value:.3f}, band [{c.low:.3f}, {c.high:.3f}]")
     return 0 if all(c.ok for cs in checks.values() for c in cs) else 1
+
+
+def _count(n: int, noun: str) -> str:
+    """`1 target`, `3 targets`."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def cmd_crb(args: argparse.Namespace) -> int:

@@ -349,7 +349,8 @@ def summary_line(model: str, protocol: str, scores: dict[str, Any],
         return (f"{format(scores[key]['value'], fmt)} (constant "
                 f"{format(constant[key]['value'], fmt)})")
     line = (f"{model} [{protocol}] bin accuracy {pair('bin_accuracy', '.1%')}  "
-            f"E {pair('e_cm', '.2f')} cm  MAE {pair('mae_cm', '.1f')} cm")
+            f"E (the paper's error bound) {pair('e_cm', '.2f')} cm  "
+            f"MAE {pair('mae_cm', '.1f')} cm")
     cov = scores.get("interval_coverage")
     if cov:
         line += (f"  {scores['interval']:.0%} interval covers {cov['value']:.1%}  "
