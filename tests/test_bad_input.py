@@ -173,9 +173,19 @@ def test_bad_heading_in_camera_csv(tmp_path: Path, case: str) -> None:
         read_camera(path)
 
 
-@pytest.mark.parametrize("case", ["heading garbage", "heading 360"])
-def test_rebuild_with_a_bad_heading_names_file_and_line(
+REBUILD_CAMERA_CASES = {  # name: (camera.csv, where the one-line error points)
+    "heading garbage": (f"{HEADER}\n0.1,1,1,1,45,3,marker\n"
+                        f"{HEADING_CASES['heading garbage'][0]}\n", "camera.csv:3: heading_deg"),
+    "heading 360": (f"{HEADER}\n0.1,1,1,1,45,3,marker\n{HEADING_CASES['heading 360'][0]}\n",
+                    "camera.csv:3: heading_deg"),
+    "quality not a number": ("t_s,x_m,y_m,quality\n0.1,1,1,1\n0.2,1,1,nope\n", "camera.csv:3:"),
+}
+
+
+@pytest.mark.parametrize("case", list(REBUILD_CAMERA_CASES))
+def test_rebuild_with_a_bad_camera_row_names_file_and_line(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str) -> None:
+    camera, where = REBUILD_CAMERA_CASES[case]
     d = tmp_path / "rec"
     d.mkdir()
     (d / "session.json").write_text(json.dumps({
@@ -183,24 +193,9 @@ def test_rebuild_with_a_bad_heading_names_file_and_line(
         "nodes": [{"node_id": 0, "role": "target"}]}))
     with RawLogWriter(d / "raw.bin") as log:
         log.write_event(0.0, "recording_started")
-    (d / "camera.csv").write_text(f"{HEADER}\n0.1,1,1,1,45,3,marker\n"
-                                  f"{HEADING_CASES[case][0]}\n")
+    (d / "camera.csv").write_text(camera)
     assert collect_main(["rebuild", str(d)]) == 2
-    _one_line(capsys, "host.collect: error: ", "camera.csv:3: heading_deg")
-
-
-def test_rebuild_with_a_bad_camera_row_names_it(tmp_path: Path,
-                                                capsys: pytest.CaptureFixture[str]) -> None:
-    d = tmp_path / "rec"
-    d.mkdir()
-    (d / "session.json").write_text(json.dumps({
-        "name": "s", "source": "collect", "tick_s": 0.05, "wap": {"x_m": 0, "y_m": 0},
-        "nodes": [{"node_id": 0, "role": "target"}]}))
-    with RawLogWriter(d / "raw.bin") as log:
-        log.write_event(0.0, "recording_started")
-    (d / "camera.csv").write_text("t_s,x_m,y_m,quality\n0.1,1,1,1\n0.2,1,1,nope\n")
-    assert collect_main(["rebuild", str(d)]) == 2
-    _one_line(capsys, "host.collect: error: ", "camera.csv:3:")
+    _one_line(capsys, "host.collect: error: ", where)
 
 
 AUTHORS_CASES = {

@@ -207,12 +207,7 @@ def test_existing_session_is_never_overwritten(device, tmp_path):
 def test_recording_can_be_replayed_as_the_source(device, tmp_path):
     stream = coordinator_stream(2.0)
     first = tmp_path / "first"
-    proc = start_recorder("--port", str(device.link), "--out", str(first), "--quiet")
-    wait_for_port_open(device, proc)
-    Player(device, stream.chunks, speed=4.0).run()
-    time.sleep(0.3)
-    proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=30)
+    record_stream(device, first, stream.chunks, speed=4.0)
     track = [CameraSample(0.1 * k, 1.0 + 0.01 * k, 1.5, 1.0) for k in range(30)]
     write_camera(first / "camera.csv", track)  # as if a camera had recorded too
     rebuild_session(first)
@@ -293,12 +288,7 @@ def test_duration_of_a_fast_replay_is_recorded_time(device, tmp_path):
     replay at max speed stops 1 s into the recording, not after 1 s of wall time."""
     stream = coordinator_stream(3.0)
     first = tmp_path / "first"
-    proc = start_recorder("--port", str(device.link), "--out", str(first), "--quiet")
-    wait_for_port_open(device, proc)
-    Player(device, stream.chunks, speed=1.0).run()
-    time.sleep(0.3)
-    proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=30)
+    record_stream(device, first, stream.chunks, speed=1.0)
     copy = tmp_path / "copy"
     rec = subprocess.run([sys.executable, "-m", "host.collect", "--port", str(first),
                           "--out", str(copy), "--speed", "max", "--duration", "1.0"],

@@ -154,8 +154,14 @@ def _evaluate_onnx(args: argparse.Namespace) -> int:
     if args.json:
         args.json.write_text(json.dumps(merge_rows(_read_rows(args.json), rows), indent=1)
                              + "\n")
-    report = (f"## {args.onnx} on {args.data} (protocol `sim-to-real`: replayed at the "
-              f"model's tick, rows held; 95 % block-bootstrap intervals)\n\n" + markdown(rows))
+    return _publish(args, f"{args.onnx} on {args.data} (protocol `sim-to-real`: replayed at "
+                          "the model's tick, rows held; 95 % block-bootstrap intervals)",
+                    markdown(rows))
+
+
+def _publish(args: argparse.Namespace, title: str, table: str) -> int:
+    """A report (a `## title` over its table) on stdout, and into --out when given."""
+    report = f"## {title}\n\n{table}"
     if args.out:
         args.out.write_text(report + "\n")
     print(report)
@@ -171,13 +177,10 @@ def _evaluate_direction(args: argparse.Namespace) -> int:
     model = load_model(args.onnx, threads=1)
     results = [(s.name, direction_on_recording(model, s.ticks, args.kernel))
                for s in load_sessions(args.data)]
-    report = (f"## {args.onnx} on {args.data}: the direction-aware filter beside the plain "
-              "one (protocol `sim-to-real`, each recorded row scored once; the constant is "
-              "the model's training mean)\n\n" + recordings_markdown(results))
-    if args.out:
-        args.out.write_text(report + "\n")
-    print(report)
-    return 0
+    return _publish(args, f"{args.onnx} on {args.data}: the direction-aware filter beside "
+                          "the plain one (protocol `sim-to-real`, each recorded row scored "
+                          "once; the constant is the model's training mean)",
+                    recordings_markdown(results))
 
 
 def _boards(args: argparse.Namespace, scenario: Any) -> int:
@@ -191,14 +194,10 @@ def _boards(args: argparse.Namespace, scenario: Any) -> int:
 
     sessions = [make_session(scenario, EVAL_DAYS[k % len(EVAL_DAYS)], EVAL_SEED_BASE + k,
                              args.minutes) for k in range(args.sessions)]
-    report = (f"## The heading term of a target of several boards facing different ways, "
-              f"fused (the mean of their RSSI), over {args.sessions} simulated sessions of "
-              f"{args.minutes:g} min, 200 antenna draws each\n\n"
-              + boards_markdown(boards_study(scenario, sessions, args.boards)))
-    if args.out:
-        args.out.write_text(report + "\n")
-    print(report)
-    return 0
+    return _publish(args, f"The heading term of a target of several boards facing different "
+                          f"ways, fused (the mean of their RSSI), over {args.sessions} simulated "
+                          f"sessions of {args.minutes:g} min, 200 antenna draws each",
+                    boards_markdown(boards_study(scenario, sessions, args.boards)))
 
 
 def _evaluate_heading(args: argparse.Namespace) -> int:
@@ -221,13 +220,10 @@ def _evaluate_heading(args: argparse.Namespace) -> int:
 
     reports = run_heading_evaluation(model, load_scenario(None), args.sessions, args.minutes,
                                      progress=progress)
-    report = (f"## {onnx} with and without heading on {args.sessions} simulated sessions "
-              f"of {args.minutes:g} min in unseen layouts and mounts (protocol `loso`; the "
-              "constant is the model's training mean)\n\n" + heading_markdown(reports))
-    if args.out:
-        args.out.write_text(report + "\n")
-    print(report)
-    return 0
+    return _publish(args, f"{onnx} with and without heading on {args.sessions} simulated "
+                          f"sessions of {args.minutes:g} min in unseen layouts and mounts "
+                          "(protocol `loso`; the constant is the model's training mean)",
+                    heading_markdown(reports))
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -256,13 +252,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     rows = existing if args.report_only else evaluate(
         series, args.protocols, args.models, args.baselines, iterations, base, args.adapt_s,
         existing, save, progress=not args.quiet)
-    report = ("## Paper's Table II beside our LSTM (protocol `paper`)\n\n" + paper_comparison(rows)
-              + "\n## Test accuracy and E against iterations (protocol `paper`)\n\n"
-              + curve_table(rows) + "\n" + markdown(rows))
-    if args.out:
-        args.out.write_text(report)
-    print(report)
-    return 0
+    return _publish(args, "Paper's Table II beside our LSTM (protocol `paper`)",
+                    paper_comparison(rows) + "\n## Test accuracy and E against iterations "
+                    "(protocol `paper`)\n\n" + curve_table(rows) + "\n" + markdown(rows))
 
 
 if __name__ == "__main__":
