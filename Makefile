@@ -60,11 +60,12 @@ check: $(STAMP) lint ## lint plus the fast tests (those not marked slow): under 
 format: $(STAMP) ## ruff's import sorting and autofixes
 	$(PY) -m ruff check --fix host export tests
 
-# pytest-xdist: one worker per CPU (WORKERS=0: all in one process); --dist loadgroup keeps the
-# tests that depend on wall-clock pacing (tests/support/tiers.py REALTIME) on one worker.
+# pytest-xdist: one worker per CPU (WORKERS=0: all in one process); --dist loadscope: a
+# module on one worker, the tests that depend on wall-clock pacing (tests/support/tiers.py
+# REALTIME) all on one (tests/conftest.py).
 WORKERS ?= logical
 pytest: $(STAMP) $(HA_STAMP) sil ## the Python test suite on every CPU (pytest-xdist; ends with pytest's summary line)
-	$(PY) -m pytest -n $(WORKERS) --dist loadgroup
+	$(PY) -m pytest -n $(WORKERS) --dist loadscope
 
 test-data: $(STAMP) sil ## regenerate tests/data and tests/vectors byte for byte from the SIL build
 	$(MAKE) -C firmware test-data PY=$(abspath $(PY))

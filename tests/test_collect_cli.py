@@ -20,7 +20,6 @@ from serial.tools.list_ports_common import ListPortInfo
 from support.camera import CORNERS_M, lawnmower, write_video
 from support.recorder import start_recorder, wait_for_port_open
 from support.streams import Player, PtyDevice, coordinator_stream
-from support.tiers import REALTIME
 
 from host.collect.__main__ import main
 from host.collect.record import RecordOptions, record
@@ -32,7 +31,7 @@ from host.link.rawlog import KIND_SERIAL, RawLogWriter, encode_record, read_raw_
 from host.runtime.truth import CameraTruth
 from host.sim.camera_render import project
 
-pytestmark = [pytest.mark.slow, REALTIME]  # host.collect in subprocesses on real ptys
+pytestmark = pytest.mark.slow  # host.collect in subprocesses on real ptys
 
 ROOT = Path(__file__).resolve().parents[1]
 

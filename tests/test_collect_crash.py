@@ -17,12 +17,11 @@ import time
 import pytest
 from support.recorder import start_recorder, wait_for_port_open
 from support.streams import Player, PtyDevice, coordinator_stream
-from support.tiers import REALTIME
 
 from host.link.protocol import Reading, decode_all
 from host.link.rawlog import read_raw_log, serial_bytes
 
-pytestmark = [pytest.mark.slow, REALTIME]  # recorders killed mid-run in subprocesses
+pytestmark = pytest.mark.slow  # recorders killed mid-run in subprocesses
 
 SEED = int(os.environ.get("KILL9_SEED", random.SystemRandom().randrange(1 << 30)))
 LOSS_BOUND_S = 1.0

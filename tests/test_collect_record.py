@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 from support.recorder import ROOT, start_recorder, wait_for_port_open
 from support.streams import Player, PtyDevice, coordinator_stream, recorded_stream
-from support.tiers import REALTIME
 
 from host.collect.rebuild import decode_raw, rebuild_session
 from host.core.camera_file import CameraSample, write_camera
@@ -23,7 +22,7 @@ from host.core.session import load_session, read_meta
 from host.link.protocol import Hello, Reading, decode_all
 from host.link.rawlog import read_raw_log, serial_bytes
 
-pytestmark = [pytest.mark.slow, REALTIME]  # host.collect in subprocesses on real ptys
+pytestmark = pytest.mark.slow  # host.collect in subprocesses on real ptys
 
 
 @pytest.fixture

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 from support.export_model import stream_chunks, write_recording
 from support.ptys import INFER, Lines, feed, new_pty
-from support.tiers import REALTIME
 
 from host.infer.__main__ import main
 from host.link.replay import ReplaySource
@@ -23,7 +22,7 @@ from host.runtime.estimator import STATUS_NONE, STATUS_OK, LiveEstimator
 from host.runtime.onnx_model import load_model
 from host.runtime.runner import TickLoop
 
-pytestmark = [pytest.mark.slow, REALTIME]  # host.infer end to end, subprocesses and ptys
+pytestmark = pytest.mark.slow  # host.infer end to end, subprocesses and ptys
 
 
 @pytest.fixture(scope="module")

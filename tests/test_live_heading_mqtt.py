@@ -13,9 +13,8 @@ import paho.mqtt.client as mqtt
 import pytest
 from paho.mqtt.enums import CallbackAPIVersion
 from support.live import MOSQUITTO, MOSQUITTO_SUB, Broker, Subscriber, Tool, wait_for
-from support.tiers import REALTIME
 
-pytestmark = [pytest.mark.slow, REALTIME]  # a real Mosquitto broker
+pytestmark = pytest.mark.slow  # a real Mosquitto broker
 
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None or MOSQUITTO_SUB is None,
                                      reason="mosquitto / mosquitto_sub not installed")

@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from support.live import MOSQUITTO, MOSQUITTO_SUB, Broker, Subscriber, Tool, wait_for
-from support.tiers import REALTIME
 
 from host.infer.__main__ import main as infer_main
 from host.runtime.mqtt import (
@@ -30,7 +29,7 @@ from host.runtime.mqtt import (
 )
 from host.runtime.state import central_interval
 
-pytestmark = [pytest.mark.slow, REALTIME]  # a real Mosquitto broker
+pytestmark = pytest.mark.slow  # a real Mosquitto broker
 
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None or MOSQUITTO_SUB is None,
                                      reason="mosquitto / mosquitto_sub not installed")

@@ -28,11 +28,10 @@ from support.live import (
     wait_for,
 )
 from support.ptys import feed, new_pty
-from support.tiers import REALTIME
 
 from host.core.camera_file import CameraSample, read_camera, write_camera
 
-pytestmark = [pytest.mark.slow, REALTIME]  # a real headless Chromium
+pytestmark = pytest.mark.slow  # a real headless Chromium
 
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed")
 needs_mosquitto = pytest.mark.skipif(MOSQUITTO is None, reason="mosquitto not installed")

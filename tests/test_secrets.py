@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 from support.live import MOSQUITTO, Broker, Tool, wait_for
-from support.tiers import REALTIME
 
 from host.dashboard.__main__ import main as dashboard_main
 from host.infer.__main__ import main as infer_main
@@ -115,7 +114,6 @@ def test_a_password_without_a_user_is_refused(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-@REALTIME
 @needs_login_broker
 def test_a_login_broker_every_way_and_no_output_shows_the_password(tmp_path: Path) -> None:
     passwd = tmp_path / "passwd"
