@@ -96,6 +96,7 @@ def load_run(run_dir: Path) -> TrainedRun:
         reference_settle_s=float(ckpt.get("reference_settle_s", 0.0)),
         running_centre=bool(ckpt.get("running_centre", False)),
         zero_references=bool(ckpt.get("zero_references", False)),
+        heading_corrected=bool(ckpt.get("heading_corrected", False)),
     )
     meta.validate()
     return TrainedRun(path=run_dir, network=network, meta=meta, config=config)

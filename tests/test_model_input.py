@@ -126,3 +126,71 @@ def test_a_combination_that_cannot_be_honoured_is_refused_in_one_line(
     with pytest.raises(ModelError) as bad:
         meta.validate()
     assert "\n" not in str(bad.value) and "cannot be combined" in str(bad.value)
+
+
+def _headings(t: np.ndarray) -> np.ndarray:
+    """The robot turning (a full turn every 6 s), with a gap without heading (rows
+    100-129) and none before row 5."""
+    heading = np.mod(60.0 * t + 17.0, 360.0)
+    heading[100:130] = np.nan
+    heading[:5] = np.nan
+    return heading
+
+
+@pytest.mark.parametrize("name", sorted(ALLOWED))
+def test_with_heading_the_three_paths_correct_the_target_the_same_way_before_the_input(
+        onnx_model: DistanceModel, name: str) -> None:
+    """A held-out session's heading correction (label-free, from a flat start) comes
+    before ModelInput in training, in the held replay and live, bit for bit."""
+    from host.core.camera_file import CameraSample
+    from host.learning.dataset import with_heading
+    from host.learning.heading import tick_headings
+    from host.link.heading_input import HeadingRecord, HeadingTimeline
+    from host.runtime.held_replay import RowHeading
+
+    spec = ALLOWED[name]
+    meta = dataclasses.replace(onnx_model.meta, **dataclasses.asdict(spec),
+                               heading_corrected=True)
+    meta.validate()
+    model = load_model(MODEL, threads=1)
+    model.meta = meta
+    t, rssi = _recording(240, meta.tick_s)
+    camera = [CameraSample(float(tk), 0.0, 0.0, 1.0, float(h), None, "marker")
+              for tk, h in zip(t, _headings(t), strict=True)]
+    heading = tick_headings(camera, t)  # the gap's first second keeps the last heading
+    assert np.isnan(heading[:5]).all() and np.isfinite(heading[100:120]).all()
+    assert np.isnan(heading[121:130]).all()
+    rssi[:, 0] += np.nan_to_num(5.0 * np.cos(np.radians(heading - 40.0))).astype(np.float32)
+    ids = tuple(meta.node_ids)
+    heard = np.where(np.arange(len(t)) >= 25, t, np.nan)  # the target first heard at row 25
+
+    series = SessionSeries("rec", t, rssi, 1.5 + np.abs(np.sin(t / 4)), ids,
+                           tuple(meta.node_roles), meta.tick_s, heading_deg=heading,
+                           heard_t_s=heard)
+    windows = make_windows([with_model_input(with_heading(series), spec)], meta.window)
+    training = windows.x_label_free_dbm
+    assert training is not None and windows.heading_corrected
+
+    held_seen = _recorded_predict(model)
+    replay_held(model, t, rssi, ids, RowHeading(heading))
+    held = np.concatenate(held_seen)
+
+    live_seen = _recorded_predict(model)
+    target = ids[meta.target_column]
+    timeline = HeadingTimeline("file", [HeadingRecord(c.t_s, target, c.heading_deg)
+                                        for c in camera if np.isfinite(c.heading_deg)])
+    live = LiveEstimator(model, target_ids=[target], track=False, headings=[timeline])
+    for k in range(len(t)):
+        for j, node in enumerate(ids):
+            if np.isfinite(rssi[k, j]):
+                live.add(float(t[k]), node, float(rssi[k, j]), is_target=node == target)
+        live.tick(float(t[k]))
+    online = np.concatenate(live_seen)
+
+    assert training.tobytes() == held.tobytes()
+    assert training.tobytes() == online.tobytes()
+    # the correction did something, and the labelled form (what training reads) differs
+    plain = make_windows([with_model_input(series, spec)], meta.window).x_dbm
+    column = meta.target_column
+    assert not np.array_equal(training[..., column], plain[..., column])
+    assert not np.array_equal(windows.x_dbm[..., column], training[..., column])

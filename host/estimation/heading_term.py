@@ -7,12 +7,18 @@ host.estimation.antenna.OnlinePattern, from a flat start), unless a fitted patte
 given (a spin's file: `host.infer --antenna FILE`), and the RSSI the network reads is
 the reading minus g(heading). `state` says how settled the pattern is: host.runtime.state
 publishes it beside the heading's own fields.
+
+`label_free_corrected` is the same per-tick steps over a whole recorded column (the held
+replay's and training's held-out sessions'), so that offline the network is given what
+the live estimator would have given it, bit for bit.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from host.estimation.antenna import HeadingPattern, OnlinePattern
 
@@ -75,3 +81,22 @@ class HeadingTerm:
             self._summary = (p.peak_to_peak_db(), p.peak_to_peak_sd_db(), p.settled)
         return PatternState(SOURCE_FILE if self.fixed is not None else SOURCE_LEARNED,
                             *self._summary, 0 if self.fixed is not None else self.learner.n)
+
+
+def label_free_corrected(heard_t_s: np.ndarray, heading_deg: np.ndarray,
+                         rssi_dbm: np.ndarray, term: HeadingTerm | None = None) -> np.ndarray:
+    """One target's column, tick by tick, as the live estimator corrects it: at each tick
+    with a heading and a reading, the term learns the reading (once per `heard_t_s`, the
+    time the reading was received), then the tick's value is the reading minus g(heading);
+    unchanged where either is missing. `term`: a flat learned one by default (a new
+    session). Headings and readings are taken as float32, as the live tick holds them,
+    and the result is float32."""
+    term = HeadingTerm() if term is None else term
+    heading = np.asarray(heading_deg, dtype=np.float32)
+    out = np.array(rssi_dbm, dtype=np.float32)
+    heard = np.asarray(heard_t_s, dtype=np.float64)
+    for i in np.flatnonzero(np.isfinite(heading) & np.isfinite(out)).tolist():
+        h, y = float(heading[i]), float(out[i])
+        term.learn(round(float(heard[i]), 6), h, y)
+        out[i] = term.corrected(h, y)
+    return out

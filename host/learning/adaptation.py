@@ -65,8 +65,9 @@ def target_offset_check(windows: WindowSet, train_idx: np.ndarray,
         model.fit_closed_form(torch.from_numpy(normaliser.apply(inner.x_dbm)), inner.y_m,
                               bins.centres, end_tick=inner.session * 10**9 + inner.end_tick)
         model.eval()
-        delta = fit_target_offset(model, normaliser, bins, windows.subset(adapt))
-        test = windows.subset(rest)
+        held = np.array([s])  # the inner held-out session reads as a new one would
+        delta = fit_target_offset(model, normaliser, bins, windows.subset(adapt, held))
+        test = windows.subset(rest, held)
         shifted = with_target_offset(test.x_dbm, delta)
         with_offset.append(float(np.mean(np.abs(
             predict_distance(model, normaliser.apply(shifted), bins) - test.y_m))))

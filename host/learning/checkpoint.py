@@ -79,6 +79,8 @@ def checkpoint_dict(result: ProtocolResult, series: list[SessionSeries],
         "reference_settle_s": float(cfg.reference_settle_s),
         "running_centre": bool(cfg.running_centre),
         "zero_references": bool(cfg.zero_references),
+        # the target's column was corrected for the robot's heading (host.learning.heading)
+        "heading_corrected": bool(result.windows.heading_corrected),
         "recipe": cfg.name,
     }
 

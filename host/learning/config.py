@@ -16,6 +16,7 @@ from host.estimation.model_input import ModelInput
 from host.estimation.tracker import MOTION_PRIORS
 from host.learning.dataset import DEFAULT_KERNEL
 from host.learning.early_stopping import STOP_METRICS, StopRule
+from host.learning.heading import USE_HEADING
 from host.learning.models import MODELS
 from host.learning.splits import PROTOCOLS
 
@@ -84,6 +85,11 @@ class TrainConfig:
     # trained without them, gets an output offset in metres ("offset") or an input
     # offset in dB on the target's column ("target-offset"), fitted on them
     adapt_method: str = "retrain"
+    # The robot's heading (host.learning.heading): "auto" corrects the target's column
+    # for the session's antenna pattern when every session has a camera heading, "on"
+    # insists, "off" never; training sessions with their camera labels, held-out ones
+    # label-free as the live estimator does. The model's metadata says which.
+    use_heading: str = "auto"
 
     @classmethod
     def from_dict(cls, values: object, source: Path | str | None = None) -> TrainConfig:
@@ -123,7 +129,8 @@ class TrainConfig:
                                  ("protocol", self.protocol, PROTOCOLS),
                                  ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
                                  ("motion_prior", self.motion_prior, MOTION_PRIORS),
-                                 ("stop_metric", self.stop_metric, STOP_METRICS)):
+                                 ("stop_metric", self.stop_metric, STOP_METRICS),
+                                 ("use_heading", self.use_heading, USE_HEADING)):
             if value not in have:
                 raise InputError(f"unknown {key} {value!r} (have: {', '.join(have)})", source)
         for key in ("batch_size", "window", "n_bins", "n_folds", "eval_every", "threads",

@@ -11,6 +11,13 @@ node's previous reading, which is what the coordinator's "latest value" semantic
 mean anyway; windows that still hold a NaN (before a node's first report) or whose
 label is NaN (camera gap) are dropped, and so are windows across a jump in time of
 more than GAP_S (host.core.limits: a stopped recorder). Nothing is invented.
+
+Where a session carries the camera's heading and the configuration uses it
+(host.learning.heading), the target's column is corrected for the session's antenna
+pattern before the network's input is made, two ways: with the pattern fitted on the
+session's camera labels (`rssi_dbm`, what training reads) and with the label-free one
+learned causally from a flat start (`label_free_dbm`, what a fold testing on the
+session reads: what the live estimator gives the network in a new session).
 """
 
 from __future__ import annotations
@@ -28,7 +35,9 @@ from host.core.errors import InputError
 from host.core.limits import GAP_S
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.core.session import Session, SessionError, find_sessions, load_session
+from host.estimation.antenna import PatternFit
 from host.estimation.model_input import ModelInput, in_force, tick_rows
+from host.learning.heading import correct_target, session_headings
 
 DEFAULT_KERNEL = 11
 # A node whose RSSI never changes in training has std 0; dividing by a floor
@@ -54,6 +63,15 @@ class SessionSeries:
     # in force at each tick: a window gets its last tick's. Raw dBm by default.
     model_input: ModelInput = field(default_factory=ModelInput)
     level_dbm: np.ndarray | None = None
+    # (T,) the camera's heading at each tick (host.learning.heading), None without one;
+    # (T,) when the target's reading in force at each tick was received (NaN before it)
+    heading_deg: np.ndarray | None = None
+    heard_t_s: np.ndarray | None = None
+    # With the heading used (with_heading): rssi_dbm's target column is corrected by the
+    # pattern fitted with the camera's labels, and this (T, N) is rssi_dbm with it
+    # corrected label-free instead, as a held-out session reads it; `pattern` the fit.
+    label_free_dbm: np.ndarray | None = None
+    pattern: PatternFit | None = None
 
 
 @dataclass
@@ -66,6 +84,9 @@ class WindowSet:
     t_s: np.ndarray  # (M,) session time of the last tick
     session: np.ndarray  # (M,) int64, index into `names`
     names: tuple[str, ...]
+    # With the heading used: the same windows with the target corrected label-free (the
+    # held-out form; x_dbm holds the labelled one); None without heading.
+    x_label_free_dbm: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.y_m)
@@ -74,9 +95,20 @@ class WindowSet:
     def window(self) -> int:
         return int(self.x_dbm.shape[1])
 
-    def subset(self, index: np.ndarray) -> WindowSet:
-        return WindowSet(self.x_dbm[index], self.y_m[index], self.end_tick[index],
-                         self.t_s[index], self.session[index], self.names)
+    @property
+    def heading_corrected(self) -> bool:
+        """Whether the target's column was corrected for the robot's heading."""
+        return self.x_label_free_dbm is not None
+
+    def subset(self, index: np.ndarray, tested: np.ndarray | None = None) -> WindowSet:
+        """The windows at `index`; those of the sessions in `tested` (a fold's held-out
+        ones) in their label-free form where the heading is used."""
+        x = self.x_dbm[index]
+        if self.x_label_free_dbm is not None and tested is not None and len(tested):
+            held = np.isin(self.session[index], tested)
+            x[held] = self.x_label_free_dbm[np.asarray(index)[held]]
+        return WindowSet(x, self.y_m[index], self.end_tick[index], self.t_s[index],
+                         self.session[index], self.names)
 
 
 def load_sessions(data: Path | str) -> list[Session]:
@@ -147,6 +179,11 @@ def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSe
     ids, roles = input_columns(session)
     ticks = session.ticks
     cols = [ticks.column(i) for i in ids]
+    target = ticks.column(ids[0])
+    with np.errstate(invalid="ignore"):
+        heard = np.where(np.isfinite(ticks.rssi_dbm[:, target]),
+                         np.round(ticks.t_s - ticks.age_s[:, target].astype(np.float64), 6),
+                         np.nan)
     return SessionSeries(
         name=session.name,
         t_s=ticks.t_s,
@@ -155,7 +192,22 @@ def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSe
         node_ids=ids,
         node_roles=roles,
         tick_s=float(session.meta.tick_s),
+        heading_deg=session_headings(session),
+        heard_t_s=forward_fill(heard[:, None])[:, 0],
     )
+
+
+def with_heading(series: SessionSeries) -> SessionSeries:
+    """The target's column corrected for the session's antenna pattern, with the labels
+    (rssi_dbm) and label-free (label_free_dbm); before with_model_input, as live."""
+    if series.heading_deg is None:
+        raise SessionError(f"{series.name}: no camera heading to correct the target with")
+    heard = series.heard_t_s if series.heard_t_s is not None else series.t_s
+    fix = correct_target(series.name, series.heading_deg, heard, series.rssi_dbm[:, 0],
+                         series.distance_m, series.tick_s)
+    labelled, label_free = series.rssi_dbm.copy(), series.rssi_dbm.copy()
+    labelled[:, 0], label_free[:, 0] = fix.labelled_dbm, fix.label_free_dbm
+    return replace(series, rssi_dbm=labelled, label_free_dbm=label_free, pattern=fix.fit)
 
 
 def with_model_input(series: SessionSeries, spec: ModelInput) -> SessionSeries:
@@ -167,8 +219,9 @@ def with_model_input(series: SessionSeries, spec: ModelInput) -> SessionSeries:
     levels = spec.levels(series.t_s, series.rssi_dbm, refs)
     if spec.levelled and not np.isfinite(levels).any():
         raise SessionError(f"{series.name}: no reference reading to take the room's level from")
+    label_free = None if series.label_free_dbm is None else spec.rows(series.label_free_dbm)
     return replace(series, rssi_dbm=spec.rows(series.rssi_dbm), level_dbm=levels,
-                   model_input=spec)
+                   model_input=spec, label_free_dbm=label_free)
 
 
 def reference_columns(node_roles: tuple[str, ...]) -> list[int]:
@@ -186,8 +239,11 @@ def held_at_row_interval(series: SessionSeries, interval_s: float) -> SessionSer
         return series
     row_t, source = tick_rows(series.t_s, interval_s)  # the tick each row was written from
     row = in_force(row_t, series.t_s)  # the row in force at each tick
+    if series.label_free_dbm is not None:
+        raise SessionError(f"{series.name}: hold the rows before correcting the heading")
+    heard = None if series.heard_t_s is None else series.heard_t_s[source[row]]
     return replace(series, rssi_dbm=series.rssi_dbm[source[row]],
-                   fresh=np.append(True, np.diff(row) != 0))
+                   fresh=np.append(True, np.diff(row) != 0), heard_t_s=heard)
 
 
 def _spans_gap(t_s: np.ndarray, end: np.ndarray, window: int) -> np.ndarray:
@@ -202,6 +258,10 @@ def make_windows(series: list[SessionSeries], window: int = WINDOW_TICKS) -> Win
     if len({s.node_ids for s in series}) > 1:
         raise SessionError("sessions disagree on their nodes: "
                            + "; ".join(f"{s.name}: {list(s.node_ids)}" for s in series))
+    corrected = {s.label_free_dbm is not None for s in series}
+    if len(corrected) > 1:
+        raise SessionError("some sessions are heading-corrected and some not: "
+                           + ", ".join(s.name for s in series if s.label_free_dbm is None))
     parts = []
     for k, s in enumerate(series):
         if len(s.t_s) < window:
@@ -215,8 +275,14 @@ def make_windows(series: list[SessionSeries], window: int = WINDOW_TICKS) -> Win
         if s.fresh is not None:  # a held series: only the windows a new row completes
             keep &= s.fresh[end]
         level = s.level_dbm[end[keep]] if s.level_dbm is not None else 0.0
-        x = s.model_input.finish(x[keep], level, reference_columns(s.node_roles))
-        parts.append((x, y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k)))
+        refs = reference_columns(s.node_roles)
+        x = s.model_input.finish(x[keep], level, refs)
+        free = None
+        if s.label_free_dbm is not None:  # the same windows, corrected label-free
+            view = np.lib.stride_tricks.sliding_window_view(s.label_free_dbm, window, axis=0)
+            free = s.model_input.finish(np.ascontiguousarray(view.transpose(0, 2, 1)[keep]),
+                                        level, refs)
+        parts.append((x, y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k), free))
     if not parts or sum(len(p[1]) for p in parts) == 0:
         without_truth = [s.name for s in series if not np.isfinite(s.distance_m).any()]
         hint = (f" ({', '.join(without_truth)}: no camera distance at all; a session needs "
@@ -226,8 +292,10 @@ def make_windows(series: list[SessionSeries], window: int = WINDOW_TICKS) -> Win
         raise SessionError(f"no complete windows of {window} ticks with a camera distance "
                            f"in {counts}" + hint)
     x, y, end, t, sess = (np.concatenate([p[i] for p in parts]) for i in range(5))
+    free = (np.concatenate([p[5] for p in parts]).astype(np.float32)
+            if corrected == {True} else None)
     return WindowSet(x.astype(np.float32), y.astype(np.float64), end.astype(np.int64), t,
-                     sess.astype(np.int64), tuple(s.name for s in series))
+                     sess.astype(np.int64), tuple(s.name for s in series), free)
 
 
 @dataclass

@@ -13,7 +13,7 @@ from host.core.session import SessionError
 from host.learning.checkpoint import save_run
 from host.learning.config import TrainConfig
 from host.learning.dataset import SessionSeries, WindowSet, make_windows
-from host.learning.preparation import load_series, model_series
+from host.learning.preparation import heading_summary, load_series, model_series
 from host.learning.protocol import run_protocol, summarise
 from host.learning.results import ProtocolResult
 from host.learning.training import set_determinism
@@ -46,7 +46,8 @@ def train_recipe(data: Path | str, cfg: TrainConfig, out: Path, *, progress: boo
     set_determinism(cfg.seed, cfg.threads)
     series = load_series(data, cfg) if series is None else series
     try:
-        windows = make_windows(model_series(series, cfg), cfg.window)
+        prepared = model_series(series, cfg)
+        windows = make_windows(prepared, cfg.window)
     except SessionError:
         if report is not None:
             report(series, None)  # why each one gave nothing
@@ -55,6 +56,6 @@ def train_recipe(data: Path | str, cfg: TrainConfig, out: Path, *, progress: boo
         report(series, windows)
     result = run_protocol(windows, cfg, progress, resume=resume,
                           catch_interrupt=catch_interrupt)
-    metrics = summarise(result, cfg.seed)
+    metrics = {**summarise(result, cfg.seed), "heading": heading_summary(prepared, cfg)}
     save_run(out, result, series, metrics, plots=plots)
     return TrainedRun(series, result, metrics)

@@ -64,7 +64,10 @@ def baseline_folds(windows: WindowSet, splits: Sequence[Split], name: str,
     out = []
     for k, split in enumerate(splits):
         y_train = windows.y_m[split.train]
-        model = build_baseline(name).fit(windows.x_dbm[split.train], y_train)
+        tested = split.tested_sessions(windows)
+        model = build_baseline(name).fit(windows.subset(split.train, tested).x_dbm, y_train)
         fold_bins = bins[k] if bins is not None else DistanceBins.fit(y_train, n_bins)
-        out.append(FoldPrediction(split, model.predict(windows.x_dbm[split.test]), fold_bins))
+        out.append(FoldPrediction(split, model.predict(windows.subset(split.test,
+                                                                      tested).x_dbm),
+                                  fold_bins))
     return out

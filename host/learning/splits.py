@@ -37,6 +37,12 @@ class Split:
     # can adapt on them some other way than retraining (an offset, host.learning.adaptation)
     adapt: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
+    def tested_sessions(self, windows: WindowSet) -> np.ndarray:
+        """The sessions this fold tests on (its adaptation windows' included): with the
+        heading used, every window of theirs is read corrected label-free (a session's
+        labelled pattern would have read the test part's distances)."""
+        return np.unique(windows.session[np.concatenate([self.test, self.adapt])])
+
 
 def paper_split(windows: WindowSet, seed: int = 0, test_fraction: float = 0.2) -> list[Split]:
     """The paper's protocol: within each session, windows shuffled and split 80/20."""

@@ -195,7 +195,8 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
     join training: the model's mean error on them is added to its test predictions."""
     offset_adapt = cfg.adapt_method in ("offset", "target-offset") and len(split.adapt) > 0
     train_idx = np.setdiff1d(split.train, split.adapt) if offset_adapt else split.train
-    train, test = windows.subset(train_idx), windows.subset(split.test)
+    tested = split.tested_sessions(windows)
+    train, test = windows.subset(train_idx, tested), windows.subset(split.test, tested)
     if len(train) == 0:
         raise SessionError(f"{split.protocol} fold {split.fold}: no training windows")
     normaliser = Normaliser.fit(train.x_dbm)
@@ -236,7 +237,8 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
         # used only where the same adaptation helped inside the training sessions.
         adapt_check = target_offset_check(windows, train_idx, cfg)
         if adapt_check["use"]:
-            offset = fit_target_offset(model, normaliser, bins, windows.subset(split.adapt))
+            offset = fit_target_offset(model, normaliser, bins,
+                                       windows.subset(split.adapt, tested))
         x_test = normaliser.apply(with_target_offset(test.x_dbm, offset))
         offset_adapt = False  # the offset is in the input, not the output
     probs = predict_probabilities(model, x_test) if len(test) else None
@@ -244,7 +246,7 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
              if model.capabilities.mixture and len(test) else None)
     pred = predict_distance(model, x_test, bins)
     if offset_adapt:
-        adapt = windows.subset(split.adapt)
+        adapt = windows.subset(split.adapt, tested)
         offset = float(np.mean(adapt.y_m - predict_distance(model, normaliser.apply(adapt.x_dbm),
                                                             bins)))
         pred = pred + offset

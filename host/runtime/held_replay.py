@@ -9,6 +9,10 @@ exported network in batches, and the forward filter runs over their probabilitie
 the live estimator runs it (same settings from the model's metadata, evidence taken
 only at ticks that bring a new row): `distance_m` is what `host.infer` would print,
 `raw_distance_m` the network's own arg-max. Nothing here knows about training or scoring.
+
+Given the robot's heading (`RowHeading`), the target's column is corrected as the live
+estimator corrects it, before the model's input is made: tick by tick, the pattern
+learned label-free from a flat start (host.estimation.heading_term).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.core.errors import InputError
+from host.estimation.heading_term import label_free_corrected
 from host.estimation.model_input import column_order, in_force, tick_rows
 from host.estimation.tracker import TrackEstimate, stated_summary, track_sequence
 from host.runtime.onnx_model import DistanceModel, ModelError, ModelMetadata
@@ -68,25 +73,48 @@ class WindowProbabilities:
     raw_distance_m: np.ndarray  # (M,)
 
 
+@dataclass(frozen=True)
+class RowHeading:
+    """The robot's heading at each row of a recording (degrees, NaN: none in force;
+    host.learning.heading.tick_headings makes it from camera.csv) and when the target's
+    reading in force at each row was received (None: at the row where its column last
+    changed to a value, as a recording of readings gives it)."""
+
+    heading_deg: np.ndarray  # (T,)
+    heard_t_s: np.ndarray | None = None  # (T,)
+
+
 def held_input(meta: ModelMetadata, t_s: np.ndarray, rssi_dbm: np.ndarray,
-               node_ids: tuple[int, ...]) -> HeldInput:
-    """The recording (rows at t_s, columns node_ids) as the model's windows are cut."""
+               node_ids: tuple[int, ...], heading: RowHeading | None = None) -> HeldInput:
+    """The recording (rows at t_s, columns node_ids) as the model's windows are cut; with
+    `heading`, the target's column corrected label-free first (module note)."""
     try:
         cols = column_order(node_ids, meta.node_ids)
     except InputError as exc:
         raise ModelError(f"the recording has {exc}") from None
     values = np.asarray(rssi_dbm, dtype=np.float32)[:, cols]
+    target = meta.target_column
     # Latest-value semantics: a node's missing reading keeps its previous value.
     for j in range(values.shape[1]):
         col = values[:, j]
         known = np.isfinite(col)
         last = np.maximum.accumulate(np.where(known, np.arange(len(col)), -1))
         values[:, j] = np.where(last >= 0, col[np.maximum(last, 0)], np.nan)
+        if j == target:
+            target_last = last
     ticks, rows = tick_rows(t_s, meta.tick_s)
+    at_ticks = values[rows]
+    if heading is not None and len(rows):
+        t = np.asarray(t_s, dtype=np.float64)
+        heard = heading.heard_t_s if heading.heard_t_s is not None else \
+            np.where(target_last >= 0, t[np.maximum(target_last, 0)], np.nan)
+        at_ticks[:, target] = label_free_corrected(
+            np.asarray(heard, dtype=np.float64)[rows],
+            np.asarray(heading.heading_deg, dtype=np.float64)[rows], at_ticks[:, target])
     spec = meta.model_input
     refs = [meta.node_ids.index(r) for r in meta.reference_ids]
-    return HeldInput(ticks, rows, spec.rows(values[rows]),
-                     spec.levels(ticks, values[rows], refs), refs)
+    return HeldInput(ticks, rows, spec.rows(at_ticks), spec.levels(ticks, at_ticks, refs),
+                     refs)
 
 
 def window_probabilities(model: DistanceModel, inp: HeldInput) -> WindowProbabilities:
@@ -116,9 +144,11 @@ def window_probabilities(model: DistanceModel, inp: HeldInput) -> WindowProbabil
 
 
 def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
-                node_ids: tuple[int, ...]) -> HeldEstimates:
-    """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick."""
-    windows = window_probabilities(model, held_input(model.meta, t_s, rssi_dbm, node_ids))
+                node_ids: tuple[int, ...], heading: RowHeading | None = None) -> HeldEstimates:
+    """Run `model` over a recording (rows at t_s, columns node_ids) held at its tick,
+    with the target corrected for `heading` where it is given."""
+    windows = window_probabilities(model, held_input(model.meta, t_s, rssi_dbm, node_ids,
+                                                     heading))
     if not len(windows.t_s):
         return _empty()
     est = _tracked(model.meta, windows.t_s, windows.row, windows.probabilities)

@@ -98,6 +98,10 @@ class ModelMetadata:
     # True: the reference columns enter the graph as 0: the network reads the target
     # link only. These three fields are the model's ModelInput (model_input).
     zero_references: bool = False
+    # True: the network was trained on the target's RSSI minus the robot's heading term
+    # g(heading) (host.learning.heading): give it a heading source (host.infer
+    # --heading-from, a board's gyro), whose pattern is learned label-free as it runs.
+    heading_corrected: bool = False
 
     @property
     def model_input(self) -> ModelInput:
@@ -226,7 +230,7 @@ class ModelMetadata:
         if not _in_range(r, 0.0, REFERENCE_SETTLE_MAX_S, True):
             raise ModelError(f"model metadata reference_settle_s={r!r} is not a number of "
                              f"seconds in 0-{REFERENCE_SETTLE_MAX_S:g}")
-        for name in ("running_centre", "zero_references"):
+        for name in ("running_centre", "zero_references", "heading_corrected"):
             if not isinstance(getattr(self, name), bool):
                 raise ModelError(f"model metadata {name}={getattr(self, name)!r} is not "
                                  "true or false")

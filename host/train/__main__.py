@@ -80,6 +80,7 @@ from host.learning.config import (
     default_config,
 )
 from host.learning.dataset import SessionSeries, WindowSet
+from host.learning.heading import USE_HEADING
 from host.learning.models import MODELS, build_model
 from host.learning.preparation import load_series
 from host.learning.recipe import train_recipe
@@ -163,6 +164,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "diffusion over 10 s (smeared by the bin at each step), the same "
                         "walk composing across steps and loosened on held-out folds, or "
                         "a box of their top speed over 1 s")
+    p.add_argument("--heading", choices=USE_HEADING, default=d.use_heading,
+                   help="correct the target for the robot's heading (camera.csv "
+                        "heading_deg): auto = when every session has one; training "
+                        "sessions with their camera labels, held-out ones label-free")
     p.add_argument("--refit", action="store_true",
                    help="after the folds, train the checkpoint's model on every window")
     p.add_argument("--eval-every", type=positive_int, default=d.eval_every,
@@ -229,6 +234,8 @@ def report_sessions(series: list[SessionSeries], windows: WindowSet | None, wind
         else:
             why = "no window with every node heard and a camera distance"
         print(f"{TOOL}: skipped {s.name}: {why}", file=sys.stderr)
+    if windows is not None:
+        print(heading_line(series, windows.heading_corrected), file=sys.stderr)
     intervals = sorted({round(s.tick_s, 6) for k, s in enumerate(series) if counts[k]})
     # Intervals within TICK_TOLERANCE of each other are one kind (the authors' 0.12 s
     # recordings measure 0.120 and 0.122 s); further apart, a window means another span.
@@ -237,6 +244,17 @@ def report_sessions(series: list[SessionSeries], windows: WindowSet | None, wind
                          + ", ".join(f"{t:g} s" for t in intervals)
                          + "): pass --mix-tick-intervals to train on them together, or give "
                          "--data one kind")
+
+
+def heading_line(series: list[SessionSeries], used: bool) -> str:
+    """Whether the target is corrected for the robot's heading, and why."""
+    have = sum(s.heading_deg is not None for s in series)
+    if used:
+        return (f"{TOOL}: heading used: each session's target corrected for its antenna "
+                f"pattern (training sessions with their camera labels, held-out ones "
+                f"label-free); {have} of {len(series)} sessions have a camera heading")
+    return (f"{TOOL}: heading not used ({have} of {len(series)} sessions have a camera "
+            "heading)")
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -255,7 +273,7 @@ def _train(args: argparse.Namespace) -> int:
                       hold_row_intervals_s=list(args.hold_rows),
                       zero_references=args.zero_references, motion_prior=args.motion_prior,
                       patience=args.patience, held_out_share=args.held_out_share,
-                      check_every=args.check_every)
+                      check_every=args.check_every, use_heading=args.heading)
     if args.quick:
         cfg = replace(cfg, n_folds=QUICK["n_folds"],
                       iterations=min(cfg.iterations, QUICK["iterations"]),
@@ -275,7 +293,7 @@ def _train_default(args: argparse.Namespace) -> int:
     cfg = default_config(tick, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
                          n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
                          loso_groups=args.loso_groups, refit=True, threads=args.threads,
-                         motion_prior=args.motion_prior)
+                         motion_prior=args.motion_prior, use_heading=args.heading)
     if args.quick:
         cfg = replace(cfg, n_folds=QUICK["n_folds"])
     if args.window:
