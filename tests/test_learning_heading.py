@@ -135,6 +135,7 @@ def test_training_corrects_with_the_labels_and_a_held_out_session_label_free(
         assert train.x_dbm.tobytes() == windows.x_label_free_dbm[split.train].tobytes()
 
 
+@pytest.mark.slow  # trains and exports two small models
 def test_the_model_metadata_says_its_input_is_heading_corrected(heading_data: Path,
                                                                  tmp_path: Path) -> None:
     from export.__main__ import export
@@ -158,6 +159,10 @@ def test_the_model_metadata_says_its_input_is_heading_corrected(heading_data: Pa
     bad = {**meta.to_props(), "heading_corrected": '"yes"'}
     with pytest.raises(ModelError, match="heading_corrected"):
         ModelMetadata.from_props(bad).validate()
+    # offline, the replay gives such a model the sessions' camera heading, label-free
+    from host.evaluate.sim_to_real import evaluate_onnx
+    assert [r["heading"] for r in evaluate_onnx(tmp_path / "m.onnx", heading_data,
+                                                n_boot=10)] == ["camera"] * 3
 
     off = tmp_path / "off"
     assert main(["--data", str(heading_data), "--model", "fcn", "--protocol", "loso",

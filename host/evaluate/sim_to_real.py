@@ -30,9 +30,10 @@ from host.core.errors import InputError
 from host.core.session import TICKS_FILE, Session
 from host.estimation.lag import correlation, peak_lag, shifted
 from host.learning.dataset import DEFAULT_KERNEL, DistanceBins, load_sessions, median_filter
+from host.learning.heading import heard_times, session_headings
 from host.learning.metrics import WindowErrors, block_bootstrap, summarise_errors
-from host.runtime.held_replay import replay_held
-from host.runtime.onnx_model import load_model
+from host.runtime.held_replay import RowHeading, replay_held
+from host.runtime.onnx_model import ModelMetadata, load_model
 
 PROTOCOL = "sim-to-real"
 BLOCK_S = 30.0
@@ -73,6 +74,17 @@ def truth_at_lag(truth: np.ndarray, lag_s: float, interval_s: float,
             100 * float(np.mean(np.abs(constant_m - now[ok]))))
 
 
+def recorded_heading(session: Session, meta: ModelMetadata) -> RowHeading | None:
+    """The session's camera heading at each row with its target's receive times, for a
+    model trained on heading-corrected input (None where the session has no heading:
+    its target is then read uncorrected, as live without a heading source)."""
+    heading = session_headings(session)
+    if heading is None:
+        return None
+    target = meta.node_ids[meta.target_column]
+    return RowHeading(heading, heard_times(session.ticks, target))
+
+
 def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
                   n_boot: int = N_BOOT, seed: int = 0) -> list[dict[str, Any]]:
     """One result row per recording in `data`."""
@@ -86,7 +98,8 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
     rows = []
     for session in load_sessions(data):
         table = session.ticks
-        est = replay_held(model, table.t_s, table.rssi_dbm, table.node_ids)
+        heading = recorded_heading(session, meta) if meta.heading_corrected else None
+        est = replay_held(model, table.t_s, table.rssi_dbm, table.node_ids, heading)
         if len(est.row) < 3:
             raise InputError(f"{session.name}: {len(table.t_s)} rows, fewer than 3 with a "
                              f"complete window of {meta.window} ticks", _rows_file(session))
@@ -154,6 +167,8 @@ def evaluate_onnx(onnx: Path, data: Path, kernel: int = DEFAULT_KERNEL,
             "approximate_times": session.meta.approximate_times,
             "truth_at_rssi_lag_mae_cm": late_mae,
             "truth_at_rssi_lag_constant_mae_cm": late_constant,
+            # the camera's heading, corrected label-free as live, for a model that wants it
+            "heading": "camera" if heading is not None else "none",
         })
     return rows
 

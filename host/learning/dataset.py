@@ -37,7 +37,7 @@ from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.core.session import Session, SessionError, find_sessions, load_session
 from host.estimation.antenna import PatternFit
 from host.estimation.model_input import ModelInput, in_force, tick_rows
-from host.learning.heading import correct_target, session_headings
+from host.learning.heading import correct_target, heard_times, session_headings
 
 DEFAULT_KERNEL = 11
 # A node whose RSSI never changes in training has std 0; dividing by a floor
@@ -179,11 +179,6 @@ def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSe
     ids, roles = input_columns(session)
     ticks = session.ticks
     cols = [ticks.column(i) for i in ids]
-    target = ticks.column(ids[0])
-    with np.errstate(invalid="ignore"):
-        heard = np.where(np.isfinite(ticks.rssi_dbm[:, target]),
-                         np.round(ticks.t_s - ticks.age_s[:, target].astype(np.float64), 6),
-                         np.nan)
     return SessionSeries(
         name=session.name,
         t_s=ticks.t_s,
@@ -193,7 +188,7 @@ def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSe
         node_roles=roles,
         tick_s=float(session.meta.tick_s),
         heading_deg=session_headings(session),
-        heard_t_s=forward_fill(heard[:, None])[:, 0],
+        heard_t_s=heard_times(ticks, ids[0]),
     )
 
 

@@ -31,7 +31,7 @@ import numpy as np
 from host.core.camera_file import CameraSample, read_camera
 from host.core.defaults import HEADING_MAX_AGE_S
 from host.core.errors import InputError
-from host.core.session import CAMERA_FILE, Session
+from host.core.session import CAMERA_FILE, Session, TickTable
 from host.estimation.antenna import DEFAULT_DECORRELATION_S, AntennaError, PatternFit, fit_pattern
 from host.estimation.heading_term import label_free_corrected
 
@@ -68,6 +68,18 @@ def session_headings(session: Session, max_age_s: float = HEADING_MAX_AGE_S
         return None
     heading = tick_headings(read_camera(path, torn_tail_ok=True), session.ticks.t_s, max_age_s)
     return heading if np.isfinite(heading).any() else None
+
+
+def heard_times(table: TickTable, node_id: int) -> np.ndarray:
+    """(T,) when the reading of `node_id` in force at each tick was received (its tick
+    time minus its age, to the microsecond, as the live estimator takes it); NaN before
+    its first reading."""
+    j = table.column(node_id)
+    with np.errstate(invalid="ignore"):
+        heard = np.round(table.t_s - table.age_s[:, j].astype(np.float64), 6)
+    known = np.isfinite(table.rssi_dbm[:, j]) & np.isfinite(heard)
+    last = np.maximum.accumulate(np.where(known, np.arange(len(heard)), -1))
+    return np.where(last >= 0, heard[np.maximum(last, 0)], np.nan)
 
 
 @dataclass(frozen=True)

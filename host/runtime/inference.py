@@ -125,6 +125,10 @@ def run_inference(args: argparse.Namespace,
                  f", used up to {args.heading_max_age:g} s old; its pattern "
                  + (f"from {args.antenna} ({antenna.peak_to_peak_db():.1f} dB peak to peak)"
                     if antenna is not None else "learned as the session runs, from flat"))
+            if model.meta.heading_corrected and heading is None:
+                note("note: this model was trained on heading-corrected target RSSI "
+                     "(heading_corrected): without a heading (--heading-from, or a board's "
+                     "gyro) its target is read uncorrected, as in no session it trained on")
             return _loop(args, model, estimator, plan, truth, csv_file, heading)
     finally:
         if heading is not None:
