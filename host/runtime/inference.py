@@ -15,9 +15,11 @@ import contextlib
 import math
 import sys
 import tempfile
+import threading
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 
@@ -32,6 +34,7 @@ from host.runtime import live
 from host.runtime.console import ConsoleWriter
 from host.runtime.estimator import LiveEstimator, TickResult
 from host.runtime.heading_sources import HeadingInput, open_heading_input
+from host.runtime.interrupt import stop_requests
 from host.runtime.mqtt import broker_from_args
 from host.runtime.node_wait import NodeWait
 from host.runtime.onnx_model import DistanceModel, ModelError, load_model
@@ -43,7 +46,7 @@ from host.runtime.output import (
     TextWriter,
     TruthColumns,
 )
-from host.runtime.run_source import run_source
+from host.runtime.run_source import SourceRun, run_source
 from host.runtime.run_summary import TrackedSpread, honest_metrics, print_summary
 from host.runtime.runner import settle_heap
 from host.runtime.source_plan import (
@@ -77,11 +80,14 @@ def run_inference(args: argparse.Namespace,
         raise InputError(f"need 0 < --stale-after ({args.stale_after}) <= --max-age "
                          f"({args.max_age})")
     speed = math.inf if args.fast else args.speed
+    layout = getattr(args, "layout", None)
+    if layout is not None and recording is not None:
+        raise InputError("--layout is for --port: a recording's layout is its session.json")
     if callable(recording):
         recording = recording()
-    plan = plan_ports(args.port, args.baud) if recording is None else \
+    plan = plan_ports(args.port, args.baud, layout) if recording is None else \
         plan_recording(recording, speed)
-    targets = check_layout(model, plan.meta, plan.directory)
+    targets = check_layout(model, plan.meta, plan.meta_file)
     if args.out is not None and args.out.exists() and not args.force:
         raise InputError(f"{args.out} exists (use --force to replace it)")
     antenna = read_antenna_file(args.antenna) if args.antenna else None
@@ -121,10 +127,14 @@ def run_inference(args: argparse.Namespace,
                  + (f" ({truth.outside_arena} fixes outside the arena, +{ARENA_MARGIN_M:g} "
                     "m, ignored)" if truth and truth.outside_arena else ""))
             note(f"estimates: {estimator.describe_tracking()}")
+            if plan.is_port:
+                note(_targets_line(plan, targets))
             note(f"heading: the boards' gyros{' and ' + heading.description if heading else ''}"
-                 f", used up to {args.heading_max_age:g} s old; its pattern "
+                 f", each heading used until it is {args.heading_max_age:g} s old; the "
+                 "antenna pattern "
                  + (f"from {args.antenna} ({antenna.peak_to_peak_db():.1f} dB peak to peak)"
-                    if antenna is not None else "learned as the session runs, from flat"))
+                    if antenna is not None else "learned as the session runs, starting "
+                    "flat (--antenna FILE gives a measured one)"))
             if model.meta.heading_corrected and heading is None:
                 note("note: this model was trained on heading-corrected target RSSI "
                      "(heading_corrected): without a heading (--heading-from, or a board's "
@@ -151,6 +161,15 @@ class _csv:
                 self.file.close()
 
 
+def _targets_line(plan: SourcePlan, targets: list[int]) -> str:
+    """Which targets a port's run estimates: its layout's, or any on sight."""
+    if plan.meta is None:
+        return ("targets: every target node heard (--layout FILE names the room's "
+                "targets; any other is then ignored)")
+    return (f"targets: {', '.join(map(str, targets))}, from --layout {plan.layout_file} "
+            "(any other target is ignored and counted)")
+
+
 def console_wanted(args: argparse.Namespace) -> bool:
     """Status lines redrawn in place: text output to a terminal, unless --lines."""
     return not (args.quiet or args.json or args.lines) and sys.stdout.isatty()
@@ -173,6 +192,20 @@ def _writers(args: argparse.Namespace, model: DistanceModel, labels: tuple[str, 
 def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
           plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None,
           heading: HeadingInput | None) -> int:
+    # From here on a Ctrl-C stops the run at its next tick rather than wherever it lands
+    # (host.runtime.interrupt): the outputs are closed and the summary printed.
+    stop = threading.Event()
+    with stop_requests(stop) as ctrl_c:
+        run, sinks = _run_and_sum_up(args, model, estimator, plan, truth, csv_file, heading,
+                                     stop, ctrl_c)
+    live.linger(sinks, args.web_linger, not run.interrupted, note)  # the page: "ended"
+    return 0
+
+
+def _run_and_sum_up(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimator,
+                    plan: SourcePlan, truth: CameraTruth | None, csv_file: IO[str] | None,
+                    heading: HeadingInput | None, stop: threading.Event,
+                    ctrl_c: threading.Event) -> tuple[SourceRun, list[Any]]:
     writers = _writers(args, model, estimator.node_labels, csv_file)
     try:
         sinks = live.open_outputs(args, model, plan.meta, truth, note)
@@ -207,7 +240,9 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     try:
         # Ticks are due on the source's clock: a port's own, a replay's recorded time.
         run = run_source(model, plan.source, estimator, truth, on_tick, on_event=on_event,
-                         paced=plan.paced, speed=plan.speed)
+                         paced=plan.paced, speed=plan.speed, stop=stop)
+        if ctrl_c.is_set():
+            run = replace(run, interrupted=True)
     except OutputError:
         raise  # --out on a full disk: one line naming the file, the rows before it kept
     except (LinkError, OSError) as exc:
@@ -220,15 +255,18 @@ def _loop(args: argparse.Namespace, model: DistanceModel, estimator: LiveEstimat
     out = sys.stderr if args.json else sys.stdout
     tracked = (spread.summary(estimator.tracker is not None)
                if truth is not None and spread.raw.count else None)
-    print_summary(run, model.meta.tick_s, estimator.ignored_readings, out, tracked)
+    print_summary(run, model.meta.tick_s, estimator.ignored_readings, out, tracked,
+                  estimator.ignored_target_ids)
     for sink in sinks:  # how the live outputs fared: notes, like their connection news
         note(sink.summary())
     s = run.stats
-    note(f"heading: {s.headings} gyro HEADING frames ({s.unusable_headings} not used: "
-         "uncalibrated or faulty)" + (f"; {heading.summary()}" if heading and
-                                     heading.summary() else ""))
-    live.linger(sinks, args.web_linger, not run.interrupted, note)  # the page: "ended"
-    return 0
+    extra = heading.summary() if heading else ""
+    if s.headings or extra:
+        note(f"heading: {s.headings} gyro HEADING frames ({s.unusable_headings} not used: "
+             "uncalibrated or faulty)" + (f"; {extra}" if extra else ""))
+    else:  # nothing to count: say so in words
+        note("heading: no gyro HEADING frames (no board with a gyro sent one)")
+    return run, sinks
 
 
 def _close_all(writers: list[EstimateWriter]) -> OutputError | None:
