@@ -18,14 +18,17 @@ from pathlib import Path
 
 import numpy as np
 
-from host.core.defaults import MAX_AGE_S, STALE_AFTER_S
+from host.core.defaults import HEADING_MAX_AGE_S, MAX_AGE_S, STALE_AFTER_S
+from host.core.errors import InputError
 from host.core.session import META_FILE, SessionMeta, read_meta
+from host.link.heading_input import SOURCE_CAMERA, HeadingSource
 from host.link.replay import ReplaySource
 from host.link.source import Source
 from host.runtime.estimator import (
     LiveEstimator,
     TickResult,
 )
+from host.runtime.heading_sources import open_heading_input
 from host.runtime.onnx_model import DistanceModel
 from host.runtime.output import NO_TRUTH, TruthColumns
 from host.runtime.runner import RunStats, TickLoop
@@ -121,11 +124,14 @@ def replay_recording(model: DistanceModel, recording: Path,
                      stale_after_s: float = STALE_AFTER_S,
                      max_age_s: float = MAX_AGE_S) -> SourceRun:
     """Replay a recorded session (its raw.bin) as fast as it goes, scored against its
-    camera; every target in its session.json is estimated."""
+    camera; every target in its session.json is estimated. A model trained on
+    heading-corrected input gets the session's camera headings, as live it would get
+    a heading source."""
     directory, meta = recording_meta(recording)
     targets = (list(meta.target_ids) if meta is not None
                else [model.meta.node_ids[model.meta.target_column]])
-    estimator = LiveEstimator(model, stale_after_s, max_age_s, targets)
+    estimator = LiveEstimator(model, stale_after_s, max_age_s, targets,
+                              headings=_camera_heading(model, directory, meta))
     truth = (CameraTruth.from_session(directory, meta, model.meta.tick_s)
              if meta is not None else None)
     source = ReplaySource(recording, speed=math.inf)
@@ -134,3 +140,17 @@ def replay_recording(model: DistanceModel, recording: Path,
         return run_source(model, source, estimator, truth, keep_scored=True)
     finally:
         source.close()
+
+
+def _camera_heading(model: DistanceModel, directory: Path,
+                    meta: SessionMeta | None) -> list[HeadingSource]:
+    """For a model trained on heading-corrected input, the recording's camera headings
+    (as `host.infer --heading-from camera` gives them), where it has any."""
+    if not model.meta.heading_corrected or meta is None:
+        return []
+    try:
+        return [open_heading_input(SOURCE_CAMERA, lambda: 0.0, HEADING_MAX_AGE_S,
+                                   lambda: None, "", lambda _: None,
+                                   session=(directory, meta)).source]
+    except InputError:  # no camera.csv, or none with a heading: read uncorrected
+        return []
