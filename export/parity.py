@@ -46,7 +46,7 @@ def load_series(data: Path, meta: ModelMetadata) -> list[SessionSeries]:
     """The sessions in `data`, prepared as training prepares them, in the model's node order."""
     from host.learning.dataset import load_sessions, prepare_session
 
-    series = [prepare_session(s) for s in load_sessions(data)]
+    series = [prepare_session(s, heading=False) for s in load_sessions(data)]
     for s in series:
         if list(s.node_ids) != meta.node_ids:
             raise ExportError(f"{data}: session {s.name} has input nodes {list(s.node_ids)}, "

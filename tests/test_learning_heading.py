@@ -171,3 +171,15 @@ def test_the_model_metadata_says_its_input_is_heading_corrected(heading_data: Pa
     assert json.loads((off / "checkpoint.json").read_text())["heading_corrected"] is False
     assert [prepare_session(s).heading_deg is not None
             for s in load_sessions(heading_data)] == [True] * 3
+
+
+def test_heading_off_does_not_read_camera_csv(heading_data: Path, tmp_path: Path) -> None:
+    from host.core.errors import SessionError
+
+    broken = shutil.copytree(heading_data / "s0", tmp_path / "s0")
+    (broken / CAMERA_FILE).write_text((broken / CAMERA_FILE).read_text()
+                                      .replace("marker", "compass", 1))
+    with pytest.raises(SessionError, match=CAMERA_FILE):
+        load_series(broken, TrainConfig())
+    (series,) = load_series(broken, TrainConfig(use_heading="off"))
+    assert series.heading_deg is None

@@ -175,7 +175,10 @@ def input_columns(session: Session) -> tuple[tuple[int, ...], tuple[str, ...]]:
     return ids, roles
 
 
-def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSeries:
+def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL,
+                    heading: bool = True) -> SessionSeries:
+    """The session's model-ready series; `heading`: with its camera heading at each tick
+    (camera.csv read, host.learning.heading), else none."""
     ids, roles = input_columns(session)
     ticks = session.ticks
     cols = [ticks.column(i) for i in ids]
@@ -187,7 +190,7 @@ def prepare_session(session: Session, kernel: int = DEFAULT_KERNEL) -> SessionSe
         node_ids=ids,
         node_roles=roles,
         tick_s=float(session.meta.tick_s),
-        heading_deg=session_headings(session),
+        heading_deg=session_headings(session) if heading else None,
         heard_t_s=heard_times(ticks, ids[0]),
     )
 

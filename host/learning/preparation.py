@@ -22,8 +22,10 @@ from host.learning.heading import resolve_use_heading
 
 def load_series(data: Path | str, cfg: TrainConfig) -> list[SessionSeries]:
     """The sessions in `data` (a session, a directory of them, an authors' CSV), each
-    with its camera distance filtered by cfg.kernel."""
-    return [prepare_session(s, cfg.kernel) for s in load_sessions(data)]
+    with its camera distance filtered by cfg.kernel (and its camera heading, unless
+    cfg.use_heading is "off": camera.csv is then not read)."""
+    return [prepare_session(s, cfg.kernel, heading=cfg.use_heading != "off")
+            for s in load_sessions(data)]
 
 
 def load_windows(data: Path | str, cfg: TrainConfig) -> tuple[list[SessionSeries], WindowSet]:

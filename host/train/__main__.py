@@ -288,7 +288,7 @@ def _train_default(args: argparse.Namespace) -> int:
     if args.set:
         raise InputError("--set sets a model's arguments: give --model MODEL with it (the "
                          "default recipe has its own)")
-    series = load_series(args.data, TrainConfig(kernel=args.kernel))
+    series = load_series(args.data, TrainConfig(kernel=args.kernel, use_heading=args.heading))
     tick = float(np.median([s.tick_s for s in series]))
     cfg = default_config(tick, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
                          n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
