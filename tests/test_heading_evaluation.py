@@ -68,17 +68,31 @@ def test_direction_on_a_recording_scores_plain_as_sim_to_real_does(tmp_path):
     assert 0 < scores["direction"].mae_cm < scores["direction"].constant_mae_cm
 
 
-def test_the_reconstructed_heading_is_the_simulators_own():
-    """The evaluation draws the robot's path again from the simulator's seeds; the
-    simulated camera's marker heading (0.7° noise) must agree with it."""
+def test_the_simulator_returns_the_heading_and_the_antenna_term_it_drove():
+    """SimResult's heading agrees with the simulated camera's marker heading (0.7° noise),
+    and its antenna term is in the target's RSSI: removing it halves what the path-loss
+    law leaves."""
     from host.evaluate.heading import make_session
     from host.sim.scenario import load_scenario
 
     session = make_session(load_scenario(None), 3, 700, 10.0)  # turns within 10 min
-    track = session.sim.camera
+    sim = session.sim
+    assert set(sim.truth_heading_deg) == set(sim.truth_antenna_db) == set(sim.truth_xy)
+    track = sim.camera
     assert track.heading_deg is not None
-    mine = np.interp(track.t_s, session.sim.truth_t, np.unwrap(np.radians(session.heading_deg)))
+    mine = np.interp(track.t_s, sim.truth_t, np.unwrap(np.radians(session.heading_deg)))
     seen = np.isfinite(track.heading_deg) & (track.quality > 0)
     gap = np.angle(np.exp(1j * (np.radians(track.heading_deg[seen]) - mine[seen])))
     assert np.median(np.abs(np.degrees(gap))) < 2.0
     assert 0.5 < float(np.std(session.antenna_db)) < 10.0
+    xy = sim.truth_xy[0]
+    d = np.hypot(xy[:, 0] - sim.meta.wap.x_m, xy[:, 1] - sim.meta.wap.y_m)
+    y = sim.ticks.rssi_dbm[:, session.target_column].astype(float)
+    ok = np.isfinite(y)
+    x = np.column_stack([np.ones(ok.sum()), np.log10(d[ok])])
+
+    def residual_db(rssi: np.ndarray) -> float:
+        return float(np.std(rssi - x @ np.linalg.lstsq(x, rssi, rcond=None)[0]))
+
+    # about 5.1 dB about the path-loss fit, about 2.5 once the term is removed
+    assert residual_db(y[ok] - session.antenna_db[ok]) < 0.6 * residual_db(y[ok])

@@ -45,16 +45,7 @@ from host.learning.dataset import DEFAULT_KERNEL, median_filter
 from host.runtime.held_replay import held_input, replay_held, window_probabilities
 from host.runtime.onnx_model import DistanceModel
 from host.runtime.track_settings import track_settings
-from host.sim.generate import (
-    MAIN_TARGET_ID,
-    SimResult,
-    _arrival_direction,
-    _motion_for,
-    rng_for,
-    simulate,
-    target_antenna_db,
-)
-from host.sim.motion import make_trajectory
+from host.sim.generate import MAIN_TARGET_ID, SimResult, arrival_direction, simulate
 from host.sim.radio import draw_antenna
 from host.sim.scenario import Scenario
 
@@ -79,28 +70,12 @@ class HeadingSession:
     target_column: int
 
 
-def simulated_heading(scenario: Scenario, sim: SimResult, seed: int,
-                      minutes: float) -> tuple[np.ndarray, np.ndarray]:
-    """(heading°, the true heading term dB) at every tick of `sim`'s main target: the
-    trajectory and antenna that host.sim.generate drew for it, drawn again from the same
-    seeds."""
-    duration = minutes * 60.0
-    k, node = next((k, n) for k, n in enumerate(scenario.targets)
-                   if n.node_id == sim.meta.extra["truth_target"])
-    traj = make_trajectory(_motion_for(scenario.motion, k), duration,
-                           rng_for(seed, "motion", node.node_id))
-    t = sim.truth_t
-    heading = traj.heading_deg(t)
-    xy = traj.position(t)
-    return heading, target_antenna_db(scenario, node.node_id, seed, heading, xy)
-
-
 def make_session(scenario: Scenario, day: int, seed: int, minutes: float) -> HeadingSession:
     sim = simulate(scenario, day_index=day, minutes=minutes, seed=seed,
                    name=f"day{day}-seed{seed}")
-    heading, antenna = simulated_heading(scenario, sim, seed, minutes)
-    column = sim.ticks.node_ids.index(sim.meta.extra.get("truth_target", MAIN_TARGET_ID))
-    return HeadingSession(sim.meta.name, sim, heading, antenna, column)
+    target = sim.meta.extra.get("truth_target", MAIN_TARGET_ID)
+    return HeadingSession(sim.meta.name, sim, sim.truth_heading_deg[target],
+                          sim.truth_antenna_db[target], sim.ticks.node_ids.index(target))
 
 
 def label_free_correction(t_s: np.ndarray, heading_deg: np.ndarray, rssi_dbm: np.ndarray,
@@ -406,7 +381,7 @@ def boards_study(scenario: Scenario, sessions: Sequence[HeadingSession],
     angles = []
     for s in sessions:
         xy = s.sim.truth_xy[s.sim.meta.extra["truth_target"]]
-        bearing = _arrival_direction(scenario, xy, r.target_antenna_bearing_weight)
+        bearing = arrival_direction(scenario, xy, r.target_antenna_bearing_weight)
         angles.append((np.radians(s.heading_deg) - bearing)[::20])  # 1 s apart
     out = []
     one = None

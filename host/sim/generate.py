@@ -11,7 +11,7 @@ always give the same arrays.
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -91,6 +91,11 @@ class SimResult:
     traces: dict[int, BeaconTrace]  # per node id
     truth_t: np.ndarray  # tick times
     truth_xy: dict[int, np.ndarray]  # per target id: (T, 2) exact positions at truth_t
+    # per target id: (T,) the robot's heading (°) at truth_t, as its trajectory drives it
+    truth_heading_deg: dict[int, np.ndarray] = field(default_factory=dict)
+    # per target id: (T,) the heading term in its received power (dB) at truth_t: what a
+    # perfect antenna pattern would remove (target_antenna_db)
+    truth_antenna_db: dict[int, np.ndarray] = field(default_factory=dict)
 
 
 def _link_power(world: World, node_id: int, t: np.ndarray, trajectories: dict[int, Trajectory],
@@ -136,11 +141,11 @@ def target_antenna_db(s: Scenario, node_id: int, seed: int, heading_deg: np.ndar
                            rng_for(s.hardware_seed, "antenna", node_id))
     mount = (float(rng_for(seed, "antenna-mount", node_id).uniform(0.0, 2.0 * np.pi))
              if r.target_mount_per_session else 0.0)
-    arrival = _arrival_direction(s, xy, r.target_antenna_bearing_weight)
+    arrival = arrival_direction(s, xy, r.target_antenna_bearing_weight)
     return antenna.gain_db(np.radians(heading_deg) - arrival - mount)
 
 
-def _arrival_direction(s: Scenario, xy: np.ndarray, weight: float) -> np.ndarray:
+def arrival_direction(s: Scenario, xy: np.ndarray, weight: float) -> np.ndarray:
     """The direction (rad) the target's antenna gain is taken towards, at positions xy:
     the line-of-sight bearing to the WAP turned towards the bearing from the middle of the
     robot's region by 1 - weight (weight 1: the bearing itself). Indoors the power comes
@@ -248,7 +253,10 @@ def simulate(scenario: Scenario, day_index: int = 0, minutes: float = 30.0, seed
     meta = _session_meta(world, seed, minutes, scenario_label, name)
     meta.extra["truth_target"] = main
     truth = {tid: traj.position(ticks_t) for tid, traj in trajectories.items()}
-    return SimResult(meta, table, track, traces, ticks_t, truth)
+    heading = {tid: traj.heading_deg(ticks_t) for tid, traj in trajectories.items()}
+    antenna = {tid: target_antenna_db(scenario, tid, seed, heading[tid], truth[tid])
+               for tid in trajectories}
+    return SimResult(meta, table, track, traces, ticks_t, truth, heading, antenna)
 
 
 def camera_samples(track: CameraTrack) -> list[CameraSample]:
