@@ -23,7 +23,7 @@ def test_heading_sim_prints_every_variant_beside_the_constant(tmp_path, capsys):
     cells = [c.strip() for c in row.strip("|").split("|")]
     rows, constant = int(cells[1]), float(cells[2])
     assert rows > 2000 and 20 < constant < 200
-    maes = [float(c.split()[0]) for c in cells[3:7]]
+    maes = [float(c.split()[0]) for c in cells[3:8]]
     assert all(0 < m < 200 for m in maes)
     assert "**pooled**" in table and "protocol `loso`" in table
     assert "heading-oracle: pooled" in capsys.readouterr().out

@@ -299,14 +299,19 @@ class BinTracker:
         self.last_t[rows] = np.nan
 
     def update(self, t_s: float, rows: np.ndarray, evidence: np.ndarray,
-               temperature: np.ndarray | float | None = None) -> np.ndarray:
+               temperature: np.ndarray | float | None = None,
+               likelihood: np.ndarray | None = None) -> np.ndarray:
         """Update targets `rows` with their (len(rows), B) bin probabilities at time t_s;
-        returns their posteriors. `temperature` (per row) overrides the settings'."""
+        returns their posteriors. `temperature` (per row) overrides the settings'.
+        `likelihood` (len(rows), B): more evidence, untempered (the path-loss law of a
+        heading-corrected reading, host.estimation.path_loss), multiplied in."""
         rows = np.asarray(rows, dtype=np.int64)
         if len(rows) and rows.max() >= len(self.post):
             self.resize(int(rows.max()) + 1)
         temp = self.settings.temperature if temperature is None else temperature
         ev = _tempered(np.asarray(evidence, dtype=np.float64), 1.0 / np.reshape(temp, (-1, 1)))
+        if likelihood is not None:
+            ev = ev * np.asarray(likelihood, dtype=np.float64)
         prev = self.post[rows]
         dt = t_s - self.last_t[rows]
         new = np.where(self.started[rows][:, None], 0.0, self.prior)  # first step: the prior

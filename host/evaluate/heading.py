@@ -6,12 +6,19 @@ Each session is a fresh simulated session (a layout and a board mount the model 
 saw: the shipped recipe's held-out days, other seeds), replayed through the exported
 model at its tick as host.infer would run it, once per variant:
 
-- `plain`: the estimator as it ships, no heading;
+- `plain`: the estimator without heading;
 - `heading`: the robot's heading known (the simulator's), the pattern g(heading)
   learned label-free from a flat start as the session runs (host.estimation.antenna
-  OnlinePattern) and subtracted from the target's RSSI before the network;
-- `heading-oracle`: the simulator's own heading term subtracted (a bound, not a
-  product: what a perfect pattern would give);
+  OnlinePattern), the network reading the RSSI as it was trained on (g in it) and the
+  filter also weighing the path-loss law of the heading-corrected reading, its level
+  and spread learned label-free against its own posterior (host.estimation.path_loss):
+  what host.infer does with a heading source and a model not trained on corrected
+  input;
+- `heading-oracle`: the same with the simulator's own heading term in place of the
+  learned pattern (a bound, not a product: what a perfect pattern would give);
+- `heading-input`: the learned g subtracted from the network's input instead, no
+  path-loss law (what the estimator did before: the network's calibration is for
+  input with g in it, so this narrows nothing it says);
 - `direction`: no heading; the direction-aware tracker (host.estimation.direction).
 
 Beside every MAE: the constant, the model's training mean (`constant_prediction_m`)
@@ -31,18 +38,19 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from host.core.session import TickTable
-from host.estimation.antenna import (
-    DEFAULT_ORDER,
-    SETTLED_P2P_DB,
-    HeadingPattern,
-    OnlinePattern,
-    fit_pattern,
-)
+from host.estimation.antenna import DEFAULT_ORDER, SETTLED_P2P_DB, HeadingPattern, fit_pattern
 from host.estimation.direction import DirectionSettings, shifts_needed, track_directions
+from host.estimation.heading_term import HeadingTerm
+from host.estimation.heading_track import corrected_column, track_with_path_loss
 from host.estimation.model_input import in_force
 from host.estimation.tracker import stated_summary
 from host.learning.dataset import DEFAULT_KERNEL, median_filter
-from host.runtime.held_replay import held_input, replay_held, window_probabilities
+from host.runtime.held_replay import (
+    WindowProbabilities,
+    held_input,
+    replay_held,
+    window_probabilities,
+)
 from host.runtime.onnx_model import DistanceModel
 from host.runtime.track_settings import track_settings
 from host.sim.generate import MAIN_TARGET_ID, SimResult, arrival_direction, simulate
@@ -56,7 +64,7 @@ EVAL_DAYS = (3, 12, 13, 14, 15)
 EVAL_SEED_BASE = 700
 # Sessions the settings of the label-free pattern were chosen on: other seeds.
 TUNING_SEED_BASE = 900
-VARIANTS = ("plain", "heading", "heading-oracle", "direction")
+VARIANTS = ("plain", "heading", "heading-oracle", "heading-input", "direction")
 
 
 @dataclass(frozen=True)
@@ -76,26 +84,6 @@ def make_session(scenario: Scenario, day: int, seed: int, minutes: float) -> Hea
     target = sim.meta.extra.get("truth_target", MAIN_TARGET_ID)
     return HeadingSession(sim.meta.name, sim, sim.truth_heading_deg[target],
                           sim.truth_antenna_db[target], sim.ticks.node_ids.index(target))
-
-
-def label_free_correction(t_s: np.ndarray, heading_deg: np.ndarray, rssi_dbm: np.ndarray,
-                          pattern: OnlinePattern, every_s: float = 1.0
-                          ) -> tuple[np.ndarray, list[tuple[float, HeadingPattern]]]:
-    """The target's RSSI with the online pattern's g subtracted, causally (each reading
-    corrected by the pattern of the readings before it), and (t, the pattern) every
-    `every_s` seconds."""
-    out = np.array(rssi_dbm, dtype=np.float64)
-    history: list[tuple[float, HeadingPattern]] = []
-    next_t = -np.inf
-    for i, (t, h, y) in enumerate(zip(t_s, heading_deg, rssi_dbm, strict=True)):
-        if not np.isfinite(y):
-            continue
-        out[i] = pattern.correct(float(h), float(y))
-        pattern.update(float(t), float(h), float(y))
-        if t >= next_t:
-            history.append((float(t), pattern.pattern()))
-            next_t = t + every_s
-    return out, history
 
 
 @dataclass
@@ -130,6 +118,34 @@ def score_replay(model: DistanceModel, session: HeadingSession, target_rssi: np.
     constant = float(model.meta.constant_prediction_m or np.nan)
     return VariantScore(np.abs(estimate - truth), np.abs(constant - truth),
                         (lo <= truth) & (truth <= hi))
+
+
+def _scored(model: DistanceModel, session: HeadingSession, row: np.ndarray,
+            distance: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+            kernel: int = DEFAULT_KERNEL) -> VariantScore:
+    """Per-tick estimates (at the recording's rows `row`) against the camera's truth."""
+    truth = median_filter(session.sim.ticks.distance_m, kernel)[row]
+    ok = np.isfinite(truth) & np.isfinite(distance)
+    constant = float(model.meta.constant_prediction_m or np.nan)
+    return VariantScore(np.abs(distance[ok] - truth[ok]), np.abs(constant - truth[ok]),
+                        (lo[ok] <= truth[ok]) & (truth[ok] <= hi[ok]))
+
+
+def score_path_loss(model: DistanceModel, session: HeadingSession,
+                    windows: WindowProbabilities, corrected_dbm: np.ndarray) -> VariantScore:
+    """The network's windows of the session as recorded, filtered with the path-loss
+    law of `corrected_dbm` (T,), the target's heading-corrected reading at every tick,
+    as host.estimation.heading_track steps it."""
+    meta = model.meta
+    settings, _ = track_settings(meta)
+    edges = np.asarray(meta.bin_edges_m)
+    fresh = np.flatnonzero(np.append(True, np.diff(windows.row) != 0))
+    track = track_with_path_loss(windows.probabilities[fresh], windows.t_s[fresh],
+                                 corrected_dbm[windows.row[fresh]], edges, settings)
+    stated = stated_summary(track.posterior, edges, settings)
+    latest = in_force(fresh, np.arange(len(windows.row)))
+    return _scored(model, session, windows.row, *(np.asarray(a)[latest] for a in (
+        stated.distance_m, stated.lo_m, stated.hi_m)))
 
 
 @dataclass(frozen=True)
@@ -269,16 +285,23 @@ def evaluate_session(model: DistanceModel, session: HeadingSession,
                      variants: Sequence[str] = VARIANTS) -> SessionReport:
     table = session.sim.ticks
     target = table.rssi_dbm[:, session.target_column].astype(np.float64)
-    corrected, history = label_free_correction(table.t_s, session.heading_deg, target,
-                                               OnlinePattern())
+    heard = table.t_s - table.age_s[:, session.target_column]
+    history: list[tuple[float, HeadingPattern]] = []
+    corrected = corrected_column(heard, session.heading_deg, target, HeadingTerm(), history)
+    windows = window_probabilities(model, held_input(model.meta, table.t_s, table.rssi_dbm,
+                                                     table.node_ids))
     scores: dict[str, VariantScore] = {}
     for name in variants:
         if name == "plain":
             scores[name] = score_replay(model, session, target)
         elif name == "heading":
-            scores[name] = score_replay(model, session, corrected)
+            scores[name] = score_path_loss(model, session, windows, corrected)
         elif name == "heading-oracle":
-            scores[name] = score_replay(model, session, target - session.antenna_db)
+            scores[name] = score_path_loss(model, session, windows,
+                                           target - session.antenna_db)
+        elif name == "heading-input":
+            scores[name] = score_replay(model, session,
+                                        np.where(np.isfinite(corrected), corrected, target))
         elif name == "direction":
             scores[name] = score_direction(model, session)
     truth = true_pattern(session)

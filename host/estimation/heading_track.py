@@ -1,0 +1,81 @@
+"""Heading-aware tracking over a recorded column, in the live estimator's steps.
+
+The live estimator (host.runtime.estimator) does, per target and tick with a heading in
+force: its heading term learns the new reading, then corrects it
+(`HeadingTerm.learn`, `HeadingTerm.corrected`); at ticks that bring a new reading the
+filter steps with the network's evidence times the path-loss law of the corrected
+reading (host.estimation.path_loss), and the law learns from the posterior. These are
+the same steps over a whole recording, for the offline evaluation
+(host.evaluate.heading), so that what is scored is what `host.infer` would state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.estimation.antenna import HeadingPattern
+from host.estimation.heading_term import HeadingTerm
+from host.estimation.path_loss import PathLossEvidence, PathLossSettings
+from host.estimation.tracker import BinTracker, TrackSettings
+
+
+def corrected_column(heard_t_s: np.ndarray, heading_deg: np.ndarray, rssi_dbm: np.ndarray,
+                     term: HeadingTerm,
+                     history: list[tuple[float, HeadingPattern]] | None = None,
+                     every_s: float = 1.0) -> np.ndarray:
+    """(T,) a target's held readings minus g(heading), tick by tick as the live estimator
+    makes them (the term learns each reading once, by its receive time, then corrects
+    it); NaN where the heading or the reading is missing. `history`, where given, gets
+    (receive time, the pattern) every `every_s` seconds."""
+    rssi = np.asarray(rssi_dbm, dtype=np.float64)
+    out = np.full(len(rssi), np.nan)
+    next_t = -math.inf
+    for i in np.flatnonzero(np.isfinite(heading_deg) & np.isfinite(rssi)).tolist():
+        h, y, heard = float(heading_deg[i]), float(rssi[i]), round(float(heard_t_s[i]), 6)
+        term.learn(heard, h, y)
+        out[i] = term.corrected(h, y)
+        if history is not None and heard >= next_t:
+            history.append((heard, term.pattern))
+            next_t = heard + every_s
+    return out
+
+
+@dataclass(frozen=True)
+class HeadingTrack:
+    """The filter's posteriors per window and the law as it ended."""
+
+    posterior: np.ndarray  # (M, B)
+    path_loss: PathLossEvidence
+
+
+def track_with_path_loss(probabilities: np.ndarray, t_s: np.ndarray,
+                         corrected_dbm: np.ndarray, edges_m: np.ndarray,
+                         settings: TrackSettings,
+                         path_loss: PathLossSettings | None = None) -> HeadingTrack:
+    """Filter one target's (M, B) window probabilities (fresh windows, in time order)
+    with the path-loss law of `corrected_dbm` (M,), each window's heading-corrected
+    reading (NaN: no heading then, the network alone), as LiveEstimator does."""
+    tracker = BinTracker(edges_m, settings)
+    law = PathLossEvidence(np.asarray(edges_m, dtype=np.float64),
+                           path_loss or PathLossSettings())
+    rows = np.zeros(1, dtype=np.int64)
+    post = np.zeros((len(t_s), tracker.n_bins))
+    for i, (t, y) in enumerate(zip(np.asarray(t_s, dtype=np.float64).tolist(),
+                                   np.asarray(corrected_dbm, dtype=np.float64).tolist(),
+                                   strict=True)):
+        dt = step_s(tracker, t)
+        post[i] = tracker.update(t, rows, probabilities[i:i + 1],
+                                 likelihood=law.likelihood(dt, y)[None, :])[0]
+        law.learn(dt, y, post[i])
+    return HeadingTrack(post, law)
+
+
+def step_s(tracker: BinTracker, t_s: float, row: int = 0) -> float:
+    """Seconds since the filter's last step for `row` (0 before its first)."""
+    if row >= len(tracker.last_t) or not tracker.started[row]:
+        return 0.0
+    dt = t_s - float(tracker.last_t[row])
+    return dt if math.isfinite(dt) else 0.0
