@@ -1,6 +1,6 @@
-"""The live estimator with a heading per target: the network reads the reading minus
-g(heading), the pattern is learned label-free or taken from a file, a stale heading is
-not used, and the state says which."""
+"""The live estimator with a heading per target: the filter weighs the path-loss law of
+the reading minus g(heading), the pattern is learned label-free or taken from a file, a
+stale heading is not used, and the state says which."""
 
 from __future__ import annotations
 
@@ -39,22 +39,45 @@ def _run(live: LiveEstimator, t, rssi, heading=None, until=None):
     return results
 
 
-def test_a_fitted_pattern_is_removed_before_the_network():
+def test_a_fitted_pattern_corrects_the_filters_path_loss_evidence_not_the_networks_input():
+    """The shipped network was trained on readings with g in them: it reads them as they
+    come (the same window probabilities as without a heading), and the filter weighs
+    the path-loss law of the corrected reading once it is warm."""
     model = load_model(MODEL, threads=1)
-    t, heading, rssi = _readings(400, model.meta.tick_s)
+    t, heading, rssi = _readings(1200, model.meta.tick_s)
     with_heading = _run(LiveEstimator(model, target_ids=[0], antenna=PATTERN), t, rssi, heading)
-    corrected = rssi.copy()
-    corrected[:, 0] -= PATTERN.gain_db(heading).astype(np.float32)
-    without = _run(LiveEstimator(model, target_ids=[0]), t, corrected)
+    without = _run(LiveEstimator(model, target_ids=[0]), t, rssi)
+    raw_a = np.array([r.raw_distance_m[0] for r in with_heading])
+    raw_b = np.array([r.raw_distance_m[0] for r in without])
+    assert np.isfinite(raw_a).sum() > 1000
+    np.testing.assert_allclose(raw_a, raw_b, atol=1e-5, equal_nan=True)
     a = np.array([r.distance_m[0] for r in with_heading])
     b = np.array([r.distance_m[0] for r in without])
-    assert np.isfinite(a).sum() > 300
-    np.testing.assert_allclose(a, b, atol=1e-5, equal_nan=True)
+    warm_s = with_heading[-1].pattern[0].path_loss
+    assert warm_s is not None and warm_s.warm
+    assert np.nanmax(np.abs(a - b)[-200:]) > 0.01  # the law moved the estimate
+    # until the law is warm (20 s of readings), the filter is the network's alone
+    np.testing.assert_allclose(a[:300], b[:300], atol=1e-6, equal_nan=True)
     state = with_heading[-1].pattern[0]
     assert state.source == "file" and state.settled
     assert without[-1].pattern == ()
+    published = target_states(with_heading[-1], np.asarray(model.meta.bin_edges_m),
+                              "lab")[0]["heading"]
+    law = published["pattern"]["path_loss"]
+    assert law["warm"] is True and law["exponent"] == 2.0 and law["sigma_db"] >= 1.0
     # ... and the raw reading is still what is shown.
     assert np.allclose(with_heading[-1].rssi_dbm[0, 0], rssi[-1, 0])
+
+
+def test_without_the_law_the_heading_changes_nothing_for_a_network_on_raw_readings():
+    model = load_model(MODEL, threads=1)
+    t, heading, rssi = _readings(500, model.meta.tick_s)
+    off = _run(LiveEstimator(model, target_ids=[0], antenna=PATTERN, path_loss=None), t, rssi,
+               heading)
+    without = _run(LiveEstimator(model, target_ids=[0]), t, rssi)
+    np.testing.assert_allclose([r.distance_m[0] for r in off],
+                               [r.distance_m[0] for r in without], atol=1e-6, equal_nan=True)
+    assert off[-1].pattern[0].path_loss is None
 
 
 def test_the_pattern_is_learned_from_a_flat_start_and_a_stale_heading_is_not_used():

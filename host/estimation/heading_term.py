@@ -4,9 +4,12 @@ The heading itself comes from the heading sources (host.link.heading_input: the
 board's gyro, odometry, MQTT), which already refuse one older than its limit. With a
 heading in force, each new reading of the target teaches its pattern (label-free,
 host.estimation.antenna.OnlinePattern, from a flat start), unless a fitted pattern was
-given (a spin's file: `host.infer --antenna FILE`), and the RSSI the network reads is
-the reading minus g(heading). `state` says how settled the pattern is: host.runtime.state
-publishes it beside the heading's own fields.
+given (a spin's file: `host.infer --antenna FILE`), and the corrected reading is
+the reading minus g(heading), which the filter weighs by the path-loss law
+(host.estimation.path_loss) and, where the network was trained on corrected readings,
+the network reads. `state` says how settled the pattern is (and, from the live
+estimator, whether the law is warm): host.runtime.state publishes it beside the
+heading's own fields.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 from host.estimation.antenna import HeadingPattern, OnlinePattern
+from host.estimation.path_loss import PathLossState
 
 SOURCE_LEARNED = "learned"
 SOURCE_FILE = "file"
@@ -29,13 +33,16 @@ class PatternState:
     peak_to_peak_sd_db: float
     settled: bool
     readings: int  # learned from so far (0 for a file's)
+    # The path-loss law of the corrected reading the filter weighs (None: not used).
+    path_loss: PathLossState | None = None
 
     def to_dict(self) -> dict[str, object]:
         def r(v: float) -> float | None:
             return round(v, 2) if math.isfinite(v) else None
         return {"source": self.source, "peak_to_peak_db": r(self.peak_to_peak_db),
                 "peak_to_peak_sd_db": r(self.peak_to_peak_sd_db), "settled": self.settled,
-                "readings": self.readings}
+                "readings": self.readings,
+                "path_loss": self.path_loss.to_dict() if self.path_loss is not None else None}
 
 
 class HeadingTerm:

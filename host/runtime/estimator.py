@@ -37,11 +37,15 @@ was stored) is tracked uncalibrated (T = 1, speed 0.5 m/s): `calibrated` says so
 The window is made as training made it, by the streaming form of the model's
 ModelInput (host.estimation.model_input: running centre, the references' level,
 zeroed references), the same code as training's and the held replay's batch form.
-With a heading in force for a target (the heading sources below), the target's RSSI
-the network reads is its reading minus the pattern g(heading)
-(host.estimation.heading_term): learned label-free from a flat start as the session
-runs, or fixed from a fitted file (`antenna`). Each result's `pattern` says, per
-target, how settled it is.
+With a heading in force for a target (the heading sources below), the target's reading
+minus the pattern g(heading) (host.estimation.heading_term: learned label-free from a
+flat start as the session runs, or fixed from a fitted file, `antenna`) is evidence
+of its own: the filter multiplies the network's evidence by the path-loss law of the
+corrected reading (host.estimation.path_loss, its level and spread learned label-free
+against the filter's posterior). The network reads the corrected reading only where
+its metadata says it was trained on one (`heading_corrected`); a network trained on
+readings with g in them reads them as they come, as it was calibrated. Each result's
+`pattern` says, per target, how settled the pattern is and whether the law is warm.
 Boards grouped as one target (`target_groups`, the first id naming it) are fused into
 that target's reading as they arrive (host.estimation.boards).
 The filter takes a target's evidence only at ticks that bring a new reading of it: a
@@ -53,6 +57,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -66,7 +71,9 @@ from host.core.roles import ROLE_TARGET
 from host.estimation.antenna import HeadingPattern
 from host.estimation.boards import BoardGroups
 from host.estimation.heading_term import HeadingTerm, PatternState
+from host.estimation.heading_track import step_s
 from host.estimation.model_input import column_order
+from host.estimation.path_loss import PathLossEvidence, PathLossSettings
 from host.estimation.tracker import BinTracker, TrackEstimate
 from host.link.heading_input import (
     SOURCE_GYRO,
@@ -90,6 +97,9 @@ from host.runtime.tick_result import (
 )
 from host.runtime.track_settings import track_settings
 
+# The path-loss law's settings where a heading is in force (None turns the law off).
+PATH_LOSS = PathLossSettings()
+
 
 class LiveEstimator:
     """Readings in, `TickResult`s out; targets are learned from the stream."""
@@ -100,7 +110,8 @@ class LiveEstimator:
                  interval: float | None = None, headings: Sequence[HeadingSource] = (),
                  heading_max_age_s: float = HEADING_MAX_AGE_S,
                  antenna: HeadingPattern | None = None,
-                 target_groups: Sequence[Sequence[int]] = ()) -> None:
+                 target_groups: Sequence[Sequence[int]] = (),
+                 path_loss: PathLossSettings | None = PATH_LOSS) -> None:
         if not 0 < stale_after_s <= max_age_s:
             raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
                              f"({max_age_s})")
@@ -148,6 +159,14 @@ class LiveEstimator:
         # Per target, from its first heading: the pattern removed from its readings.
         self.antenna = antenna
         self._terms: dict[int, HeadingTerm] = {}
+        # The network reads the corrected reading only if it was trained on one (a model
+        # file from before the field has none: readings with g in them).
+        self._input_corrected = bool(getattr(model.meta, "heading_corrected", False))
+        # Per target: the path-loss law of its corrected reading (None: not used), and
+        # this tick's corrected reading (NaN: no heading in force).
+        self.path_loss = path_loss
+        self._laws: dict[int, PathLossEvidence] = {}
+        self._corrected_now = np.zeros(0)
         # Boards on one robot fused as one target (host.estimation.boards).
         self.boards = BoardGroups(target_groups, max_age_s) if target_groups else None
         self.add_targets(target_ids)
@@ -183,6 +202,7 @@ class LiveEstimator:
                            heading: np.ndarray) -> np.ndarray:
         """The tick's samples with each target's heading term removed, where a heading is
         in force (the term learning from each new reading first)."""
+        self._corrected_now = np.full(len(self.target_ids), np.nan)
         if not np.isfinite(heading).any():
             return rssi
         out = rssi.copy()
@@ -196,6 +216,7 @@ class LiveEstimator:
                 term = self._terms[target] = HeadingTerm(self.antenna)
             term.learn(round(t_s - float(age[j]), 6), float(heading[row]), float(rssi[j]))
             out[j] = term.corrected(float(heading[row]), float(rssi[j]))
+            self._corrected_now[row] = out[j]
         return out
 
     def add_targets(self, target_ids: Sequence[int]) -> None:
@@ -260,8 +281,9 @@ class LiveEstimator:
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
         heading, heading_age, heading_source = self._headings_at(t_s)
-        sample, level = self.model_input.step(t_s, self._heading_corrected(rssi, age, t_s,
-                                                                        heading))
+        corrected = self._heading_corrected(rssi, age, t_s, heading)
+        sample, level = self.model_input.step(t_s, corrected if self._input_corrected
+                                              else rssi)
         self._rssi_hist[self._pos] = sample
         self._raw_hist[self._pos] = rssi
         self._age_hist[self._pos] = age
@@ -350,8 +372,15 @@ class LiveEstimator:
     def _patterns(self) -> tuple[PatternState | None, ...]:
         if not self._terms:
             return ()
-        return tuple(term.state() if (term := self._terms.get(target)) is not None else None
-                     for target in self.target_ids)
+        out = []
+        for target in self.target_ids:
+            term = self._terms.get(target)
+            law = self._laws.get(target)
+            state = term.state() if term is not None else None
+            if state is not None and law is not None:
+                state = replace(state, path_loss=law.state())
+            out.append(state)
+        return tuple(out)
 
     def _latest(self, rssi: np.ndarray) -> np.ndarray:
         """(K, N) each target's window columns' latest reading in dBm (not centred)."""
@@ -372,10 +401,38 @@ class LiveEstimator:
         if len(fresh):
             temperature = (None if (weight[new] >= 1).all()
                            else self.settings.temperature / weight[new])
-            tracker.update(t_s, fresh, probabilities[new], temperature)
+            laws, dts, likelihood = self._path_loss_evidence(t_s, fresh)
+            post = tracker.update(t_s, fresh, probabilities[new], temperature, likelihood)
+            for k, law in enumerate(laws):  # the EM step, with the posterior it gave
+                if law is not None:
+                    law.learn(dts[k], float(self._corrected_now[fresh[k]]), post[k])
             self._heard_at[fresh] = heard_at[new]
         tracker.resize(int(usable.max()) + 1)
         return tracker.summary(tracker.post[usable])
+
+    def _path_loss_evidence(self, t_s: float, rows: np.ndarray
+                            ) -> tuple[list[PathLossEvidence | None], list[float],
+                                       np.ndarray | None]:
+        """For the filter's rows about to step: each one's law (None without a heading in
+        force), the seconds its reading stands for, and their likelihoods (None: no row
+        has a heading, the network's evidence alone)."""
+        laws: list[PathLossEvidence | None] = [None] * len(rows)
+        dts = [0.0] * len(rows)
+        if self.path_loss is None or not np.isfinite(self._corrected_now).any():
+            return laws, dts, None
+        tracker = self.tracker
+        assert tracker is not None
+        likelihood = np.ones((len(rows), tracker.n_bins))
+        for k, row in enumerate(rows.tolist()):
+            if row >= len(self._corrected_now) or not np.isfinite(self._corrected_now[row]):
+                continue
+            target = self.target_ids[row]
+            law = self._laws.get(target)
+            if law is None:
+                law = self._laws[target] = PathLossEvidence(tracker.edges, self.path_loss)
+            laws[k], dts[k] = law, step_s(tracker, t_s, row)
+            likelihood[k] = law.likelihood(dts[k], float(self._corrected_now[row]))
+        return laws, dts, likelihood
 
     def describe_tracking(self) -> str:
         """One line: how estimates are filtered and whether the calibration is fitted."""

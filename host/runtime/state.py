@@ -10,7 +10,9 @@ Fields (docs/integration.md is the reference for users):
   running_constant_mae_m and mae_count (None without ground truth), heading (None
   for a target that never had one; else deg, age_s, source, fresh (within its age
   limit), used (its heading term removed from the target's RSSI) and pattern:
-  source "learned" or "file", peak_to_peak_db, peak_to_peak_sd_db, settled, readings).
+  source "learned" or "file", peak_to_peak_db, peak_to_peak_sd_db, settled, readings,
+  path_loss (None when the filter weighs no path-loss law; else warm, level_db,
+  sigma_db, exponent)).
 
 The interval: if the tick result carries its own (`interval_lo_m` /
 `interval_hi_m`, the forward filter's stated interval around its estimate), those are

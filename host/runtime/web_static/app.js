@@ -213,12 +213,18 @@ function drawTable(table, name, s, ids) {
   });
 }
 
+function pathLossText(law) {
+  if (!law) return "";
+  if (!law.warm || law.sigma_db === null) return "; path-loss law warming up";
+  return `; path-loss law used (σ ${law.sigma_db.toFixed(1)} dB)`;
+}
+
 function headingText(h) {
   if (!h) return "";
   const p = h.pattern;
   const pattern = !p || p.peak_to_peak_db === null ? "" :
     `; pattern ${p.peak_to_peak_db.toFixed(1)} \u00b1 ${p.peak_to_peak_sd_db.toFixed(1)} dB` +
-    ` p-p (${p.source}, ${p.settled ? "settled" : "settling"})`;
+    ` p-p (${p.source}, ${p.settled ? "settled" : "settling"})` + pathLossText(p.path_loss);
   const age = h.age_s === null ? "" : ` ${h.age_s.toFixed(1)} s old`;
   return h.used ? ` \u00b7 heading ${h.source}: used${pattern}`
     : ` \u00b7 heading ${h.source || ""}${age}: not used${pattern}`;
