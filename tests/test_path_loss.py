@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from host.estimation.heading_term import HeadingTerm
-from host.estimation.heading_track import corrected_column, track_with_path_loss
+from host.estimation.heading_track import corrected_column, track_heading, track_with_path_loss
 from host.estimation.path_loss import PathLossEvidence, PathLossSettings
 from host.estimation.tracker import TrackSettings, posterior_summary
 
@@ -79,3 +79,33 @@ def test_the_corrected_column_learns_each_reading_once_as_live_does():
     assert len(history) > 100 and history[-1][1] is term.pattern
     # the learned pattern took most of the 8 dB peak to peak out
     assert np.std(out[-400:]) < 0.3 * np.std(rssi[-400:])
+
+
+def test_the_pattern_learned_against_the_posterior_is_not_fooled_by_where_it_was_seen():
+    """A robot that waits 40 s at the near end facing the access point before turning:
+    facing it, it is nearer on average, so the readings alone make g(towards) −
+    g(away) look larger than it is by the distance's part. Learned against the filter's
+    posterior (track_heading: the EM step), the pattern comes out nearer the truth, as
+    far as the network's own reading of the distance (here within about 0.5 m) lets
+    the posterior tell distance from g: the law alone would read g as distance."""
+    from host.estimation.antenna import HeadingPattern
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 1200.0, 0.05)
+    phase = np.mod(t, 160.0)  # 60 s in, 40 s waiting near, 60 s out
+    d = np.where(phase < 60, 3.2 - 0.04 * phase, np.where(phase < 100, 0.8,
+                                                          0.8 + 0.04 * (phase - 100)))
+    heading = np.where(phase < 100, 90.0, 270.0)
+    truth = HeadingPattern(np.array([0.0, 3.0]), np.zeros((2, 2)))  # 6 dB peak to peak
+    rssi = -48.0 - 20.0 * np.log10(d) + truth.gain_db(heading) + rng.normal(0, 1.5, len(t))
+    ev = np.exp(-0.5 * ((CENTRES[None, :] - d[:, None]) / 0.5) ** 2)
+    ev /= ev.sum(axis=1, keepdims=True)
+    settings = TrackSettings(diffusion_m2ps=0.01, temperature=30.0)
+    alone = HeadingTerm()
+    corrected_column(t, heading, rssi, alone)
+    em = HeadingTerm()
+    track = track_heading(t, np.arange(len(t)), ev, t, heading, rssi, EDGES, settings, em)
+    assert np.isfinite(track.corrected_dbm).all()
+    error = {name: abs(term.pattern.peak_to_peak_db() - 6.0)
+             for name, term in (("alone", alone), ("em", em))}
+    assert error["alone"] > 2.0 and error["em"] < 0.5 * error["alone"]

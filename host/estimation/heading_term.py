@@ -60,13 +60,18 @@ class HeadingTerm:
     def pattern(self) -> HeadingPattern:
         return self.fixed if self.fixed is not None else self.learner.pattern()
 
-    def learn(self, heard_t_s: float, heading_deg: float, rssi_dbm: float) -> None:
+    def learn(self, heard_t_s: float, heading_deg: float, rssi_dbm: float,
+              loss_db: float = 0.0) -> None:
         """A reading of the target received at heard_t_s, with the heading in force: the
-        learner takes each reading once (a held reading is not new evidence)."""
+        learner takes each reading once (a held reading is not new evidence).
+        `loss_db`: the distance's part of the reading as the filter believes it (its
+        posterior mean of 10 n log10 d, host.estimation.path_loss), added back so that
+        the pattern is fitted to what distance does not explain (the EM step; 0: the
+        distance term left in the residual, to average out over lanes)."""
         if self.fixed is not None or heard_t_s == self._learned_at:
             return
-        if math.isfinite(heading_deg) and math.isfinite(rssi_dbm):
-            self.learner.update(heard_t_s, heading_deg, rssi_dbm)
+        if math.isfinite(heading_deg) and math.isfinite(rssi_dbm) and math.isfinite(loss_db):
+            self.learner.update(heard_t_s, heading_deg, rssi_dbm + loss_db)
             self._learned_at = heard_t_s
 
     def corrected(self, heading_deg: float, rssi_dbm: float) -> float:

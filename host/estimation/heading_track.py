@@ -45,10 +45,11 @@ def corrected_column(heard_t_s: np.ndarray, heading_deg: np.ndarray, rssi_dbm: n
 
 @dataclass(frozen=True)
 class HeadingTrack:
-    """The filter's posteriors per window and the law as it ended."""
+    """The filter's posteriors per window, the corrected readings, the law as it ended."""
 
     posterior: np.ndarray  # (M, B)
     path_loss: PathLossEvidence
+    corrected_dbm: np.ndarray | None = None  # (T,) per recording row; NaN: no heading
 
 
 def track_with_path_loss(probabilities: np.ndarray, t_s: np.ndarray,
@@ -71,6 +72,48 @@ def track_with_path_loss(probabilities: np.ndarray, t_s: np.ndarray,
                                  likelihood=law.likelihood(dt, y)[None, :])[0]
         law.learn(dt, y, post[i])
     return HeadingTrack(post, law)
+
+
+def track_heading(window_t_s: np.ndarray, window_row: np.ndarray, probabilities: np.ndarray,
+                  heard_t_s: np.ndarray, heading_deg: np.ndarray, rssi_dbm: np.ndarray,
+                  edges_m: np.ndarray, settings: TrackSettings, term: HeadingTerm,
+                  path_loss: PathLossSettings | None = None,
+                  history: list[tuple[float, HeadingPattern]] | None = None,
+                  every_s: float = 1.0) -> HeadingTrack:
+    """The live estimator's steps over a recording at the model's tick (the
+    simulator's): at every row with a heading the term learns the reading (the
+    distance's part, as the filter's posterior has it, added back: HeadingTerm.learn)
+    and corrects it; at each fresh window's row (`window_row`, in order, with its
+    probabilities) the filter steps with the law of the corrected reading, and the law
+    learns from the posterior. `history` gets (receive time, pattern) every `every_s`."""
+    tracker = BinTracker(edges_m, settings)
+    law = PathLossEvidence(np.asarray(edges_m, dtype=np.float64),
+                           path_loss or PathLossSettings())
+    rssi = np.asarray(rssi_dbm, dtype=np.float64)
+    corrected = np.full(len(rssi), np.nan)
+    post = np.zeros((len(window_t_s), tracker.n_bins))
+    steps = {int(r): k for k, r in enumerate(np.asarray(window_row).tolist())}
+    one = np.zeros(1, dtype=np.int64)
+    next_t = -math.inf
+    for i in range(len(rssi)):
+        h, y = float(heading_deg[i]), float(rssi[i])
+        if math.isfinite(h) and math.isfinite(y):
+            heard = round(float(heard_t_s[i]), 6)
+            loss = law.loss_db(tracker.post[0]) if tracker.started.any() else 0.0
+            term.learn(heard, h, y, loss)
+            corrected[i] = term.corrected(h, y)
+            if history is not None and heard >= next_t:
+                history.append((heard, term.pattern))
+                next_t = heard + every_s
+        k = steps.get(i)
+        if k is None:
+            continue
+        t = float(window_t_s[k])
+        dt = step_s(tracker, t)
+        post[k] = tracker.update(t, one, probabilities[k:k + 1],
+                                 likelihood=law.likelihood(dt, float(corrected[i]))[None, :])[0]
+        law.learn(dt, float(corrected[i]), post[k])
+    return HeadingTrack(post, law, corrected)
 
 
 def step_s(tracker: BinTracker, t_s: float, row: int = 0) -> float:

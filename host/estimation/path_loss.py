@@ -104,6 +104,12 @@ class PathLossEvidence:
             return math.nan
         return max(math.sqrt(self._residual_sum / self._weight), self.settings.min_sigma_db)
 
+    def loss_db(self, posterior: np.ndarray) -> float:
+        """The posterior mean of 10 n log10 d: the distance's part of a reading, as the
+        filter believes it."""
+        post = np.asarray(posterior, dtype=np.float64)
+        return float(post @ self._loss_db / post.sum())
+
     def likelihood(self, dt_s: float, corrected_dbm: float) -> np.ndarray:
         """(B,) the law's likelihood of each bin for one heading-corrected reading that
         stands for dt_s of the stream (ones while not warm or without a reading); its

@@ -9,16 +9,18 @@ model at its tick as host.infer would run it, once per variant:
 - `plain`: the estimator without heading;
 - `heading`: the robot's heading known (the simulator's), the pattern g(heading)
   learned label-free from a flat start as the session runs (host.estimation.antenna
-  OnlinePattern), the network reading the RSSI as it was trained on (g in it) and the
-  filter also weighing the path-loss law of the heading-corrected reading, its level
-  and spread learned label-free against its own posterior (host.estimation.path_loss):
-  what host.infer does with a heading source and a model not trained on corrected
-  input;
+  OnlinePattern, fitted to the reading with the filter's belief of the distance's
+  part added back: EM), the network reading the RSSI as it was trained on (g in it)
+  and the filter also weighing the path-loss law of the heading-corrected reading,
+  its level and spread learned label-free against its own posterior
+  (host.estimation.path_loss): what host.infer does with a heading source and a model
+  not trained on corrected input (host.estimation.heading_track.track_heading);
 - `heading-oracle`: the same with the simulator's own heading term in place of the
   learned pattern (a bound, not a product: what a perfect pattern would give);
-- `heading-input`: the learned g subtracted from the network's input instead, no
-  path-loss law (what the estimator did before: the network's calibration is for
-  input with g in it, so this narrows nothing it says);
+- `heading-input`: g learned from the readings alone (the distance term left in the
+  residual) and subtracted from the network's input instead, no path-loss law (what
+  the estimator did before; what it still does for a network trained on corrected
+  input, whose metadata says heading_corrected);
 - `direction`: no heading; the direction-aware tracker (host.estimation.direction).
 
 Beside every MAE: the constant, the model's training mean (`constant_prediction_m`)
@@ -41,7 +43,11 @@ from host.core.session import TickTable
 from host.estimation.antenna import DEFAULT_ORDER, SETTLED_P2P_DB, HeadingPattern, fit_pattern
 from host.estimation.direction import DirectionSettings, shifts_needed, track_directions
 from host.estimation.heading_term import HeadingTerm
-from host.estimation.heading_track import corrected_column, track_with_path_loss
+from host.estimation.heading_track import (
+    corrected_column,
+    track_heading,
+    track_with_path_loss,
+)
 from host.estimation.model_input import in_force
 from host.estimation.tracker import stated_summary
 from host.learning.dataset import DEFAULT_KERNEL, median_filter
@@ -142,7 +148,35 @@ def score_path_loss(model: DistanceModel, session: HeadingSession,
     fresh = np.flatnonzero(np.append(True, np.diff(windows.row) != 0))
     track = track_with_path_loss(windows.probabilities[fresh], windows.t_s[fresh],
                                  corrected_dbm[windows.row[fresh]], edges, settings)
-    stated = stated_summary(track.posterior, edges, settings)
+    return _stated_score(model, session, windows, fresh, track.posterior)
+
+
+def score_heading(model: DistanceModel, session: HeadingSession,
+                  windows: WindowProbabilities, heard_t_s: np.ndarray,
+                  history: list[tuple[float, HeadingPattern]]) -> VariantScore:
+    """The network's windows of the session as recorded, the pattern learned label-free
+    against the filter's posterior and the path-loss law of the corrected reading, as
+    the live estimator steps them (host.estimation.heading_track.track_heading);
+    `history` gets the pattern every second."""
+    meta = model.meta
+    settings, _ = track_settings(meta)
+    edges = np.asarray(meta.bin_edges_m)
+    table = session.sim.ticks
+    fresh = np.flatnonzero(np.append(True, np.diff(windows.row) != 0))
+    track = track_heading(windows.t_s[fresh], windows.row[fresh],
+                          windows.probabilities[fresh], heard_t_s, session.heading_deg,
+                          table.rssi_dbm[:, session.target_column], edges, settings,
+                          HeadingTerm(), history=history)
+    return _stated_score(model, session, windows, fresh, track.posterior)
+
+
+def _stated_score(model: DistanceModel, session: HeadingSession,
+                  windows: WindowProbabilities, fresh: np.ndarray,
+                  posterior: np.ndarray) -> VariantScore:
+    """The filter's statement at every tick (a held tick: the last fresh one's)."""
+    meta = model.meta
+    settings, _ = track_settings(meta)
+    stated = stated_summary(posterior, np.asarray(meta.bin_edges_m), settings)
     latest = in_force(fresh, np.arange(len(windows.row)))
     return _scored(model, session, windows.row, *(np.asarray(a)[latest] for a in (
         stated.distance_m, stated.lo_m, stated.hi_m)))
@@ -287,7 +321,6 @@ def evaluate_session(model: DistanceModel, session: HeadingSession,
     target = table.rssi_dbm[:, session.target_column].astype(np.float64)
     heard = table.t_s - table.age_s[:, session.target_column]
     history: list[tuple[float, HeadingPattern]] = []
-    corrected = corrected_column(heard, session.heading_deg, target, HeadingTerm(), history)
     windows = window_probabilities(model, held_input(model.meta, table.t_s, table.rssi_dbm,
                                                      table.node_ids))
     scores: dict[str, VariantScore] = {}
@@ -295,15 +328,18 @@ def evaluate_session(model: DistanceModel, session: HeadingSession,
         if name == "plain":
             scores[name] = score_replay(model, session, target)
         elif name == "heading":
-            scores[name] = score_path_loss(model, session, windows, corrected)
+            scores[name] = score_heading(model, session, windows, heard, history)
         elif name == "heading-oracle":
             scores[name] = score_path_loss(model, session, windows,
                                            target - session.antenna_db)
         elif name == "heading-input":
+            corrected = corrected_column(heard, session.heading_deg, target, HeadingTerm())
             scores[name] = score_replay(model, session,
                                         np.where(np.isfinite(corrected), corrected, target))
         elif name == "direction":
             scores[name] = score_direction(model, session)
+    if not history:  # the heading variant not run: the pattern as the network input learns it
+        corrected_column(heard, session.heading_deg, target, HeadingTerm(), history)
     truth = true_pattern(session)
     turn = first_turn_s(table.t_s, session.heading_deg)
     times = np.array([h[0] for h in history])

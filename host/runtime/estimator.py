@@ -214,7 +214,8 @@ class LiveEstimator:
             term = self._terms.get(target)
             if term is None:
                 term = self._terms[target] = HeadingTerm(self.antenna)
-            term.learn(round(t_s - float(age[j]), 6), float(heading[row]), float(rssi[j]))
+            term.learn(round(t_s - float(age[j]), 6), float(heading[row]), float(rssi[j]),
+                       self._believed_loss_db(row, target))
             out[j] = term.corrected(float(heading[row]), float(rssi[j]))
             self._corrected_now[row] = out[j]
         return out
@@ -409,6 +410,16 @@ class LiveEstimator:
             self._heard_at[fresh] = heard_at[new]
         tracker.resize(int(usable.max()) + 1)
         return tracker.summary(tracker.post[usable])
+
+    def _believed_loss_db(self, row: int, target: int) -> float:
+        """The distance's part of the target's reading as its filter believes it (0
+        without the law or before the filter's first step): the pattern is learned from
+        what that leaves (HeadingTerm.learn)."""
+        law, tracker = self._laws.get(target), self.tracker
+        if law is None or tracker is None or row >= len(tracker.post) \
+                or not tracker.started[row]:
+            return 0.0
+        return law.loss_db(tracker.post[row])
 
     def _path_loss_evidence(self, t_s: float, rows: np.ndarray
                             ) -> tuple[list[PathLossEvidence | None], list[float],
