@@ -69,7 +69,7 @@ def track_with_path_loss(probabilities: np.ndarray, t_s: np.ndarray,
                                    strict=True)):
         dt = step_s(tracker, t)
         post[i] = tracker.update(t, rows, probabilities[i:i + 1],
-                                 likelihood=law.likelihood(dt, y)[None, :])[0]
+                                 extra_likelihood=law.likelihood(dt, y)[None, :])[0]
         law.learn(dt, y, post[i])
     return HeadingTrack(post, law)
 
@@ -99,7 +99,7 @@ def track_heading(window_t_s: np.ndarray, window_row: np.ndarray, probabilities:
         h, y = float(heading_deg[i]), float(rssi[i])
         if math.isfinite(h) and math.isfinite(y):
             heard = round(float(heard_t_s[i]), 6)
-            loss = law.loss_db(tracker.post[0]) if tracker.started.any() else 0.0
+            loss = law.loss_db(tracker.post[0]) if tracker.state.started.any() else 0.0
             term.learn(heard, h, y, loss)
             corrected[i] = term.corrected(h, y)
             if history is not None and heard >= next_t:
@@ -111,14 +111,15 @@ def track_heading(window_t_s: np.ndarray, window_row: np.ndarray, probabilities:
         t = float(window_t_s[k])
         dt = step_s(tracker, t)
         post[k] = tracker.update(t, one, probabilities[k:k + 1],
-                                 likelihood=law.likelihood(dt, float(corrected[i]))[None, :])[0]
+                                 extra_likelihood=law.likelihood(
+                                     dt, float(corrected[i]))[None, :])[0]
         law.learn(dt, float(corrected[i]), post[k])
     return HeadingTrack(post, law, corrected)
 
 
 def step_s(tracker: BinTracker, t_s: float, row: int = 0) -> float:
     """Seconds since the filter's last step for `row` (0 before its first)."""
-    if row >= len(tracker.last_t) or not tracker.started[row]:
+    if row >= len(tracker.state.t_s) or not tracker.state.started[row]:
         return 0.0
-    dt = t_s - float(tracker.last_t[row])
+    dt = t_s - float(tracker.state.t_s[row])
     return dt if math.isfinite(dt) else 0.0
