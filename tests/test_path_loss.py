@@ -36,11 +36,12 @@ def test_the_law_says_nothing_until_warm_then_peaks_at_the_readings_distance():
         law.learn(0.05, -56.0, at_2m)
     assert law.state().warm
     assert abs(law.level_db - (-56.0 + 20 * np.log10(CENTRES[np.argmax(at_2m)]))) < 1e-6
-    like = law.likelihood(5.0, -56.0)
+    full = law.settings.decorrelation_s
+    like = law.likelihood(full, -56.0)
     assert CENTRES[int(np.argmax(like))] == CENTRES[np.argmax(at_2m)]
     assert like.max() == 1.0 and like.min() < 1e-3
     # a reading standing for a tenth of the decorrelation time weighs a tenth as much
-    assert np.allclose(law.likelihood(0.5, -56.0), like ** 0.1)
+    assert np.allclose(law.likelihood(0.1 * full, -56.0), like ** 0.1)
     assert law.sigma_db >= law.settings.min_sigma_db
 
 
@@ -56,7 +57,7 @@ def test_the_law_learned_label_free_sharpens_the_filter_and_keeps_its_interval()
         err[name] = float(np.mean(np.abs(est.distance_m[late] - d[late])))
         covered = (est.lo_m[late] <= d[late]) & (d[late] <= est.hi_m[late])
         assert covered.mean() > 0.6, name
-    assert err["fused"] < 0.7 * err["alone"]
+    assert err["fused"] < 0.8 * err["alone"]
     # the level it learned is the stream's, within a dB, with no label
     assert abs(fused.path_loss.level_db - (-48.0)) < 1.0
     # the 2 dB noise plus the posterior's own spread

@@ -37,9 +37,12 @@ import numpy as np
 # Free space; indoor line-of-sight links measure 1.6-2.2.
 DEFAULT_EXPONENT = 2.0
 # The residual's correlation time: the target link's drift loses half its correlation
-# within about 5 s (docs/simulator.md, "The target link"); 2 s made the stated interval
-# cover 66-74 % on the tuning sessions, 5 s and 10 s 78-94 %.
-DEFAULT_DECORRELATION_S = 5.0
+# within about 5 s (docs/simulator.md, "The target link"), and the fading and a pattern
+# still being learned hold it longer. On the tuning sessions (host.evaluate.heading,
+# seeds 900-904, 20 min, the pattern learned) 10 s gave 0.61-0.83 x the constant and
+# the stated 80 % interval covering 69-87 %, 5 s 0.60-0.83 and 64-83 % (pooled 0.70
+# against 0.72); 2 s covered 66-74 % with the true pattern.
+DEFAULT_DECORRELATION_S = 10.0
 DEFAULT_MEMORY_S = 300.0
 DEFAULT_WARM_S = 20.0
 # σ never below this: a residual this small would be a level fitted to itself.
