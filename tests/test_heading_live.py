@@ -105,3 +105,31 @@ def test_the_pattern_is_learned_from_a_flat_start_and_a_stale_heading_is_not_use
     # ... and a stale heading leaves the readings as they are: the same input as none.
     assert live._heading_corrected(np.float32([-50, -60, -60, -60, -60]), np.zeros(5),
                                    float(later[-1]), np.float32([np.nan]))[0] == -50
+
+
+def test_the_offline_heading_track_states_what_the_live_estimator_states():
+    """host.evaluate --heading-sim scores heading_track.track_heading; fed the live
+    estimator's own window probabilities at its ticks, it states the same distances
+    and learns the same law (to float32's rounding of the readings the live path
+    holds)."""
+    from host.estimation.heading_term import HeadingTerm
+    from host.estimation.heading_track import track_heading
+    from host.estimation.tracker import stated_summary
+
+    model = load_model(MODEL, threads=1)
+    tick = model.meta.tick_s
+    t, heading, rssi = _readings(int(120 / tick), tick, seed=7)
+    live = LiveEstimator(model, target_ids=[0])
+    results = _run(live, t, rssi, heading)
+    seen = np.array([np.isfinite(r.probabilities[0]).all() for r in results])
+    rows = np.flatnonzero(seen)
+    probabilities = np.array([results[k].probabilities[0] for k in rows])
+    track = track_heading(t[rows] + 0.01, rows, probabilities, t, np.mod(heading, 360.0),
+                          rssi[:, 0], np.asarray(model.meta.bin_edges_m), live.settings,
+                          HeadingTerm())
+    offline = stated_summary(track.posterior, np.asarray(model.meta.bin_edges_m),
+                             live.settings).distance_m
+    online = np.array([results[k].distance_m[0] for k in rows])
+    assert len(rows) > 2000 and track.path_loss.warm
+    assert np.max(np.abs(offline - online)) < 1e-5
+    assert abs(track.path_loss.level_db - live._laws[0].level_db) < 1e-5
