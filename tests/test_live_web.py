@@ -178,6 +178,30 @@ def test_web_view_draws_the_cameras_heading_arrow(tmp_path: Path, browser: Brows
         infer.interrupt()
 
 
+@needs_chromium
+def test_web_view_says_the_heading_is_used_with_its_pattern_and_path_loss_law(
+        tmp_path: Path, browser: Browser) -> None:
+    """The same replay with the camera's heading used: the page says the heading is
+    used, the pattern's peak-to-peak, and once warm that the path-loss law is used; the
+    state carries the law's fields."""
+    session = _demo_with_marker_heading(tmp_path / "demo")
+    infer = Tool("host.infer", "--quiet", "--web", "0", "--site", "lab", "--replay",
+                 str(session), "--speed", "4", "--heading-from", "camera")
+    try:
+        url = infer.web_url()
+        browser.open(url)
+        text = wait_for(lambda: (t := browser.eval("document.body.innerText")) and
+                        "path-loss law used" in t and t, 90, "the law used on the page")
+        assert re.search(r"heading camera: used; pattern [\d.]+ ± [\d.]+ dB p-p \(learned, "
+                         r"(settled|settling)\); path-loss law used \(σ [\d.]+ dB\)", text)
+        with urllib.request.urlopen(url + "state.json", timeout=10) as r:
+            heading = json.load(r)["sites"]["lab"]["targets"]["0"]["heading"]
+        law = heading["pattern"]["path_loss"]
+        assert heading["used"] and law["warm"] and law["sigma_db"] >= 1.0
+    finally:
+        infer.interrupt()
+
+
 def test_web_port_in_use_is_one_line_and_exit_2() -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
