@@ -15,7 +15,7 @@ SIL    := firmware/build/sil/rssi_sil
 .DEFAULT_GOAL := help
 .PHONY: help setup demo test check lint format firmware-test firmware-cross firmware-fuzz sil \
         pytest test-data demo-data model bench bench-infer bench-train bench-sim bench-calibration \
-        bench-camera bench-mqtt clean
+        bench-camera bench-mqtt bench-warmup clean
 
 help: ## list every target with one line each
 	@awk 'BEGIN {FS = ":.*## "} /^[a-zA-Z_-]+:.*## / {printf "  %-16s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
@@ -93,6 +93,9 @@ bench-mqtt: $(STAMP) ## host.infer --mqtt on the demo with the broker stopped 10
 
 bench-infer: $(STAMP) ## onnxruntime vs PyTorch latency, end-to-end latency, capacity in targets
 	$(PY) -m host.bench infer
+
+bench-warmup: $(STAMP) sil ## the stated interval's coverage while the window warms up and after (MODEL=F)
+	$(PY) -m host.bench warmup $(if $(MODEL),--onnx $(MODEL))
 
 bench-rawlog: $(STAMP) ## raw.bin reader on mutated files: records recovered, skips, undetected corruptions
 	$(PY) -m host.bench rawlog

@@ -30,6 +30,7 @@ TOOLS = [  # (module with main(argv), argv before the option, the name --version
     ("host.bench.__main__", ["sim"], "host.bench sim"),
     ("host.bench.__main__", ["train"], "host.bench train"),
     ("host.bench.__main__", ["mqtt"], "host.bench mqtt"),
+    ("host.bench.__main__", ["warmup"], "host.bench warmup"),
     ("host.release.__main__", [], "host.release"),
     ("host.sim.sil_recording", [], "host.sim.sil_recording"),
     ("host.dashboard.__main__", [], "host.dashboard"),
