@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from host.bench.warmup import main
@@ -26,3 +27,13 @@ def test_the_warmup_bench_counts_estimates_by_phase(model_path: Path,
     assert rows["warming up, all"][0] == "0"  # a 1 s window is full when estimates start
     estimates, coverage = int(rows["after warm-up"][0]), float(rows["after warm-up"][1])
     assert 0.3 * 60 / 0.05 - 25 <= estimates <= 0.3 * 60 / 0.05 and 0 <= coverage <= 100
+
+
+def test_the_warm_up_interval_grows_with_what_the_window_lacks() -> None:
+    from host.runtime.estimator import warm_up_interval
+
+    lo, hi = np.array([1.0, 1.0, 0.5, 1.0]), np.array([2.0, 2.0, 3.9, 2.0])
+    held = np.array([960, 480, 10, 1200])  # full, half, nearly empty, more than full
+    new_lo, new_hi = warm_up_interval(lo, hi, held, 960, [0.2, 4.0], widen_m=1.0)
+    assert np.allclose(new_lo, [1.0, 0.75, 0.2, 1.0])  # a quarter metre at half; clipped
+    assert np.allclose(new_hi[:2], [2.0, 2.25]) and new_hi[2] == 4.0 and new_hi[3] == 2.0

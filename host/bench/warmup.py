@@ -84,8 +84,9 @@ def session_coverage(model: DistanceModel, recording: Path, into: Coverage) -> N
         if not start:
             start.append(result.t_s)
         rows = np.flatnonzero(result.target_ids == truth.target_id)
-        if not len(rows) or not math.isfinite(columns.truth_m):
-            return
+        if not len(rows) or not math.isfinite(columns.truth_m) \
+                or result.interval_lo_m is None or result.interval_hi_m is None:
+            return  # an untracked run states no interval
         i = int(rows[0])
         lo, hi = float(result.interval_lo_m[i]), float(result.interval_hi_m[i])
         estimate = float(result.distance_m[i])

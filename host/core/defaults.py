@@ -38,6 +38,10 @@ NODE_WAIT_S = 10.0
 # the default recipe) gets an estimate once this many seconds of it hold every node,
 # from what the window holds, marked warming up.
 WARM_UP_S = 1.0
+# ... and its stated interval grows by this much on each side times (1 - share of the
+# window held)^2: the filter's weaker evidence alone left the first quarter of a 48 s
+# window overconfident (python -m host.bench warmup; docs/integration.md).
+WARM_UP_WIDEN_M = 1.0
 
 # The stated interval: the central share of the estimate's distribution.
 INTERVAL = 0.8

@@ -13,8 +13,10 @@ Trust rules, checked per target and tick:
   full): then the older rows are filled with each column's mean over the rows it has
   (so a running mean over the window is the mean over what it holds), the estimate is
   marked degraded ("warming up: ..."), and the filter weighs its evidence by
-  sqrt(rows held / W), so the stated interval starts wide and narrows as the window
-  fills (a heuristic: the calibration was fitted on full windows only);
+  sqrt(rows held / W) and its interval grows by WARM_UP_WIDEN_M * (1 - rows held /
+  W)^2 a side, so the stated interval starts wide and narrows as the window fills (a
+  heuristic: the calibration was fitted on full windows only; host.bench warmup
+  measures its coverage);
 - a window holding any value older than `max_age_s` gets no estimate (not a guess);
 - an estimate while some node has been silent longer than `stale_after_s` is
   marked degraded, naming the node;
@@ -61,6 +63,7 @@ from host.core.defaults import (
     MAX_AGE_S,
     STALE_AFTER_S,
     WARM_UP_S,
+    WARM_UP_WIDEN_M,
 )
 from host.core.roles import ROLE_TARGET
 from host.estimation.antenna import HeadingPattern
@@ -89,6 +92,25 @@ from host.runtime.tick_result import (
     has_estimate,
 )
 from host.runtime.track_settings import track_settings
+
+
+def warm_up_weight(held: np.ndarray, window: int) -> np.ndarray:
+    """The share of a full window's evidence that a window holding `held` of its
+    `window` rows carries (1 when full): the filter divides its temperature by it."""
+    return np.sqrt(np.minimum(held, window) / window)
+
+
+def warm_up_interval(lo: np.ndarray, hi: np.ndarray, held: np.ndarray, window: int,
+                     edges: Sequence[float], widen_m: float = WARM_UP_WIDEN_M
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The filter's interval [lo, hi] of windows holding `held` of their `window` rows,
+    grown on each side by widen_m * (1 - held / window)^2 (a full window's unchanged),
+    within the model's range: a window filled from its first seconds misleads the
+    model more than its weakened evidence alone says."""
+    missing = 1.0 - np.minimum(held, window) / window
+    grow = widen_m * missing ** 2
+    return (np.maximum(lo - grow, edges[0]).astype(lo.dtype),
+            np.minimum(hi + grow, edges[-1]).astype(hi.dtype))
 
 
 class LiveEstimator:
@@ -315,12 +337,13 @@ class LiveEstimator:
                 confidence[usable] = pred.confidence
                 chosen[usable] = pred.bin
             else:
-                weight = np.sqrt(np.minimum(held[usable], self.window) / self.window)
+                weight = warm_up_weight(held[usable], self.window)
                 est = self._track(t_s, usable, pred.probabilities, now_age, weight)
                 distance[usable] = est.distance_m
                 confidence[usable] = est.probability
                 chosen[usable] = est.bin
-                lo[usable], hi[usable] = est.lo_m, est.hi_m
+                lo[usable], hi[usable] = warm_up_interval(
+                    est.lo_m, est.hi_m, held[usable], self.window, self.model.meta.bin_edges_m)
         return TickResult(t_s=t_s, target_ids=np.array(self.target_ids, dtype=np.int64),
                           node_labels=self.node_labels, status=status, distance_m=distance,
                           confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons,
