@@ -4,9 +4,12 @@ The heading itself comes from the heading sources (host.link.heading_input: the
 board's gyro, odometry, MQTT), which already refuse one older than its limit. With a
 heading in force, each new reading of the target teaches its pattern (label-free,
 host.estimation.antenna.OnlinePattern, from a flat start), unless a fitted pattern was
-given (a spin's file: `host.infer --antenna FILE`), and the RSSI the network reads is
-the reading minus g(heading). `state` says how settled the pattern is: host.runtime.state
-publishes it beside the heading's own fields.
+given (a spin's file: `host.infer --antenna FILE`), and the corrected reading is
+the reading minus g(heading), which the filter weighs by the path-loss law
+(host.estimation.path_loss) and, where the network was trained on corrected readings,
+the network reads. `state` says how settled the pattern is (and, from the live
+estimator, whether the law is warm): host.runtime.state publishes it beside the
+heading's own fields.
 
 `label_free_corrected` is the same per-tick steps over a whole recorded column (the held
 replay's and training's held-out sessions'), so that offline the network is given what
@@ -21,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.estimation.antenna import HeadingPattern, OnlinePattern
+from host.estimation.path_loss import PathLossState
 
 SOURCE_LEARNED = "learned"
 SOURCE_FILE = "file"
@@ -35,13 +39,16 @@ class PatternState:
     peak_to_peak_sd_db: float
     settled: bool
     readings: int  # learned from so far (0 for a file's)
+    # The path-loss law of the corrected reading the filter weighs (None: not used).
+    path_loss: PathLossState | None = None
 
     def to_dict(self) -> dict[str, object]:
         def r(v: float) -> float | None:
             return round(v, 2) if math.isfinite(v) else None
         return {"source": self.source, "peak_to_peak_db": r(self.peak_to_peak_db),
                 "peak_to_peak_sd_db": r(self.peak_to_peak_sd_db), "settled": self.settled,
-                "readings": self.readings}
+                "readings": self.readings,
+                "path_loss": self.path_loss.to_dict() if self.path_loss is not None else None}
 
 
 class HeadingTerm:
@@ -59,13 +66,18 @@ class HeadingTerm:
     def pattern(self) -> HeadingPattern:
         return self.fixed if self.fixed is not None else self.learner.pattern()
 
-    def learn(self, heard_t_s: float, heading_deg: float, rssi_dbm: float) -> None:
+    def learn(self, heard_t_s: float, heading_deg: float, rssi_dbm: float,
+              loss_db: float = 0.0) -> None:
         """A reading of the target received at heard_t_s, with the heading in force: the
-        learner takes each reading once (a held reading is not new evidence)."""
+        learner takes each reading once (a held reading is not new evidence).
+        `loss_db`: the distance's part of the reading as the filter believes it (its
+        posterior mean of 10 n log10 d, host.estimation.path_loss), added back so that
+        the pattern is fitted to what distance does not explain (the EM step; 0: the
+        distance term left in the residual, to average out over lanes)."""
         if self.fixed is not None or heard_t_s == self._learned_at:
             return
-        if math.isfinite(heading_deg) and math.isfinite(rssi_dbm):
-            self.learner.update(heard_t_s, heading_deg, rssi_dbm)
+        if math.isfinite(heading_deg) and math.isfinite(rssi_dbm) and math.isfinite(loss_db):
+            self.learner.update(heard_t_s, heading_deg, rssi_dbm + loss_db)
             self._learned_at = heard_t_s
 
     def corrected(self, heading_deg: float, rssi_dbm: float) -> float:

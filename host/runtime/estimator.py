@@ -13,8 +13,10 @@ Trust rules, checked per target and tick:
   full): then the older rows are filled with each column's mean over the rows it has
   (so a running mean over the window is the mean over what it holds), the estimate is
   marked degraded ("warming up: ..."), and the filter weighs its evidence by
-  sqrt(rows held / W), so the stated interval starts wide and narrows as the window
-  fills (a heuristic: the calibration was fitted on full windows only);
+  sqrt(rows held / W) and its interval grows by WARM_UP_WIDEN_M * (1 - rows held /
+  W)^2 a side, so the stated interval starts wide and narrows as the window fills (a
+  heuristic: the calibration was fitted on full windows only; host.bench warmup
+  measures its coverage);
 - a window holding any value older than `max_age_s` gets no estimate (not a guess);
 - an estimate while some node has been silent longer than `stale_after_s` is
   marked degraded, naming the node;
@@ -37,11 +39,15 @@ was stored) is tracked uncalibrated (T = 1, speed 0.5 m/s): `calibrated` says so
 The window is made as training made it, by the streaming form of the model's
 ModelInput (host.estimation.model_input: running centre, the references' level,
 zeroed references), the same code as training's and the held replay's batch form.
-With a heading in force for a target (the heading sources below), the target's RSSI
-the network reads is its reading minus the pattern g(heading)
-(host.estimation.heading_term): learned label-free from a flat start as the session
-runs, or fixed from a fitted file (`antenna`). Each result's `pattern` says, per
-target, how settled it is.
+With a heading in force for a target (the heading sources below), the target's reading
+minus the pattern g(heading) (host.estimation.heading_term: learned label-free from a
+flat start as the session runs, or fixed from a fitted file, `antenna`) is evidence
+of its own: the filter multiplies the network's evidence by the path-loss law of the
+corrected reading (host.estimation.path_loss, its level and spread learned label-free
+against the filter's posterior). The network reads the corrected reading only where
+its metadata says it was trained on one (`heading_corrected`); a network trained on
+readings with g in them reads them as they come, as it was calibrated. Each result's
+`pattern` says, per target, how settled the pattern is and whether the law is warm.
 Boards grouped as one target (`target_groups`, the first id naming it) are fused into
 that target's reading as they arrive (host.estimation.boards).
 The filter takes a target's evidence only at ticks that bring a new reading of it: a
@@ -53,6 +59,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -61,12 +68,15 @@ from host.core.defaults import (
     MAX_AGE_S,
     STALE_AFTER_S,
     WARM_UP_S,
+    WARM_UP_WIDEN_M,
 )
 from host.core.roles import ROLE_TARGET
 from host.estimation.antenna import HeadingPattern
 from host.estimation.boards import BoardGroups
 from host.estimation.heading_term import HeadingTerm, PatternState
+from host.estimation.heading_track import step_s
 from host.estimation.model_input import column_order
+from host.estimation.path_loss import PathLossEvidence, PathLossSettings
 from host.estimation.tracker import BinTracker, TrackEstimate
 from host.link.heading_input import (
     SOURCE_GYRO,
@@ -90,6 +100,28 @@ from host.runtime.tick_result import (
 )
 from host.runtime.track_settings import track_settings
 
+# The path-loss law's settings where a heading is in force (None turns the law off).
+PATH_LOSS = PathLossSettings()
+
+
+def warm_up_weight(held: np.ndarray, window: int) -> np.ndarray:
+    """The share of a full window's evidence that a window holding `held` of its
+    `window` rows carries (1 when full): the filter divides its temperature by it."""
+    return np.sqrt(np.minimum(held, window) / window)
+
+
+def warm_up_interval(lo: np.ndarray, hi: np.ndarray, held: np.ndarray, window: int,
+                     edges: Sequence[float], widen_m: float = WARM_UP_WIDEN_M
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The filter's interval [lo, hi] of windows holding `held` of their `window` rows,
+    grown on each side by widen_m * (1 - held / window)^2 (a full window's unchanged),
+    within the model's range: a window filled from its first seconds misleads the
+    model more than its weakened evidence alone says."""
+    missing = 1.0 - np.minimum(held, window) / window
+    grow = widen_m * missing ** 2
+    return (np.maximum(lo - grow, edges[0]).astype(lo.dtype),
+            np.minimum(hi + grow, edges[-1]).astype(hi.dtype))
+
 
 class LiveEstimator:
     """Readings in, `TickResult`s out; targets are learned from the stream."""
@@ -100,7 +132,8 @@ class LiveEstimator:
                  interval: float | None = None, headings: Sequence[HeadingSource] = (),
                  heading_max_age_s: float = HEADING_MAX_AGE_S,
                  antenna: HeadingPattern | None = None,
-                 target_groups: Sequence[Sequence[int]] = ()) -> None:
+                 target_groups: Sequence[Sequence[int]] = (),
+                 path_loss: PathLossSettings | None = PATH_LOSS) -> None:
         if not 0 < stale_after_s <= max_age_s:
             raise ValueError(f"need 0 < --stale-after ({stale_after_s}) <= --max-age "
                              f"({max_age_s})")
@@ -149,6 +182,14 @@ class LiveEstimator:
         # Per target, from its first heading: the pattern removed from its readings.
         self.antenna = antenna
         self._terms: dict[int, HeadingTerm] = {}
+        # The network reads the corrected reading only if it was trained on one (a model
+        # file from before the field has none: readings with g in them).
+        self._input_corrected = bool(getattr(model.meta, "heading_corrected", False))
+        # Per target: the path-loss law of its corrected reading (None: not used), and
+        # this tick's corrected reading (NaN: no heading in force).
+        self.path_loss = path_loss
+        self._laws: dict[int, PathLossEvidence] = {}
+        self._corrected_now = np.zeros(0)
         # Boards on one robot fused as one target (host.estimation.boards).
         self.boards = BoardGroups(target_groups, max_age_s) if target_groups else None
         self.add_targets(target_ids)
@@ -185,6 +226,7 @@ class LiveEstimator:
                            heading: np.ndarray) -> np.ndarray:
         """The tick's samples with each target's heading term removed, where a heading is
         in force (the term learning from each new reading first)."""
+        self._corrected_now = np.full(len(self.target_ids), np.nan)
         if not np.isfinite(heading).any():
             return rssi
         out = rssi.copy()
@@ -196,8 +238,10 @@ class LiveEstimator:
             term = self._terms.get(target)
             if term is None:
                 term = self._terms[target] = HeadingTerm(self.antenna)
-            term.learn(round(t_s - float(age[j]), 6), float(heading[row]), float(rssi[j]))
+            term.learn(round(t_s - float(age[j]), 6), float(heading[row]), float(rssi[j]),
+                       self._believed_loss_db(row, target))
             out[j] = term.corrected(float(heading[row]), float(rssi[j]))
+            self._corrected_now[row] = out[j]
         return out
 
     def add_targets(self, target_ids: Sequence[int]) -> None:
@@ -262,8 +306,9 @@ class LiveEstimator:
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
         heading, heading_age, heading_source = self._headings_at(t_s)
-        sample, level = self.model_input.step(t_s, self._heading_corrected(rssi, age, t_s,
-                                                                        heading))
+        corrected = self._heading_corrected(rssi, age, t_s, heading)
+        sample, level = self.model_input.step(t_s, corrected if self._input_corrected
+                                              else rssi)
         self._rssi_hist[self._pos] = sample
         self._raw_hist[self._pos] = rssi
         self._age_hist[self._pos] = age
@@ -315,12 +360,13 @@ class LiveEstimator:
                 confidence[usable] = pred.confidence
                 chosen[usable] = pred.bin
             else:
-                weight = np.sqrt(np.minimum(held[usable], self.window) / self.window)
+                weight = warm_up_weight(held[usable], self.window)
                 est = self._track(t_s, usable, pred.probabilities, now_age, weight)
                 distance[usable] = est.distance_m
                 confidence[usable] = est.probability
                 chosen[usable] = est.bin
-                lo[usable], hi[usable] = est.lo_m, est.hi_m
+                lo[usable], hi[usable] = warm_up_interval(
+                    est.lo_m, est.hi_m, held[usable], self.window, self.model.meta.bin_edges_m)
         return TickResult(t_s=t_s, target_ids=np.array(self.target_ids, dtype=np.int64),
                           node_labels=self.node_labels, status=status, distance_m=distance,
                           confidence=confidence, bin=chosen, ages_s=now_age, reasons=reasons,
@@ -352,8 +398,15 @@ class LiveEstimator:
     def _patterns(self) -> tuple[PatternState | None, ...]:
         if not self._terms:
             return ()
-        return tuple(term.state() if (term := self._terms.get(target)) is not None else None
-                     for target in self.target_ids)
+        out = []
+        for target in self.target_ids:
+            term = self._terms.get(target)
+            law = self._laws.get(target)
+            state = term.state() if term is not None else None
+            if state is not None and law is not None:
+                state = replace(state, path_loss=law.state())
+            out.append(state)
+        return tuple(out)
 
     def _latest(self, rssi: np.ndarray) -> np.ndarray:
         """(K, N) each target's window columns' latest reading in dBm (not centred)."""
@@ -374,10 +427,48 @@ class LiveEstimator:
         if len(fresh):
             temperature = (None if (weight[new] >= 1).all()
                            else self.settings.temperature / weight[new])
-            tracker.update(t_s, fresh, probabilities[new], temperature)
+            laws, dts, likelihood = self._path_loss_evidence(t_s, fresh)
+            post = tracker.update(t_s, fresh, probabilities[new], temperature, likelihood)
+            for k, law in enumerate(laws):  # the EM step, with the posterior it gave
+                if law is not None:
+                    law.learn(dts[k], float(self._corrected_now[fresh[k]]), post[k])
             self._heard_at[fresh] = heard_at[new]
         tracker.resize(int(usable.max()) + 1)
         return tracker.summary(tracker.post[usable])
+
+    def _believed_loss_db(self, row: int, target: int) -> float:
+        """The distance's part of the target's reading as its filter believes it (0
+        without the law or before the filter's first step): the pattern is learned from
+        what that leaves (HeadingTerm.learn)."""
+        law, tracker = self._laws.get(target), self.tracker
+        if law is None or tracker is None or row >= len(tracker.post) \
+                or not tracker.state.started[row]:
+            return 0.0
+        return law.loss_db(tracker.post[row])
+
+    def _path_loss_evidence(self, t_s: float, rows: np.ndarray
+                            ) -> tuple[list[PathLossEvidence | None], list[float],
+                                       np.ndarray | None]:
+        """For the filter's rows about to step: each one's law (None without a heading in
+        force), the seconds its reading stands for, and their likelihoods (None: no row
+        has a heading, the network's evidence alone)."""
+        laws: list[PathLossEvidence | None] = [None] * len(rows)
+        dts = [0.0] * len(rows)
+        if self.path_loss is None or not np.isfinite(self._corrected_now).any():
+            return laws, dts, None
+        tracker = self.tracker
+        assert tracker is not None
+        likelihood = np.ones((len(rows), tracker.n_bins))
+        for k, row in enumerate(rows.tolist()):
+            if row >= len(self._corrected_now) or not np.isfinite(self._corrected_now[row]):
+                continue
+            target = self.target_ids[row]
+            law = self._laws.get(target)
+            if law is None:
+                law = self._laws[target] = PathLossEvidence(tracker.edges, self.path_loss)
+            laws[k], dts[k] = law, step_s(tracker, t_s, row)
+            likelihood[k] = law.likelihood(dts[k], float(self._corrected_now[row]))
+        return laws, dts, likelihood
 
     def describe_tracking(self) -> str:
         """One line: how estimates are filtered and whether the calibration is fitted."""
