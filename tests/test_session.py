@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from host.core.camera_file import CameraSample, read_camera, write_camera
+from host.core.csv_rows import csv_rows, parse_row, plain_numbers
 from host.core.session import (
     NodeInfo,
     Point,
@@ -65,6 +66,49 @@ def test_ticks_output_is_byte_stable(tmp_path):
     write_ticks(tmp_path / "a.csv", _table())
     write_ticks(tmp_path / "b.csv", _table())
     assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def _row_by_row(path):
+    header, rows = csv_rows(path)
+    return header, np.array([parse_row(path, line, row, len(header)) for line, row in rows],
+                            dtype=np.float64)
+
+
+def test_plain_numbers_reads_the_same_floats_as_the_row_reader(tmp_path):
+    path = tmp_path / "ticks.csv"
+    table = _table(40)
+    table.rssi_dbm[5:9, 0] = np.nan  # runs of empty fields, first column too
+    table.t_s[3] = 0.1234567  # written as 0.1235: the decimal text is what is compared
+    write_ticks(path, table)
+    header, data, lines = plain_numbers(path)
+    want_header, want = _row_by_row(path)
+    assert header == want_header and lines == list(range(2, 42))
+    assert data.tobytes() == want.tobytes()  # bit for bit, NaNs included
+
+
+@pytest.mark.parametrize("edit", [
+    lambda t: t.replace("-50.0000", '"-50.0000"', 1),  # quoted
+    lambda t: t.replace("-50.0000", "inf", 1),  # letters
+    lambda t: t.replace("-50.0000", "1e999", 1),  # infinite
+    lambda t: t.replace("\n", "\n\n", 2),  # a blank line: line numbers would shift
+    lambda t: t.replace("-50.0000,", "-50.0000,1,", 1),  # a row too wide
+    lambda t: t[:-1],  # torn last line
+])
+def test_plain_numbers_leaves_anything_else_to_the_row_reader(tmp_path, edit):
+    path = tmp_path / "ticks.csv"
+    write_ticks(path, _table())
+    path.write_text(edit(path.read_text()))
+    assert plain_numbers(path) is None
+
+
+def test_a_bad_tick_row_is_named_by_its_line_on_either_reader(tmp_path):
+    path = tmp_path / "ticks.csv"
+    table = _table(6)
+    table.age_s[3, 0] = -1.0  # plain numbers: the fast reader reads it, the check names it
+    write_ticks(path, table)
+    assert plain_numbers(path) is not None
+    with pytest.raises(SessionError, match=r"ticks.csv:5: age_0 is negative"):
+        read_ticks(path)
 
 
 def test_camera_round_trip(tmp_path):

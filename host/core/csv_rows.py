@@ -5,6 +5,7 @@ the file and the line (host.core.session reads and writes the tables themselves)
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 from typing import Any
@@ -49,6 +50,39 @@ def csv_rows(path: Path, torn_tail_ok: bool = False
     except csv.Error as exc:
         raise SessionError(f"unreadable CSV ({exc})", path, reader.line_num) from None
     return header, rows
+
+
+# What a numbers-only CSV body written with FLOAT_FORMAT holds; anything else (quotes,
+# letters, blank lines, spaces) goes to the row-by-row reader, which says what is wrong.
+_PLAIN = frozenset("0123456789.-+,eE\n")
+
+
+def plain_numbers(path: Path) -> tuple[list[str], np.ndarray, list[int]] | None:
+    """(header, rows x columns float64, line number of each row) of a CSV file of plain
+    numbers and empty fields (NaN), read by numpy's C parser: the same floats as
+    parse_row (both round the decimal text correctly), at a fraction of the time of the
+    csv module and a Python float() per field. None when the file holds anything this cannot vouch for (other
+    characters, a blank or torn line, a row of another width, an infinite value): the
+    row-by-row reader (csv_rows, parse_row) then reads it and names what is wrong."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+    first, newline, body = text.partition("\n")
+    if not newline or not body.endswith("\n") or "\n\n" in body or not _PLAIN.issuperset(body):
+        return None
+    # empty fields as "nan" (twice: ",,," holds two overlapping pairs)
+    body = ("\n" + body).replace(",,", ",nan,").replace(",,", ",nan,")
+    body = body.replace("\n,", "\nnan,").replace(",\n", ",nan\n")[1:]
+    try:
+        data = np.loadtxt(io.StringIO(body), delimiter=",", comments=None, ndmin=2,
+                          dtype=np.float64)
+    except ValueError:
+        return None
+    header = next(csv.reader([first]), [])
+    if data.shape != (body.count("\n"), len(header)) or np.isinf(data).any():
+        return None
+    return header, data, list(range(2, len(data) + 2))
 
 
 def parse_row(path: Path, line: int, row: list[str], width: int) -> list[float]:

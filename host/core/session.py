@@ -25,6 +25,7 @@ from host.core.csv_rows import (
     csv_rows,
     format_float,
     parse_row,
+    plain_numbers,
 )
 from host.core.errors import SessionError, read_json_file
 from host.core.limits import TICK_MAX_S, TICK_MIN_S
@@ -266,7 +267,8 @@ def read_ticks(path: Path) -> TickTable:
     """ticks.csv, checked: the documented columns, numbers, finite ordered t_s, RSSI
     (dBm) empty or within FILE_RSSI_MIN_DBM..FILE_RSSI_MAX_DBM, ages not negative."""
     path = Path(path)
-    header, rows = csv_rows(path)
+    fast = plain_numbers(path)
+    header, rows = (fast[0], []) if fast is not None else csv_rows(path)
     node_ids = []
     for h in header:
         if h.startswith("rssi_"):
@@ -280,9 +282,12 @@ def read_ticks(path: Path) -> TickTable:
                 *(f"age_{i}" for i in node_ids_t), "distance_m", "x_m", "y_m"]
     if header != expected or len(set(node_ids_t)) != len(node_ids_t):
         raise SessionError(f"unexpected columns {header[:12]}", path, 1)
-    lines = [line for line, _ in rows]
-    data = np.array([parse_row(path, line, row, len(header)) for line, row in rows],
-                    dtype=np.float64).reshape(len(rows), len(header))
+    if fast is not None:
+        _, data, lines = fast
+    else:
+        lines = [line for line, _ in rows]
+        data = np.array([parse_row(path, line, row, len(header)) for line, row in rows],
+                        dtype=np.float64).reshape(len(rows), len(header))
     n = len(node_ids_t)
     check_times(path, data[:, 0], lines)
     check_steps(path, data[:, 0])
