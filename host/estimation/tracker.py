@@ -334,13 +334,15 @@ class BinTracker:
         return float(np.mean(np.diff(self.edges)))
 
 
-def stated_summary(post: np.ndarray, edges_m: np.ndarray,
-                   settings: TrackSettings) -> TrackEstimate:
+def stated_summary(post: np.ndarray, edges_m: np.ndarray, settings: TrackSettings,
+                   own: TrackEstimate | None = None) -> TrackEstimate:
     """The estimate is the filter's own posterior median; the interval and the chosen
     bin's probability come from the widened posterior (the interval stretched to hold
-    the estimate, should the blur move it)."""
+    the estimate, should the blur move it). `own`: posterior_summary(post, edges_m,
+    settings.interval) when the caller already has it (a grid of blurs)."""
     edges = np.asarray(edges_m, dtype=np.float64)
-    own = posterior_summary(post, edges, settings.interval)
+    if own is None:
+        own = posterior_summary(post, edges, settings.interval)
     spread = settings.output_spread_m / float(np.mean(np.diff(edges)))
     if spread <= 0:
         return own

@@ -25,7 +25,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from host.estimation.tracker import TrackSettings, blur_matrix, stated_summary, track_sequence
+from host.estimation.tracker import (
+    TrackSettings,
+    blur_matrix,
+    posterior_summary,
+    stated_summary,
+    track_sequence,
+)
 
 TEMPERATURE_GRID = np.geomspace(1.0, 1000.0, 19)
 # choose_tracking runs one filter per grid temperature over a fold's held-out windows;
@@ -158,6 +164,22 @@ def loosened(motion: TrackSettings, looseness: float) -> TrackSettings:
     return replace(motion, walk_m2ps=motion.walk_m2ps * looseness)
 
 
+def coverage_hits(post: np.ndarray, fold: FoldEvidence, interval: float,
+                  grid: np.ndarray = COVERAGE_SPREAD_GRID) -> np.ndarray:
+    """(C,) how many of the fold's windows the stated interval (stated_summary) holds at
+    each grid blur. The unblurred summary, which every blur's interval is stretched to
+    hold, is computed once for the grid rather than once per blur (the same numbers)."""
+    width = float(np.mean(np.diff(fold.edges_m)))
+    own = posterior_summary(post, fold.edges_m, interval)
+    out = []
+    for spread in grid:
+        st = stated_summary(post, fold.edges_m,
+                            TrackSettings(output_spread_m=spread * width, interval=interval),
+                            own=own)
+        out.append(np.sum((fold.y_m >= st.lo_m) & (fold.y_m <= st.hi_m)))
+    return np.array(out)
+
+
 def choose_tracking(folds: list[list[FoldEvidence]], motions: list[TrackSettings],
                     interval: float,
                     grid: np.ndarray = TEMPERATURE_GRID,
@@ -207,13 +229,7 @@ def choose_tracking(folds: list[list[FoldEvidence]], motions: list[TrackSettings
         """(C,) how many of fold j's windows each grid blur's interval holds."""
         if (j, a, b, g) not in covered:
             e = folds[j][a]
-            width = float(np.mean(np.diff(e.edges_m)))
-            covered[(j, a, b, g)] = np.array([np.sum((e.y_m >= st.lo_m) & (e.y_m <= st.hi_m))
-                                              for st in (stated_summary(
-                                                  post_of(j, a, b, g), e.edges_m,
-                                                  TrackSettings(output_spread_m=spread * width,
-                                                                interval=interval))
-                                                  for spread in COVERAGE_SPREAD_GRID)])
+            covered[(j, a, b, g)] = coverage_hits(post_of(j, a, b, g), e, interval)
         return covered[(j, a, b, g)]
 
     def choose(fit_on: list[int]) -> tuple[TrackChoice, tuple[int, int, int]]:

@@ -242,7 +242,9 @@ def train_fold(windows: WindowSet, split: Split, cfg: TrainConfig,
     probs = predict_probabilities(model, x_test) if len(test) else None
     parts = ([predict_probabilities(m, x_test) for m in model.components()]
              if model.capabilities.mixture and len(test) else None)
-    pred = predict_distance(model, x_test, bins)
+    # The arg-max of the softmax is the logits' (exp is monotonic; same batches, same
+    # logits), so the test windows go through the network once, not twice.
+    pred = bins.centre(probs.argmax(axis=1)) if probs is not None else np.zeros(0)
     if offset_adapt:
         adapt = windows.subset(split.adapt)
         offset = float(np.mean(adapt.y_m - predict_distance(model, normaliser.apply(adapt.x_dbm),
