@@ -61,9 +61,10 @@ def plain_numbers(path: Path) -> tuple[list[str], np.ndarray, list[int]] | None:
     """(header, rows x columns float64, line number of each row) of a CSV file of plain
     numbers and empty fields (NaN), read by numpy's C parser: the same floats as
     parse_row (both round the decimal text correctly), at a fraction of the time of the
-    csv module and a Python float() per field. None when the file holds anything this cannot vouch for (other
-    characters, a blank or torn line, a row of another width, an infinite value): the
-    row-by-row reader (csv_rows, parse_row) then reads it and names what is wrong."""
+    csv module and a Python float() per field. None when the file holds anything this
+    cannot vouch for (other characters, a blank or torn line, a row of another width, an
+    infinite value): the row-by-row reader (csv_rows, parse_row) then reads it and names
+    what is wrong."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):

@@ -66,7 +66,9 @@ def train_run(data: Path, recipe: Recipe, run: Path, progress: bool = True,
               clock: StageClock | None = None) -> dict[str, Any]:
     """Train the recipe's configuration on `data` into run directory `run`; its metrics
     (the folds' and the calibration's wall times into `clock`)."""
-    trained = train_recipe(data, recipe.train, run, progress=progress)
+    # No figures: the release's run directory is what export reads, and a trace of its
+    # 44 sessions is a 1 100 x 14 500 pixel image (31 s of the profiled training stage).
+    trained = train_recipe(data, recipe.train, run, progress=progress, plots=False)
     if clock is not None:
         clock.stages.update(trained.result.timings)
     return trained.metrics
