@@ -363,15 +363,21 @@ class BinTracker:
         self.state = self.state.put(rows, FilterState.initial(len(rows), self.prior))
 
     def update(self, t_s: float, rows: np.ndarray, evidence: np.ndarray,
-               temperature: np.ndarray | float | None = None) -> np.ndarray:
+               temperature: np.ndarray | float | None = None,
+               extra_likelihood: np.ndarray | None = None) -> np.ndarray:
         """Update targets `rows` with their (len(rows), B) bin probabilities at time t_s;
-        returns their posteriors. `temperature` (per row) overrides the settings'."""
+        returns their posteriors. `temperature` (per row) overrides the settings'.
+        `extra_likelihood` (len(rows), B): more evidence, untempered (the path-loss law of a
+        heading-corrected reading, host.estimation.path_loss), multiplied in."""
         rows = np.asarray(rows, dtype=np.int64)
         if len(rows) and rows.max() >= len(self.post):
             self.resize(int(rows.max()) + 1)
         temp = self.settings.temperature if temperature is None else temperature
         part = predict(self.state.take(rows), t_s, self.motion)
-        part = update(part, likelihood(evidence, temp))
+        weight = likelihood(evidence, temp)
+        if extra_likelihood is not None:
+            weight = weight * np.asarray(extra_likelihood, dtype=np.float64)
+        part = update(part, weight)
         self.state = self.state.put(rows, part)
         return part.belief
 
