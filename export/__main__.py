@@ -65,6 +65,16 @@ def _attach_baseline(run: TrainedRun, series: list[SessionSeries]) -> None:
         print(f"export: note: no constant baseline stored ({why})", file=sys.stderr)
 
 
+def _data_label(data_dir: Path) -> str:
+    """The parity data as the model file names it: relative to the working directory
+    where it lies below it (`build/model/data` for `make model`), so that the same
+    command in another clone writes the same bytes; absolute otherwise."""
+    try:
+        return data_dir.resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return str(data_dir)
+
+
 def export(run_dir: Path, out: Path, data: Path | None = None,
            min_windows: int = MIN_WINDOWS) -> str:
     """Export and verify; returns the parity summary. Raises ExportError on any failure."""
@@ -76,7 +86,7 @@ def export(run_dir: Path, out: Path, data: Path | None = None,
     windows = real_windows(series, run.meta, str(data_dir), min_windows=min_windows)
     _attach_baseline(run, series)
     graph = onnx.load_from_string(to_onnx_bytes(wrapped, run.meta.window, run.meta.n_nodes))
-    report = check_parity(graph.SerializeToString(), wrapped, windows, str(data_dir))
+    report = check_parity(graph.SerializeToString(), wrapped, windows, _data_label(data_dir))
     if not report.passed:
         raise ParityError(f"parity check failed: {report.summary()}")
     run.meta.parity = report.as_dict()

@@ -137,3 +137,16 @@ def test_loaded_model_reports_its_metadata(model_path: Path) -> None:
     assert pred.distance_m.shape == (3,) and np.all(pred.confidence > 0)
     assert model.calls == 1
     assert json.loads(json.dumps(model.meta.metrics))  # plain JSON all the way down
+
+
+def test_the_parity_data_is_named_relative_to_the_working_directory(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The model file must not carry the machine's own paths: `make model` in any clone
+    writes build/model/data, and so the same bytes."""
+    from export.__main__ import _data_label
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "build" / "model" / "data").mkdir(parents=True)
+    assert _data_label(Path("build/model/data")) == "build/model/data"
+    assert _data_label(tmp_path / "build" / "model" / "data") == "build/model/data"
+    elsewhere = tmp_path.parent / "elsewhere"
+    assert _data_label(elsewhere) == str(elsewhere)
