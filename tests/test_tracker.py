@@ -8,23 +8,25 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from host.estimation.motion_prior import (
+    diffusion_from_track,
+    diffusion_kernel,
+    max_speed_from_track,
+    motion_kernel,
+    walk_kernel,
+)
 from host.estimation.tracker import (
     BinTracker,
     FilterState,
     MotionModel,
     TrackSettings,
     blur_matrix,
-    diffusion_from_track,
-    diffusion_kernel,
     likelihood,
-    max_speed_from_track,
-    motion_kernel,
     posterior_summary,
     predict,
     stated_summary,
     track_sequence,
     update,
-    walk_kernel,
 )
 from host.learning.calibration import (
     FoldEvidence,

@@ -33,14 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.estimation.tracker import (
-    DIFFUSION_HORIZON_S,
-    BinTracker,
-    TrackSettings,
-    _bin_smeared,
-    _moved,
-    _tempered,
-)
+from host.estimation.motion_prior import DIFFUSION_HORIZON_S, _bin_smeared
+from host.estimation.tracker import BinTracker, TrackSettings, _moved, _tempered
 
 # Half the approaching-minus-receding offset, dB (the sign says which reads higher).
 DELTA_GRID_DB = (-3.0, -1.5, 0.0, 1.5, 3.0)

@@ -13,7 +13,7 @@ import numpy as np
 from host.core.defaults import CONTEXT_WINDOW_TICKS, N_BINS, REFERENCE_SETTLE_S, WINDOW_TICKS
 from host.core.errors import InputError
 from host.estimation.model_input import ModelInput
-from host.estimation.tracker import MOTION_PRIORS
+from host.estimation.motion_prior import MOTION_PRIORS
 from host.learning.dataset import DEFAULT_KERNEL
 from host.learning.early_stopping import STOP_METRICS, StopRule
 from host.learning.heading import USE_HEADING
@@ -70,8 +70,8 @@ class TrainConfig:
     interval: float = 0.8  # the stated central interval
     max_speed_mps: float = 0.0  # the box prior's speed (old files); 0 = from the training data
     diffusion_m2ps: float = 0.0  # the random walk's q (m²/s); 0 = from the training data
-    # The tracker's motion prior (host.estimation.tracker.MOTION_PRIORS): the smeared random
-    # walk of the training tracks' diffusion; the composing walk of the same diffusion,
+    # The tracker's motion prior (host.estimation.motion_prior.MOTION_PRIORS): the smeared
+    # random walk of the training tracks' diffusion; the composing walk of the same diffusion,
     # loosened on held-out folds (measured, not the default: docs/evaluation.md says
     # why); or the older box of the training tracks' top speed.
     motion_prior: str = "random-walk"

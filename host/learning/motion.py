@@ -7,7 +7,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from host.estimation.tracker import TrackSettings, diffusion_from_track, max_speed_from_track
+from host.estimation.motion_prior import diffusion_from_track, max_speed_from_track
+from host.estimation.tracker import TrackSettings
 from host.learning.config import TrainConfig
 from host.learning.dataset import WindowSet
 

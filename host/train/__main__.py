@@ -70,7 +70,7 @@ from host.core.cli import (
 )
 from host.core.defaults import WINDOW_TICKS
 from host.core.errors import InputError, one_line
-from host.estimation.tracker import MOTION_PRIORS
+from host.estimation.motion_prior import MOTION_PRIORS
 from host.learning.checkpoint import CONFIG_FILE
 from host.learning.config import (
     DEFAULT_RECIPE,
