@@ -169,7 +169,8 @@ def _publish(args: argparse.Namespace, title: str, table: str) -> int:
 
 
 def _evaluate_direction(args: argparse.Namespace) -> int:
-    from host.evaluate.heading import direction_on_recording, recordings_markdown
+    from host.evaluate.heading import direction_on_recording
+    from host.evaluate.heading_report import recordings_markdown
     from host.runtime.onnx_model import load_model
 
     if not args.onnx.is_file():
@@ -187,10 +188,10 @@ def _boards(args: argparse.Namespace, scenario: Any) -> int:
     from host.evaluate.heading import (
         EVAL_DAYS,
         EVAL_SEED_BASE,
-        boards_markdown,
         boards_study,
         make_session,
     )
+    from host.evaluate.heading_report import boards_markdown
 
     sessions = [make_session(scenario, EVAL_DAYS[k % len(EVAL_DAYS)], EVAL_SEED_BASE + k,
                              args.minutes) for k in range(args.sessions)]
@@ -201,7 +202,8 @@ def _boards(args: argparse.Namespace, scenario: Any) -> int:
 
 
 def _evaluate_heading(args: argparse.Namespace) -> int:
-    from host.evaluate.heading import heading_markdown, run_heading_evaluation
+    from host.evaluate.heading import run_heading_evaluation
+    from host.evaluate.heading_report import heading_markdown
     from host.runtime.onnx_model import load_model
     from host.sim.scenario import load_scenario
 
