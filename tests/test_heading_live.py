@@ -92,7 +92,7 @@ def test_the_pattern_is_learned_from_a_flat_start_and_a_stale_heading_is_not_use
     results = _run(live, t[2:], rssi[2:], heading[2:])
     state = results[-1].pattern[0]
     truth = HeadingPattern(PATTERN.coefficients, PATTERN.covariance,
-                           live._terms[0].pattern.support_deg)
+                           live.heading_evidence.terms[0].pattern.support_deg)
     assert abs(state.peak_to_peak_db - truth.peak_to_peak_db()) < 1.5
     # Readings go on, headings stop: after the limit the heading is not used.
     later = t[-1] + tick * (1 + np.arange(40))
@@ -105,8 +105,9 @@ def test_the_pattern_is_learned_from_a_flat_start_and_a_stale_heading_is_not_use
     assert published["pattern"]["source"] == "learned"
     assert published["pattern"]["peak_to_peak_db"] > 0
     # ... and a stale heading leaves the readings as they are: the same input as none.
-    assert live._heading_corrected(np.float32([-50, -60, -60, -60, -60]), np.zeros(5),
-                                   float(later[-1]), np.float32([np.nan]))[0] == -50
+    assert live.heading_evidence.corrected(
+        np.float32([-50, -60, -60, -60, -60]), np.zeros(5), float(later[-1]),
+        np.float32([np.nan]), live.node_ids, live.target_ids, live.tracker)[0] == -50
 
 
 def test_the_offline_heading_track_states_what_the_live_estimator_states():
@@ -134,4 +135,4 @@ def test_the_offline_heading_track_states_what_the_live_estimator_states():
     online = np.array([results[k].distance_m[0] for k in rows])
     assert len(rows) > 2000 and track.path_loss.warm
     assert np.max(np.abs(offline - online)) < 1e-5
-    assert abs(track.path_loss.level_db - live._laws[0].level_db) < 1e-5
+    assert abs(track.path_loss.level_db - live.heading_evidence.laws[0].level_db) < 1e-5

@@ -30,7 +30,7 @@ def test_the_warmup_bench_counts_estimates_by_phase(model_path: Path,
 
 
 def test_the_warm_up_interval_grows_with_what_the_window_lacks() -> None:
-    from host.runtime.estimator import warm_up_interval
+    from host.runtime.warm_up import warm_up_interval
 
     lo, hi = np.array([1.0, 1.0, 0.5, 1.0]), np.array([2.0, 2.0, 3.9, 2.0])
     held = np.array([960, 480, 10, 1200])  # full, half, nearly empty, more than full

@@ -14,9 +14,8 @@ Trust rules, checked per target and tick:
   (so a running mean over the window is the mean over what it holds), the estimate is
   marked degraded ("warming up: ..."), and the filter weighs its evidence by
   sqrt(rows held / W) and its interval grows by WARM_UP_WIDEN_M * (1 - rows held /
-  W)^2 a side, so the stated interval starts wide and narrows as the window fills (a
-  heuristic: the calibration was fitted on full windows only; host.bench warmup
-  measures its coverage);
+  W)^2 a side, so the stated interval starts wide and narrows as the window fills
+  (host.runtime.warm_up);
 - a window holding any value older than `max_age_s` gets no estimate (not a guess);
 - an estimate while some node has been silent longer than `stale_after_s` is
   marked degraded, naming the node;
@@ -39,15 +38,13 @@ was stored) is tracked uncalibrated (T = 1, speed 0.5 m/s): `calibrated` says so
 The window is made as training made it, by the streaming form of the model's
 ModelInput (host.estimation.model_input: running centre, the references' level,
 zeroed references), the same code as training's and the held replay's batch form.
-With a heading in force for a target (the heading sources below), the target's reading
-minus the pattern g(heading) (host.estimation.heading_term: learned label-free from a
-flat start as the session runs, or fixed from a fitted file, `antenna`) is evidence
-of its own: the filter multiplies the network's evidence by the path-loss law of the
-corrected reading (host.estimation.path_loss, its level and spread learned label-free
-against the filter's posterior). The network reads the corrected reading only where
-its metadata says it was trained on one (`heading_corrected`); a network trained on
-readings with g in them reads them as they come, as it was calibrated. Each result's
-`pattern` says, per target, how settled the pattern is and whether the law is warm.
+With a heading in force for a target, the target's reading minus the pattern
+g(heading) is evidence of its own, through the path-loss law of the corrected reading
+(host.runtime.heading_evidence holds both, per target). The network reads the
+corrected reading only where its metadata says it was trained on one
+(`heading_corrected`); a network trained on readings with g in them reads them as they
+come, as it was calibrated. Each result's `pattern` says, per target, how settled the
+pattern is and whether the law is warm.
 Boards grouped as one target (`target_groups`, the first id naming it) are fused into
 that target's reading as they arrive (host.estimation.boards).
 The filter takes a target's evidence only at ticks that bring a new reading of it: a
@@ -59,7 +56,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import replace
 
 import numpy as np
 
@@ -68,15 +64,12 @@ from host.core.defaults import (
     MAX_AGE_S,
     STALE_AFTER_S,
     WARM_UP_S,
-    WARM_UP_WIDEN_M,
 )
 from host.core.roles import ROLE_TARGET
 from host.estimation.antenna import HeadingPattern
 from host.estimation.boards import BoardGroups
-from host.estimation.heading_term import HeadingTerm, PatternState
-from host.estimation.heading_track import step_s
 from host.estimation.model_input import column_order
-from host.estimation.path_loss import PathLossEvidence, PathLossSettings
+from host.estimation.path_loss import PathLossSettings
 from host.estimation.tracker import BinTracker, TrackEstimate
 from host.link.heading_input import (
     SOURCE_GYRO,
@@ -88,6 +81,7 @@ from host.link.heading_input import (
 )
 from host.link.protocol import RSSI_MAX_DBM, RSSI_MIN_DBM
 from host.link.ticks import TickAssembler
+from host.runtime.heading_evidence import PATH_LOSS, HeadingEvidence
 from host.runtime.onnx_model import DistanceModel
 from host.runtime.plausibility import PlausibleLevels
 from host.runtime.tick_result import (
@@ -99,28 +93,7 @@ from host.runtime.tick_result import (
     has_estimate,
 )
 from host.runtime.track_settings import track_settings
-
-# The path-loss law's settings where a heading is in force (None turns the law off).
-PATH_LOSS = PathLossSettings()
-
-
-def warm_up_weight(held: np.ndarray, window: int) -> np.ndarray:
-    """The share of a full window's evidence that a window holding `held` of its
-    `window` rows carries (1 when full): the filter divides its temperature by it."""
-    return np.sqrt(np.minimum(held, window) / window)
-
-
-def warm_up_interval(lo: np.ndarray, hi: np.ndarray, held: np.ndarray, window: int,
-                     edges: Sequence[float], widen_m: float = WARM_UP_WIDEN_M
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """The filter's interval [lo, hi] of windows holding `held` of their `window` rows,
-    grown on each side by widen_m * (1 - held / window)^2 (a full window's unchanged),
-    within the model's range: a window filled from its first seconds misleads the
-    model more than its weakened evidence alone says."""
-    missing = 1.0 - np.minimum(held, window) / window
-    grow = widen_m * missing ** 2
-    return (np.maximum(lo - grow, edges[0]).astype(lo.dtype),
-            np.minimum(hi + grow, edges[-1]).astype(hi.dtype))
+from host.runtime.warm_up import rows_held, warm_up_interval, warm_up_weight
 
 
 class LiveEstimator:
@@ -179,17 +152,12 @@ class LiveEstimator:
         self._external_headings = bool(headings)
         self._heading_watch = HeadingWatch()
         self.heading_notes: list[str] = []  # changes of use since the last take_heading_notes
-        # Per target, from its first heading: the pattern removed from its readings.
-        self.antenna = antenna
-        self._terms: dict[int, HeadingTerm] = {}
+        # Per target, from its first heading: the pattern removed from its readings and
+        # the path-loss law of what that leaves (host.runtime.heading_evidence).
+        self.heading_evidence = HeadingEvidence(antenna, path_loss)
         # The network reads the corrected reading only if it was trained on one (a model
         # file from before the field has none: readings with g in them).
         self._input_corrected = bool(getattr(model.meta, "heading_corrected", False))
-        # Per target: the path-loss law of its corrected reading (None: not used), and
-        # this tick's corrected reading (NaN: no heading in force).
-        self.path_loss = path_loss
-        self._laws: dict[int, PathLossEvidence] = {}
-        self._corrected_now = np.zeros(0)
         # Boards on one robot fused as one target (host.estimation.boards).
         self.boards = BoardGroups(target_groups, max_age_s) if target_groups else None
         self.add_targets(target_ids)
@@ -221,28 +189,6 @@ class LiveEstimator:
         """Lines saying which targets' headings started or stopped being used, and why."""
         notes, self.heading_notes = self.heading_notes, []
         return notes
-
-    def _heading_corrected(self, rssi: np.ndarray, age: np.ndarray, t_s: float,
-                           heading: np.ndarray) -> np.ndarray:
-        """The tick's samples with each target's heading term removed, where a heading is
-        in force (the term learning from each new reading first)."""
-        self._corrected_now = np.full(len(self.target_ids), np.nan)
-        if not np.isfinite(heading).any():
-            return rssi
-        out = rssi.copy()
-        column = {node_id: j for j, node_id in enumerate(self.node_ids)}
-        for row, target in enumerate(self.target_ids):
-            j = column[target]
-            if not (np.isfinite(heading[row]) and np.isfinite(rssi[j])):
-                continue
-            term = self._terms.get(target)
-            if term is None:
-                term = self._terms[target] = HeadingTerm(self.antenna)
-            term.learn(round(t_s - float(age[j]), 6), float(heading[row]), float(rssi[j]),
-                       self._believed_loss_db(row, target))
-            out[j] = term.corrected(float(heading[row]), float(rssi[j]))
-            self._corrected_now[row] = out[j]
-        return out
 
     def add_targets(self, target_ids: Sequence[int]) -> None:
         """Give new targets a column; their history starts empty (no estimate until full)."""
@@ -306,7 +252,8 @@ class LiveEstimator:
     def tick(self, t_s: float) -> TickResult:
         rssi, age = self.assembler.sample(t_s)
         heading, heading_age, heading_source = self._headings_at(t_s)
-        corrected = self._heading_corrected(rssi, age, t_s, heading)
+        corrected = self.heading_evidence.corrected(rssi, age, t_s, heading, self.node_ids,
+                                                    self.target_ids, self.tracker)
         sample, level = self.model_input.step(t_s, corrected if self._input_corrected
                                               else rssi)
         self._rssi_hist[self._pos] = sample
@@ -325,7 +272,7 @@ class LiveEstimator:
         status = np.full(k, STATUS_OK, dtype=np.int8)
         reasons: dict[int, str] = {}
         unheard = np.asarray(np.isnan(x).any(axis=(1, 2)))  # (K,) a window with a gap
-        held = _rows_held(x)  # (K,) newest rows with every column heard
+        held = rows_held(x)  # (K,) newest rows with every column heard
         warming = unheard & (held >= self._warm_rows)
         for warm in np.flatnonzero(warming).tolist():  # the rows it lacks: columns' means
             gap = self.window - int(held[warm])
@@ -374,7 +321,8 @@ class LiveEstimator:
                           probabilities=probabilities, rssi_dbm=self._latest(rssi),
                           interval_level=self.settings.interval,
                           heading_deg=heading, heading_age_s=heading_age,
-                          heading_source=heading_source, pattern=self._patterns())
+                          heading_source=heading_source,
+                          pattern=self.heading_evidence.patterns(self.target_ids))
 
     def _headings_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
         """Every target's heading fix at t_s; notes each change of use."""
@@ -395,19 +343,6 @@ class LiveEstimator:
                 self.heading_notes.append(note)
         return heading, age, tuple(sources)
 
-    def _patterns(self) -> tuple[PatternState | None, ...]:
-        if not self._terms:
-            return ()
-        out = []
-        for target in self.target_ids:
-            term = self._terms.get(target)
-            law = self._laws.get(target)
-            state = term.state() if term is not None else None
-            if state is not None and law is not None:
-                state = replace(state, path_loss=law.state())
-            out.append(state)
-        return tuple(out)
-
     def _latest(self, rssi: np.ndarray) -> np.ndarray:
         """(K, N) each target's window columns' latest reading in dBm (not centred)."""
         return rssi[self._columns] if len(self._columns) else \
@@ -427,48 +362,13 @@ class LiveEstimator:
         if len(fresh):
             temperature = (None if (weight[new] >= 1).all()
                            else self.settings.temperature / weight[new])
-            laws, dts, likelihood = self._path_loss_evidence(t_s, fresh)
+            evidence = self.heading_evidence
+            laws, dts, likelihood = evidence.likelihoods(t_s, fresh, self.target_ids, tracker)
             post = tracker.update(t_s, fresh, probabilities[new], temperature, likelihood)
-            for k, law in enumerate(laws):  # the EM step, with the posterior it gave
-                if law is not None:
-                    law.learn(dts[k], float(self._corrected_now[fresh[k]]), post[k])
+            evidence.learn(laws, dts, fresh, post)  # the EM step, with the posterior it gave
             self._heard_at[fresh] = heard_at[new]
         tracker.resize(int(usable.max()) + 1)
         return tracker.summary(tracker.post[usable])
-
-    def _believed_loss_db(self, row: int, target: int) -> float:
-        """The distance's part of the target's reading as its filter believes it (0
-        without the law or before the filter's first step): the pattern is learned from
-        what that leaves (HeadingTerm.learn)."""
-        law, tracker = self._laws.get(target), self.tracker
-        if law is None or tracker is None or row >= len(tracker.post) \
-                or not tracker.state.started[row]:
-            return 0.0
-        return law.loss_db(tracker.post[row])
-
-    def _path_loss_evidence(self, t_s: float, rows: np.ndarray
-                            ) -> tuple[list[PathLossEvidence | None], list[float],
-                                       np.ndarray | None]:
-        """For the filter's rows about to step: each one's law (None without a heading in
-        force), the seconds its reading stands for, and their likelihoods (None: no row
-        has a heading, the network's evidence alone)."""
-        laws: list[PathLossEvidence | None] = [None] * len(rows)
-        dts = [0.0] * len(rows)
-        if self.path_loss is None or not np.isfinite(self._corrected_now).any():
-            return laws, dts, None
-        tracker = self.tracker
-        assert tracker is not None
-        likelihood = np.ones((len(rows), tracker.n_bins))
-        for k, row in enumerate(rows.tolist()):
-            if row >= len(self._corrected_now) or not np.isfinite(self._corrected_now[row]):
-                continue
-            target = self.target_ids[row]
-            law = self._laws.get(target)
-            if law is None:
-                law = self._laws[target] = PathLossEvidence(tracker.edges, self.path_loss)
-            laws[k], dts[k] = law, step_s(tracker, t_s, row)
-            likelihood[k] = law.likelihood(dts[k], float(self._corrected_now[row]))
-        return laws, dts, likelihood
 
     def describe_tracking(self) -> str:
         """One line: how estimates are filtered and whether the calibration is fitted."""
@@ -533,11 +433,3 @@ class LiveEstimator:
         silent = [f"{names[j]} silent {now_age[j]:.2f} s"
                   for j in np.flatnonzero(now_age > self.stale_after_s)]
         return "degraded: " + ", ".join(silent)
-
-
-def _rows_held(x: np.ndarray) -> np.ndarray:
-    """(K,) for (K, W, N) windows: how many of the newest rows hold every column."""
-    gap = ~np.isfinite(x).all(axis=2)  # (K, W) a row missing some column
-    w = x.shape[1]
-    last_gap = np.where(gap.any(axis=1), w - 1 - np.argmax(gap[:, ::-1], axis=1), -1)
-    return (w - 1 - last_gap).astype(np.int64)
