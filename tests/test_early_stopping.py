@@ -122,7 +122,7 @@ def test_the_tool_says_its_pace_and_each_folds_stop(data: Path, tmp_path: Path,
     assert main(argv) == 0
     err = capsys.readouterr().err
     assert "s an iteration here" in err and "2 fold(s) x at most 300 iterations" in err
-    assert "fcn blocked fold 1/2: stopped at iteration" in err
+    assert "fcn blocked fold 1/2: stopped early at iteration" in err
     metrics = json.loads((out / "metrics.json").read_text())
     assert all(f["stopped_iteration"] < 300 and f["best_iteration"] for f in metrics["folds"])
     # an interrupted run in --out: refused without --force, discarded with it

@@ -67,8 +67,13 @@ class FoldBars:
             took = time.monotonic() - self._started
             best = getattr(result, "best_iteration", None)
             stopped = getattr(result, "stopped_iteration", None)
-            how = (f"stopped at iteration {stopped} of {self.iterations}, kept {best}"
-                   if best is not None else f"{stopped} iterations")
+            if best is None:
+                how = f"{stopped} iterations"
+            elif stopped is not None and stopped >= self.iterations:  # ran to the ceiling
+                how = f"all {self.iterations} iterations, kept the weights of {best}"
+            else:
+                how = (f"stopped early at iteration {stopped} of {self.iterations}, "
+                       f"kept the weights of {best}")
             self.write(f"{self.label(fold)}: {how} ({duration(took)} so far)")
         if self._count is not None:
             self._count.update(1)
