@@ -24,7 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from host.core.sankhe2019_raw import ROUTER_CM, RawImport, import_raw, is_raw_header
+from host.core.sankhe2019_raw import (
+    NODE_IDS,
+    ROUTER_CM,
+    RawImport,
+    import_raw,
+    is_raw_header,
+    number_field,
+)
 from host.core.session import (
     APPROXIMATE_TIMES,
     ROLE_REFERENCE,
@@ -39,9 +46,8 @@ from host.core.session import (
     write_ticks,
 )
 
-NODE_IDS = (0, 1, 2, 3, 4)
 # The authors' layout in their camera frame (data set README), in metres.
-WAP = Point(0.0, 1.376)
+WAP = Point(ROUTER_CM[0] / 100.0, ROUTER_CM[1] / 100.0)  # the router, as the raw logs place it
 REFERENCE_POSITIONS = {1: (2.28, -1.476), 2: (2.28, 1.376), 3: (-1.868, -1.476),
                        4: (-1.868, 1.376)}
 EXPECTED_COLUMNS = ["", "distance", "dt", "T", *(f"rssi_{i}" for i in NODE_IDS)]
@@ -96,18 +102,6 @@ def row_step_s(csv_path: Path, rows: int, dt: np.ndarray,
     return round(step, 4), "estimated: mean dt / share of rows with a dt"
 
 
-def _number(text: str, what: str, csv_path: Path, line: int, empty_ok: bool) -> float:
-    if text == "" and empty_ok:
-        return float("nan")
-    try:
-        value = float(text)
-    except ValueError:
-        raise SessionError(f"{what} {text[:40]!r} is not a number", csv_path, line) from None
-    if not np.isfinite(value):
-        raise SessionError(f"{what} {text[:40]!r} is not finite", csv_path, line)
-    return value
-
-
 def _read_rows(csv_path: Path) -> list[tuple[int, list[str]]]:
     """(line number, row) of every data row, the header checked."""
     try:
@@ -138,13 +132,13 @@ def _table_from_rows(csv_path: Path, rows: list[tuple[int, list[str]]]
         if len(r) != len(EXPECTED_COLUMNS):
             raise SessionError(f"{len(r)} fields, expected {len(EXPECTED_COLUMNS)}",
                                csv_path, line)
-        distance_cm[k] = _number(r[1], "distance", csv_path, line, empty_ok=False)
+        distance_cm[k] = number_field(r[1], "distance", csv_path, line, empty_ok=False)
         if distance_cm[k] < 0:
             raise SessionError(f"distance {r[1]!r} is negative", csv_path, line)
-        dt[k] = _number(r[2], "dt", csv_path, line, empty_ok=True)
-        _number(r[3], "T", csv_path, line, empty_ok=True)  # checked; not these rows' time
+        dt[k] = number_field(r[2], "dt", csv_path, line, empty_ok=True)
+        number_field(r[3], "T", csv_path, line, empty_ok=True)  # checked; not these rows' time
         for j, v in enumerate(r[4:9]):
-            value = _number(v, f"rssi_{j}", csv_path, line, empty_ok=False)
+            value = number_field(v, f"rssi_{j}", csv_path, line, empty_ok=False)
             # Stored positive (-dBm): 1..128 dBm below 0 is what the chip can report.
             if not 1 <= value <= 128:
                 raise SessionError(f"rssi_{j} {v!r} is not an RSSI (-dBm, 1..128)",

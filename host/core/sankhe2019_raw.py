@@ -92,7 +92,13 @@ def is_raw_header(header: list[str] | None) -> bool:
     return header == RAW_COLUMNS
 
 
-def _number(text: str, column: str, path: Path, line: int) -> float:
+def number_field(text: str, column: str, path: Path, line: int,
+                 empty_ok: bool = False) -> float:
+    """One numeric field of the authors' files (raw logs and sorted CSVs alike): finite,
+    or a one-line SessionError naming the file, line and column; NaN for an empty field
+    where `empty_ok`."""
+    if text == "" and empty_ok:
+        return math.nan
     try:
         value = float(text)
     except ValueError:
@@ -105,7 +111,7 @@ def _number(text: str, column: str, path: Path, line: int) -> float:
 def _parse(path: Path, line: int, fields: list[str]) -> RawRow:
     if len(fields) != len(RAW_COLUMNS):
         raise SessionError(f"{len(fields)} fields, expected {len(RAW_COLUMNS)}", path, line)
-    v = {c: _number(fields[RAW_COLUMNS.index(c)].strip(), c, path, line) for c in _USED}
+    v = {c: number_field(fields[RAW_COLUMNS.index(c)].strip(), c, path, line) for c in _USED}
     return RawRow(line, v["x"], v["y"], v["angle"], v["T"],
                   tuple(v[f"obj{i}"] for i in range(5)), tuple(v[f"rssi{i}"] for i in range(5)))
 
