@@ -51,6 +51,17 @@ def _recording(n: int, tick_s: float) -> tuple[np.ndarray, np.ndarray]:
     return t, rssi
 
 
+def _feed_live(live: LiveEstimator, t: np.ndarray, rssi: np.ndarray,
+               ids: tuple[int, ...], target: int) -> None:
+    """The recording's readings into the live estimator as a port would give them, one
+    tick per row."""
+    for k in range(len(t)):
+        for j, node in enumerate(ids):
+            if np.isfinite(rssi[k, j]):
+                live.add(float(t[k]), node, float(rssi[k, j]), is_target=node == target)
+        live.tick(float(t[k]))
+
+
 def _recorded_predict(model: DistanceModel) -> list[np.ndarray]:
     """What `model.predict` is handed from now on (it still runs onnxruntime)."""
     seen: list[np.ndarray] = []
@@ -92,11 +103,7 @@ def test_training_held_replay_and_live_feed_the_network_the_same_bits(
     live_seen = _recorded_predict(model)
     target = ids[meta.target_column]
     live = LiveEstimator(model, target_ids=[target], track=False)
-    for k in range(len(t)):
-        for j, node in enumerate(ids):
-            if np.isfinite(rssi[k, j]):
-                live.add(float(t[k]), node, float(rssi[k, j]), is_target=node == target)
-        live.tick(float(t[k]))
+    _feed_live(live, t, rssi, ids, target)
     online = np.concatenate(live_seen)
 
     assert training.dtype == held.dtype == online.dtype == np.float32
@@ -180,11 +187,7 @@ def test_with_heading_the_three_paths_correct_the_target_the_same_way_before_the
     timeline = HeadingTimeline("file", [HeadingRecord(c.t_s, target, c.heading_deg)
                                         for c in camera if np.isfinite(c.heading_deg)])
     live = LiveEstimator(model, target_ids=[target], track=False, headings=[timeline])
-    for k in range(len(t)):
-        for j, node in enumerate(ids):
-            if np.isfinite(rssi[k, j]):
-                live.add(float(t[k]), node, float(rssi[k, j]), is_target=node == target)
-        live.tick(float(t[k]))
+    _feed_live(live, t, rssi, ids, target)
     online = np.concatenate(live_seen)
 
     assert training.tobytes() == held.tobytes()
