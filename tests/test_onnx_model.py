@@ -60,6 +60,11 @@ def _fill(model: onnx.ModelProto, name: str, value: float) -> None:
     init.CopyFrom(numpy_helper.from_array(np.full_like(array, value), name))
 
 
+def _with_prop(key: str, value: str):  # noqa: ANN202
+    """A case's maker: the good model with one metadata value replaced."""
+    return lambda m, d: _edited(m, d / f"{key}.onnx", lambda x: _set_prop(x, key, value))
+
+
 def _written(path: Path, data: bytes) -> Path:
     path.write_bytes(data)
     return path
@@ -73,8 +78,7 @@ BAD_MODELS = {
     "missing": (lambda m, d: d / "nothing.onnx", "no such model file"),
     "no metadata": (lambda m, d: _edited(m, d / "n.onnx", lambda x: _drop_props(
         x, "window", "bin_edges_m")), "metadata is missing window, bin_edges_m"),
-    "window mismatch": (lambda m, d: _edited(m, d / "w.onnx", lambda x: _set_prop(
-        x, "window", "32")), "does not match the metadata"),
+    "window mismatch": (_with_prop("window", "32"), "does not match the metadata"),
     "node mismatch": (lambda m, d: _edited(m, d / "k.onnx", lambda x: (
         _set_prop(x, "node_ids", "[0, 1, 2, 3]"),
         _set_prop(x, "node_roles", '["target", "reference", "reference", "reference"]'),
@@ -82,38 +86,31 @@ BAD_MODELS = {
         "does not match the metadata"),
     "foreign signature": (lambda m, d: _identity_graph(m, d / "i.onnx"),
                           "expected only 'rssi_dbm'"),
-    "bad json": (lambda m, d: _edited(m, d / "j.onnx", lambda x: _set_prop(
-        x, "bin_edges_m", "[1, 2")), "not valid JSON"),
-    "node_ids an int": (lambda m, d: _edited(m, d / "ni.onnx", lambda x: _set_prop(
-        x, "node_ids", "5")), "node_ids 5 is not a list"),
-    "node_ids strings": (lambda m, d: _edited(m, d / "ns.onnx", lambda x: _set_prop(
-        x, "node_ids", '["a", "b", "c", "d", "e"]')), "is not a list of node ids"),
-    "metrics a list": (lambda m, d: _edited(m, d / "ml.onnx", lambda x: _set_prop(
-        x, "metrics", "[1, 2]")), "metrics is a list, expected an object"),
-    "roles an int": (lambda m, d: _edited(m, d / "ri.onnx", lambda x: _set_prop(
-        x, "node_roles", "3")), "node_roles is not a list"),
-    "norm_std zero": (lambda m, d: _edited(m, d / "nz.onnx", lambda x: _set_prop(
-        x, "norm_std", "[0, 1, 1, 1, 1]")), "norm_std holds a value <= 0"),
-    "edges strings": (lambda m, d: _edited(m, d / "es.onnx", lambda x: _set_prop(
-        x, "bin_edges_m", '["a", "b"]')), "bin_edges_m is not a list of finite numbers"),
-    "tick_s a string": (lambda m, d: _edited(m, d / "ts.onnx", lambda x: _set_prop(
-        x, "tick_s", '"fast"')), "tick_s='fast' is not a tick of 0.001-10 s"),
-    "window a float": (lambda m, d: _edited(m, d / "wf.onnx", lambda x: _set_prop(
-        x, "window", "20.5")), "window=20.5 is not a positive integer"),
-    "negative diffusion": (lambda m, d: _edited(m, d / "nd.onnx", lambda x: _set_prop(
-        x, "tracking", '{"diffusion_m2ps": -0.01, "temperature": 100}')),
-        "tracking.diffusion_m2ps=-0.01 is outside (0, 100]"),
-    "walk a string": (lambda m, d: _edited(m, d / "nw.onnx", lambda x: _set_prop(
-        x, "tracking", '{"walk_m2ps": "fast", "temperature": 100}')),
-        "tracking.walk_m2ps='fast' is outside (0, 100]"),
-    "negative jump rate": (lambda m, d: _edited(m, d / "nj.onnx", lambda x: _set_prop(
-        x, "tracking", '{"walk_m2ps": 0.01, "walk_jump_rate_ps": -1, "temperature": 100}')),
-        "tracking.walk_jump_rate_ps=-1 is outside [0, 100]"),
+    "bad json": (_with_prop("bin_edges_m", "[1, 2"), "not valid JSON"),
+    "node_ids an int": (_with_prop("node_ids", "5"), "node_ids 5 is not a list"),
+    "node_ids strings": (_with_prop("node_ids", '["a", "b", "c", "d", "e"]'),
+                         "is not a list of node ids"),
+    "metrics a list": (_with_prop("metrics", "[1, 2]"),
+                       "metrics is a list, expected an object"),
+    "roles an int": (_with_prop("node_roles", "3"), "node_roles is not a list"),
+    "norm_std zero": (_with_prop("norm_std", "[0, 1, 1, 1, 1]"), "norm_std holds a value <= 0"),
+    "edges strings": (_with_prop("bin_edges_m", '["a", "b"]'),
+                      "bin_edges_m is not a list of finite numbers"),
+    "tick_s a string": (_with_prop("tick_s", '"fast"'),
+                        "tick_s='fast' is not a tick of 0.001-10 s"),
+    "window a float": (_with_prop("window", "20.5"), "window=20.5 is not a positive integer"),
+    "negative diffusion": (_with_prop("tracking",
+                                      '{"diffusion_m2ps": -0.01, "temperature": 100}'),
+                           "tracking.diffusion_m2ps=-0.01 is outside (0, 100]"),
+    "walk a string": (_with_prop("tracking", '{"walk_m2ps": "fast", "temperature": 100}'),
+                      "tracking.walk_m2ps='fast' is outside (0, 100]"),
+    "negative jump rate": (_with_prop("tracking", '{"walk_m2ps": 0.01, '
+                                      '"walk_jump_rate_ps": -1, "temperature": 100}'),
+                           "tracking.walk_jump_rate_ps=-1 is outside [0, 100]"),
     # issue 25: metadata that sizes work, or that the graph does not bear out
-    "window 1e9": (lambda m, d: _edited(m, d / "w9.onnx", lambda x: _set_prop(
-        x, "window", "1000000000")), "window=1000000000 x 5 nodes is more than 4096"),
-    "tick 1e-9": (lambda m, d: _edited(m, d / "t9.onnx", lambda x: _set_prop(
-        x, "tick_s", "1e-9")), "tick_s=1e-09 is not a tick of 0.001-10 s"),
+    "window 1e9": (_with_prop("window", "1000000000"),
+                   "window=1000000000 x 5 nodes is more than 4096"),
+    "tick 1e-9": (_with_prop("tick_s", "1e-9"), "tick_s=1e-09 is not a tick of 0.001-10 s"),
     "bins x10": (lambda m, d: _edited(m, d / "bx.onnx", lambda x: _scale_edges(x, 10, 0)),
                  "bin_edges_m does not match the graph"),
     "bins shifted": (lambda m, d: _edited(m, d / "bs.onnx", lambda x: _scale_edges(x, 1, 1)),
@@ -122,12 +119,12 @@ BAD_MODELS = {
         x, 1e4, 0)), "expected at most 1024 within 0-1000 m"),
     "bins decreasing": (lambda m, d: _edited(m, d / "bd.onnx", lambda x: _scale_edges(
         x, -1, 100)), "bin_edges_m must be strictly increasing"),
-    "interval 7": (lambda m, d: _edited(m, d / "i7.onnx", lambda x: _set_prop(
-        x, "tracking", '{"interval": 7, "temperature": 1}')), "tracking.interval=7 is outside"),
-    "negative spread": (lambda m, d: _edited(m, d / "sp.onnx", lambda x: _set_prop(
-        x, "tracking", '{"output_spread_m": -0.2}')), "tracking.output_spread_m=-0.2 is outside"),
-    "settle 1e9 s": (lambda m, d: _edited(m, d / "s9.onnx", lambda x: _set_prop(
-        x, "reference_settle_s", "1e9")), "reference_settle_s=1000000000.0 is not a number"),
+    "interval 7": (_with_prop("tracking", '{"interval": 7, "temperature": 1}'),
+                   "tracking.interval=7 is outside"),
+    "negative spread": (_with_prop("tracking", '{"output_spread_m": -0.2}'),
+                        "tracking.output_spread_m=-0.2 is outside"),
+    "settle 1e9 s": (_with_prop("reference_settle_s", "1e9"),
+                     "reference_settle_s=1000000000.0 is not a number"),
     "NaN normalisation in the graph": (lambda m, d: _edited(m, d / "nn.onnx", lambda x: _fill(
         x, "std", np.nan)), "its output does not depend on its input"),
     "a graph answering 0 m": (lambda m, d: _edited(m, d / "z.onnx", lambda x: _fill(
