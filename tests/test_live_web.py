@@ -73,6 +73,11 @@ def test_infer_web_view_shows_the_distance_and_updates(browser: Browser) -> None
         mae = browser.eval("document.querySelector('.mae-big').textContent")
         assert "running MAE" in mae and "constant baseline" in mae
         assert browser.eval("document.querySelectorAll('canvas.arena, canvas.rssi').length") == 2
+        # Ctrl-C with the page open: the server closes its websocket and the tool exits
+        # (it used to wait out a 5 s join on the page's open handler), the page says so.
+        assert infer.interrupt(timeout=4) == 0
+        wait_for(lambda: browser.eval("document.getElementById('connection').textContent")
+                 == "ended; server stopped", 10, "the page to say the server stopped")
     finally:
         infer.interrupt()
     assert "web view http://127.0.0.1:" in infer.stderr
@@ -186,7 +191,7 @@ def test_web_view_says_the_heading_is_used_with_its_pattern_and_path_loss_law(
     state carries the law's fields."""
     session = _demo_with_marker_heading(tmp_path / "demo")
     infer = Tool("host.infer", "--quiet", "--web", "0", "--site", "lab", "--replay",
-                 str(session), "--speed", "4", "--heading-from", "camera")
+                 str(session), "--speed", "10", "--heading-from", "camera")
     try:
         url = infer.web_url()
         browser.open(url)

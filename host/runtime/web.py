@@ -38,7 +38,7 @@ from typing import Any
 from urllib.parse import urlsplit
 
 import numpy as np
-from aiohttp import WSMsgType, web
+from aiohttp import WSCloseCode, WSMsgType, web
 
 from host.core.errors import WifiDistanceError
 from host.core.limits import (
@@ -163,6 +163,7 @@ class LiveView:
         self.title = title
         self.sites: dict[str, dict[str, Any]] = {}
         self._clients: set[asyncio.Queue[str | None]] = set()
+        self._sockets: set[web.WebSocketResponse] = set()  # open pages, closed on shutdown
         self._loop: asyncio.AbstractEventLoop | None = None
         self._runner: web.AppRunner | None = None
         self._thread: threading.Thread | None = None
@@ -236,6 +237,10 @@ class LiveView:
     async def _shutdown(self) -> None:
         for q in list(self._clients):
             q.put_nowait(None)
+        # An open page's websocket handler would otherwise keep the runner's cleanup
+        # waiting (aiohttp's shutdown timeout) past close()'s join: Ctrl-C took 5 s.
+        for ws in list(self._sockets):
+            await ws.close(code=WSCloseCode.GOING_AWAY, message=b"server stopping")
         if self._runner is not None:
             await self._runner.cleanup()
 
@@ -364,6 +369,7 @@ class LiveView:
         await ws.prepare(request)
         q: asyncio.Queue[str | None] = asyncio.Queue(maxsize=_CLIENT_QUEUE)
         self._clients.add(q)
+        self._sockets.add(ws)
         sender = asyncio.ensure_future(self._send(ws, q))
         try:
             await ws.send_str(json.dumps(self._snapshot()))
@@ -372,6 +378,7 @@ class LiveView:
                     break
         finally:
             self._clients.discard(q)
+            self._sockets.discard(ws)
             sender.cancel()
         return ws
 
