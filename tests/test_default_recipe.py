@@ -48,7 +48,7 @@ def test_default_recipe_ships_its_calibration_and_reference_level(default_model:
     assert t["tracked"] and t["interval"] == 0.8 and t["temperature"] >= 1
     assert t["max_speed_mps"] > 0 and t["output_spread_m"] >= 0
     assert t["diffusion_m2ps"] > 0  # the random-walk prior, measured on the training track
-    assert meta.reference_settle_s == 60.0
+    assert meta.model_input.reference_settle_s == 60.0
     cov = meta.metrics["interval_coverage"]
     assert 0 <= cov["lo"] <= cov["value"] <= cov["hi"] <= 1
     assert "constant_baseline" in meta.metrics
@@ -201,10 +201,12 @@ def test_target_offset_is_used_only_where_it_helped_inside_the_training_sessions
     assert one["use"] and "unchecked" in one["why"]  # one training session: nothing to ask
 
 
-def test_the_composing_walk_goes_from_training_to_the_live_filter(
-        data_dir: Path, tmp_path: Path) -> None:
+def test_the_composing_walk_goes_from_training_to_the_live_filter(tmp_path: Path) -> None:
     # host.train --motion-prior composing-walk: the looseness chosen on held-out folds is
-    # stored beside the measured q, and the live filter runs the walk it says.
+    # stored beside the measured q, and the live filter runs the walk it says. Half the
+    # module's session: the plumbing is under test, not the fit (2 s against 21 s).
+    data_dir = tmp_path / "data"
+    write_synthetic_session(data_dir / "day0", n_ticks=2500, seed=0)
     run = tmp_path / "run"
     assert train_main(["--data", str(data_dir), "--no-plots", "--threads", "1",
                        "--motion-prior", "composing-walk", "--out", str(run)]) == 0
