@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +16,7 @@ from torch import nn
 
 from export.graph import OPSET
 from host.core.errors import WifiDistanceError
+from host.estimation.model_input import ModelInput
 from host.learning.checkpoint import CONFIG_FILE
 from host.runtime.onnx_model import ModelMetadata, one_line
 
@@ -57,6 +58,17 @@ def _versions() -> dict[str, str]:
             "wire_protocol": str(PROTOCOL_VERSION), "opset": str(OPSET)}
 
 
+def _model_input(ckpt: dict[str, Any], run_dir: Path) -> ModelInput:
+    """The run's input record (checkpoint "model_input"; a checkpoint written before it
+    was one record has its fields flat)."""
+    names = [f.name for f in fields(ModelInput)]
+    record = ckpt.get("model_input", {name: ckpt[name] for name in names if name in ckpt})
+    if not isinstance(record, dict) or set(record) - set(names):
+        raise ExportError(f"{run_dir}: model_input {one_line(record, 60)} is not an object "
+                          f"of {', '.join(names)}")
+    return ModelInput(**record)
+
+
 def load_run(run_dir: Path) -> TrainedRun:
     from host.learning.checkpoint import load_checkpoint
 
@@ -93,9 +105,7 @@ def load_run(run_dir: Path) -> TrainedRun:
         norm_std=[float(v) for v in np.asarray(ckpt["norm_std"]).ravel()],
         versions=_versions(),
         tracking=_jsonable(ckpt.get("calibration", {})),
-        reference_settle_s=float(ckpt.get("reference_settle_s", 0.0)),
-        running_centre=bool(ckpt.get("running_centre", False)),
-        zero_references=bool(ckpt.get("zero_references", False)),
+        model_input=_model_input(ckpt, run_dir),
         heading_corrected=bool(ckpt.get("heading_corrected", False)),
     )
     meta.validate()

@@ -84,7 +84,7 @@ def onnx_model() -> DistanceModel:
 def test_training_held_replay_and_live_feed_the_network_the_same_bits(
         onnx_model: DistanceModel, name: str) -> None:
     spec = ALLOWED[name]
-    meta = dataclasses.replace(onnx_model.meta, **dataclasses.asdict(spec))
+    meta = dataclasses.replace(onnx_model.meta, model_input=spec)
     meta.validate()
     model = load_model(MODEL, threads=1)
     model.meta = meta  # the same network, told its input is made this way
@@ -129,7 +129,7 @@ def test_a_combination_that_cannot_be_honoured_is_refused_in_one_line(
     with pytest.raises(InputError, match=str(recipe)) as exc:
         TrainConfig.from_dict(dataclasses.asdict(spec), recipe)
     assert "\n" not in str(exc.value)
-    meta = dataclasses.replace(onnx_model.meta, **dataclasses.asdict(spec))
+    meta = dataclasses.replace(onnx_model.meta, model_input=spec)
     with pytest.raises(ModelError) as bad:
         meta.validate()
     assert "\n" not in str(bad.value) and "cannot be combined" in str(bad.value)
@@ -156,7 +156,7 @@ def test_with_heading_the_three_paths_correct_the_target_the_same_way_before_the
     from host.runtime.held_replay import RowHeading
 
     spec = ALLOWED[name]
-    meta = dataclasses.replace(onnx_model.meta, **dataclasses.asdict(spec),
+    meta = dataclasses.replace(onnx_model.meta, model_input=spec,
                                heading_corrected=True)
     meta.validate()
     model = load_model(MODEL, threads=1)

@@ -13,6 +13,7 @@ import onnx
 import pytest
 from onnx import TensorProto, helper, numpy_helper
 
+from host.estimation.model_input import ModelInput
 from host.runtime.onnx_model import ModelError, load_model
 
 
@@ -24,9 +25,12 @@ def _edited(model_path: Path, out: Path, edit) -> Path:  # noqa: ANN001
 
 
 def _set_prop(model: onnx.ModelProto, key: str, value: str) -> None:
+    """The metadata value under `key` replaced, or added where the file has none."""
     for p in model.metadata_props:
         if p.key == key:
             p.value = value
+            return
+    model.metadata_props.add(key=key, value=value)
 
 
 def _drop_props(model: onnx.ModelProto, *keys: str) -> None:
@@ -123,8 +127,18 @@ BAD_MODELS = {
                    "tracking.interval=7 is outside"),
     "negative spread": (_with_prop("tracking", '{"output_spread_m": -0.2}'),
                         "tracking.output_spread_m=-0.2 is outside"),
-    "settle 1e9 s": (_with_prop("reference_settle_s", "1e9"),
-                     "reference_settle_s=1000000000.0 is not a number"),
+    "settle 1e9 s": (_with_prop("model_input", '{"reference_settle_s": 1e9}'),
+                     "model_input.reference_settle_s=1000000000.0 is not a number"),
+    "input record and flat fields": (_with_prop("running_centre", "true"),
+                                     "has both model_input and the flat running_centre"),
+    "input record unknown field": (_with_prop("model_input", '{"centre": true}'),
+                                   "model_input {'centre': True} is not an object of"),
+    "input record a list": (_with_prop("model_input", "[true]"), "is not an object of"),
+    "input flag a number": (_with_prop("model_input", '{"zero_references": 1}'),
+                            "model_input.zero_references=1 is not true or false"),
+    "input centred and levelled": (
+        _with_prop("model_input", '{"running_centre": true, "reference_settle_s": 60}'),
+        "running_centre and reference_settle_s > 0 cannot be combined"),
     "NaN normalisation in the graph": (lambda m, d: _edited(m, d / "nn.onnx", lambda x: _fill(
         x, "std", np.nan)), "its output does not depend on its input"),
     "a graph answering 0 m": (lambda m, d: _edited(m, d / "z.onnx", lambda x: _fill(
@@ -155,3 +169,20 @@ def test_infer_refuses_bad_model_before_reading_data(case: str, model_path: Path
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("host.infer: error: refused model:"), proc.stderr
     assert "no-such-port" not in proc.stderr and proc.stdout == ""
+
+
+def test_a_file_with_the_input_fields_flat_still_loads(model_path: Path,
+                                                       tmp_path: Path) -> None:
+    """Files exported before the input was one record carry its three fields flat."""
+    def flatten(m: onnx.ModelProto) -> None:
+        _drop_props(m, "model_input")
+        for key, value in (("reference_settle_s", "0.0"), ("running_centre", "true"),
+                           ("zero_references", "true")):
+            _set_prop(m, key, value)
+    old = _edited(model_path, tmp_path / "flat.onnx", flatten)
+    spec = load_model(old, threads=1).meta.model_input
+    assert spec == ModelInput(0.0, running_centre=True, zero_references=True)
+    # and a new file carries the one record, nothing flat
+    props = {p.key for p in onnx.load(str(model_path)).metadata_props}
+    assert "model_input" in props and not props & {"running_centre", "zero_references",
+                                                   "reference_settle_s"}

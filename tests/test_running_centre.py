@@ -3,6 +3,7 @@ started, the same in training (host.learning.dataset), in the held replay and li
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +41,7 @@ def test_a_session_offset_disappears():
 
 def test_live_estimator_feeds_the_model_what_training_did():
     model = load_model(MODEL, threads=1)
-    model.meta.running_centre = True
+    model.meta.model_input = replace(model.meta.model_input, running_centre=True)
     tick = model.meta.tick_s
     s = _series(300, tick, seed=2)
     offline_series = with_model_input(s, model.meta.model_input)

@@ -76,9 +76,7 @@ def checkpoint_dict(result: ProtocolResult, series: list[SessionSeries],
         # the tracker's settings and the temperatures fitted on held-out folds
         # (host.learning.calibration); inputs relative to the references' level if > 0
         "calibration": dict(result.calibration),
-        "reference_settle_s": float(cfg.reference_settle_s),
-        "running_centre": bool(cfg.running_centre),
-        "zero_references": bool(cfg.zero_references),
+        "model_input": asdict(cfg.model_input),  # how the network's input was made
         # the target's column was corrected for the robot's heading (host.learning.heading)
         "heading_corrected": bool(result.windows.heading_corrected),
         "recipe": cfg.name,

@@ -78,9 +78,6 @@ def calibrate(result: ProtocolResult) -> None:
         "tracked": cfg.track,
         "fitted_on": f"held-out windows of {len(usable)} {cfg.protocol} fold(s), "
                      f"{sum(len(e.y_m) for e in evidence)} windows",
-        "reference_settle_s": cfg.reference_settle_s,
-        "running_centre": cfg.running_centre,
-        "zero_references": cfg.zero_references,
     }
     if shipped_weight is not None:
         result.calibration["blend_ridge_weight"] = shipped_weight

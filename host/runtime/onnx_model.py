@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import MISSING, asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -89,25 +89,15 @@ class ModelMetadata:
     # say so. diffusion_m2ps is the smeared random walk, walk_m2ps the composing one
     # (host.estimation.tracker); with neither the filter uses the older box of max_speed_mps.
     tracking: dict[str, Any] = field(default_factory=dict)
-    # > 0: the graph's input is RSSI minus the references' mean level over the first
-    # this many seconds of the session (host.estimation.references); 0: raw dBm.
-    reference_settle_s: float = 0.0
-    # True: the graph's input is each column minus its own running mean since the
-    # session started; the runtime keeps the running sums. reference_settle_s is then 0.
-    running_centre: bool = False
-    # True: the reference columns enter the graph as 0: the network reads the target
-    # link only. These three fields are the model's ModelInput (model_input).
-    zero_references: bool = False
+    # How the graph's input is made from the nodes' RSSI (host.estimation.model_input):
+    # each link minus its running mean, or minus the references' level over the first
+    # reference_settle_s, the reference columns zeroed. One record, props key
+    # "model_input"; files exported before it was one carry its three fields flat.
+    model_input: ModelInput = field(default_factory=ModelInput)
     # True: the network was trained on the target's RSSI minus the robot's heading term
     # g(heading) (host.learning.heading): give it a heading source (host.infer
     # --heading-from, a board's gyro), whose pattern is learned label-free as it runs.
     heading_corrected: bool = False
-
-    @property
-    def model_input(self) -> ModelInput:
-        """How the graph's input is made (host.estimation.model_input)."""
-        return ModelInput(float(self.reference_settle_s), self.running_centre,
-                          self.zero_references)
 
     @property
     def n_nodes(self) -> int:
@@ -153,6 +143,7 @@ class ModelMetadata:
             except json.JSONDecodeError:
                 raise ModelError(f"model metadata {name!r} is not valid JSON: "
                                  f"{one_line(text, 60)!r}") from None
+        values["model_input"] = _input_record(values.get("model_input"), props)
         meta = cls(**values)
         meta.validate()
         return meta
@@ -226,14 +217,18 @@ class ModelMetadata:
             if v is not None and not (_in_range(v, low, high, low_ok)):
                 raise ModelError(f"model metadata tracking.{key}={v!r} is outside "
                                  f"{'[' if low_ok else '('}{low:g}, {high:g}]")
-        r = self.reference_settle_s
+        if not isinstance(self.model_input, ModelInput):
+            raise ModelError("model metadata model_input is not an input record")
+        r = self.model_input.reference_settle_s
         if not _in_range(r, 0.0, REFERENCE_SETTLE_MAX_S, True):
-            raise ModelError(f"model metadata reference_settle_s={r!r} is not a number of "
-                             f"seconds in 0-{REFERENCE_SETTLE_MAX_S:g}")
-        for name in ("running_centre", "zero_references", "heading_corrected"):
-            if not isinstance(getattr(self, name), bool):
-                raise ModelError(f"model metadata {name}={getattr(self, name)!r} is not "
-                                 "true or false")
+            raise ModelError(f"model metadata model_input.reference_settle_s={r!r} is not a "
+                             f"number of seconds in 0-{REFERENCE_SETTLE_MAX_S:g}")
+        flags = {"model_input.running_centre": self.model_input.running_centre,
+                 "model_input.zero_references": self.model_input.zero_references,
+                 "heading_corrected": self.heading_corrected}
+        for name, value in flags.items():
+            if not isinstance(value, bool):
+                raise ModelError(f"model metadata {name}={value!r} is not true or false")
         try:
             self.model_input.validate()
         except InputError as exc:
@@ -242,6 +237,25 @@ class ModelMetadata:
             if len(getattr(self, name)) != self.n_nodes:
                 raise ModelError(f"model metadata {name} has {len(getattr(self, name))} "
                                  f"values for {self.n_nodes} nodes")
+
+
+def _input_record(record: Any, props: dict[str, str]) -> ModelInput:
+    """The model's input record from its metadata: the `model_input` object, or in a file
+    exported before it was one record, its fields stored flat."""
+    names = [f.name for f in fields(ModelInput)]
+    flat = [name for name in names if name in props]
+    if record is None:
+        try:
+            return ModelInput(**{name: json.loads(props[name]) for name in flat})
+        except json.JSONDecodeError:
+            raise ModelError(f"model metadata {', '.join(flat)}: not valid JSON") from None
+    if flat:
+        raise ModelError(f"model metadata has both model_input and the flat {flat[0]}: "
+                         "one record says how the input is made")
+    if not isinstance(record, dict) or set(record) - set(names):
+        raise ModelError(f"model metadata model_input {one_line(record, 60)} is not an "
+                         f"object of {', '.join(names)}")
+    return ModelInput(**record)
 
 
 def _in_range(v: Any, low: float, high: float, low_ok: bool) -> bool:
