@@ -122,8 +122,10 @@ class ContextRidge(DistanceNet):
         scored = []
         for nodes, ctx, mask in self.candidate_masks():
             for lam in self.ridge_grid:
+                # Too few windows for any inner fold: no score (NaN, said in `selected`),
+                # and the stable sort keeps the candidates' order, the simplest first.
                 mae = np.mean([np.mean(np.abs(back(_ridge(f[tr][:, mask], y[tr], lam)(
-                    f[te][:, mask])) - y_m[te])) for tr, te in folds])
+                    f[te][:, mask])) - y_m[te])) for tr, te in folds]) if folds else np.nan
                 scored.append((float(mae), nodes, ctx, lam, mask))
         scored.sort(key=lambda c: c[0])
         best = scored[:self.top_k]
