@@ -58,23 +58,27 @@ class FoldBars:
         self._count.set_postfix_str(self.label(fold))
         return None
 
+    def ended(self, fold: int, result: Any) -> None:
+        """Say how a gradient fit ended (also for folds fitted in worker processes)."""
+        took = time.monotonic() - self._started
+        best = getattr(result, "best_iteration", None)
+        stopped = getattr(result, "stopped_iteration", None)
+        if best is None:
+            how = f"{stopped} iterations"
+        elif stopped is not None and stopped >= self.iterations:  # ran to the ceiling
+            how = f"all {self.iterations} iterations, kept the weights of {best}"
+        else:
+            how = (f"stopped early at iteration {stopped} of {self.iterations}, "
+                   f"kept the weights of {best}")
+        self.write(f"{self.label(fold)}: {how} ({duration(took)} so far)")
+
     def finish(self, fold: int, result: Any) -> None:
         """Close the fold's bar and say how it ended."""
         self._done += 1
         if self._bar is not None:
             self._bar.close()
             self._bar = None
-            took = time.monotonic() - self._started
-            best = getattr(result, "best_iteration", None)
-            stopped = getattr(result, "stopped_iteration", None)
-            if best is None:
-                how = f"{stopped} iterations"
-            elif stopped is not None and stopped >= self.iterations:  # ran to the ceiling
-                how = f"all {self.iterations} iterations, kept the weights of {best}"
-            else:
-                how = (f"stopped early at iteration {stopped} of {self.iterations}, "
-                       f"kept the weights of {best}")
-            self.write(f"{self.label(fold)}: {how} ({duration(took)} so far)")
+            self.ended(fold, result)
         if self._count is not None:
             self._count.update(1)
             if self._done == 1 and self.total > 1:

@@ -12,6 +12,7 @@ import numpy as np
 from host.learning.config import TrainConfig
 from host.learning.dataset import WindowSet
 from host.learning.fold_calibration import calibrate
+from host.learning.fold_workers import fit_folds_in_workers
 from host.learning.metrics import WindowErrors, summarise_errors
 from host.learning.models import MODELS
 from host.learning.pace import run_pace
@@ -24,10 +25,13 @@ from host.learning.training import DeferredInterrupt, TrainingInterrupted, train
 
 def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
                  resume: dict[str, Any] | None = None,
-                 catch_interrupt: bool = False) -> ProtocolResult:
+                 catch_interrupt: bool = False, jobs: int = 1) -> ProtocolResult:
     """Every fold of the protocol (and the refit). With `catch_interrupt`, Ctrl-C ends
     the fold in hand after its current iteration and raises TrainingInterrupted;
-    `resume` (its `resume_state()`) continues such a run where it stopped."""
+    `resume` (its `resume_state()`) continues such a run where it stopped. `jobs` > 1
+    fits a gradient model's folds that many at a time in worker processes, with the
+    same results (host.learning.fold_workers; not with `catch_interrupt` or `resume`,
+    whose state is one fold in this process)."""
     splits = make_splits(windows, cfg.protocol, cfg.seed, cfg.n_folds, cfg.adapt_s,
                          cfg.loso_groups)
     everything = Split("refit", len(splits), np.arange(len(windows)),
@@ -36,16 +40,35 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
                        f"{len(splits)} {cfg.protocol} folds")
     # The folds measured the recipe; the model shipped is the recipe on all data.
     todo = splits + ([everything] if cfg.refit else [])
-    finished = {f["fold"]: f for f in (resume or {}).get("finished", [])}
-    current = (resume or {}).get("current")
-    done: list[FoldResult] = []
     started = time.monotonic()
     gradient = not MODELS[cfg.model].capabilities.closed_form and cfg.iterations > 0
     bars = FoldBars(cfg.name, cfg.protocol, len(splits), cfg.refit, cfg.iterations, progress)
-    if progress and gradient and len(finished) < len(todo):
+    if progress and gradient and len((resume or {}).get("finished", [])) < len(todo):
         bars.estimate(run_pace(windows, cfg), cfg.stop_rule.active)
-    with contextlib.closing(bars), \
-            (DeferredInterrupt() if catch_interrupt else contextlib.nullcontext()) as stop:
+    with contextlib.closing(bars):
+        if jobs > 1 and gradient and len(todo) > 1 and not catch_interrupt and resume is None:
+            done = fit_folds_in_workers(windows, todo, cfg, jobs,
+                                        lambda split, fold: bars.ended(split.fold, fold))
+        else:
+            done = _fit_here(windows, todo, cfg, bars, gradient, resume, catch_interrupt)
+    folds = done[:len(splits)]
+    refitted = done[len(splits)] if cfg.refit else None
+    result = ProtocolResult(cfg, windows, folds, refitted)
+    trained = time.monotonic()
+    calibrate(result)
+    result.timings = {"fit_s": trained - started, "calibrate_s": time.monotonic() - trained}
+    return result
+
+
+def _fit_here(windows: WindowSet, todo: list[Split], cfg: TrainConfig, bars: FoldBars,
+              gradient: bool, resume: dict[str, Any] | None,
+              catch_interrupt: bool) -> list[FoldResult]:
+    """The folds one after another in this process, with run_protocol's Ctrl-C and
+    resume."""
+    finished = {f["fold"]: f for f in (resume or {}).get("finished", [])}
+    current = (resume or {}).get("current")
+    done: list[FoldResult] = []
+    with (DeferredInterrupt() if catch_interrupt else contextlib.nullcontext()) as stop:
         for split in todo:
             state = current if split.fold == len(done) and split.fold not in finished else None
             bar = bars.start(split.fold, gradient)
@@ -57,13 +80,7 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
             bars.finish(split.fold, done[-1])
             if stop is not None and stop.requested and split is not todo[-1]:
                 raise TrainingInterrupted(done, None)  # between folds: nothing in progress
-    folds = done[:len(splits)]
-    refitted = done[len(splits)] if cfg.refit else None
-    result = ProtocolResult(cfg, windows, folds, refitted)
-    trained = time.monotonic()
-    calibrate(result)
-    result.timings = {"fit_s": trained - started, "calibrate_s": time.monotonic() - trained}
-    return result
+    return done
 
 
 def fold_predictions(result: ProtocolResult, constant: bool = False) -> list[FoldPrediction]:

@@ -36,13 +36,14 @@ def train_recipe(data: Path | str, cfg: TrainConfig, out: Path, *, progress: boo
                  plots: bool = True, report: SessionReport | None = None,
                  resume: dict[str, Any] | None = None,
                  catch_interrupt: bool = False,
-                 series: list[SessionSeries] | None = None) -> TrainedRun:
+                 series: list[SessionSeries] | None = None, jobs: int = 1) -> TrainedRun:
     """Train `cfg` on the sessions in `data` and save the run to `out`. `series`: the
     sessions already read and filtered with cfg.kernel (the default recipe reads them
     first for their tick), so that nothing is read or median-filtered twice.
 
     `resume` and `catch_interrupt` are run_protocol's (Ctrl-C raises
-    TrainingInterrupted, with what it takes to continue; nothing is saved here then)."""
+    TrainingInterrupted, with what it takes to continue; nothing is saved here then), and
+    so is `jobs` (a gradient model's folds fitted that many at a time)."""
     set_determinism(cfg.seed, cfg.threads)
     series = load_series(data, cfg) if series is None else series
     try:
@@ -55,7 +56,7 @@ def train_recipe(data: Path | str, cfg: TrainConfig, out: Path, *, progress: boo
     if report is not None:
         report(series, windows)
     result = run_protocol(windows, cfg, progress, resume=resume,
-                          catch_interrupt=catch_interrupt)
+                          catch_interrupt=catch_interrupt, jobs=jobs)
     metrics = {**summarise(result, cfg.seed), "heading": heading_summary(prepared, cfg)}
     save_run(out, result, series, metrics, plots=plots)
     return TrainedRun(series, result, metrics)

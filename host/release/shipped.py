@@ -8,7 +8,8 @@ Everything comes from what the repository can produce itself, as the recipe
    layouts and, per layout, several session-level radio drifts instead of learning one
    session's RSSI levels;
 2. training under the recipe's TrainConfig (host.learning.recipe.train_recipe: run_protocol, then
-   host.learning.checkpoint.save_run): for the shipped model `loso` with four groups,
+   host.learning.checkpoint.save_run), its folds `jobs` at a time in worker processes
+   (host.learning.fold_workers, the same bits): for the shipped model `loso` with four groups,
    each fold holding out one session of every layout, so the pooled test folds are the
    honest "new session in a known room" figure, then the same recipe refitted on every
    session is the model shipped;
@@ -63,12 +64,14 @@ def _simulate(out: Path, day: int, minutes: float, seed: int) -> None:
 
 
 def train_run(data: Path, recipe: Recipe, run: Path, progress: bool = True,
-              clock: StageClock | None = None) -> dict[str, Any]:
-    """Train the recipe's configuration on `data` into run directory `run`; its metrics
-    (the folds' and the calibration's wall times into `clock`)."""
+              clock: StageClock | None = None, jobs: int = 1) -> dict[str, Any]:
+    """Train the recipe's configuration on `data` into run directory `run`, its folds
+    `jobs` at a time (the same bits as one after the other); its metrics (the folds'
+    and the calibration's wall times into `clock`)."""
     # No figures: the release's run directory is what export reads, and a trace of its
     # 44 sessions is a 1 100 x 14 500 pixel image (31 s of the profiled training stage).
-    trained = train_recipe(data, recipe.train, run, progress=progress, plots=False)
+    trained = train_recipe(data, recipe.train, run, progress=progress, plots=False,
+                           jobs=jobs)
     if clock is not None:
         clock.stages.update(trained.result.timings)
     return trained.metrics
@@ -136,7 +139,7 @@ def build(recipe: Recipe, out: Path, work: Path, minutes_per_day: float | None =
         simulate_sessions(data, sessions, jobs)
     run = work / "run"
     with clock("train_s"):
-        train_run(data, recipe, run, progress, clock)
+        train_run(data, recipe, run, progress, clock, jobs)
     with clock("export_s"):
         parity = export(run, out, data)
     model = load_model(out)
