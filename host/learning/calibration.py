@@ -32,6 +32,7 @@ from host.estimation.tracker import (
     stated_summary,
     track_sequence,
 )
+from host.learning.forked import forked_map
 
 TEMPERATURE_GRID = np.geomspace(1.0, 1000.0, 19)
 # choose_tracking runs one filter per grid temperature over a fold's held-out windows;
@@ -183,7 +184,7 @@ def coverage_hits(post: np.ndarray, fold: FoldEvidence, interval: float,
 def choose_tracking(folds: list[list[FoldEvidence]], motions: list[TrackSettings],
                     interval: float,
                     grid: np.ndarray = TEMPERATURE_GRID,
-                    looseness: np.ndarray = LOOSENESS_GRID
+                    looseness: np.ndarray = LOOSENESS_GRID, jobs: int = 1
                     ) -> tuple[list[TrackChoice], TrackChoice, list[np.ndarray]]:
     """Per fold (cross-fitted: from the other folds' held-out windows) and for the shipped
     model (from every fold), each fold with its own motion prior (`motions[k]`, from its
@@ -199,55 +200,65 @@ def choose_tracking(folds: list[list[FoldEvidence]], motions: list[TrackSettings
     then the grid value whose interval covers the stated share of held-out windows most
     nearly (a split-conformal width; the NLL's Gaussian tail is too short for the few
     blocks that sit far from the rest). Returns the per-fold choices, the shipped one,
-    and each fold's filtered posteriors under its own choice."""
+    and each fold's filtered posteriors under its own choice. Each fold's grid of
+    filters runs in a worker of its own, `jobs` at a time (host.learning.forked)."""
     full, folds = folds, [[head(e) for e in options] for options in folds]
     loose = np.asarray(looseness if all(m.motion_prior == "composing-walk" for m in motions)
                        else [1.0])
-    scores = []
-    for k, options in enumerate(folds):
-        s = np.zeros((len(options), len(loose), len(grid), len(SPREAD_GRID)))
-        for a, e in enumerate(options):
+
+    def fold_scores(k: int) -> np.ndarray:
+        """(candidates, looseness, temperatures, blurs) fold k's held-out NLL."""
+        s = np.zeros((len(folds[k]), len(loose), len(grid), len(SPREAD_GRID)))
+        for a, e in enumerate(folds[k]):
             for b, factor in enumerate(loose):
                 post = track_sequence(e.probabilities, e.t_s, e.edges_m,
                                       loosened(motions[k], float(factor)), e.segment,
                                       temperatures=grid)
                 s[a, b] = [output_nll(p, e) for p in post]
-        scores.append(s)
-    cache: dict[tuple[int, int, int, int], np.ndarray] = {}
+        return s
+
+    scores = forked_map(fold_scores, range(len(folds)), jobs)
 
     def settings_of(j: int, b: int, g: int) -> TrackSettings:
         return replace(loosened(motions[j], float(loose[b])), temperature=float(grid[g]))
 
-    def post_of(j: int, a: int, b: int, g: int) -> np.ndarray:
-        if (j, a, b, g) not in cache:
-            cache[(j, a, b, g)] = tracked(folds[j][a], settings_of(j, b, g))
-        return cache[(j, a, b, g)]
-
-    covered: dict[tuple[int, int, int, int], np.ndarray] = {}
-
-    def hits_of(j: int, a: int, b: int, g: int) -> np.ndarray:
-        """(C,) how many of fold j's windows each grid blur's interval holds."""
-        if (j, a, b, g) not in covered:
-            e = folds[j][a]
-            covered[(j, a, b, g)] = coverage_hits(post_of(j, a, b, g), e, interval)
-        return covered[(j, a, b, g)]
-
-    def choose(fit_on: list[int]) -> tuple[TrackChoice, tuple[int, int, int]]:
+    def best_of(fit_on: list[int]) -> tuple[int, int, int]:
+        """The candidate, looseness and temperature of least NLL pooled over `fit_on`."""
         total = np.sum([scores[j] for j in fit_on], axis=0)
         a, b, g, _ = (int(i) for i in np.unravel_index(int(np.argmin(total)), total.shape))
-        hits = np.sum([hits_of(j, a, b, g) for j in fit_on], axis=0)
+        return a, b, g
+
+    every = list(range(len(folds)))
+    fits = [every] + [[j for j in every if j != k] or every for k in every]  # shipped, k
+    best = [best_of(fit_on) for fit_on in fits]
+    # Every (fold, choice) whose coverage a choice needs, each filtered once, in parallel.
+    needed = sorted({(j, *abg) for fit_on, abg in zip(fits, best, strict=True)
+                     for j in fit_on})
+
+    def fold_hits(key: tuple[int, int, int, int]) -> np.ndarray:
+        """(C,) how many of fold j's windows each grid blur's interval holds."""
+        j, a, b, g = key
+        return coverage_hits(tracked(folds[j][a], settings_of(j, b, g)), folds[j][a],
+                             interval)
+
+    hits = dict(zip(needed, forked_map(fold_hits, needed, jobs), strict=True))
+
+    def choose(fit_on: list[int], abg: tuple[int, int, int]
+               ) -> tuple[TrackChoice, tuple[int, int, int]]:
+        a, b, g = abg
+        held = np.sum([hits[(j, a, b, g)] for j in fit_on], axis=0)
         n = sum(len(folds[j][a].y_m) for j in fit_on)
-        c = int(np.argmin(np.abs(hits / max(n, 1) - interval)))  # ties: the narrower
+        c = int(np.argmin(np.abs(held / max(n, 1) - interval)))  # ties: the narrower
         return TrackChoice(a, float(grid[g]), float(COVERAGE_SPREAD_GRID[c]),
                            float(loose[b])), (a, b, g)
 
-    every = list(range(len(folds)))
-    shipped, _ = choose(every)
-    picked = [choose([j for j in every if j != k] or every) for k in every]
-    posts = []
-    for k, (_, (a, b, g)) in enumerate(picked):
-        if full[k][a] is folds[k][a]:  # fitted on the whole fold
-            posts.append(post_of(k, a, b, g))
-        else:
-            posts.append(tracked(full[k][a], settings_of(k, b, g)))
+    shipped, _ = choose(fits[0], best[0])
+    picked = [choose(fit_on, abg) for fit_on, abg in zip(fits[1:], best[1:], strict=True)]
+
+    def fold_post(k: int) -> np.ndarray:
+        """Fold k's whole held-out part filtered under its own choice."""
+        a, b, g = picked[k][1]
+        return tracked(full[k][a], settings_of(k, b, g))
+
+    posts = forked_map(fold_post, range(len(folds)), jobs)
     return [ch for ch, _ in picked], shipped, posts

@@ -22,13 +22,14 @@ from host.learning.results import FoldResult, ProtocolResult
 BLEND_WEIGHT_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
-def calibrate(result: ProtocolResult) -> None:
+def calibrate(result: ProtocolResult, jobs: int = 1) -> None:
     """Fit the calibration on held-out folds (cross-fitted per fold) and fill each fold's
     stated interval and probability. Untracked: a window temperature. With cfg.track the
     estimate becomes the tracked one, and the evidence temperature, the output blur, for
     a composing walk its looseness and, for a blend, its mixing weight are chosen
     together on the filter's held-out output
-    (host.learning.calibration.choose_tracking)."""
+    (host.learning.calibration.choose_tracking, its filters over the folds `jobs` at a
+    time)."""
     cfg, ws = result.config, result.windows
     usable = [f for f in result.folds if f.probabilities is not None and len(f.split.test)]
     if not usable:
@@ -43,7 +44,7 @@ def calibrate(result: ProtocolResult) -> None:
         options = [[e if w is None else replace(e, probabilities=_mixed(f, w))
                     for w in weights] for f, e in zip(usable, evidence, strict=True)]
         motions = [track_motion(cfg, ws, f.split.train) for f in usable]
-        choices, shipped, posts = choose_tracking(options, motions, cfg.interval)
+        choices, shipped, posts = choose_tracking(options, motions, cfg.interval, jobs=jobs)
         shipped_t, shipped_out = shipped.temperature, shipped.spread_bins
         shipped_weight, shipped_loose = weights[shipped.weight], shipped.looseness
     for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):

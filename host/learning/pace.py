@@ -11,6 +11,7 @@ dense-matmul rate.
 from __future__ import annotations
 
 import copy
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -74,13 +75,16 @@ def duration(seconds: float) -> str:
 
 
 def estimate_line(name: str, pace: Pace, folds: int, iterations: int,
-                  early_stopping: bool) -> str:
-    """What the run will cost at this pace, as one line for the terminal."""
-    total = pace.seconds * folds * iterations
+                  early_stopping: bool, workers: int = 1) -> str:
+    """What the run will cost at this pace, as one line for the terminal; with
+    `workers` > 1 the folds run that many at a time (each at about this pace)."""
+    workers = max(1, min(workers, folds))
+    total = pace.seconds * math.ceil(folds / workers) * iterations
     ceiling = "at most " if early_stopping else ""
     sooner = "; early stopping usually ends each fold sooner" if early_stopping else ""
+    side = f", {workers} at a time" if workers > 1 else ""
     return (f"{name}: {pace.seconds:.3f} s an iteration here (batch {pace.batch}, median "
-            f"of {pace.timed}); {folds} fold(s) x {ceiling}{iterations} iterations: "
+            f"of {pace.timed}); {folds} fold(s){side} x {ceiling}{iterations} iterations: "
             f"{ceiling}{duration(total)}{sooner}")
 
 

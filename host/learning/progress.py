@@ -31,9 +31,10 @@ class FoldBars:
         self._bar: tqdm | None = None
         self._done = 0
 
-    def estimate(self, pace: Pace, early_stopping: bool) -> None:
+    def estimate(self, pace: Pace, early_stopping: bool, workers: int = 1) -> None:
         """The whole run's cost at the measured pace, before the first fold."""
-        self.write(estimate_line(self.name, pace, self.total, self.iterations, early_stopping))
+        self.write(estimate_line(self.name, pace, self.total, self.iterations, early_stopping,
+                                 workers))
 
     def write(self, line: str) -> None:
         if self.enabled:

@@ -12,7 +12,7 @@ import numpy as np
 from host.learning.config import TrainConfig
 from host.learning.dataset import WindowSet
 from host.learning.fold_calibration import calibrate
-from host.learning.fold_workers import fit_folds_in_workers
+from host.learning.forked import forked_map
 from host.learning.metrics import WindowErrors, summarise_errors
 from host.learning.models import MODELS
 from host.learning.pace import run_pace
@@ -29,9 +29,9 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
     """Every fold of the protocol (and the refit). With `catch_interrupt`, Ctrl-C ends
     the fold in hand after its current iteration and raises TrainingInterrupted;
     `resume` (its `resume_state()`) continues such a run where it stopped. `jobs` > 1
-    fits a gradient model's folds that many at a time in worker processes, with the
-    same results (host.learning.fold_workers; not with `catch_interrupt` or `resume`,
-    whose state is one fold in this process)."""
+    fits a gradient model's folds, and runs the calibration's filters over them, that
+    many at a time in worker processes, with the same results (host.learning.forked;
+    the fits not with `catch_interrupt` or `resume`, whose state is one fold here)."""
     splits = make_splits(windows, cfg.protocol, cfg.seed, cfg.n_folds, cfg.adapt_s,
                          cfg.loso_groups)
     everything = Split("refit", len(splits), np.arange(len(windows)),
@@ -43,19 +43,21 @@ def run_protocol(windows: WindowSet, cfg: TrainConfig, progress: bool = True,
     started = time.monotonic()
     gradient = not MODELS[cfg.model].capabilities.closed_form and cfg.iterations > 0
     bars = FoldBars(cfg.name, cfg.protocol, len(splits), cfg.refit, cfg.iterations, progress)
+    workers = jobs > 1 and gradient and len(todo) > 1 and not catch_interrupt and resume is None
     if progress and gradient and len((resume or {}).get("finished", [])) < len(todo):
-        bars.estimate(run_pace(windows, cfg), cfg.stop_rule.active)
+        bars.estimate(run_pace(windows, cfg), cfg.stop_rule.active, jobs if workers else 1)
     with contextlib.closing(bars):
-        if jobs > 1 and gradient and len(todo) > 1 and not catch_interrupt and resume is None:
-            done = fit_folds_in_workers(windows, todo, cfg, jobs,
-                                        lambda split, fold: bars.ended(split.fold, fold))
+        if workers:  # the largest training set first: the refit does not start last
+            done = forked_map(lambda split: train_fold(windows, split, cfg), todo, jobs,
+                              order=sorted(range(len(todo)), key=lambda i: -len(todo[i].train)),
+                              each=lambda i, fold: bars.ended(todo[i].fold, fold))
         else:
             done = _fit_here(windows, todo, cfg, bars, gradient, resume, catch_interrupt)
     folds = done[:len(splits)]
     refitted = done[len(splits)] if cfg.refit else None
     result = ProtocolResult(cfg, windows, folds, refitted)
     trained = time.monotonic()
-    calibrate(result)
+    calibrate(result, jobs)
     result.timings = {"fit_s": trained - started, "calibrate_s": time.monotonic() - trained}
     return result
 

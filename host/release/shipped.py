@@ -8,8 +8,9 @@ Everything comes from what the repository can produce itself, as the recipe
    layouts and, per layout, several session-level radio drifts instead of learning one
    session's RSSI levels;
 2. training under the recipe's TrainConfig (host.learning.recipe.train_recipe: run_protocol, then
-   host.learning.checkpoint.save_run), its folds `jobs` at a time in worker processes
-   (host.learning.fold_workers, the same bits): for the shipped model `loso` with four groups,
+   host.learning.checkpoint.save_run), its folds' fits and calibration filters `jobs` at
+   a time in worker processes (host.learning.forked, the same bits): for the shipped
+   model `loso` with four groups,
    each fold holding out one session of every layout, so the pooled test folds are the
    honest "new session in a known room" figure, then the same recipe refitted on every
    session is the model shipped;

@@ -1,10 +1,11 @@
-"""A protocol's folds fitted in worker processes (run_protocol's `jobs`) give the same
-bits as one after the other here: weights, stopping points, test probabilities, the
-calibration chosen on them and the summary."""
+"""Training's parallel parts in forked workers (host.learning.forked; run_protocol's
+`jobs`) give the same bits as one after the other here: the folds' weights, stopping
+points and test probabilities, the calibration chosen on them and the summary."""
 
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,8 @@ import torch
 from support.sessions import write_synthetic_session
 
 from host.learning.config import TrainConfig
+from host.learning.forked import forked_map
+from host.learning.pace import Pace, estimate_line
 from host.learning.preparation import load_windows
 from host.learning.protocol import run_protocol, summarise
 from host.learning.training import set_determinism
@@ -60,14 +63,14 @@ def test_folds_fitted_in_workers_are_the_folds_fitted_here(data: Path) -> None:
 def test_a_closed_form_recipe_and_an_interruptible_run_stay_in_this_process(
         data: Path) -> None:
     """Nothing to gain from workers for a closed-form fit, and Ctrl-C's state is one fold
-    here: both run one after another whatever `jobs` says (no worker is started)."""
+    here: both fit their folds one after another whatever `jobs` says."""
     import host.learning.protocol as protocol
 
     def refuse(*_: object, **__: object) -> None:
         raise AssertionError("a worker pool was started")
 
-    saved = protocol.fit_folds_in_workers
-    protocol.fit_folds_in_workers = refuse  # type: ignore[assignment]
+    saved = protocol.forked_map
+    protocol.forked_map = refuse  # type: ignore[assignment]
     try:
         cfg = _cfg(model="ctxridge", iterations=0, model_kwargs={"contexts": [1, 10]})
         _, windows = load_windows(data, cfg)
@@ -76,4 +79,29 @@ def test_a_closed_form_recipe_and_an_interruptible_run_stay_in_this_process(
         assert run_protocol(windows, cfg, progress=False, jobs=2,
                             catch_interrupt=True).final is not None
     finally:
-        protocol.fit_folds_in_workers = saved
+        protocol.forked_map = saved
+
+
+def test_the_estimate_up_front_counts_the_folds_run_side_by_side() -> None:
+    pace = Pace(seconds=0.02, timed=8, batch=256)
+    alone = estimate_line("lstm", pace, 5, 3000, True)
+    assert "5 fold(s) x at most 3000 iterations: at most 5 min" in alone
+    side = estimate_line("lstm", pace, 5, 3000, True, workers=2)  # 3 rounds of 60 s
+    assert "5 fold(s), 2 at a time x at most 3000 iterations: at most 3 min" in side
+
+
+def _square_with_pid(x: int) -> tuple[int, int]:
+    return x * x, os.getpid()
+
+
+def test_forked_map_keeps_item_order_reports_each_and_runs_here_when_asked() -> None:
+    seen: list[int] = []
+    out = forked_map(_square_with_pid, [3, 1, 2], jobs=2, order=[2, 0, 1],
+                     each=lambda i, _: seen.append(i))
+    assert [v for v, _ in out] == [9, 1, 4] and sorted(seen) == [0, 1, 2]
+    assert all(pid != os.getpid() for _, pid in out)  # in workers
+    here = forked_map(_square_with_pid, [3, 1], jobs=1)
+    assert [v for v, _ in here] == [9, 1] and {pid for _, pid in here} == {os.getpid()}
+    # a worker's own forked_map runs in that worker: no pool inside a pool
+    nested = forked_map(lambda x: forked_map(_square_with_pid, [x], jobs=2)[0], [5, 6], 2)
+    assert [v for v, _ in nested] == [25, 36]
