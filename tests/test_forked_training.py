@@ -56,8 +56,9 @@ def test_folds_fitted_in_workers_are_the_folds_fitted_here(data: Path) -> None:
             assert np.array_equal(a.probabilities, b.probabilities)
             assert np.array_equal(a.y_pred_m, b.y_pred_m)
     assert here.calibration == workers.calibration
+    # and the summary's bootstraps in workers: the same numbers
     assert json.dumps(summarise(here), sort_keys=True, default=str) == json.dumps(
-        summarise(workers), sort_keys=True, default=str)
+        summarise(workers, jobs=2), sort_keys=True, default=str)
 
 
 def test_a_closed_form_recipe_and_an_interruptible_run_stay_in_this_process(

@@ -103,23 +103,27 @@ def fold_errors(result: ProtocolResult, constant: bool = False) -> tuple[WindowE
     return pooled_errors(result.windows, fold_predictions(result, constant))
 
 
-def summarise(result: ProtocolResult, seed: int = 0) -> dict[str, Any]:
+def summarise(result: ProtocolResult, seed: int = 0, jobs: int = 1) -> dict[str, Any]:
     """Metrics over all folds' test predictions, overall and per session, plus curves,
-    each beside the constant prediction's on the same windows."""
+    each beside the constant prediction's on the same windows; the block bootstraps
+    `jobs` at a time (host.learning.forked, the same numbers)."""
     errors, session = fold_errors(result)
     constant, _ = fold_errors(result, constant=True)
     names = result.windows.names
+    ids = np.unique(session)
+    parts = [errors, constant] + [e.take(session == s) for e in (errors, constant)
+                                  for s in ids]
+    reports = forked_map(lambda e: summarise_errors(e, seed=seed).to_dict(), parts, jobs)
+    per = dict(zip([(e, s) for e in ("model", "constant") for s in ids], reports[2:],
+                   strict=True))
     return {
         "protocol": result.config.protocol,
         "model": result.config.name,
         "calibration": result.calibration,
-        "overall": summarise_errors(errors, seed=seed).to_dict(),
-        "constant": summarise_errors(constant, seed=seed).to_dict(),
-        "sessions": {names[s]: summarise_errors(errors.take(session == s), seed=seed).to_dict()
-                     for s in np.unique(session)},
-        "sessions_constant": {
-            names[s]: summarise_errors(constant.take(session == s), seed=seed).to_dict()
-            for s in np.unique(session)},
+        "overall": reports[0],
+        "constant": reports[1],
+        "sessions": {names[s]: per[("model", s)] for s in ids},
+        "sessions_constant": {names[s]: per[("constant", s)] for s in ids},
         "folds": [{"fold": f.split.fold, "description": f.split.description,
                    "n_train": len(f.split.train), "n_test": len(f.split.test),
                    "selected": getattr(f.model, "selected", None),

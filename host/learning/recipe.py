@@ -4,6 +4,7 @@ directory written. One function, so the two cannot drift apart."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +46,7 @@ def train_recipe(data: Path | str, cfg: TrainConfig, out: Path, *, progress: boo
     TrainingInterrupted, with what it takes to continue; nothing is saved here then), and
     so is `jobs` (a gradient model's folds fitted that many at a time)."""
     set_determinism(cfg.seed, cfg.threads)
+    started = time.monotonic()
     series = load_series(data, cfg) if series is None else series
     try:
         prepared = model_series(series, cfg)
@@ -55,8 +57,15 @@ def train_recipe(data: Path | str, cfg: TrainConfig, out: Path, *, progress: boo
         raise
     if report is not None:
         report(series, windows)
+    prepared_at = time.monotonic()
     result = run_protocol(windows, cfg, progress, resume=resume,
                           catch_interrupt=catch_interrupt, jobs=jobs)
-    metrics = {**summarise(result, cfg.seed), "heading": heading_summary(prepared, cfg)}
+    fitted_at = time.monotonic()
+    metrics = {**summarise(result, cfg.seed, jobs), "heading": heading_summary(prepared, cfg)}
+    summarised_at = time.monotonic()
     save_run(out, result, series, metrics, plots=plots)
+    # each stage's wall time beside run_protocol's fit and calibrate (host.release's card)
+    result.timings = {"windows_s": prepared_at - started, **result.timings,
+                      "summary_s": summarised_at - fitted_at,
+                      "save_s": time.monotonic() - summarised_at}
     return TrainedRun(series, result, metrics)
