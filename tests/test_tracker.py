@@ -409,3 +409,22 @@ def test_the_box_and_the_composing_walk_are_settings() -> None:
     stored = motion_metadata(replace(motion, jump_rate_ps=0.03), 4.0)
     read, _ = track_settings(SimpleNamespace(tracking=stored))  # what track_settings reads
     assert read.walk_m2ps == 0.016 and read.jump_rate_ps == 0.03
+
+
+def test_the_median_and_interval_ends_invert_the_piecewise_linear_cdf() -> None:
+    """posterior_summary's three quantiles, taken in one pass, are where the CDF that is
+    linear within each bin reaches 0.5 and the interval's tails (np.interp inverting
+    it), for one row and for many, and its chosen bin holds the median."""
+    rng = np.random.default_rng(7)
+    edges = np.asarray(EDGES, dtype=np.float64)
+    for k in (1, 3, 200):
+        post = rng.dirichlet(np.full(len(edges) - 1, 0.7), size=k)
+        for interval in (0.5, 0.8, 0.95):
+            s = posterior_summary(post, edges, interval)
+            tail = (1 - interval) / 2
+            for row in range(k):
+                cdf = np.concatenate([[0.0], np.cumsum(post[row]) / post[row].sum()])
+                want = np.interp([0.5, tail, 1 - tail], cdf, edges)
+                assert np.allclose([s.distance_m[row], s.lo_m[row], s.hi_m[row]], want,
+                                   atol=1e-12)
+                assert edges[s.bin[row]] <= s.distance_m[row] <= edges[s.bin[row] + 1]

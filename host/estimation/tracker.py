@@ -75,19 +75,18 @@ def posterior_summary(post: np.ndarray, edges_m: np.ndarray,
     cdf = np.cumsum(post, axis=1)
     cdf /= np.maximum(cdf[:, -1:], 1e-300)
     full = np.concatenate([np.zeros((len(post), 1)), cdf], axis=1)  # at each edge
-
-    def quantile(q: float) -> np.ndarray:
-        j = np.clip((full < q).sum(axis=1), 1, len(edges) - 1)  # first edge with cdf >= q
-        rows = np.arange(len(post))
-        c0, c1 = full[rows, j - 1], full[rows, j]
-        frac = np.where(c1 > c0, (q - c0) / np.maximum(c1 - c0, 1e-300), 0.5)
-        return edges[j - 1] + np.clip(frac, 0.0, 1.0) * (edges[j] - edges[j - 1])
-
     tail = (1.0 - interval) / 2
-    median = quantile(0.5)
+    # The median and both interval ends in one pass (K, 3): the same element-wise
+    # arithmetic per quantile, a third of the numpy calls (the live tick states this).
+    q = np.array([0.5, tail, 1.0 - tail])[:, None]  # (3, 1)
+    j = np.clip((full[None] < q[:, :, None]).sum(axis=2), 1, len(edges) - 1)  # first cdf >= q
+    rows = np.arange(len(post))
+    c0, c1 = full[rows, j - 1], full[rows, j]  # (3, K)
+    frac = np.where(c1 > c0, (q - c0) / np.maximum(c1 - c0, 1e-300), 0.5)
+    median, lo, hi = edges[j - 1] + np.clip(frac, 0.0, 1.0) * (edges[j] - edges[j - 1])
     chosen = np.clip(np.searchsorted(edges, median, side="right") - 1, 0, len(edges) - 2)
-    mass = post[np.arange(len(post)), chosen] / np.maximum(post.sum(axis=1), 1e-300)
-    return TrackEstimate(median, quantile(tail), quantile(1.0 - tail), mass, chosen)
+    mass = post[rows, chosen] / np.maximum(post.sum(axis=1), 1e-300)
+    return TrackEstimate(median, lo, hi, mass, chosen)
 
 
 def _tempered(evidence: np.ndarray, inverse_temperature: np.ndarray | float) -> np.ndarray:
