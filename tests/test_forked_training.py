@@ -1,11 +1,18 @@
 """Training's parallel parts in forked workers (host.learning.forked; run_protocol's
 `jobs`) give the same bits as one after the other here: the folds' weights, stopping
-points and test probabilities, the calibration chosen on them and the summary."""
+points and test probabilities, the calibration chosen on them and the summary.
+
+Workers are forked only from a process running one thread, and a pytest-xdist worker
+runs several (a child forked from one hung on a lock held at the fork): the comparisons
+run in a fresh `python` of their own, as `python -m host.release` runs."""
 
 from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +21,7 @@ import torch
 from support.sessions import write_synthetic_session
 
 from host.learning.config import TrainConfig
-from host.learning.forked import forked_map
+from host.learning.forked import fork_is_safe, forked_map
 from host.learning.pace import Pace, estimate_line
 from host.learning.preparation import load_windows
 from host.learning.protocol import run_protocol, summarise
@@ -38,9 +45,26 @@ def _cfg(**kw) -> TrainConfig:  # noqa: ANN003
     return TrainConfig(**{**base, **kw})
 
 
+def _in_a_fresh_process(function: str, *args: str) -> None:
+    """Run this module's `function(*args)` in a new single-threaded interpreter."""
+    here = Path(__file__).resolve().parent
+    code = (f"import sys; sys.path[:0] = [{str(here)!r}]; import threading; "
+            f"assert threading.active_count() == 1; "
+            f"from test_forked_training import {function}; {function}(*sys.argv[1:])")
+    proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True,
+                          text=True, timeout=300, cwd=here.parent)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
 def test_folds_fitted_in_workers_are_the_folds_fitted_here(data: Path) -> None:
+    _in_a_fresh_process("compare_jobs", str(data))
+
+
+def compare_jobs(data: str) -> None:
+    """run_protocol with one job and with two, the same bits (in a fresh process)."""
+    assert fork_is_safe()
     cfg = _cfg()
-    _, windows = load_windows(data, cfg)
+    _, windows = load_windows(Path(data), cfg)
     runs = []
     for jobs in (1, 2):
         set_determinism(cfg.seed, cfg.threads)
@@ -96,6 +120,25 @@ def _square_with_pid(x: int) -> tuple[int, int]:
 
 
 def test_forked_map_keeps_item_order_reports_each_and_runs_here_when_asked() -> None:
+    _in_a_fresh_process("check_forked_map")
+
+
+def test_forked_map_runs_here_beside_another_thread() -> None:
+    """A pytest-xdist worker (or any process) with a second thread: no fork."""
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        assert not fork_is_safe()
+        out = forked_map(_square_with_pid, [3, 1, 2], jobs=2)
+        assert out == [(9, os.getpid()), (1, os.getpid()), (4, os.getpid())]
+    finally:
+        stop.set()
+        other.join()
+
+
+def check_forked_map() -> None:
+    """forked_map's order, callback and nesting (in a fresh process)."""
     seen: list[int] = []
     out = forked_map(_square_with_pid, [3, 1, 2], jobs=2, order=[2, 0, 1],
                      each=lambda i, _: seen.append(i))

@@ -7,11 +7,18 @@ copy-on-write) instead of receiving a pickled copy each; only an item's index go
 a worker and its result comes back pickled. Forking after torch has run is what
 torch's own DataLoader workers do on Linux. A pure function gives the same bits in a
 worker as here, so `jobs` changes the wall time, not the result.
+
+A fork copies only the forking thread: a lock another thread held at that moment (an
+output buffer, a message thread's) stays held in the child, which can then wait for it
+forever (a pytest-xdist worker's execnet threads did exactly that). So the workers are
+forked only from a process running one thread (`python -m host.release`, `make model`);
+anywhere else the items run here, one after another, with the same results.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -20,6 +27,12 @@ R = TypeVar("R")
 
 # What the forked workers call: set just before the pool starts, inherited by fork.
 _SHARED: tuple[Callable[[Any], Any], Sequence[Any]] | None = None
+
+
+def fork_is_safe() -> bool:
+    """Whether this process runs one thread (its Python threads; the numerical libraries'
+    pools are on one thread in training, host.learning.training.set_determinism)."""
+    return threading.active_count() == 1
 
 
 def _call(index: int) -> tuple[int, Any]:
@@ -34,10 +47,11 @@ def forked_map(fn: Callable[[T], R], items: Sequence[T], jobs: int,
     """[fn(item) for item in items], `jobs` at a time in forked workers (one job, or one
     item: here). `order`: the indices in the order to hand them out (the longest first
     keeps the last round short); `each(index, result)` is called here as results come
-    back. Not re-entrant: a worker does not start workers of its own."""
+    back. Not re-entrant: a worker does not start workers of its own. Only from a
+    process running one thread (module note); otherwise here."""
     global _SHARED
     indices = list(range(len(items)) if order is None else order)
-    if jobs <= 1 or len(items) <= 1 or _SHARED is not None:
+    if jobs <= 1 or len(items) <= 1 or _SHARED is not None or not fork_is_safe():
         results = {}
         for i in indices:
             results[i] = fn(items[i])

@@ -16,6 +16,10 @@ from tqdm import tqdm
 
 from host.learning.pace import Pace, duration, estimate_line
 
+# No tqdm monitor thread: training forks its workers only from a process with one thread
+# (host.learning.forked), and the monitor only retunes a bar's refresh.
+tqdm.monitor_interval = 0
+
 
 class FoldBars:
     """Bars for `n_folds` folds plus an optional refit of model `name`."""
