@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from export.graph import OPSET
-from host.core.errors import WifiDistanceError
+from host.core.errors import InputError, WifiDistanceError
 from host.estimation.model_input import ModelInput
 from host.learning.checkpoint import CONFIG_FILE
 from host.runtime.onnx_model import ModelMetadata, one_line
@@ -59,14 +59,12 @@ def _versions() -> dict[str, str]:
 
 
 def _model_input(ckpt: dict[str, Any], run_dir: Path) -> ModelInput:
-    """The run's input record (checkpoint "model_input"; a checkpoint written before it
-    was one record has its fields flat)."""
-    names = [f.name for f in fields(ModelInput)]
-    record = ckpt.get("model_input", {name: ckpt[name] for name in names if name in ckpt})
-    if not isinstance(record, dict) or set(record) - set(names):
-        raise ExportError(f"{run_dir}: model_input {one_line(record, 60)} is not an object "
-                          f"of {', '.join(names)}")
-    return ModelInput(**record)
+    """The run's input record (ModelInput.from_file_fields: checkpoint "model_input", or
+    in a checkpoint written before it was one record, its fields flat)."""
+    try:
+        return ModelInput.from_file_fields(ckpt)
+    except InputError as exc:
+        raise ExportError(f"{run_dir}: {exc}") from None
 
 
 def load_run(run_dir: Path) -> TrainedRun:

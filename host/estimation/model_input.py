@@ -18,13 +18,14 @@ host.runtime.estimator) that give the network the same arrays, bit for bit.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from host.core.errors import InputError
+from host.core.errors import InputError, one_line
 from host.estimation.references import ReferenceLevel
 
 # Times within this of a row's time count as at it (float sums of ticks are not exact).
@@ -76,6 +77,24 @@ class ModelInput:
     reference_settle_s: float = 0.0  # > 0: every link minus the references' level
     running_centre: bool = False  # every link minus its own running mean
     zero_references: bool = False  # the reference columns enter as 0
+
+    @classmethod
+    def from_file_fields(cls, found: Mapping[str, Any]) -> ModelInput:
+        """From the fields a model file or checkpoint holds (parsed values): its one
+        `model_input` record, or in one written before it was one record, the record's
+        fields stored flat. InputError (the caller names the file) where it is neither."""
+        names = [f.name for f in fields(cls)]
+        flat = [name for name in names if name in found]
+        if "model_input" not in found:
+            return cls(**{name: found[name] for name in flat})
+        if flat:
+            raise InputError(f"has both model_input and the flat {flat[0]}: one record says "
+                             "how the input is made")
+        record = found["model_input"]
+        if not isinstance(record, dict) or set(record) - set(names):
+            raise InputError(f"model_input {one_line(record, 60)} is not an object of "
+                             f"{', '.join(names)}")
+        return cls(**record)
 
     def validate(self, source: Path | str | None = None) -> None:
         """Refuse what this code cannot honour, in one line naming `source`."""

@@ -143,7 +143,7 @@ class ModelMetadata:
             except json.JSONDecodeError:
                 raise ModelError(f"model metadata {name!r} is not valid JSON: "
                                  f"{one_line(text, 60)!r}") from None
-        values["model_input"] = _input_record(values.get("model_input"), props)
+        values["model_input"] = _input_record(values, props)
         meta = cls(**values)
         meta.validate()
         return meta
@@ -239,23 +239,21 @@ class ModelMetadata:
                                  f"values for {self.n_nodes} nodes")
 
 
-def _input_record(record: Any, props: dict[str, str]) -> ModelInput:
-    """The model's input record from its metadata: the `model_input` object, or in a file
-    exported before it was one record, its fields stored flat."""
-    names = [f.name for f in fields(ModelInput)]
-    flat = [name for name in names if name in props]
-    if record is None:
-        try:
-            return ModelInput(**{name: json.loads(props[name]) for name in flat})
-        except json.JSONDecodeError:
-            raise ModelError(f"model metadata {', '.join(flat)}: not valid JSON") from None
-    if flat:
-        raise ModelError(f"model metadata has both model_input and the flat {flat[0]}: "
-                         "one record says how the input is made")
-    if not isinstance(record, dict) or set(record) - set(names):
-        raise ModelError(f"model metadata model_input {one_line(record, 60)} is not an "
-                         f"object of {', '.join(names)}")
-    return ModelInput(**record)
+def _input_record(values: dict[str, Any], props: dict[str, str]) -> ModelInput:
+    """The model's input record (ModelInput.from_file_fields): `values` holds the parsed
+    `model_input` where the file has one; a file exported before it was one record has
+    its fields flat in `props`."""
+    found = {k: v for k, v in values.items() if k == "model_input"}
+    for f in fields(ModelInput):
+        if f.name in props:
+            try:
+                found[f.name] = json.loads(props[f.name])
+            except json.JSONDecodeError:
+                raise ModelError(f"model metadata {f.name}: not valid JSON") from None
+    try:
+        return ModelInput.from_file_fields(found)
+    except InputError as exc:
+        raise ModelError(f"model metadata {exc}") from None
 
 
 def _in_range(v: Any, low: float, high: float, low_ok: bool) -> bool:
