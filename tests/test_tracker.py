@@ -428,3 +428,21 @@ def test_the_median_and_interval_ends_invert_the_piecewise_linear_cdf() -> None:
                 assert np.allclose([s.distance_m[row], s.lo_m[row], s.hi_m[row]], want,
                                    atol=1e-12)
                 assert edges[s.bin[row]] <= s.distance_m[row] <= edges[s.bin[row] + 1]
+
+
+@pytest.mark.parametrize("spread_bins", [0.0, 0.5, 3.0])
+def test_the_stated_summary_in_one_pass_is_the_two_summaries_bit_for_bit(
+        spread_bins: float) -> None:
+    """stated_summary takes the posterior's summary and its widened copy's in one stacked
+    pass; row by row that is the same arithmetic as the two separate calls a caller with
+    its own summary makes (the calibration's grid), for one target and for many."""
+    rng = np.random.default_rng(11)
+    settings = TrackSettings(output_spread_m=spread_bins * WIDTH)
+    for k in (1, 4, 300):
+        post = rng.dirichlet(np.full(30, 0.3), size=k)
+        joint = stated_summary(post, EDGES, settings)
+        apart = stated_summary(post, EDGES, settings,
+                               own=posterior_summary(post, EDGES, settings.interval))
+        for field in ("distance_m", "lo_m", "hi_m", "probability", "bin"):
+            a, b = getattr(joint, field), getattr(apart, field)
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), field

@@ -24,6 +24,19 @@ def test_the_iteration_table_names_the_bound(capsys: pytest.CaptureFixture) -> N
     assert row[-2] in ("yes", "NO")
 
 
+def test_the_kernel_table_times_the_lstm_three_ways_against_one_bound(
+        capsys: pytest.CaptureFixture) -> None:
+    assert main(["--parts", "kernels", "--iterations", "1"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert any(line.startswith("lstm (paper 64+128), batch 1024") for line in out)
+    for label in ("oneDNN fused LSTM (default)", "PyTorch's own LSTM kernels",
+                  "bfloat16 autocast"):
+        seconds, rate, ratio = (float(v) for v in
+                                next(x for x in out if x.startswith(label)).split()[-3:])
+        assert seconds > 0 and rate > 0 and ratio > 0
+    assert any(line.startswith("bfloat16 matmul at the same threads:") for line in out)
+
+
 def test_an_lstm_iteration_counts_its_recurrent_products() -> None:
     # the paper's LSTM (64 + 128 cells) at batch 1024: 2·4H(I+H) per step and layer,
     # 20 steps, forward and twice that backward, is 14.25 GFLOP before its FC head

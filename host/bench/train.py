@@ -11,6 +11,10 @@ Parts:
   the measurement host.train's estimate is read from), its FLOP count, the same
   machine's dense-matmul rate at the same thread count in the same run, and the
   iteration's time over its bound (FLOPs / matmul rate; at most 2 passes);
+- kernels: the paper's LSTM iteration three ways on the same windows, beside the same
+  bound: with oneDNN's fused LSTM kernels (what PyTorch runs here by default), with
+  PyTorch's own kernels, and under bfloat16 autocast (a different arithmetic, shown with
+  the bfloat16 matmul rate too, since its own bound is that one);
 - release: `make model`'s pipeline (host.release.shipped.build, the shipped recipe)
   into a temporary directory, each stage's wall time;
 - default: the default recipe (host.train with no --model) under `blocked` on --data,
@@ -22,9 +26,13 @@ minute's, not the machine's.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 import time
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,7 +48,7 @@ from host.learning.preparation import load_series, model_series
 from host.learning.protocol import run_protocol, summarise
 from host.learning.training import set_determinism
 
-PARTS = ("iterations", "release", "default")
+PARTS = ("iterations", "kernels", "release", "default")
 BOUND_FACTOR = 2.0  # an iteration within 2x its dense-matmul bound passes
 MATMUL_N = 1024  # the matmul timed: (N x N) @ (N x N), float32
 DEFAULT_DATA = Path("../shared/datasets/sankhe2019")
@@ -73,8 +81,9 @@ class MatmulClock:
     """A dense float32 (N x N) @ (N x N), timed once per call; `rate` is the FLOP/s of
     the median call."""
 
-    def __init__(self) -> None:
-        self.a, self.b = torch.randn(MATMUL_N, MATMUL_N), torch.randn(MATMUL_N, MATMUL_N)
+    def __init__(self, dtype: torch.dtype = torch.float32) -> None:
+        self.a = torch.randn(MATMUL_N, MATMUL_N).to(dtype)
+        self.b = torch.randn(MATMUL_N, MATMUL_N).to(dtype)
         self.a @ self.b  # warm-up: the thread pool and the caches
         self.times: list[float] = []
 
@@ -110,6 +119,48 @@ def iteration_rows(names: list[str] | None, timed: int) -> list[str]:
                    f"{pace.seconds:8.4f} {rate / 1e9:14.1f} {bound:8.4f} {ratio:7.2f} "
                    f"{'yes' if ratio <= BOUND_FACTOR else 'NO':>3} "
                    f"{pace.seconds * 3000:8.0f}s")
+    return out
+
+
+@contextlib.contextmanager
+def _without_onednn() -> Iterator[None]:
+    """PyTorch's own kernels: oneDNN off (its flags() warns about a GPU feature, here
+    irrelevant, on every use)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="TF32 acceleration on top of oneDNN")
+        with torch.backends.mkldnn.flags(enabled=False):
+            yield
+
+
+KERNELS: dict[str, Callable[[], AbstractContextManager[object]]] = {
+    "oneDNN fused LSTM (default)": contextlib.nullcontext,
+    "PyTorch's own LSTM kernels": _without_onednn,
+    "bfloat16 autocast": lambda: torch.autocast("cpu", dtype=torch.bfloat16),
+}
+
+
+def kernel_rows(timed: int) -> list[str]:
+    """The paper's LSTM iteration under each of KERNELS, against the float32 bound."""
+    arch = architectures()[0]
+    torch.set_num_threads(arch.threads)
+    x = (-60 + 5 * np.random.default_rng(0).standard_normal((arch.batch, 20, 5))
+         ).astype(np.float32)
+    torch.manual_seed(0)
+    model = build_model(arch.model, window=20, n_nodes=5, n_bins=30)
+    flops = training_flops(model, x, 30)
+    out = [f"{arch.label}, batch {arch.batch}, {arch.threads} threads, "
+           f"{flops / 1e9:.3f} GFLOP an iteration",
+           f"{'kernels':30} {'s/it':>8} {'fp32 matmul GFLOP/s':>19} {'x fp32 bound':>12}"]
+    for label, context in KERNELS.items():
+        matmul = MatmulClock()
+        with context():
+            pace = iteration_pace(model, x, 30, arch.batch, iterations=timed, between=matmul)
+        out.append(f"{label:30} {pace.seconds:8.4f} {matmul.rate / 1e9:19.1f} "
+                   f"{pace.seconds * matmul.rate / flops:12.2f}")
+    bf16 = MatmulClock(torch.bfloat16)
+    for _ in range(timed):
+        bf16()
+    out.append(f"bfloat16 matmul at the same threads: {bf16.rate / 1e9:.1f} GFLOP/s")
     return out
 
 
@@ -159,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{os.getloadavg()[0]:.2f} before")
     if "iterations" in args.parts:
         print("\n".join(iteration_rows(args.models, max(1, args.iterations))))
+    if "kernels" in args.parts:
+        print("\n".join(kernel_rows(max(1, args.iterations))))
     if "release" in args.parts:
         print("\n".join(release_rows()))
     if "default" in args.parts:

@@ -65,6 +65,11 @@ class TrackEstimate:
     probability: np.ndarray  # (K,) posterior mass of the bin holding the estimate
     bin: np.ndarray  # (K,) int64
 
+    def take(self, rows: slice | np.ndarray) -> TrackEstimate:
+        """The estimates of `rows` alone."""
+        return TrackEstimate(self.distance_m[rows], self.lo_m[rows], self.hi_m[rows],
+                             self.probability[rows], self.bin[rows])
+
 
 def posterior_summary(post: np.ndarray, edges_m: np.ndarray,
                       interval: float) -> TrackEstimate:
@@ -72,19 +77,29 @@ def posterior_summary(post: np.ndarray, edges_m: np.ndarray,
     reading positions within a bin linearly (the CDF is piecewise linear)."""
     post = np.asarray(post, dtype=np.float64)
     edges = np.asarray(edges_m, dtype=np.float64)
-    cdf = np.cumsum(post, axis=1)
+    k, n_bins = post.shape
+    top = len(edges) - 1  # the last edge's index (n_bins for consistent arguments)
+    full = np.empty((k, n_bins + 1))  # the CDF at each edge
+    full[:, 0] = 0.0
+    cdf = full[:, 1:]
+    np.cumsum(post, axis=1, out=cdf)
     cdf /= np.maximum(cdf[:, -1:], 1e-300)
-    full = np.concatenate([np.zeros((len(post), 1)), cdf], axis=1)  # at each edge
     tail = (1.0 - interval) / 2
     # The median and both interval ends in one pass (K, 3): the same element-wise
     # arithmetic per quantile, a third of the numpy calls (the live tick states this).
+    # Clipping by maximum then minimum, in place: np.clip's own checks cost more than
+    # the arithmetic at one target (the same values; no NaN reaches here from a CDF).
     q = np.array([0.5, tail, 1.0 - tail])[:, None]  # (3, 1)
-    j = np.clip((full[None] < q[:, :, None]).sum(axis=2), 1, len(edges) - 1)  # first cdf >= q
-    rows = np.arange(len(post))
+    j = (full[None] < q[:, :, None]).sum(axis=2)  # first cdf >= q
+    np.minimum(np.maximum(j, 1, out=j), top, out=j)
+    rows = np.arange(k)
     c0, c1 = full[rows, j - 1], full[rows, j]  # (3, K)
     frac = np.where(c1 > c0, (q - c0) / np.maximum(c1 - c0, 1e-300), 0.5)
-    median, lo, hi = edges[j - 1] + np.clip(frac, 0.0, 1.0) * (edges[j] - edges[j - 1])
-    chosen = np.clip(np.searchsorted(edges, median, side="right") - 1, 0, len(edges) - 2)
+    np.minimum(np.maximum(frac, 0.0, out=frac), 1.0, out=frac)
+    below = edges[j - 1]
+    median, lo, hi = below + frac * (edges[j] - below)
+    chosen = np.searchsorted(edges, median, side="right") - 1
+    np.minimum(np.maximum(chosen, 0, out=chosen), top - 1, out=chosen)
     mass = post[rows, chosen] / np.maximum(post.sum(axis=1), 1e-300)
     return TrackEstimate(median, lo, hi, mass, chosen)
 
@@ -197,7 +212,10 @@ def predict(state: FilterState, t_s: float, motion: MotionModel) -> FilterState:
     prior = np.where(started[:, None], 0.0, motion.start)
     moving = np.flatnonzero(started)
     if len(moving):
-        dt = np.round(t_s - state.t_s[moving], 3)
+        dt = (t_s - state.t_s[moving]).round(3)
+        if (dt == dt[0]).all():  # one Δt, as at every live tick: one product, no unique
+            prior[moving] = _moved(state.belief[moving], motion.kernel(float(dt[0])))
+            return FilterState(prior, np.full(len(prior), float(t_s)))
         for value in np.unique(dt):
             pick = moving[dt == value]
             prior[pick] = _moved(state.belief[pick], motion.kernel(float(value)))
@@ -277,13 +295,17 @@ def stated_summary(post: np.ndarray, edges_m: np.ndarray, settings: TrackSetting
     the estimate, should the blur move it). `own`: posterior_summary(post, edges_m,
     settings.interval) when the caller already has it (a grid of blurs)."""
     edges = np.asarray(edges_m, dtype=np.float64)
-    if own is None:
-        own = posterior_summary(post, edges, settings.interval)
     spread = settings.output_spread_m / float(np.mean(np.diff(edges)))
     if spread <= 0:
-        return own
+        return own if own is not None else posterior_summary(post, edges, settings.interval)
     wide_post = widen(post, spread)
-    wide = posterior_summary(wide_post, edges, settings.interval)
+    if own is None:  # both in one pass: row by row the same arithmetic, half the calls
+        k = len(post)
+        both = posterior_summary(np.concatenate([np.asarray(post, np.float64), wide_post]),
+                                 edges, settings.interval)
+        own, wide = both.take(slice(0, k)), both.take(slice(k, 2 * k))
+    else:
+        wide = posterior_summary(wide_post, edges, settings.interval)
     mass = wide_post[np.arange(len(post)), own.bin] / wide_post.sum(axis=1)
     return TrackEstimate(own.distance_m, np.minimum(wide.lo_m, own.distance_m),
                          np.maximum(wide.hi_m, own.distance_m), mass, own.bin)

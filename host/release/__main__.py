@@ -34,8 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heldout-minutes", type=float, default=None,
                    help="minutes of each unseen layout; None: the recipe's")
     p.add_argument("--jobs", type=positive_int, default=available_cores(),
-                   help="worker processes for the independent steps (simulated sessions, "
-                        "held-out layouts); the same bytes for any number")
+                   help="cores for the independent steps (simulated sessions, the folds' "
+                        "fits, held-out layouts: these all at once when above 1, "
+                        "sharing the cores); the same bytes for any number")
     return p
 
 

@@ -26,8 +26,12 @@ def available_cores() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def run_jobs(job: Callable[..., T], arguments: Iterable[tuple[Any, ...]], jobs: int) -> list[T]:
-    """job(*a) for each a, in order, over `jobs` worker processes (1: here)."""
+def run_jobs(job: Callable[..., T], arguments: Iterable[tuple[Any, ...]], jobs: int,
+             time_shared: bool = False) -> list[T]:
+    """job(*a) for each a, in order, over `jobs` worker processes (1: here).
+    `time_shared`: one worker per job, sharing the `jobs` cores, for jobs of equal
+    length: five 30-minute replays in rounds of two leave a core idle for the whole last
+    round, while five at once finish together (the same results either way)."""
     todo = list(arguments)
     if jobs <= 1 or len(todo) <= 1:
         return [job(*a) for a in todo]
@@ -37,7 +41,8 @@ def run_jobs(job: Callable[..., T], arguments: Iterable[tuple[Any, ...]], jobs: 
     # set before they start, since a spawned worker imports numpy before anything else.
     os.environ.update({var: "1" for var in _THREAD_VARS})
     try:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=context) as pool:
+        workers = len(todo) if time_shared else min(jobs, len(todo))
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
             return list(pool.map(job, *zip(*todo, strict=True)))
     finally:
         for var, value in saved.items():

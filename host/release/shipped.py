@@ -110,7 +110,8 @@ def held_out(model: DistanceModel, work: Path, sessions: list[SimSession],
              jobs: int = 1) -> dict[str, Any]:
     """Unseen layouts through the SIL and the runtime: the "furniture moved" figures,
     `jobs` layouts at a time."""
-    scores = run_jobs(_held_out_day, [(model.path, work / s.name, s) for s in sessions], jobs)
+    scores = run_jobs(_held_out_day, [(model.path, work / s.name, s) for s in sessions], jobs,
+                      time_shared=True)  # equal lengths: all at once, not in rounds
     days = {str(s.day): score for s, score in zip(sessions, scores, strict=True)}
     n = sum(d["n"] for d in days.values())
     pooled = {key: sum(d[key] * d["n"] for d in days.values()) / n
