@@ -88,9 +88,10 @@ class MatmulClock:
         self.times: list[float] = []
 
     def __call__(self) -> None:
-        start = time.perf_counter()
-        self.a @ self.b
-        self.times.append(time.perf_counter() - start)
+        with torch.autocast("cpu", enabled=False):  # its own dtype, inside autocast too
+            start = time.perf_counter()
+            self.a @ self.b
+            self.times.append(time.perf_counter() - start)
 
     @property
     def rate(self) -> float:
