@@ -26,9 +26,9 @@ def test_the_iteration_table_names_the_bound(capsys: pytest.CaptureFixture) -> N
 
 def test_the_kernel_table_times_the_lstm_three_ways_against_one_bound(
         capsys: pytest.CaptureFixture) -> None:
-    assert main(["--parts", "kernels", "--iterations", "1"]) == 0
+    assert main(["--parts", "kernels", "--iterations", "1", "--kernel-batch", "64"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert any(line.startswith("lstm (paper 64+128), batch 1024") for line in out)
+    assert any(line.startswith("lstm (paper 64+128), batch 64") for line in out)
     for label in ("oneDNN fused LSTM (default)", "PyTorch's own LSTM kernels",
                   "bfloat16 autocast"):
         seconds, rate, ratio = (float(v) for v in

@@ -33,7 +33,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -140,9 +140,12 @@ KERNELS: dict[str, Callable[[], AbstractContextManager[object]]] = {
 }
 
 
-def kernel_rows(timed: int) -> list[str]:
-    """The paper's LSTM iteration under each of KERNELS, against the float32 bound."""
+def kernel_rows(timed: int, batch: int | None = None) -> list[str]:
+    """The paper's LSTM iteration under each of KERNELS, against the float32 bound
+    (`batch`: instead of host.train's)."""
     arch = architectures()[0]
+    if batch is not None:
+        arch = replace(arch, batch=batch)
     torch.set_num_threads(arch.threads)
     x = (-60 + 5 * np.random.default_rng(0).standard_normal((arch.batch, 20, 5))
          ).astype(np.float32)
@@ -204,6 +207,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="iterations: only these models (lstm, cnn, fcn)")
     p.add_argument("--iterations", type=int, default=8,
                    help="iterations: timed iterations per architecture (median)")
+    p.add_argument("--kernel-batch", type=int, default=None,
+                   help="kernels: the batch (None: host.train's, as the iteration table)")
     p.add_argument("--data", type=Path, default=DEFAULT_DATA,
                    help="default: the sessions the default recipe trains on")
     args = p.parse_args(argv)
@@ -212,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     if "iterations" in args.parts:
         print("\n".join(iteration_rows(args.models, max(1, args.iterations))))
     if "kernels" in args.parts:
-        print("\n".join(kernel_rows(max(1, args.iterations))))
+        print("\n".join(kernel_rows(max(1, args.iterations), args.kernel_batch)))
     if "release" in args.parts:
         print("\n".join(release_rows()))
     if "default" in args.parts:
