@@ -12,6 +12,7 @@ the same steps over a whole recording, for the offline evaluation
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +21,9 @@ from host.estimation.antenna import HeadingPattern
 from host.estimation.heading_term import HeadingTerm
 from host.estimation.path_loss import PathLossEvidence, PathLossSettings
 from host.estimation.tracker import BinTracker, TrackSettings
+
+# (recording row, the filter as it stands, the law) -> the loss the pattern learns against
+BelievedLoss = Callable[[int, BinTracker, PathLossEvidence], float]
 
 
 def corrected_column(heard_t_s: np.ndarray, heading_deg: np.ndarray, rssi_dbm: np.ndarray,
@@ -79,13 +83,17 @@ def track_heading(window_t_s: np.ndarray, window_row: np.ndarray, probabilities:
                   edges_m: np.ndarray, settings: TrackSettings, term: HeadingTerm,
                   path_loss: PathLossSettings | None = None,
                   history: list[tuple[float, HeadingPattern]] | None = None,
-                  every_s: float = 1.0) -> HeadingTrack:
+                  every_s: float = 1.0,
+                  believed_loss: BelievedLoss | None = None) -> HeadingTrack:
     """The live estimator's steps over a recording at the model's tick (the
     simulator's): at every row with a heading the term learns the reading (the
     distance's part, as the filter's posterior has it, added back: HeadingTerm.learn)
     and corrects it; at each fresh window's row (`window_row`, in order, with its
     probabilities) the filter steps with the law of the corrected reading, and the law
-    learns from the posterior. `history` gets (receive time, pattern) every `every_s`."""
+    learns from the posterior. `history` gets (receive time, pattern) every `every_s`.
+    `believed_loss(row, tracker, law)`: instead of the posterior's, the distance's part
+    the pattern is learned against (a study's alternative; None: what the live
+    estimator does)."""
     tracker = BinTracker(edges_m, settings)
     law = PathLossEvidence(np.asarray(edges_m, dtype=np.float64),
                            path_loss or PathLossSettings())
@@ -99,7 +107,10 @@ def track_heading(window_t_s: np.ndarray, window_row: np.ndarray, probabilities:
         h, y = float(heading_deg[i]), float(rssi[i])
         if math.isfinite(h) and math.isfinite(y):
             heard = round(float(heard_t_s[i]), 6)
-            loss = law.loss_db(tracker.post[0]) if tracker.state.started.any() else 0.0
+            if believed_loss is not None:
+                loss = believed_loss(i, tracker, law)
+            else:
+                loss = law.loss_db(tracker.post[0]) if tracker.state.started.any() else 0.0
             term.learn(heard, h, y, loss)
             corrected[i] = term.corrected(h, y)
             if history is not None and heard >= next_t:
