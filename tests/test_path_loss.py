@@ -110,3 +110,25 @@ def test_the_pattern_learned_against_the_posterior_is_not_fooled_by_where_it_was
     error = {name: abs(term.pattern.peak_to_peak_db() - 6.0)
              for name, term in (("alone", alone), ("em", em))}
     assert error["alone"] > 2.0 and error["em"] < 0.5 * error["alone"]
+
+
+def test_a_study_can_learn_the_pattern_against_any_believed_loss():
+    """track_heading's believed_loss replaces the posterior's: with 0 the pattern is the
+    readings-alone one corrected_column learns, bit for bit, and a loss that differs
+    from the posterior's gives a different pattern (the hook is used, not ignored)."""
+    rng = np.random.default_rng(9)
+    t = np.arange(0.0, 300.0, 0.05)
+    d = 2.0 + 0.8 * np.sin(t / 20.0)
+    heading = np.mod(t * 6.0, 360.0)
+    rssi = -48.0 - 20.0 * np.log10(d) + 3.0 * np.cos(np.radians(heading)) \
+        + rng.normal(0, 1.5, len(t))
+    ev = np.exp(-0.5 * ((CENTRES[None, :] - d[:, None]) / 0.5) ** 2)
+    ev /= ev.sum(axis=1, keepdims=True)
+    settings = TrackSettings(diffusion_m2ps=0.01, temperature=30.0)
+    alone, zero, em = HeadingTerm(), HeadingTerm(), HeadingTerm()
+    corrected_column(t, heading, rssi, alone)
+    track_heading(t, np.arange(len(t)), ev, t, heading, rssi, EDGES, settings, zero,
+                  believed_loss=lambda row, tracker, law: 0.0)
+    track_heading(t, np.arange(len(t)), ev, t, heading, rssi, EDGES, settings, em)
+    assert zero.pattern.coefficients.tobytes() == alone.pattern.coefficients.tobytes()
+    assert em.pattern.coefficients.tobytes() != alone.pattern.coefficients.tobytes()
