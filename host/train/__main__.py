@@ -124,21 +124,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="session dir, dir of sessions, or an authors' CSV file")
     p.add_argument("--model", default=DEFAULT_RECIPE, choices=[DEFAULT_RECIPE, *sorted(MODELS)],
                    help="a model, or the default recipe (see above)")
-    p.add_argument("--protocol", default=d.protocol, choices=PROTOCOLS)
-    p.add_argument("--iterations", type=positive_int, default=d.iterations)
-    p.add_argument("--batch-size", type=positive_int, default=d.batch_size)
-    p.add_argument("--lr", type=positive_float, default=d.lr)
+    p.add_argument("--protocol", default=d.protocol, choices=PROTOCOLS,
+                   help="paper: a random 80/20 split of windows; blocked: contiguous folds "
+                        "in time; loso: one session (or group) held out per fold")
+    p.add_argument("--iterations", type=positive_int, default=d.iterations,
+                   help="gradient steps per fold at most (early stopping usually ends "
+                        "sooner; --patience 0 runs them all)")
+    p.add_argument("--batch-size", type=positive_int, default=d.batch_size,
+                   help="windows per gradient step")
+    p.add_argument("--lr", type=positive_float, default=d.lr, help="Adam's learning rate")
     p.add_argument("--lr-schedule", default=d.lr_schedule, choices=LR_SCHEDULES,
                    help="constant (the paper's) or cosine decay to 0 over the iterations")
-    p.add_argument("--clip-norm", type=positive_float, default=d.clip_norm)
-    p.add_argument("--weight-decay", type=non_negative_float, default=d.weight_decay)
-    p.add_argument("--seed", type=non_negative_int, default=d.seed)
+    p.add_argument("--clip-norm", type=positive_float, default=d.clip_norm,
+                   help="gradients clipped to this norm")
+    p.add_argument("--weight-decay", type=non_negative_float, default=d.weight_decay,
+                   help="Adam's L2 penalty")
+    p.add_argument("--seed", type=non_negative_int, default=d.seed,
+                   help="for the splits, the initial weights and the batches")
     p.add_argument("--window", type=positive_int, default=None,
                    help=f"ticks per window W (default {d.window}; ctxridge: "
                         f"{MODEL_WINDOWS['ctxridge']})")
     p.add_argument("--kernel", type=positive_int, default=d.kernel,
                    help="median kernel on distance")
-    p.add_argument("--bins", type=positive_int, default=d.n_bins)
+    p.add_argument("--bins", type=positive_int, default=d.n_bins,
+                   help="distance classes over the training range")
     p.add_argument("--folds", type=positive_int, default=d.n_folds, help="blocked: number of folds")
     p.add_argument("--adapt-s", type=non_negative_float, default=d.adapt_s,
                    help="loso: seconds of the held-out session used for adaptation")
@@ -191,11 +200,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help=f"start afresh in an --out that holds an interrupted run (its "
                         f"{RESUME_FILE} is deleted)")
-    p.add_argument("--threads", type=positive_int, default=d.threads)
+    p.add_argument("--threads", type=positive_int, default=d.threads,
+                   help="torch threads for training")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="model keyword argument, e.g. --set cells=[32,64] (repeatable)")
     p.add_argument("--out", type=Path, default=Path("runs/latest"), help="run directory")
-    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--no-plots", action="store_true", help="write no *.png into the run "
+                   "directory")
     p.add_argument("--mix-tick-intervals", action="store_true",
                    help="train on sessions whose tick intervals differ (refused otherwise: a "
                         "window of W ticks then spans different lengths of time)")
