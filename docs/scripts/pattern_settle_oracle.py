@@ -12,20 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from host.estimation.heading_term import HeadingTerm
-from host.estimation.heading_track import track_heading
-from host.evaluate.heading import (
-    EVAL_DAYS,
-    TUNING_SEED_BASE,
-    _stated_score,
-    first_turn_s,
-    make_session,
-    settle_time_s,
-    true_pattern,
-)
-from host.runtime.held_replay import held_input, window_probabilities
+from host.evaluate.heading import EVAL_DAYS, TUNING_SEED_BASE, evaluate_session, make_session
 from host.runtime.onnx_model import load_model
-from host.runtime.track_settings import track_settings
 from host.sim.scenario import load_scenario
 
 
@@ -46,7 +34,6 @@ def main() -> None:
     sessions = int(sys.argv[1]) if len(sys.argv) > 1 else 3
     minutes = float(sys.argv[2]) if len(sys.argv) > 2 else 20.0
     model = load_model(Path("models/lstm.onnx"), threads=1)
-    settings, _ = track_settings(model.meta)
     edges = np.asarray(model.meta.bin_edges_m)
     print("| session | learner | MAE cm (× constant) | true p-p dB | p-p 5 min after the "
           "first turn / end dB | settled s after the first turn |")
@@ -54,29 +41,17 @@ def main() -> None:
     for k in range(sessions):
         s = make_session(load_scenario(None), EVAL_DAYS[k % len(EVAL_DAYS)],
                          TUNING_SEED_BASE + k, minutes)
-        table = s.sim.ticks
-        windows = window_probabilities(model, held_input(model.meta, table.t_s,
-                                                         table.rssi_dbm, table.node_ids))
-        fresh = np.flatnonzero(np.append(True, np.diff(windows.row) != 0))
-        heard = table.t_s - table.age_s[:, s.target_column]
-        turn = first_turn_s(table.t_s, s.heading_deg)
-        truth = true_pattern(s)
-        learners = {"posterior (EM, shipped)": None,
-                    "true distance (oracle)": oracle_loss(table.distance_m, edges),
-                    "readings alone": lambda row, tracker, law: 0.0}
-        for name, loss in learners.items():
-            history: list = []
-            track = track_heading(windows.t_s[fresh], windows.row[fresh],
-                                  windows.probabilities[fresh], heard, s.heading_deg,
-                                  table.rssi_dbm[:, s.target_column], edges, settings,
-                                  HeadingTerm(), history=history, believed_loss=loss)
-            score = _stated_score(model, s, windows, fresh, track.posterior)
-            times = np.array([h[0] for h in history])
-            at_5 = history[min(int(np.searchsorted(times, turn + 300.0)), len(history) - 1)]
+        learners = {"posterior (EM, shipped)": {},
+                    "true distance (oracle)": {
+                        "believed_loss": oracle_loss(s.sim.ticks.distance_m, edges)},
+                    "readings alone": {"believed_loss": lambda row, tracker, law: 0.0}}
+        for name, how in learners.items():
+            r = evaluate_session(model, s, ("heading",), **how)
+            score = r.scores["heading"]
             print(f"| {s.name} | {name} | {score.mae_cm:.1f} "
-                  f"({score.mae_cm / score.constant_mae_cm:.2f}) | {truth.peak_to_peak_db():.1f} "
-                  f"| {at_5[1].peak_to_peak_db():.1f} / {history[-1][1].peak_to_peak_db():.1f} "
-                  f"| {settle_time_s(history, truth) - turn:.0f} |")
+                  f"({score.mae_cm / score.constant_mae_cm:.2f}) | {r.true_p2p_db:.1f} "
+                  f"| {r.fitted_p2p_5min_db:.1f} / {r.fitted_p2p_db:.1f} "
+                  f"| {r.settle_s:.0f} |")
 
 
 if __name__ == "__main__":

@@ -98,6 +98,15 @@ class MatmulClock:
         return 2 * MATMUL_N**3 / float(np.median(self.times))
 
 
+def _probe(arch: Architecture, rng: np.random.Generator) -> tuple[torch.nn.Module, np.ndarray]:
+    """The architecture's network (torch seed 0) and `arch.batch` windows of plausible dBm
+    at its thread count: what an iteration is timed on."""
+    torch.set_num_threads(arch.threads)
+    torch.manual_seed(0)
+    model = build_model(arch.model, window=20, n_nodes=5, n_bins=30, **arch.kwargs)
+    return model, (-60 + 5 * rng.standard_normal((arch.batch, 20, 5))).astype(np.float32)
+
+
 def iteration_rows(names: list[str] | None, timed: int) -> list[str]:
     rng = np.random.default_rng(0)
     out = [f"{'architecture':22} {'batch':>5} {'thr':>3} {'GFLOP/it':>9} {'s/it':>8} "
@@ -106,10 +115,7 @@ def iteration_rows(names: list[str] | None, timed: int) -> list[str]:
     for arch in architectures():
         if names and arch.model not in names:
             continue
-        torch.set_num_threads(arch.threads)
-        torch.manual_seed(0)
-        model = build_model(arch.model, window=20, n_nodes=5, n_bins=30, **arch.kwargs)
-        x = (-60 + 5 * rng.standard_normal((arch.batch, 20, 5))).astype(np.float32)
+        model, x = _probe(arch, rng)
         flops = training_flops(model, x, 30)
         matmul = MatmulClock()  # at the same thread count, between the timed iterations
         pace = iteration_pace(model, x, 30, arch.batch, iterations=timed, between=matmul)
@@ -146,11 +152,7 @@ def kernel_rows(timed: int, batch: int | None = None) -> list[str]:
     arch = architectures()[0]
     if batch is not None:
         arch = replace(arch, batch=batch)
-    torch.set_num_threads(arch.threads)
-    x = (-60 + 5 * np.random.default_rng(0).standard_normal((arch.batch, 20, 5))
-         ).astype(np.float32)
-    torch.manual_seed(0)
-    model = build_model(arch.model, window=20, n_nodes=5, n_bins=30)
+    model, x = _probe(arch, np.random.default_rng(0))
     flops = training_flops(model, x, 30)
     out = [f"{arch.label}, batch {arch.batch}, {arch.threads} threads, "
            f"{flops / 1e9:.3f} GFLOP an iteration",

@@ -26,6 +26,12 @@ from host.estimation.tracker import BinTracker, TrackSettings
 BelievedLoss = Callable[[int, BinTracker, PathLossEvidence], float]
 
 
+def posterior_loss(row: int, tracker: BinTracker, law: PathLossEvidence) -> float:
+    """What the live estimator learns the pattern against: the filter's posterior mean
+    of the law's loss (0 before its first step)."""
+    return law.loss_db(tracker.post[0]) if tracker.state.started.any() else 0.0
+
+
 def corrected_column(heard_t_s: np.ndarray, heading_deg: np.ndarray, rssi_dbm: np.ndarray,
                      term: HeadingTerm,
                      history: list[tuple[float, HeadingPattern]] | None = None,
@@ -84,16 +90,15 @@ def track_heading(window_t_s: np.ndarray, window_row: np.ndarray, probabilities:
                   path_loss: PathLossSettings | None = None,
                   history: list[tuple[float, HeadingPattern]] | None = None,
                   every_s: float = 1.0,
-                  believed_loss: BelievedLoss | None = None) -> HeadingTrack:
+                  believed_loss: BelievedLoss = posterior_loss) -> HeadingTrack:
     """The live estimator's steps over a recording at the model's tick (the
     simulator's): at every row with a heading the term learns the reading (the
     distance's part, as the filter's posterior has it, added back: HeadingTerm.learn)
     and corrects it; at each fresh window's row (`window_row`, in order, with its
     probabilities) the filter steps with the law of the corrected reading, and the law
     learns from the posterior. `history` gets (receive time, pattern) every `every_s`.
-    `believed_loss(row, tracker, law)`: instead of the posterior's, the distance's part
-    the pattern is learned against (a study's alternative; None: what the live
-    estimator does)."""
+    `believed_loss(row, tracker, law)`: the distance's part the pattern is learned
+    against (posterior_loss, what the live estimator does, or a study's alternative)."""
     tracker = BinTracker(edges_m, settings)
     law = PathLossEvidence(np.asarray(edges_m, dtype=np.float64),
                            path_loss or PathLossSettings())
@@ -107,11 +112,7 @@ def track_heading(window_t_s: np.ndarray, window_row: np.ndarray, probabilities:
         h, y = float(heading_deg[i]), float(rssi[i])
         if math.isfinite(h) and math.isfinite(y):
             heard = round(float(heard_t_s[i]), 6)
-            if believed_loss is not None:
-                loss = believed_loss(i, tracker, law)
-            else:
-                loss = law.loss_db(tracker.post[0]) if tracker.state.started.any() else 0.0
-            term.learn(heard, h, y, loss)
+            term.learn(heard, h, y, believed_loss(i, tracker, law))
             corrected[i] = term.corrected(h, y)
             if history is not None and heard >= next_t:
                 history.append((heard, term.pattern))

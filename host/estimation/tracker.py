@@ -215,10 +215,10 @@ def predict(state: FilterState, t_s: float, motion: MotionModel) -> FilterState:
         dt = (t_s - state.t_s[moving]).round(3)
         if (dt == dt[0]).all():  # one Δt, as at every live tick: one product, no unique
             prior[moving] = _moved(state.belief[moving], motion.kernel(float(dt[0])))
-            return FilterState(prior, np.full(len(prior), float(t_s)))
-        for value in np.unique(dt):
-            pick = moving[dt == value]
-            prior[pick] = _moved(state.belief[pick], motion.kernel(float(value)))
+        else:
+            for value in np.unique(dt):
+                pick = moving[dt == value]
+                prior[pick] = _moved(state.belief[pick], motion.kernel(float(value)))
     return FilterState(prior, np.full(len(prior), float(t_s)))
 
 

@@ -45,7 +45,9 @@ from host.estimation.antenna import DEFAULT_ORDER, SETTLED_P2P_DB, HeadingPatter
 from host.estimation.direction import DirectionSettings, shifts_needed, track_directions
 from host.estimation.heading_term import HeadingTerm
 from host.estimation.heading_track import (
+    BelievedLoss,
     corrected_column,
+    posterior_loss,
     track_heading,
     track_with_path_loss,
 )
@@ -154,11 +156,13 @@ def score_path_loss(model: DistanceModel, session: HeadingSession,
 
 def score_heading(model: DistanceModel, session: HeadingSession,
                   windows: WindowProbabilities, heard_t_s: np.ndarray,
-                  history: list[tuple[float, HeadingPattern]]) -> VariantScore:
+                  history: list[tuple[float, HeadingPattern]],
+                  believed_loss: BelievedLoss = posterior_loss) -> VariantScore:
     """The network's windows of the session as recorded, the pattern learned label-free
-    against the filter's posterior and the path-loss law of the corrected reading, as
-    the live estimator steps them (host.estimation.heading_track.track_heading);
-    `history` gets the pattern every second."""
+    against the filter's posterior (or `believed_loss`, a study's alternative) and the
+    path-loss law of the corrected reading, as the live estimator steps them
+    (host.estimation.heading_track.track_heading); `history` gets the pattern every
+    second."""
     meta = model.meta
     settings, _ = track_settings(meta)
     edges = np.asarray(meta.bin_edges_m)
@@ -167,7 +171,7 @@ def score_heading(model: DistanceModel, session: HeadingSession,
     track = track_heading(windows.t_s[fresh], windows.row[fresh],
                           windows.probabilities[fresh], heard_t_s, session.heading_deg,
                           table.rssi_dbm[:, session.target_column], edges, settings,
-                          HeadingTerm(), history=history)
+                          HeadingTerm(), history=history, believed_loss=believed_loss)
     return _stated_score(model, session, windows, fresh, track.posterior)
 
 
@@ -303,7 +307,10 @@ class SessionReport:
 
 
 def evaluate_session(model: DistanceModel, session: HeadingSession,
-                     variants: Sequence[str] = VARIANTS) -> SessionReport:
+                     variants: Sequence[str] = VARIANTS,
+                     believed_loss: BelievedLoss = posterior_loss) -> SessionReport:
+    """Every variant on the session, and how the label-free pattern settled (the
+    heading variant's pattern, learned against `believed_loss`)."""
     table = session.sim.ticks
     target = table.rssi_dbm[:, session.target_column].astype(np.float64)
     heard = table.t_s - table.age_s[:, session.target_column]
@@ -315,7 +322,8 @@ def evaluate_session(model: DistanceModel, session: HeadingSession,
         if name == "plain":
             scores[name] = score_replay(model, session, target)
         elif name == "heading":
-            scores[name] = score_heading(model, session, windows, heard, history)
+            scores[name] = score_heading(model, session, windows, heard, history,
+                                         believed_loss)
         elif name == "heading-oracle":
             scores[name] = score_path_loss(model, session, windows,
                                            target - session.antenna_db)

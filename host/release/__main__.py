@@ -34,9 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heldout-minutes", type=float, default=None,
                    help="minutes of each unseen layout; None: the recipe's")
     p.add_argument("--jobs", type=positive_int, default=available_cores(),
-                   help="cores for the independent steps (simulated sessions, the folds' "
-                        "fits, held-out layouts: these all at once when above 1, "
-                        "sharing the cores); the same bytes for any number")
+                   help="cores for the independent steps: the simulated sessions and the "
+                        "folds' fits that many at a time, the held-out layouts all at once "
+                        "sharing them (when above 1); the same bytes for any number")
     return p
 
 

@@ -243,7 +243,7 @@ def _input_record(values: dict[str, Any], props: dict[str, str]) -> ModelInput:
     """The model's input record (ModelInput.from_file_fields): `values` holds the parsed
     `model_input` where the file has one; a file exported before it was one record has
     its fields flat in `props`."""
-    found = {k: v for k, v in values.items() if k == "model_input"}
+    found = {"model_input": values["model_input"]} if "model_input" in values else {}
     for f in fields(ModelInput):
         if f.name in props:
             try:
