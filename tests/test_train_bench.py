@@ -54,3 +54,11 @@ def test_measuring_the_pace_leaves_the_random_stream_alone() -> None:
     torch.manual_seed(3)
     pace = iteration_pace(model, np.zeros((64, 20, 5), np.float32), 30, 32, iterations=2)
     assert torch.equal(torch.rand(4), expected) and pace.seconds > 0 and pace.batch == 32
+
+
+def test_a_kernel_batch_below_one_is_refused_in_one_line(capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as done:
+        main(["--parts", "kernels", "--kernel-batch", "0"])
+    assert done.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "--kernel-batch" in err[-1] and "Traceback" not in "\n".join(err)

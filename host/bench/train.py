@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from host.core.cli import make_parser
+from host.core.cli import make_parser, positive_int
 from host.learning.config import TrainConfig, default_config
 from host.learning.dataset import make_windows
 from host.learning.models import build_model
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="iterations: only these models (lstm, cnn, fcn)")
     p.add_argument("--iterations", type=int, default=8,
                    help="iterations: timed iterations per architecture (median)")
-    p.add_argument("--kernel-batch", type=int, default=None,
+    p.add_argument("--kernel-batch", type=positive_int, default=None,
                    help="kernels: the batch (None: host.train's, as the iteration table)")
     p.add_argument("--data", type=Path, default=DEFAULT_DATA,
                    help="default: the sessions the default recipe trains on")
