@@ -8,6 +8,7 @@ run in a fresh `python` of their own, as `python -m host.release` runs."""
 
 from __future__ import annotations
 
+import _thread
 import json
 import os
 import subprocess
@@ -49,7 +50,7 @@ def _in_a_fresh_process(function: str, *args: str) -> None:
     """Run this module's `function(*args)` in a new single-threaded interpreter."""
     here = Path(__file__).resolve().parent
     code = (f"import sys; sys.path[:0] = [{str(here)!r}]; import threading; "
-            f"assert threading.active_count() == 1; "
+            f"from host.learning.forked import fork_is_safe; assert fork_is_safe(); "
             f"from test_forked_training import {function}; {function}(*sys.argv[1:])")
     proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True,
                           text=True, timeout=300, cwd=here.parent)
@@ -135,6 +136,28 @@ def test_forked_map_runs_here_beside_another_thread() -> None:
     finally:
         stop.set()
         other.join()
+
+
+def test_a_thread_started_outside_threading_also_keeps_the_fork_away() -> None:
+    """execnet (pytest-xdist) starts its receiver with _thread.start_new_thread, which
+    threading.active_count() misses; a child forked beside it hung in CI."""
+    started, stop = _thread.allocate_lock(), _thread.allocate_lock()
+    started.acquire()
+    stop.acquire()
+
+    def wait() -> None:
+        started.release()
+        with stop:
+            pass
+
+    _thread.start_new_thread(wait, ())
+    started.acquire()
+    try:
+        assert not fork_is_safe()
+        assert forked_map(_square_with_pid, [3, 1], jobs=2) == [(9, os.getpid()),
+                                                                (1, os.getpid())]
+    finally:
+        stop.release()
 
 
 def check_forked_map() -> None:

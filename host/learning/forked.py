@@ -12,13 +12,15 @@ A fork copies only the forking thread: a lock another thread held at that moment
 output buffer, a message thread's) stays held in the child, which can then wait for it
 forever (a pytest-xdist worker's execnet threads did exactly that). So the workers are
 forked only from a process running one thread (`python -m host.release`, `make model`);
-anywhere else the items run here, one after another, with the same results.
+anywhere else the items run here, one after another, with the same results. The count
+is of every thread running Python, not only `threading`'s: execnet starts its receiver
+with `_thread.start_new_thread`, which `threading.active_count()` does not see.
 """
 
 from __future__ import annotations
 
 import multiprocessing
-import threading
+import sys
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -30,9 +32,10 @@ _SHARED: tuple[Callable[[Any], Any], Sequence[Any]] | None = None
 
 
 def fork_is_safe() -> bool:
-    """Whether this process runs one thread (its Python threads; the numerical libraries'
-    pools are on one thread in training, host.learning.training.set_determinism)."""
-    return threading.active_count() == 1
+    """Whether this process runs one Python thread, however it was started (the numerical
+    libraries' native pools hold no Python lock; training keeps them on one thread,
+    host.learning.training.set_determinism)."""
+    return len(sys._current_frames()) == 1
 
 
 def _call(index: int) -> tuple[int, Any]:
