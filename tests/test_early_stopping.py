@@ -65,6 +65,41 @@ def test_the_held_out_part_is_each_sessions_latest_share_purged(data: Path) -> N
     assert len(check_sample(np.arange(10_000), 100)) == 100
 
 
+def test_several_pieces_hold_out_the_end_of_each_stretch_purged(data: Path) -> None:
+    _, windows = load_windows(data, _cfg())
+    split = make_splits(windows, "blocked", n_folds=2)[1]  # trains on each session's start
+    fit, held = held_out_part(windows, split.train, "blocked", 0.2, pieces=3)
+    assert len(np.intersect1d(fit, held)) == 0 and set(fit) | set(held) <= set(split.train)
+    for s in np.unique(windows.session[split.train]):
+        train_s = split.train[windows.session[split.train] == s]
+        order = train_s[np.argsort(windows.end_tick[train_s])]
+        held_s, fit_s = held[windows.session[held] == s], fit[windows.session[fit] == s]
+        # three held-out runs, each the last fifth of one third of the session's windows
+        expected = np.concatenate([t[-round(0.2 * len(t)):] for t in np.array_split(order, 3)])
+        assert np.array_equal(np.sort(held_s), np.sort(expected))
+        runs = np.split(np.sort(windows.end_tick[held_s]),
+                        np.flatnonzero(np.diff(np.sort(windows.end_tick[held_s])) > 1) + 1)
+        assert len(runs) == 3
+        # no fitted window's ticks come within W ticks of any held-out run's
+        start, end = windows.end_tick[fit_s] - windows.window + 1, windows.end_tick[fit_s]
+        for run in runs:
+            lo, hi = run.min() - windows.window + 1, run.max()
+            assert np.all((end < lo - windows.window) | (start > hi + windows.window))
+        # and nothing else is dropped: every training window is held, fitted or purged
+        assert len(fit_s) >= len(train_s) - len(held_s) - 3 * 4 * windows.window
+    # one piece is the session's latest share, as before
+    one = held_out_part(windows, split.train, "blocked", 0.2, pieces=1)
+    assert all(np.array_equal(a, b) for a, b in
+               zip(one, held_out_part(windows, split.train, "blocked", 0.2), strict=True))
+
+
+def test_held_out_pieces_is_a_training_setting() -> None:
+    from host.core.errors import InputError
+
+    with pytest.raises(InputError, match="held_out_pieces must be at least 1"):
+        _cfg(held_out_pieces=0).validate("config.json")
+
+
 def test_best_checkpoint_keeps_the_lowest_and_stops_after_patience() -> None:
     model = torch.nn.Linear(2, 2)
     best = BestCheckpoint(patience=2)
@@ -131,6 +166,11 @@ def test_the_tool_says_its_pace_and_each_folds_stop(data: Path, tmp_path: Path,
     assert "--force to start afresh" in capsys.readouterr().err
     assert main([*argv, "--force"]) == 0 and not (out / RESUME_FILE).exists()
     assert main([*argv, "--force", "--resume"]) == 2
+    assert json.loads((out / "config.json").read_text())["held_out_pieces"] == 1
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as refused:
+        main([*argv, "--force", "--held-out-pieces", "0"])
+    assert refused.value.code == 2 and "--held-out-pieces" in capsys.readouterr().err
 
 
 def test_the_bin_error_check_is_the_mean_distance_to_the_true_bin() -> None:

@@ -62,6 +62,7 @@ class TrainConfig:
     # (the authors' fixed 3 000 under `paper`).
     patience: int = 5
     held_out_share: float = 0.1
+    held_out_pieces: int = 1  # stretches per session the share is taken from (time order)
     check_every: int = 100
     stop_metric: str = "loss"  # what the check measures (early_stopping.STOP_METRICS)
     threads: int = 2
@@ -134,7 +135,7 @@ class TrainConfig:
             if value not in have:
                 raise InputError(f"unknown {key} {value!r} (have: {', '.join(have)})", source)
         for key in ("batch_size", "window", "n_bins", "n_folds", "eval_every", "threads",
-                    "check_every"):
+                    "check_every", "held_out_pieces"):
             if getattr(self, key) < 1:
                 raise InputError(f"training setting {key} must be at least 1", source)
         if self.iterations < 0 or self.lr <= 0:

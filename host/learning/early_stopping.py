@@ -11,8 +11,12 @@ last. `patience` 0 turns this off: every iteration runs and the last weights are
 Which windows are held out follows the protocol, so the check is no easier than the
 test it stands in for: under `paper` (a random split of overlapping windows) a random
 share of each session's training windows; under `blocked` and `loso` the latest share
-of each training session in time, with the fitted windows that overlap it (within W
-ticks) dropped, as the test folds purge theirs.
+of each of `pieces` equal stretches of each training session in time, with the fitted
+windows that overlap them (within W ticks) dropped, as the test folds purge theirs.
+One stretch (the default) holds out the session's end alone; several sample the whole
+recording, as the test folds do, which on simulated sessions (one of them two
+recordings appended) stopped no better (docs/performance.md, "Where the held-out part
+comes from").
 """
 
 from __future__ import annotations
@@ -45,10 +49,14 @@ class StopRule:
 
 
 def held_out_part(windows: WindowSet, train: np.ndarray, protocol: str, share: float,
-                  seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                  seed: int = 0, pieces: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(fitted, held out) index arrays from a fold's training windows `train`.
 
-    A session with fewer than two training windows gives none to the check."""
+    Under `blocked` and `loso` each session's training windows are cut into `pieces`
+    stretches of equal count in time and the latest `share` of each stretch is held out
+    (`pieces` 1: the session's latest share), every fitted window overlapping a held-out
+    stretch (within W ticks) dropped. A session with fewer than two training windows
+    gives none to the check."""
     if share <= 0 or not len(train):
         return train, train[:0]
     rng = np.random.default_rng(seed)
@@ -65,13 +73,25 @@ def held_out_part(windows: WindowSet, train: np.ndarray, protocol: str, share: f
             fit.append(shuffled[n_held:])
             continue
         order = members[np.argsort(windows.end_tick[members], kind="stable")]
-        tail = order[-n_held:]
-        first_tick = int(windows.end_tick[tail].min()) - windows.window + 1
-        # a fitted window must end W ticks before the held-out part's first tick
-        fit.append(order[:-n_held][windows.end_tick[order[:-n_held]]
-                                   < first_tick - windows.window])
-        held.append(tail)
+        stretches = np.array_split(order, pieces) if pieces > 1 else [order]
+        tails = [t[-max(1, int(round(share * len(t)))):] for t in stretches if len(t) > 1]
+        taken = np.concatenate(tails)
+        fit.append(_outside(windows, np.setdiff1d(order, taken), tails))
+        held.append(taken)
     return _joined(fit), _joined(held)
+
+
+def _outside(windows: WindowSet, candidates: np.ndarray, stretches: list[np.ndarray],
+             ) -> np.ndarray:
+    """The `candidates` whose ticks lie more than W ticks from every held-out stretch."""
+    start = windows.end_tick[candidates] - windows.window + 1
+    end = windows.end_tick[candidates]
+    keep = np.ones(len(candidates), dtype=bool)
+    for stretch in stretches:
+        lo = int(windows.end_tick[stretch].min()) - windows.window + 1
+        hi = int(windows.end_tick[stretch].max())
+        keep &= (end < lo - windows.window) | (start > hi + windows.window)
+    return candidates[keep]
 
 
 def _joined(parts: list[np.ndarray]) -> np.ndarray:

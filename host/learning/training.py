@@ -268,7 +268,8 @@ def _check_rows(windows: WindowSet, train_idx: np.ndarray,
     check early stopping on; (None, None): no early stopping, fit on every row."""
     if not cfg.stop_rule.active:
         return None, None
-    fit, held = held_out_part(windows, train_idx, cfg.protocol, cfg.held_out_share, cfg.seed)
+    fit, held = held_out_part(windows, train_idx, cfg.protocol, cfg.held_out_share, cfg.seed,
+                              cfg.held_out_pieces)
     if not len(held) or not len(fit):
         return None, None
     return np.searchsorted(train_idx, fit), np.searchsorted(train_idx, check_sample(held))

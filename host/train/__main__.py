@@ -30,12 +30,13 @@ the same way on every window (the metrics then describe the recipe, measured on
 data each fold's model never saw).
 
 A network stops early: every --check-every iterations its loss on a held-out share
-of the fold's training windows (--held-out-share; the latest part of each session,
-under `paper` a random share) is measured, and after --patience checks without a new
-best the fold stops with its best weights; --iterations is a ceiling, and each fold's
-stopping iteration is printed and kept in metrics.json. --patience 0 runs every
-iteration (the authors' fixed 3 000 under `paper`). Before the first fold it says how
-long an iteration takes here and what the run costs at most at that pace.
+of the fold's training windows (--held-out-share; the latest part of each session, or
+of each of --held-out-pieces stretches of it, under `paper` a random share) is
+measured, and after --patience checks without a new best the fold stops with its best
+weights; --iterations is a ceiling, and each fold's stopping iteration is printed and
+kept in metrics.json. --patience 0 runs every iteration (the authors' fixed 3 000 under
+`paper`). Before the first fold it says how long an iteration takes here and what the
+run costs at most at that pace.
 
 It prints which sessions it loaded and which it skipped (and why: too short, no
 camera distance, no complete window), and refuses sessions with different tick
@@ -190,6 +191,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="early stopping: share of each fold's training windows held out "
                         "for the check (the latest of each session; under paper a random "
                         "share)")
+    p.add_argument("--held-out-pieces", type=positive_int, default=d.held_out_pieces,
+                   help="early stopping: equal stretches of each session in time whose "
+                        "latest share is held out (1: the session's end alone; not "
+                        "under paper)")
     p.add_argument("--check-every", type=positive_int, default=d.check_every,
                    help="early stopping: iterations between checks")
     p.add_argument("--quick", action="store_true",
@@ -284,6 +289,7 @@ def _train(args: argparse.Namespace) -> int:
                       hold_row_intervals_s=list(args.hold_rows),
                       zero_references=args.zero_references, motion_prior=args.motion_prior,
                       patience=args.patience, held_out_share=args.held_out_share,
+                      held_out_pieces=args.held_out_pieces,
                       check_every=args.check_every, use_heading=args.heading)
     if args.quick:
         cfg = replace(cfg, n_folds=QUICK["n_folds"],
