@@ -87,10 +87,17 @@ def test_several_pieces_hold_out_the_end_of_each_stretch_purged(data: Path) -> N
             assert np.all((end < lo - windows.window) | (start > hi + windows.window))
         # and nothing else is dropped: every training window is held, fitted or purged
         assert len(fit_s) >= len(train_s) - len(held_s) - 3 * 4 * windows.window
-    # one piece is the session's latest share, as before
-    one = held_out_part(windows, split.train, "blocked", 0.2, pieces=1)
-    assert all(np.array_equal(a, b) for a, b in
-               zip(one, held_out_part(windows, split.train, "blocked", 0.2), strict=True))
+    # one piece (the default) is the session's latest share, every window ending more
+    # than W ticks before it fitted: the windows the check took before pieces existed
+    fit, held = held_out_part(windows, split.train, "blocked", 0.2)
+    for s in np.unique(windows.session[split.train]):
+        train_s = split.train[windows.session[split.train] == s]
+        order = train_s[np.argsort(windows.end_tick[train_s])]
+        tail = order[-round(0.2 * len(order)):]
+        first = windows.end_tick[tail].min() - windows.window + 1
+        assert np.array_equal(held[windows.session[held] == s], np.sort(tail))
+        assert np.array_equal(fit[windows.session[fit] == s], np.sort(
+            order[windows.end_tick[order] < first - windows.window]))
 
 
 def test_held_out_pieces_is_a_training_setting() -> None:
@@ -166,7 +173,8 @@ def test_the_tool_says_its_pace_and_each_folds_stop(data: Path, tmp_path: Path,
     assert "--force to start afresh" in capsys.readouterr().err
     assert main([*argv, "--force"]) == 0 and not (out / RESUME_FILE).exists()
     assert main([*argv, "--force", "--resume"]) == 2
-    assert json.loads((out / "config.json").read_text())["held_out_pieces"] == 1
+    config = json.loads((out / "config.json").read_text())
+    assert (config["held_out_pieces"], config["stop_metric"]) == (1, "loss")
     capsys.readouterr()
     with pytest.raises(SystemExit) as refused:
         main([*argv, "--force", "--held-out-pieces", "0"])

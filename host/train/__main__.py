@@ -81,6 +81,7 @@ from host.learning.config import (
     default_config,
 )
 from host.learning.dataset import SessionSeries, WindowSet
+from host.learning.early_stopping import STOP_METRICS
 from host.learning.heading import USE_HEADING
 from host.learning.models import MODELS, build_model
 from host.learning.preparation import load_series
@@ -195,6 +196,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="early stopping: equal stretches of each session in time whose "
                         "latest share is held out (1: the session's end alone; not "
                         "under paper)")
+    p.add_argument("--stop-metric", choices=STOP_METRICS, default=d.stop_metric,
+                   help="early stopping: what the check measures on the held-out windows "
+                        "(loss: the cross-entropy; bin-error: the mean distance in bins "
+                        "from the arg-max bin to the true one)")
     p.add_argument("--check-every", type=positive_int, default=d.check_every,
                    help="early stopping: iterations between checks")
     p.add_argument("--quick", action="store_true",
@@ -289,7 +294,7 @@ def _train(args: argparse.Namespace) -> int:
                       hold_row_intervals_s=list(args.hold_rows),
                       zero_references=args.zero_references, motion_prior=args.motion_prior,
                       patience=args.patience, held_out_share=args.held_out_share,
-                      held_out_pieces=args.held_out_pieces,
+                      held_out_pieces=args.held_out_pieces, stop_metric=args.stop_metric,
                       check_every=args.check_every, use_heading=args.heading)
     if args.quick:
         cfg = replace(cfg, n_folds=QUICK["n_folds"],
