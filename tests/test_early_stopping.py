@@ -100,6 +100,13 @@ def test_several_pieces_hold_out_the_end_of_each_stretch_purged(data: Path) -> N
             order[windows.end_tick[order] < first - windows.window]))
 
 
+def test_more_pieces_than_windows_leaves_the_session_to_the_fit(data: Path) -> None:
+    _, windows = load_windows(data, _cfg())
+    few = np.flatnonzero(windows.session == 0)[:3]
+    fit, held = held_out_part(windows, few, "blocked", 0.5, pieces=5)
+    assert np.array_equal(fit, few) and len(held) == 0
+
+
 def test_held_out_pieces_is_a_training_setting() -> None:
     from host.core.errors import InputError
 

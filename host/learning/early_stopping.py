@@ -75,6 +75,9 @@ def held_out_part(windows: WindowSet, train: np.ndarray, protocol: str, share: f
         order = members[np.argsort(windows.end_tick[members], kind="stable")]
         stretches = np.array_split(order, pieces) if pieces > 1 else [order]
         tails = [t[-max(1, int(round(share * len(t)))):] for t in stretches if len(t) > 1]
+        if not tails:  # more pieces than the session has windows to split
+            fit.append(members)
+            continue
         taken = np.concatenate(tails)
         fit.append(_outside(windows, np.setdiff1d(order, taken), tails))
         held.append(taken)
