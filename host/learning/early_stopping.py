@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from host.learning.dataset import WindowSet
+from host.learning.splits import purged, tick_span
 
 # The held-out check scores at most this many windows (evenly spread over the held-out
 # part): a fold of a simulated training set holds ~80 000, and scoring all of them at
@@ -73,28 +74,18 @@ def held_out_part(windows: WindowSet, train: np.ndarray, protocol: str, share: f
             fit.append(shuffled[n_held:])
             continue
         order = members[np.argsort(windows.end_tick[members], kind="stable")]
-        stretches = np.array_split(order, pieces) if pieces > 1 else [order]
-        tails = [t[-max(1, int(round(share * len(t)))):] for t in stretches if len(t) > 1]
+        tails = [t[-max(1, int(round(share * len(t)))):]
+                 for t in np.array_split(order, pieces) if len(t) > 1]
         if not tails:  # more pieces than the session has windows to split
             fit.append(members)
             continue
-        taken = np.concatenate(tails)
-        fit.append(_outside(windows, np.setdiff1d(order, taken), tails))
-        held.append(taken)
+        # what is fitted lies more than W ticks from every held-out run (the runs too)
+        kept = order
+        for tail in tails:
+            kept = purged(windows, kept, *tick_span(windows, tail), windows.window)
+        fit.append(kept)
+        held.append(np.concatenate(tails))
     return _joined(fit), _joined(held)
-
-
-def _outside(windows: WindowSet, candidates: np.ndarray, stretches: list[np.ndarray],
-             ) -> np.ndarray:
-    """The `candidates` whose ticks lie more than W ticks from every held-out stretch."""
-    start = windows.end_tick[candidates] - windows.window + 1
-    end = windows.end_tick[candidates]
-    keep = np.ones(len(candidates), dtype=bool)
-    for stretch in stretches:
-        lo = int(windows.end_tick[stretch].min()) - windows.window + 1
-        hi = int(windows.end_tick[stretch].max())
-        keep &= (end < lo - windows.window) | (start > hi + windows.window)
-    return candidates[keep]
 
 
 def _joined(parts: list[np.ndarray]) -> np.ndarray:

@@ -57,8 +57,14 @@ def paper_split(windows: WindowSet, seed: int = 0, test_fraction: float = 0.2) -
                   f"random {1 - test_fraction:.0%}/{test_fraction:.0%} of windows per session")]
 
 
-def _purged_train(windows: WindowSet, members: np.ndarray, lo: int, hi: int,
-                  purge: int) -> np.ndarray:
+def tick_span(windows: WindowSet, index: np.ndarray) -> tuple[int, int]:
+    """The first and last tick that the windows at `index` (of one session) cover."""
+    return (int(windows.end_tick[index].min()) - windows.window + 1,
+            int(windows.end_tick[index].max()))
+
+
+def purged(windows: WindowSet, members: np.ndarray, lo: int, hi: int,
+           purge: int) -> np.ndarray:
     """Windows of `members` whose ticks all lie more than `purge` ticks outside [lo, hi]."""
     start = windows.end_tick[members] - windows.window + 1
     end = windows.end_tick[members]
@@ -76,9 +82,7 @@ def blocked_splits(windows: WindowSet, n_folds: int = 5, purge: int | None = Non
         for k, block in enumerate(np.array_split(order, n_folds)):
             if len(block) == 0:
                 continue
-            lo = int(windows.end_tick[block].min()) - windows.window + 1
-            hi = int(windows.end_tick[block].max())
-            folds[k][0].append(_purged_train(windows, members, lo, hi, purge))
+            folds[k][0].append(purged(windows, members, *tick_span(windows, block), purge))
             folds[k][1].append(block)
     splits = []
     for k, (train, test) in enumerate(folds):
