@@ -183,3 +183,37 @@ def test_heading_off_does_not_read_camera_csv(heading_data: Path, tmp_path: Path
         load_series(broken, TrainConfig())
     (series,) = load_series(broken, TrainConfig(use_heading="off"))
     assert series.heading_deg is None
+
+
+def test_a_held_out_session_weighs_the_path_loss_law_of_its_label_free_reading(
+        heading_data: Path) -> None:
+    """With the heading used and the filter on, each loso fold's held-out session also
+    weighs the path-loss law of its label-free corrected reading (as host.infer does),
+    on the same network evidence and the same calibration choices; off, as before."""
+    from host.learning.config import default_config
+    from host.learning.protocol import run_protocol
+
+    raw = load_series(heading_data, TrainConfig())
+    results = {}
+    for law in (True, False):
+        cfg = replace(default_config(TICK_S, protocol="loso", heading_law=law), threads=1)
+        series = model_series(raw, cfg)
+        windows = make_windows(series, cfg.window)
+        results[law] = run_protocol(windows, cfg, progress=False)
+    # the law reads the label-free reading in dBm at each window's end, NaN without heading
+    assert windows.target_free_dbm is not None
+    for k, s in enumerate(series):
+        mine = windows.session == k
+        ends = windows.end_tick[mine]
+        want = np.where(np.isfinite(s.heading_deg[ends]),
+                        label_free_corrected(s.heard_t_s, s.heading_deg,
+                                             raw[k].rssi_dbm[:, 0])[ends], np.nan)
+        np.testing.assert_array_equal(windows.target_free_dbm[mine], want)
+    on, off = results[True], results[False]
+    assert on.calibration["held_out_path_loss"] is True
+    assert "held_out_path_loss" not in off.calibration
+    for a, b in zip(on.folds, off.folds, strict=True):
+        np.testing.assert_array_equal(a.probabilities, b.probabilities)
+        assert (a.temperature, a.output_spread_m) == (b.temperature, b.output_spread_m)
+        assert not np.allclose(a.y_pred_m, b.y_pred_m)  # the law moved the estimate
+        assert np.isfinite(a.y_pred_m).all() and (a.lo_m <= a.hi_m).all()

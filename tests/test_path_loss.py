@@ -6,9 +6,14 @@ from __future__ import annotations
 import numpy as np
 
 from host.estimation.heading_term import HeadingTerm
-from host.estimation.heading_track import corrected_column, track_heading, track_with_path_loss
+from host.estimation.heading_track import (
+    corrected_column,
+    track_heading,
+    track_segments_with_path_loss,
+    track_with_path_loss,
+)
 from host.estimation.path_loss import PathLossEvidence, PathLossSettings
-from host.estimation.tracker import TrackSettings, posterior_summary
+from host.estimation.tracker import TrackSettings, posterior_summary, track_sequence
 
 EDGES = np.linspace(0.2, 4.0, 31)
 CENTRES = 0.5 * (EDGES[1:] + EDGES[:-1])
@@ -132,3 +137,21 @@ def test_a_study_can_learn_the_pattern_against_any_believed_loss():
     track_heading(t, np.arange(len(t)), ev, t, heading, rssi, EDGES, settings, em)
     assert zero.pattern.coefficients.tobytes() == alone.pattern.coefficients.tobytes()
     assert em.pattern.coefficients.tobytes() != alone.pattern.coefficients.tobytes()
+
+
+def test_each_session_starts_its_own_filter_and_law_and_without_readings_is_the_plain_filter():
+    t, _, y, ev = _stream(240.0)
+    t2, _, y2, ev2 = _stream(180.0, level=-60.0, seed=1)  # another room level, another mount
+    probs, times = np.vstack([ev, ev2]), np.concatenate([t, t2])
+    readings, segment = np.concatenate([y, y2]), np.repeat([0, 1], [len(t), len(t2)])
+    settings = TrackSettings(diffusion_m2ps=0.01, temperature=150.0)
+    got = track_segments_with_path_loss(probs, times, readings, EDGES, settings, segment)
+    first = track_with_path_loss(ev, t, y, EDGES, settings)
+    second = track_with_path_loss(ev2, t2, y2, EDGES, settings)
+    np.testing.assert_array_equal(got, np.vstack([first.posterior, second.posterior]))
+    assert abs(second.path_loss.level_db - (-60.0)) < 1.0  # learned afresh, not carried
+    # no corrected reading anywhere: the law is silent, and this is the offline filter
+    silent = track_segments_with_path_loss(probs, times, np.full(len(times), np.nan), EDGES,
+                                           settings, segment)
+    np.testing.assert_allclose(silent, track_sequence(probs, times, EDGES, settings, segment),
+                               rtol=0, atol=1e-9)

@@ -84,6 +84,23 @@ def track_with_path_loss(probabilities: np.ndarray, t_s: np.ndarray,
     return HeadingTrack(post, law)
 
 
+def track_segments_with_path_loss(probabilities: np.ndarray, t_s: np.ndarray,
+                                  corrected_dbm: np.ndarray, edges_m: np.ndarray,
+                                  settings: TrackSettings, segment: np.ndarray,
+                                  path_loss: PathLossSettings | None = None) -> np.ndarray:
+    """(M, B) track_with_path_loss over windows of several sessions, the filter and the
+    law both starting afresh at each new `segment` value (a new session is a new room
+    level and a new mount), as track_sequence restarts at one."""
+    seg = np.asarray(segment)
+    starts = np.flatnonzero(np.append(True, seg[1:] != seg[:-1]))
+    ends = np.append(starts[1:], len(seg))
+    post = np.zeros((len(seg), len(edges_m) - 1))
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        post[a:b] = track_with_path_loss(probabilities[a:b], t_s[a:b], corrected_dbm[a:b],
+                                         edges_m, settings, path_loss).posterior
+    return post
+
+
 def track_heading(window_t_s: np.ndarray, window_row: np.ndarray, probabilities: np.ndarray,
                   heard_t_s: np.ndarray, heading_deg: np.ndarray, rssi_dbm: np.ndarray,
                   edges_m: np.ndarray, settings: TrackSettings, term: HeadingTerm,

@@ -91,6 +91,10 @@ class TrainConfig:
     # insists, "off" never; training sessions with their camera labels, held-out ones
     # label-free as the live estimator does. The model's metadata says which.
     use_heading: str = "auto"
+    # With the heading used and `track`: a held-out session's filter also weighs the
+    # path-loss law of its label-free corrected reading (host.estimation.path_loss), as
+    # the live estimator does with a heading in force; False: the network's evidence alone.
+    heading_law: bool = True
 
     @classmethod
     def from_dict(cls, values: object, source: Path | str | None = None) -> TrainConfig:

@@ -72,6 +72,10 @@ class SessionSeries:
     # corrected label-free instead, as a held-out session reads it; `pattern` the fit.
     label_free_dbm: np.ndarray | None = None
     pattern: PatternFit | None = None
+    # (T,) the target's reading corrected label-free, in dBm as read (before the
+    # network's input is made), NaN where no heading is in force: what the path-loss
+    # law weighs in a held-out session (host.learning.fold_calibration), as live.
+    target_free_dbm: np.ndarray | None = None
 
 
 @dataclass
@@ -87,6 +91,9 @@ class WindowSet:
     # With the heading used: the same windows with the target corrected label-free (the
     # held-out form; x_dbm holds the labelled one); None without heading.
     x_label_free_dbm: np.ndarray | None = None
+    # With the heading used: (M,) the target's label-free corrected reading at each
+    # window's last tick (SessionSeries.target_free_dbm), float64; None without heading.
+    target_free_dbm: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.y_m)
@@ -107,8 +114,9 @@ class WindowSet:
         if self.x_label_free_dbm is not None and tested is not None and len(tested):
             held = np.isin(self.session[index], tested)
             x[held] = self.x_label_free_dbm[np.asarray(index)[held]]
+        target = None if self.target_free_dbm is None else self.target_free_dbm[index]
         return WindowSet(x, self.y_m[index], self.end_tick[index], self.t_s[index],
-                         self.session[index], self.names)
+                         self.session[index], self.names, target_free_dbm=target)
 
 
 def load_sessions(data: Path | str) -> list[Session]:
@@ -205,7 +213,10 @@ def with_heading(series: SessionSeries) -> SessionSeries:
                          series.distance_m, series.tick_s)
     labelled, label_free = series.rssi_dbm.copy(), series.rssi_dbm.copy()
     labelled[:, 0], label_free[:, 0] = fix.labelled_dbm, fix.label_free_dbm
-    return replace(series, rssi_dbm=labelled, label_free_dbm=label_free, pattern=fix.fit)
+    target = np.where(np.isfinite(series.heading_deg), fix.label_free_dbm.astype(np.float64),
+                      np.nan)
+    return replace(series, rssi_dbm=labelled, label_free_dbm=label_free, pattern=fix.fit,
+                   target_free_dbm=target)
 
 
 def with_model_input(series: SessionSeries, spec: ModelInput) -> SessionSeries:
@@ -275,12 +286,15 @@ def make_windows(series: list[SessionSeries], window: int = WINDOW_TICKS) -> Win
         level = s.level_dbm[end[keep]] if s.level_dbm is not None else 0.0
         refs = reference_columns(s.node_roles)
         x = s.model_input.finish(x[keep], level, refs)
-        free = None
+        free = target = None
         if s.label_free_dbm is not None:  # the same windows, corrected label-free
             view = np.lib.stride_tricks.sliding_window_view(s.label_free_dbm, window, axis=0)
             free = s.model_input.finish(np.ascontiguousarray(view.transpose(0, 2, 1)[keep]),
                                         level, refs)
-        parts.append((x, y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k), free))
+            if s.target_free_dbm is not None:
+                target = s.target_free_dbm[end[keep]]
+        parts.append((x, y[keep], end[keep], s.t_s[end[keep]], np.full(keep.sum(), k), free,
+                      target))
     if not parts or sum(len(p[1]) for p in parts) == 0:
         without_truth = [s.name for s in series if not np.isfinite(s.distance_m).any()]
         hint = (f" ({', '.join(without_truth)}: no camera distance at all; a session needs "
@@ -292,8 +306,10 @@ def make_windows(series: list[SessionSeries], window: int = WINDOW_TICKS) -> Win
     x, y, end, t, sess = (np.concatenate([p[i] for p in parts]) for i in range(5))
     free = (np.concatenate([p[5] for p in parts]).astype(np.float32)
             if corrected == {True} else None)
+    target = (np.concatenate([p[6] for p in parts]).astype(np.float64)
+              if corrected == {True} and all(p[6] is not None for p in parts) else None)
     return WindowSet(x.astype(np.float32), y.astype(np.float64), end.astype(np.int64), t,
-                     sess.astype(np.int64), tuple(s.name for s in series), free)
+                     sess.astype(np.int64), tuple(s.name for s in series), free, target)
 
 
 @dataclass

@@ -1,5 +1,13 @@
 """The calibration of a protocol's folds: each fold's stated interval and probability
-fitted on the other folds' held-out windows, and the values shipped with the model."""
+fitted on the other folds' held-out windows, and the values shipped with the model.
+
+Where the target is heading-corrected and the filter is on, a held-out session's filter
+also weighs the path-loss law of its label-free corrected reading (cfg.heading_law),
+with the temperature, looseness and blur chosen without it: what the live estimator
+does with a heading in force and the model's stored calibration, so that the fold
+scores what `host.infer` states. (Live, the pattern is learned against the filter's
+posterior; the folds' reading is corrected by the pattern learned from the readings
+alone, the same the network's input was corrected with.)"""
 
 from __future__ import annotations
 
@@ -7,14 +15,18 @@ from dataclasses import replace
 
 import numpy as np
 
+from host.estimation.heading_track import track_segments_with_path_loss
 from host.estimation.tracker import TrackSettings, posterior_summary, stated_summary
 from host.learning.calibration import (
     FoldEvidence,
+    TrackChoice,
     choose_tracking,
     cross_fit,
+    loosened,
     temper,
     window_nll,
 )
+from host.learning.dataset import WindowSet
 from host.learning.motion import motion_metadata, track_motion
 from host.learning.results import FoldResult, ProtocolResult
 
@@ -45,6 +57,9 @@ def calibrate(result: ProtocolResult, jobs: int = 1) -> None:
                     for w in weights] for f, e in zip(usable, evidence, strict=True)]
         motions = [track_motion(cfg, ws, f.split.train) for f in usable]
         choices, shipped, posts = choose_tracking(options, motions, cfg.interval, jobs=jobs)
+        if cfg.heading_law and ws.target_free_dbm is not None:
+            posts = [_with_path_loss(ws, f, e[ch.weight], ch, motion) for f, e, ch, motion
+                     in zip(usable, options, choices, motions, strict=True)]
         shipped_t, shipped_out = shipped.temperature, shipped.spread_bins
         shipped_weight, shipped_loose = weights[shipped.weight], shipped.looseness
     for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):
@@ -82,6 +97,19 @@ def calibrate(result: ProtocolResult, jobs: int = 1) -> None:
     }
     if shipped_weight is not None:
         result.calibration["blend_ridge_weight"] = shipped_weight
+    if cfg.track and cfg.heading_law and ws.target_free_dbm is not None:
+        result.calibration["held_out_path_loss"] = True  # the folds weighed the law
+
+
+def _with_path_loss(ws: WindowSet, fold: FoldResult, evidence: FoldEvidence,
+                    choice: TrackChoice, motion: TrackSettings) -> np.ndarray:
+    """The fold's held-out posteriors under its chosen filter, with the path-loss law of
+    each window's label-free corrected reading weighed in (module note)."""
+    assert ws.target_free_dbm is not None
+    settings = replace(loosened(motion, choice.looseness), temperature=choice.temperature)
+    return track_segments_with_path_loss(evidence.probabilities, evidence.t_s,
+                                         ws.target_free_dbm[fold.split.test],
+                                         evidence.edges_m, settings, evidence.segment)
 
 
 def _probabilities(fold: FoldResult) -> np.ndarray:

@@ -179,6 +179,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="correct the target for the robot's heading (camera.csv "
                         "heading_deg): auto = when every session has one; training "
                         "sessions with their camera labels, held-out ones label-free")
+    p.add_argument("--heading-law", choices=("on", "off"),
+                   default="on" if d.heading_law else "off",
+                   help="with the heading used and the filter on: a held-out session's "
+                        "filter also weighs the path-loss law of its corrected reading, as "
+                        "host.infer does with a heading source (off: the network alone)")
     p.add_argument("--refit", action="store_true",
                    help="after the folds, train the checkpoint's model on every window")
     p.add_argument("--eval-every", type=positive_int, default=d.eval_every,
@@ -295,7 +300,8 @@ def _train(args: argparse.Namespace) -> int:
                       zero_references=args.zero_references, motion_prior=args.motion_prior,
                       patience=args.patience, held_out_share=args.held_out_share,
                       held_out_pieces=args.held_out_pieces, stop_metric=args.stop_metric,
-                      check_every=args.check_every, use_heading=args.heading)
+                      check_every=args.check_every, use_heading=args.heading,
+                      heading_law=args.heading_law == "on")
     if args.quick:
         cfg = replace(cfg, n_folds=QUICK["n_folds"],
                       iterations=min(cfg.iterations, QUICK["iterations"]),
@@ -315,7 +321,8 @@ def _train_default(args: argparse.Namespace) -> int:
     cfg = default_config(tick, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
                          n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
                          loso_groups=args.loso_groups, refit=True, threads=args.threads,
-                         motion_prior=args.motion_prior, use_heading=args.heading)
+                         motion_prior=args.motion_prior, use_heading=args.heading,
+                         heading_law=args.heading_law == "on")
     if args.quick:
         cfg = replace(cfg, n_folds=QUICK["n_folds"])
     if args.window:
