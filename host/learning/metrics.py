@@ -22,6 +22,7 @@ narrow intervals; the 95 % intervals here resample contiguous blocks of windows
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -86,26 +87,85 @@ def expected_calibration_error(confidence: np.ndarray, hit: np.ndarray,
     return float(gap.sum() / len(conf)) if count.sum() else float("nan")
 
 
+# Replicates whose resample indices are held at once: a pooled summary of 1.6 M windows
+# would otherwise hold 500 x 1.6 M indices (6.3 GB) for each of its statistics.
+BOOT_CHUNK = 16
+
+# A statistic of one resample: one value, or several read from the same resample.
+Statistic = Callable[[np.ndarray], "float | tuple[float, ...]"]
+
+
+def bootstrap_rows(n: int, block: int = DEFAULT_BLOCK, n_boot: int = DEFAULT_BOOT,
+                   seed: int = 0, chunk: int = BOOT_CHUNK) -> Iterator[np.ndarray]:
+    """The moving-block bootstrap's resamples of a sequence of n (n >= 1), as index rows
+    `chunk` replicates at a time: every replicate's block starts are drawn first, so the
+    rows are the same for any `chunk`."""
+    block = max(1, min(block, n))
+    n_blocks = int(np.ceil(n / block))
+    starts = np.random.default_rng(seed).integers(0, n - block + 1, size=(n_boot, n_blocks))
+    for first in range(0, n_boot, chunk):
+        part = starts[first:first + chunk]
+        yield (part[:, :, None] + np.arange(block)).reshape(len(part), -1)[:, :n]
+
+
+def bootstrap_intervals(columns: Sequence[tuple[np.ndarray, Statistic]],
+                        block: int = DEFAULT_BLOCK, n_boot: int = DEFAULT_BOOT,
+                        seed: int = 0) -> list[tuple[float, float]]:
+    """95 % intervals of several statistics, each of its own column of one sequence
+    (columns of one length n >= 1), from one set of moving-block resamples: each
+    resample is gathered once per column, and a statistic returning a tuple gives an
+    interval per element, in the order given. Each is the interval block_bootstrap
+    gives for that statistic alone."""
+    n = len(columns[0][0])
+    stats: list[list[tuple[float, ...]]] = [[] for _ in columns]
+    for rows in bootstrap_rows(n, block, n_boot, seed):
+        for i in rows:
+            for out, (values, stat) in zip(stats, columns, strict=True):
+                out.append(_as_tuple(stat(values[i])))
+    intervals = []
+    for out in stats:
+        table = np.array(out)
+        intervals += [(float(np.percentile(table[:, k], 2.5)),
+                       float(np.percentile(table[:, k], 97.5))) for k in range(table.shape[1])]
+    return intervals
+
+
+def _as_tuple(value: float | tuple[float, ...]) -> tuple[float, ...]:
+    return value if isinstance(value, tuple) else (value,)
+
+
 def block_bootstrap(values: np.ndarray, stat, block: int = DEFAULT_BLOCK,
                     n_boot: int = DEFAULT_BOOT, seed: int = 0) -> tuple[float, float]:
     """95 % interval of stat(values) from a moving-block bootstrap over the sequence."""
     values = np.asarray(values)
-    n = len(values)
-    if n == 0:
+    if len(values) == 0:
         return float("nan"), float("nan")
-    block = max(1, min(block, n))
-    n_blocks = int(np.ceil(n / block))
-    rng = np.random.default_rng(seed)
-    starts = rng.integers(0, n - block + 1, size=(n_boot, n_blocks))
-    idx = (starts[:, :, None] + np.arange(block)).reshape(n_boot, -1)[:, :n]
-    stats = np.array([stat(values[i]) for i in idx])
-    return float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
+    return bootstrap_intervals([(values, stat)], block, n_boot, seed)[0]
 
 
-def _interval(values: np.ndarray, stat, scale: float, block: int, n_boot: int,
-              seed: int) -> Interval:
-    lo, hi = block_bootstrap(values, stat, block, n_boot, seed)
-    return Interval(float(stat(values)) * scale, lo * scale, hi * scale)
+def median_and_p90(values: np.ndarray) -> tuple[float, float]:
+    """np.median(values) and np.percentile(values, 90) to the last bit, from one
+    partition instead of two (the bootstrap's costliest step): an order statistic is
+    the same value whichever selection finds it, and the arithmetic on the order
+    statistics each needs is numpy's (its mean of the middle two; its linear method's
+    virtual index and lerp). tests/test_metrics.py holds it to numpy's own."""
+    x = np.asarray(values, dtype=np.float64)
+    n = len(x)
+    if n < 2 or not np.isfinite(x).all():
+        return float(np.median(x)), float(np.percentile(x, 90))
+    q = 90 / 100
+    virtual = (n - 1) * q  # numpy's linear method's virtual index
+    below = int(np.floor(virtual))
+    above = min(below + 1, n - 1)
+    half = n // 2
+    middle = [half - 1, half] if n % 2 == 0 else [half]
+    part = np.partition(x, sorted({*middle, below, above}))
+    median = (part[half - 1] + part[half]) / 2.0 if n % 2 == 0 else part[half]
+    a, b = part[below], part[above]
+    gamma = virtual - below
+    diff = b - a
+    p90 = b - diff * (1 - gamma) if gamma >= 0.5 else a + diff * gamma
+    return float(median), float(p90)
 
 
 @dataclass
@@ -161,23 +221,43 @@ class WindowErrors:
 
 def summarise_errors(errors: WindowErrors, block: int = DEFAULT_BLOCK,
                      n_boot: int = DEFAULT_BOOT, seed: int = 0) -> Report:
-    """Point values and 95 % block-bootstrap intervals of every metric."""
-    args = (block, n_boot, seed)
+    """Point values and 95 % block-bootstrap intervals of every metric, all from one
+    set of resamples (bootstrap_intervals)."""
+    n = len(errors.hit)
     covered, conf = errors._optional("covered"), errors._optional("confidence")
-    stated = len(covered) > 0 and bool(np.isfinite(covered).all())
-    calibrated = len(conf) > 0 and bool(np.isfinite(conf).all())
+    stated = n > 0 and bool(np.isfinite(covered).all())
+    calibrated = n > 0 and bool(np.isfinite(conf).all())
     pairs = np.stack([conf, errors.hit], axis=1)
+
+    def abs_stats(v: np.ndarray) -> tuple[float, float, float]:
+        return (float(np.mean(v)), *median_and_p90(v))
+
+    def ece_of(v: np.ndarray) -> float:
+        return expected_calibration_error(v[:, 0], v[:, 1])
+
+    columns: list[tuple[np.ndarray, Statistic]] = [
+        (errors.hit, np.mean), (errors.e_cm, np.mean), (errors.abs_cm, abs_stats)]
+    if stated:
+        columns.append((covered, np.mean))
+    if calibrated:
+        columns.append((pairs, ece_of))
+    nan = float("nan")
+    bounds = iter(bootstrap_intervals(columns, block, n_boot, seed) if n
+                  else [(nan, nan)] * 5)
+
+    def interval(value: float) -> Interval:
+        lo, hi = next(bounds)
+        return Interval(float(value), lo, hi)
+
+    mae, median, p90 = abs_stats(errors.abs_cm) if n else (nan, nan, nan)
     return Report(
-        n=len(errors.hit),
-        bin_accuracy=_interval(errors.hit, np.mean, 1.0, *args),
-        e_cm=_interval(errors.e_cm, np.mean, 1.0, *args),
-        mae_cm=_interval(errors.abs_cm, np.mean, 1.0, *args),
-        median_cm=_interval(errors.abs_cm, np.median, 1.0, *args),
-        p90_cm=_interval(errors.abs_cm, lambda v: np.percentile(v, 90), 1.0, *args),
-        bin_width_cm=float(np.mean(errors.bin_width_cm)) if len(errors.hit) else float("nan"),
-        interval_coverage=_interval(covered, np.mean, 1.0, *args) if stated else None,
-        ece=(_interval(pairs, lambda v: expected_calibration_error(v[:, 0], v[:, 1]), 1.0,
-                       *args) if calibrated else None),
+        n=n,
+        bin_accuracy=interval(np.mean(errors.hit) if n else nan),
+        e_cm=interval(np.mean(errors.e_cm) if n else nan),
+        mae_cm=interval(mae), median_cm=interval(median), p90_cm=interval(p90),
+        bin_width_cm=float(np.mean(errors.bin_width_cm)) if n else nan,
+        interval_coverage=interval(np.mean(covered)) if stated else None,
+        ece=interval(ece_of(pairs)) if calibrated else None,
         interval=errors.interval if stated else None,
     )
 
