@@ -151,7 +151,7 @@ def test_a_fold_stops_early_with_its_best_weights_and_the_same_bits_twice(data: 
     x = torch.from_numpy(fold.normaliser.apply(train.x_dbm))
     y = torch.from_numpy(fold.bins.label(train.y_m))
     rows = torch.from_numpy(_check_rows(windows, fold.split.train, _cfg())[1])
-    assert held_out_loss(fold.model, x[rows], y[rows]) == pytest.approx(
+    assert held_out_loss(fold.model, x[rows], y[rows], metric=_cfg().stop_metric) == pytest.approx(
         min(v for _, v in fold.held_out_curve), rel=1e-6)
 
 
@@ -181,7 +181,7 @@ def test_the_tool_says_its_pace_and_each_folds_stop(data: Path, tmp_path: Path,
     assert main([*argv, "--force"]) == 0 and not (out / RESUME_FILE).exists()
     assert main([*argv, "--force", "--resume"]) == 2
     config = json.loads((out / "config.json").read_text())
-    assert (config["held_out_pieces"], config["stop_metric"]) == (1, "loss")
+    assert (config["held_out_pieces"], config["stop_metric"]) == (1, "bin-error")
     capsys.readouterr()
     with pytest.raises(SystemExit) as refused:
         main([*argv, "--force", "--held-out-pieces", "0"])

@@ -64,7 +64,11 @@ class TrainConfig:
     held_out_share: float = 0.1
     held_out_pieces: int = 1  # stretches per session the share is taken from (time order)
     check_every: int = 100
-    stop_metric: str = "loss"  # what the check measures (early_stopping.STOP_METRICS)
+    # What the check measures (early_stopping.STOP_METRICS): the bin error, since the
+    # calibration's temperature corrects over-confidence afterwards, which the held-out
+    # cross-entropy would count against the weights (on the simulator the two stop
+    # alike: docs/performance.md).
+    stop_metric: str = "bin-error"
     threads: int = 2
     recipe: str = ""  # "default" for the recipe `default_config` builds (rows are named so)
     track: bool = False  # score the forward filter's estimate (host.estimation.tracker)
