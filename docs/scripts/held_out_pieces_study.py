@@ -57,7 +57,8 @@ def main() -> None:
         for k, day in enumerate(DAYS):
             write_sim_session(simulate(scenario, day, minutes, TUNING_SEED_BASE + k,
                                        name=f"day{day}"), Path(tmp) / f"s{k}")
-        base = TrainConfig(model="lstm", iterations=iterations, threads=1, eval_every=iterations)
+        base = TrainConfig(model="lstm", iterations=iterations, threads=1, eval_every=iterations,
+                           stop_metric="loss")  # the rows' metric is named in each run
         _, windows = load_windows(tmp, base)
     windows = appended(windows, 0, 1)
     runs = {"end": ("end alone (pieces 1)", replace(base, held_out_pieces=1)),
