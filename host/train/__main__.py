@@ -189,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-every", type=positive_int, default=d.eval_every,
                    help="iterations between test evaluations (for the curves)")
     p.add_argument("--patience", type=non_negative_int, default=d.patience,
-                   help="early stopping: checks of the held-out loss without a new best "
+                   help="early stopping: checks of the held-out --stop-metric without a new best "
                         "before a fold stops (its best weights kept); 0: run every "
                         "iteration (the authors' fixed count, e.g. --protocol paper "
                         "--patience 0)")
