@@ -1,0 +1,82 @@
+"""One training iteration of the paper's LSTM two ways: nn.LSTM (oneDNN's fused kernels,
+what host.train runs) and a hand-written cell of the same shape compiled by
+torch.compile (docs/performance.md, "the iteration against its bound").
+
+    PYTHONPATH=. python docs/scripts/lstm_compile_probe.py
+"""
+import time
+
+import numpy as np
+import torch
+
+from host.learning.models import build_model
+
+BATCH, WINDOW, NODES, BINS = 1024, 20, 5, 30
+
+
+def iteration_ms(model: torch.nn.Module, x: torch.Tensor, y: torch.Tensor,
+                 timed: int = 12, warmup: int = 3) -> float:
+    """Median milliseconds of one Adam step on cross-entropy."""
+    opt = torch.optim.Adam(model.parameters(), 1e-3)
+    times = []
+    for i in range(warmup + timed):
+        start = time.perf_counter()
+        opt.zero_grad()
+        torch.nn.functional.cross_entropy(model(x), y).backward()
+        opt.step()
+        if i >= warmup:
+            times.append(time.perf_counter() - start)
+    return float(np.median(times)) * 1000
+
+
+class Cell(torch.nn.Module):
+    """One LSTM layer, its gates written out (what the compiler can fuse)."""
+
+    def __init__(self, width: int, cells: int) -> None:
+        super().__init__()
+        self.ih, self.hh = torch.nn.Linear(width, 4 * cells), torch.nn.Linear(cells, 4 * cells,
+                                                                               bias=False)
+        self.cells = cells
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = c = x.new_zeros(x.shape[0], self.cells)
+        pre, out = self.ih(x), []
+        for t in range(x.shape[1]):
+            i, f, g, o = (pre[:, t] + self.hh(h)).chunk(4, 1)
+            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+            h = torch.sigmoid(o) * torch.tanh(c)
+            out.append(h)
+        return torch.stack(out, 1)
+
+
+class Written(torch.nn.Module):
+    """The paper LSTM's shape: 64 then 128 cells, the last step through 64 -> 32 -> bins."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.first, self.second = Cell(NODES, 64), Cell(64, 128)
+        self.head = torch.nn.Sequential(torch.nn.Linear(128, 64), torch.nn.ReLU(),
+                                        torch.nn.Linear(64, 32), torch.nn.ReLU(),
+                                        torch.nn.Linear(32, BINS))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.second(self.first(x))[:, -1])
+
+
+def main() -> None:
+    torch.set_num_threads(2)
+    torch.manual_seed(0)
+    x, y = torch.randn(BATCH, WINDOW, NODES), torch.randint(0, BINS, (BATCH,))
+    paper = build_model("lstm", window=WINDOW, n_nodes=NODES, n_bins=BINS)
+    print(f"nn.LSTM (oneDNN): {iteration_ms(paper, x, y):.1f} ms")
+    written = Written()
+    print(f"written cell, eager: {iteration_ms(written, x, y):.1f} ms")
+    start = time.perf_counter()
+    compiled = torch.compile(written)
+    iteration_ms(compiled, x, y, timed=1, warmup=1)
+    print(f"compiling: {time.perf_counter() - start:.1f} s")
+    print(f"written cell, compiled: {iteration_ms(compiled, x, y):.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
