@@ -217,3 +217,12 @@ def test_a_held_out_session_weighs_the_path_loss_law_of_its_label_free_reading(
         assert (a.temperature, a.output_spread_m) == (b.temperature, b.output_spread_m)
         assert not np.allclose(a.y_pred_m, b.y_pred_m)  # the law moved the estimate
         assert np.isfinite(a.y_pred_m).all() and (a.lo_m <= a.hi_m).all()
+
+
+def test_host_train_says_when_the_held_out_sessions_weigh_the_law(heading_data: Path) -> None:
+    from host.train.__main__ import heading_line
+
+    series = load_series(heading_data, TrainConfig())
+    assert "path-loss law" in heading_line(series, used=True, law=True)
+    assert "path-loss law" not in heading_line(series, used=True, law=False)
+    assert heading_line(series, used=False, law=True).endswith("camera heading)")

@@ -243,9 +243,10 @@ def _reserved_kwargs(kwargs: dict[str, Any]) -> None:
 
 
 def report_sessions(series: list[SessionSeries], windows: WindowSet | None, window: int,
-                    mix_ok: bool) -> None:
+                    mix_ok: bool, law: bool = False) -> None:
     """Say which sessions were loaded and which gave no window (and why); refuse to mix
-    tick intervals unless asked. `windows` None: none gave any."""
+    tick intervals unless asked. `windows` None: none gave any; `law`: held-out sessions
+    with a heading weigh the path-loss law (a tracked recipe with heading_law)."""
     counts = (np.bincount(windows.session, minlength=len(series)) if windows is not None
               else np.zeros(len(series), dtype=np.int64))
     for k, s in enumerate(series):
@@ -261,7 +262,7 @@ def report_sessions(series: list[SessionSeries], windows: WindowSet | None, wind
             why = "no window with every node heard and a camera distance"
         print(f"{TOOL}: skipped {s.name}: {why}", file=sys.stderr)
     if windows is not None:
-        print(heading_line(series, windows.heading_corrected), file=sys.stderr)
+        print(heading_line(series, windows.heading_corrected, law), file=sys.stderr)
     intervals = sorted({round(s.tick_s, 6) for k, s in enumerate(series) if counts[k]})
     # Intervals within TICK_TOLERANCE of each other are one kind (the authors' 0.12 s
     # recordings measure 0.120 and 0.122 s); further apart, a window means another span.
@@ -272,13 +273,15 @@ def report_sessions(series: list[SessionSeries], windows: WindowSet | None, wind
                          "--data one kind")
 
 
-def heading_line(series: list[SessionSeries], used: bool) -> str:
+def heading_line(series: list[SessionSeries], used: bool, law: bool = False) -> str:
     """Whether the target is corrected for the robot's heading, and why."""
     have = sum(s.heading_deg is not None for s in series)
     if used:
+        weighed = ", their filter weighing the path-loss law of that reading" if law else ""
         return (f"{TOOL}: heading used: each session's target corrected for its antenna "
                 f"pattern (training sessions with their camera labels, held-out ones "
-                f"label-free); {have} of {len(series)} sessions have a camera heading")
+                f"label-free{weighed}); {have} of {len(series)} sessions have a camera "
+                "heading")
     return (f"{TOOL}: heading not used ({have} of {len(series)} sessions have a camera "
             "heading)")
 
@@ -345,7 +348,8 @@ def _run(args: argparse.Namespace, cfg: TrainConfig,
         (args.out / RESUME_FILE).unlink()
 
     def report(series: list[SessionSeries], windows: WindowSet | None) -> None:
-        report_sessions(series, windows, cfg.window, args.mix_tick_intervals or windows is None)
+        report_sessions(series, windows, cfg.window, args.mix_tick_intervals or windows is None,
+                        law=cfg.track and cfg.heading_law)
 
     try:
         run = train_recipe(args.data, cfg, args.out, plots=not args.no_plots, report=report,
