@@ -14,6 +14,10 @@ from export.graph import RawRssiNetwork
 from host.learning.dataset import SessionSeries
 from host.runtime.onnx_model import INPUT_NAME, ModelMetadata
 
+# Each logit may differ by this much times max(1, |logit|): float32 carries about seven
+# digits, and a closed-form model's log-probabilities reach its floor, log(1e-30) = -69,
+# where one part in 10^5 is already 7e-4 (the default recipe on two simulated sessions
+# differed by 2.7e-4 there, 2.9e-5 of the logit; a network's logits stay within about 10).
 MAX_LOGIT_DIFF = 1e-4
 MIN_WINDOWS = 1000
 # More windows than this add time, not confidence: take an even spread.
@@ -27,17 +31,21 @@ class ParityReport:
     argmax_mismatches: int
     max_abs_distance_diff_m: float
     data: str
+    # max |Δlogit| / max(1, |logit|): what the limit applies to (not stored in metadata)
+    max_scaled_logit_diff: float = 0.0
 
     @property
     def passed(self) -> bool:
-        return self.max_abs_logit_diff <= MAX_LOGIT_DIFF and self.argmax_mismatches == 0
+        return self.max_scaled_logit_diff <= MAX_LOGIT_DIFF and self.argmax_mismatches == 0
 
     def as_dict(self) -> dict[str, object]:
-        return {**asdict(self), "tolerance": MAX_LOGIT_DIFF}
+        stored = {k: v for k, v in asdict(self).items() if k != "max_scaled_logit_diff"}
+        return {**stored, "tolerance": MAX_LOGIT_DIFF}
 
     def summary(self) -> str:
         return (f"{self.windows} windows from {self.data}: max |Δlogit| = "
-                f"{self.max_abs_logit_diff:.2e} (limit {MAX_LOGIT_DIFF:.0e}), argmax differs "
+                f"{self.max_abs_logit_diff:.2e}, {self.max_scaled_logit_diff:.2e} of "
+                f"max(1, |logit|) (limit {MAX_LOGIT_DIFF:.0e}), argmax differs "
                 f"on {self.argmax_mismatches}, max |Δdistance| = "
                 f"{self.max_abs_distance_diff_m:.2e} m")
 
@@ -75,9 +83,11 @@ def check_parity(onnx_bytes: bytes, wrapped: RawRssiNetwork, windows: np.ndarray
     with torch.no_grad():
         logits, _, distance, chosen = wrapped(torch.from_numpy(windows))
     # argmax is compared on PyTorch's logits so a tie-break cannot hide a real flip.
+    diff = np.abs(ort_logits - logits.numpy())
     return ParityReport(
         windows=len(windows),
-        max_abs_logit_diff=float(np.max(np.abs(ort_logits - logits.numpy()))),
+        max_abs_logit_diff=float(np.max(diff)),
+        max_scaled_logit_diff=float(np.max(diff / np.maximum(1.0, np.abs(logits.numpy())))),
         argmax_mismatches=int(np.sum(ort_bin != chosen.numpy())),
         max_abs_distance_diff_m=float(np.max(np.abs(ort_distance - distance.numpy()))),
         data=data_label,

@@ -150,3 +150,19 @@ def test_the_parity_data_is_named_relative_to_the_working_directory(
     assert _data_label(tmp_path / "build" / "model" / "data") == "build/model/data"
     elsewhere = tmp_path.parent / "elsewhere"
     assert _data_label(elsewhere) == str(elsewhere)
+
+
+def test_the_logit_limit_scales_with_the_logit() -> None:
+    """float32 keeps about seven digits: a log-probability near a closed-form model's
+    floor (-69) may differ by more than 1e-4 and still agree to 3e-5 of itself; a logit
+    near 0 may not."""
+    from export.parity import MAX_LOGIT_DIFF, ParityReport
+
+    def report(diff: float, logit: float) -> ParityReport:
+        return ParityReport(8192, diff, 0, 0.0, "d",
+                            max_scaled_logit_diff=diff / max(1.0, abs(logit)))
+
+    assert report(2.75e-4, -55.2).passed
+    assert not report(2.75e-4, -0.5).passed and not report(1e-2, -55.2).passed
+    assert report(MAX_LOGIT_DIFF, 0.1).passed
+    assert "max_scaled_logit_diff" not in report(1e-6, 1.0).as_dict()  # metadata unchanged
