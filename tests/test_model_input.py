@@ -192,6 +192,14 @@ def test_with_heading_the_three_paths_correct_the_target_the_same_way_before_the
 
     assert training.tobytes() == held.tobytes()
     assert training.tobytes() == online.tobytes()
+    # the path-loss law weighs the same label-free reading in training's held-out folds
+    # and in the held replay (NaN where no heading is in force)
+    from host.runtime.held_replay import held_input, window_probabilities
+    law_reading = window_probabilities(model, held_input(meta, t, rssi, ids,
+                                                         RowHeading(heading))).corrected_dbm
+    assert law_reading is not None and windows.target_free_dbm is not None
+    np.testing.assert_array_equal(law_reading, windows.target_free_dbm)
+    assert np.isnan(law_reading).any() and np.isfinite(law_reading).any()
     # the correction did something, and the labelled form (what training reads) differs
     plain = make_windows([with_model_input(series, spec)], meta.window).x_dbm
     column = meta.target_column

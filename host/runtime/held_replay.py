@@ -12,7 +12,10 @@ only at ticks that bring a new row): `distance_m` is what `host.infer` would pri
 
 Given the robot's heading (`RowHeading`), the target's column is corrected as the live
 estimator corrects it, before the model's input is made: tick by tick, the pattern
-learned label-free from a flat start (host.estimation.heading_term).
+learned label-free from a flat start (host.estimation.heading_term); and the filter
+weighs the path-loss law of that corrected reading too (host.estimation.path_loss), as
+the live estimator does with a heading in force. (Live learns the pattern against its
+posterior; here, as in training's held-out folds, from the readings alone.)
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import numpy as np
 
 from host.core.errors import InputError
 from host.estimation.heading_term import label_free_corrected
+from host.estimation.heading_track import track_with_path_loss
 from host.estimation.model_input import column_order, in_force, tick_rows
 from host.estimation.tracker import TrackEstimate, stated_summary, track_sequence
 from host.runtime.onnx_model import DistanceModel, ModelError, ModelMetadata
@@ -60,6 +64,9 @@ class HeldInput:
     held: np.ndarray  # (T, N) float32
     levels: np.ndarray  # (T,)
     reference_columns: list[int]
+    # (T,) the target's heading-corrected reading in dBm, NaN where no heading is in
+    # force; None without a heading (the path-loss law's evidence)
+    corrected_dbm: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -71,6 +78,7 @@ class WindowProbabilities:
     probabilities: np.ndarray  # (M, classes)
     bin: np.ndarray  # (M,) int64 arg-max
     raw_distance_m: np.ndarray  # (M,)
+    corrected_dbm: np.ndarray | None = None  # (M,) HeldInput.corrected_dbm at each window
 
 
 @dataclass(frozen=True)
@@ -104,17 +112,20 @@ def held_input(meta: ModelMetadata, t_s: np.ndarray, rssi_dbm: np.ndarray,
             target_last = last
     ticks, rows = tick_rows(t_s, meta.tick_s)
     at_ticks = values[rows]
+    corrected = None
     if heading is not None and len(rows):
         t = np.asarray(t_s, dtype=np.float64)
         heard = heading.heard_t_s if heading.heard_t_s is not None else \
             np.where(target_last >= 0, t[np.maximum(target_last, 0)], np.nan)
+        tick_heading = np.asarray(heading.heading_deg, dtype=np.float64)[rows]
         at_ticks[:, target] = label_free_corrected(
-            np.asarray(heard, dtype=np.float64)[rows],
-            np.asarray(heading.heading_deg, dtype=np.float64)[rows], at_ticks[:, target])
+            np.asarray(heard, dtype=np.float64)[rows], tick_heading, at_ticks[:, target])
+        corrected = np.where(np.isfinite(tick_heading), at_ticks[:, target].astype(np.float64),
+                             np.nan)
     spec = meta.model_input
     refs = [meta.node_ids.index(r) for r in meta.reference_ids]
     return HeldInput(ticks, rows, spec.rows(at_ticks), spec.levels(ticks, at_ticks, refs),
-                     refs)
+                     refs, corrected)
 
 
 def window_probabilities(model: DistanceModel, inp: HeldInput) -> WindowProbabilities:
@@ -140,7 +151,9 @@ def window_probabilities(model: DistanceModel, inp: HeldInput) -> WindowProbabil
         bins[start:start + len(part)] = p.bin
         probabilities[start:start + len(part)] = p.probabilities
     last = end + w - 1
-    return WindowProbabilities(inp.ticks[last], inp.rows[last], probabilities, bins, raw)
+    corrected = None if inp.corrected_dbm is None else inp.corrected_dbm[last]
+    return WindowProbabilities(inp.ticks[last], inp.rows[last], probabilities, bins, raw,
+                               corrected)
 
 
 def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
@@ -151,19 +164,26 @@ def replay_held(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndarray,
                                                      heading))
     if not len(windows.t_s):
         return _empty()
-    est = _tracked(model.meta, windows.t_s, windows.row, windows.probabilities)
+    est = _tracked(model.meta, windows.t_s, windows.row, windows.probabilities,
+                   windows.corrected_dbm)
     return HeldEstimates(windows.t_s, windows.row, est.distance_m, windows.bin,
                          windows.raw_distance_m, est.lo_m, est.hi_m)
 
 
 def _tracked(meta: ModelMetadata, t_s: np.ndarray, rows: np.ndarray,
-             probabilities: np.ndarray) -> TrackEstimate:
-    """The filter over the ticks that bring a new row; a held tick states the posterior
-    of the last new one (what the live estimator does)."""
+             probabilities: np.ndarray,
+             corrected_dbm: np.ndarray | None = None) -> TrackEstimate:
+    """The filter over the ticks that bring a new row, with the path-loss law of the
+    heading-corrected reading where there is one; a held tick states the posterior of
+    the last new one (what the live estimator does)."""
     settings, _ = track_settings(meta)
     fresh = np.flatnonzero(np.append(True, np.diff(rows) != 0))
-    post = track_sequence(probabilities[fresh], t_s[fresh], np.asarray(meta.bin_edges_m),
-                          settings)
+    edges = np.asarray(meta.bin_edges_m)
+    if corrected_dbm is None:
+        post = track_sequence(probabilities[fresh], t_s[fresh], edges, settings)
+    else:
+        post = track_with_path_loss(probabilities[fresh], t_s[fresh], corrected_dbm[fresh],
+                                    edges, settings).posterior
     stated = stated_summary(post, np.asarray(meta.bin_edges_m), settings)
     latest = in_force(fresh, np.arange(len(rows)))
     return TrackEstimate(*(np.asarray(a)[latest] for a in (
