@@ -308,8 +308,10 @@ def make_windows(series: list[SessionSeries], window: int = WINDOW_TICKS) -> Win
             if corrected == {True} else None)
     target = (np.concatenate([p[6] for p in parts]).astype(np.float64)
               if corrected == {True} and all(p[6] is not None for p in parts) else None)
-    return WindowSet(x.astype(np.float32), y.astype(np.float64), end.astype(np.int64), t,
-                     sess.astype(np.int64), tuple(s.name for s in series), free, target)
+    # copy=False: the windows are float32 already, and a copy of 1.6 M of them is 630 MB
+    return WindowSet(x.astype(np.float32, copy=False), y.astype(np.float64, copy=False),
+                     end.astype(np.int64, copy=False), t, sess.astype(np.int64, copy=False),
+                     tuple(s.name for s in series), free, target)
 
 
 @dataclass
