@@ -10,23 +10,9 @@ import numpy as np
 import torch
 
 from host.learning.models import build_model
+from host.learning.pace import iteration_pace
 
 BATCH, WINDOW, NODES, BINS = 1024, 20, 5, 30
-
-
-def iteration_ms(model: torch.nn.Module, x: torch.Tensor, y: torch.Tensor,
-                 timed: int = 12, warmup: int = 3) -> float:
-    """Median milliseconds of one Adam step on cross-entropy."""
-    opt = torch.optim.Adam(model.parameters(), 1e-3)
-    times = []
-    for i in range(warmup + timed):
-        start = time.perf_counter()
-        opt.zero_grad()
-        torch.nn.functional.cross_entropy(model(x), y).backward()
-        opt.step()
-        if i >= warmup:
-            times.append(time.perf_counter() - start)
-    return float(np.median(times)) * 1000
 
 
 class Cell(torch.nn.Module):
@@ -63,19 +49,23 @@ class Written(torch.nn.Module):
         return self.head(self.second(self.first(x))[:, -1])
 
 
+def ms(model: torch.nn.Module, x: np.ndarray, timed: int = 12, warmup: int = 3) -> float:
+    """host.learning.pace's iteration time (what host.train states), in milliseconds."""
+    return iteration_pace(model, x, BINS, BATCH, iterations=timed, warmup=warmup).seconds * 1000
+
+
 def main() -> None:
     torch.set_num_threads(2)
     torch.manual_seed(0)
-    x, y = torch.randn(BATCH, WINDOW, NODES), torch.randint(0, BINS, (BATCH,))
+    x = np.random.default_rng(0).normal(size=(BATCH, WINDOW, NODES)).astype(np.float32)
     paper = build_model("lstm", window=WINDOW, n_nodes=NODES, n_bins=BINS)
-    print(f"nn.LSTM (oneDNN): {iteration_ms(paper, x, y):.1f} ms")
+    print(f"nn.LSTM (oneDNN): {ms(paper, x):.1f} ms")
     written = Written()
-    print(f"written cell, eager: {iteration_ms(written, x, y):.1f} ms")
+    print(f"written cell, eager: {ms(written, x):.1f} ms")
     start = time.perf_counter()
-    compiled = torch.compile(written)
-    iteration_ms(compiled, x, y, timed=1, warmup=1)
+    ms(torch.compile(written), x, timed=1, warmup=0)  # the first call compiles
     print(f"compiling: {time.perf_counter() - start:.1f} s")
-    print(f"written cell, compiled: {iteration_ms(compiled, x, y):.1f} ms")
+    print(f"written cell, compiled: {ms(torch.compile(written), x):.1f} ms")
 
 
 if __name__ == "__main__":
