@@ -29,7 +29,8 @@ w = make_windows(prepared, cfg.window)
 if variant == "oracle":
     labelled = np.full(len(w), np.nan)  # each window's reading minus its labelled pattern
     for k, (raw, s) in enumerate(zip(series, prepared, strict=True)):
-        mine, heading = w.session == k, raw.heading_deg[w.end_tick[w.session == k]]
+        mine = w.session == k
+        heading = raw.heading_deg[w.end_tick[mine]]
         gain = s.pattern.pattern.gain_db(heading)
         labelled[mine] = np.where(np.isfinite(heading),
                                   raw.rssi_dbm[w.end_tick[mine], 0] - gain, np.nan)

@@ -95,6 +95,14 @@ class HeadingTerm:
                             *self._summary, 0 if self.fixed is not None else self.learner.n)
 
 
+def law_reading(heading_deg: np.ndarray, corrected_dbm: np.ndarray) -> np.ndarray:
+    """(T,) float64: a target's corrected reading where a heading is in force, NaN
+    elsewhere (an uncorrected reading says nothing the path-loss law of g can weigh):
+    what training's held-out folds and the held replay give the law."""
+    return np.where(np.isfinite(heading_deg), np.asarray(corrected_dbm, dtype=np.float64),
+                    np.nan)
+
+
 def label_free_corrected(heard_t_s: np.ndarray, heading_deg: np.ndarray,
                          rssi_dbm: np.ndarray, term: HeadingTerm | None = None) -> np.ndarray:
     """One target's column, tick by tick, as the live estimator corrects it: at each tick

@@ -36,6 +36,7 @@ from host.core.limits import GAP_S
 from host.core.roles import ROLE_REFERENCE, ROLE_TARGET
 from host.core.session import Session, SessionError, find_sessions, load_session
 from host.estimation.antenna import PatternFit
+from host.estimation.heading_term import law_reading
 from host.estimation.model_input import ModelInput, in_force, tick_rows
 from host.learning.heading import correct_target, heard_times, session_headings
 
@@ -213,10 +214,8 @@ def with_heading(series: SessionSeries) -> SessionSeries:
                          series.distance_m, series.tick_s)
     labelled, label_free = series.rssi_dbm.copy(), series.rssi_dbm.copy()
     labelled[:, 0], label_free[:, 0] = fix.labelled_dbm, fix.label_free_dbm
-    target = np.where(np.isfinite(series.heading_deg), fix.label_free_dbm.astype(np.float64),
-                      np.nan)
     return replace(series, rssi_dbm=labelled, label_free_dbm=label_free, pattern=fix.fit,
-                   target_free_dbm=target)
+                   target_free_dbm=law_reading(series.heading_deg, fix.label_free_dbm))
 
 
 def with_model_input(series: SessionSeries, spec: ModelInput) -> SessionSeries:

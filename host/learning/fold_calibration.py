@@ -50,6 +50,7 @@ def calibrate(result: ProtocolResult, jobs: int = 1) -> None:
                              ws.session[f.split.test], f.bins.edges) for f in usable]
     window_t, shipped_t = cross_fit([window_nll(e) for e in evidence])
     shipped_out, shipped_weight, shipped_loose = 0.0, None, 1.0
+    law = cfg.track and cfg.heading_law and ws.target_free_dbm is not None
     if cfg.track:
         blended = all(f.components is not None for f in usable)
         weights = BLEND_WEIGHT_GRID if blended else (None,)
@@ -57,7 +58,7 @@ def calibrate(result: ProtocolResult, jobs: int = 1) -> None:
                     for w in weights] for f, e in zip(usable, evidence, strict=True)]
         motions = [track_motion(cfg, ws, f.split.train) for f in usable]
         choices, shipped, posts = choose_tracking(options, motions, cfg.interval, jobs=jobs)
-        if cfg.heading_law and ws.target_free_dbm is not None:
+        if law:
             posts = [_with_path_loss(ws, f, e[ch.weight], ch, motion) for f, e, ch, motion
                      in zip(usable, options, choices, motions, strict=True)]
         shipped_t, shipped_out = shipped.temperature, shipped.spread_bins
@@ -97,7 +98,7 @@ def calibrate(result: ProtocolResult, jobs: int = 1) -> None:
     }
     if shipped_weight is not None:
         result.calibration["blend_ridge_weight"] = shipped_weight
-    if cfg.track and cfg.heading_law and ws.target_free_dbm is not None:
+    if law:
         result.calibration["held_out_path_loss"] = True  # the folds weighed the law
 
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.core.errors import InputError
-from host.estimation.heading_term import label_free_corrected
+from host.estimation.heading_term import label_free_corrected, law_reading
 from host.estimation.heading_track import track_with_path_loss
 from host.estimation.model_input import column_order, in_force, tick_rows
 from host.estimation.tracker import TrackEstimate, stated_summary, track_sequence
@@ -120,8 +120,7 @@ def held_input(meta: ModelMetadata, t_s: np.ndarray, rssi_dbm: np.ndarray,
         tick_heading = np.asarray(heading.heading_deg, dtype=np.float64)[rows]
         at_ticks[:, target] = label_free_corrected(
             np.asarray(heard, dtype=np.float64)[rows], tick_heading, at_ticks[:, target])
-        corrected = np.where(np.isfinite(tick_heading), at_ticks[:, target].astype(np.float64),
-                             np.nan)
+        corrected = law_reading(tick_heading, at_ticks[:, target])
     spec = meta.model_input
     refs = [meta.node_ids.index(r) for r in meta.reference_ids]
     return HeldInput(ticks, rows, spec.rows(at_ticks), spec.levels(ticks, at_ticks, refs),
@@ -184,7 +183,7 @@ def _tracked(meta: ModelMetadata, t_s: np.ndarray, rows: np.ndarray,
     else:
         post = track_with_path_loss(probabilities[fresh], t_s[fresh], corrected_dbm[fresh],
                                     edges, settings).posterior
-    stated = stated_summary(post, np.asarray(meta.bin_edges_m), settings)
+    stated = stated_summary(post, edges, settings)
     latest = in_force(fresh, np.arange(len(rows)))
     return TrackEstimate(*(np.asarray(a)[latest] for a in (
         stated.distance_m, stated.lo_m, stated.hi_m, stated.probability, stated.bin)))

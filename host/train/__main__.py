@@ -29,14 +29,14 @@ the checkpoint holds the last fold's model, or with `--refit` one more model tra
 the same way on every window (the metrics then describe the recipe, measured on
 data each fold's model never saw).
 
-A network stops early: every --check-every iterations its loss on a held-out share
-of the fold's training windows (--held-out-share; the latest part of each session, or
-of each of --held-out-pieces stretches of it, under `paper` a random share) is
-measured, and after --patience checks without a new best the fold stops with its best
-weights; --iterations is a ceiling, and each fold's stopping iteration is printed and
-kept in metrics.json. --patience 0 runs every iteration (the authors' fixed 3 000 under
-`paper`). Before the first fold it says how long an iteration takes here and what the
-run costs at most at that pace.
+A network stops early: every --check-every iterations its --stop-metric (by default
+the bin error) on a held-out share of the fold's training windows (--held-out-share;
+the latest part of each session, or of each of --held-out-pieces stretches of it,
+under `paper` a random share) is measured, and after --patience checks without a new
+best the fold stops with its best weights; --iterations is a ceiling, and each fold's
+stopping iteration is printed and kept in metrics.json. --patience 0 runs every
+iteration (the authors' fixed 3 000 under `paper`). Before the first fold it says how
+long an iteration takes here and what the run costs at most at that pace.
 
 It prints which sessions it loaded and which it skipped (and why: too short, no
 camera distance, no complete window), and refuses sessions with different tick
