@@ -9,7 +9,7 @@ import torch
 
 from host.bench.train import main
 from host.learning.models import build_model
-from host.learning.pace import iteration_pace, training_flops
+from host.learning.pace import iteration_pace, lstm_products, training_flops
 
 pytestmark = pytest.mark.slow  # the training benchmark
 
@@ -45,6 +45,30 @@ def test_an_lstm_iteration_counts_its_recurrent_products() -> None:
     recurrent = 3 * 1024 * 20 * 2 * 4 * (64 * (5 + 64) + 128 * (64 + 128))
     flops = training_flops(model, x, 30)
     assert recurrent < flops < recurrent * 1.01
+
+
+def test_the_lstm_products_are_its_recurrent_flops_laid_out_by_shape() -> None:
+    model = build_model("lstm", window=20, n_nodes=5, n_bins=30)
+    products = lstm_products(model, 1024, 20)
+    assert len(products) == 12 and {p.layer for p in products} == {0, 1}
+    recurrent = 3 * 1024 * 20 * 2 * 4 * (64 * (5 + 64) + 128 * (64 + 128))
+    assert sum(p.flops for p in products) == recurrent
+    step = next(p for p in products if p.layer == 1 and p.name == "recurrent")
+    assert (step.m, step.k, step.n, step.count) == (1024, 128, 512, 20)
+    every = next(p for p in products if p.layer == 1 and p.name == "input projection")
+    assert (every.m, every.k, every.n, every.count) == (20480, 64, 512, 1)
+
+
+def test_the_product_table_sets_the_iteration_beside_its_products(
+        capsys: pytest.CaptureFixture) -> None:
+    assert main(["--parts", "products", "--iterations", "1", "--kernel-batch", "16"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = [line.split() for line in out if line[:5].strip() in ("0", "1")]
+    assert len(rows) == 12 and all(float(r[-2]) > 0 and float(r[-1]) > 0 for r in rows)
+    bound = next(line for line in out if line.startswith("dense bound"))
+    assert "the products at their own shapes" in bound
+    last = next(line for line in out if line.startswith("the iteration"))
+    assert "x the bound" in last and "x its products" in last
 
 
 def test_measuring_the_pace_leaves_the_random_stream_alone() -> None:

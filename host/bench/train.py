@@ -15,6 +15,10 @@ Parts:
   bound: with oneDNN's fused LSTM kernels (what PyTorch runs here by default), with
   PyTorch's own kernels, and under bfloat16 autocast (a different arithmetic, shown with
   the bfloat16 matmul rate too, since its own bound is that one);
+- products: the paper's LSTM iteration split into its matrix products, each timed
+  alone at its own shape (host.learning.pace.lstm_products), beside the dense (N x N)
+  bound: what the products cost at the shapes a 20-step recurrence of batch 1024 has,
+  and what the iteration spends outside them (the gates' element-wise work);
 - release: `make model`'s pipeline (host.release.shipped.build, the shipped recipe)
   into a temporary directory, each stage's wall time;
 - default: the default recipe (host.train with no --model) under `blocked` on --data,
@@ -43,12 +47,12 @@ from host.core.cli import make_parser, positive_int
 from host.learning.config import TrainConfig, default_config
 from host.learning.dataset import make_windows
 from host.learning.models import build_model
-from host.learning.pace import iteration_pace, training_flops
+from host.learning.pace import Product, iteration_pace, lstm_products, training_flops
 from host.learning.preparation import load_series, model_series
 from host.learning.protocol import run_protocol, summarise
 from host.learning.training import set_determinism
 
-PARTS = ("iterations", "kernels", "release", "default")
+PARTS = ("iterations", "kernels", "products", "release", "default")
 BOUND_FACTOR = 2.0  # an iteration within 2x its dense-matmul bound passes
 MATMUL_N = 1024  # the matmul timed: (N x N) @ (N x N), float32
 DEFAULT_DATA = Path("../shared/datasets/sankhe2019")
@@ -170,6 +174,52 @@ def kernel_rows(timed: int, batch: int | None = None) -> list[str]:
     return out
 
 
+def _product_seconds(product: Product, timed: int) -> float:
+    """The median time of one of `product` (float32, random operands)."""
+    a, b = torch.randn(product.m, product.k), torch.randn(product.k, product.n)
+    a @ b  # warm-up
+    times = []
+    for _ in range(timed):
+        start = time.perf_counter()
+        a @ b
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def product_rows(timed: int, batch: int | None = None) -> list[str]:
+    """The paper's LSTM iteration against its products timed at their own shapes and
+    against the dense bound (`batch`: instead of host.train's)."""
+    arch = architectures()[0]
+    if batch is not None:
+        arch = replace(arch, batch=batch)
+    model, x = _probe(arch, np.random.default_rng(0))
+    flops = training_flops(model, x, 30)
+    matmul = MatmulClock()
+    pace = iteration_pace(model, x, 30, arch.batch, iterations=timed, between=matmul)
+    products = lstm_products(model, arch.batch, x.shape[1])
+    out = [f"{arch.label}, batch {arch.batch}, {arch.threads} threads: its products alone",
+           f"{'layer':>5} {'product':26} {'m x k x n':>18} {'count':>5} {'ms':>8} "
+           f"{'GFLOP/s':>8}"]
+    spent = 0.0
+    for product in products:
+        seconds = _product_seconds(product, max(timed, 5)) * product.count
+        spent += seconds
+        out.append(f"{product.layer:5d} {product.name:26} "
+                   f"{f'{product.m}x{product.k}x{product.n}':>18} {product.count:5d} "
+                   f"{seconds * 1e3:8.2f} {product.flops / seconds / 1e9:8.1f}")
+    # what the FLOP counter sees besides the LSTM (the head), at the dense rate
+    rest = (flops - sum(p.flops for p in products)) / matmul.rate
+    shaped = spent + rest
+    bound = flops / matmul.rate
+    out += [f"dense bound {bound * 1e3:.1f} ms ({flops / 1e9:.3f} GFLOP at "
+            f"{matmul.rate / 1e9:.1f} GFLOP/s); the products at their own shapes "
+            f"{shaped * 1e3:.1f} ms ({shaped / bound:.2f}x the bound)",
+            f"the iteration {pace.seconds * 1e3:.1f} ms: {pace.seconds / bound:.2f}x the "
+            f"bound, {pace.seconds / shaped:.2f}x its products; outside them "
+            f"{(pace.seconds - shaped) * 1e3:.1f} ms"]
+    return out
+
+
 def release_rows() -> list[str]:
     """make model's pipeline in a temporary directory, its stages' wall times."""
     from host.release.recipe import load_recipe
@@ -210,7 +260,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--iterations", type=int, default=8,
                    help="iterations: timed iterations per architecture (median)")
     p.add_argument("--kernel-batch", type=positive_int, default=None,
-                   help="kernels: the batch (None: host.train's, as the iteration table)")
+                   help="kernels and products: the batch (None: host.train's, as the "
+                        "iteration table)")
     p.add_argument("--data", type=Path, default=DEFAULT_DATA,
                    help="default: the sessions the default recipe trains on")
     args = p.parse_args(argv)
@@ -220,6 +271,8 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(iteration_rows(args.models, max(1, args.iterations))))
     if "kernels" in args.parts:
         print("\n".join(kernel_rows(max(1, args.iterations), args.kernel_batch)))
+    if "products" in args.parts:
+        print("\n".join(product_rows(max(1, args.iterations), args.kernel_batch)))
     if "release" in args.parts:
         print("\n".join(release_rows()))
     if "default" in args.parts:

@@ -88,11 +88,53 @@ def estimate_line(name: str, pace: Pace, folds: int, iterations: int,
             f"{ceiling}{duration(total)}{sooner}")
 
 
+@dataclass(frozen=True)
+class Product:
+    """One matrix product of an LSTM layer's training step: (m x k) @ (k x n), `count`
+    times an iteration."""
+
+    layer: int
+    name: str
+    m: int
+    k: int
+    n: int
+    count: int
+
+    @property
+    def flops(self) -> int:
+        return 2 * self.m * self.k * self.n * self.count
+
+
+def lstm_products(model: torch.nn.Module, batch: int, steps: int) -> list[Product]:
+    """The matrix products inside the model's LSTM layers for one training iteration of
+    `batch` windows of `steps` ticks, as a cuDNN-style kernel lays them out: forward, the
+    input projection of every step at once and the recurrent product step by step;
+    backward, the gradient through the recurrence step by step, and the input gradient
+    and both weight gradients over every step at once. Their FLOPs are
+    2·4H(I + H) per window, step and layer forward and twice that backward."""
+    out: list[Product] = []
+    for lstm in (m for m in model.modules() if isinstance(m, torch.nn.LSTM)):
+        hidden, directions = lstm.hidden_size, 2 if lstm.bidirectional else 1
+        gates = 4 * hidden
+        for layer in range(lstm.num_layers):
+            width = lstm.input_size if layer == 0 else hidden * directions
+            index = len({p.layer for p in out})
+            every = batch * steps
+            for _ in range(directions):
+                out += [Product(index, "input projection", every, width, gates, 1),
+                        Product(index, "recurrent", batch, hidden, gates, steps),
+                        Product(index, "grad through recurrence", batch, gates, hidden, steps),
+                        Product(index, "grad of input", every, gates, width, 1),
+                        Product(index, "grad of input weights", width, every, gates, 1),
+                        Product(index, "grad of recurrent weights", hidden, every, gates, 1)]
+    return out
+
+
 def training_flops(model: torch.nn.Module, x: np.ndarray, n_bins: int) -> float:
     """Floating-point operations of one training iteration on the windows x: PyTorch's
     FLOP counter for the matrix products and convolutions it sees, plus the LSTM layers'
-    own products, which it does not (aten.lstm runs them inside one CPU kernel):
-    2·4H(I + H) per window, step and layer forward, and twice that backward."""
+    own products (`lstm_products`), which it does not (aten.lstm runs them inside one
+    CPU kernel)."""
     from torch.utils.flop_counter import FlopCounterMode
 
     probe = copy.deepcopy(model)
@@ -100,15 +142,8 @@ def training_flops(model: torch.nn.Module, x: np.ndarray, n_bins: int) -> float:
     yt = torch.from_numpy(np.arange(len(x)) % n_bins)
     with torch.random.fork_rng(devices=[]), FlopCounterMode(display=False) as counter:
         torch.nn.functional.cross_entropy(probe(xt), yt).backward()
-    batch, steps = int(xt.shape[0]), int(xt.shape[1])
-    recurrent = 0
-    for lstm in (m for m in probe.modules() if isinstance(m, torch.nn.LSTM)):
-        size_in, hidden = lstm.input_size, lstm.hidden_size
-        directions = 2 if lstm.bidirectional else 1
-        for layer in range(lstm.num_layers):
-            width = size_in if layer == 0 else hidden * directions
-            recurrent += directions * 2 * 4 * hidden * (width + hidden)
-    return float(counter.get_total_flops() + 3 * recurrent * batch * steps)
+    recurrent = sum(p.flops for p in lstm_products(probe, int(xt.shape[0]), int(xt.shape[1])))
+    return float(counter.get_total_flops() + recurrent)
 
 
 def run_pace(windows: WindowSet, cfg: TrainConfig) -> Pace:
