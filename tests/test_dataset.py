@@ -71,6 +71,21 @@ def test_normaliser_and_bins_come_from_the_training_part_only() -> None:
     assert bins.centre(np.array([0]))[0] == pytest.approx(1.05)
 
 
+@pytest.mark.parametrize("windows", [1, 3277, 9000])  # one chunk, a partial and several
+def test_normaliser_is_the_same_bits_as_numpy_on_the_whole_float64_array(
+        windows: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    import host.learning.dataset as dataset
+
+    monkeypatch.setattr(dataset, "NORMALISE_CHUNK_ROWS", 4096)  # several chunks of 9000 x 20
+    x = np.random.default_rng(7).normal(-60, 5, (windows, 20, 5)).astype(np.float32)
+    flat = x.reshape(-1, 5).astype(np.float64)
+    norm = Normaliser.fit(x)
+    np.testing.assert_array_equal(norm.mean, flat.mean(axis=0))
+    np.testing.assert_array_equal(norm.std, np.maximum(flat.std(axis=0), dataset.STD_FLOOR_DB))
+    np.testing.assert_array_equal(norm.apply(x),
+                                  ((x - norm.mean) / norm.std).astype(np.float32))
+
+
 def test_constant_node_does_not_divide_by_zero() -> None:
     x = np.full((4, 20, 5), -50.0, np.float32)
     assert np.all(np.isfinite(Normaliser.fit(x).apply(x)))

@@ -44,6 +44,8 @@ DEFAULT_KERNEL = 11
 # A node whose RSSI never changes in training has std 0; dividing by a floor
 # keeps its normalised input at 0 instead of inf.
 STD_FLOOR_DB = 1e-3
+# Rows (window ticks) normalised at a time: 64 Ki rows of float64 are a few MB.
+NORMALISE_CHUNK_ROWS = 1 << 16
 
 
 @dataclass
@@ -322,11 +324,33 @@ class Normaliser:
 
     @classmethod
     def fit(cls, x_dbm: np.ndarray) -> Normaliser:
-        flat = x_dbm.reshape(-1, x_dbm.shape[-1]).astype(np.float64)
-        return cls(flat.mean(axis=0), np.maximum(flat.std(axis=0), STD_FLOOR_DB))
+        """The mean and std of each node over every tick of every window, in float64.
+        A chunk of rows at a time, without a float64 copy of the windows: numpy sums a
+        column row after row, so carrying the running sum in as the first row of the
+        next chunk adds in the same order, and the result is the same bits as
+        np.mean / np.std of the whole float64 array (tests/test_dataset.py)."""
+        flat = x_dbm.reshape(-1, x_dbm.shape[-1])
+        mean = flat.mean(axis=0, dtype=np.float64)
+        total: np.ndarray | None = None
+        for start in range(0, len(flat), NORMALISE_CHUNK_ROWS):
+            square = flat[start:start + NORMALISE_CHUNK_ROWS].astype(np.float64) - mean
+            square *= square
+            if total is not None:
+                square = np.vstack([total[None], square])
+            total = np.add.reduce(square, axis=0)
+        if total is None:  # no rows: NaN, as np.std of nothing
+            total = np.full(flat.shape[-1], np.nan)
+        return cls(mean, np.maximum(np.sqrt(total / len(flat)), STD_FLOOR_DB))
 
     def apply(self, x_dbm: np.ndarray) -> np.ndarray:
-        return ((x_dbm - self.mean) / self.std).astype(np.float32)
+        """(x − mean) / std as float32, a chunk of rows at a time (the same arithmetic
+        per element, without a float64 temporary of the whole array)."""
+        out = np.empty(x_dbm.shape, np.float32)
+        rows, into = x_dbm.reshape(-1, x_dbm.shape[-1]), out.reshape(-1, x_dbm.shape[-1])
+        for start in range(0, len(rows), NORMALISE_CHUNK_ROWS):
+            part = slice(start, start + NORMALISE_CHUNK_ROWS)
+            into[part] = (rows[part] - self.mean) / self.std
+        return out
 
 
 @dataclass
