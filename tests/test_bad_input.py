@@ -71,7 +71,7 @@ def test_bad_session_json(good: Path, tmp_path: Path, case: str,
     assert str(path) in str(info.value)
     if case == "bad JSON":
         assert f"{path}:3:" in str(info.value)
-    assert train_main(["--data", str(d), "--iterations", "1", "--out",
+    assert train_main(["--data", str(d), "--out",
                        str(tmp_path / "run")]) == 2
     _one_line(capsys, "host.train: error: ", str(path))
     assert not (tmp_path / "run").exists()
@@ -115,7 +115,7 @@ def test_bad_ticks_csv(good: Path, tmp_path: Path, case: str,
     with pytest.raises(SessionError) as info:
         load_session(d)
     assert f"{d / 'ticks.csv'}:{line}: " in str(info.value)
-    assert train_main(["--data", str(d), "--iterations", "1", "--out",
+    assert train_main(["--data", str(d), "--out",
                        str(tmp_path / "run")]) == 2
     _one_line(capsys, "host.train: error: ", f"ticks.csv:{line}:")
 

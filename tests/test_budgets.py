@@ -92,7 +92,7 @@ def test_tick_times(good: Path, tmp_path: Path, case: str,
         return
     with pytest.raises(SessionError, match=re.escape(needle)):
         load_session(d)
-    for main, args in ((train_main, ["--iterations", "1", "--out", str(tmp_path / "run")]),
+    for main, args in ((train_main, ["--out", str(tmp_path / "run")]),
                        (evaluate_main, ["--onnx", "models/lstm.onnx"])):
         assert main(["--data", str(d), *args]) == 2
         err = capsys.readouterr().err.strip().splitlines()

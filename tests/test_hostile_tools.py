@@ -149,7 +149,7 @@ def test_a_hostile_ticks_csv_is_refused_by_train_and_evaluate(tmp_path: Path, ca
     edit, said = TICKS_CASES[case]
     d = _edit_ticks(DEMO, tmp_path, edit)
     before = _digests(d)
-    extra = ["--iterations", "1", "--out", str(tmp_path / "run")] if tool == "host.train" \
+    extra = ["--out", str(tmp_path / "run")] if tool == "host.train" \
         else ["--onnx", "models/lstm.onnx"]
     proc = _run(tool, "--data", str(d), *extra)
     assert proc.returncode == 2, proc.stderr

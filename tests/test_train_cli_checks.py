@@ -3,6 +3,7 @@ tick intervals unless asked, and a Ctrl-C saves a run that --resume finishes exa
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -39,6 +40,8 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (["--model", "lstm", "--set", "foo=1"], "takes no argument foo"),
     (["--model", "lstm", "--set", "window=5"], "comes from --window"),
     (["--set", "cells=[8]"], "give --model MODEL with it"),
+    (["--lr", "0.01", "--patience", "2"],
+     "--lr, --patience: gradient training's option(s); the default recipe is fitted"),
     (["--model", "lstm", "--set", "cells=\"abc\""], "cannot be built"),
 ])
 def test_bad_values_are_refused_before_any_work(data: Path, tmp_path: Path, argv: list[str],
@@ -52,6 +55,17 @@ def test_bad_values_are_refused_before_any_work(data: Path, tmp_path: Path, argv
     err = capsys.readouterr().err.strip().splitlines()
     assert says in err[-1] and err[-1].startswith("host.train: error: ")
     assert not out.exists()
+
+
+def test_the_default_recipe_takes_the_input_options(tmp_path: Path) -> None:
+    for name, seed in (("a", 1), ("b", 2)):  # long enough for its 48 s window
+        write_synthetic_session(tmp_path / "d" / name, n_ticks=1200, seed=seed)
+    out = tmp_path / "run"
+    assert main(["--data", str(tmp_path / "d"), "--out", str(out), "--no-plots",
+                 "--protocol", "loso", "--running-centre", "--zero-references"]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["recipe"] and config["running_centre"] and config["zero_references"]
+    assert config["reference_settle_s"] == 0  # centring in place of the references' level
 
 
 def test_sessions_loaded_and_skipped_are_named(data: Path, tmp_path: Path, capsys) -> None:

@@ -163,7 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--running-centre", action="store_true",
                    help="read every link relative to its own running mean since the session "
                         "started (what sets a link's level for a whole session is removed; "
-                        "the shipped LSTM does)")
+                        "the shipped LSTM does; in the default recipe, in place of the "
+                        "references' level)")
     p.add_argument("--hold-rows", type=non_negative_float, nargs="+", default=[],
                    metavar="S", help="hold training session k at row interval S[k mod n] "
                    "seconds (0: as recorded), as a slower coordinator or log would give it")
@@ -314,18 +315,43 @@ def _train(args: argparse.Namespace) -> int:
     return _run(args, cfg)
 
 
+# Options of gradient training: the default recipe is fitted in closed form, so they
+# would change nothing it computes.
+GRADIENT_ONLY = ("iterations", "batch_size", "lr", "lr_schedule", "clip_norm",
+                 "weight_decay", "eval_every", "patience", "held_out_share",
+                 "held_out_pieces", "stop_metric", "check_every")
+
+
+def _refuse_gradient_options(args: argparse.Namespace) -> None:
+    """A one-line error for a gradient option given with the default recipe, rather than
+    a run that silently ignores it."""
+    defaults = build_parser().parse_args(["--data", "-"])
+    given = [f"--{name.replace('_', '-')}" for name in GRADIENT_ONLY
+             if getattr(args, name) != getattr(defaults, name)]
+    if given:
+        raise InputError(f"{', '.join(given)}: gradient training's option(s); the default "
+                         "recipe is fitted in closed form (give --model lstm, cnn or fcn "
+                         "with them)")
+
+
 def _train_default(args: argparse.Namespace) -> int:
     """The default recipe: its contexts follow the data's tick, so read the data first."""
     if args.set:
         raise InputError("--set sets a model's arguments: give --model MODEL with it (the "
                          "default recipe has its own)")
+    _refuse_gradient_options(args)
     series = load_series(args.data, TrainConfig(kernel=args.kernel, use_heading=args.heading))
     tick = float(np.median([s.tick_s for s in series]))
+    # Centring removes every link's own level, the references' included: it takes the
+    # place of the recipe's reference level rather than joining it.
+    centre = {"running_centre": True, "reference_settle_s": 0.0} if args.running_centre else {}
     cfg = default_config(tick, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
                          n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
                          loso_groups=args.loso_groups, refit=True, threads=args.threads,
                          motion_prior=args.motion_prior, use_heading=args.heading,
-                         heading_law=args.heading_law == "on")
+                         heading_law=args.heading_law == "on",
+                         zero_references=args.zero_references,
+                         hold_row_intervals_s=list(args.hold_rows), **centre)
     if args.quick:
         cfg = replace(cfg, n_folds=QUICK["n_folds"])
     if args.window:
