@@ -226,3 +226,24 @@ def test_host_train_says_when_the_held_out_sessions_weigh_the_law(heading_data: 
     assert "path-loss law" in heading_line(series, used=True, law=True)
     assert "path-loss law" not in heading_line(series, used=True, law=False)
     assert heading_line(series, used=False, law=True).endswith("camera heading)")
+
+
+def test_the_default_recipe_reads_running_means_where_the_heading_is_in_force(
+        heading_data: Path, tmp_path: Path) -> None:
+    """With the heading in force the default recipe reads each link relative to its own
+    running mean (the session's own level, not the references'); without, as before."""
+    import json
+
+    from host.learning.config import default_config
+    from host.train.__main__ import main
+
+    with_heading, without = default_config(TICK_S, heading=True), default_config(TICK_S)
+    assert with_heading.running_centre and with_heading.reference_settle_s == 0
+    assert not without.running_centre and without.reference_settle_s > 0
+    for setting, centred in (("on", True), ("off", False)):
+        out = tmp_path / setting
+        assert main(["--data", str(heading_data), "--protocol", "loso", "--heading", setting,
+                     "--no-plots", "--out", str(out)]) == 0
+        config = json.loads((out / "config.json").read_text())
+        assert config["running_centre"] is centred
+        assert (config["reference_settle_s"] == 0) is centred

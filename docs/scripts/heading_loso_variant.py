@@ -22,7 +22,7 @@ from host.learning.training import set_determinism
 data, variant, out = sys.argv[1:4]
 series = load_series(data, default_config(0.12))
 tick = float(np.median([s.tick_s for s in series]))
-cfg = default_config(tick, protocol="loso", use_heading="on")
+cfg = default_config(tick, heading=True, protocol="loso", use_heading="on")
 set_determinism(cfg.seed, cfg.threads)
 prepared = model_series(series, cfg)
 w = make_windows(prepared, cfg.window)

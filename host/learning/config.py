@@ -172,13 +172,19 @@ class TrainConfig:
                         self.stop_metric)
 
 
-def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
+def default_config(tick_s: float, heading: bool = False, **overrides: Any) -> TrainConfig:
     """The recipe a lab gets by default: a blend of ContextRidge and kernel
     fingerprinting on running means in seconds (models.Blend; its weight, the filter's
     evidence temperature and the stated interval's width chosen on held-out folds by
     `calibrate`), every link relative to the references' level, the forward filter on
     top; under loso with adapt_s, the target's column shifted by the dB offset that best
-    fits the adaptation windows."""
+    fits the adaptation windows.
+
+    `heading`: the sessions' heading is in force (host.learning.preparation.uses_heading).
+    Then every link is read relative to its own running mean instead of the references'
+    level: once the pattern is taken out of the target, what is left between sessions is
+    each one's own level, the board's mount and the room's, which the references' level
+    does not carry (docs/evaluation.md, "The heading in training")."""
     def ticks(seconds: tuple[float, ...]) -> list[int]:
         return sorted({max(1, int(round(c / tick_s))) for c in seconds})
     contexts = ticks(DEFAULT_CONTEXTS_S)
@@ -188,4 +194,6 @@ def default_config(tick_s: float, **overrides: Any) -> TrainConfig:
                 window=max(contexts), adapt_method="target-offset",
                 recipe=DEFAULT_RECIPE, track=True, reference_settle_s=REFERENCE_SETTLE_S,
                 iterations=0)
+    if heading:
+        base.update(running_centre=True, reference_settle_s=0.0)
     return TrainConfig(**{**base, **overrides})

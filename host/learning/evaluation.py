@@ -14,7 +14,7 @@ from host.core.defaults import WINDOW_TICKS
 from host.learning.config import DEFAULT_RECIPE, MODEL_WINDOWS, TrainConfig, default_config
 from host.learning.dataset import SessionSeries, fingerprint, make_windows
 from host.learning.models import MODELS
-from host.learning.preparation import model_series
+from host.learning.preparation import model_series, uses_heading
 from host.learning.protocol import run_protocol, summarise
 from host.learning.scoring import FoldPrediction, baseline_folds, summarise_folds
 from host.learning.splits import PROTOCOLS, make_splits
@@ -41,7 +41,9 @@ def recipe_config(name: str, series: list[SessionSeries], base: TrainConfig,
     if name in RECIPES:
         tick = float(np.median([s.tick_s for s in series]))
         over = {"reference_settle_s": 0.0, "recipe": name} if name == "default-noref" else {}
-        return default_config(tick, protocol=protocol, adapt_s=adapt_s, seed=base.seed,
+        # as host.train: the default recipe with a heading in force reads running means
+        heading = name == DEFAULT_RECIPE and uses_heading(series, TrainConfig())
+        return default_config(tick, heading, protocol=protocol, adapt_s=adapt_s, seed=base.seed,
                               threads=base.threads, kernel=base.kernel,
                               **over)
     return replace(base, model=name, protocol=protocol, adapt_s=adapt_s,

@@ -84,7 +84,7 @@ from host.learning.dataset import SessionSeries, WindowSet
 from host.learning.early_stopping import STOP_METRICS
 from host.learning.heading import USE_HEADING
 from host.learning.models import MODELS, build_model
-from host.learning.preparation import load_series
+from host.learning.preparation import load_series, uses_heading
 from host.learning.recipe import train_recipe
 from host.learning.splits import PROTOCOLS
 from host.learning.training import TrainingInterrupted
@@ -345,7 +345,8 @@ def _train_default(args: argparse.Namespace) -> int:
     # Centring removes every link's own level, the references' included: it takes the
     # place of the recipe's reference level rather than joining it.
     centre = {"running_centre": True, "reference_settle_s": 0.0} if args.running_centre else {}
-    cfg = default_config(tick, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
+    heading = uses_heading(series, TrainConfig(use_heading=args.heading))
+    cfg = default_config(tick, heading, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
                          n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
                          loso_groups=args.loso_groups, refit=True, threads=args.threads,
                          motion_prior=args.motion_prior, use_heading=args.heading,
