@@ -325,9 +325,9 @@ GRADIENT_ONLY = ("iterations", "batch_size", "lr", "lr_schedule", "clip_norm",
 def _refuse_gradient_options(args: argparse.Namespace) -> None:
     """A one-line error for a gradient option given with the default recipe, rather than
     a run that silently ignores it."""
-    defaults = build_parser().parse_args(["--data", "-"])
+    parser = build_parser()
     given = [f"--{name.replace('_', '-')}" for name in GRADIENT_ONLY
-             if getattr(args, name) != getattr(defaults, name)]
+             if getattr(args, name) != parser.get_default(name)]
     if given:
         raise InputError(f"{', '.join(given)}: gradient training's option(s); the default "
                          "recipe is fitted in closed form (give --model lstm, cnn or fcn "
