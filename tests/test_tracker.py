@@ -161,14 +161,17 @@ def test_walk_prior_keeps_up_with_a_target_the_box_prior_lags(kind: str) -> None
                                       TrackSettings(max_speed_mps=0.2)])
 def test_the_offline_filter_gives_the_live_filters_bits(settings: TrackSettings) -> None:
     # track_sequence (calibration, evaluation) against BinTracker.update (host.infer),
-    # step for step: three segments, several temperatures, irregular steps and steps on
-    # a half millisecond, where Python's round() and numpy's differ.
+    # step for step: segments of unequal length, several temperatures, irregular steps
+    # and steps on a half millisecond, where Python's round() and numpy's differ.
     rng = np.random.default_rng(4)
     n = 600
     probs = rng.dirichlet(np.full(30, 0.3), n)
     t = np.cumsum(rng.choice([0.05, 0.12, 0.013, 1.0], n))
     t[-200:] = np.arange(200) * 0.0125  # the last segment at 80 Hz: some steps on the tie
     segment = np.repeat([0, 1, 2], n // 3)
+    segment[150:157] = 5  # segments of unequal length, run side by side offline
+    segment[157] = 6  # one window alone
+    segment[158:170] = 0  # a value seen before starts a new segment all the same
     temps = np.array([1.0, 7.0, 100.0])
     offline = track_sequence(probs, t, EDGES, settings, segment, temperatures=temps)
     live = BinTracker(EDGES, settings)

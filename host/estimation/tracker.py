@@ -355,13 +355,44 @@ def track_sequence(probabilities: np.ndarray, t_s: np.ndarray, edges_m: np.ndarr
     dts = np.round(np.diff(np.asarray(t_s, dtype=np.float64)), 3)
     exponent = (1.0 / temps)[None, :, None]
     post = np.zeros((g, m, probs.shape[1]))
-    chunk = 4096
-    for start in range(0, m, chunk):
-        ev = _tempered(probs[start:start + chunk][:, None, :], exponent)
-        for i in range(start, min(start + chunk, m)):
-            if i == 0 or seg[i] != seg[i - 1]:
-                new = np.tile(tracker.prior, (g, 1))
-            else:
-                new = _moved(post[:, i - 1], tracker._kernel(float(dts[i - 1])))
-            post[:, i] = _weighed(new, ev[i - start])
+    if m == 0:
+        return post if temperatures is not None else post[0]
+    # The segments are independent filters, so they step side by side: step p takes the
+    # p-th window of every segment still running (longest first, so those are a
+    # prefix), one (segments x G, B) array a step instead of a step per window. Each
+    # row's arithmetic is the one it had alone (row-wise einsum and sums: the same
+    # bits, tests/test_tracker.py), in a tenth of the steps for a fold of ten sessions.
+    first = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
+    length = np.diff(np.r_[first, m])
+    order = np.argsort(-length, kind="stable")
+    first, length = first[order], length[order]
+    kernels: dict[float, np.ndarray] = {}
+    belief = np.tile(tracker.prior, (len(first) * g, 1))
+    live = len(first)
+    for p in range(int(length[0])):
+        while length[live - 1] <= p:
+            live -= 1
+        rows = first[:live] + p
+        ev = _tempered(probs[rows][:, None, :], exponent).reshape(live * g, -1)
+        new = belief if p == 0 else _moved_by_step(belief[:live * g], dts[rows - 1], g,
+                                                   tracker, kernels)
+        belief = _weighed(new, ev)
+        post[:, rows] = belief.reshape(live, g, -1).transpose(1, 0, 2)
     return post if temperatures is not None else post[0]
+
+
+def _moved_by_step(belief: np.ndarray, dt_s: np.ndarray, g: int, tracker: BinTracker,
+                   kernels: dict[float, np.ndarray]) -> np.ndarray:
+    """(S x G, B) beliefs, G rows per segment, each carried through the motion kernel of
+    its segment's step dt_s (S,); the kernels cached by step."""
+    def kernel(dt: float) -> np.ndarray:
+        if dt not in kernels:
+            kernels[dt] = tracker._kernel(dt)
+        return kernels[dt]
+    if (dt_s == dt_s[0]).all():  # a common tick: one product
+        return _moved(belief, kernel(float(dt_s[0])))
+    out = np.empty_like(belief)
+    for dt in np.unique(dt_s):
+        pick = np.repeat(dt_s == dt, g)
+        out[pick] = _moved(belief[pick], kernel(float(dt)))
+    return out
