@@ -40,6 +40,7 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (["--model", "lstm", "--set", "foo=1"], "takes no argument foo"),
     (["--model", "lstm", "--set", "window=5"], "comes from --window"),
     (["--set", "cells=[8]"], "give --model MODEL with it"),
+    (["--window", "20"], "--window does not apply to the default recipe"),
     (["--lr", "0.01", "--patience", "2"],
      "--lr, --patience: gradient training's option(s); the default recipe is fitted"),
     (["--model", "lstm", "--set", "cells=\"abc\""], "cannot be built"),

@@ -322,9 +322,15 @@ GRADIENT_ONLY = ("iterations", "batch_size", "lr", "lr_schedule", "clip_norm",
                  "held_out_pieces", "stop_metric", "check_every")
 
 
-def _refuse_gradient_options(args: argparse.Namespace) -> None:
-    """A one-line error for a gradient option given with the default recipe, rather than
-    a run that silently ignores it."""
+def _refuse_what_the_recipe_does_not_take(args: argparse.Namespace) -> None:
+    """A one-line error, before any work, for an option the default recipe would
+    silently ignore: a model's arguments, a window, gradient training's options."""
+    if args.set:
+        raise InputError("--set sets a model's arguments: give --model MODEL with it (the "
+                         "default recipe has its own)")
+    if args.window:
+        raise InputError("--window does not apply to the default recipe (its window is "
+                         "48 s of the data's ticks)")
     parser = build_parser()
     given = [f"--{name.replace('_', '-')}" for name in GRADIENT_ONLY
              if getattr(args, name) != parser.get_default(name)]
@@ -336,10 +342,7 @@ def _refuse_gradient_options(args: argparse.Namespace) -> None:
 
 def _train_default(args: argparse.Namespace) -> int:
     """The default recipe: its contexts follow the data's tick, so read the data first."""
-    if args.set:
-        raise InputError("--set sets a model's arguments: give --model MODEL with it (the "
-                         "default recipe has its own)")
-    _refuse_gradient_options(args)
+    _refuse_what_the_recipe_does_not_take(args)
     series = load_series(args.data, TrainConfig(kernel=args.kernel, use_heading=args.heading))
     tick = float(np.median([s.tick_s for s in series]))
     # Centring removes every link's own level, the references' included: it takes the
@@ -355,9 +358,6 @@ def _train_default(args: argparse.Namespace) -> int:
                          hold_row_intervals_s=list(args.hold_rows), **centre)
     if args.quick:
         cfg = replace(cfg, n_folds=QUICK["n_folds"])
-    if args.window:
-        raise InputError("--window does not apply to the default recipe (its window is "
-                         "48 s of the data's ticks)")
     return _run(args, cfg, series)
 
 
