@@ -20,7 +20,7 @@ import numpy as np
 from host.estimation.antenna import HeadingPattern
 from host.estimation.heading_term import HeadingTerm
 from host.estimation.path_loss import PathLossEvidence, PathLossSettings
-from host.estimation.tracker import BinTracker, TrackSettings
+from host.estimation.tracker import BinTracker, TrackSettings, segment_starts
 
 # (recording row, the filter as it stands, the law) -> the loss the pattern learns against
 BelievedLoss = Callable[[int, BinTracker, PathLossEvidence], float]
@@ -91,10 +91,9 @@ def track_segments_with_path_loss(probabilities: np.ndarray, t_s: np.ndarray,
     """(M, B) track_with_path_loss over windows of several sessions, the filter and the
     law both starting afresh at each new `segment` value (a new session is a new room
     level and a new mount), as track_sequence restarts at one."""
-    seg = np.asarray(segment)
-    starts = np.flatnonzero(np.append(True, seg[1:] != seg[:-1]))
-    ends = np.append(starts[1:], len(seg))
-    post = np.zeros((len(seg), len(edges_m) - 1))
+    starts = segment_starts(segment)
+    ends = np.append(starts[1:], len(segment))
+    post = np.zeros((len(segment), len(edges_m) - 1))
     for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
         post[a:b] = track_with_path_loss(probabilities[a:b], t_s[a:b], corrected_dbm[a:b],
                                          edges_m, settings, path_loss).posterior

@@ -362,11 +362,10 @@ def track_sequence(probabilities: np.ndarray, t_s: np.ndarray, edges_m: np.ndarr
     # prefix), one (segments x G, B) array a step instead of a step per window. Each
     # row's arithmetic is the one it had alone (row-wise einsum and sums: the same
     # bits, tests/test_tracker.py), in a tenth of the steps for a fold of ten sessions.
-    first = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
+    first = segment_starts(seg)
     length = np.diff(np.r_[first, m])
     order = np.argsort(-length, kind="stable")
     first, length = first[order], length[order]
-    kernels: dict[float, np.ndarray] = {}
     belief = np.tile(tracker.prior, (len(first) * g, 1))
     live = len(first)
     for p in range(int(length[0])):
@@ -375,24 +374,27 @@ def track_sequence(probabilities: np.ndarray, t_s: np.ndarray, edges_m: np.ndarr
         rows = first[:live] + p
         ev = _tempered(probs[rows][:, None, :], exponent).reshape(live * g, -1)
         new = belief if p == 0 else _moved_by_step(belief[:live * g], dts[rows - 1], g,
-                                                   tracker, kernels)
+                                                   tracker)
         belief = _weighed(new, ev)
         post[:, rows] = belief.reshape(live, g, -1).transpose(1, 0, 2)
     return post if temperatures is not None else post[0]
 
 
-def _moved_by_step(belief: np.ndarray, dt_s: np.ndarray, g: int, tracker: BinTracker,
-                   kernels: dict[float, np.ndarray]) -> np.ndarray:
+def segment_starts(segment: np.ndarray) -> np.ndarray:
+    """Indices where a run of equal `segment` values begins (0 first): where an offline
+    filter over several sessions or blocks starts afresh."""
+    seg = np.asarray(segment)
+    return np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
+
+
+def _moved_by_step(belief: np.ndarray, dt_s: np.ndarray, g: int,
+                   tracker: BinTracker) -> np.ndarray:
     """(S x G, B) beliefs, G rows per segment, each carried through the motion kernel of
-    its segment's step dt_s (S,); the kernels cached by step."""
-    def kernel(dt: float) -> np.ndarray:
-        if dt not in kernels:
-            kernels[dt] = tracker._kernel(dt)
-        return kernels[dt]
+    its segment's step dt_s (S,) (the motion model caches its kernels by step)."""
     if (dt_s == dt_s[0]).all():  # a common tick: one product
-        return _moved(belief, kernel(float(dt_s[0])))
+        return _moved(belief, tracker._kernel(float(dt_s[0])))
     out = np.empty_like(belief)
     for dt in np.unique(dt_s):
         pick = np.repeat(dt_s == dt, g)
-        out[pick] = _moved(belief[pick], kernel(float(dt)))
+        out[pick] = _moved(belief[pick], tracker._kernel(float(dt)))
     return out

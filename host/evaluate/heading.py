@@ -52,7 +52,7 @@ from host.estimation.heading_track import (
     track_with_path_loss,
 )
 from host.estimation.model_input import in_force
-from host.estimation.tracker import stated_summary
+from host.estimation.tracker import segment_starts, stated_summary
 from host.learning.dataset import DEFAULT_KERNEL, median_filter
 from host.runtime.held_replay import (
     WindowProbabilities,
@@ -148,7 +148,7 @@ def score_path_loss(model: DistanceModel, session: HeadingSession,
     meta = model.meta
     settings, _ = track_settings(meta)
     edges = np.asarray(meta.bin_edges_m)
-    fresh = np.flatnonzero(np.append(True, np.diff(windows.row) != 0))
+    fresh = segment_starts(windows.row)
     track = track_with_path_loss(windows.probabilities[fresh], windows.t_s[fresh],
                                  corrected_dbm[windows.row[fresh]], edges, settings)
     return _stated_score(model, session, windows, fresh, track.posterior)
@@ -167,7 +167,7 @@ def score_heading(model: DistanceModel, session: HeadingSession,
     settings, _ = track_settings(meta)
     edges = np.asarray(meta.bin_edges_m)
     table = session.sim.ticks
-    fresh = np.flatnonzero(np.append(True, np.diff(windows.row) != 0))
+    fresh = segment_starts(windows.row)
     track = track_heading(windows.t_s[fresh], windows.row[fresh],
                           windows.probabilities[fresh], heard_t_s, session.heading_deg,
                           table.rssi_dbm[:, session.target_column], edges, settings,
@@ -214,7 +214,7 @@ def direction_estimates(model: DistanceModel, t_s: np.ndarray, rssi_dbm: np.ndar
         windows = window_probabilities(model, replace(inp, held=moved))
         evidence[shift] = windows.probabilities
     assert windows is not None
-    fresh = np.flatnonzero(np.append(True, np.diff(windows.row) != 0))
+    fresh = segment_starts(windows.row)
     settings, _ = track_settings(meta)
     edges = np.asarray(meta.bin_edges_m)
     track = track_directions({k: v[fresh] for k, v in evidence.items()}, windows.t_s[fresh],

@@ -29,6 +29,7 @@ from host.estimation.tracker import (
     TrackSettings,
     blur_matrix,
     posterior_summary,
+    segment_starts,
     stated_summary,
     track_sequence,
 )
@@ -93,7 +94,7 @@ def head(fold: FoldEvidence, limit: int = FIT_WINDOWS) -> FoldEvidence:
     windows come in session order, each session in time order (make_windows)."""
     if len(fold.y_m) <= limit:
         return fold
-    starts = np.flatnonzero(np.append(True, np.diff(fold.segment) != 0))
+    starts = segment_starts(fold.segment)
     ends = np.append(starts[1:], len(fold.segment))
     fit = ends[ends <= limit]
     n = int(fit[-1]) if len(fit) else int(ends[0])

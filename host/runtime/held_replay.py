@@ -28,7 +28,12 @@ from host.core.errors import InputError
 from host.estimation.heading_term import label_free_corrected, law_reading
 from host.estimation.heading_track import track_with_path_loss
 from host.estimation.model_input import column_order, in_force, tick_rows
-from host.estimation.tracker import TrackEstimate, stated_summary, track_sequence
+from host.estimation.tracker import (
+    TrackEstimate,
+    segment_starts,
+    stated_summary,
+    track_sequence,
+)
 from host.runtime.onnx_model import DistanceModel, ModelError, ModelMetadata
 from host.runtime.track_settings import track_settings
 
@@ -176,7 +181,7 @@ def _tracked(meta: ModelMetadata, t_s: np.ndarray, rows: np.ndarray,
     heading-corrected reading where there is one; a held tick states the posterior of
     the last new one (what the live estimator does)."""
     settings, _ = track_settings(meta)
-    fresh = np.flatnonzero(np.append(True, np.diff(rows) != 0))
+    fresh = segment_starts(rows)
     edges = np.asarray(meta.bin_edges_m)
     if corrected_dbm is None:
         post = track_sequence(probabilities[fresh], t_s[fresh], edges, settings)
