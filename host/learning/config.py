@@ -184,7 +184,9 @@ def default_config(tick_s: float, heading: bool = False, **overrides: Any) -> Tr
     Then every link is read relative to its own running mean instead of the references'
     level: once the pattern is taken out of the target, what is left between sessions is
     each one's own level, the board's mount and the room's, which the references' level
-    does not carry (docs/evaluation.md, "The heading in training")."""
+    does not carry (docs/evaluation.md, "The heading in training"). A `running_centre`
+    override does the same: centring removes every link's own level, the references'
+    included, so it takes the place of the references' level rather than joining it."""
     def ticks(seconds: tuple[float, ...]) -> list[int]:
         return sorted({max(1, int(round(c / tick_s))) for c in seconds})
     contexts = ticks(DEFAULT_CONTEXTS_S)
@@ -194,6 +196,6 @@ def default_config(tick_s: float, heading: bool = False, **overrides: Any) -> Tr
                 window=max(contexts), adapt_method="target-offset",
                 recipe=DEFAULT_RECIPE, track=True, reference_settle_s=REFERENCE_SETTLE_S,
                 iterations=0)
-    if heading:
+    if overrides.pop("running_centre", False) or heading:
         base.update(running_centre=True, reference_settle_s=0.0)
     return TrainConfig(**{**base, **overrides})

@@ -345,17 +345,15 @@ def _train_default(args: argparse.Namespace) -> int:
     _refuse_what_the_recipe_does_not_take(args)
     series = load_series(args.data, TrainConfig(kernel=args.kernel, use_heading=args.heading))
     tick = float(np.median([s.tick_s for s in series]))
-    # Centring removes every link's own level, the references' included: it takes the
-    # place of the recipe's reference level rather than joining it.
-    centre = {"running_centre": True, "reference_settle_s": 0.0} if args.running_centre else {}
     heading = uses_heading(series, TrainConfig(use_heading=args.heading))
     cfg = default_config(tick, heading, protocol=args.protocol, seed=args.seed, kernel=args.kernel,
                          n_bins=args.bins, n_folds=args.folds, adapt_s=args.adapt_s,
                          loso_groups=args.loso_groups, refit=True, threads=args.threads,
                          motion_prior=args.motion_prior, use_heading=args.heading,
                          heading_law=args.heading_law == "on",
+                         running_centre=args.running_centre,
                          zero_references=args.zero_references,
-                         hold_row_intervals_s=list(args.hold_rows), **centre)
+                         hold_row_intervals_s=list(args.hold_rows))
     if args.quick:
         cfg = replace(cfg, n_folds=QUICK["n_folds"])
     return _run(args, cfg, series)
