@@ -62,10 +62,11 @@ def main() -> None:
     print(f"nn.LSTM (oneDNN): {ms(paper, x):.1f} ms")
     written = Written()
     print(f"written cell, eager: {ms(written, x):.1f} ms")
+    compiled = torch.compile(written)
     start = time.perf_counter()
-    ms(torch.compile(written), x, timed=1, warmup=0)  # the first call compiles
+    ms(compiled, x, timed=1, warmup=0)  # the first call compiles
     print(f"compiling: {time.perf_counter() - start:.1f} s")
-    print(f"written cell, compiled: {ms(torch.compile(written), x):.1f} ms")
+    print(f"written cell, compiled: {ms(compiled, x):.1f} ms")
 
 
 if __name__ == "__main__":

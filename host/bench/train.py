@@ -82,12 +82,15 @@ def architectures() -> list[Architecture]:
 
 
 class MatmulClock:
-    """A dense float32 (N x N) @ (N x N), timed once per call; `rate` is the FLOP/s of
-    the median call."""
+    """A dense (m x k) @ (k x n), by default float32 (N x N) @ (N x N), timed once per
+    call; `seconds` is the median call's time and `rate` its FLOP/s."""
 
-    def __init__(self, dtype: torch.dtype = torch.float32) -> None:
-        self.a = torch.randn(MATMUL_N, MATMUL_N).to(dtype)
-        self.b = torch.randn(MATMUL_N, MATMUL_N).to(dtype)
+    def __init__(self, dtype: torch.dtype = torch.float32,
+                 shape: tuple[int, int, int] = (MATMUL_N, MATMUL_N, MATMUL_N)) -> None:
+        m, k, n = shape
+        self.flops = 2 * m * k * n
+        self.a = torch.randn(m, k).to(dtype)
+        self.b = torch.randn(k, n).to(dtype)
         self.a @ self.b  # warm-up: the thread pool and the caches
         self.times: list[float] = []
 
@@ -98,8 +101,12 @@ class MatmulClock:
             self.times.append(time.perf_counter() - start)
 
     @property
+    def seconds(self) -> float:
+        return float(np.median(self.times))
+
+    @property
     def rate(self) -> float:
-        return 2 * MATMUL_N**3 / float(np.median(self.times))
+        return self.flops / self.seconds
 
 
 def _probe(arch: Architecture, rng: np.random.Generator) -> tuple[torch.nn.Module, np.ndarray]:
@@ -175,15 +182,11 @@ def kernel_rows(timed: int, batch: int | None = None) -> list[str]:
 
 
 def _product_seconds(product: Product, timed: int) -> float:
-    """The median time of one of `product` (float32, random operands)."""
-    a, b = torch.randn(product.m, product.k), torch.randn(product.k, product.n)
-    a @ b  # warm-up
-    times = []
+    """The median time of one of `product` alone (float32, random operands)."""
+    clock = MatmulClock(shape=(product.m, product.k, product.n))
     for _ in range(timed):
-        start = time.perf_counter()
-        a @ b
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
+        clock()
+    return clock.seconds
 
 
 def product_rows(timed: int, batch: int | None = None) -> list[str]:

@@ -113,13 +113,14 @@ def lstm_products(model: torch.nn.Module, batch: int, steps: int) -> list[Produc
     and both weight gradients over every step at once. Their FLOPs are
     2·4H(I + H) per window, step and layer forward and twice that backward."""
     out: list[Product] = []
+    every = batch * steps
+    index = -1  # the layer's position among all the model's LSTM layers
     for lstm in (m for m in model.modules() if isinstance(m, torch.nn.LSTM)):
         hidden, directions = lstm.hidden_size, 2 if lstm.bidirectional else 1
         gates = 4 * hidden
         for layer in range(lstm.num_layers):
             width = lstm.input_size if layer == 0 else hidden * directions
-            index = len({p.layer for p in out})
-            every = batch * steps
+            index += 1
             for _ in range(directions):
                 out += [Product(index, "input projection", every, width, gates, 1),
                         Product(index, "recurrent", batch, hidden, gates, steps),
