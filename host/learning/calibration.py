@@ -21,10 +21,12 @@ run ships gets the T fitted on every fold's held-out predictions.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from host.estimation.heading_track import track_segments_with_path_loss
 from host.estimation.tracker import (
     TrackSettings,
     blur_matrix,
@@ -185,7 +187,8 @@ def coverage_hits(post: np.ndarray, fold: FoldEvidence, interval: float,
 def choose_tracking(folds: list[list[FoldEvidence]], motions: list[TrackSettings],
                     interval: float,
                     grid: np.ndarray = TEMPERATURE_GRID,
-                    looseness: np.ndarray = LOOSENESS_GRID, jobs: int = 1
+                    looseness: np.ndarray = LOOSENESS_GRID, jobs: int = 1,
+                    law_dbm: Sequence[np.ndarray] | None = None
                     ) -> tuple[list[TrackChoice], TrackChoice, list[np.ndarray]]:
     """Per fold (cross-fitted: from the other folds' held-out windows) and for the shipped
     model (from every fold), each fold with its own motion prior (`motions[k]`, from its
@@ -201,7 +204,9 @@ def choose_tracking(folds: list[list[FoldEvidence]], motions: list[TrackSettings
     then the grid value whose interval covers the stated share of held-out windows most
     nearly (a split-conformal width; the NLL's Gaussian tail is too short for the few
     blocks that sit far from the rest). Returns the per-fold choices, the shipped one,
-    and each fold's filtered posteriors under its own choice. Each fold's grid of
+    and each fold's filtered posteriors under its own choice (with `law_dbm`, per fold
+    each held-out window's heading-corrected reading, those posteriors also weigh its
+    path-loss law; the choices are made without it). Each fold's grid of
     filters runs in a worker of its own, `jobs` at a time (host.learning.forked)."""
     full, folds = folds, [[head(e) for e in options] for options in folds]
     loose = np.asarray(looseness if all(m.motion_prior == "composing-walk" for m in motions)
@@ -257,9 +262,14 @@ def choose_tracking(folds: list[list[FoldEvidence]], motions: list[TrackSettings
     picked = [choose(fit_on, abg) for fit_on, abg in zip(fits[1:], best[1:], strict=True)]
 
     def fold_post(k: int) -> np.ndarray:
-        """Fold k's whole held-out part filtered under its own choice."""
+        """Fold k's whole held-out part filtered under its own choice (with `law_dbm`,
+        weighing the path-loss law of each window's reading too)."""
         a, b, g = picked[k][1]
-        return tracked(full[k][a], settings_of(k, b, g))
+        e, settings = full[k][a], settings_of(k, b, g)
+        if law_dbm is None:
+            return tracked(e, settings)
+        return track_segments_with_path_loss(e.probabilities, e.t_s, law_dbm[k], e.edges_m,
+                                             settings, e.segment)
 
     posts = forked_map(fold_post, range(len(folds)), jobs)
     return [ch for ch, _ in picked], shipped, posts

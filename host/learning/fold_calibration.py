@@ -15,18 +15,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from host.estimation.heading_track import track_segments_with_path_loss
 from host.estimation.tracker import TrackSettings, posterior_summary, stated_summary
 from host.learning.calibration import (
     FoldEvidence,
-    TrackChoice,
     choose_tracking,
     cross_fit,
-    loosened,
     temper,
     window_nll,
 )
-from host.learning.dataset import WindowSet
 from host.learning.motion import motion_metadata, track_motion
 from host.learning.results import FoldResult, ProtocolResult
 
@@ -50,17 +46,17 @@ def calibrate(result: ProtocolResult, jobs: int = 1) -> None:
                              ws.session[f.split.test], f.bins.edges) for f in usable]
     window_t, shipped_t = cross_fit([window_nll(e) for e in evidence])
     shipped_out, shipped_weight, shipped_loose = 0.0, None, 1.0
-    law = cfg.track and cfg.heading_law and ws.target_free_dbm is not None
+    # where the folds weigh the path-loss law: each fold's held-out corrected readings
+    free = ws.target_free_dbm if cfg.track and cfg.heading_law else None
+    readings = None if free is None else [free[f.split.test] for f in usable]
     if cfg.track:
         blended = all(f.components is not None for f in usable)
         weights = BLEND_WEIGHT_GRID if blended else (None,)
         options = [[e if w is None else replace(e, probabilities=_mixed(f, w))
                     for w in weights] for f, e in zip(usable, evidence, strict=True)]
         motions = [track_motion(cfg, ws, f.split.train) for f in usable]
-        choices, shipped, posts = choose_tracking(options, motions, cfg.interval, jobs=jobs)
-        if law:
-            posts = [_with_path_loss(ws, f, e[ch.weight], ch, motion) for f, e, ch, motion
-                     in zip(usable, options, choices, motions, strict=True)]
+        choices, shipped, posts = choose_tracking(options, motions, cfg.interval, jobs=jobs,
+                                                  law_dbm=readings)
         shipped_t, shipped_out = shipped.temperature, shipped.spread_bins
         shipped_weight, shipped_loose = weights[shipped.weight], shipped.looseness
     for k, (f, e) in enumerate(zip(usable, evidence, strict=True)):
@@ -98,19 +94,8 @@ def calibrate(result: ProtocolResult, jobs: int = 1) -> None:
     }
     if shipped_weight is not None:
         result.calibration["blend_ridge_weight"] = shipped_weight
-    if law:
+    if readings is not None:
         result.calibration["held_out_path_loss"] = True  # the folds weighed the law
-
-
-def _with_path_loss(ws: WindowSet, fold: FoldResult, evidence: FoldEvidence,
-                    choice: TrackChoice, motion: TrackSettings) -> np.ndarray:
-    """The fold's held-out posteriors under its chosen filter, with the path-loss law of
-    each window's label-free corrected reading weighed in (module note)."""
-    assert ws.target_free_dbm is not None
-    settings = replace(loosened(motion, choice.looseness), temperature=choice.temperature)
-    return track_segments_with_path_loss(evidence.probabilities, evidence.t_s,
-                                         ws.target_free_dbm[fold.split.test],
-                                         evidence.edges_m, settings, evidence.segment)
 
 
 def _probabilities(fold: FoldResult) -> np.ndarray:
